@@ -1,0 +1,30 @@
+# make demo: set up .venv if missing, install, run the main job.
+# make test: same set-up, then the whole test suite.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/oac-drake demo --out results
+
+test: $(STAMP)
+	$(BIN)/ruff check oac_drake tests examples
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check oac_drake tests examples
+	$(BIN)/ruff format --check oac_drake tests examples
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

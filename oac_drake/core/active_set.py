@@ -1,0 +1,77 @@
+"""Selection of the active obstacle constraints (eqs. 16, 20)."""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from oac_drake.errors import InvalidInputError
+
+OverloadPolicy = Literal["abort", "closest"]
+OVERLOAD_POLICIES: tuple[str, ...] = ("abort", "closest")
+
+
+class ActiveSet(NamedTuple):
+    """The pairs selected as constraint rows.
+
+    Attributes:
+        links: (c_kept,) link index of each kept pair, closest (smallest g) first.
+        obstacles: (c_kept,) obstacle index (position in the obstacle set).
+        count: number of active pairs c before the cap at r.
+        overloaded: True when c > r.
+        aborted: True when overloaded under the "abort" policy.
+    """
+
+    links: np.ndarray
+    obstacles: np.ndarray
+    count: int
+    overloaded: bool
+    aborted: bool
+
+
+def check_policy(policy: str) -> str:
+    """Returns ``policy`` if it is one of :data:`OVERLOAD_POLICIES`."""
+    if policy not in OVERLOAD_POLICIES:
+        raise InvalidInputError(
+            f"overload policy must be one of {OVERLOAD_POLICIES}; got {policy!r}"
+        )
+    return policy
+
+
+def select_active(
+    g: np.ndarray,
+    alpha: np.ndarray,
+    lengths: np.ndarray,
+    max_rows: int,
+    policy: OverloadPolicy = "abort",
+) -> ActiveSet:
+    """Picks the active pairs (g < 0), closest first, at most ``max_rows`` of them.
+
+    A pair whose critical point is clipped to the far end of its link (alpha =
+    l_i) sits on the joint it shares with link i+1, whose own critical point is
+    at least as close: the two would give the same row twice, so only the next
+    link's pair counts. The last link has no successor and always counts.
+
+    Under "abort" (the patent's rule) an overload is flagged as aborted and the
+    caller must stop the task; under "closest" the ``max_rows`` most violated
+    pairs are kept and the overload is only reported.
+
+    Args:
+        g: (n, k) constraint values.
+        alpha: (n, k) critical-point positions along their links.
+        lengths: (n,) link lengths.
+        max_rows: r, the number of rows available for constraints.
+        policy: "abort" or "closest".
+    """
+    n = g.shape[0]
+    inside = g < 0.0
+    if n > 1:
+        at_far_end = alpha[:-1] >= lengths[:-1, None]
+        inside[:-1] &= ~at_far_end
+    flat = np.flatnonzero(inside)
+    count = int(flat.size)
+    order = flat[np.argsort(g.ravel()[flat], kind="stable")][:max_rows]
+    links, obstacles = np.divmod(order, g.shape[1])
+    overloaded = count > max_rows
+    return ActiveSet(links, obstacles, count, overloaded, overloaded and policy == "abort")

@@ -1,0 +1,78 @@
+"""Critical points of a chain of link segments to spherical obstacles (eqs. 17-19)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from oac_drake.core.validation import as_array
+from oac_drake.errors import InvalidInputError
+
+# Segments shorter than this are treated as points: their direction is undefined
+# and alpha is pinned to 0, so coincident joint origins never divide by zero.
+MIN_SEGMENT_LENGTH = 1e-12
+
+
+class CriticalPoints(NamedTuple):
+    """Result of :func:`critical_points` for n links and k obstacles.
+
+    Attributes:
+        alpha: (n, k) distance of each critical point from the link's first joint.
+        points: (n, k, 3) critical points X_c in the chain's frame.
+        distances: (n, k) distances d_c from critical point to obstacle centre.
+        directions: (n, 3) unit link directions e_i (zero for zero-length links).
+        lengths: (n,) link lengths l_i.
+    """
+
+    alpha: np.ndarray
+    points: np.ndarray
+    distances: np.ndarray
+    directions: np.ndarray
+    lengths: np.ndarray
+
+
+def critical_points(X, X_o) -> CriticalPoints:
+    """Closest point of every link segment to every obstacle centre.
+
+    Link i is the segment from chain point X[i] to X[i+1]. For obstacle j,
+
+        alpha_ij = clip(e_i . (X_o,j - X_i), 0, l_i)          (17)
+        X_c,ij   = X_i + alpha_ij e_i                          (18)
+        d_c,ij   = |X_c,ij - X_o,j|                            (19)
+
+    All n*k pairs are computed at once with array operations.
+
+    Args:
+        X: (n+1, 3) chain points X_1..X_{n+1} (joint origins, then the tip).
+        X_o: (k, 3) obstacle centres.
+
+    Raises:
+        InvalidInputError: for wrong shapes, fewer than two chain points, or
+            non-finite entries.
+    """
+    X = as_array(X, "X (chain points)", (None, 3))
+    if X.shape[0] < 2:
+        raise InvalidInputError(
+            f"X (chain points) needs at least 2 rows (one link); got {X.shape[0]}"
+        )
+    X_o = as_array(X_o, "X_o (obstacle centres)", (None, 3))
+    return critical_points_unchecked(X, X_o)
+
+
+def critical_points_unchecked(X: np.ndarray, X_o: np.ndarray) -> CriticalPoints:
+    """:func:`critical_points` without argument checks, for the per-step path."""
+    segments = X[1:] - X[:-1]
+    lengths = np.sqrt(np.einsum("nd,nd->n", segments, segments))
+    long_enough = lengths > MIN_SEGMENT_LENGTH
+    directions = np.zeros_like(segments)
+    np.divide(segments, lengths[:, None], out=directions, where=long_enough[:, None])
+    starts = X[:-1]
+    # p_ij = X_o,j - X_i, shape (n, k, 3)
+    offsets = X_o[None, :, :] - starts[:, None, :]
+    alpha = np.einsum("nkd,nd->nk", offsets, directions)
+    np.clip(alpha, 0.0, lengths[:, None], out=alpha)
+    points = starts[:, None, :] + alpha[:, :, None] * directions[:, None, :]
+    gaps = points - X_o[None, :, :]
+    distances = np.sqrt(np.einsum("nkd,nkd->nk", gaps, gaps))
+    return CriticalPoints(alpha, points, distances, directions, lengths)

@@ -1,0 +1,128 @@
+"""One evaluation of every obstacle constraint of a chain: the per-step core."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from oac_drake.core.active_set import ActiveSet, select_active
+from oac_drake.core.constraint_rows import constraint_rows
+from oac_drake.core.critical_points import CriticalPoints, critical_points_unchecked
+from oac_drake.core.jacobians import point_jacobians
+from oac_drake.core.obstacles import ObstacleSet
+
+
+class ActiveConstraints(NamedTuple):
+    """The active constraint rows, ready for a controller (closest first).
+
+    Attributes:
+        error: (c,) E_c = r_o - d_c (21), positive inside the SOI.
+        error_rate: (c,) dE_c/dt (22).
+        jacobian: (c, n) J_c (23-24); columns in the arm's velocity order.
+        g: (c,) constraint values (15).
+        links: (c,) link index of each row.
+        obstacle_ids: (c,) id of each row's obstacle.
+        points: (c, 3) critical points.
+        normals: (c, 3) unit vectors from obstacle centre to critical point.
+        count: number of active pairs before the cap at r.
+        overloaded: count > r.
+        aborted: overloaded under the "abort" policy.
+    """
+
+    error: np.ndarray
+    error_rate: np.ndarray
+    jacobian: np.ndarray
+    g: np.ndarray
+    links: np.ndarray
+    obstacle_ids: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    count: int
+    overloaded: bool
+    aborted: bool
+
+    @classmethod
+    def none(cls, n: int) -> ActiveConstraints:
+        """No active constraint, for an arm of n joints."""
+        empty = np.zeros(0)
+        return cls(
+            empty, empty, np.zeros((0, n)), empty, np.zeros(0, int), np.zeros(0, int),
+            np.zeros((0, 3)), np.zeros((0, 3)), 0, False, False,
+        )
+
+
+class ConstraintEvaluation(NamedTuple):
+    """Everything computed for one state: all pairs, and the active rows."""
+
+    critical: CriticalPoints
+    g: np.ndarray
+    active_set: ActiveSet
+    active: ActiveConstraints
+
+
+def evaluate_constraints(
+    chain_points: np.ndarray,
+    joint_axes: np.ndarray,
+    theta_dot: np.ndarray,
+    obstacles: ObstacleSet,
+    max_rows: int,
+    policy: str,
+    prismatic: np.ndarray | None = None,
+    column_order: np.ndarray | None = None,
+) -> ConstraintEvaluation:
+    """Critical points, g of all pairs, the active set and its rows.
+
+    Jacobians are computed only for the active pairs.
+
+    Args:
+        chain_points: (n+1, 3) joint origins and tip in the world.
+        joint_axes: (n, 3) world joint axes.
+        theta_dot: (n,) joint rates in chain order.
+        obstacles: the obstacles.
+        max_rows: r, rows available for constraints.
+        policy: "abort" or "closest" (see :func:`select_active`).
+        prismatic: (n,) prismatic-joint mask, all revolute if None.
+        column_order: if given, Jacobian columns are scattered so that column
+            ``column_order[i]`` holds chain joint i (the arm's velocity order).
+    """
+    n = joint_axes.shape[0]
+    critical = critical_points_unchecked(chain_points, obstacles.centers)
+    g = critical.distances - obstacles.soi_radii[None, :]
+    chosen = select_active(g, critical.alpha, critical.lengths, max_rows, policy)
+    links, obs = chosen.links, chosen.obstacles
+    if links.size == 0:
+        active = ActiveConstraints.none(n)._replace(
+            count=chosen.count, overloaded=chosen.overloaded, aborted=chosen.aborted
+        )
+        return ConstraintEvaluation(critical, g, chosen, active)
+    points = critical.points[links, obs]
+    jacobians = point_jacobians(points, links, chain_points[:-1], joint_axes, prismatic)
+    rows = constraint_rows(
+        points,
+        critical.distances[links, obs],
+        jacobians,
+        obstacles.centers[obs],
+        obstacles.velocities[obs],
+        obstacles.soi_radii[obs],
+        theta_dot,
+        critical.directions[links],
+    )
+    jacobian = rows.jacobian
+    if column_order is not None:
+        jacobian = np.empty_like(rows.jacobian)
+        jacobian[:, column_order] = rows.jacobian
+    active = ActiveConstraints(
+        rows.error,
+        rows.error_rate,
+        jacobian,
+        rows.g,
+        links,
+        obstacles.ids[obs],
+        points,
+        rows.normals,
+        chosen.count,
+        chosen.overloaded,
+        chosen.aborted,
+    )
+    return ConstraintEvaluation(critical, g, chosen, active)

@@ -1,0 +1,90 @@
+"""A validated set of spherical obstacles, the value carried on obstacle ports."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from oac_drake.core.validation import as_array, as_positive
+from oac_drake.errors import InvalidInputError
+
+
+@dataclass(frozen=True)
+class ObstacleSet:
+    """k spherical obstacles at one instant.
+
+    Attributes:
+        centers: (k, 3) centres X_o in the world frame [m].
+        velocities: (k, 3) centre velocities dX_o/dt [m/s]; zeros if omitted.
+        soi_radii: (k,) radii r_o of the spheres of influence [m], > 0.
+        physical_radii: (k,) radii of the obstacles themselves [m], 0 < r <= r_o;
+            defaults to the SOI radii. Only clearance metrics use them.
+        ids: (k,) integer identities that stay with an obstacle while obstacles
+            are added or removed, so a controller can tell that a constraint row
+            still belongs to the same obstacle. Defaults to 0..k-1.
+
+    Raises:
+        InvalidInputError: on wrong shapes, non-finite values, radii <= 0,
+            a physical radius larger than its SOI, or repeated ids.
+    """
+
+    centers: np.ndarray
+    velocities: np.ndarray | None = None
+    soi_radii: np.ndarray | float = 0.1
+    physical_radii: np.ndarray | None = None
+    ids: np.ndarray | None = field(default=None)
+
+    def __post_init__(self):
+        centers = as_array(self.centers, "obstacle centers", (None, 3))
+        k = centers.shape[0]
+        velocities = (
+            np.zeros((k, 3))
+            if self.velocities is None
+            else as_array(self.velocities, "obstacle velocities", (k, 3))
+        )
+        soi = as_positive(
+            np.broadcast_to(np.asarray(self.soi_radii, dtype=float), (k,))
+            if np.ndim(self.soi_radii) == 0
+            else self.soi_radii,
+            "obstacle soi_radii",
+            (k,),
+        )
+        physical = (
+            soi.copy()
+            if self.physical_radii is None
+            else as_positive(self.physical_radii, "obstacle physical_radii", (k,))
+        )
+        if np.any(physical > soi):
+            j = int(np.argmax(physical > soi))
+            raise InvalidInputError(
+                f"obstacle {j}: physical radius {physical[j]} exceeds its SOI radius "
+                f"{soi[j]}; the sphere of influence must enclose the obstacle"
+            )
+        ids = np.arange(k) if self.ids is None else np.asarray(self.ids)
+        if ids.shape != (k,) or not np.issubdtype(ids.dtype, np.integer):
+            raise InvalidInputError(
+                f"obstacle ids must be {k} integers; got {self.ids!r}"
+            )
+        if np.unique(ids).size != k:
+            raise InvalidInputError(f"obstacle ids must be unique; got {ids.tolist()}")
+        for name, value in (
+            ("centers", centers),
+            ("velocities", velocities),
+            ("soi_radii", soi),
+            ("physical_radii", physical),
+            ("ids", ids.astype(np.int64)),
+        ):
+            value = np.array(value)
+            value.flags.writeable = False
+            object.__setattr__(self, name, value)
+
+    @property
+    def count(self) -> int:
+        """Number of obstacles k."""
+        return self.centers.shape[0]
+
+    @classmethod
+    def empty(cls) -> ObstacleSet:
+        """A set with no obstacles."""
+        return cls(np.zeros((0, 3)), soi_radii=np.zeros(0))

@@ -1,0 +1,49 @@
+"""Small rotation helpers (rotation vectors), for the m = 6 pose task."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rotation_matrix(rotvec: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula: the rotation matrix of a rotation vector."""
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = rotvec / angle
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle, angle in [0, pi]) of R."""
+    cos_angle = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(cos_angle))
+    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-9:
+        return 0.5 * skew
+    if np.pi - angle < 1e-6:
+        # Near pi the skew part vanishes; take the axis from R + I.
+        column = np.argmax(np.diag(R))
+        axis = (R[:, column] + np.eye(3)[column]) / np.sqrt(2.0 * (1.0 + R[column, column]))
+        return angle * axis
+    return angle / (2.0 * np.sin(angle)) * skew
+
+
+def rotation_path_point(rotvecs: np.ndarray, s: float, s_dot: float, s_ddot: float):
+    """Orientation, angular velocity and acceleration along orientation waypoints.
+
+    Between waypoints a and a+1 the orientation is R_a exp(tau * w_a) with w_a
+    the relative rotation vector and tau = s - a, so the world angular velocity
+    is R_a w_a * ds/dt (constant axis within a segment).
+    """
+    last = rotvecs.shape[0] - 1
+    a = min(int(np.floor(s)), max(last - 1, 0))
+    if last == 0:
+        return rotvecs[0].copy(), np.zeros(3), np.zeros(3)
+    tau = s - a
+    R_a = rotation_matrix(rotvecs[a])
+    relative = rotation_vector(R_a.T @ rotation_matrix(rotvecs[a + 1]))
+    R = R_a @ rotation_matrix(tau * relative)
+    axis_world = R_a @ relative
+    return rotation_vector(R), axis_world * s_dot, axis_world * s_ddot

@@ -1,0 +1,288 @@
+"""Adding a serial-chain arm to a MultibodyPlant and describing its chain."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (
+    Body,
+    Frame,
+    ModelInstanceIndex,
+    PrismaticJoint,
+    RevoluteJoint,
+)
+
+from oac_drake.errors import InvalidFrameError, InvalidModelError
+
+DEFAULT_ARM_MODEL = "oac_arm7"
+
+
+def default_arm_path() -> Path:
+    """Path of the 7-DOF arm shipped with oac-drake."""
+    return Path(str(resources.files("oac_drake") / "models" / "oac_arm7.urdf"))
+
+
+@dataclass(frozen=True)
+class ArmKinematics:
+    """What the method needs to know of a serial chain in a plant (eq. 17).
+
+    Joint i (0-based, chain order) moves body ``bodies[i]``; its origin is the
+    chain point X_i, fixed in that body at ``joint_origins_in_body[i]``, and its
+    axis is ``joint_axes_in_body[i]`` in that body's frame. The tip X_{n+1} is
+    the origin of ``tip_frame``, fixed in the last body at ``tip_in_body``.
+    Link i is the segment X_i -> X_{i+1}, rigidly attached to ``bodies[i]``.
+
+    ``position_indices[i]`` and ``velocity_indices[i]`` locate joint i in the
+    model instance's own position and velocity vectors (the order of the plant's
+    per-instance state port), so chain-order arrays map to port order.
+    """
+
+    plant: MultibodyPlant
+    model_instance: ModelInstanceIndex
+    joints: tuple
+    bodies: tuple[Body, ...]
+    joint_origins_in_body: np.ndarray
+    joint_axes_in_body: np.ndarray
+    prismatic: np.ndarray
+    tip_frame: Frame
+    tip_in_body: np.ndarray
+    position_indices: np.ndarray
+    velocity_indices: np.ndarray
+
+    @property
+    def num_joints(self) -> int:
+        """n, the number of joints (and links) of the chain."""
+        return len(self.joints)
+
+    def chain_points(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """World chain points X (n+1, 3) and joint axes (n, 3) in ``context``.
+
+        ``context`` is a context of :attr:`plant` whose positions are set.
+        """
+        poses = np.array(
+            [self.plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self.bodies]
+        )
+        rotations, translations = poses[:, :, :3], poses[:, :, 3]
+        points = np.empty((self.num_joints + 1, 3))
+        points[:-1] = translations + np.einsum(
+            "nij,nj->ni", rotations, self.joint_origins_in_body
+        )
+        points[-1] = translations[-1] + rotations[-1] @ self.tip_in_body
+        axes = np.einsum("nij,nj->ni", rotations, self.joint_axes_in_body)
+        return points, axes
+
+    def lower_position_limits(self) -> np.ndarray:
+        """Joint position lower limits in chain order."""
+        return np.array([j.position_lower_limits()[0] for j in self.joints])
+
+    def upper_position_limits(self) -> np.ndarray:
+        """Joint position upper limits in chain order."""
+        return np.array([j.position_upper_limits()[0] for j in self.joints])
+
+    def velocity_limits(self) -> np.ndarray:
+        """Joint velocity limits (upper) in chain order."""
+        return np.array([j.velocity_upper_limits()[0] for j in self.joints])
+
+    def effort_limits(self) -> np.ndarray:
+        """Actuator effort limits in chain order (inf for unactuated joints)."""
+        limits = np.full(self.num_joints, np.inf)
+        for actuator_index in self.plant.GetJointActuatorIndices(self.model_instance):
+            actuator = self.plant.get_joint_actuator(actuator_index)
+            for i, joint in enumerate(self.joints):
+                if actuator.joint().index() == joint.index():
+                    limits[i] = actuator.effort_limit()
+        return limits
+
+
+def add_arm(
+    plant: MultibodyPlant,
+    model: str | Path | None = None,
+    *,
+    base_frame: str | None = None,
+    tip_frame: str = "ee",
+    X_WBase: RigidTransform | None = None,
+    model_name: str | None = None,
+    finalize: bool = True,
+) -> tuple[ModelInstanceIndex, ArmKinematics | None]:
+    """Adds an arm model to ``plant`` and welds its base to the world.
+
+    Args:
+        plant: a plant that is not finalized yet.
+        model: a URDF/SDF path, a ``package://`` or ``file://`` URL, or None for
+            the shipped 7-DOF arm.
+        base_frame: the frame to weld; defaults to the model's root body frame.
+        tip_frame: name of the end-effector frame, the chain's last point.
+        X_WBase: pose of the base in the world; identity if None.
+        model_name: rename the model instance (to add two copies of an arm).
+        finalize: finalize the plant and describe the chain. Pass False to add
+            more to the plant first; then call :func:`arm_kinematics` after
+            ``plant.Finalize()`` (Drake knows joint indices only then), and the
+            second element returned is None.
+
+    Raises:
+        InvalidModelError: the file is missing, cannot be parsed, or is not a
+            serial chain.
+        InvalidFrameError: ``base_frame`` or ``tip_frame`` does not exist.
+    """
+    if plant.is_finalized():
+        raise InvalidModelError("add_arm needs a plant that is not finalized yet")
+    parser = Parser(plant, model_name) if model_name else Parser(plant)
+    source = str(default_arm_path() if model is None else model)
+    try:
+        if "://" in source:
+            instances = parser.AddModelsFromUrl(source)
+        else:
+            if not Path(source).is_file():
+                raise InvalidModelError(f"arm model file not found: {source}")
+            instances = parser.AddModels(source)
+    except RuntimeError as error:
+        raise InvalidModelError(f"cannot load arm model {source}: {error}") from error
+    if len(instances) != 1:
+        raise InvalidModelError(
+            f"arm model {source} must hold exactly one model; it holds {len(instances)}"
+        )
+    (instance,) = instances
+    if base_frame is not None:
+        frame = _frame(plant, instance, base_frame, source)
+    else:
+        frame = plant.get_body(plant.GetBodyIndices(instance)[0]).body_frame()
+    plant.WeldFrames(plant.world_frame(), frame, X_WBase or RigidTransform())
+    _frame(plant, instance, tip_frame, source)
+    if not finalize:
+        return instance, None
+    plant.Finalize()
+    return instance, arm_kinematics(plant, instance, tip_frame, source)
+
+
+def arm_kinematics(
+    plant: MultibodyPlant,
+    model_instance: ModelInstanceIndex,
+    tip_frame: str = "ee",
+    source: str = "the model",
+) -> ArmKinematics:
+    """Describes the serial chain of ``model_instance`` in a finalized plant.
+
+    Raises:
+        InvalidModelError: the moving joints do not form one serial chain of
+            revolute or prismatic joints ending at ``tip_frame``.
+        InvalidFrameError: ``tip_frame`` does not exist.
+    """
+    if not plant.is_finalized():
+        raise InvalidModelError("arm_kinematics needs a finalized plant")
+    joints = [
+        plant.get_joint(index)
+        for index in plant.GetJointIndices(model_instance)
+        if plant.get_joint(index).num_velocities() > 0
+    ]
+    if not joints:
+        raise InvalidModelError(f"{source} has no moving joints")
+    for joint in joints:
+        if not isinstance(joint, (RevoluteJoint, PrismaticJoint)):
+            raise InvalidModelError(
+                f"{source}: joint {joint.name()!r} is a {joint.type_name()} joint; "
+                "only revolute and prismatic joints are supported in a serial chain"
+            )
+    ordered = _order_chain(plant, joints, source)
+    tip = _frame(plant, model_instance, tip_frame, source)
+    last_body = ordered[-1].child_body()
+    if tip.body().index() not in _welded(plant, last_body):
+        raise InvalidModelError(
+            f"{source}: tip frame {tip_frame!r} is on body {tip.body().name()!r}, "
+            f"which is not welded to the last link {last_body.name()!r}"
+        )
+    context = plant.CreateDefaultContext()
+    origins, axes = [], []
+    for joint in ordered:
+        body = joint.child_body()
+        X_BM = plant.CalcRelativeTransform(
+            context, body.body_frame(), joint.frame_on_child()
+        )
+        axis_M = (
+            joint.revolute_axis()
+            if isinstance(joint, RevoluteJoint)
+            else joint.translation_axis()
+        )
+        origins.append(X_BM.translation())
+        axes.append(X_BM.rotation().matrix() @ axis_M)
+    X_BT = plant.CalcRelativeTransform(context, last_body.body_frame(), tip)
+    position_indices, velocity_indices = _instance_indices(plant, model_instance, ordered)
+    return ArmKinematics(
+        plant=plant,
+        model_instance=model_instance,
+        joints=tuple(ordered),
+        bodies=tuple(j.child_body() for j in ordered),
+        joint_origins_in_body=np.array(origins),
+        joint_axes_in_body=np.array(axes),
+        prismatic=np.array([isinstance(j, PrismaticJoint) for j in ordered]),
+        tip_frame=tip,
+        tip_in_body=X_BT.translation().copy(),
+        position_indices=position_indices,
+        velocity_indices=velocity_indices,
+    )
+
+
+def _frame(plant, instance, name: str, source: str) -> Frame:
+    if plant.HasFrameNamed(name, instance):
+        return plant.GetFrameByName(name, instance)
+    names = sorted(
+        plant.get_frame(i).name() for i in plant.GetFrameIndices(instance)
+    )
+    raise InvalidFrameError(
+        f"{source} has no frame named {name!r}; its frames are: {', '.join(names)}"
+    )
+
+
+def _welded(plant, body) -> set:
+    return {b.index() for b in plant.GetBodiesWeldedTo(body)} | {body.index()}
+
+
+def _order_chain(plant, joints, source: str) -> list:
+    """Orders the joints from base to tip; refuses anything but one chain."""
+    world = plant.world_body()
+    by_parent_group: dict = {}
+    for joint in joints:
+        by_parent_group.setdefault(frozenset(_welded(plant, joint.parent_body())), []).append(
+            joint
+        )
+    for group, children in by_parent_group.items():
+        if len(children) > 1:
+            raise InvalidModelError(
+                f"{source} is not a serial chain: joints "
+                f"{[j.name() for j in children]} share one parent"
+            )
+    ordered = []
+    group = frozenset(_welded(plant, world))
+    while group in by_parent_group:
+        joint = by_parent_group.pop(group)[0]
+        ordered.append(joint)
+        group = frozenset(_welded(plant, joint.child_body()))
+    if by_parent_group or not ordered:
+        stray = [j.name() for js in by_parent_group.values() for j in js]
+        raise InvalidModelError(
+            f"{source} is not a serial chain from the welded base: joints {stray} "
+            "are not reached from it (is the base welded to the world?)"
+        )
+    return ordered
+
+
+def _instance_indices(plant, instance, ordered) -> tuple[np.ndarray, np.ndarray]:
+    marker_q = np.zeros(plant.num_positions())
+    marker_v = np.zeros(plant.num_velocities())
+    for i, joint in enumerate(ordered):
+        marker_q[joint.position_start()] = i + 1
+        marker_v[joint.velocity_start()] = i + 1
+    local_q = plant.GetPositionsFromArray(instance, marker_q)
+    local_v = plant.GetVelocitiesFromArray(instance, marker_v)
+    position_indices = np.array([int(np.flatnonzero(local_q == i + 1)[0]) for i in range(len(ordered))])
+    velocity_indices = np.array([int(np.flatnonzero(local_v == i + 1)[0]) for i in range(len(ordered))])
+    if len(local_q) != len(ordered) or len(local_v) != len(ordered):
+        raise InvalidModelError(
+            "the arm's model instance has degrees of freedom outside its chain"
+        )
+    return position_indices, velocity_indices

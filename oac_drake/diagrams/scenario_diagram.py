@@ -1,0 +1,211 @@
+"""One builder: a scenario and a controller name in, a runnable diagram out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Role
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from oac_drake.diagrams.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.errors import InvalidInputError
+from oac_drake.scenarios.scenario import Scenario
+from oac_drake.systems.adaptive_controller import (
+    AdaptiveConfigurationController,
+    AdaptiveControllerConfig,
+)
+from oac_drake.systems.clearance_monitor import ClearanceMonitor
+from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+from oac_drake.systems.obstacle_geometry import ObstacleGeometry
+from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
+
+#: Controllers the builder knows, with what each is.
+CONTROLLERS = {
+    "adaptive": "model-free adaptive configuration control with obstacle constraints",
+    "none": "the same adaptive controller with obstacle constraints switched off",
+}
+
+
+@dataclass
+class ScenarioDiagram:
+    """The built diagram and the handles a caller needs to run and read it."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    arm: ArmKinematics
+    controller: object
+    obstacle_source: ObstacleSource
+    trajectory: MinimumJerkTrajectorySource
+    loggers: dict
+    scenario: Scenario
+    controller_name: str
+
+    def set_initial_state(self, root_context) -> None:
+        """Puts the arm at the scenario's initial joint angles, at rest."""
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        q = np.zeros(self.arm.num_joints)
+        q[self.arm.position_indices] = self.scenario.initial_positions
+        self.plant.SetPositions(plant_context, self.arm.model_instance, q)
+        self.plant.SetVelocities(
+            plant_context, self.arm.model_instance, np.zeros(self.arm.num_joints)
+        )
+
+
+def obstacle_specs(scenario: Scenario) -> list[ObstacleSpec]:
+    return [
+        ObstacleSpec(
+            center=o.center,
+            soi_radius=o.soi_radius,
+            physical_radius=o.radius,
+            velocity=o.velocity,
+            appear_time=o.appear_time,
+            vanish_time=float("inf") if o.vanish_time is None else o.vanish_time,
+        )
+        for o in scenario.obstacles
+    ]
+
+
+def build_scenario_diagram(
+    scenario: Scenario,
+    controller: str = "adaptive",
+    *,
+    meshcat=None,
+    adaptive_config: AdaptiveControllerConfig | None = None,
+    log_period: float | None = None,
+) -> ScenarioDiagram:
+    """Builds plant, obstacles, reference, constraint system and controller.
+
+    Every system is named; the diagram exports ``state`` (the arm's state),
+    ``actuation``, ``clearance`` (physical, per obstacle), ``min_soi_clearance``
+    and ``controller_status``. Obstacles are drawn (and moved) in SceneGraph
+    but exert no force. With ``meshcat`` given, the scene is drawn there.
+
+    Args:
+        scenario: what to simulate.
+        controller: one of :data:`CONTROLLERS`.
+        meshcat: a ``pydrake.geometry.Meshcat`` or None.
+        adaptive_config: settings of the adaptive controller.
+        log_period: logging period; the control period if None.
+    """
+    if controller not in CONTROLLERS:
+        raise InvalidInputError(
+            f"unknown controller {controller!r}; choose one of {sorted(CONTROLLERS)}"
+        )
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.time_step)
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+    instance, _ = add_arm(
+        plant, scenario.arm_model, tip_frame=scenario.tip_frame, finalize=False
+    )
+    if scenario.payload_mass > 0:
+        tip = plant.GetFrameByName(scenario.tip_frame, instance)
+        payload = plant.AddRigidBody(
+            "payload", instance,
+            SpatialInertia.SolidSphereWithMass(scenario.payload_mass, 0.03),
+        )
+        plant.WeldFrames(tip, payload.body_frame(), RigidTransform())
+    plant.Finalize()
+    arm = arm_kinematics(plant, instance, scenario.tip_frame, scenario.arm_model or "oac_arm7")
+    n = arm.num_joints
+    if len(scenario.initial_positions) != n:
+        raise InvalidInputError(
+            f"scenario {scenario.name!r}: initial_positions has "
+            f"{len(scenario.initial_positions)} values; the arm has {n} joints"
+        )
+
+    specs = obstacle_specs(scenario)
+    obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(specs))
+    geometry = builder.AddNamedSystem(
+        "obstacle_geometry",
+        ObstacleGeometry(scene_graph, [s.physical_radius for s in specs], [s.soi_radius for s in specs]),
+    )
+    builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())
+    builder.Connect(
+        geometry.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(geometry.source_id)
+    )
+
+    start = _tip_position(arm, scenario.initial_positions)
+    trajectory = builder.AddNamedSystem(
+        "ee_trajectory",
+        MinimumJerkTrajectorySource(
+            np.vstack([start, scenario.waypoints]), scenario.durations, start_time=scenario.start_delay
+        ),
+    )
+    state_port = plant.get_state_output_port(instance)
+    config = adaptive_config or AdaptiveControllerConfig(period=scenario.control_period)
+    ctrl = builder.AddNamedSystem("controller", AdaptiveConfigurationController(arm, config))
+    builder.Connect(state_port, ctrl.get_state_input_port())
+    builder.Connect(trajectory.get_ee_reference_output_port(), ctrl.get_ee_reference_input_port())
+    builder.Connect(ctrl.get_actuation_output_port(), plant.get_actuation_input_port(instance))
+    constraints = builder.AddNamedSystem(
+        "obstacle_constraints",
+        ObstacleConstraintSystem(
+            arm, max_rows=ctrl.redundancy, overload_policy=scenario.overload_policy,
+            task_dimension=config.task_dimension,
+        ),
+    )
+    builder.Connect(state_port, constraints.get_state_input_port())
+    builder.Connect(obstacles.get_obstacles_output_port(), constraints.get_obstacles_input_port())
+    if controller == "adaptive":
+        builder.Connect(
+            constraints.get_active_constraints_output_port(),
+            ctrl.get_active_constraints_input_port(),
+        )
+
+    inspector = scene_graph.model_inspector()
+    arm_geometry = [
+        gid
+        for body_index in plant.GetBodyIndices(instance)
+        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
+    ]
+    del inspector
+    monitor = builder.AddNamedSystem("clearance_monitor", ClearanceMonitor(arm_geometry, len(specs)))
+    builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
+    builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
+
+    period = log_period or scenario.control_period
+    loggers = {
+        "state": LogVectorOutput(state_port, builder, period),
+        "reference": LogVectorOutput(trajectory.get_ee_reference_output_port(), builder, period),
+        "actuation": LogVectorOutput(ctrl.get_actuation_output_port(), builder, period),
+        "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
+        "status": LogVectorOutput(ctrl.get_status_output_port(), builder, period),
+    }
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
+
+    builder.ExportOutput(state_port, "state")
+    builder.ExportOutput(ctrl.get_actuation_output_port(), "actuation")
+    builder.ExportOutput(monitor.get_clearance_output_port(), "clearance")
+    builder.ExportOutput(constraints.get_min_clearance_output_port(), "min_soi_clearance")
+    builder.ExportOutput(ctrl.get_status_output_port(), "controller_status")
+
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+        params = MeshcatVisualizerParams()
+        params.role = Role.kIllustration
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+
+    diagram = builder.Build()
+    diagram.set_name(f"{scenario.name}_{controller}")
+    return ScenarioDiagram(
+        diagram, plant, scene_graph, arm, ctrl, obstacles, trajectory, loggers,
+        scenario, controller,
+    )
+
+
+def _tip_position(arm: ArmKinematics, positions) -> np.ndarray:
+    context = arm.plant.CreateDefaultContext()
+    q = np.zeros(arm.num_joints)
+    q[arm.position_indices] = positions
+    arm.plant.SetPositions(context, arm.model_instance, q)
+    return arm.chain_points(context)[0][-1]

@@ -1,0 +1,102 @@
+"""Metrics of a run, computed from logs of the plant the same way for every controller."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from oac_drake.core.active_set import select_active
+from oac_drake.core.critical_points import critical_points_unchecked
+from oac_drake.diagrams.arm import ArmKinematics
+
+#: Keys of the metrics dictionary, in report order.
+METRIC_KEYS = (
+    "status",
+    "max_soi_penetration_m",
+    "min_clearance_m",
+    "collisions",
+    "ee_rms_error_m",
+    "ee_max_error_m",
+    "ee_final_error_m",
+    "max_active_constraints",
+    "kinetic_energy_integral_J_s",
+    "torque_effort_N2m2s",
+    "controller_step_us_median",
+    "controller_step_us_p99",
+    "real_time_factor",
+)
+
+
+@dataclass
+class TimeSeries:
+    """Per-sample signals of a run (rows are samples)."""
+
+    times: np.ndarray
+    soi_clearance: np.ndarray  # (T,) min over pairs of d_c - r_o
+    physical_clearance: np.ndarray  # (T,) min over obstacles of signed distance
+    ee_error: np.ndarray  # (T,) |X_d - X|
+    torques: np.ndarray  # (T, n)
+    kinetic_energy: np.ndarray  # (T,)
+    active_count: np.ndarray  # (T,)
+
+
+def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> TimeSeries:
+    """Replays the logged plant state through the kinematics.
+
+    Args:
+        arm: the arm of the run.
+        logs: sample_times and data of "state", "reference", "actuation", "clearance".
+        obstacles_at: function t -> ObstacleSet.
+        max_rows: r, for counting active constraints the way a controller would.
+    """
+    plant = arm.plant
+    context = plant.CreateDefaultContext()
+    times = logs["state"][0]
+    states = logs["state"][1].T
+    reference = logs["reference"][1].T
+    n = arm.num_joints
+    soi = np.full(times.size, np.inf)
+    ee_error = np.empty(times.size)
+    energy = np.empty(times.size)
+    active = np.zeros(times.size, dtype=int)
+    for i, (t, x) in enumerate(zip(times, states)):
+        plant.SetPositionsAndVelocities(context, arm.model_instance, x)
+        points, _ = arm.chain_points(context)
+        ee_error[i] = np.linalg.norm(reference[i, :3] - points[-1])
+        energy[i] = plant.CalcKineticEnergy(context)
+        obstacles = obstacles_at(t)
+        if obstacles.count:
+            critical = critical_points_unchecked(points, obstacles.centers)
+            g = critical.distances - obstacles.soi_radii[None, :]
+            soi[i] = g.min()
+            active[i] = select_active(g, critical.alpha, critical.lengths, max_rows).count
+    clearance = logs["clearance"][1]
+    physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
+    del n
+    return TimeSeries(
+        times, soi, physical, ee_error, logs["actuation"][1].T, energy, active
+    )
+
+
+def summarize(series: TimeSeries, status: str, step_us: np.ndarray, real_time_factor: float) -> dict:
+    """The metrics dictionary (keys :data:`METRIC_KEYS`)."""
+    dt = np.diff(series.times, prepend=series.times[0])
+    finite_soi = series.soi_clearance[np.isfinite(series.soi_clearance)]
+    penetration = float(max(0.0, -finite_soi.min())) if finite_soi.size else 0.0
+    physical = series.physical_clearance
+    return {
+        "status": status,
+        "max_soi_penetration_m": penetration,
+        "min_clearance_m": float(physical.min()) if np.isfinite(physical).any() else None,
+        "collisions": int(np.count_nonzero(physical < 0.0)),
+        "ee_rms_error_m": float(np.sqrt(np.mean(series.ee_error**2))),
+        "ee_max_error_m": float(series.ee_error.max()),
+        "ee_final_error_m": float(series.ee_error[-1]),
+        "max_active_constraints": int(series.active_count.max()),
+        "kinetic_energy_integral_J_s": float(np.sum(series.kinetic_energy * dt)),
+        "torque_effort_N2m2s": float(np.sum(np.sum(series.torques**2, axis=1) * dt)),
+        "controller_step_us_median": float(np.median(step_us)) if step_us.size else None,
+        "controller_step_us_p99": float(np.percentile(step_us, 99)) if step_us.size else None,
+        "real_time_factor": float(real_time_factor),
+    }

@@ -1,0 +1,85 @@
+"""Running a scenario with a controller and measuring it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_diagram
+from oac_drake.metrics import TimeSeries, summarize, time_series
+from oac_drake.scenarios.scenario import Scenario
+from oac_drake.systems.controller_status import ControllerStatus
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the metrics and the signals behind them."""
+
+    metrics: dict
+    series: TimeSeries
+    status_codes: np.ndarray
+    built: ScenarioDiagram
+
+
+def run_scenario(
+    scenario: Scenario,
+    controller: str = "adaptive",
+    *,
+    meshcat=None,
+    duration: float | None = None,
+    **build_options,
+) -> RunResult:
+    """Simulates ``scenario`` under ``controller`` and computes its metrics.
+
+    Args:
+        scenario: what to run.
+        controller: a name from :data:`~oac_drake.diagrams.CONTROLLERS`.
+        meshcat: draw the run there (and record it) if given.
+        duration: simulate this long instead of ``scenario.duration``.
+        build_options: passed to :func:`build_scenario_diagram`.
+    """
+    built = build_scenario_diagram(scenario, controller, meshcat=meshcat, **build_options)
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    built.set_initial_state(context)
+    end = scenario.duration if duration is None else duration
+    if meshcat is not None:
+        meshcat.StartRecording()
+    wall = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(end)
+    wall = time.perf_counter() - wall
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    logs = {
+        name: (logger.FindLog(context).sample_times(), logger.FindLog(context).data())
+        for name, logger in built.loggers.items()
+    }
+    series = time_series(
+        built.arm, logs, built.obstacle_source.obstacles_at, built.controller.redundancy
+    )
+    codes = logs["status"][1][0].astype(int)
+    metrics = summarize(
+        series, _status_word(codes), built.controller.step_times_us(), end / wall
+    )
+    metrics["scenario"] = scenario.name
+    metrics["controller"] = controller
+    return RunResult(metrics, series, codes, built)
+
+
+def _status_word(codes: np.ndarray) -> str:
+    """The run's outcome: the worst status any step reported."""
+    if codes.size == 0:
+        return "ok"
+    for code in (ControllerStatus.FAULT, ControllerStatus.ABORTED, ControllerStatus.SOLVER_FAILED):
+        if np.any(codes == code):
+            return code.name.lower()
+    if np.any(codes == ControllerStatus.OVERLOADED):
+        return "overloaded"
+    if np.any(codes == ControllerStatus.RELAXED):
+        return "relaxed"
+    return "ok"

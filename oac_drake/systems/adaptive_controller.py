@@ -1,0 +1,441 @@
+"""The model-free adaptive configuration controller as a Drake LeafSystem."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
+from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.core.jacobians import point_jacobians
+from oac_drake.core.rotations import rotation_matrix, rotation_vector
+from oac_drake.diagrams.arm import ArmKinematics
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.controller_status import ControllerStatus
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class AdaptiveControllerConfig:
+    """Settings of :class:`AdaptiveConfigurationController`.
+
+    Attributes:
+        task_dimension: m = 3 (end-effector position) or 6 (full pose).
+        task: gains of the end-effector rows (stiff).
+        posture: gains of the posture rows (soft; per row allowed, in the
+            order of ``posture_joints``).
+        constraint: gains of the obstacle-constraint rows (stiff).
+        posture_joints: chain indices of the joints whose angles fill the r
+            redundant rows, highest priority first. Active constraints displace
+            them from the end of this list. None: a default for 7 joints.
+        posture_reference: target angles of those joints; the initial
+            configuration if None.
+        period: control period [s]; 1 ms by default.
+        hold_kp, hold_kd: joint-space gains of the damped hold used after an
+            abort or a fault (per joint, chain order, or scalars).
+        saturate: clip torques to the actuators' effort limits.
+    """
+
+    task_dimension: int = 3
+    task: AdaptiveGains = field(
+        default_factory=lambda: AdaptiveGains(
+            kp0=10000.0, kv0=400.0, k=(4.0e4, 0.0, 0.0, 0.0, 0.0, 2.0e3),
+            h=(0.0,) * 6, wp=1.0, wv=0.05,
+        )
+    )
+    posture: AdaptiveGains = field(
+        default_factory=lambda: AdaptiveGains(
+            kp0=(4.0, 20.0, 20.0, 60.0), kv0=(0.4, 1.5, 1.5, 8.0),
+            k=(400.0, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.05,
+        )
+    )
+    constraint: AdaptiveGains = field(
+        default_factory=lambda: AdaptiveGains(
+            kp0=20000.0, kv0=600.0, k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.02,
+        )
+    )
+    posture_joints: tuple[int, ...] | None = None
+    posture_reference: tuple[float, ...] | None = None
+    period: float = 0.001
+    hold_kp: float | tuple = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)
+    hold_kd: float | tuple = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
+    saturate: bool = True
+
+
+def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
+    """Redundant-row joints, highest priority first, for an n-joint arm.
+
+    For the 7-joint arm with m = 3: wrist roll, wrist yaw, wrist pitch, then
+    the upper-arm rotation (joint 3). The upper-arm rotation drives the
+    elbow's self-motion, the redundancy obstacles need most, so it is the
+    first to give its row to a constraint. With m = 6 only joint 3 remains.
+    """
+    r = n - m
+    if n == 7:
+        order = (6, 4, 5, 2) if m == 3 else (2,)
+        return order[-r:] if r <= len(order) else order
+    # Generic: distal joints first, proximal joints displaced first.
+    return tuple(range(n - 1, n - 1 - r, -1))
+
+
+class AdaptiveConfigurationController(LeafSystem):
+    """Configuration control with obstacle constraints, model-free and adaptive.
+
+    Y = [X; Z] stacks the m end-effector coordinates and r = n - m redundant
+    rows. A redundant row holds a posture task (one joint angle) or, when a
+    link/obstacle pair is active, that pair's constraint g >= 0; active
+    constraints displace posture tasks from the lowest priority up. Each row's
+    force follows equation 9 with gains adapted by equation 10 (diagonal form,
+    see :mod:`oac_drake.core.adaptive_law`); constraint rows have no
+    feedforward (13); the torque is T = J_y^T F (no inverse of J_y, no mass
+    matrix, Coriolis or gravity model: only kinematics is used).
+
+    Integrals are discrete state, advanced once per control period. A posture
+    row that is displaced keeps its integrals frozen and resumes them when it
+    returns; a constraint row starts from zero integrals when its pair becomes
+    active and keeps them while the same pair (link, obstacle id) stays active.
+
+    If more than r pairs are active and the constraint system's policy is
+    "abort", the controller latches ABORTED, logs it, and holds the arm with a
+    damped joint-space PD about the configuration at the abort plus the bias
+    torque J_y^T d it had learned then (the gravity it had absorbed). A
+    non-finite input latches FAULT with the same hold.
+
+    .. pydrake_system::
+
+        name: AdaptiveConfigurationController
+        input_ports:
+        - state
+        - ee_reference
+        - active_constraints
+        output_ports:
+        - actuation
+        - configuration_error
+        - adaptive_gains
+        - status
+
+    Input ports:
+        state: the arm's [q; v] (2n) in the plant's per-instance order.
+        ee_reference: [X_d; dX_d; ddX_d] (3m), see MinimumJerkTrajectorySource.
+        active_constraints: (abstract) ActiveConstraints from an
+            ObstacleConstraintSystem; leave unconnected for no obstacles.
+
+    Output ports:
+        actuation: joint torques (n), in the order of the plant's actuation
+            input port for the arm's model instance.
+        configuration_error: E for the n rows of Y [task; redundant rows].
+        adaptive_gains: (3n) d, K_p, K_v of the n rows of Y, row by row.
+        status: [code, active count c], code a ControllerStatus.
+    """
+
+    def __init__(self, arm: ArmKinematics, config: AdaptiveControllerConfig | None = None):
+        super().__init__()
+        config = config or AdaptiveControllerConfig()
+        n, m = arm.num_joints, config.task_dimension
+        if m not in (3, 6):
+            raise InvalidInputError(f"task_dimension must be 3 or 6; got {m}")
+        if n <= m:
+            raise InvalidInputError(
+                f"the arm has {n} joints: no redundancy for a task of dimension {m}"
+            )
+        if not config.period > 0:
+            raise InvalidInputError(f"period must be > 0; got {config.period}")
+        r = n - m
+        posture = config.posture_joints or default_posture_joints(n, m)
+        if len(posture) != r or sorted(set(posture)) != sorted(posture) or not all(
+            0 <= j < n for j in posture
+        ):
+            raise InvalidInputError(
+                f"posture_joints must list {r} distinct joint indices in [0, {n}); "
+                f"got {posture}"
+            )
+        self._arm, self._config = arm, config
+        self._n, self._m, self._r = n, m, r
+        self._posture = np.array(posture)
+        self._dt = config.period
+        # Virtual rows: m task rows, r posture rows, r constraint slots.
+        self._rows = m + 2 * r
+        self._table = np.vstack(
+            [config.task.as_rows(m), config.posture.as_rows(r), config.constraint.as_rows(r)]
+        )
+        self._hold_kp = np.broadcast_to(np.asarray(config.hold_kp, float), (n,)).copy()
+        self._hold_kd = np.broadcast_to(np.asarray(config.hold_kd, float), (n,)).copy()
+        self._effort = arm.effort_limits() if config.saturate else np.full(n, np.inf)
+        self._context = arm.plant.CreateDefaultContext()
+        self._q_index = arm.position_indices
+        self._v_index = n + arm.velocity_indices
+        self._actuation_index = _actuation_order(arm)
+        # ActiveConstraints Jacobians come in the arm's velocity order.
+        identity = np.array_equal(arm.velocity_indices, np.arange(n))
+        self._chain_columns = None if identity else arm.velocity_indices
+        # Constant Jacobian rows of the posture tasks (chain order).
+        self._posture_jacobian = np.zeros((r, n))
+        self._posture_jacobian[np.arange(r), self._posture] = 1.0
+        self._step_times_ns: list[int] = []
+        self._no_constraints = ActiveConstraints.none(n)
+
+        # Discrete state layout (one vector; slices precomputed).
+        sizes = {
+            "torque": n,
+            "integrals": self._rows * 6,
+            "slot_keys": r,
+            "posture_ref": r,
+            "status": 2,
+            "hold_q": n,
+            "hold_bias": n,
+            "error": n,
+            "gains": 3 * n,
+        }
+        offset, self._slices = 0, {}
+        for name, size in sizes.items():
+            self._slices[name] = slice(offset, offset + size)
+            offset += size
+        self._state_size = offset
+        self._state_index = self.DeclareDiscreteState(offset)
+
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._reference_port = self.DeclareVectorInputPort("ee_reference", 3 * m)
+        self._constraints_port = self.DeclareAbstractInputPort(
+            "active_constraints", Value[object](ActiveConstraints.none(n))
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        state_ticket = {self.discrete_state_ticket(self._state_index)}
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation", BasicVector(n), self._output("torque", self._actuation_index),
+            prerequisites_of_calc=state_ticket,
+        )
+        self._error_port = self.DeclareVectorOutputPort(
+            "configuration_error", BasicVector(n), self._output("error"),
+            prerequisites_of_calc=state_ticket,
+        )
+        self._gains_port = self.DeclareVectorOutputPort(
+            "adaptive_gains", BasicVector(3 * n), self._output("gains"),
+            prerequisites_of_calc=state_ticket,
+        )
+        self._status_port = self.DeclareVectorOutputPort(
+            "status", BasicVector(2), self._output("status"),
+            prerequisites_of_calc=state_ticket,
+        )
+
+    # Ports ---------------------------------------------------------------
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_ee_reference_input_port(self):
+        return self._reference_port
+
+    def get_active_constraints_input_port(self):
+        return self._constraints_port
+
+    def get_actuation_output_port(self):
+        return self._actuation_port
+
+    def get_configuration_error_output_port(self):
+        return self._error_port
+
+    def get_adaptive_gains_output_port(self):
+        return self._gains_port
+
+    def get_status_output_port(self):
+        return self._status_port
+
+    @property
+    def redundancy(self) -> int:
+        """r = n - m, the rows available for constraints."""
+        return self._r
+
+    def step_times_us(self) -> np.ndarray:
+        """Wall-clock duration of every discrete update so far [us]."""
+        return np.asarray(self._step_times_ns, dtype=float) / 1e3
+
+    # Events --------------------------------------------------------------
+    def _output(self, name, order=None):
+        part = self._slices[name]
+
+        def calc(context, output):
+            values = context.get_discrete_state(self._state_index).value()[part]
+            if order is not None:
+                scattered = np.empty_like(values)
+                scattered[order] = values
+                values = scattered
+            output.SetFromVector(values)
+
+        return calc
+
+    def _initialize(self, context, discrete_state):
+        x = np.zeros(self._state_size)
+        state = self._state_port.Eval(context)
+        q = state[self._q_index]
+        reference = self._config.posture_reference
+        x[self._slices["posture_ref"]] = q[self._posture] if reference is None else reference
+        x[self._slices["hold_q"]] = q
+        discrete_state.set_value(self._state_index, x)
+        self._step_times_ns.clear()
+
+    def _update(self, context, discrete_state):
+        start = time.perf_counter_ns()
+        x = context.get_discrete_state(self._state_index).value().copy()
+        self._advance(
+            x,
+            self._state_port.Eval(context),
+            self._reference_port.Eval(context),
+            self._constraints_port.Eval(context)
+            if self._constraints_port.HasValue(context)
+            else self._no_constraints,
+        )
+        discrete_state.set_value(self._state_index, x)
+        self._step_times_ns.append(time.perf_counter_ns() - start)
+
+    def _advance(self, x, state, reference, active):
+        n, m, r, s = self._n, self._m, self._r, self._slices
+        q, v = state[self._q_index], state[self._v_index]
+        status = x[s["status"]]
+        latched = status[0] in (ControllerStatus.ABORTED, ControllerStatus.FAULT)
+        finite = np.isfinite(state).all() and np.isfinite(reference).all()
+        if not latched and not finite:
+            _log.error("non-finite input at the adaptive controller: holding the arm")
+            self._latch(x, q, ControllerStatus.FAULT)
+            latched = True
+        elif not latched and active.aborted:
+            _log.warning(
+                "%d constraints active with only r = %d rows: task aborted, holding the arm",
+                active.count, r,
+            )
+            self._latch(x, q, ControllerStatus.ABORTED)
+            latched = True
+        if latched:
+            x[s["status"]][1] = active.count
+            x[s["torque"]] = self._hold_torque(x, q, v)
+            return
+
+        # Kinematics of the end effector (one pass of the plant's poses).
+        arm = self._arm
+        arm.plant.SetPositions(self._context, arm.model_instance, state[: n])
+        points, axes = arm.chain_points(self._context)
+        tip = points[-1:]
+        J_e = point_jacobians(tip, np.array([n - 1]), points[:-1], axes, arm.prismatic)[0]
+        X = tip[0]
+        Xd, Xd_dot, Xd_ddot = reference[:m], reference[m : 2 * m], reference[2 * m :]
+        jacobian = np.zeros((self._rows, n))
+        error = np.zeros(self._rows)
+        rate = np.zeros(self._rows)
+        feedforward = np.zeros((self._rows, 3))
+        jacobian[:3] = J_e
+        error[:3] = Xd[:3] - X
+        rate[:3] = Xd_dot[:3] - J_e @ v
+        feedforward[:3] = np.column_stack([Xd[:3], Xd_dot[:3], Xd_ddot[:3]])
+        if m == 6:
+            R = _body_rotation(arm, self._context)
+            J_w = np.zeros((3, n))
+            J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
+            jacobian[3:6] = J_w
+            # Orientation error as a world rotation vector; no position-type
+            # feedforward for orientation rows (their "Y_d" is taken as 0).
+            error[3:6] = rotation_vector(rotation_matrix(Xd[3:]) @ R.T)
+            rate[3:6] = Xd_dot[3:] - J_w @ v
+            feedforward[3:6, 1] = Xd_dot[3:]
+            feedforward[3:6, 2] = Xd_ddot[3:]
+
+        # Redundant rows: constraints displace posture tasks from the end.
+        c = int(min(active.error.shape[0], r))
+        posture_on = np.arange(r) < r - c
+        p = slice(m, m + r)
+        posture_ref = x[s["posture_ref"]]
+        jacobian[p] = self._posture_jacobian
+        error[p] = posture_ref - q[self._posture]
+        rate[p] = -v[self._posture]
+        feedforward[p, 0] = posture_ref
+
+        slot_keys = x[s["slot_keys"]]
+        integrals = x[s["integrals"]].reshape(self._rows, 6)
+        slot_rows = self._assign_slots(slot_keys, integrals, active, c)
+        if c:
+            rows_J = active.jacobian[:c]
+            if self._chain_columns is not None:
+                rows_J = rows_J[:, self._chain_columns]
+            jacobian[slot_rows] = rows_J
+            error[slot_rows] = active.error[:c]
+            rate[slot_rows] = active.error_rate[:c]
+
+        used = np.zeros(self._rows, dtype=bool)
+        used[:m] = True
+        used[p] = posture_on
+        used[slot_rows] = True
+        forces, gains, integrands = adaptive_forces(
+            error, rate, feedforward, integrals, self._table
+        )
+        forces *= used
+        torque = jacobian.T @ forces
+        integrals += (self._dt * used)[:, None] * integrands
+        x[s["torque"]] = np.clip(torque, -self._effort, self._effort)
+        x[s["status"]] = (
+            ControllerStatus.OVERLOADED if active.overloaded else ControllerStatus.OK,
+            active.count,
+        )
+        # Bias torque J_y^T d, kept for a hold after an abort.
+        x[s["hold_bias"]] = jacobian.T @ (gains[:, 0] * used)
+        x[s["hold_q"]] = q
+        # Report rows in Y order: task rows, then the redundant rows as occupied.
+        y_rows = np.concatenate([np.arange(m), m + np.flatnonzero(posture_on), slot_rows])
+        x[s["error"]] = error[y_rows]
+        x[s["gains"]] = gains[y_rows][:, :3].ravel()
+
+    def _assign_slots(self, slot_keys, integrals, active, c) -> np.ndarray:
+        """Maps the c kept constraints to slots, keeping a pair's slot and integrals."""
+        m, r = self._m, self._r
+        keys = active.links[:c] * 1_000_003 + active.obstacle_ids[:c] + 1.0
+        keep = np.isin(slot_keys, keys)
+        slots = integrals[m + r :]
+        slots[~keep] = 0.0
+        slot_keys[~keep] = 0.0
+        rows = np.empty(c, dtype=int)
+        for i, key in enumerate(keys):
+            found = np.flatnonzero(slot_keys == key)
+            if found.size:
+                rows[i] = found[0]
+            else:
+                free = int(np.flatnonzero(slot_keys == 0.0)[0])
+                slot_keys[free] = key
+                rows[i] = free
+        return m + r + rows
+
+    def _latch(self, x, q, code):
+        s = self._slices
+        x[s["status"]][0] = code
+        if not np.isfinite(q).all():
+            x[s["hold_q"]] = np.where(np.isfinite(q), q, x[s["hold_q"]])
+        else:
+            x[s["hold_q"]] = q
+        if not np.isfinite(x[s["hold_bias"]]).all():
+            x[s["hold_bias"]] = 0.0
+
+    def _hold_torque(self, x, q, v):
+        s = self._slices
+        q = np.where(np.isfinite(q), q, x[s["hold_q"]])
+        v = np.where(np.isfinite(v), v, 0.0)
+        torque = x[s["hold_bias"]] + self._hold_kp * (x[s["hold_q"]] - q) - self._hold_kd * v
+        return np.clip(torque, -self._effort, self._effort)
+
+
+def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
+    return arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()
+
+
+def _actuation_order(arm: ArmKinematics) -> np.ndarray:
+    """For each chain joint, its index in the model instance's actuation vector."""
+    plant = arm.plant
+    indices = plant.GetJointActuatorIndices(arm.model_instance)
+    joint_to_actuator = {}
+    for position, index in enumerate(indices):
+        joint_to_actuator[plant.get_joint_actuator(index).joint().index()] = position
+    missing = [j.name() for j in arm.joints if j.index() not in joint_to_actuator]
+    if missing:
+        raise InvalidInputError(f"joints without an actuator: {missing}")
+    return np.array([joint_to_actuator[j.index()] for j in arm.joints])

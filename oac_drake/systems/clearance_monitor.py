@@ -1,0 +1,71 @@
+"""LeafSystem measuring the physical clearance of the arm to each obstacle."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.geometry import QueryObject
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from oac_drake.core.obstacles import ObstacleSet
+
+
+class ClearanceMonitor(LeafSystem):
+    """Signed distance between the arm's collision geometry and each obstacle.
+
+    Uses SceneGraph's signed-distance-to-point query from each obstacle's
+    centre, minus its physical radius: for a sphere that is exactly the
+    sphere-to-geometry signed distance. This is measured on the model's own
+    collision shapes, independently of the segment model the controllers use.
+
+    .. pydrake_system::
+
+        name: ClearanceMonitor
+        input_ports:
+        - query_object
+        - obstacles
+        output_ports:
+        - clearance
+
+    Output port:
+        clearance: (k) for obstacle id j, the smallest signed distance [m] from
+            any arm geometry to its physical sphere; +inf while it is absent.
+    """
+
+    def __init__(self, arm_geometry_ids, num_obstacles: int, max_distance: float = 10.0):
+        super().__init__()
+        self._ids = set(arm_geometry_ids)
+        self._k = num_obstacles
+        self._max_distance = max_distance
+        self._query_port = self.DeclareAbstractInputPort(
+            "query_object", Value[QueryObject]()
+        )
+        self._obstacles_port = self.DeclareAbstractInputPort(
+            "obstacles", Value[object](ObstacleSet.empty())
+        )
+        self._clearance_port = self.DeclareVectorOutputPort(
+            "clearance", BasicVector(num_obstacles), self._calc
+        )
+
+    def get_query_object_input_port(self):
+        return self._query_port
+
+    def get_obstacles_input_port(self):
+        return self._obstacles_port
+
+    def get_clearance_output_port(self):
+        return self._clearance_port
+
+    def _calc(self, context, output):
+        query = self._query_port.Eval(context)
+        obstacles = self._obstacles_port.Eval(context)
+        clearance = np.full(self._k, np.inf)
+        for center, radius, obstacle_id in zip(
+            obstacles.centers, obstacles.physical_radii, obstacles.ids
+        ):
+            nearest = np.inf
+            for result in query.ComputeSignedDistanceToPoint(center, self._max_distance):
+                if result.id_G in self._ids and result.distance < nearest:
+                    nearest = result.distance
+            clearance[obstacle_id] = nearest - radius
+        output.SetFromVector(clearance)

@@ -1,0 +1,22 @@
+"""Status codes shared by the controllers' ``status`` output ports."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class ControllerStatus(IntEnum):
+    """What a controller is doing; the first entry of its ``status`` port."""
+
+    #: Tracking, every active constraint has a row.
+    OK = 0
+    #: More than r constraints active; the r most violated are kept ("closest").
+    OVERLOADED = 1
+    #: More than r constraints active under "abort": the arm is held.
+    ABORTED = 2
+    #: A non-finite input arrived: the arm is held.
+    FAULT = 3
+    #: (QP) tracking was relaxed to keep the obstacle constraints.
+    RELAXED = 4
+    #: (QP) the solver failed; a damped stop is applied.
+    SOLVER_FAILED = 5

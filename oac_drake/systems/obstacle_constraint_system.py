@@ -1,0 +1,165 @@
+"""LeafSystem that turns plant state and obstacles into constraint rows."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from oac_drake.core.active_set import check_policy
+from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.diagrams.arm import ArmKinematics
+from oac_drake.errors import InvalidInputError
+
+
+class ObstacleConstraintSystem(LeafSystem):
+    """Evaluates the obstacle constraints g = d_c - r_o >= 0 of an arm.
+
+    .. pydrake_system::
+
+        name: ObstacleConstraintSystem
+        input_ports:
+        - state
+        - obstacles
+        output_ports:
+        - constraint_values
+        - active_constraints
+        - min_clearance
+
+    Input ports:
+        state: the arm's [q; v] (2n), in the order of the plant's per-instance
+            state output port.
+        obstacles: an :class:`~oac_drake.core.ObstacleSet` (abstract). The
+            number of obstacles may change from one step to the next; obstacle
+            ids keep their identity.
+
+    Output ports:
+        constraint_values: (abstract) (n, k) array of g for every link/obstacle
+            pair (15).
+        active_constraints: (abstract) :class:`~oac_drake.core.ActiveConstraints`,
+            the rows E_c, dE_c/dt, J_c of the active pairs, closest first,
+            capped at r, with the count c and the overload flags.
+        min_clearance: (1) smallest g over all pairs [m]; +inf with no
+            obstacle. Negative means some link is inside an SOI.
+
+    All outputs share one cached evaluation, which depends only on the two
+    inputs; Jacobians are computed only for active pairs.
+    """
+
+    def __init__(
+        self,
+        arm: ArmKinematics,
+        max_rows: int | None = None,
+        overload_policy: str = "abort",
+        task_dimension: int = 3,
+    ):
+        """
+        Args:
+            arm: the chain description from :func:`~oac_drake.diagrams.add_arm`.
+            max_rows: r, the rows available for constraints; n - task_dimension
+                if None.
+            overload_policy: "abort" (the patent's) or "closest".
+            task_dimension: m, used only when max_rows is None.
+        """
+        super().__init__()
+        n = arm.num_joints
+        r = n - task_dimension if max_rows is None else int(max_rows)
+        if not 0 <= r <= n:
+            raise InvalidInputError(f"max_rows must be in [0, {n}]; got {r}")
+        self._arm = arm
+        self._n = n
+        self._max_rows = r
+        self._policy = check_policy(overload_policy)
+        self._context = arm.plant.CreateDefaultContext()
+        self._q_index = arm.position_indices
+        self._v_index = n + arm.velocity_indices
+        self._prismatic = arm.prismatic if arm.prismatic.any() else None
+        self._column_order = (
+            None
+            if np.array_equal(arm.velocity_indices, np.arange(n))
+            else arm.velocity_indices
+        )
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._obstacles_port = self.DeclareAbstractInputPort(
+            "obstacles", Value[object](ObstacleSet.empty())
+        )
+        self._evaluation = self.DeclareCacheEntry(
+            "constraint_evaluation",
+            ValueProducer(allocate=lambda: Value[object](None), calc=self._calc_evaluation),
+            {self.input_port_ticket(self._state_port.get_index()),
+             self.input_port_ticket(self._obstacles_port.get_index())},
+        )
+        evaluation_ticket = {self.cache_entry_ticket(self._evaluation.cache_index())}
+        self._values_port = self.DeclareAbstractOutputPort(
+            "constraint_values",
+            lambda: Value[object](np.zeros((n, 0))),
+            self._calc_values,
+            prerequisites_of_calc=evaluation_ticket,
+        )
+        self._active_port = self.DeclareAbstractOutputPort(
+            "active_constraints",
+            lambda: Value[object](ActiveConstraints.none(n)),
+            self._calc_active,
+            prerequisites_of_calc=evaluation_ticket,
+        )
+        self._clearance_port = self.DeclareVectorOutputPort(
+            "min_clearance",
+            BasicVector(1),
+            self._calc_clearance,
+            prerequisites_of_calc=evaluation_ticket,
+        )
+
+    @property
+    def max_rows(self) -> int:
+        """r, the number of constraint rows kept."""
+        return self._max_rows
+
+    @property
+    def overload_policy(self) -> str:
+        """What happens when more than r pairs are active."""
+        return self._policy
+
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_obstacles_input_port(self):
+        return self._obstacles_port
+
+    def get_constraint_values_output_port(self):
+        return self._values_port
+
+    def get_active_constraints_output_port(self):
+        return self._active_port
+
+    def get_min_clearance_output_port(self):
+        return self._clearance_port
+
+    def _calc_evaluation(self, context, value):
+        state = self._state_port.Eval(context)
+        obstacles = self._obstacles_port.Eval(context)
+        arm = self._arm
+        arm.plant.SetPositions(self._context, arm.model_instance, state[: self._n])
+        points, axes = arm.chain_points(self._context)
+        value.set_value(
+            evaluate_constraints(
+                points,
+                axes,
+                state[self._v_index],
+                obstacles,
+                self._max_rows,
+                self._policy,
+                self._prismatic,
+                self._column_order,
+            )
+        )
+
+    def _calc_values(self, context, output):
+        output.set_value(self._evaluation.Eval(context).g)
+
+    def _calc_active(self, context, output):
+        output.set_value(self._evaluation.Eval(context).active)
+
+    def _calc_clearance(self, context, output):
+        g = self._evaluation.Eval(context).g
+        output.SetAtIndex(0, g.min() if g.size else np.inf)

@@ -1,0 +1,78 @@
+"""Registers obstacles with SceneGraph and moves their frames, for drawing."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.geometry import (
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    IllustrationProperties,
+    MakePhongIllustrationProperties,
+    Sphere,
+)
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from oac_drake.core.obstacles import ObstacleSet
+
+#: Where an obstacle that is absent at the current time is drawn (out of sight).
+PARKED = np.array([0.0, 0.0, -100.0])
+
+
+class ObstacleGeometry(LeafSystem):
+    """A SceneGraph geometry source drawing each obstacle and its SOI.
+
+    The physical sphere is drawn solid and the SOI translucent. The spheres
+    carry only the illustration role: they exert no contact force and
+    take no part in contact queries.
+
+    .. pydrake_system::
+
+        name: ObstacleGeometry
+        input_ports:
+        - obstacles
+        output_ports:
+        - geometry_pose
+    """
+
+    def __init__(self, scene_graph, physical_radii, soi_radii):
+        super().__init__()
+        self._source_id = scene_graph.RegisterSource("obstacles")
+        self._frames = []
+        for j, (radius, soi) in enumerate(zip(physical_radii, soi_radii)):
+            frame = scene_graph.RegisterFrame(self._source_id, GeometryFrame(f"obstacle_{j}"))
+            for name, r, rgba in (
+                (f"obstacle_{j}", radius, [0.2, 0.3, 0.9, 1.0]),
+                (f"obstacle_{j}_soi", soi, [0.2, 0.6, 1.0, 0.15]),
+            ):
+                geometry = GeometryInstance(RigidTransform(), Sphere(r), name)
+                properties: IllustrationProperties = MakePhongIllustrationProperties(rgba)
+                geometry.set_illustration_properties(properties)
+                scene_graph.RegisterGeometry(self._source_id, frame, geometry)
+            self._frames.append(frame)
+        self._obstacles_port = self.DeclareAbstractInputPort(
+            "obstacles", Value[object](ObstacleSet.empty())
+        )
+        self._pose_port = self.DeclareAbstractOutputPort(
+            "geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc
+        )
+
+    @property
+    def source_id(self):
+        return self._source_id
+
+    def get_obstacles_input_port(self):
+        return self._obstacles_port
+
+    def get_geometry_pose_output_port(self):
+        return self._pose_port
+
+    def _calc(self, context, output):
+        obstacles = self._obstacles_port.Eval(context)
+        centers = {int(i): c for i, c in zip(obstacles.ids, obstacles.centers)}
+        poses = output.get_mutable_value()
+        poses.clear()
+        for j, frame in enumerate(self._frames):
+            poses.set_value(frame, RigidTransform(centers.get(j, PARKED)))

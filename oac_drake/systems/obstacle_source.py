@@ -1,0 +1,127 @@
+"""LeafSystem that emits obstacles, fixed or moving on a prescribed path."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.validation import as_array, as_positive
+from oac_drake.errors import InvalidInputError
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """One spherical obstacle moving at constant velocity within a time window.
+
+    Attributes:
+        center: initial centre [m] (at t = 0, or at ``appear_time``).
+        soi_radius: radius of the sphere of influence [m].
+        physical_radius: radius of the obstacle itself [m]; the SOI radius if None.
+        velocity: constant centre velocity [m/s].
+        appear_time: the obstacle exists from this time [s] ...
+        vanish_time: ... until this time [s] (inf: forever).
+    """
+
+    center: Sequence[float]
+    soi_radius: float
+    physical_radius: float | None = None
+    velocity: Sequence[float] = (0.0, 0.0, 0.0)
+    appear_time: float = 0.0
+    vanish_time: float = float("inf")
+
+
+class ObstacleSource(LeafSystem):
+    """Emits an :class:`~oac_drake.core.ObstacleSet` as a function of time.
+
+    .. pydrake_system::
+
+        name: ObstacleSource
+        output_ports:
+        - obstacles
+        - centers
+
+    Obstacle j sits at ``center_j + velocity_j * (t - appear_time_j)`` while
+    ``appear_time_j <= t < vanish_time_j``, and is absent otherwise, so
+    obstacles may appear and disappear during a run. Ids are the index in the
+    list given at construction.
+
+    Output ports:
+        obstacles: (abstract) the obstacles present at t.
+        centers: (3k) centres of all k obstacles, present or not, for logging
+            and drawing.
+    """
+
+    def __init__(self, obstacles: Sequence[ObstacleSpec]):
+        super().__init__()
+        k = len(obstacles)
+        self._centers = as_array([o.center for o in obstacles], "obstacle center", (k, 3)) if k else np.zeros((0, 3))
+        self._velocities = as_array([o.velocity for o in obstacles], "obstacle velocity", (k, 3)) if k else np.zeros((0, 3))
+        self._soi = as_positive([o.soi_radius for o in obstacles], "obstacle soi_radius", (k,))
+        physical = [o.soi_radius if o.physical_radius is None else o.physical_radius for o in obstacles]
+        self._physical = as_positive(physical, "obstacle physical_radius", (k,))
+        self._appear = np.array([o.appear_time for o in obstacles], dtype=float)
+        self._vanish = np.array([o.vanish_time for o in obstacles], dtype=float)
+        if np.any(self._vanish <= self._appear):
+            j = int(np.argmax(self._vanish <= self._appear))
+            raise InvalidInputError(
+                f"obstacle {j}: vanish_time {self._vanish[j]} must be after "
+                f"appear_time {self._appear[j]}"
+            )
+        self._ids = np.arange(k)
+        self._always = bool(np.all(self._appear <= 0.0) and np.all(np.isinf(self._vanish)))
+        self._static = not self._velocities.any()
+        # Validates radii and shapes once; static obstacles reuse this value.
+        self._initial = ObstacleSet(
+            self._centers, self._velocities, self._soi, self._physical, self._ids
+        )
+        self._obstacles_port = self.DeclareAbstractOutputPort(
+            "obstacles", lambda: Value[object](self._initial), self._calc_obstacles,
+            prerequisites_of_calc={self.time_ticket()},
+        )
+        self._centers_port = self.DeclareVectorOutputPort(
+            "centers", BasicVector(3 * k), self._calc_centers,
+            prerequisites_of_calc={self.time_ticket()},
+        )
+
+    @property
+    def num_obstacles(self) -> int:
+        return self._centers.shape[0]
+
+    def get_obstacles_output_port(self):
+        return self._obstacles_port
+
+    def get_centers_output_port(self):
+        return self._centers_port
+
+    def centers_at(self, t: float) -> np.ndarray:
+        """(k, 3) centres of every obstacle at time t."""
+        elapsed = np.maximum(t - np.maximum(self._appear, 0.0), 0.0)
+        return self._centers + self._velocities * elapsed[:, None]
+
+    def present_at(self, t: float) -> np.ndarray:
+        """(k,) True for obstacles that exist at time t."""
+        return (self._appear <= t) & (t < self._vanish)
+
+    def obstacles_at(self, t: float) -> ObstacleSet:
+        """The obstacles present at time t."""
+        if self._always and self._static:
+            return self._initial
+        present = slice(None) if self._always else self.present_at(t)
+        return ObstacleSet(
+            self.centers_at(t)[present],
+            self._velocities[present],
+            self._soi[present],
+            self._physical[present],
+            self._ids[present],
+        )
+
+    def _calc_obstacles(self, context, output):
+        output.set_value(self.obstacles_at(context.get_time()))
+
+    def _calc_centers(self, context, output):
+        output.SetFromVector(self.centers_at(context.get_time()).ravel())
