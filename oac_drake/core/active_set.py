@@ -45,8 +45,9 @@ def select_active(
     lengths: np.ndarray,
     max_rows: int,
     policy: OverloadPolicy = "abort",
+    influence_distance: float = 0.0,
 ) -> ActiveSet:
-    """Picks the active pairs (g < 0), closest first, at most ``max_rows`` of them.
+    """Picks the active pairs (g < influence_distance), closest first, at most ``max_rows`` of them.
 
     A pair whose critical point is clipped to the far end of its link (alpha =
     l_i) sits on the joint it shares with link i+1, whose own critical point is
@@ -63,9 +64,13 @@ def select_active(
         lengths: (n,) link lengths.
         max_rows: r, the number of rows available for constraints.
         policy: "abort" or "closest".
+        influence_distance: pairs with g < influence_distance are selected.
+            0 is the method's activation rule d_c < r_o (20); a positive value
+            also selects pairs approaching the SOI (the QP controller's barrier
+            rows), a negative one only pairs that are deep inside.
     """
     n = g.shape[0]
-    inside = g < 0.0
+    inside = g < influence_distance
     if n > 1:
         at_far_end = alpha[:-1] >= lengths[:-1, None]
         inside[:-1] &= ~at_far_end

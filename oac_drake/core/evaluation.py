@@ -70,6 +70,7 @@ def evaluate_constraints(
     policy: str,
     prismatic: np.ndarray | None = None,
     column_order: np.ndarray | None = None,
+    influence_distance: float = 0.0,
 ) -> ConstraintEvaluation:
     """Critical points, g of all pairs, the active set and its rows.
 
@@ -85,11 +86,14 @@ def evaluate_constraints(
         prismatic: (n,) prismatic-joint mask, all revolute if None.
         column_order: if given, Jacobian columns are scattered so that column
             ``column_order[i]`` holds chain joint i (the arm's velocity order).
+        influence_distance: select pairs with g below this (see select_active).
     """
     n = joint_axes.shape[0]
     critical = critical_points_unchecked(chain_points, obstacles.centers)
     g = critical.distances - obstacles.soi_radii[None, :]
-    chosen = select_active(g, critical.alpha, critical.lengths, max_rows, policy)
+    chosen = select_active(
+        g, critical.alpha, critical.lengths, max_rows, policy, influence_distance
+    )
     links, obs = chosen.links, chosen.obstacles
     if links.size == 0:
         active = ActiveConstraints.none(n)._replace(

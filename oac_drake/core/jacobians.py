@@ -31,9 +31,19 @@ def point_jacobians(
     """
     n = joint_origins.shape[0]
     arms = points[:, None, :] - joint_origins[None, :, :]
-    columns = np.cross(joint_axes[None, :, :], arms)
+    columns = _cross(joint_axes[None, :, :], arms)
     if prismatic is not None and prismatic.any():
         columns[:, prismatic, :] = joint_axes[prismatic]
     moves = np.arange(n)[None, :] <= links[:, None]
     columns *= moves[:, :, None]
     return columns.transpose(0, 2, 1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis; np.cross costs several times more on small arrays."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out

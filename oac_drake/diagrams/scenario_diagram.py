@@ -29,7 +29,78 @@ from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 CONTROLLERS = {
     "adaptive": "model-free adaptive configuration control with obstacle constraints",
     "none": "the same adaptive controller with obstacle constraints switched off",
+    "qp": "OSQP quadratic program with second-order barriers on g, model-based torques",
 }
+
+
+@dataclass
+class ControllerWiring:
+    """What a controller factory gets to add and connect its systems.
+
+    A factory ``f(wiring) -> (controller, constraint_system_or_None)`` adds its
+    systems to ``builder`` (named), connects them to the ports below and to
+    ``actuation_input_port``, and returns the controller, which must have a
+    ``status`` output port ([code, count]), ``get_actuation_output_port()``,
+    ``get_status_output_port()``, ``step_times_us()`` and ``redundancy``.
+    """
+
+    builder: DiagramBuilder
+    plant: object
+    arm: ArmKinematics
+    scenario: Scenario
+    state_port: object
+    reference_port: object
+    obstacles_port: object
+    actuation_input_port: object
+    options: dict
+
+
+def _add_adaptive(wiring: ControllerWiring, with_constraints: bool = True):
+    b, arm, scenario = wiring.builder, wiring.arm, wiring.scenario
+    config = wiring.options.get("config") or AdaptiveControllerConfig(
+        period=scenario.control_period
+    )
+    ctrl = b.AddNamedSystem("controller", AdaptiveConfigurationController(arm, config))
+    b.Connect(wiring.state_port, ctrl.get_state_input_port())
+    b.Connect(wiring.reference_port, ctrl.get_ee_reference_input_port())
+    b.Connect(ctrl.get_actuation_output_port(), wiring.actuation_input_port)
+    constraints = b.AddNamedSystem(
+        "obstacle_constraints",
+        ObstacleConstraintSystem(
+            arm,
+            max_rows=ctrl.redundancy,
+            overload_policy=scenario.overload_policy,
+            task_dimension=config.task_dimension,
+        ),
+    )
+    b.Connect(wiring.state_port, constraints.get_state_input_port())
+    b.Connect(wiring.obstacles_port, constraints.get_obstacles_input_port())
+    if with_constraints:
+        b.Connect(
+            constraints.get_active_constraints_output_port(),
+            ctrl.get_active_constraints_input_port(),
+        )
+    return ctrl, constraints
+
+
+def available_controllers() -> list[str]:
+    """Controller names that can be built here, in :data:`CONTROLLERS` order."""
+    factories = _factories()
+    return [name for name in CONTROLLERS if name in factories]
+
+
+def _factories() -> dict:
+    factories = {
+        "adaptive": _add_adaptive,
+        "none": lambda wiring: _add_adaptive(wiring, with_constraints=False),
+    }
+    try:
+        from oac_drake.diagrams.qp_wiring import add_qp_controller
+    except ImportError:  # the QP controller is optional while it is being built
+        add_qp_controller = None
+    if add_qp_controller is not None:
+        factories["qp"] = add_qp_controller
+    return factories
 
 
 @dataclass
@@ -77,7 +148,7 @@ def build_scenario_diagram(
     controller: str = "adaptive",
     *,
     meshcat=None,
-    adaptive_config: AdaptiveControllerConfig | None = None,
+    controller_options: dict | None = None,
     log_period: float | None = None,
 ) -> ScenarioDiagram:
     """Builds plant, obstacles, reference, constraint system and controller.
@@ -91,7 +162,8 @@ def build_scenario_diagram(
         scenario: what to simulate.
         controller: one of :data:`CONTROLLERS`.
         meshcat: a ``pydrake.geometry.Meshcat`` or None.
-        adaptive_config: settings of the adaptive controller.
+        controller_options: keyword settings for the controller's factory
+            (for "adaptive"/"none": ``config``, an AdaptiveControllerConfig).
         log_period: logging period; the control period if None.
     """
     if controller not in CONTROLLERS:
@@ -140,33 +212,28 @@ def build_scenario_diagram(
         ),
     )
     state_port = plant.get_state_output_port(instance)
-    config = adaptive_config or AdaptiveControllerConfig(period=scenario.control_period)
-    ctrl = builder.AddNamedSystem("controller", AdaptiveConfigurationController(arm, config))
-    builder.Connect(state_port, ctrl.get_state_input_port())
-    builder.Connect(trajectory.get_ee_reference_output_port(), ctrl.get_ee_reference_input_port())
-    builder.Connect(ctrl.get_actuation_output_port(), plant.get_actuation_input_port(instance))
-    constraints = builder.AddNamedSystem(
-        "obstacle_constraints",
-        ObstacleConstraintSystem(
-            arm, max_rows=ctrl.redundancy, overload_policy=scenario.overload_policy,
-            task_dimension=config.task_dimension,
-        ),
+    wiring = ControllerWiring(
+        builder=builder,
+        plant=plant,
+        arm=arm,
+        scenario=scenario,
+        state_port=state_port,
+        reference_port=trajectory.get_ee_reference_output_port(),
+        obstacles_port=obstacles.get_obstacles_output_port(),
+        actuation_input_port=plant.get_actuation_input_port(instance),
+        options=dict(controller_options or {}),
     )
-    builder.Connect(state_port, constraints.get_state_input_port())
-    builder.Connect(obstacles.get_obstacles_output_port(), constraints.get_obstacles_input_port())
-    if controller == "adaptive":
-        builder.Connect(
-            constraints.get_active_constraints_output_port(),
-            ctrl.get_active_constraints_input_port(),
-        )
+    factories = _factories()
+    if controller not in factories:
+        raise InvalidInputError(f"controller {controller!r} is not available in this build")
+    factory = factories[controller]
+    ctrl, constraints = factory(wiring)
 
-    inspector = scene_graph.model_inspector()
     arm_geometry = [
         gid
         for body_index in plant.GetBodyIndices(instance)
         for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
     ]
-    del inspector
     monitor = builder.AddNamedSystem("clearance_monitor", ClearanceMonitor(arm_geometry, len(specs)))
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
     builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
@@ -185,7 +252,8 @@ def build_scenario_diagram(
     builder.ExportOutput(state_port, "state")
     builder.ExportOutput(ctrl.get_actuation_output_port(), "actuation")
     builder.ExportOutput(monitor.get_clearance_output_port(), "clearance")
-    builder.ExportOutput(constraints.get_min_clearance_output_port(), "min_soi_clearance")
+    if constraints is not None:
+        builder.ExportOutput(constraints.get_min_clearance_output_port(), "min_soi_clearance")
     builder.ExportOutput(ctrl.get_status_output_port(), "controller_status")
 
     if meshcat is not None:

@@ -57,7 +57,7 @@ class AdaptiveControllerConfig:
     )
     constraint: AdaptiveGains = field(
         default_factory=lambda: AdaptiveGains(
-            kp0=20000.0, kv0=600.0, k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.02,
+            kp0=40000.0, kv0=2000.0, k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.02,
         )
     )
     posture_joints: tuple[int, ...] | None = None

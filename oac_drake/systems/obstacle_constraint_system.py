@@ -53,6 +53,7 @@ class ObstacleConstraintSystem(LeafSystem):
         max_rows: int | None = None,
         overload_policy: str = "abort",
         task_dimension: int = 3,
+        influence_distance: float = 0.0,
     ):
         """
         Args:
@@ -61,16 +62,24 @@ class ObstacleConstraintSystem(LeafSystem):
                 if None.
             overload_policy: "abort" (the patent's) or "closest".
             task_dimension: m, used only when max_rows is None.
+            influence_distance: report pairs with g below this [m]. 0 (the
+                method's rule) reports pairs inside the SOI; the QP controller
+                uses a positive value to see pairs before they enter it.
         """
         super().__init__()
         n = arm.num_joints
         r = n - task_dimension if max_rows is None else int(max_rows)
-        if not 0 <= r <= n:
-            raise InvalidInputError(f"max_rows must be in [0, {n}]; got {r}")
+        if r < 0:
+            raise InvalidInputError(f"max_rows must be >= 0; got {r}")
         self._arm = arm
         self._n = n
         self._max_rows = r
         self._policy = check_policy(overload_policy)
+        if not np.isfinite(influence_distance):
+            raise InvalidInputError(
+                f"influence_distance must be finite; got {influence_distance}"
+            )
+        self._influence = float(influence_distance)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
@@ -151,6 +160,7 @@ class ObstacleConstraintSystem(LeafSystem):
                 self._policy,
                 self._prismatic,
                 self._column_order,
+                self._influence,
             )
         )
 

@@ -1,0 +1,155 @@
+"""The ``oac-drake`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from pathlib import Path
+
+from oac_drake.errors import OacDrakeError
+
+SUMMARY_KEYS = (
+    ("status", "status", "{}"),
+    ("max_soi_penetration_m", "SOI pen [mm]", "{:.2f}", 1e3),
+    ("min_clearance_m", "min clear [mm]", "{:.1f}", 1e3),
+    ("collisions", "collisions", "{}"),
+    ("ee_rms_error_m", "ee rms [mm]", "{:.2f}", 1e3),
+    ("ee_final_error_m", "ee final [mm]", "{:.2f}", 1e3),
+    ("max_active_constraints", "max c", "{}"),
+    ("controller_step_us_median", "step [us]", "{:.0f}"),
+    ("real_time_factor", "RTF", "{:.2f}"),
+)
+
+
+def _format(metrics: dict, key: str, fmt: str, scale: float = 1.0) -> str:
+    value = metrics.get(key)
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return str(value)
+        value = value * scale
+    return fmt.format(value)
+
+
+def summary_table(rows: list[dict]) -> str:
+    """A Markdown table of the main metrics, one row per run."""
+    header = ["scenario", "controller"] + [spec[1] for spec in SUMMARY_KEYS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for m in rows:
+        cells = [str(m.get("scenario")), str(m.get("controller"))]
+        cells += [_format(m, *spec[:1], *spec[2:]) for spec in SUMMARY_KEYS]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _simulate(args) -> int:
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.policy:
+        scenario = scenario.replace(overload_policy=args.policy)
+    if args.payload is not None:
+        scenario = scenario.replace(payload_mass=args.payload)
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+        print(f"Meshcat: {meshcat.web_url()}")
+    result = run_scenario(scenario, args.controller, meshcat=meshcat, duration=args.duration)
+    print(summary_table([result.metrics]))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result.metrics, indent=2) + "\n")
+        print(f"metrics written to {args.json}")
+    if meshcat is not None and args.wait:
+        input("Replay is in Meshcat; press Enter to quit.")
+    return 0
+
+
+def _demo(args) -> int:
+    from tqdm import tqdm
+
+    from oac_drake.diagrams.scenario_diagram import available_controllers
+    from oac_drake.scenarios.scenario import builtin_scenarios, load_scenario
+    from oac_drake.simulation import run_scenario
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    controllers = available_controllers()
+    pairs = [(s, c) for s in builtin_scenarios() for c in controllers]
+    rows = []
+    start = time.perf_counter()
+    for name, controller in tqdm(pairs, desc="runs", unit="run"):
+        try:
+            rows.append(run_scenario(load_scenario(name), controller).metrics)
+        except Exception as error:  # one failed run must not end the demo
+            rows.append({"scenario": name, "controller": controller, "status": "error",
+                         "error": f"{type(error).__name__}: {error}"})
+    (out / "results.json").write_text(json.dumps(rows, indent=2) + "\n")
+    table = summary_table(rows)
+    (out / "summary.md").write_text(table + "\n")
+    print(table)
+    print(f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s; results in {out}/")
+    return 0
+
+
+def _scenarios(args) -> int:
+    from oac_drake.scenarios.scenario import builtin_scenarios, load_scenario
+
+    for name in builtin_scenarios():
+        print(f"{name:16s} {load_scenario(name).description}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from oac_drake.diagrams.scenario_diagram import CONTROLLERS
+
+    parser = argparse.ArgumentParser(
+        prog="oac-drake", description="Obstacle avoidance for redundant arms on Drake."
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    sim = commands.add_parser("simulate", help="run one scenario with one controller")
+    sim.add_argument("--scenario", required=True, help="built-in name or YAML file")
+    sim.add_argument("--controller", default="adaptive", choices=sorted(CONTROLLERS))
+    sim.add_argument("--json", metavar="FILE", help="write the metrics to FILE")
+    sim.add_argument("--meshcat", action="store_true", help="draw the run in Meshcat")
+    sim.add_argument("--wait", action="store_true", help="with --meshcat: wait before exiting")
+    sim.add_argument("--duration", type=float, help="simulate this long instead [s]")
+    sim.add_argument("--policy", choices=["abort", "closest"], help="override c > r policy")
+    sim.add_argument("--payload", type=float, help="override the unknown payload [kg]")
+    sim.set_defaults(run=_simulate)
+
+    demo = commands.add_parser("demo", help="every built-in scenario with every controller")
+    demo.add_argument("--out", default="results", help="output folder")
+    demo.set_defaults(run=_demo)
+
+    listing = commands.add_parser("scenarios", help="list the built-in scenarios")
+    listing.set_defaults(run=_scenarios)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        return args.run(args)
+    except OacDrakeError as error:
+        print(f"oac-drake: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
