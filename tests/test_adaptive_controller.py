@@ -1,0 +1,213 @@
+"""The adaptive controller against a hand computation, and its safe behaviours."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import Value
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
+
+from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
+from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.core.jacobians import point_jacobians
+from oac_drake.diagrams.arm import add_arm
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.adaptive_controller import (
+    AdaptiveConfigurationController,
+    AdaptiveControllerConfig,
+)
+from oac_drake.systems.controller_status import ControllerStatus
+
+Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    plant = MultibodyPlant(0.001)
+    _, kinematics = add_arm(plant)
+    return kinematics
+
+
+class _Harness:
+    """The controller alone in a Simulator, inputs fixed by hand, one update per step."""
+
+    def __init__(self, arm, **config):
+        self.controller = AdaptiveConfigurationController(arm, AdaptiveControllerConfig(**config))
+        self.simulator = Simulator(self.controller)
+        self.context = self.simulator.get_mutable_context()
+        self.initialized = False
+        self.steps = 0
+
+    def step(self, state, reference, active=None):
+        c, ctx = self.controller, self.context
+        c.get_state_input_port().FixValue(ctx, state)
+        c.get_ee_reference_input_port().FixValue(ctx, reference)
+        if active is not None:
+            c.get_active_constraints_input_port().FixValue(ctx, Value[object](active))
+        if not self.initialized:
+            self.simulator.Initialize()
+            self.initialized = True
+        self.steps += 1
+        # The periodic update at t = (steps - 1) dt runs inside this advance.
+        self.simulator.AdvanceTo((self.steps - 0.5) * 0.001)
+        return (
+            c.get_actuation_output_port().Eval(ctx).copy(),
+            c.get_status_output_port().Eval(ctx).copy(),
+        )
+
+    def error(self):
+        return self.controller.get_configuration_error_output_port().Eval(self.context).copy()
+
+
+def _tip(arm, q):
+    context = arm.plant.CreateDefaultContext()
+    arm.plant.SetPositions(context, q)
+    points, axes = arm.chain_points(context)
+    J = point_jacobians(points[-1:], np.array([6]), points[:-1], axes)[0]
+    return points[-1], J
+
+
+def test_one_step_matches_equations_9_and_10(arm):
+    task = AdaptiveGains(
+        d0=1.0, kp0=500.0, kv0=30.0, c0=0.1, b0=0.2, a0=0.3,
+        k=(10.0, 20.0, 30.0, 40.0, 50.0, 60.0), h=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+        wp=2.0, wv=0.5,
+    )
+    posture = AdaptiveGains(kp0=7.0, kv0=0.7, k=(3.0, 0, 0, 0, 0, 0), h=(0.5, 0, 0, 0, 0, 0))
+    harness = _Harness(arm, task=task, posture=posture, saturate=False)
+    v = np.array([0.1, -0.2, 0.05, 0.3, -0.1, 0.2, 0.1])
+    state = np.concatenate([Q0, v])
+    X, J = _tip(arm, Q0)
+    Xd = X + np.array([0.01, -0.02, 0.005])
+    Xd_dot = np.array([0.05, 0.0, -0.02])
+    Xd_ddot = np.array([0.1, 0.2, 0.3])
+    reference = np.concatenate([Xd, Xd_dot, Xd_ddot])
+    torque, status = harness.step(state, reference)
+
+    # Hand computation, first step: all integrals are zero.
+    E = Xd - X
+    Edot = Xd_dot - J @ v
+    q = 2.0 * E + 0.5 * Edot
+    d = 1.0 + 1.0 * q
+    Kp = 500.0 + 2.0 * q * E
+    Kv = 30.0 + 3.0 * q * Edot
+    C = 0.1 + 4.0 * q * Xd
+    B = 0.2 + 5.0 * q * Xd_dot
+    A = 0.3 + 6.0 * q * Xd_ddot
+    F_task = d + Kp * E + Kv * Edot + C * Xd + B * Xd_dot + A * Xd_ddot
+    posture_joints = [6, 4, 5, 2]
+    Ep = np.zeros(4)
+    Edp = -v[posture_joints]
+    qp = 1.0 * Ep + 0.0 * Edp
+    F_posture = 0.0 + 0.5 * qp + 7.0 * Ep + 0.7 * Edp + 0.0 * Q0[posture_joints]
+    expected = J.T @ F_task
+    expected[posture_joints] += F_posture
+    np.testing.assert_allclose(torque, expected, rtol=1e-10, atol=1e-10)
+    assert status[0] == ControllerStatus.OK
+
+    # Second step: integrals advanced by dt * q * signal (eq. 10).
+    torque2, _ = harness.step(state, reference)
+    dt = 0.001
+    d2 = 1.0 + 10.0 * dt * q + 1.0 * q
+    Kp2 = 500.0 + 20.0 * dt * q * E + 2.0 * q * E
+    Kv2 = 30.0 + 30.0 * dt * q * Edot + 3.0 * q * Edot
+    C2 = 0.1 + 40.0 * dt * q * Xd + 4.0 * q * Xd
+    B2 = 0.2 + 50.0 * dt * q * Xd_dot + 5.0 * q * Xd_dot
+    A2 = 0.3 + 60.0 * dt * q * Xd_ddot + 6.0 * q * Xd_ddot
+    F2 = d2 + Kp2 * E + Kv2 * Edot + C2 * Xd + B2 * Xd_dot + A2 * Xd_ddot
+    expected2 = J.T @ F2
+    expected2[posture_joints] += F_posture + 3.0 * dt * qp
+    np.testing.assert_allclose(torque2, expected2, rtol=1e-10, atol=1e-10)
+
+
+def test_adaptive_forces_vectorized_matches_rowwise():
+    rng = np.random.default_rng(3)
+    gains = AdaptiveGains(
+        d0=0.5, kp0=3.0, kv0=1.0, c0=0.2, b0=0.1, a0=0.05,
+        k=tuple(rng.uniform(0.1, 2.0, 6)), h=tuple(rng.uniform(0.0, 1.0, 6)),
+        wp=1.5, wv=0.2,
+    )
+    table = gains.as_rows(5)
+    E, Ed, ref = rng.normal(size=5), rng.normal(size=5), rng.normal(size=(5, 3))
+    integrals = rng.normal(size=(5, 6))
+    F, G, I = adaptive_forces(E, Ed, ref, integrals, table)
+    for i in range(5):
+        q = 1.5 * E[i] + 0.2 * Ed[i]
+        signals = np.array([1.0, E[i], Ed[i], *ref[i]])
+        initial = np.array([0.5, 3.0, 1.0, 0.2, 0.1, 0.05])
+        g = initial + np.array(gains.k) * integrals[i] + np.array(gains.h) * q * signals
+        assert F[i] == pytest.approx(g @ signals, rel=1e-12)
+        np.testing.assert_allclose(I[i], q * signals)
+
+
+def _constraint(n, count, aborted, links=(3,), ids=(0,)):
+    c = len(links)
+    J = np.zeros((c, n))
+    J[:, 1] = 0.4
+    return ActiveConstraints(
+        error=np.full(c, 0.01), error_rate=np.zeros(c), jacobian=J, g=np.full(c, -0.01),
+        links=np.array(links), obstacle_ids=np.array(ids), points=np.zeros((c, 3)),
+        normals=np.tile([1.0, 0, 0], (c, 1)), count=count, overloaded=count > 4,
+        aborted=aborted,
+    )
+
+
+def test_constraint_row_displaces_lowest_priority_posture(arm):
+    state = np.concatenate([Q0, np.zeros(7)])
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X, np.zeros(6)])
+    first = _Harness(arm, saturate=False)
+    free, _ = first.step(state, reference, ActiveConstraints.none(7))
+    error_free = first.error()
+    second = _Harness(arm, saturate=False)
+    held, status = second.step(state, reference, _constraint(7, 1, False))
+    error_held = second.error()
+    # The last redundant row now carries the constraint error E_c.
+    assert error_held[-1] == pytest.approx(0.01)
+    np.testing.assert_allclose(error_held[:3], error_free[:3])
+    # The constraint force J_c^T F_c acts along joint 2 only (our J_c).
+    delta = held - free
+    assert delta[1] > 0.0
+    assert status[1] == 1
+
+
+def test_abort_holds_and_latches(arm, caplog):
+    harness = _Harness(arm)
+    state = np.concatenate([Q0, np.zeros(7)])
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X + 0.05, np.zeros(6)])
+    harness.step(state, reference, ActiveConstraints.none(7))
+    overloaded = _constraint(7, 6, True, links=(1, 2, 3, 4), ids=(0, 1, 2, 3))
+    with caplog.at_level("WARNING"):
+        torque, status = harness.step(state, reference, overloaded)
+    assert status[0] == ControllerStatus.ABORTED
+    assert "aborted" in caplog.text
+    assert np.isfinite(torque).all()
+    # Latched: stays aborted after the overload clears; moving the arm away
+    # from the hold configuration is resisted by the hold PD.
+    moved = np.concatenate([Q0 + 0.01, np.zeros(7)])
+    torque_moved, status = harness.step(moved, reference, ActiveConstraints.none(7))
+    assert status[0] == ControllerStatus.ABORTED
+    assert np.all((torque_moved - torque) <= 0.0)
+
+
+def test_non_finite_input_faults_and_holds(arm):
+    harness = _Harness(arm)
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X, np.zeros(6)])
+    harness.step(np.concatenate([Q0, np.zeros(7)]), reference)
+    bad = np.concatenate([Q0, np.zeros(7)])
+    bad[9] = np.nan
+    torque, status = harness.step(bad, reference)
+    assert status[0] == ControllerStatus.FAULT
+    assert np.isfinite(torque).all()
+
+
+def test_rejects_bad_configuration(arm):
+    with pytest.raises(InvalidInputError, match="task_dimension"):
+        AdaptiveConfigurationController(arm, AdaptiveControllerConfig(task_dimension=4))
+    with pytest.raises(InvalidInputError, match="posture_joints"):
+        AdaptiveConfigurationController(arm, AdaptiveControllerConfig(posture_joints=(1, 1, 2, 3)))
+    with pytest.raises(InvalidInputError, match="k must list 6"):
+        AdaptiveGains(k=(1.0, 2.0))
+    with pytest.raises(InvalidInputError, match=">= 0"):
+        AdaptiveGains(h=(-1.0, 0, 0, 0, 0, 0))

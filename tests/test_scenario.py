@@ -1,0 +1,63 @@
+"""Scenario files: built-ins load, bad files are refused with the field named."""
+
+import pytest
+import yaml
+
+from oac_drake.errors import ScenarioError
+from oac_drake.scenarios.scenario import builtin_scenarios, load_scenario, scenario_from_dict
+
+BASE = load_scenario("elbow_sphere").to_dict()
+
+
+def test_builtins_load():
+    names = builtin_scenarios()
+    for name in ("elbow_sphere", "two_spheres", "moving_sphere", "crowded"):
+        assert name in names
+        assert load_scenario(name).name == name
+
+
+def test_file_round_trip(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text(yaml.safe_dump(BASE))
+    assert load_scenario(path) == load_scenario("elbow_sphere")
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"speed": 3}, "speed"),
+        ({"duration": "long"}, "duration"),
+        ({"duration": -1.0}, "duration"),
+        ({"durations": [0.0]}, "durations[0]"),
+        ({"overload_policy": "pray"}, "overload_policy"),
+        ({"waypoints": [[0.1, 0.2]]}, "waypoints[0]"),
+    ],
+)
+def test_bad_fields_are_named(change, field):
+    data = dict(BASE, **change)
+    with pytest.raises(ScenarioError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        scenario_from_dict(data)
+
+
+def test_missing_field_is_named():
+    data = dict(BASE)
+    del data["duration"]
+    with pytest.raises(ScenarioError, match="duration"):
+        scenario_from_dict(data)
+
+
+def test_obstacle_radius_larger_than_soi():
+    data = dict(BASE, obstacles=[{"center": [0, 0, 1], "radius": 0.3, "soi_radius": 0.2}])
+    with pytest.raises(ScenarioError, match="radius"):
+        scenario_from_dict(data)
+
+
+def test_unknown_obstacle_field():
+    data = dict(BASE, obstacles=[{"center": [0, 0, 1], "radius": 0.1, "soi_radius": 0.2, "mass": 1}])
+    with pytest.raises(ScenarioError, match="mass"):
+        scenario_from_dict(data)
+
+
+def test_unknown_name_lists_builtins():
+    with pytest.raises(ScenarioError, match="elbow_sphere"):
+        load_scenario("no_such_scenario")

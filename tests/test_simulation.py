@@ -1,0 +1,85 @@
+"""Closed-loop runs of the built-in scenarios: the figures issue 3 promises."""
+
+import numpy as np
+import pytest
+
+from oac_drake.metrics import METRIC_KEYS
+from oac_drake.scenarios.scenario import load_scenario
+from oac_drake.simulation import run_scenario
+
+_cache = {}
+
+
+def run(name, controller, **changes):
+    key = (name, controller, tuple(sorted(changes.items())))
+    if key not in _cache:
+        scenario = load_scenario(name)
+        if changes:
+            scenario = scenario.replace(**changes)
+        _cache[key] = run_scenario(scenario, controller)
+    return _cache[key]
+
+
+def test_metrics_have_every_key():
+    metrics = run("elbow_sphere", "adaptive").metrics
+    for key in METRIC_KEYS:
+        assert key in metrics
+    assert all(np.isfinite(v) for v in metrics.values() if isinstance(v, float))
+
+
+def test_elbow_sphere_is_a_real_test_without_avoidance():
+    assert run("elbow_sphere", "none").metrics["max_soi_penetration_m"] >= 0.020
+
+
+def test_elbow_sphere_adaptive_avoids_and_tracks():
+    m = run("elbow_sphere", "adaptive").metrics
+    assert m["max_soi_penetration_m"] <= 0.002
+    assert m["collisions"] == 0
+    assert m["ee_rms_error_m"] <= 0.005
+    assert m["ee_final_error_m"] <= 0.001
+    assert m["max_active_constraints"] >= 1
+
+
+def test_elbow_sphere_with_unknown_payload():
+    m = run("elbow_sphere", "adaptive", payload_mass=2.0).metrics
+    assert m["max_soi_penetration_m"] <= 0.002
+    assert m["collisions"] == 0
+    assert m["ee_rms_error_m"] <= 0.005
+    assert m["ee_final_error_m"] <= 0.001
+
+
+@pytest.mark.parametrize("name", ["two_spheres", "moving_sphere"])
+def test_adaptive_holds_two_and_moving_obstacles(name):
+    m = run(name, "adaptive").metrics
+    assert m["collisions"] == 0
+    assert m["max_soi_penetration_m"] <= 0.005
+    assert m["ee_rms_error_m"] <= 0.010
+
+
+def test_two_spheres_holds_two_constraints_at_once():
+    result = run("two_spheres", "adaptive")
+    assert result.metrics["max_active_constraints"] >= 2
+
+
+def test_moving_sphere_moves_fast_enough():
+    scenario = load_scenario("moving_sphere")
+    assert max(np.linalg.norm(o.velocity) for o in scenario.obstacles) >= 0.2
+    assert run("moving_sphere", "none").metrics["max_soi_penetration_m"] > 0.005
+
+
+def test_crowded_abort_holds_the_arm_at_rest():
+    result = run("crowded", "adaptive")
+    assert result.metrics["status"] == "aborted"
+    assert result.metrics["max_active_constraints"] > 4
+    velocities = result.series.kinetic_energy
+    assert np.isfinite(result.series.torques).all()
+    # At rest by the end: kinetic energy under 1 mJ over the last 0.5 s.
+    assert velocities[-500:].max() < 1e-3
+
+
+def test_crowded_closest_runs_to_the_end_and_reports():
+    result = run("crowded", "adaptive", overload_policy="closest")
+    assert result.metrics["status"] == "overloaded"
+    assert result.series.times[-1] == pytest.approx(load_scenario("crowded").duration, abs=2e-3)
+    assert result.metrics["collisions"] == 0
+    assert np.isfinite(result.series.torques).all()
