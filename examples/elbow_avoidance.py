@@ -1,7 +1,7 @@
 """Runs elbow_sphere with and without obstacle avoidance and compares them.
 
-    python examples/elbow_avoidance.py            # the full 4 s run
-    python examples/elbow_avoidance.py --short    # 1.5 s, for the tests
+python examples/elbow_avoidance.py            # the full 4 s run
+python examples/elbow_avoidance.py --short    # 1.5 s, for the tests
 """
 
 import argparse

@@ -90,8 +90,14 @@ def _demo(args) -> int:
         try:
             rows.append(run_scenario(load_scenario(name), controller).metrics)
         except Exception as error:  # one failed run must not end the demo
-            rows.append({"scenario": name, "controller": controller, "status": "error",
-                         "error": f"{type(error).__name__}: {error}"})
+            rows.append(
+                {
+                    "scenario": name,
+                    "controller": controller,
+                    "status": "error",
+                    "error": f"{type(error).__name__}: {error}",
+                }
+            )
     (out / "results.json").write_text(json.dumps(rows, indent=2) + "\n")
     table = summary_table(rows)
     (out / "summary.md").write_text(table + "\n")

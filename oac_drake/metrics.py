@@ -74,12 +74,12 @@ def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> 
     clearance = logs["clearance"][1]
     physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
     del n
-    return TimeSeries(
-        times, soi, physical, ee_error, logs["actuation"][1].T, energy, active
-    )
+    return TimeSeries(times, soi, physical, ee_error, logs["actuation"][1].T, energy, active)
 
 
-def summarize(series: TimeSeries, status: str, step_us: np.ndarray, real_time_factor: float) -> dict:
+def summarize(
+    series: TimeSeries, status: str, step_us: np.ndarray, real_time_factor: float
+) -> dict:
     """The metrics dictionary (keys :data:`METRIC_KEYS`)."""
     dt = np.diff(series.times, prepend=series.times[0])
     finite_soi = series.soi_clearance[np.isfinite(series.soi_clearance)]

@@ -63,9 +63,7 @@ def run_scenario(
         built.arm, logs, built.obstacle_source.obstacles_at, built.controller.redundancy
     )
     codes = logs["status"][1][0].astype(int)
-    metrics = summarize(
-        series, _status_word(codes), built.controller.step_times_us(), end / wall
-    )
+    metrics = summarize(series, _status_word(codes), built.controller.step_times_us(), end / wall)
     metrics["scenario"] = scenario.name
     metrics["controller"] = controller
     return RunResult(metrics, series, codes, built)

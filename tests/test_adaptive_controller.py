@@ -68,9 +68,16 @@ def _tip(arm, q):
 
 def test_one_step_matches_equations_9_and_10(arm):
     task = AdaptiveGains(
-        d0=1.0, kp0=500.0, kv0=30.0, c0=0.1, b0=0.2, a0=0.3,
-        k=(10.0, 20.0, 30.0, 40.0, 50.0, 60.0), h=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
-        wp=2.0, wv=0.5,
+        d0=1.0,
+        kp0=500.0,
+        kv0=30.0,
+        c0=0.1,
+        b0=0.2,
+        a0=0.3,
+        k=(10.0, 20.0, 30.0, 40.0, 50.0, 60.0),
+        h=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+        wp=2.0,
+        wv=0.5,
     )
     posture = AdaptiveGains(kp0=7.0, kv0=0.7, k=(3.0, 0, 0, 0, 0, 0), h=(0.5, 0, 0, 0, 0, 0))
     harness = _Harness(arm, task=task, posture=posture, saturate=False)
@@ -122,21 +129,28 @@ def test_one_step_matches_equations_9_and_10(arm):
 def test_adaptive_forces_vectorized_matches_rowwise():
     rng = np.random.default_rng(3)
     gains = AdaptiveGains(
-        d0=0.5, kp0=3.0, kv0=1.0, c0=0.2, b0=0.1, a0=0.05,
-        k=tuple(rng.uniform(0.1, 2.0, 6)), h=tuple(rng.uniform(0.0, 1.0, 6)),
-        wp=1.5, wv=0.2,
+        d0=0.5,
+        kp0=3.0,
+        kv0=1.0,
+        c0=0.2,
+        b0=0.1,
+        a0=0.05,
+        k=tuple(rng.uniform(0.1, 2.0, 6)),
+        h=tuple(rng.uniform(0.0, 1.0, 6)),
+        wp=1.5,
+        wv=0.2,
     )
     table = gains.as_rows(5)
     E, Ed, ref = rng.normal(size=5), rng.normal(size=5), rng.normal(size=(5, 3))
     integrals = rng.normal(size=(5, 6))
-    F, G, I = adaptive_forces(E, Ed, ref, integrals, table)
+    F, _, integrands = adaptive_forces(E, Ed, ref, integrals, table)
     for i in range(5):
         q = 1.5 * E[i] + 0.2 * Ed[i]
         signals = np.array([1.0, E[i], Ed[i], *ref[i]])
         initial = np.array([0.5, 3.0, 1.0, 0.2, 0.1, 0.05])
         g = initial + np.array(gains.k) * integrals[i] + np.array(gains.h) * q * signals
         assert F[i] == pytest.approx(g @ signals, rel=1e-12)
-        np.testing.assert_allclose(I[i], q * signals)
+        np.testing.assert_allclose(integrands[i], q * signals)
 
 
 def _constraint(n, count, aborted, links=(3,), ids=(0,)):
@@ -144,9 +158,16 @@ def _constraint(n, count, aborted, links=(3,), ids=(0,)):
     J = np.zeros((c, n))
     J[:, 1] = 0.4
     return ActiveConstraints(
-        error=np.full(c, 0.01), error_rate=np.zeros(c), jacobian=J, g=np.full(c, -0.01),
-        links=np.array(links), obstacle_ids=np.array(ids), points=np.zeros((c, 3)),
-        normals=np.tile([1.0, 0, 0], (c, 1)), count=count, overloaded=count > 4,
+        error=np.full(c, 0.01),
+        error_rate=np.zeros(c),
+        jacobian=J,
+        g=np.full(c, -0.01),
+        links=np.array(links),
+        obstacle_ids=np.array(ids),
+        points=np.zeros((c, 3)),
+        normals=np.tile([1.0, 0, 0], (c, 1)),
+        count=count,
+        overloaded=count > 4,
         aborted=aborted,
     )
 

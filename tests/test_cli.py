@@ -8,8 +8,19 @@ from oac_drake.metrics import METRIC_KEYS
 
 def test_simulate_json(tmp_path, capsys):
     out = tmp_path / "m.json"
-    code = main(["simulate", "--scenario", "elbow_sphere", "--controller", "none",
-                 "--duration", "0.3", "--json", str(out)])
+    code = main(
+        [
+            "simulate",
+            "--scenario",
+            "elbow_sphere",
+            "--controller",
+            "none",
+            "--duration",
+            "0.3",
+            "--json",
+            str(out),
+        ]
+    )
     assert code == 0
     metrics = json.loads(out.read_text())
     assert set(METRIC_KEYS) <= set(metrics)

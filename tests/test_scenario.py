@@ -53,7 +53,9 @@ def test_obstacle_radius_larger_than_soi():
 
 
 def test_unknown_obstacle_field():
-    data = dict(BASE, obstacles=[{"center": [0, 0, 1], "radius": 0.1, "soi_radius": 0.2, "mass": 1}])
+    data = dict(
+        BASE, obstacles=[{"center": [0, 0, 1], "radius": 0.1, "soi_radius": 0.2, "mass": 1}]
+    )
     with pytest.raises(ScenarioError, match="mass"):
         scenario_from_dict(data)
 

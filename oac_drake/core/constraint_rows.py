@@ -79,9 +79,7 @@ def constraint_rows(
 
 def _normal_to(directions: np.ndarray) -> np.ndarray:
     """A unit vector normal to each direction (any normal: the gradient is a cone)."""
-    helper = np.where(
-        np.abs(directions[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]]
-    )
+    helper = np.where(np.abs(directions[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
     normals = np.cross(directions, helper)
     norms = np.linalg.norm(normals, axis=1, keepdims=True)
     normals = np.where(norms > 0.0, normals / np.where(norms > 0, norms, 1), [[1, 0, 0]])

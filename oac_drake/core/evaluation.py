@@ -47,8 +47,17 @@ class ActiveConstraints(NamedTuple):
         """No active constraint, for an arm of n joints."""
         empty = np.zeros(0)
         return cls(
-            empty, empty, np.zeros((0, n)), empty, np.zeros(0, int), np.zeros(0, int),
-            np.zeros((0, 3)), np.zeros((0, 3)), 0, False, False,
+            empty,
+            empty,
+            np.zeros((0, n)),
+            empty,
+            np.zeros(0, int),
+            np.zeros(0, int),
+            np.zeros((0, 3)),
+            np.zeros((0, 3)),
+            0,
+            False,
+            False,
         )
 
 

@@ -63,9 +63,7 @@ class ObstacleSet:
             )
         ids = np.arange(k) if self.ids is None else np.asarray(self.ids)
         if ids.shape != (k,) or not np.issubdtype(ids.dtype, np.integer):
-            raise InvalidInputError(
-                f"obstacle ids must be {k} integers; got {self.ids!r}"
-            )
+            raise InvalidInputError(f"obstacle ids must be {k} integers; got {self.ids!r}")
         if np.unique(ids).size != k:
             raise InvalidInputError(f"obstacle ids must be unique; got {ids.tolist()}")
         for name, value in (

@@ -22,14 +22,11 @@ def as_array(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
         want is not None and have != want for have, want in zip(array.shape, shape)
     ):
         expected = "x".join("k" if s is None else str(s) for s in shape) or "scalar"
-        raise InvalidInputError(
-            f"{name} must have shape {expected}; got shape {array.shape}"
-        )
+        raise InvalidInputError(f"{name} must have shape {expected}; got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         bad = np.argwhere(~np.isfinite(array))[0]
         raise InvalidInputError(
-            f"{name} must be finite; entry {tuple(int(i) for i in bad)} is "
-            f"{array[tuple(bad)]}"
+            f"{name} must be finite; entry {tuple(int(i) for i in bad)} is {array[tuple(bad)]}"
         )
     return array
 
@@ -40,7 +37,6 @@ def as_positive(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
     if np.any(array <= 0.0):
         bad = np.argwhere(array <= 0.0)[0]
         raise InvalidInputError(
-            f"{name} must be > 0; entry {tuple(int(i) for i in bad)} is "
-            f"{array[tuple(bad)]}"
+            f"{name} must be > 0; entry {tuple(int(i) for i in bad)} is {array[tuple(bad)]}"
         )
     return array

@@ -70,9 +70,7 @@ class ArmKinematics:
         )
         rotations, translations = poses[:, :, :3], poses[:, :, 3]
         points = np.empty((self.num_joints + 1, 3))
-        points[:-1] = translations + np.einsum(
-            "nij,nj->ni", rotations, self.joint_origins_in_body
-        )
+        points[:-1] = translations + np.einsum("nij,nj->ni", rotations, self.joint_origins_in_body)
         points[-1] = translations[-1] + rotations[-1] @ self.tip_in_body
         axes = np.einsum("nij,nj->ni", rotations, self.joint_axes_in_body)
         return points, axes
@@ -200,13 +198,9 @@ def arm_kinematics(
     origins, axes = [], []
     for joint in ordered:
         body = joint.child_body()
-        X_BM = plant.CalcRelativeTransform(
-            context, body.body_frame(), joint.frame_on_child()
-        )
+        X_BM = plant.CalcRelativeTransform(context, body.body_frame(), joint.frame_on_child())
         axis_M = (
-            joint.revolute_axis()
-            if isinstance(joint, RevoluteJoint)
-            else joint.translation_axis()
+            joint.revolute_axis() if isinstance(joint, RevoluteJoint) else joint.translation_axis()
         )
         origins.append(X_BM.translation())
         axes.append(X_BM.rotation().matrix() @ axis_M)
@@ -230,9 +224,7 @@ def arm_kinematics(
 def _frame(plant, instance, name: str, source: str) -> Frame:
     if plant.HasFrameNamed(name, instance):
         return plant.GetFrameByName(name, instance)
-    names = sorted(
-        plant.get_frame(i).name() for i in plant.GetFrameIndices(instance)
-    )
+    names = sorted(plant.get_frame(i).name() for i in plant.GetFrameIndices(instance))
     raise InvalidFrameError(
         f"{source} has no frame named {name!r}; its frames are: {', '.join(names)}"
     )
@@ -247,10 +239,8 @@ def _order_chain(plant, joints, source: str) -> list:
     world = plant.world_body()
     by_parent_group: dict = {}
     for joint in joints:
-        by_parent_group.setdefault(frozenset(_welded(plant, joint.parent_body())), []).append(
-            joint
-        )
-    for group, children in by_parent_group.items():
+        by_parent_group.setdefault(frozenset(_welded(plant, joint.parent_body())), []).append(joint)
+    for children in by_parent_group.values():
         if len(children) > 1:
             raise InvalidModelError(
                 f"{source} is not a serial chain: joints "
@@ -279,10 +269,12 @@ def _instance_indices(plant, instance, ordered) -> tuple[np.ndarray, np.ndarray]
         marker_v[joint.velocity_start()] = i + 1
     local_q = plant.GetPositionsFromArray(instance, marker_q)
     local_v = plant.GetVelocitiesFromArray(instance, marker_v)
-    position_indices = np.array([int(np.flatnonzero(local_q == i + 1)[0]) for i in range(len(ordered))])
-    velocity_indices = np.array([int(np.flatnonzero(local_v == i + 1)[0]) for i in range(len(ordered))])
+    position_indices = np.array(
+        [int(np.flatnonzero(local_q == i + 1)[0]) for i in range(len(ordered))]
+    )
+    velocity_indices = np.array(
+        [int(np.flatnonzero(local_v == i + 1)[0]) for i in range(len(ordered))]
+    )
     if len(local_q) != len(ordered) or len(local_v) != len(ordered):
-        raise InvalidModelError(
-            "the arm's model instance has degrees of freedom outside its chain"
-        )
+        raise InvalidModelError("the arm's model instance has degrees of freedom outside its chain")
     return position_indices, velocity_indices

@@ -174,13 +174,12 @@ def build_scenario_diagram(
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.time_step)
     plant.set_name("plant")
     scene_graph.set_name("scene_graph")
-    instance, _ = add_arm(
-        plant, scenario.arm_model, tip_frame=scenario.tip_frame, finalize=False
-    )
+    instance, _ = add_arm(plant, scenario.arm_model, tip_frame=scenario.tip_frame, finalize=False)
     if scenario.payload_mass > 0:
         tip = plant.GetFrameByName(scenario.tip_frame, instance)
         payload = plant.AddRigidBody(
-            "payload", instance,
+            "payload",
+            instance,
             SpatialInertia.SolidSphereWithMass(scenario.payload_mass, 0.03),
         )
         plant.WeldFrames(tip, payload.body_frame(), RigidTransform())
@@ -197,18 +196,23 @@ def build_scenario_diagram(
     obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(specs))
     geometry = builder.AddNamedSystem(
         "obstacle_geometry",
-        ObstacleGeometry(scene_graph, [s.physical_radius for s in specs], [s.soi_radius for s in specs]),
+        ObstacleGeometry(
+            scene_graph, [s.physical_radius for s in specs], [s.soi_radius for s in specs]
+        ),
     )
     builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())
     builder.Connect(
-        geometry.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(geometry.source_id)
+        geometry.get_geometry_pose_output_port(),
+        scene_graph.get_source_pose_port(geometry.source_id),
     )
 
     start = _tip_position(arm, scenario.initial_positions)
     trajectory = builder.AddNamedSystem(
         "ee_trajectory",
         MinimumJerkTrajectorySource(
-            np.vstack([start, scenario.waypoints]), scenario.durations, start_time=scenario.start_delay
+            np.vstack([start, scenario.waypoints]),
+            scenario.durations,
+            start_time=scenario.start_delay,
         ),
     )
     state_port = plant.get_state_output_port(instance)
@@ -234,7 +238,9 @@ def build_scenario_diagram(
         for body_index in plant.GetBodyIndices(instance)
         for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
     ]
-    monitor = builder.AddNamedSystem("clearance_monitor", ClearanceMonitor(arm_geometry, len(specs)))
+    monitor = builder.AddNamedSystem(
+        "clearance_monitor", ClearanceMonitor(arm_geometry, len(specs))
+    )
     builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
     builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
 
@@ -266,8 +272,16 @@ def build_scenario_diagram(
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name}_{controller}")
     return ScenarioDiagram(
-        diagram, plant, scene_graph, arm, ctrl, obstacles, trajectory, loggers,
-        scenario, controller,
+        diagram,
+        plant,
+        scene_graph,
+        arm,
+        ctrl,
+        obstacles,
+        trajectory,
+        loggers,
+        scenario,
+        controller,
     )
 
 

@@ -138,11 +138,10 @@ def _typed_fields(cls, data, where: str) -> dict:
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(known))
     if unknown:
-        raise ScenarioError(
-            f"{where}: unknown field(s) {unknown}; allowed: {sorted(known)}"
-        )
+        raise ScenarioError(f"{where}: unknown field(s) {unknown}; allowed: {sorted(known)}")
     required = [
-        name for name, f in known.items()
+        name
+        for name, f in known.items()
         if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
     ]
     missing = [name for name in required if name not in data]
@@ -204,7 +203,9 @@ def _check(s: Scenario) -> None:
         if len(w) != 3 or not all(math.isfinite(c) for c in w):
             raise ScenarioError(f"field 'waypoints[{i}]' must be 3 finite numbers; got {w!r}")
     if not all(math.isfinite(c) for c in s.initial_positions):
-        raise ScenarioError(f"field 'initial_positions' must be finite; got {s.initial_positions!r}")
+        raise ScenarioError(
+            f"field 'initial_positions' must be finite; got {s.initial_positions!r}"
+        )
     if s.overload_policy not in OVERLOAD_POLICIES:
         raise ScenarioError(
             f"field 'overload_policy' must be one of {OVERLOAD_POLICIES}; got {s.overload_policy!r}"
@@ -212,9 +213,13 @@ def _check(s: Scenario) -> None:
     for i, o in enumerate(s.obstacles):
         where = f"obstacles[{i}]"
         if len(o.center) != 3 or not all(math.isfinite(c) for c in o.center):
-            raise ScenarioError(f"field '{where}.center' must be 3 finite numbers; got {o.center!r}")
+            raise ScenarioError(
+                f"field '{where}.center' must be 3 finite numbers; got {o.center!r}"
+            )
         if len(o.velocity) != 3 or not all(math.isfinite(c) for c in o.velocity):
-            raise ScenarioError(f"field '{where}.velocity' must be 3 finite numbers; got {o.velocity!r}")
+            raise ScenarioError(
+                f"field '{where}.velocity' must be 3 finite numbers; got {o.velocity!r}"
+            )
         positive(f"{where}.radius", o.radius)
         positive(f"{where}.soi_radius", o.soi_radius)
         if o.radius > o.soi_radius:

@@ -1,0 +1,24 @@
+"""Drake LeafSystems wrapping the core."""
+
+from oac_drake.systems.adaptive_controller import (
+    AdaptiveConfigurationController,
+    AdaptiveControllerConfig,
+)
+from oac_drake.systems.clearance_monitor import ClearanceMonitor
+from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+from oac_drake.systems.obstacle_geometry import ObstacleGeometry
+from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
+
+__all__ = [
+    "AdaptiveConfigurationController",
+    "AdaptiveControllerConfig",
+    "ClearanceMonitor",
+    "ControllerStatus",
+    "MinimumJerkTrajectorySource",
+    "ObstacleConstraintSystem",
+    "ObstacleGeometry",
+    "ObstacleSource",
+    "ObstacleSpec",
+]

@@ -45,19 +45,30 @@ class AdaptiveControllerConfig:
     task_dimension: int = 3
     task: AdaptiveGains = field(
         default_factory=lambda: AdaptiveGains(
-            kp0=10000.0, kv0=400.0, k=(4.0e4, 0.0, 0.0, 0.0, 0.0, 2.0e3),
-            h=(0.0,) * 6, wp=1.0, wv=0.05,
+            kp0=10000.0,
+            kv0=400.0,
+            k=(4.0e4, 0.0, 0.0, 0.0, 0.0, 2.0e3),
+            h=(0.0,) * 6,
+            wp=1.0,
+            wv=0.05,
         )
     )
     posture: AdaptiveGains = field(
         default_factory=lambda: AdaptiveGains(
-            kp0=(4.0, 20.0, 20.0, 60.0), kv0=(0.4, 1.5, 1.5, 8.0),
-            k=(400.0, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.05,
+            kp0=(4.0, 20.0, 20.0, 60.0),
+            kv0=(0.4, 1.5, 1.5, 8.0),
+            k=(400.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            wp=1.0,
+            wv=0.05,
         )
     )
     constraint: AdaptiveGains = field(
         default_factory=lambda: AdaptiveGains(
-            kp0=40000.0, kv0=2000.0, k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.02,
+            kp0=40000.0,
+            kv0=2000.0,
+            k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0),
+            wp=1.0,
+            wv=0.02,
         )
     )
     posture_joints: tuple[int, ...] | None = None
@@ -148,12 +159,13 @@ class AdaptiveConfigurationController(LeafSystem):
             raise InvalidInputError(f"period must be > 0; got {config.period}")
         r = n - m
         posture = config.posture_joints or default_posture_joints(n, m)
-        if len(posture) != r or sorted(set(posture)) != sorted(posture) or not all(
-            0 <= j < n for j in posture
+        if (
+            len(posture) != r
+            or sorted(set(posture)) != sorted(posture)
+            or not all(0 <= j < n for j in posture)
         ):
             raise InvalidInputError(
-                f"posture_joints must list {r} distinct joint indices in [0, {n}); "
-                f"got {posture}"
+                f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
             )
         self._arm, self._config = arm, config
         self._n, self._m, self._r = n, m, r
@@ -208,19 +220,27 @@ class AdaptiveConfigurationController(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         state_ticket = {self.discrete_state_ticket(self._state_index)}
         self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation", BasicVector(n), self._output("torque", self._actuation_index),
+            "actuation",
+            BasicVector(n),
+            self._output("torque", self._actuation_index),
             prerequisites_of_calc=state_ticket,
         )
         self._error_port = self.DeclareVectorOutputPort(
-            "configuration_error", BasicVector(n), self._output("error"),
+            "configuration_error",
+            BasicVector(n),
+            self._output("error"),
             prerequisites_of_calc=state_ticket,
         )
         self._gains_port = self.DeclareVectorOutputPort(
-            "adaptive_gains", BasicVector(3 * n), self._output("gains"),
+            "adaptive_gains",
+            BasicVector(3 * n),
+            self._output("gains"),
             prerequisites_of_calc=state_ticket,
         )
         self._status_port = self.DeclareVectorOutputPort(
-            "status", BasicVector(2), self._output("status"),
+            "status",
+            BasicVector(2),
+            self._output("status"),
             prerequisites_of_calc=state_ticket,
         )
 
@@ -306,7 +326,8 @@ class AdaptiveConfigurationController(LeafSystem):
         elif not latched and active.aborted:
             _log.warning(
                 "%d constraints active with only r = %d rows: task aborted, holding the arm",
-                active.count, r,
+                active.count,
+                r,
             )
             self._latch(x, q, ControllerStatus.ABORTED)
             latched = True
@@ -317,7 +338,7 @@ class AdaptiveConfigurationController(LeafSystem):
 
         # Kinematics of the end effector (one pass of the plant's poses).
         arm = self._arm
-        arm.plant.SetPositions(self._context, arm.model_instance, state[: n])
+        arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
         points, axes = arm.chain_points(self._context)
         tip = points[-1:]
         J_e = point_jacobians(tip, np.array([n - 1]), points[:-1], axes, arm.prismatic)[0]

@@ -37,9 +37,7 @@ class ClearanceMonitor(LeafSystem):
         self._ids = set(arm_geometry_ids)
         self._k = num_obstacles
         self._max_distance = max_distance
-        self._query_port = self.DeclareAbstractInputPort(
-            "query_object", Value[QueryObject]()
-        )
+        self._query_port = self.DeclareAbstractInputPort("query_object", Value[QueryObject]())
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
         )

@@ -76,18 +76,14 @@ class ObstacleConstraintSystem(LeafSystem):
         self._max_rows = r
         self._policy = check_policy(overload_policy)
         if not np.isfinite(influence_distance):
-            raise InvalidInputError(
-                f"influence_distance must be finite; got {influence_distance}"
-            )
+            raise InvalidInputError(f"influence_distance must be finite; got {influence_distance}")
         self._influence = float(influence_distance)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._column_order = (
-            None
-            if np.array_equal(arm.velocity_indices, np.arange(n))
-            else arm.velocity_indices
+            None if np.array_equal(arm.velocity_indices, np.arange(n)) else arm.velocity_indices
         )
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._obstacles_port = self.DeclareAbstractInputPort(
@@ -96,8 +92,10 @@ class ObstacleConstraintSystem(LeafSystem):
         self._evaluation = self.DeclareCacheEntry(
             "constraint_evaluation",
             ValueProducer(allocate=lambda: Value[object](None), calc=self._calc_evaluation),
-            {self.input_port_ticket(self._state_port.get_index()),
-             self.input_port_ticket(self._obstacles_port.get_index())},
+            {
+                self.input_port_ticket(self._state_port.get_index()),
+                self.input_port_ticket(self._obstacles_port.get_index()),
+            },
         )
         evaluation_ticket = {self.cache_entry_ticket(self._evaluation.cache_index())}
         self._values_port = self.DeclareAbstractOutputPort(

@@ -59,10 +59,20 @@ class ObstacleSource(LeafSystem):
     def __init__(self, obstacles: Sequence[ObstacleSpec]):
         super().__init__()
         k = len(obstacles)
-        self._centers = as_array([o.center for o in obstacles], "obstacle center", (k, 3)) if k else np.zeros((0, 3))
-        self._velocities = as_array([o.velocity for o in obstacles], "obstacle velocity", (k, 3)) if k else np.zeros((0, 3))
+        self._centers = (
+            as_array([o.center for o in obstacles], "obstacle center", (k, 3))
+            if k
+            else np.zeros((0, 3))
+        )
+        self._velocities = (
+            as_array([o.velocity for o in obstacles], "obstacle velocity", (k, 3))
+            if k
+            else np.zeros((0, 3))
+        )
         self._soi = as_positive([o.soi_radius for o in obstacles], "obstacle soi_radius", (k,))
-        physical = [o.soi_radius if o.physical_radius is None else o.physical_radius for o in obstacles]
+        physical = [
+            o.soi_radius if o.physical_radius is None else o.physical_radius for o in obstacles
+        ]
         self._physical = as_positive(physical, "obstacle physical_radius", (k,))
         self._appear = np.array([o.appear_time for o in obstacles], dtype=float)
         self._vanish = np.array([o.vanish_time for o in obstacles], dtype=float)
@@ -80,11 +90,15 @@ class ObstacleSource(LeafSystem):
             self._centers, self._velocities, self._soi, self._physical, self._ids
         )
         self._obstacles_port = self.DeclareAbstractOutputPort(
-            "obstacles", lambda: Value[object](self._initial), self._calc_obstacles,
+            "obstacles",
+            lambda: Value[object](self._initial),
+            self._calc_obstacles,
             prerequisites_of_calc={self.time_ticket()},
         )
         self._centers_port = self.DeclareVectorOutputPort(
-            "centers", BasicVector(3 * k), self._calc_centers,
+            "centers",
+            BasicVector(3 * k),
+            self._calc_centers,
             prerequisites_of_calc={self.time_ticket()},
         )
 
