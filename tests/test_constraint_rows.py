@@ -91,7 +91,7 @@ def test_jacobian_rows_match_finite_differences_through_plant(shipped_arm, arm_c
     plant, _, arm = shipped_arm
     rng = np.random.default_rng({"beside": 11, "beyond_end": 12, "before_start": 13}[kind])
     checked = 0
-    for q in _configurations(arm, 6, seed=checked + len(kind)):
+    for q in _configurations(arm, 6, seed=len(kind)):
         X, axes = _chain(plant, arm, arm_context, q)
         for link in range(arm.num_joints):
             center = _obstacle_near(X, link, kind, rng)
@@ -168,7 +168,7 @@ def test_error_rate_matches_time_derivative_with_moving_obstacle(
             radius = 0.3
             _, rows = _pair_rows(X, axes, center0, w, radius, link, v)
 
-            def minus_g(t, q0=q0, v=v, center0=center0, w=w, link=link):
+            def minus_g(t, q0=q0, v=v, center0=center0, w=w, link=link, radius=radius):
                 return -_g(plant, arm, arm_context, q0 + v * t, center0 + w * t, radius, link)
 
             expected = (minus_g(FD_STEP) - minus_g(-FD_STEP)) / (2 * FD_STEP)

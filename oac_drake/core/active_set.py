@@ -69,6 +69,8 @@ def select_active(
             also selects pairs approaching the SOI (the QP controller's barrier
             rows), a negative one only pairs that are deep inside.
     """
+    if max_rows < 0:
+        raise InvalidInputError(f"max_rows must be >= 0; got {max_rows}")
     n = g.shape[0]
     inside = g < influence_distance
     if n > 1:

@@ -149,7 +149,7 @@ def add_arm(
     if base_frame is not None:
         frame = _frame(plant, instance, base_frame, source)
     else:
-        frame = plant.get_body(plant.GetBodyIndices(instance)[0]).body_frame()
+        frame = _root_body(plant, instance, source).body_frame()
     plant.WeldFrames(plant.world_frame(), frame, X_WBase or RigidTransform())
     _frame(plant, instance, tip_frame, source)
     if not finalize:
@@ -228,6 +228,19 @@ def _frame(plant, instance, name: str, source: str) -> Frame:
     raise InvalidFrameError(
         f"{source} has no frame named {name!r}; its frames are: {', '.join(names)}"
     )
+
+
+def _root_body(plant, instance, source: str):
+    """The one body of ``instance`` that no joint of the instance moves."""
+    children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(instance)}
+    roots = [b for b in plant.GetBodyIndices(instance) if b not in children]
+    if len(roots) != 1:
+        names = [plant.get_body(b).name() for b in roots]
+        raise InvalidModelError(
+            f"{source} must have one root body to weld; found {names or 'none'} "
+            "(pass base_frame= to choose)"
+        )
+    return plant.get_body(roots[0])
 
 
 def _welded(plant, body) -> set:

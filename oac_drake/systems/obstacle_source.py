@@ -45,7 +45,7 @@ class ObstacleSource(LeafSystem):
         - obstacles
         - centers
 
-    Obstacle j sits at ``center_j + velocity_j * (t - appear_time_j)`` while
+    Obstacle j sits at ``center_j + velocity_j * (t - max(appear_time_j, 0))`` while
     ``appear_time_j <= t < vanish_time_j``, and is absent otherwise, so
     obstacles may appear and disappear during a run. Ids are the index in the
     list given at construction.
@@ -76,6 +76,8 @@ class ObstacleSource(LeafSystem):
         self._physical = as_positive(physical, "obstacle physical_radius", (k,))
         self._appear = np.array([o.appear_time for o in obstacles], dtype=float)
         self._vanish = np.array([o.vanish_time for o in obstacles], dtype=float)
+        if np.isnan(self._appear).any() or np.isnan(self._vanish).any():
+            raise InvalidInputError("obstacle appear_time and vanish_time must not be NaN")
         if np.any(self._vanish <= self._appear):
             j = int(np.argmax(self._vanish <= self._appear))
             raise InvalidInputError(

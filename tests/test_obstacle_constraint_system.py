@@ -1,0 +1,282 @@
+"""ObstacleConstraintSystem in a diagram with the shipped arm, against the core."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
+from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.diagrams.arm import add_arm, arm_kinematics
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+
+Q = np.array([0.3, 0.7, -0.4, -1.1, 0.5, 0.9, -0.2])
+V = np.array([0.2, -0.3, 0.4, 0.5, -0.6, 0.1, 0.7])
+MAX_ROWS = 4
+
+SPECS = [
+    ObstacleSpec(center=(0.25, 0.1, 0.55), soi_radius=0.25, physical_radius=0.1),
+    ObstacleSpec(center=(0.5, 0.0, 0.8), soi_radius=0.3, velocity=(-0.2, 0.1, 0.05)),
+    ObstacleSpec(center=(-0.5, 0.5, 1.2), soi_radius=0.15),
+    ObstacleSpec(center=(0.1, 0.3, 0.9), soi_radius=0.2, appear_time=0.5, vanish_time=2.0),
+]
+
+
+def _build(policy="closest", max_rows=MAX_ROWS, **kwargs):
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.001)
+    instance, none = add_arm(plant, finalize=False)
+    assert none is None
+    plant.Finalize()
+    arm = arm_kinematics(plant, instance)
+    source = builder.AddSystem(ObstacleSource(SPECS))
+    system = builder.AddSystem(
+        ObstacleConstraintSystem(arm, max_rows=max_rows, overload_policy=policy, **kwargs)
+    )
+    builder.Connect(source.get_obstacles_output_port(), system.get_obstacles_input_port())
+    builder.Connect(plant.get_state_output_port(instance), system.get_state_input_port())
+    diagram = builder.Build()
+    return diagram, plant, instance, arm, source, system
+
+
+@pytest.fixture(scope="module")
+def built():
+    return _build()
+
+
+def _outputs(system, context):
+    values = system.get_constraint_values_output_port().Eval(context)
+    active = system.get_active_constraints_output_port().Eval(context)
+    clearance = system.get_min_clearance_output_port().Eval(context)
+    return np.asarray(values), active, float(clearance[0])
+
+
+def _direct(arm, plant_context, v, obstacles, policy="closest", max_rows=MAX_ROWS):
+    X, axes = arm.chain_points(plant_context)
+    return evaluate_constraints(X, axes, v, obstacles, max_rows, policy)
+
+
+def _assert_same_active(active, expected):
+    assert isinstance(active, ActiveConstraints)
+    for name in ("error", "error_rate", "jacobian", "g", "points", "normals"):
+        np.testing.assert_allclose(
+            getattr(active, name), getattr(expected, name), rtol=0, atol=1e-12, err_msg=name
+        )
+    np.testing.assert_array_equal(active.links, expected.links)
+    np.testing.assert_array_equal(active.obstacle_ids, expected.obstacle_ids)
+    assert (active.count, active.overloaded, active.aborted) == (
+        expected.count, expected.overloaded, expected.aborted
+    )
+
+
+@pytest.mark.parametrize("time", [0.0, 0.7, 1.3, 2.5])
+def test_outputs_agree_with_core_in_diagram(built, time):
+    diagram, plant, instance, arm, source, system = built
+    context = diagram.CreateDefaultContext()
+    context.SetTime(time)
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, instance, Q)
+    plant.SetVelocities(plant_context, instance, V)
+    system_context = system.GetMyContextFromRoot(context)
+    values, active, clearance = _outputs(system, system_context)
+
+    obstacles = source.obstacles_at(time)
+    expected = _direct(arm, plant_context, V, obstacles)
+    assert values.shape == (7, obstacles.count)
+    np.testing.assert_allclose(values, expected.g, rtol=0, atol=1e-12)
+    _assert_same_active(active, expected.active)
+    np.testing.assert_allclose(clearance, expected.g.min(), rtol=0, atol=1e-12)
+    # the state is non-trivial: some pairs are active and the arm moves
+    assert active.count >= 1
+    assert np.any(active.error_rate != 0.0)
+
+
+def test_obstacles_appear_and_vanish_in_diagram(built):
+    diagram, plant, instance, arm, source, system = built
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), instance, Q)
+    system_context = system.GetMyContextFromRoot(context)
+    shapes = {}
+    for time in (0.0, 0.5, 1.9, 2.0):
+        context.SetTime(time)
+        shapes[time] = _outputs(system, system_context)[0].shape
+    assert shapes == {0.0: (7, 3), 0.5: (7, 4), 1.9: (7, 4), 2.0: (7, 3)}
+
+
+def test_moving_obstacle_error_rate_is_time_derivative_through_diagram(built):
+    diagram, plant, instance, arm, source, system = built
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    system_context = system.GetMyContextFromRoot(context)
+    t0, h = 0.2, 1e-6
+
+    def evaluate(t):
+        context.SetTime(t)
+        plant.SetPositions(plant_context, instance, Q + V * (t - t0))
+        plant.SetVelocities(plant_context, instance, V)
+        values, active, _ = _outputs(system, system_context)
+        return values.copy(), active
+
+    plus, _ = evaluate(t0 + h)
+    minus, _ = evaluate(t0 - h)
+    _, active = evaluate(t0)
+    assert 1 in active.obstacle_ids.tolist()  # the moving obstacle has an active row
+    present = source.obstacles_at(t0).ids.tolist()
+    for row in range(len(active.g)):
+        link = int(active.links[row])
+        column = present.index(int(active.obstacle_ids[row]))
+        expected = -(plus[link, column] - minus[link, column]) / (2 * h)
+        np.testing.assert_allclose(active.error_rate[row], expected, rtol=0, atol=1e-6)
+
+
+def _standalone(system, q=Q, v=V):
+    context = system.CreateDefaultContext()
+    system.get_state_input_port().FixValue(context, np.concatenate([q, v]))
+    return context
+
+
+def test_obstacle_velocity_enters_error_rate(built):
+    _, plant, instance, arm, _, system = built
+    context = _standalone(system)
+    centers = np.array([[0.25, 0.1, 0.55], [0.5, 0.0, 0.8]])
+    w = np.array([[0.0, 0.0, 0.0], [-0.4, 0.3, 0.2]])
+    port = system.get_obstacles_input_port()
+    port.FixValue(context, ObstacleSet(centers, soi_radii=0.3))
+    still = system.get_active_constraints_output_port().Eval(context)
+    port.FixValue(context, ObstacleSet(centers, velocities=w, soi_radii=0.3))
+    moving = system.get_active_constraints_output_port().Eval(context)
+    np.testing.assert_array_equal(still.links, moving.links)
+    np.testing.assert_array_equal(still.obstacle_ids, moving.obstacle_ids)
+    assert 1 in moving.obstacle_ids.tolist()
+    expected = still.error_rate + np.einsum("cd,cd->c", moving.normals, w[moving.obstacle_ids])
+    np.testing.assert_allclose(moving.error_rate, expected, rtol=0, atol=1e-12)
+    assert not np.allclose(moving.error_rate, still.error_rate)
+    np.testing.assert_allclose(moving.jacobian, still.jacobian, atol=0)
+
+
+def test_obstacles_added_and_removed_between_evaluations(built):
+    _, plant, instance, arm, _, system = built
+    context = _standalone(system)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, instance, Q)
+    port = system.get_obstacles_input_port()
+    sets = [
+        ObstacleSet(np.array([[0.25, 0.1, 0.55]]), soi_radii=0.25, ids=[5]),
+        ObstacleSet(
+            np.array([[0.25, 0.1, 0.55], [0.5, 0.0, 0.8], [0.1, 0.3, 0.9]]),
+            soi_radii=np.array([0.25, 0.3, 0.2]),
+            ids=[5, 9, 2],
+        ),
+        ObstacleSet(np.array([[0.5, 0.0, 0.8]]), soi_radii=0.3, ids=[9]),
+        ObstacleSet.empty(),
+        ObstacleSet(np.array([[0.1, 0.3, 0.9]]), soi_radii=0.2, ids=[2]),
+    ]
+    for obstacles in sets:
+        port.FixValue(context, obstacles)
+        values, active, clearance = _outputs(system, context)
+        expected = _direct(arm, plant_context, V, obstacles)
+        assert values.shape == (7, obstacles.count)
+        np.testing.assert_allclose(values, expected.g, rtol=0, atol=1e-12)
+        _assert_same_active(active, expected.active)
+        assert set(active.obstacle_ids.tolist()) <= set(obstacles.ids.tolist())
+        if obstacles.count:
+            np.testing.assert_allclose(clearance, expected.g.min(), atol=1e-12)
+        else:
+            assert clearance == np.inf
+
+
+def test_state_changes_are_followed(built):
+    _, plant, instance, arm, _, system = built
+    context = _standalone(system)
+    obstacles = ObstacleSet(np.array([[0.25, 0.1, 0.55], [0.5, 0.0, 0.8]]), soi_radii=0.3)
+    system.get_obstacles_input_port().FixValue(context, obstacles)
+    plant_context = plant.CreateDefaultContext()
+    for q, v in [(Q, V), (np.zeros(7), np.ones(7)), (-Q, 2 * V)]:
+        system.get_state_input_port().FixValue(context, np.concatenate([q, v]))
+        plant.SetPositions(plant_context, instance, q)
+        values, active, _ = _outputs(system, context)
+        expected = _direct(arm, plant_context, v, obstacles)
+        np.testing.assert_allclose(values, expected.g, rtol=0, atol=1e-12)
+        _assert_same_active(active, expected.active)
+
+
+def test_no_obstacles_gives_infinite_clearance_and_no_rows(built):
+    _, _, _, _, _, system = built
+    context = _standalone(system)
+    system.get_obstacles_input_port().FixValue(context, ObstacleSet.empty())
+    values, active, clearance = _outputs(system, context)
+    assert values.shape == (7, 0)
+    assert clearance == np.inf
+    assert active.count == 0 and not active.overloaded and not active.aborted
+    assert active.jacobian.shape == (0, 7)
+    assert active.error.shape == (0,) and active.error_rate.shape == (0,)
+
+
+@pytest.mark.parametrize("policy", ["abort", "closest"])
+def test_overload_is_reported_and_capped(built, policy):
+    _, plant, instance, arm, _, _ = built
+    system = ObstacleConstraintSystem(arm, max_rows=1, overload_policy=policy)
+    assert system.max_rows == 1 and system.overload_policy == policy
+    context = _standalone(system)
+    obstacles = ObstacleSet(
+        np.array([[0.25, 0.1, 0.55], [0.5, 0.0, 0.8]]), soi_radii=0.4, ids=[3, 4]
+    )
+    system.get_obstacles_input_port().FixValue(context, obstacles)
+    _, active, _ = _outputs(system, context)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, instance, Q)
+    expected = _direct(arm, plant_context, V, obstacles, policy=policy, max_rows=1)
+    _assert_same_active(active, expected.active)
+    assert active.count > 1 and active.overloaded
+    assert active.aborted == (policy == "abort")
+    assert len(active.g) == 1
+    assert active.g[0] == expected.g[expected.active_set.links, expected.active_set.obstacles][0]
+
+
+def test_default_max_rows_is_n_minus_task_dimension(built):
+    arm = built[3]
+    assert ObstacleConstraintSystem(arm).max_rows == 4
+    assert ObstacleConstraintSystem(arm, task_dimension=6).max_rows == 1
+    assert ObstacleConstraintSystem(arm).overload_policy == "abort"
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"overload_policy": "bogus"},
+        {"max_rows": -1},
+        {"task_dimension": 8},
+        {"influence_distance": float("nan")},
+        {"influence_distance": float("inf")},
+    ],
+)
+def test_invalid_arguments_raise(built, kwargs):
+    arm = built[3]
+    with pytest.raises(InvalidInputError):
+        ObstacleConstraintSystem(arm, **kwargs)
+
+
+def test_invalid_policy_message_lists_policies(built):
+    with pytest.raises(InvalidInputError, match="closest"):
+        ObstacleConstraintSystem(built[3], overload_policy="nearest")
+
+
+def test_positive_influence_distance_reports_approaching_pairs(built):
+    _, _, _, arm, _, _ = built
+    obstacles = ObstacleSet(np.array([[0.5, 0.0, 0.8]]), soi_radii=0.05)
+    strict = ObstacleConstraintSystem(arm, max_rows=4)
+    wide = ObstacleConstraintSystem(arm, max_rows=4, influence_distance=1.0)
+    results = []
+    for system in (strict, wide):
+        context = _standalone(system)
+        system.get_obstacles_input_port().FixValue(context, obstacles)
+        results.append(_outputs(system, context))
+    (values, strict_active, _), (_, wide_active, _) = results
+    assert values.min() > 0.0  # nothing inside the SOI
+    assert strict_active.count == 0
+    assert wide_active.count >= 1
+    assert np.all(wide_active.g < 1.0)

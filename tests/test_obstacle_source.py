@@ -1,0 +1,108 @@
+"""ObstacleSource: constant-velocity motion and appear/vanish time windows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+
+SPECS = [
+    ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2),
+    ObstacleSpec(center=(0.0, 0.4, 0.8), soi_radius=0.3, physical_radius=0.1,
+                 velocity=(0.1, -0.2, 0.05)),
+    ObstacleSpec(center=(-0.3, 0.2, 1.0), soi_radius=0.15, velocity=(0.0, 0.0, -0.4),
+                 appear_time=1.0, vanish_time=3.0),
+    ObstacleSpec(center=(0.2, -0.5, 0.3), soi_radius=0.1, vanish_time=2.0),
+]
+
+
+def _port_value(source, time):
+    context = source.CreateDefaultContext()
+    context.SetTime(time)
+    obstacles = source.get_obstacles_output_port().Eval(context)
+    centers = np.asarray(source.get_centers_output_port().Eval(context))
+    return obstacles, centers
+
+
+@pytest.mark.parametrize("time", [0.0, 0.25, 1.0, 1.5, 2.0, 2.999, 3.0, 10.0])
+def test_constant_velocity_and_time_windows(time):
+    source = ObstacleSource(SPECS)
+    assert source.num_obstacles == 4
+    obstacles, centers = _port_value(source, time)
+    assert isinstance(obstacles, ObstacleSet)
+
+    expected_centers = np.array(
+        [
+            [0.5, 0.0, 0.5],
+            np.array([0.0, 0.4, 0.8]) + np.array([0.1, -0.2, 0.05]) * time,
+            np.array([-0.3, 0.2, 1.0]) + np.array([0.0, 0.0, -0.4]) * max(time - 1.0, 0.0),
+            [0.2, -0.5, 0.3],
+        ]
+    )
+    np.testing.assert_allclose(centers, expected_centers.ravel(), atol=1e-15)
+    np.testing.assert_allclose(source.centers_at(time), expected_centers, atol=1e-15)
+
+    present = [True, True, 1.0 <= time < 3.0, time < 2.0]
+    np.testing.assert_array_equal(source.present_at(time), present)
+    ids = [j for j in range(4) if present[j]]
+    np.testing.assert_array_equal(obstacles.ids, ids)
+    np.testing.assert_allclose(obstacles.centers, expected_centers[ids], atol=1e-15)
+    all_velocities = np.array([s.velocity for s in SPECS], dtype=float)
+    np.testing.assert_allclose(obstacles.velocities, all_velocities[ids])
+    np.testing.assert_allclose(obstacles.soi_radii, [SPECS[j].soi_radius for j in ids])
+    physical = [0.2, 0.1, 0.15, 0.1]
+    np.testing.assert_allclose(obstacles.physical_radii, [physical[j] for j in ids])
+
+
+def test_velocity_is_consistent_with_motion():
+    source = ObstacleSource(SPECS)
+    h = 1e-3
+    for time in (0.3, 1.7, 2.5):
+        obstacles = source.obstacles_at(time)
+        rate = (source.centers_at(time + h) - source.centers_at(time - h)) / (2 * h)
+        for row, j in enumerate(obstacles.ids):
+            np.testing.assert_allclose(obstacles.velocities[row], rate[j], atol=1e-9)
+
+
+def test_static_obstacles_are_constant():
+    source = ObstacleSource([ObstacleSpec(center=(1, 2, 3), soi_radius=0.5)])
+    for time in (0.0, 5.0, 1e3):
+        obstacles, centers = _port_value(source, time)
+        np.testing.assert_array_equal(obstacles.centers, [[1, 2, 3]])
+        np.testing.assert_array_equal(obstacles.velocities, np.zeros((1, 3)))
+        np.testing.assert_array_equal(centers, [1, 2, 3])
+
+
+def test_no_obstacles():
+    source = ObstacleSource([])
+    obstacles, centers = _port_value(source, 1.0)
+    assert obstacles.count == 0
+    assert centers.shape == (0,)
+
+
+@pytest.mark.parametrize(("appear", "vanish"), [(1.0, 1.0), (2.0, 1.0), (0.0, 0.0), (0.0, -1.0)])
+def test_vanish_not_after_appear_raises(appear, vanish):
+    spec = ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, appear_time=appear, vanish_time=vanish)
+    with pytest.raises(InvalidInputError, match="vanish_time"):
+        ObstacleSource([SPECS[0], spec])
+
+
+@pytest.mark.parametrize(
+    ("spec", "field"),
+    [
+        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.0), "soi_radius"),
+        (ObstacleSpec(center=(0, 0, 1), soi_radius=-0.2), "soi_radius"),
+        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, physical_radius=-0.1),
+         "physical_radius"),
+        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, physical_radius=0.3), "physical"),
+        (ObstacleSpec(center=(0, np.nan, 1), soi_radius=0.2), "center"),
+        (ObstacleSpec(center=(0, 0), soi_radius=0.2), "center"),
+        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, velocity=(np.inf, 0, 0)), "velocity"),
+    ],
+)
+def test_invalid_specs_raise(spec, field):
+    with pytest.raises(InvalidInputError, match=field):
+        ObstacleSource([spec])

@@ -1,0 +1,129 @@
+"""ObstacleSet validation and defaults."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.errors import InvalidInputError, OacDrakeError
+
+CENTERS = np.array([[0.5, 0.0, 0.5], [0.0, 0.4, 0.8]])
+
+
+def _make(**overrides):
+    kwargs = {"centers": CENTERS, "soi_radii": np.array([0.2, 0.15])}
+    kwargs.update(overrides)
+    return ObstacleSet(**kwargs)
+
+
+def _raises(field, **overrides):
+    with pytest.raises(InvalidInputError) as info:
+        _make(**overrides)
+    assert isinstance(info.value, ValueError)
+    assert isinstance(info.value, OacDrakeError)
+    assert field in str(info.value), str(info.value)
+    return str(info.value)
+
+
+@pytest.mark.parametrize("soi", [0.0, -0.1, np.array([0.2, 0.0]), np.array([-1.0, 0.2])])
+def test_nonpositive_soi_radius(soi):
+    _raises("soi_radii", soi_radii=soi)
+
+
+@pytest.mark.parametrize("physical", [np.array([0.0, 0.1]), np.array([0.1, -0.05])])
+def test_nonpositive_physical_radius(physical):
+    _raises("physical_radii", physical_radii=physical)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_nonfinite_centres(bad):
+    centers = CENTERS.copy()
+    centers[1, 2] = bad
+    _raises("centers", centers=centers)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_nonfinite_velocities(bad):
+    velocities = np.zeros((2, 3))
+    velocities[0, 1] = bad
+    _raises("velocities", velocities=velocities)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_nonfinite_radii(bad):
+    _raises("soi_radii", soi_radii=np.array([0.2, bad]))
+    _raises("physical_radii", physical_radii=np.array([bad, 0.1]))
+
+
+@pytest.mark.parametrize(
+    ("field", "overrides"),
+    [
+        ("centers", {"centers": np.zeros(3)}),
+        ("centers", {"centers": np.zeros((2, 2))}),
+        ("centers", {"centers": np.zeros((2, 3, 1))}),
+        ("velocities", {"velocities": np.zeros((1, 3))}),
+        ("velocities", {"velocities": np.zeros((2, 2))}),
+        ("soi_radii", {"soi_radii": np.array([0.2, 0.2, 0.2])}),
+        ("soi_radii", {"soi_radii": np.full((2, 1), 0.2)}),
+        ("physical_radii", {"physical_radii": np.array([0.1])}),
+        ("ids", {"ids": np.array([0, 1, 2])}),
+        ("ids", {"ids": np.array([0.0, 1.0])}),
+    ],
+)
+def test_wrong_shapes_or_types(field, overrides):
+    _raises(field, **overrides)
+
+
+def test_physical_radius_larger_than_soi():
+    message = _raises("physical", physical_radii=np.array([0.1, 0.2]))
+    assert "SOI" in message
+    assert "obstacle 1" in message
+
+
+def test_duplicate_ids():
+    message = _raises("ids", ids=np.array([3, 3]))
+    assert "unique" in message
+
+
+def test_defaults_and_broadcast():
+    obstacles = ObstacleSet(CENTERS, soi_radii=0.25)
+    assert obstacles.count == 2
+    np.testing.assert_array_equal(obstacles.velocities, np.zeros((2, 3)))
+    np.testing.assert_array_equal(obstacles.soi_radii, [0.25, 0.25])
+    np.testing.assert_array_equal(obstacles.physical_radii, [0.25, 0.25])
+    np.testing.assert_array_equal(obstacles.ids, [0, 1])
+    assert obstacles.ids.dtype == np.int64
+
+
+def test_physical_equal_to_soi_and_custom_ids_accepted():
+    obstacles = _make(
+        physical_radii=np.array([0.2, 0.1]),
+        velocities=[[0.1, 0, 0], [0, 0, -0.2]],
+        ids=[7, 2],
+    )
+    np.testing.assert_array_equal(obstacles.physical_radii, [0.2, 0.1])
+    np.testing.assert_array_equal(obstacles.ids, [7, 2])
+    np.testing.assert_array_equal(obstacles.velocities[1], [0, 0, -0.2])
+
+
+def test_values_are_copied_and_read_only():
+    centers = CENTERS.copy()
+    obstacles = ObstacleSet(centers, soi_radii=0.2)
+    centers[0, 0] = 99.0
+    assert obstacles.centers[0, 0] == 0.5
+    for array in (
+        obstacles.centers, obstacles.velocities, obstacles.soi_radii,
+        obstacles.physical_radii, obstacles.ids,
+    ):
+        with pytest.raises(ValueError):
+            array[0] = 1
+
+
+def test_empty_set():
+    empty = ObstacleSet.empty()
+    assert empty.count == 0
+    assert empty.centers.shape == (0, 3)
+    assert empty.velocities.shape == (0, 3)
+    assert empty.soi_radii.shape == (0,)
+    assert empty.ids.shape == (0,)
