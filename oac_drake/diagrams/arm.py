@@ -87,6 +87,22 @@ class ArmKinematics:
         """Joint velocity limits (upper) in chain order."""
         return np.array([j.velocity_upper_limits()[0] for j in self.joints])
 
+    def actuation_indices(self) -> np.ndarray:
+        """For each chain joint, its index in the instance's actuation vector.
+
+        Raises:
+            InvalidModelError: a joint of the chain has no actuator.
+        """
+        plant = self.plant
+        joint_to_actuator = {
+            plant.get_joint_actuator(index).joint().index(): position
+            for position, index in enumerate(plant.GetJointActuatorIndices(self.model_instance))
+        }
+        missing = [j.name() for j in self.joints if j.index() not in joint_to_actuator]
+        if missing:
+            raise InvalidModelError(f"joints without an actuator: {missing}")
+        return np.array([joint_to_actuator[j.index()] for j in self.joints])
+
     def effort_limits(self) -> np.ndarray:
         """Actuator effort limits in chain order (inf for unactuated joints)."""
         limits = np.full(self.num_joints, np.inf)

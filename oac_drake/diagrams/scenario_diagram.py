@@ -13,6 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from oac_drake.diagrams.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.diagrams.qp_wiring import add_qp_controller
 from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.adaptive_controller import (
@@ -94,12 +95,7 @@ def _factories() -> dict:
         "adaptive": _add_adaptive,
         "none": lambda wiring: _add_adaptive(wiring, with_constraints=False),
     }
-    try:
-        from oac_drake.diagrams.qp_wiring import add_qp_controller
-    except ImportError:  # the QP controller is optional while it is being built
-        add_qp_controller = None
-    if add_qp_controller is not None:
-        factories["qp"] = add_qp_controller
+    factories["qp"] = add_qp_controller
     return factories
 
 
@@ -163,7 +159,8 @@ def build_scenario_diagram(
         controller: one of :data:`CONTROLLERS`.
         meshcat: a ``pydrake.geometry.Meshcat`` or None.
         controller_options: keyword settings for the controller's factory
-            (for "adaptive"/"none": ``config``, an AdaptiveControllerConfig).
+            (for "adaptive"/"none": ``config``, an AdaptiveControllerConfig;
+            for "qp": ``config``, a QpControllerConfig).
         log_period: logging period; the control period if None.
     """
     if controller not in CONTROLLERS:

@@ -182,7 +182,7 @@ class AdaptiveConfigurationController(LeafSystem):
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
-        self._actuation_index = _actuation_order(arm)
+        self._actuation_index = arm.actuation_indices()
         # ActiveConstraints Jacobians come in the arm's velocity order.
         identity = np.array_equal(arm.velocity_indices, np.arange(n))
         self._chain_columns = None if identity else arm.velocity_indices
@@ -448,15 +448,3 @@ class AdaptiveConfigurationController(LeafSystem):
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
     return arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()
 
-
-def _actuation_order(arm: ArmKinematics) -> np.ndarray:
-    """For each chain joint, its index in the model instance's actuation vector."""
-    plant = arm.plant
-    indices = plant.GetJointActuatorIndices(arm.model_instance)
-    joint_to_actuator = {}
-    for position, index in enumerate(indices):
-        joint_to_actuator[plant.get_joint_actuator(index).joint().index()] = position
-    missing = [j.name() for j in arm.joints if j.index() not in joint_to_actuator]
-    if missing:
-        raise InvalidInputError(f"joints without an actuator: {missing}")
-    return np.array([joint_to_actuator[j.index()] for j in arm.joints])

@@ -1,0 +1,776 @@
+"""A model-based QP controller (OSQP) with second-order barriers on the obstacle constraints."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from pydrake.common.value import Value
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.diagrams.arm import ArmKinematics
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.controller_status import ControllerStatus
+
+_log = logging.getLogger(__name__)
+
+#: Task dimension: the QP tracks the end-effector position.
+TASK_DIMENSION = 3
+# Barrier rows whose Jacobian norm is below this cannot be influenced by the
+# joints at this instant; they are left out of the QP for the step.
+_MIN_ROW_NORM = 1e-9
+# Key of a constraint pair: link * _KEY_STRIDE + obstacle id + 1 (0 = empty slot).
+_KEY_STRIDE = 1_000_003
+
+
+@dataclass(frozen=True)
+class QpControllerConfig:
+    """Settings of :class:`QpObstacleController`.
+
+    Attributes:
+        period: control period [s]; 1 ms by default.
+        task_kp: stiffness of the end-effector task acceleration [1/s^2].
+        task_kd: damping of the end-effector task acceleration [1/s].
+        posture_kp: joint-space stiffness of the null-space posture task
+            [1/s^2] (scalar or per joint, chain order).
+        posture_kd: joint-space damping of the posture task [1/s].
+        posture_reference: joint angles the posture task pulls towards
+            (chain order); the configuration at initialization if None.
+        slack_weight: weight w_s of the task slack ||s||^2 [(s^2/m)^2].
+        posture_weight: weight w_p of the posture term [(s^2/rad)^2]; keep it
+            many orders below ``slack_weight`` so that it only decides the
+            redundant (null-space) motion.
+        regularization: weight of ||qdd||^2, keeps the problem strictly
+            convex in qdd [(s^2/rad)^2].
+        barrier_k0: k0 of the barrier gdd + k1 gdot + k0 g >= 0 [1/s^2].
+        barrier_k1: k1 of the barrier [1/s]. k0 = lambda^2, k1 = 2 lambda
+            makes the barrier a critically damped second-order filter on g.
+        influence_distance: pairs with g below this [m] get a barrier row;
+            the wiring passes it to the ObstacleConstraintSystem.
+        max_obstacle_rows: fixed number of barrier rows of the QP. More pairs
+            than this: the closest are kept and the overload is logged.
+        position_horizon: horizon T_p of the joint position bounds [s]: qdd
+            keeps q + v T_p + qdd T_p^2 / 2 within the position limits.
+        velocity_horizon: horizon T_v of the joint velocity bounds [s]: qdd
+            keeps v + qdd T_v within the velocity limits.
+        position_margin: the position limits are tightened by this [rad].
+        velocity_scale: the velocity limits are scaled by this (<= 1).
+        effort_limits: torque limits (chain order) [N m]; the actuators'
+            effort limits if None.
+        model_joint_damping: include the joints' viscous damping in the
+            inverse dynamics, treated implicitly as in the discrete plant.
+        stop_kd: joint damping of the damped stop after a solver failure or a
+            fault [N m s/rad] (scalar or per joint, chain order).
+        relaxed_tolerance: a step whose task-slack norm exceeds this [m/s^2]
+            counts as relaxed (status RELAXED).
+        eps_abs, eps_rel, max_iter, check_termination, adaptive_rho_interval,
+        rho, scaling: OSQP settings. A fixed ``adaptive_rho_interval`` keeps
+            the solves deterministic (OSQP's default ties it to the measured
+            setup time); ``scaling`` is off because every row is normalized
+            each step (OSQP's Ruiz scaling is computed once, at setup, and
+            made the warm-started solves slower and less reliable).
+    """
+
+    period: float = 0.001
+    task_kp: float = 900.0
+    task_kd: float = 60.0
+    posture_kp: float | tuple = 25.0
+    posture_kd: float | tuple = 10.0
+    posture_reference: tuple[float, ...] | None = None
+    slack_weight: float = 1.0e6
+    posture_weight: float = 1.0e-4
+    regularization: float = 1.0e-8
+    barrier_k0: float = 900.0
+    barrier_k1: float = 60.0
+    influence_distance: float = 0.08
+    max_obstacle_rows: int = 16
+    position_horizon: float = 0.1
+    velocity_horizon: float = 0.02
+    position_margin: float = 0.02
+    velocity_scale: float = 0.95
+    effort_limits: tuple[float, ...] | None = None
+    model_joint_damping: bool = True
+    stop_kd: float | tuple = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
+    relaxed_tolerance: float = 1.0e-6
+    eps_abs: float = 1.0e-5
+    eps_rel: float = 1.0e-5
+    max_iter: int = 4000
+    check_termination: int = 5
+    adaptive_rho_interval: int = 25
+    rho: float = 1.0
+    scaling: int = 0
+
+
+class QpStep(NamedTuple):
+    """What one control step computed (diagnostics, chain order).
+
+    Attributes:
+        time: context time of the step [s].
+        status: the ControllerStatus code reported.
+        osqp_status: OSQP's status value (0 if OSQP did not run).
+        iterations: OSQP iterations.
+        qdd: (n,) joint accelerations of the solution (zeros on failure).
+        slack: (3,) task slack s [m/s^2].
+        torque: (n,) torque output (after clipping) [N m].
+        barrier_jacobian: (c, n) J_c of the barrier rows used.
+        barrier_lower: (c,) lower bounds of J_c qdd.
+        barrier_drift: (c,) estimate of d(J_c)/dt v - d(u^T dX_o)/dt.
+        g: (c,) constraint values of the rows.
+        g_dot: (c,) their rates.
+    """
+
+    time: float
+    status: int
+    osqp_status: int
+    iterations: int
+    qdd: np.ndarray
+    slack: np.ndarray
+    torque: np.ndarray
+    barrier_jacobian: np.ndarray
+    barrier_lower: np.ndarray
+    barrier_drift: np.ndarray
+    g: np.ndarray
+    g_dot: np.ndarray
+
+
+class QpObstacleController(LeafSystem):
+    """Operational-space QP control with second-order barriers on every obstacle pair.
+
+    This controller USES THE MODEL: the arm's mass matrix, bias (Coriolis and
+    centrifugal) and gravity terms and joint damping, from a MultibodyPlant
+    (``arm.plant``, evaluated on a scratch context). It is model-based, unlike
+    the model-free :class:`AdaptiveConfigurationController`, and only as good
+    as that model (a payload missing from the model is not compensated).
+
+    Each control period it solves, with OSQP, a QP in the joint accelerations
+    qdd (n) and a task slack s (3)::
+
+        min  w_s ||s||^2 + w_p ||qdd - a_p||^2 + w_r ||qdd||^2
+        s.t. J_e qdd + Jdot_e v - s = a_task                       (task, equality)
+             J_c,i qdd >= -k1 gdot_i - k0 g_i - drift_i             (every pair i)
+             qdd_min(q, v) <= qdd <= qdd_max(q, v)                   (joint limits)
+             -tau_max <= (M + dt D) qdd + C v - tau_g + D v <= tau_max  (torques)
+
+    with a_task = ddX_d + K_d (dX_d - J_e v) + K_p (X_d - X) and the posture
+    acceleration a_p = K_p,post (q_0 - q) - K_d,post v. The task rows are
+    equalities relaxed only through s (the limit of the weighted task cost
+    ||J_e qdd + Jdot_e v - a_task - s||^2_W as W grows): when obstacle, limit or
+    torque rows make the task infeasible, tracking gives way first (s != 0,
+    status RELAXED); obstacle rows have no slack. The posture term acts in the
+    null space of the task by weighting: w_p / w_s = 1e-10 (defaults), so its
+    pull on the task is a slack of ~1e-8 m/s^2 (~1e-7 while a barrier binds
+    hard), below the RELAXED tolerance of 1e-6: RELAXED marks real conflicts,
+    and the redundant motion is decided by the posture term. With these
+    weights the Hessian P is constant (only the linear cost term changes), so
+    no explicit projector is needed and P is not updated. The torque is
+    tau = (M + dt D) qdd + C v - tau_g + D v, clipped to the effort limits; the
+    dt D term models the implicit joint damping of the discrete plant, so the
+    plant realizes qdd exactly. The loop has the usual one-step delay: the
+    torque computed from the sample at t acts from t + period.
+
+    Barrier rows. g = d_c - r_o and gdot = J_c v - u^T dX_o come from the
+    ``active_constraints`` input, which must list every pair with g below the
+    influence distance, closest first (an ObstacleConstraintSystem with
+    ``influence_distance > 0`` and enough rows). The barrier
+    gdd + k1 gdot + k0 g >= 0 needs gdd = J_c qdd + dJ_c/dt v - d(u^T dX_o)/dt.
+    The drift term is approximated by a backward finite difference over the
+    control step, per pair (matched by link and obstacle id)::
+
+        drift ~ [(J_c(t) - J_c(t - dt)) v(t) - (b(t) - b(t - dt))] / dt,
+        b = J_c v - gdot = u^T dX_o,
+
+    which includes the curvature of the distance, the sliding of the critical
+    point along its link, the rotation of u and the obstacle's acceleration; it
+    is first-order accurate (error O(dt) times the rate of change of the drift).
+    A pair seen for the first time (or after a gap) gets drift 0 for that step.
+    Rows with a zero Jacobian (uncontrollable at that instant) are skipped.
+
+    End-effector drift Jdot_e v is exact: Drake's bias acceleration of the tip
+    (CalcBiasTranslationalAcceleration).
+
+    Joint limits: qdd keeps q + v T_p + qdd T_p^2 / 2 inside the position
+    limits (tightened by a margin) and v + qdd T_v inside the (scaled)
+    velocity limits; if the two bounds contradict, the position bound alone
+    is kept.
+
+    Sparsity and solver. The constraint matrix has a fixed pattern with
+    ``max_obstacle_rows`` dense barrier rows; unused rows hold zeros and
+    bounds (-inf, inf). Every row is normalized to unit norm each step.
+    OSQP is set up once (at the first step after initialization) and each step
+    only updates q, l, u and Ax (P is constant), warm-started from the previous
+    solution.
+    If more pairs than rows arrive, the closest are kept (status OVERLOADED,
+    logged).
+
+    Failures. If OSQP does not report "solved" (including "solved
+    inaccurate") or returns non-finite values, the status is SOLVER_FAILED, a
+    warning is logged (once per run of failures) and a damped stop is applied:
+    tau = -tau_g - K_d,stop v, clipped to the effort limits. The next step is
+    warm-started from the last good solution. A non-finite input latches
+    FAULT with the same damped stop (about the last finite configuration).
+    The controller never raises in a step and never outputs NaN.
+
+    Status priority: FAULT, SOLVER_FAILED, OVERLOADED, RELAXED, OK; the second
+    entry of ``status`` is the number of pairs the constraint system reported.
+
+    .. pydrake_system::
+
+        name: QpObstacleController
+        input_ports:
+        - state
+        - ee_reference
+        - active_constraints
+        output_ports:
+        - actuation
+        - status
+
+    Input ports:
+        state: the arm's [q; v] (2n) in the plant's per-instance order.
+        ee_reference: [X_d; dX_d; ddX_d] (9), see MinimumJerkTrajectorySource.
+        active_constraints: (abstract) ActiveConstraints from an
+            ObstacleConstraintSystem with an influence distance; leave
+            unconnected for no obstacles.
+
+    Output ports:
+        actuation: joint torques (n), in the order of the plant's actuation
+            input port for the arm's model instance.
+        status: [code, count], code a ControllerStatus.
+    """
+
+    def __init__(self, arm: ArmKinematics, config: QpControllerConfig | None = None):
+        """
+        Args:
+            arm: the chain and the dynamic model the controller uses. Its plant
+                may be the simulated plant itself or a separate model of the
+                same arm (same joints and state order), e.g. without a payload.
+            config: settings; the defaults if None.
+
+        After each step, :attr:`last_step` (a :class:`QpStep`) holds what the
+        step computed, for diagnostics and tests.
+        """
+        super().__init__()
+        config = config or QpControllerConfig()
+        n, m = arm.num_joints, TASK_DIMENSION
+        _check_config(config, n)
+        self._arm, self._config = arm, config
+        self._n, self._m = n, m
+        self._K = int(config.max_obstacle_rows)
+        self._dt = float(config.period)
+        plant = arm.plant
+        self._plant = plant
+        self._instance = arm.model_instance
+        self._context = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
+        self._tip = arm.tip_frame
+        self._origin = np.zeros((3, 1))
+        self._plant_v = np.array([j.velocity_start() for j in arm.joints])
+        self._q_index = arm.position_indices
+        self._v_index = n + arm.velocity_indices
+        self._actuation_index = arm.actuation_indices()
+        identity = np.array_equal(arm.velocity_indices, np.arange(n))
+        self._chain_columns = None if identity else arm.velocity_indices
+        self._no_constraints = ActiveConstraints.none(n)
+
+        # Limits and gains, chain order.
+        effort = (
+            arm.effort_limits()
+            if config.effort_limits is None
+            else np.broadcast_to(np.asarray(config.effort_limits, float), (n,)).copy()
+        )
+        self._effort = effort
+        self._q_min = arm.lower_position_limits() + config.position_margin
+        self._q_max = arm.upper_position_limits() - config.position_margin
+        self._v_max = arm.velocity_limits() * config.velocity_scale
+        self._damping = (
+            np.array([j.default_damping_vector()[0] for j in arm.joints])
+            if config.model_joint_damping
+            else np.zeros(n)
+        )
+        self._post_kp = np.broadcast_to(np.asarray(config.posture_kp, float), (n,)).copy()
+        self._post_kd = np.broadcast_to(np.asarray(config.posture_kd, float), (n,)).copy()
+        self._dt_damping = self._dt * np.diag(self._damping)
+        self._stop_kd = np.broadcast_to(np.asarray(config.stop_kd, float), (n,)).copy()
+
+        self._build_pattern()
+        self._solver = None
+        self._x_good = None
+        self._y_good = None
+        self._failing = 0
+        self._overloaded = False
+        self._solve_ns: list[int] = []
+        self._step_ns: list[int] = []
+        self._relaxed = 0
+        self.last_step: QpStep | None = None
+        self._q_ref = (
+            None
+            if config.posture_reference is None
+            else np.asarray(config.posture_reference, float)
+        )
+
+        # Discrete state (one vector, chain order).
+        K = self._K
+        sizes = {
+            "torque": n,
+            "status": 2,
+            "hold_q": n,
+            "memory_time": 1,
+            "memory_keys": K,
+            "memory_jacobian": K * n,
+            "memory_b": K,
+        }
+        offset, self._slices = 0, {}
+        for name, size in sizes.items():
+            self._slices[name] = slice(offset, offset + size)
+            offset += size
+        self._state_size = offset
+        self._state_index = self.DeclareDiscreteState(offset)
+
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._reference_port = self.DeclareVectorInputPort("ee_reference", 3 * m)
+        self._constraints_port = self.DeclareAbstractInputPort(
+            "active_constraints", Value[object](ActiveConstraints.none(n))
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        state_ticket = {self.discrete_state_ticket(self._state_index)}
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation", BasicVector(n), self._calc_actuation,
+            prerequisites_of_calc=state_ticket,
+        )
+        self._status_port = self.DeclareVectorOutputPort(
+            "status", BasicVector(2), self._calc_status,
+            prerequisites_of_calc=state_ticket,
+        )
+
+    # Ports and properties -----------------------------------------------
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_ee_reference_input_port(self):
+        return self._reference_port
+
+    def get_active_constraints_input_port(self):
+        return self._constraints_port
+
+    def get_actuation_output_port(self):
+        return self._actuation_port
+
+    def get_status_output_port(self):
+        return self._status_port
+
+    @property
+    def config(self) -> QpControllerConfig:
+        return self._config
+
+    @property
+    def redundancy(self) -> int:
+        """r = n - m, the degree of redundancy for the position task."""
+        return self._n - self._m
+
+    @property
+    def max_obstacle_rows(self) -> int:
+        """Number of barrier rows of the QP."""
+        return self._K
+
+    def step_times_us(self) -> np.ndarray:
+        """Wall-clock duration of every discrete update so far [us]."""
+        return np.asarray(self._step_ns, dtype=float) / 1e3
+
+    def solve_times_us(self) -> np.ndarray:
+        """Wall-clock duration of every OSQP ``solve()`` call so far [us]."""
+        return np.asarray(self._solve_ns, dtype=float) / 1e3
+
+    def relaxed_steps(self) -> int:
+        """Number of steps whose task slack norm exceeded the relaxed tolerance."""
+        return self._relaxed
+
+    # QP structure --------------------------------------------------------
+    def _build_pattern(self):
+        """Constant (diagonal) P, and the fixed sparsity of A with its CSC value map."""
+        n, m, K = self._n, self._m, self._K
+        nx = n + m
+        self._nx = nx
+        self._row_task = slice(0, m)
+        self._row_obs = slice(m, m + K)
+        self._row_box = slice(m + K, m + K + n)
+        self._row_tau = slice(m + K + n, m + K + 2 * n)
+        self._rows = m + K + 2 * n
+        mask = np.zeros((self._rows, nx), dtype=bool)
+        mask[self._row_task, :n] = True
+        mask[self._row_task, n:] = np.eye(m, dtype=bool)
+        mask[self._row_obs, :n] = True
+        mask[self._row_box, :n] = np.eye(n, dtype=bool)
+        mask[self._row_tau, :n] = True
+        # Column-major (CSC) order of the pattern's entries.
+        cols, rows = np.nonzero(mask.T)
+        self._A_rows, self._A_cols = rows, cols
+        self._A_dense = np.zeros(mask.shape)
+        self._A_dense[self._row_task, n:] = -np.eye(m)
+        self._A_dense[self._row_box, :n] = np.eye(n)
+        c = self._config
+        self._P = sp.diags(
+            np.concatenate([
+                np.full(n, 2.0 * (c.posture_weight + c.regularization)),
+                np.full(m, 2.0 * c.slack_weight),
+            ]),
+            format="csc",
+        )
+        self._l = np.zeros(self._rows)
+        self._u = np.zeros(self._rows)
+        self._q_cost = np.zeros(nx)
+
+    def _setup_solver(self):
+        c = self._config
+        A_dense = self._A_dense.copy()
+        # Placeholder values in unused barrier rows so that OSQP's scaling
+        # treats them like the normalized rows they will hold.
+        unused = ~np.isfinite(self._l[self._row_obs]) & ~np.isfinite(self._u[self._row_obs])
+        obs = A_dense[self._row_obs]
+        obs[unused, : self._n] = 1.0 / np.sqrt(self._n)
+        A_dense[self._row_obs] = obs
+        solver = osqp.OSQP()
+        solver.setup(
+            self._P,
+            self._q_cost.copy(),
+            sp.csc_matrix(
+                (A_dense[self._A_rows, self._A_cols], (self._A_rows, self._A_cols)),
+                shape=A_dense.shape,
+            ),
+            self._l.copy(),
+            self._u.copy(),
+            warm_starting=True,
+            polishing=False,
+            verbose=False,
+            eps_abs=c.eps_abs,
+            eps_rel=c.eps_rel,
+            max_iter=c.max_iter,
+            check_termination=c.check_termination,
+            adaptive_rho_interval=c.adaptive_rho_interval,
+            rho=c.rho,
+            scaling=c.scaling,
+        )
+        # Setup used the placeholders; the real (zero) values go in now.
+        solver.update(Ax=self._A_dense[self._A_rows, self._A_cols])
+        self._solver = solver
+
+    # Outputs -------------------------------------------------------------
+    def _calc_actuation(self, context, output):
+        values = context.get_discrete_state(self._state_index).value()[self._slices["torque"]]
+        scattered = np.empty_like(values)
+        scattered[self._actuation_index] = values
+        output.SetFromVector(scattered)
+
+    def _calc_status(self, context, output):
+        output.SetFromVector(
+            context.get_discrete_state(self._state_index).value()[self._slices["status"]]
+        )
+
+    # Events --------------------------------------------------------------
+    def _initialize(self, context, discrete_state):
+        x = np.zeros(self._state_size)
+        state = self._state_port.Eval(context)
+        q = state[self._q_index]
+        self._q_ref = (
+            np.where(np.isfinite(q), q, 0.0)
+            if self._config.posture_reference is None
+            else np.asarray(self._config.posture_reference, float)
+        )
+        x[self._slices["hold_q"]] = np.where(np.isfinite(q), q, 0.0)
+        x[self._slices["memory_time"]] = -np.inf
+        self._solver = None
+        self._x_good = self._y_good = None
+        self._failing = 0
+        self._overloaded = False
+        self._relaxed = 0
+        # A first torque now, so that the plant's first step is not unactuated.
+        self._advance(x, context.get_time(), *self._inputs(context))
+        discrete_state.set_value(self._state_index, x)
+        self._solve_ns.clear()
+        self._step_ns.clear()
+        self._relaxed = 0
+
+    def _inputs(self, context):
+        active = (
+            self._constraints_port.Eval(context)
+            if self._constraints_port.HasValue(context)
+            else self._no_constraints
+        )
+        return self._state_port.Eval(context), self._reference_port.Eval(context), active
+
+    def _update(self, context, discrete_state):
+        start = time.perf_counter_ns()
+        x = context.get_discrete_state(self._state_index).value().copy()
+        self._advance(x, context.get_time(), *self._inputs(context))
+        discrete_state.set_value(self._state_index, x)
+        self._step_ns.append(time.perf_counter_ns() - start)
+
+    # The step ------------------------------------------------------------
+    def _advance(self, x, t, state, reference, active):
+        n, s = self._n, self._slices
+        state = np.asarray(state, float)
+        q, v = state[self._q_index], state[self._v_index]
+        latched = x[s["status"]][0] == ControllerStatus.FAULT
+        if not latched and not _finite_inputs(state, reference, active):
+            _log.error("non-finite input at the QP controller: damped stop (FAULT latched)")
+            x[s["status"]][0] = ControllerStatus.FAULT
+            latched = True
+        if latched:
+            q_hold = np.where(np.isfinite(q), q, x[s["hold_q"]])
+            v_hold = np.where(np.isfinite(v), v, 0.0)
+            torque = self._damped_stop(q_hold, v_hold)
+            x[s["torque"]] = torque
+            x[s["status"]][1] = active.count
+            self._record(t, ControllerStatus.FAULT, 0, 0, np.zeros(n), np.zeros(3), torque)
+            return
+        x[s["hold_q"]] = q
+        if self._q_ref is None:
+            self._q_ref = q.copy()
+
+        plant, ctx = self._plant, self._context
+        plant.SetPositions(ctx, self._instance, state[:n])
+        plant.SetVelocities(ctx, self._instance, state[n:])
+        iv = self._plant_v
+        M = plant.CalcMassMatrix(ctx)[np.ix_(iv, iv)]
+        bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
+        J_e = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, self._tip, self._origin[:, 0], self._world, self._world
+        )[:, iv]
+        Jdv_e = plant.CalcBiasTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, self._tip, self._origin, self._world, self._world
+        )[:, 0]
+        X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]
+
+        # Torque model: tau = A_tau qdd + h (implicit joint damping, as the plant).
+        A_tau = M + self._dt_damping
+        h = bias + self._damping * v
+
+        c, m = self._config, self._m
+        Xd, dXd, ddXd = reference[:m], reference[m : 2 * m], reference[2 * m :]
+        a_task = ddXd + c.task_kd * (dXd - J_e @ v) + c.task_kp * (Xd - X)
+
+        # Cost: P is constant; only the posture's linear term changes.
+        a_post = self._post_kp * (self._q_ref - q) - self._post_kd * v
+        self._q_cost[:n] = -2.0 * c.posture_weight * a_post
+
+        A, lo, hi = self._A_dense, self._l, self._u
+        # Task rows: J_e qdd - s = a_task - Jdot_e v.
+        A[self._row_task, :n] = J_e
+        lo[self._row_task] = hi[self._row_task] = a_task - Jdv_e
+
+        # Barrier rows.
+        rows = self._barrier_rows(x, t, v, active)
+        J_c, lower, drift, g, g_dot, keep = rows
+        k = J_c.shape[0]
+        obs = np.zeros((self._K, n))
+        lo_obs = np.full(self._K, -np.inf)
+        if k:
+            norms = np.linalg.norm(J_c, axis=1)
+            usable = keep & (norms > _MIN_ROW_NORM)
+            scale = np.where(usable, 1.0 / np.where(usable, norms, 1.0), 0.0)
+            obs[:k] = J_c * scale[:, None]
+            lo_obs[:k] = np.where(usable, lower * scale, -np.inf)
+        A[self._row_obs, :n] = obs
+        lo[self._row_obs] = lo_obs
+        hi[self._row_obs] = np.inf
+
+        # Joint position and velocity bounds on qdd.
+        Tp, Tv = c.position_horizon, c.velocity_horizon
+        hi_p = 2.0 * (self._q_max - q - v * Tp) / Tp**2
+        lo_p = 2.0 * (self._q_min - q - v * Tp) / Tp**2
+        hi_b = np.minimum(hi_p, (self._v_max - v) / Tv)
+        lo_b = np.maximum(lo_p, (-self._v_max - v) / Tv)
+        bad = lo_b > hi_b
+        lo[self._row_box] = np.where(bad, lo_p, lo_b)
+        hi[self._row_box] = np.where(bad, hi_p, hi_b)
+
+        # Torque rows, normalized.
+        tau_scale = 1.0 / np.linalg.norm(A_tau, axis=1)
+        A[self._row_tau, :n] = A_tau * tau_scale[:, None]
+        lo[self._row_tau] = (-self._effort - h) * tau_scale
+        hi[self._row_tau] = (self._effort - h) * tau_scale
+
+        status, osqp_status, iterations, sol = self._solve()
+        if status == ControllerStatus.OK:
+            qdd, slack = sol[:n], sol[n:]
+            torque = np.clip(A_tau @ qdd + h, -self._effort, self._effort)
+            if np.linalg.norm(slack) > c.relaxed_tolerance:
+                status = ControllerStatus.RELAXED
+                self._relaxed += 1
+            if active.overloaded or active.count > self._K:
+                status = ControllerStatus.OVERLOADED
+        else:
+            qdd, slack = np.zeros(n), np.zeros(m)
+            torque = self._damped_stop(q, v, positions_set=True)
+        if active.overloaded or active.count > self._K:
+            if not self._overloaded:
+                _log.warning(
+                    "%d obstacle pairs within the influence distance; only the %d closest "
+                    "have barrier rows", active.count, min(self._K, len(active.g)),
+                )
+            self._overloaded = True
+        else:
+            self._overloaded = False
+        x[s["torque"]] = torque
+        x[s["status"]] = (status, active.count)
+        self._record(
+            t, status, osqp_status, iterations, qdd, slack, torque,
+            J_c, lower, drift, g, g_dot,
+        )
+
+    def _barrier_rows(self, x, t, v, active):
+        """Barrier rows of the kept pairs, and the finite-difference memory update.
+
+        Returns (J_c, lower, drift, g, g_dot, keep), chain-order columns; lower
+        is the bound of J_c qdd (before normalization).
+        """
+        n, K, s = self._n, self._K, self._slices
+        k = min(int(np.shape(active.g)[0]), K)
+        J_c = np.asarray(active.jacobian[:k], float)
+        if self._chain_columns is not None:
+            J_c = J_c[:, self._chain_columns]
+        g = np.asarray(active.g[:k], float)
+        g_dot = -np.asarray(active.error_rate[:k], float)
+        keys = (
+            np.asarray(active.links[:k], float) * _KEY_STRIDE
+            + np.asarray(active.obstacle_ids[:k], float) + 1.0
+        )
+        b = J_c @ v - g_dot
+        prev_keys = x[s["memory_keys"]]
+        prev_J = x[s["memory_jacobian"]].reshape(K, n)
+        prev_b = x[s["memory_b"]]
+        dt = t - x[s["memory_time"]][0]
+        drift = np.zeros(k)
+        if k and 0.0 < dt <= 2.0 * self._dt:
+            match = keys[:, None] == prev_keys[None, :]
+            found = match.any(axis=1)
+            j = match.argmax(axis=1)
+            fd = ((J_c - prev_J[j]) @ v - (b - prev_b[j])) / dt
+            drift = np.where(found, fd, 0.0)
+        lower = -self._config.barrier_k1 * g_dot - self._config.barrier_k0 * g - drift
+        keep = np.isfinite(lower)
+        # Memory for the next step (only when time moved on).
+        if not dt == 0.0:
+            x[s["memory_time"]] = t
+            mem_keys = np.zeros(K)
+            mem_J = np.zeros((K, n))
+            mem_b = np.zeros(K)
+            mem_keys[:k], mem_J[:k], mem_b[:k] = keys, J_c, b
+            x[s["memory_keys"]] = mem_keys
+            x[s["memory_jacobian"]] = mem_J.ravel()
+            x[s["memory_b"]] = mem_b
+        return J_c, lower, drift, g, g_dot, keep
+
+    def _solve(self):
+        """Runs OSQP on the current data: (status, osqp status, iterations, x)."""
+        try:
+            if self._solver is None:
+                self._setup_solver()
+            else:
+                self._solver.update(
+                    q=self._q_cost,
+                    l=self._l,
+                    u=self._u,
+                    Ax=self._A_dense[self._A_rows, self._A_cols],
+                )
+            start = time.perf_counter_ns()
+            result = self._solver.solve(raise_error=False)
+            self._solve_ns.append(time.perf_counter_ns() - start)
+            info = result.info
+            osqp_status, iterations = int(info.status_val), int(info.iter)
+            sol = np.array(result.x, dtype=float)
+            ok = osqp_status == osqp.SolverStatus.OSQP_SOLVED and np.isfinite(sol).all()
+        except Exception as error:  # a step must never raise
+            _log.warning("OSQP raised %r", error)
+            self._solver = None
+            osqp_status, iterations, sol, ok = 0, 0, np.zeros(self._nx), False
+        if ok:
+            if self._failing:
+                _log.info("QP solved again after %d failed steps", self._failing)
+            self._failing = 0
+            self._x_good = sol
+            self._y_good = np.array(result.y, dtype=float)
+            return ControllerStatus.OK, osqp_status, iterations, sol
+        if not self._failing:
+            name = (
+                osqp.SolverStatus(osqp_status).name
+                if osqp_status in osqp.SolverStatus._value2member_map_
+                else str(osqp_status)
+            )
+            _log.warning("OSQP failed (%s): damped stop", name)
+        self._failing += 1
+        if self._solver is not None and self._x_good is not None:
+            self._solver.warm_start(x=self._x_good, y=self._y_good)
+        return ControllerStatus.SOLVER_FAILED, osqp_status, iterations, sol
+
+    def _damped_stop(self, q, v, positions_set=False):
+        """Gravity compensation minus joint damping, clipped to the effort limits."""
+        plant, ctx = self._plant, self._context
+        if not positions_set:
+            positions = np.zeros(self._n)
+            positions[self._q_index] = q
+            plant.SetPositions(ctx, self._instance, positions)
+        gravity = plant.CalcGravityGeneralizedForces(ctx)[self._plant_v]
+        torque = -gravity - self._stop_kd * v
+        torque = np.where(np.isfinite(torque), torque, 0.0)
+        return np.clip(torque, -self._effort, self._effort)
+
+    def _record(self, t, status, osqp_status, iterations, qdd, slack, torque,
+                J_c=None, lower=None, drift=None, g=None, g_dot=None):
+        empty = np.zeros(0)
+        self.last_step = QpStep(
+            float(t), int(status), osqp_status, iterations, qdd, slack, torque,
+            np.zeros((0, self._n)) if J_c is None else J_c,
+            empty if lower is None else lower,
+            empty if drift is None else drift,
+            empty if g is None else g,
+            empty if g_dot is None else g_dot,
+        )
+
+
+def _finite_inputs(state, reference, active) -> bool:
+    return bool(
+        np.isfinite(state).all()
+        and np.isfinite(reference).all()
+        and np.isfinite(active.g).all()
+        and np.isfinite(active.error_rate).all()
+        and np.isfinite(active.jacobian).all()
+    )
+
+
+def _check_config(c: QpControllerConfig, n: int) -> None:
+    def positive(name):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and value > 0):
+            raise InvalidInputError(f"{name} must be a finite number > 0; got {value!r}")
+
+    for name in ("period", "slack_weight", "position_horizon", "velocity_horizon"):
+        positive(name)
+    for name in ("task_kp", "task_kd", "posture_weight", "regularization", "barrier_k0",
+                 "barrier_k1", "influence_distance", "position_margin"):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and value >= 0):
+            raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+    if not 0 < c.velocity_scale <= 1:
+        raise InvalidInputError(f"velocity_scale must be in (0, 1]; got {c.velocity_scale}")
+    if int(c.max_obstacle_rows) != c.max_obstacle_rows or c.max_obstacle_rows < 0:
+        raise InvalidInputError(
+            f"max_obstacle_rows must be an integer >= 0; got {c.max_obstacle_rows!r}"
+        )
+    for name in ("posture_kp", "posture_kd", "stop_kd", "effort_limits", "posture_reference"):
+        value = getattr(c, name)
+        if value is None:
+            continue
+        array = np.asarray(value, float)
+        if array.ndim > 1 or (array.ndim == 1 and array.size != n):
+            raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
+        if not np.isfinite(array).all():
+            raise InvalidInputError(f"{name} must be finite; got {value!r}")
+        if name == "effort_limits" and np.any(array <= 0):
+            raise InvalidInputError(f"effort_limits must be > 0; got {value!r}")

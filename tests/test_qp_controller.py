@@ -1,0 +1,287 @@
+"""Tests of the OSQP controller with second-order barriers (QpObstacleController)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.common.value import Value
+from pydrake.multibody.plant import MultibodyPlant
+
+from oac_drake.core.critical_points import critical_points_unchecked
+from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.diagrams.arm import add_arm
+from oac_drake.scenarios.scenario import ObstacleConfig, Scenario
+from oac_drake.simulation import run_scenario
+from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
+
+Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+INFLUENCE = QpControllerConfig().influence_distance
+
+
+@pytest.fixture(scope="module")
+def arm():
+    plant = MultibodyPlant(0.001)
+    _, kinematics = add_arm(plant)
+    # The tests below write states in chain order.
+    assert np.array_equal(kinematics.position_indices, np.arange(7))
+    assert np.array_equal(kinematics.velocity_indices, np.arange(7))
+    return kinematics
+
+
+def chain(arm, q):
+    context = arm.plant.CreateDefaultContext()
+    arm.plant.SetPositions(context, arm.model_instance, q)
+    return arm.chain_points(context)
+
+
+def active_rows(arm, q, v, obstacles) -> ActiveConstraints:
+    points, axes = chain(arm, q)
+    return evaluate_constraints(
+        points, axes, v, obstacles, 16, "closest", influence_distance=INFLUENCE
+    ).active
+
+
+class Harness:
+    """One controller and its context, stepped by hand through its update event."""
+
+    def __init__(self, arm, config=None):
+        self.controller = QpObstacleController(arm, config or QpControllerConfig())
+        self.context = self.controller.CreateDefaultContext()
+        self.initialized = False
+
+    def step(self, t, q, v, reference, active):
+        c, ctx = self.controller, self.context
+        ctx.SetTime(t)
+        c.get_state_input_port().FixValue(ctx, np.concatenate([q, v]))
+        c.get_ee_reference_input_port().FixValue(ctx, reference)
+        c.get_active_constraints_input_port().FixValue(ctx, Value[object](active))
+        if not self.initialized:
+            c.ExecuteInitializationEvents(ctx)
+            self.initialized = True
+        else:
+            values = c.EvalUniquePeriodicDiscreteUpdate(ctx)
+            ctx.SetDiscreteState(values.get_vector().CopyToVector())
+        return c.last_step
+
+    def outputs(self):
+        c, ctx = self.controller, self.context
+        return (
+            c.get_actuation_output_port().Eval(ctx),
+            c.get_status_output_port().Eval(ctx),
+        )
+
+
+def hold_reference(arm, q):
+    return np.concatenate([chain(arm, q)[0][-1], np.zeros(6)])
+
+
+def obstacle_at_link(arm, q, link, direction, g0, r_o, approach):
+    """An obstacle at distance r_o + g0 from the middle of ``link``, moving to it."""
+    points, _ = chain(arm, q)
+    middle = 0.5 * (points[link] + points[link + 1])
+    u = np.asarray(direction, float) / np.linalg.norm(direction)
+    return ObstacleSet(
+        np.array([middle - (r_o + g0) * u]),
+        velocities=np.array([approach * u]),
+        soi_radii=np.array([r_o]),
+    )
+
+
+# (a) ------------------------------------------------------------------------
+def test_barrier_row_matches_finite_differences_of_g(arm):
+    """gdot and the gdd predicted by a barrier row match central differences of g.
+
+    The arm follows q(t) = q + v t + qdd t^2 / 2 and the obstacle moves at a
+    constant velocity; g is computed through the plant along that motion.
+    The row's drift term (a backward difference over one control step) is
+    first-order accurate: the tolerance is a small fraction of the drift.
+    """
+    q0 = np.array([0.1, 0.7, -0.2, -1.3, 0.3, 0.8, 0.1])
+    v0 = np.array([0.3, -0.4, 0.6, 0.7, -0.8, 0.9, 1.2])
+    qdd = np.array([1.0, -2.0, 1.5, 2.0, -3.0, 4.0, 5.0])
+    center, velocity, r_o = np.array([0.35, 0.05, 0.85]), np.array([0.1, -0.2, 0.05]), 0.12
+
+    def motion(t):
+        return q0 + v0 * t + 0.5 * qdd * t**2, v0 + qdd * t
+
+    def obstacles(t):
+        return ObstacleSet(
+            np.array([center + velocity * t]), velocities=np.array([velocity]),
+            soi_radii=np.array([r_o]),
+        )
+
+    harness = Harness(arm)
+    h = harness.controller.config.period
+    t0 = 2.0
+    for k in (-3, -2, -1, 0):
+        q, v = motion(k * h)
+        step = harness.step(t0 + k * h, q, v, hold_reference(arm, q), active_rows(
+            arm, q, v, obstacles(k * h)))
+    assert step.g.size >= 1
+
+    active = active_rows(arm, q0, v0, obstacles(0.0))
+
+    def g_of(t, link):
+        q, _ = motion(t)
+        points, _ = chain(arm, q)
+        critical = critical_points_unchecked(points, obstacles(t).centers)
+        return critical.distances[link, 0] - r_o
+
+    delta = 1e-4
+    for i, link in enumerate(active.links):
+        g_minus, g_zero, g_plus = g_of(-delta, link), g_of(0.0, link), g_of(delta, link)
+        g_dot_fd = (g_plus - g_minus) / (2 * delta)
+        g_ddot_fd = (g_plus - 2 * g_zero + g_minus) / delta**2
+        assert step.g[i] == pytest.approx(g_zero, abs=1e-12)
+        assert step.g_dot[i] == pytest.approx(g_dot_fd, abs=1e-6)
+        predicted = step.barrier_jacobian[i] @ qdd + step.barrier_drift[i]
+        without_drift = step.barrier_jacobian[i] @ qdd
+        # The drift matters here, and the finite difference captures it.
+        assert abs(without_drift - g_ddot_fd) > 0.05
+        assert abs(predicted - g_ddot_fd) <= 0.02 * abs(without_drift - g_ddot_fd) + 1e-3
+        # The row is the barrier gdd + k1 gdot + k0 g >= 0.
+        config = harness.controller.config
+        assert step.barrier_lower[i] == pytest.approx(
+            -config.barrier_k1 * step.g_dot[i] - config.barrier_k0 * step.g[i]
+            - step.barrier_drift[i]
+        )
+
+
+# (b) ------------------------------------------------------------------------
+def test_binding_barrier_holds_with_equality(arm):
+    """The unconstrained optimum violates the barrier; the solution sits on it."""
+    q, v = Q_HOME, np.zeros(7)
+    obstacles = obstacle_at_link(arm, q, link=3, direction=[0, -1, 0], g0=0.002, r_o=0.1,
+                                 approach=0.3)
+    active = active_rows(arm, q, v, obstacles)
+    reference = hold_reference(arm, q)
+    config = QpControllerConfig(eps_abs=1e-7, eps_rel=1e-7)
+
+    free = Harness(arm, config).step(0.0, q, v, reference, ActiveConstraints.none(7))
+    assert free.status == ControllerStatus.OK
+    bound = Harness(arm, config).step(0.0, q, v, reference, active)
+    assert bound.status == ControllerStatus.OK
+    assert bound.barrier_drift == pytest.approx(0.0)  # first step: no history
+
+    closest = 0
+    lower = bound.barrier_lower[closest]
+    J_c = bound.barrier_jacobian[closest]
+    assert lower > 10.0
+    assert J_c @ free.qdd < lower - 10.0  # the unconstrained optimum violates it
+    assert J_c @ bound.qdd == pytest.approx(lower, abs=1e-4)  # active, with equality
+    assert np.all(bound.barrier_jacobian @ bound.qdd >= bound.barrier_lower - 1e-4)
+    # Feasible for the task: tracking is not relaxed.
+    assert np.linalg.norm(bound.slack) < 1e-6
+    assert np.all(np.abs(bound.torque) <= arm.effort_limits() + 1e-9)
+
+    # With the default (looser) tolerances the row still holds to ~1e-4 relative.
+    default = Harness(arm).step(0.0, q, v, reference, active)
+    assert default.status == ControllerStatus.OK
+    assert J_c @ default.qdd >= lower * (1 - 1e-4) - 1e-4
+
+
+# (c) ------------------------------------------------------------------------
+def test_infeasible_barrier_falls_back_to_damped_stop(arm, caplog):
+    """Tiny torque limits and a barrier demanding a large acceleration: SOLVER_FAILED."""
+    q, v = Q_HOME, np.zeros(7)
+    obstacles = obstacle_at_link(arm, q, link=3, direction=[0, -1, 0], g0=0.002, r_o=0.1,
+                                 approach=3.0)
+    active = active_rows(arm, q, v, obstacles)
+    effort = 5.0
+    harness = Harness(arm, QpControllerConfig(effort_limits=(effort,) * 7))
+    with caplog.at_level("WARNING"):
+        step = harness.step(0.0, q, v, hold_reference(arm, q), active)
+    assert step.status == ControllerStatus.SOLVER_FAILED
+    assert any("OSQP failed" in r.getMessage() for r in caplog.records)
+    torque, status = harness.outputs()
+    assert status[0] == ControllerStatus.SOLVER_FAILED
+    assert np.isfinite(torque).all()
+    assert np.all(np.abs(torque) <= effort + 1e-12)
+    # The damped stop: gravity compensation (clipped), no damping at rest.
+    context = arm.plant.CreateDefaultContext()
+    arm.plant.SetPositions(context, q)
+    gravity = arm.plant.CalcGravityGeneralizedForces(context)
+    assert torque == pytest.approx(np.clip(-gravity, -effort, effort))
+
+    # The next step, with the obstacle gone, solves again.
+    step = harness.step(0.001, q, v, hold_reference(arm, q), ActiveConstraints.none(7))
+    assert step.status in (ControllerStatus.OK, ControllerStatus.RELAXED)
+
+
+def test_barrier_beats_tracking_relaxed(arm):
+    """A reference driving the tip into an obstacle: tracking relaxes, the row holds."""
+    q, v = Q_HOME, np.zeros(7)
+    points, _ = chain(arm, q)
+    tip = points[-1]
+    r_o, g0 = 0.1, 0.01
+    direction = np.array([1.0, 0.0, 0.0])
+    obstacles = ObstacleSet(np.array([tip + (r_o + g0) * direction]), soi_radii=np.array([r_o]))
+    active = active_rows(arm, q, v, obstacles)
+    reference = np.concatenate([tip + 0.05 * direction, np.zeros(6)])
+    harness = Harness(arm)
+    step = harness.step(0.0, q, v, reference, active)
+    assert step.status == ControllerStatus.RELAXED
+    assert np.linalg.norm(step.slack) > 1e-3
+    assert np.all(step.barrier_jacobian @ step.qdd >= step.barrier_lower - 1e-3)
+    assert harness.controller.relaxed_steps() == 0  # the initialization step is not counted
+    harness.step(0.001, q, v, reference, active)
+    assert harness.controller.relaxed_steps() == 1
+
+
+def test_more_pairs_than_rows_keeps_the_closest(arm, caplog):
+    q, v = Q_HOME, np.zeros(7)
+    obstacles = obstacle_at_link(arm, q, link=3, direction=[0, -1, 0], g0=0.01, r_o=0.1,
+                                 approach=0.0)
+    active = active_rows(arm, q, v, obstacles)
+    assert active.count >= 2
+    harness = Harness(arm, QpControllerConfig(max_obstacle_rows=1))
+    with caplog.at_level("WARNING"):
+        step = harness.step(0.0, q, v, hold_reference(arm, q), active)
+    assert step.status == ControllerStatus.OVERLOADED
+    assert step.g == pytest.approx(active.g[:1])  # the closest pair only
+    assert harness.outputs()[1][1] == active.count
+    assert any("closest" in r.getMessage() for r in caplog.records)
+
+
+def test_non_finite_input_faults_without_nan(arm):
+    harness = Harness(arm)
+    q, v = Q_HOME, np.zeros(7)
+    harness.step(0.0, q, v, hold_reference(arm, q), ActiveConstraints.none(7))
+    bad = v.copy()
+    bad[2] = np.nan
+    step = harness.step(0.001, q, bad, hold_reference(arm, q), ActiveConstraints.none(7))
+    torque, status = harness.outputs()
+    assert step.status == ControllerStatus.FAULT and status[0] == ControllerStatus.FAULT
+    assert np.isfinite(torque).all()
+    assert np.all(np.abs(torque) <= arm.effort_limits())
+    # FAULT is latched.
+    harness.step(0.002, q, v, hold_reference(arm, q), ActiveConstraints.none(7))
+    assert harness.outputs()[1][0] == ControllerStatus.FAULT
+
+
+# (d) ------------------------------------------------------------------------
+def test_closed_loop_avoids_the_obstacle():
+    scenario = Scenario(
+        name="qp_closed_loop",
+        initial_positions=Q_HOME.tolist(),
+        waypoints=[[0.55, 0.3, 0.5]],
+        durations=[3.0],
+        start_delay=0.5,
+        obstacles=[ObstacleConfig(center=[0.3, 0.2, 0.75], radius=0.05, soi_radius=0.17)],
+        duration=4.0,
+        overload_policy="closest",
+    )
+    result = run_scenario(scenario, "qp")
+    metrics = result.metrics
+    assert metrics["collisions"] == 0
+    assert metrics["max_soi_penetration_m"] <= 0.001
+    assert metrics["ee_rms_error_m"] <= 0.005
+    assert metrics["ee_max_error_m"] <= 0.02
+    assert metrics["status"] in ("ok", "relaxed")
+    controller = result.built.controller
+    assert isinstance(controller, QpObstacleController)
+    solve_us = controller.solve_times_us()
+    assert solve_us.size >= 4000 and np.isfinite(solve_us).all()
+    assert np.isfinite(result.series.torques).all()
