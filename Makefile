@@ -16,7 +16,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/oac-drake demo --out results
+	$(BIN)/oac-drake compare --scenarios all --controllers all --out results
 
 test: $(STAMP)
 	$(BIN)/ruff check oac_drake tests examples

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from oac_drake.errors import OacDrakeError
+from oac_drake.errors import InvalidInputError, OacDrakeError
 
 SUMMARY_KEYS = (
     ("status", "status", "{}"),
@@ -73,36 +73,33 @@ def _simulate(args) -> int:
     return 0
 
 
-def _demo(args) -> int:
-    from tqdm import tqdm
+def _expand(values: list[str], everything: list[str]) -> list[str]:
+    """'all' or names/files, comma- or space-separated."""
+    items = [v for value in values for v in value.split(",") if v]
+    return list(everything) if items in ([], ["all"]) else items
 
+
+def _compare(args) -> int:
+    from oac_drake.analysis.compare import compare
     from oac_drake.diagrams.scenario_diagram import available_controllers
-    from oac_drake.scenarios.scenario import builtin_scenarios, load_scenario
-    from oac_drake.simulation import run_scenario
+    from oac_drake.scenarios.scenario import builtin_scenarios
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    controllers = available_controllers()
-    pairs = [(s, c) for s in builtin_scenarios() for c in controllers]
-    rows = []
+    known = available_controllers()
+    controllers = _expand(args.controllers, known)
+    unknown = [c for c in controllers if c not in known]
+    if unknown:
+        raise InvalidInputError(f"unknown controller(s) {unknown}; available: {known}")
+    scenarios = _expand(args.scenarios, builtin_scenarios())
     start = time.perf_counter()
-    for name, controller in tqdm(pairs, desc="runs", unit="run"):
-        try:
-            rows.append(run_scenario(load_scenario(name), controller).metrics)
-        except Exception as error:  # one failed run must not end the demo
-            rows.append(
-                {
-                    "scenario": name,
-                    "controller": controller,
-                    "status": "error",
-                    "error": f"{type(error).__name__}: {error}",
-                }
-            )
-    (out / "results.json").write_text(json.dumps(rows, indent=2) + "\n")
-    table = summary_table(rows)
-    (out / "summary.md").write_text(table + "\n")
-    print(table)
-    print(f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s; results in {out}/")
+    rows = compare(scenarios, controllers, Path(args.out), args.workers, args.duration)
+    print(summary_table(rows))
+    failed = [r for r in rows if r.get("status") == "error"]
+    for row in failed:
+        print(f"run failed: {row['scenario']} / {row['controller']}: {row['error']}")
+    print(
+        f"\n{len(rows)} runs ({len(failed)} failed) in {time.perf_counter() - start:.0f} s; "
+        f"results.csv, results.json, report.md and plots in {args.out}/"
+    )
     return 0
 
 
@@ -134,9 +131,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--payload", type=float, help="override the unknown payload [kg]")
     sim.set_defaults(run=_simulate)
 
-    demo = commands.add_parser("demo", help="every built-in scenario with every controller")
-    demo.add_argument("--out", default="results", help="output folder")
-    demo.set_defaults(run=_demo)
+    comp = commands.add_parser("compare", help="run controllers side by side on scenarios")
+    comp.add_argument("--scenarios", nargs="+", default=["all"], help="all, or names/files")
+    comp.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
+    comp.add_argument("--out", default="results", help="output folder")
+    comp.add_argument("--workers", type=int, help="worker processes (default: the cores)")
+    comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
+    comp.set_defaults(run=_compare)
 
     listing = commands.add_parser("scenarios", help="list the built-in scenarios")
     listing.set_defaults(run=_scenarios)

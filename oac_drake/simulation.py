@@ -64,9 +64,28 @@ def run_scenario(
     )
     codes = logs["status"][1][0].astype(int)
     metrics = summarize(series, _status_word(codes), built.controller.step_times_us(), end / wall)
+    metrics.update(_controller_report(built.controller, codes))
     metrics["scenario"] = scenario.name
     metrics["controller"] = controller
     return RunResult(metrics, series, codes, built)
+
+
+def _controller_report(controller, codes: np.ndarray) -> dict:
+    """What a controller says about itself: step counts per status, solver times."""
+    report = {
+        "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
+        "steps_solver_failed": int(np.count_nonzero(codes == ControllerStatus.SOLVER_FAILED)),
+        "steps_held": int(
+            np.count_nonzero((codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT))
+        ),
+    }
+    if hasattr(controller, "relaxed_steps"):
+        report["steps_relaxed"] = int(controller.relaxed_steps())
+    if hasattr(controller, "solve_times_us"):
+        solve = controller.solve_times_us()
+        report["solver_us_median"] = float(np.median(solve)) if solve.size else None
+        report["solver_us_p99"] = float(np.percentile(solve, 99)) if solve.size else None
+    return report
 
 
 def _status_word(codes: np.ndarray) -> str:

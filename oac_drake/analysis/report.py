@@ -1,0 +1,108 @@
+"""report.md: a table per scenario, best of each column marked, and the set-up."""
+
+from __future__ import annotations
+
+import os
+import platform
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+
+#: Columns of the report: key, header, scale, format, which end is best.
+COLUMNS = (
+    ("status", "status", None, "{}", None),
+    ("max_soi_penetration_m", "SOI penetration [mm]", 1e3, "{:.2f}", "min"),
+    ("min_clearance_m", "min clearance [mm]", 1e3, "{:.1f}", "max"),
+    ("collisions", "collision steps", None, "{}", "min"),
+    ("ee_rms_error_m", "ee RMS [mm]", 1e3, "{:.2f}", "min"),
+    ("ee_max_error_m", "ee max [mm]", 1e3, "{:.2f}", "min"),
+    ("ee_final_error_m", "ee final [mm]", 1e3, "{:.2f}", "min"),
+    ("max_active_constraints", "max active", None, "{}", None),
+    ("torque_effort_N2m2s", "effort [N²m²s]", None, "{:.0f}", "min"),
+    ("kinetic_energy_integral_J_s", "KE integral [J s]", None, "{:.3f}", "min"),
+    ("controller_step_us_median", "step median [µs]", None, "{:.0f}", "min"),
+    ("controller_step_us_p99", "step p99 [µs]", None, "{:.0f}", "min"),
+    ("real_time_factor", "RTF", None, "{:.2f}", "max"),
+)
+
+
+def _cell(row: dict, key, scale, fmt) -> str:
+    value = row.get(key)
+    if value is None or value == "":
+        return "-"
+    if isinstance(value, float) and scale:
+        value *= scale
+    try:
+        return fmt.format(value)
+    except (ValueError, TypeError):
+        return str(value)
+
+
+def scenario_table(rows: list[dict]) -> str:
+    """A Markdown table, controllers as rows; the best value of a column in bold."""
+    ok = [r for r in rows if r.get("status") != "error"]
+    best = {}
+    for key, _, _, _, direction in COLUMNS:
+        values = [r[key] for r in ok if isinstance(r.get(key), (int, float))]
+        if direction and values:
+            best[key] = min(values) if direction == "min" else max(values)
+    header = ["controller"] + [c[1] for c in COLUMNS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        if row.get("status") == "error":
+            lines.append(f"| {row['controller']} | error: {row.get('error', '')} |")
+            continue
+        cells = [row["controller"]]
+        for key, _, scale, fmt, _ in COLUMNS:
+            text = _cell(row, key, scale, fmt)
+            if key in best and row.get(key) == best[key]:
+                text = f"**{text}**"
+            cells.append(text)
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _versions() -> str:
+    parts = []
+    for package in ("oac-drake", "drake", "numpy", "osqp", "scipy"):
+        try:
+            parts.append(f"{package} {metadata.version(package)}")
+        except metadata.PackageNotFoundError:
+            continue
+    return ", ".join(parts)
+
+
+def write_report(rows: list[dict], plots: dict, out: Path, duration: float | None) -> Path:
+    """Writes report.md in ``out``."""
+    from oac_drake.scenarios.scenario import load_scenario
+
+    lines = ["# Controller comparison", ""]
+    lines.append(
+        f"Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M UTC} on {platform.node() or 'this machine'}: "
+        f"{platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
+        f"{_versions()}."
+    )
+    lines.append("")
+    lines.append(
+        "Metrics are computed from logs of the plant, the same way for every controller; "
+        "step time and status are what each controller reports. Bold: the best of a column."
+    )
+    for scenario in dict.fromkeys(r["scenario"] for r in rows):
+        subset = [r for r in rows if r["scenario"] == scenario]
+        lines += ["", f"## {scenario}", ""]
+        try:
+            s = load_scenario(scenario)
+            steps = (
+                f"Plant time step {s.time_step * 1e3:g} ms, control period "
+                f"{s.control_period * 1e3:g} ms, duration {duration or s.duration:g} s, "
+                f"{len(s.obstacles)} obstacle(s), payload {s.payload_mass:g} kg. {s.description}."
+            )
+            lines += [steps, ""]
+        except Exception:  # a scenario file that failed to load is in the rows already
+            pass
+        lines.append(scenario_table(subset))
+        for name, file in plots.get(scenario, {}).items():
+            lines += ["", f"![{scenario} {name}]({file})"]
+    path = Path(out) / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

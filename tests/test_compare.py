@@ -1,0 +1,57 @@
+"""compare: files, columns, and a failing run recorded as an error row."""
+
+import csv
+import json
+
+import yaml
+
+from oac_drake.analysis.compare import compare
+from oac_drake.analysis.report import scenario_table
+from oac_drake.metrics import METRIC_KEYS
+from oac_drake.scenarios.scenario import load_scenario
+
+
+def test_compare_writes_every_file_and_records_failures(tmp_path):
+    broken = load_scenario("elbow_sphere").to_dict()
+    broken.update(name="broken", arm_model=str(tmp_path / "missing_arm.urdf"))
+    broken_file = tmp_path / "broken.yaml"
+    broken_file.write_text(yaml.safe_dump(broken))
+    out = tmp_path / "out"
+    rows = compare(
+        ["elbow_sphere", "moving_sphere", str(broken_file)],
+        ["none", "adaptive"],
+        out,
+        workers=2,
+        duration=0.3,
+        progress=False,
+    )
+    assert len(rows) == 6
+    errors = [r for r in rows if r["status"] == "error"]
+    assert {r["scenario"] for r in errors} == {"broken"}
+    assert all("missing_arm.urdf" in r["error"] for r in errors)
+    for name in ("results.csv", "results.json", "report.md"):
+        assert (out / name).is_file()
+    with open(out / "results.csv") as stream:
+        table = list(csv.DictReader(stream))
+    assert len(table) == 6
+    assert set(METRIC_KEYS) <= set(table[0])
+    assert json.loads((out / "results.json").read_text())[0]["scenario"] == "elbow_sphere"
+    for scenario in ("elbow_sphere", "moving_sphere"):
+        for plot in ("clearance", "ee_error", "torques", "kinetic_energy"):
+            png = out / f"{scenario}_{plot}.png"
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = (out / "report.md").read_text()
+    assert "## elbow_sphere" in report and "error:" in report and "drake" in report
+
+
+def test_table_marks_the_best_of_each_column():
+    rows = [
+        {"scenario": "s", "controller": "a", "status": "ok", "ee_rms_error_m": 0.002,
+         "collisions": 3},
+        {"scenario": "s", "controller": "b", "status": "ok", "ee_rms_error_m": 0.001,
+         "collisions": 0},
+    ]
+    table = scenario_table(rows)
+    line_a, line_b = table.splitlines()[2:]
+    assert "**1.00**" in line_b and "**0**" in line_b
+    assert "**" not in line_a
