@@ -76,7 +76,9 @@ def _controller_report(controller, codes: np.ndarray) -> dict:
         "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
         "steps_solver_failed": int(np.count_nonzero(codes == ControllerStatus.SOLVER_FAILED)),
         "steps_held": int(
-            np.count_nonzero((codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT))
+            np.count_nonzero(
+                (codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT)
+            )
         ),
     }
     if hasattr(controller, "relaxed_steps"):

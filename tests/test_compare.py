@@ -46,10 +46,20 @@ def test_compare_writes_every_file_and_records_failures(tmp_path):
 
 def test_table_marks_the_best_of_each_column():
     rows = [
-        {"scenario": "s", "controller": "a", "status": "ok", "ee_rms_error_m": 0.002,
-         "collisions": 3},
-        {"scenario": "s", "controller": "b", "status": "ok", "ee_rms_error_m": 0.001,
-         "collisions": 0},
+        {
+            "scenario": "s",
+            "controller": "a",
+            "status": "ok",
+            "ee_rms_error_m": 0.002,
+            "collisions": 3,
+        },
+        {
+            "scenario": "s",
+            "controller": "b",
+            "status": "ok",
+            "ee_rms_error_m": 0.001,
+            "collisions": 0,
+        },
     ]
     table = scenario_table(rows)
     line_a, line_b = table.splitlines()[2:]

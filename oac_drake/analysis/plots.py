@@ -18,14 +18,22 @@ def plot_scenario(scenario: str, runs: dict[str, dict], out: Path) -> dict[str, 
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for name, s in runs.items():
-        ax.plot(s["time"], 1e3 * _finite(s["soi_clearance"]), color=colors[name], label=f"{name}: SOI")
         ax.plot(
-            s["time"], 1e3 * _finite(s["physical_clearance"]), color=colors[name], linestyle="--",
+            s["time"], 1e3 * _finite(s["soi_clearance"]), color=colors[name], label=f"{name}: SOI"
+        )
+        ax.plot(
+            s["time"],
+            1e3 * _finite(s["physical_clearance"]),
+            color=colors[name],
+            linestyle="--",
             label=f"{name}: physical",
         )
     ax.axhline(0.0, color="k", linewidth=0.8)
-    ax.set(xlabel="time [s]", ylabel="clearance [mm]",
-           title=f"{scenario}: SOI clearance (solid) and physical clearance (dashed)")
+    ax.set(
+        xlabel="time [s]",
+        ylabel="clearance [mm]",
+        title=f"{scenario}: SOI clearance (solid) and physical clearance (dashed)",
+    )
     ax.legend(fontsize=7, ncol=2)
     files["clearance"] = _save(fig, out, f"{scenario}_clearance.png")
 
@@ -37,7 +45,9 @@ def plot_scenario(scenario: str, runs: dict[str, dict], out: Path) -> dict[str, 
     ax.legend(fontsize=8)
     files["ee_error"] = _save(fig, out, f"{scenario}_ee_error.png")
 
-    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.0 * len(runs) + 1), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(runs), 1, figsize=(8, 2.0 * len(runs) + 1), sharex=True, squeeze=False
+    )
     for ax, (name, s) in zip(axes[:, 0], runs.items()):
         ax.plot(s["time"], s["torques"])
         ax.set_ylabel(f"{name}\n[N m]", fontsize=8)

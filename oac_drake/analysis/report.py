@@ -77,8 +77,9 @@ def write_report(rows: list[dict], plots: dict, out: Path, duration: float | Non
     from oac_drake.scenarios.scenario import load_scenario
 
     lines = ["# Controller comparison", ""]
+    host = platform.node() or "this machine"
     lines.append(
-        f"Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M UTC} on {platform.node() or 'this machine'}: "
+        f"Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M UTC} on {host}: "
         f"{platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
         f"{_versions()}."
     )
