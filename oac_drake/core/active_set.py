@@ -71,14 +71,15 @@ def select_active(
     """
     if max_rows < 0:
         raise InvalidInputError(f"max_rows must be >= 0; got {max_rows}")
-    n = g.shape[0]
     inside = g < influence_distance
-    if n > 1:
-        at_far_end = alpha[:-1] >= lengths[:-1, None]
-        inside[:-1] &= ~at_far_end
+    if g.shape[0] > 1:
+        inside[:-1] &= alpha[:-1] < lengths[:-1, None]
     flat = np.flatnonzero(inside)
     count = int(flat.size)
-    order = flat[np.argsort(g.ravel()[flat], kind="stable")][:max_rows]
-    links, obstacles = np.divmod(order, g.shape[1])
+    if count > 1:
+        flat = flat[np.argsort(g.ravel()[flat], kind="stable")][:max_rows]
+    elif max_rows == 0:
+        flat = flat[:0]
+    links, obstacles = np.divmod(flat, g.shape[1])
     overloaded = count > max_rows
     return ActiveSet(links, obstacles, count, overloaded, overloaded and policy == "abort")

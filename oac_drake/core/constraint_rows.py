@@ -31,6 +31,21 @@ class ConstraintRows(NamedTuple):
     normals: np.ndarray
 
 
+def normals_from(
+    critical_points: np.ndarray, centers: np.ndarray, distances: np.ndarray, link_directions
+) -> np.ndarray:
+    """Unit vectors u from obstacle centres to critical points.
+
+    Where the centre lies on the link (d_c = 0) the gradient of d_c is a cone;
+    any normal to the link is then a valid choice.
+    """
+    normals = (critical_points - centers) / np.maximum(distances, MIN_DIRECTION_NORM)[:, None]
+    degenerate = distances <= MIN_DIRECTION_NORM
+    if degenerate.any():
+        normals[degenerate] = _normal_to(link_directions[degenerate])
+    return normals
+
+
 def constraint_rows(
     critical_points: np.ndarray,
     distances: np.ndarray,
@@ -43,12 +58,12 @@ def constraint_rows(
 ) -> ConstraintRows:
     """Constraint rows of c pairs, each a critical point and its obstacle.
 
-    With u = (X_c - X_o) / d_c,
+    With u = (X_c - X_o) / d_c (see :func:`normals_from`),
 
-        g      = d_c - r_o                              (15)
-        E_c    = r_o - d_c                              (21)
-        dE_c/dt = -u^T (J_x,c theta_dot - dX_o/dt)      (22)
-        J_c    = u^T J_x,c                              (23), (24)
+        g       = d_c - r_o                              (15)
+        E_c     = r_o - d_c                              (21)
+        dE_c/dt = -u^T (J_x,c theta_dot - dX_o/dt)       (22)
+        J_c     = u^T J_x,c                              (23), (24)
 
     Because d_c is minimal along the link, moving the critical point along the
     link does not change it to first order, so treating X_c as fixed on the link
@@ -65,14 +80,21 @@ def constraint_rows(
         link_directions: (c, 3) unit direction of each pair's link, used for u
             when the obstacle centre lies on the link (d_c = 0).
     """
-    offsets = critical_points - centers
-    normals = np.empty_like(offsets)
-    usable = distances > MIN_DIRECTION_NORM
-    np.divide(offsets, distances[:, None], out=normals, where=usable[:, None])
-    if not usable.all():
-        normals[~usable] = _normal_to(link_directions[~usable])
-    g = distances - soi_radii
+    normals = normals_from(critical_points, centers, distances, link_directions)
     jacobian = np.einsum("cd,cdn->cn", normals, point_jacobians)
+    return rows_from_jacobian(distances, jacobian, normals, velocities, soi_radii, theta_dot)
+
+
+def rows_from_jacobian(
+    distances: np.ndarray,
+    jacobian: np.ndarray,
+    normals: np.ndarray,
+    velocities: np.ndarray,
+    soi_radii: np.ndarray,
+    theta_dot: np.ndarray,
+) -> ConstraintRows:
+    """:func:`constraint_rows` given J_c already (the per-step path forms it directly)."""
+    g = distances - soi_radii
     g_dot = jacobian @ theta_dot - np.einsum("cd,cd->c", normals, velocities)
     return ConstraintRows(g, g_dot, -g, -g_dot, jacobian, normals)
 
@@ -82,5 +104,4 @@ def _normal_to(directions: np.ndarray) -> np.ndarray:
     helper = np.where(np.abs(directions[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
     normals = np.cross(directions, helper)
     norms = np.linalg.norm(normals, axis=1, keepdims=True)
-    normals = np.where(norms > 0.0, normals / np.where(norms > 0, norms, 1), [[1, 0, 0]])
-    return normals
+    return np.where(norms > 0.0, normals / np.where(norms > 0, norms, 1), [[1.0, 0.0, 0.0]])

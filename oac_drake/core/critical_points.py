@@ -62,16 +62,14 @@ def critical_points(X, X_o) -> CriticalPoints:
 
 def critical_points_unchecked(X: np.ndarray, X_o: np.ndarray) -> CriticalPoints:
     """:func:`critical_points` without argument checks, for the per-step path."""
-    segments = X[1:] - X[:-1]
-    lengths = np.sqrt(np.einsum("nd,nd->n", segments, segments))
-    long_enough = lengths > MIN_SEGMENT_LENGTH
-    directions = np.zeros_like(segments)
-    np.divide(segments, lengths[:, None], out=directions, where=long_enough[:, None])
     starts = X[:-1]
-    # p_ij = X_o,j - X_i, shape (n, k, 3)
+    segments = X[1:] - starts
+    lengths = np.sqrt(np.einsum("nd,nd->n", segments, segments))
+    # A zero-length segment has a zero "direction", so alpha = 0 and X_c = X_i.
+    directions = segments / np.maximum(lengths, MIN_SEGMENT_LENGTH)[:, None]
     offsets = X_o[None, :, :] - starts[:, None, :]
-    alpha = np.einsum("nkd,nd->nk", offsets, directions)
-    np.clip(alpha, 0.0, lengths[:, None], out=alpha)
+    alpha = np.matmul(offsets, directions[:, :, None])[..., 0]
+    alpha = np.minimum(np.maximum(alpha, 0.0), lengths[:, None])
     points = starts[:, None, :] + alpha[:, :, None] * directions[:, None, :]
     gaps = points - X_o[None, :, :]
     distances = np.sqrt(np.einsum("nkd,nkd->nk", gaps, gaps))

@@ -7,9 +7,10 @@ from typing import NamedTuple
 import numpy as np
 
 from oac_drake.core.active_set import ActiveSet, select_active
-from oac_drake.core.constraint_rows import constraint_rows
+from oac_drake.core.broadphase import candidate_obstacles
+from oac_drake.core.constraint_rows import normals_from, rows_from_jacobian
 from oac_drake.core.critical_points import CriticalPoints, critical_points_unchecked
-from oac_drake.core.jacobians import point_jacobians
+from oac_drake.core.jacobians import projected_jacobians
 from oac_drake.core.obstacles import ObstacleSet
 
 
@@ -62,12 +63,21 @@ class ActiveConstraints(NamedTuple):
 
 
 class ConstraintEvaluation(NamedTuple):
-    """Everything computed for one state: all pairs, and the active rows."""
+    """Everything computed for one state: all pairs, and the active rows.
+
+    Attributes:
+        critical: critical points of the obstacles in ``kept`` (all if None).
+        g: (n, k) constraint values of every pair; +inf for pruned obstacles.
+        active_set: the selection, obstacle indices into the full set.
+        active: the rows.
+        kept: indices of the obstacles that survived pruning, or None.
+    """
 
     critical: CriticalPoints
     g: np.ndarray
     active_set: ActiveSet
     active: ActiveConstraints
+    kept: np.ndarray | None = None
 
 
 def evaluate_constraints(
@@ -80,6 +90,7 @@ def evaluate_constraints(
     prismatic: np.ndarray | None = None,
     column_order: np.ndarray | None = None,
     influence_distance: float = 0.0,
+    prune_margin: float | None = None,
 ) -> ConstraintEvaluation:
     """Critical points, g of all pairs, the active set and its rows.
 
@@ -96,30 +107,53 @@ def evaluate_constraints(
         column_order: if given, Jacobian columns are scattered so that column
             ``column_order[i]`` holds chain joint i (the arm's velocity order).
         influence_distance: select pairs with g below this (see select_active).
+        prune_margin: if given, obstacles that cannot come within this g of
+            any link (see :func:`~oac_drake.core.broadphase.candidate_obstacles`)
+            are skipped. The active rows are the same as without pruning when
+            prune_margin >= max(influence_distance, 0); ``g`` is then exact
+            for the kept obstacles and +inf for the skipped ones (all of which
+            have g >= prune_margin).
     """
     n = joint_axes.shape[0]
-    critical = critical_points_unchecked(chain_points, obstacles.centers)
-    g = critical.distances - obstacles.soi_radii[None, :]
+    centers, soi = obstacles.centers, obstacles.soi_radii
+    kept = None
+    if prune_margin is not None and obstacles.count:
+        kept = candidate_obstacles(chain_points, obstacles.centers_by_axis, soi, prune_margin)
+        if kept.size < obstacles.count:
+            centers, soi = centers[kept], soi[kept]
+        else:
+            kept = None
+    critical = critical_points_unchecked(chain_points, centers)
+    g_kept = critical.distances - soi[None, :]
     chosen = select_active(
-        g, critical.alpha, critical.lengths, max_rows, policy, influence_distance
+        g_kept, critical.alpha, critical.lengths, max_rows, policy, influence_distance
     )
     links, obs = chosen.links, chosen.obstacles
+    g = g_kept
+    if kept is not None:
+        # Report in the full obstacle set's indexing.
+        g = np.full((n, obstacles.count), np.inf)
+        g[:, kept] = g_kept
+        chosen = chosen._replace(obstacles=kept[obs])
     if links.size == 0:
         active = ActiveConstraints.none(n)._replace(
             count=chosen.count, overloaded=chosen.overloaded, aborted=chosen.aborted
         )
-        return ConstraintEvaluation(critical, g, chosen, active)
+        return ConstraintEvaluation(critical, g, chosen, active, kept)
+    full = chosen.obstacles
     points = critical.points[links, obs]
-    jacobians = point_jacobians(points, links, chain_points[:-1], joint_axes, prismatic)
-    rows = constraint_rows(
-        points,
-        critical.distances[links, obs],
-        jacobians,
-        obstacles.centers[obs],
-        obstacles.velocities[obs],
-        obstacles.soi_radii[obs],
+    distances = critical.distances[links, obs]
+    normals = normals_from(points, obstacles.centers[full], distances, critical.directions[links])
+    jacobian_rows = projected_jacobians(
+        points, normals, links, chain_points[:-1], joint_axes, prismatic
+    )
+    rows = rows_from_jacobian(
+        distances,
+        jacobian_rows,
+        normals,
+        obstacles.velocities[full],
+        obstacles.soi_radii[full],
         theta_dot,
-        critical.directions[links],
     )
     jacobian = rows.jacobian
     if column_order is not None:
@@ -131,11 +165,12 @@ def evaluate_constraints(
         jacobian,
         rows.g,
         links,
-        obstacles.ids[obs],
+        obstacles.ids[full],
         points,
         rows.normals,
         chosen.count,
         chosen.overloaded,
         chosen.aborted,
     )
-    return ConstraintEvaluation(critical, g, chosen, active)
+    return ConstraintEvaluation(critical, g, chosen, active, kept)
+

@@ -1,8 +1,13 @@
-"""Translational Jacobians of points fixed on the links of a serial chain."""
+"""Jacobians of points fixed on the links of a serial chain."""
 
 from __future__ import annotations
 
 import numpy as np
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis; np.cross costs several times more on small arrays."""
+    return a[..., [1, 2, 0]] * b[..., [2, 0, 1]] - a[..., [2, 0, 1]] * b[..., [1, 2, 0]]
 
 
 def point_jacobians(
@@ -30,20 +35,40 @@ def point_jacobians(
         (c, 3, n) Jacobians, columns in chain order.
     """
     n = joint_origins.shape[0]
-    arms = points[:, None, :] - joint_origins[None, :, :]
-    columns = _cross(joint_axes[None, :, :], arms)
+    columns = cross(joint_axes[None, :, :], points[:, None, :] - joint_origins[None, :, :])
     if prismatic is not None and prismatic.any():
         columns[:, prismatic, :] = joint_axes[prismatic]
-    moves = np.arange(n)[None, :] <= links[:, None]
-    columns *= moves[:, :, None]
+    columns *= (np.arange(n)[None, :] <= links[:, None])[:, :, None]
     return columns.transpose(0, 2, 1)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis; np.cross costs several times more on small arrays."""
-    a, b = np.broadcast_arrays(a, b)
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+def projected_jacobians(
+    points: np.ndarray,
+    directions: np.ndarray,
+    links: np.ndarray,
+    joint_origins: np.ndarray,
+    joint_axes: np.ndarray,
+    prismatic: np.ndarray | None = None,
+) -> np.ndarray:
+    """Rows u^T J_x,p of points fixed on links, without forming J_x,p.
+
+    For a revolute joint j, u . (a_j x (p - o_j)) = a_j . (p x u) - u . (a_j x o_j),
+    so all c rows come from two small matrix products; this is J_c of
+    equations 23-24 when u is the constraint normal.
+
+    Args:
+        points: (c, 3) point positions.
+        directions: (c, 3) unit vectors u to project on.
+        links, joint_origins, joint_axes, prismatic: as for :func:`point_jacobians`.
+
+    Returns:
+        (c, n) rows in chain order.
+    """
+    n = joint_origins.shape[0]
+    rows = cross(points, directions) @ joint_axes.T - directions @ cross(
+        joint_axes, joint_origins
+    ).T
+    if prismatic is not None and prismatic.any():
+        rows[:, prismatic] = directions @ joint_axes[prismatic].T
+    rows *= np.arange(n)[None, :] <= links[:, None]
+    return rows

@@ -78,6 +78,15 @@ class ObstacleSet:
             object.__setattr__(self, name, value)
 
     @property
+    def centers_by_axis(self) -> np.ndarray:
+        """(3, k) centres, one contiguous row per axis (for the broadphase)."""
+        cached = self.__dict__.get("_centers_by_axis")
+        if cached is None:
+            cached = np.ascontiguousarray(self.centers.T)
+            object.__setattr__(self, "_centers_by_axis", cached)
+        return cached
+
+    @property
     def count(self) -> int:
         """Number of obstacles k."""
         return self.centers.shape[0]

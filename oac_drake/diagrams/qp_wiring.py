@@ -34,6 +34,7 @@ def add_qp_controller(wiring):
             max_rows=config.max_obstacle_rows,
             overload_policy="closest",
             influence_distance=config.influence_distance,
+            prune_margin=0.1,
         ),
     )
     b.Connect(wiring.state_port, constraints.get_state_input_port())

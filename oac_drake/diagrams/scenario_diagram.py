@@ -34,6 +34,10 @@ CONTROLLERS = {
 }
 
 
+#: Broadphase margin of the constraint systems the builder adds [m].
+PRUNE_MARGIN = 0.1
+
+
 @dataclass
 class ControllerWiring:
     """What a controller factory gets to add and connect its systems.
@@ -72,10 +76,15 @@ def _add_adaptive(wiring: ControllerWiring, with_constraints: bool = True):
             max_rows=ctrl.redundancy,
             overload_policy=scenario.overload_policy,
             task_dimension=config.task_dimension,
+            prune_margin=PRUNE_MARGIN,
         ),
     )
     b.Connect(wiring.state_port, constraints.get_state_input_port())
     b.Connect(wiring.obstacles_port, constraints.get_obstacles_input_port())
+    # One kinematics pass per step, shared by both systems.
+    b.Connect(
+        constraints.get_chain_kinematics_output_port(), ctrl.get_chain_kinematics_input_port()
+    )
     if with_constraints:
         b.Connect(
             constraints.get_active_constraints_output_port(),

@@ -12,7 +12,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
 from oac_drake.core.evaluation import ActiveConstraints
-from oac_drake.core.jacobians import point_jacobians
+from oac_drake.core.jacobians import cross
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.diagrams.arm import ArmKinematics
 from oac_drake.errors import InvalidInputError
@@ -125,6 +125,7 @@ class AdaptiveConfigurationController(LeafSystem):
         - state
         - ee_reference
         - active_constraints
+        - chain_kinematics (optional)
         output_ports:
         - actuation
         - configuration_error
@@ -136,6 +137,9 @@ class AdaptiveConfigurationController(LeafSystem):
         ee_reference: [X_d; dX_d; ddX_d] (3m), see MinimumJerkTrajectorySource.
         active_constraints: (abstract) ActiveConstraints from an
             ObstacleConstraintSystem; leave unconnected for no obstacles.
+        chain_kinematics: (abstract, optional) (chain points, joint axes) of
+            the same state, from ObstacleConstraintSystem's output of that
+            name: connected, it spares the controller its own kinematics pass.
 
     Output ports:
         actuation: joint torques (n), in the order of the plant's actuation
@@ -191,6 +195,21 @@ class AdaptiveConfigurationController(LeafSystem):
         self._posture_jacobian[np.arange(r), self._posture] = 1.0
         self._step_times_ns: list[int] = []
         self._no_constraints = ActiveConstraints.none(n)
+        self._prismatic = arm.prismatic if arm.prismatic.any() else None
+        self._jacobian_template = np.zeros((self._rows, n))
+        self._jacobian_template[m : m + r] = self._posture_jacobian
+        self._feedforward_template = np.zeros((self._rows, 3))
+        # Rows in use, and the Y-order report rows, for each constraint count c.
+        self._used_by_count = []
+        self._y_rows_by_count = []
+        for c in range(r + 1):
+            used = np.zeros(self._rows, dtype=bool)
+            used[:m] = True
+            used[m : m + r - c] = True
+            self._used_by_count.append(used)
+            self._y_rows_by_count.append(
+                np.concatenate([np.arange(m + r - c), np.zeros(c, dtype=int)])
+            )
 
         # Discrete state layout (one vector; slices precomputed).
         sizes = {
@@ -216,6 +235,7 @@ class AdaptiveConfigurationController(LeafSystem):
         self._constraints_port = self.DeclareAbstractInputPort(
             "active_constraints", Value[object](ActiveConstraints.none(n))
         )
+        self._chain_port = self.DeclareAbstractInputPort("chain_kinematics", Value[object](None))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         state_ticket = {self.discrete_state_ticket(self._state_index)}
@@ -253,6 +273,9 @@ class AdaptiveConfigurationController(LeafSystem):
 
     def get_active_constraints_input_port(self):
         return self._constraints_port
+
+    def get_chain_kinematics_input_port(self):
+        return self._chain_port
 
     def get_actuation_output_port(self):
         return self._actuation_port
@@ -309,13 +332,14 @@ class AdaptiveConfigurationController(LeafSystem):
             self._constraints_port.Eval(context)
             if self._constraints_port.HasValue(context)
             else self._no_constraints,
+            self._chain_port.Eval(context) if self._chain_port.HasValue(context) else None,
         )
         discrete_state.set_value(self._state_index, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)
 
-    def _advance(self, x, state, reference, active):
+    def _advance(self, x, state, reference, active, chain=None):
         n, m, r, s = self._n, self._m, self._r, self._slices
-        q, v = state[self._q_index], state[self._v_index]
+        q, v = state[self._q_index], state[self._v_index]  # chain order
         status = x[s["status"]]
         latched = status[0] in (ControllerStatus.ABORTED, ControllerStatus.FAULT)
         finite = np.isfinite(state).all() and np.isfinite(reference).all()
@@ -336,47 +360,42 @@ class AdaptiveConfigurationController(LeafSystem):
             x[s["torque"]] = self._hold_torque(x, q, v)
             return
 
-        # Kinematics of the end effector (one pass of the plant's poses).
-        arm = self._arm
-        arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
-        points, axes = arm.chain_points(self._context)
-        tip = points[-1:]
-        J_e = point_jacobians(tip, np.array([n - 1]), points[:-1], axes, arm.prismatic)[0]
-        X = tip[0]
-        Xd, Xd_dot, Xd_ddot = reference[:m], reference[m : 2 * m], reference[2 * m :]
-        jacobian = np.zeros((self._rows, n))
-        error = np.zeros(self._rows)
-        rate = np.zeros(self._rows)
-        feedforward = np.zeros((self._rows, 3))
+        # Kinematics: shared from the constraint system when it is connected.
+        if chain is None:
+            arm = self._arm
+            arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
+            chain = arm.chain_points(self._context)
+        points, axes = chain
+        tip = points[-1]
+        J_e = cross(axes, tip - points[:-1]).T
+        if self._prismatic is not None:
+            J_e[:, self._prismatic] = axes[self._prismatic].T
+        rows = self._rows
+        jacobian = self._jacobian_template.copy()
+        error = np.empty(rows)
+        rate = np.empty(rows)
+        feedforward = self._feedforward_template.copy()
         jacobian[:3] = J_e
-        error[:3] = Xd[:3] - X
-        rate[:3] = Xd_dot[:3] - J_e @ v
-        feedforward[:3] = np.column_stack([Xd[:3], Xd_dot[:3], Xd_ddot[:3]])
+        error[:3] = reference[:3] - tip
+        rate[:3] = reference[m : m + 3] - J_e @ v
+        feedforward[:m] = reference.reshape(3, m).T
         if m == 6:
-            R = _body_rotation(arm, self._context)
-            J_w = np.zeros((3, n))
-            J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
-            jacobian[3:6] = J_w
-            # Orientation error as a world rotation vector; no position-type
-            # feedforward for orientation rows (their "Y_d" is taken as 0).
-            error[3:6] = rotation_vector(rotation_matrix(Xd[3:]) @ R.T)
-            rate[3:6] = Xd_dot[3:] - J_w @ v
-            feedforward[3:6, 1] = Xd_dot[3:]
-            feedforward[3:6, 2] = Xd_ddot[3:]
+            self._orientation_rows(jacobian, error, rate, feedforward, axes, reference, state)
 
         # Redundant rows: constraints displace posture tasks from the end.
-        c = int(min(active.error.shape[0], r))
-        posture_on = np.arange(r) < r - c
+        c = min(active.error.shape[0], r)
         p = slice(m, m + r)
         posture_ref = x[s["posture_ref"]]
-        jacobian[p] = self._posture_jacobian
         error[p] = posture_ref - q[self._posture]
         rate[p] = -v[self._posture]
         feedforward[p, 0] = posture_ref
+        error[m + r :] = 0.0
+        rate[m + r :] = 0.0
+        used = self._used_by_count[c]
 
-        slot_keys = x[s["slot_keys"]]
-        integrals = x[s["integrals"]].reshape(self._rows, 6)
-        slot_rows = self._assign_slots(slot_keys, integrals, active, c)
+        integrals = x[s["integrals"]].reshape(rows, 6)
+        if c or x[s["slot_keys"]].any():
+            slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
         if c:
             rows_J = active.jacobian[:c]
             if self._chain_columns is not None:
@@ -384,18 +403,16 @@ class AdaptiveConfigurationController(LeafSystem):
             jacobian[slot_rows] = rows_J
             error[slot_rows] = active.error[:c]
             rate[slot_rows] = active.error_rate[:c]
+            used = used.copy()
+            used[slot_rows] = True
 
-        used = np.zeros(self._rows, dtype=bool)
-        used[:m] = True
-        used[p] = posture_on
-        used[slot_rows] = True
         forces, gains, integrands = adaptive_forces(
             error, rate, feedforward, integrals, self._table
         )
         forces *= used
         torque = jacobian.T @ forces
         integrals += (self._dt * used)[:, None] * integrands
-        x[s["torque"]] = np.clip(torque, -self._effort, self._effort)
+        x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         x[s["status"]] = (
             ControllerStatus.OVERLOADED if active.overloaded else ControllerStatus.OK,
             active.count,
@@ -404,28 +421,52 @@ class AdaptiveConfigurationController(LeafSystem):
         x[s["hold_bias"]] = jacobian.T @ (gains[:, 0] * used)
         x[s["hold_q"]] = q
         # Report rows in Y order: task rows, then the redundant rows as occupied.
-        y_rows = np.concatenate([np.arange(m), m + np.flatnonzero(posture_on), slot_rows])
+        y_rows = self._y_rows_by_count[c]
+        if c:
+            y_rows = y_rows.copy()
+            y_rows[m + r - c :] = slot_rows
         x[s["error"]] = error[y_rows]
-        x[s["gains"]] = gains[y_rows][:, :3].ravel()
+        x[s["gains"]] = gains[y_rows, :3].ravel()
+
+    def _orientation_rows(self, jacobian, error, rate, feedforward, axes, reference, state):
+        """Rows 3-5 of the m = 6 task: orientation error as a world rotation vector.
+
+        Orientation rows take no position-type feedforward (their "Y_d" is 0).
+        """
+        arm, n = self._arm, self._n
+        v = state[self._v_index]
+        arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
+        R = _body_rotation(arm, self._context)
+        J_w = np.zeros((3, self._n))
+        J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
+        jacobian[3:6] = J_w
+        error[3:6] = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)
+        rate[3:6] = reference[9:12] - J_w @ v
+        feedforward[3:6, 0] = 0.0
 
     def _assign_slots(self, slot_keys, integrals, active, c) -> np.ndarray:
-        """Maps the c kept constraints to slots, keeping a pair's slot and integrals."""
+        """Maps the c kept constraints to slots, keeping a pair's slot and integrals.
+
+        A slot whose pair is no longer active is cleared (its integrals zeroed),
+        so a newly active pair always starts from fresh integrals.
+        """
         m, r = self._m, self._r
-        keys = active.links[:c] * 1_000_003 + active.obstacle_ids[:c] + 1.0
-        keep = np.isin(slot_keys, keys)
-        slots = integrals[m + r :]
-        slots[~keep] = 0.0
-        slot_keys[~keep] = 0.0
-        rows = np.empty(c, dtype=int)
-        for i, key in enumerate(keys):
-            found = np.flatnonzero(slot_keys == key)
-            if found.size:
-                rows[i] = found[0]
+        keys = (active.links[:c] * 1_000_003 + active.obstacle_ids[:c] + 1).tolist()
+        slots = slot_keys.tolist()
+        for i, key in enumerate(slots):
+            if key and key not in keys:
+                slots[i] = 0.0
+                integrals[m + r + i] = 0.0
+        rows = []
+        for key in keys:
+            if key in slots:
+                rows.append(slots.index(key))
             else:
-                free = int(np.flatnonzero(slot_keys == 0.0)[0])
-                slot_keys[free] = key
-                rows[i] = free
-        return m + r + rows
+                free = slots.index(0.0)
+                slots[free] = key
+                rows.append(free)
+        slot_keys[:] = slots
+        return m + r + np.array(rows)
 
     def _latch(self, x, q, code):
         s = self._slices

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
@@ -11,6 +13,11 @@ from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.diagrams.arm import ArmKinematics
 from oac_drake.errors import InvalidInputError
+
+
+class _Evaluated(NamedTuple):
+    chain: tuple
+    evaluation: object
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -26,6 +33,7 @@ class ObstacleConstraintSystem(LeafSystem):
         - constraint_values
         - active_constraints
         - min_clearance
+        - chain_kinematics
 
     Input ports:
         state: the arm's [q; v] (2n), in the order of the plant's per-instance
@@ -41,7 +49,11 @@ class ObstacleConstraintSystem(LeafSystem):
             the rows E_c, dE_c/dt, J_c of the active pairs, closest first,
             capped at r, with the count c and the overload flags.
         min_clearance: (1) smallest g over all pairs [m]; +inf with no
-            obstacle. Negative means some link is inside an SOI.
+            obstacle. Negative means some link is inside an SOI. With pruning
+            it is exact whenever it is below the pruning margin.
+        chain_kinematics: (abstract) (X, axes): the (n+1, 3) chain points
+            and (n, 3) joint axes in the world for the input state, for a
+            controller that needs the same kinematics.
 
     All outputs share one cached evaluation, which depends only on the two
     inputs; Jacobians are computed only for active pairs.
@@ -54,6 +66,7 @@ class ObstacleConstraintSystem(LeafSystem):
         overload_policy: str = "abort",
         task_dimension: int = 3,
         influence_distance: float = 0.0,
+        prune_margin: float | None = None,
     ):
         """
         Args:
@@ -65,6 +78,14 @@ class ObstacleConstraintSystem(LeafSystem):
             influence_distance: report pairs with g below this [m]. 0 (the
                 method's rule) reports pairs inside the SOI; the QP controller
                 uses a positive value to see pairs before they enter it.
+            prune_margin: obstacles whose centre is farther than their SOI
+                radius plus ``max(influence_distance, 0) + prune_margin`` from
+                the arm's bounding box are skipped (a broadphase: cost grows with
+                the obstacles near the arm). Rows are identical with and without
+                it; ``constraint_values`` holds +inf and ``min_clearance`` a value
+                of at least ``prune_margin`` for skipped obstacles. None (the
+                default) evaluates every pair exactly; the scenario builder
+                turns pruning on with 0.1 m.
         """
         super().__init__()
         n = arm.num_joints
@@ -78,6 +99,11 @@ class ObstacleConstraintSystem(LeafSystem):
         if not np.isfinite(influence_distance):
             raise InvalidInputError(f"influence_distance must be finite; got {influence_distance}")
         self._influence = float(influence_distance)
+        if prune_margin is not None and not prune_margin >= 0:
+            raise InvalidInputError(f"prune_margin must be >= 0 or None; got {prune_margin}")
+        self._prune = (
+            None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
+        )
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
@@ -108,6 +134,12 @@ class ObstacleConstraintSystem(LeafSystem):
             "active_constraints",
             lambda: Value[object](ActiveConstraints.none(n)),
             self._calc_active,
+            prerequisites_of_calc=evaluation_ticket,
+        )
+        self._chain_port = self.DeclareAbstractOutputPort(
+            "chain_kinematics",
+            lambda: Value[object](None),
+            self._calc_chain,
             prerequisites_of_calc=evaluation_ticket,
         )
         self._clearance_port = self.DeclareVectorOutputPort(
@@ -142,6 +174,9 @@ class ObstacleConstraintSystem(LeafSystem):
     def get_min_clearance_output_port(self):
         return self._clearance_port
 
+    def get_chain_kinematics_output_port(self):
+        return self._chain_port
+
     def _calc_evaluation(self, context, value):
         state = self._state_port.Eval(context)
         obstacles = self._obstacles_port.Eval(context)
@@ -149,7 +184,9 @@ class ObstacleConstraintSystem(LeafSystem):
         arm.plant.SetPositions(self._context, arm.model_instance, state[: self._n])
         points, axes = arm.chain_points(self._context)
         value.set_value(
-            evaluate_constraints(
+            _Evaluated(
+                (points, axes),
+                evaluate_constraints(
                 points,
                 axes,
                 state[self._v_index],
@@ -157,17 +194,27 @@ class ObstacleConstraintSystem(LeafSystem):
                 self._max_rows,
                 self._policy,
                 self._prismatic,
-                self._column_order,
-                self._influence,
+                    self._column_order,
+                    self._influence,
+                    self._prune,
+                ),
             )
         )
 
     def _calc_values(self, context, output):
-        output.set_value(self._evaluation.Eval(context).g)
+        output.set_value(self._evaluation.Eval(context).evaluation.g)
 
     def _calc_active(self, context, output):
-        output.set_value(self._evaluation.Eval(context).active)
+        output.set_value(self._evaluation.Eval(context).evaluation.active)
+
+    def _calc_chain(self, context, output):
+        output.set_value(self._evaluation.Eval(context).chain)
 
     def _calc_clearance(self, context, output):
-        g = self._evaluation.Eval(context).g
-        output.SetAtIndex(0, g.min() if g.size else np.inf)
+        evaluation = self._evaluation.Eval(context).evaluation
+        g = evaluation.g if evaluation.kept is None else evaluation.g[:, evaluation.kept]
+        if g.size:
+            output.SetAtIndex(0, g.min())
+        else:
+            # Nothing within the pruning margin (or no obstacle at all).
+            output.SetAtIndex(0, np.inf if evaluation.g.size == 0 else self._prune)
