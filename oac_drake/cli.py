@@ -103,6 +103,18 @@ def _compare(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    from oac_drake.bench import run_bench
+
+    report = run_bench(quick=args.quick)
+    print(report)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(report)
+        print(f"written to {args.out}")
+    return 0
+
+
 def _scenarios(args) -> int:
     from oac_drake.scenarios.scenario import builtin_scenarios, load_scenario
 
@@ -138,6 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--workers", type=int, help="worker processes (default: the cores)")
     comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
     comp.set_defaults(run=_compare)
+
+    bench = commands.add_parser("bench", help="measure the cost of a control step")
+    bench.add_argument("--quick", action="store_true", help="fewer samples (under a minute)")
+    bench.add_argument("--out", metavar="FILE", help="write the Markdown table to FILE")
+    bench.set_defaults(run=_bench)
 
     listing = commands.add_parser("scenarios", help="list the built-in scenarios")
     listing.set_defaults(run=_scenarios)

@@ -1,0 +1,251 @@
+"""``oac-drake bench``: the cost of a control step, side by side, in one run.
+
+Everything is measured in the same process and run, with warm-up, so the
+ratios (to the plant's own step, and to Drake's DiffIK controller) compare
+like with like on whatever machine runs it.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+import tracemalloc
+from datetime import datetime, timezone
+from importlib import metadata
+
+import numpy as np
+
+from oac_drake.core.obstacles import ObstacleSet
+
+OBSTACLE_COUNTS = (1, 10, 100, 1_000, 10_000)
+
+
+def _stats(samples_ns) -> tuple[float, float]:
+    samples = np.asarray(samples_ns, dtype=float) / 1e3
+    return float(np.median(samples)), float(np.percentile(samples, 99))
+
+
+def plant_step(steps: int) -> dict:
+    """One 1 ms step of the arm's discrete plant with constant actuation."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from oac_drake.diagrams.arm import add_arm
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.001)
+    instance, arm = add_arm(plant)
+    q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    # Constant actuation: the gravity torque of the start pose, so the arm stays put.
+    gravity = -plant.CalcGravityGeneralizedForces(context)
+    source = builder.AddSystem(ConstantVectorSource(gravity))
+    builder.Connect(source.get_output_port(), plant.get_actuation_input_port(instance))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q0)
+    simulator.Initialize()
+    dt = 0.001
+    samples = []
+    wall = time.perf_counter()
+    for i in range(steps + 50):
+        start = time.perf_counter_ns()
+        simulator.AdvanceTo((i + 1) * dt)
+        if i >= 50:
+            samples.append(time.perf_counter_ns() - start)
+    wall = time.perf_counter() - wall
+    median, p99 = _stats(samples)
+    return {"median_us": median, "p99_us": p99, "real_time_factor": (steps + 50) * dt / wall}
+
+
+def controller_runs(controllers: list[str], duration: float) -> dict:
+    """Closed loop on elbow_sphere: each controller's own step cost and the RTF."""
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    scenario = load_scenario("elbow_sphere")
+    results = {}
+    for name in controllers:
+        run_scenario(scenario, name, duration=0.05)  # warm-up: imports, first solves
+        metrics = run_scenario(scenario, name, duration=duration).metrics
+        results[name] = {
+            "median_us": metrics["controller_step_us_median"],
+            "p99_us": metrics["controller_step_us_p99"],
+            "real_time_factor": metrics["real_time_factor"],
+            "solver_us_median": metrics.get("solver_us_median"),
+        }
+    return results
+
+
+def scattered_obstacles(k: int, seed: int = 0, moving: bool = False) -> ObstacleSet:
+    """k spheres scattered in a 2.4 m x 2.4 m x 1.5 m box around the arm."""
+    rng = np.random.default_rng(seed)
+    centers = rng.uniform([-1.2, -1.2, 0.0], [1.2, 1.2, 1.5], size=(k, 3))
+    velocities = rng.normal(scale=0.2, size=(k, 3)) if moving else None
+    return ObstacleSet(centers, velocities, rng.uniform(0.05, 0.15, size=k))
+
+
+def constraint_module(counts, samples: int, moving: bool) -> dict:
+    """The ObstacleConstraintSystem's evaluation (kinematics, critical points,
+    active set, rows) for k obstacles, through its Drake port.
+
+    For moving obstacles each sample also builds the new ObstacleSet, as the
+    obstacle source does every step.
+    """
+    from pydrake.common.value import Value
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from oac_drake.diagrams.arm import add_arm
+    from oac_drake.diagrams.scenario_diagram import PRUNE_MARGIN
+    from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+
+    plant = MultibodyPlant(0.001)
+    _, arm = add_arm(plant)
+    system = ObstacleConstraintSystem(
+        arm, max_rows=4, overload_policy="closest", prune_margin=PRUNE_MARGIN
+    )
+    context = system.CreateDefaultContext()
+    port = system.get_active_constraints_output_port()
+    state = np.concatenate([[0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0], np.zeros(7)])
+    results = {}
+    for k in counts:
+        obstacles = scattered_obstacles(k, moving=moving)
+        system.get_obstacles_input_port().FixValue(context, Value[object](obstacles))
+        times = []
+        for i in range(samples + 20):
+            state[0] = 1e-4 * i  # a new state: the cache must recompute
+            start = time.perf_counter_ns()
+            if moving:
+                t = 1e-3 * i
+                current = ObstacleSet(
+                    obstacles.centers + t * obstacles.velocities,
+                    obstacles.velocities,
+                    obstacles.soi_radii,
+                )
+                system.get_obstacles_input_port().FixValue(context, Value[object](current))
+            system.get_state_input_port().FixValue(context, state)
+            port.Eval(context)
+            if i >= 20:
+                times.append(time.perf_counter_ns() - start)
+        median, p99 = _stats(times)
+        results[k] = {"median_us": median, "p99_us": p99}
+    return results
+
+
+def peak_memory_10k() -> float:
+    """Peak Python-allocated memory [MB] of evaluating 10,000 obstacles."""
+    from oac_drake.core.evaluation import evaluate_constraints
+
+    chain = np.array(
+        [
+            [0, 0, 0.1575],
+            [0, 0, 0.36],
+            [0.12, 0, 0.53],
+            [0.24, 0, 0.71],
+            [0.4, 0, 0.63],
+            [0.6, 0, 0.54],
+            [0.62, 0, 0.46],
+            [0.63, 0, 0.42],
+        ]
+    )
+    axes = np.tile([0.0, 0.0, 1.0], (7, 1))
+    obstacles = scattered_obstacles(10_000)
+    tracemalloc.start()
+    for _ in range(5):
+        evaluate_constraints(chain, axes, np.zeros(7), obstacles, 4, "closest", prune_margin=0.1)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / 1e6
+
+
+def _versions() -> str:
+    parts = []
+    for package in ("oac-drake", "drake", "numpy", "osqp"):
+        try:
+            parts.append(f"{package} {metadata.version(package)}")
+        except metadata.PackageNotFoundError:
+            continue
+    return ", ".join(parts)
+
+
+def run_bench(quick: bool = False) -> str:
+    """Runs every measurement; returns the Markdown report."""
+    from oac_drake.diagrams.scenario_diagram import available_controllers
+
+    started = time.perf_counter()
+    steps = 300 if quick else 3000
+    duration = 0.5 if quick else 4.0
+    samples = 30 if quick else 300
+    counts = OBSTACLE_COUNTS
+    controllers = [
+        c for c in ("adaptive", "qp", "diffik", "potential") if c in available_controllers()
+    ]
+    if quick:
+        controllers = [c for c in controllers if c in ("adaptive", "qp")]
+    plant = plant_step(steps)
+    loops = controller_runs(controllers, duration)
+    static = constraint_module(counts, samples, moving=False)
+    moving = constraint_module(counts, samples, moving=True)
+    memory = peak_memory_10k()
+    diffik = loops.get("diffik", {}).get("median_us")
+
+    def ratios(median):
+        to_plant = f"{median / plant['median_us']:.2f}"
+        to_diffik = f"{median / diffik:.2f}" if diffik else "-"
+        return to_plant, to_diffik
+
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Run {datetime.now(timezone.utc):%Y-%m-%d %H:%M UTC} with `oac-drake bench"
+        f"{' --quick' if quick else ''}`, {time.perf_counter() - started:.0f} s.",
+        f"Machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}; {_versions()}.",
+        "Threads: "
+        + ", ".join(
+            f"{v}={os.environ.get(v, 'unset')}"
+            for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OPENBLAS_CORETYPE")
+        )
+        + ".",
+        "",
+        "Per-step costs in microseconds (median, p99). Ratios are medians divided by the "
+        "plant's own 1 ms step and by the `diffik` controller's step, both measured in "
+        "this run.",
+        "",
+        "| what | median [µs] | p99 [µs] | × plant step | × diffik step | real-time factor |",
+        "|---|---|---|---|---|---|",
+        f"| plant alone, one 1 ms step | {plant['median_us']:.1f} | {plant['p99_us']:.1f} | 1.00 "
+        f"| {ratios(plant['median_us'])[1]} | {plant['real_time_factor']:.2f} |",
+    ]
+    for name, r in loops.items():
+        to_plant, to_diffik = ratios(r["median_us"])
+        lines.append(
+            f"| `{name}` controller step (its systems, constraint module included) | "
+            f"{r['median_us']:.1f} | {r['p99_us']:.1f} | {to_plant} | {to_diffik} | "
+            f"{r['real_time_factor']:.2f} (closed loop, elbow_sphere; "
+            f"{r['real_time_factor'] / plant['real_time_factor']:.2f} × plant alone) |"
+        )
+        if r.get("solver_us_median") is not None:
+            lines.append(
+                f"| `{name}`: OSQP solve alone | {r['solver_us_median']:.1f} | - | - | - | - |"
+            )
+    for label, table in (("static", static), ("moving", moving)):
+        for k, r in table.items():
+            to_plant, to_diffik = ratios(r["median_us"])
+            lines.append(
+                f"| constraint module, {k:,} {label} obstacles | {r['median_us']:.1f} | "
+                f"{r['p99_us']:.1f} | {to_plant} | {to_diffik} | - |"
+            )
+    growth = static[10_000]["median_us"] / static[1_000]["median_us"]
+    lines += [
+        "",
+        f"From 1,000 to 10,000 static obstacles the module's cost grows {growth:.1f}× "
+        "(10× would be linear). Peak memory of evaluating 10,000 obstacles (Python "
+        f"allocations, tracemalloc): {memory:.1f} MB.",
+    ]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,22 @@
+"""`oac-drake bench --quick` runs and reports every row (structure, not figures)."""
+
+import re
+
+from oac_drake.cli import main
+
+
+def test_quick_bench_structure(tmp_path, capsys):
+    out = tmp_path / "bench.md"
+    assert main(["bench", "--quick", "--out", str(out)]) == 0
+    report = out.read_text()
+    assert report.startswith("# Benchmarks")
+    assert "| plant alone, one 1 ms step |" in report
+    assert "`adaptive` controller step" in report and "`qp` controller step" in report
+    for k in ("1", "10", "100", "1,000", "10,000"):
+        assert f"| constraint module, {k} static obstacles |" in report
+        assert f"| constraint module, {k} moving obstacles |" in report
+    rows = [line for line in report.splitlines() if line.startswith("| ") and "µs" not in line]
+    for row in rows[1:]:
+        median = row.split("|")[2].strip()
+        assert re.fullmatch(r"\d+(\.\d+)?", median), row
+    assert "Peak memory" in report
