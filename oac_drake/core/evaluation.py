@@ -14,6 +14,10 @@ from oac_drake.core.jacobians import projected_jacobians
 from oac_drake.core.obstacles import ObstacleSet
 
 
+#: Below this many obstacles the exact pass is cheaper than the broadphase test.
+MIN_OBSTACLES_TO_PRUNE = 64
+
+
 class ActiveConstraints(NamedTuple):
     """The active constraint rows, ready for a controller (closest first).
 
@@ -117,7 +121,7 @@ def evaluate_constraints(
     n = joint_axes.shape[0]
     centers, soi = obstacles.centers, obstacles.soi_radii
     kept = None
-    if prune_margin is not None and obstacles.count:
+    if prune_margin is not None and obstacles.count >= MIN_OBSTACLES_TO_PRUNE:
         kept = candidate_obstacles(chain_points, obstacles.centers_by_axis, soi, prune_margin)
         if kept.size < obstacles.count:
             centers, soi = centers[kept], soi[kept]
