@@ -103,6 +103,28 @@ def _compare(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from oac_drake.analysis.sweep import FAULTS, summary_markdown, sweep
+    from oac_drake.diagrams.scenario_diagram import available_controllers
+
+    known = [c for c in available_controllers() if c != "none"]
+    controllers = _expand(args.controllers, known)
+    unknown = [c for c in controllers if c not in available_controllers()]
+    if unknown:
+        raise InvalidInputError(f"unknown controller(s) {unknown}; available: {known}")
+    faults = _expand(args.faults, list(FAULTS))
+    start = time.perf_counter()
+    rows, summary = sweep(
+        args.trials, args.seed, controllers, faults, Path(args.out), args.workers, args.duration
+    )
+    print(summary_markdown(summary))
+    print(
+        f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s; "
+        f"trials.csv, trials.json, summary.md and the trial scenarios in {args.out}/"
+    )
+    return 0
+
+
 def _bench(args) -> int:
     from oac_drake.bench import run_bench
 
@@ -150,6 +172,16 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--workers", type=int, help="worker processes (default: the cores)")
     comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
     comp.set_defaults(run=_compare)
+
+    sw = commands.add_parser("sweep", help="randomized trials with injected faults")
+    sw.add_argument("--trials", type=int, default=20, help="number of random scenarios")
+    sw.add_argument("--seed", type=int, default=1, help="seed of the trials")
+    sw.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
+    sw.add_argument("--faults", nargs="+", default=["all"], help="all, or fault names")
+    sw.add_argument("--workers", type=int, help="worker processes (default: the cores)")
+    sw.add_argument("--out", default="sweep", help="output folder")
+    sw.add_argument("--duration", type=float, help="shorten every run to this [s]")
+    sw.set_defaults(run=_sweep)
 
     bench = commands.add_parser("bench", help="measure the cost of a control step")
     bench.add_argument("--quick", action="store_true", help="fewer samples (under a minute)")

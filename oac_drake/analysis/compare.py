@@ -26,6 +26,7 @@ class RunSpec:
     scenario: str
     controller: str
     duration: float | None = None
+    keep_series: bool = True
 
 
 def run_one(spec: RunSpec) -> dict:
@@ -52,6 +53,11 @@ def run_one(spec: RunSpec) -> dict:
             },
             "series": None,
         }
+    metrics = dict(result.metrics)
+    metrics["scenario"] = scenario.name
+    metrics["error"] = ""
+    if not spec.keep_series:
+        return {"metrics": metrics, "series": None}
     s = result.series
     stride = max(1, int(round(PLOT_PERIOD / max(scenario.control_period, 1e-9))))
     series = {
@@ -62,10 +68,44 @@ def run_one(spec: RunSpec) -> dict:
         "torques": s.torques[::stride],
         "kinetic_energy": s.kinetic_energy[::stride],
     }
-    metrics = dict(result.metrics)
-    metrics["scenario"] = scenario.name
-    metrics["error"] = ""
     return {"metrics": metrics, "series": series}
+
+
+def run_many(specs: list[RunSpec], workers: int | None, progress: bool, desc: str) -> dict:
+    """Runs the specs in worker processes (spawned: no Drake state is shared).
+
+    A run that raises, or a worker that dies, becomes an error row.
+    """
+    from tqdm import tqdm
+
+    workers = workers or os.cpu_count() or 1
+    results: dict[RunSpec, dict] = {}
+    bar = tqdm(total=len(specs), desc=desc, unit="run", disable=not progress)
+    if workers == 1:
+        for spec in specs:
+            results[spec] = run_one(spec)
+            bar.update()
+    else:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = {pool.submit(run_one, spec): spec for spec in specs}
+            for future in as_completed(futures):
+                spec = futures[future]
+                try:
+                    results[spec] = future.result()
+                except Exception as error:  # a worker that died
+                    results[spec] = {
+                        "metrics": {
+                            "scenario": Path(spec.scenario).stem,
+                            "controller": spec.controller,
+                            "status": "error",
+                            "error": f"worker failed: {type(error).__name__}: {error}",
+                        },
+                        "series": None,
+                    }
+                bar.update()
+    bar.close()
+    return results
 
 
 def compare(
@@ -89,42 +129,13 @@ def compare(
     Returns:
         The rows (one per run), in scenario-then-controller order.
     """
-    from tqdm import tqdm
-
     from oac_drake.analysis.plots import plot_scenario
     from oac_drake.analysis.report import write_report
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     specs = [RunSpec(s, c, duration) for s in scenarios for c in controllers]
-    workers = workers or os.cpu_count() or 1
-    results: dict[RunSpec, dict] = {}
-    bar = tqdm(total=len(specs), desc="compare", unit="run", disable=not progress)
-    if workers == 1:
-        for spec in specs:
-            results[spec] = run_one(spec)
-            bar.update()
-    else:
-        # spawn: every run gets a fresh interpreter, no Drake state is shared.
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = {pool.submit(run_one, spec): spec for spec in specs}
-            for future in as_completed(futures):
-                spec = futures[future]
-                try:
-                    results[spec] = future.result()
-                except Exception as error:  # a worker that died
-                    results[spec] = {
-                        "metrics": {
-                            "scenario": Path(spec.scenario).stem,
-                            "controller": spec.controller,
-                            "status": "error",
-                            "error": f"worker failed: {type(error).__name__}: {error}",
-                        },
-                        "series": None,
-                    }
-                bar.update()
-    bar.close()
+    results = run_many(specs, workers, progress, "compare")
     ordered = [results[spec] for spec in specs]
     rows = [r["metrics"] for r in ordered]
     _write_tables(rows, out)

@@ -10,17 +10,18 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
 
 from oac_drake.diagrams.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.diagrams.qp_wiring import add_qp_controller
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.adaptive_controller import (
     AdaptiveConfigurationController,
     AdaptiveControllerConfig,
 )
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
+from oac_drake.systems.faults import NoisyMeasurement
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
@@ -221,7 +222,10 @@ def build_scenario_diagram(
             start_time=scenario.start_delay,
         ),
     )
-    state_port = plant.get_state_output_port(instance)
+    true_state_port = plant.get_state_output_port(instance)
+    state_port, actuation_input = _add_faults(
+        builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
+    )
     wiring = ControllerWiring(
         builder=builder,
         plant=plant,
@@ -230,7 +234,7 @@ def build_scenario_diagram(
         state_port=state_port,
         reference_port=trajectory.get_ee_reference_output_port(),
         obstacles_port=obstacles.get_obstacles_output_port(),
-        actuation_input_port=plant.get_actuation_input_port(instance),
+        actuation_input_port=actuation_input,
         options=dict(controller_options or {}),
     )
     factories = _factories()
@@ -252,7 +256,7 @@ def build_scenario_diagram(
 
     period = log_period or scenario.control_period
     loggers = {
-        "state": LogVectorOutput(state_port, builder, period),
+        "state": LogVectorOutput(true_state_port, builder, period),
         "reference": LogVectorOutput(trajectory.get_ee_reference_output_port(), builder, period),
         "actuation": LogVectorOutput(ctrl.get_actuation_output_port(), builder, period),
         "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
@@ -261,7 +265,7 @@ def build_scenario_diagram(
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
 
-    builder.ExportOutput(state_port, "state")
+    builder.ExportOutput(true_state_port, "state")
     builder.ExportOutput(ctrl.get_actuation_output_port(), "actuation")
     builder.ExportOutput(monitor.get_clearance_output_port(), "clearance")
     if constraints is not None:
@@ -277,6 +281,7 @@ def build_scenario_diagram(
 
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name}_{controller}")
+    _check_against_arm(scenario, arm, diagram, plant, scene_graph)
     return ScenarioDiagram(
         diagram,
         plant,
@@ -289,6 +294,80 @@ def build_scenario_diagram(
         scenario,
         controller,
     )
+
+
+def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, scene_graph):
+    """Refuses waypoints out of reach and obstacles that overlap the fixed base.
+
+    Raises:
+        ScenarioError: naming the field, the value and what is allowed.
+    """
+    context = plant.CreateDefaultContext()
+    points, _ = arm.chain_points(context)
+    # Joint 1 turns about an axis through X_1, so X_2 stays put: the reach
+    # is the chain's length from there.
+    shoulder = points[1]
+    reach = float(np.linalg.norm(np.diff(points[1:], axis=0), axis=1).sum())
+    for i, waypoint in enumerate(scenario.waypoints):
+        distance = float(np.linalg.norm(np.asarray(waypoint) - shoulder))
+        if distance > reach:
+            raise ScenarioError(
+                f"scenario {scenario.name!r}: field 'waypoints[{i}]' = {waypoint} is "
+                f"{distance:.3f} m from the shoulder; the arm reaches {reach:.3f} m"
+            )
+    if not scenario.obstacles:
+        return
+    root = diagram.CreateDefaultContext()
+    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(root))
+    fixed = {
+        gid
+        for body in plant.GetBodiesWeldedTo(plant.world_body())
+        for gid in plant.GetCollisionGeometriesForBody(body)
+    }
+    for i, obstacle in enumerate(scenario.obstacles):
+        for result in query.ComputeSignedDistanceToPoint(np.asarray(obstacle.center), 10.0):
+            if result.id_G in fixed and result.distance < obstacle.radius:
+                raise ScenarioError(
+                    f"scenario {scenario.name!r}: field 'obstacles[{i}].center' = "
+                    f"{obstacle.center} with radius {obstacle.radius} overlaps the arm's "
+                    f"fixed base (clearance {result.distance - obstacle.radius:.3f} m); "
+                    "obstacles must not intersect the base"
+                )
+
+
+def _add_faults(builder, scenario: Scenario, arm: ArmKinematics, state_port, actuation_port):
+    """Inserts the scenario's injected faults; returns the ports controllers use.
+
+    Controllers read the (noisy) measured state and drive the (delayed,
+    saturated) actuation; metrics keep reading the plant's true state.
+    """
+    n = arm.num_joints
+    if scenario.position_noise > 0 or scenario.velocity_noise > 0:
+        noise = builder.AddNamedSystem(
+            "measurement_noise",
+            NoisyMeasurement(
+                n,
+                scenario.position_noise,
+                scenario.velocity_noise,
+                scenario.control_period,
+                scenario.noise_seed,
+            ),
+        )
+        builder.Connect(state_port, noise.get_state_input_port())
+        state_port = noise.get_output_port()
+    if scenario.torque_saturation:
+        effort = arm.effort_limits()[np.argsort(arm.actuation_indices())]
+        saturation = builder.AddNamedSystem("torque_saturation", Saturation(-effort, effort))
+        builder.Connect(saturation.get_output_port(), actuation_port)
+        actuation_port = saturation.get_input_port()
+    if scenario.actuation_delay_steps > 0:
+        delay = builder.AddNamedSystem(
+            "actuation_delay",
+            DiscreteTimeDelay(scenario.control_period, scenario.actuation_delay_steps, n),
+        )
+        builder.Connect(delay.get_output_port(), actuation_port)
+        actuation_port = delay.get_input_port()
+    return state_port, actuation_port
 
 
 def _tip_position(arm: ArmKinematics, positions) -> np.ndarray:

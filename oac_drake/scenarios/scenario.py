@@ -58,6 +58,14 @@ class Scenario:
         time_step: discrete plant time step [s].
         overload_policy: "abort" or "closest", when more than r constraints
             are active.
+        position_noise: standard deviation of the joint position noise the
+            controllers measure [rad] (fault injection).
+        velocity_noise: same for joint velocities [rad/s].
+        noise_seed: seed of that noise.
+        torque_saturation: clip the commanded torques at the model's effort
+            limits before the plant.
+        actuation_delay_steps: control periods of delay between a
+            controller's torque and the plant.
     """
 
     name: str
@@ -74,6 +82,11 @@ class Scenario:
     control_period: float = 0.001
     time_step: float = 0.001
     overload_policy: str = "abort"
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+    noise_seed: int = 0
+    torque_saturation: bool = False
+    actuation_delay_steps: int = 0
 
     def __post_init__(self):
         _check(self)
@@ -178,6 +191,14 @@ def _coerce(value, hint, where: str):
         if not isinstance(value, str):
             raise ScenarioError(f"{where} must be a string; got {value!r}")
         return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where} must be true or false; got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where} must be an integer; got {value!r}")
+        return value
     return value
 
 
@@ -190,6 +211,15 @@ def _check(s: Scenario) -> None:
         positive(name, getattr(s, name))
     if not (math.isfinite(s.payload_mass) and s.payload_mass >= 0):
         raise ScenarioError(f"field 'payload_mass' must be >= 0; got {s.payload_mass!r}")
+    for name in ("position_noise", "velocity_noise"):
+        value = getattr(s, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ScenarioError(f"field {name!r} must be a finite number >= 0; got {value!r}")
+    if not (isinstance(s.actuation_delay_steps, int) and 0 <= s.actuation_delay_steps <= 100):
+        raise ScenarioError(
+            f"field 'actuation_delay_steps' must be an integer in [0, 100]; "
+            f"got {s.actuation_delay_steps!r}"
+        )
     if not (math.isfinite(s.start_delay) and s.start_delay >= 0):
         raise ScenarioError(f"field 'start_delay' must be >= 0; got {s.start_delay!r}")
     if len(s.waypoints) != len(s.durations):

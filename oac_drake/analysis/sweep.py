@@ -1,0 +1,314 @@
+"""``oac-drake sweep``: randomized trials with injected faults, every controller."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from oac_drake.scenarios.scenario import ObstacleConfig, Scenario
+
+#: The faults a trial can carry ("none" is the fault-free case).
+FAULTS = (
+    "none",
+    "payload",
+    "noise",
+    "saturation",
+    "delay",
+    "appearing_obstacle",
+    "fast_obstacle",
+    "start_inside_soi",
+)
+
+_NOMINAL = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+_LINK_RADIUS = 0.07  # the shipped arm's thickest capsule
+
+
+def _chain_at(arm, context, q) -> np.ndarray:
+    arm.plant.SetPositions(context, arm.model_instance, q)
+    return arm.chain_points(context)[0]
+
+
+def _point_on_arm(rng, chain) -> tuple[np.ndarray, np.ndarray]:
+    """A random point on links 2..n and a unit direction normal to that link."""
+    link = int(rng.integers(1, chain.shape[0] - 1))
+    a, b = chain[link], chain[link + 1]
+    point = a + rng.uniform(0.2, 0.8) * (b - a)
+    axis = (b - a) / max(np.linalg.norm(b - a), 1e-9)
+    direction = rng.normal(size=3)
+    direction -= axis * (direction @ axis)
+    return point, direction / max(np.linalg.norm(direction), 1e-9)
+
+
+def _clear_of(chain, center, radius, soi, margin) -> bool:
+    """The SOI is clear of the chain (by margin) and the sphere clear of the base."""
+    from oac_drake.core.critical_points import critical_points_unchecked
+
+    d = critical_points_unchecked(chain, np.asarray(center)[None, :]).distances.min()
+    base = np.linalg.norm(np.asarray(center)[:2]) - 0.1 - radius  # base cylinder
+    return d - soi > margin and (center[2] - radius > 0.2 or base > margin)
+
+
+def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
+    """Trial ``trial`` of the sweep seeded ``seed``, carrying ``fault``.
+
+    The end effector moves between the end points of two random poses near a
+    nominal elbow-bent pose; 1 to 6 obstacles are placed beside the links of
+    the joint-space interpolation between the two poses (where the arm would
+    pass without avoidance), some of them moving.
+    """
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from oac_drake.diagrams.arm import add_arm
+
+    rng = np.random.default_rng([seed, trial])
+    plant = MultibodyPlant(0.001)
+    _, arm = add_arm(plant)
+    context = plant.CreateDefaultContext()
+    q_start = _NOMINAL + rng.uniform(-0.35, 0.35, 7)
+    q_goal = _NOMINAL + rng.uniform(-0.35, 0.35, 7)
+    goal = _chain_at(arm, context, q_goal)[-1]
+    move = float(rng.uniform(2.0, 3.0))
+    delay = 0.3
+    duration = delay + move + 0.7
+    start_chain = _chain_at(arm, context, q_start)
+    obstacles = []
+    for _ in range(100):
+        if len(obstacles) >= int(rng.integers(1, 7)):
+            break
+        s = float(rng.uniform(0.3, 0.9))
+        chain = _chain_at(arm, context, (1 - s) * q_start + s * q_goal)
+        point, direction = _point_on_arm(rng, chain)
+        radius = float(rng.uniform(0.03, 0.06))
+        soi = radius + _LINK_RADIUS + float(rng.uniform(0.03, 0.06))
+        center = point + direction * soi * float(rng.uniform(0.4, 0.9))
+        velocity = np.zeros(3)
+        if rng.random() < 0.3:  # moving: comes in toward that point at 0.1-0.2 m/s
+            speed = float(rng.uniform(0.1, 0.2))
+            arrival = delay + s * move
+            velocity = -direction * speed
+            center = center - velocity * arrival
+        if not _clear_of(start_chain, center, radius, soi, 0.02):
+            continue
+        obstacles.append(
+            ObstacleConfig(
+                center=center.tolist(), radius=radius, soi_radius=soi, velocity=velocity.tolist()
+            )
+        )
+    changes: dict = {}
+    if fault == "payload":
+        changes["payload_mass"] = float(rng.uniform(0.0, 5.0))
+    elif fault == "noise":
+        changes.update(position_noise=0.002, velocity_noise=0.02, noise_seed=trial)
+    elif fault == "saturation":
+        changes["torque_saturation"] = True
+    elif fault == "delay":
+        changes["actuation_delay_steps"] = 1
+    elif fault in ("appearing_obstacle", "fast_obstacle", "start_inside_soi"):
+        obstacles.append(_fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move))
+    return Scenario(
+        name=f"trial_{trial:04d}",
+        description=f"sweep seed {seed}, trial {trial}, fault {fault}",
+        initial_positions=q_start.tolist(),
+        waypoints=[goal.tolist()],
+        durations=[move],
+        start_delay=delay,
+        duration=duration,
+        obstacles=obstacles,
+        **changes,
+    )
+
+
+def _fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move) -> ObstacleConfig:
+    """The obstacle a fault adds, drawn again until it is clear of the fixed base."""
+    for _ in range(100):
+        obstacle = _draw_fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move)
+        center = np.asarray(obstacle.center)
+        if center[2] - obstacle.radius > 0.2 or np.linalg.norm(center[:2]) > 0.1 + obstacle.radius:
+            return obstacle
+    return obstacle
+
+
+def _draw_fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move):
+    radius = 0.04
+    soi = radius + _LINK_RADIUS + 0.05
+    if fault == "start_inside_soi":
+        point, direction = _point_on_arm(rng, _chain_at(arm, context, q_start))
+        # Inside the SOI, with the physical sphere still clear of the capsule.
+        center = point + direction * (radius + _LINK_RADIUS + 0.02)
+        return ObstacleConfig(center=center.tolist(), radius=radius, soi_radius=soi)
+    s = float(rng.uniform(0.3, 0.7))
+    appear = delay + s * move
+    chain = _chain_at(arm, context, (1 - s) * q_start + s * q_goal)
+    point, direction = _point_on_arm(rng, chain)
+    if fault == "appearing_obstacle":
+        center = point + direction * (radius + _LINK_RADIUS + 0.03)
+        return ObstacleConfig(
+            center=center.tolist(), radius=radius, soi_radius=soi, appear_time=appear
+        )
+    # fast_obstacle: 0.5 m/s straight at that point, passing through by the end.
+    speed = 0.5
+    velocity = -direction * speed
+    center = point - velocity * appear
+    return ObstacleConfig(
+        center=center.tolist(),
+        radius=radius,
+        soi_radius=soi,
+        velocity=velocity.tolist(),
+        vanish_time=appear + 0.6,
+    )
+
+
+def _is_crash(row: dict) -> bool:
+    if row.get("status") == "error":
+        return True
+    return any(isinstance(v, float) and math.isnan(v) for v in row.values())
+
+
+def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
+    """One summary row per (controller, fault), plus an "all" fault row."""
+    summary = []
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    faults = list(dict.fromkeys(r["fault"] for r in rows)) + ["all"]
+    for controller in controllers:
+        for fault in faults:
+            group = [
+                r
+                for r in rows
+                if r["controller"] == controller and (fault == "all" or r["fault"] == fault)
+            ]
+            if not group:
+                continue
+            ran = [r for r in group if not _is_crash(r)]
+            rms = np.array([r["ee_rms_error_m"] for r in ran]) if ran else np.zeros(0)
+            within_r = [r for r in ran if r["max_active_constraints"] <= redundancy]
+            summary.append(
+                {
+                    "controller": controller,
+                    "fault": fault,
+                    "trials": len(group),
+                    "completed": sum(r["status"] in ("ok", "overloaded", "relaxed") for r in ran),
+                    "runs_with_collision": sum(r["collisions"] > 0 for r in ran),
+                    "collisions_when_c_le_r": sum(r["collisions"] > 0 for r in within_r),
+                    "trials_c_gt_r": len(ran) - len(within_r),
+                    "worst_soi_penetration_m": max(
+                        (r["max_soi_penetration_m"] for r in ran), default=0.0
+                    ),
+                    "ee_rms_p50_m": float(np.percentile(rms, 50)) if rms.size else None,
+                    "ee_rms_p90_m": float(np.percentile(rms, 90)) if rms.size else None,
+                    "aborts": sum(r["status"] == "aborted" for r in ran),
+                    "solver_failures": sum(r["status"] == "solver_failed" for r in ran),
+                    "faults_latched": sum(r["status"] == "fault" for r in ran),
+                    "crashes": sum(_is_crash(r) for r in group),
+                }
+            )
+    return summary
+
+
+def summary_markdown(summary: list[dict]) -> str:
+    header = [
+        "controller",
+        "fault",
+        "trials",
+        "completed",
+        "runs w/ collision",
+        "collisions (c≤r)",
+        "trials c>r",
+        "worst SOI pen [mm]",
+        "ee RMS p50 [mm]",
+        "ee RMS p90 [mm]",
+        "aborts",
+        "solver fails",
+        "crashes",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for s in summary:
+
+        def mm(v):
+            return "-" if v is None else f"{1e3 * v:.2f}"
+
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    s["controller"],
+                    s["fault"],
+                    str(s["trials"]),
+                    str(s["completed"]),
+                    str(s["runs_with_collision"]),
+                    str(s["collisions_when_c_le_r"]),
+                    str(s["trials_c_gt_r"]),
+                    mm(s["worst_soi_penetration_m"]),
+                    mm(s["ee_rms_p50_m"]),
+                    mm(s["ee_rms_p90_m"]),
+                    str(s["aborts"]),
+                    str(s["solver_failures"]),
+                    str(s["crashes"]),
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def sweep(
+    trials: int,
+    seed: int,
+    controllers: list[str],
+    faults: list[str],
+    out: Path,
+    workers: int | None = None,
+    duration: float | None = None,
+    progress: bool = True,
+) -> tuple[list[dict], list[dict]]:
+    """Generates the trials, runs every controller on each, writes the results.
+
+    Trial i carries fault ``faults[i % len(faults)]``. Writes the trial
+    scenarios (trials/*.yaml, rerunnable with ``simulate``), trials.csv,
+    trials.json, summary.json and summary.md in ``out``.
+
+    Returns:
+        The per-run rows and the summary rows.
+    """
+    from oac_drake.analysis.compare import RunSpec, run_many
+    from oac_drake.errors import InvalidInputError
+
+    unknown = [f for f in faults if f not in FAULTS]
+    if unknown:
+        raise InvalidInputError(f"unknown fault(s) {unknown}; choose from {list(FAULTS)}")
+    out = Path(out)
+    folder = out / "trials"
+    folder.mkdir(parents=True, exist_ok=True)
+    plan = []
+    for trial in range(trials):
+        fault = faults[trial % len(faults)]
+        scenario = random_scenario(trial, seed, fault)
+        path = folder / f"{scenario.name}.yaml"
+        path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+        plan.append((trial, fault, path))
+    specs = {
+        (trial, controller): RunSpec(str(path), controller, duration, keep_series=False)
+        for trial, _, path in plan
+        for controller in controllers
+    }
+    results = run_many(list(specs.values()), workers, progress, "sweep")
+    rows = []
+    for trial, fault, _ in plan:
+        for controller in controllers:
+            row = dict(results[specs[trial, controller]]["metrics"])
+            row.update(trial=trial, fault=fault, seed=seed, crash=_is_crash(row))
+            rows.append(row)
+    summary = summarize_sweep(rows)
+    (out / "trials.json").write_text(json.dumps(rows, indent=2) + "\n")
+    columns = list(dict.fromkeys(k for row in rows for k in row if k != "traceback"))
+    with open(out / "trials.csv", "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.md").write_text(summary_markdown(summary) + "\n")
+    return rows, summary
