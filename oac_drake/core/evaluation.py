@@ -13,7 +13,6 @@ from oac_drake.core.critical_points import CriticalPoints, critical_points_unche
 from oac_drake.core.jacobians import projected_jacobians
 from oac_drake.core.obstacles import ObstacleSet
 
-
 #: Below this many obstacles the exact pass is cheaper than the broadphase test.
 MIN_OBSTACLES_TO_PRUNE = 64
 
