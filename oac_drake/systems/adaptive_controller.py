@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.common.value import Value
@@ -14,9 +15,11 @@ from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.jacobians import cross
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
-from oac_drake.diagrams.arm import ArmKinematics
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_status import ControllerStatus
+
+if TYPE_CHECKING:  # the arm description lives with the diagram builders
+    from oac_drake.diagrams.arm import ArmKinematics
 
 _log = logging.getLogger(__name__)
 
@@ -488,4 +491,3 @@ class AdaptiveConfigurationController(LeafSystem):
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
     return arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()
-

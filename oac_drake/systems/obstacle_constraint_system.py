@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from pydrake.common.value import Value
@@ -11,8 +11,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.diagrams.arm import ArmKinematics
 from oac_drake.errors import InvalidInputError
+
+if TYPE_CHECKING:  # the arm description lives with the diagram builders
+    from oac_drake.diagrams.arm import ArmKinematics
 
 
 class _Evaluated(NamedTuple):
@@ -187,13 +189,13 @@ class ObstacleConstraintSystem(LeafSystem):
             _Evaluated(
                 (points, axes),
                 evaluate_constraints(
-                points,
-                axes,
-                state[self._v_index],
-                obstacles,
-                self._max_rows,
-                self._policy,
-                self._prismatic,
+                    points,
+                    axes,
+                    state[self._v_index],
+                    obstacles,
+                    self._max_rows,
+                    self._policy,
+                    self._prismatic,
                     self._column_order,
                     self._influence,
                     self._prune,

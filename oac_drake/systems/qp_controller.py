@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import osqp
@@ -15,9 +15,11 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from oac_drake.core.evaluation import ActiveConstraints
-from oac_drake.diagrams.arm import ArmKinematics
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_status import ControllerStatus
+
+if TYPE_CHECKING:  # the arm description lives with the diagram builders
+    from oac_drake.diagrams.arm import ArmKinematics
 
 _log = logging.getLogger(__name__)
 

@@ -1,0 +1,81 @@
+"""Factory that adds the null-space repulsion baseline (controller name "potential")."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oac_drake.diagrams.joint_tracking import PipelineController, add_joint_tracking
+from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+from oac_drake.systems.potential_controller import (
+    PotentialControllerConfig,
+    PotentialFieldController,
+)
+
+#: Rows of the constraint system: every pair within the influence distance.
+MAX_ROWS = 16
+#: Joint tracking gains of the inverse-dynamics controller (chain order), the
+#: same as the "diffik" baseline's so that the two velocity-level baselines
+#: differ only in how they resolve the redundancy. They are acceleration gains
+#: [1/s^2] (Drake's InverseDynamicsController multiplies them by the nominal
+#: mass matrix, so the light wrist is not over-driven); kd = 2 sqrt(kp) [1/s]
+#: is critical damping, and kd * dt <= 0.06 << 2 keeps the 1 ms loop stable.
+TRACKING_KP = np.array([900.0, 900.0, 400.0, 400.0, 100.0, 100.0, 30.0])
+TRACKING_KD = 2.0 * np.sqrt(TRACKING_KP)
+
+
+def add_potential_controller(wiring):
+    """Adds "obstacle_constraints", the potential-field "controller" and joint tracking.
+
+    Options (``wiring.options``): ``config``, a
+    :class:`~oac_drake.systems.potential_controller.PotentialControllerConfig`
+    (default: the defaults with the scenario's control period); ``tracking_kp``
+    and ``tracking_kd``, per-joint gains of the joint tracking (default
+    :data:`TRACKING_KP`, and 2 sqrt(kp)).
+
+    Returns:
+        (PipelineController, constraint system).
+    """
+    b, arm, scenario = wiring.builder, wiring.arm, wiring.scenario
+    config = wiring.options.get("config") or PotentialControllerConfig(
+        period=scenario.control_period
+    )
+    kp = np.asarray(wiring.options.get("tracking_kp", TRACKING_KP), float)
+    # Critical damping for the given kp unless kd is given.
+    kd = np.asarray(wiring.options.get("tracking_kd", 2.0 * np.sqrt(kp)), float)
+    ctrl = b.AddNamedSystem("controller", PotentialFieldController(arm, config))
+    b.Connect(wiring.state_port, ctrl.get_state_input_port())
+    b.Connect(wiring.reference_port, ctrl.get_ee_reference_input_port())
+    constraints = b.AddNamedSystem(
+        "obstacle_constraints",
+        ObstacleConstraintSystem(
+            arm,
+            max_rows=MAX_ROWS,
+            overload_policy="closest",
+            influence_distance=config.influence_distance,
+            prune_margin=0.1,
+        ),
+    )
+    b.Connect(wiring.state_port, constraints.get_state_input_port())
+    b.Connect(wiring.obstacles_port, constraints.get_obstacles_input_port())
+    b.Connect(
+        constraints.get_active_constraints_output_port(),
+        ctrl.get_active_constraints_input_port(),
+    )
+    if hasattr(constraints, "get_chain_kinematics_output_port"):
+        # One kinematics pass per step, shared with the constraint system.
+        b.Connect(
+            constraints.get_chain_kinematics_output_port(),
+            ctrl.get_chain_kinematics_input_port(),
+        )
+    integrator, actuation_port = add_joint_tracking(wiring, "potential", kp, kd)
+    b.Connect(
+        ctrl.get_commanded_velocity_output_port(),
+        integrator.get_commanded_velocity_input_port(),
+    )
+    pipeline = PipelineController(
+        actuation_port,
+        ctrl.get_status_output_port(),
+        ctrl.redundancy or arm.num_joints - 3,
+        ctrl.step_times_us,
+    )
+    return pipeline, constraints

@@ -1,0 +1,368 @@
+"""The null-space repulsive-velocity baseline (Maciejewski and Klein) as a Drake LeafSystem."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.core.jacobians import point_jacobians
+from oac_drake.core.potential import (
+    PotentialCommand,
+    RepulsionParameters,
+    check_repulsion,
+    joint_velocity_bounds,
+    potential_velocity,
+)
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.controller_status import ControllerStatus
+
+if TYPE_CHECKING:  # the arm description lives with the diagram builders
+    from oac_drake.diagrams.arm import ArmKinematics
+
+_log = logging.getLogger(__name__)
+
+#: Task dimension: the end-effector position.
+TASK_DIMENSION = 3
+
+
+@dataclass(frozen=True)
+class PotentialControllerConfig:
+    """Settings of :class:`PotentialFieldController`.
+
+    Attributes:
+        period: control period [s].
+        task_gain: K_p of xdot_e = dX_d + K_p (X_d - X) [1/s].
+        centering_gain: K_c of the joint-centering term [1/s] (scalar or per
+            joint, chain order).
+        posture_reference: q_0 of the centering term (chain order); the
+            configuration at initialization if None.
+        influence_distance: d_i [m]: pairs with g = d_c - r_o below it are
+            repelled; the wiring passes it to the ObstacleConstraintSystem.
+        full_gain_distance: g at which alpha_h reaches 1 [m].
+        repulsion_speed: v_0, alpha_o at the SOI boundary (g = 0) [m/s].
+        repulsion_exponent: p of alpha_o = v_0 ((d_i - g) / d_i)^p.
+        max_repulsion_speed: cap of alpha_o [m/s].
+        obstacle_feedforward: add max(0, u^T dX_o) (a moving obstacle's
+            approach speed) to the requested normal speed.
+        task_epsilon, task_damping: eps, lambda of the damped J_e^+ [m/rad].
+        obstacle_epsilon, obstacle_damping: eps, lambda of the damped
+            inverse of the obstacle rows [m/rad].
+        velocity_scale: the joint velocity limits are scaled by this (<= 1).
+        limit_gain: k_l of the position-limit velocity bound
+            k_l (q_max - margin - q) [1/s].
+        position_margin: margin inside the joint position limits [rad].
+        max_clamped: at most this many joints are fixed at a bound by joint
+            clamping before the command is clipped.
+    """
+
+    period: float = 0.001
+    task_gain: float = 20.0
+    centering_gain: float | tuple = 1.0
+    posture_reference: tuple[float, ...] | None = None
+    influence_distance: float = 0.08
+    full_gain_distance: float = 0.0
+    repulsion_speed: float = 0.15
+    repulsion_exponent: float = 2.0
+    max_repulsion_speed: float = 0.5
+    obstacle_feedforward: bool = True
+    task_epsilon: float = 0.05
+    task_damping: float = 0.05
+    obstacle_epsilon: float = 0.05
+    obstacle_damping: float = 0.05
+    velocity_scale: float = 0.95
+    limit_gain: float = 5.0
+    position_margin: float = 0.02
+    max_clamped: int = 4
+
+    @property
+    def repulsion(self) -> RepulsionParameters:
+        """The repulsion shape for :func:`~oac_drake.core.potential.potential_velocity`."""
+        return RepulsionParameters(
+            self.influence_distance,
+            self.full_gain_distance,
+            self.repulsion_speed,
+            self.repulsion_exponent,
+            self.max_repulsion_speed,
+        )
+
+
+class PotentialFieldController(LeafSystem):
+    """Null-space repulsive velocities on the method's critical points (a baseline).
+
+    Each control period it computes the joint velocity command of
+    :mod:`oac_drake.core.potential`: the end-effector position task through a
+    damped J_e^+, a repulsion of every reported critical point along its
+    normal in the task's null space (Maciejewski and Klein, 1985; several
+    pairs stacked and weighted by alpha_h), and a joint-centering term toward
+    the initial posture, kept within the joint velocity limits and slowed near
+    the position limits by joint clamping. The command is
+    discrete state (held between updates); the wiring integrates it and tracks
+    it with an inverse-dynamics joint controller
+    (:func:`~oac_drake.diagrams.joint_tracking.add_joint_tracking`).
+
+    Only kinematics is used here: the chain points of ``arm.plant`` on a
+    scratch context (or from the optional ``chain_kinematics`` input) and
+    :func:`~oac_drake.core.jacobians.point_jacobians`.
+    The ``active_constraints`` input must list every pair with g below the
+    influence distance (an ObstacleConstraintSystem with that
+    ``influence_distance``, policy "closest" and enough rows).
+
+    A non-finite input latches FAULT: the command is zero from then on (the
+    integrated position command stops, so the joint controller holds the arm).
+    Status priority: FAULT, OVERLOADED (more pairs in the influence distance
+    than the constraint system reported), OK; the count is the number of pairs
+    within the influence distance.
+
+    .. pydrake_system::
+
+        name: PotentialFieldController
+        input_ports:
+        - state
+        - ee_reference
+        - active_constraints
+        - chain_kinematics (optional)
+        output_ports:
+        - commanded_velocity
+        - status
+
+    Input ports:
+        state: the arm's [q; v] (2n) in the plant's per-instance order.
+        ee_reference: [X_d; dX_d; ddX_d] (9), see MinimumJerkTrajectorySource.
+        active_constraints: (abstract) ActiveConstraints; leave unconnected
+            for no obstacles.
+        chain_kinematics: (abstract, optional) (chain points, joint axes) of
+            the same state, e.g. from the ObstacleConstraintSystem's output of
+            that name; connected, it spares the controller its own kinematics
+            pass.
+
+    Output ports:
+        commanded_velocity: joint velocities (n), per-instance velocity order.
+        status: [code, count], code a ControllerStatus.
+    """
+
+    def __init__(self, arm: ArmKinematics, config: PotentialControllerConfig | None = None):
+        """
+        Args:
+            arm: the chain (kinematics only).
+            config: settings; the defaults if None.
+
+        After each step, :attr:`last_step` (a PotentialCommand, or None after
+        a fault) holds what the step computed, for diagnostics and tests.
+        """
+        super().__init__()
+        config = config or PotentialControllerConfig()
+        n, m = arm.num_joints, TASK_DIMENSION
+        if n <= m:
+            raise InvalidInputError(f"the arm has {n} joints: no redundancy for a position task")
+        if not config.period > 0:
+            raise InvalidInputError(f"period must be > 0; got {config.period}")
+        if not 0 < config.velocity_scale <= 1:
+            raise InvalidInputError(
+                f"velocity_scale must be in (0, 1]; got {config.velocity_scale}"
+            )
+        check_repulsion(config.repulsion)
+        self._arm, self._config = arm, config
+        self._n, self._m = n, m
+        self._dt = float(config.period)
+        self._params = config.repulsion
+        self._centering = np.broadcast_to(np.asarray(config.centering_gain, float), (n,)).copy()
+        self._v_max = arm.velocity_limits() * config.velocity_scale
+        self._q_min = arm.lower_position_limits()
+        self._q_max = arm.upper_position_limits()
+        if not config.limit_gain > 0 or not config.position_margin >= 0:
+            raise InvalidInputError("limit_gain must be > 0 and position_margin >= 0")
+        self._reference = (
+            None
+            if config.posture_reference is None
+            else np.asarray(config.posture_reference, float)
+        )
+        if self._reference is not None and self._reference.shape != (n,):
+            raise InvalidInputError(f"posture_reference must have {n} values")
+        self._context = arm.plant.CreateDefaultContext()
+        self._q_index = arm.position_indices
+        self._v_index = n + arm.velocity_indices
+        identity = np.array_equal(arm.velocity_indices, np.arange(n))
+        self._chain_columns = None if identity else arm.velocity_indices
+        self._prismatic = arm.prismatic if arm.prismatic.any() else None
+        self._no_constraints = ActiveConstraints.none(n)
+        self._tip_link = np.array([n - 1])
+        self._step_times_ns: list[int] = []
+        self.last_step: PotentialCommand | None = None
+
+        sizes = {"command": n, "status": 2, "q_center": n}
+        offset, self._slices = 0, {}
+        for name, size in sizes.items():
+            self._slices[name] = slice(offset, offset + size)
+            offset += size
+        self._state_size = offset
+        self._state_index = self.DeclareDiscreteState(offset)
+
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._reference_port = self.DeclareVectorInputPort("ee_reference", 3 * m)
+        self._constraints_port = self.DeclareAbstractInputPort(
+            "active_constraints", Value[object](ActiveConstraints.none(n))
+        )
+        self._chain_port = self.DeclareAbstractInputPort("chain_kinematics", Value[object](None))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        ticket = {self.discrete_state_ticket(self._state_index)}
+        self._command_port = self.DeclareVectorOutputPort(
+            "commanded_velocity",
+            BasicVector(n),
+            self._output("command", arm.velocity_indices),
+            prerequisites_of_calc=ticket,
+        )
+        self._status_port = self.DeclareVectorOutputPort(
+            "status", BasicVector(2), self._output("status"), prerequisites_of_calc=ticket
+        )
+
+    # Ports ---------------------------------------------------------------
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_ee_reference_input_port(self):
+        return self._reference_port
+
+    def get_active_constraints_input_port(self):
+        return self._constraints_port
+
+    def get_chain_kinematics_input_port(self):
+        return self._chain_port
+
+    def get_commanded_velocity_output_port(self):
+        return self._command_port
+
+    def get_status_output_port(self):
+        return self._status_port
+
+    @property
+    def config(self) -> PotentialControllerConfig:
+        return self._config
+
+    @property
+    def redundancy(self) -> int:
+        """r = n - m."""
+        return self._n - self._m
+
+    def step_times_us(self) -> np.ndarray:
+        """Wall-clock duration of every discrete update so far [us]."""
+        return np.asarray(self._step_times_ns, dtype=float) / 1e3
+
+    # Events --------------------------------------------------------------
+    def _output(self, name, order=None):
+        part = self._slices[name]
+
+        def calc(context, output):
+            values = context.get_discrete_state(self._state_index).value()[part]
+            if order is not None:
+                scattered = np.empty_like(values)
+                scattered[order] = values
+                values = scattered
+            output.SetFromVector(values)
+
+        return calc
+
+    def _initialize(self, context, discrete_state):
+        x = np.zeros(self._state_size)
+        q = self._state_port.Eval(context)[self._q_index]
+        if self._reference is not None:
+            x[self._slices["q_center"]] = self._reference
+        elif np.isfinite(q).all():
+            x[self._slices["q_center"]] = q
+        else:
+            x[self._slices["status"]][0] = ControllerStatus.FAULT
+            _log.error("non-finite initial state at the potential-field controller")
+        discrete_state.set_value(self._state_index, x)
+        self._step_times_ns.clear()
+        self.last_step = None
+
+    def _update(self, context, discrete_state):
+        start = time.perf_counter_ns()
+        x = context.get_discrete_state(self._state_index).value().copy()
+        active = (
+            self._constraints_port.Eval(context)
+            if self._constraints_port.HasValue(context)
+            else self._no_constraints
+        )
+        chain = self._chain_port.Eval(context) if self._chain_port.HasValue(context) else None
+        self._advance(
+            x,
+            self._state_port.Eval(context),
+            self._reference_port.Eval(context),
+            active,
+            chain,
+        )
+        discrete_state.set_value(self._state_index, x)
+        self._step_times_ns.append(time.perf_counter_ns() - start)
+
+    def _advance(self, x, state, reference, active, chain=None):
+        n, m, s = self._n, self._m, self._slices
+        status = x[s["status"]]
+        finite = (
+            np.isfinite(state).all()
+            and np.isfinite(reference).all()
+            and np.isfinite(active.jacobian).all()
+            and np.isfinite(active.g).all()
+            and np.isfinite(active.error_rate).all()
+        )
+        if status[0] != ControllerStatus.FAULT and not finite:
+            _log.error("non-finite input at the potential-field controller: zero velocity")
+            status[0] = ControllerStatus.FAULT
+        if status[0] == ControllerStatus.FAULT:
+            status[1] = active.count
+            x[s["command"]] = 0.0
+            self.last_step = None
+            return
+
+        q, v = state[self._q_index], state[self._v_index]
+        if chain is None:
+            arm = self._arm
+            arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
+            chain = arm.chain_points(self._context)
+        points, axes = chain
+        tip = points[-1:]
+        J_e = point_jacobians(tip, self._tip_link, points[:-1], axes, self._prismatic)[0]
+        J_o = active.jacobian
+        if self._chain_columns is not None:
+            J_o = J_o[:, self._chain_columns]
+        # u^T dX_o = J_c v - gdot = J_c v + dE_c/dt (eq. 22), v in chain order.
+        obstacle_speed = (
+            J_o @ v + active.error_rate
+            if self._config.obstacle_feedforward
+            else np.zeros(J_o.shape[0])
+        )
+        config = self._config
+        lower, upper = joint_velocity_bounds(
+            q, self._q_min, self._q_max, self._v_max, config.limit_gain, config.position_margin
+        )
+        command = potential_velocity(
+            J_e,
+            reference[:m] - tip[0],
+            reference[m : 2 * m],
+            J_o,
+            active.g,
+            obstacle_speed,
+            q,
+            x[s["q_center"]],
+            lower,
+            upper,
+            self._params,
+            task_gain=config.task_gain,
+            centering_gain=self._centering,
+            task_epsilon=config.task_epsilon,
+            task_damping=config.task_damping,
+            obstacle_epsilon=config.obstacle_epsilon,
+            obstacle_damping=config.obstacle_damping,
+            max_clamped=config.max_clamped,
+        )
+        self.last_step = command
+        x[s["command"]] = command.velocity
+        status[0] = ControllerStatus.OVERLOADED if active.overloaded else ControllerStatus.OK
+        status[1] = active.count
