@@ -91,7 +91,15 @@ def _compare(args) -> int:
         raise InvalidInputError(f"unknown controller(s) {unknown}; available: {known}")
     scenarios = _expand(args.scenarios, builtin_scenarios())
     start = time.perf_counter()
-    rows = compare(scenarios, controllers, Path(args.out), args.workers, args.duration)
+    rows = compare(
+        scenarios,
+        controllers,
+        Path(args.out),
+        args.workers,
+        args.duration,
+        backend=args.backend,
+        address=args.address,
+    )
     print(summary_table(rows))
     failed = [r for r in rows if r.get("status") == "error"]
     for row in failed:
@@ -115,7 +123,15 @@ def _sweep(args) -> int:
     faults = _expand(args.faults, list(FAULTS))
     start = time.perf_counter()
     rows, summary = sweep(
-        args.trials, args.seed, controllers, faults, Path(args.out), args.workers, args.duration
+        args.trials,
+        args.seed,
+        controllers,
+        faults,
+        Path(args.out),
+        args.workers,
+        args.duration,
+        backend=args.backend,
+        address=args.address,
     )
     print(summary_markdown(summary))
     print(
@@ -170,6 +186,13 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     comp.add_argument("--out", default="results", help="output folder")
     comp.add_argument("--workers", type=int, help="worker processes (default: the cores)")
+    comp.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="where runs execute: a local process pool or Ray tasks",
+    )
+    comp.add_argument("--address", help="Ray cluster address (with --backend ray)")
     comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
     comp.set_defaults(run=_compare)
 
@@ -179,6 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     sw.add_argument("--faults", nargs="+", default=["all"], help="all, or fault names")
     sw.add_argument("--workers", type=int, help="worker processes (default: the cores)")
+    sw.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="where runs execute: a local process pool or Ray tasks",
+    )
+    sw.add_argument("--address", help="Ray cluster address (with --backend ray)")
     sw.add_argument("--out", default="sweep", help="output folder")
     sw.add_argument("--duration", type=float, help="shorten every run to this [s]")
     sw.set_defaults(run=_sweep)

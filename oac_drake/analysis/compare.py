@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.errors import InvalidInputError
 from oac_drake.metrics import METRIC_KEYS
 
 #: Signals kept from each run for the plots, sampled every PLOT_PERIOD seconds.
@@ -71,41 +72,108 @@ def run_one(spec: RunSpec) -> dict:
     return {"metrics": metrics, "series": series}
 
 
-def run_many(specs: list[RunSpec], workers: int | None, progress: bool, desc: str) -> dict:
-    """Runs the specs in worker processes (spawned: no Drake state is shared).
+BACKENDS = ("local", "ray")
 
-    A run that raises, or a worker that dies, becomes an error row.
+
+def _error_row(spec: RunSpec, message: str) -> dict:
+    return {
+        "metrics": {
+            "scenario": Path(spec.scenario).stem,
+            "controller": spec.controller,
+            "status": "error",
+            "error": message,
+        },
+        "series": None,
+    }
+
+
+def run_many(
+    specs: list[RunSpec],
+    workers: int | None,
+    progress: bool,
+    desc: str,
+    backend: str = "local",
+    address: str | None = None,
+) -> dict:
+    """Runs the specs in parallel and returns {spec: result}, as results arrive.
+
+    ``local`` uses a pool of spawned processes on this machine; ``ray`` runs
+    each spec as a Ray task (on the cluster at ``address``, or on a local Ray
+    instance with ``workers`` CPUs). Specs and results are plain data: Drake
+    objects never cross processes. A run that raises becomes an error row
+    inside its worker; a worker that dies is retried once by Ray, and a task
+    that fails twice (or a local worker that dies) becomes an error row.
     """
     from tqdm import tqdm
 
+    if backend not in BACKENDS:
+        raise InvalidInputError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
     workers = workers or os.cpu_count() or 1
-    results: dict[RunSpec, dict] = {}
     bar = tqdm(total=len(specs), desc=desc, unit="run", disable=not progress)
+    try:
+        if backend == "ray":
+            return _run_ray(specs, workers, address, bar)
+        return _run_local(specs, workers, bar)
+    finally:
+        bar.close()
+
+
+def _run_local(specs, workers, bar) -> dict:
+    results: dict[RunSpec, dict] = {}
     if workers == 1:
         for spec in specs:
             results[spec] = run_one(spec)
             bar.update()
-    else:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = {pool.submit(run_one, spec): spec for spec in specs}
-            for future in as_completed(futures):
-                spec = futures[future]
-                try:
-                    results[spec] = future.result()
-                except Exception as error:  # a worker that died
-                    results[spec] = {
-                        "metrics": {
-                            "scenario": Path(spec.scenario).stem,
-                            "controller": spec.controller,
-                            "status": "error",
-                            "error": f"worker failed: {type(error).__name__}: {error}",
-                        },
-                        "series": None,
-                    }
-                bar.update()
-    bar.close()
+        return results
+    # spawn: every worker is a fresh interpreter, no Drake state is shared.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {pool.submit(run_one, spec): spec for spec in specs}
+        for future in as_completed(futures):
+            spec = futures[future]
+            try:
+                results[spec] = future.result()
+            except Exception as error:  # a worker that died
+                results[spec] = _error_row(spec, f"worker failed: {type(error).__name__}: {error}")
+            bar.update()
     return results
+
+
+def _run_ray(specs, workers, address, bar) -> dict:
+    try:
+        import ray
+    except ImportError as error:
+        raise InvalidInputError(
+            "--backend ray needs Ray; install it with: pip install 'oac-drake[ray]'"
+        ) from error
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    started = not ray.is_initialized()
+    if started:
+        options = {"include_dashboard": False, "log_to_driver": False}
+        if address:
+            ray.init(address=address, **options)
+        else:
+            ray.init(num_cpus=workers, **options)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=1)(run_one)
+        refs = {task.remote(spec): spec for spec in specs}
+        results: dict[RunSpec, dict] = {}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                spec = refs[ref]
+                try:
+                    results[spec] = ray.get(ref)
+                except Exception as error:  # failed twice: its worker died again
+                    results[spec] = _error_row(
+                        spec, f"ray task failed twice: {type(error).__name__}: {error}"
+                    )
+                bar.update()
+        return results
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def compare(
@@ -115,6 +183,8 @@ def compare(
     workers: int | None = None,
     duration: float | None = None,
     progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict]:
     """Runs every pair, writes results.csv, results.json, report.md and plots.
 
@@ -125,6 +195,8 @@ def compare(
         workers: worker processes; the machine's cores if None.
         duration: shorten every run to this many seconds (tests).
         progress: show a progress bar.
+        backend: "local" (process pool) or "ray"; see :func:`run_many`.
+        address: a Ray cluster address for the "ray" backend.
 
     Returns:
         The rows (one per run), in scenario-then-controller order.
@@ -135,7 +207,7 @@ def compare(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     specs = [RunSpec(s, c, duration) for s in scenarios for c in controllers]
-    results = run_many(specs, workers, progress, "compare")
+    results = run_many(specs, workers, progress, "compare", backend, address)
     ordered = [results[spec] for spec in specs]
     rows = [r["metrics"] for r in ordered]
     _write_tables(rows, out)

@@ -264,12 +264,16 @@ def sweep(
     workers: int | None = None,
     duration: float | None = None,
     progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> tuple[list[dict], list[dict]]:
     """Generates the trials, runs every controller on each, writes the results.
 
     Trial i carries fault ``faults[i % len(faults)]``. Writes the trial
     scenarios (trials/*.yaml, rerunnable with ``simulate``), trials.csv,
-    trials.json, summary.json and summary.md in ``out``.
+    trials.json, summary.json and summary.md in ``out``. ``backend`` and
+    ``address`` choose where the runs execute (see
+    :func:`oac_drake.analysis.compare.run_many`); the rows do not depend on it.
 
     Returns:
         The per-run rows and the summary rows.
@@ -295,7 +299,7 @@ def sweep(
         for trial, _, path in plan
         for controller in controllers
     }
-    results = run_many(list(specs.values()), workers, progress, "sweep")
+    results = run_many(list(specs.values()), workers, progress, "sweep", backend, address)
     rows = []
     for trial, fault, _ in plan:
         for controller in controllers:
