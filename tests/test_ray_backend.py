@@ -19,7 +19,7 @@ TIMING = {
 
 def _comparable(rows):
     return sorted(
-        (tuple(sorted((k, repr(v)) for k, v in row.items() if k not in TIMING)) for row in rows)
+        tuple(sorted((k, repr(v)) for k, v in row.items() if k not in TIMING)) for row in rows
     )
 
 
