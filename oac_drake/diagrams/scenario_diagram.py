@@ -13,6 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
 
 from oac_drake.diagrams.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.diagrams.diffik_wiring import add_diffik_controller
 from oac_drake.diagrams.potential_wiring import add_potential_controller
 from oac_drake.diagrams.qp_wiring import add_qp_controller
 from oac_drake.errors import InvalidInputError, ScenarioError
@@ -33,6 +34,8 @@ CONTROLLERS = {
     "adaptive": "model-free adaptive configuration control with obstacle constraints",
     "none": "the same adaptive controller with obstacle constraints switched off",
     "qp": "OSQP quadratic program with second-order barriers on g, model-based torques",
+    "diffik": "Drake's DifferentialInverseKinematicsSystem with its CollisionConstraint, "
+    "tracked by inverse dynamics",
     "potential": "null-space repulsive velocities (Maciejewski and Klein 1985) on the same "
     "critical points, tracked by inverse dynamics",
 }
@@ -109,6 +112,7 @@ def _factories() -> dict:
         "none": lambda wiring: _add_adaptive(wiring, with_constraints=False),
     }
     factories["qp"] = add_qp_controller
+    factories["diffik"] = add_diffik_controller
     factories["potential"] = add_potential_controller
     return factories
 

@@ -1,0 +1,243 @@
+"""Tests of the "diffik" controller: Drake's DifferentialInverseKinematicsSystem."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.multibody.inverse_kinematics import DifferentialInverseKinematicsSystem
+from pydrake.systems.analysis import Simulator
+
+import oac_drake.diagrams.scenario_diagram as sd
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.diagrams.diffik_wiring import (
+    DiffIkConfig,
+    add_diffik_controller,
+    collision_distances,
+    make_collision_model,
+)
+from oac_drake.scenarios.scenario import ObstacleConfig, builtin_scenarios, load_scenario
+from oac_drake.simulation import run_scenario
+from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.diffik_support import combine_step_times_us
+
+#: Capsule radii of oac_arm7's links 1-7 (oac_arm7.urdf).
+CAPSULE_RADII = np.array([0.07, 0.07, 0.07, 0.07, 0.06, 0.05, 0.05])
+
+
+@pytest.fixture()
+def diffik_registered(monkeypatch):
+    """Registers "diffik" with the builder for the duration of a test."""
+    monkeypatch.setitem(sd.CONTROLLERS, "diffik", "Drake DifferentialInverseKinematicsSystem")
+    original = sd._factories
+    monkeypatch.setattr(sd, "_factories", lambda: {**original(), "diffik": add_diffik_controller})
+
+
+def _segment_distance(point, a, b) -> float:
+    ab = b - a
+    s = np.clip(np.dot(point - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+    return float(np.linalg.norm(point - (a + s * ab)))
+
+
+def test_elbow_sphere_closed_loop(diffik_registered):
+    """2.5 s of elbow_sphere: the elbow reaches the obstacle's SOI and stops there.
+
+    Measured (Drake 1.51.1): no collision, min clearance 0.0500 m (the safety
+    distance 0.05 m), ee error max 0.21 mm, RMS 0.13 mm, no failed solve.
+    """
+    result = run_scenario(load_scenario("elbow_sphere"), "diffik", duration=2.5)
+    m = result.metrics
+    built = result.built
+    diffik = built.diagram.GetSubsystemByName("diffik")
+    assert isinstance(diffik, DifferentialInverseKinematicsSystem)
+    assert diffik.recipe().num_ingredients() == 4
+    assert m["status"] == "ok"
+    assert m["collisions"] == 0
+    assert m["min_clearance_m"] > 0.05 - 0.002
+    assert m["max_soi_penetration_m"] < 0.002
+    assert m["ee_max_error_m"] < 0.002
+    assert m["ee_rms_error_m"] < 0.001
+    steps = built.controller.step_times_us()
+    assert steps.size == pytest.approx(2500, abs=2)
+    assert np.all(steps > 0) and np.all(np.isfinite(steps))
+    assert np.all(built.controller.solve_times_us() <= steps + 1e-9)
+
+
+def test_moving_obstacle_moves_in_checker_model(diffik_registered):
+    """The checker's obstacle body follows the scenario; its distance to a link changes."""
+    scenario = load_scenario("moving_sphere")
+    built = sd.build_scenario_diagram(scenario, "diffik")
+    parts = built.controller.parts
+    model, inputs = parts["collision_model"], parts["inputs"]
+    horizon = DiffIkConfig().collision_horizon
+    checker, plant = model.checker, model.plant
+    obstacle = model.obstacle_bodies[0]
+    link = model.arm.bodies[3]  # link4, the forearm past the elbow
+    physical = scenario.obstacles[0].radius
+    padding = model.distances.padding[0, 3]
+
+    root = built.diagram.CreateDefaultContext()
+    built.set_initial_state(root)
+    inputs_context = inputs.GetMyContextFromRoot(root)
+    checker_context = checker.MakeStandaloneModelContext()
+    plant_context = plant.CreateDefaultContext()
+    expected_velocity = np.array(scenario.obstacles[0].velocity)
+    distances = []
+    for t in (0.0, 1.0):
+        root.SetTime(t)
+        q = inputs.get_position_output_port().Eval(inputs_context)
+        # The obstacle's joints hold the scenario's centre, predicted one horizon ahead.
+        center = built.obstacle_source.centers_at(t)[0] + horizon * expected_velocity
+        np.testing.assert_allclose(q[model.obstacle_position_indices[0]], center, atol=1e-12)
+        plant.SetPositions(plant_context, q)
+        body_position = plant.EvalBodyPoseInWorld(plant_context, obstacle).translation()
+        np.testing.assert_allclose(body_position, center, atol=1e-12)
+        # The checker's clearance between link4 and the obstacle, against geometry.
+        clearance = checker.CalcContextRobotClearance(checker_context, q, 10.0)
+        rows = [
+            i
+            for i in range(clearance.size())
+            if int(clearance.robot_indices()[i]) == int(link.index())
+            and int(clearance.other_indices()[i]) == int(obstacle.index())
+        ]
+        assert len(rows) == 1
+        phi = clearance.distances()[rows[0]]
+        points, _ = model.arm.chain_points(plant_context)
+        axis_distance = _segment_distance(center, points[3], points[4])
+        assert phi == pytest.approx(axis_distance - CAPSULE_RADII[3] - physical - padding, abs=1e-6)
+        distances.append(phi)
+    # Moving at 0.25 m/s toward the arm: 0.25 m closer in y after 1 s, and nearer the link.
+    assert distances[1] < distances[0] - 0.05
+
+
+def test_absent_obstacle_is_parked(diffik_registered):
+    scenario = load_scenario("elbow_sphere").replace(
+        obstacles=[
+            ObstacleConfig(center=[0.3, 0.2, 0.75], radius=0.05, soi_radius=0.17, appear_time=0.5)
+        ]
+    )
+    built = sd.build_scenario_diagram(scenario, "diffik")
+    parts = built.controller.parts
+    model, inputs = parts["collision_model"], parts["inputs"]
+    root = built.diagram.CreateDefaultContext()
+    built.set_initial_state(root)
+    context = inputs.GetMyContextFromRoot(root)
+    index = model.obstacle_position_indices[0]
+    root.SetTime(0.2)
+    np.testing.assert_allclose(
+        inputs.get_position_output_port().Eval(context)[index], model.parked[0]
+    )
+    root.SetTime(0.7)
+    np.testing.assert_allclose(
+        inputs.get_position_output_port().Eval(context)[index], [0.3, 0.2, 0.75]
+    )
+    # The arm's entries are the measured joint angles.
+    q = inputs.get_position_output_port().Eval(context)
+    np.testing.assert_allclose(q[model.arm_position_indices], scenario.initial_positions)
+    # Far away and present obstacles both give finite positions.
+    assert np.all(np.isfinite(inputs.full_positions(np.full(7, np.nan), ObstacleSet.empty())))
+
+
+@pytest.mark.parametrize("name", builtin_scenarios())
+def test_safety_distance_matches_formula(name):
+    """phi_s = min over obstacles of (soi - r) - 0.07 m; influence 5 cm more; paddings fill in."""
+    scenario = load_scenario(name)
+    model = make_collision_model(scenario)
+    soi = np.array([o.soi_radius for o in scenario.obstacles])
+    r = np.array([o.radius for o in scenario.obstacles])
+    expected = float(np.min(soi - r) - 0.07)
+    d = model.distances
+    assert d.safety == pytest.approx(expected, abs=1e-12)
+    assert d.influence == pytest.approx(expected + DiffIkConfig().influence_margin, abs=1e-12)
+    np.testing.assert_allclose(
+        d.padding, (soi - r)[:, None] - CAPSULE_RADII[None, :] - expected, atol=1e-12
+    )
+    assert np.all(d.padding >= 0)
+    # The checker applies the paddings, and the recipe holds the distances.
+    for j, obstacle in enumerate(model.obstacle_bodies):
+        for i, link in enumerate(model.arm.bodies):
+            assert model.checker.GetPaddingBetween(link, obstacle) == pytest.approx(d.padding[j, i])
+    recipe_distances = collision_distances(scenario, CAPSULE_RADII)
+    assert recipe_distances.safety == pytest.approx(d.safety)
+    if name == "elbow_sphere":
+        assert d.safety == pytest.approx(0.17 - 0.05 - 0.07)
+    if name == "crowded":
+        assert d.safety == pytest.approx(0.15 - 0.04 - 0.07)
+
+
+def test_recipe_uses_scenario_distances(diffik_registered):
+    built = sd.build_scenario_diagram(load_scenario("crowded"), "diffik")
+    diffik = built.controller.parts["diffik"]
+    configs = [diffik.recipe().ingredient(i).GetConfig() for i in range(4)]
+    collision = configs[3]
+    assert collision.safety_distance == pytest.approx(0.04)
+    assert collision.influence_distance == pytest.approx(0.09)
+    assert diffik.time_step() == pytest.approx(DiffIkConfig().collision_horizon)
+    mask = configs[0].cartesian_axis_masks["oac_arm7::ee"]
+    np.testing.assert_array_equal(mask, [0, 0, 0, 1, 1, 1])
+    assert diffik.active_dof().count() == 7
+
+
+def test_infeasible_qp_holds_the_arm(diffik_registered):
+    """crowded: obstacles appear inside the safety zone at t = 1 s, the QP is infeasible.
+
+    Drake returns zero velocity; every step from then on reports SOLVER_FAILED,
+    the torques stay finite and the arm stays where it was.
+    """
+    result = run_scenario(load_scenario("crowded"), "diffik", duration=1.2)
+    times = result.series.times
+    codes = result.status_codes
+    assert result.metrics["status"] == "solver_failed"
+    assert np.all(codes[times < 0.999] == ControllerStatus.OK)
+    assert np.all(codes[times > 1.0015] == ControllerStatus.SOLVER_FAILED)
+    assert np.all(np.isfinite(result.series.torques))
+    assert result.metrics["collisions"] == 0
+    # Held: the kinetic energy decays once the command is zero.
+    energy = result.series.kinetic_energy
+    assert energy[-1] < 0.05 * energy[(times > 0.99) & (times < 1.0)].max() + 1e-9
+
+
+def test_step_times_add_tracking_to_its_period():
+    period = 0.001
+    total = combine_step_times_us(
+        period,
+        [0.0, 0.001, 0.002],
+        [1000, 2000, 3000],
+        [0.0, 0.0005, 0.001, 0.002, 0.0025],
+        [10, 20, 30, 40, 50],
+    )
+    np.testing.assert_allclose(total, [1.03, 2.03, 3.09])
+
+
+def test_simulator_reuse_is_finite(diffik_registered):
+    """The diagram can be simulated from a fresh context; the command stays finite."""
+    built = sd.build_scenario_diagram(load_scenario("two_spheres"), "diffik")
+    simulator = Simulator(built.diagram)
+    built.set_initial_state(simulator.get_mutable_context())
+    simulator.AdvanceTo(0.05)
+    actuation = built.diagram.GetOutputPort("actuation").Eval(simulator.get_context())
+    assert np.all(np.isfinite(actuation))
+    status = built.diagram.GetOutputPort("controller_status").Eval(simulator.get_context())
+    assert status[0] == ControllerStatus.OK
+
+
+def test_sampler_faults_on_non_finite_inputs():
+    from oac_drake.systems.diffik_support import DiffIkSampler
+
+    sampler = DiffIkSampler(7, 0.001)
+    context = sampler.CreateDefaultContext()
+    state = np.zeros(14)
+    for velocity, measured, code in (
+        (np.full(7, 0.1), state, ControllerStatus.OK),
+        (np.full(7, np.nan), state, ControllerStatus.FAULT),
+        (np.full(7, 0.1), np.full(14, np.inf), ControllerStatus.FAULT),
+    ):
+        sampler.get_diffik_velocity_input_port().FixValue(context, velocity)
+        sampler.get_state_input_port().FixValue(context, measured)
+        values = sampler.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(values.get_vector().CopyToVector())
+        command = sampler.get_commanded_velocity_output_port().Eval(context)
+        status = sampler.get_status_output_port().Eval(context)
+        assert status[0] == code
+        expected = velocity if code == ControllerStatus.OK else np.zeros(7)
+        np.testing.assert_array_equal(command, expected)
+    assert status[1] == 2  # two faulted steps so far
