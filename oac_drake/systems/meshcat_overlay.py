@@ -119,9 +119,7 @@ class ConstraintOverlay(LeafSystem):
             meshcat.SetObject(f"{slot}/point", Sphere(marker_radius), POINT_RGBA)
             # A unit-length rod along z from the slot origin; "scale" on
             # "segment" stretches it to the distance to the obstacle centre.
-            meshcat.SetObject(
-                f"{slot}/segment/rod", Cylinder(segment_radius, 1.0), SEGMENT_RGBA
-            )
+            meshcat.SetObject(f"{slot}/segment/rod", Cylinder(segment_radius, 1.0), SEGMENT_RGBA)
             meshcat.SetTransform(f"{slot}/segment/rod", RigidTransform([0.0, 0.0, 0.5]))
             for part in ("point", "segment/rod"):
                 _draw_on_top(meshcat, f"{slot}/{part}")
@@ -134,7 +132,9 @@ class ConstraintOverlay(LeafSystem):
                 raise InvalidInputError("end_time (finite) is required with reference_at")
             times = np.linspace(0.0, float(end_time), max(2, int(path_samples)))
             self.path_vertices = np.array([np.asarray(reference_at(t))[:3] for t in times]).T
-            meshcat.SetLine(f"{self._prefix}/reference_path", self.path_vertices, 2.0, PATH_RGBA)
+            line = f"{self._prefix}/reference_path"
+            meshcat.SetLine(line, self.path_vertices, 2.0, PATH_RGBA)
+            _draw_on_top(meshcat, line)
 
         self._active_port = self.DeclareAbstractInputPort(
             "active_constraints", Value[object](ActiveConstraints.none(0))
@@ -254,8 +254,6 @@ def add_overlay(builder, meshcat, constraint_system, obstacle_source, trajectory
             constraint_system.get_active_constraints_output_port(),
             overlay.get_active_constraints_input_port(),
         )
-    builder.Connect(
-        obstacle_source.get_obstacles_output_port(), overlay.get_obstacles_input_port()
-    )
+    builder.Connect(obstacle_source.get_obstacles_output_port(), overlay.get_obstacles_input_port())
     builder.Connect(port, overlay.get_ee_reference_input_port())
     return overlay
