@@ -94,7 +94,7 @@ def constraint_module(counts, samples: int, moving: bool) -> dict:
     """The ObstacleConstraintSystem's evaluation (kinematics, critical points,
     active set, rows) for k obstacles, through its Drake port.
 
-    For moving obstacles each sample also builds the new ObstacleSet, as the
+    For moving obstacles each sample also moves the ObstacleSet, as the
     obstacle source does every step.
     """
     from pydrake.common.value import Value
@@ -122,11 +122,7 @@ def constraint_module(counts, samples: int, moving: bool) -> dict:
             start = time.perf_counter_ns()
             if moving:
                 t = 1e-3 * i
-                current = ObstacleSet(
-                    obstacles.centers + t * obstacles.velocities,
-                    obstacles.velocities,
-                    obstacles.soi_radii,
-                )
+                current = obstacles.moved(obstacles.centers + t * obstacles.velocities)
                 system.get_obstacles_input_port().FixValue(context, Value[object](current))
             system.get_state_input_port().FixValue(context, state)
             port.Eval(context)
@@ -232,7 +228,7 @@ def run_bench(quick: bool = False) -> str:
         )
         if r.get("solver_us_median") is not None:
             lines.append(
-                f"| `{name}`: OSQP solve alone | {r['solver_us_median']:.1f} | - | - | - | - |"
+                f"| `{name}`: its QP solve alone | {r['solver_us_median']:.1f} | - | - | - | - |"
             )
     for label, table in (("static", static), ("moving", moving)):
         for k, r in table.items():

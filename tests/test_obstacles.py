@@ -127,3 +127,16 @@ def test_empty_set():
     assert empty.velocities.shape == (0, 3)
     assert empty.soi_radii.shape == (0,)
     assert empty.ids.shape == (0,)
+
+
+def test_moved_keeps_the_rest_and_checks_the_centres():
+    base = ObstacleSet(
+        np.zeros((3, 3)), np.ones((3, 3)), [0.1, 0.2, 0.3], [0.05, 0.1, 0.2], ids=[4, 5, 6]
+    )
+    moved = base.moved(np.full((2, 3), 2.0), np.array([True, False, True]))
+    np.testing.assert_array_equal(moved.ids, [4, 6])
+    np.testing.assert_array_equal(moved.soi_radii, [0.1, 0.3])
+    np.testing.assert_array_equal(moved.centers, np.full((2, 3), 2.0))
+    assert not moved.centers.flags.writeable
+    with pytest.raises(InvalidInputError, match="centers"):
+        base.moved(np.array([[np.nan, 0.0, 0.0], [0, 0, 0], [0, 0, 0]]))

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 _NEXT = np.array([1, 2, 0])
 _PREVIOUS = np.array([2, 0, 1])
 

@@ -77,6 +77,33 @@ class ObstacleSet:
             value.flags.writeable = False
             object.__setattr__(self, name, value)
 
+    def moved(self, centers: np.ndarray, keep: np.ndarray | slice | None = None) -> ObstacleSet:
+        """The same obstacles (or those selected by ``keep``) at new centres.
+
+        Only the new centres are checked (shape and finiteness): the other
+        fields were validated when this set was made. Sources that move
+        obstacles every step use this instead of the full constructor.
+
+        Raises:
+            InvalidInputError: the centres have the wrong shape or a non-finite entry.
+        """
+        select = slice(None) if keep is None else keep
+        velocities = self.velocities[select]
+        if centers.shape != velocities.shape or not np.isfinite(centers).all():
+            as_array(centers, "obstacle centers", (velocities.shape[0], 3))
+        moved = object.__new__(ObstacleSet)
+        for name, value in (
+            ("centers", centers),
+            ("velocities", velocities),
+            ("soi_radii", self.soi_radii[select]),
+            ("physical_radii", self.physical_radii[select]),
+            ("ids", self.ids[select]),
+        ):
+            value = np.array(value)
+            value.flags.writeable = False
+            object.__setattr__(moved, name, value)
+        return moved
+
     @property
     def centers_by_axis(self) -> np.ndarray:
         """(3, k) centres, one contiguous row per axis (for the broadphase)."""

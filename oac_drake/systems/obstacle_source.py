@@ -127,14 +127,9 @@ class ObstacleSource(LeafSystem):
         """The obstacles present at time t."""
         if self._always and self._static:
             return self._initial
-        present = slice(None) if self._always else self.present_at(t)
-        return ObstacleSet(
-            self.centers_at(t)[present],
-            self._velocities[present],
-            self._soi[present],
-            self._physical[present],
-            self._ids[present],
-        )
+        present = None if self._always else self.present_at(t)
+        centers = self.centers_at(t)
+        return self._initial.moved(centers if present is None else centers[present], present)
 
     def _calc_obstacles(self, context, output):
         output.set_value(self.obstacles_at(context.get_time()))
