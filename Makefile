@@ -1,11 +1,12 @@
 # make demo: set up .venv if missing, install, run the main job.
-# make test: same set-up, then the whole test suite.
+# make test: same set-up, then the whole test suite (installs Chromium for the
+# replay browser test if it is missing: scripts/ensure_chromium.sh, as root).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint clean
+.PHONY: demo test lint clean chromium
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,7 +19,10 @@ $(STAMP): $(BIN)/python pyproject.toml
 demo: $(STAMP)
 	$(BIN)/oac-drake compare --scenarios all --controllers all --out results
 
-test: $(STAMP)
+chromium:
+	bash scripts/ensure_chromium.sh
+
+test: $(STAMP) chromium
 	$(BIN)/ruff check oac_drake tests examples
 	$(BIN)/python -m pytest -q
 

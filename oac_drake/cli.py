@@ -60,14 +60,26 @@ def _simulate(args) -> int:
     if args.meshcat:
         from pydrake.geometry import StartMeshcat
 
+        from oac_drake.replay import set_default_view
+
         meshcat = StartMeshcat()
+        set_default_view(meshcat)
         print(f"Meshcat: {meshcat.web_url()}")
+    elif args.html:
+        from oac_drake.replay import make_meshcat
+
+        meshcat = make_meshcat()
     result = run_scenario(scenario, args.controller, meshcat=meshcat, duration=args.duration)
     print(summary_table([result.metrics]))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(result.metrics, indent=2) + "\n")
         print(f"metrics written to {args.json}")
+    if args.html:
+        from oac_drake.replay import save_replay
+
+        path = save_replay(meshcat, args.html)
+        print(f"replay written to {path} ({path.stat().st_size / 1e6:.1f} MB; opens offline)")
     if meshcat is not None and args.wait:
         input("Replay is in Meshcat; press Enter to quit.")
     return 0
@@ -99,14 +111,16 @@ def _compare(args) -> int:
         args.duration,
         backend=args.backend,
         address=args.address,
+        html=args.html,
     )
     print(summary_table(rows))
     failed = [r for r in rows if r.get("status") == "error"]
     for row in failed:
         print(f"run failed: {row['scenario']} / {row['controller']}: {row['error']}")
+    replays = ", HTML replays" if args.html else ""
     print(
         f"\n{len(rows)} runs ({len(failed)} failed) in {time.perf_counter() - start:.0f} s; "
-        f"results.csv, results.json, report.md and plots in {args.out}/"
+        f"results.csv, results.json, report.md, plots{replays} in {args.out}/"
     )
     return 0
 
@@ -176,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", metavar="FILE", help="write the metrics to FILE")
     sim.add_argument("--meshcat", action="store_true", help="draw the run in Meshcat")
     sim.add_argument("--wait", action="store_true", help="with --meshcat: wait before exiting")
+    sim.add_argument(
+        "--html", metavar="FILE", help="write a replay of the run to FILE (opens offline)"
+    )
     sim.add_argument("--duration", type=float, help="simulate this long instead [s]")
     sim.add_argument("--policy", choices=["abort", "closest"], help="override c > r policy")
     sim.add_argument("--payload", type=float, help="override the unknown payload [kg]")
@@ -194,6 +211,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     comp.add_argument("--address", help="Ray cluster address (with --backend ray)")
     comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
+    comp.add_argument(
+        "--html",
+        action="store_true",
+        help="also write an HTML replay of every run (SCENARIO_CONTROLLER.html, in report.md)",
+    )
     comp.set_defaults(run=_compare)
 
     sw = commands.add_parser("sweep", help="randomized trials with injected faults")

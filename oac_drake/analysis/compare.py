@@ -6,6 +6,7 @@ import csv
 import json
 import multiprocessing
 import os
+import re
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -28,13 +29,15 @@ class RunSpec:
     controller: str
     duration: float | None = None
     keep_series: bool = True
+    replay: bool = False
 
 
 def run_one(spec: RunSpec) -> dict:
     """Runs one pair; never raises: a failure becomes a row with its error.
 
-    Returns a dict with "metrics" (one row) and "series" (arrays for plots,
-    or None after a failure).
+    Returns a dict with "metrics" (one row), "series" (arrays for plots,
+    or None after a failure) and, with ``spec.replay``, "replay": the run's
+    offline HTML replay as a string (the caller writes it; None after a failure).
     """
     # Imports here: each worker process builds its own Drake objects.
     from oac_drake.scenarios.scenario import load_scenario
@@ -42,7 +45,13 @@ def run_one(spec: RunSpec) -> dict:
 
     try:
         scenario = load_scenario(spec.scenario)
-        result = run_scenario(scenario, spec.controller, duration=spec.duration)
+        replay = None
+        if spec.replay:
+            from oac_drake.replay import record_run
+
+            result, replay = record_run(scenario, spec.controller, spec.duration)
+        else:
+            result = run_scenario(scenario, spec.controller, duration=spec.duration)
     except Exception as error:  # recorded, never the end of the comparison
         return {
             "metrics": {
@@ -58,7 +67,7 @@ def run_one(spec: RunSpec) -> dict:
     metrics["scenario"] = scenario.name
     metrics["error"] = ""
     if not spec.keep_series:
-        return {"metrics": metrics, "series": None}
+        return {"metrics": metrics, "series": None, "replay": replay}
     s = result.series
     stride = max(1, int(round(PLOT_PERIOD / max(scenario.control_period, 1e-9))))
     series = {
@@ -69,7 +78,7 @@ def run_one(spec: RunSpec) -> dict:
         "torques": s.torques[::stride],
         "kinetic_energy": s.kinetic_energy[::stride],
     }
-    return {"metrics": metrics, "series": series}
+    return {"metrics": metrics, "series": series, "replay": replay}
 
 
 BACKENDS = ("local", "ray")
@@ -185,6 +194,7 @@ def compare(
     progress: bool = True,
     backend: str = "local",
     address: str | None = None,
+    html: bool = False,
 ) -> list[dict]:
     """Runs every pair, writes results.csv, results.json, report.md and plots.
 
@@ -197,6 +207,8 @@ def compare(
         progress: show a progress bar.
         backend: "local" (process pool) or "ray"; see :func:`run_many`.
         address: a Ray cluster address for the "ray" backend.
+        html: also write an offline HTML replay of every run,
+            ``SCENARIO_CONTROLLER.html`` beside the plots, linked from report.md.
 
     Returns:
         The rows (one per run), in scenario-then-controller order.
@@ -206,7 +218,7 @@ def compare(
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    specs = [RunSpec(s, c, duration) for s in scenarios for c in controllers]
+    specs = [RunSpec(s, c, duration, replay=html) for s in scenarios for c in controllers]
     results = run_many(specs, workers, progress, "compare", backend, address)
     ordered = [results[spec] for spec in specs]
     rows = [r["metrics"] for r in ordered]
@@ -220,8 +232,33 @@ def compare(
         }
         if runs:
             plots[scenario] = plot_scenario(scenario, runs, out)
-    write_report(rows, plots, out, duration)
+    report = write_report(rows, plots, out, duration)
+    if html:
+        _write_replays(ordered, out, report)
     return rows
+
+
+def _write_replays(ordered: list[dict], out: Path, report: Path) -> None:
+    """Writes each run's replay beside the plots and links them from report.md."""
+    from oac_drake.replay import write_html
+
+    lines = ["", "## Replays", ""]
+    lines.append(
+        "Offline Meshcat replays (open in a browser, no server needed; play them under "
+        '"Open Controls" > Animations): the arm, obstacles and SOIs, the reference path, '
+        "and the active constraints (critical points, segments to the obstacle centres)."
+    )
+    lines.append("")
+    for result in ordered:
+        page = result.pop("replay", None)
+        row = result["metrics"]
+        if page is None:
+            continue
+        name = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{row['scenario']}_{row['controller']}.html")
+        write_html(page, out / name)
+        lines.append(f"- {row['scenario']} / {row['controller']}: [{name}]({name})")
+    with open(report, "a") as stream:
+        stream.write("\n".join(lines) + "\n")
 
 
 def _columns(rows: list[dict]) -> list[str]:

@@ -170,7 +170,9 @@ def build_scenario_diagram(
     Every system is named; the diagram exports ``state`` (the arm's state),
     ``actuation``, ``clearance`` (physical, per obstacle), ``min_soi_clearance``
     and ``controller_status``. Obstacles are drawn (and moved) in SceneGraph
-    but exert no force. With ``meshcat`` given, the scene is drawn there.
+    but exert no force. With ``meshcat`` given, the scene is drawn there, with
+    the active constraints and the reference path over it (a
+    "constraint_overlay", see :mod:`oac_drake.systems.meshcat_overlay`).
 
     Args:
         scenario: what to simulate.
@@ -283,9 +285,13 @@ def build_scenario_diagram(
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
+        from oac_drake.systems.meshcat_overlay import add_overlay
+
         params = MeshcatVisualizerParams()
         params.role = Role.kIllustration
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+        # Critical points, their segments to the obstacles, the reference path.
+        add_overlay(builder, meshcat, constraints, obstacles, trajectory)
 
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name}_{controller}")
