@@ -232,3 +232,19 @@ def test_rejects_bad_configuration(arm):
         AdaptiveGains(k=(1.0, 2.0))
     with pytest.raises(InvalidInputError, match=">= 0"):
         AdaptiveGains(h=(-1.0, 0, 0, 0, 0, 0))
+
+
+@pytest.mark.parametrize("in_place", [True, False])
+def test_returning_posture_row_resumes_where_the_constraint_left_it(arm, in_place):
+    harness = _Harness(arm, resume_posture_in_place=in_place)
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X, np.zeros(6)])
+    harness.step(np.concatenate([Q0, np.zeros(7)]), reference, ActiveConstraints.none(7))
+    # A constraint takes joint 3's row while joint 3 turns by 0.2 rad ...
+    moved = Q0.copy()
+    moved[2] += 0.2
+    harness.step(np.concatenate([moved, np.zeros(7)]), reference, _constraint(7, 1, False))
+    # ... then lets go: the row of joint 3 is the last of Y.
+    harness.step(np.concatenate([moved, np.zeros(7)]), reference, ActiveConstraints.none(7))
+    expected = 0.0 if in_place else -0.2
+    assert harness.error()[-1] == pytest.approx(expected, abs=1e-12)

@@ -43,6 +43,10 @@ class AdaptiveControllerConfig:
         hold_kp, hold_kd: joint-space gains of the damped hold used after an
             abort or a fault (per joint, chain order, or scalars).
         saturate: clip torques to the actuators' effort limits.
+        resume_posture_in_place: when a constraint gives a posture row back,
+            that posture task's target becomes the joint's current angle
+            (its integrals are the stored ones). False: it resumes its old
+            target, which pulls the link back toward the obstacle.
     """
 
     task_dimension: int = 3
@@ -80,6 +84,7 @@ class AdaptiveControllerConfig:
     hold_kp: float | tuple = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)
     hold_kd: float | tuple = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
     saturate: bool = True
+    resume_posture_in_place: bool = True
 
 
 def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
@@ -220,6 +225,7 @@ class AdaptiveConfigurationController(LeafSystem):
             "integrals": self._rows * 6,
             "slot_keys": r,
             "posture_ref": r,
+            "posture_displaced": r,
             "status": 2,
             "hold_q": n,
             "hold_bias": n,
@@ -389,6 +395,15 @@ class AdaptiveConfigurationController(LeafSystem):
         c = min(active.error.shape[0], r)
         p = slice(m, m + r)
         posture_ref = x[s["posture_ref"]]
+        displaced = x[s["posture_displaced"]]
+        if self._config.resume_posture_in_place:
+            # A posture task that gets its row back takes the joint angle the
+            # constraint left it at: pulling back to the old angle would drive
+            # the link straight back into the SOI it just left.
+            returning = (displaced > 0.0) & (np.arange(r) < r - c)
+            if returning.any():
+                posture_ref[returning] = q[self._posture[returning]]
+        displaced[:] = np.arange(r) >= r - c
         error[p] = posture_ref - q[self._posture]
         rate[p] = -v[self._posture]
         feedforward[p, 0] = posture_ref
