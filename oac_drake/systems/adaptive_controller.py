@@ -8,14 +8,13 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
 from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
-from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.jacobians import cross
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.errors import InvalidInputError
+from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 
 if TYPE_CHECKING:  # the arm description lives with the diagram builders
@@ -103,7 +102,7 @@ def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
     return tuple(range(n - 1, n - 1 - r, -1))
 
 
-class AdaptiveConfigurationController(LeafSystem):
+class AdaptiveConfigurationController(ArmController):
     """Configuration control with obstacle constraints, model-free and adaptive.
 
     Y = [X; Z] stacks the m end-effector coordinates and r = n - m redundant
@@ -201,8 +200,6 @@ class AdaptiveConfigurationController(LeafSystem):
         # Constant Jacobian rows of the posture tasks (chain order).
         self._posture_jacobian = np.zeros((r, n))
         self._posture_jacobian[np.arange(r), self._posture] = 1.0
-        self._step_times_ns: list[int] = []
-        self._no_constraints = ActiveConstraints.none(n)
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._jacobian_template = np.zeros((self._rows, n))
         self._jacobian_template[m : m + r] = self._posture_jacobian
@@ -232,60 +229,38 @@ class AdaptiveConfigurationController(LeafSystem):
             "error": n,
             "gains": 3 * n,
         }
-        offset, self._slices = 0, {}
-        for name, size in sizes.items():
-            self._slices[name] = slice(offset, offset + size)
-            offset += size
-        self._state_size = offset
-        self._state_index = self.DeclareDiscreteState(offset)
+        self._declare_packed_state(sizes)
 
-        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
-        self._reference_port = self.DeclareVectorInputPort("ee_reference", 3 * m)
-        self._constraints_port = self.DeclareAbstractInputPort(
-            "active_constraints", Value[object](ActiveConstraints.none(n))
-        )
-        self._chain_port = self.DeclareAbstractInputPort("chain_kinematics", Value[object](None))
+        self._declare_inputs(n, m)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         state_ticket = {self.discrete_state_ticket(self._state_index)}
         self._actuation_port = self.DeclareVectorOutputPort(
             "actuation",
             BasicVector(n),
-            self._output("torque", self._actuation_index),
+            self._packed_output("torque", self._actuation_index),
             prerequisites_of_calc=state_ticket,
         )
         self._error_port = self.DeclareVectorOutputPort(
             "configuration_error",
             BasicVector(n),
-            self._output("error"),
+            self._packed_output("error"),
             prerequisites_of_calc=state_ticket,
         )
         self._gains_port = self.DeclareVectorOutputPort(
             "adaptive_gains",
             BasicVector(3 * n),
-            self._output("gains"),
+            self._packed_output("gains"),
             prerequisites_of_calc=state_ticket,
         )
         self._status_port = self.DeclareVectorOutputPort(
             "status",
             BasicVector(2),
-            self._output("status"),
+            self._packed_output("status"),
             prerequisites_of_calc=state_ticket,
         )
 
     # Ports ---------------------------------------------------------------
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_ee_reference_input_port(self):
-        return self._reference_port
-
-    def get_active_constraints_input_port(self):
-        return self._constraints_port
-
-    def get_chain_kinematics_input_port(self):
-        return self._chain_port
-
     def get_actuation_output_port(self):
         return self._actuation_port
 
@@ -298,29 +273,7 @@ class AdaptiveConfigurationController(LeafSystem):
     def get_status_output_port(self):
         return self._status_port
 
-    @property
-    def redundancy(self) -> int:
-        """r = n - m, the rows available for constraints."""
-        return self._r
-
-    def step_times_us(self) -> np.ndarray:
-        """Wall-clock duration of every discrete update so far [us]."""
-        return np.asarray(self._step_times_ns, dtype=float) / 1e3
-
     # Events --------------------------------------------------------------
-    def _output(self, name, order=None):
-        part = self._slices[name]
-
-        def calc(context, output):
-            values = context.get_discrete_state(self._state_index).value()[part]
-            if order is not None:
-                scattered = np.empty_like(values)
-                scattered[order] = values
-                values = scattered
-            output.SetFromVector(values)
-
-        return calc
-
     def _initialize(self, context, discrete_state):
         x = np.zeros(self._state_size)
         state = self._state_port.Eval(context)
@@ -338,10 +291,8 @@ class AdaptiveConfigurationController(LeafSystem):
             x,
             self._state_port.Eval(context),
             self._reference_port.Eval(context),
-            self._constraints_port.Eval(context)
-            if self._constraints_port.HasValue(context)
-            else self._no_constraints,
-            self._chain_port.Eval(context) if self._chain_port.HasValue(context) else None,
+            self._active_constraints(context),
+            self._chain(context),
         )
         discrete_state.set_value(self._state_index, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)

@@ -8,10 +8,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
-from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.jacobians import point_jacobians
 from oac_drake.core.potential import (
     PotentialCommand,
@@ -21,6 +19,7 @@ from oac_drake.core.potential import (
     potential_velocity,
 )
 from oac_drake.errors import InvalidInputError
+from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 
 if TYPE_CHECKING:  # the arm description lives with the diagram builders
@@ -93,7 +92,7 @@ class PotentialControllerConfig:
         )
 
 
-class PotentialFieldController(LeafSystem):
+class PotentialFieldController(ArmController):
     """Null-space repulsive velocities on the method's critical points (a baseline).
 
     Each control period it computes the joint velocity command of
@@ -191,51 +190,27 @@ class PotentialFieldController(LeafSystem):
         identity = np.array_equal(arm.velocity_indices, np.arange(n))
         self._chain_columns = None if identity else arm.velocity_indices
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
-        self._no_constraints = ActiveConstraints.none(n)
         self._tip_link = np.array([n - 1])
-        self._step_times_ns: list[int] = []
         self.last_step: PotentialCommand | None = None
 
         sizes = {"command": n, "status": 2, "q_center": n}
-        offset, self._slices = 0, {}
-        for name, size in sizes.items():
-            self._slices[name] = slice(offset, offset + size)
-            offset += size
-        self._state_size = offset
-        self._state_index = self.DeclareDiscreteState(offset)
+        self._declare_packed_state(sizes)
 
-        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
-        self._reference_port = self.DeclareVectorInputPort("ee_reference", 3 * m)
-        self._constraints_port = self.DeclareAbstractInputPort(
-            "active_constraints", Value[object](ActiveConstraints.none(n))
-        )
-        self._chain_port = self.DeclareAbstractInputPort("chain_kinematics", Value[object](None))
+        self._declare_inputs(n, m)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         ticket = {self.discrete_state_ticket(self._state_index)}
         self._command_port = self.DeclareVectorOutputPort(
             "commanded_velocity",
             BasicVector(n),
-            self._output("command", arm.velocity_indices),
+            self._packed_output("command", arm.velocity_indices),
             prerequisites_of_calc=ticket,
         )
         self._status_port = self.DeclareVectorOutputPort(
-            "status", BasicVector(2), self._output("status"), prerequisites_of_calc=ticket
+            "status", BasicVector(2), self._packed_output("status"), prerequisites_of_calc=ticket
         )
 
     # Ports ---------------------------------------------------------------
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_ee_reference_input_port(self):
-        return self._reference_port
-
-    def get_active_constraints_input_port(self):
-        return self._constraints_port
-
-    def get_chain_kinematics_input_port(self):
-        return self._chain_port
-
     def get_commanded_velocity_output_port(self):
         return self._command_port
 
@@ -246,29 +221,7 @@ class PotentialFieldController(LeafSystem):
     def config(self) -> PotentialControllerConfig:
         return self._config
 
-    @property
-    def redundancy(self) -> int:
-        """r = n - m."""
-        return self._n - self._m
-
-    def step_times_us(self) -> np.ndarray:
-        """Wall-clock duration of every discrete update so far [us]."""
-        return np.asarray(self._step_times_ns, dtype=float) / 1e3
-
     # Events --------------------------------------------------------------
-    def _output(self, name, order=None):
-        part = self._slices[name]
-
-        def calc(context, output):
-            values = context.get_discrete_state(self._state_index).value()[part]
-            if order is not None:
-                scattered = np.empty_like(values)
-                scattered[order] = values
-                values = scattered
-            output.SetFromVector(values)
-
-        return calc
-
     def _initialize(self, context, discrete_state):
         x = np.zeros(self._state_size)
         q = self._state_port.Eval(context)[self._q_index]
@@ -286,12 +239,8 @@ class PotentialFieldController(LeafSystem):
     def _update(self, context, discrete_state):
         start = time.perf_counter_ns()
         x = context.get_discrete_state(self._state_index).value().copy()
-        active = (
-            self._constraints_port.Eval(context)
-            if self._constraints_port.HasValue(context)
-            else self._no_constraints
-        )
-        chain = self._chain_port.Eval(context) if self._chain_port.HasValue(context) else None
+        active = self._active_constraints(context)
+        chain = self._chain(context)
         self._advance(
             x,
             self._state_port.Eval(context),

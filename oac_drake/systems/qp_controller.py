@@ -10,12 +10,11 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 import osqp
 import scipy.sparse as sp
-from pydrake.common.value import Value
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
-from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.errors import InvalidInputError
+from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 
 if TYPE_CHECKING:  # the arm description lives with the diagram builders
@@ -142,7 +141,7 @@ class QpStep(NamedTuple):
     g_dot: np.ndarray
 
 
-class QpObstacleController(LeafSystem):
+class QpObstacleController(ArmController):
     """Operational-space QP control with second-order barriers on every obstacle pair.
 
     This controller USES THE MODEL: the arm's mass matrix, bias (Coriolis and
@@ -278,7 +277,6 @@ class QpObstacleController(LeafSystem):
         self._actuation_index = arm.actuation_indices()
         identity = np.array_equal(arm.velocity_indices, np.arange(n))
         self._chain_columns = None if identity else arm.velocity_indices
-        self._no_constraints = ActiveConstraints.none(n)
 
         # Limits and gains, chain order.
         effort = (
@@ -307,7 +305,6 @@ class QpObstacleController(LeafSystem):
         self._failing = 0
         self._overloaded = False
         self._solve_ns: list[int] = []
-        self._step_ns: list[int] = []
         self._relaxed = 0
         self.last_step: QpStep | None = None
         self._q_ref = (
@@ -327,18 +324,9 @@ class QpObstacleController(LeafSystem):
             "memory_jacobian": K * n,
             "memory_b": K,
         }
-        offset, self._slices = 0, {}
-        for name, size in sizes.items():
-            self._slices[name] = slice(offset, offset + size)
-            offset += size
-        self._state_size = offset
-        self._state_index = self.DeclareDiscreteState(offset)
+        self._declare_packed_state(sizes)
 
-        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
-        self._reference_port = self.DeclareVectorInputPort("ee_reference", 3 * m)
-        self._constraints_port = self.DeclareAbstractInputPort(
-            "active_constraints", Value[object](ActiveConstraints.none(n))
-        )
+        self._declare_inputs(n, m)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         state_ticket = {self.discrete_state_ticket(self._state_index)}
@@ -352,15 +340,6 @@ class QpObstacleController(LeafSystem):
         )
 
     # Ports and properties -----------------------------------------------
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_ee_reference_input_port(self):
-        return self._reference_port
-
-    def get_active_constraints_input_port(self):
-        return self._constraints_port
-
     def get_actuation_output_port(self):
         return self._actuation_port
 
@@ -372,18 +351,9 @@ class QpObstacleController(LeafSystem):
         return self._config
 
     @property
-    def redundancy(self) -> int:
-        """r = n - m, the degree of redundancy for the position task."""
-        return self._n - self._m
-
-    @property
     def max_obstacle_rows(self) -> int:
         """Number of barrier rows of the QP."""
         return self._K
-
-    def step_times_us(self) -> np.ndarray:
-        """Wall-clock duration of every discrete update so far [us]."""
-        return np.asarray(self._step_ns, dtype=float) / 1e3
 
     def solve_times_us(self) -> np.ndarray:
         """Wall-clock duration of every OSQP ``solve()`` call so far [us]."""
@@ -495,15 +465,11 @@ class QpObstacleController(LeafSystem):
         self._advance(x, context.get_time(), *self._inputs(context))
         discrete_state.set_value(self._state_index, x)
         self._solve_ns.clear()
-        self._step_ns.clear()
+        self._step_times_ns.clear()
         self._relaxed = 0
 
     def _inputs(self, context):
-        active = (
-            self._constraints_port.Eval(context)
-            if self._constraints_port.HasValue(context)
-            else self._no_constraints
-        )
+        active = self._active_constraints(context)
         return self._state_port.Eval(context), self._reference_port.Eval(context), active
 
     def _update(self, context, discrete_state):
@@ -511,7 +477,7 @@ class QpObstacleController(LeafSystem):
         x = context.get_discrete_state(self._state_index).value().copy()
         self._advance(x, context.get_time(), *self._inputs(context))
         discrete_state.set_value(self._state_index, x)
-        self._step_ns.append(time.perf_counter_ns() - start)
+        self._step_times_ns.append(time.perf_counter_ns() - start)
 
     # The step ------------------------------------------------------------
     def _advance(self, x, t, state, reference, active):
