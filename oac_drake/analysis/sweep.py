@@ -33,15 +33,27 @@ def _chain_at(arm, context, q) -> np.ndarray:
     return arm.chain_points(context)[0]
 
 
-def _point_on_arm(rng, chain) -> tuple[np.ndarray, np.ndarray]:
-    """A random point on links 2..n and a unit direction normal to that link."""
-    link = int(rng.integers(1, chain.shape[0] - 1))
+def _point_on_arm(rng, chain, links: tuple[int, int] = (1, 5)) -> tuple[np.ndarray, ...]:
+    """A random point on a link in ``links`` and a unit direction normal to it.
+
+    By default links 2-5 (upper arm and forearm): the wrist links go where the
+    end-effector task takes them, so an obstacle there could only be avoided
+    by giving up the task.
+    """
+    link = int(rng.integers(*links))
     a, b = chain[link], chain[link + 1]
     point = a + rng.uniform(0.2, 0.8) * (b - a)
     axis = (b - a) / max(np.linalg.norm(b - a), 1e-9)
     direction = rng.normal(size=3)
     direction -= axis * (direction @ axis)
-    return point, direction / max(np.linalg.norm(direction), 1e-9)
+    return point, direction / max(np.linalg.norm(direction), 1e-9), axis
+
+
+def _segment_distance(point, a, b) -> float:
+    """Distance from a point to the segment a-b."""
+    ab = b - a
+    t = float(np.clip((point - a) @ ab / max(ab @ ab, 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(point - (a + t * ab)))
 
 
 def _clear_of(chain, center, radius, soi, margin) -> bool:
@@ -57,9 +69,11 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     """Trial ``trial`` of the sweep seeded ``seed``, carrying ``fault``.
 
     The end effector moves between the end points of two random poses near a
-    nominal elbow-bent pose; 1 to 6 obstacles are placed beside the links of
-    the joint-space interpolation between the two poses (where the arm would
-    pass without avoidance), some of them moving.
+    nominal elbow-bent pose; 1 to 6 obstacles are placed beside the upper arm
+    and forearm along the joint-space interpolation between the two poses
+    (where the arm would pass without avoidance), each SOI reaching 10-60 % of
+    its radius past the link, clear of the start pose and of the end
+    effector's straight path; 30 % of them fly by their point at 0.1-0.2 m/s.
     """
     from pydrake.multibody.plant import MultibodyPlant
 
@@ -76,24 +90,27 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     delay = 0.3
     duration = delay + move + 0.7
     start_chain = _chain_at(arm, context, q_start)
+    start_ee = start_chain[-1]
     obstacles = []
     for _ in range(100):
         if len(obstacles) >= int(rng.integers(1, 7)):
             break
         s = float(rng.uniform(0.3, 0.9))
         chain = _chain_at(arm, context, (1 - s) * q_start + s * q_goal)
-        point, direction = _point_on_arm(rng, chain)
+        point, direction, axis = _point_on_arm(rng, chain)
         radius = float(rng.uniform(0.03, 0.06))
         soi = radius + _LINK_RADIUS + float(rng.uniform(0.03, 0.06))
         center = point + direction * soi * float(rng.uniform(0.4, 0.9))
         velocity = np.zeros(3)
-        if rng.random() < 0.3:  # moving: comes in toward that point at 0.1-0.2 m/s
+        if rng.random() < 0.3:  # moving: flies by that point at 0.1-0.2 m/s
             speed = float(rng.uniform(0.1, 0.2))
             arrival = delay + s * move
-            velocity = -direction * speed
+            velocity = np.cross(axis, direction) * speed
             center = center - velocity * arrival
         if not _clear_of(start_chain, center, radius, soi, 0.02):
             continue
+        if _segment_distance(center, start_ee, goal) < soi + 0.03:
+            continue  # on the end effector's own path: not avoidable
         obstacles.append(
             ObstacleConfig(
                 center=center.tolist(), radius=radius, soi_radius=soi, velocity=velocity.tolist()
@@ -137,14 +154,14 @@ def _draw_fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move)
     radius = 0.04
     soi = radius + _LINK_RADIUS + 0.05
     if fault == "start_inside_soi":
-        point, direction = _point_on_arm(rng, _chain_at(arm, context, q_start))
+        point, direction, _ = _point_on_arm(rng, _chain_at(arm, context, q_start))
         # Inside the SOI, with the physical sphere still clear of the capsule.
         center = point + direction * (radius + _LINK_RADIUS + 0.02)
         return ObstacleConfig(center=center.tolist(), radius=radius, soi_radius=soi)
     s = float(rng.uniform(0.3, 0.7))
     appear = delay + s * move
     chain = _chain_at(arm, context, (1 - s) * q_start + s * q_goal)
-    point, direction = _point_on_arm(rng, chain)
+    point, direction, _ = _point_on_arm(rng, chain)
     if fault == "appearing_obstacle":
         center = point + direction * (radius + _LINK_RADIUS + 0.03)
         return ObstacleConfig(
