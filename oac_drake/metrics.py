@@ -55,7 +55,6 @@ def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> 
     times = logs["state"][0]
     states = logs["state"][1].T
     reference = logs["reference"][1].T
-    n = arm.num_joints
     soi = np.full(times.size, np.inf)
     ee_error = np.empty(times.size)
     energy = np.empty(times.size)
@@ -73,7 +72,6 @@ def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> 
             active[i] = select_active(g, critical.alpha, critical.lengths, max_rows).count
     clearance = logs["clearance"][1]
     physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
-    del n
     return TimeSeries(times, soi, physical, ee_error, logs["actuation"][1].T, energy, active)
 
 
