@@ -101,7 +101,7 @@ def constraint_module(counts, samples: int, moving: bool) -> dict:
     from pydrake.multibody.plant import MultibodyPlant
 
     from oac_drake.diagrams.arm import add_arm
-    from oac_drake.diagrams.scenario_diagram import PRUNE_MARGIN
+    from oac_drake.diagrams.constraint_wiring import PRUNE_MARGIN
     from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
     plant = MultibodyPlant(0.001)

@@ -128,9 +128,7 @@ def add_joint_tracking(
     b.Connect(wiring.state_port, integrator.get_state_input_port())
     tracker = b.AddNamedSystem(
         f"{prefix}_inverse_dynamics",
-        InverseDynamicsController(
-            model.plant, kp, np.zeros(n) if ki is None else ki, kd, False
-        ),
+        InverseDynamicsController(model.plant, kp, np.zeros(n) if ki is None else ki, kd, False),
     )
     b.Connect(wiring.state_port, tracker.get_input_port_estimated_state())
     b.Connect(integrator.get_desired_state_output_port(), tracker.get_input_port_desired_state())

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.diagrams.constraint_wiring import add_constraint_system, connect_controller_inputs
 from oac_drake.diagrams.joint_tracking import PipelineController, add_joint_tracking
-from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.potential_controller import (
     PotentialControllerConfig,
     PotentialFieldController,
@@ -43,30 +43,10 @@ def add_potential_controller(wiring):
     # Critical damping for the given kp unless kd is given.
     kd = np.asarray(wiring.options.get("tracking_kd", 2.0 * np.sqrt(kp)), float)
     ctrl = b.AddNamedSystem("controller", PotentialFieldController(arm, config))
-    b.Connect(wiring.state_port, ctrl.get_state_input_port())
-    b.Connect(wiring.reference_port, ctrl.get_ee_reference_input_port())
-    constraints = b.AddNamedSystem(
-        "obstacle_constraints",
-        ObstacleConstraintSystem(
-            arm,
-            max_rows=MAX_ROWS,
-            overload_policy="closest",
-            influence_distance=config.influence_distance,
-            prune_margin=0.1,
-        ),
+    connect_controller_inputs(wiring, ctrl)
+    constraints = add_constraint_system(
+        wiring, ctrl, max_rows=MAX_ROWS, influence_distance=config.influence_distance
     )
-    b.Connect(wiring.state_port, constraints.get_state_input_port())
-    b.Connect(wiring.obstacles_port, constraints.get_obstacles_input_port())
-    b.Connect(
-        constraints.get_active_constraints_output_port(),
-        ctrl.get_active_constraints_input_port(),
-    )
-    if hasattr(constraints, "get_chain_kinematics_output_port"):
-        # One kinematics pass per step, shared with the constraint system.
-        b.Connect(
-            constraints.get_chain_kinematics_output_port(),
-            ctrl.get_chain_kinematics_input_port(),
-        )
     integrator, actuation_port = add_joint_tracking(wiring, "potential", kp, kd)
     b.Connect(
         ctrl.get_commanded_velocity_output_port(),

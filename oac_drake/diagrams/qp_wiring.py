@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from oac_drake.diagrams.constraint_wiring import add_constraint_system, connect_controller_inputs
 from oac_drake.diagrams.joint_tracking import nominal_arm_model
-from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
 
 
@@ -24,23 +24,15 @@ def add_qp_controller(wiring):
     config = wiring.options.get("config") or QpControllerConfig(period=scenario.control_period)
     model = nominal_arm_model(scenario) if scenario.payload_mass > 0 else wiring.arm
     ctrl = b.AddNamedSystem("controller", QpObstacleController(model, config))
-    b.Connect(wiring.state_port, ctrl.get_state_input_port())
-    b.Connect(wiring.reference_port, ctrl.get_ee_reference_input_port())
+    connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation_input_port)
-    constraints = b.AddNamedSystem(
-        "obstacle_constraints",
-        ObstacleConstraintSystem(
-            wiring.arm,
-            max_rows=config.max_obstacle_rows,
-            overload_policy="closest",
-            influence_distance=config.influence_distance,
-            prune_margin=0.1,
-        ),
-    )
-    b.Connect(wiring.state_port, constraints.get_state_input_port())
-    b.Connect(wiring.obstacles_port, constraints.get_obstacles_input_port())
-    b.Connect(
-        constraints.get_active_constraints_output_port(),
-        ctrl.get_active_constraints_input_port(),
+    # The QP computes its own kinematics (on its nominal model when the
+    # scenario has a payload): no shared chain.
+    constraints = add_constraint_system(
+        wiring,
+        ctrl,
+        max_rows=config.max_obstacle_rows,
+        influence_distance=config.influence_distance,
+        share_kinematics=False,
     )
     return ctrl, constraints

@@ -13,6 +13,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
 
 from oac_drake.diagrams.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.diagrams.constraint_wiring import (
+    add_constraint_system,
+    connect_controller_inputs,
+)
 from oac_drake.diagrams.diffik_wiring import add_diffik_controller
 from oac_drake.diagrams.potential_wiring import add_potential_controller
 from oac_drake.diagrams.qp_wiring import add_qp_controller
@@ -24,7 +28,6 @@ from oac_drake.systems.adaptive_controller import (
 )
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.faults import NoisyMeasurement
-from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
@@ -39,10 +42,6 @@ CONTROLLERS = {
     "potential": "null-space repulsive velocities (Maciejewski and Klein 1985) on the same "
     "critical points, tracked by inverse dynamics",
 }
-
-
-#: Broadphase margin of the constraint systems the builder adds [m].
-PRUNE_MARGIN = 0.1
 
 
 @dataclass
@@ -73,30 +72,16 @@ def _add_adaptive(wiring: ControllerWiring, with_constraints: bool = True):
         period=scenario.control_period
     )
     ctrl = b.AddNamedSystem("controller", AdaptiveConfigurationController(arm, config))
-    b.Connect(wiring.state_port, ctrl.get_state_input_port())
-    b.Connect(wiring.reference_port, ctrl.get_ee_reference_input_port())
+    connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation_input_port)
-    constraints = b.AddNamedSystem(
-        "obstacle_constraints",
-        ObstacleConstraintSystem(
-            arm,
-            max_rows=ctrl.redundancy,
-            overload_policy=scenario.overload_policy,
-            task_dimension=config.task_dimension,
-            prune_margin=PRUNE_MARGIN,
-        ),
+    constraints = add_constraint_system(
+        wiring,
+        ctrl,
+        max_rows=ctrl.redundancy,
+        overload_policy=scenario.overload_policy,
+        task_dimension=config.task_dimension,
+        connect_rows=with_constraints,
     )
-    b.Connect(wiring.state_port, constraints.get_state_input_port())
-    b.Connect(wiring.obstacles_port, constraints.get_obstacles_input_port())
-    # One kinematics pass per step, shared by both systems.
-    b.Connect(
-        constraints.get_chain_kinematics_output_port(), ctrl.get_chain_kinematics_input_port()
-    )
-    if with_constraints:
-        b.Connect(
-            constraints.get_active_constraints_output_port(),
-            ctrl.get_active_constraints_input_port(),
-        )
     return ctrl, constraints
 
 
