@@ -7,7 +7,9 @@ package; ``make test`` and CI run it first). Skipped only when it is absent.
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -25,6 +27,11 @@ pytestmark = pytest.mark.skipif(
 
 #: Schemes that go over the network.
 NETWORK_SCHEMES = ("http://", "https://", "ws://", "wss://")
+
+
+#: Attempts at one Chromium run, and the time each may take.
+ATTEMPTS = 3
+ATTEMPT_TIMEOUT_S = 60
 
 
 def _chromium(page: Path, out: Path, budget_ms: int = 5000) -> tuple[Path, list[dict]]:
@@ -51,15 +58,39 @@ def _chromium(page: Path, out: Path, budget_ms: int = 5000) -> tuple[Path, list[
         "--disable-extensions",
         f"--user-data-dir={out / 'profile'}",
         "--window-size=1024,768",
-        f"--virtual-time-budget={budget_ms}",
+        # Real time, not --virtual-time-budget: with the replay's animation
+        # running, virtual time left Chromium hanging in about half the runs.
+        f"--timeout={budget_ms}",
         "--host-resolver-rules=MAP * ~NOTFOUND",
         f"--log-net-log={netlog}",
         f"--screenshot={screenshot}",
         page.resolve().as_uri(),
     ]
-    run = subprocess.run(command, capture_output=True, text=True, timeout=180)
+    # Should Chromium still hang, each attempt is bounded: kill its whole
+    # process group and try again.
+    stderr = ""
+    for _attempt in range(ATTEMPTS):
+        shutil.rmtree(out / "profile", ignore_errors=True)
+        screenshot.unlink(missing_ok=True)
+        process = subprocess.Popen(
+            command,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        try:
+            _, stderr = process.communicate(timeout=ATTEMPT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            _, stderr = process.communicate()
+            stderr = f"(attempt timed out after {ATTEMPT_TIMEOUT_S} s)\n{stderr}"
+            continue
+        if screenshot.exists():
+            break
     assert screenshot.exists(), (
-        f"chromium wrote no screenshot (rc {run.returncode}):\n{run.stderr[-3000:]}"
+        f"chromium wrote no screenshot in {ATTEMPTS} attempts:\n{stderr[-3000:]}"
     )
     shutil.rmtree(out / "profile", ignore_errors=True)
     return screenshot, _page_requests(netlog)
