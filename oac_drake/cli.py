@@ -91,16 +91,24 @@ def _expand(values: list[str], everything: list[str]) -> list[str]:
     return list(everything) if items in ([], ["all"]) else items
 
 
-def _compare(args) -> int:
-    from oac_drake.analysis.compare import compare
+def _controllers(values: list[str], include_baseline: bool) -> list[str]:
+    """Controller names from the command line; "all" leaves out "none" if asked."""
     from oac_drake.diagrams.scenario_diagram import available_controllers
-    from oac_drake.scenarios.scenario import builtin_scenarios
 
     known = available_controllers()
-    controllers = _expand(args.controllers, known)
+    everything = known if include_baseline else [c for c in known if c != "none"]
+    controllers = _expand(values, everything)
     unknown = [c for c in controllers if c not in known]
     if unknown:
         raise InvalidInputError(f"unknown controller(s) {unknown}; available: {known}")
+    return controllers
+
+
+def _compare(args) -> int:
+    from oac_drake.analysis.compare import compare
+    from oac_drake.scenarios.scenario import builtin_scenarios
+
+    controllers = _controllers(args.controllers, include_baseline=True)
     scenarios = _expand(args.scenarios, builtin_scenarios())
     start = time.perf_counter()
     rows = compare(
@@ -127,13 +135,8 @@ def _compare(args) -> int:
 
 def _sweep(args) -> int:
     from oac_drake.analysis.sweep import FAULTS, summary_markdown, sweep
-    from oac_drake.diagrams.scenario_diagram import available_controllers
 
-    known = [c for c in available_controllers() if c != "none"]
-    controllers = _expand(args.controllers, known)
-    unknown = [c for c in controllers if c not in available_controllers()]
-    if unknown:
-        raise InvalidInputError(f"unknown controller(s) {unknown}; available: {known}")
+    controllers = _controllers(args.controllers, include_baseline=False)
     faults = _expand(args.faults, list(FAULTS))
     start = time.perf_counter()
     rows, summary = sweep(
@@ -175,6 +178,18 @@ def _scenarios(args) -> int:
     return 0
 
 
+def _add_run_options(parser) -> None:
+    """Where the runs of compare and sweep execute."""
+    parser.add_argument("--workers", type=int, help="worker processes (default: the cores)")
+    parser.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="where runs execute: a local process pool or Ray tasks",
+    )
+    parser.add_argument("--address", help="Ray cluster address (with --backend ray)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oac_drake.diagrams.scenario_diagram import CONTROLLERS
 
@@ -202,14 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--scenarios", nargs="+", default=["all"], help="all, or names/files")
     comp.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     comp.add_argument("--out", default="results", help="output folder")
-    comp.add_argument("--workers", type=int, help="worker processes (default: the cores)")
-    comp.add_argument(
-        "--backend",
-        choices=["local", "ray"],
-        default="local",
-        help="where runs execute: a local process pool or Ray tasks",
-    )
-    comp.add_argument("--address", help="Ray cluster address (with --backend ray)")
+    _add_run_options(comp)
     comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
     comp.add_argument(
         "--html",
@@ -223,14 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed", type=int, default=1, help="seed of the trials")
     sw.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     sw.add_argument("--faults", nargs="+", default=["all"], help="all, or fault names")
-    sw.add_argument("--workers", type=int, help="worker processes (default: the cores)")
-    sw.add_argument(
-        "--backend",
-        choices=["local", "ray"],
-        default="local",
-        help="where runs execute: a local process pool or Ray tasks",
-    )
-    sw.add_argument("--address", help="Ray cluster address (with --backend ray)")
+    _add_run_options(sw)
     sw.add_argument("--out", default="sweep", help="output folder")
     sw.add_argument("--duration", type=float, help="shorten every run to this [s]")
     sw.set_defaults(run=_sweep)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
@@ -14,6 +15,15 @@ def shipped_arm():
     plant = MultibodyPlant(0.001)
     instance, arm = add_arm(plant)
     return plant, instance, arm
+
+
+@pytest.fixture(scope="session")
+def arm(shipped_arm):
+    """The shipped arm's ArmKinematics; its state order is the chain order."""
+    kinematics = shipped_arm[2]
+    assert np.array_equal(kinematics.position_indices, np.arange(7))
+    assert np.array_equal(kinematics.velocity_indices, np.arange(7))
+    return kinematics
 
 
 @pytest.fixture()

@@ -3,13 +3,11 @@
 import numpy as np
 import pytest
 from pydrake.common.value import Value
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
 from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.jacobians import point_jacobians
-from oac_drake.diagrams.arm import add_arm
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.adaptive_controller import (
     AdaptiveConfigurationController,
@@ -18,13 +16,6 @@ from oac_drake.systems.adaptive_controller import (
 from oac_drake.systems.controller_status import ControllerStatus
 
 Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
-
-
-@pytest.fixture(scope="module")
-def arm():
-    plant = MultibodyPlant(0.001)
-    _, kinematics = add_arm(plant)
-    return kinematics
 
 
 class _Harness:
@@ -59,9 +50,7 @@ class _Harness:
 
 
 def _tip(arm, q):
-    context = arm.plant.CreateDefaultContext()
-    arm.plant.SetPositions(context, q)
-    points, axes = arm.chain_points(context)
+    points, axes = arm.chain_points_at(q)
     J = point_jacobians(points[-1:], np.array([6]), points[:-1], axes)[0]
     return points[-1], J
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.common.value import Value
-from pydrake.multibody.plant import MultibodyPlant
 
 from oac_drake.core.critical_points import critical_points_unchecked
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
@@ -19,7 +18,6 @@ from oac_drake.core.potential import (
     potential_velocity,
     repulsion_gains,
 )
-from oac_drake.diagrams.arm import add_arm
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.potential_controller import (
@@ -32,29 +30,14 @@ PARAMS = RepulsionParameters()
 EPS = 0.05
 
 
-@pytest.fixture(scope="module")
-def arm():
-    plant = MultibodyPlant(0.001)
-    _, kinematics = add_arm(plant)
-    assert np.array_equal(kinematics.position_indices, np.arange(7))
-    assert np.array_equal(kinematics.velocity_indices, np.arange(7))
-    return kinematics
-
-
-def chain(arm, q):
-    context = arm.plant.CreateDefaultContext()
-    arm.plant.SetPositions(context, arm.model_instance, q)
-    return arm.chain_points(context)
-
-
 def tip_and_jacobian(arm, q):
-    points, axes = chain(arm, q)
+    points, axes = arm.chain_points_at(q)
     J_e = point_jacobians(points[-1:], np.array([6]), points[:-1], axes)[0]
     return points[-1], J_e
 
 
 def active_rows(arm, q, v, obstacles, influence=PARAMS.influence_distance):
-    points, axes = chain(arm, q)
+    points, axes = arm.chain_points_at(q)
     return evaluate_constraints(
         points, axes, v, obstacles, 16, "closest", influence_distance=influence
     ).active
@@ -62,7 +45,7 @@ def active_rows(arm, q, v, obstacles, influence=PARAMS.influence_distance):
 
 def obstacle_near_link(arm, q, link, direction, g0, r_o=0.17, velocity=None):
     """An obstacle whose SOI is at g0 from the middle of ``link``."""
-    points, _ = chain(arm, q)
+    points, _ = arm.chain_points_at(q)
     middle = 0.5 * (points[link] + points[link + 1])
     u = np.asarray(direction, float) / np.linalg.norm(direction)
     return ObstacleSet(
@@ -148,7 +131,7 @@ def test_jacobians_match_finite_differences(arm):
     assert J_e @ qdot == pytest.approx((x_plus - x_minus) / (2 * h), abs=1e-7)
 
     def g_of(t, link):
-        points, _ = chain(arm, q + t * qdot)
+        points, _ = arm.chain_points_at(q + t * qdot)
         centre = obstacles.centers + t * velocity
         return critical_points_unchecked(points, centre).distances[link, 0] - 0.17
 
@@ -339,7 +322,7 @@ def test_system_matches_the_core_and_latches_fault_on_nan(arm):
     assert status[0] == ControllerStatus.OK and status[1] == active.count
     assert harness.controller.step_times_us().size == 1
     # Shared kinematics (chain points and axes given on the optional port): same command.
-    shared, _ = Harness(arm).step(q, np.zeros(7), reference, active, chain=chain(arm, q))
+    shared, _ = Harness(arm).step(q, np.zeros(7), reference, active, chain=arm.chain_points_at(q))
     assert shared == pytest.approx(velocity, abs=1e-12)
 
     bad = q.copy()

@@ -5,12 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.common.value import Value
-from pydrake.multibody.plant import MultibodyPlant
 
 from oac_drake.core.critical_points import critical_points_unchecked
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.diagrams.arm import add_arm
 from oac_drake.scenarios.scenario import ObstacleConfig, Scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
@@ -20,24 +18,8 @@ Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
 INFLUENCE = QpControllerConfig().influence_distance
 
 
-@pytest.fixture(scope="module")
-def arm():
-    plant = MultibodyPlant(0.001)
-    _, kinematics = add_arm(plant)
-    # The tests below write states in chain order.
-    assert np.array_equal(kinematics.position_indices, np.arange(7))
-    assert np.array_equal(kinematics.velocity_indices, np.arange(7))
-    return kinematics
-
-
-def chain(arm, q):
-    context = arm.plant.CreateDefaultContext()
-    arm.plant.SetPositions(context, arm.model_instance, q)
-    return arm.chain_points(context)
-
-
 def active_rows(arm, q, v, obstacles) -> ActiveConstraints:
-    points, axes = chain(arm, q)
+    points, axes = arm.chain_points_at(q)
     return evaluate_constraints(
         points, axes, v, obstacles, 16, "closest", influence_distance=INFLUENCE
     ).active
@@ -74,12 +56,12 @@ class Harness:
 
 
 def hold_reference(arm, q):
-    return np.concatenate([chain(arm, q)[0][-1], np.zeros(6)])
+    return np.concatenate([arm.chain_points_at(q)[0][-1], np.zeros(6)])
 
 
 def obstacle_at_link(arm, q, link, direction, g0, r_o, approach):
     """An obstacle at distance r_o + g0 from the middle of ``link``, moving to it."""
-    points, _ = chain(arm, q)
+    points, _ = arm.chain_points_at(q)
     middle = 0.5 * (points[link] + points[link + 1])
     u = np.asarray(direction, float) / np.linalg.norm(direction)
     return ObstacleSet(
@@ -108,7 +90,8 @@ def test_barrier_row_matches_finite_differences_of_g(arm):
 
     def obstacles(t):
         return ObstacleSet(
-            np.array([center + velocity * t]), velocities=np.array([velocity]),
+            np.array([center + velocity * t]),
+            velocities=np.array([velocity]),
             soi_radii=np.array([r_o]),
         )
 
@@ -117,15 +100,16 @@ def test_barrier_row_matches_finite_differences_of_g(arm):
     t0 = 2.0
     for k in (-3, -2, -1, 0):
         q, v = motion(k * h)
-        step = harness.step(t0 + k * h, q, v, hold_reference(arm, q), active_rows(
-            arm, q, v, obstacles(k * h)))
+        step = harness.step(
+            t0 + k * h, q, v, hold_reference(arm, q), active_rows(arm, q, v, obstacles(k * h))
+        )
     assert step.g.size >= 1
 
     active = active_rows(arm, q0, v0, obstacles(0.0))
 
     def g_of(t, link):
         q, _ = motion(t)
-        points, _ = chain(arm, q)
+        points, _ = arm.chain_points_at(q)
         critical = critical_points_unchecked(points, obstacles(t).centers)
         return critical.distances[link, 0] - r_o
 
@@ -144,7 +128,8 @@ def test_barrier_row_matches_finite_differences_of_g(arm):
         # The row is the barrier gdd + k1 gdot + k0 g >= 0.
         config = harness.controller.config
         assert step.barrier_lower[i] == pytest.approx(
-            -config.barrier_k1 * step.g_dot[i] - config.barrier_k0 * step.g[i]
+            -config.barrier_k1 * step.g_dot[i]
+            - config.barrier_k0 * step.g[i]
             - step.barrier_drift[i]
         )
 
@@ -153,8 +138,9 @@ def test_barrier_row_matches_finite_differences_of_g(arm):
 def test_binding_barrier_holds_with_equality(arm):
     """The unconstrained optimum violates the barrier; the solution sits on it."""
     q, v = Q_HOME, np.zeros(7)
-    obstacles = obstacle_at_link(arm, q, link=3, direction=[0, -1, 0], g0=0.002, r_o=0.1,
-                                 approach=0.3)
+    obstacles = obstacle_at_link(
+        arm, q, link=3, direction=[0, -1, 0], g0=0.002, r_o=0.1, approach=0.3
+    )
     active = active_rows(arm, q, v, obstacles)
     reference = hold_reference(arm, q)
     config = QpControllerConfig(eps_abs=1e-7, eps_rel=1e-7)
@@ -186,8 +172,9 @@ def test_binding_barrier_holds_with_equality(arm):
 def test_infeasible_barrier_falls_back_to_damped_stop(arm, caplog):
     """Tiny torque limits and a barrier demanding a large acceleration: SOLVER_FAILED."""
     q, v = Q_HOME, np.zeros(7)
-    obstacles = obstacle_at_link(arm, q, link=3, direction=[0, -1, 0], g0=0.002, r_o=0.1,
-                                 approach=3.0)
+    obstacles = obstacle_at_link(
+        arm, q, link=3, direction=[0, -1, 0], g0=0.002, r_o=0.1, approach=3.0
+    )
     active = active_rows(arm, q, v, obstacles)
     effort = 5.0
     harness = Harness(arm, QpControllerConfig(effort_limits=(effort,) * 7))
@@ -213,7 +200,7 @@ def test_infeasible_barrier_falls_back_to_damped_stop(arm, caplog):
 def test_barrier_beats_tracking_relaxed(arm):
     """A reference driving the tip into an obstacle: tracking relaxes, the row holds."""
     q, v = Q_HOME, np.zeros(7)
-    points, _ = chain(arm, q)
+    points, _ = arm.chain_points_at(q)
     tip = points[-1]
     r_o, g0 = 0.1, 0.01
     direction = np.array([1.0, 0.0, 0.0])
@@ -232,8 +219,9 @@ def test_barrier_beats_tracking_relaxed(arm):
 
 def test_more_pairs_than_rows_keeps_the_closest(arm, caplog):
     q, v = Q_HOME, np.zeros(7)
-    obstacles = obstacle_at_link(arm, q, link=3, direction=[0, -1, 0], g0=0.01, r_o=0.1,
-                                 approach=0.0)
+    obstacles = obstacle_at_link(
+        arm, q, link=3, direction=[0, -1, 0], g0=0.01, r_o=0.1, approach=0.0
+    )
     active = active_rows(arm, q, v, obstacles)
     assert active.count >= 2
     harness = Harness(arm, QpControllerConfig(max_obstacle_rows=1))

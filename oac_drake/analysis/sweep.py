@@ -28,11 +28,6 @@ _NOMINAL = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
 _LINK_RADIUS = 0.07  # the shipped arm's thickest capsule
 
 
-def _chain_at(arm, context, q) -> np.ndarray:
-    arm.plant.SetPositions(context, arm.model_instance, q)
-    return arm.chain_points(context)[0]
-
-
 def _point_on_arm(rng, chain, links: tuple[int, int] = (1, 5)) -> tuple[np.ndarray, ...]:
     """A random point on a link in ``links`` and a unit direction normal to it.
 
@@ -82,21 +77,20 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     rng = np.random.default_rng([seed, trial])
     plant = MultibodyPlant(0.001)
     _, arm = add_arm(plant)
-    context = plant.CreateDefaultContext()
     q_start = _NOMINAL + rng.uniform(-0.35, 0.35, 7)
     q_goal = _NOMINAL + rng.uniform(-0.35, 0.35, 7)
-    goal = _chain_at(arm, context, q_goal)[-1]
+    goal = arm.chain_points_at(q_goal)[0][-1]
     move = float(rng.uniform(2.0, 3.0))
     delay = 0.3
     duration = delay + move + 0.7
-    start_chain = _chain_at(arm, context, q_start)
+    start_chain = arm.chain_points_at(q_start)[0]
     start_ee = start_chain[-1]
     obstacles = []
     for _ in range(100):
         if len(obstacles) >= int(rng.integers(1, 7)):
             break
         s = float(rng.uniform(0.3, 0.9))
-        chain = _chain_at(arm, context, (1 - s) * q_start + s * q_goal)
+        chain = arm.chain_points_at((1 - s) * q_start + s * q_goal)[0]
         point, direction, axis = _point_on_arm(rng, chain)
         radius = float(rng.uniform(0.03, 0.06))
         soi = radius + _LINK_RADIUS + float(rng.uniform(0.03, 0.06))
@@ -126,7 +120,7 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     elif fault == "delay":
         changes["actuation_delay_steps"] = 1
     elif fault in ("appearing_obstacle", "fast_obstacle", "start_inside_soi"):
-        obstacles.append(_fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move))
+        obstacles.append(_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move))
     return Scenario(
         name=f"trial_{trial:04d}",
         description=f"sweep seed {seed}, trial {trial}, fault {fault}",
@@ -140,27 +134,27 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     )
 
 
-def _fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move) -> ObstacleConfig:
+def _fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move) -> ObstacleConfig:
     """The obstacle a fault adds, drawn again until it is clear of the fixed base."""
     for _ in range(100):
-        obstacle = _draw_fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move)
+        obstacle = _draw_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move)
         center = np.asarray(obstacle.center)
         if center[2] - obstacle.radius > 0.2 or np.linalg.norm(center[:2]) > 0.1 + obstacle.radius:
             return obstacle
     return obstacle
 
 
-def _draw_fault_obstacle(rng, fault, arm, context, q_start, q_goal, delay, move):
+def _draw_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move):
     radius = 0.04
     soi = radius + _LINK_RADIUS + 0.05
     if fault == "start_inside_soi":
-        point, direction, _ = _point_on_arm(rng, _chain_at(arm, context, q_start))
+        point, direction, _ = _point_on_arm(rng, arm.chain_points_at(q_start)[0])
         # Inside the SOI, with the physical sphere still clear of the capsule.
         center = point + direction * (radius + _LINK_RADIUS + 0.02)
         return ObstacleConfig(center=center.tolist(), radius=radius, soi_radius=soi)
     s = float(rng.uniform(0.3, 0.7))
     appear = delay + s * move
-    chain = _chain_at(arm, context, (1 - s) * q_start + s * q_goal)
+    chain = arm.chain_points_at((1 - s) * q_start + s * q_goal)[0]
     point, direction, _ = _point_on_arm(rng, chain)
     if fault == "appearing_obstacle":
         center = point + direction * (radius + _LINK_RADIUS + 0.03)

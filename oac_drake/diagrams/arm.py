@@ -75,6 +75,18 @@ class ArmKinematics:
         axes = np.einsum("nij,nj->ni", rotations, self.joint_axes_in_body)
         return points, axes
 
+    def chain_points_at(self, positions) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`chain_points` at joint angles given in chain order.
+
+        Makes a context of its own each call: for set-up and analysis, not for
+        a per-step path (there, keep a context and call :meth:`chain_points`).
+        """
+        context = self.plant.CreateDefaultContext()
+        q = np.zeros(self.num_joints)
+        q[self.position_indices] = positions
+        self.plant.SetPositions(context, self.model_instance, q)
+        return self.chain_points(context)
+
     def lower_position_limits(self) -> np.ndarray:
         """Joint position lower limits in chain order."""
         return np.array([j.position_lower_limits()[0] for j in self.joints])

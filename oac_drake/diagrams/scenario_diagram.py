@@ -208,7 +208,7 @@ def build_scenario_diagram(
         scene_graph.get_source_pose_port(geometry.source_id),
     )
 
-    start = _tip_position(arm, scenario.initial_positions)
+    start = arm.chain_points_at(scenario.initial_positions)[0][-1]
     trajectory = builder.AddNamedSystem(
         "ee_trajectory",
         MinimumJerkTrajectorySource(
@@ -367,11 +367,3 @@ def _add_faults(builder, scenario: Scenario, arm: ArmKinematics, state_port, act
         builder.Connect(delay.get_output_port(), actuation_port)
         actuation_port = delay.get_input_port()
     return state_port, actuation_port
-
-
-def _tip_position(arm: ArmKinematics, positions) -> np.ndarray:
-    context = arm.plant.CreateDefaultContext()
-    q = np.zeros(arm.num_joints)
-    q[arm.position_indices] = positions
-    arm.plant.SetPositions(context, arm.model_instance, q)
-    return arm.chain_points(context)[0][-1]

@@ -21,8 +21,9 @@ class ArmController(LeafSystem):
       state from an ObstacleConstraintSystem, optional;
 
     and packs a controller's discrete state into one vector of named slices.
-    Subclasses call :meth:`_declare_inputs` and :meth:`_declare_packed_state`
-    in their constructor, and append their update durations to
+    Subclasses call :meth:`_declare_inputs`, :meth:`_declare_packed_state` and
+    :meth:`_declare_events` in their constructor, define ``_update`` and
+    ``_initialize`` (discrete-update callbacks), and append their update durations to
     ``self._step_times_ns``.
     """
 
@@ -48,6 +49,13 @@ class ArmController(LeafSystem):
             offset += size
         self._state_size = offset
         self._state_index = self.DeclareDiscreteState(offset)
+
+    def _declare_events(self, period: float) -> set:
+        """Periodic ``_update`` at ``period`` from t = 0 and ``_initialize`` at
+        initialization; returns the state ticket for the outputs' prerequisites."""
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        return {self.discrete_state_ticket(self._state_index)}
 
     def _packed_output(self, name: str, order: np.ndarray | None = None):
         """An output calc returning one slice of the state (scattered by ``order``)."""

@@ -197,9 +197,7 @@ class PotentialFieldController(ArmController):
         self._declare_packed_state(sizes)
 
         self._declare_inputs(n, m)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        ticket = {self.discrete_state_ticket(self._state_index)}
+        ticket = self._declare_events(self._dt)
         self._command_port = self.DeclareVectorOutputPort(
             "commanded_velocity",
             BasicVector(n),

@@ -327,9 +327,7 @@ class QpObstacleController(ArmController):
         self._declare_packed_state(sizes)
 
         self._declare_inputs(n, m)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        state_ticket = {self.discrete_state_ticket(self._state_index)}
+        state_ticket = self._declare_events(self._dt)
         self._actuation_port = self.DeclareVectorOutputPort(
             "actuation", BasicVector(n), self._calc_actuation,
             prerequisites_of_calc=state_ticket,
