@@ -75,6 +75,9 @@ def _controller_report(controller, codes: np.ndarray) -> dict:
     report = {
         "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
         "steps_solver_failed": int(np.count_nonzero(codes == ControllerStatus.SOLVER_FAILED)),
+        "steps_barriers_relaxed": int(
+            np.count_nonzero(codes == ControllerStatus.BARRIERS_RELAXED)
+        ),
         "steps_held": int(
             np.count_nonzero(
                 (codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT)
@@ -94,7 +97,13 @@ def _status_word(codes: np.ndarray) -> str:
     """The run's outcome: the worst status any step reported."""
     if codes.size == 0:
         return "ok"
-    for code in (ControllerStatus.FAULT, ControllerStatus.ABORTED, ControllerStatus.SOLVER_FAILED):
+    worst_first = (
+        ControllerStatus.FAULT,
+        ControllerStatus.ABORTED,
+        ControllerStatus.SOLVER_FAILED,
+        ControllerStatus.BARRIERS_RELAXED,
+    )
+    for code in worst_first:
         if np.any(codes == code):
             return code.name.lower()
     if np.any(codes == ControllerStatus.OVERLOADED):

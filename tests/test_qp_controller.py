@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pydrake.common.value import Value
@@ -9,7 +11,7 @@ from pydrake.common.value import Value
 from oac_drake.core.critical_points import critical_points_unchecked
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.scenarios.scenario import ObstacleConfig, Scenario
+from oac_drake.scenarios.scenario import ObstacleConfig, Scenario, load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
@@ -169,15 +171,21 @@ def test_binding_barrier_holds_with_equality(arm):
 
 
 # (c) ------------------------------------------------------------------------
-def test_infeasible_barrier_falls_back_to_damped_stop(arm, caplog):
-    """Tiny torque limits and a barrier demanding a large acceleration: SOLVER_FAILED."""
+def infeasible_case(arm):
+    """Tiny torque limits and an obstacle arriving at 3 m/s: no qdd keeps the barrier."""
     q, v = Q_HOME, np.zeros(7)
     obstacles = obstacle_at_link(
         arm, q, link=3, direction=[0, -1, 0], g0=0.002, r_o=0.1, approach=3.0
     )
-    active = active_rows(arm, q, v, obstacles)
-    effort = 5.0
-    harness = Harness(arm, QpControllerConfig(effort_limits=(effort,) * 7))
+    return q, v, active_rows(arm, q, v, obstacles), 5.0
+
+
+def test_infeasible_barrier_with_damped_stop_fallback(arm, caplog):
+    """infeasible_fallback="damped_stop": SOLVER_FAILED and the damped stop."""
+    q, v, active, effort = infeasible_case(arm)
+    harness = Harness(
+        arm, QpControllerConfig(effort_limits=(effort,) * 7, infeasible_fallback="damped_stop")
+    )
     with caplog.at_level("WARNING"):
         step = harness.step(0.0, q, v, hold_reference(arm, q), active)
     assert step.status == ControllerStatus.SOLVER_FAILED
@@ -195,6 +203,55 @@ def test_infeasible_barrier_falls_back_to_damped_stop(arm, caplog):
     # The next step, with the obstacle gone, solves again.
     step = harness.step(0.001, q, v, hold_reference(arm, q), ActiveConstraints.none(7))
     assert step.status in (ControllerStatus.OK, ControllerStatus.RELAXED)
+
+
+def test_infeasible_barrier_is_relaxed_by_the_least_the_limits_allow(arm, caplog):
+    """The default fallback: BARRIERS_RELAXED, within the limits, least violation.
+
+    The least violation is computed independently (SLSQP on the same rows):
+    the controller's qdd must violate the barriers no more than that optimum.
+    """
+    from scipy.optimize import minimize
+
+    q, v, active, effort = infeasible_case(arm)
+    config = QpControllerConfig(effort_limits=(effort,) * 7)
+    harness = Harness(arm, config)
+    with caplog.at_level("WARNING"):
+        step = harness.step(0.0, q, v, hold_reference(arm, q), active)
+    assert step.status == ControllerStatus.BARRIERS_RELAXED
+    assert any("BARRIERS_RELAXED" in r.getMessage() for r in caplog.records)
+    torque, status = harness.outputs()
+    assert status[0] == ControllerStatus.BARRIERS_RELAXED
+    assert np.isfinite(torque).all() and np.all(np.abs(torque) <= effort + 1e-9)
+
+    # The same rows, built here from the plant: barriers (normalized), torque, joint limits.
+    plant = arm.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    dt_damping = config.period * np.diag([j.default_damping_vector()[0] for j in arm.joints])
+    A_tau = plant.CalcMassMatrix(context) + dt_damping
+    h = -plant.CalcGravityGeneralizedForces(context)
+    norms = np.linalg.norm(step.barrier_jacobian, axis=1)
+    J, lower = step.barrier_jacobian / norms[:, None], step.barrier_lower / norms
+    Tp, Tv = config.position_horizon, config.velocity_horizon
+    q_max = arm.upper_position_limits() - config.position_margin
+    q_min = arm.lower_position_limits() + config.position_margin
+    v_max = arm.velocity_limits() * config.velocity_scale
+    hi = np.minimum(2 * (q_max - q) / Tp**2, v_max / Tv)
+    lo = np.maximum(2 * (q_min - q) / Tp**2, -v_max / Tv)
+
+    def violation(qdd):
+        return float(np.sum(np.maximum(lower - J @ qdd, 0.0) ** 2))
+
+    best = minimize(
+        violation, np.zeros(7), method="SLSQP",
+        constraints=[{"type": "ineq", "fun": lambda x: effort - np.abs(A_tau @ x + h)}],
+        bounds=list(zip(lo, hi)), options={"ftol": 1e-12, "maxiter": 500},
+    )
+    assert violation(np.zeros(7)) > 1.0  # the case really is infeasible
+    assert violation(step.qdd) <= best.fun * (1 + 1e-3) + 1e-4
+    # Nothing was relaxed that need not be: the torques sit on the limits.
+    assert np.max(np.abs(A_tau @ step.qdd + h)) == pytest.approx(effort, rel=1e-3)
 
 
 def test_barrier_beats_tracking_relaxed(arm):
@@ -273,3 +330,24 @@ def test_closed_loop_avoids_the_obstacle():
     solve_us = controller.solve_times_us()
     assert solve_us.size >= 4000 and np.isfinite(solve_us).all()
     assert np.isfinite(result.series.torques).all()
+
+
+def test_relaxed_barriers_keep_clear_where_the_damped_stop_is_hit(caplog):
+    """Obstacles flying past make the QP infeasible from t = 1.34 s.
+
+    A damped stop leaves the arm where the spheres pass (they hit it); relaxing
+    the barriers by the least the limits allow keeps moving it away, and no
+    sphere touches it.
+    """
+    scenario = load_scenario(Path(__file__).parent / "data" / "flyby_squeeze.yaml")
+    results = {}
+    for fallback in ("damped_stop", "relax_barriers"):
+        config = QpControllerConfig(infeasible_fallback=fallback)
+        results[fallback] = run_scenario(
+            scenario, "qp", controller_options={"config": config}
+        ).metrics
+    stopped, relaxed = results["damped_stop"], results["relax_barriers"]
+    assert stopped["status"] == "solver_failed" and stopped["collisions"] > 0
+    assert relaxed["status"] == "barriers_relaxed"
+    assert relaxed["steps_barriers_relaxed"] > 0 and relaxed["steps_solver_failed"] == 0
+    assert relaxed["collisions"] == 0 and relaxed["min_clearance_m"] > 0.0

@@ -33,6 +33,46 @@ def test_each_fault_changes_the_scenario(fault):
         assert max(o.appear_time for o in faulty.obstacles) > 0.0
 
 
+def _segment_distance(p, a, b):
+    t = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t * (b - a)))
+
+
+@pytest.mark.parametrize("trial", range(0, 40, 4))
+def test_fault_free_trials_leave_room_to_avoid(trial):
+    """Every obstacle of a fault-free trial keeps, over the whole run, its SOI
+    5 cm clear of the base column, 3 cm clear of the end-effector reference,
+    and 8 cm clear of every other SOI (unless both are static and overlap
+    deeply): a link is never caught between two SOIs, nor an SOI on the task.
+    """
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from oac_drake.diagrams.arm import add_arm
+
+    scenario = random_scenario(trial, seed=1, fault="none")
+    plant = MultibodyPlant(0.001)
+    _, arm = add_arm(plant)
+    start = arm.chain_points_at(np.asarray(scenario.initial_positions))[0][-1]
+    goal = np.asarray(scenario.waypoints[0])
+    times = np.linspace(0.0, scenario.duration, 301)
+    tau = np.clip((times - scenario.start_delay) / scenario.durations[0], 0.0, 1.0)
+    ee = start + (10 * tau**3 - 15 * tau**4 + 6 * tau**5)[:, None] * (goal - start)
+    paths = [
+        np.asarray(o.center) + times[:, None] * np.asarray(o.velocity) for o in scenario.obstacles
+    ]
+    base = (np.zeros(3), np.array([0.0, 0.0, 0.36]))
+    for o, path in zip(scenario.obstacles, paths):
+        assert min(_segment_distance(p, *base) for p in path) >= o.soi_radius + 0.05 - 2e-3
+        assert np.min(np.linalg.norm(path - ee, axis=1)) >= o.soi_radius + 0.03 - 2e-3
+    for i, (a, pa) in enumerate(zip(scenario.obstacles, paths)):
+        for b, pb in zip(scenario.obstacles[i + 1 :], paths[i + 1 :]):
+            distance = np.linalg.norm(pa - pb, axis=1)
+            static = not np.any(a.velocity) and not np.any(b.velocity)
+            if static and distance[0] < max(a.soi_radius, b.soi_radius):
+                continue
+            assert np.min(distance - a.soi_radius - b.soi_radius) >= 0.08 - 2e-3
+
+
 def test_small_sweep_runs_every_fault_without_crash(tmp_path):
     faults = ["none", "noise", "delay", "fast_obstacle", "start_inside_soi"]
     rows, summary = sweep(

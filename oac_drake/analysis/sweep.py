@@ -69,6 +69,12 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     (where the arm would pass without avoidance), each SOI reaching 10-60 % of
     its radius past the link, clear of the start pose and of the end
     effector's straight path; 30 % of them fly by their point at 0.1-0.2 m/s.
+
+    A drawn obstacle is kept only if the trial stays avoidable with it
+    (:func:`_avoidable`): over the whole run its SOI keeps clear of the fixed
+    base column, of the end effector's reference position at the same
+    instant, and of every other obstacle's SOI by a gap the arm can use.
+    A trial no controller could pass says nothing about any of them.
     """
     from pydrake.multibody.plant import MultibodyPlant
 
@@ -86,8 +92,12 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     start_chain = arm.chain_points_at(q_start)[0]
     start_ee = start_chain[-1]
     obstacles = []
-    for _ in range(100):
-        if len(obstacles) >= int(rng.integers(1, 7)):
+    times = np.linspace(0.0, duration, 61)
+    tau = np.clip((times - delay) / move, 0.0, 1.0)
+    ee_path = start_ee + (10 * tau**3 - 15 * tau**4 + 6 * tau**5)[:, None] * (goal - start_ee)
+    wanted = int(rng.integers(1, 7))
+    for _ in range(400):
+        if len(obstacles) >= wanted:
             break
         s = float(rng.uniform(0.3, 0.9))
         chain = arm.chain_points_at((1 - s) * q_start + s * q_goal)[0]
@@ -105,6 +115,8 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
             continue
         if _segment_distance(center, start_ee, goal) < soi + 0.03:
             continue  # on the end effector's own path: not avoidable
+        if not _avoidable(center, velocity, soi, times, ee_path, obstacles):
+            continue
         obstacles.append(
             ObstacleConfig(
                 center=center.tolist(), radius=radius, soi_radius=soi, velocity=velocity.tolist()
@@ -132,6 +144,46 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
         obstacles=obstacles,
         **changes,
     )
+
+
+#: The arm's fixed column: base to shoulder joint [m]; no joint moves it aside.
+_BASE_COLUMN = (np.zeros(3), np.array([0.0, 0.0, 0.36]))
+#: Clearances [m] that keep a trial avoidable (see :func:`_avoidable`).
+_BASE_GAP = 0.05  # SOI to the base column
+_EE_GAP = 0.03  # SOI to the end effector's reference, which the task pins
+_PAIR_GAP = 0.08  # SOI to SOI: a link squeezed between two SOIs has no way out
+
+
+def _avoidable(center, velocity, soi, times, ee_path, others) -> bool:
+    """An obstacle moving from ``center`` at ``velocity`` leaves the trial avoidable.
+
+    Checked at ``times`` (the whole run): the SOI stays ``_BASE_GAP`` clear of
+    the base column (which no joint can move), ``_EE_GAP`` clear of the end
+    effector's reference position at the same instant (the task pins it, and
+    the wrist around it), and ``_PAIR_GAP`` clear of every SOI in ``others``
+    (an arm link caught between two SOIs closer than that is pushed both ways
+    at once), unless both are static and overlap so deeply (each centre within
+    the larger SOI) that they leave no slot.
+    """
+    path = np.asarray(center)[None, :] + times[:, None] * np.asarray(velocity)[None, :]
+    a, b = _BASE_COLUMN
+    if min(_segment_distance(p, a, b) for p in path) < soi + _BASE_GAP:
+        return False
+    if np.min(np.linalg.norm(path - ee_path, axis=1)) < soi + _EE_GAP:
+        return False
+    for other in others:
+        other_path = np.asarray(other.center)[None, :] + times[:, None] * np.asarray(
+            other.velocity
+        )[None, :]
+        distance = np.linalg.norm(path - other_path, axis=1)
+        if not np.any(velocity) and not np.any(other.velocity):
+            # Two static SOIs that overlap deeply make one blob with no slot to be
+            # caught in; a shallow overlap or a narrow gap is a slot.
+            if distance[0] < max(soi, other.soi_radius):
+                continue
+        if np.min(distance - soi - other.soi_radius) < _PAIR_GAP:
+            return False
+    return True
 
 
 def _fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move) -> ObstacleConfig:
@@ -174,6 +226,12 @@ def _draw_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move):
     )
 
 
+#: Run outcomes that count as completed: the arm tracked to the end (perhaps
+#: with relaxed tracking, an overload, or barriers relaxed within the limits),
+#: never held, stopped or faulted.
+_COMPLETED = ("ok", "overloaded", "relaxed", "barriers_relaxed")
+
+
 def _is_crash(row: dict) -> bool:
     if row.get("status") == "error":
         return True
@@ -202,7 +260,7 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                     "controller": controller,
                     "fault": fault,
                     "trials": len(group),
-                    "completed": sum(r["status"] in ("ok", "overloaded", "relaxed") for r in ran),
+                    "completed": sum(r["status"] in _COMPLETED for r in ran),
                     "runs_with_collision": sum(r["collisions"] > 0 for r in ran),
                     "collisions_when_c_le_r": sum(r["collisions"] > 0 for r in within_r),
                     "trials_c_gt_r": len(ran) - len(within_r),
@@ -213,6 +271,9 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                     "ee_rms_p90_m": float(np.percentile(rms, 90)) if rms.size else None,
                     "aborts": sum(r["status"] == "aborted" for r in ran),
                     "solver_failures": sum(r["status"] == "solver_failed" for r in ran),
+                    "barriers_relaxed": sum(
+                        (r.get("steps_barriers_relaxed") or 0) > 0 for r in ran
+                    ),
                     "faults_latched": sum(r["status"] == "fault" for r in ran),
                     "crashes": sum(_is_crash(r) for r in group),
                 }
@@ -234,6 +295,7 @@ def summary_markdown(summary: list[dict]) -> str:
         "ee RMS p90 [mm]",
         "aborts",
         "solver fails",
+        "barriers relaxed",
         "crashes",
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -258,6 +320,7 @@ def summary_markdown(summary: list[dict]) -> str:
                     mm(s["ee_rms_p90_m"]),
                     str(s["aborts"]),
                     str(s["solver_failures"]),
+                    str(s.get("barriers_relaxed", 0)),
                     str(s["crashes"]),
                 ]
             )

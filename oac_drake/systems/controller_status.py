@@ -20,3 +20,7 @@ class ControllerStatus(IntEnum):
     RELAXED = 4
     #: (QP) the solver failed; a damped stop is applied.
     SOLVER_FAILED = 5
+    #: (QP) no acceleration within the joint and torque limits keeps every
+    #: obstacle barrier: the barriers were relaxed by the least amount the
+    #: limits allow, and tracking is kept as far as that permits.
+    BARRIERS_RELAXED = 6

@@ -69,6 +69,13 @@ class QpControllerConfig:
             inverse dynamics, treated implicitly as in the discrete plant.
         stop_kd: joint damping of the damped stop after a solver failure or a
             fault [N m s/rad] (scalar or per joint, chain order).
+        infeasible_fallback: what a step does when the QP cannot be solved:
+            "relax_barriers" (default) solves for the least barrier violation
+            the joint and torque limits allow and then tracks within that
+            (status BARRIERS_RELAXED); "damped_stop" applies the damped stop
+            at once (status SOLVER_FAILED).
+        barrier_relax_tolerance: a barrier relaxation below this [m/s^2, on
+            the normalized rows] is solver noise, not a relaxation.
         relaxed_tolerance: a step whose task-slack norm exceeds this [m/s^2]
             counts as relaxed (status RELAXED).
         eps_abs, eps_rel, max_iter, check_termination, adaptive_rho_interval,
@@ -99,6 +106,8 @@ class QpControllerConfig:
     effort_limits: tuple[float, ...] | None = None
     model_joint_damping: bool = True
     stop_kd: float | tuple = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
+    infeasible_fallback: str = "relax_barriers"
+    barrier_relax_tolerance: float = 1.0e-3
     relaxed_tolerance: float = 1.0e-6
     eps_abs: float = 1.0e-5
     eps_rel: float = 1.0e-5
@@ -210,16 +219,34 @@ class QpObstacleController(ArmController):
     If more pairs than rows arrive, the closest are kept (status OVERLOADED,
     logged).
 
-    Failures. If OSQP does not report "solved" (including "solved
-    inaccurate") or returns non-finite values, the status is SOLVER_FAILED, a
-    warning is logged (once per run of failures) and a damped stop is applied:
-    tau = -tau_g - K_d,stop v, clipped to the effort limits. The next step is
-    warm-started from the last good solution. A non-finite input latches
-    FAULT with the same damped stop (about the last finite configuration).
-    The controller never raises in a step and never outputs NaN.
+    Failures. If OSQP does not report "solved" (e.g. the barriers cannot all
+    hold within the torque and joint limits: two obstacles pushing a link
+    opposite ways, or one arriving faster than the torques can move the link
+    away), a damped stop would leave the arm in the way of what is coming.
+    Instead (``infeasible_fallback="relax_barriers"``) the step is solved
+    lexicographically:
 
-    Status priority: FAULT, SOLVER_FAILED, OVERLOADED, RELAXED, OK; the second
-    entry of ``status`` is the number of pairs the constraint system reported.
+    1. a least-violation QP: min ||t||^2 (+ a tiny ||qdd||^2) subject to
+       J_c qdd + t >= lower (normalized rows), the joint-limit and the torque
+       rows; it is always feasible when the limits are, and t* is the least
+       relaxation of the barriers the limits allow;
+    2. the task QP again, with each barrier bound lowered by t*_i (plus
+       ``barrier_relax_tolerance``): the best tracking among the least-violating
+       accelerations. If it fails too, the step uses the qdd of (1).
+
+    The status is BARRIERS_RELAXED when some t*_i exceeds the tolerance
+    (logged once per run of such steps, with the largest t*); if (1) fails as
+    well (the joint and torque limits contradict each other), or with
+    ``infeasible_fallback="damped_stop"``, the status is SOLVER_FAILED, a
+    warning is logged and a damped stop is applied: tau = -tau_g - K_d,stop v,
+    clipped to the effort limits. The next step is warm-started from the last
+    good solution. A non-finite input latches FAULT with the same damped stop
+    (about the last finite configuration). The controller never raises in a
+    step and never outputs NaN.
+
+    Status priority: FAULT, SOLVER_FAILED, BARRIERS_RELAXED, OVERLOADED,
+    RELAXED, OK; the second entry of ``status`` is the number of pairs the
+    constraint system reported.
 
     .. pydrake_system::
 
@@ -396,6 +423,23 @@ class QpObstacleController(ArmController):
         self._u = np.zeros(self._rows)
         self._q_cost = np.zeros(nx)
 
+        # Least-violation QP of the fallback: z = [qdd (n), t (K)], rows = the
+        # barrier (with +t), joint-limit and torque rows of the task QP.
+        self._relax_rows = slice(m, self._rows)
+        relax_mask = np.zeros((K + 2 * n, n + K), dtype=bool)
+        relax_mask[:, :n] = mask[self._relax_rows, :n]
+        relax_mask[:K, n:] = np.eye(K, dtype=bool)
+        cols, rows = np.nonzero(relax_mask.T)
+        self._R_rows, self._R_cols = rows, cols
+        self._R_dense = np.zeros(relax_mask.shape)
+        self._R_dense[:K, n:] = np.eye(K)
+        self._R_P = sp.diags(
+            np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc"
+        )
+        self._relax_solver = None
+        self._warned: dict = {}
+        self._time = 0.0
+
     def _setup_solver(self):
         c = self._config
         A_dense = self._A_dense.copy()
@@ -430,6 +474,81 @@ class QpObstacleController(ArmController):
         solver.update(Ax=self._A_dense[self._A_rows, self._A_cols])
         self._solver = solver
 
+    def _relax_barriers(self):
+        """Step (1) of the fallback: the least barrier violation the limits allow.
+
+        Returns (qdd, t) or None if that QP fails too.
+        """
+        n, c = self._n, self._config
+        R = self._R_dense
+        R[:, :n] = self._A_dense[self._relax_rows, :n]
+        lo, hi = self._l[self._relax_rows], self._u[self._relax_rows]
+        values = R[self._R_rows, self._R_cols]
+        try:
+            if self._relax_solver is None:
+                solver = osqp.OSQP()
+                solver.setup(
+                    self._R_P,
+                    np.zeros(n + self._K),
+                    sp.csc_matrix((values, (self._R_rows, self._R_cols)), shape=R.shape),
+                    lo.copy(),
+                    hi.copy(),
+                    warm_starting=True,
+                    polishing=False,
+                    verbose=False,
+                    eps_abs=c.eps_abs,
+                    eps_rel=c.eps_rel,
+                    max_iter=c.max_iter,
+                    check_termination=c.check_termination,
+                    adaptive_rho_interval=c.adaptive_rho_interval,
+                    rho=c.rho,
+                    scaling=c.scaling,
+                )
+                self._relax_solver = solver
+            else:
+                self._relax_solver.update(l=lo, u=hi, Ax=values)
+            result = self._relax_solver.solve(raise_error=False)
+            z = np.array(result.x, dtype=float)
+            ok = (
+                int(result.info.status_val) == osqp.SolverStatus.OSQP_SOLVED
+                and np.isfinite(z).all()
+            )
+        except Exception as error:  # a step must never raise
+            _log.warning("OSQP raised %r in the barrier relaxation", error)
+            self._relax_solver, ok = None, False
+        if not ok:
+            return None
+        return z[:n], np.maximum(z[n:], 0.0)
+
+    def _fallback(self, n):
+        """Steps (1) and (2) of the fallback: (status, qdd, slack) or None.
+
+        slack is None when step (2) failed and qdd is that of step (1).
+        """
+        relaxed = self._relax_barriers()
+        if relaxed is None:
+            return None
+        qdd_relax, t = relaxed
+        tolerance = self._config.barrier_relax_tolerance
+        relaxing = bool(np.max(t, initial=0.0) > tolerance)
+        obs = self._l[self._row_obs]
+        kept = obs.copy()
+        self._l[self._row_obs] = obs - t - tolerance
+        status, _, _, sol = self._solve(report=False)
+        self._l[self._row_obs] = kept
+        if status == ControllerStatus.OK:
+            qdd, slack = sol[:n], sol[n:]
+        else:
+            qdd, slack = qdd_relax, None
+        if relaxing:
+            self._warn(
+                "relaxed", self._time,
+                "the obstacle barriers cannot all hold within the joint and torque "
+                "limits: relaxed by up to %.3g m/s^2 (BARRIERS_RELAXED)", float(t.max()),
+            )
+            return ControllerStatus.BARRIERS_RELAXED, qdd, slack
+        return ControllerStatus.OK, qdd, slack
+
     # Outputs -------------------------------------------------------------
     def _calc_actuation(self, context, output):
         values = context.get_discrete_state(self._state_index).value()[self._slices["torque"]]
@@ -454,9 +573,10 @@ class QpObstacleController(ArmController):
         )
         x[self._slices["hold_q"]] = np.where(np.isfinite(q), q, 0.0)
         x[self._slices["memory_time"]] = -np.inf
-        self._solver = None
+        self._solver = self._relax_solver = None
         self._x_good = self._y_good = None
         self._failing = 0
+        self._warned = {}
         self._overloaded = False
         self._relaxed = 0
         # A first torque now, so that the plant's first step is not unactuated.
@@ -562,9 +682,22 @@ class QpObstacleController(ArmController):
         lo[self._row_tau] = (-self._effort - h) * tau_scale
         hi[self._row_tau] = (self._effort - h) * tau_scale
 
+        self._time = t
         status, osqp_status, iterations, sol = self._solve()
-        if status == ControllerStatus.OK:
-            qdd, slack = sol[:n], sol[n:]
+        qdd, slack = sol[:n], sol[n:]
+        if status != ControllerStatus.OK and c.infeasible_fallback == "relax_barriers":
+            fallback = self._fallback(n)
+            if fallback is not None:
+                status, qdd, slack = fallback
+                if slack is None:  # the task residual of the least-violation qdd
+                    slack = A[self._row_task, :n] @ qdd - lo[self._row_task]
+        if status == ControllerStatus.SOLVER_FAILED:
+            self._warn(
+                "failed", t, "OSQP failed (%s): damped stop", _osqp_status_name(osqp_status)
+            )
+        if status == ControllerStatus.BARRIERS_RELAXED:
+            torque = np.clip(A_tau @ qdd + h, -self._effort, self._effort)
+        elif status == ControllerStatus.OK:
             torque = np.clip(A_tau @ qdd + h, -self._effort, self._effort)
             if np.linalg.norm(slack) > c.relaxed_tolerance:
                 status = ControllerStatus.RELAXED
@@ -633,8 +766,12 @@ class QpObstacleController(ArmController):
             x[s["memory_b"]] = mem_b
         return J_c, lower, drift, g, g_dot, keep
 
-    def _solve(self):
-        """Runs OSQP on the current data: (status, osqp status, iterations, x)."""
+    def _solve(self, report=True):
+        """Runs OSQP on the current data: (status, osqp status, iterations, x).
+
+        ``report=False`` (the fallback's re-solve) neither logs a failure nor
+        counts it.
+        """
         try:
             if self._solver is None:
                 self._setup_solver()
@@ -657,23 +794,31 @@ class QpObstacleController(ArmController):
             self._solver = None
             osqp_status, iterations, sol, ok = 0, 0, np.zeros(self._nx), False
         if ok:
-            if self._failing:
+            if self._failing and report:
                 _log.info("QP solved again after %d failed steps", self._failing)
-            self._failing = 0
+                self._failing = 0
             self._x_good = sol
             self._y_good = np.array(result.y, dtype=float)
             return ControllerStatus.OK, osqp_status, iterations, sol
-        if not self._failing:
-            name = (
-                osqp.SolverStatus(osqp_status).name
-                if osqp_status in osqp.SolverStatus._value2member_map_
-                else str(osqp_status)
-            )
-            _log.warning("OSQP failed (%s): damped stop", name)
-        self._failing += 1
+        if report:
+            self._failing += 1
         if self._solver is not None and self._x_good is not None:
             self._solver.warm_start(x=self._x_good, y=self._y_good)
         return ControllerStatus.SOLVER_FAILED, osqp_status, iterations, sol
+
+    def _warn(self, key, t, message, *args):
+        """A warning at most once per simulated second per ``key``.
+
+        A solver failing on and off (every other step while a barrier is
+        infeasible) would otherwise log a line per step.
+        """
+        last, quiet = self._warned.get(key, (-np.inf, 0))
+        if t - last >= 1.0:
+            suffix = f" ({quiet} more such steps since the last message)" if quiet else ""
+            _log.warning(message + suffix, *args)
+            self._warned[key] = (t, 0)
+        else:
+            self._warned[key] = (last, quiet + 1)
 
     def _damped_stop(self, q, v, positions_set=False):
         """Gravity compensation minus joint damping, clipped to the effort limits."""
@@ -700,6 +845,11 @@ class QpObstacleController(ArmController):
         )
 
 
+def _osqp_status_name(value: int) -> str:
+    known = osqp.SolverStatus._value2member_map_
+    return osqp.SolverStatus(value).name if value in known else str(value)
+
+
 def _finite_inputs(state, reference, active) -> bool:
     return bool(
         np.isfinite(state).all()
@@ -723,6 +873,16 @@ def _check_config(c: QpControllerConfig, n: int) -> None:
         value = getattr(c, name)
         if not (np.isfinite(value) and value >= 0):
             raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+    if c.infeasible_fallback not in ("relax_barriers", "damped_stop"):
+        raise InvalidInputError(
+            "infeasible_fallback must be 'relax_barriers' or 'damped_stop'; "
+            f"got {c.infeasible_fallback!r}"
+        )
+    if not (np.isfinite(c.barrier_relax_tolerance) and c.barrier_relax_tolerance >= 0):
+        raise InvalidInputError(
+            "barrier_relax_tolerance must be a finite number >= 0; "
+            f"got {c.barrier_relax_tolerance!r}"
+        )
     if not 0 < c.velocity_scale <= 1:
         raise InvalidInputError(f"velocity_scale must be in (0, 1]; got {c.velocity_scale}")
     if int(c.max_obstacle_rows) != c.max_obstacle_rows or c.max_obstacle_rows < 0:
