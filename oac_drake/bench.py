@@ -63,8 +63,28 @@ def plant_step(steps: int) -> dict:
     return {"median_us": median, "p99_us": p99, "real_time_factor": (steps + 50) * dt / wall}
 
 
+def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
+    """Real-time factor of the loop alone (no clearance monitor, no loggers)."""
+    from pydrake.systems.analysis import Simulator
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+
+    built = build_scenario_diagram(scenario, controller, monitors=False)
+    simulator = Simulator(built.diagram)
+    built.set_initial_state(simulator.get_mutable_context())
+    simulator.Initialize()
+    wall = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return duration / (time.perf_counter() - wall)
+
+
 def controller_runs(controllers: list[str], duration: float) -> dict:
-    """Closed loop on elbow_sphere: each controller's own step cost and the RTF."""
+    """Closed loop on elbow_sphere: each controller's own step cost and the RTF.
+
+    The RTF is given twice: for the loop alone (what a deployed diagram runs)
+    and for the measured run (with the SceneGraph clearance monitor and the
+    loggers that ``simulate`` and ``compare`` need).
+    """
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import run_scenario
 
@@ -77,6 +97,7 @@ def controller_runs(controllers: list[str], duration: float) -> dict:
             "median_us": metrics["controller_step_us_median"],
             "p99_us": metrics["controller_step_us_p99"],
             "real_time_factor": metrics["real_time_factor"],
+            "lean_real_time_factor": lean_loop_rtf(scenario, name, duration),
             "solver_us_median": metrics.get("solver_us_median"),
         }
     return results
@@ -223,8 +244,10 @@ def run_bench(quick: bool = False) -> str:
         lines.append(
             f"| `{name}` controller step (its systems, constraint module included) | "
             f"{r['median_us']:.1f} | {r['p99_us']:.1f} | {to_plant} | {to_diffik} | "
-            f"{r['real_time_factor']:.2f} (closed loop, elbow_sphere; "
-            f"{r['real_time_factor'] / plant['real_time_factor']:.2f} × plant alone) |"
+            f"{r['lean_real_time_factor']:.2f} (loop alone, elbow_sphere; "
+            f"{r['lean_real_time_factor'] / plant['real_time_factor']:.2f} × plant alone); "
+            f"{r['real_time_factor']:.2f} measured run ("
+            f"{r['real_time_factor'] / plant['real_time_factor']:.2f} ×) |"
         )
         if r.get("solver_us_median") is not None:
             lines.append(
@@ -244,4 +267,33 @@ def run_bench(quick: bool = False) -> str:
         "(10× would be linear). Peak memory of evaluating 10,000 obstacles (Python "
         f"allocations, tracemalloc): {memory:.1f} MB.",
     ]
+    lines += _targets(loops, plant, static, growth)
     return "\n".join(lines) + "\n"
+
+
+def _targets(loops: dict, plant: dict, static: dict, growth: float) -> list[str]:
+    """The project's speed targets against this run's figures, met or not."""
+    rows = []
+
+    def target(what, value, limit, met):
+        rows.append(f"| {what} | {value} | {limit} | {'met' if met else 'NOT met'} |")
+
+    adaptive, qp, diffik = loops.get("adaptive"), loops.get("qp"), loops.get("diffik")
+    if adaptive:
+        target("`adaptive` step, 1 obstacle", f"{adaptive['median_us']:.1f} µs", "≤ 50 µs",
+               adaptive["median_us"] <= 50.0)
+        if diffik:
+            ratio = adaptive["median_us"] / diffik["median_us"]
+            target("`adaptive` step / `diffik` step", f"{ratio:.2f}", "≤ 0.5", ratio <= 0.5)
+        ratio = adaptive["lean_real_time_factor"] / plant["real_time_factor"]
+        target("`adaptive` loop RTF / plant-alone RTF", f"{ratio:.2f}", "≥ 0.7", ratio >= 0.7)
+    if qp:
+        target("`qp` step, OSQP included", f"{qp['median_us']:.1f} µs", "≤ 150 µs",
+               qp["median_us"] <= 150.0)
+    big = static[max(static)]["median_us"]
+    target(f"constraint module, {max(static):,} static", f"{big:.1f} µs", "≤ 1000 µs",
+           big <= 1000.0)
+    target("growth from 1,000 to 10,000 static", f"{growth:.1f}×", "≤ 10× (linear)",
+           growth <= 10.0)
+    return ["", "Targets (issue 6), from the figures above:", "",
+            "| target | measured | limit | status |", "|---|---|---|---|", *rows]

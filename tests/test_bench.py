@@ -15,8 +15,13 @@ def test_quick_bench_structure(tmp_path, capsys):
     for k in ("1", "10", "100", "1,000", "10,000"):
         assert f"| constraint module, {k} static obstacles |" in report
         assert f"| constraint module, {k} moving obstacles |" in report
-    rows = [line for line in report.splitlines() if line.startswith("| ") and "µs" not in line]
+    costs, _, rest = report.partition("Targets (issue 6)")
+    rows = [line for line in costs.splitlines() if line.startswith("| ") and "µs" not in line]
     for row in rows[1:]:
         median = row.split("|")[2].strip()
         assert re.fullmatch(r"\d+(\.\d+)?", median), row
     assert "Peak memory" in report
+    assert "loop alone" in report and "measured run" in report
+    targets = [line for line in rest.splitlines() if line.startswith("| ")][1:]
+    assert len(targets) == 5  # the quick run has no diffik, so no ratio to it
+    assert all(line.rstrip(" |").endswith(("| met", "NOT met")) for line in targets), targets

@@ -149,6 +149,7 @@ def build_scenario_diagram(
     meshcat=None,
     controller_options: dict | None = None,
     log_period: float | None = None,
+    monitors: bool = True,
 ) -> ScenarioDiagram:
     """Builds plant, obstacles, reference, constraint system and controller.
 
@@ -167,6 +168,11 @@ def build_scenario_diagram(
             (for "adaptive"/"none": ``config``, an AdaptiveControllerConfig;
             for "qp": ``config``, a QpControllerConfig).
         log_period: logging period; the control period if None.
+        monitors: add the measuring systems (the SceneGraph clearance monitor
+            and the signal loggers that :func:`oac_drake.simulation.run_scenario`
+            reads). False builds only what a deployed loop has (plant,
+            obstacles, reference, constraint module, controller): the
+            ``clearance`` export and ``loggers`` are then absent.
     """
     if controller not in CONTROLLERS:
         raise InvalidInputError(
@@ -243,26 +249,32 @@ def build_scenario_diagram(
         for body_index in plant.GetBodyIndices(instance)
         for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
     ]
-    monitor = builder.AddNamedSystem(
-        "clearance_monitor", ClearanceMonitor(arm_geometry, len(specs))
-    )
-    builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
-    builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
-
-    period = log_period or scenario.control_period
-    loggers = {
-        "state": LogVectorOutput(true_state_port, builder, period),
-        "reference": LogVectorOutput(trajectory.get_ee_reference_output_port(), builder, period),
-        "actuation": LogVectorOutput(ctrl.get_actuation_output_port(), builder, period),
-        "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
-        "status": LogVectorOutput(ctrl.get_status_output_port(), builder, period),
-    }
-    for name, logger in loggers.items():
-        logger.set_name(f"log_{name}")
+    loggers = {}
+    if monitors:
+        monitor = builder.AddNamedSystem(
+            "clearance_monitor", ClearanceMonitor(arm_geometry, len(specs))
+        )
+        builder.Connect(
+            scene_graph.get_query_output_port(), monitor.get_query_object_input_port()
+        )
+        builder.Connect(
+            obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port()
+        )
+        period = log_period or scenario.control_period
+        reference_port = trajectory.get_ee_reference_output_port()
+        loggers = {
+            "state": LogVectorOutput(true_state_port, builder, period),
+            "reference": LogVectorOutput(reference_port, builder, period),
+            "actuation": LogVectorOutput(ctrl.get_actuation_output_port(), builder, period),
+            "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
+            "status": LogVectorOutput(ctrl.get_status_output_port(), builder, period),
+        }
+        for name, logger in loggers.items():
+            logger.set_name(f"log_{name}")
+        builder.ExportOutput(monitor.get_clearance_output_port(), "clearance")
 
     builder.ExportOutput(true_state_port, "state")
     builder.ExportOutput(ctrl.get_actuation_output_port(), "actuation")
-    builder.ExportOutput(monitor.get_clearance_output_port(), "clearance")
     if constraints is not None:
         builder.ExportOutput(constraints.get_min_clearance_output_port(), "min_soi_clearance")
     builder.ExportOutput(ctrl.get_status_output_port(), "controller_status")

@@ -440,8 +440,23 @@ class QpObstacleController(ArmController):
         self._warned: dict = {}
         self._time = 0.0
 
-    def _setup_solver(self):
+    def _osqp_settings(self) -> dict:
+        """OSQP settings shared by the task QP and the fallback's relaxation QP."""
         c = self._config
+        return dict(
+            warm_starting=True,
+            polishing=False,
+            verbose=False,
+            eps_abs=c.eps_abs,
+            eps_rel=c.eps_rel,
+            max_iter=c.max_iter,
+            check_termination=c.check_termination,
+            adaptive_rho_interval=c.adaptive_rho_interval,
+            rho=c.rho,
+            scaling=c.scaling,
+        )
+
+    def _setup_solver(self):
         A_dense = self._A_dense.copy()
         # Placeholder values in unused barrier rows so that OSQP's scaling
         # treats them like the normalized rows they will hold.
@@ -459,16 +474,7 @@ class QpObstacleController(ArmController):
             ),
             self._l.copy(),
             self._u.copy(),
-            warm_starting=True,
-            polishing=False,
-            verbose=False,
-            eps_abs=c.eps_abs,
-            eps_rel=c.eps_rel,
-            max_iter=c.max_iter,
-            check_termination=c.check_termination,
-            adaptive_rho_interval=c.adaptive_rho_interval,
-            rho=c.rho,
-            scaling=c.scaling,
+            **self._osqp_settings(),
         )
         # Setup used the placeholders; the real (zero) values go in now.
         solver.update(Ax=self._A_dense[self._A_rows, self._A_cols])
@@ -479,7 +485,7 @@ class QpObstacleController(ArmController):
 
         Returns (qdd, t) or None if that QP fails too.
         """
-        n, c = self._n, self._config
+        n = self._n
         R = self._R_dense
         R[:, :n] = self._A_dense[self._relax_rows, :n]
         lo, hi = self._l[self._relax_rows], self._u[self._relax_rows]
@@ -493,16 +499,7 @@ class QpObstacleController(ArmController):
                     sp.csc_matrix((values, (self._R_rows, self._R_cols)), shape=R.shape),
                     lo.copy(),
                     hi.copy(),
-                    warm_starting=True,
-                    polishing=False,
-                    verbose=False,
-                    eps_abs=c.eps_abs,
-                    eps_rel=c.eps_rel,
-                    max_iter=c.max_iter,
-                    check_termination=c.check_termination,
-                    adaptive_rho_interval=c.adaptive_rho_interval,
-                    rho=c.rho,
-                    scaling=c.scaling,
+                    **self._osqp_settings(),
                 )
                 self._relax_solver = solver
             else:
