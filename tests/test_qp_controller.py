@@ -208,8 +208,9 @@ def test_infeasible_barrier_with_damped_stop_fallback(arm, caplog):
 def test_infeasible_barrier_is_relaxed_by_the_least_the_limits_allow(arm, caplog):
     """The default fallback: BARRIERS_RELAXED, within the limits, least violation.
 
-    The least violation is computed independently (SLSQP on the same rows):
-    the controller's qdd must violate the barriers no more than that optimum.
+    The least (depth-weighted) violation is computed independently (SLSQP on
+    the same rows): the controller's qdd must violate the barriers no more
+    than that optimum.
     """
     from scipy.optimize import minimize
 
@@ -240,8 +241,11 @@ def test_infeasible_barrier_is_relaxed_by_the_least_the_limits_allow(arm, caplog
     hi = np.minimum(2 * (q_max - q) / Tp**2, v_max / Tv)
     lo = np.maximum(2 * (q_min - q) / Tp**2, -v_max / Tv)
 
+    # Each row's violation weighs more the deeper its pair (see the docstring).
+    weight = np.exp(np.clip(-step.g / config.barrier_relax_length, -7.0, 7.0))
+
     def violation(qdd):
-        return float(np.sum(np.maximum(lower - J @ qdd, 0.0) ** 2))
+        return float(np.sum(weight * np.maximum(lower - J @ qdd, 0.0) ** 2))
 
     best = minimize(
         violation, np.zeros(7), method="SLSQP",

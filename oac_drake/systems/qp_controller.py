@@ -107,6 +107,7 @@ class QpControllerConfig:
     model_joint_damping: bool = True
     stop_kd: float | tuple = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
     infeasible_fallback: str = "relax_barriers"
+    barrier_relax_length: float = 0.02
     barrier_relax_tolerance: float = 1.0e-3
     relaxed_tolerance: float = 1.0e-6
     eps_abs: float = 1.0e-5
@@ -436,13 +437,32 @@ class QpObstacleController(ArmController):
         self._R_P = sp.diags(
             np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc"
         )
+        self._R_Px = self._R_P.data.copy()
+        self._row_g = np.full(K, np.inf)
         self._relax_solver = None
         self._warned: dict = {}
         self._time = 0.0
 
-    def _osqp_settings(self) -> dict:
-        """OSQP settings shared by the task QP and the fallback's relaxation QP."""
+    def _osqp_settings(self, relaxation: bool = False) -> dict:
+        """OSQP settings of the task QP, or of the fallback's relaxation QP.
+
+        The relaxation runs only on failing steps, on badly scaled data (a
+        violation can reach 1e3 m/s^2 on one row and 0 on the next): it gets
+        OSQP's own (Ruiz) scaling and four times the iterations.
+        """
         c = self._config
+        if relaxation:
+            return dict(
+                warm_starting=True,
+                polishing=False,
+                verbose=False,
+                eps_abs=c.eps_abs,
+                eps_rel=c.eps_rel,
+                max_iter=4 * c.max_iter,
+                check_termination=c.check_termination,
+                adaptive_rho_interval=c.adaptive_rho_interval,
+                scaling=10,
+            )
         return dict(
             warm_starting=True,
             polishing=False,
@@ -499,11 +519,15 @@ class QpObstacleController(ArmController):
                     sp.csc_matrix((values, (self._R_rows, self._R_cols)), shape=R.shape),
                     lo.copy(),
                     hi.copy(),
-                    **self._osqp_settings(),
+                    **self._osqp_settings(relaxation=True),
                 )
                 self._relax_solver = solver
             else:
                 self._relax_solver.update(l=lo, u=hi, Ax=values)
+            # Deeper pairs are nearer contact: they give way least.
+            depth = np.clip(-self._row_g / self._config.barrier_relax_length, -7.0, 7.0)
+            self._R_Px[n:] = 2.0 * np.exp(depth)
+            self._relax_solver.update(Px=self._R_Px)
             result = self._relax_solver.solve(raise_error=False)
             z = np.array(result.x, dtype=float)
             ok = (
@@ -661,6 +685,8 @@ class QpObstacleController(ArmController):
             lo_obs[:k] = np.where(usable, lower * scale, -np.inf)
         A[self._row_obs, :n] = obs
         lo[self._row_obs] = lo_obs
+        self._row_g[:] = 0.0
+        self._row_g[:k] = g
         hi[self._row_obs] = np.inf
 
         # Joint position and velocity bounds on qdd.
