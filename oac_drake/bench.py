@@ -52,15 +52,19 @@ def plant_step(steps: int) -> dict:
     simulator.Initialize()
     dt = 0.001
     samples = []
-    wall = time.perf_counter()
     for i in range(steps + 50):
         start = time.perf_counter_ns()
         simulator.AdvanceTo((i + 1) * dt)
         if i >= 50:
             samples.append(time.perf_counter_ns() - start)
-    wall = time.perf_counter() - wall
     median, p99 = _stats(samples)
-    return {"median_us": median, "p99_us": p99, "real_time_factor": (steps + 50) * dt / wall}
+    # The RTF from one AdvanceTo call, as the closed loops are run: the
+    # per-step calls above add their Python overhead to every step.
+    begin = simulator.get_context().get_time()
+    wall = time.perf_counter()
+    simulator.AdvanceTo(begin + steps * dt)
+    wall = time.perf_counter() - wall
+    return {"median_us": median, "p99_us": p99, "real_time_factor": steps * dt / wall}
 
 
 def lean_loop_rtf(scenario, controller: str, duration: float) -> float:

@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_diagram
+from oac_drake.errors import InvalidInputError
 from oac_drake.metrics import TimeSeries, summarize, time_series
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.controller_status import ControllerStatus
@@ -41,6 +42,11 @@ def run_scenario(
         duration: simulate this long instead of ``scenario.duration``.
         build_options: passed to :func:`build_scenario_diagram`.
     """
+    if build_options.get("monitors", True) is False:
+        raise InvalidInputError(
+            "run_scenario measures the run and needs its monitors: monitors=False is for "
+            "build_scenario_diagram only"
+        )
     built = build_scenario_diagram(scenario, controller, meshcat=meshcat, **build_options)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()

@@ -221,6 +221,8 @@ def test_infeasible_barrier_is_relaxed_by_the_least_the_limits_allow(arm, caplog
         step = harness.step(0.0, q, v, hold_reference(arm, q), active)
     assert step.status == ControllerStatus.BARRIERS_RELAXED
     assert any("BARRIERS_RELAXED" in r.getMessage() for r in caplog.records)
+    # Step (2), tracking within the relaxed barriers, found its solution.
+    assert not any("failed again" in r.getMessage() for r in caplog.records)
     torque, status = harness.outputs()
     assert status[0] == ControllerStatus.BARRIERS_RELAXED
     assert np.isfinite(torque).all() and np.all(np.abs(torque) <= effort + 1e-9)
@@ -355,3 +357,15 @@ def test_relaxed_barriers_keep_clear_where_the_damped_stop_is_hit(caplog):
     assert relaxed["status"] == "barriers_relaxed"
     assert relaxed["steps_barriers_relaxed"] > 0 and relaxed["steps_solver_failed"] == 0
     assert relaxed["collisions"] == 0 and relaxed["min_clearance_m"] > 0.0
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("infeasible_fallback", "stop"), ("barrier_relax_length", 0.0),
+     ("barrier_relax_tolerance", float("nan"))],
+)
+def test_bad_fallback_settings_are_refused(arm, field, value):
+    from oac_drake.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=field):
+        QpObstacleController(arm, QpControllerConfig(**{field: value}))

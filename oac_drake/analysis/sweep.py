@@ -44,11 +44,11 @@ def _point_on_arm(rng, chain, links: tuple[int, int] = (1, 5)) -> tuple[np.ndarr
     return point, direction / max(np.linalg.norm(direction), 1e-9), axis
 
 
-def _segment_distance(point, a, b) -> float:
-    """Distance from a point to the segment a-b."""
+def _segment_distance(points, a, b):
+    """Distance from a point (3,) or points (N, 3) to the segment a-b."""
     ab = b - a
-    t = float(np.clip((point - a) @ ab / max(ab @ ab, 1e-12), 0.0, 1.0))
-    return float(np.linalg.norm(point - (a + t * ab)))
+    t = np.clip((points - a) @ ab / max(ab @ ab, 1e-12), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[..., None] * ab), axis=-1)
 
 
 def _clear_of(chain, center, radius, soi, margin) -> bool:
@@ -74,7 +74,9 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     (:func:`_avoidable`): over the whole run its SOI keeps clear of the fixed
     base column, of the end effector's reference position at the same
     instant, and of every other obstacle's SOI by a gap the arm can use.
-    A trial no controller could pass says nothing about any of them.
+    A trial no controller could pass says nothing about any of them. Most
+    draws fail these rules, so a trial that wanted many obstacles often ends
+    with fewer (400 draws; then more until there is at least one).
     """
     from pydrake.multibody.plant import MultibodyPlant
 
@@ -92,12 +94,13 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     start_chain = arm.chain_points_at(q_start)[0]
     start_ee = start_chain[-1]
     obstacles = []
-    times = np.linspace(0.0, duration, 61)
+    times = np.linspace(0.0, duration, 201)  # ~20 ms apart: ~1 cm of relative motion
     tau = np.clip((times - delay) / move, 0.0, 1.0)
     ee_path = start_ee + (10 * tau**3 - 15 * tau**4 + 6 * tau**5)[:, None] * (goal - start_ee)
     wanted = int(rng.integers(1, 7))
-    for _ in range(400):
-        if len(obstacles) >= wanted:
+    for attempt in range(2000):
+        # 400 draws to reach the wanted count; then only until there is one.
+        if len(obstacles) >= (wanted if attempt < 400 else 1):
             break
         s = float(rng.uniform(0.3, 0.9))
         chain = arm.chain_points_at((1 - s) * q_start + s * q_goal)[0]
@@ -162,12 +165,12 @@ def _avoidable(center, velocity, soi, times, ee_path, others) -> bool:
     effector's reference position at the same instant (the task pins it, and
     the wrist around it), and ``_PAIR_GAP`` clear of every SOI in ``others``
     (an arm link caught between two SOIs closer than that is pushed both ways
-    at once), unless both are static and overlap so deeply (each centre within
-    the larger SOI) that they leave no slot.
+    at once), unless both are static and overlap so deeply (one centre inside
+    the other's SOI) that they leave no slot.
     """
     path = np.asarray(center)[None, :] + times[:, None] * np.asarray(velocity)[None, :]
     a, b = _BASE_COLUMN
-    if min(_segment_distance(p, a, b) for p in path) < soi + _BASE_GAP:
+    if np.min(_segment_distance(path, a, b)) < soi + _BASE_GAP:
         return False
     if np.min(np.linalg.norm(path - ee_path, axis=1)) < soi + _EE_GAP:
         return False

@@ -27,6 +27,9 @@ TASK_DIMENSION = 3
 # Barrier rows whose Jacobian norm is below this cannot be influenced by the
 # joints at this instant; they are left out of the QP for the step.
 _MIN_ROW_NORM = 1e-9
+# Step (2) of the fallback lowers each barrier bound by this fraction of its
+# size on top of t*: OSQP's relative accuracy (eps_rel 1e-5) after scaling.
+_RELATIVE_RELAX_MARGIN = 1.0e-3
 # Key of a constraint pair: link * _KEY_STRIDE + obstacle id + 1 (0 = empty slot).
 _KEY_STRIDE = 1_000_003
 
@@ -76,6 +79,9 @@ class QpControllerConfig:
             at once (status SOLVER_FAILED).
         barrier_relax_tolerance: a barrier relaxation below this [m/s^2, on
             the normalized rows] is solver noise, not a relaxation.
+        barrier_relax_length: depth scale L [m] of the relaxation's weights
+            exp(-g / L) (clipped to e^-7..e^7): a pair L deeper in its SOI
+            weighs e times more.
         relaxed_tolerance: a step whose task-slack norm exceeds this [m/s^2]
             counts as relaxed (status RELAXED).
         eps_abs, eps_rel, max_iter, check_termination, adaptive_rho_interval,
@@ -227,16 +233,22 @@ class QpObstacleController(ArmController):
     Instead (``infeasible_fallback="relax_barriers"``) the step is solved
     lexicographically:
 
-    1. a least-violation QP: min ||t||^2 (+ a tiny ||qdd||^2) subject to
-       J_c qdd + t >= lower (normalized rows), the joint-limit and the torque
-       rows; it is always feasible when the limits are, and t* is the least
-       relaxation of the barriers the limits allow;
-    2. the task QP again, with each barrier bound lowered by t*_i (plus
-       ``barrier_relax_tolerance``): the best tracking among the least-violating
-       accelerations. If it fails too, the step uses the qdd of (1).
+    1. a least-violation QP: min sum_i w_i t_i^2 (+ a tiny ||qdd||^2)
+       subject to J_c qdd + t >= lower (normalized rows), the joint-limit and
+       the torque rows, with w_i = exp(-g_i / L) (``barrier_relax_length``):
+       a pair deeper in its SOI, nearer contact, gives way least. It is always
+       feasible when the limits are, and t* is the least relaxation of the
+       barriers the limits allow;
+    2. the task QP again, with each barrier bound lowered by t*_i plus
+       ``barrier_relax_tolerance`` plus 0.1 % of the bound (t* is only as
+       accurate as the solver): the best tracking among the least-violating
+       accelerations. If it fails too, the step uses the qdd of (1), which
+       gives up tracking for that step (logged; the status is then RELAXED if
+       no barrier needed relaxing).
 
     The status is BARRIERS_RELAXED when some t*_i exceeds the tolerance
-    (logged once per run of such steps, with the largest t*); if (1) fails as
+    (logged at most once per simulated second, with the largest t* and the
+    number of such steps since the last message); if (1) fails as
     well (the joint and torque limits contradict each other), or with
     ``infeasible_fallback="damped_stop"``, the status is SOLVER_FAILED, a
     warning is logged and a damped stop is applied: tau = -tau_g - K_d,stop v,
@@ -538,6 +550,10 @@ class QpObstacleController(ArmController):
             _log.warning("OSQP raised %r in the barrier relaxation", error)
             self._relax_solver, ok = None, False
         if not ok:
+            if self._relax_solver is not None:  # do not warm-start from diverged iterates
+                self._relax_solver.warm_start(
+                    x=np.zeros(n + self._K), y=np.zeros(self._R_dense.shape[0])
+                )
             return None
         return z[:n], np.maximum(z[n:], 0.0)
 
@@ -554,13 +570,21 @@ class QpObstacleController(ArmController):
         relaxing = bool(np.max(t, initial=0.0) > tolerance)
         obs = self._l[self._row_obs]
         kept = obs.copy()
-        self._l[self._row_obs] = obs - t - tolerance
+        # t* is only as accurate as the solver, i.e. relative to the size of the
+        # bound: lower each bound by that much more, or step (2) is left a
+        # sliver OSQP cannot find.
+        self._l[self._row_obs] = obs - t - (tolerance + _RELATIVE_RELAX_MARGIN * np.abs(obs))
         status, _, _, sol = self._solve(report=False)
         self._l[self._row_obs] = kept
         if status == ControllerStatus.OK:
             qdd, slack = sol[:n], sol[n:]
         else:
             qdd, slack = qdd_relax, None
+            self._warn(
+                "resolve", self._time,
+                "the task QP failed again within the relaxed barriers: using the "
+                "least-violation acceleration, tracking given up for the step",
+            )
         if relaxing:
             self._warn(
                 "relaxed", self._time,
@@ -807,7 +831,8 @@ class QpObstacleController(ArmController):
                 )
             start = time.perf_counter_ns()
             result = self._solver.solve(raise_error=False)
-            self._solve_ns.append(time.perf_counter_ns() - start)
+            if report:  # the fallback's re-solves are not the step's solve time
+                self._solve_ns.append(time.perf_counter_ns() - start)
             info = result.info
             osqp_status, iterations = int(info.status_val), int(info.iter)
             sol = np.array(result.x, dtype=float)
@@ -900,6 +925,10 @@ def _check_config(c: QpControllerConfig, n: int) -> None:
         raise InvalidInputError(
             "infeasible_fallback must be 'relax_barriers' or 'damped_stop'; "
             f"got {c.infeasible_fallback!r}"
+        )
+    if not (np.isfinite(c.barrier_relax_length) and c.barrier_relax_length > 0):
+        raise InvalidInputError(
+            f"barrier_relax_length must be a finite number > 0; got {c.barrier_relax_length!r}"
         )
     if not (np.isfinite(c.barrier_relax_tolerance) and c.barrier_relax_tolerance >= 0):
         raise InvalidInputError(
