@@ -67,6 +67,53 @@ def plant_step(steps: int) -> dict:
     return {"median_us": median, "p99_us": p99, "real_time_factor": steps * dt / wall}
 
 
+def python_floor_rtf(steps: int) -> float:
+    """RTF of the plant closed by a Python LeafSystem that does nothing.
+
+    The system reads the state and writes a constant torque every 1 ms, as a
+    controller would, and computes nothing: the cost of a Python control loop
+    in Drake before any control law, the floor under every controller here.
+    """
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    from oac_drake.diagrams.arm import add_arm
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.001)
+    instance, arm = add_arm(plant)
+    q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    gravity = -plant.CalcGravityGeneralizedForces(context)
+    n = arm.num_joints
+
+    class IdleController(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._state = self.DeclareVectorInputPort("state", 2 * n)
+            index = self.DeclareDiscreteState(gravity)
+            self.DeclarePeriodicDiscreteUpdateEvent(0.001, 0.0, self._update)
+            self.DeclareStateOutputPort("actuation", index)
+
+        def _update(self, context, discrete_state):
+            self._state.Eval(context)
+            discrete_state.set_value(0, gravity)
+
+    idle = builder.AddSystem(IdleController())
+    builder.Connect(plant.get_state_output_port(instance), idle.get_input_port(0))
+    builder.Connect(idle.get_output_port(0), plant.get_actuation_input_port(instance))
+    simulator = Simulator(builder.Build())
+    root = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q0)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.05)  # warm-up
+    wall = time.perf_counter()
+    simulator.AdvanceTo(0.05 + steps * 0.001)
+    return steps * 0.001 / (time.perf_counter() - wall)
+
+
 def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
     """Real-time factor of the loop alone (no clearance monitor, no loggers)."""
     from pydrake.systems.analysis import Simulator
@@ -209,6 +256,7 @@ def run_bench(quick: bool = False) -> str:
     if quick:
         controllers = [c for c in controllers if c in ("adaptive", "qp")]
     plant = plant_step(steps)
+    floor = python_floor_rtf(steps)
     loops = controller_runs(controllers, duration)
     static = constraint_module(counts, samples, moving=False)
     moving = constraint_module(counts, samples, moving=True)
@@ -242,6 +290,9 @@ def run_bench(quick: bool = False) -> str:
         "|---|---|---|---|---|---|",
         f"| plant alone, one 1 ms step | {plant['median_us']:.1f} | {plant['p99_us']:.1f} | 1.00 "
         f"| {ratios(plant['median_us'])[1]} | {plant['real_time_factor']:.2f} |",
+        f"| plant closed by an idle Python LeafSystem (reads the state, writes a constant "
+        f"torque, computes nothing) | - | - | - | - | {floor:.2f} "
+        f"({floor / plant['real_time_factor']:.2f} × plant alone) |",
     ]
     for name, r in loops.items():
         to_plant, to_diffik = ratios(r["median_us"])

@@ -17,7 +17,11 @@ def test_quick_bench_structure(tmp_path, capsys):
         assert f"| constraint module, {k} moving obstacles |" in report
     costs, _, rest = report.partition("Targets (issue 6)")
     rows = [line for line in costs.splitlines() if line.startswith("| ") and "µs" not in line]
+    floor = [row for row in rows if "idle Python LeafSystem" in row]
+    assert len(floor) == 1 and re.search(r"\| \d+\.\d+ \(\d+\.\d+ × plant alone\) \|$", floor[0])
     for row in rows[1:]:
+        if row in floor:  # an RTF only: it has no step of its own
+            continue
         median = row.split("|")[2].strip()
         assert re.fullmatch(r"\d+(\.\d+)?", median), row
     assert "Peak memory" in report

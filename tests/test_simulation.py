@@ -83,3 +83,10 @@ def test_crowded_closest_runs_to_the_end_and_reports():
     assert result.series.times[-1] == pytest.approx(load_scenario("crowded").duration, abs=2e-3)
     assert result.metrics["collisions"] == 0
     assert np.isfinite(result.series.torques).all()
+
+
+def test_run_scenario_refuses_a_diagram_without_monitors():
+    from oac_drake.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match="monitors"):
+        run_scenario(load_scenario("elbow_sphere"), "adaptive", monitors=False)

@@ -843,7 +843,7 @@ class QpObstacleController(ArmController):
             osqp_status, iterations, sol, ok = 0, 0, np.zeros(self._nx), False
         if ok:
             if self._failing and report:
-                _log.info("QP solved again after %d failed steps", self._failing)
+                _log.info("task QP solved again after %d steps it failed", self._failing)
                 self._failing = 0
             self._x_good = sol
             self._y_good = np.array(result.y, dtype=float)
