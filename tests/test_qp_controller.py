@@ -14,7 +14,11 @@ from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.scenarios.scenario import ObstacleConfig, Scenario, load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
-from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
+from oac_drake.systems.qp_controller import (
+    _RELATIVE_RELAX_MARGIN,
+    QpControllerConfig,
+    QpObstacleController,
+)
 
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
 INFLUENCE = QpControllerConfig().influence_distance
@@ -255,7 +259,11 @@ def test_infeasible_barrier_is_relaxed_by_the_least_the_limits_allow(arm, caplog
         bounds=list(zip(lo, hi)), options={"ftol": 1e-12, "maxiter": 500},
     )
     assert violation(np.zeros(7)) > 1.0  # the case really is infeasible
-    assert violation(step.qdd) <= best.fun * (1 + 1e-3) + 1e-4
+    # Step (2) may give up to its margin more than the least violation, by design.
+    margin = config.barrier_relax_tolerance + _RELATIVE_RELAX_MARGIN * np.abs(lower)
+    allowed = np.sqrt(best.fun) + np.sqrt(np.sum(weight * margin**2))
+    assert np.sqrt(violation(step.qdd)) <= allowed
+    assert violation(step.qdd) >= best.fun * (1 - 1e-4)  # SLSQP did find the optimum
     # Nothing was relaxed that need not be: the torques sit on the limits.
     assert np.max(np.abs(A_tau @ step.qdd + h)) == pytest.approx(effort, rel=1e-3)
 
@@ -369,3 +377,17 @@ def test_bad_fallback_settings_are_refused(arm, field, value):
 
     with pytest.raises(InvalidInputError, match=field):
         QpObstacleController(arm, QpControllerConfig(**{field: value}))
+
+
+def test_crowded_deepest_pairs_give_way_least():
+    """Five spheres appear inside SOIs at once (built-in "crowded").
+
+    The barriers cannot all hold; weighting the relaxation by depth keeps the
+    pairs nearest contact hardest, and no sphere touches the arm (with equal
+    weights the arm was pushed out of shallow SOIs into a deep one: 219
+    collision steps).
+    """
+    metrics = run_scenario(load_scenario("crowded"), "qp").metrics
+    assert metrics["status"] == "barriers_relaxed"
+    assert metrics["steps_barriers_relaxed"] > 100
+    assert metrics["collisions"] == 0 and metrics["min_clearance_m"] > 0.0
