@@ -26,30 +26,43 @@ def _stats(samples_ns) -> tuple[float, float]:
     return float(np.median(samples)), float(np.percentile(samples, 99))
 
 
-def plant_step(steps: int) -> dict:
-    """One 1 ms step of the arm's discrete plant with constant actuation."""
+_START_POSE = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+
+
+def _held_arm(torque_source):
+    """A simulator of the arm's 1 ms plant driven by ``torque_source(gravity)``.
+
+    ``torque_source`` gets the gravity torque of the start pose (which holds
+    the arm there) and returns the system whose output 0 actuates the arm; its
+    input 0, if it has one, is connected to the arm's state.
+    """
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
 
     from oac_drake.diagrams.arm import add_arm
 
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, 0.001)
-    instance, arm = add_arm(plant)
-    q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    instance, _ = add_arm(plant)
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q0)
-    # Constant actuation: the gravity torque of the start pose, so the arm stays put.
-    gravity = -plant.CalcGravityGeneralizedForces(context)
-    source = builder.AddSystem(ConstantVectorSource(gravity))
-    builder.Connect(source.get_output_port(), plant.get_actuation_input_port(instance))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+    plant.SetPositions(context, _START_POSE)
+    source = builder.AddSystem(torque_source(-plant.CalcGravityGeneralizedForces(context)))
+    if source.num_input_ports():
+        builder.Connect(plant.get_state_output_port(instance), source.get_input_port(0))
+    builder.Connect(source.get_output_port(0), plant.get_actuation_input_port(instance))
+    simulator = Simulator(builder.Build())
     root = simulator.get_mutable_context()
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q0)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), _START_POSE)
     simulator.Initialize()
+    return simulator
+
+
+def plant_step(steps: int) -> dict:
+    """One 1 ms step of the arm's discrete plant with constant actuation."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    simulator = _held_arm(ConstantVectorSource)
     dt = 0.001
     samples = []
     for i in range(steps + 50):
@@ -74,40 +87,22 @@ def python_floor_rtf(steps: int) -> float:
     controller would, and computes nothing: the cost of a Python control loop
     in Drake before any control law, the floor under every controller here.
     """
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder, LeafSystem
-
-    from oac_drake.diagrams.arm import add_arm
-
-    builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.001)
-    instance, arm = add_arm(plant)
-    q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q0)
-    gravity = -plant.CalcGravityGeneralizedForces(context)
-    n = arm.num_joints
+    from pydrake.systems.framework import LeafSystem
 
     class IdleController(LeafSystem):
-        def __init__(self):
+        def __init__(self, torque):
             super().__init__()
-            self._state = self.DeclareVectorInputPort("state", 2 * n)
-            index = self.DeclareDiscreteState(gravity)
+            self._torque = torque
+            self._state = self.DeclareVectorInputPort("state", 2 * torque.size)
+            index = self.DeclareDiscreteState(torque)
             self.DeclarePeriodicDiscreteUpdateEvent(0.001, 0.0, self._update)
             self.DeclareStateOutputPort("actuation", index)
 
         def _update(self, context, discrete_state):
             self._state.Eval(context)
-            discrete_state.set_value(0, gravity)
+            discrete_state.set_value(0, self._torque)
 
-    idle = builder.AddSystem(IdleController())
-    builder.Connect(plant.get_state_output_port(instance), idle.get_input_port(0))
-    builder.Connect(idle.get_output_port(0), plant.get_actuation_input_port(instance))
-    simulator = Simulator(builder.Build())
-    root = simulator.get_mutable_context()
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), q0)
-    simulator.Initialize()
+    simulator = _held_arm(IdleController)
     simulator.AdvanceTo(0.05)  # warm-up
     wall = time.perf_counter()
     simulator.AdvanceTo(0.05 + steps * 0.001)

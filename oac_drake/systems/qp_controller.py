@@ -343,6 +343,7 @@ class QpObstacleController(ArmController):
         self._x_good = None
         self._y_good = None
         self._failing = 0
+        self._warned: dict = {}  # key -> (time of the last warning, steps kept quiet)
         self._overloaded = False
         self._solve_ns: list[int] = []
         self._relaxed = 0
@@ -369,11 +370,11 @@ class QpObstacleController(ArmController):
         self._declare_inputs(n, m)
         state_ticket = self._declare_events(self._dt)
         self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation", BasicVector(n), self._calc_actuation,
+            "actuation", BasicVector(n), self._packed_output("torque", self._actuation_index),
             prerequisites_of_calc=state_ticket,
         )
         self._status_port = self.DeclareVectorOutputPort(
-            "status", BasicVector(2), self._calc_status,
+            "status", BasicVector(2), self._packed_output("status"),
             prerequisites_of_calc=state_ticket,
         )
 
@@ -450,10 +451,7 @@ class QpObstacleController(ArmController):
             np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc"
         )
         self._R_Px = self._R_P.data.copy()
-        self._row_g = np.full(K, np.inf)
         self._relax_solver = None
-        self._warned: dict = {}
-        self._time = 0.0
 
     def _osqp_settings(self, relaxation: bool = False) -> dict:
         """OSQP settings of the task QP, or of the fallback's relaxation QP.
@@ -463,19 +461,7 @@ class QpObstacleController(ArmController):
         OSQP's own (Ruiz) scaling and four times the iterations.
         """
         c = self._config
-        if relaxation:
-            return dict(
-                warm_starting=True,
-                polishing=False,
-                verbose=False,
-                eps_abs=c.eps_abs,
-                eps_rel=c.eps_rel,
-                max_iter=4 * c.max_iter,
-                check_termination=c.check_termination,
-                adaptive_rho_interval=c.adaptive_rho_interval,
-                scaling=10,
-            )
-        return dict(
+        settings = dict(
             warm_starting=True,
             polishing=False,
             verbose=False,
@@ -487,6 +473,9 @@ class QpObstacleController(ArmController):
             rho=c.rho,
             scaling=c.scaling,
         )
+        if relaxation:  # OSQP's default rho (0.1) and Ruiz scaling
+            settings.update(max_iter=4 * c.max_iter, rho=0.1, scaling=10)
+        return settings
 
     def _setup_solver(self):
         A_dense = self._A_dense.copy()
@@ -512,10 +501,11 @@ class QpObstacleController(ArmController):
         solver.update(Ax=self._A_dense[self._A_rows, self._A_cols])
         self._solver = solver
 
-    def _relax_barriers(self):
+    def _relax_barriers(self, g):
         """Step (1) of the fallback: the least barrier violation the limits allow.
 
-        Returns (qdd, t) or None if that QP fails too.
+        ``g`` holds the constraint values of the barrier rows in use. Returns
+        (qdd, t) or None if that QP fails too.
         """
         n = self._n
         R = self._R_dense
@@ -537,8 +527,9 @@ class QpObstacleController(ArmController):
             else:
                 self._relax_solver.update(l=lo, u=hi, Ax=values)
             # Deeper pairs are nearer contact: they give way least.
-            depth = np.clip(-self._row_g / self._config.barrier_relax_length, -7.0, 7.0)
-            self._R_Px[n:] = 2.0 * np.exp(depth)
+            depth = np.clip(-g / self._config.barrier_relax_length, -7.0, 7.0)
+            self._R_Px[n:] = 2.0
+            self._R_Px[n : n + g.size] = 2.0 * np.exp(depth)
             self._relax_solver.update(Px=self._R_Px)
             result = self._relax_solver.solve(raise_error=False)
             z = np.array(result.x, dtype=float)
@@ -557,12 +548,13 @@ class QpObstacleController(ArmController):
             return None
         return z[:n], np.maximum(z[n:], 0.0)
 
-    def _fallback(self, n):
-        """Steps (1) and (2) of the fallback: (status, qdd, slack) or None.
+    def _fallback(self, n, now, g):
+        """Steps (1) and (2) of the fallback at time ``now``, barrier rows' values
+        ``g``: (status, qdd, slack) or None.
 
         slack is None when step (2) failed and qdd is that of step (1).
         """
-        relaxed = self._relax_barriers()
+        relaxed = self._relax_barriers(g)
         if relaxed is None:
             return None
         qdd_relax, t = relaxed
@@ -581,30 +573,18 @@ class QpObstacleController(ArmController):
         else:
             qdd, slack = qdd_relax, None
             self._warn(
-                "resolve", self._time,
+                "resolve", now,
                 "the task QP failed again within the relaxed barriers: using the "
                 "least-violation acceleration, tracking given up for the step",
             )
         if relaxing:
             self._warn(
-                "relaxed", self._time,
+                "relaxed", now,
                 "the obstacle barriers cannot all hold within the joint and torque "
                 "limits: relaxed by up to %.3g m/s^2 (BARRIERS_RELAXED)", float(t.max()),
             )
             return ControllerStatus.BARRIERS_RELAXED, qdd, slack
         return ControllerStatus.OK, qdd, slack
-
-    # Outputs -------------------------------------------------------------
-    def _calc_actuation(self, context, output):
-        values = context.get_discrete_state(self._state_index).value()[self._slices["torque"]]
-        scattered = np.empty_like(values)
-        scattered[self._actuation_index] = values
-        output.SetFromVector(scattered)
-
-    def _calc_status(self, context, output):
-        output.SetFromVector(
-            context.get_discrete_state(self._state_index).value()[self._slices["status"]]
-        )
 
     # Events --------------------------------------------------------------
     def _initialize(self, context, discrete_state):
@@ -709,8 +689,6 @@ class QpObstacleController(ArmController):
             lo_obs[:k] = np.where(usable, lower * scale, -np.inf)
         A[self._row_obs, :n] = obs
         lo[self._row_obs] = lo_obs
-        self._row_g[:] = 0.0
-        self._row_g[:k] = g
         hi[self._row_obs] = np.inf
 
         # Joint position and velocity bounds on qdd.
@@ -729,11 +707,10 @@ class QpObstacleController(ArmController):
         lo[self._row_tau] = (-self._effort - h) * tau_scale
         hi[self._row_tau] = (self._effort - h) * tau_scale
 
-        self._time = t
         status, osqp_status, iterations, sol = self._solve()
         qdd, slack = sol[:n], sol[n:]
         if status != ControllerStatus.OK and c.infeasible_fallback == "relax_barriers":
-            fallback = self._fallback(n)
+            fallback = self._fallback(n, t, g)
             if fallback is not None:
                 status, qdd, slack = fallback
                 if slack is None:  # the task residual of the least-violation qdd
