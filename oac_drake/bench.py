@@ -58,8 +58,11 @@ def _held_arm(torque_source):
     return simulator
 
 
-def plant_step(steps: int) -> dict:
-    """One 1 ms step of the arm's discrete plant with constant actuation."""
+def plant_step(steps: int, repeats: int = 1) -> dict:
+    """One 1 ms step of the arm's discrete plant with constant actuation.
+
+    The real-time factor is the best of ``repeats`` runs of ``steps`` steps.
+    """
     from pydrake.systems.primitives import ConstantVectorSource
 
     simulator = _held_arm(ConstantVectorSource)
@@ -73,14 +76,16 @@ def plant_step(steps: int) -> dict:
     median, p99 = _stats(samples)
     # The RTF from one AdvanceTo call, as the closed loops are run: the
     # per-step calls above add their Python overhead to every step.
-    begin = simulator.get_context().get_time()
-    wall = time.perf_counter()
-    simulator.AdvanceTo(begin + steps * dt)
-    wall = time.perf_counter() - wall
-    return {"median_us": median, "p99_us": p99, "real_time_factor": steps * dt / wall}
+    best = 0.0
+    for _ in range(repeats):
+        begin = simulator.get_context().get_time()
+        wall = time.perf_counter()
+        simulator.AdvanceTo(begin + steps * dt)
+        best = max(best, steps * dt / (time.perf_counter() - wall))
+    return {"median_us": median, "p99_us": p99, "real_time_factor": best}
 
 
-def python_floor_rtf(steps: int) -> float:
+def python_floor_rtf(steps: int, repeats: int = 1) -> float:
     """RTF of the plant closed by a Python LeafSystem that does nothing.
 
     The system reads the state and writes a constant torque every 1 ms, as a
@@ -104,9 +109,13 @@ def python_floor_rtf(steps: int) -> float:
 
     simulator = _held_arm(IdleController)
     simulator.AdvanceTo(0.05)  # warm-up
-    wall = time.perf_counter()
-    simulator.AdvanceTo(0.05 + steps * 0.001)
-    return steps * 0.001 / (time.perf_counter() - wall)
+    best = 0.0
+    for _ in range(repeats):
+        begin = simulator.get_context().get_time()
+        wall = time.perf_counter()
+        simulator.AdvanceTo(begin + steps * 0.001)
+        best = max(best, steps * 0.001 / (time.perf_counter() - wall))
+    return best
 
 
 def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
@@ -124,12 +133,14 @@ def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
     return duration / (time.perf_counter() - wall)
 
 
-def controller_runs(controllers: list[str], duration: float) -> dict:
+def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -> dict:
     """Closed loop on elbow_sphere: each controller's own step cost and the RTF.
 
     The RTF is given twice: for the loop alone (what a deployed diagram runs)
     and for the measured run (with the SceneGraph clearance monitor and the
-    loggers that ``simulate`` and ``compare`` need).
+    loggers that ``simulate`` and ``compare`` need). Each figure is the best of
+    ``repeats`` runs (lowest median, highest RTF): on a shared machine the
+    other runs measure the neighbours' load as well.
     """
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import run_scenario
@@ -138,13 +149,16 @@ def controller_runs(controllers: list[str], duration: float) -> dict:
     results = {}
     for name in controllers:
         run_scenario(scenario, name, duration=0.05)  # warm-up: imports, first solves
-        metrics = run_scenario(scenario, name, duration=duration).metrics
+        runs = [run_scenario(scenario, name, duration=duration).metrics for _ in range(repeats)]
+        best = min(runs, key=lambda m: m["controller_step_us_median"])
         results[name] = {
-            "median_us": metrics["controller_step_us_median"],
-            "p99_us": metrics["controller_step_us_p99"],
-            "real_time_factor": metrics["real_time_factor"],
-            "lean_real_time_factor": lean_loop_rtf(scenario, name, duration),
-            "solver_us_median": metrics.get("solver_us_median"),
+            "median_us": best["controller_step_us_median"],
+            "p99_us": best["controller_step_us_p99"],
+            "real_time_factor": max(m["real_time_factor"] for m in runs),
+            "lean_real_time_factor": max(
+                lean_loop_rtf(scenario, name, duration) for _ in range(repeats)
+            ),
+            "solver_us_median": best.get("solver_us_median"),
         }
     return results
 
@@ -244,15 +258,16 @@ def run_bench(quick: bool = False) -> str:
     steps = 300 if quick else 3000
     duration = 0.5 if quick else 4.0
     samples = 30 if quick else 300
+    repeats = 1 if quick else 3
     counts = OBSTACLE_COUNTS
     controllers = [
         c for c in ("adaptive", "qp", "diffik", "potential") if c in available_controllers()
     ]
     if quick:
         controllers = [c for c in controllers if c in ("adaptive", "qp")]
-    plant = plant_step(steps)
-    floor = python_floor_rtf(steps)
-    loops = controller_runs(controllers, duration)
+    plant = plant_step(steps, repeats)
+    floor = python_floor_rtf(steps, repeats)
+    loops = controller_runs(controllers, duration, repeats)
     static = constraint_module(counts, samples, moving=False)
     moving = constraint_module(counts, samples, moving=True)
     memory = peak_memory_10k()
@@ -279,7 +294,9 @@ def run_bench(quick: bool = False) -> str:
         "",
         "Per-step costs in microseconds (median, p99). Ratios are medians divided by the "
         "plant's own 1 ms step and by the `diffik` controller's step, both measured in "
-        "this run.",
+        f"this run. Loop figures are the best of {repeats} run(s) each (lowest median "
+        "step, highest real-time factor), so that a neighbour's load on a shared machine "
+        "is not charged to one row and not another.",
         "",
         "| what | median [µs] | p99 [µs] | × plant step | × diffik step | real-time factor |",
         "|---|---|---|---|---|---|",

@@ -295,3 +295,78 @@ def test_coincident_joint_origins_load_and_give_finite_constraints(tmp_path):
 def test_default_arm_path_exists():
     assert default_arm_path().is_file()
     assert default_arm_path().name == "oac_arm7.urdf"
+
+
+def _assert_forward_matches_drake(plant, instance, arm, rng, trials=20):
+    context = plant.CreateDefaultContext()
+    for _ in range(trials):
+        q_chain = rng.uniform(-2.5, 2.5, arm.num_joints)
+        q = np.zeros(arm.num_joints)
+        q[arm.position_indices] = q_chain
+        plant.SetPositions(context, instance, q)
+        X_drake, axes_drake = arm.chain_points(context)
+        X, axes = arm.forward.chain_points(q_chain)
+        np.testing.assert_allclose(X, X_drake, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(axes, axes_drake, rtol=0, atol=1e-12)
+
+
+def test_numpy_forward_kinematics_matches_drake(shipped_arm):
+    plant, instance, arm = shipped_arm
+    _assert_forward_matches_drake(plant, instance, arm, np.random.default_rng(3))
+
+
+def test_numpy_forward_kinematics_of_a_moved_copy():
+    plant = MultibodyPlant(0.001)
+    add_arm(plant, finalize=False)
+    X_W2 = RigidTransform(RollPitchYaw(0.3, -0.2, 1.1), [1.0, -0.5, 0.2])
+    second, _ = add_arm(plant, model_name="arm2", X_WBase=X_W2, finalize=False)
+    plant.Finalize()
+    arm2 = arm_kinematics(plant, second)
+    _assert_forward_matches_drake(plant, second, arm2, np.random.default_rng(4))
+
+
+def test_numpy_forward_kinematics_with_prismatic_and_tilted_joints(tmp_path):
+    """Prismatic joints, tilted axes, rotated joint origins and fixed links between."""
+    path = _write(
+        tmp_path,
+        "mixed.urdf",
+        *(_link(name) for name in ("base", "l1", "l1b", "l2", "l3", "l4", "l5", "ee")),
+        _revolute("j1", "base", "l1", "0 0 0.1", "0 0 1"),
+        '<joint name="bend" type="fixed"><parent link="l1"/><child link="l1b"/>'
+        '<origin xyz="0.05 0 0.2" rpy="0.3 0.5 -0.2"/></joint>',
+        '<joint name="slide" type="prismatic"><parent link="l1b"/><child link="l2"/>'
+        '<origin xyz="0 0.1 0.1" rpy="0 0.4 0"/><axis xyz="1 1 0"/>'
+        '<limit lower="-3" upper="3" effort="10" velocity="1"/></joint>',
+        _revolute("j3", "l2", "l3", "0.2 0 0", "0.6 0 0.8"),
+        '<joint name="lift" type="prismatic"><parent link="l3"/><child link="l4"/>'
+        '<origin xyz="0 0 0.15" rpy="1.0 0 0.3"/><axis xyz="0 0 1"/>'
+        '<limit lower="-3" upper="3" effort="10" velocity="1"/></joint>',
+        _revolute("j5", "l4", "l5", "0 0.1 0.1", "-1 0 0.1"),
+        '<joint name="tip" type="fixed"><parent link="l5"/><child link="ee"/>'
+        '<origin xyz="0.1 -0.05 0.2" rpy="0.2 0 0"/></joint>',
+    )
+    plant = MultibodyPlant(0.001)
+    instance, arm = add_arm(plant, path)
+    np.testing.assert_array_equal(arm.prismatic, [False, True, False, True, False])
+    _assert_forward_matches_drake(plant, instance, arm, np.random.default_rng(5))
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"axes": [[0.0, 0.0, 2.0]]}, "unit vectors"),
+        ({"fixed": np.eye(3)[None]}, "fixed transforms"),
+        ({"prismatic": [False, True]}, "prismatic"),
+        ({"tip": [0.0, np.nan, 0.0]}, "tip position"),
+        ({"axes": np.zeros((0, 3)), "fixed": np.zeros((0, 4, 4)), "prismatic": []}, "one joint"),
+    ],
+)
+def test_numpy_forward_kinematics_refuses_bad_chains(change, message):
+    from oac_drake.core.forward_kinematics import SerialChainKinematics
+    from oac_drake.errors import InvalidInputError
+
+    arguments = {"fixed": np.eye(4)[None], "axes": [[0.0, 0.0, 1.0]], "prismatic": [False],
+                 "tip": [0.0, 0.0, 0.1]}
+    arguments.update(change)
+    with pytest.raises(InvalidInputError, match=message):
+        SerialChainKinematics(**arguments)

@@ -9,7 +9,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from oac_drake.core.constraint_rows import constraint_rows
 from oac_drake.core.critical_points import critical_points
 from oac_drake.core.evaluation import evaluate_constraints
-from oac_drake.core.jacobians import point_jacobians
+from oac_drake.core.jacobians import cross, point_jacobians
 from oac_drake.core.obstacles import ObstacleSet
 
 FD_STEP = 1e-6
@@ -266,3 +266,10 @@ def test_obstacle_centre_on_link_gives_finite_unit_normal_across_link():
     assert abs(rows.normals[0] @ critical.directions[0]) < 1e-12
     np.testing.assert_allclose(rows.g, [-0.1, -0.1])
     np.testing.assert_allclose(rows.error, [0.1, 0.1])
+
+
+@pytest.mark.parametrize("shapes", [((7, 3), (7, 3)), ((3,), (7, 3)), ((4, 1, 3), (1, 7, 3))])
+def test_cross_equals_numpy_cross(shapes):
+    rng = np.random.default_rng(11)
+    a, b = rng.normal(size=shapes[0]), rng.normal(size=shapes[1])
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))

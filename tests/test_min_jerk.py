@@ -61,3 +61,14 @@ def test_rejects_bad_durations():
         MinimumJerkPath(WAYPOINTS, [1.0, -1.0])
     with pytest.raises(InvalidInputError, match="durations"):
         MinimumJerkPath(WAYPOINTS, [1.0])
+
+
+def test_stacked_equals_evaluate_everywhere():
+    path = MinimumJerkPath(WAYPOINTS, [1.0, 2.0], start_time=0.5)
+    for t in np.concatenate([[-1.0, 0.5, 1.5, 3.5, 9.0], np.linspace(0.4, 3.6, 97)]):
+        np.testing.assert_array_equal(path.stacked(t), np.concatenate(path.evaluate(t)))
+    held = path.stacked(10.0)
+    held[:] = 0.0  # the caller owns what it gets
+    np.testing.assert_array_equal(path.stacked(10.0)[:3], WAYPOINTS[-1])
+    single = MinimumJerkPath(WAYPOINTS[:1], [])
+    np.testing.assert_array_equal(single.stacked(1.0), np.concatenate(single.evaluate(1.0)))

@@ -234,7 +234,13 @@ def test_overload_is_reported_and_capped(built, policy):
     assert active.count > 1 and active.overloaded
     assert active.aborted == (policy == "abort")
     assert len(active.g) == 1
-    assert active.g[0] == expected.g[expected.active_set.links, expected.active_set.obstacles][0]
+    # The system's kinematics is numpy's, the direct path Drake's: equal to rounding.
+    np.testing.assert_allclose(
+        active.g[0],
+        expected.g[expected.active_set.links, expected.active_set.obstacles][0],
+        rtol=0,
+        atol=1e-12,
+    )
 
 
 def test_default_max_rows_is_n_minus_task_dimension(built):

@@ -5,6 +5,7 @@ from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
 from oac_drake.core.constraint_rows import ConstraintRows, constraint_rows
 from oac_drake.core.critical_points import CriticalPoints, critical_points
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
+from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.jacobians import point_jacobians
 from oac_drake.core.min_jerk import MinimumJerkPath
 from oac_drake.core.obstacles import ObstacleSet
@@ -19,6 +20,7 @@ __all__ = [
     "CriticalPoints",
     "MinimumJerkPath",
     "ObstacleSet",
+    "SerialChainKinematics",
     "adaptive_forces",
     "check_policy",
     "constraint_rows",

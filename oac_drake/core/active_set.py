@@ -30,6 +30,10 @@ class ActiveSet(NamedTuple):
     aborted: bool
 
 
+_NO_INDEX = np.zeros(0, dtype=np.intp)
+_NO_INDEX.setflags(write=False)
+
+
 def check_policy(policy: str) -> str:
     """Returns ``policy`` if it is one of :data:`OVERLOAD_POLICIES`."""
     if policy not in OVERLOAD_POLICIES:
@@ -74,8 +78,10 @@ def select_active(
     inside = g < influence_distance
     if g.shape[0] > 1:
         inside[:-1] &= alpha[:-1] < lengths[:-1, None]
-    flat = np.flatnonzero(inside)
+    flat = inside.ravel().nonzero()[0]
     count = int(flat.size)
+    if count == 0:  # the common case: nothing to sort or split
+        return ActiveSet(_NO_INDEX, _NO_INDEX, 0, False, False)
     if count > 1:
         flat = flat[np.argsort(g.ravel()[flat], kind="stable")][:max_rows]
     elif max_rows == 0:

@@ -104,13 +104,22 @@ def adaptive_forces(
         F (rows,), the gains (rows, 6) in :data:`TERMS` order, and the
         integrands (rows, 6) whose time integral updates ``integrals``.
     """
-    q = table[:, 18] * error + table[:, 19] * error_rate
     signals = np.empty((error.shape[0], 6))
     signals[:, 0] = 1.0
     signals[:, 1] = error
     signals[:, 2] = error_rate
     signals[:, 3:] = reference
+    return adaptive_forces_of_signals(signals, integrals, table)
+
+
+def adaptive_forces_of_signals(
+    signals: np.ndarray, integrals: np.ndarray, table: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`adaptive_forces` with the signals (1, E, dE, Y_d, dY_d, ddY_d) of
+    each row already side by side in a (rows, 6) array, as a controller that
+    assembles them in place passes them."""
+    q = np.add.reduce(table[:, 18:20] * signals[:, 1:3], axis=1)
     integrands = q[:, None] * signals
     gains = table[:, 0:6] + table[:, 6:12] * integrals + table[:, 12:18] * integrands
-    forces = np.einsum("ij,ij->i", gains, signals)
+    forces = np.add.reduce(gains * signals, axis=1)
     return forces, gains, integrands

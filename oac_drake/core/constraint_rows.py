@@ -95,7 +95,7 @@ def rows_from_jacobian(
 ) -> ConstraintRows:
     """:func:`constraint_rows` given J_c already (the per-step path forms it directly)."""
     g = distances - soi_radii
-    g_dot = jacobian @ theta_dot - np.einsum("cd,cd->c", normals, velocities)
+    g_dot = jacobian @ theta_dot - np.add.reduce(normals * velocities, axis=1)
     return ConstraintRows(g, g_dot, -g, -g_dot, jacobian, normals)
 
 

@@ -64,7 +64,8 @@ def critical_points_unchecked(X: np.ndarray, X_o: np.ndarray) -> CriticalPoints:
     """:func:`critical_points` without argument checks, for the per-step path."""
     starts = X[:-1]
     segments = X[1:] - starts
-    lengths = np.sqrt(np.einsum("nd,nd->n", segments, segments))
+    # add.reduce: np.einsum and ndarray.sum cost more per call on arrays this small.
+    lengths = np.sqrt(np.add.reduce(segments * segments, axis=1))
     # A zero-length segment has a zero "direction", so alpha = 0 and X_c = X_i.
     directions = segments / np.maximum(lengths, MIN_SEGMENT_LENGTH)[:, None]
     offsets = X_o[None, :, :] - starts[:, None, :]
@@ -72,5 +73,5 @@ def critical_points_unchecked(X: np.ndarray, X_o: np.ndarray) -> CriticalPoints:
     alpha = np.minimum(np.maximum(alpha, 0.0), lengths[:, None])
     points = starts[:, None, :] + alpha[:, :, None] * directions[:, None, :]
     gaps = points - X_o[None, :, :]
-    distances = np.sqrt(np.einsum("nkd,nkd->nk", gaps, gaps))
+    distances = np.sqrt(np.add.reduce(gaps * gaps, axis=2))
     return CriticalPoints(alpha, points, distances, directions, lengths)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
@@ -63,6 +64,15 @@ class ActiveConstraints(NamedTuple):
             False,
             False,
         )
+
+
+@cache
+def _no_active(n: int) -> ActiveConstraints:
+    """One shared, read-only :meth:`ActiveConstraints.none` per n, for the per-step path."""
+    none = ActiveConstraints.none(n)
+    for array in none[:8]:
+        array.setflags(write=False)
+    return none
 
 
 class ConstraintEvaluation(NamedTuple):
@@ -139,9 +149,11 @@ def evaluate_constraints(
         g[:, kept] = g_kept
         chosen = chosen._replace(obstacles=kept[obs])
     if links.size == 0:
-        active = ActiveConstraints.none(n)._replace(
-            count=chosen.count, overloaded=chosen.overloaded, aborted=chosen.aborted
-        )
+        active = _no_active(n)
+        if chosen.count:  # active pairs but no rows for them (r = 0)
+            active = active._replace(
+                count=chosen.count, overloaded=chosen.overloaded, aborted=chosen.aborted
+            )
         return ConstraintEvaluation(critical, g, chosen, active, kept)
     full = chosen.obstacles
     points = critical.points[links, obs]

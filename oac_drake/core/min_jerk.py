@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 from oac_drake.core.validation import as_array, as_positive
@@ -32,6 +34,15 @@ class MinimumJerkPath:
         self.durations = as_positive(durations, "segment durations", (points.shape[0] - 1,))
         self.start_time = float(start_time)
         self.breaks = self.start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
+        # For :meth:`stacked`: Python floats for the scalar arithmetic, and each
+        # segment's start (in the position block) and displacement.
+        self._break_list = self.breaks.tolist()
+        self._duration_list = self.durations.tolist()
+        d = self.waypoints.shape[1]
+        self._starts = np.zeros((self.waypoints.shape[0], 3, d))
+        self._starts[:, 0] = self.waypoints
+        self._deltas = np.diff(self.waypoints, axis=0)
+        self._factors = np.zeros((3, 1))  # shape, rate, accel of the current step
 
     @property
     def end_time(self) -> float:
@@ -53,3 +64,24 @@ class MinimumJerkPath:
         accel = tau * (60.0 - 180.0 * tau + 120.0 * tau**2) / T**2
         delta = self.waypoints[s + 1] - self.waypoints[s]
         return self.waypoints[s] + shape * delta, rate * delta, accel * delta
+
+    def stacked(self, t: float) -> np.ndarray:
+        """[position; velocity; acceleration] at t as one (3d,) vector.
+
+        The same values as :meth:`evaluate` with a few array operations instead
+        of a dozen, for a source that runs every control step.
+        """
+        breaks = self._break_list
+        if not self._duration_list or t <= breaks[0]:
+            return self._starts[0].flatten()
+        if t >= breaks[-1]:
+            return self._starts[-1].flatten()
+        s = bisect_right(breaks, t) - 1
+        T = self._duration_list[s]
+        tau = (t - breaks[s]) / T
+        shape = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        rate = tau**2 * (30.0 - 60.0 * tau + 30.0 * tau**2) / T
+        accel = tau * (60.0 - 180.0 * tau + 120.0 * tau**2) / T**2
+        factors = self._factors
+        factors[0, 0], factors[1, 0], factors[2, 0] = shape, rate, accel
+        return (self._starts[s] + factors * self._deltas[s]).ravel()

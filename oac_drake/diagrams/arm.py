@@ -18,6 +18,7 @@ from pydrake.multibody.tree import (
     RevoluteJoint,
 )
 
+from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.errors import InvalidFrameError, InvalidModelError
 
 DEFAULT_ARM_MODEL = "oac_arm7"
@@ -54,6 +55,7 @@ class ArmKinematics:
     tip_in_body: np.ndarray
     position_indices: np.ndarray
     velocity_indices: np.ndarray
+    forward: SerialChainKinematics
 
     @property
     def num_joints(self) -> int:
@@ -64,6 +66,8 @@ class ArmKinematics:
         """World chain points X (n+1, 3) and joint axes (n, 3) in ``context``.
 
         ``context`` is a context of :attr:`plant` whose positions are set.
+        Drake computes these; :attr:`forward` gives the same from joint angles
+        alone at half the cost, for the per-step path.
         """
         poses = np.array(
             [self.plant.EvalBodyPoseInWorld(context, b).GetAsMatrix34() for b in self.bodies]
@@ -223,8 +227,14 @@ def arm_kinematics(
             f"which is not welded to the last link {last_body.name()!r}"
         )
     context = plant.CreateDefaultContext()
-    origins, axes = [], []
+    origins, axes, fixed, joint_axes = [], [], [], []
+    previous = plant.world_frame()
     for joint in ordered:
+        # F_i and the previous M are welded together, so this is constant.
+        fixed.append(
+            plant.CalcRelativeTransform(context, previous, joint.frame_on_parent()).GetAsMatrix4()
+        )
+        previous = joint.frame_on_child()
         body = joint.child_body()
         X_BM = plant.CalcRelativeTransform(context, body.body_frame(), joint.frame_on_child())
         axis_M = (
@@ -232,7 +242,15 @@ def arm_kinematics(
         )
         origins.append(X_BM.translation())
         axes.append(X_BM.rotation().matrix() @ axis_M)
+        joint_axes.append(axis_M)
     X_BT = plant.CalcRelativeTransform(context, last_body.body_frame(), tip)
+    prismatic = np.array([isinstance(j, PrismaticJoint) for j in ordered])
+    forward = SerialChainKinematics(
+        np.array(fixed),
+        np.array(joint_axes),
+        prismatic,
+        plant.CalcRelativeTransform(context, previous, tip).translation(),
+    )
     position_indices, velocity_indices = _instance_indices(plant, model_instance, ordered)
     return ArmKinematics(
         plant=plant,
@@ -241,11 +259,12 @@ def arm_kinematics(
         bodies=tuple(j.child_body() for j in ordered),
         joint_origins_in_body=np.array(origins),
         joint_axes_in_body=np.array(axes),
-        prismatic=np.array([isinstance(j, PrismaticJoint) for j in ordered]),
+        prismatic=prismatic,
         tip_frame=tip,
         tip_in_body=X_BT.translation().copy(),
         position_indices=position_indices,
         velocity_indices=velocity_indices,
+        forward=forward,
     )
 
 

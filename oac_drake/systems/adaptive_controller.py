@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -10,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
-from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces
+from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces_of_signals
 from oac_drake.core.jacobians import cross
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.errors import InvalidInputError
@@ -21,6 +22,10 @@ if TYPE_CHECKING:  # the arm description lives with the diagram builders
     from oac_drake.diagrams.arm import ArmKinematics
 
 _log = logging.getLogger(__name__)
+
+#: Status codes after which the controller holds the arm until re-initialized.
+_LATCHED = frozenset({int(ControllerStatus.ABORTED), int(ControllerStatus.FAULT)})
+_OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
 
 
 @dataclass(frozen=True)
@@ -193,6 +198,16 @@ class AdaptiveConfigurationController(ArmController):
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
+        # Per step, plain slices (views) where the port order is the chain order.
+        in_order = np.array_equal(arm.position_indices, np.arange(n)) and np.array_equal(
+            arm.velocity_indices, np.arange(n)
+        )
+        self._q_take = slice(0, n) if in_order else self._q_index
+        self._v_take = slice(n, 2 * n) if in_order else self._v_index
+        # The posture joints' [angles; rates] in one gather from the state.
+        self._posture_state = np.concatenate(
+            [self._q_index[self._posture], self._v_index[self._posture]]
+        )
         self._actuation_index = arm.actuation_indices()
         # ActiveConstraints Jacobians come in the arm's velocity order.
         identity = np.array_equal(arm.velocity_indices, np.arange(n))
@@ -203,15 +218,22 @@ class AdaptiveConfigurationController(ArmController):
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._jacobian_template = np.zeros((self._rows, n))
         self._jacobian_template[m : m + r] = self._posture_jacobian
-        self._feedforward_template = np.zeros((self._rows, 3))
+        self._signals_template = np.zeros((self._rows, 6))
+        self._signals_template[:, 0] = 1.0
         # Rows in use, and the Y-order report rows, for each constraint count c.
         self._used_by_count = []
+        self._dt_used_by_count = []
         self._y_rows_by_count = []
+        self._posture_kept_by_count = [np.arange(r) < r - c for c in range(r + 1)]
+        self._posture_displaced_by_count = [
+            (~kept).astype(float) for kept in self._posture_kept_by_count
+        ]
         for c in range(r + 1):
             used = np.zeros(self._rows, dtype=bool)
             used[:m] = True
             used[m : m + r - c] = True
             self._used_by_count.append(used)
+            self._dt_used_by_count.append((self._dt * used)[:, None])
             self._y_rows_by_count.append(
                 np.concatenate([np.arange(m + r - c), np.zeros(c, dtype=int)])
             )
@@ -284,7 +306,7 @@ class AdaptiveConfigurationController(ArmController):
 
     def _update(self, context, discrete_state):
         start = time.perf_counter_ns()
-        x = context.get_discrete_state(self._state_index).value().copy()
+        x = self._mutable_packed_state(discrete_state)
         self._advance(
             x,
             self._state_port.Eval(context),
@@ -292,15 +314,15 @@ class AdaptiveConfigurationController(ArmController):
             self._active_constraints(context),
             self._chain(context),
         )
-        discrete_state.set_value(self._state_index, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)
 
     def _advance(self, x, state, reference, active, chain=None):
-        n, m, r, s = self._n, self._m, self._r, self._slices
-        q, v = state[self._q_index], state[self._v_index]  # chain order
+        m, r, s = self._m, self._r, self._slices
+        q, v = state[self._q_take], state[self._v_take]  # chain order
         status = x[s["status"]]
-        latched = status[0] in (ControllerStatus.ABORTED, ControllerStatus.FAULT)
-        finite = np.isfinite(state).all() and np.isfinite(reference).all()
+        latched = int(status[0]) in _LATCHED  # int(): numpy == IntEnum costs microseconds
+        # A sum is finite only if every entry is (overflow aside): one call each.
+        finite = math.isfinite(np.add.reduce(state)) and math.isfinite(np.add.reduce(reference))
         if not latched and not finite:
             _log.error("non-finite input at the adaptive controller: holding the arm")
             self._latch(x, q, ControllerStatus.FAULT)
@@ -320,9 +342,7 @@ class AdaptiveConfigurationController(ArmController):
 
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
-            arm = self._arm
-            arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
-            chain = arm.chain_points(self._context)
+            chain = self._arm.forward.chain_points(q)
         points, axes = chain
         tip = points[-1]
         J_e = cross(axes, tip - points[:-1]).T
@@ -330,13 +350,14 @@ class AdaptiveConfigurationController(ArmController):
             J_e[:, self._prismatic] = axes[self._prismatic].T
         rows = self._rows
         jacobian = self._jacobian_template.copy()
-        error = np.empty(rows)
-        rate = np.empty(rows)
-        feedforward = self._feedforward_template.copy()
+        # The rows' signals (1, E, dE, Y_d, dY_d, ddY_d) side by side, filled
+        # in place through views: constraint rows keep the template's zeros.
+        signals = self._signals_template.copy()
+        error, rate, feedforward = signals[:, 1], signals[:, 2], signals[:, 3:]
         jacobian[:3] = J_e
         error[:3] = reference[:3] - tip
         rate[:3] = reference[m : m + 3] - J_e @ v
-        feedforward[:m] = reference.reshape(3, m).T
+        feedforward[:m] = reference.reshape(3, m).T  # [Y_d, dY_d, ddY_d] per task row
         if m == 6:
             self._orientation_rows(jacobian, error, rate, feedforward, axes, reference, state)
 
@@ -349,19 +370,21 @@ class AdaptiveConfigurationController(ArmController):
             # A posture task that gets its row back takes the joint angle the
             # constraint left it at: pulling back to the old angle would drive
             # the link straight back into the SOI it just left.
-            returning = (displaced > 0.0) & (np.arange(r) < r - c)
-            if returning.any():
+            # Displaced rows are a suffix, so some come back iff the last row
+            # kept now was displaced before.
+            if c < r and displaced[r - c - 1] > 0.0:
+                returning = (displaced > 0.0) & self._posture_kept_by_count[c]
                 posture_ref[returning] = q[self._posture[returning]]
-        displaced[:] = np.arange(r) >= r - c
-        error[p] = posture_ref - q[self._posture]
-        rate[p] = -v[self._posture]
+        displaced[:] = self._posture_displaced_by_count[c]
+        posture_state = state[self._posture_state]
+        error[p] = posture_ref - posture_state[:r]
+        rate[p] = -posture_state[r:]
         feedforward[p, 0] = posture_ref
-        error[m + r :] = 0.0
-        rate[m + r :] = 0.0
         used = self._used_by_count[c]
+        dt_used = self._dt_used_by_count[c]
 
         integrals = x[s["integrals"]].reshape(rows, 6)
-        if c or x[s["slot_keys"]].any():
+        if c or np.count_nonzero(x[s["slot_keys"]]):
             slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
         if c:
             rows_J = active.jacobian[:c]
@@ -372,28 +395,27 @@ class AdaptiveConfigurationController(ArmController):
             rate[slot_rows] = active.error_rate[:c]
             used = used.copy()
             used[slot_rows] = True
+            dt_used = (self._dt * used)[:, None]
 
-        forces, gains, integrands = adaptive_forces(
-            error, rate, feedforward, integrals, self._table
-        )
+        forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._table)
         forces *= used
-        torque = jacobian.T @ forces
-        integrals += (self._dt * used)[:, None] * integrands
-        x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
-        x[s["status"]] = (
-            ControllerStatus.OVERLOADED if active.overloaded else ControllerStatus.OK,
-            active.count,
-        )
-        # Bias torque J_y^T d, kept for a hold after an abort.
-        x[s["hold_bias"]] = jacobian.T @ (gains[:, 0] * used)
+        # Torque J_y^T F and the bias torque J_y^T d (kept for a hold after an
+        # abort) in one product.
+        both = (forces, gains[:, 0] * used) @ jacobian
+        integrals += dt_used * integrands
+        x[s["torque"]] = np.minimum(np.maximum(both[0], -self._effort), self._effort)
+        x[s["status"]] = (_OVERLOADED if active.overloaded else _OK, active.count)
+        x[s["hold_bias"]] = both[1]
         x[s["hold_q"]] = q
         # Report rows in Y order: task rows, then the redundant rows as occupied.
-        y_rows = self._y_rows_by_count[c]
         if c:
-            y_rows = y_rows.copy()
+            y_rows = self._y_rows_by_count[c].copy()
             y_rows[m + r - c :] = slot_rows
-        x[s["error"]] = error[y_rows]
-        x[s["gains"]] = gains[y_rows, :3].ravel()
+            x[s["error"]] = error[y_rows]
+            x[s["gains"]] = gains[y_rows, :3].ravel()
+        else:  # Y is the first m + r rows as they are
+            x[s["error"]] = error[: m + r]
+            x[s["gains"]] = gains[: m + r, :3].ravel()
 
     def _orientation_rows(self, jacobian, error, rate, feedforward, axes, reference, state):
         """Rows 3-5 of the m = 6 task: orientation error as a world rotation vector.

@@ -50,6 +50,14 @@ class ArmController(LeafSystem):
         self._state_size = offset
         self._state_index = self.DeclareDiscreteState(offset)
 
+    def _mutable_packed_state(self, discrete_state) -> np.ndarray:
+        """The packed state being updated, as a writable view.
+
+        Drake hands a discrete update the current values to start from, so a
+        step writes its changes in place: no copy in, no copy out.
+        """
+        return discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+
     def _declare_events(self, period: float) -> set:
         """Periodic ``_update`` at ``period`` from t = 0 and ``_initialize`` at
         initialization; returns the state ticket for the outputs' prerequisites."""
@@ -60,6 +68,8 @@ class ArmController(LeafSystem):
     def _packed_output(self, name: str, order: np.ndarray | None = None):
         """An output calc returning one slice of the state (scattered by ``order``)."""
         part = self._slices[name]
+        if order is not None and np.array_equal(order, np.arange(len(order))):
+            order = None  # the identity: nothing to scatter
 
         def calc(context, output):
             values = context.get_discrete_state(self._state_index).value()[part]

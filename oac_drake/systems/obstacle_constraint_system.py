@@ -106,9 +106,12 @@ class ObstacleConstraintSystem(LeafSystem):
         self._prune = (
             None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
         )
-        self._context = arm.plant.CreateDefaultContext()
-        self._q_index = arm.position_indices
-        self._v_index = n + arm.velocity_indices
+        # Plain slices (views) per step where the port order is the chain order.
+        in_order = np.array_equal(arm.position_indices, np.arange(n)) and np.array_equal(
+            arm.velocity_indices, np.arange(n)
+        )
+        self._q_index = slice(0, n) if in_order else arm.position_indices
+        self._v_index = slice(n, 2 * n) if in_order else n + arm.velocity_indices
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._column_order = (
             None if np.array_equal(arm.velocity_indices, np.arange(n)) else arm.velocity_indices
@@ -182,9 +185,7 @@ class ObstacleConstraintSystem(LeafSystem):
     def _calc_evaluation(self, context, value):
         state = self._state_port.Eval(context)
         obstacles = self._obstacles_port.Eval(context)
-        arm = self._arm
-        arm.plant.SetPositions(self._context, arm.model_instance, state[: self._n])
-        points, axes = arm.chain_points(self._context)
+        points, axes = self._arm.forward.chain_points(state[self._q_index])
         value.set_value(
             _Evaluated(
                 (points, axes),

@@ -184,7 +184,6 @@ class PotentialFieldController(ArmController):
         )
         if self._reference is not None and self._reference.shape != (n,):
             raise InvalidInputError(f"posture_reference must have {n} values")
-        self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
         identity = np.array_equal(arm.velocity_indices, np.arange(n))
@@ -236,7 +235,7 @@ class PotentialFieldController(ArmController):
 
     def _update(self, context, discrete_state):
         start = time.perf_counter_ns()
-        x = context.get_discrete_state(self._state_index).value().copy()
+        x = self._mutable_packed_state(discrete_state)
         active = self._active_constraints(context)
         chain = self._chain(context)
         self._advance(
@@ -246,11 +245,10 @@ class PotentialFieldController(ArmController):
             active,
             chain,
         )
-        discrete_state.set_value(self._state_index, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)
 
     def _advance(self, x, state, reference, active, chain=None):
-        n, m, s = self._n, self._m, self._slices
+        m, s = self._m, self._slices
         status = x[s["status"]]
         finite = (
             np.isfinite(state).all()
@@ -259,10 +257,10 @@ class PotentialFieldController(ArmController):
             and np.isfinite(active.g).all()
             and np.isfinite(active.error_rate).all()
         )
-        if status[0] != ControllerStatus.FAULT and not finite:
+        if int(status[0]) != ControllerStatus.FAULT and not finite:
             _log.error("non-finite input at the potential-field controller: zero velocity")
             status[0] = ControllerStatus.FAULT
-        if status[0] == ControllerStatus.FAULT:
+        if int(status[0]) == ControllerStatus.FAULT:
             status[1] = active.count
             x[s["command"]] = 0.0
             self.last_step = None
@@ -270,9 +268,7 @@ class PotentialFieldController(ArmController):
 
         q, v = state[self._q_index], state[self._v_index]
         if chain is None:
-            arm = self._arm
-            arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
-            chain = arm.chain_points(self._context)
+            chain = self._arm.forward.chain_points(q)
         points, axes = chain
         tip = points[-1:]
         J_e = point_jacobians(tip, self._tip_link, points[:-1], axes, self._prismatic)[0]

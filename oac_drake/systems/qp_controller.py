@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
@@ -16,11 +17,14 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.osqp_problem import OsqpProblem
 
 if TYPE_CHECKING:  # the arm description lives with the diagram builders
     from oac_drake.diagrams.arm import ArmKinematics
 
 _log = logging.getLogger(__name__)
+
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
 #: Task dimension: the QP tracks the end-effector position.
 TASK_DIMENSION = 3
@@ -312,6 +316,13 @@ class QpObstacleController(ArmController):
         self._tip = arm.tip_frame
         self._origin = np.zeros((3, 1))
         self._plant_v = np.array([j.velocity_start() for j in arm.joints])
+        # The chain's velocities are usually one block of the plant's in chain
+        # order: then the per-step gathers are plain slices (views).
+        start = int(self._plant_v[0])
+        contiguous = np.array_equal(self._plant_v, np.arange(start, start + n))
+        self._plant_take = slice(start, start + n) if contiguous else self._plant_v
+        iv = self._plant_v
+        self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
         self._actuation_index = arm.actuation_indices()
@@ -485,8 +496,7 @@ class QpObstacleController(ArmController):
         obs = A_dense[self._row_obs]
         obs[unused, : self._n] = 1.0 / np.sqrt(self._n)
         A_dense[self._row_obs] = obs
-        solver = osqp.OSQP()
-        solver.setup(
+        solver = OsqpProblem(
             self._P,
             self._q_cost.copy(),
             sp.csc_matrix(
@@ -514,8 +524,7 @@ class QpObstacleController(ArmController):
         values = R[self._R_rows, self._R_cols]
         try:
             if self._relax_solver is None:
-                solver = osqp.OSQP()
-                solver.setup(
+                solver = OsqpProblem(
                     self._R_P,
                     np.zeros(n + self._K),
                     sp.csc_matrix((values, (self._R_rows, self._R_cols)), shape=R.shape),
@@ -525,18 +534,14 @@ class QpObstacleController(ArmController):
                 )
                 self._relax_solver = solver
             else:
-                self._relax_solver.update(l=lo, u=hi, Ax=values)
+                self._relax_solver.update(lower=lo, upper=hi, Ax=values)
             # Deeper pairs are nearer contact: they give way least.
             depth = np.clip(-g / self._config.barrier_relax_length, -7.0, 7.0)
             self._R_Px[n:] = 2.0
             self._R_Px[n : n + g.size] = 2.0 * np.exp(depth)
             self._relax_solver.update(Px=self._R_Px)
-            result = self._relax_solver.solve(raise_error=False)
-            z = np.array(result.x, dtype=float)
-            ok = (
-                int(result.info.status_val) == osqp.SolverStatus.OSQP_SOLVED
-                and np.isfinite(z).all()
-            )
+            status, _, z, _ = self._relax_solver.solve()
+            ok = status == _SOLVED and np.isfinite(z).all()
         except Exception as error:  # a step must never raise
             _log.warning("OSQP raised %r in the barrier relaxation", error)
             self._relax_solver, ok = None, False
@@ -617,9 +622,8 @@ class QpObstacleController(ArmController):
 
     def _update(self, context, discrete_state):
         start = time.perf_counter_ns()
-        x = context.get_discrete_state(self._state_index).value().copy()
+        x = self._mutable_packed_state(discrete_state)
         self._advance(x, context.get_time(), *self._inputs(context))
-        discrete_state.set_value(self._state_index, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)
 
     # The step ------------------------------------------------------------
@@ -627,7 +631,8 @@ class QpObstacleController(ArmController):
         n, s = self._n, self._slices
         state = np.asarray(state, float)
         q, v = state[self._q_index], state[self._v_index]
-        latched = x[s["status"]][0] == ControllerStatus.FAULT
+        # int(): comparing a numpy float with an IntEnum costs microseconds.
+        latched = int(x[s["status"]][0]) == ControllerStatus.FAULT
         if not latched and not _finite_inputs(state, reference, active):
             _log.error("non-finite input at the QP controller: damped stop (FAULT latched)")
             x[s["status"]][0] = ControllerStatus.FAULT
@@ -645,10 +650,9 @@ class QpObstacleController(ArmController):
             self._q_ref = q.copy()
 
         plant, ctx = self._plant, self._context
-        plant.SetPositions(ctx, self._instance, state[:n])
-        plant.SetVelocities(ctx, self._instance, state[n:])
-        iv = self._plant_v
-        M = plant.CalcMassMatrix(ctx)[np.ix_(iv, iv)]
+        plant.SetPositionsAndVelocities(ctx, self._instance, state)
+        iv = self._plant_take
+        M = plant.CalcMassMatrix(ctx)[self._mass_take]
         bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
         J_e = plant.CalcJacobianTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, self._tip, self._origin[:, 0], self._world, self._world
@@ -679,16 +683,16 @@ class QpObstacleController(ArmController):
         rows = self._barrier_rows(x, t, v, active)
         J_c, lower, drift, g, g_dot, keep = rows
         k = J_c.shape[0]
-        obs = np.zeros((self._K, n))
-        lo_obs = np.full(self._K, -np.inf)
+        # The barrier block, written in place (the row ranges are slices).
+        obs, lo_obs = A[self._row_obs, :n], lo[self._row_obs]
         if k:
-            norms = np.linalg.norm(J_c, axis=1)
+            norms = np.sqrt(np.add.reduce(J_c * J_c, axis=1))
             usable = keep & (norms > _MIN_ROW_NORM)
             scale = np.where(usable, 1.0 / np.where(usable, norms, 1.0), 0.0)
             obs[:k] = J_c * scale[:, None]
             lo_obs[:k] = np.where(usable, lower * scale, -np.inf)
-        A[self._row_obs, :n] = obs
-        lo[self._row_obs] = lo_obs
+        obs[k:] = 0.0
+        lo_obs[k:] = -np.inf
         hi[self._row_obs] = np.inf
 
         # Joint position and velocity bounds on qdd.
@@ -702,7 +706,7 @@ class QpObstacleController(ArmController):
         hi[self._row_box] = np.where(bad, hi_p, hi_b)
 
         # Torque rows, normalized.
-        tau_scale = 1.0 / np.linalg.norm(A_tau, axis=1)
+        tau_scale = 1.0 / np.sqrt(np.add.reduce(A_tau * A_tau, axis=1))
         A[self._row_tau, :n] = A_tau * tau_scale[:, None]
         lo[self._row_tau] = (-self._effort - h) * tau_scale
         hi[self._row_tau] = (self._effort - h) * tau_scale
@@ -720,10 +724,10 @@ class QpObstacleController(ArmController):
                 "failed", t, "OSQP failed (%s): damped stop", _osqp_status_name(osqp_status)
             )
         if status == ControllerStatus.BARRIERS_RELAXED:
-            torque = np.clip(A_tau @ qdd + h, -self._effort, self._effort)
+            torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
         elif status == ControllerStatus.OK:
-            torque = np.clip(A_tau @ qdd + h, -self._effort, self._effort)
-            if np.linalg.norm(slack) > c.relaxed_tolerance:
+            torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
+            if math.sqrt(slack @ slack) > c.relaxed_tolerance:
                 status = ControllerStatus.RELAXED
                 self._relaxed += 1
             if active.overloaded or active.count > self._K:
@@ -754,7 +758,7 @@ class QpObstacleController(ArmController):
         is the bound of J_c qdd (before normalization).
         """
         n, K, s = self._n, self._K, self._slices
-        k = min(int(np.shape(active.g)[0]), K)
+        k = min(active.g.shape[0], K)
         J_c = np.asarray(active.jacobian[:k], float)
         if self._chain_columns is not None:
             J_c = J_c[:, self._chain_columns]
@@ -779,15 +783,10 @@ class QpObstacleController(ArmController):
         lower = -self._config.barrier_k1 * g_dot - self._config.barrier_k0 * g - drift
         keep = np.isfinite(lower)
         # Memory for the next step (only when time moved on).
-        if not dt == 0.0:
+        if not dt == 0.0:  # in place: prev_* are views of this memory, read above
             x[s["memory_time"]] = t
-            mem_keys = np.zeros(K)
-            mem_J = np.zeros((K, n))
-            mem_b = np.zeros(K)
-            mem_keys[:k], mem_J[:k], mem_b[:k] = keys, J_c, b
-            x[s["memory_keys"]] = mem_keys
-            x[s["memory_jacobian"]] = mem_J.ravel()
-            x[s["memory_b"]] = mem_b
+            prev_keys[:k], prev_J[:k], prev_b[:k] = keys, J_c, b
+            prev_keys[k:], prev_J[k:], prev_b[k:] = 0.0, 0.0, 0.0
         return J_c, lower, drift, g, g_dot, keep
 
     def _solve(self, report=True):
@@ -802,18 +801,15 @@ class QpObstacleController(ArmController):
             else:
                 self._solver.update(
                     q=self._q_cost,
-                    l=self._l,
-                    u=self._u,
+                    lower=self._l,
+                    upper=self._u,
                     Ax=self._A_dense[self._A_rows, self._A_cols],
                 )
             start = time.perf_counter_ns()
-            result = self._solver.solve(raise_error=False)
+            osqp_status, iterations, sol, dual = self._solver.solve()
             if report:  # the fallback's re-solves are not the step's solve time
                 self._solve_ns.append(time.perf_counter_ns() - start)
-            info = result.info
-            osqp_status, iterations = int(info.status_val), int(info.iter)
-            sol = np.array(result.x, dtype=float)
-            ok = osqp_status == osqp.SolverStatus.OSQP_SOLVED and np.isfinite(sol).all()
+            ok = osqp_status == _SOLVED and math.isfinite(sol.sum())
         except Exception as error:  # a step must never raise
             _log.warning("OSQP raised %r", error)
             self._solver = None
@@ -823,7 +819,7 @@ class QpObstacleController(ArmController):
                 _log.info("task QP solved again after %d steps it failed", self._failing)
                 self._failing = 0
             self._x_good = sol
-            self._y_good = np.array(result.y, dtype=float)
+            self._y_good = dual
             return ControllerStatus.OK, osqp_status, iterations, sol
         if report:
             self._failing += 1
@@ -876,12 +872,14 @@ def _osqp_status_name(value: int) -> str:
 
 
 def _finite_inputs(state, reference, active) -> bool:
-    return bool(
-        np.isfinite(state).all()
-        and np.isfinite(reference).all()
-        and np.isfinite(active.g).all()
-        and np.isfinite(active.error_rate).all()
-        and np.isfinite(active.jacobian).all()
+    # A sum is finite only if every term is (overflow aside): one reduction
+    # per array instead of an isfinite array and an all() each.
+    return math.isfinite(
+        state.sum()
+        + reference.sum()
+        + active.g.sum()
+        + active.error_rate.sum()
+        + active.jacobian.sum()
     )
 
 

@@ -67,9 +67,9 @@ class MinimumJerkTrajectorySource(LeafSystem):
 
     def reference_at(self, t: float) -> np.ndarray:
         """The 3m reference vector at time t."""
-        p, v, a = self._position.evaluate(t)
         if self._orientations is None:
-            return np.concatenate([p, v, a])
+            return self._position.stacked(t)
+        p, v, a = self._position.evaluate(t)
         s, s_dot, s_ddot = self._progress.evaluate(t)
         rotvec, omega, alpha = rotation_path_point(
             self._orientations, float(s[0]), float(s_dot[0]), float(s_ddot[0])
