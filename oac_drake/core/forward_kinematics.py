@@ -87,6 +87,7 @@ class SerialChainKinematics:
         tip_term[0, 0] = np.eye(4).ravel()
         tip_term[0, 0, 3:12:4] = align[-1, :3, :3].T @ tip
         self._terms = np.concatenate((terms.reshape(n, 4, 16), tip_term))
+        # Reused by every call (one thread at a time): (1, sin q, cos q, q) per joint.
         self._coefficients = np.ones((n + 1, 1, 4))
         # Steps of the prefix product (Hillis-Steele): log2(n + 1) batched matmuls.
         self._strides = tuple(1 << s for s in range(int(np.ceil(np.log2(n + 1)))))
