@@ -139,25 +139,31 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
     The RTF is given twice: for the loop alone (what a deployed diagram runs)
     and for the measured run (with the SceneGraph clearance monitor and the
     loggers that ``simulate`` and ``compare`` need). Each figure is the best of
-    ``repeats`` runs (lowest median, highest RTF): on a shared machine the
-    other runs measure the neighbours' load as well.
+    ``repeats`` runs (lowest median, highest RTF), the controllers taking turns:
+    on a shared machine the other runs measure the neighbours' load as well.
     """
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import run_scenario
 
     scenario = load_scenario("elbow_sphere")
-    results = {}
     for name in controllers:
         run_scenario(scenario, name, duration=0.05)  # warm-up: imports, first solves
-        runs = [run_scenario(scenario, name, duration=duration).metrics for _ in range(repeats)]
-        best = min(runs, key=lambda m: m["controller_step_us_median"])
+    # Round-robin, so that a slow spell of the machine falls on every
+    # controller's runs alike rather than on one controller's.
+    runs = {name: [] for name in controllers}
+    lean = {name: [] for name in controllers}
+    for _ in range(repeats):
+        for name in controllers:
+            runs[name].append(run_scenario(scenario, name, duration=duration).metrics)
+            lean[name].append(lean_loop_rtf(scenario, name, duration))
+    results = {}
+    for name in controllers:
+        best = min(runs[name], key=lambda m: m["controller_step_us_median"])
         results[name] = {
             "median_us": best["controller_step_us_median"],
             "p99_us": best["controller_step_us_p99"],
-            "real_time_factor": max(m["real_time_factor"] for m in runs),
-            "lean_real_time_factor": max(
-                lean_loop_rtf(scenario, name, duration) for _ in range(repeats)
-            ),
+            "real_time_factor": max(m["real_time_factor"] for m in runs[name]),
+            "lean_real_time_factor": max(lean[name]),
             "solver_us_median": best.get("solver_us_median"),
         }
     return results
@@ -295,8 +301,8 @@ def run_bench(quick: bool = False) -> str:
         "Per-step costs in microseconds (median, p99). Ratios are medians divided by the "
         "plant's own 1 ms step and by the `diffik` controller's step, both measured in "
         f"this run. Loop figures are the best of {repeats} run(s) each (lowest median "
-        "step, highest real-time factor), so that a neighbour's load on a shared machine "
-        "is not charged to one row and not another.",
+        "step, highest real-time factor), the controllers taking turns, so that a "
+        "neighbour's load on a shared machine is not charged to one row and not another.",
         "",
         "| what | median [µs] | p99 [µs] | × plant step | × diffik step | real-time factor |",
         "|---|---|---|---|---|---|",

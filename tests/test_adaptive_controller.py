@@ -237,3 +237,44 @@ def test_returning_posture_row_resumes_where_the_constraint_left_it(arm, in_plac
     harness.step(np.concatenate([moved, np.zeros(7)]), reference, ActiveConstraints.none(7))
     expected = 0.0 if in_place else -0.2
     assert harness.error()[-1] == pytest.approx(expected, abs=1e-12)
+
+
+def test_constraint_pairs_keep_their_slot_and_integrals(arm):
+    """A pair keeps its row (and learned integrals) while it stays active; a
+    pair that leaves frees its row, zeroed, and a pair that comes back starts
+    fresh; the same active set twice gives the same rows."""
+    harness = _Harness(arm, saturate=False)
+    controller = harness.controller
+    m, r = 3, 4
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X, np.zeros(6)])
+    state = np.concatenate([Q0, np.zeros(7)])
+
+    def integrals():
+        packed = harness.context.get_discrete_state(controller._state_index).value()
+        return packed[controller._slices["integrals"]].reshape(-1, 6)[m + r :].copy()
+
+    def keys():
+        packed = harness.context.get_discrete_state(controller._state_index).value()
+        return packed[controller._slices["slot_keys"]].tolist()
+
+    key_a, key_b = 2 * 1_000_003 + 5 + 1, 3 * 1_000_003 + 7 + 1
+    harness.step(state, reference, _constraint(7, 1, False, links=(2,), ids=(5,)))
+    assert keys() == [key_a, 0, 0, 0] and np.abs(integrals()[0]).sum() > 0
+    learned_a = integrals()[0]
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    assert keys() == [key_a, key_b, 0, 0]
+    assert np.abs(integrals()[0] - learned_a).sum() > 0  # A went on learning in slot 0
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    assert keys() == [key_a, key_b, 0, 0]  # the same set again: the same rows
+    harness.step(state, reference, _constraint(7, 1, False, links=(3,), ids=(7,)))
+    assert keys() == [0, key_b, 0, 0]
+    assert not integrals()[0].any()  # A's row was cleared when A left
+    before = integrals()
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    assert keys() == [key_a, key_b, 0, 0]
+    # A came back into the free slot 0 from zero integrals: one step's worth,
+    # the same as its very first step (same row error), and B kept learning.
+    assert not before[0].any()
+    np.testing.assert_allclose(integrals()[0], learned_a, rtol=1e-12)
+    assert np.abs(integrals()[1] - before[1]).sum() > 0

@@ -106,3 +106,45 @@ def test_vanish_not_after_appear_raises(appear, vanish):
 def test_invalid_specs_raise(spec, field):
     with pytest.raises(InvalidInputError, match=field):
         ObstacleSource([spec])
+
+
+@pytest.mark.parametrize("velocity", [(0.0, 0.0, 0.0), (0.3, -0.2, 0.1)])
+def test_drawn_poses_follow_the_obstacles(velocity):
+    """SceneGraph sees every obstacle where the source puts it, static or moving,
+    and a new obstacle set on the port is drawn anew (the static-set memo)."""
+    from pydrake.geometry import SceneGraph
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from oac_drake.systems.obstacle_geometry import ObstacleGeometry
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    specs = [
+        ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2, velocity=velocity),
+        ObstacleSpec(center=(0.0, 0.4, 0.8), soi_radius=0.3, physical_radius=0.1),
+    ]
+    source = builder.AddSystem(ObstacleSource(specs))
+    geometry = builder.AddSystem(ObstacleGeometry(scene_graph, [0.2, 0.1], [0.2, 0.3]))
+    builder.Connect(source.get_obstacles_output_port(), geometry.get_obstacles_input_port())
+    builder.Connect(
+        geometry.get_geometry_pose_output_port(),
+        scene_graph.get_source_pose_port(geometry.source_id),
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    for t in (0.0, 0.5, 1.0):
+        simulator.AdvanceTo(t)
+        context = scene_graph.GetMyContextFromRoot(simulator.get_context())
+        query = scene_graph.get_query_output_port().Eval(context)
+        for frame, center in zip(geometry._frames, source.centers_at(t)):
+            np.testing.assert_allclose(query.GetPoseInWorld(frame).translation(), center)
+    # The same diagram fed a different set directly: drawn where that set says.
+    context = geometry.CreateDefaultContext()
+    port = geometry.get_obstacles_input_port()
+    for shift in (0.0, 0.25):
+        port.FixValue(context, ObstacleSet(np.array([[0.1, 0.2, 0.3 + shift]]), soi_radii=0.2))
+        poses = geometry.get_geometry_pose_output_port().Eval(context)
+        np.testing.assert_allclose(
+            poses.value(geometry._frames[0]).translation(), [0.1, 0.2, 0.3 + shift]
+        )

@@ -140,3 +140,12 @@ def test_moved_keeps_the_rest_and_checks_the_centres():
     assert not moved.centers.flags.writeable
     with pytest.raises(InvalidInputError, match="centers"):
         base.moved(np.array([[np.nan, 0.0, 0.0], [0, 0, 0], [0, 0, 0]]))
+
+
+def test_static_flag_of_sets_and_moved_sets():
+    still = ObstacleSet(np.array([[0.0, 0.0, 1.0], [0.5, 0.0, 1.0]]), soi_radii=0.2)
+    assert still.static
+    moving = ObstacleSet(still.centers, velocities=[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    assert not moving.static
+    assert moving.moved(moving.centers[:1] + 0.1, np.array([0])).static  # the still one only
+    assert not moving.moved(moving.centers + 0.1).static

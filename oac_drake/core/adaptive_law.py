@@ -18,6 +18,7 @@ others.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -109,17 +110,45 @@ def adaptive_forces(
     signals[:, 1] = error
     signals[:, 2] = error_rate
     signals[:, 3:] = reference
-    return adaptive_forces_of_signals(signals, integrals, table)
+    return adaptive_forces_of_signals(signals, integrals, GainTable.of(table))
+
+
+class GainTable(NamedTuple):
+    """A (rows, 20) gain table split into contiguous parts, for the per-step path.
+
+    Attributes:
+        initial: (rows, 6) initial values of the six terms.
+        k: (rows, 6) integral adaptation rates.
+        h: (rows, 6) proportional adaptation gains, or None when all are zero.
+        weights: (rows, 2) W_p, W_v.
+    """
+
+    initial: np.ndarray
+    k: np.ndarray
+    h: np.ndarray | None
+    weights: np.ndarray
+
+    @classmethod
+    def of(cls, table: np.ndarray) -> GainTable:
+        h = np.ascontiguousarray(table[:, 12:18])
+        return cls(
+            np.ascontiguousarray(table[:, 0:6]),
+            np.ascontiguousarray(table[:, 6:12]),
+            h if h.any() else None,
+            np.ascontiguousarray(table[:, 18:20]),
+        )
 
 
 def adaptive_forces_of_signals(
-    signals: np.ndarray, integrals: np.ndarray, table: np.ndarray
+    signals: np.ndarray, integrals: np.ndarray, gains: GainTable
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`adaptive_forces` with the signals (1, E, dE, Y_d, dY_d, ddY_d) of
     each row already side by side in a (rows, 6) array, as a controller that
-    assembles them in place passes them."""
-    q = np.add.reduce(table[:, 18:20] * signals[:, 1:3], axis=1)
+    assembles them in place passes them, and the gains as a :class:`GainTable`."""
+    q = np.add.reduce(gains.weights * signals[:, 1:3], axis=1)
     integrands = q[:, None] * signals
-    gains = table[:, 0:6] + table[:, 6:12] * integrals + table[:, 12:18] * integrands
-    forces = np.add.reduce(gains * signals, axis=1)
-    return forces, gains, integrands
+    current = gains.initial + gains.k * integrals
+    if gains.h is not None:
+        current += gains.h * integrands
+    forces = np.add.reduce(current * signals, axis=1)
+    return forces, current, integrands

@@ -40,8 +40,8 @@ def normals_from(
     any normal to the link is then a valid choice.
     """
     normals = (critical_points - centers) / np.maximum(distances, MIN_DIRECTION_NORM)[:, None]
-    degenerate = distances <= MIN_DIRECTION_NORM
-    if degenerate.any():
+    if np.minimum.reduce(distances, initial=np.inf) <= MIN_DIRECTION_NORM:
+        degenerate = distances <= MIN_DIRECTION_NORM
         normals[degenerate] = _normal_to(link_directions[degenerate])
     return normals
 
@@ -89,13 +89,16 @@ def rows_from_jacobian(
     distances: np.ndarray,
     jacobian: np.ndarray,
     normals: np.ndarray,
-    velocities: np.ndarray,
+    velocities: np.ndarray | None,
     soi_radii: np.ndarray,
     theta_dot: np.ndarray,
 ) -> ConstraintRows:
-    """:func:`constraint_rows` given J_c already (the per-step path forms it directly)."""
+    """:func:`constraint_rows` given J_c already (the per-step path forms it
+    directly); ``velocities`` None stands for static obstacles."""
     g = distances - soi_radii
-    g_dot = jacobian @ theta_dot - np.add.reduce(normals * velocities, axis=1)
+    g_dot = jacobian @ theta_dot
+    if velocities is not None:  # None: the obstacles are static
+        g_dot -= np.add.reduce(normals * velocities, axis=1)
     return ConstraintRows(g, g_dot, -g, -g_dot, jacobian, normals)
 
 

@@ -166,7 +166,7 @@ def evaluate_constraints(
         distances,
         jacobian_rows,
         normals,
-        obstacles.velocities[full],
+        None if obstacles.static else obstacles.velocities[full],
         obstacles.soi_radii[full],
         theta_dot,
     )

@@ -83,8 +83,16 @@ def projected_jacobians(
     ).T
     if prismatic is not None and prismatic.any():
         rows[:, prismatic] = directions @ joint_axes[prismatic].T
-    rows *= _joint_numbers(n) <= links[:, None]
+    rows *= _moving_joints(n)[links]
     return rows
+
+
+@cache
+def _moving_joints(n: int) -> np.ndarray:
+    """(n, n): row i is True for the joints 0..i, which move link i."""
+    table = np.tri(n, dtype=bool)
+    table.setflags(write=False)
+    return table
 
 
 @cache

@@ -114,6 +114,15 @@ class ObstacleSet:
         return cached
 
     @property
+    def static(self) -> bool:
+        """True when no obstacle moves (every velocity is zero)."""
+        cached = self.__dict__.get("_static")
+        if cached is None:
+            cached = not self.velocities.any()
+            object.__setattr__(self, "_static", cached)
+        return cached
+
+    @property
     def count(self) -> int:
         """Number of obstacles k."""
         return self.centers.shape[0]

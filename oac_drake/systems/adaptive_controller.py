@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
-from oac_drake.core.adaptive_law import AdaptiveGains, adaptive_forces_of_signals
+from oac_drake.core.adaptive_law import AdaptiveGains, GainTable, adaptive_forces_of_signals
 from oac_drake.core.jacobians import cross
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.errors import InvalidInputError
@@ -192,6 +192,10 @@ class AdaptiveConfigurationController(ArmController):
         self._table = np.vstack(
             [config.task.as_rows(m), config.posture.as_rows(r), config.constraint.as_rows(r)]
         )
+        self._gains = GainTable.of(self._table)
+        # The last slot assignment (keys, slots after it, rows): a cache that is
+        # used only when both inputs match, so any context may call.
+        self._last_assignment = (None, None, None)
         self._hold_kp = np.broadcast_to(np.asarray(config.hold_kp, float), (n,)).copy()
         self._hold_kd = np.broadcast_to(np.asarray(config.hold_kd, float), (n,)).copy()
         self._effort = arm.effort_limits() if config.saturate else np.full(n, np.inf)
@@ -322,7 +326,7 @@ class AdaptiveConfigurationController(ArmController):
         status = x[s["status"]]
         latched = int(status[0]) in _LATCHED  # int(): numpy == IntEnum costs microseconds
         # A sum is finite only if every entry is (overflow aside): one call each.
-        finite = math.isfinite(np.add.reduce(state)) and math.isfinite(np.add.reduce(reference))
+        finite = math.isfinite(np.add.reduce(state) + np.add.reduce(reference))
         if not latched and not finite:
             _log.error("non-finite input at the adaptive controller: holding the arm")
             self._latch(x, q, ControllerStatus.FAULT)
@@ -397,7 +401,7 @@ class AdaptiveConfigurationController(ArmController):
             used[slot_rows] = True
             dt_used = (self._dt * used)[:, None]
 
-        forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._table)
+        forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
         forces *= used
         # Torque J_y^T F and the bias torque J_y^T d (kept for a hold after an
         # abort) in one product.
@@ -442,6 +446,10 @@ class AdaptiveConfigurationController(ArmController):
         m, r = self._m, self._r
         keys = (active.links[:c] * 1_000_003 + active.obstacle_ids[:c] + 1).tolist()
         slots = slot_keys.tolist()
+        # Most steps keep the pairs of the step before, in the same slots.
+        last_keys, last_slots, last_rows = self._last_assignment
+        if keys == last_keys and slots == last_slots:
+            return last_rows
         for i, key in enumerate(slots):
             if key and key not in keys:
                 slots[i] = 0.0
@@ -455,7 +463,10 @@ class AdaptiveConfigurationController(ArmController):
                 slots[free] = key
                 rows.append(free)
         slot_keys[:] = slots
-        return m + r + np.array(rows)
+        rows = m + r + np.array(rows)
+        rows.setflags(write=False)
+        self._last_assignment = (keys, slots, rows)
+        return rows
 
     def _latch(self, x, q, code):
         s = self._slices

@@ -55,6 +55,7 @@ class ObstacleGeometry(LeafSystem):
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
         )
+        self._drawn = (None, None)  # (obstacle set, pose vector) of the last calc
         self._pose_port = self.DeclareAbstractOutputPort(
             "geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc
         )
@@ -71,8 +72,14 @@ class ObstacleGeometry(LeafSystem):
 
     def _calc(self, context, output):
         obstacles = self._obstacles_port.Eval(context)
-        centers = {int(i): c for i, c in zip(obstacles.ids, obstacles.centers)}
         poses = output.get_mutable_value()
+        # Static obstacles arrive as the same set every step: if this output
+        # already holds that set's poses, it is still right. The memo keeps
+        # both objects alive, so "is" cannot match a recycled object.
+        if self._drawn[0] is obstacles and self._drawn[1] is poses:
+            return
+        centers = {int(i): c for i, c in zip(obstacles.ids, obstacles.centers)}
         poses.clear()
         for j, frame in enumerate(self._frames):
             poses.set_value(frame, RigidTransform(centers.get(j, PARKED)))
+        self._drawn = (obstacles, poses)

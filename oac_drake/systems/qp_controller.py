@@ -25,6 +25,8 @@ if TYPE_CHECKING:  # the arm description lives with the diagram builders
 _log = logging.getLogger(__name__)
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
 
 #: Task dimension: the QP tracks the end-effector position.
 TASK_DIMENSION = 3
@@ -339,6 +341,10 @@ class QpObstacleController(ArmController):
         self._q_min = arm.lower_position_limits() + config.position_margin
         self._q_max = arm.upper_position_limits() - config.position_margin
         self._v_max = arm.velocity_limits() * config.velocity_scale
+        # Per step, both sides of each bound in one (2, n) operation.
+        self._q_limits = np.stack([self._q_max, self._q_min])
+        self._v_limits = np.stack([self._v_max, -self._v_max])
+        self._effort_limits = np.stack([-effort, effort])
         self._damping = (
             np.array([j.default_damping_vector()[0] for j in arm.joints])
             if config.model_joint_damping
@@ -348,6 +354,8 @@ class QpObstacleController(ArmController):
         self._post_kd = np.broadcast_to(np.asarray(config.posture_kd, float), (n,)).copy()
         self._dt_damping = self._dt * np.diag(self._damping)
         self._stop_kd = np.broadcast_to(np.asarray(config.stop_kd, float), (n,)).copy()
+        self._no_rows = np.zeros((0, n))
+        self._no_rows.setflags(write=False)
 
         self._build_pattern()
         self._solver = None
@@ -695,21 +703,21 @@ class QpObstacleController(ArmController):
         lo_obs[k:] = -np.inf
         hi[self._row_obs] = np.inf
 
-        # Joint position and velocity bounds on qdd.
+        # Joint position and velocity bounds on qdd (rows: upper, lower).
         Tp, Tv = c.position_horizon, c.velocity_horizon
-        hi_p = 2.0 * (self._q_max - q - v * Tp) / Tp**2
-        lo_p = 2.0 * (self._q_min - q - v * Tp) / Tp**2
-        hi_b = np.minimum(hi_p, (self._v_max - v) / Tv)
-        lo_b = np.maximum(lo_p, (-self._v_max - v) / Tv)
-        bad = lo_b > hi_b
-        lo[self._row_box] = np.where(bad, lo_p, lo_b)
-        hi[self._row_box] = np.where(bad, hi_p, hi_b)
+        position = (self._q_limits - q - v * Tp) * (2.0 / Tp**2)
+        velocity = (self._v_limits - v) * (1.0 / Tv)
+        hi_b = np.minimum(position[0], velocity[0])
+        lo_b = np.maximum(position[1], velocity[1])
+        bad = lo_b > hi_b  # then the position bound wins: it is the harder limit
+        lo[self._row_box] = np.where(bad, position[1], lo_b)
+        hi[self._row_box] = np.where(bad, position[0], hi_b)
 
         # Torque rows, normalized.
         tau_scale = 1.0 / np.sqrt(np.add.reduce(A_tau * A_tau, axis=1))
         A[self._row_tau, :n] = A_tau * tau_scale[:, None]
-        lo[self._row_tau] = (-self._effort - h) * tau_scale
-        hi[self._row_tau] = (self._effort - h) * tau_scale
+        torque_bounds = (self._effort_limits - h) * tau_scale
+        lo[self._row_tau], hi[self._row_tau] = torque_bounds
 
         status, osqp_status, iterations, sol = self._solve()
         qdd, slack = sol[:n], sol[n:]
@@ -855,10 +863,10 @@ class QpObstacleController(ArmController):
 
     def _record(self, t, status, osqp_status, iterations, qdd, slack, torque,
                 J_c=None, lower=None, drift=None, g=None, g_dot=None):
-        empty = np.zeros(0)
+        empty = _EMPTY
         self.last_step = QpStep(
             float(t), int(status), osqp_status, iterations, qdd, slack, torque,
-            np.zeros((0, self._n)) if J_c is None else J_c,
+            self._no_rows if J_c is None else J_c,
             empty if lower is None else lower,
             empty if drift is None else drift,
             empty if g is None else g,
@@ -874,12 +882,10 @@ def _osqp_status_name(value: int) -> str:
 def _finite_inputs(state, reference, active) -> bool:
     # A sum is finite only if every term is (overflow aside): one reduction
     # per array instead of an isfinite array and an all() each.
+    add = np.add.reduce
     return math.isfinite(
-        state.sum()
-        + reference.sum()
-        + active.g.sum()
-        + active.error_rate.sum()
-        + active.jacobian.sum()
+        add(state) + add(reference) + add(active.g) + add(active.error_rate)
+        + add(active.jacobian, axis=None)
     )
 
 
