@@ -21,6 +21,9 @@ MIN_OBSTACLES_TO_PRUNE = 64
 class ActiveConstraints(NamedTuple):
     """The active constraint rows, ready for a controller (closest first).
 
+    Treat the arrays as read-only: with no active pair they are one shared,
+    write-protected set (copy before writing).
+
     Attributes:
         error: (c,) E_c = r_o - d_c (21), positive inside the SOI.
         error_rate: (c,) dE_c/dt (22).
