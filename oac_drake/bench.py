@@ -353,20 +353,34 @@ def _targets(loops: dict, plant: dict, static: dict, growth: float) -> list[str]
 
     adaptive, qp, diffik = loops.get("adaptive"), loops.get("qp"), loops.get("diffik")
     if adaptive:
-        target("`adaptive` step, 1 obstacle", f"{adaptive['median_us']:.1f} µs", "≤ 50 µs",
-               adaptive["median_us"] <= 50.0)
+        target(
+            "`adaptive` step, 1 obstacle",
+            f"{adaptive['median_us']:.1f} µs",
+            "≤ 50 µs",
+            adaptive["median_us"] <= 50.0,
+        )
         if diffik:
             ratio = adaptive["median_us"] / diffik["median_us"]
             target("`adaptive` step / `diffik` step", f"{ratio:.2f}", "≤ 0.5", ratio <= 0.5)
         ratio = adaptive["lean_real_time_factor"] / plant["real_time_factor"]
         target("`adaptive` loop RTF / plant-alone RTF", f"{ratio:.2f}", "≥ 0.7", ratio >= 0.7)
     if qp:
-        target("`qp` step, OSQP included", f"{qp['median_us']:.1f} µs", "≤ 150 µs",
-               qp["median_us"] <= 150.0)
+        target(
+            "`qp` step, OSQP included",
+            f"{qp['median_us']:.1f} µs",
+            "≤ 150 µs",
+            qp["median_us"] <= 150.0,
+        )
     big = static[max(static)]["median_us"]
-    target(f"constraint module, {max(static):,} static", f"{big:.1f} µs", "≤ 1000 µs",
-           big <= 1000.0)
-    target("growth from 1,000 to 10,000 static", f"{growth:.1f}×", "≤ 10× (linear)",
-           growth <= 10.0)
-    return ["", "Targets (issue 6), from the figures above:", "",
-            "| target | measured | limit | status |", "|---|---|---|---|", *rows]
+    target(
+        f"constraint module, {max(static):,} static", f"{big:.1f} µs", "≤ 1000 µs", big <= 1000.0
+    )
+    target("growth from 1,000 to 10,000 static", f"{growth:.1f}×", "≤ 10× (linear)", growth <= 10.0)
+    return [
+        "",
+        "Targets (issue 6), from the figures above:",
+        "",
+        "| target | measured | limit | status |",
+        "|---|---|---|---|",
+        *rows,
+    ]

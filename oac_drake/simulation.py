@@ -81,9 +81,7 @@ def _controller_report(controller, codes: np.ndarray) -> dict:
     report = {
         "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
         "steps_solver_failed": int(np.count_nonzero(codes == ControllerStatus.SOLVER_FAILED)),
-        "steps_barriers_relaxed": int(
-            np.count_nonzero(codes == ControllerStatus.BARRIERS_RELAXED)
-        ),
+        "steps_barriers_relaxed": int(np.count_nonzero(codes == ControllerStatus.BARRIERS_RELAXED)),
         "steps_held": int(
             np.count_nonzero(
                 (codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT)

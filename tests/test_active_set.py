@@ -24,9 +24,7 @@ def active_set_cases(draw):
     n = draw(st.integers(1, 7))
     k = draw(st.integers(0, 5))
     values = draw(
-        st.lists(
-            st.floats(-1.0, 1.0, allow_nan=False), min_size=n * k, max_size=n * k, unique=True
-        )
+        st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=n * k, max_size=n * k, unique=True)
     )
     g = np.array(values, dtype=float).reshape(n, k)
     lengths = np.array(draw(st.lists(st.floats(0.05, 0.5), min_size=n, max_size=n)))
@@ -78,13 +76,21 @@ def test_closest_first_and_cap_keeps_most_violated():
     lengths = np.full(3, 0.5)
     full = select_active(g, alpha, lengths, max_rows=10, policy="abort")
     assert list(zip(full.links.tolist(), full.obstacles.tolist())) == [
-        (0, 2), (2, 0), (1, 0), (2, 2), (0, 0), (1, 1)
+        (0, 2),
+        (2, 0),
+        (1, 0),
+        (2, 2),
+        (0, 0),
+        (1, 1),
     ]
     assert (full.count, full.overloaded, full.aborted) == (6, False, False)
     for policy in OVERLOAD_POLICIES:
         capped = select_active(g, alpha, lengths, max_rows=4, policy=policy)
         assert list(zip(capped.links.tolist(), capped.obstacles.tolist())) == [
-            (0, 2), (2, 0), (1, 0), (2, 2)
+            (0, 2),
+            (2, 0),
+            (1, 0),
+            (2, 2),
         ]
         assert capped.count == 6
         assert capped.overloaded

@@ -64,7 +64,11 @@ def _coincident_model(tmp_path):
     return _write(
         tmp_path,
         "coincident.urdf",
-        _link("base"), _link("l1"), _link("l2"), _link("l3"), _link("ee"),
+        _link("base"),
+        _link("l1"),
+        _link("l2"),
+        _link("l3"),
+        _link("ee"),
         _revolute("j1", "base", "l1", "0 0 0.1", "0 0 1"),
         _revolute("j2", "l1", "l2", "0 0 0", "0 1 0"),
         _revolute("j3", "l2", "l3", "0 0 0.3", "0 1 0"),
@@ -137,8 +141,9 @@ def test_base_pose_and_two_copies():
     # arm 2 at q2 is arm 1 at q2 moved by X_W2
     plant.SetPositions(context, first, q2)
     X1, axes1 = arm1.chain_points(context)
-    np.testing.assert_allclose(X2, (X_W2.rotation().matrix() @ X1.T).T + X_W2.translation(),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        X2, (X_W2.rotation().matrix() @ X1.T).T + X_W2.translation(), atol=1e-12
+    )
     np.testing.assert_allclose(axes2, (X_W2.rotation().matrix() @ axes1.T).T, atol=1e-12)
     np.testing.assert_array_equal(arm2.position_indices, np.arange(7))
 
@@ -195,7 +200,10 @@ def test_branching_model_is_not_a_serial_chain(tmp_path):
     path = _write(
         tmp_path,
         "branch.urdf",
-        _link("base"), _link("a"), _link("b"), _link("ee"),
+        _link("base"),
+        _link("a"),
+        _link("b"),
+        _link("ee"),
         _revolute("ja", "base", "a", "0 0 0.1", "0 0 1"),
         _revolute("jb", "base", "b", "0 0 0.2", "0 1 0"),
         _fixed("tip", "a", "ee", "0 0 0.3"),
@@ -208,7 +216,10 @@ def test_tip_not_on_last_link_is_refused(tmp_path):
     path = _write(
         tmp_path,
         "midtip.urdf",
-        _link("base"), _link("l1"), _link("l2"), _link("ee"),
+        _link("base"),
+        _link("l1"),
+        _link("l2"),
+        _link("ee"),
         _revolute("j1", "base", "l1", "0 0 0.1", "0 0 1"),
         _revolute("j2", "l1", "l2", "0 0 0.2", "0 1 0"),
         _fixed("tip", "l1", "ee", "0 0 0.1"),
@@ -221,7 +232,9 @@ def test_unsupported_joint_type_is_refused(tmp_path):
     path = _write(
         tmp_path,
         "planar.urdf",
-        _link("base"), _link("l1"), _link("ee"),
+        _link("base"),
+        _link("l1"),
+        _link("ee"),
         '<joint name="jp" type="planar"><parent link="base"/><child link="l1"/>'
         '<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/></joint>',
         _fixed("tip", "l1", "ee", "0 0 0.1"),
@@ -234,7 +247,10 @@ def test_default_weld_uses_root_body_even_if_listed_later(tmp_path):
     path = _write(
         tmp_path,
         "reordered.urdf",
-        _link("link1"), _link("base"), _link("link2"), _link("ee"),
+        _link("link1"),
+        _link("base"),
+        _link("link2"),
+        _link("ee"),
         _revolute("j1", "base", "link1", "0 0 0.1", "0 0 1"),
         _revolute("j2", "link1", "link2", "0 0 0.2", "0 1 0"),
         _fixed("tip", "link2", "ee", "0 0 0.3"),
@@ -249,7 +265,10 @@ def test_same_file_with_explicit_base_frame_loads(tmp_path):
     path = _write(
         tmp_path,
         "reordered.urdf",
-        _link("link1"), _link("base"), _link("link2"), _link("ee"),
+        _link("link1"),
+        _link("base"),
+        _link("link2"),
+        _link("ee"),
         _revolute("j1", "base", "link1", "0 0 0.1", "0 0 1"),
         _revolute("j2", "link1", "link2", "0 0 0.2", "0 1 0"),
         _fixed("tip", "link2", "ee", "0 0 0.3"),
@@ -365,8 +384,12 @@ def test_numpy_forward_kinematics_refuses_bad_chains(change, message):
     from oac_drake.core.forward_kinematics import SerialChainKinematics
     from oac_drake.errors import InvalidInputError
 
-    arguments = {"fixed": np.eye(4)[None], "axes": [[0.0, 0.0, 1.0]], "prismatic": [False],
-                 "tip": [0.0, 0.0, 0.1]}
+    arguments = {
+        "fixed": np.eye(4)[None],
+        "axes": [[0.0, 0.0, 1.0]],
+        "prismatic": [False],
+        "tip": [0.0, 0.0, 0.1],
+    }
     arguments.update(change)
     with pytest.raises(InvalidInputError, match=message):
         SerialChainKinematics(**arguments)

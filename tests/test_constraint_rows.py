@@ -142,7 +142,8 @@ def test_every_active_row_of_evaluate_constraints_matches_finite_differences(
             expected = _fd_gradient(plant, arm, arm_context, q, centers[j], 0.25, link)
             np.testing.assert_allclose(active.jacobian[row], expected, rtol=0, atol=TOLERANCE)
             np.testing.assert_allclose(
-                active.g[row], _g(plant, arm, arm_context, q, centers[j], 0.25, link),
+                active.g[row],
+                _g(plant, arm, arm_context, q, centers[j], 0.25, link),
                 atol=1e-14,
             )
             np.testing.assert_allclose(active.error[row], -active.g[row], atol=0)
@@ -151,9 +152,7 @@ def test_every_active_row_of_evaluate_constraints_matches_finite_differences(
 
 
 @pytest.mark.parametrize("kind", ["beside", "beyond_end", "before_start"])
-def test_error_rate_matches_time_derivative_with_moving_obstacle(
-    shipped_arm, arm_context, kind
-):
+def test_error_rate_matches_time_derivative_with_moving_obstacle(shipped_arm, arm_context, kind):
     plant, _, arm = shipped_arm
     rng = np.random.default_rng({"beside": 21, "beyond_end": 22, "before_start": 23}[kind])
     checked = 0

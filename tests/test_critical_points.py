@@ -120,22 +120,14 @@ def test_matches_brute_force_and_exact_projection(case):
             distance = result.distances[i, j]
             # the point lies on the segment, at distance alpha from X_i
             assert 0.0 <= alpha <= result.lengths[i]
-            np.testing.assert_allclose(
-                point, a + alpha * result.directions[i], rtol=0, atol=1e-12
-            )
-            np.testing.assert_allclose(
-                np.linalg.norm(point - a), alpha, rtol=0, atol=1e-12
-            )
-            np.testing.assert_allclose(
-                distance, np.linalg.norm(point - p), rtol=0, atol=1e-12
-            )
+            np.testing.assert_allclose(point, a + alpha * result.directions[i], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(np.linalg.norm(point - a), alpha, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(distance, np.linalg.norm(point - p), rtol=0, atol=1e-12)
             # no sampled point of the segment is closer
             sampled = np.linalg.norm(samples - p, axis=1)
             assert distance <= sampled.min() + 1e-12
             # agreement with the exact projection and a golden-section minimum
-            np.testing.assert_allclose(
-                point, exact_projection(a, b, p), rtol=0, atol=1e-9
-            )
+            np.testing.assert_allclose(point, exact_projection(a, b, p), rtol=0, atol=1e-9)
             golden = golden_min_distance(a, b, p)
             assert abs(distance - golden) <= 1e-9
             assert distance <= golden + 1e-12

@@ -23,7 +23,12 @@ def test_fault_runs_finite(changes, controller):
     result = run_scenario(BASE.replace(**changes), controller, duration=0.6)
     assert np.isfinite(result.series.torques).all()
     assert result.metrics["status"] in (
-        "ok", "relaxed", "overloaded", "barriers_relaxed", "solver_failed", "fault"
+        "ok",
+        "relaxed",
+        "overloaded",
+        "barriers_relaxed",
+        "solver_failed",
+        "fault",
     )
     assert result.metrics["ee_rms_error_m"] < 0.1
 

@@ -69,7 +69,9 @@ def _assert_same_active(active, expected):
     np.testing.assert_array_equal(active.links, expected.links)
     np.testing.assert_array_equal(active.obstacle_ids, expected.obstacle_ids)
     assert (active.count, active.overloaded, active.aborted) == (
-        expected.count, expected.overloaded, expected.aborted
+        expected.count,
+        expected.overloaded,
+        expected.aborted,
     )
 
 

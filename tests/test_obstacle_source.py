@@ -11,10 +11,16 @@ from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
 
 SPECS = [
     ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2),
-    ObstacleSpec(center=(0.0, 0.4, 0.8), soi_radius=0.3, physical_radius=0.1,
-                 velocity=(0.1, -0.2, 0.05)),
-    ObstacleSpec(center=(-0.3, 0.2, 1.0), soi_radius=0.15, velocity=(0.0, 0.0, -0.4),
-                 appear_time=1.0, vanish_time=3.0),
+    ObstacleSpec(
+        center=(0.0, 0.4, 0.8), soi_radius=0.3, physical_radius=0.1, velocity=(0.1, -0.2, 0.05)
+    ),
+    ObstacleSpec(
+        center=(-0.3, 0.2, 1.0),
+        soi_radius=0.15,
+        velocity=(0.0, 0.0, -0.4),
+        appear_time=1.0,
+        vanish_time=3.0,
+    ),
     ObstacleSpec(center=(0.2, -0.5, 0.3), soi_radius=0.1, vanish_time=2.0),
 ]
 
@@ -95,8 +101,7 @@ def test_vanish_not_after_appear_raises(appear, vanish):
     [
         (ObstacleSpec(center=(0, 0, 1), soi_radius=0.0), "soi_radius"),
         (ObstacleSpec(center=(0, 0, 1), soi_radius=-0.2), "soi_radius"),
-        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, physical_radius=-0.1),
-         "physical_radius"),
+        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, physical_radius=-0.1), "physical_radius"),
         (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, physical_radius=0.3), "physical"),
         (ObstacleSpec(center=(0, np.nan, 1), soi_radius=0.2), "center"),
         (ObstacleSpec(center=(0, 0), soi_radius=0.2), "center"),

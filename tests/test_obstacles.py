@@ -113,8 +113,11 @@ def test_values_are_copied_and_read_only():
     centers[0, 0] = 99.0
     assert obstacles.centers[0, 0] == 0.5
     for array in (
-        obstacles.centers, obstacles.velocities, obstacles.soi_radii,
-        obstacles.physical_radii, obstacles.ids,
+        obstacles.centers,
+        obstacles.velocities,
+        obstacles.soi_radii,
+        obstacles.physical_radii,
+        obstacles.ids,
     ):
         with pytest.raises(ValueError):
             array[0] = 1

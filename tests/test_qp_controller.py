@@ -254,9 +254,12 @@ def test_infeasible_barrier_is_relaxed_by_the_least_the_limits_allow(arm, caplog
         return float(np.sum(weight * np.maximum(lower - J @ qdd, 0.0) ** 2))
 
     best = minimize(
-        violation, np.zeros(7), method="SLSQP",
+        violation,
+        np.zeros(7),
+        method="SLSQP",
         constraints=[{"type": "ineq", "fun": lambda x: effort - np.abs(A_tau @ x + h)}],
-        bounds=list(zip(lo, hi)), options={"ftol": 1e-12, "maxiter": 500},
+        bounds=list(zip(lo, hi)),
+        options={"ftol": 1e-12, "maxiter": 500},
     )
     assert violation(np.zeros(7)) > 1.0  # the case really is infeasible
     # Step (2) may give up to its margin more than the least violation, by design.
@@ -369,8 +372,11 @@ def test_relaxed_barriers_keep_clear_where_the_damped_stop_is_hit(caplog):
 
 @pytest.mark.parametrize(
     "field, value",
-    [("infeasible_fallback", "stop"), ("barrier_relax_length", 0.0),
-     ("barrier_relax_tolerance", float("nan"))],
+    [
+        ("infeasible_fallback", "stop"),
+        ("barrier_relax_length", 0.0),
+        ("barrier_relax_tolerance", float("nan")),
+    ],
 )
 def test_bad_fallback_settings_are_refused(arm, field, value):
     from oac_drake.errors import InvalidInputError

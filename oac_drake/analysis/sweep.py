@@ -175,9 +175,9 @@ def _avoidable(center, velocity, soi, times, ee_path, others) -> bool:
     if np.min(np.linalg.norm(path - ee_path, axis=1)) < soi + _EE_GAP:
         return False
     for other in others:
-        other_path = np.asarray(other.center)[None, :] + times[:, None] * np.asarray(
-            other.velocity
-        )[None, :]
+        other_path = (
+            np.asarray(other.center)[None, :] + times[:, None] * np.asarray(other.velocity)[None, :]
+        )
         distance = np.linalg.norm(path - other_path, axis=1)
         if not np.any(velocity) and not np.any(other.velocity):
             # Two static SOIs that overlap deeply make one blob with no slot to be

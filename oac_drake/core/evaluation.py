@@ -191,4 +191,3 @@ def evaluate_constraints(
         chosen.aborted,
     )
     return ConstraintEvaluation(critical, g, chosen, active, kept)
-

@@ -78,9 +78,9 @@ def projected_jacobians(
         (c, n) rows in chain order.
     """
     n = joint_origins.shape[0]
-    rows = cross(points, directions) @ joint_axes.T - directions @ cross(
-        joint_axes, joint_origins
-    ).T
+    rows = (
+        cross(points, directions) @ joint_axes.T - directions @ cross(joint_axes, joint_origins).T
+    )
     if prismatic is not None and prismatic.any():
         rows[:, prismatic] = directions @ joint_axes[prismatic].T
     rows *= _moving_joints(n)[links]

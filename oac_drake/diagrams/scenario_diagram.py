@@ -254,12 +254,8 @@ def build_scenario_diagram(
         monitor = builder.AddNamedSystem(
             "clearance_monitor", ClearanceMonitor(arm_geometry, len(specs))
         )
-        builder.Connect(
-            scene_graph.get_query_output_port(), monitor.get_query_object_input_port()
-        )
-        builder.Connect(
-            obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port()
-        )
+        builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
+        builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
         period = log_period or scenario.control_period
         reference_port = trajectory.get_ee_reference_output_port()
         loggers = {

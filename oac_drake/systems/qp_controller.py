@@ -389,11 +389,15 @@ class QpObstacleController(ArmController):
         self._declare_inputs(n, m)
         state_ticket = self._declare_events(self._dt)
         self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation", BasicVector(n), self._packed_output("torque", self._actuation_index),
+            "actuation",
+            BasicVector(n),
+            self._packed_output("torque", self._actuation_index),
             prerequisites_of_calc=state_ticket,
         )
         self._status_port = self.DeclareVectorOutputPort(
-            "status", BasicVector(2), self._packed_output("status"),
+            "status",
+            BasicVector(2),
+            self._packed_output("status"),
             prerequisites_of_calc=state_ticket,
         )
 
@@ -446,10 +450,12 @@ class QpObstacleController(ArmController):
         self._A_dense[self._row_box, :n] = np.eye(n)
         c = self._config
         self._P = sp.diags(
-            np.concatenate([
-                np.full(n, 2.0 * (c.posture_weight + c.regularization)),
-                np.full(m, 2.0 * c.slack_weight),
-            ]),
+            np.concatenate(
+                [
+                    np.full(n, 2.0 * (c.posture_weight + c.regularization)),
+                    np.full(m, 2.0 * c.slack_weight),
+                ]
+            ),
             format="csc",
         )
         self._l = np.zeros(self._rows)
@@ -466,9 +472,7 @@ class QpObstacleController(ArmController):
         self._R_rows, self._R_cols = rows, cols
         self._R_dense = np.zeros(relax_mask.shape)
         self._R_dense[:K, n:] = np.eye(K)
-        self._R_P = sp.diags(
-            np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc"
-        )
+        self._R_P = sp.diags(np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc")
         self._R_Px = self._R_P.data.copy()
         self._relax_solver = None
 
@@ -586,15 +590,18 @@ class QpObstacleController(ArmController):
         else:
             qdd, slack = qdd_relax, None
             self._warn(
-                "resolve", now,
+                "resolve",
+                now,
                 "the task QP failed again within the relaxed barriers: using the "
                 "least-violation acceleration, tracking given up for the step",
             )
         if relaxing:
             self._warn(
-                "relaxed", now,
+                "relaxed",
+                now,
                 "the obstacle barriers cannot all hold within the joint and torque "
-                "limits: relaxed by up to %.3g m/s^2 (BARRIERS_RELAXED)", float(t.max()),
+                "limits: relaxed by up to %.3g m/s^2 (BARRIERS_RELAXED)",
+                float(t.max()),
             )
             return ControllerStatus.BARRIERS_RELAXED, qdd, slack
         return ControllerStatus.OK, qdd, slack
@@ -728,9 +735,7 @@ class QpObstacleController(ArmController):
                 if slack is None:  # the task residual of the least-violation qdd
                     slack = A[self._row_task, :n] @ qdd - lo[self._row_task]
         if status == ControllerStatus.SOLVER_FAILED:
-            self._warn(
-                "failed", t, "OSQP failed (%s): damped stop", _osqp_status_name(osqp_status)
-            )
+            self._warn("failed", t, "OSQP failed (%s): damped stop", _osqp_status_name(osqp_status))
         if status == ControllerStatus.BARRIERS_RELAXED:
             torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
         elif status == ControllerStatus.OK:
@@ -747,7 +752,9 @@ class QpObstacleController(ArmController):
             if not self._overloaded:
                 _log.warning(
                     "%d obstacle pairs within the influence distance; only the %d closest "
-                    "have barrier rows", active.count, min(self._K, len(active.g)),
+                    "have barrier rows",
+                    active.count,
+                    min(self._K, len(active.g)),
                 )
             self._overloaded = True
         else:
@@ -755,8 +762,18 @@ class QpObstacleController(ArmController):
         x[s["torque"]] = torque
         x[s["status"]] = (status, active.count)
         self._record(
-            t, status, osqp_status, iterations, qdd, slack, torque,
-            J_c, lower, drift, g, g_dot,
+            t,
+            status,
+            osqp_status,
+            iterations,
+            qdd,
+            slack,
+            torque,
+            J_c,
+            lower,
+            drift,
+            g,
+            g_dot,
         )
 
     def _barrier_rows(self, x, t, v, active):
@@ -774,7 +791,8 @@ class QpObstacleController(ArmController):
         g_dot = -np.asarray(active.error_rate[:k], float)
         keys = (
             np.asarray(active.links[:k], float) * _KEY_STRIDE
-            + np.asarray(active.obstacle_ids[:k], float) + 1.0
+            + np.asarray(active.obstacle_ids[:k], float)
+            + 1.0
         )
         b = J_c @ v - g_dot
         prev_keys = x[s["memory_keys"]]
@@ -861,11 +879,30 @@ class QpObstacleController(ArmController):
         torque = np.where(np.isfinite(torque), torque, 0.0)
         return np.clip(torque, -self._effort, self._effort)
 
-    def _record(self, t, status, osqp_status, iterations, qdd, slack, torque,
-                J_c=None, lower=None, drift=None, g=None, g_dot=None):
+    def _record(
+        self,
+        t,
+        status,
+        osqp_status,
+        iterations,
+        qdd,
+        slack,
+        torque,
+        J_c=None,
+        lower=None,
+        drift=None,
+        g=None,
+        g_dot=None,
+    ):
         empty = _EMPTY
         self.last_step = QpStep(
-            float(t), int(status), osqp_status, iterations, qdd, slack, torque,
+            float(t),
+            int(status),
+            osqp_status,
+            iterations,
+            qdd,
+            slack,
+            torque,
             self._no_rows if J_c is None else J_c,
             empty if lower is None else lower,
             empty if drift is None else drift,
@@ -884,7 +921,10 @@ def _finite_inputs(state, reference, active) -> bool:
     # per array instead of an isfinite array and an all() each.
     add = np.add.reduce
     return math.isfinite(
-        add(state) + add(reference) + add(active.g) + add(active.error_rate)
+        add(state)
+        + add(reference)
+        + add(active.g)
+        + add(active.error_rate)
         + add(active.jacobian, axis=None)
     )
 
@@ -897,8 +937,16 @@ def _check_config(c: QpControllerConfig, n: int) -> None:
 
     for name in ("period", "slack_weight", "position_horizon", "velocity_horizon"):
         positive(name)
-    for name in ("task_kp", "task_kd", "posture_weight", "regularization", "barrier_k0",
-                 "barrier_k1", "influence_distance", "position_margin"):
+    for name in (
+        "task_kp",
+        "task_kd",
+        "posture_weight",
+        "regularization",
+        "barrier_k0",
+        "barrier_k1",
+        "influence_distance",
+        "position_margin",
+    ):
         value = getattr(c, name)
         if not (np.isfinite(value) and value >= 0):
             raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
