@@ -76,13 +76,8 @@ def plant_step(steps: int, repeats: int = 1) -> dict:
     median, p99 = _stats(samples)
     # The RTF from one AdvanceTo call, as the closed loops are run: the
     # per-step calls above add their Python overhead to every step.
-    best = 0.0
-    for _ in range(repeats):
-        begin = simulator.get_context().get_time()
-        wall = time.perf_counter()
-        simulator.AdvanceTo(begin + steps * dt)
-        best = max(best, steps * dt / (time.perf_counter() - wall))
-    return {"median_us": median, "p99_us": p99, "real_time_factor": best}
+    rtf = _best_rtf(simulator, steps * dt, repeats)
+    return {"median_us": median, "p99_us": p99, "real_time_factor": rtf}
 
 
 def python_floor_rtf(steps: int, repeats: int = 1) -> float:
@@ -109,13 +104,7 @@ def python_floor_rtf(steps: int, repeats: int = 1) -> float:
 
     simulator = _held_arm(IdleController)
     simulator.AdvanceTo(0.05)  # warm-up
-    best = 0.0
-    for _ in range(repeats):
-        begin = simulator.get_context().get_time()
-        wall = time.perf_counter()
-        simulator.AdvanceTo(begin + steps * 0.001)
-        best = max(best, steps * 0.001 / (time.perf_counter() - wall))
-    return best
+    return _best_rtf(simulator, steps * 0.001, repeats)
 
 
 def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
@@ -128,9 +117,18 @@ def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
     simulator = Simulator(built.diagram)
     built.set_initial_state(simulator.get_mutable_context())
     simulator.Initialize()
-    wall = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    return duration / (time.perf_counter() - wall)
+    return _best_rtf(simulator, duration)
+
+
+def _best_rtf(simulator, span: float, repeats: int = 1) -> float:
+    """The best real-time factor of ``repeats`` single AdvanceTo calls of ``span`` [s]."""
+    best = 0.0
+    for _ in range(repeats):
+        begin = simulator.get_context().get_time()
+        wall = time.perf_counter()
+        simulator.AdvanceTo(begin + span)
+        best = max(best, span / (time.perf_counter() - wall))
+    return best
 
 
 def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -> dict:

@@ -393,3 +393,19 @@ def test_numpy_forward_kinematics_refuses_bad_chains(change, message):
     arguments.update(change)
     with pytest.raises(InvalidInputError, match=message):
         SerialChainKinematics(**arguments)
+
+
+def test_state_selectors_pick_chain_order_from_the_instance_state(shipped_arm):
+    import dataclasses
+
+    _, _, arm = shipped_arm
+    state = np.arange(14.0)
+    q_take, v_take = arm.state_selectors()
+    assert isinstance(q_take, slice) and isinstance(v_take, slice)  # views per step
+    np.testing.assert_array_equal(state[q_take], state[arm.position_indices])
+    np.testing.assert_array_equal(state[v_take], state[7 + arm.velocity_indices])
+    order = np.array([2, 0, 1, 3, 4, 6, 5])
+    shuffled = dataclasses.replace(arm, position_indices=order, velocity_indices=order[::-1])
+    q_take, v_take = shuffled.state_selectors()
+    np.testing.assert_array_equal(state[q_take], order)
+    np.testing.assert_array_equal(state[v_take], 7 + order[::-1])

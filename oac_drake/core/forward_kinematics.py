@@ -55,6 +55,7 @@ class SerialChainKinematics:
             raise InvalidInputError(f"prismatic must hold {n} flags; got {prismatic.shape}")
         tip = as_array(tip, "tip position", (3,))
         self.num_joints = n
+        self._prismatic = bool(prismatic.any())
         # Re-express each M_i as M'_i = M_i A_i with A_i e_z = axis_i: the joint
         # then turns about (slides along) z', and the world axis is column 2 of
         # the pose, free. X_{F M}(q) A = A Z(q), with Z a rotation about (a
@@ -99,7 +100,8 @@ class SerialChainKinematics:
         coefficients = self._coefficients
         np.sin(q, out=coefficients[:-1, 0, 1])
         np.cos(q, out=coefficients[:-1, 0, 2])
-        coefficients[:-1, 0, 3] = q
+        if self._prismatic:  # the q coefficient multiplies zeros otherwise
+            coefficients[:-1, 0, 3] = q
         poses = np.matmul(coefficients, self._terms).reshape(-1, 4, 4)
         for stride in self._strides:
             # numpy sees the overlap of out with the inputs and buffers it.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from oac_drake.errors import InvalidInputError
@@ -29,6 +31,19 @@ def as_array(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
             f"{name} must be finite; entry {tuple(int(i) for i in bad)} is {array[tuple(bad)]}"
         )
     return array
+
+
+def all_finite(*arrays: np.ndarray) -> bool:
+    """True if no entry of the arrays is NaN or infinite (for the per-step path).
+
+    One reduction per array: a sum is finite exactly when every term is, but
+    for a sum of finite values beyond ~1e308, which no state or reference here
+    reaches and which is treated as non-finite too.
+    """
+    total = 0.0
+    for array in arrays:
+        total += np.add.reduce(array, axis=None)
+    return math.isfinite(total)
 
 
 def as_positive(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:

@@ -91,6 +91,20 @@ class ArmKinematics:
         self.plant.SetPositions(context, self.model_instance, q)
         return self.chain_points(context)
 
+    def state_selectors(self) -> tuple[slice | np.ndarray, slice | np.ndarray]:
+        """Selectors of q and v, in chain order, from the instance's [q; v] state.
+
+        Plain slices (which give views) when the instance's order is the chain
+        order, as it is for the shipped arm; index arrays otherwise.
+        """
+        n = self.num_joints
+        chain = np.arange(n)
+        if np.array_equal(self.position_indices, chain) and np.array_equal(
+            self.velocity_indices, chain
+        ):
+            return slice(0, n), slice(n, 2 * n)
+        return self.position_indices, n + self.velocity_indices
+
     def lower_position_limits(self) -> np.ndarray:
         """Joint position lower limits in chain order."""
         return np.array([j.position_lower_limits()[0] for j in self.joints])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -14,6 +13,7 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.core.adaptive_law import AdaptiveGains, GainTable, adaptive_forces_of_signals
 from oac_drake.core.jacobians import cross
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
+from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
@@ -202,12 +202,7 @@ class AdaptiveConfigurationController(ArmController):
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
-        # Per step, plain slices (views) where the port order is the chain order.
-        in_order = np.array_equal(arm.position_indices, np.arange(n)) and np.array_equal(
-            arm.velocity_indices, np.arange(n)
-        )
-        self._q_take = slice(0, n) if in_order else self._q_index
-        self._v_take = slice(n, 2 * n) if in_order else self._v_index
+        self._q_take, self._v_take = arm.state_selectors()  # per step
         # The posture joints' [angles; rates] in one gather from the state.
         self._posture_state = np.concatenate(
             [self._q_index[self._posture], self._v_index[self._posture]]
@@ -325,8 +320,7 @@ class AdaptiveConfigurationController(ArmController):
         q, v = state[self._q_take], state[self._v_take]  # chain order
         status = x[s["status"]]
         latched = int(status[0]) in _LATCHED  # int(): numpy == IntEnum costs microseconds
-        # A sum is finite only if every entry is (overflow aside): one call each.
-        finite = math.isfinite(np.add.reduce(state) + np.add.reduce(reference))
+        finite = all_finite(state, reference)
         if not latched and not finite:
             _log.error("non-finite input at the adaptive controller: holding the arm")
             self._latch(x, q, ControllerStatus.FAULT)

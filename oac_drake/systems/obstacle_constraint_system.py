@@ -106,12 +106,7 @@ class ObstacleConstraintSystem(LeafSystem):
         self._prune = (
             None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
         )
-        # Plain slices (views) per step where the port order is the chain order.
-        in_order = np.array_equal(arm.position_indices, np.arange(n)) and np.array_equal(
-            arm.velocity_indices, np.arange(n)
-        )
-        self._q_index = slice(0, n) if in_order else arm.position_indices
-        self._v_index = slice(n, 2 * n) if in_order else n + arm.velocity_indices
+        self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._column_order = (
             None if np.array_equal(arm.velocity_indices, np.arange(n)) else arm.velocity_indices

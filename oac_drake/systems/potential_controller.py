@@ -18,6 +18,7 @@ from oac_drake.core.potential import (
     joint_velocity_bounds,
     potential_velocity,
 )
+from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
@@ -185,7 +186,7 @@ class PotentialFieldController(ArmController):
         if self._reference is not None and self._reference.shape != (n,):
             raise InvalidInputError(f"posture_reference must have {n} values")
         self._q_index = arm.position_indices
-        self._v_index = n + arm.velocity_indices
+        self._q_take, self._v_take = arm.state_selectors()  # per step
         identity = np.array_equal(arm.velocity_indices, np.arange(n))
         self._chain_columns = None if identity else arm.velocity_indices
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
@@ -250,13 +251,7 @@ class PotentialFieldController(ArmController):
     def _advance(self, x, state, reference, active, chain=None):
         m, s = self._m, self._slices
         status = x[s["status"]]
-        finite = (
-            np.isfinite(state).all()
-            and np.isfinite(reference).all()
-            and np.isfinite(active.jacobian).all()
-            and np.isfinite(active.g).all()
-            and np.isfinite(active.error_rate).all()
-        )
+        finite = all_finite(state, reference, active.jacobian, active.g, active.error_rate)
         if int(status[0]) != ControllerStatus.FAULT and not finite:
             _log.error("non-finite input at the potential-field controller: zero velocity")
             status[0] = ControllerStatus.FAULT
@@ -266,7 +261,7 @@ class PotentialFieldController(ArmController):
             self.last_step = None
             return
 
-        q, v = state[self._q_index], state[self._v_index]
+        q, v = state[self._q_take], state[self._v_take]
         if chain is None:
             chain = self._arm.forward.chain_points(q)
         points, axes = chain

@@ -14,6 +14,7 @@ import scipy.sparse as sp
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector
 
+from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
@@ -326,7 +327,7 @@ class QpObstacleController(ArmController):
         iv = self._plant_v
         self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
         self._q_index = arm.position_indices
-        self._v_index = n + arm.velocity_indices
+        self._q_take, self._v_take = arm.state_selectors()  # per step
         self._actuation_index = arm.actuation_indices()
         identity = np.array_equal(arm.velocity_indices, np.arange(n))
         self._chain_columns = None if identity else arm.velocity_indices
@@ -645,7 +646,7 @@ class QpObstacleController(ArmController):
     def _advance(self, x, t, state, reference, active):
         n, s = self._n, self._slices
         state = np.asarray(state, float)
-        q, v = state[self._q_index], state[self._v_index]
+        q, v = state[self._q_take], state[self._v_take]
         # int(): comparing a numpy float with an IntEnum costs microseconds.
         latched = int(x[s["status"]][0]) == ControllerStatus.FAULT
         if not latched and not _finite_inputs(state, reference, active):
@@ -736,18 +737,16 @@ class QpObstacleController(ArmController):
                     slack = A[self._row_task, :n] @ qdd - lo[self._row_task]
         if status == ControllerStatus.SOLVER_FAILED:
             self._warn("failed", t, "OSQP failed (%s): damped stop", _osqp_status_name(osqp_status))
-        if status == ControllerStatus.BARRIERS_RELAXED:
-            torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
-        elif status == ControllerStatus.OK:
-            torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
-            if math.sqrt(slack @ slack) > c.relaxed_tolerance:
-                status = ControllerStatus.RELAXED
-                self._relaxed += 1
-            if active.overloaded or active.count > self._K:
-                status = ControllerStatus.OVERLOADED
-        else:
             qdd, slack = np.zeros(n), np.zeros(m)
             torque = self._damped_stop(q, v, positions_set=True)
+        else:  # OK, or BARRIERS_RELAXED by the fallback
+            torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
+            if status == ControllerStatus.OK:
+                if math.sqrt(slack @ slack) > c.relaxed_tolerance:
+                    status = ControllerStatus.RELAXED
+                    self._relaxed += 1
+                if active.overloaded or active.count > self._K:
+                    status = ControllerStatus.OVERLOADED
         if active.overloaded or active.count > self._K:
             if not self._overloaded:
                 _log.warning(
@@ -917,16 +916,7 @@ def _osqp_status_name(value: int) -> str:
 
 
 def _finite_inputs(state, reference, active) -> bool:
-    # A sum is finite only if every term is (overflow aside): one reduction
-    # per array instead of an isfinite array and an all() each.
-    add = np.add.reduce
-    return math.isfinite(
-        add(state)
-        + add(reference)
-        + add(active.g)
-        + add(active.error_rate)
-        + add(active.jacobian, axis=None)
-    )
+    return all_finite(state, reference, active.g, active.error_rate, active.jacobian)
 
 
 def _check_config(c: QpControllerConfig, n: int) -> None:
