@@ -120,6 +120,19 @@ def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
     return _best_rtf(simulator, duration)
 
 
+def python_systems(controller: str) -> list[str]:
+    """Names of the Python LeafSystems in the lean ``elbow_sphere`` loop of ``controller``."""
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.scenarios.scenario import load_scenario
+
+    built = build_scenario_diagram(load_scenario("elbow_sphere"), controller, monitors=False)
+    return [
+        system.get_name()
+        for system in built.diagram.GetSystems()
+        if not type(system).__module__.startswith("pydrake")
+    ]
+
+
 def _best_rtf(simulator, span: float, repeats: int = 1) -> float:
     """The best real-time factor of ``repeats`` single AdvanceTo calls of ``span`` [s]."""
     best = 0.0
@@ -338,6 +351,22 @@ def run_bench(quick: bool = False) -> str:
         "(10× would be linear). Peak memory of evaluating 10,000 obstacles (Python "
         f"allocations, tracemalloc): {memory:.1f} MB.",
     ]
+    # What the loop-RTF target leaves a controller, in the same run's terms.
+    plant_wall = 1e3 / plant["real_time_factor"]  # µs of wall time per 1 ms step
+    budget = 1e3 / (0.7 * plant["real_time_factor"]) - plant_wall
+    lines += [
+        "",
+        f"Budget of a control step under the loop target: at 0.7 × the plant-alone RTF a "
+        f"1 ms step may take {plant_wall + budget:.1f} µs of wall time, of which the plant "
+        f"takes {plant_wall:.1f} µs: {budget:.1f} µs are left for every other system of the "
+        f"loop. The idle Python LeafSystem alone adds {1e3 / floor - plant_wall:.1f} µs.",
+    ]
+    if "adaptive" in loops:
+        names = python_systems("adaptive")
+        lines[-1] += (
+            f" The `adaptive` loop has {len(names)} Python LeafSystems ({', '.join(names)}); "
+            "each one's callbacks cross from Drake's C++ into Python every step."
+        )
     lines += _targets(loops, plant, static, growth)
     return "\n".join(lines) + "\n"
 

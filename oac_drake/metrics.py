@@ -24,7 +24,23 @@ METRIC_KEYS = (
     "torque_effort_N2m2s",
     "controller_step_us_median",
     "controller_step_us_p99",
+    "controller_step_us_max",
+    "steps_over_period",
     "real_time_factor",
+)
+
+#: Keys whose values are wall-clock measurements: they differ from run to run
+#: (and machine to machine); every other key is a deterministic result.
+TIMING_KEYS = frozenset(
+    {
+        "controller_step_us_median",
+        "controller_step_us_p99",
+        "controller_step_us_max",
+        "steps_over_period",
+        "real_time_factor",
+        "solver_us_median",
+        "solver_us_p99",
+    }
 )
 
 
@@ -76,9 +92,19 @@ def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> 
 
 
 def summarize(
-    series: TimeSeries, status: str, step_us: np.ndarray, real_time_factor: float
+    series: TimeSeries,
+    status: str,
+    step_us: np.ndarray,
+    real_time_factor: float,
+    period: float | None = None,
 ) -> dict:
-    """The metrics dictionary (keys :data:`METRIC_KEYS`)."""
+    """The metrics dictionary (keys :data:`METRIC_KEYS`).
+
+    ``step_us`` holds the wall-clock duration of every control step [µs] and
+    ``period`` the control period [s]: ``steps_over_period`` counts the steps
+    that took longer than one period, the deadlines a controller running at
+    that rate on this machine would have missed (None without a period).
+    """
     dt = np.diff(series.times, prepend=series.times[0])
     finite_soi = series.soi_clearance[np.isfinite(series.soi_clearance)]
     penetration = float(max(0.0, -finite_soi.min())) if finite_soi.size else 0.0
@@ -96,5 +122,11 @@ def summarize(
         "torque_effort_N2m2s": float(np.sum(np.sum(series.torques**2, axis=1) * dt)),
         "controller_step_us_median": float(np.median(step_us)) if step_us.size else None,
         "controller_step_us_p99": float(np.percentile(step_us, 99)) if step_us.size else None,
+        "controller_step_us_max": float(step_us.max()) if step_us.size else None,
+        "steps_over_period": (
+            int(np.count_nonzero(step_us > 1e6 * period))
+            if step_us.size and period is not None
+            else None
+        ),
         "real_time_factor": float(real_time_factor),
     }

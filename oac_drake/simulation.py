@@ -69,7 +69,13 @@ def run_scenario(
         built.arm, logs, built.obstacle_source.obstacles_at, built.controller.redundancy
     )
     codes = logs["status"][1][0].astype(int)
-    metrics = summarize(series, _status_word(codes), built.controller.step_times_us(), end / wall)
+    metrics = summarize(
+        series,
+        _status_word(codes),
+        built.controller.step_times_us(),
+        end / wall,
+        scenario.control_period,
+    )
     metrics.update(_controller_report(built.controller, codes))
     metrics["scenario"] = scenario.name
     metrics["controller"] = controller

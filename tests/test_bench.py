@@ -2,6 +2,7 @@
 
 import re
 
+from oac_drake.bench import python_systems
 from oac_drake.cli import main
 
 
@@ -25,7 +26,26 @@ def test_quick_bench_structure(tmp_path, capsys):
         median = row.split("|")[2].strip()
         assert re.fullmatch(r"\d+(\.\d+)?", median), row
     assert "Peak memory" in report
+    # The loop target's budget is worked out from this run's plant RTF.
+    budget = re.search(
+        r"may take (\d+\.\d) µs of wall time, of which the plant takes (\d+\.\d) µs: "
+        r"(-?\d+\.\d) µs are left",
+        report,
+    )
+    assert budget, report
+    total, plant, left = map(float, budget.groups())
+    plant_rtf = float(report.split("| plant alone, one 1 ms step |")[1].split("|")[4])
+    assert abs(plant - 1e3 / plant_rtf) < 0.1 + 0.01 * plant
+    assert abs(total - plant / 0.7) < 0.1 + 0.01 * total and abs(total - plant - left) <= 0.15
+    listed = re.search(r"The `adaptive` loop has (\d+) Python LeafSystems \(([^)]*)\)", report)
+    assert listed and int(listed.group(1)) == len(listed.group(2).split(", "))
     assert "loop alone" in report and "measured run" in report
     targets = [line for line in rest.splitlines() if line.startswith("| ")][1:]
     assert len(targets) == 5  # the quick run has no diffik, so no ratio to it
     assert all(line.rstrip(" |").endswith(("| met", "NOT met")) for line in targets), targets
+
+
+def test_python_systems_lists_ours_not_drakes():
+    names = python_systems("adaptive")
+    assert {"controller", "obstacle_constraints", "ee_trajectory"} <= set(names)
+    assert "plant" not in names and "scene_graph" not in names

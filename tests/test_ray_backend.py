@@ -4,17 +4,12 @@ import pytest
 
 from oac_drake.analysis.compare import RunSpec, run_many
 from oac_drake.analysis.sweep import sweep
+from oac_drake.metrics import TIMING_KEYS
 
 ray = pytest.importorskip("ray", reason="Ray is the optional extra oac-drake[ray]")
 
 # Timing figures differ from run to run; everything else must match exactly.
-TIMING = {
-    "controller_step_us_median",
-    "controller_step_us_p99",
-    "real_time_factor",
-    "solver_us_median",
-    "solver_us_p99",
-}
+TIMING = TIMING_KEYS
 
 
 def _comparable(rows):

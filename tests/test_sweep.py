@@ -5,7 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from oac_drake.analysis.sweep import FAULTS, random_scenario, summarize_sweep, sweep
+from oac_drake.analysis.sweep import (
+    FAULTS,
+    random_scenario,
+    summarize_sweep,
+    summary_markdown,
+    sweep,
+)
 from oac_drake.errors import InvalidInputError
 
 
@@ -99,6 +105,8 @@ def test_summary_counts_crashes_and_overloads():
             "max_active_constraints": 2,
             "max_soi_penetration_m": 0.001,
             "ee_rms_error_m": 0.002,
+            "controller_step_us_max": 800.0,
+            "steps_over_period": 0,
         },
         {
             "controller": "a",
@@ -108,6 +116,8 @@ def test_summary_counts_crashes_and_overloads():
             "max_active_constraints": 6,
             "max_soi_penetration_m": 0.03,
             "ee_rms_error_m": 0.1,
+            "controller_step_us_max": 6500.0,
+            "steps_over_period": 40,
         },
         {"controller": "a", "fault": "none", "status": "error", "error": "boom"},
     ]
@@ -115,6 +125,9 @@ def test_summary_counts_crashes_and_overloads():
     assert none["crashes"] == 1 and none["aborts"] == 1
     assert none["runs_with_collision"] == 1 and none["collisions_when_c_le_r"] == 0
     assert none["trials_c_gt_r"] == 1
+    # Timing over the runs that ran: the worst step, and all overruns added up.
+    assert none["worst_step_us"] == 6500.0 and none["steps_over_period"] == 40
+    assert "| 6.5 | 40 |" in summary_markdown([none])
 
 
 def test_unknown_fault_is_refused(tmp_path):

@@ -22,6 +22,8 @@ COLUMNS = (
     ("kinetic_energy_integral_J_s", "KE integral [J s]", None, "{:.3f}", "min"),
     ("controller_step_us_median", "step median [µs]", None, "{:.0f}", "min"),
     ("controller_step_us_p99", "step p99 [µs]", None, "{:.0f}", "min"),
+    ("controller_step_us_max", "step max [µs]", None, "{:.0f}", "min"),
+    ("steps_over_period", "steps > period", None, "{}", "min"),
     ("real_time_factor", "RTF", None, "{:.2f}", "max"),
 )
 

@@ -278,6 +278,12 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                         (r.get("steps_barriers_relaxed") or 0) > 0 for r in ran
                     ),
                     "faults_latched": sum(r["status"] == "fault" for r in ran),
+                    # Wall-clock, so machine-dependent: the worst single step,
+                    # and the steps of all runs that overran the control period.
+                    "worst_step_us": max(
+                        (r.get("controller_step_us_max") or 0.0 for r in ran), default=None
+                    ),
+                    "steps_over_period": sum(r.get("steps_over_period") or 0 for r in ran),
                     "crashes": sum(_is_crash(r) for r in group),
                 }
             )
@@ -299,6 +305,8 @@ def summary_markdown(summary: list[dict]) -> str:
         "aborts",
         "solver fails",
         "barriers relaxed",
+        "worst step [ms]",
+        "steps > period",
         "crashes",
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -324,6 +332,8 @@ def summary_markdown(summary: list[dict]) -> str:
                     str(s["aborts"]),
                     str(s["solver_failures"]),
                     str(s.get("barriers_relaxed", 0)),
+                    "-" if s.get("worst_step_us") is None else f"{s['worst_step_us'] / 1e3:.1f}",
+                    str(s.get("steps_over_period", 0)),
                     str(s["crashes"]),
                 ]
             )
