@@ -397,3 +397,26 @@ def test_crowded_deepest_pairs_give_way_least():
     assert metrics["status"] == "barriers_relaxed"
     assert metrics["steps_barriers_relaxed"] > 100
     assert metrics["collisions"] == 0 and metrics["min_clearance_m"] > 0.0
+
+
+def test_two_contexts_keep_their_own_posture_reference(arm):
+    """The posture reference is per context: initializing a second context of the
+    same controller at another configuration does not move the first one's."""
+    q_a, q_b = Q_HOME, Q_HOME + np.array([0.3, -0.2, 0.4, 0.3, -0.3, 0.2, 0.5])
+    v = np.zeros(7)
+    reference = hold_reference(arm, q_a)
+
+    alone = Harness(arm)
+    alone.step(0.0, q_a, v, reference, ActiveConstraints.none(7))
+    alone.step(0.001, q_a, v, reference, ActiveConstraints.none(7))
+    expected = alone.outputs()[0].copy()
+
+    first = Harness(arm)
+    second = Harness(arm)
+    second.controller = first.controller  # the same system, a context of its own
+    second.context = first.controller.CreateDefaultContext()
+    first.step(0.0, q_a, v, reference, ActiveConstraints.none(7))
+    second.step(0.0, q_b, v, hold_reference(arm, q_b), ActiveConstraints.none(7))
+    first.step(0.001, q_a, v, reference, ActiveConstraints.none(7))
+    # Equal up to OSQP's tolerance (the solver's warm start is shared).
+    np.testing.assert_allclose(first.outputs()[0], expected, atol=1e-3)

@@ -88,8 +88,10 @@ class SerialChainKinematics:
         tip_term[0, 0] = np.eye(4).ravel()
         tip_term[0, 0, 3:12:4] = align[-1, :3, :3].T @ tip
         self._terms = np.concatenate((terms.reshape(n, 4, 16), tip_term))
-        # Reused by every call (one thread at a time): (1, sin q, cos q, q) per joint.
+        # (1, sin q, cos q, q) per joint; each call fills a copy, so that
+        # calls from several threads or contexts never share scratch.
         self._coefficients = np.ones((n + 1, 1, 4))
+        self._coefficients.setflags(write=False)
         # Steps of the prefix product (Hillis-Steele): log2(n + 1) batched matmuls.
         self._strides = tuple(1 << s for s in range(int(np.ceil(np.log2(n + 1)))))
 
@@ -97,7 +99,7 @@ class SerialChainKinematics:
         """(n + 1, 4, 4) world poses of the joint frames M'_i at joint values q
         (chain order), each with its z axis along the joint axis, then the
         tip's frame (the last joint frame moved to the tip)."""
-        coefficients = self._coefficients
+        coefficients = self._coefficients.copy()
         np.sin(q, out=coefficients[:-1, 0, 1])
         np.cos(q, out=coefficients[:-1, 0, 2])
         if self._prismatic:  # the q coefficient multiplies zeros otherwise

@@ -41,14 +41,22 @@ class ArmController(LeafSystem):
         )
         self._chain_port = self.DeclareAbstractInputPort("chain_kinematics", Value[object](None))
 
-    def _declare_packed_state(self, sizes: dict[str, int]) -> None:
-        """One discrete state vector; ``self._slices[name]`` locates each part."""
+    def _declare_packed_state(
+        self, sizes: dict[str, int], defaults: dict[str, float] | None = None
+    ) -> None:
+        """One discrete state vector; ``self._slices[name]`` locates each part.
+
+        Parts start at zero in a default context, or at ``defaults[name]``.
+        """
         offset, self._slices = 0, {}
         for name, size in sizes.items():
             self._slices[name] = slice(offset, offset + size)
             offset += size
         self._state_size = offset
-        self._state_index = self.DeclareDiscreteState(offset)
+        model = np.zeros(offset)
+        for name, value in (defaults or {}).items():
+            model[self._slices[name]] = value
+        self._state_index = self.DeclareDiscreteState(model)
 
     def _mutable_packed_state(self, discrete_state) -> np.ndarray:
         """The packed state being updated, as a writable view.

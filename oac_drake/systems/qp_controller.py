@@ -368,11 +368,6 @@ class QpObstacleController(ArmController):
         self._solve_ns: list[int] = []
         self._relaxed = 0
         self.last_step: QpStep | None = None
-        self._q_ref = (
-            None
-            if config.posture_reference is None
-            else np.asarray(config.posture_reference, float)
-        )
 
         # Discrete state (one vector, chain order).
         K = self._K
@@ -380,12 +375,14 @@ class QpObstacleController(ArmController):
             "torque": n,
             "status": 2,
             "hold_q": n,
+            "posture_ref": n,
             "memory_time": 1,
             "memory_keys": K,
             "memory_jacobian": K * n,
             "memory_b": K,
         }
-        self._declare_packed_state(sizes)
+        # NaN posture reference: not set yet (the first step sets it to q).
+        self._declare_packed_state(sizes, defaults={"posture_ref": np.nan})
 
         self._declare_inputs(n, m)
         state_ticket = self._declare_events(self._dt)
@@ -612,11 +609,7 @@ class QpObstacleController(ArmController):
         x = np.zeros(self._state_size)
         state = self._state_port.Eval(context)
         q = state[self._q_index]
-        self._q_ref = (
-            np.where(np.isfinite(q), q, 0.0)
-            if self._config.posture_reference is None
-            else np.asarray(self._config.posture_reference, float)
-        )
+        x[self._slices["posture_ref"]] = self._posture_start(q)
         x[self._slices["hold_q"]] = np.where(np.isfinite(q), q, 0.0)
         x[self._slices["memory_time"]] = -np.inf
         self._solver = self._relax_solver = None
@@ -631,6 +624,11 @@ class QpObstacleController(ArmController):
         self._solve_ns.clear()
         self._step_times_ns.clear()
         self._relaxed = 0
+
+    def _posture_start(self, q):
+        """The posture reference a run starts from: the configured one, or q."""
+        reference = self._config.posture_reference
+        return np.where(np.isfinite(q), q, 0.0) if reference is None else reference
 
     def _inputs(self, context):
         active = self._active_constraints(context)
@@ -662,8 +660,9 @@ class QpObstacleController(ArmController):
             self._record(t, ControllerStatus.FAULT, 0, 0, np.zeros(n), np.zeros(3), torque)
             return
         x[s["hold_q"]] = q
-        if self._q_ref is None:
-            self._q_ref = q.copy()
+        q_ref = x[s["posture_ref"]]
+        if q_ref[0] != q_ref[0]:  # NaN: no initialization event ran
+            q_ref[:] = self._posture_start(q)
 
         plant, ctx = self._plant, self._context
         plant.SetPositionsAndVelocities(ctx, self._instance, state)
@@ -687,7 +686,7 @@ class QpObstacleController(ArmController):
         a_task = ddXd + c.task_kd * (dXd - J_e @ v) + c.task_kp * (Xd - X)
 
         # Cost: P is constant; only the posture's linear term changes.
-        a_post = self._post_kp * (self._q_ref - q) - self._post_kd * v
+        a_post = self._post_kp * (q_ref - q) - self._post_kd * v
         self._q_cost[:n] = -2.0 * c.posture_weight * a_post
 
         A, lo, hi = self._A_dense, self._l, self._u
