@@ -264,6 +264,14 @@ class QpObstacleController(ArmController):
     (about the last finite configuration). The controller never raises in a
     step and never outputs NaN.
 
+    Contexts. What the control law depends on (the posture reference, the
+    barrier rows' finite-difference memory, the hold configuration) is
+    discrete state, so each context has its own. The OSQP problems and their
+    warm start, and the diagnostics (``last_step``, ``relaxed_steps``, the
+    solve and step times), belong to the system: with two contexts stepped in
+    turn, each solve starts from the other's last iterate (same solutions,
+    to OSQP's tolerance; other iteration counts) and the diagnostics mix.
+
     Status priority: FAULT, SOLVER_FAILED, BARRIERS_RELAXED, OVERLOADED,
     RELAXED, OK; the second entry of ``status`` is the number of pairs the
     constraint system reported.
