@@ -363,9 +363,13 @@ def run_bench(quick: bool = False) -> str:
     ]
     if "adaptive" in loops:
         names = python_systems("adaptive")
+        loop_wall = 1e3 / loops["adaptive"]["lean_real_time_factor"]
+        step = loops["adaptive"]["median_us"]
         lines[-1] += (
-            f" The `adaptive` loop has {len(names)} Python LeafSystems ({', '.join(names)}); "
-            "each one's callbacks cross from Drake's C++ into Python every step."
+            f" The `adaptive` loop alone takes {loop_wall:.1f} µs per step: its controller "
+            f"step {step:.1f} µs, the plant {plant_wall:.1f} µs, and "
+            f"{loop_wall - step - plant_wall:.1f} µs for the rest of its {len(names)} Python "
+            f"LeafSystems ({', '.join(names)}) and Drake's calls into them."
         )
     lines += _targets(loops, plant, static, growth)
     return "\n".join(lines) + "\n"

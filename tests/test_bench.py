@@ -37,8 +37,16 @@ def test_quick_bench_structure(tmp_path, capsys):
     plant_rtf = float(report.split("| plant alone, one 1 ms step |")[1].split("|")[4])
     assert abs(plant - 1e3 / plant_rtf) < 0.1 + 0.01 * plant
     assert abs(total - plant / 0.7) < 0.1 + 0.01 * total and abs(total - plant - left) <= 0.15
-    listed = re.search(r"The `adaptive` loop has (\d+) Python LeafSystems \(([^)]*)\)", report)
-    assert listed and int(listed.group(1)) == len(listed.group(2).split(", "))
+    loop = re.search(
+        r"The `adaptive` loop alone takes (\d+\.\d) µs per step: its controller step "
+        r"(\d+\.\d) µs, the plant (\d+\.\d) µs, and (-?\d+\.\d) µs for the rest of its "
+        r"(\d+) Python LeafSystems \(([^)]*)\)",
+        report,
+    )
+    assert loop, report
+    whole, step, plant_part, others = map(float, loop.groups()[:4])
+    assert abs(whole - step - plant_part - others) <= 0.15
+    assert int(loop.group(5)) == len(loop.group(6).split(", "))
     assert "loop alone" in report and "measured run" in report
     targets = [line for line in rest.splitlines() if line.startswith("| ")][1:]
     assert len(targets) == 5  # the quick run has no diffik, so no ratio to it
