@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydrake.common.value import Value
 
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
@@ -153,3 +154,41 @@ def test_drawn_poses_follow_the_obstacles(velocity):
         np.testing.assert_allclose(
             poses.value(geometry._frames[0]).translation(), [0.1, 0.2, 0.3 + shift]
         )
+
+
+@pytest.mark.parametrize(
+    ("spec", "per_step"),
+    [
+        (ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2), False),
+        (ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2, velocity=(0.1, 0, 0)), True),
+        (ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2, appear_time=0.05), True),
+    ],
+)
+def test_unchanging_obstacles_are_computed_once_per_run(spec, per_step):
+    """Obstacles that neither move nor come and go cost no callback per step;
+    any other set is computed anew at every step that asks for it."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ZeroOrderHold
+
+    class CountingSource(ObstacleSource):
+        calls = 0
+
+        def _calc_obstacles(self, context, output):
+            CountingSource.calls += 1
+            super()._calc_obstacles(context, output)
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(CountingSource([spec]))
+    # A 1 ms sampler pulls the obstacles each step, as a controller would.
+    sampler = builder.AddSystem(ZeroOrderHold(0.001, Value[object](source._initial)))
+    builder.Connect(source.get_obstacles_output_port(), sampler.get_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.1)
+    if per_step:
+        assert CountingSource.calls >= 100
+    else:
+        assert CountingSource.calls == 1
+    held = sampler.get_output_port().Eval(sampler.GetMyContextFromRoot(simulator.get_context()))
+    # The hold shows the sample of the last step begun, at t = 0.099.
+    np.testing.assert_allclose(held.centers, source.obstacles_at(0.099).centers, atol=1e-12)

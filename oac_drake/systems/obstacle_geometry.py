@@ -56,8 +56,13 @@ class ObstacleGeometry(LeafSystem):
             "obstacles", Value[object](ObstacleSet.empty())
         )
         self._drawn = (None, None)  # (obstacle set, pose vector) of the last calc
+        # The poses depend on the obstacles alone: with a source whose
+        # obstacles never change, they are drawn once, not once per step.
         self._pose_port = self.DeclareAbstractOutputPort(
-            "geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc
+            "geometry_pose",
+            lambda: AbstractValue.Make(FramePoseVector()),
+            self._calc,
+            prerequisites_of_calc={self.input_port_ticket(self._obstacles_port.get_index())},
         )
 
     @property

@@ -91,17 +91,20 @@ class ObstacleSource(LeafSystem):
         self._initial = ObstacleSet(
             self._centers, self._velocities, self._soi, self._physical, self._ids
         )
+        # Obstacles that neither move nor come and go are one value for the
+        # whole run: computed once, not once per step.
+        changes = {self.nothing_ticket() if self._always and self._static else self.time_ticket()}
         self._obstacles_port = self.DeclareAbstractOutputPort(
             "obstacles",
             lambda: Value[object](self._initial),
             self._calc_obstacles,
-            prerequisites_of_calc={self.time_ticket()},
+            prerequisites_of_calc=changes,
         )
         self._centers_port = self.DeclareVectorOutputPort(
             "centers",
             BasicVector(3 * k),
             self._calc_centers,
-            prerequisites_of_calc={self.time_ticket()},
+            prerequisites_of_calc=changes,
         )
 
     @property
