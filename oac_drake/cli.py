@@ -21,6 +21,7 @@ SUMMARY_KEYS = (
     ("ee_final_error_m", "ee final [mm]", "{:.2f}", 1e3),
     ("max_active_constraints", "max c", "{}"),
     ("controller_step_us_median", "step [us]", "{:.0f}"),
+    ("steps_over_period", "late steps", "{}"),
     ("real_time_factor", "RTF", "{:.2f}"),
 )
 

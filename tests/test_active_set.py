@@ -176,3 +176,9 @@ def test_check_policy():
     assert "bogus" in message
     assert "abort" in message and "closest" in message
     assert isinstance(info.value, ValueError)
+
+
+def test_a_misspelt_policy_is_refused_not_taken_for_closest():
+    g = np.array([[-0.1, -0.2]])
+    with pytest.raises(InvalidInputError, match="'Abort'"):
+        select_active(g, np.zeros((1, 2)), np.ones(1), 1, "Abort")

@@ -278,3 +278,16 @@ def test_constraint_pairs_keep_their_slot_and_integrals(arm):
     assert not before[0].any()
     np.testing.assert_allclose(integrals()[0], learned_a, rtol=1e-12)
     assert np.abs(integrals()[1] - before[1]).sum() > 0
+
+
+def test_adaptive_forces_refuses_arrays_that_would_broadcast():
+    table = AdaptiveGains().as_rows(3)
+    with pytest.raises(InvalidInputError, match="integrals"):
+        adaptive_forces(np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros(6), table)
+    with pytest.raises(InvalidInputError, match="table"):
+        adaptive_forces(np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros((3, 6)), table[:1])
+
+
+def test_a_ragged_gain_is_refused_with_our_error():
+    with pytest.raises(InvalidInputError, match="d0"):
+        AdaptiveGains(d0=(1.0, (2.0, 3.0)))

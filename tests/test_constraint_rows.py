@@ -272,3 +272,72 @@ def test_cross_equals_numpy_cross(shapes):
     rng = np.random.default_rng(11)
     a, b = rng.normal(size=shapes[0]), rng.normal(size=shapes[1])
     np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+
+
+def _prismatic_chain(seed):
+    """A 7-joint chain with tilted axes, offset frames and three prismatic
+    joints, each right after a link (so it slides that link's far end)."""
+    from oac_drake.core.forward_kinematics import SerialChainKinematics
+    from oac_drake.core.rotations import rotation_matrix
+
+    rng = np.random.default_rng(seed)
+    fixed = np.tile(np.eye(4), (7, 1, 1))
+    for i in range(7):
+        fixed[i, :3, :3] = rotation_matrix(rng.normal(scale=0.6, size=3))
+        fixed[i, :3, 3] = rng.uniform(-0.1, 0.1, 3) + [0.0, 0.0, 0.25]
+    axes = rng.normal(size=(7, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    prismatic = np.array([False, True, False, True, False, False, True])
+    return SerialChainKinematics(fixed, axes, prismatic, [0.0, 0.0, 0.1]), prismatic
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rows_match_finite_differences_when_a_prismatic_joint_slides_a_link_end(seed):
+    """With joint i+1 prismatic, link i's far end moves with q_{i+1}: J_c and
+    dE_c/dt must carry that column (they are derivatives of E_c all the same)."""
+    kinematics, prismatic = _prismatic_chain(seed)
+    rng = np.random.default_rng(10 + seed)
+    q, theta_dot = rng.uniform(-0.8, 0.8, 7), rng.normal(size=7)
+    X, axes = (a.copy() for a in kinematics.chain_points(q))
+    radius, rows_checked = 0.5, 0
+    for link in (0, 2, 5):  # each followed by a prismatic joint
+        middle = X[link] + 0.4 * (X[link + 1] - X[link])
+        offset = np.cross(X[link + 1] - X[link], rng.normal(size=3))
+        center = middle + 0.2 * offset / np.linalg.norm(offset)
+        velocity = rng.normal(scale=0.3, size=3)
+        obstacles = ObstacleSet(center[None], velocities=velocity[None], soi_radii=radius)
+        active = evaluate_constraints(X, axes, theta_dot, obstacles, 7, "closest", prismatic).active
+        row = list(active.links).index(link)
+
+        def error(q_, t=0.0, center=center, velocity=velocity, link=link):
+            points, _ = kinematics.chain_points(q_)
+            d = critical_points(points, (center + t * velocity)[None]).distances[link, 0]
+            return radius - d
+
+        h = 1e-6
+        gradient = [(error(q + h * e) - error(q - h * e)) / (2 * h) for e in np.eye(7)]
+        np.testing.assert_allclose(-active.jacobian[row], gradient, atol=1e-7)
+        rate = (error(q + h * theta_dot, h) - error(q - h * theta_dot, -h)) / (2 * h)
+        np.testing.assert_allclose(active.error_rate[row], rate, atol=1e-7)
+        assert abs(active.jacobian[row, link + 1]) > 1e-3  # the sliding end's column
+        rows_checked += 1
+    assert rows_checked == 3
+
+
+def test_point_jacobians_with_fractions_move_with_the_sliding_end():
+    """point_jacobians with ``fractions``: the derivative of the point at that
+    fraction of the segment X_i X_{i+1}, by finite differences."""
+    kinematics, prismatic = _prismatic_chain(4)
+    q = np.linspace(-0.5, 0.5, 7)
+    X, axes = (a.copy() for a in kinematics.chain_points(q))
+    links, fractions = np.array([0, 2, 4]), np.array([0.3, 0.7, 0.5])
+
+    def points(q_):
+        P, _ = kinematics.chain_points(q_)
+        return P[links] + fractions[:, None] * (P[links + 1] - P[links])
+
+    J = point_jacobians(points(q), links, X[:-1], axes, prismatic, fractions)
+    h = 1e-6
+    for j, e in enumerate(np.eye(7)):
+        column = (points(q + h * e) - points(q - h * e)) / (2 * h)
+        np.testing.assert_allclose(J[:, :, j], column, atol=1e-8)

@@ -31,3 +31,12 @@ def test_concurrent_calls_each_get_their_own_pose(arm):
     finally:
         sys.setswitchinterval(interval)
     assert not wrong
+
+
+def test_a_short_q_is_refused_not_broadcast(arm):
+    import pytest
+
+    from oac_drake.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match="7 joint values"):
+        arm.forward.chain_points(np.array([0.3]))

@@ -72,3 +72,9 @@ def test_stacked_equals_evaluate_everywhere():
     np.testing.assert_array_equal(path.stacked(10.0)[:3], WAYPOINTS[-1])
     single = MinimumJerkPath(WAYPOINTS[:1], [])
     np.testing.assert_array_equal(single.stacked(1.0), np.concatenate(single.evaluate(1.0)))
+
+
+@pytest.mark.parametrize("start", [float("nan"), float("inf")])
+def test_rejects_a_start_time_that_is_not_finite(start):
+    with pytest.raises(InvalidInputError, match="start_time"):
+        MinimumJerkPath([[0.0], [1.0]], [1.0], start_time=start)

@@ -152,3 +152,11 @@ def test_static_flag_of_sets_and_moved_sets():
     assert not moving.static
     assert moving.moved(moving.centers[:1] + 0.1, np.array([0])).static  # the still one only
     assert not moving.moved(moving.centers + 0.1).static
+
+
+def test_moved_refuses_an_index_that_repeats_an_obstacle():
+    obstacles = ObstacleSet(np.zeros((2, 3)), soi_radii=0.1, ids=[10, 11])
+    with pytest.raises(InvalidInputError, match="repeat"):
+        obstacles.moved(np.zeros((2, 3)), np.array([0, 0]))
+    kept = obstacles.moved(np.ones((1, 3)), np.array([False, True]))
+    assert kept.ids.tolist() == [11]

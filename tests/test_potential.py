@@ -353,3 +353,18 @@ def test_elbow_sphere_closed_loop_has_no_collision(monkeypatch):
     assert metrics["ee_max_error_m"] < 0.01
     assert result.built.diagram.GetSubsystemByName("controller") is not None
     assert result.built.diagram.GetSubsystemByName("obstacle_constraints") is not None
+
+
+def test_velocity_bounds_stay_within_the_velocity_limits_far_past_a_margin():
+    """A joint far past its upper margin is sent back, at most at its velocity limit."""
+    lo, hi = joint_velocity_bounds(
+        np.array([3.0, 0.0]), np.full(2, -2.0), np.full(2, 2.0), np.full(2, 2.0), 5.0, 0.02
+    )
+    assert np.all(lo >= -2.0) and np.all(hi <= 2.0) and np.all(lo <= hi)
+    assert hi[0] <= 0.0  # the joint past its limit may only return
+    np.testing.assert_allclose([lo[1], hi[1]], [-2.0, 2.0])
+
+
+def test_velocity_bounds_refuse_a_gain_that_is_not_positive():
+    with pytest.raises(InvalidInputError, match="limit_gain"):
+        joint_velocity_bounds(np.zeros(1), np.full(1, -np.inf), np.full(1, np.inf), np.ones(1), 0.0)

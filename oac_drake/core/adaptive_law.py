@@ -53,7 +53,13 @@ class AdaptiveGains:
 
     def __post_init__(self):
         for f in fields(self):
-            value = np.asarray(getattr(self, f.name), dtype=float)
+            try:
+                value = np.asarray(getattr(self, f.name), dtype=float)
+            except (TypeError, ValueError) as error:
+                raise InvalidInputError(
+                    f"gain {f.name} must be a number or a flat list of numbers; "
+                    f"got {getattr(self, f.name)!r}"
+                ) from error
             if not np.all(np.isfinite(value)):
                 raise InvalidInputError(f"gain {f.name} must be finite; got {value}")
         for name in ("k", "h"):
@@ -104,8 +110,26 @@ def adaptive_forces(
     Returns:
         F (rows,), the gains (rows, 6) in :data:`TERMS` order, and the
         integrands (rows, 6) whose time integral updates ``integrals``.
+
+    Raises:
+        InvalidInputError: an argument's shape does not fit the rows of ``error``.
     """
-    signals = np.empty((error.shape[0], 6))
+    error = np.asarray(error, float)
+    if error.ndim != 1:
+        raise InvalidInputError(f"error must be a 1-D array (rows,); got shape {error.shape}")
+    rows = error.shape[0]
+    for name, value, shape in (
+        ("error", error, (rows,)),
+        ("error_rate", error_rate, (rows,)),
+        ("reference", reference, (rows, 3)),
+        ("integrals", integrals, (rows, 6)),
+        ("table", table, (rows, 20)),
+    ):
+        if np.shape(value) != shape:  # numpy would broadcast one row over all
+            raise InvalidInputError(
+                f"{name} must have shape {shape} for {rows} rows; got {np.shape(value)}"
+            )
+    signals = np.empty((rows, 6))
     signals[:, 0] = 1.0
     signals[:, 1] = error
     signals[:, 2] = error_rate

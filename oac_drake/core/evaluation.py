@@ -10,7 +10,11 @@ import numpy as np
 from oac_drake.core.active_set import ActiveSet, select_active
 from oac_drake.core.broadphase import candidate_obstacles
 from oac_drake.core.constraint_rows import normals_from, rows_from_jacobian
-from oac_drake.core.critical_points import CriticalPoints, critical_points_unchecked
+from oac_drake.core.critical_points import (
+    MIN_SEGMENT_LENGTH,
+    CriticalPoints,
+    critical_points_unchecked,
+)
 from oac_drake.core.jacobians import projected_jacobians
 from oac_drake.core.obstacles import ObstacleSet
 
@@ -162,8 +166,12 @@ def evaluate_constraints(
     points = critical.points[links, obs]
     distances = critical.distances[links, obs]
     normals = normals_from(points, obstacles.centers[full], distances, critical.directions[links])
+    fractions = None
+    if prismatic is not None:  # a prismatic joint may slide a link's far end
+        lengths = critical.lengths[links]
+        fractions = critical.alpha[links, obs] / np.maximum(lengths, MIN_SEGMENT_LENGTH)
     jacobian_rows = projected_jacobians(
-        points, normals, links, chain_points[:-1], joint_axes, prismatic
+        points, normals, links, chain_points[:-1], joint_axes, prismatic, fractions
     )
     rows = rows_from_jacobian(
         distances,

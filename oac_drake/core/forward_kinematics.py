@@ -55,6 +55,7 @@ class SerialChainKinematics:
             raise InvalidInputError(f"prismatic must hold {n} flags; got {prismatic.shape}")
         tip = as_array(tip, "tip position", (3,))
         self.num_joints = n
+        self._q_shape = (n,)
         self._prismatic = bool(prismatic.any())
         # Re-express each M_i as M'_i = M_i A_i with A_i e_z = axis_i: the joint
         # then turns about (slides along) z', and the world axis is column 2 of
@@ -99,6 +100,11 @@ class SerialChainKinematics:
         """(n + 1, 4, 4) world poses of the joint frames M'_i at joint values q
         (chain order), each with its z axis along the joint axis, then the
         tip's frame (the last joint frame moved to the tip)."""
+        q = np.asarray(q)
+        if q.shape != self._q_shape:  # numpy would broadcast a short q silently
+            raise InvalidInputError(
+                f"q must hold the chain's {self.num_joints} joint values; got shape {q.shape}"
+            )
         coefficients = self._coefficients.copy()
         np.sin(q, out=coefficients[:-1, 0, 1])
         np.cos(q, out=coefficients[:-1, 0, 2])

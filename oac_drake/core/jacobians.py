@@ -29,6 +29,7 @@ def point_jacobians(
     joint_origins: np.ndarray,
     joint_axes: np.ndarray,
     prismatic: np.ndarray | None = None,
+    fractions: np.ndarray | None = None,
 ) -> np.ndarray:
     """Jacobians dX_p/dtheta of points rigidly attached to chain links.
 
@@ -37,12 +38,20 @@ def point_jacobians(
     zero for j > i. This is the J_x,c of equations 23-24, with the critical
     point taken as fixed on its link.
 
+    A critical point is not quite fixed on its link: it stays at the fraction
+    alpha / l of the segment X_i X_{i+1}, whose far end X_{i+1} is the origin
+    of the next joint's moving frame. A revolute joint i+1 leaves that end
+    where it is, a prismatic one slides it along a_{i+1}, which moves the
+    point by (alpha / l) a_{i+1}: give ``fractions`` to include that column.
+
     Args:
         points: (c, 3) world positions of the points.
         links: (c,) index i of the link each point is fixed on (0-based).
         joint_origins: (n, 3) world positions o_j of the joint origins.
         joint_axes: (n, 3) world unit axes a_j.
         prismatic: (n,) bool, True for prismatic joints; all revolute if None.
+        fractions: (c,) alpha / l of each point along its link's segment, for
+            critical points (see above); None for points fixed on their link.
 
     Returns:
         (c, 3, n) Jacobians, columns in chain order.
@@ -52,6 +61,10 @@ def point_jacobians(
     if prismatic is not None and prismatic.any():
         columns[:, prismatic, :] = joint_axes[prismatic]
     columns *= (_joint_numbers(n) <= links[:, None])[:, :, None]
+    sliding = _sliding_ends(links, prismatic, fractions)
+    if sliding is not None:
+        which, fraction = sliding
+        columns[which, links[which] + 1] += fraction[:, None] * joint_axes[links[which] + 1]
     return columns.transpose(0, 2, 1)
 
 
@@ -62,6 +75,7 @@ def projected_jacobians(
     joint_origins: np.ndarray,
     joint_axes: np.ndarray,
     prismatic: np.ndarray | None = None,
+    fractions: np.ndarray | None = None,
 ) -> np.ndarray:
     """Rows u^T J_x,p of points fixed on links, without forming J_x,p.
 
@@ -72,7 +86,8 @@ def projected_jacobians(
     Args:
         points: (c, 3) point positions.
         directions: (c, 3) unit vectors u to project on.
-        links, joint_origins, joint_axes, prismatic: as for :func:`point_jacobians`.
+        links, joint_origins, joint_axes, prismatic, fractions: as for
+            :func:`point_jacobians`.
 
     Returns:
         (c, n) rows in chain order.
@@ -84,7 +99,24 @@ def projected_jacobians(
     if prismatic is not None and prismatic.any():
         rows[:, prismatic] = directions @ joint_axes[prismatic].T
     rows *= _moving_joints(n)[links]
+    sliding = _sliding_ends(links, prismatic, fractions)
+    if sliding is not None:
+        which, fraction = sliding
+        next_axes = joint_axes[links[which] + 1]
+        rows[which, links[which] + 1] += fraction * np.add.reduce(
+            directions[which] * next_axes, axis=1
+        )
     return rows
+
+
+def _sliding_ends(links, prismatic, fractions):
+    """(which points, their fractions) for points on a link whose far end a
+    prismatic joint i+1 slides, or None (no fractions, or no such link)."""
+    if fractions is None or prismatic is None or not prismatic[1:].any():
+        return None
+    which = (links < prismatic.size - 1).nonzero()[0]
+    which = which[prismatic[links[which] + 1]]
+    return (which, np.asarray(fractions, float)[which]) if which.size else None
 
 
 @cache

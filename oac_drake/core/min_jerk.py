@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_right
 
 import numpy as np
@@ -33,6 +34,8 @@ class MinimumJerkPath:
         self.waypoints = as_array(points, "waypoints", (None, points.shape[1]))
         self.durations = as_positive(durations, "segment durations", (points.shape[0] - 1,))
         self.start_time = float(start_time)
+        if not math.isfinite(self.start_time):
+            raise InvalidInputError(f"start_time must be finite; got {start_time}")
         self.breaks = self.start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
         # For :meth:`stacked`: Python floats for the scalar arithmetic, and each
         # segment's start (in the position block) and displacement.
@@ -42,7 +45,6 @@ class MinimumJerkPath:
         self._starts = np.zeros((self.waypoints.shape[0], 3, d))
         self._starts[:, 0] = self.waypoints
         self._deltas = np.diff(self.waypoints, axis=0)
-        self._factors = np.zeros((3, 1))  # shape, rate, accel of the current step
 
     @property
     def end_time(self) -> float:
@@ -82,6 +84,5 @@ class MinimumJerkPath:
         shape = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
         rate = tau**2 * (30.0 - 60.0 * tau + 30.0 * tau**2) / T
         accel = tau * (60.0 - 180.0 * tau + 120.0 * tau**2) / T**2
-        factors = self._factors
-        factors[0, 0], factors[1, 0], factors[2, 0] = shape, rate, accel
+        factors = np.array(((shape,), (rate,), (accel,)))
         return (self._starts[s] + factors * self._deltas[s]).ravel()

@@ -88,6 +88,9 @@ class ObstacleSet:
             InvalidInputError: the centres have the wrong shape or a non-finite entry.
         """
         select = slice(None) if keep is None else keep
+        if isinstance(keep, np.ndarray) and keep.dtype != bool:
+            if np.unique(keep).size != keep.size:  # ids must stay unique
+                raise InvalidInputError(f"keep must not repeat an obstacle; got {keep.tolist()}")
         velocities = self.velocities[select]
         if centers.shape != velocities.shape or not np.isfinite(centers).all():
             as_array(centers, "obstacle centers", (velocities.shape[0], 3))

@@ -183,12 +183,18 @@ def joint_velocity_bounds(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-joint velocity bounds (lo, hi) from velocity and position limits.
 
-    hi = min(v_max, k_l (q_max - margin - q)), lo = max(-v_max, k_l (q_min +
-    margin - q)); hi >= lo is kept (a joint past its margin gets a bound that
-    returns it).
+    hi = k_l (q_max - margin - q), lo = k_l (q_min + margin - q), each clipped
+    to [-v_max, v_max]; hi >= lo is kept (a joint past its margin gets a bound
+    that returns it, at most at its velocity limit).
+
+    Raises:
+        InvalidInputError: ``limit_gain`` is not > 0 (with an infinite limit,
+            0 would make a 0 * inf bound).
     """
-    hi = np.minimum(velocity_limits, limit_gain * (upper_limits - margin - q))
-    lo = np.maximum(-velocity_limits, limit_gain * (lower_limits + margin - q))
+    if not limit_gain > 0.0:
+        raise InvalidInputError(f"limit_gain must be > 0; got {limit_gain}")
+    hi = np.clip(limit_gain * (upper_limits - margin - q), -velocity_limits, velocity_limits)
+    lo = np.clip(limit_gain * (lower_limits + margin - q), -velocity_limits, velocity_limits)
     return np.minimum(lo, hi), np.maximum(lo, hi)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -16,18 +18,26 @@ def rotation_matrix(rotvec: np.ndarray) -> np.ndarray:
 
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """The rotation vector (axis times angle, angle in [0, pi]) of R."""
-    cos_angle = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos_angle))
+    """The rotation vector (axis times angle, angle in [0, pi]) of R.
+
+    The angle comes from atan2(|skew| / 2, (tr R - 1) / 2), accurate at every
+    angle (arccos of the trace loses half the digits near 0 and pi).
+    """
     skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    twice_sin = float(np.linalg.norm(skew))
+    angle = math.atan2(twice_sin, float(np.trace(R)) - 1.0)
     if angle < 1e-9:
         return 0.5 * skew
-    if np.pi - angle < 1e-6:
-        # Near pi the skew part vanishes; take the axis from R + I.
-        column = np.argmax(np.diag(R))
-        axis = (R[:, column] + np.eye(3)[column]) / np.sqrt(2.0 * (1.0 + R[column, column]))
-        return angle * axis
-    return angle / (2.0 * np.sin(angle)) * skew
+    if angle < 3.0 or twice_sin > 2e-7:  # the skew part gives the axis to ~1e-9
+        return angle / twice_sin * skew
+    # Near pi the skew part vanishes. The symmetric part is
+    # cos(angle) I + (1 - cos(angle)) k k^T: its largest column gives the
+    # axis, and what is left of the skew part its sign.
+    cos_angle = math.cos(angle)
+    outer = (0.5 * (R + R.T) - cos_angle * np.eye(3)) / (1.0 - cos_angle)
+    column = int(np.argmax(np.diag(outer)))
+    axis = outer[:, column] / math.sqrt(outer[column, column])
+    return angle * (-axis if axis @ skew < 0.0 else axis)
 
 
 def rotation_path_point(rotvecs: np.ndarray, s: float, s_dot: float, s_ddot: float):
