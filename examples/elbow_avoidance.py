@@ -1,7 +1,7 @@
 """Runs elbow_sphere with and without obstacle avoidance and compares them.
 
 python examples/elbow_avoidance.py            # the full 4 s run
-python examples/elbow_avoidance.py --short    # 1.5 s, for the tests
+python examples/elbow_avoidance.py --short    # 2.5 s (the elbow has reached the sphere)
 """
 
 import argparse
@@ -13,10 +13,10 @@ from oac_drake.simulation import run_scenario
 
 def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--short", action="store_true", help="simulate 1.5 s only")
+    parser.add_argument("--short", action="store_true", help="simulate 2.5 s only")
     args = parser.parse_args(argv)
     scenario = load_scenario("elbow_sphere")
-    duration = 1.5 if args.short else None
+    duration = 2.5 if args.short else None
     rows = [run_scenario(scenario, c, duration=duration).metrics for c in ("none", "adaptive")]
     print(summary_table(rows))
     without, with_ = rows

@@ -131,7 +131,7 @@ def _compare(args) -> int:
         f"\n{len(rows)} runs ({len(failed)} failed) in {time.perf_counter() - start:.0f} s; "
         f"results.csv, results.json, report.md, plots{replays} in {args.out}/"
     )
-    return 0
+    return 1 if failed else 0
 
 
 def _sweep(args) -> int:

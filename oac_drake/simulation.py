@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -25,6 +26,20 @@ class RunResult:
     built: ScenarioDiagram
 
 
+def check_duration(duration: float | None) -> float | None:
+    """``duration`` if it is None or a finite number > 0 [s].
+
+    Raises:
+        InvalidInputError: otherwise (a negative or NaN end time would fail in
+            Drake's simulator, an infinite one would never end).
+    """
+    if duration is not None and not (
+        isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0
+    ):
+        raise InvalidInputError(f"duration must be a finite number of seconds > 0; got {duration}")
+    return duration
+
+
 def run_scenario(
     scenario: Scenario,
     controller: str = "adaptive",
@@ -42,6 +57,7 @@ def run_scenario(
         duration: simulate this long instead of ``scenario.duration``.
         build_options: passed to :func:`build_scenario_diagram`.
     """
+    check_duration(duration)
     if build_options.get("monitors", True) is False:
         raise InvalidInputError(
             "run_scenario measures the run and needs its monitors: monitors=False is for "

@@ -409,3 +409,30 @@ def test_state_selectors_pick_chain_order_from_the_instance_state(shipped_arm):
     q_take, v_take = shuffled.state_selectors()
     np.testing.assert_array_equal(state[q_take], order)
     np.testing.assert_array_equal(state[v_take], 7 + order[::-1])
+
+
+def test_package_meshes_of_a_ros_style_model_resolve(tmp_path):
+    """A model inside a ROS-style package folder (package.xml above it) may
+    refer to its meshes as package://NAME/..., as most arm descriptions do."""
+    package = tmp_path / "my_arm_description"
+    (package / "meshes").mkdir(parents=True)
+    (package / "urdf").mkdir()
+    (package / "package.xml").write_text(
+        '<?xml version="1.0"?><package format="2"><name>my_arm_description</name>'
+        "<version>0.0.0</version><description>x</description>"
+        '<maintainer email="a@b.c">a</maintainer><license>MIT</license></package>'
+    )
+    (package / "meshes" / "box.obj").write_text(
+        "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+    )
+    text = default_arm_path().read_text()
+    mesh = '<visual><geometry><mesh filename="package://my_arm_description/meshes/box.obj"/>'
+    text = text.replace("</link>", mesh + "</geometry></visual></link>", 1)
+    (package / "urdf" / "arm.urdf").write_text(text)
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    # With a SceneGraph, so that the parser loads (and resolves) the geometry.
+    plant, _ = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.001)
+    _, arm = add_arm(plant, package / "urdf" / "arm.urdf")
+    assert arm.num_joints == 7

@@ -30,3 +30,22 @@ def test_simulate_json(tmp_path, capsys):
 def test_unknown_scenario_is_a_clear_error(capsys):
     assert main(["simulate", "--scenario", "nowhere.yaml"]) == 2
     assert "nowhere.yaml" in capsys.readouterr().err
+
+
+def test_compare_exits_non_zero_when_a_run_failed(tmp_path, capsys):
+    import yaml
+
+    from oac_drake.scenarios.scenario import load_scenario
+
+    broken = load_scenario("elbow_sphere").to_dict()
+    broken.update(name="broken", arm_model=str(tmp_path / "missing.urdf"))
+    (tmp_path / "broken.yaml").write_text(yaml.safe_dump(broken))
+    argv = ["compare", "--scenarios", str(tmp_path / "broken.yaml"), "--controllers", "none"]
+    code = main([*argv, "--out", str(tmp_path / "out"), "--workers", "1", "--duration", "0.1"])
+    assert code == 1
+    assert "run failed: broken / none" in capsys.readouterr().out
+
+
+def test_a_negative_duration_is_a_clear_error(capsys):
+    assert main(["simulate", "--scenario", "elbow_sphere", "--duration", "-1"]) == 2
+    assert "duration must be a finite number" in capsys.readouterr().err

@@ -3,10 +3,12 @@
 import csv
 import json
 
+import pytest
 import yaml
 
-from oac_drake.analysis.compare import compare
+from oac_drake.analysis.compare import RunSpec, compare, run_one
 from oac_drake.analysis.report import scenario_table
+from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.metrics import METRIC_KEYS
 from oac_drake.scenarios.scenario import load_scenario
 
@@ -65,3 +67,53 @@ def test_table_marks_the_best_of_each_column():
     line_a, line_b = table.splitlines()[2:]
     assert "**1.00**" in line_b and "**0**" in line_b
     assert "**" not in line_a
+
+
+def test_scenarios_are_checked_before_any_run(tmp_path):
+    with pytest.raises(ScenarioError, match="nope"):
+        compare(["elbow_sphere", "nope"], ["none"], tmp_path, workers=1, progress=False)
+    twin = load_scenario("elbow_sphere").to_dict()
+    (tmp_path / "twin.yaml").write_text(yaml.safe_dump(twin))
+    with pytest.raises(InvalidInputError, match="both named 'elbow_sphere'"):
+        compare(["elbow_sphere", str(tmp_path / "twin.yaml")], ["none"], tmp_path, progress=False)
+    assert not list(tmp_path.glob("*.csv"))
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        (dict(duration=-1.0), "duration"),
+        (dict(duration=float("nan")), "duration"),
+        (dict(duration=float("inf")), "duration"),
+        (dict(workers=0), "workers"),
+        (dict(workers=-2), "workers"),
+    ],
+)
+def test_bad_run_options_are_refused(tmp_path, options, match):
+    with pytest.raises(InvalidInputError, match=match):
+        compare(["elbow_sphere"], ["none"], tmp_path, progress=False, **options)
+
+
+def test_a_drake_assertion_becomes_an_error_row(monkeypatch):
+    """pydrake raises SystemExit for a failed Drake assertion: one run's row,
+    not the end of the comparison."""
+    import oac_drake.simulation
+
+    def assertion_failure(*args, **kwargs):
+        raise SystemExit("Failure at some/file.cc:42 in f(): condition 'x' failed.")
+
+    monkeypatch.setattr(oac_drake.simulation, "run_scenario", assertion_failure)
+    row = run_one(RunSpec("elbow_sphere", "none", 0.1))["metrics"]
+    assert row["status"] == "error" and "condition 'x' failed" in row["error"]
+
+
+def test_scenario_names_that_are_not_file_names_still_give_plots(tmp_path):
+    data = load_scenario("elbow_sphere").to_dict()
+    data["name"] = "my/elbow sphere"
+    (tmp_path / "odd.yaml").write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    rows = compare(
+        [str(tmp_path / "odd.yaml")], ["none"], out, workers=1, duration=0.1, progress=False
+    )
+    assert rows[0]["status"] != "error"
+    assert (out / "my_elbow_sphere_clearance.png").is_file()

@@ -16,4 +16,7 @@ def _load(name):
 def test_elbow_avoidance_short():
     rows = _load("elbow_avoidance").main(["--short"])
     assert [r["controller"] for r in rows] == ["none", "adaptive"]
-    assert rows[1]["collisions"] == 0
+    # The short run already compares something: the unguarded elbow is deep
+    # in the SOI, the guarded one at its edge.
+    assert rows[0]["max_soi_penetration_m"] >= 0.02
+    assert rows[1]["max_soi_penetration_m"] <= 0.002 and rows[1]["collisions"] == 0

@@ -31,6 +31,7 @@ def test_file_round_trip(tmp_path):
         ({"durations": [0.0]}, "durations[0]"),
         ({"overload_policy": "pray"}, "overload_policy"),
         ({"waypoints": [[0.1, 0.2]]}, "waypoints[0]"),
+        ({"noise_seed": -1}, "noise_seed"),
     ],
 )
 def test_bad_fields_are_named(change, field):
@@ -63,3 +64,17 @@ def test_unknown_obstacle_field():
 def test_unknown_name_lists_builtins():
     with pytest.raises(ScenarioError, match="elbow_sphere"):
         load_scenario("no_such_scenario")
+
+
+def test_a_relative_model_path_is_relative_to_the_scenario_file(tmp_path, monkeypatch):
+    data = load_scenario("elbow_sphere").to_dict()
+    data["arm_model"] = "models/my_arm.urdf"
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    (folder / "mine.yaml").write_text(yaml.safe_dump(data))
+    monkeypatch.chdir(tmp_path)  # elsewhere than the file's folder
+    scenario = load_scenario("scenarios/mine.yaml")
+    assert scenario.arm_model == str((folder / "models" / "my_arm.urdf").resolve())
+    data["arm_model"] = "package://somewhere/arm.urdf"  # URLs are left as they are
+    (folder / "url.yaml").write_text(yaml.safe_dump(data))
+    assert load_scenario(folder / "url.yaml").arm_model == "package://somewhere/arm.urdf"

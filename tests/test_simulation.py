@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.metrics import METRIC_KEYS
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
@@ -90,3 +91,23 @@ def test_run_scenario_refuses_a_diagram_without_monitors():
 
     with pytest.raises(InvalidInputError, match="monitors"):
         run_scenario(load_scenario("elbow_sphere"), "adaptive", monitors=False)
+
+
+@pytest.mark.parametrize("duration", [-1.0, 0.0, float("nan"), float("inf")])
+def test_a_duration_that_cannot_end_well_is_refused(duration):
+    with pytest.raises(InvalidInputError, match="duration"):
+        run_scenario(load_scenario("elbow_sphere"), "none", duration=duration)
+
+
+def test_no_waypoints_holds_the_start():
+    scenario = load_scenario("elbow_sphere").replace(waypoints=[], durations=[])
+    metrics = run_scenario(scenario, "adaptive", duration=0.5).metrics
+    assert metrics["status"] == "ok" and metrics["ee_final_error_m"] < 0.01
+
+
+def test_a_start_outside_the_joint_limits_is_refused():
+    scenario = load_scenario("elbow_sphere")
+    start = list(scenario.initial_positions)
+    start[1] = 3.0
+    with pytest.raises(ScenarioError, match=r"initial_positions\[1\] = 3.0 is outside"):
+        run_scenario(scenario.replace(initial_positions=start), "none", duration=0.1)

@@ -133,3 +133,9 @@ def test_summary_counts_crashes_and_overloads():
 def test_unknown_fault_is_refused(tmp_path):
     with pytest.raises(InvalidInputError, match="gremlins"):
         sweep(1, 1, ["adaptive"], ["gremlins"], tmp_path, progress=False)
+
+
+@pytest.mark.parametrize("trials", [0, -3])
+def test_a_sweep_without_trials_is_refused(tmp_path, trials):
+    with pytest.raises(InvalidInputError, match="trials"):
+        sweep(trials, 1, ["adaptive"], ["none"], tmp_path, progress=False)

@@ -6,7 +6,6 @@ import csv
 import json
 import multiprocessing
 import os
-import re
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.analysis.names import file_name
 from oac_drake.errors import InvalidInputError
 from oac_drake.metrics import METRIC_KEYS
 
@@ -52,7 +52,9 @@ def run_one(spec: RunSpec) -> dict:
             result, replay = record_run(scenario, spec.controller, spec.duration)
         else:
             result = run_scenario(scenario, spec.controller, duration=spec.duration)
-    except Exception as error:  # recorded, never the end of the comparison
+    # SystemExit too: pydrake turns a failed Drake assertion into one, and a
+    # run must not take the whole comparison (or its worker) down with it.
+    except (Exception, SystemExit) as error:  # recorded, never the end of the comparison
         return {
             "metrics": {
                 "scenario": Path(spec.scenario).stem,
@@ -117,7 +119,7 @@ def run_many(
 
     if backend not in BACKENDS:
         raise InvalidInputError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
-    workers = workers or os.cpu_count() or 1
+    workers = check_workers(workers) or os.cpu_count() or 1
     bar = tqdm(total=len(specs), desc=desc, unit="run", disable=not progress)
     try:
         if backend == "ray":
@@ -125,6 +127,13 @@ def run_many(
         return _run_local(specs, workers, bar)
     finally:
         bar.close()
+
+
+def check_workers(workers: int | None) -> int | None:
+    """``workers`` if it is None (the machine's cores) or an integer >= 1."""
+    if workers is not None and not (isinstance(workers, int) and workers >= 1):
+        raise InvalidInputError(f"workers must be an integer >= 1 (or unset); got {workers!r}")
+    return workers
 
 
 def _run_local(specs, workers, bar) -> dict:
@@ -215,7 +224,22 @@ def compare(
     """
     from oac_drake.analysis.plots import plot_scenario
     from oac_drake.analysis.report import write_report
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import check_duration
 
+    check_duration(duration)
+    check_workers(workers)
+    # Every scenario loads before any run starts, and names are unique: they
+    # key the report's sections and the plots' files.
+    names: dict[str, str] = {}
+    for spec in scenarios:
+        name = load_scenario(spec).name
+        if name in names:
+            raise InvalidInputError(
+                f"scenarios {names[name]!r} and {spec!r} are both named {name!r}; "
+                "rename one (the name keys the report and the plots)"
+            )
+        names[name] = spec
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     specs = [RunSpec(s, c, duration, replay=html) for s in scenarios for c in controllers]
@@ -254,7 +278,7 @@ def _write_replays(ordered: list[dict], out: Path, report: Path) -> None:
         row = result["metrics"]
         if page is None:
             continue
-        name = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{row['scenario']}_{row['controller']}.html")
+        name = file_name(f"{row['scenario']}_{row['controller']}.html")
         write_html(page, out / name)
         lines.append(f"- {row['scenario']} / {row['controller']}: [{name}]({name})")
     with open(report, "a") as stream:

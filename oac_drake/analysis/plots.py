@@ -10,6 +10,8 @@ matplotlib.use("Agg")  # headless: files only
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from oac_drake.analysis.names import file_name  # noqa: E402
+
 
 def plot_scenario(scenario: str, runs: dict[str, dict], out: Path) -> dict[str, str]:
     """Writes the four plots of a scenario; returns {plot name: file name}."""
@@ -69,6 +71,7 @@ def _finite(values: np.ndarray) -> np.ndarray:
 
 
 def _save(fig, out: Path, name: str) -> str:
+    name = file_name(name)
     fig.tight_layout()
     fig.savefig(out / name, dpi=110)
     plt.close(fig)

@@ -365,12 +365,17 @@ def sweep(
     Returns:
         The per-run rows and the summary rows.
     """
-    from oac_drake.analysis.compare import RunSpec, run_many
+    from oac_drake.analysis.compare import RunSpec, check_workers, run_many
     from oac_drake.errors import InvalidInputError
+    from oac_drake.simulation import check_duration
 
     unknown = [f for f in faults if f not in FAULTS]
     if unknown:
         raise InvalidInputError(f"unknown fault(s) {unknown}; choose from {list(FAULTS)}")
+    if not (isinstance(trials, int) and trials >= 1):
+        raise InvalidInputError(f"trials must be an integer >= 1; got {trials!r}")
+    check_duration(duration)
+    check_workers(workers)
     out = Path(out)
     folder = out / "trials"
     folder.mkdir(parents=True, exist_ok=True)

@@ -133,6 +133,29 @@ class ArmKinematics:
             raise InvalidModelError(f"joints without an actuator: {missing}")
         return np.array([joint_to_actuator[j.index()] for j in self.joints])
 
+    def joint_inertias(self, samples: int = 16, seed: int = 0) -> np.ndarray:
+        """Typical diagonal of the arm's joint-space mass matrix, chain order.
+
+        The median over ``samples`` configurations drawn within the joint
+        limits (at most +-pi), with a fixed seed: one pose where an axis runs
+        through the arm does not decide it. For gains derived from the arm's
+        own inertia [kg m^2 for revolute joints, kg for prismatic ones].
+        """
+        plant, n = self.plant, self.num_joints
+        lower = np.maximum(self.lower_position_limits(), -np.pi)
+        upper = np.minimum(self.upper_position_limits(), np.pi)
+        columns = np.array([joint.velocity_start() for joint in self.joints])
+        context = plant.CreateDefaultContext()
+        q = plant.GetPositions(context, self.model_instance)
+        diagonals = np.empty((samples, n))
+        for i, chain_q in enumerate(
+            np.random.default_rng(seed).uniform(lower, upper, (samples, n))
+        ):
+            q[self.position_indices] = chain_q
+            plant.SetPositions(context, self.model_instance, q)
+            diagonals[i] = np.diag(plant.CalcMassMatrix(context))[columns]
+        return np.median(diagonals, axis=0)
+
     def effort_limits(self) -> np.ndarray:
         """Actuator effort limits in chain order (inf for unactuated joints)."""
         limits = np.full(self.num_joints, np.inf)
@@ -142,6 +165,24 @@ class ArmKinematics:
                 if actuator.joint().index() == joint.index():
                     limits[i] = actuator.effort_limit()
         return limits
+
+
+def _add_packages(package_map, source: str) -> None:
+    """Registers the ROS packages a user's model may refer to as package://."""
+    try:
+        package_map.PopulateFromRosPackagePath()
+    except RuntimeError as error:
+        raise InvalidModelError(f"ROS_PACKAGE_PATH is unusable: {error}") from error
+    path = Path(source[len("file://") :] if source.startswith("file://") else source)
+    if "://" in source and not source.startswith("file://"):
+        return
+    for folder in path.resolve().parents:
+        manifest = folder / "package.xml"
+        if manifest.is_file():
+            try:
+                package_map.AddPackageXml(str(manifest))
+            except RuntimeError:  # a package of that name is known already
+                continue
 
 
 def add_arm(
@@ -159,7 +200,10 @@ def add_arm(
     Args:
         plant: a plant that is not finalized yet.
         model: a URDF/SDF path, a ``package://`` or ``file://`` URL, or None for
-            the shipped 7-DOF arm.
+            the shipped 7-DOF arm. ``package://`` references (in the URL or in
+            the model's meshes) resolve through ``ROS_PACKAGE_PATH`` and the
+            ``package.xml`` files in the model file's folder and the folders
+            above it, as in a ROS description package.
         base_frame: the frame to weld; defaults to the model's root body frame.
         tip_frame: name of the end-effector frame, the chain's last point.
         X_WBase: pose of the base in the world; identity if None.
@@ -178,6 +222,7 @@ def add_arm(
         raise InvalidModelError("add_arm needs a plant that is not finalized yet")
     parser = Parser(plant, model_name) if model_name else Parser(plant)
     source = str(default_arm_path() if model is None else model)
+    _add_packages(parser.package_map(), source)
     try:
         if "://" in source:
             instances = parser.AddModelsFromUrl(source)

@@ -156,7 +156,7 @@ class DiffIkConfig:
     influence_margin: float = 0.05
     joint_limit_min_margin: float = 0.0025
     joint_limit_influence_margin: float = 0.1
-    kp: tuple = (900.0,) * 7
+    kp: float | tuple = 900.0
     kd: tuple | None = None
 
     def tracking_gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -13,12 +13,12 @@ from oac_drake.systems.potential_controller import (
 
 #: Rows of the constraint system: every pair within the influence distance.
 MAX_ROWS = 16
-#: Joint tracking gains of the inverse-dynamics controller (chain order), the
-#: same as the "diffik" baseline's so that the two velocity-level baselines
-#: differ only in how they resolve the redundancy. They are acceleration gains
-#: [1/s^2] (Drake's InverseDynamicsController multiplies them by the nominal
-#: mass matrix, so the light wrist is not over-driven); kd = 2 sqrt(kp) [1/s]
-#: is critical damping, and kd * dt <= 0.06 << 2 keeps the 1 ms loop stable.
+#: Joint tracking gains of the inverse-dynamics controller (chain order) of a
+#: 7-joint arm, lower towards the wrist; another arm gets 900 on every joint,
+#: as the "diffik" baseline uses. They are acceleration gains [1/s^2] (Drake's
+#: InverseDynamicsController multiplies them by the nominal mass matrix, so
+#: the light wrist is not over-driven); kd = 2 sqrt(kp) [1/s] is critical
+#: damping, and kd * dt <= 0.06 << 2 keeps the 1 ms loop stable.
 TRACKING_KP = np.array([900.0, 900.0, 400.0, 400.0, 100.0, 100.0, 30.0])
 TRACKING_KD = 2.0 * np.sqrt(TRACKING_KP)
 
@@ -39,7 +39,10 @@ def add_potential_controller(wiring):
     config = wiring.options.get("config") or PotentialControllerConfig(
         period=scenario.control_period
     )
-    kp = np.asarray(wiring.options.get("tracking_kp", TRACKING_KP), float)
+    default_kp = (
+        TRACKING_KP if arm.num_joints == TRACKING_KP.size else np.full(arm.num_joints, 900.0)
+    )
+    kp = np.asarray(wiring.options.get("tracking_kp", default_kp), float)
     # Critical damping for the given kp unless kd is given.
     kd = np.asarray(wiring.options.get("tracking_kd", 2.0 * np.sqrt(kp)), float)
     ctrl = b.AddNamedSystem("controller", PotentialFieldController(arm, config))

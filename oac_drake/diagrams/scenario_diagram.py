@@ -199,6 +199,15 @@ def build_scenario_diagram(
             f"scenario {scenario.name!r}: initial_positions has "
             f"{len(scenario.initial_positions)} values; the arm has {n} joints"
         )
+    q0 = np.asarray(scenario.initial_positions, float)
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    outside = np.flatnonzero((q0 < lower) | (q0 > upper))
+    if outside.size:
+        i = int(outside[0])
+        raise ScenarioError(
+            f"scenario {scenario.name!r}: initial_positions[{i}] = {q0[i]} is outside "
+            f"joint {i}'s limits [{lower[i]:.4g}, {upper[i]:.4g}]"
+        )
 
     specs = obstacle_specs(scenario)
     obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(specs))
@@ -218,7 +227,7 @@ def build_scenario_diagram(
     trajectory = builder.AddNamedSystem(
         "ee_trajectory",
         MinimumJerkTrajectorySource(
-            np.vstack([start, scenario.waypoints]),
+            np.array([start, *scenario.waypoints]),
             scenario.durations,
             start_time=scenario.start_delay,
         ),

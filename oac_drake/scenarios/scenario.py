@@ -126,7 +126,12 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
         raise ScenarioError(f"{path}: not valid YAML: {error}") from error
-    return scenario_from_dict(data, source=str(path))
+    scenario = scenario_from_dict(data, source=str(path))
+    model = scenario.arm_model
+    if model and "://" not in model and not Path(model).is_absolute():
+        # A model path in a scenario file is relative to that file.
+        scenario = scenario.replace(arm_model=str((path.parent / model).resolve()))
+    return scenario
 
 
 def scenario_from_dict(data, source: str = "scenario") -> Scenario:
@@ -220,6 +225,8 @@ def _check(s: Scenario) -> None:
             f"field 'actuation_delay_steps' must be an integer in [0, 100]; "
             f"got {s.actuation_delay_steps!r}"
         )
+    if not (isinstance(s.noise_seed, int) and s.noise_seed >= 0):
+        raise ScenarioError(f"field 'noise_seed' must be an integer >= 0; got {s.noise_seed!r}")
     if not (math.isfinite(s.start_delay) and s.start_delay >= 0):
         raise ScenarioError(f"field 'start_delay' must be >= 0; got {s.start_delay!r}")
     if len(s.waypoints) != len(s.durations):

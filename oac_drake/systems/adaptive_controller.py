@@ -17,6 +17,7 @@ from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.default_gains import hold_gains, posture_gains
 
 if TYPE_CHECKING:  # the arm description lives with the diagram builders
     from oac_drake.diagrams.arm import ArmKinematics
@@ -36,7 +37,8 @@ class AdaptiveControllerConfig:
         task_dimension: m = 3 (end-effector position) or 6 (full pose).
         task: gains of the end-effector rows (stiff).
         posture: gains of the posture rows (soft; per row allowed, in the
-            order of ``posture_joints``).
+            order of ``posture_joints``). None: :func:`default_posture_gains`
+            for the arm.
         constraint: gains of the obstacle-constraint rows (stiff).
         posture_joints: chain indices of the joints whose angles fill the r
             redundant rows, highest priority first. Active constraints displace
@@ -45,7 +47,8 @@ class AdaptiveControllerConfig:
             configuration if None.
         period: control period [s]; 1 ms by default.
         hold_kp, hold_kd: joint-space gains of the damped hold used after an
-            abort or a fault (per joint, chain order, or scalars).
+            abort or a fault (per joint, chain order, or scalars). None: the
+            arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
         saturate: clip torques to the actuators' effort limits.
         resume_posture_in_place: when a constraint gives a posture row back,
             that posture task's target becomes the joint's current angle
@@ -64,15 +67,7 @@ class AdaptiveControllerConfig:
             wv=0.05,
         )
     )
-    posture: AdaptiveGains = field(
-        default_factory=lambda: AdaptiveGains(
-            kp0=(4.0, 20.0, 20.0, 60.0),
-            kv0=(0.4, 1.5, 1.5, 8.0),
-            k=(400.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-            wp=1.0,
-            wv=0.05,
-        )
-    )
+    posture: AdaptiveGains | None = None
     constraint: AdaptiveGains = field(
         default_factory=lambda: AdaptiveGains(
             kp0=40000.0,
@@ -85,10 +80,21 @@ class AdaptiveControllerConfig:
     posture_joints: tuple[int, ...] | None = None
     posture_reference: tuple[float, ...] | None = None
     period: float = 0.001
-    hold_kp: float | tuple = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)
-    hold_kd: float | tuple = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
+    hold_kp: float | tuple | None = None
+    hold_kd: float | tuple | None = None
     saturate: bool = True
     resume_posture_in_place: bool = True
+
+
+def default_posture_gains(arm: ArmKinematics, joints) -> AdaptiveGains:
+    """Gains of the posture rows of ``joints`` (in that order) on ``arm``.
+
+    Soft rows: initial K_p, K_v per joint from
+    :func:`~oac_drake.systems.default_gains.posture_gains` (the shipped arm's
+    table, or the arm's inertia), and a slowly adapting bias.
+    """
+    kp0, kv0 = posture_gains(arm, joints)
+    return AdaptiveGains(kp0=kp0, kv0=kv0, k=(400.0, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.05)
 
 
 def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
@@ -189,15 +195,17 @@ class AdaptiveConfigurationController(ArmController):
         self._dt = config.period
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
+        posture_rows = config.posture or default_posture_gains(arm, posture)
         self._table = np.vstack(
-            [config.task.as_rows(m), config.posture.as_rows(r), config.constraint.as_rows(r)]
+            [config.task.as_rows(m), posture_rows.as_rows(r), config.constraint.as_rows(r)]
         )
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
         self._last_assignment = (None, None, None)
-        self._hold_kp = np.broadcast_to(np.asarray(config.hold_kp, float), (n,)).copy()
-        self._hold_kd = np.broadcast_to(np.asarray(config.hold_kd, float), (n,)).copy()
+        default_kp, default_kd = hold_gains(arm)
+        self._hold_kp = _per_joint(config.hold_kp, default_kp, n, "hold_kp")
+        self._hold_kd = _per_joint(config.hold_kd, default_kd, n, "hold_kd")
         self._effort = arm.effort_limits() if config.saturate else np.full(n, np.inf)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
@@ -478,6 +486,14 @@ class AdaptiveConfigurationController(ArmController):
         v = np.where(np.isfinite(v), v, 0.0)
         torque = x[s["hold_bias"]] + self._hold_kp * (x[s["hold_q"]] - q) - self._hold_kd * v
         return np.clip(torque, -self._effort, self._effort)
+
+
+def _per_joint(value, default: np.ndarray, n: int, name: str) -> np.ndarray:
+    """``value`` (a scalar or n values) as an n-vector; ``default`` if None."""
+    array = default if value is None else np.asarray(value, float)
+    if array.ndim > 1 or (array.ndim == 1 and array.size != n):
+        raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
+    return np.broadcast_to(array, (n,)).copy()
 
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:

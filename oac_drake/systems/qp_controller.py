@@ -18,6 +18,7 @@ from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.default_gains import hold_gains
 from oac_drake.systems.osqp_problem import OsqpProblem
 
 if TYPE_CHECKING:  # the arm description lives with the diagram builders
@@ -78,7 +79,8 @@ class QpControllerConfig:
         model_joint_damping: include the joints' viscous damping in the
             inverse dynamics, treated implicitly as in the discrete plant.
         stop_kd: joint damping of the damped stop after a solver failure or a
-            fault [N m s/rad] (scalar or per joint, chain order).
+            fault [N m s/rad] (scalar or per joint, chain order); None: the
+            arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
         infeasible_fallback: what a step does when the QP cannot be solved:
             "relax_barriers" (default) solves for the least barrier violation
             the joint and torque limits allow and then tracks within that
@@ -118,7 +120,7 @@ class QpControllerConfig:
     velocity_scale: float = 0.95
     effort_limits: tuple[float, ...] | None = None
     model_joint_damping: bool = True
-    stop_kd: float | tuple = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
+    stop_kd: float | tuple | None = None
     infeasible_fallback: str = "relax_barriers"
     barrier_relax_length: float = 0.02
     barrier_relax_tolerance: float = 1.0e-3
@@ -362,7 +364,8 @@ class QpObstacleController(ArmController):
         self._post_kp = np.broadcast_to(np.asarray(config.posture_kp, float), (n,)).copy()
         self._post_kd = np.broadcast_to(np.asarray(config.posture_kd, float), (n,)).copy()
         self._dt_damping = self._dt * np.diag(self._damping)
-        self._stop_kd = np.broadcast_to(np.asarray(config.stop_kd, float), (n,)).copy()
+        stop_kd = hold_gains(arm)[1] if config.stop_kd is None else config.stop_kd
+        self._stop_kd = np.broadcast_to(np.asarray(stop_kd, float), (n,)).copy()
         self._no_rows = np.zeros((0, n))
         self._no_rows.setflags(write=False)
 
