@@ -258,7 +258,7 @@ def test_constraint_pairs_keep_their_slot_and_integrals(arm):
         packed = harness.context.get_discrete_state(controller._state_index).value()
         return packed[controller._slices["slot_keys"]].tolist()
 
-    key_a, key_b = 2 * 1_000_003 + 5 + 1, 3 * 1_000_003 + 7 + 1
+    key_a, key_b = 5 * 1024 + 2 + 1, 7 * 1024 + 3 + 1  # pair_keys: id * 1024 + link + 1
     harness.step(state, reference, _constraint(7, 1, False, links=(2,), ids=(5,)))
     assert keys() == [key_a, 0, 0, 0] and np.abs(integrals()[0]).sum() > 0
     learned_a = integrals()[0]
@@ -291,3 +291,81 @@ def test_adaptive_forces_refuses_arrays_that_would_broadcast():
 def test_a_ragged_gain_is_refused_with_our_error():
     with pytest.raises(InvalidInputError, match="d0"):
         AdaptiveGains(d0=(1.0, (2.0, 3.0)))
+
+
+def _alone(arm, config=None, active=None, state=None):
+    """The adaptive controller alone in a Simulator, its inputs fixed."""
+    from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
+
+    controller = AdaptiveConfigurationController(arm, config or AdaptiveControllerConfig())
+    simulator = Simulator(controller)
+    context = simulator.get_mutable_context()
+    q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    X, _ = arm.chain_points_at(q0)
+    state = np.concatenate([q0, np.zeros(7)]) if state is None else state
+    controller.get_state_input_port().FixValue(context, state)
+    m = controller._m
+    reference = np.concatenate([X[-1], np.zeros(m - 3), np.zeros(2 * m)])
+    controller.get_ee_reference_input_port().FixValue(context, reference)
+    if active is not None:
+        controller.get_active_constraints_input_port().FixValue(context, Value[object](active))
+    return controller, simulator, context
+
+
+def test_a_joint_unmeasured_at_the_start_gets_a_finite_hold(arm):
+    """NaN at initialization latches FAULT; once the joint is measured again the
+    hold torque is finite (the joint is held where it is first seen)."""
+    state = np.concatenate([[0.0, np.nan, 0.0, -1.4, 0.0, 0.9, 0.0], np.zeros(7)])
+    controller, simulator, context = _alone(arm, state=state)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.003)
+    assert int(controller.get_status_output_port().Eval(context)[0]) == ControllerStatus.FAULT
+    assert np.isfinite(controller.get_actuation_output_port().Eval(context)).all()
+    state[1] = 0.6
+    controller.get_state_input_port().FixValue(context, state)
+    simulator.AdvanceTo(0.006)
+    torque = controller.get_actuation_output_port().Eval(context)
+    assert np.isfinite(torque).all()
+    # Held where it was first measured: no stiffness pull at that very angle.
+    assert abs(torque[1]) <= 1e-9 + abs(controller._hold_kd[1] * 0.0)
+
+
+def _active_beside(arm, links, max_rows, policy="abort"):
+    from oac_drake.core.obstacles import ObstacleSet
+    from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+
+    q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    X, _ = arm.chain_points_at(q0)
+    centers = np.array([0.5 * (X[i] + X[i + 1]) + [0.0, 0.12, 0.0] for i in links])
+    system = ObstacleConstraintSystem(arm, max_rows=max_rows, overload_policy=policy)
+    context = system.CreateDefaultContext()
+    system.get_state_input_port().FixValue(context, np.concatenate([q0, np.zeros(7)]))
+    obstacles = ObstacleSet(centers, soi_radii=0.15)
+    system.get_obstacles_input_port().FixValue(context, Value[object](obstacles))
+    return system.get_active_constraints_output_port().Eval(context)
+
+
+@pytest.mark.parametrize(
+    "policy, expected", [(None, ControllerStatus.ABORTED), ("closest", ControllerStatus.OVERLOADED)]
+)
+def test_more_pairs_than_rows_are_never_dropped_silently(arm, policy, expected):
+    """A constraint system with more rows than the controller's r passes 5 pairs
+    unflagged: the controller aborts (the patent's rule) or, if told "closest",
+    keeps the closest r and reports OVERLOADED."""
+    from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
+
+    active = _active_beside(arm, range(1, 6), max_rows=7)
+    assert active.count > 4 and not active.overloaded  # more than r = 4, unflagged
+    config = AdaptiveControllerConfig(overload_policy=policy)
+    controller, simulator, context = _alone(arm, config, active)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.005)
+    status = controller.get_status_output_port().Eval(context)
+    assert int(status[0]) == expected and int(status[1]) == active.count
+
+
+def test_a_misspelt_controller_overload_policy_is_refused(arm):
+    from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
+
+    with pytest.raises(InvalidInputError, match="'sometimes'"):
+        AdaptiveConfigurationController(arm, AdaptiveControllerConfig(overload_policy="sometimes"))

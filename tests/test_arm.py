@@ -377,7 +377,10 @@ def test_numpy_forward_kinematics_with_prismatic_and_tilted_joints(tmp_path):
         ({"fixed": np.eye(3)[None]}, "fixed transforms"),
         ({"prismatic": [False, True]}, "prismatic"),
         ({"tip": [0.0, np.nan, 0.0]}, "tip position"),
-        ({"axes": np.zeros((0, 3)), "fixed": np.zeros((0, 4, 4)), "prismatic": []}, "one joint"),
+        (
+            {"axes": np.zeros((0, 3)), "fixed": np.zeros((0, 4, 4)), "prismatic": []},
+            "1 to 1023 joints",
+        ),
     ],
 )
 def test_numpy_forward_kinematics_refuses_bad_chains(change, message):

@@ -160,3 +160,18 @@ def test_moved_refuses_an_index_that_repeats_an_obstacle():
         obstacles.moved(np.zeros((2, 3)), np.array([0, 0]))
     kept = obstacles.moved(np.ones((1, 3)), np.array([False, True]))
     assert kept.ids.tolist() == [11]
+
+
+@pytest.mark.parametrize("ids", [[-1, 3], [2**40, 0]])
+def test_ids_outside_the_exact_key_range_are_refused(ids):
+    with pytest.raises(InvalidInputError, match=r"\[0, 2\*\*40\)"):
+        ObstacleSet(np.zeros((2, 3)), soi_radii=0.1, ids=ids)
+
+
+def test_pair_keys_are_distinct_where_the_old_keys_collided():
+    from oac_drake.core.obstacles import pair_keys
+
+    # link * 1_000_003 + id + 1 gave (2, 2000006) and (4, 0) one key.
+    keys = pair_keys(np.array([2, 4, 0, 6]), np.array([2000006, 0, 0, 2**40 - 1]))
+    assert np.unique(keys).size == 4 and np.all(keys > 0)
+    assert keys[-1] == (2**40 - 1) * 1024 + 7  # exact in float64

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.core.obstacles import MAX_LINKS
 from oac_drake.core.validation import as_array
 from oac_drake.errors import InvalidInputError
 
@@ -41,8 +42,8 @@ class SerialChainKinematics:
     def __init__(self, fixed, axes, prismatic, tip):
         axes = as_array(axes, "joint axes", (None, 3))
         n = axes.shape[0]
-        if n == 0:
-            raise InvalidInputError("a chain needs at least one joint")
+        if not 0 < n < MAX_LINKS:
+            raise InvalidInputError(f"a chain needs 1 to {MAX_LINKS - 1} joints; got {n}")
         fixed = np.asarray(fixed, dtype=float)
         if fixed.shape != (n, 4, 4) or not np.isfinite(fixed).all():
             raise InvalidInputError(

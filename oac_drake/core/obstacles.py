@@ -9,6 +9,18 @@ import numpy as np
 from oac_drake.core.validation import as_array, as_positive
 from oac_drake.errors import InvalidInputError
 
+#: Obstacle ids are in [0, MAX_OBSTACLE_ID): a pair's key (see :func:`pair_keys`)
+#: is then an exact integer in a float64.
+MAX_OBSTACLE_ID = 2**40
+#: Chains have fewer joints than this.
+MAX_LINKS = 1024
+
+
+def pair_keys(links: np.ndarray, obstacle_ids: np.ndarray) -> np.ndarray:
+    """A key per link/obstacle pair, unique, exact in float64, and never 0
+    (controllers keep keys in their discrete state, 0 marking an empty slot)."""
+    return obstacle_ids * float(MAX_LINKS) + (links + 1.0)
+
 
 @dataclass(frozen=True)
 class ObstacleSet:
@@ -66,6 +78,11 @@ class ObstacleSet:
             raise InvalidInputError(f"obstacle ids must be {k} integers; got {self.ids!r}")
         if np.unique(ids).size != k:
             raise InvalidInputError(f"obstacle ids must be unique; got {ids.tolist()}")
+        if k and (ids.min() < 0 or ids.max() >= MAX_OBSTACLE_ID):
+            raise InvalidInputError(
+                f"obstacle ids must be in [0, 2**40) (controllers key a link/obstacle pair "
+                f"exactly in one float); got {ids.tolist()}"
+            )
         for name, value in (
             ("centers", centers),
             ("velocities", velocities),

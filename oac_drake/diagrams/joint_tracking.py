@@ -67,7 +67,9 @@ class VelocityCommandIntegrator(LeafSystem):
     def _initialize(self, context, discrete_state):
         measured = self._measured_port.Eval(context)
         x = np.zeros(2 * self._n)
-        x[: self._n] = measured[: self._n]
+        # A joint not measured at the start is commanded to 0 (never NaN: the
+        # tracker downstream would turn it into a NaN torque).
+        x[: self._n] = np.where(np.isfinite(measured[: self._n]), measured[: self._n], 0.0)
         discrete_state.set_value(self._state_index, x)
 
     def _update(self, context, discrete_state):
@@ -78,6 +80,33 @@ class VelocityCommandIntegrator(LeafSystem):
         out[: self._n] = x[: self._n] + self._dt * command
         out[self._n :] = command
         discrete_state.set_value(self._state_index, out)
+
+
+class FiniteStateFilter(LeafSystem):
+    """The measured state, with each non-finite entry replaced by the desired one.
+
+    Drake's InverseDynamicsController refuses a non-finite state (a failed
+    assertion) and its PID integrates continuous states, which a NaN error
+    stalls forever: a sensor dropout would hang the simulation. Through this
+    filter the tracker sees the commanded state where the measurement is
+    missing, so it follows the command (the controllers stop it on a FAULT).
+    """
+
+    def __init__(self, num_joints: int):
+        super().__init__()
+        size = 2 * num_joints
+        self._measured_port = self.DeclareVectorInputPort("measured_state", size)
+        self._desired_port = self.DeclareVectorInputPort("desired_state", size)
+        self.DeclareVectorOutputPort("state", BasicVector(size), self._calc)
+
+    def _calc(self, context, output):
+        measured = self._measured_port.Eval(context)
+        if np.isfinite(measured).all():
+            output.SetFromVector(measured)
+            return
+        desired = self._desired_port.Eval(context)
+        filled = np.where(np.isfinite(measured), measured, desired)
+        output.SetFromVector(np.where(np.isfinite(filled), filled, 0.0))
 
 
 class ZeroStatus(LeafSystem):
@@ -130,7 +159,10 @@ def add_joint_tracking(
         f"{prefix}_inverse_dynamics",
         InverseDynamicsController(model.plant, kp, np.zeros(n) if ki is None else ki, kd, False),
     )
-    b.Connect(wiring.state_port, tracker.get_input_port_estimated_state())
+    measured = b.AddNamedSystem(f"{prefix}_finite_state", FiniteStateFilter(n))
+    b.Connect(wiring.state_port, measured.get_input_port(0))
+    b.Connect(integrator.get_desired_state_output_port(), measured.get_input_port(1))
+    b.Connect(measured.get_output_port(), tracker.get_input_port_estimated_state())
     b.Connect(integrator.get_desired_state_output_port(), tracker.get_input_port_desired_state())
     # Generalized forces to actuator order (B is a permutation for our arms).
     B = model.plant.MakeActuationMatrix()

@@ -10,8 +10,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
+from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains, GainTable, adaptive_forces_of_signals
 from oac_drake.core.jacobians import cross
+from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
@@ -50,6 +52,11 @@ class AdaptiveControllerConfig:
             abort or a fault (per joint, chain order, or scalars). None: the
             arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
         saturate: clip torques to the actuators' effort limits.
+        overload_policy: what more than r active pairs do. None (default):
+            what the constraint system's flags say (its policy, with its
+            rows), and "abort" when it passes more than r pairs unflagged (a
+            constraint system with more rows than this controller);
+            "abort" or "closest" to decide here whatever the flags say.
         resume_posture_in_place: when a constraint gives a posture row back,
             that posture task's target becomes the joint's current angle
             (its integrals are the stored ones). False: it resumes its old
@@ -83,6 +90,7 @@ class AdaptiveControllerConfig:
     hold_kp: float | tuple | None = None
     hold_kd: float | tuple | None = None
     saturate: bool = True
+    overload_policy: str | None = None
     resume_posture_in_place: bool = True
 
 
@@ -179,6 +187,8 @@ class AdaptiveConfigurationController(ArmController):
             )
         if not config.period > 0:
             raise InvalidInputError(f"period must be > 0; got {config.period}")
+        if config.overload_policy is not None:
+            check_policy(config.overload_policy)
         r = n - m
         posture = config.posture_joints or default_posture_joints(n, m)
         if (
@@ -333,7 +343,7 @@ class AdaptiveConfigurationController(ArmController):
             _log.error("non-finite input at the adaptive controller: holding the arm")
             self._latch(x, q, ControllerStatus.FAULT)
             latched = True
-        elif not latched and active.aborted:
+        elif not latched and self._aborts(active):
             _log.warning(
                 "%d constraints active with only r = %d rows: task aborted, holding the arm",
                 active.count,
@@ -410,7 +420,8 @@ class AdaptiveConfigurationController(ArmController):
         both = (forces, gains[:, 0] * used) @ jacobian
         integrals += dt_used * integrands
         x[s["torque"]] = np.minimum(np.maximum(both[0], -self._effort), self._effort)
-        x[s["status"]] = (_OVERLOADED if active.overloaded else _OK, active.count)
+        overloaded = active.overloaded or active.count > r
+        x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]
         x[s["hold_q"]] = q
         # Report rows in Y order: task rows, then the redundant rows as occupied.
@@ -446,7 +457,7 @@ class AdaptiveConfigurationController(ArmController):
         so a newly active pair always starts from fresh integrals.
         """
         m, r = self._m, self._r
-        keys = (active.links[:c] * 1_000_003 + active.obstacle_ids[:c] + 1).tolist()
+        keys = pair_keys(active.links[:c], active.obstacle_ids[:c]).tolist()
         slots = slot_keys.tolist()
         # Most steps keep the pairs of the step before, in the same slots.
         last_keys, last_slots, last_rows = self._last_assignment
@@ -470,6 +481,14 @@ class AdaptiveConfigurationController(ArmController):
         self._last_assignment = (keys, slots, rows)
         return rows
 
+    def _aborts(self, active) -> bool:
+        """Whether these active constraints abort the task (see overload_policy)."""
+        over = active.count > self._r
+        policy = self._config.overload_policy
+        if policy is None:
+            return active.aborted or (over and not active.overloaded)
+        return over and policy == "abort"
+
     def _latch(self, x, q, code):
         s = self._slices
         x[s["status"]][0] = code
@@ -481,11 +500,17 @@ class AdaptiveConfigurationController(ArmController):
             x[s["hold_bias"]] = 0.0
 
     def _hold_torque(self, x, q, v):
+        """The damped hold; a joint never measured yet is only damped, and is
+        held where it is first measured."""
         s = self._slices
-        q = np.where(np.isfinite(q), q, x[s["hold_q"]])
+        hold = x[s["hold_q"]]
+        if not np.isfinite(hold).all():  # non-finite since initialization
+            hold[:] = np.where(np.isfinite(hold), hold, q)
+        q = np.where(np.isfinite(q), q, hold)
         v = np.where(np.isfinite(v), v, 0.0)
-        torque = x[s["hold_bias"]] + self._hold_kp * (x[s["hold_q"]] - q) - self._hold_kd * v
-        return np.clip(torque, -self._effort, self._effort)
+        stiffness = np.where(np.isfinite(hold), self._hold_kp * (hold - q), 0.0)
+        torque = x[s["hold_bias"]] + stiffness - self._hold_kd * v
+        return np.clip(np.where(np.isfinite(torque), torque, 0.0), -self._effort, self._effort)
 
 
 def _per_joint(value, default: np.ndarray, n: int, name: str) -> np.ndarray:

@@ -34,8 +34,8 @@ class ObstacleConstraintSystem(LeafSystem):
         output_ports:
         - constraint_values
         - active_constraints
-        - min_clearance
         - chain_kinematics
+        - min_clearance
 
     Input ports:
         state: the arm's [q; v] (2n), in the order of the plant's per-instance

@@ -14,6 +14,7 @@ import scipy.sparse as sp
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector
 
+from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_base import ArmController
@@ -38,8 +39,6 @@ _MIN_ROW_NORM = 1e-9
 # Step (2) of the fallback lowers each barrier bound by this fraction of its
 # size on top of t*: OSQP's relative accuracy (eps_rel 1e-5) after scaling.
 _RELATIVE_RELAX_MARGIN = 1.0e-3
-# Key of a constraint pair: link * _KEY_STRIDE + obstacle id + 1 (0 = empty slot).
-_KEY_STRIDE = 1_000_003
 
 
 @dataclass(frozen=True)
@@ -285,6 +284,7 @@ class QpObstacleController(ArmController):
         - state
         - ee_reference
         - active_constraints
+        - chain_kinematics (unused)
         output_ports:
         - actuation
         - status
@@ -295,6 +295,8 @@ class QpObstacleController(ArmController):
         active_constraints: (abstract) ActiveConstraints from an
             ObstacleConstraintSystem with an influence distance; leave
             unconnected for no obstacles.
+        chain_kinematics: declared by every ArmController; this controller
+            takes its kinematics from its plant model and ignores it.
 
     Output ports:
         actuation: joint torques (n), in the order of the plant's actuation
@@ -798,11 +800,7 @@ class QpObstacleController(ArmController):
             J_c = J_c[:, self._chain_columns]
         g = np.asarray(active.g[:k], float)
         g_dot = -np.asarray(active.error_rate[:k], float)
-        keys = (
-            np.asarray(active.links[:k], float) * _KEY_STRIDE
-            + np.asarray(active.obstacle_ids[:k], float)
-            + 1.0
-        )
+        keys = pair_keys(active.links[:k], active.obstacle_ids[:k])
         b = J_c @ v - g_dot
         prev_keys = x[s["memory_keys"]]
         prev_J = x[s["memory_jacobian"]].reshape(K, n)
