@@ -368,8 +368,8 @@ def run_bench(quick: bool = False) -> str:
         lines[-1] += (
             f" The `adaptive` loop alone takes {loop_wall:.1f} µs per step: its controller "
             f"step {step:.1f} µs, the plant {plant_wall:.1f} µs, and "
-            f"{loop_wall - step - plant_wall:.1f} µs for the rest of its {len(names)} Python "
-            f"LeafSystems ({', '.join(names)}) and Drake's calls into them."
+            f"{loop_wall - step - plant_wall:.1f} µs for the rest: the loop's other systems "
+            f"and Drake's calls into its {len(names)} Python LeafSystems ({', '.join(names)})."
         )
     lines += _targets(loops, plant, static, growth)
     return "\n".join(lines) + "\n"

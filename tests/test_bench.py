@@ -39,8 +39,8 @@ def test_quick_bench_structure(tmp_path, capsys):
     assert abs(total - plant / 0.7) < 0.1 + 0.01 * total and abs(total - plant - left) <= 0.15
     loop = re.search(
         r"The `adaptive` loop alone takes (\d+\.\d) µs per step: its controller step "
-        r"(\d+\.\d) µs, the plant (\d+\.\d) µs, and (-?\d+\.\d) µs for the rest of its "
-        r"(\d+) Python LeafSystems \(([^)]*)\)",
+        r"(\d+\.\d) µs, the plant (\d+\.\d) µs, and (-?\d+\.\d) µs for the rest: the "
+        r"loop's other systems and Drake's calls into its (\d+) Python LeafSystems \(([^)]*)\)",
         report,
     )
     assert loop, report
