@@ -241,3 +241,20 @@ def test_sampler_faults_on_non_finite_inputs():
         expected = velocity if code == ControllerStatus.OK else np.zeros(7)
         np.testing.assert_array_equal(command, expected)
     assert status[1] == 2  # two faulted steps so far
+
+
+def test_sampler_faults_on_a_non_finite_reference():
+    """A NaN end-effector reference is a FAULT on the status port, as for the
+    other controllers, not a silent zero velocity."""
+    from oac_drake.systems.diffik_support import DiffIkSampler
+
+    sampler = DiffIkSampler(7, 0.001)
+    context = sampler.CreateDefaultContext()
+    sampler.get_diffik_velocity_input_port().FixValue(context, np.full(7, 0.1))
+    sampler.get_state_input_port().FixValue(context, np.zeros(14))
+    for reference, code in ((np.zeros(9), ControllerStatus.OK), (np.full(9, np.nan), 3)):
+        sampler.get_ee_reference_input_port().FixValue(context, reference)
+        values = sampler.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(values.get_vector().CopyToVector())
+        assert sampler.get_status_output_port().Eval(context)[0] == code
+    np.testing.assert_array_equal(sampler.get_commanded_velocity_output_port().Eval(context), 0.0)

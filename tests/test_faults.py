@@ -52,3 +52,35 @@ def test_saturation_clips_at_effort_limits():
         BASE.replace(torque_saturation=True, payload_mass=5.0), "adaptive", duration=0.3
     )
     assert result.built.diagram.HasSubsystemNamed("torque_saturation")
+
+
+def test_noise_streams_are_per_context():
+    """Two Simulators of one diagram each draw the stream a lone one draws, and
+    initializing one does not restart the other."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from oac_drake.systems.faults import NoisyMeasurement
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
+    noise = builder.AddSystem(NoisyMeasurement(1, 1.0, 1.0, period=0.001, seed=7))
+    builder.Connect(source.get_output_port(), noise.get_state_input_port())
+    builder.ExportOutput(noise.get_output_port(), "y")
+    diagram = builder.Build()
+
+    def sample(simulator, k):
+        simulator.AdvanceTo(k * 0.001)
+        return diagram.GetOutputPort("y").Eval(simulator.get_context())[0]
+
+    alone = Simulator(diagram)
+    alone.Initialize()
+    expected = [sample(alone, k) for k in range(1, 6)]
+    first, second = Simulator(diagram), Simulator(diagram)
+    first.Initialize()
+    second.Initialize()
+    streams = [[sample(sim, k) for sim in (first, second)] for k in range(1, 4)]
+    Simulator(diagram).Initialize()  # a third one, started mid-run
+    streams += [[sample(sim, k) for sim in (first, second)] for k in range(4, 6)]
+    np.testing.assert_array_equal(np.array(streams), np.column_stack([expected, expected]))

@@ -464,6 +464,7 @@ def add_diffik_controller(wiring):
     )
     b.Connect(diffik.get_output_port_commanded_velocity(), sampler.get_diffik_velocity_input_port())
     b.Connect(wiring.state_port, sampler.get_state_input_port())
+    b.Connect(wiring.reference_port, sampler.get_ee_reference_input_port())
     b.Connect(
         sampler.get_commanded_velocity_output_port(),
         integrator.get_commanded_velocity_input_port(),

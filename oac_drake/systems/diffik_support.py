@@ -270,9 +270,10 @@ class DiffIkSampler(LeafSystem):
     Failures never raise: when DiffIK's QP fails, Drake outputs zero velocity
     and logs a warning; the warning is caught here (Drake's C++ log reaches
     Python's ``logging`` module as logger "drake"), not printed, and the step
-    reports SOLVER_FAILED. If the measured state or the output is not finite,
-    or the evaluation raises, the command is zero (the joint-tracking
-    integrator then holds its position) and the status is FAULT.
+    reports SOLVER_FAILED. If the measured state, the end-effector reference
+    (optional input ``ee_reference``, as the other controllers take it) or the
+    output is not finite, or the evaluation raises, the command is zero (the
+    joint-tracking integrator then holds its position) and the status is FAULT.
 
     ``status`` is [code, count]: a ControllerStatus code and the number of
     failed or faulted steps so far.
@@ -292,6 +293,7 @@ class DiffIkSampler(LeafSystem):
         self._index = self.DeclareDiscreteState(n + 2)
         self._velocity_port = self.DeclareVectorInputPort("diffik_velocity", n)
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._reference_port = self.DeclareVectorInputPort("ee_reference", 9)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self._command_port = self.DeclareVectorOutputPort(
             "commanded_velocity",
@@ -315,6 +317,9 @@ class DiffIkSampler(LeafSystem):
     def get_state_input_port(self):
         return self._state_port
 
+    def get_ee_reference_input_port(self):
+        return self._reference_port
+
     def get_commanded_velocity_output_port(self):
         return self._command_port
 
@@ -337,7 +342,11 @@ class DiffIkSampler(LeafSystem):
         counter = _QpFailureCounter()
         code = ControllerStatus.OK
         elapsed = 0
-        if not np.all(np.isfinite(state)):
+        reference_port = self._reference_port
+        reference_ok = not reference_port.HasValue(context) or bool(
+            np.isfinite(reference_port.Eval(context)).all()
+        )
+        if not (np.all(np.isfinite(state)) and reference_ok):
             v = np.zeros(n)
             code = ControllerStatus.FAULT
         else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 
 
@@ -19,6 +20,12 @@ class NoisyMeasurement(LeafSystem):
 
     The noise is discrete state, drawn from a seeded generator at each
     period, so a run is repeatable and the output is constant between draws.
+    The generator is abstract state: each context (each Simulator) draws its
+    own stream, and initializing one does not restart another's. Only an
+    unrestricted update may advance it, and those run before the discrete
+    updates of the same instant; so the draw goes to a pending slot, and a
+    discrete update, alongside the controllers' own, makes it the noise: a
+    controller updating at that instant still reads the previous draw.
     """
 
     def __init__(
@@ -32,12 +39,16 @@ class NoisyMeasurement(LeafSystem):
         super().__init__()
         n = num_joints
         self._std = np.concatenate([np.full(n, position_std), np.full(n, velocity_std)])
-        self._rng = np.random.default_rng(seed)
         self._seed = seed
         self._noise = self.DeclareDiscreteState(2 * n)
+        self._pending = self.DeclareDiscreteState(2 * n)
+        # Value[object] is deep-copied with the state, so contexts never share it.
+        self._generator = self.DeclareAbstractState(Value[object](np.random.default_rng(seed)))
         self._input = self.DeclareVectorInputPort("state", 2 * n)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._draw)
-        self.DeclareInitializationDiscreteUpdateEvent(self._restart)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._restart)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._draw)
+        self.DeclareInitializationDiscreteUpdateEvent(self._take)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._take)
         self.DeclareVectorOutputPort(
             "measured_state",
             2 * n,
@@ -51,12 +62,19 @@ class NoisyMeasurement(LeafSystem):
     def get_state_input_port(self):
         return self._input
 
-    def _restart(self, context, discrete_state):
-        self._rng = np.random.default_rng(self._seed)
-        discrete_state.set_value(self._noise, self._std * self._rng.standard_normal(self._std.size))
+    def _restart(self, context, state):
+        state.get_mutable_abstract_state(self._generator).set_value(
+            np.random.default_rng(self._seed)
+        )
+        self._draw(context, state)
 
-    def _draw(self, context, discrete_state):
-        discrete_state.set_value(self._noise, self._std * self._rng.standard_normal(self._std.size))
+    def _draw(self, context, state):
+        generator = state.get_mutable_abstract_state(self._generator).get_value()
+        pending = state.get_mutable_discrete_state(self._pending)
+        pending.SetFromVector(self._std * generator.standard_normal(self._std.size))
+
+    def _take(self, context, discrete_state):
+        discrete_state.set_value(self._noise, context.get_discrete_state(self._pending).value())
 
     def _measure(self, context, output):
         noise = context.get_discrete_state(self._noise).value()
