@@ -75,8 +75,7 @@ def select_active(
     """
     if max_rows < 0:
         raise InvalidInputError(f"max_rows must be >= 0; got {max_rows}")
-    if policy not in OVERLOAD_POLICIES:
-        check_policy(policy)
+    check_policy(policy)
     inside = g < influence_distance
     if g.shape[0] > 1:
         inside[:-1] &= alpha[:-1] < lengths[:-1, None]

@@ -173,10 +173,9 @@ def _add_packages(package_map, source: str) -> None:
         package_map.PopulateFromRosPackagePath()
     except RuntimeError as error:
         raise InvalidModelError(f"ROS_PACKAGE_PATH is unusable: {error}") from error
-    path = Path(source[len("file://") :] if source.startswith("file://") else source)
     if "://" in source and not source.startswith("file://"):
-        return
-    for folder in path.resolve().parents:
+        return  # a package:// (or remote) URL: only the package map resolves it
+    for folder in Path(source.removeprefix("file://")).resolve().parents:
         manifest = folder / "package.xml"
         if manifest.is_file():
             try:
