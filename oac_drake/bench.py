@@ -40,7 +40,7 @@ def _held_arm(torque_source):
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
-    from oac_drake.diagrams.arm import add_arm
+    from oac_drake.model.arm import add_arm
 
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, 0.001)
@@ -198,8 +198,8 @@ def constraint_module(counts, samples: int, moving: bool) -> dict:
     from pydrake.common.value import Value
     from pydrake.multibody.plant import MultibodyPlant
 
-    from oac_drake.diagrams.arm import add_arm
     from oac_drake.diagrams.constraint_wiring import PRUNE_MARGIN
+    from oac_drake.model.arm import add_arm
     from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
     plant = MultibodyPlant(0.001)

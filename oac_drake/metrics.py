@@ -8,7 +8,7 @@ import numpy as np
 
 from oac_drake.core.active_set import select_active
 from oac_drake.core.critical_points import critical_points_unchecked
-from oac_drake.diagrams.arm import ArmKinematics
+from oac_drake.model.arm import ArmKinematics
 
 #: Keys of the metrics dictionary, in report order.
 METRIC_KEYS = (

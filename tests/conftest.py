@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from oac_drake.diagrams.arm import add_arm
+from oac_drake.model.arm import add_arm
 
 
 @pytest.fixture(scope="session")

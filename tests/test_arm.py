@@ -9,8 +9,8 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from oac_drake.core.evaluation import evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.diagrams.arm import add_arm, arm_kinematics, default_arm_path
 from oac_drake.errors import InvalidFrameError, InvalidModelError
+from oac_drake.model.arm import add_arm, arm_kinematics, default_arm_path
 
 ZERO_CHAIN = np.array(
     [

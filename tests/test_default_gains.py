@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
-from oac_drake.diagrams.arm import add_arm, default_arm_path
+from oac_drake.model.arm import add_arm, default_arm_path
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_controller import (

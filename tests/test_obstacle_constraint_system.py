@@ -9,8 +9,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.diagrams.arm import add_arm, arm_kinematics
 from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import add_arm, arm_kinematics
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
 

@@ -53,7 +53,7 @@ def test_fault_free_trials_leave_room_to_avoid(trial):
     """
     from pydrake.multibody.plant import MultibodyPlant
 
-    from oac_drake.diagrams.arm import add_arm
+    from oac_drake.model.arm import add_arm
 
     scenario = random_scenario(trial, seed=1, fault="none")
     plant = MultibodyPlant(0.001)

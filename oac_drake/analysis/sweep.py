@@ -80,7 +80,7 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     """
     from pydrake.multibody.plant import MultibodyPlant
 
-    from oac_drake.diagrams.arm import add_arm
+    from oac_drake.model.arm import add_arm
 
     rng = np.random.default_rng([seed, trial])
     plant = MultibodyPlant(0.001)

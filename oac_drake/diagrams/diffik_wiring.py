@@ -99,8 +99,8 @@ from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
 from pydrake.planning import DofMask, JointLimits, RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.primitives import ConstantVectorSource
 
-from oac_drake.diagrams.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.diagrams.joint_tracking import PipelineController, add_joint_tracking
+from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.systems.diffik_support import (
     DiffIkInputs,
     DiffIkSampler,

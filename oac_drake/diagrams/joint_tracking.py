@@ -12,19 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import MatrixGain, Saturation
 
-from oac_drake.diagrams.arm import ArmKinematics, add_arm
-
-
-def nominal_arm_model(scenario) -> ArmKinematics:
-    """The controllers' model: the scenario's arm alone, in a plant of its own."""
-    plant = MultibodyPlant(scenario.time_step)
-    _, arm = add_arm(plant, scenario.arm_model, tip_frame=scenario.tip_frame)
-    return arm
+from oac_drake.model.arm import nominal_arm
 
 
 class VelocityCommandIntegrator(LeafSystem):
@@ -150,7 +142,7 @@ def add_joint_tracking(
     """
     b, arm, scenario = wiring.builder, wiring.arm, wiring.scenario
     n = arm.num_joints
-    model = nominal_arm_model(scenario)
+    model = nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
     integrator = b.AddNamedSystem(
         f"{prefix}_integrator", VelocityCommandIntegrator(n, scenario.control_period)
     )

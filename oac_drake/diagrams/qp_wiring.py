@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from oac_drake.diagrams.constraint_wiring import add_constraint_system, connect_controller_inputs
-from oac_drake.diagrams.joint_tracking import nominal_arm_model
+from oac_drake.model.arm import nominal_arm
 from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
 
 
@@ -22,7 +22,11 @@ def add_qp_controller(wiring):
     """
     b, scenario = wiring.builder, wiring.scenario
     config = wiring.options.get("config") or QpControllerConfig(period=scenario.control_period)
-    model = nominal_arm_model(scenario) if scenario.payload_mass > 0 else wiring.arm
+    model = (
+        nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
+        if scenario.payload_mass > 0
+        else wiring.arm
+    )
     ctrl = b.AddNamedSystem("controller", QpObstacleController(model, config))
     connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation_input_port)

@@ -12,7 +12,6 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
 
-from oac_drake.diagrams.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.diagrams.constraint_wiring import (
     add_constraint_system,
     connect_controller_inputs,
@@ -21,6 +20,7 @@ from oac_drake.diagrams.diffik_wiring import add_diffik_controller
 from oac_drake.diagrams.potential_wiring import add_potential_controller
 from oac_drake.diagrams.qp_wiring import add_qp_controller
 from oac_drake.errors import InvalidInputError, ScenarioError
+from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.adaptive_controller import (
     AdaptiveConfigurationController,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.systems.framework import BasicVector
@@ -17,12 +16,10 @@ from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import hold_gains, posture_gains
-
-if TYPE_CHECKING:  # the arm description lives with the diagram builders
-    from oac_drake.diagrams.arm import ArmKinematics
 
 _log = logging.getLogger(__name__)
 

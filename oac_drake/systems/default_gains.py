@@ -11,12 +11,9 @@ its own.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:  # the arm description lives with the diagram builders
-    from oac_drake.diagrams.arm import ArmKinematics
+from oac_drake.model.arm import ArmKinematics
 
 #: Hold after an abort (adaptive) and damped stop (QP), shipped 7-joint arm.
 SHIPPED_HOLD_KP = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import Value
@@ -12,9 +12,7 @@ from oac_drake.core.active_set import check_policy
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
-
-if TYPE_CHECKING:  # the arm description lives with the diagram builders
-    from oac_drake.diagrams.arm import ArmKinematics
+from oac_drake.model.arm import ArmKinematics
 
 
 class _Evaluated(NamedTuple):
@@ -72,7 +70,7 @@ class ObstacleConstraintSystem(LeafSystem):
     ):
         """
         Args:
-            arm: the chain description from :func:`~oac_drake.diagrams.add_arm`.
+            arm: the chain description from :func:`~oac_drake.model.add_arm`.
             max_rows: r, the rows available for constraints; n - task_dimension
                 if None.
             overload_policy: "abort" (the patent's) or "closest".

@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.systems.framework import BasicVector
@@ -20,11 +19,9 @@ from oac_drake.core.potential import (
 )
 from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
-
-if TYPE_CHECKING:  # the arm description lives with the diagram builders
-    from oac_drake.diagrams.arm import ArmKinematics
 
 _log = logging.getLogger(__name__)
 

@@ -6,7 +6,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import osqp
@@ -17,13 +17,11 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import hold_gains
 from oac_drake.systems.osqp_problem import OsqpProblem
-
-if TYPE_CHECKING:  # the arm description lives with the diagram builders
-    from oac_drake.diagrams.arm import ArmKinematics
 
 _log = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ DEFAULT_ARM_MODEL = "oac_arm7"
 
 def default_arm_path() -> Path:
     """Path of the 7-DOF arm shipped with oac-drake."""
-    return Path(str(resources.files("oac_drake") / "models" / "oac_arm7.urdf"))
+    return Path(str(resources.files("oac_drake") / "model" / "data" / "oac_arm7.urdf"))
 
 
 @dataclass(frozen=True)
@@ -246,6 +246,18 @@ def add_arm(
         return instance, None
     plant.Finalize()
     return instance, arm_kinematics(plant, instance, tip_frame, source)
+
+
+def nominal_arm(model: str | Path | None, tip_frame: str, time_step: float) -> ArmKinematics:
+    """The arm alone, in a plant of its own: a controller's nominal model.
+
+    A scenario's payload, or anything else added to the simulated plant, is
+    unknown to it.
+    """
+    plant = MultibodyPlant(time_step)
+    _, arm = add_arm(plant, model, tip_frame=tip_frame)
+    assert arm is not None
+    return arm
 
 
 def arm_kinematics(
