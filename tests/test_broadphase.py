@@ -35,9 +35,9 @@ def _field(k, seed):
 def test_rows_identical_with_and_without_pruning(seed, influence):
     obstacles = _field(3000, seed)
     v = np.random.default_rng(seed).normal(size=7)
-    exact = evaluate_constraints(CHAIN, AXES, v, obstacles, 16, "closest", None, None, influence)
+    exact = evaluate_constraints(CHAIN, AXES, v, obstacles, 16, "closest", None, influence)
     pruned = evaluate_constraints(
-        CHAIN, AXES, v, obstacles, 16, "closest", None, None, influence, prune_margin=0.1
+        CHAIN, AXES, v, obstacles, 16, "closest", None, influence, prune_margin=0.1
     )
     assert exact.active.count > 0
     for name in ("error", "error_rate", "jacobian", "g", "links", "obstacle_ids", "points"):

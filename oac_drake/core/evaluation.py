@@ -31,7 +31,7 @@ class ActiveConstraints(NamedTuple):
     Attributes:
         error: (c,) E_c = r_o - d_c (21), positive inside the SOI.
         error_rate: (c,) dE_c/dt (22).
-        jacobian: (c, n) J_c (23-24); columns in the arm's velocity order.
+        jacobian: (c, n) J_c (23-24); column i is chain joint i (chain order).
         g: (c,) constraint values (15).
         links: (c,) link index of each row.
         obstacle_ids: (c,) id of each row's obstacle.
@@ -108,7 +108,6 @@ def evaluate_constraints(
     max_rows: int,
     policy: str,
     prismatic: np.ndarray | None = None,
-    column_order: np.ndarray | None = None,
     influence_distance: float = 0.0,
     prune_margin: float | None = None,
 ) -> ConstraintEvaluation:
@@ -124,8 +123,6 @@ def evaluate_constraints(
         max_rows: r, rows available for constraints.
         policy: "abort" or "closest" (see :func:`select_active`).
         prismatic: (n,) prismatic-joint mask, all revolute if None.
-        column_order: if given, Jacobian columns are scattered so that column
-            ``column_order[i]`` holds chain joint i (the arm's velocity order).
         influence_distance: select pairs with g below this (see select_active).
         prune_margin: if given, obstacles that cannot come within this g of
             any link (see :func:`~oac_drake.core.broadphase.candidate_obstacles`)
@@ -181,14 +178,10 @@ def evaluate_constraints(
         obstacles.soi_radii[full],
         theta_dot,
     )
-    jacobian = rows.jacobian
-    if column_order is not None:
-        jacobian = np.empty_like(rows.jacobian)
-        jacobian[:, column_order] = rows.jacobian
     active = ActiveConstraints(
         rows.error,
         rows.error_rate,
-        jacobian,
+        rows.jacobian,
         rows.g,
         links,
         obstacles.ids[full],

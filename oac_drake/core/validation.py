@@ -55,3 +55,31 @@ def as_positive(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
             f"{name} must be > 0; entry {tuple(int(i) for i in bad)} is {array[tuple(bad)]}"
         )
     return array
+
+
+def per_joint(value, default, n: int, name: str) -> np.ndarray:
+    """``value`` (a scalar or n values) as a finite n-vector; ``default`` if None.
+
+    Args:
+        value: a scalar, n values, or None.
+        default: what None stands for (a scalar or n values).
+        n: the number of joints.
+        name: the parameter's name, for the message.
+
+    Returns:
+        A new (n,) float array.
+
+    Raises:
+        InvalidInputError: naming ``name`` when the value is not numeric, has
+            another size, or is not finite.
+    """
+    chosen = default if value is None else value
+    try:
+        array = np.asarray(chosen, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(f"{name} must be a scalar or {n} numbers; got {value!r}") from error
+    if array.ndim > 1 or (array.ndim == 1 and array.size != n):
+        raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
+    if not np.isfinite(array).all():
+        raise InvalidInputError(f"{name} must be finite; got {value!r}")
+    return np.broadcast_to(array, (n,)).copy()

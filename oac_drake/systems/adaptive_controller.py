@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-import time
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,7 +14,7 @@ from oac_drake.core.adaptive_law import AdaptiveGains, GainTable, adaptive_force
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
-from oac_drake.core.validation import all_finite
+from oac_drake.core.validation import per_joint
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
@@ -23,9 +23,10 @@ from oac_drake.systems.default_gains import hold_gains, posture_gains
 
 _log = logging.getLogger(__name__)
 
-#: Status codes after which the controller holds the arm until re-initialized.
-_LATCHED = frozenset({int(ControllerStatus.ABORTED), int(ControllerStatus.FAULT)})
 _OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
+_ABORTED = int(ControllerStatus.ABORTED)
+#: Control period of a controller whose config leaves it to the builder [s].
+DEFAULT_PERIOD = 0.001
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,9 @@ class AdaptiveControllerConfig:
             them from the end of this list. None: a default for 7 joints.
         posture_reference: target angles of those joints; the initial
             configuration if None.
-        period: control period [s]; 1 ms by default.
+        period: control period [s]. None: the scenario's control period
+            when a builder adds the controller, :data:`DEFAULT_PERIOD` when
+            it is constructed directly.
         hold_kp, hold_kd: joint-space gains of the damped hold used after an
             abort or a fault (per joint, chain order, or scalars). None: the
             arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
@@ -58,6 +61,12 @@ class AdaptiveControllerConfig:
             that posture task's target becomes the joint's current angle
             (its integrals are the stored ones). False: it resumes its old
             target, which pulls the link back toward the obstacle.
+        obstacle_constraints: False leaves the controller's
+            ``active_constraints`` input unconnected in a scenario diagram
+            (the "none" baseline: the same controller, blind to obstacles).
+
+    Raises:
+        InvalidInputError: ``period`` is not None and not a finite number > 0.
     """
 
     task_dimension: int = 3
@@ -83,12 +92,22 @@ class AdaptiveControllerConfig:
     )
     posture_joints: tuple[int, ...] | None = None
     posture_reference: tuple[float, ...] | None = None
-    period: float = 0.001
+    period: float | None = None
     hold_kp: float | tuple | None = None
     hold_kd: float | tuple | None = None
     saturate: bool = True
     overload_policy: str | None = None
     resume_posture_in_place: bool = True
+    obstacle_constraints: bool = True
+
+    def __post_init__(self):
+        if self.period is not None and not (
+            isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0
+        ):
+            raise InvalidInputError(
+                f"period must be None (the scenario's) or a finite number > 0 [s]; "
+                f"got {self.period!r}"
+            )
 
 
 def default_posture_gains(arm: ArmKinematics, joints) -> AdaptiveGains:
@@ -139,7 +158,8 @@ class AdaptiveConfigurationController(ArmController):
     "abort", the controller latches ABORTED, logs it, and holds the arm with a
     damped joint-space PD about the configuration at the abort plus the bias
     torque J_y^T d it had learned then (the gravity it had absorbed). A
-    non-finite input latches FAULT with the same hold.
+    non-finite input, constraint row or output (e.g. from a non-finite
+    setting) latches FAULT with the same hold.
 
     .. pydrake_system::
 
@@ -147,7 +167,7 @@ class AdaptiveConfigurationController(ArmController):
         input_ports:
         - state
         - ee_reference
-        - active_constraints
+        - active_constraints (optional)
         - chain_kinematics (optional)
         output_ports:
         - actuation
@@ -182,8 +202,6 @@ class AdaptiveConfigurationController(ArmController):
             raise InvalidInputError(
                 f"the arm has {n} joints: no redundancy for a task of dimension {m}"
             )
-        if not config.period > 0:
-            raise InvalidInputError(f"period must be > 0; got {config.period}")
         if config.overload_policy is not None:
             check_policy(config.overload_policy)
         r = n - m
@@ -199,7 +217,7 @@ class AdaptiveConfigurationController(ArmController):
         self._arm, self._config = arm, config
         self._n, self._m, self._r = n, m, r
         self._posture = np.array(posture)
-        self._dt = config.period
+        self._dt = DEFAULT_PERIOD if config.period is None else float(config.period)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
         posture_rows = config.posture or default_posture_gains(arm, posture)
@@ -211,8 +229,8 @@ class AdaptiveConfigurationController(ArmController):
         # used only when both inputs match, so any context may call.
         self._last_assignment = (None, None, None)
         default_kp, default_kd = hold_gains(arm)
-        self._hold_kp = _per_joint(config.hold_kp, default_kp, n, "hold_kp")
-        self._hold_kd = _per_joint(config.hold_kd, default_kd, n, "hold_kd")
+        self._hold_kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
+        self._hold_kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
         self._effort = arm.effort_limits() if config.saturate else np.full(n, np.inf)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
@@ -223,9 +241,6 @@ class AdaptiveConfigurationController(ArmController):
             [self._q_index[self._posture], self._v_index[self._posture]]
         )
         self._actuation_index = arm.actuation_indices()
-        # ActiveConstraints Jacobians come in the arm's velocity order.
-        identity = np.array_equal(arm.velocity_indices, np.arange(n))
-        self._chain_columns = None if identity else arm.velocity_indices
         # Constant Jacobian rows of the posture tasks (chain order).
         self._posture_jacobian = np.zeros((r, n))
         self._posture_jacobian[np.arange(r), self._posture] = 1.0
@@ -252,9 +267,12 @@ class AdaptiveConfigurationController(ArmController):
                 np.concatenate([np.arange(m + r - c), np.zeros(c, dtype=int)])
             )
 
-        # Discrete state layout (one vector; slices precomputed).
+        # Discrete state layout (one vector; slices precomputed). The outputs
+        # come first, side by side: one finiteness check per step covers them.
         sizes = {
             "torque": n,
+            "error": n,
+            "gains": 3 * n,
             "integrals": self._rows * 6,
             "slot_keys": r,
             "posture_ref": r,
@@ -262,13 +280,13 @@ class AdaptiveConfigurationController(ArmController):
             "status": 2,
             "hold_q": n,
             "hold_bias": n,
-            "error": n,
-            "gains": 3 * n,
+            "holding": 1,
         }
-        self._declare_packed_state(sizes)
-
         self._declare_inputs(n, m)
-        state_ticket = self._declare_events(self._dt)
+        state_ticket = self._declare_packed_state(
+            sizes, period=self._dt, outputs=("torque", "error", "gains")
+        )
+        self._diagnostics = slice(self._slices["error"].start, self._slices["gains"].stop)
         self._actuation_port = self.DeclareVectorOutputPort(
             "actuation",
             BasicVector(n),
@@ -287,12 +305,7 @@ class AdaptiveConfigurationController(ArmController):
             self._packed_output("gains"),
             prerequisites_of_calc=state_ticket,
         )
-        self._status_port = self.DeclareVectorOutputPort(
-            "status",
-            BasicVector(2),
-            self._packed_output("status"),
-            prerequisites_of_calc=state_ticket,
-        )
+        self._declare_status_output()
 
     # Ports ---------------------------------------------------------------
     def get_actuation_output_port(self):
@@ -304,52 +317,40 @@ class AdaptiveConfigurationController(ArmController):
     def get_adaptive_gains_output_port(self):
         return self._gains_port
 
-    def get_status_output_port(self):
-        return self._status_port
-
-    # Events --------------------------------------------------------------
-    def _initialize(self, context, discrete_state):
-        x = np.zeros(self._state_size)
-        state = self._state_port.Eval(context)
+    # Hooks of the update template ----------------------------------------
+    def _start(self, x, state):
         q = state[self._q_index]
         reference = self._config.posture_reference
         x[self._slices["posture_ref"]] = q[self._posture] if reference is None else reference
         x[self._slices["hold_q"]] = q
-        discrete_state.set_value(self._state_index, x)
-        self._step_times_ns.clear()
 
-    def _update(self, context, discrete_state):
-        start = time.perf_counter_ns()
-        x = self._mutable_packed_state(discrete_state)
-        self._advance(
-            x,
-            self._state_port.Eval(context),
-            self._reference_port.Eval(context),
-            self._active_constraints(context),
-            self._chain(context),
-        )
-        self._step_times_ns.append(time.perf_counter_ns() - start)
+    def _hold(self, x, t, state, active):
+        """The damped hold after a FAULT, about the configuration at the fault."""
+        s = self._slices
+        q, v = state[self._q_take], state[self._v_take]
+        if not x[s["holding"]][0]:
+            self._capture_hold(x, q)
+            diagnostics = x[self._diagnostics]
+            diagnostics[~np.isfinite(diagnostics)] = 0.0
+        x[s["torque"]] = self._hold_torque(x, q, v)
 
-    def _advance(self, x, state, reference, active, chain=None):
+    def _step(self, x, t, state, reference, active, chain):
         m, r, s = self._m, self._r, self._slices
         q, v = state[self._q_take], state[self._v_take]  # chain order
         status = x[s["status"]]
-        latched = int(status[0]) in _LATCHED  # int(): numpy == IntEnum costs microseconds
-        finite = all_finite(state, reference)
-        if not latched and not finite:
-            _log.error("non-finite input at the adaptive controller: holding the arm")
-            self._latch(x, q, ControllerStatus.FAULT)
-            latched = True
-        elif not latched and self._aborts(active):
+        # int(): numpy == IntEnum costs microseconds
+        latched = int(status[0]) == _ABORTED
+        if not latched and self._aborts(active):
             _log.warning(
                 "%d constraints active with only r = %d rows: task aborted, holding the arm",
                 active.count,
                 r,
             )
-            self._latch(x, q, ControllerStatus.ABORTED)
+            status[0] = _ABORTED
+            self._capture_hold(x, q)
             latched = True
         if latched:
-            x[s["status"]][1] = active.count
+            status[1] = active.count
             x[s["torque"]] = self._hold_torque(x, q, v)
             return
 
@@ -400,10 +401,7 @@ class AdaptiveConfigurationController(ArmController):
         if c or np.count_nonzero(x[s["slot_keys"]]):
             slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
         if c:
-            rows_J = active.jacobian[:c]
-            if self._chain_columns is not None:
-                rows_J = rows_J[:, self._chain_columns]
-            jacobian[slot_rows] = rows_J
+            jacobian[slot_rows] = active.jacobian[:c]
             error[slot_rows] = active.error[:c]
             rate[slot_rows] = active.error_rate[:c]
             used = used.copy()
@@ -486,9 +484,10 @@ class AdaptiveConfigurationController(ArmController):
             return active.aborted or (over and not active.overloaded)
         return over and policy == "abort"
 
-    def _latch(self, x, q, code):
+    def _capture_hold(self, x, q):
+        """The hold's target: q where measured (else the last one) and a finite bias."""
         s = self._slices
-        x[s["status"]][0] = code
+        x[s["holding"]] = 1.0
         if not np.isfinite(q).all():
             x[s["hold_q"]] = np.where(np.isfinite(q), q, x[s["hold_q"]])
         else:
@@ -508,14 +507,6 @@ class AdaptiveConfigurationController(ArmController):
         stiffness = np.where(np.isfinite(hold), self._hold_kp * (hold - q), 0.0)
         torque = x[s["hold_bias"]] + stiffness - self._hold_kd * v
         return np.clip(np.where(np.isfinite(torque), torque, 0.0), -self._effort, self._effort)
-
-
-def _per_joint(value, default: np.ndarray, n: int, name: str) -> np.ndarray:
-    """``value`` (a scalar or n values) as an n-vector; ``default`` if None."""
-    array = default if value is None else np.asarray(value, float)
-    if array.ndim > 1 or (array.ndim == 1 and array.size != n):
-        raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
-    return np.broadcast_to(array, (n,)).copy()
 
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:

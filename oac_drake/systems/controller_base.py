@@ -1,37 +1,73 @@
-"""What the arm controllers share: their input ports and packed discrete state."""
+"""The base of the arm controllers: common ports, packed state, the update template."""
 
 from __future__ import annotations
 
+import logging
+import time
+from typing import final
+
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.core.validation import all_finite
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.controller_status import ControllerStatus
+
+_FAULT = int(ControllerStatus.FAULT)
 
 
 class ArmController(LeafSystem):
     """Base of the controllers that drop into the scenario diagram.
 
-    Declares the common input ports (in this order):
+    .. pydrake_system::
 
-    - ``state``: the arm's [q; v] (2n), plant per-instance order;
-    - ``ee_reference``: [X_d; dX_d; ddX_d] (3m);
-    - ``active_constraints``: (abstract) ActiveConstraints, optional;
-    - ``chain_kinematics``: (abstract) (chain points, joint axes) of the same
-      state from an ObstacleConstraintSystem, optional;
+        name: ArmController
+        input_ports:
+        - state
+        - ee_reference
+        - active_constraints (optional)
+        - chain_kinematics (optional)
+        output_ports:
+        - (the subclass's outputs)
+        - status
 
-    and packs a controller's discrete state into one vector of named slices.
-    Subclasses call :meth:`_declare_inputs`, :meth:`_declare_packed_state` and
-    :meth:`_declare_events` in their constructor, define ``_update`` and
-    ``_initialize`` (discrete-update callbacks), and append their update durations to
-    ``self._step_times_ns``.
+    Input ports:
+        state: the arm's [q; v] (2n), plant per-instance order.
+        ee_reference: [X_d; dX_d; ddX_d] (3m).
+        active_constraints: (abstract) ActiveConstraints, Jacobian columns in
+            chain order; unconnected means no active constraint.
+        chain_kinematics: (abstract) (chain points, joint axes) of the same
+            state from an ObstacleConstraintSystem; unconnected, the
+            controller computes its own (``chain`` is None in ``_step``).
+
+    Output ports:
+        status: [ControllerStatus code, count].
+
+    The base owns the periodic update and the initialization. Each update
+    reads the inputs once; a non-finite state, reference or active row
+    (``g``, ``error_rate``, ``jacobian``), or a non-finite output slice after
+    the step, latches FAULT (logged once), after which every update calls
+    ``_hold`` instead of ``_step`` until the context is re-initialized.
+
+    A subclass calls, in its constructor, :meth:`_declare_inputs`,
+    :meth:`_declare_packed_state` (naming its output slices), its own output
+    ports (with :meth:`_packed_output`), then :meth:`_declare_status_output`;
+    and implements the hooks ``_start(x, state)``,
+    ``_step(x, t, state, reference, active, chain)`` and
+    ``_hold(x, t, state, active)``, where ``x`` is the packed state vector,
+    written in place.
     """
 
     def __init__(self):
         super().__init__()
         self._step_times_ns: list[int] = []
+        self._log = logging.getLogger(type(self).__module__)
 
+    # Declarations ----------------------------------------------------------
     def _declare_inputs(self, n: int, m: int) -> None:
+        """The four common input ports, for n joints and a task of dimension m."""
         self._n, self._m = n, m
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._reference_port = self.DeclareVectorInputPort("ee_reference", 3 * m)
@@ -42,36 +78,64 @@ class ArmController(LeafSystem):
         self._chain_port = self.DeclareAbstractInputPort("chain_kinematics", Value[object](None))
 
     def _declare_packed_state(
-        self, sizes: dict[str, int], defaults: dict[str, float] | None = None
-    ) -> None:
-        """One discrete state vector; ``self._slices[name]`` locates each part.
+        self,
+        sizes: dict[str, int],
+        defaults: dict[str, float] | None = None,
+        *,
+        period: float | None = None,
+        outputs: tuple[str, ...] = (),
+    ) -> set:
+        """One discrete state vector of named slices; ``self._slices[name]`` locates each.
 
+        A 2-vector ``"status"`` slice is appended when ``sizes`` has none.
         Parts start at zero in a default context, or at ``defaults[name]``.
+
+        Args:
+            sizes: slice name -> size, in layout order.
+            defaults: slice name -> value in a default context.
+            period: with a period, the base's update template runs at it
+                from t = 0, and its initialization at initialization.
+            outputs: slices the update checks for finiteness after each step.
+
+        Returns:
+            The state ticket, for the prerequisites of the output ports.
         """
+        sizes = dict(sizes)
+        sizes.setdefault("status", 2)
         offset, self._slices = 0, {}
         for name, size in sizes.items():
             self._slices[name] = slice(offset, offset + size)
             offset += size
         self._state_size = offset
+        self._status_slice = self._slices["status"]
+        self._output_slices = _spans(self._slices[name] for name in outputs)
         model = np.zeros(offset)
         for name, value in (defaults or {}).items():
             model[self._slices[name]] = value
         self._state_index = self.DeclareDiscreteState(model)
-
-    def _mutable_packed_state(self, discrete_state) -> np.ndarray:
-        """The packed state being updated, as a writable view.
-
-        Drake hands a discrete update the current values to start from, so a
-        step writes its changes in place: no copy in, no copy out.
-        """
-        return discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+        self._state_ticket = {self.discrete_state_ticket(self._state_index)}
+        if period is not None:
+            self._declare_events(period)
+        return self._state_ticket
 
     def _declare_events(self, period: float) -> set:
         """Periodic ``_update`` at ``period`` from t = 0 and ``_initialize`` at
         initialization; returns the state ticket for the outputs' prerequisites."""
+        if not (np.isfinite(period) and period > 0):
+            raise InvalidInputError(f"period must be a finite number > 0 [s]; got {period}")
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         return {self.discrete_state_ticket(self._state_index)}
+
+    def _declare_status_output(self):
+        """The ``status`` output port ([code, count]) from the packed state."""
+        self._status_port = self.DeclareVectorOutputPort(
+            "status",
+            BasicVector(2),
+            self._packed_output("status"),
+            prerequisites_of_calc=self._state_ticket,
+        )
+        return self._status_port
 
     def _packed_output(self, name: str, order: np.ndarray | None = None):
         """An output calc returning one slice of the state (scattered by ``order``)."""
@@ -89,6 +153,66 @@ class ArmController(LeafSystem):
 
         return calc
 
+    # The template ------------------------------------------------------------
+    @final
+    def _initialize(self, context, discrete_state) -> None:
+        """Zeroed state, seeded by ``_start``; clears the step times."""
+        x = np.zeros(self._state_size)
+        self._start(x, self._state_port.Eval(context))
+        discrete_state.set_value(self._state_index, x)
+        self._step_times_ns.clear()
+
+    @final
+    def _update(self, context, discrete_state) -> None:
+        """One control period: the FAULT checks around ``_step``, or ``_hold``."""
+        start = time.perf_counter_ns()
+        x = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+        state = self._state_port.Eval(context)
+        reference = self._reference_port.Eval(context)
+        active = self._active_constraints(context)
+        t = context.get_time()
+        status = x[self._status_slice]
+        if int(status[0]) != _FAULT and not all_finite(
+            state, reference, active.g, active.error_rate, active.jacobian
+        ):
+            self._latch_fault(x, "non-finite input")
+        if int(status[0]) == _FAULT:
+            status[1] = active.count
+            self._hold(x, t, state, active)
+        else:
+            self._step(x, t, state, reference, active, self._chain(context))
+            if not all_finite(*[x[part] for part in self._output_slices]):
+                self._latch_fault(x, "non-finite output (a non-finite setting or state)")
+                status[1] = active.count
+                self._hold(x, t, state, active)
+        self._step_times_ns.append(time.perf_counter_ns() - start)
+
+    def _latch_fault(self, x: np.ndarray, what: str) -> None:
+        """Sets FAULT in the status slice and logs it."""
+        x[self._status_slice][0] = _FAULT
+        self._log.error("%s at %s: holding the arm (FAULT latched)", what, self.get_name())
+
+    # Hooks -------------------------------------------------------------------
+    def _start(self, x: np.ndarray, state: np.ndarray) -> None:
+        """Seeds the zeroed packed state ``x`` from the initial ``state``."""
+
+    def _step(self, x, t: float, state, reference, active: ActiveConstraints, chain) -> None:
+        """One regular control step: writes the outputs into ``x``."""
+        raise NotImplementedError
+
+    def _hold(self, x, t: float, state, active: ActiveConstraints) -> None:
+        """One step of the safe hold after a FAULT: a finite output into ``x``."""
+        raise NotImplementedError
+
+    # Helpers -----------------------------------------------------------------
+    def _mutable_packed_state(self, discrete_state) -> np.ndarray:
+        """The packed state being updated, as a writable view.
+
+        Drake hands a discrete update the current values to start from, so a
+        step writes its changes in place: no copy in, no copy out.
+        """
+        return discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+
     def _active_constraints(self, context) -> ActiveConstraints:
         """The constraint input, or no constraint when it is not connected."""
         port = self._constraints_port
@@ -99,6 +223,7 @@ class ArmController(LeafSystem):
         port = self._chain_port
         return port.Eval(context) if port.HasValue(context) else None
 
+    # Ports and properties ----------------------------------------------------
     def get_state_input_port(self):
         return self._state_port
 
@@ -111,6 +236,9 @@ class ArmController(LeafSystem):
     def get_chain_kinematics_input_port(self):
         return self._chain_port
 
+    def get_status_output_port(self):
+        return self._status_port
+
     @property
     def redundancy(self) -> int:
         """r = n - m, the rows of Y left after the end-effector task."""
@@ -119,3 +247,14 @@ class ArmController(LeafSystem):
     def step_times_us(self) -> np.ndarray:
         """Wall-clock duration of every discrete update so far [us]."""
         return np.asarray(self._step_times_ns, dtype=float) / 1e3
+
+
+def _spans(parts) -> tuple[slice, ...]:
+    """The slices ``parts`` with adjacent ones merged: fewer reductions per step."""
+    merged: list[slice] = []
+    for part in sorted(parts, key=lambda p: p.start):
+        if merged and merged[-1].stop == part.start:
+            merged[-1] = slice(merged[-1].start, part.stop)
+        else:
+            merged.append(part)
+    return tuple(merged)

@@ -47,7 +47,9 @@ class ObstacleConstraintSystem(LeafSystem):
             pair (15).
         active_constraints: (abstract) :class:`~oac_drake.core.ActiveConstraints`,
             the rows E_c, dE_c/dt, J_c of the active pairs, closest first,
-            capped at r, with the count c and the overload flags.
+            capped at r, with the count c and the overload flags. J_c's
+            column i is chain joint i (``arm.joints[i]``), whatever the
+            plant's velocity order.
         min_clearance: (1) smallest g over all pairs [m]; +inf with no
             obstacle. Negative means some link is inside an SOI. With pruning
             it is exact whenever it is below the pruning margin.
@@ -106,9 +108,6 @@ class ObstacleConstraintSystem(LeafSystem):
         )
         self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
-        self._column_order = (
-            None if np.array_equal(arm.velocity_indices, np.arange(n)) else arm.velocity_indices
-        )
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
@@ -190,7 +189,6 @@ class ObstacleConstraintSystem(LeafSystem):
                     self._max_rows,
                     self._policy,
                     self._prismatic,
-                    self._column_order,
                     self._influence,
                     self._prune,
                 ),

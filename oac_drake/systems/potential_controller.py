@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import logging
-import time
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,16 +16,17 @@ from oac_drake.core.potential import (
     joint_velocity_bounds,
     potential_velocity,
 )
-from oac_drake.core.validation import all_finite
+from oac_drake.core.validation import per_joint
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 
-_log = logging.getLogger(__name__)
-
 #: Task dimension: the end-effector position.
 TASK_DIMENSION = 3
+#: Control period of a controller whose config leaves it to the builder [s].
+DEFAULT_PERIOD = 0.001
+_OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,9 @@ class PotentialControllerConfig:
     """Settings of :class:`PotentialFieldController`.
 
     Attributes:
-        period: control period [s].
+        period: control period [s]. None: the scenario's control period when
+            a builder adds the controller, :data:`DEFAULT_PERIOD` when it is
+            constructed directly.
         task_gain: K_p of xdot_e = dX_d + K_p (X_d - X) [1/s].
         centering_gain: K_c of the joint-centering term [1/s] (scalar or per
             joint, chain order).
@@ -57,9 +59,15 @@ class PotentialControllerConfig:
         position_margin: margin inside the joint position limits [rad].
         max_clamped: at most this many joints are fixed at a bound by joint
             clamping before the command is clipped.
+        tracking_kp: joint-tracking gains of the inverse-dynamics controller
+            the wiring adds (chain order) [1/s^2]; None: the wiring's default.
+        tracking_kd: its damping [1/s]; None: critical damping 2 sqrt(kp).
+
+    Raises:
+        InvalidInputError: ``period`` is not None and not a finite number > 0.
     """
 
-    period: float = 0.001
+    period: float | None = None
     task_gain: float = 20.0
     centering_gain: float | tuple = 1.0
     posture_reference: tuple[float, ...] | None = None
@@ -77,6 +85,17 @@ class PotentialControllerConfig:
     limit_gain: float = 5.0
     position_margin: float = 0.02
     max_clamped: int = 4
+    tracking_kp: float | tuple | None = None
+    tracking_kd: float | tuple | None = None
+
+    def __post_init__(self):
+        if self.period is not None and not (
+            isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0
+        ):
+            raise InvalidInputError(
+                f"period must be None (the scenario's) or a finite number > 0 [s]; "
+                f"got {self.period!r}"
+            )
 
     @property
     def repulsion(self) -> RepulsionParameters:
@@ -111,8 +130,9 @@ class PotentialFieldController(ArmController):
     influence distance (an ObstacleConstraintSystem with that
     ``influence_distance``, policy "closest" and enough rows).
 
-    A non-finite input latches FAULT: the command is zero from then on (the
-    integrated position command stops, so the joint controller holds the arm).
+    A non-finite input, constraint row or command (e.g. from a non-finite
+    setting) latches FAULT: the command is zero from then on (the integrated
+    position command stops, so the joint controller holds the arm).
     Status priority: FAULT, OVERLOADED (more pairs in the influence distance
     than the constraint system reported), OK; the count is the number of pairs
     within the influence distance.
@@ -123,7 +143,7 @@ class PotentialFieldController(ArmController):
         input_ports:
         - state
         - ee_reference
-        - active_constraints
+        - active_constraints (optional)
         - chain_kinematics (optional)
         output_ports:
         - commanded_velocity
@@ -158,8 +178,6 @@ class PotentialFieldController(ArmController):
         n, m = arm.num_joints, TASK_DIMENSION
         if n <= m:
             raise InvalidInputError(f"the arm has {n} joints: no redundancy for a position task")
-        if not config.period > 0:
-            raise InvalidInputError(f"period must be > 0; got {config.period}")
         if not 0 < config.velocity_scale <= 1:
             raise InvalidInputError(
                 f"velocity_scale must be in (0, 1]; got {config.velocity_scale}"
@@ -167,9 +185,9 @@ class PotentialFieldController(ArmController):
         check_repulsion(config.repulsion)
         self._arm, self._config = arm, config
         self._n, self._m = n, m
-        self._dt = float(config.period)
+        self._dt = DEFAULT_PERIOD if config.period is None else float(config.period)
         self._params = config.repulsion
-        self._centering = np.broadcast_to(np.asarray(config.centering_gain, float), (n,)).copy()
+        self._centering = per_joint(config.centering_gain, 1.0, n, "centering_gain")
         self._v_max = arm.velocity_limits() * config.velocity_scale
         self._q_min = arm.lower_position_limits()
         self._q_max = arm.upper_position_limits()
@@ -184,80 +202,48 @@ class PotentialFieldController(ArmController):
             raise InvalidInputError(f"posture_reference must have {n} values")
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()  # per step
-        identity = np.array_equal(arm.velocity_indices, np.arange(n))
-        self._chain_columns = None if identity else arm.velocity_indices
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._tip_link = np.array([n - 1])
         self.last_step: PotentialCommand | None = None
 
         sizes = {"command": n, "status": 2, "q_center": n}
-        self._declare_packed_state(sizes)
-
         self._declare_inputs(n, m)
-        ticket = self._declare_events(self._dt)
+        ticket = self._declare_packed_state(sizes, period=self._dt, outputs=("command",))
         self._command_port = self.DeclareVectorOutputPort(
             "commanded_velocity",
             BasicVector(n),
             self._packed_output("command", arm.velocity_indices),
             prerequisites_of_calc=ticket,
         )
-        self._status_port = self.DeclareVectorOutputPort(
-            "status", BasicVector(2), self._packed_output("status"), prerequisites_of_calc=ticket
-        )
+        self._declare_status_output()
 
     # Ports ---------------------------------------------------------------
     def get_commanded_velocity_output_port(self):
         return self._command_port
 
-    def get_status_output_port(self):
-        return self._status_port
-
     @property
     def config(self) -> PotentialControllerConfig:
         return self._config
 
-    # Events --------------------------------------------------------------
-    def _initialize(self, context, discrete_state):
-        x = np.zeros(self._state_size)
-        q = self._state_port.Eval(context)[self._q_index]
+    # Hooks of the update template ----------------------------------------
+    def _start(self, x, state):
+        q = state[self._q_index]
+        self.last_step = None
         if self._reference is not None:
             x[self._slices["q_center"]] = self._reference
         elif np.isfinite(q).all():
             x[self._slices["q_center"]] = q
         else:
-            x[self._slices["status"]][0] = ControllerStatus.FAULT
-            _log.error("non-finite initial state at the potential-field controller")
-        discrete_state.set_value(self._state_index, x)
-        self._step_times_ns.clear()
+            self._latch_fault(x, "non-finite initial state")
+
+    def _hold(self, x, t, state, active):
+        """Zero velocity: the integrated position command stops where it is."""
+        x[self._slices["command"]] = 0.0
         self.last_step = None
 
-    def _update(self, context, discrete_state):
-        start = time.perf_counter_ns()
-        x = self._mutable_packed_state(discrete_state)
-        active = self._active_constraints(context)
-        chain = self._chain(context)
-        self._advance(
-            x,
-            self._state_port.Eval(context),
-            self._reference_port.Eval(context),
-            active,
-            chain,
-        )
-        self._step_times_ns.append(time.perf_counter_ns() - start)
-
-    def _advance(self, x, state, reference, active, chain=None):
+    def _step(self, x, t, state, reference, active, chain):
         m, s = self._m, self._slices
         status = x[s["status"]]
-        finite = all_finite(state, reference, active.jacobian, active.g, active.error_rate)
-        if int(status[0]) != ControllerStatus.FAULT and not finite:
-            _log.error("non-finite input at the potential-field controller: zero velocity")
-            status[0] = ControllerStatus.FAULT
-        if int(status[0]) == ControllerStatus.FAULT:
-            status[1] = active.count
-            x[s["command"]] = 0.0
-            self.last_step = None
-            return
-
         q, v = state[self._q_take], state[self._v_take]
         if chain is None:
             chain = self._arm.forward.chain_points(q)
@@ -265,8 +251,6 @@ class PotentialFieldController(ArmController):
         tip = points[-1:]
         J_e = point_jacobians(tip, self._tip_link, points[:-1], axes, self._prismatic)[0]
         J_o = active.jacobian
-        if self._chain_columns is not None:
-            J_o = J_o[:, self._chain_columns]
         # u^T dX_o = J_c v - gdot = J_c v + dE_c/dt (eq. 22), v in chain order.
         obstacle_speed = (
             J_o @ v + active.error_rate
@@ -299,5 +283,5 @@ class PotentialFieldController(ArmController):
         )
         self.last_step = command
         x[s["command"]] = command.velocity
-        status[0] = ControllerStatus.OVERLOADED if active.overloaded else ControllerStatus.OK
+        status[0] = _OVERLOADED if active.overloaded else _OK
         status[1] = active.count

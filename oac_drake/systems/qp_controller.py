@@ -339,8 +339,6 @@ class QpObstacleController(ArmController):
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()  # per step
         self._actuation_index = arm.actuation_indices()
-        identity = np.array_equal(arm.velocity_indices, np.arange(n))
-        self._chain_columns = None if identity else arm.velocity_indices
 
         # Limits and gains, chain order.
         effort = (
@@ -794,8 +792,6 @@ class QpObstacleController(ArmController):
         n, K, s = self._n, self._K, self._slices
         k = min(active.g.shape[0], K)
         J_c = np.asarray(active.jacobian[:k], float)
-        if self._chain_columns is not None:
-            J_c = J_c[:, self._chain_columns]
         g = np.asarray(active.g[:k], float)
         g_dot = -np.asarray(active.error_rate[:k], float)
         keys = pair_keys(active.links[:k], active.obstacle_ids[:k])
