@@ -269,7 +269,6 @@ def _versions() -> str:
 
 def run_bench(quick: bool = False) -> str:
     """Runs every measurement; returns the Markdown report."""
-    from oac_drake.diagrams.scenario_diagram import available_controllers
 
     started = time.perf_counter()
     steps = 300 if quick else 3000
@@ -277,9 +276,7 @@ def run_bench(quick: bool = False) -> str:
     samples = 30 if quick else 300
     repeats = 1 if quick else 3
     counts = OBSTACLE_COUNTS
-    controllers = [
-        c for c in ("adaptive", "qp", "diffik", "potential") if c in available_controllers()
-    ]
+    controllers = ["adaptive", "qp", "diffik", "potential"]
     if quick:
         controllers = [c for c in controllers if c in ("adaptive", "qp")]
     plant = plant_step(steps, repeats)

@@ -94,9 +94,9 @@ def _expand(values: list[str], everything: list[str]) -> list[str]:
 
 def _controllers(values: list[str], include_baseline: bool) -> list[str]:
     """Controller names from the command line; "all" leaves out "none" if asked."""
-    from oac_drake.diagrams.scenario_diagram import available_controllers
+    from oac_drake.diagrams.controller_configs import controller_names
 
-    known = available_controllers()
+    known = controller_names()
     everything = known if include_baseline else [c for c in known if c != "none"]
     controllers = _expand(values, everything)
     unknown = [c for c in controllers if c not in known]
@@ -192,7 +192,7 @@ def _add_run_options(parser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from oac_drake.diagrams.scenario_diagram import CONTROLLERS
+    from oac_drake.diagrams.controller_configs import controller_names
 
     parser = argparse.ArgumentParser(
         prog="oac-drake", description="Obstacle avoidance for redundant arms on Drake."
@@ -202,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = commands.add_parser("simulate", help="run one scenario with one controller")
     sim.add_argument("--scenario", required=True, help="built-in name or YAML file")
-    sim.add_argument("--controller", default="adaptive", choices=sorted(CONTROLLERS))
+    sim.add_argument("--controller", default="adaptive", choices=sorted(controller_names()))
     sim.add_argument("--json", metavar="FILE", help="write the metrics to FILE")
     sim.add_argument("--meshcat", action="store_true", help="draw the run in Meshcat")
     sim.add_argument("--wait", action="store_true", help="with --meshcat: wait before exiting")

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from oac_drake.diagrams.controller_configs import ControllerConfig
+from oac_drake.diagrams.controller_wiring import AddedController
 from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_diagram
 from oac_drake.errors import InvalidInputError
 from oac_drake.metrics import TimeSeries, summarize, time_series
@@ -42,7 +44,7 @@ def check_duration(duration: float | None) -> float | None:
 
 def run_scenario(
     scenario: Scenario,
-    controller: str = "adaptive",
+    controller: str | ControllerConfig = "adaptive",
     *,
     meshcat=None,
     duration: float | None = None,
@@ -52,10 +54,16 @@ def run_scenario(
 
     Args:
         scenario: what to run.
-        controller: a name from :data:`~oac_drake.diagrams.CONTROLLERS`.
+        controller: a controller name (see
+            :func:`~oac_drake.diagrams.controller_configs.controller_names`)
+            or a controller config.
         meshcat: draw the run there (and record it) if given.
         duration: simulate this long instead of ``scenario.duration``.
         build_options: passed to :func:`build_scenario_diagram`.
+
+    Raises:
+        InvalidInputError: a bad duration, ``monitors=False``, or what
+            :func:`build_scenario_diagram` refuses.
     """
     check_duration(duration)
     if build_options.get("monitors", True) is False:
@@ -94,11 +102,11 @@ def run_scenario(
     )
     metrics.update(_controller_report(built.controller, codes))
     metrics["scenario"] = scenario.name
-    metrics["controller"] = controller
+    metrics["controller"] = built.controller_name
     return RunResult(metrics, series, codes, built)
 
 
-def _controller_report(controller, codes: np.ndarray) -> dict:
+def _controller_report(controller: AddedController, codes: np.ndarray) -> dict:
     """What a controller says about itself: step counts per status, solver times."""
     report = {
         "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
@@ -110,9 +118,9 @@ def _controller_report(controller, codes: np.ndarray) -> dict:
             )
         ),
     }
-    if hasattr(controller, "relaxed_steps"):
+    if controller.relaxed_steps is not None:
         report["steps_relaxed"] = int(controller.relaxed_steps())
-    if hasattr(controller, "solve_times_us"):
+    if controller.solve_times_us is not None:
         solve = controller.solve_times_us()
         report["solver_us_median"] = float(np.median(solve)) if solve.size else None
         report["solver_us_p99"] = float(np.percentile(solve, 99)) if solve.size else None

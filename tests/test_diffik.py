@@ -11,7 +11,6 @@ import oac_drake.diagrams.scenario_diagram as sd
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.diagrams.diffik_wiring import (
     DiffIkConfig,
-    add_diffik_controller,
     collision_distances,
     make_collision_model,
 )
@@ -24,21 +23,13 @@ from oac_drake.systems.diffik_support import combine_step_times_us
 CAPSULE_RADII = np.array([0.07, 0.07, 0.07, 0.07, 0.06, 0.05, 0.05])
 
 
-@pytest.fixture()
-def diffik_registered(monkeypatch):
-    """Registers "diffik" with the builder for the duration of a test."""
-    monkeypatch.setitem(sd.CONTROLLERS, "diffik", "Drake DifferentialInverseKinematicsSystem")
-    original = sd._factories
-    monkeypatch.setattr(sd, "_factories", lambda: {**original(), "diffik": add_diffik_controller})
-
-
 def _segment_distance(point, a, b) -> float:
     ab = b - a
     s = np.clip(np.dot(point - a, ab) / np.dot(ab, ab), 0.0, 1.0)
     return float(np.linalg.norm(point - (a + s * ab)))
 
 
-def test_elbow_sphere_closed_loop(diffik_registered):
+def test_elbow_sphere_closed_loop():
     """2.5 s of elbow_sphere: the elbow reaches the obstacle's SOI and stops there.
 
     Measured (Drake 1.51.1): no collision, min clearance 0.0500 m (the safety
@@ -62,11 +53,11 @@ def test_elbow_sphere_closed_loop(diffik_registered):
     assert np.all(built.controller.solve_times_us() <= steps + 1e-9)
 
 
-def test_moving_obstacle_moves_in_checker_model(diffik_registered):
+def test_moving_obstacle_moves_in_checker_model():
     """The checker's obstacle body follows the scenario; its distance to a link changes."""
     scenario = load_scenario("moving_sphere")
     built = sd.build_scenario_diagram(scenario, "diffik")
-    parts = built.controller.parts
+    parts = built.controller.systems
     model, inputs = parts["collision_model"], parts["inputs"]
     horizon = DiffIkConfig().collision_horizon
     checker, plant = model.checker, model.plant
@@ -109,14 +100,14 @@ def test_moving_obstacle_moves_in_checker_model(diffik_registered):
     assert distances[1] < distances[0] - 0.05
 
 
-def test_absent_obstacle_is_parked(diffik_registered):
+def test_absent_obstacle_is_parked():
     scenario = load_scenario("elbow_sphere").replace(
         obstacles=[
             ObstacleConfig(center=[0.3, 0.2, 0.75], radius=0.05, soi_radius=0.17, appear_time=0.5)
         ]
     )
     built = sd.build_scenario_diagram(scenario, "diffik")
-    parts = built.controller.parts
+    parts = built.controller.systems
     model, inputs = parts["collision_model"], parts["inputs"]
     root = built.diagram.CreateDefaultContext()
     built.set_initial_state(root)
@@ -164,9 +155,9 @@ def test_safety_distance_matches_formula(name):
         assert d.safety == pytest.approx(0.15 - 0.04 - 0.07)
 
 
-def test_recipe_uses_scenario_distances(diffik_registered):
+def test_recipe_uses_scenario_distances():
     built = sd.build_scenario_diagram(load_scenario("crowded"), "diffik")
-    diffik = built.controller.parts["diffik"]
+    diffik = built.controller.systems["diffik"]
     configs = [diffik.recipe().ingredient(i).GetConfig() for i in range(4)]
     collision = configs[3]
     assert collision.safety_distance == pytest.approx(0.04)
@@ -177,7 +168,7 @@ def test_recipe_uses_scenario_distances(diffik_registered):
     assert diffik.active_dof().count() == 7
 
 
-def test_infeasible_qp_holds_the_arm(diffik_registered):
+def test_infeasible_qp_holds_the_arm():
     """crowded: obstacles appear inside the safety zone at t = 1 s, the QP is infeasible.
 
     Drake returns zero velocity; every step from then on reports SOLVER_FAILED,
@@ -208,7 +199,7 @@ def test_step_times_add_tracking_to_its_period():
     np.testing.assert_allclose(total, [1.03, 2.03, 3.09])
 
 
-def test_simulator_reuse_is_finite(diffik_registered):
+def test_simulator_reuse_is_finite():
     """The diagram can be simulated from a fresh context; the command stays finite."""
     built = sd.build_scenario_diagram(load_scenario("two_spheres"), "diffik")
     simulator = Simulator(built.diagram)

@@ -335,17 +335,10 @@ def test_system_matches_the_core_and_latches_fault_on_nan(arm):
 
 
 # Closed loop ---------------------------------------------------------------
-def test_elbow_sphere_closed_loop_has_no_collision(monkeypatch):
-    import oac_drake.diagrams.scenario_diagram as sd
-    from oac_drake.diagrams.potential_wiring import add_potential_controller
+def test_elbow_sphere_closed_loop_has_no_collision():
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import run_scenario
 
-    monkeypatch.setitem(sd.CONTROLLERS, "potential", "null-space repulsion baseline")
-    factories = sd._factories
-    monkeypatch.setattr(
-        sd, "_factories", lambda: {**factories(), "potential": add_potential_controller}
-    )
     result = run_scenario(load_scenario("elbow_sphere"), "potential", duration=2.0)
     metrics = result.metrics
     assert metrics["status"] == "ok"

@@ -343,7 +343,7 @@ def test_closed_loop_avoids_the_obstacle():
     assert metrics["ee_max_error_m"] <= 0.02
     assert metrics["status"] in ("ok", "relaxed")
     controller = result.built.controller
-    assert isinstance(controller, QpObstacleController)
+    assert isinstance(controller.systems["controller"], QpObstacleController)
     solve_us = controller.solve_times_us()
     assert solve_us.size >= 4000 and np.isfinite(solve_us).all()
     assert np.isfinite(result.series.torques).all()
@@ -360,9 +360,7 @@ def test_relaxed_barriers_keep_clear_where_the_damped_stop_is_hit(caplog):
     results = {}
     for fallback in ("damped_stop", "relax_barriers"):
         config = QpControllerConfig(infeasible_fallback=fallback)
-        results[fallback] = run_scenario(
-            scenario, "qp", controller_options={"config": config}
-        ).metrics
+        results[fallback] = run_scenario(scenario, config).metrics
     stopped, relaxed = results["damped_stop"], results["relax_barriers"]
     assert stopped["status"] == "solver_failed" and stopped["collisions"] > 0
     assert relaxed["status"] == "barriers_relaxed"

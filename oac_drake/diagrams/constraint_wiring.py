@@ -2,21 +2,23 @@
 
 from __future__ import annotations
 
+from oac_drake.diagrams.controller_wiring import ControllerWiring
+from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
 #: Broadphase margin of the constraint systems the builder adds [m].
 PRUNE_MARGIN = 0.1
 
 
-def connect_controller_inputs(wiring, controller) -> None:
+def connect_controller_inputs(wiring: ControllerWiring, controller: ArmController) -> None:
     """Feeds the controller the measured arm state and the end-effector reference."""
-    wiring.builder.Connect(wiring.state_port, controller.get_state_input_port())
-    wiring.builder.Connect(wiring.reference_port, controller.get_ee_reference_input_port())
+    wiring.builder.Connect(wiring.state, controller.get_state_input_port())
+    wiring.builder.Connect(wiring.ee_reference, controller.get_ee_reference_input_port())
 
 
 def add_constraint_system(
-    wiring,
-    controller,
+    wiring: ControllerWiring,
+    controller: ArmController,
     *,
     max_rows: int,
     overload_policy: str = "closest",
@@ -43,8 +45,8 @@ def add_constraint_system(
             prune_margin=PRUNE_MARGIN,
         ),
     )
-    b.Connect(wiring.state_port, constraints.get_state_input_port())
-    b.Connect(wiring.obstacles_port, constraints.get_obstacles_input_port())
+    b.Connect(wiring.state, constraints.get_state_input_port())
+    b.Connect(wiring.obstacles, constraints.get_obstacles_input_port())
     if share_kinematics:
         b.Connect(
             constraints.get_chain_kinematics_output_port(),

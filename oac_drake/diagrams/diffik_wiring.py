@@ -99,7 +99,8 @@ from pydrake.multibody.tree import PrismaticJoint, SpatialInertia
 from pydrake.planning import DofMask, JointLimits, RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.primitives import ConstantVectorSource
 
-from oac_drake.diagrams.joint_tracking import PipelineController, add_joint_tracking
+from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
+from oac_drake.diagrams.joint_tracking import add_joint_tracking
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.systems.diffik_support import (
     DiffIkInputs,
@@ -126,7 +127,7 @@ class _DropMessages(logging.Filter):
 
 @dataclass(frozen=True)
 class DiffIkConfig:
-    """Settings of the "diffik" controller (``controller_options={"config": ...}``).
+    """Settings of the "diffik" controller (see :func:`add_diffik_controller`).
 
     Attributes:
         position_gain: K of the end-effector position correction [1/s].
@@ -386,28 +387,8 @@ def make_diffik_system(
     )
 
 
-class DiffIkController(PipelineController):
-    """The "diffik" pipeline as the builder expects a controller.
-
-    Besides the :class:`PipelineController` interface it offers
-    :meth:`solve_times_us` (the DiffIK evaluations alone) and the systems and
-    collision model it is made of.
-    """
-
-    def __init__(self, actuation_port, status_port, redundancy, step_times, solve_times, parts):
-        super().__init__(actuation_port, status_port, redundancy, step_times)
-        self._solve_times = solve_times
-        self.parts = parts
-
-    def solve_times_us(self) -> np.ndarray:
-        """Duration of each DiffIK evaluation (QP set-up and solve) [us]."""
-        return np.asarray(self._solve_times(), dtype=float)
-
-
-def add_diffik_controller(wiring):
-    """Adds Drake's DiffIK, its sampler and joint tracking; returns (controller, None).
-
-    Options (``wiring.options``): ``config``, a :class:`DiffIkConfig`.
+def add_diffik_controller(wiring: ControllerWiring, config: DiffIkConfig) -> AddedController:
+    """Adds Drake's DiffIK, its sampler and joint tracking.
 
     Systems added (named): ``diffik_inputs``, ``diffik_nominal_posture``,
     ``diffik`` (Drake's DifferentialInverseKinematicsSystem), ``diffik_sampler``,
@@ -415,11 +396,11 @@ def add_diffik_controller(wiring):
     ``diffik_to_actuation``, ``diffik_saturation``) and
     ``diffik_actuation_timer``. The controller's ``step_times_us()`` gives,
     per control period, the DiffIK evaluation plus the tracking computation
-    [us]; its ``parts`` dict holds the systems and the collision model.
-    There is no obstacle constraint system (the second element is None).
+    [us], its ``solve_times_us()`` the DiffIK evaluations alone; its
+    ``systems`` hold the systems and the collision model. There is no
+    obstacle constraint system.
     """
     b, scenario, arm = wiring.builder, wiring.scenario, wiring.arm
-    config = wiring.options.get("config") or DiffIkConfig()
     n = arm.num_joints
     period = scenario.control_period
     horizon = config.collision_horizon or period
@@ -445,17 +426,15 @@ def add_diffik_controller(wiring):
     )
     posture = b.AddNamedSystem("diffik_nominal_posture", ConstantVectorSource(nominal))
     sampler = b.AddNamedSystem("diffik_sampler", DiffIkSampler(n, period, model.command_order))
-    timer = b.AddNamedSystem(
-        "diffik_actuation_timer", TimedPassThrough(wiring.actuation_input_port.size())
-    )
+    timer = b.AddNamedSystem("diffik_actuation_timer", TimedPassThrough(wiring.actuation.size()))
     kp, kd = config.tracking_gains(n)
     integrator, _ = add_joint_tracking(
-        dataclasses.replace(wiring, actuation_input_port=timer.get_input_port()), "diffik", kp, kd
+        dataclasses.replace(wiring, actuation=timer.get_input_port()), "diffik", kp, kd
     )
 
-    b.Connect(wiring.state_port, inputs.get_state_input_port())
-    b.Connect(wiring.reference_port, inputs.get_ee_reference_input_port())
-    b.Connect(wiring.obstacles_port, inputs.get_obstacles_input_port())
+    b.Connect(wiring.state, inputs.get_state_input_port())
+    b.Connect(wiring.ee_reference, inputs.get_ee_reference_input_port())
+    b.Connect(wiring.obstacles, inputs.get_obstacles_input_port())
     b.Connect(inputs.get_position_output_port(), diffik.get_input_port_position())
     b.Connect(posture.get_output_port(), diffik.get_input_port_nominal_posture())
     b.Connect(
@@ -463,26 +442,26 @@ def add_diffik_controller(wiring):
         diffik.get_input_port_desired_cartesian_velocities(),
     )
     b.Connect(diffik.get_output_port_commanded_velocity(), sampler.get_diffik_velocity_input_port())
-    b.Connect(wiring.state_port, sampler.get_state_input_port())
-    b.Connect(wiring.reference_port, sampler.get_ee_reference_input_port())
+    b.Connect(wiring.state, sampler.get_state_input_port())
+    b.Connect(wiring.ee_reference, sampler.get_ee_reference_input_port())
     b.Connect(
         sampler.get_commanded_velocity_output_port(),
         integrator.get_commanded_velocity_input_port(),
     )
-    b.Connect(timer.get_output_port(), wiring.actuation_input_port)
+    b.Connect(timer.get_output_port(), wiring.actuation)
 
     def step_times():
         return combine_step_times_us(
             period, sampler.sample_times(), sampler.step_ns(), timer.sample_times(), timer.step_ns()
         )
 
-    controller = DiffIkController(
-        actuation_port=timer.get_output_port(),
-        status_port=sampler.get_status_output_port(),
+    return AddedController(
+        actuation=timer.get_output_port(),
+        status=sampler.get_status_output_port(),
         redundancy=n - 3,
-        step_times=step_times,
-        solve_times=lambda: sampler.step_ns() / 1000.0,
-        parts={
+        step_times_us=step_times,
+        solve_times_us=lambda: sampler.step_ns() / 1000.0,
+        systems={
             "diffik": diffik,
             "inputs": inputs,
             "sampler": sampler,
@@ -491,4 +470,3 @@ def add_diffik_controller(wiring):
             "collision_model": model,
         },
     )
-    return controller, None

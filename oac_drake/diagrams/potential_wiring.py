@@ -1,11 +1,17 @@
-"""Factory that adds the null-space repulsion baseline (controller name "potential")."""
+"""Adds the null-space repulsion baseline (controller name "potential")."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.core.validation import per_joint
 from oac_drake.diagrams.constraint_wiring import add_constraint_system, connect_controller_inputs
-from oac_drake.diagrams.joint_tracking import PipelineController, add_joint_tracking
+from oac_drake.diagrams.controller_wiring import (
+    AddedController,
+    ControllerWiring,
+    with_scenario_period,
+)
+from oac_drake.diagrams.joint_tracking import add_joint_tracking
 from oac_drake.systems.potential_controller import (
     PotentialControllerConfig,
     PotentialFieldController,
@@ -23,28 +29,35 @@ TRACKING_KP = np.array([900.0, 900.0, 400.0, 400.0, 100.0, 100.0, 30.0])
 TRACKING_KD = 2.0 * np.sqrt(TRACKING_KP)
 
 
-def add_potential_controller(wiring):
+def add_potential_controller(
+    wiring: ControllerWiring, config: PotentialControllerConfig
+) -> AddedController:
     """Adds "obstacle_constraints", the potential-field "controller" and joint tracking.
 
-    Options (``wiring.options``): ``config``, a
-    :class:`~oac_drake.systems.potential_controller.PotentialControllerConfig`
-    (default: the defaults with the scenario's control period); ``tracking_kp``
-    and ``tracking_kd``, per-joint gains of the joint tracking (default
-    :data:`TRACKING_KP`, and 2 sqrt(kp)).
+    The joint tracking (``potential_*`` systems, see
+    :func:`~oac_drake.diagrams.joint_tracking.add_joint_tracking`) uses
+    ``config.tracking_kp`` (default :data:`TRACKING_KP` on a 7-joint arm, 900
+    on every joint of another) and ``config.tracking_kd`` (default 2 sqrt(kp)).
+
+    Args:
+        wiring: where the controller plugs in.
+        config: its settings; a period of None is the scenario's.
 
     Returns:
-        (PipelineController, constraint system).
+        The pipeline's ports and handles; ``systems["controller"]`` is the
+        PotentialFieldController, ``systems["integrator"]`` its command integrator.
+
+    Raises:
+        InvalidInputError: the config's period is not the scenario's, or a
+            setting is invalid for the arm.
     """
-    b, arm, scenario = wiring.builder, wiring.arm, wiring.scenario
-    config = wiring.options.get("config") or PotentialControllerConfig(
-        period=scenario.control_period
-    )
-    default_kp = (
-        TRACKING_KP if arm.num_joints == TRACKING_KP.size else np.full(arm.num_joints, 900.0)
-    )
-    kp = np.asarray(wiring.options.get("tracking_kp", default_kp), float)
+    b, arm = wiring.builder, wiring.arm
+    n = arm.num_joints
+    config = with_scenario_period(config, wiring.scenario)
+    default_kp = TRACKING_KP if n == TRACKING_KP.size else np.full(n, 900.0)
+    kp = per_joint(config.tracking_kp, default_kp, n, "tracking_kp")
     # Critical damping for the given kp unless kd is given.
-    kd = np.asarray(wiring.options.get("tracking_kd", 2.0 * np.sqrt(kp)), float)
+    kd = per_joint(config.tracking_kd, 2.0 * np.sqrt(kp), n, "tracking_kd")
     ctrl = b.AddNamedSystem("controller", PotentialFieldController(arm, config))
     connect_controller_inputs(wiring, ctrl)
     constraints = add_constraint_system(
@@ -55,10 +68,15 @@ def add_potential_controller(wiring):
         ctrl.get_commanded_velocity_output_port(),
         integrator.get_commanded_velocity_input_port(),
     )
-    pipeline = PipelineController(
-        actuation_port,
-        ctrl.get_status_output_port(),
-        ctrl.redundancy or arm.num_joints - 3,
-        ctrl.step_times_us,
+    return AddedController(
+        actuation=actuation_port,
+        status=ctrl.get_status_output_port(),
+        redundancy=ctrl.redundancy,
+        step_times_us=ctrl.step_times_us,
+        constraints=constraints,
+        systems={
+            "controller": ctrl,
+            "obstacle_constraints": constraints,
+            "integrator": integrator,
+        },
     )
-    return pipeline, constraints

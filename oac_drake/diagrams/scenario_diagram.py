@@ -12,105 +12,35 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
 
-from oac_drake.diagrams.constraint_wiring import (
-    add_constraint_system,
-    connect_controller_inputs,
+from oac_drake.diagrams.controller_configs import (
+    ControllerConfig,
+    add_controller,
+    resolve_controller,
 )
-from oac_drake.diagrams.diffik_wiring import add_diffik_controller
-from oac_drake.diagrams.potential_wiring import add_potential_controller
-from oac_drake.diagrams.qp_wiring import add_qp_controller
+from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.scenarios.scenario import Scenario
-from oac_drake.systems.adaptive_controller import (
-    AdaptiveConfigurationController,
-    AdaptiveControllerConfig,
-)
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.faults import NoisyMeasurement
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
-#: Controllers the builder knows, with what each is.
-CONTROLLERS = {
-    "adaptive": "model-free adaptive configuration control with obstacle constraints",
-    "none": "the same adaptive controller with obstacle constraints switched off",
-    "qp": "OSQP quadratic program with second-order barriers on g, model-based torques",
-    "diffik": "Drake's DifferentialInverseKinematicsSystem with its CollisionConstraint, "
-    "tracked by inverse dynamics",
-    "potential": "null-space repulsive velocities (Maciejewski and Klein 1985) on the same "
-    "critical points, tracked by inverse dynamics",
-}
-
-
-@dataclass
-class ControllerWiring:
-    """What a controller factory gets to add and connect its systems.
-
-    A factory ``f(wiring) -> (controller, constraint_system_or_None)`` adds its
-    systems to ``builder`` (named), connects them to the ports below and to
-    ``actuation_input_port``, and returns the controller, which must have a
-    ``status`` output port ([code, count]), ``get_actuation_output_port()``,
-    ``get_status_output_port()``, ``step_times_us()`` and ``redundancy``.
-    """
-
-    builder: DiagramBuilder
-    plant: object
-    arm: ArmKinematics
-    scenario: Scenario
-    state_port: object
-    reference_port: object
-    obstacles_port: object
-    actuation_input_port: object
-    options: dict
-
-
-def _add_adaptive(wiring: ControllerWiring, with_constraints: bool = True):
-    b, arm, scenario = wiring.builder, wiring.arm, wiring.scenario
-    config = wiring.options.get("config") or AdaptiveControllerConfig(
-        period=scenario.control_period
-    )
-    ctrl = b.AddNamedSystem("controller", AdaptiveConfigurationController(arm, config))
-    connect_controller_inputs(wiring, ctrl)
-    b.Connect(ctrl.get_actuation_output_port(), wiring.actuation_input_port)
-    constraints = add_constraint_system(
-        wiring,
-        ctrl,
-        max_rows=ctrl.redundancy,
-        overload_policy=scenario.overload_policy,
-        task_dimension=config.task_dimension,
-        connect_rows=with_constraints,
-    )
-    return ctrl, constraints
-
-
-def available_controllers() -> list[str]:
-    """Controller names that can be built here, in :data:`CONTROLLERS` order."""
-    factories = _factories()
-    return [name for name in CONTROLLERS if name in factories]
-
-
-def _factories() -> dict:
-    factories = {
-        "adaptive": _add_adaptive,
-        "none": lambda wiring: _add_adaptive(wiring, with_constraints=False),
-    }
-    factories["qp"] = add_qp_controller
-    factories["diffik"] = add_diffik_controller
-    factories["potential"] = add_potential_controller
-    return factories
-
 
 @dataclass
 class ScenarioDiagram:
-    """The built diagram and the handles a caller needs to run and read it."""
+    """The built diagram and the handles a caller needs to run and read it.
+
+    ``controller`` is what the controller's add function returned: its ports,
+    step times, optional solver reports and the systems it added.
+    """
 
     diagram: object
     plant: object
     scene_graph: object
     arm: ArmKinematics
-    controller: object
+    controller: AddedController
     obstacle_source: ObstacleSource
     trajectory: MinimumJerkTrajectorySource
     loggers: dict
@@ -144,10 +74,9 @@ def obstacle_specs(scenario: Scenario) -> list[ObstacleSpec]:
 
 def build_scenario_diagram(
     scenario: Scenario,
-    controller: str = "adaptive",
+    controller: str | ControllerConfig = "adaptive",
     *,
     meshcat=None,
-    controller_options: dict | None = None,
     log_period: float | None = None,
     monitors: bool = True,
 ) -> ScenarioDiagram:
@@ -162,22 +91,23 @@ def build_scenario_diagram(
 
     Args:
         scenario: what to simulate.
-        controller: one of :data:`CONTROLLERS`.
+        controller: a name of
+            :data:`~oac_drake.diagrams.controller_configs.DEFAULT_CONFIGS`
+            (its default config), or a config of one of those controllers; a
+            config period of None is the scenario's control period.
         meshcat: a ``pydrake.geometry.Meshcat`` or None.
-        controller_options: keyword settings for the controller's factory
-            (for "adaptive"/"none": ``config``, an AdaptiveControllerConfig;
-            for "qp": ``config``, a QpControllerConfig).
         log_period: logging period; the control period if None.
         monitors: add the measuring systems (the SceneGraph clearance monitor
             and the signal loggers that :func:`oac_drake.simulation.run_scenario`
             reads). False builds only what a deployed loop has (plant,
             obstacles, reference, constraint module, controller): the
             ``clearance`` export and ``loggers`` are then absent.
+
+    Raises:
+        InvalidInputError: an unknown controller, a config period other
+            than the scenario's, or a scenario that does not fit the arm.
     """
-    if controller not in CONTROLLERS:
-        raise InvalidInputError(
-            f"unknown controller {controller!r}; choose one of {sorted(CONTROLLERS)}"
-        )
+    controller_name, config = resolve_controller(controller)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.time_step)
     plant.set_name("plant")
@@ -241,17 +171,13 @@ def build_scenario_diagram(
         plant=plant,
         arm=arm,
         scenario=scenario,
-        state_port=state_port,
-        reference_port=trajectory.get_ee_reference_output_port(),
-        obstacles_port=obstacles.get_obstacles_output_port(),
-        actuation_input_port=actuation_input,
-        options=dict(controller_options or {}),
+        state=state_port,
+        ee_reference=trajectory.get_ee_reference_output_port(),
+        obstacles=obstacles.get_obstacles_output_port(),
+        actuation=actuation_input,
     )
-    factories = _factories()
-    if controller not in factories:
-        raise InvalidInputError(f"controller {controller!r} is not available in this build")
-    factory = factories[controller]
-    ctrl, constraints = factory(wiring)
+    added = add_controller(wiring, config)
+    constraints = added.constraints
 
     arm_geometry = [
         gid
@@ -270,19 +196,19 @@ def build_scenario_diagram(
         loggers = {
             "state": LogVectorOutput(true_state_port, builder, period),
             "reference": LogVectorOutput(reference_port, builder, period),
-            "actuation": LogVectorOutput(ctrl.get_actuation_output_port(), builder, period),
+            "actuation": LogVectorOutput(added.actuation, builder, period),
             "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
-            "status": LogVectorOutput(ctrl.get_status_output_port(), builder, period),
+            "status": LogVectorOutput(added.status, builder, period),
         }
         for name, logger in loggers.items():
             logger.set_name(f"log_{name}")
         builder.ExportOutput(monitor.get_clearance_output_port(), "clearance")
 
     builder.ExportOutput(true_state_port, "state")
-    builder.ExportOutput(ctrl.get_actuation_output_port(), "actuation")
+    builder.ExportOutput(added.actuation, "actuation")
     if constraints is not None:
         builder.ExportOutput(constraints.get_min_clearance_output_port(), "min_soi_clearance")
-    builder.ExportOutput(ctrl.get_status_output_port(), "controller_status")
+    builder.ExportOutput(added.status, "controller_status")
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
@@ -296,19 +222,19 @@ def build_scenario_diagram(
         add_overlay(builder, meshcat, constraints, obstacles, trajectory)
 
     diagram = builder.Build()
-    diagram.set_name(f"{scenario.name}_{controller}")
+    diagram.set_name(f"{scenario.name}_{controller_name}")
     _check_against_arm(scenario, arm, diagram, plant, scene_graph)
     return ScenarioDiagram(
         diagram,
         plant,
         scene_graph,
         arm,
-        ctrl,
+        added,
         obstacles,
         trajectory,
         loggers,
         scenario,
-        controller,
+        controller_name,
     )
 
 

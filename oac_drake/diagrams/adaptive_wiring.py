@@ -1,0 +1,60 @@
+"""Adds the adaptive configuration controller (controller names "adaptive" and "none")."""
+
+from __future__ import annotations
+
+from oac_drake.diagrams.constraint_wiring import add_constraint_system, connect_controller_inputs
+from oac_drake.diagrams.controller_wiring import (
+    AddedController,
+    ControllerWiring,
+    with_scenario_period,
+)
+from oac_drake.systems.adaptive_controller import (
+    AdaptiveConfigurationController,
+    AdaptiveControllerConfig,
+)
+
+
+def add_adaptive_controller(
+    wiring: ControllerWiring, config: AdaptiveControllerConfig
+) -> AddedController:
+    """Adds "obstacle_constraints" and the adaptive "controller" and connects them.
+
+    The constraint system has r = n - m rows and the scenario's overload
+    policy; it shares its chain kinematics with the controller. With
+    ``config.obstacle_constraints`` False its rows are left unconnected: the
+    controller is blind to the obstacles (the "none" baseline), and the
+    constraint system only measures.
+
+    Args:
+        wiring: where the controller plugs in.
+        config: its settings; a period of None is the scenario's.
+
+    Returns:
+        The controller's ports and handles; ``systems["controller"]`` is the
+        AdaptiveConfigurationController.
+
+    Raises:
+        InvalidInputError: the config's period is not the scenario's, or a
+            setting is invalid for the arm.
+    """
+    b = wiring.builder
+    config = with_scenario_period(config, wiring.scenario)
+    ctrl = b.AddNamedSystem("controller", AdaptiveConfigurationController(wiring.arm, config))
+    connect_controller_inputs(wiring, ctrl)
+    b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
+    constraints = add_constraint_system(
+        wiring,
+        ctrl,
+        max_rows=ctrl.redundancy,
+        overload_policy=wiring.scenario.overload_policy,
+        task_dimension=config.task_dimension,
+        connect_rows=config.obstacle_constraints,
+    )
+    return AddedController(
+        actuation=ctrl.get_actuation_output_port(),
+        status=ctrl.get_status_output_port(),
+        redundancy=ctrl.redundancy,
+        step_times_us=ctrl.step_times_us,
+        constraints=constraints,
+        systems={"controller": ctrl, "obstacle_constraints": constraints},
+    )

@@ -1,0 +1,98 @@
+"""Where a controller plugs into a scenario diagram, and what adding one returns."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TypeVar
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+
+from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.scenarios.scenario import Scenario
+from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+
+Config = TypeVar("Config")
+
+
+@dataclass(frozen=True)
+class ControllerWiring:
+    """Where a controller plugs into a scenario diagram.
+
+    Attributes:
+        builder: the diagram being built; add systems to it by name.
+        plant: the simulated plant (finalized).
+        arm: the arm's chain in ``plant``.
+        scenario: the scenario being built.
+        state: the measured arm state [q; v] (after any fault injection).
+        ee_reference: the end-effector reference [X_d; dX_d; ddX_d].
+        obstacles: the ObstacleSet (abstract).
+        actuation: where the controller's torques go (per-instance
+            actuation order, before any injected delay or saturation).
+    """
+
+    builder: DiagramBuilder
+    plant: MultibodyPlant
+    arm: ArmKinematics
+    scenario: Scenario
+    state: OutputPort
+    ee_reference: OutputPort
+    obstacles: OutputPort
+    actuation: InputPort
+
+
+@dataclass(frozen=True)
+class AddedController:
+    """What an ``add_<name>_controller`` function returns.
+
+    Attributes:
+        actuation: the torques it drives ``wiring.actuation`` with.
+        status: [ControllerStatus code, count].
+        redundancy: r = n - m of its task.
+        step_times_us: the wall-clock duration of each control period's
+            computation so far [us], one entry per period.
+        constraints: its ObstacleConstraintSystem, if it has one.
+        solve_times_us: the solver's share of each step [us], if it has a solver.
+        relaxed_steps: the number of steps whose task was relaxed, if it
+            relaxes its task.
+        systems: the systems it added, by role (e.g. ``"controller"``).
+    """
+
+    actuation: OutputPort
+    status: OutputPort
+    redundancy: int
+    step_times_us: Callable[[], np.ndarray]
+    constraints: ObstacleConstraintSystem | None = None
+    solve_times_us: Callable[[], np.ndarray] | None = None
+    relaxed_steps: Callable[[], int] | None = None
+    systems: Mapping[str, object] = field(default_factory=dict)
+
+
+def with_scenario_period(config: Config, scenario: Scenario) -> Config:
+    """``config`` with its ``period`` set to the scenario's control period.
+
+    Args:
+        config: a controller config with a ``period`` field; None there
+            means the scenario's control period.
+        scenario: the scenario the controller runs in.
+
+    Returns:
+        ``config`` itself if its period already is the scenario's, else a
+        copy with ``period=scenario.control_period``.
+
+    Raises:
+        InvalidInputError: the config sets another period than the scenario's.
+    """
+    if config.period is None:
+        return dataclasses.replace(config, period=scenario.control_period)
+    if config.period != scenario.control_period:
+        raise InvalidInputError(
+            f"{type(config).__name__}.period = {config.period} s differs from scenario "
+            f"{scenario.name!r}'s control_period = {scenario.control_period} s; leave the "
+            "config's period None (the scenario's) or set it to the scenario's"
+        )
+    return config
