@@ -53,6 +53,10 @@ def serial_arm_urdf(num_joints: int, reach: float = 1.1) -> str:
             f'<axis xyz="{AXES[i % len(AXES)]}"/>'
             '<limit lower="-2.9" upper="2.9" effort="150" velocity="2"/>'
             '<dynamics damping="0.5"/></joint>'
+            f'<transmission name="joint{i + 1}_trans">'
+            "<type>transmission_interface/SimpleTransmission</type>"
+            f'<joint name="joint{i + 1}"/><actuator name="joint{i + 1}_motor">'
+            "<mechanicalReduction>1</mechanicalReduction></actuator></transmission>"
         )
         parent, offset = child, length
     parts.append(

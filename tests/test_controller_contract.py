@@ -155,7 +155,6 @@ def test_a_nan_reference_latches_fault_with_a_finite_actuation(pipeline):
     assert np.isfinite(outputs["actuation"]).all()
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("controller", CONTROLLERS)
 @pytest.mark.parametrize("num_joints", [6, 8])
 def test_short_closed_loop_on_generated_arms(tmp_path, controller, num_joints):

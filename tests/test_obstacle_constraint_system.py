@@ -8,21 +8,24 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
+from oac_drake.core.obstacle_description import ObstacleConfig
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import add_arm, arm_kinematics
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
-from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+from oac_drake.systems.obstacle_source import ObstacleSource
 
 Q = np.array([0.3, 0.7, -0.4, -1.1, 0.5, 0.9, -0.2])
 V = np.array([0.2, -0.3, 0.4, 0.5, -0.6, 0.1, 0.7])
 MAX_ROWS = 4
 
 SPECS = [
-    ObstacleSpec(center=(0.25, 0.1, 0.55), soi_radius=0.25, physical_radius=0.1),
-    ObstacleSpec(center=(0.5, 0.0, 0.8), soi_radius=0.3, velocity=(-0.2, 0.1, 0.05)),
-    ObstacleSpec(center=(-0.5, 0.5, 1.2), soi_radius=0.15),
-    ObstacleSpec(center=(0.1, 0.3, 0.9), soi_radius=0.2, appear_time=0.5, vanish_time=2.0),
+    ObstacleConfig(center=(0.25, 0.1, 0.55), soi_radius=0.25, radius=0.1),
+    ObstacleConfig(center=(0.5, 0.0, 0.8), radius=0.3, soi_radius=0.3, velocity=(-0.2, 0.1, 0.05)),
+    ObstacleConfig(center=(-0.5, 0.5, 1.2), radius=0.15, soi_radius=0.15),
+    ObstacleConfig(
+        center=(0.1, 0.3, 0.9), radius=0.2, soi_radius=0.2, appear_time=0.5, vanish_time=2.0
+    ),
 ]
 
 

@@ -6,23 +6,23 @@ import numpy as np
 import pytest
 from pydrake.common.value import Value
 
+from oac_drake.core.obstacle_description import ObstacleConfig
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
-from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+from oac_drake.systems.obstacle_source import ObstacleSource
 
 SPECS = [
-    ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2),
-    ObstacleSpec(
-        center=(0.0, 0.4, 0.8), soi_radius=0.3, physical_radius=0.1, velocity=(0.1, -0.2, 0.05)
-    ),
-    ObstacleSpec(
+    ObstacleConfig(center=(0.5, 0.0, 0.5), radius=0.2, soi_radius=0.2),
+    ObstacleConfig(center=(0.0, 0.4, 0.8), soi_radius=0.3, radius=0.1, velocity=(0.1, -0.2, 0.05)),
+    ObstacleConfig(
         center=(-0.3, 0.2, 1.0),
+        radius=0.15,
         soi_radius=0.15,
         velocity=(0.0, 0.0, -0.4),
         appear_time=1.0,
         vanish_time=3.0,
     ),
-    ObstacleSpec(center=(0.2, -0.5, 0.3), soi_radius=0.1, vanish_time=2.0),
+    ObstacleConfig(center=(0.2, -0.5, 0.3), radius=0.1, soi_radius=0.1, vanish_time=2.0),
 ]
 
 
@@ -75,7 +75,7 @@ def test_velocity_is_consistent_with_motion():
 
 
 def test_static_obstacles_are_constant():
-    source = ObstacleSource([ObstacleSpec(center=(1, 2, 3), soi_radius=0.5)])
+    source = ObstacleSource([ObstacleConfig(center=(1, 2, 3), radius=0.5, soi_radius=0.5)])
     for time in (0.0, 5.0, 1e3):
         obstacles, centers = _port_value(source, time)
         np.testing.assert_array_equal(obstacles.centers, [[1, 2, 3]])
@@ -92,7 +92,9 @@ def test_no_obstacles():
 
 @pytest.mark.parametrize(("appear", "vanish"), [(1.0, 1.0), (2.0, 1.0), (0.0, 0.0), (0.0, -1.0)])
 def test_vanish_not_after_appear_raises(appear, vanish):
-    spec = ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, appear_time=appear, vanish_time=vanish)
+    spec = ObstacleConfig(
+        center=(0, 0, 1), radius=0.2, soi_radius=0.2, appear_time=appear, vanish_time=vanish
+    )
     with pytest.raises(InvalidInputError, match="vanish_time"):
         ObstacleSource([SPECS[0], spec])
 
@@ -100,13 +102,16 @@ def test_vanish_not_after_appear_raises(appear, vanish):
 @pytest.mark.parametrize(
     ("spec", "field"),
     [
-        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.0), "soi_radius"),
-        (ObstacleSpec(center=(0, 0, 1), soi_radius=-0.2), "soi_radius"),
-        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, physical_radius=-0.1), "physical_radius"),
-        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, physical_radius=0.3), "physical"),
-        (ObstacleSpec(center=(0, np.nan, 1), soi_radius=0.2), "center"),
-        (ObstacleSpec(center=(0, 0), soi_radius=0.2), "center"),
-        (ObstacleSpec(center=(0, 0, 1), soi_radius=0.2, velocity=(np.inf, 0, 0)), "velocity"),
+        (ObstacleConfig(center=(0, 0, 1), radius=0.1, soi_radius=0.0), "soi_radius"),
+        (ObstacleConfig(center=(0, 0, 1), radius=0.1, soi_radius=-0.2), "soi_radius"),
+        (ObstacleConfig(center=(0, 0, 1), soi_radius=0.2, radius=-0.1), "radius"),
+        (ObstacleConfig(center=(0, 0, 1), soi_radius=0.2, radius=0.3), "physical"),
+        (ObstacleConfig(center=(0, np.nan, 1), radius=0.2, soi_radius=0.2), "center"),
+        (ObstacleConfig(center=(0, 0), radius=0.2, soi_radius=0.2), "center"),
+        (
+            ObstacleConfig(center=(0, 0, 1), radius=0.2, soi_radius=0.2, velocity=(np.inf, 0, 0)),
+            "velocity",
+        ),
     ],
 )
 def test_invalid_specs_raise(spec, field):
@@ -127,8 +132,8 @@ def test_drawn_poses_follow_the_obstacles(velocity):
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     specs = [
-        ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2, velocity=velocity),
-        ObstacleSpec(center=(0.0, 0.4, 0.8), soi_radius=0.3, physical_radius=0.1),
+        ObstacleConfig(center=(0.5, 0.0, 0.5), radius=0.2, soi_radius=0.2, velocity=velocity),
+        ObstacleConfig(center=(0.0, 0.4, 0.8), soi_radius=0.3, radius=0.1),
     ]
     source = builder.AddSystem(ObstacleSource(specs))
     geometry = builder.AddSystem(ObstacleGeometry(scene_graph, [0.2, 0.1], [0.2, 0.3]))
@@ -159,9 +164,17 @@ def test_drawn_poses_follow_the_obstacles(velocity):
 @pytest.mark.parametrize(
     ("spec", "per_step"),
     [
-        (ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2), False),
-        (ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2, velocity=(0.1, 0, 0)), True),
-        (ObstacleSpec(center=(0.5, 0.0, 0.5), soi_radius=0.2, appear_time=0.05), True),
+        (ObstacleConfig(center=(0.5, 0.0, 0.5), radius=0.2, soi_radius=0.2), False),
+        (
+            ObstacleConfig(
+                center=(0.5, 0.0, 0.5), radius=0.2, soi_radius=0.2, velocity=(0.1, 0, 0)
+            ),
+            True,
+        ),
+        (
+            ObstacleConfig(center=(0.5, 0.0, 0.5), radius=0.2, soi_radius=0.2, appear_time=0.05),
+            True,
+        ),
     ],
 )
 def test_unchanging_obstacles_are_computed_once_per_run(spec, per_step):

@@ -24,7 +24,7 @@ from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.faults import NoisyMeasurement
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
-from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+from oac_drake.systems.obstacle_source import ObstacleSource
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
 
@@ -56,20 +56,6 @@ class ScenarioDiagram:
         self.plant.SetVelocities(
             plant_context, self.arm.model_instance, np.zeros(self.arm.num_joints)
         )
-
-
-def obstacle_specs(scenario: Scenario) -> list[ObstacleSpec]:
-    return [
-        ObstacleSpec(
-            center=o.center,
-            soi_radius=o.soi_radius,
-            physical_radius=o.radius,
-            velocity=o.velocity,
-            appear_time=o.appear_time,
-            vanish_time=float("inf") if o.vanish_time is None else o.vanish_time,
-        )
-        for o in scenario.obstacles
-    ]
 
 
 def build_scenario_diagram(
@@ -139,12 +125,12 @@ def build_scenario_diagram(
             f"joint {i}'s limits [{lower[i]:.4g}, {upper[i]:.4g}]"
         )
 
-    specs = obstacle_specs(scenario)
+    specs = scenario.obstacles
     obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(specs))
     geometry = builder.AddNamedSystem(
         "obstacle_geometry",
         ObstacleGeometry(
-            scene_graph, [s.physical_radius for s in specs], [s.soi_radius for s in specs]
+            scene_graph, [s.radius for s in specs], [s.soi_radius for s in specs]
         ),
     )
     builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())

@@ -12,28 +12,8 @@ from pathlib import Path
 import yaml
 
 from oac_drake.core.active_set import OVERLOAD_POLICIES
+from oac_drake.core.obstacle_description import ObstacleConfig
 from oac_drake.errors import ScenarioError
-
-
-@dataclass
-class ObstacleConfig:
-    """A spherical obstacle of a scenario.
-
-    Attributes:
-        center: centre at t = 0 (or at ``appear_time``) [m].
-        radius: physical radius [m]; the measured clearance is to this sphere.
-        soi_radius: radius of the sphere of influence [m], >= radius.
-        velocity: constant velocity of the centre [m/s].
-        appear_time: the obstacle exists from this time [s] ...
-        vanish_time: ... until this time [s]; null for never.
-    """
-
-    center: list[float]
-    radius: float
-    soi_radius: float
-    velocity: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    appear_time: float = 0.0
-    vanish_time: float | None = None
 
 
 @dataclass

@@ -8,7 +8,7 @@ from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
-from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
+from oac_drake.systems.obstacle_source import ObstacleSource
 from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
@@ -21,7 +21,6 @@ __all__ = [
     "ObstacleConstraintSystem",
     "ObstacleGeometry",
     "ObstacleSource",
-    "ObstacleSpec",
     "QpControllerConfig",
     "QpObstacleController",
 ]

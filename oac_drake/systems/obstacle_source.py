@@ -3,36 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from oac_drake.core.obstacle_description import ObstacleConfig
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.validation import as_array, as_positive
 from oac_drake.errors import InvalidInputError
-
-
-@dataclass(frozen=True)
-class ObstacleSpec:
-    """One spherical obstacle moving at constant velocity within a time window.
-
-    Attributes:
-        center: initial centre [m] (at t = 0, or at ``appear_time``).
-        soi_radius: radius of the sphere of influence [m].
-        physical_radius: radius of the obstacle itself [m]; the SOI radius if None.
-        velocity: constant centre velocity [m/s].
-        appear_time: the obstacle exists from this time [s] ...
-        vanish_time: ... until this time [s] (inf: forever).
-    """
-
-    center: Sequence[float]
-    soi_radius: float
-    physical_radius: float | None = None
-    velocity: Sequence[float] = (0.0, 0.0, 0.0)
-    appear_time: float = 0.0
-    vanish_time: float = float("inf")
 
 
 class ObstacleSource(LeafSystem):
@@ -56,7 +35,15 @@ class ObstacleSource(LeafSystem):
             and drawing.
     """
 
-    def __init__(self, obstacles: Sequence[ObstacleSpec]):
+    def __init__(self, obstacles: Sequence[ObstacleConfig]):
+        """
+        Args:
+            obstacles: the obstacles, as a scenario lists them.
+
+        Raises:
+            InvalidInputError: naming the field of an obstacle that is not
+                finite, not positive, or out of order in time.
+        """
         super().__init__()
         k = len(obstacles)
         self._centers = (
@@ -70,12 +57,11 @@ class ObstacleSource(LeafSystem):
             else np.zeros((0, 3))
         )
         self._soi = as_positive([o.soi_radius for o in obstacles], "obstacle soi_radius", (k,))
-        physical = [
-            o.soi_radius if o.physical_radius is None else o.physical_radius for o in obstacles
-        ]
-        self._physical = as_positive(physical, "obstacle physical_radius", (k,))
+        self._physical = as_positive([o.radius for o in obstacles], "obstacle radius", (k,))
         self._appear = np.array([o.appear_time for o in obstacles], dtype=float)
-        self._vanish = np.array([o.vanish_time for o in obstacles], dtype=float)
+        self._vanish = np.array(
+            [np.inf if o.vanish_time is None else o.vanish_time for o in obstacles], dtype=float
+        )
         if np.isnan(self._appear).any() or np.isnan(self._vanish).any():
             raise InvalidInputError("obstacle appear_time and vanish_time must not be NaN")
         if np.any(self._vanish <= self._appear):
