@@ -291,3 +291,24 @@ def test_positive_influence_distance_reports_approaching_pairs(built):
     assert strict_active.count == 0
     assert wide_active.count >= 1
     assert np.all(wide_active.g < 1.0)
+
+
+def test_jacobian_columns_are_in_chain_order_whatever_the_state_order(arm):
+    """Column i of J_c is chain joint i even when the plant orders the state otherwise."""
+    import dataclasses
+
+    from harness import SystemHarness
+
+    order = np.array([2, 0, 1, 3, 4, 6, 5])
+    shuffled = dataclasses.replace(arm, position_indices=order, velocity_indices=order[::-1])
+    state = np.zeros(14)
+    state[order] = Q
+    state[7 + order[::-1]] = V
+    obstacles = ObstacleSource(SPECS).obstacles_at(0.0)
+    system = ObstacleConstraintSystem(shuffled, max_rows=MAX_ROWS, overload_policy="closest")
+    harness = SystemHarness(system, 0.001, state=state, obstacles=obstacles)
+    active = harness.diagram.GetOutputPort("active_constraints").Eval(harness.context)
+    X, axes = arm.chain_points_at(Q)
+    expected = evaluate_constraints(X, axes, V, obstacles, MAX_ROWS, "closest").active
+    assert active.count > 0
+    _assert_same_active(active, expected)

@@ -1,0 +1,147 @@
+"""Non-finite constraint rows, settings and outputs latch FAULT with a finite hold;
+configs keep to the scenario's control period."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+from harness import SystemHarness
+
+from oac_drake.core.evaluation import evaluate_constraints
+from oac_drake.core.obstacle_description import ObstacleConfig
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+from oac_drake.errors import InvalidInputError
+from oac_drake.scenarios.scenario import load_scenario
+from oac_drake.simulation import run_scenario
+from oac_drake.systems.adaptive_controller import (
+    AdaptiveConfigurationController,
+    AdaptiveControllerConfig,
+)
+from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.potential_controller import (
+    PotentialControllerConfig,
+    PotentialFieldController,
+)
+from oac_drake.systems.qp_controller import QpControllerConfig
+
+Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+FAULT = int(ControllerStatus.FAULT)
+
+
+def _inputs(arm, q=Q0):
+    points, axes = arm.chain_points_at(q)
+    obstacle = ObstacleSet(np.array([points[3] + [0.0, 0.1, 0.0]]), soi_radii=0.15)
+    active = evaluate_constraints(points, axes, np.zeros(7), obstacle, 4, "closest").active
+    assert active.count > 0
+    return {
+        "state": np.concatenate([q, np.zeros(7)]),
+        "ee_reference": np.concatenate([points[-1], np.zeros(6)]),
+        "active_constraints": active,
+    }
+
+
+def _controller(arm, which: int, **settings):
+    if which == 0:
+        return AdaptiveConfigurationController(arm, AdaptiveControllerConfig(**settings))
+    return PotentialFieldController(arm, PotentialControllerConfig(**settings))
+
+
+@pytest.mark.parametrize("row", ["g", "error_rate", "jacobian"])
+@pytest.mark.parametrize("which", [0, 1], ids=["adaptive", "potential"])
+def test_a_non_finite_constraint_row_latches_fault(arm, caplog, row, which):
+    inputs = _inputs(arm)
+    controller = _controller(arm, which)
+    harness = SystemHarness(controller, 0.001, **inputs)
+    output = controller.get_output_port(0).get_name()
+    assert int(harness.step()["status"][0]) != FAULT
+    active = inputs["active_constraints"]
+    bad = getattr(active, row).copy()
+    bad.flat[0] = np.nan
+    harness.fix(active_constraints=active._replace(**{row: bad}))
+    with caplog.at_level(logging.ERROR):
+        outputs = harness.step()
+    assert int(outputs["status"][0]) == FAULT
+    assert "FAULT" in caplog.text
+    assert np.isfinite(outputs[output]).all()
+    harness.fix(active_constraints=active)  # latched until re-initialized
+    assert int(harness.step(3)["status"][0]) == FAULT
+    assert controller.step_times_us().size == 5
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["adaptive", "potential"])
+def test_a_nan_posture_reference_latches_fault_at_the_first_step(arm, caplog, which):
+    n = 7 if which else 4
+    controller = _controller(arm, which, posture_reference=(np.nan,) * n)
+    with caplog.at_level(logging.ERROR):
+        outputs = SystemHarness(controller, 0.001, **_inputs(arm)).step()
+    assert int(outputs["status"][0]) == FAULT
+    assert "non-finite output" in caplog.text
+    assert all(np.isfinite(value).all() for value in outputs.values())
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"obstacles": [ObstacleConfig(center=[0.3, 0.2, 0.75], radius=0.05, soi_radius=1e300)]},
+        {"position_noise": 1e300},
+    ],
+    ids=["soi_radius_1e300", "position_noise_1e300"],
+)
+def test_extreme_scenario_values_give_a_fault_and_a_finite_torque(caplog, change):
+    scenario = load_scenario("elbow_sphere").replace(**change)
+    with caplog.at_level(logging.ERROR), np.errstate(over="ignore", invalid="ignore"):
+        result = run_scenario(scenario, "adaptive", duration=0.03)
+    assert FAULT in result.status_codes
+    assert result.metrics["status"] == "fault"
+    assert "FAULT latched" in caplog.text
+    torques = result.series.torques
+    assert np.isfinite(torques).all()
+
+
+@pytest.mark.parametrize(
+    "config",
+    [AdaptiveControllerConfig, PotentialControllerConfig],
+)
+@pytest.mark.parametrize("period", [np.inf, np.nan, 0.0, -0.001])
+def test_a_config_period_must_be_finite_and_positive(config, period):
+    with pytest.raises(InvalidInputError, match="period"):
+        config(period=period)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        AdaptiveControllerConfig(period=0.002),
+        AdaptiveControllerConfig(period=0.002, obstacle_constraints=False),
+        PotentialControllerConfig(period=0.002),
+        QpControllerConfig(period=0.002),
+    ],
+)
+def test_a_config_period_other_than_the_scenario_is_refused(config):
+    with pytest.raises(InvalidInputError, match=r"0\.002.*control_period = 0\.001"):
+        build_scenario_diagram(load_scenario("elbow_sphere"), config, monitors=False)
+
+
+def test_a_config_period_of_none_is_the_scenario_period():
+    scenario = load_scenario("elbow_sphere").replace(control_period=0.002)
+    built = build_scenario_diagram(scenario, AdaptiveControllerConfig(), monitors=False)
+    controller = built.controller.systems["controller"]
+    assert controller._dt == 0.002
+    assert built.controller_name == "adaptive"
+    blind = build_scenario_diagram(
+        scenario, AdaptiveControllerConfig(obstacle_constraints=False), monitors=False
+    )
+    assert blind.controller_name == "none"
+    ctrl = blind.controller.systems["controller"]
+    context = ctrl.GetMyContextFromRoot(blind.diagram.CreateDefaultContext())
+    assert not ctrl.get_active_constraints_input_port().HasValue(context)
+
+
+def test_an_unknown_controller_is_refused_with_the_names():
+    with pytest.raises(InvalidInputError, match="adaptive"):
+        build_scenario_diagram(load_scenario("elbow_sphere"), "pid")
+    with pytest.raises(InvalidInputError, match="AdaptiveControllerConfig"):
+        build_scenario_diagram(load_scenario("elbow_sphere"), {"period": 0.001})
