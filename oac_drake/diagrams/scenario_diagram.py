@@ -129,9 +129,7 @@ def build_scenario_diagram(
     obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(specs))
     geometry = builder.AddNamedSystem(
         "obstacle_geometry",
-        ObstacleGeometry(
-            scene_graph, [s.radius for s in specs], [s.soi_radius for s in specs]
-        ),
+        ObstacleGeometry(scene_graph, [s.radius for s in specs], [s.soi_radius for s in specs]),
     )
     builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())
     builder.Connect(

@@ -1,0 +1,122 @@
+"""Settings of the adaptive configuration controller and their arm-dependent defaults."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from oac_drake.core.adaptive_law import AdaptiveGains
+from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.default_gains import posture_gains
+
+#: Control period of a controller whose config leaves it to the builder [s].
+DEFAULT_PERIOD = 0.001
+
+
+@dataclass(frozen=True)
+class AdaptiveControllerConfig:
+    """Settings of :class:`AdaptiveConfigurationController`.
+
+    Attributes:
+        task_dimension: m = 3 (end-effector position) or 6 (full pose).
+        task: gains of the end-effector rows (stiff).
+        posture: gains of the posture rows (soft; per row allowed, in the
+            order of ``posture_joints``). None: :func:`default_posture_gains`
+            for the arm.
+        constraint: gains of the obstacle-constraint rows (stiff).
+        posture_joints: chain indices of the joints whose angles fill the r
+            redundant rows, highest priority first. Active constraints displace
+            them from the end of this list. None: a default for 7 joints.
+        posture_reference: target angles of those joints; the initial
+            configuration if None.
+        period: control period [s]. None: the scenario's control period
+            when a builder adds the controller, :data:`DEFAULT_PERIOD` when
+            it is constructed directly.
+        hold_kp, hold_kd: joint-space gains of the damped hold used after an
+            abort or a fault (per joint, chain order, or scalars). None: the
+            arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
+        saturate: clip torques to the actuators' effort limits.
+        overload_policy: what more than r active pairs do. None (default):
+            what the constraint system's flags say (its policy, with its
+            rows), and "abort" when it passes more than r pairs unflagged (a
+            constraint system with more rows than this controller);
+            "abort" or "closest" to decide here whatever the flags say.
+        resume_posture_in_place: when a constraint gives a posture row back,
+            that posture task's target becomes the joint's current angle
+            (its integrals are the stored ones). False: it resumes its old
+            target, which pulls the link back toward the obstacle.
+        obstacle_constraints: False leaves the controller's
+            ``active_constraints`` input unconnected in a scenario diagram
+            (the "none" baseline: the same controller, blind to obstacles).
+
+    Raises:
+        InvalidInputError: ``period`` is not None and not a finite number > 0.
+    """
+
+    task_dimension: int = 3
+    task: AdaptiveGains = field(
+        default_factory=lambda: AdaptiveGains(
+            kp0=10000.0,
+            kv0=400.0,
+            k=(4.0e4, 0.0, 0.0, 0.0, 0.0, 2.0e3),
+            h=(0.0,) * 6,
+            wp=1.0,
+            wv=0.05,
+        )
+    )
+    posture: AdaptiveGains | None = None
+    constraint: AdaptiveGains = field(
+        default_factory=lambda: AdaptiveGains(
+            kp0=40000.0,
+            kv0=2000.0,
+            k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0),
+            wp=1.0,
+            wv=0.02,
+        )
+    )
+    posture_joints: tuple[int, ...] | None = None
+    posture_reference: tuple[float, ...] | None = None
+    period: float | None = None
+    hold_kp: float | tuple | None = None
+    hold_kd: float | tuple | None = None
+    saturate: bool = True
+    overload_policy: str | None = None
+    resume_posture_in_place: bool = True
+    obstacle_constraints: bool = True
+
+    def __post_init__(self):
+        if self.period is not None and not (
+            isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0
+        ):
+            raise InvalidInputError(
+                f"period must be None (the scenario's) or a finite number > 0 [s]; "
+                f"got {self.period!r}"
+            )
+
+
+def default_posture_gains(arm: ArmKinematics, joints) -> AdaptiveGains:
+    """Gains of the posture rows of ``joints`` (in that order) on ``arm``.
+
+    Soft rows: initial K_p, K_v per joint from
+    :func:`~oac_drake.systems.default_gains.posture_gains` (the shipped arm's
+    table, or the arm's inertia), and a slowly adapting bias.
+    """
+    kp0, kv0 = posture_gains(arm, joints)
+    return AdaptiveGains(kp0=kp0, kv0=kv0, k=(400.0, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.05)
+
+
+def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
+    """Redundant-row joints, highest priority first, for an n-joint arm.
+
+    For the 7-joint arm with m = 3: wrist roll, wrist yaw, wrist pitch, then
+    the upper-arm rotation (joint 3). The upper-arm rotation drives the
+    elbow's self-motion, the redundancy obstacles need most, so it is the
+    first to give its row to a constraint. With m = 6 only joint 3 remains.
+    """
+    r = n - m
+    if n == 7:
+        order = (6, 4, 5, 2) if m == 3 else (2,)
+        return order[-r:] if r <= len(order) else order
+    # Generic: distal joints first, proximal joints displaced first.
+    return tuple(range(n - 1, n - 1 - r, -1))
