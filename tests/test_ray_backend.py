@@ -18,6 +18,7 @@ def _comparable(rows):
     )
 
 
+@pytest.mark.slow
 def test_local_and_ray_rows_are_identical(tmp_path):
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:

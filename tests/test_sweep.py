@@ -79,6 +79,7 @@ def test_fault_free_trials_leave_room_to_avoid(trial):
             assert np.min(distance - a.soi_radius - b.soi_radius) >= 0.08 - 2e-3
 
 
+@pytest.mark.slow
 def test_small_sweep_runs_every_fault_without_crash(tmp_path):
     faults = ["none", "noise", "delay", "fast_obstacle", "start_inside_soi"]
     rows, summary = sweep(
