@@ -1,4 +1,4 @@
-"""Selection of the active obstacle constraints (eqs. 16, 20)."""
+"""Selection of the active obstacle constraints (eqs. 16, 20 in docs/method.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The adaptation law of configuration control (eqs. 9-10), one row per entry.
+"""The adaptation law of configuration control (eqs. 9-10 in docs/method.md), one row per entry.
 
 Each row of the configuration vector Y gets its own scalar gains: row i's
 force is

@@ -1,4 +1,4 @@
-"""Error, rate and Jacobian of obstacle constraints (eqs. 15, 21-24)."""
+"""Error, rate and Jacobian of obstacle constraints (eqs. 15, 21-24 in docs/method.md)."""
 
 from __future__ import annotations
 

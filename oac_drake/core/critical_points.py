@@ -1,4 +1,4 @@
-"""Critical points of a chain of link segments to spherical obstacles (eqs. 17-19)."""
+"""Critical points of link segments to spherical obstacles (eqs. 17-19 in docs/method.md)."""
 
 from __future__ import annotations
 
