@@ -13,11 +13,6 @@ from oac_drake.core.obstacles import ObstacleSet
 class ClearanceMonitor(LeafSystem):
     """Signed distance between the arm's collision geometry and each obstacle.
 
-    Uses SceneGraph's signed-distance-to-point query from each obstacle's
-    centre, minus its physical radius: for a sphere that is exactly the
-    sphere-to-geometry signed distance. This is measured on the model's own
-    collision shapes, independently of the segment model the controllers use.
-
     .. pydrake_system::
 
         name: ClearanceMonitor
@@ -27,9 +22,11 @@ class ClearanceMonitor(LeafSystem):
         output_ports:
         - clearance
 
-    Output port:
-        clearance: (k) for obstacle id j, the smallest signed distance [m] from
-            any arm geometry to its physical sphere; +inf while it is absent.
+    ``clearance`` (k) holds, for obstacle id j, the smallest signed distance
+    [m] from any arm geometry to its physical sphere (+inf while it is absent):
+    SceneGraph's signed distance to the obstacle's centre minus its physical
+    radius. It measures the model's collision shapes, not the segment model
+    the controllers use.
     """
 
     def __init__(self, arm_geometry_ids, num_obstacles: int, max_distance: float = 10.0):

@@ -18,14 +18,10 @@ class NoisyMeasurement(LeafSystem):
         output_ports:
         - measured_state
 
-    The noise is discrete state, drawn from a seeded generator at each
-    period, so a run is repeatable and the output is constant between draws.
-    The generator is abstract state: each context (each Simulator) draws its
-    own stream, and initializing one does not restart another's. Only an
-    unrestricted update may advance it, and those run before the discrete
-    updates of the same instant; so the draw goes to a pending slot, and a
-    discrete update, alongside the controllers' own, makes it the noise: a
-    controller updating at that instant still reads the previous draw.
+    The noise is discrete state drawn from a seeded generator held in each
+    context's abstract state, so runs repeat and contexts draw independently;
+    a controller updating at a draw's instant reads the previous draw (see
+    docs/design.md).
     """
 
     def __init__(

@@ -50,41 +50,12 @@ class ConstraintOverlay(LeafSystem):
         - obstacles
         - ee_reference
 
-    For every active constraint (up to ``max_markers``, closest first) a small
-    sphere sits at its critical point and a segment joins it to the centre of
-    its obstacle; markers of inactive slots are hidden. A small sphere marks
-    the current reference X_d, and the whole reference path, sampled once at
-    construction from ``reference_at``, is drawn as a line.
-
-    The markers form a fixed pool created at construction: publishing only
-    moves, scales and shows/hides them (``SetTransform``/``SetProperty`` with
-    the context time as ``time_in_recording``), so a Meshcat recording
-    (``Meshcat.StartRecording``) captures everything the overlay shows. Each
-    slot is ``PREFIX/constraints/<i>`` (pose: origin at the critical point,
-    z toward the obstacle centre; property ``visible``) with children
-    ``point`` (a sphere) and ``segment`` (a unit rod along z, stretched to the
-    distance by the ``scale`` property of ``segment``). Markers are drawn over
-    the arm: a critical point lies on a link's axis, inside the drawn link.
-
-    Input ports:
-        active_constraints: (abstract) :class:`~oac_drake.core.ActiveConstraints`;
-            may be left unconnected (nothing is drawn then).
-        obstacles: (abstract) :class:`~oac_drake.core.ObstacleSet`, for the
-            obstacle centres, matched by id.
-        ee_reference: the reference vector; its first 3 values are X_d.
-
-    Args:
-        meshcat: a ``pydrake.geometry.Meshcat``.
-        reference_at: callable t -> reference vector (first 3 values X_d),
-            sampled over [0, ``end_time``] for the path; None draws no path.
-        end_time: end of the sampled path [s] (required with ``reference_at``).
-        reference_size: size of the ``ee_reference`` port (9 for m = 3).
-        max_markers: size of the marker pool.
-        publish_period: periodic publish period [s].
-        path_samples: points on the reference path line.
-        prefix: the Meshcat path of the overlay; deleted at construction.
-        marker_radius: radius of the critical-point spheres [m].
-        segment_radius: radius of the rods to the obstacle centres [m].
+    For each active constraint (closest first, up to ``max_markers``) a sphere
+    marks its critical point and a rod joins it to its obstacle's centre
+    (matched by id); a sphere marks the reference X_d (the first 3 values of
+    ``ee_reference``) and a line the whole reference path. Markers are a fixed
+    pool moved at each publish, so a Meshcat recording captures them (see
+    docs/design.md). ``active_constraints`` may be left unconnected.
     """
 
     def __init__(
@@ -101,6 +72,20 @@ class ConstraintOverlay(LeafSystem):
         marker_radius: float = 0.015,
         segment_radius: float = 0.004,
     ):
+        """
+        Args:
+            meshcat: a ``pydrake.geometry.Meshcat``.
+            reference_at: callable t -> reference vector (first 3 values X_d),
+                sampled over [0, ``end_time``] for the path; None draws no path.
+            end_time: end of the sampled path [s] (required with ``reference_at``).
+            reference_size: size of the ``ee_reference`` port (9 for m = 3).
+            max_markers: size of the marker pool.
+            publish_period: periodic publish period [s].
+            path_samples: points on the reference path line.
+            prefix: the Meshcat path of the overlay; deleted at construction.
+            marker_radius: radius of the critical-point spheres [m].
+            segment_radius: radius of the rods to the obstacle centres [m].
+        """
         super().__init__()
         if max_markers < 0:
             raise InvalidInputError(f"max_markers must be >= 0; got {max_markers}")

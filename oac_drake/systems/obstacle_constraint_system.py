@@ -35,28 +35,16 @@ class ObstacleConstraintSystem(LeafSystem):
         - chain_kinematics
         - min_clearance
 
-    Input ports:
-        state: the arm's [q; v] (2n), in the order of the plant's per-instance
-            state output port.
-        obstacles: an :class:`~oac_drake.core.ObstacleSet` (abstract). The
-            number of obstacles may change from one step to the next; obstacle
-            ids keep their identity.
-
-    Output ports:
-        constraint_values: (abstract) (n, k) array of g for every link/obstacle
-            pair (15).
-        active_constraints: (abstract) :class:`~oac_drake.core.ActiveConstraints`,
-            the rows E_c, dE_c/dt, J_c of the active pairs, closest first,
-            capped at r, with the count c and the overload flags.
-        min_clearance: (1) smallest g over all pairs [m]; +inf with no
-            obstacle. Negative means some link is inside an SOI. With pruning
-            it is exact whenever it is below the pruning margin.
-        chain_kinematics: (abstract) (X, axes): the (n+1, 3) chain points
-            and (n, 3) joint axes in the world for the input state, for a
-            controller that needs the same kinematics.
-
-    All outputs share one cached evaluation, which depends only on the two
-    inputs; Jacobians are computed only for active pairs.
+    ``state`` is the arm's [q; v] (2n) in the plant's per-instance order and
+    ``obstacles`` an :class:`~oac_drake.core.ObstacleSet`, whose size may change
+    between steps (ids keep their identity). ``constraint_values`` is the (n, k)
+    array of g (eq. 15 in docs/method.md); ``active_constraints`` the
+    :class:`~oac_drake.core.ActiveConstraints` of the active pairs (E_c, dE_c/dt
+    and J_c, eqs. 21-24), closest first, capped at r, with the count and the
+    overload flags; ``chain_kinematics`` the (n+1, 3) chain points and (n, 3)
+    world joint axes of the state; ``min_clearance`` the smallest g [m], +inf
+    with no obstacle and exact whenever it is below the pruning margin. All
+    outputs come from one cached evaluation of the two inputs.
     """
 
     def __init__(

@@ -24,10 +24,6 @@ PARKED = np.array([0.0, 0.0, -100.0])
 class ObstacleGeometry(LeafSystem):
     """A SceneGraph geometry source drawing each obstacle and its SOI.
 
-    The physical sphere is drawn solid and the SOI translucent. The spheres
-    carry only the illustration role: they exert no contact force and
-    take no part in contact queries.
-
     .. pydrake_system::
 
         name: ObstacleGeometry
@@ -35,6 +31,10 @@ class ObstacleGeometry(LeafSystem):
         - obstacles
         output_ports:
         - geometry_pose
+
+    The physical sphere is drawn solid and the SOI translucent, with the
+    illustration role only: they exert no contact force. Absent obstacles are
+    parked at :data:`PARKED`.
     """
 
     def __init__(self, scene_graph, physical_radii, soi_radii):

@@ -45,15 +45,10 @@ class ObstacleSource(LeafSystem):
         - obstacles
         - centers
 
-    Obstacle j sits at ``center_j + velocity_j * (t - max(appear_time_j, 0))`` while
-    ``appear_time_j <= t < vanish_time_j``, and is absent otherwise, so
-    obstacles may appear and disappear during a run. Ids are the index in the
-    list given at construction.
-
-    Output ports:
-        obstacles: (abstract) the obstacles present at t.
-        centers: (3k) centres of all k obstacles, present or not, for logging
-            and drawing.
+    Obstacle j sits at ``center_j + velocity_j * (t - max(appear_time_j, 0))``
+    while ``appear_time_j <= t < vanish_time_j`` and is absent otherwise; its id
+    is its index in the list given. ``obstacles`` holds those present at t,
+    ``centers`` (3k) the centres of all k, present or not, for logging.
     """
 
     def __init__(self, obstacles: Sequence[ObstacleSpec]):

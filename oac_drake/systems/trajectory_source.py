@@ -19,22 +19,20 @@ class MinimumJerkTrajectorySource(LeafSystem):
         output_ports:
         - ee_reference
 
-    Output port:
-        ee_reference: [X_d; dX_d; ddX_d], 3m values. For m = 3, X_d is the
-            position. For m = 6, X_d is [position; rotation vector of the
-            orientation R_d in the world], dX_d is [velocity; angular
-            velocity], ddX_d is [acceleration; angular acceleration]; the
-            orientation moves along the shortest rotation between orientation
-            waypoints with the same minimum-jerk timing as the position.
-
-    Args:
-        positions: (w, 3) position waypoints.
-        durations: (w-1,) segment durations [s].
-        orientations: (w, 3) rotation vectors of orientation waypoints, for m = 6.
-        start_time: when the first segment starts [s].
+    ``ee_reference`` is [X_d; dX_d; ddX_d] (3m). For m = 3, X_d is the
+    position; for m = 6 it is [position; rotation vector of R_d in the world],
+    with angular velocity and acceleration in the rates, and the orientation
+    follows the shortest rotation between waypoints with the position's timing.
     """
 
     def __init__(self, positions, durations, orientations=None, start_time: float = 0.0):
+        """
+        Args:
+            positions: (w, 3) position waypoints.
+            durations: (w-1,) segment durations [s].
+            orientations: (w, 3) rotation vectors of orientation waypoints, for m = 6.
+            start_time: when the first segment starts [s].
+        """
         super().__init__()
         self._position = MinimumJerkPath(positions, durations, start_time)
         self._orientations = None
