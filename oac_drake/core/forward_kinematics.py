@@ -1,7 +1,7 @@
 """Forward kinematics of a serial chain of revolute and prismatic joints, in numpy.
 
 The per-step path needs only the chain points X_1..X_{n+1} and the world joint
-axes (eq. 17). Asking a MultibodyPlant for them costs a SetPositions and one
+axes (eq. 17 in docs/method.md). Asking a MultibodyPlant for them costs a SetPositions and one
 pybind call per body, about twice this module's cost; this computes them from
 the chain's constant transforms with a handful of batched array operations.
 """

@@ -35,7 +35,7 @@ def point_jacobians(
 
     For a point p fixed on link i (the body moved by joint i), column j is
     a_j x (p - o_j) for a revolute joint j <= i, a_j for a prismatic one, and
-    zero for j > i. This is the J_x,c of equations 23-24, with the critical
+    zero for j > i. This is the J_x,c of eqs. 23-24 in docs/method.md, with the critical
     point taken as fixed on its link.
 
     A critical point is not quite fixed on its link: it stays at the fraction
@@ -81,7 +81,7 @@ def projected_jacobians(
 
     For a revolute joint j, u . (a_j x (p - o_j)) = a_j . (p x u) - u . (a_j x o_j),
     so all c rows come from two small matrix products; this is J_c of
-    equations 23-24 when u is the constraint normal.
+    eqs. 23-24 in docs/method.md when u is the constraint normal.
 
     Args:
         points: (c, 3) point positions.

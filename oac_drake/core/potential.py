@@ -3,7 +3,7 @@
 A kinematic (velocity-level) redundancy resolution. With the end-effector
 position task x = f(theta) (m = 3), its Jacobian J_e (m x n), and the pairs
 reported by the obstacle constraint system (the same critical points and
-J_c = u^T J_x,c as the method, eqs. 17-24), the joint velocity command is
+J_c = u^T J_x,c as the method, eqs. 17-24 in docs/method.md), the joint velocity command is
 
     xdot_e = dX_d + K_p (X_d - X)                               task velocity
     qdot_1 = J_e^+ xdot_e + N_e K_c (q_0 - q)                   task + centering

@@ -31,7 +31,7 @@ def default_arm_path() -> Path:
 
 @dataclass(frozen=True)
 class ArmKinematics:
-    """What the method needs to know of a serial chain in a plant (eq. 17).
+    """What the method needs to know of a serial chain in a plant (eq. 17 in docs/method.md).
 
     Joint i (0-based, chain order) moves body ``bodies[i]``; its origin is the
     chain point X_i, fixed in that body at ``joint_origins_in_body[i]``, and its
