@@ -10,7 +10,6 @@ from pydrake.systems.analysis import Simulator
 import oac_drake.diagrams.scenario_diagram as sd
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.diagrams.diffik_wiring import (
-    DiffIkConfig,
     add_diffik_controller,
     collision_distances,
     make_collision_model,
@@ -18,7 +17,9 @@ from oac_drake.diagrams.diffik_wiring import (
 from oac_drake.scenarios.scenario import ObstacleConfig, builtin_scenarios, load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
-from oac_drake.systems.diffik_support import combine_step_times_us
+from oac_drake.systems.diffik_config import DiffIkConfig
+from oac_drake.systems.diffik_sampler import DiffIkSampler
+from oac_drake.systems.timed_pass_through import combine_step_times_us
 
 #: Capsule radii of oac_arm7's links 1-7 (oac_arm7.urdf).
 CAPSULE_RADII = np.array([0.07, 0.07, 0.07, 0.07, 0.06, 0.05, 0.05])
@@ -221,8 +222,6 @@ def test_simulator_reuse_is_finite(diffik_registered):
 
 
 def test_sampler_faults_on_non_finite_inputs():
-    from oac_drake.systems.diffik_support import DiffIkSampler
-
     sampler = DiffIkSampler(7, 0.001)
     context = sampler.CreateDefaultContext()
     state = np.zeros(14)
@@ -246,8 +245,6 @@ def test_sampler_faults_on_non_finite_inputs():
 def test_sampler_faults_on_a_non_finite_reference():
     """A NaN end-effector reference is a FAULT on the status port, as for the
     other controllers, not a silent zero velocity."""
-    from oac_drake.systems.diffik_support import DiffIkSampler
-
     sampler = DiffIkSampler(7, 0.001)
     context = sampler.CreateDefaultContext()
     sampler.get_diffik_velocity_input_port().FixValue(context, np.full(7, 0.1))

@@ -85,7 +85,6 @@ payload) at the same torque effort.
 from __future__ import annotations
 
 import dataclasses
-import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,69 +100,17 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from oac_drake.diagrams.joint_tracking import PipelineController, add_joint_tracking
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
-from oac_drake.systems.diffik_support import (
-    DiffIkInputs,
-    DiffIkSampler,
-    TimedPassThrough,
-    combine_step_times_us,
-)
+from oac_drake.systems.diffik_config import DiffIkConfig
+from oac_drake.systems.diffik_inputs import DiffIkInputs
+from oac_drake.systems.diffik_sampler import DiffIkSampler
+from oac_drake.systems.solver_output import drake_messages_dropped
+from oac_drake.systems.timed_pass_through import TimedPassThrough, combine_step_times_us
 
 #: Where obstacle j sits in the checker's model while it is absent: 100 m below.
 PARK_DEPTH = 100.0
 
 #: Angular/translational selector for the end-effector task: translation only.
 POSITION_ONLY_MASK = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
-
-
-class _DropMessages(logging.Filter):
-    def __init__(self, prefix: str):
-        super().__init__()
-        self._prefix = prefix
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return not str(record.getMessage()).startswith(self._prefix)
-
-
-@dataclass(frozen=True)
-class DiffIkConfig:
-    """Settings of the "diffik" controller (``controller_options={"config": ...}``).
-
-    Attributes:
-        position_gain: K of the end-effector position correction [1/s].
-        max_ee_speed: clamp on each component of the desired ee velocity [m/s].
-        cartesian_qp_weight: weight G of the LeastSquaresCost against the
-            JointCenteringCost (weight 1).
-        posture_gain: JointCenteringCost gain toward the initial posture [1/s].
-        collision_horizon: DiffIK's time step, the horizon of its
-            CollisionConstraint [s]; None for the control period.
-        predict_obstacles: give the checker each obstacle's centre predicted
-            one ``collision_horizon`` ahead at its current velocity.
-        influence_margin: influence distance minus safety distance [m].
-        joint_limit_min_margin, joint_limit_influence_margin: the
-            JointVelocityLimitConstraint's attenuation band near position
-            limits [rad].
-        kp, kd: joint-tracking gains of the inverse-dynamics controller; they
-            are scaled by the mass matrix (units 1/s^2 and 1/s). kd None
-            means critical damping, 2 sqrt(kp).
-    """
-
-    position_gain: float = 20.0
-    max_ee_speed: float = 1.0
-    cartesian_qp_weight: float = 1.0e4
-    posture_gain: float = 1.0
-    collision_horizon: float | None = 0.05
-    predict_obstacles: bool = True
-    influence_margin: float = 0.05
-    joint_limit_min_margin: float = 0.0025
-    joint_limit_influence_margin: float = 0.1
-    kp: float | tuple = 900.0
-    kd: tuple | None = None
-
-    def tracking_gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """(kp, kd) as n-vectors."""
-        kp = np.broadcast_to(np.asarray(self.kp, dtype=float), (n,)).copy()
-        kd = 2.0 * np.sqrt(kp) if self.kd is None else np.asarray(self.kd, dtype=float)
-        return kp, np.broadcast_to(kd, (n,)).copy()
 
 
 @dataclass(frozen=True)
@@ -282,17 +229,13 @@ def make_collision_model(
     arm = arm_kinematics(plant, instance, scenario.tip_frame, scenario.arm_model or "oac_arm7")
     radii = capsule_radii(plant, builder.scene_graph().model_inspector(), arm)
     diagram = builder.Build()
-    quiet = _DropMessages("Allocating contexts")
-    logging.getLogger("drake").addFilter(quiet)
-    try:
+    with drake_messages_dropped("Allocating contexts"):
         checker = SceneGraphCollisionChecker(
             model=diagram,
             robot_model_instances=[instance],
             edge_step_size=0.05,
             implicit_context_parallelism=Parallelism(1),
         )
-    finally:
-        logging.getLogger("drake").removeFilter(quiet)
     plant = checker.plant()
     robot_bodies = [plant.get_body(b) for b in plant.GetBodyIndices(instance)]
     for a, body_a in enumerate(robot_bodies):
