@@ -9,11 +9,8 @@ from pydrake.systems.analysis import Simulator
 
 import oac_drake.diagrams.scenario_diagram as sd
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.diagrams.diffik_wiring import (
-    add_diffik_controller,
-    collision_distances,
-    make_collision_model,
-)
+from oac_drake.diagrams.diffik_collision import collision_distances, make_collision_model
+from oac_drake.diagrams.diffik_wiring import add_diffik_controller
 from oac_drake.scenarios.scenario import ObstacleConfig, builtin_scenarios, load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
