@@ -15,8 +15,9 @@ from oac_drake.scenarios.scenario import ObstacleConfig, builtin_scenarios, load
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.diffik_config import DiffIkConfig
+from oac_drake.systems.diffik_inputs import DiffIkInputs
 from oac_drake.systems.diffik_sampler import DiffIkSampler
-from oac_drake.systems.timed_pass_through import combine_step_times_us
+from oac_drake.systems.timed_pass_through import TimedPassThrough, combine_step_times_us
 
 #: Capsule radii of oac_arm7's links 1-7 (oac_arm7.urdf).
 CAPSULE_RADII = np.array([0.07, 0.07, 0.07, 0.07, 0.06, 0.05, 0.05])
@@ -252,3 +253,36 @@ def test_sampler_faults_on_a_non_finite_reference():
         context.SetDiscreteState(values.get_vector().CopyToVector())
         assert sampler.get_status_output_port().Eval(context)[0] == code
     np.testing.assert_array_equal(sampler.get_commanded_velocity_output_port().Eval(context), 0.0)
+
+
+def _documented_ports(system_class) -> tuple[list[str], list[str]]:
+    """(input, output) port names of the class docstring's ``.. pydrake_system::`` block."""
+    lines = system_class.__doc__.split(".. pydrake_system::")[1].splitlines()
+    ports = {"input_ports:": [], "output_ports:": []}
+    current = None
+    for line in (raw.strip() for raw in lines):
+        if line in ports:
+            current = ports[line]
+        elif line.startswith("- ") and current is not None:
+            current.append(line[2:].split()[0])
+        elif line and current is not None and not line.startswith("name:"):
+            break
+    return ports["input_ports:"], ports["output_ports:"]
+
+
+def _declared_ports(system) -> tuple[list[str], list[str]]:
+    inputs = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
+    outputs = [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
+    return inputs, outputs
+
+
+def test_docstring_port_blocks_match_the_declared_ports(diffik_registered):
+    built = sd.build_scenario_diagram(load_scenario("elbow_sphere"), "diffik")
+    parts = built.controller.parts
+    for key, cls in (
+        ("inputs", DiffIkInputs),
+        ("sampler", DiffIkSampler),
+        ("timer", TimedPassThrough),
+    ):
+        assert isinstance(parts[key], cls)
+        assert _documented_ports(cls) == _declared_ports(parts[key]), cls.__name__
