@@ -22,7 +22,8 @@ from oac_drake.diagrams.joint_tracking import (
 from oac_drake.systems.adaptive_controller import AdaptiveConfigurationController
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.controller_base import ArmController
-from oac_drake.systems.diffik_support import DiffIkInputs, DiffIkSampler, TimedPassThrough
+from oac_drake.systems.diffik_inputs import DiffIkInputs
+from oac_drake.systems.diffik_sampler import DiffIkSampler
 from oac_drake.systems.faults import NoisyMeasurement
 from oac_drake.systems.meshcat_overlay import ConstraintOverlay
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
@@ -30,6 +31,7 @@ from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource, ObstacleSpec
 from oac_drake.systems.potential_controller import PotentialFieldController
 from oac_drake.systems.qp_controller import QpObstacleController
+from oac_drake.systems.timed_pass_through import TimedPassThrough
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
 DIRECTIVE = ".. pydrake_system::"
@@ -144,9 +146,7 @@ NO_BLOCK = {
     "oac_drake.diagrams.joint_tracking.ZeroStatus",
     "oac_drake.systems.controller_base.ArmController",
 }
-OUT_OF_DATE = NO_BLOCK | {
-    "oac_drake.systems.diffik_support.DiffIkSampler",
-}
+OUT_OF_DATE = NO_BLOCK
 
 
 def _params(known: set[str]):
