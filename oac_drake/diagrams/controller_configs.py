@@ -7,11 +7,12 @@ from types import MappingProxyType
 
 from oac_drake.diagrams.adaptive_wiring import add_adaptive_controller
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
-from oac_drake.diagrams.diffik_wiring import DiffIkConfig, add_diffik_controller
+from oac_drake.diagrams.diffik_wiring import add_diffik_controller
 from oac_drake.diagrams.potential_wiring import add_potential_controller
 from oac_drake.diagrams.qp_wiring import add_qp_controller
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
+from oac_drake.systems.diffik_config import DiffIkConfig
 from oac_drake.systems.potential_controller import PotentialControllerConfig
 from oac_drake.systems.qp_controller import QpControllerConfig
 

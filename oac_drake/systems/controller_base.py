@@ -30,7 +30,6 @@ class ArmController(LeafSystem):
         - active_constraints (optional)
         - chain_kinematics (optional)
         output_ports:
-        - (the subclass's outputs)
         - status
 
     Input ports:
@@ -43,7 +42,8 @@ class ArmController(LeafSystem):
             controller computes its own (``chain`` is None in ``_step``).
 
     Output ports:
-        status: [ControllerStatus code, count].
+        status: [ControllerStatus code, count]; a subclass declares its own
+            outputs before it.
 
     The base owns the periodic update and the initialization. Each update
     reads the inputs once; a non-finite state, reference or active row
