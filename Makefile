@@ -1,5 +1,6 @@
 # make demo: set up .venv if missing, install, run the main job.
-# make test: same set-up, then the whole test suite (installs Chromium for the
+# make lint: ruff check, ruff format --check and mypy.
+# make test: same set-up, then lint and the whole test suite (installs Chromium for the
 # replay browser test if it is missing: scripts/ensure_chromium.sh, as root).
 PYTHON ?= python3
 VENV := .venv
@@ -22,13 +23,14 @@ demo: $(STAMP)
 chromium:
 	bash scripts/ensure_chromium.sh
 
-test: $(STAMP) chromium
-	$(BIN)/ruff check oac_drake tests examples
+test: $(STAMP) chromium lint
 	$(BIN)/python -m pytest -q
 
+# mypy reads its settings (packages, strictness) from pyproject.toml.
 lint: $(STAMP)
 	$(BIN)/ruff check oac_drake tests examples
 	$(BIN)/ruff format --check oac_drake tests examples
+	$(BIN)/mypy
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
