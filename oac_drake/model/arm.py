@@ -11,12 +11,13 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
-    Body,
     Frame,
     ModelInstanceIndex,
     PrismaticJoint,
     RevoluteJoint,
+    RigidBody,
 )
+from pydrake.systems.framework import Context
 
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.errors import InvalidFrameError, InvalidModelError
@@ -46,8 +47,8 @@ class ArmKinematics:
 
     plant: MultibodyPlant
     model_instance: ModelInstanceIndex
-    joints: tuple
-    bodies: tuple[Body, ...]
+    joints: tuple[RevoluteJoint | PrismaticJoint, ...]
+    bodies: tuple[RigidBody, ...]
     joint_origins_in_body: np.ndarray
     joint_axes_in_body: np.ndarray
     prismatic: np.ndarray
@@ -62,7 +63,7 @@ class ArmKinematics:
         """n, the number of joints (and links) of the chain."""
         return len(self.joints)
 
-    def chain_points(self, context) -> tuple[np.ndarray, np.ndarray]:
+    def chain_points(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """World chain points X (n+1, 3) and joint axes (n, 3) in ``context``.
 
         ``context`` is a context of :attr:`plant` whose positions are set.
@@ -79,7 +80,7 @@ class ArmKinematics:
         axes = np.einsum("nij,nj->ni", rotations, self.joint_axes_in_body)
         return points, axes
 
-    def chain_points_at(self, positions) -> tuple[np.ndarray, np.ndarray]:
+    def chain_points_at(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`chain_points` at joint angles given in chain order.
 
         Makes a context of its own each call: for set-up and analysis, not for
@@ -88,7 +89,7 @@ class ArmKinematics:
         context = self.plant.CreateDefaultContext()
         q = np.zeros(self.num_joints)
         q[self.position_indices] = positions
-        self.plant.SetPositions(context, self.model_instance, q)
+        self.plant.SetPositions(context, self.model_instance, q)  # type: ignore[arg-type]  # pydrake stub
         return self.chain_points(context)
 
     def state_selectors(self) -> tuple[slice | np.ndarray, slice | np.ndarray]:
@@ -228,7 +229,7 @@ def add_arm(
         else:
             if not Path(source).is_file():
                 raise InvalidModelError(f"arm model file not found: {source}")
-            instances = parser.AddModels(source)
+            instances = parser.AddModels(Path(source))
     except RuntimeError as error:
         raise InvalidModelError(f"cannot load arm model {source}: {error}") from error
     if len(instances) != 1:
@@ -311,7 +312,7 @@ def arm_kinematics(
             joint.revolute_axis() if isinstance(joint, RevoluteJoint) else joint.translation_axis()
         )
         origins.append(X_BM.translation())
-        axes.append(X_BM.rotation().matrix() @ axis_M)
+        axes.append(X_BM.rotation().matrix() @ axis_M)  # type: ignore[misc, operator]  # pydrake stub
         joint_axes.append(axis_M)
     X_BT = plant.CalcRelativeTransform(context, last_body.body_frame(), tip)
     prismatic = np.array([isinstance(j, PrismaticJoint) for j in ordered])
@@ -331,7 +332,7 @@ def arm_kinematics(
         joint_axes_in_body=np.array(axes),
         prismatic=prismatic,
         tip_frame=tip,
-        tip_in_body=X_BT.translation().copy(),
+        tip_in_body=X_BT.translation().copy(),  # type: ignore[arg-type]  # pydrake stub
         position_indices=position_indices,
         velocity_indices=velocity_indices,
         forward=forward,

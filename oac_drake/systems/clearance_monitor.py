@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import cast
+
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.geometry import QueryObject
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.geometry import GeometryId, QueryObject
+from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.obstacles import ObstacleSet
 
@@ -29,7 +32,12 @@ class ClearanceMonitor(LeafSystem):
     the controllers use.
     """
 
-    def __init__(self, arm_geometry_ids, num_obstacles: int, max_distance: float = 10.0):
+    def __init__(
+        self,
+        arm_geometry_ids: Iterable[GeometryId],
+        num_obstacles: int,
+        max_distance: float = 10.0,
+    ):
         super().__init__()
         self._ids = set(arm_geometry_ids)
         self._k = num_obstacles
@@ -42,18 +50,18 @@ class ClearanceMonitor(LeafSystem):
             "clearance", BasicVector(num_obstacles), self._calc
         )
 
-    def get_query_object_input_port(self):
+    def get_query_object_input_port(self) -> InputPort:
         return self._query_port
 
-    def get_obstacles_input_port(self):
+    def get_obstacles_input_port(self) -> InputPort:
         return self._obstacles_port
 
-    def get_clearance_output_port(self):
+    def get_clearance_output_port(self) -> OutputPort:
         return self._clearance_port
 
-    def _calc(self, context, output):
-        query = self._query_port.Eval(context)
-        obstacles = self._obstacles_port.Eval(context)
+    def _calc(self, context, output) -> None:
+        query = cast(QueryObject, self._query_port.Eval(context))
+        obstacles = cast(ObstacleSet, self._obstacles_port.Eval(context))
         clearance = np.full(self._k, np.inf)
         for center, radius, obstacle_id in zip(
             obstacles.centers, obstacles.physical_radii, obstacles.ids

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import InputPort, LeafSystem
 
 
 class NoisyMeasurement(LeafSystem):
@@ -55,7 +55,7 @@ class NoisyMeasurement(LeafSystem):
             },
         )
 
-    def get_state_input_port(self):
+    def get_state_input_port(self) -> InputPort:
         return self._input
 
     def _restart(self, context, state):

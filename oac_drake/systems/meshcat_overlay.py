@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.geometry import Cylinder, Rgba, Sphere
+from pydrake.geometry import Cylinder, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem
 
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
+
+if TYPE_CHECKING:
+    from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+    from oac_drake.systems.obstacle_source import ObstacleSource
+    from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
 #: Meshcat path under which the overlay draws (its own subtree).
 PREFIX = "/oac_overlay"
@@ -32,7 +38,7 @@ PATH_RGBA = Rgba(0.1, 0.65, 0.2, 1.0)
 REFERENCE_RGBA = Rgba(0.1, 0.65, 0.2, 1.0)
 
 
-def _draw_on_top(meshcat, path: str) -> None:
+def _draw_on_top(meshcat: Meshcat, path: str) -> None:
     """Renders the object at ``path`` over everything (critical points lie
     on the link axes, inside the drawn links)."""
     meshcat.SetProperty(f"{path}/<object>", "material.depthTest", False)
@@ -60,7 +66,7 @@ class ConstraintOverlay(LeafSystem):
 
     def __init__(
         self,
-        meshcat,
+        meshcat: Meshcat,
         reference_at: Callable[[float], np.ndarray] | None = None,
         end_time: float | None = None,
         *,
@@ -105,20 +111,23 @@ class ConstraintOverlay(LeafSystem):
             # A unit-length rod along z from the slot origin; "scale" on
             # "segment" stretches it to the distance to the obstacle centre.
             meshcat.SetObject(f"{slot}/segment/rod", Cylinder(segment_radius, 1.0), SEGMENT_RGBA)
-            meshcat.SetTransform(f"{slot}/segment/rod", RigidTransform([0.0, 0.0, 0.5]))
+            meshcat.SetTransform(
+                f"{slot}/segment/rod",
+                RigidTransform([0.0, 0.0, 0.5]),  # type: ignore[call-overload]  # pydrake stub
+            )
             for part in ("point", "segment/rod"):
                 _draw_on_top(meshcat, f"{slot}/{part}")
             meshcat.SetProperty(slot, "visible", False)
         meshcat.SetObject(self._reference_path, Sphere(0.8 * marker_radius), REFERENCE_RGBA)
         _draw_on_top(meshcat, self._reference_path)
-        self.path_vertices = None
+        self.path_vertices: np.ndarray | None = None
         if reference_at is not None:
             if end_time is None or not np.isfinite(end_time):
                 raise InvalidInputError("end_time (finite) is required with reference_at")
             times = np.linspace(0.0, float(end_time), max(2, int(path_samples)))
             self.path_vertices = np.array([np.asarray(reference_at(t))[:3] for t in times]).T
             line = f"{self._prefix}/reference_path"
-            meshcat.SetLine(line, self.path_vertices, 2.0, PATH_RGBA)
+            meshcat.SetLine(line, self.path_vertices, 2.0, PATH_RGBA)  # type: ignore[arg-type]
             _draw_on_top(meshcat, line)
 
         self._active_port = self.DeclareAbstractInputPort(
@@ -137,13 +146,13 @@ class ConstraintOverlay(LeafSystem):
         """The Meshcat paths of the marker pool, in slot order."""
         return list(self._slots)
 
-    def get_active_constraints_input_port(self):
+    def get_active_constraints_input_port(self) -> InputPort:
         return self._active_port
 
-    def get_obstacles_input_port(self):
+    def get_obstacles_input_port(self) -> InputPort:
         return self._obstacles_port
 
-    def get_ee_reference_input_port(self):
+    def get_ee_reference_input_port(self) -> InputPort:
         return self._reference_port
 
     # Handlers return None (success) as Drake's Python event callbacks allow.
@@ -165,11 +174,17 @@ class ConstraintOverlay(LeafSystem):
         """
         meshcat = self._meshcat
         t = float(context.get_time())
-        active = self._active_port.Eval(context) if self._active_port.HasValue(context) else None
-        obstacles = (
-            self._obstacles_port.Eval(context) if self._obstacles_port.HasValue(context) else None
+        active = (
+            cast(ActiveConstraints, self._active_port.Eval(context))
+            if self._active_port.HasValue(context)
+            else None
         )
-        centers = {}
+        obstacles = (
+            cast(ObstacleSet, self._obstacles_port.Eval(context))
+            if self._obstacles_port.HasValue(context)
+            else None
+        )
+        centers: dict[int, np.ndarray] = {}
         if obstacles is not None:
             centers = {int(i): c for i, c in zip(obstacles.ids, obstacles.centers)}
         shown = 0
@@ -188,7 +203,11 @@ class ConstraintOverlay(LeafSystem):
             self._show(slot, False, t, everything)
         if self._reference_port.HasValue(context):
             x_d = np.asarray(self._reference_port.Eval(context))[:3]
-            meshcat.SetTransform(self._reference_path, RigidTransform(x_d), t)
+            meshcat.SetTransform(
+                self._reference_path,
+                RigidTransform(x_d),  # type: ignore[arg-type]  # pydrake stub
+                t,
+            )
 
     def _place(self, slot: str, point: np.ndarray, center: np.ndarray, t: float) -> None:
         offset = center - point
@@ -197,7 +216,11 @@ class ConstraintOverlay(LeafSystem):
             rotation = RotationMatrix.MakeFromOneVector(offset / length, 2)
         else:
             rotation = RotationMatrix()
-        self._meshcat.SetTransform(slot, RigidTransform(rotation, point), t)
+        self._meshcat.SetTransform(
+            slot,
+            RigidTransform(rotation, point),  # type: ignore[arg-type]  # pydrake stub
+            t,
+        )
         self._meshcat.SetProperty(
             f"{slot}/segment", "scale", [1.0, 1.0, max(length, _MIN_LENGTH)], t
         )
@@ -208,7 +231,14 @@ class ConstraintOverlay(LeafSystem):
             self._visible[slot] = visible
 
 
-def add_overlay(builder, meshcat, constraint_system, obstacle_source, trajectory, **options):
+def add_overlay(
+    builder: DiagramBuilder,
+    meshcat: Meshcat,
+    constraint_system: ObstacleConstraintSystem | None,
+    obstacle_source: ObstacleSource,
+    trajectory: MinimumJerkTrajectorySource,
+    **options: Any,
+) -> ConstraintOverlay:
     """Adds a named "constraint_overlay" to ``builder`` and connects it.
 
     Args:
@@ -224,16 +254,14 @@ def add_overlay(builder, meshcat, constraint_system, obstacle_source, trajectory
         The overlay.
     """
     port = trajectory.get_ee_reference_output_port()
-    overlay = builder.AddNamedSystem(
-        "constraint_overlay",
-        ConstraintOverlay(
-            meshcat,
-            trajectory.reference_at,
-            trajectory.end_time,
-            reference_size=port.size(),
-            **options,
-        ),
+    overlay = ConstraintOverlay(
+        meshcat,
+        trajectory.reference_at,
+        trajectory.end_time,
+        reference_size=port.size(),
+        **options,
     )
+    builder.AddNamedSystem("constraint_overlay", overlay)
     if constraint_system is not None:
         builder.Connect(
             constraint_system.get_active_constraints_output_port(),

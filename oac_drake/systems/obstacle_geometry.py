@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import cast
+
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
 from pydrake.geometry import (
@@ -10,10 +13,12 @@ from pydrake.geometry import (
     GeometryInstance,
     IllustrationProperties,
     MakePhongIllustrationProperties,
+    SceneGraph,
+    SourceId,
     Sphere,
 )
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.obstacles import ObstacleSet
 
@@ -37,7 +42,12 @@ class ObstacleGeometry(LeafSystem):
     parked at :data:`PARKED`.
     """
 
-    def __init__(self, scene_graph, physical_radii, soi_radii):
+    def __init__(
+        self,
+        scene_graph: SceneGraph,
+        physical_radii: Sequence[float] | np.ndarray,
+        soi_radii: Sequence[float] | np.ndarray,
+    ):
         super().__init__()
         self._source_id = scene_graph.RegisterSource("obstacles")
         self._frames = []
@@ -48,14 +58,17 @@ class ObstacleGeometry(LeafSystem):
                 (f"obstacle_{j}_soi", soi, [0.2, 0.6, 1.0, 0.15]),
             ):
                 geometry = GeometryInstance(RigidTransform(), Sphere(r), name)
-                properties: IllustrationProperties = MakePhongIllustrationProperties(rgba)
+                properties: IllustrationProperties = MakePhongIllustrationProperties(
+                    rgba  # type: ignore[arg-type]  # pydrake stub
+                )
                 geometry.set_illustration_properties(properties)
                 scene_graph.RegisterGeometry(self._source_id, frame, geometry)
             self._frames.append(frame)
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
         )
-        self._drawn = (None, None)  # (obstacle set, pose vector) of the last calc
+        # (obstacle set, pose vector) of the last calc
+        self._drawn: tuple[ObstacleSet | None, FramePoseVector | None] = (None, None)
         # The poses depend on the obstacles alone: with a source whose
         # obstacles never change, they are drawn once, not once per step.
         self._pose_port = self.DeclareAbstractOutputPort(
@@ -66,18 +79,18 @@ class ObstacleGeometry(LeafSystem):
         )
 
     @property
-    def source_id(self):
+    def source_id(self) -> SourceId:
         return self._source_id
 
-    def get_obstacles_input_port(self):
+    def get_obstacles_input_port(self) -> InputPort:
         return self._obstacles_port
 
-    def get_geometry_pose_output_port(self):
+    def get_geometry_pose_output_port(self) -> OutputPort:
         return self._pose_port
 
-    def _calc(self, context, output):
-        obstacles = self._obstacles_port.Eval(context)
-        poses = output.get_mutable_value()
+    def _calc(self, context, output) -> None:
+        obstacles = cast(ObstacleSet, self._obstacles_port.Eval(context))
+        poses = cast(FramePoseVector, output.get_mutable_value())
         # Static obstacles arrive as the same set every step: if this output
         # already holds that set's poses, it is still right. The memo keeps
         # both objects alive, so "is" cannot match a recycled object.

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from numpy.typing import ArrayLike
+from pydrake.systems.framework import BasicVector, LeafSystem, OutputPort
 
 from oac_drake.core.min_jerk import MinimumJerkPath
 from oac_drake.core.rotations import rotation_path_point
@@ -25,7 +26,13 @@ class MinimumJerkTrajectorySource(LeafSystem):
     follows the shortest rotation between waypoints with the position's timing.
     """
 
-    def __init__(self, positions, durations, orientations=None, start_time: float = 0.0):
+    def __init__(
+        self,
+        positions: ArrayLike,
+        durations: ArrayLike,
+        orientations: ArrayLike | None = None,
+        start_time: float = 0.0,
+    ):
         """
         Args:
             positions: (w, 3) position waypoints.
@@ -35,7 +42,7 @@ class MinimumJerkTrajectorySource(LeafSystem):
         """
         super().__init__()
         self._position = MinimumJerkPath(positions, durations, start_time)
-        self._orientations = None
+        self._orientations: np.ndarray | None = None
         if orientations is not None:
             rotvecs = np.asarray(orientations, dtype=float)
             if rotvecs.shape != self._position.waypoints.shape:
@@ -60,7 +67,7 @@ class MinimumJerkTrajectorySource(LeafSystem):
     def end_time(self) -> float:
         return self._position.end_time
 
-    def get_ee_reference_output_port(self):
+    def get_ee_reference_output_port(self) -> OutputPort:
         return self._port
 
     def reference_at(self, t: float) -> np.ndarray:
