@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from oac_drake.core.active_set import select_active
 from oac_drake.core.critical_points import critical_points_unchecked
+from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.model.arm import ArmKinematics
 
 #: Keys of the metrics dictionary, in report order.
@@ -57,7 +59,12 @@ class TimeSeries:
     active_count: np.ndarray  # (T,)
 
 
-def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> TimeSeries:
+def time_series(
+    arm: ArmKinematics,
+    logs: dict,
+    obstacles_at: Callable[[float], ObstacleSet],
+    max_rows: int,
+) -> TimeSeries:
     """Replays the logged plant state through the kinematics.
 
     Args:

@@ -10,6 +10,13 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pydrake.geometry import Meshcat
+
+    from oac_drake.scenarios.scenario import Scenario
+    from oac_drake.simulation import RunResult
 
 #: Patterns that would make a browser fetch an absolute http(s) URL when the
 #: page loads: an element's src/href, a CSS url(), a module import, fetch().
@@ -29,17 +36,16 @@ _ALLOWED = ("https://immersiveweb.dev/",)
 CAMERA = ((1.2, -0.35, 1.05), (0.25, 0.12, 0.5))
 
 
-def set_default_view(meshcat) -> None:
+def set_default_view(meshcat: Meshcat) -> None:
     """Points ``meshcat``'s camera at the arm's workspace (:data:`CAMERA`)."""
     import numpy as np
 
     position, target = CAMERA
-    meshcat.SetCameraPose(np.array(position), np.array(target))
+    meshcat.SetCameraPose(np.array(position), np.array(target))  # type: ignore[arg-type]  # pydrake stub
 
 
-def make_meshcat():
-    """A Meshcat for recording: localhost only, on a port the OS picks, with
-    the default view."""
+def make_meshcat() -> Meshcat:
+    """A Meshcat for recording: localhost only, on a port the OS picks, default view."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
     params = MeshcatParams()
@@ -51,12 +57,12 @@ def make_meshcat():
     return meshcat
 
 
-def save_replay(meshcat, path) -> Path:
+def save_replay(meshcat: Meshcat, path: str | Path) -> Path:
     """Writes ``meshcat``'s scene and published recording to ``path`` as HTML."""
     return write_html(meshcat.StaticHtml(), path)
 
 
-def write_html(html: str, path) -> Path:
+def write_html(html: str, path: str | Path) -> Path:
     """Writes a replay page (folders are created); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -64,7 +70,12 @@ def write_html(html: str, path) -> Path:
     return path
 
 
-def record_run(scenario, controller: str, duration: float | None = None, **options):
+def record_run(
+    scenario: Scenario | str | Path,
+    controller: str,
+    duration: float | None = None,
+    **options: Any,
+) -> tuple[RunResult, str]:
     """Runs ``scenario`` recorded in a fresh Meshcat.
 
     Args:
@@ -86,7 +97,12 @@ def record_run(scenario, controller: str, duration: float | None = None, **optio
     return result, meshcat.StaticHtml()
 
 
-def write_replay(scenario, controller: str, path, duration: float | None = None) -> Path:
+def write_replay(
+    scenario: Scenario | str | Path,
+    controller: str,
+    path: str | Path,
+    duration: float | None = None,
+) -> Path:
     """Runs ``scenario`` under ``controller`` and writes an offline HTML replay.
 
     The replay shows the arm, the obstacles with their spheres of influence,

@@ -60,7 +60,7 @@ def _write(tmp_path, name, *parts):
 
 
 def _coincident_model(tmp_path):
-    """base -j1(z)-> l1 -j2(y, same origin)-> l2 -j3(y)-> l3 -fixed-> ee."""
+    """Chain base -j1(z)-> l1 -j2(y, same origin)-> l2 -j3(y)-> l3 -fixed-> ee."""
     return _write(
         tmp_path,
         "coincident.urdf",
@@ -415,8 +415,10 @@ def test_state_selectors_pick_chain_order_from_the_instance_state(shipped_arm):
 
 
 def test_package_meshes_of_a_ros_style_model_resolve(tmp_path):
-    """A model inside a ROS-style package folder (package.xml above it) may
-    refer to its meshes as package://NAME/..., as most arm descriptions do."""
+    """A model in a ROS-style package folder may refer to package://NAME/ meshes.
+
+    The folder has a package.xml above the model, as most arm descriptions do.
+    """
     package = tmp_path / "my_arm_description"
     (package / "meshes").mkdir(parents=True)
     (package / "urdf").mkdir()

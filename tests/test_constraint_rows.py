@@ -29,7 +29,7 @@ def _chain(plant, arm, context, q):
 
 
 def _g(plant, arm, context, q, center, radius, link):
-    """g = d_c - r_o of one link/obstacle pair, computed through the plant."""
+    """The g = d_c - r_o of one link/obstacle pair, computed through the plant."""
     X, _ = _chain(plant, arm, context, q)
     return critical_points(X, center[None, :]).distances[link, 0] - radius
 
@@ -275,8 +275,10 @@ def test_cross_equals_numpy_cross(shapes):
 
 
 def _prismatic_chain(seed):
-    """A 7-joint chain with tilted axes, offset frames and three prismatic
-    joints, each right after a link (so it slides that link's far end)."""
+    """A 7-joint chain with tilted axes, offset frames and three prismatic joints.
+
+    Each prismatic joint comes right after a link, so it slides that link's far end.
+    """
     from oac_drake.core.forward_kinematics import SerialChainKinematics
     from oac_drake.core.rotations import rotation_matrix
 
@@ -293,8 +295,10 @@ def _prismatic_chain(seed):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rows_match_finite_differences_when_a_prismatic_joint_slides_a_link_end(seed):
-    """With joint i+1 prismatic, link i's far end moves with q_{i+1}: J_c and
-    dE_c/dt must carry that column (they are derivatives of E_c all the same)."""
+    """With joint i+1 prismatic, link i's far end moves with q_{i+1}.
+
+    J_c and dE_c/dt must carry that column: they are derivatives of E_c all the same.
+    """
     kinematics, prismatic = _prismatic_chain(seed)
     rng = np.random.default_rng(10 + seed)
     q, theta_dot = rng.uniform(-0.8, 0.8, 7), rng.normal(size=7)
@@ -325,8 +329,10 @@ def test_rows_match_finite_differences_when_a_prismatic_joint_slides_a_link_end(
 
 
 def test_point_jacobians_with_fractions_move_with_the_sliding_end():
-    """point_jacobians with ``fractions``: the derivative of the point at that
-    fraction of the segment X_i X_{i+1}, by finite differences."""
+    """The point_jacobians with ``fractions`` match finite differences.
+
+    Each is the derivative of the point at that fraction of the segment X_i X_{i+1}.
+    """
     kinematics, prismatic = _prismatic_chain(4)
     q = np.linspace(-0.5, 0.5, 7)
     X, axes = (a.copy() for a in kinematics.chain_points(q))

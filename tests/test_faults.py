@@ -55,8 +55,10 @@ def test_saturation_clips_at_effort_limits():
 
 
 def test_noise_streams_are_per_context():
-    """Two Simulators of one diagram each draw the stream a lone one draws, and
-    initializing one does not restart the other."""
+    """Two Simulators of one diagram each draw the stream a lone one draws.
+
+    Initializing one does not restart the other.
+    """
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource

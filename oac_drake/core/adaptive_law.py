@@ -166,9 +166,11 @@ class GainTable(NamedTuple):
 def adaptive_forces_of_signals(
     signals: np.ndarray, integrals: np.ndarray, gains: GainTable
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`adaptive_forces` with the signals (1, E, dE, Y_d, dY_d, ddY_d) of
-    each row already side by side in a (rows, 6) array, as a controller that
-    assembles them in place passes them, and the gains as a :class:`GainTable`."""
+    """:func:`adaptive_forces` with the signals side by side and a :class:`GainTable`.
+
+    The signals (1, E, dE, Y_d, dY_d, ddY_d) of each row are a (rows, 6) array,
+    as a controller that assembles them in place passes them.
+    """
     q = np.add.reduce(gains.weights * signals[:, 1:3], axis=1)
     integrands = q[:, None] * signals
     current = gains.initial + gains.k * integrals

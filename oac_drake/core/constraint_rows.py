@@ -32,7 +32,10 @@ class ConstraintRows(NamedTuple):
 
 
 def normals_from(
-    critical_points: np.ndarray, centers: np.ndarray, distances: np.ndarray, link_directions
+    critical_points: np.ndarray,
+    centers: np.ndarray,
+    distances: np.ndarray,
+    link_directions: np.ndarray,
 ) -> np.ndarray:
     """Unit vectors u from obstacle centres to critical points.
 
@@ -93,8 +96,10 @@ def rows_from_jacobian(
     soi_radii: np.ndarray,
     theta_dot: np.ndarray,
 ) -> ConstraintRows:
-    """:func:`constraint_rows` given J_c already (the per-step path forms it
-    directly); ``velocities`` None stands for static obstacles."""
+    """:func:`constraint_rows` given J_c already (the per-step path forms it directly).
+
+    ``velocities`` None stands for static obstacles.
+    """
     g = distances - soi_radii
     g_dot = jacobian @ theta_dot
     if velocities is not None:  # None: the obstacles are static

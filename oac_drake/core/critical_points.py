@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from oac_drake.core.validation import as_array
 from oac_drake.errors import InvalidInputError
@@ -32,7 +33,7 @@ class CriticalPoints(NamedTuple):
     lengths: np.ndarray
 
 
-def critical_points(X, X_o) -> CriticalPoints:
+def critical_points(X: ArrayLike, X_o: ArrayLike) -> CriticalPoints:
     """Closest point of every link segment to every obstacle centre.
 
     Link i is the segment from chain point X[i] to X[i+1]. For obstacle j,

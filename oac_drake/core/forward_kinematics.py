@@ -9,6 +9,7 @@ the chain's constant transforms with a handful of batched array operations.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from oac_drake.core.obstacles import MAX_LINKS
 from oac_drake.core.validation import as_array
@@ -39,7 +40,7 @@ class SerialChainKinematics:
             not unit vectors.
     """
 
-    def __init__(self, fixed, axes, prismatic, tip):
+    def __init__(self, fixed: ArrayLike, axes: ArrayLike, prismatic: ArrayLike, tip: ArrayLike):
         axes = as_array(axes, "joint axes", (None, 3))
         n = axes.shape[0]
         if not 0 < n < MAX_LINKS:
@@ -98,9 +99,11 @@ class SerialChainKinematics:
         self._strides = tuple(1 << s for s in range(int(np.ceil(np.log2(n + 1)))))
 
     def poses(self, q: np.ndarray) -> np.ndarray:
-        """(n + 1, 4, 4) world poses of the joint frames M'_i at joint values q
-        (chain order), each with its z axis along the joint axis, then the
-        tip's frame (the last joint frame moved to the tip)."""
+        """(n + 1, 4, 4) world poses of the joint frames M'_i at joint values q.
+
+        q is in chain order. Each frame has its z axis along the joint axis;
+        the last is the tip's frame (the last joint frame moved to the tip).
+        """
         q = np.asarray(q)
         if q.shape != self._q_shape:  # numpy would broadcast a short q silently
             raise InvalidInputError(

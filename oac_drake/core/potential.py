@@ -228,14 +228,18 @@ def potential_velocity(
         g: (c,) constraint values d_c - r_o of the pairs.
         obstacle_normal_speed: (c,) u^T dX_o of each pair's obstacle (positive:
             the obstacle moves toward the critical point).
-        q: (n,) joint positions; q_center: (n,) centering target q_0.
-        lower, upper: (n,) joint velocity bounds (see :func:`joint_velocity_bounds`;
-            -inf / inf for none).
+        q: (n,) joint positions.
+        q_center: (n,) centering target q_0.
+        lower: (n,) joint velocity lower bounds (see
+            :func:`joint_velocity_bounds`; -inf for none).
+        upper: (n,) joint velocity upper bounds (inf for none).
         params: the repulsion shape.
         task_gain: K_p [1/s] (scalar or (m,)).
         centering_gain: K_c [1/s] (scalar or (n,)).
-        task_epsilon, task_damping: eps and lambda of J_e^+ [m/rad].
-        obstacle_epsilon, obstacle_damping: eps and lambda of (W A)^+ [m/rad].
+        task_epsilon: eps of J_e^+ [m/rad].
+        task_damping: lambda of J_e^+ [m/rad].
+        obstacle_epsilon: eps of (W A)^+ [m/rad].
+        obstacle_damping: lambda of (W A)^+ [m/rad].
         max_clamped: at most this many joints are fixed by joint clamping.
     """
     n = J_e.shape[1]

@@ -40,7 +40,9 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
     return angle * (-axis if axis @ skew < 0.0 else axis)
 
 
-def rotation_path_point(rotvecs: np.ndarray, s: float, s_dot: float, s_ddot: float):
+def rotation_path_point(
+    rotvecs: np.ndarray, s: float, s_dot: float, s_ddot: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Orientation, angular velocity and acceleration along orientation waypoints.
 
     Between waypoints a and a+1 the orientation is R_a exp(tau * w_a) with w_a

@@ -127,7 +127,7 @@ class ConstraintOverlay(LeafSystem):
             times = np.linspace(0.0, float(end_time), max(2, int(path_samples)))
             self.path_vertices = np.array([np.asarray(reference_at(t))[:3] for t in times]).T
             line = f"{self._prefix}/reference_path"
-            meshcat.SetLine(line, self.path_vertices, 2.0, PATH_RGBA)  # type: ignore[arg-type]
+            meshcat.SetLine(line, self.path_vertices, 2.0, PATH_RGBA)  # type: ignore[arg-type]  # pydrake stub
             _draw_on_top(meshcat, line)
 
         self._active_port = self.DeclareAbstractInputPort(
