@@ -154,6 +154,7 @@ class GainTable(NamedTuple):
 
     @classmethod
     def of(cls, table: np.ndarray) -> GainTable:
+        """Splits a (rows, 20) gain table; h is None when its columns are all zero."""
         h = np.ascontiguousarray(table[:, 12:18])
         return cls(
             np.ascontiguousarray(table[:, 0:6]),
