@@ -7,6 +7,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -80,7 +81,7 @@ class ArmKinematics:
         axes = np.einsum("nij,nj->ni", rotations, self.joint_axes_in_body)
         return points, axes
 
-    def chain_points_at(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def chain_points_at(self, positions: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`chain_points` at joint angles given in chain order.
 
         Makes a context of its own each call: for set-up and analysis, not for
