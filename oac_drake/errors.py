@@ -7,6 +7,8 @@ so a caller can catch them all at once, and from the matching builtin
 
 from __future__ import annotations
 
+import reprlib
+
 
 class OacDrakeError(Exception):
     """Base class of every error raised by oac-drake."""
@@ -26,3 +28,36 @@ class InvalidFrameError(InvalidModelError):
 
 class ScenarioError(InvalidInputError):
     """A scenario file or dictionary is malformed; the message names the field."""
+
+
+#: The longest excerpt of a value an error message quotes [characters].
+EXCERPT_LENGTH = 80
+
+
+def excerpt(value, limit: int = EXCERPT_LENGTH) -> str:
+    """A repr of ``value`` of at most ``limit`` characters, for error messages.
+
+    Containers are abbreviated element-wise (reprlib), so a huge or deeply
+    nested value costs no more to quote than a short one; the result is then
+    cut to ``limit`` characters with "...".
+    """
+    text = _REPR.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class _ShortRepr(reprlib.Repr):
+    def repr_int(self, value, level):
+        # Python refuses to print integers of more than ~4300 digits.
+        if value.bit_length() > 256:
+            return f"<integer of {value.bit_length()} bits>"
+        return super().repr_int(value, level)
+
+
+def _make_repr() -> reprlib.Repr:
+    short = _ShortRepr()
+    short.maxlevel = 3
+    short.maxstring = short.maxother = short.maxlong = EXCERPT_LENGTH
+    return short
+
+
+_REPR = _make_repr()

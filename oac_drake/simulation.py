@@ -10,9 +10,9 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_diagram
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, InvalidModelError, excerpt
 from oac_drake.metrics import TimeSeries, summarize, time_series
-from oac_drake.scenarios.scenario import Scenario
+from oac_drake.scenarios.scenario import MAX_CONTROL_PERIOD, Scenario, check_run_length
 from oac_drake.systems.controller_status import ControllerStatus
 
 
@@ -34,10 +34,28 @@ def check_duration(duration: float | None) -> float | None:
             Drake's simulator, an infinite one would never end).
     """
     if duration is not None and not (
-        isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0
+        isinstance(duration, (int, float))
+        and not isinstance(duration, bool)
+        and math.isfinite(duration)
+        and duration > 0
     ):
-        raise InvalidInputError(f"duration must be a finite number of seconds > 0; got {duration}")
+        raise InvalidInputError(
+            f"duration must be a finite number of seconds > 0; got {excerpt(duration)}"
+        )
     return duration
+
+
+def _check_log_period(log_period) -> None:
+    if log_period is not None and not (
+        isinstance(log_period, (int, float))
+        and not isinstance(log_period, bool)
+        and math.isfinite(log_period)
+        and 0 < log_period <= MAX_CONTROL_PERIOD
+    ):
+        raise InvalidInputError(
+            f"log_period must be None (the plant's time step) or a number of seconds in "
+            f"(0, {MAX_CONTROL_PERIOD:g}]; got {excerpt(log_period)}"
+        )
 
 
 def run_scenario(
@@ -58,6 +76,11 @@ def run_scenario(
         build_options: passed to :func:`build_scenario_diagram`.
     """
     check_duration(duration)
+    if not isinstance(scenario, Scenario):
+        raise InvalidInputError(f"scenario must be a Scenario; got {excerpt(scenario)}")
+    end = scenario.duration if duration is None else duration
+    check_run_length(end, scenario.time_step, scenario.control_period)
+    _check_log_period(build_options.get("log_period"))
     if build_options.get("monitors", True) is False:
         raise InvalidInputError(
             "run_scenario measures the run and needs its monitors: monitors=False is for "
@@ -67,12 +90,20 @@ def run_scenario(
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
     built.set_initial_state(context)
-    end = scenario.duration if duration is None else duration
     if meshcat is not None:
         meshcat.StartRecording()
     wall = time.perf_counter()
-    simulator.Initialize()
-    simulator.AdvanceTo(end)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(end)
+    except RuntimeError as error:
+        # Drake's own errors (ours keep their Python types): on a valid
+        # scenario they come from the model, e.g. a mass matrix that is not
+        # positive-definite.
+        raise InvalidModelError(
+            f"scenario {scenario.name!r}: the simulation failed at "
+            f"t = {context.get_time():.4g} s: {excerpt(str(error), 300)[1:-1]}"
+        ) from error
     wall = time.perf_counter() - wall
     if meshcat is not None:
         meshcat.StopRecording()

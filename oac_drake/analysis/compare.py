@@ -71,7 +71,7 @@ def run_one(spec: RunSpec) -> dict:
     if not spec.keep_series:
         return {"metrics": metrics, "series": None, "replay": replay}
     s = result.series
-    stride = max(1, int(round(PLOT_PERIOD / max(scenario.control_period, 1e-9))))
+    stride = max(1, int(round(PLOT_PERIOD / scenario.time_step)))
     series = {
         "time": s.times[::stride],
         "soi_clearance": s.soi_clearance[::stride],

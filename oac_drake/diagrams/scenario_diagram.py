@@ -167,7 +167,8 @@ def build_scenario_diagram(
         controller_options: keyword settings for the controller's factory
             (for "adaptive"/"none": ``config``, an AdaptiveControllerConfig;
             for "qp": ``config``, a QpControllerConfig).
-        log_period: logging period; the control period if None.
+        log_period: logging period; the plant's time step if None (the
+            metrics then do not depend on how often the controller runs).
         monitors: add the measuring systems (the SceneGraph clearance monitor
             and the signal loggers that :func:`oac_drake.simulation.run_scenario`
             reads). False builds only what a deployed loop has (plant,
@@ -265,7 +266,7 @@ def build_scenario_diagram(
         )
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
         builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
-        period = log_period or scenario.control_period
+        period = log_period or scenario.time_step
         reference_port = trajectory.get_ee_reference_output_port()
         loggers = {
             "state": LogVectorOutput(true_state_port, builder, period),
@@ -341,7 +342,7 @@ def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, s
         for gid in plant.GetCollisionGeometriesForBody(body)
     }
     for i, obstacle in enumerate(scenario.obstacles):
-        for result in query.ComputeSignedDistanceToPoint(np.asarray(obstacle.center), 10.0):
+        for result in query.ComputeSignedDistanceToPoint(np.asarray(obstacle.center), np.inf):
             if result.id_G in fixed and result.distance < obstacle.radius:
                 raise ScenarioError(
                     f"scenario {scenario.name!r}: field 'obstacles[{i}].center' = "

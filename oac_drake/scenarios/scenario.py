@@ -3,16 +3,44 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import numbers
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from oac_drake.core.active_set import OVERLOAD_POLICIES
-from oac_drake.errors import ScenarioError
+from oac_drake.errors import ScenarioError, excerpt
+
+#: The most simulation steps a run may take (duration over the finer of the
+#: plant's time step and the control period): about 10-30 minutes of compute.
+MAX_STEPS = 1_000_000
+#: The longest control period [s]: a controller slower than 10 Hz does not
+#: avoid anything moving, and the period must fit the run many times.
+MAX_CONTROL_PERIOD = 0.1
+#: The longest plant time step [s]: the metrics are sampled at this step.
+MAX_TIME_STEP = 0.01
+#: The most obstacles a scenario may hold: every step costs O(k n).
+MAX_OBSTACLES = 256
+#: The heaviest payload [kg]: beyond it the mass matrix is not positive-definite
+#: to working precision.
+MAX_PAYLOAD = 1000.0
+#: The largest obstacle coordinate, radius [m] or speed [m/s] (finite and far
+#: beyond any arm's reach, so sums and squares of them stay finite).
+MAX_DISTANCE = 1000.0
+#: The latest time a scenario may name (delays, segment ends, appearances) [s].
+MAX_TIME = 1e9
+#: The longest scenario name: it makes the plot and replay file names.
+MAX_NAME_LENGTH = 100
+#: Scenario files: at most this many bytes, aliases and levels of nesting.
+MAX_FILE_BYTES = 1_000_000
+MAX_ALIASES = 100
+MAX_DEPTH = 20
 
 
 @dataclass
@@ -34,6 +62,9 @@ class ObstacleConfig:
     velocity: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     appear_time: float = 0.0
     vanish_time: float | None = None
+
+    def __post_init__(self):
+        _coerce_fields(self, "obstacle")
 
 
 @dataclass
@@ -89,6 +120,7 @@ class Scenario:
     actuation_delay_steps: int = 0
 
     def __post_init__(self):
+        _coerce_fields(self, "scenario")
         _check(self)
 
     def replace(self, **changes) -> Scenario:
@@ -117,21 +149,86 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         path = Path(str(resources.files("oac_drake") / "scenarios" / "builtin" / f"{text}.yaml"))
     else:
         path = Path(text)
-        if not path.is_file():
+        try:
+            found = path.is_file()
+        except OSError:  # e.g. a name too long for the file system
+            found = False
+        if not found:
             raise ScenarioError(
-                f"no scenario file {text!r}, and no built-in scenario of that name; "
+                f"no scenario file {excerpt(text)}, and no built-in scenario of that name; "
                 f"built-ins: {', '.join(builtin_scenarios())}"
             )
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise ScenarioError(f"{path}: not valid YAML: {error}") from error
+    data = _read_yaml(path)
     scenario = scenario_from_dict(data, source=str(path))
     model = scenario.arm_model
     if model and "://" not in model and not Path(model).is_absolute():
         # A model path in a scenario file is relative to that file.
         scenario = scenario.replace(arm_model=str((path.parent / model).resolve()))
     return scenario
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """A safe loader refusing duplicate keys, alias bombs and deep nesting."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._aliases = 0
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise yaml.YAMLError(
+                    f"more than {MAX_ALIASES} aliases (*name); a scenario needs none"
+                )
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise yaml.YAMLError(f"nested deeper than {MAX_DEPTH} levels")
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node, deep=False):
+        keys = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in keys
+            except TypeError:  # unhashable: the base class reports it
+                break
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {excerpt(key)}", key_node.start_mark
+                )
+            keys.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def _read_yaml(path: Path):
+    """The data of a scenario file, read strictly (see :class:`_StrictLoader`)."""
+    try:
+        raw = path.read_bytes()
+    except OSError as error:
+        raise ScenarioError(f"{path}: cannot read: {error.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(
+            f"{path}: {len(raw)} bytes; a scenario file has at most {MAX_FILE_BYTES}"
+        )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte {error.start} is {raw[error.start]:#04x})"
+        ) from None
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader)
+    except yaml.YAMLError as error:
+        message = " ".join(str(error).split())
+        raise ScenarioError(f"{path}: not valid YAML: {excerpt(message, 200)[1:-1]}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: nested deeper than {MAX_DEPTH} levels") from None
 
 
 def scenario_from_dict(data, source: str = "scenario") -> Scenario:
@@ -151,12 +248,14 @@ def scenario_from_dict(data, source: str = "scenario") -> Scenario:
 
 def _typed_fields(cls, data, where: str) -> dict:
     if not isinstance(data, dict):
-        raise ScenarioError(f"{where} must be a mapping; got {data!r}")
-    hints = typing.get_type_hints(cls)
+        raise ScenarioError(f"{where} must be a mapping; got {excerpt(data)}")
+    hints = _hints(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(known))
+    unknown = [key for key in data if key not in known]
     if unknown:
-        raise ScenarioError(f"{where}: unknown field(s) {unknown}; allowed: {sorted(known)}")
+        raise ScenarioError(
+            f"{where}: unknown field(s) {excerpt(unknown)}; allowed: {sorted(known)}"
+        )
     required = [
         name
         for name, f in known.items()
@@ -169,11 +268,58 @@ def _typed_fields(cls, data, where: str) -> dict:
     for name, value in data.items():
         if name == "obstacles":
             if value is not None and not isinstance(value, list):
-                raise ScenarioError(f"{where}: field 'obstacles' must be a list; got {value!r}")
+                raise ScenarioError(
+                    f"{where}: field 'obstacles' must be a list; got {excerpt(value)}"
+                )
+            if value is not None and len(value) > MAX_OBSTACLES:
+                raise ScenarioError(
+                    f"{where}: field 'obstacles' has {len(value)} entries; "
+                    f"at most {MAX_OBSTACLES} are allowed"
+                )
             values[name] = value
             continue
         values[name] = _coerce(value, hints[name], f"{where}: field {name!r}")
     return values
+
+
+@functools.cache
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _coerce_fields(instance, where: str) -> None:
+    """Checks (and normalises) the type of every field of a dataclass instance."""
+    hints = _hints(type(instance))
+    for f in dataclasses.fields(instance):
+        value = getattr(instance, f.name)
+        if f.name == "obstacles":
+            value = _obstacle_list(value)
+        else:
+            value = _coerce(value, hints[f.name], f"field {f.name!r}")
+        object.__setattr__(instance, f.name, value)
+
+
+def _obstacle_list(value) -> list:
+    """``obstacles`` as a list of ObstacleConfig (mappings are converted)."""
+    if value is None:
+        return []
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"field 'obstacles' must be a list; got {excerpt(value)}")
+    if len(value) > MAX_OBSTACLES:
+        raise ScenarioError(
+            f"field 'obstacles' has {len(value)} entries; at most {MAX_OBSTACLES} are allowed"
+        )
+    obstacles = []
+    for i, item in enumerate(value):
+        if isinstance(item, dict):
+            item = ObstacleConfig(**_typed_fields(ObstacleConfig, item, f"obstacles[{i}]"))
+        elif not isinstance(item, ObstacleConfig):
+            raise ScenarioError(
+                f"field 'obstacles[{i}]' must be an ObstacleConfig or a mapping; "
+                f"got {excerpt(item)}"
+            )
+        obstacles.append(item)
+    return obstacles
 
 
 def _coerce(value, hint, where: str):
@@ -185,50 +331,94 @@ def _coerce(value, hint, where: str):
         (inner,) = [a for a in args if a is not type(None)]
         return _coerce(value, inner, where)
     if origin is list:
-        if not isinstance(value, list):
-            raise ScenarioError(f"{where} must be a list; got {value!r}")
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(f"{where} must be a list; got {excerpt(value)}")
         return [_coerce(v, args[0], where) for v in value]
     if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{where} must be a number; got {value!r}")
-        return float(value)
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+            raise ScenarioError(f"{where} must be a number; got {excerpt(value)}")
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond float range
+            raise ScenarioError(f"{where} must be a finite number; got {excerpt(value)}") from None
     if hint is str:
         if not isinstance(value, str):
-            raise ScenarioError(f"{where} must be a string; got {value!r}")
+            raise ScenarioError(f"{where} must be a string; got {excerpt(value)}")
         return value
     if hint is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{where} must be true or false; got {value!r}")
-        return value
+        if not isinstance(value, (bool, np.bool_)):
+            raise ScenarioError(f"{where} must be true or false; got {excerpt(value)}")
+        return bool(value)
     if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where} must be an integer; got {value!r}")
-        return value
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+            raise ScenarioError(f"{where} must be an integer; got {excerpt(value)}")
+        return int(value)
     return value
 
 
-def _check(s: Scenario) -> None:
-    def positive(name, value):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ScenarioError(f"field {name!r} must be a finite number > 0; got {value!r}")
+def check_run_length(duration: float, time_step: float, control_period: float) -> None:
+    """Refuses a run that would take more than :data:`MAX_STEPS` steps, or whose
+    control period does not fit in it.
 
-    for name in ("duration", "control_period", "time_step"):
-        positive(name, getattr(s, name))
-    if not (math.isfinite(s.payload_mass) and s.payload_mass >= 0):
-        raise ScenarioError(f"field 'payload_mass' must be >= 0; got {s.payload_mass!r}")
-    for name in ("position_noise", "velocity_noise"):
-        value = getattr(s, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise ScenarioError(f"field {name!r} must be a finite number >= 0; got {value!r}")
-    if not (isinstance(s.actuation_delay_steps, int) and 0 <= s.actuation_delay_steps <= 100):
+    Raises:
+        ScenarioError: naming the fields, the step count and the limit.
+    """
+    if control_period > duration:
+        raise ScenarioError(
+            f"field 'control_period' ({control_period:g} s) is longer than the run "
+            f"({duration:g} s); the controller would never step"
+        )
+    steps = duration / min(time_step, control_period)
+    if steps > MAX_STEPS:
+        raise ScenarioError(
+            f"fields 'duration' ({duration:g} s), 'time_step' ({time_step:g} s) and "
+            f"'control_period' ({control_period:g} s) make {steps:.3g} steps; "
+            f"at most {MAX_STEPS} are allowed"
+        )
+
+
+def _check(s: Scenario) -> None:
+    def positive(name, value, limit=math.inf):
+        if not (math.isfinite(value) and 0 < value <= limit):
+            allowed = "> 0" if limit == math.inf else f"in (0, {limit:g}]"
+            raise ScenarioError(f"field {name!r} must be a finite number {allowed}; got {value!r}")
+
+    def in_range(name, value, low, high):
+        if not (math.isfinite(value) and low <= value <= high):
+            raise ScenarioError(
+                f"field {name!r} must be a finite number >= {low:g} and <= {high:g}; got {value!r}"
+            )
+
+    def point(name, value, limit=MAX_DISTANCE):
+        if len(value) != 3 or not all(math.isfinite(c) and abs(c) <= limit for c in value):
+            raise ScenarioError(
+                f"field {name!r} must be 3 finite numbers within ±{limit:g}; got {excerpt(value)}"
+            )
+
+    if not 0 < len(s.name) <= MAX_NAME_LENGTH:
+        raise ScenarioError(
+            f"field 'name' must have 1 to {MAX_NAME_LENGTH} characters; got {len(s.name)}: "
+            f"{excerpt(s.name)}"
+        )
+    positive("duration", s.duration)
+    positive("control_period", s.control_period, MAX_CONTROL_PERIOD)
+    positive("time_step", s.time_step, MAX_TIME_STEP)
+    check_run_length(s.duration, s.time_step, s.control_period)
+    in_range("payload_mass", s.payload_mass, 0.0, MAX_PAYLOAD)
+    in_range("position_noise", s.position_noise, 0.0, math.pi)
+    in_range("velocity_noise", s.velocity_noise, 0.0, 100.0)
+    if not 0 <= s.actuation_delay_steps <= 100:
         raise ScenarioError(
             f"field 'actuation_delay_steps' must be an integer in [0, 100]; "
-            f"got {s.actuation_delay_steps!r}"
+            f"got {excerpt(s.actuation_delay_steps)}"
         )
-    if not (isinstance(s.noise_seed, int) and s.noise_seed >= 0):
-        raise ScenarioError(f"field 'noise_seed' must be an integer >= 0; got {s.noise_seed!r}")
-    if not (math.isfinite(s.start_delay) and s.start_delay >= 0):
-        raise ScenarioError(f"field 'start_delay' must be >= 0; got {s.start_delay!r}")
+    if not 0 <= s.noise_seed < 2**63:
+        raise ScenarioError(
+            f"field 'noise_seed' must be an integer in [0, 2**63); got {excerpt(s.noise_seed)}"
+        )
+    in_range("start_delay", s.start_delay, 0.0, MAX_TIME)
     if len(s.waypoints) != len(s.durations):
         raise ScenarioError(
             f"fields 'waypoints' and 'durations' must have the same length; got "
@@ -236,36 +426,37 @@ def _check(s: Scenario) -> None:
         )
     for i, d in enumerate(s.durations):
         positive(f"durations[{i}]", d)
+    if math.fsum(s.durations) > MAX_TIME:
+        raise ScenarioError(
+            f"field 'durations' must add up to at most {MAX_TIME:g} s; got {excerpt(s.durations)}"
+        )
     for i, w in enumerate(s.waypoints):
-        if len(w) != 3 or not all(math.isfinite(c) for c in w):
-            raise ScenarioError(f"field 'waypoints[{i}]' must be 3 finite numbers; got {w!r}")
+        point(f"waypoints[{i}]", w)
     if not all(math.isfinite(c) for c in s.initial_positions):
         raise ScenarioError(
-            f"field 'initial_positions' must be finite; got {s.initial_positions!r}"
+            f"field 'initial_positions' must be finite; got {excerpt(s.initial_positions)}"
         )
     if s.overload_policy not in OVERLOAD_POLICIES:
         raise ScenarioError(
-            f"field 'overload_policy' must be one of {OVERLOAD_POLICIES}; got {s.overload_policy!r}"
+            f"field 'overload_policy' must be one of {OVERLOAD_POLICIES}; "
+            f"got {excerpt(s.overload_policy)}"
         )
     for i, o in enumerate(s.obstacles):
         where = f"obstacles[{i}]"
-        if len(o.center) != 3 or not all(math.isfinite(c) for c in o.center):
-            raise ScenarioError(
-                f"field '{where}.center' must be 3 finite numbers; got {o.center!r}"
-            )
-        if len(o.velocity) != 3 or not all(math.isfinite(c) for c in o.velocity):
-            raise ScenarioError(
-                f"field '{where}.velocity' must be 3 finite numbers; got {o.velocity!r}"
-            )
-        positive(f"{where}.radius", o.radius)
-        positive(f"{where}.soi_radius", o.soi_radius)
+        point(f"{where}.center", o.center)
+        point(f"{where}.velocity", o.velocity, 100.0)
+        positive(f"{where}.radius", o.radius, MAX_DISTANCE)
+        positive(f"{where}.soi_radius", o.soi_radius, MAX_DISTANCE)
         if o.radius > o.soi_radius:
             raise ScenarioError(
                 f"field '{where}.radius' ({o.radius}) must not exceed "
                 f"'{where}.soi_radius' ({o.soi_radius}): the SOI encloses the obstacle"
             )
-        if o.vanish_time is not None and o.vanish_time <= o.appear_time:
+        in_range(f"{where}.appear_time", o.appear_time, -MAX_TIME, MAX_TIME)
+        if o.vanish_time is not None and not (
+            math.isfinite(o.vanish_time) and o.vanish_time > o.appear_time
+        ):
             raise ScenarioError(
-                f"field '{where}.vanish_time' ({o.vanish_time}) must be after "
-                f"appear_time ({o.appear_time})"
+                f"field '{where}.vanish_time' ({o.vanish_time}) must be finite and after "
+                f"appear_time ({o.appear_time}), or null for never"
             )

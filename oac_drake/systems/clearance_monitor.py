@@ -8,6 +8,7 @@ from pydrake.geometry import QueryObject
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.errors import InvalidInputError
 
 
 class ClearanceMonitor(LeafSystem):
@@ -32,7 +33,7 @@ class ClearanceMonitor(LeafSystem):
             any arm geometry to its physical sphere; +inf while it is absent.
     """
 
-    def __init__(self, arm_geometry_ids, num_obstacles: int, max_distance: float = 10.0):
+    def __init__(self, arm_geometry_ids, num_obstacles: int, max_distance: float = np.inf):
         super().__init__()
         self._ids = set(arm_geometry_ids)
         self._k = num_obstacles
@@ -57,6 +58,11 @@ class ClearanceMonitor(LeafSystem):
     def _calc(self, context, output):
         query = self._query_port.Eval(context)
         obstacles = self._obstacles_port.Eval(context)
+        if not isinstance(obstacles, ObstacleSet):
+            raise InvalidInputError(
+                f"the obstacles input port carries {type(obstacles).__name__}; "
+                "it takes an ObstacleSet"
+            )
         clearance = np.full(self._k, np.inf)
         for center, radius, obstacle_id in zip(
             obstacles.centers, obstacles.physical_radii, obstacles.ids
