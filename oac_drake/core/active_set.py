@@ -43,6 +43,24 @@ def check_policy(policy: str) -> str:
     return policy
 
 
+def _check_arrays(g, alpha, lengths) -> None:
+    if not (isinstance(g, np.ndarray) and g.ndim == 2):
+        raise InvalidInputError(
+            f"g must be an (n, k) numpy array; got {type(g).__name__} of shape {np.shape(g)}"
+        )
+    if not (isinstance(alpha, np.ndarray) and alpha.shape == g.shape):
+        raise InvalidInputError(
+            f"alpha must be a numpy array of g's shape {g.shape}; got shape {np.shape(alpha)}"
+        )
+    if not (isinstance(lengths, np.ndarray) and lengths.shape == g.shape[:1]):
+        raise InvalidInputError(
+            f"lengths must be a numpy array of shape ({g.shape[0]},); got shape {np.shape(lengths)}"
+        )
+    # One reduction on the common path; inf - inf is NaN too, hence the recheck.
+    if g.size and np.isnan(np.add.reduce(g, axis=None)) and np.isnan(g).any():
+        raise InvalidInputError("g must not hold NaN: a NaN distance would never be active")
+
+
 def select_active(
     g: np.ndarray,
     alpha: np.ndarray,
@@ -72,9 +90,14 @@ def select_active(
             0 is the method's activation rule d_c < r_o (20); a positive value
             also selects pairs approaching the SOI (the QP controller's barrier
             rows), a negative one only pairs that are deep inside.
+
+    Raises:
+        InvalidInputError: ``max_rows`` is not an integer >= 0, the arrays are
+            not numpy arrays of matching shapes, or ``g`` holds a NaN.
     """
-    if max_rows < 0:
-        raise InvalidInputError(f"max_rows must be >= 0; got {max_rows}")
+    if isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer)) or max_rows < 0:
+        raise InvalidInputError(f"max_rows must be an integer >= 0; got {max_rows!r}")
+    _check_arrays(g, alpha, lengths)
     check_policy(policy)
     inside = g < influence_distance
     if g.shape[0] > 1:

@@ -6,6 +6,8 @@ from functools import cache
 
 import numpy as np
 
+from oac_drake.errors import InvalidInputError, excerpt
+
 # (a x b)_i = sum_jk eps_ijk a_j b_k, with the (j, k) pairs flattened.
 _LEVI_CIVITA = np.zeros((9, 3))
 for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
@@ -55,8 +57,18 @@ def point_jacobians(
 
     Returns:
         (c, 3, n) Jacobians, columns in chain order.
+
+    Raises:
+        InvalidInputError: a link index is not an integer in [0, n).
     """
     n = joint_origins.shape[0]
+    links = np.asarray(links)
+    if links.size and (
+        not np.issubdtype(links.dtype, np.integer) or links.min() < 0 or links.max() >= n
+    ):
+        raise InvalidInputError(
+            f"links must be integer link indices in [0, {n}); got {excerpt(links.tolist())}"
+        )
     columns = cross(joint_axes[None, :, :], points[:, None, :] - joint_origins[None, :, :])
     if prismatic is not None and prismatic.any():
         columns[:, prismatic, :] = joint_axes[prismatic]

@@ -10,6 +10,9 @@ import numpy as np
 from oac_drake.core.validation import as_array, as_positive
 from oac_drake.errors import InvalidInputError
 
+#: The longest a path may last [s]: its squared durations stay finite floats.
+MAX_PATH_TIME = 1e9
+
 
 class MinimumJerkPath:
     """Rest-to-rest minimum-jerk segments through waypoints.
@@ -23,6 +26,10 @@ class MinimumJerkPath:
         waypoints: (w, d) points, w >= 1 (one waypoint: hold it).
         durations: (w-1,) segment durations [s], > 0.
         start_time: when the first segment starts [s].
+
+    Raises:
+        InvalidInputError: on wrong shapes, non-finite values, durations <= 0,
+            or a start time or total duration beyond :data:`MAX_PATH_TIME`.
     """
 
     def __init__(self, waypoints, durations, start_time: float = 0.0):
@@ -33,9 +40,19 @@ class MinimumJerkPath:
             )
         self.waypoints = as_array(points, "waypoints", (None, points.shape[1]))
         self.durations = as_positive(durations, "segment durations", (points.shape[0] - 1,))
-        self.start_time = float(start_time)
-        if not math.isfinite(self.start_time):
-            raise InvalidInputError(f"start_time must be finite; got {start_time}")
+        if self.durations.sum() > MAX_PATH_TIME:
+            raise InvalidInputError(
+                f"segment durations must add up to at most {MAX_PATH_TIME:g} s; "
+                f"got {self.durations.sum():.4g}"
+            )
+        try:
+            self.start_time = float(start_time)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"start_time must be a number; got {start_time!r}") from None
+        if not (math.isfinite(self.start_time) and abs(self.start_time) <= MAX_PATH_TIME):
+            raise InvalidInputError(
+                f"start_time must be finite, within ±{MAX_PATH_TIME:g} s; got {start_time}"
+            )
         self.breaks = self.start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
         # For :meth:`stacked`: Python floats for the scalar arithmetic, and each
         # segment's start (in the position block) and displacement.
@@ -51,7 +68,13 @@ class MinimumJerkPath:
         return float(self.breaks[-1])
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position, velocity and acceleration at time t."""
+        """Position, velocity and acceleration at time t.
+
+        Raises:
+            InvalidInputError: ``t`` is NaN.
+        """
+        if t != t:
+            raise InvalidInputError("t must be a time, not NaN")
         if self.durations.size == 0 or t <= self.breaks[0]:
             zero = np.zeros_like(self.waypoints[0])
             return self.waypoints[0].copy(), zero, zero.copy()
@@ -73,6 +96,8 @@ class MinimumJerkPath:
         The same values as :meth:`evaluate` with a few array operations instead
         of a dozen, for a source that runs every control step.
         """
+        if t != t:
+            raise InvalidInputError("t must be a time, not NaN")
         breaks = self._break_list
         if not self._duration_list or t <= breaks[0]:
             return self._starts[0].flatten()

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from oac_drake.core.validation import as_array, as_positive
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, excerpt
 
 #: Obstacle ids are in [0, MAX_OBSTACLE_ID): a pair's key (see :func:`pair_keys`)
 #: is then an exact integer in a float64.
@@ -101,16 +101,24 @@ class ObstacleSet:
         fields were validated when this set was made. Sources that move
         obstacles every step use this instead of the full constructor.
 
+        Args:
+            centers: (k', 3) new centres, k' the number of obstacles kept.
+            keep: None (all), a slice, a (k,) bool mask, or distinct indices in [0, k).
+
         Raises:
-            InvalidInputError: the centres have the wrong shape or a non-finite entry.
+            InvalidInputError: the centres have the wrong shape or a non-finite
+                entry, or ``keep`` is not one of the above.
         """
         select = slice(None) if keep is None else keep
-        if isinstance(keep, np.ndarray) and keep.dtype != bool:
-            if np.unique(keep).size != keep.size:  # ids must stay unique
-                raise InvalidInputError(f"keep must not repeat an obstacle; got {keep.tolist()}")
+        if not isinstance(keep, (slice, type(None))):
+            select = self._checked_keep(keep)
         velocities = self.velocities[select]
-        if centers.shape != velocities.shape or not np.isfinite(centers).all():
-            as_array(centers, "obstacle centers", (velocities.shape[0], 3))
+        if (
+            not isinstance(centers, np.ndarray)
+            or centers.shape != velocities.shape
+            or not np.isfinite(centers).all()
+        ):
+            centers = as_array(centers, "obstacle centers", (velocities.shape[0], 3))
         moved = object.__new__(ObstacleSet)
         for name, value in (
             ("centers", centers),
@@ -123,6 +131,30 @@ class ObstacleSet:
             value.flags.writeable = False
             object.__setattr__(moved, name, value)
         return moved
+
+    def _checked_keep(self, keep) -> np.ndarray:
+        """``keep`` as an index array or mask valid for this set."""
+        k = self.count
+        keep = np.asarray(keep)
+        if keep.dtype == bool:
+            if keep.shape != (k,):
+                raise InvalidInputError(
+                    f"keep as a mask must have {k} entries (one per obstacle); "
+                    f"got shape {keep.shape}"
+                )
+            return keep
+        if keep.ndim != 1 or not (np.issubdtype(keep.dtype, np.integer) or keep.size == 0):
+            raise InvalidInputError(
+                f"keep must be a slice, a bool mask or integer indices; got {excerpt(keep)}"
+            )
+        keep = keep.astype(np.intp)
+        if keep.size and (keep.min() < 0 or keep.max() >= k):
+            raise InvalidInputError(
+                f"keep must index the {k} obstacles, in [0, {k}); got {excerpt(keep.tolist())}"
+            )
+        if np.unique(keep).size != keep.size:  # ids must stay unique
+            raise InvalidInputError(f"keep must not repeat an obstacle; got {keep.tolist()}")
+        return keep
 
     @property
     def centers_by_axis(self) -> np.ndarray:

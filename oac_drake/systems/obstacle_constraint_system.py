@@ -89,6 +89,10 @@ class ObstacleConstraintSystem(LeafSystem):
         """
         super().__init__()
         n = arm.num_joints
+        if max_rows is not None and (
+            isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer))
+        ):
+            raise InvalidInputError(f"max_rows must be an integer >= 0 or None; got {max_rows!r}")
         r = n - task_dimension if max_rows is None else int(max_rows)
         if r < 0:
             raise InvalidInputError(f"max_rows must be >= 0; got {r}")
@@ -178,6 +182,11 @@ class ObstacleConstraintSystem(LeafSystem):
     def _calc_evaluation(self, context, value):
         state = self._state_port.Eval(context)
         obstacles = self._obstacles_port.Eval(context)
+        if not isinstance(obstacles, ObstacleSet):
+            raise InvalidInputError(
+                f"the obstacles input port carries {type(obstacles).__name__}; "
+                "it takes an ObstacleSet"
+            )
         points, axes = self._arm.forward.chain_points(state[self._q_index])
         value.set_value(
             _Evaluated(
