@@ -90,6 +90,7 @@ def run_scenario(
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
     built.set_initial_state(context)
+    _check_mass_matrix(built, context)
     if meshcat is not None:
         meshcat.StartRecording()
     wall = time.perf_counter()
@@ -127,6 +128,29 @@ def run_scenario(
     metrics["scenario"] = scenario.name
     metrics["controller"] = controller
     return RunResult(metrics, series, codes, built)
+
+
+def _check_mass_matrix(built: ScenarioDiagram, root_context) -> None:
+    """Refuses a model whose mass matrix at the initial pose is not positive-definite
+    (massless links): Drake would fail later, or the arm would not move at all.
+
+    Raises:
+        InvalidModelError: naming the model.
+    """
+    plant = built.plant
+    mass = plant.CalcMassMatrix(plant.GetMyContextFromRoot(root_context))
+    try:
+        np.linalg.cholesky(mass)
+        well_conditioned = np.linalg.cond(mass) < 1e12
+    except np.linalg.LinAlgError:
+        well_conditioned = False
+    if not well_conditioned:
+        raise InvalidModelError(
+            f"scenario {built.scenario.name!r}: the mass matrix of "
+            f"{excerpt(built.scenario.arm_model or 'the shipped arm')} at the initial pose "
+            "is not positive-definite (massless links?); every moving link needs a mass "
+            "and non-zero moments of inertia"
+        )
 
 
 def _controller_report(controller, codes: np.ndarray) -> dict:

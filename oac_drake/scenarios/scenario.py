@@ -37,9 +37,10 @@ MAX_DISTANCE = 1000.0
 MAX_TIME = 1e9
 #: The longest scenario name: it makes the plot and replay file names.
 MAX_NAME_LENGTH = 100
-#: Scenario files: at most this many bytes, aliases and levels of nesting.
+#: Scenario files: at most this many bytes, values (aliases expanded) and
+#: levels of nesting.
 MAX_FILE_BYTES = 1_000_000
-MAX_ALIASES = 100
+MAX_NODES = 100_000
 MAX_DEPTH = 20
 
 
@@ -168,27 +169,36 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """A safe loader refusing duplicate keys, alias bombs and deep nesting."""
+    """A safe loader refusing duplicate keys, alias bombs and deep nesting.
+
+    Aliases (``*name``) are bounded by the size of the data they expand to:
+    nested aliases grow it exponentially from a few hundred bytes.
+    """
 
     def __init__(self, stream):
         super().__init__(stream)
-        self._aliases = 0
+        self._sizes: dict[int, int] = {}
         self._depth = 0
 
     def compose_node(self, parent, index):
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > MAX_ALIASES:
-                raise yaml.YAMLError(
-                    f"more than {MAX_ALIASES} aliases (*name); a scenario needs none"
-                )
         self._depth += 1
         if self._depth > MAX_DEPTH:
             raise yaml.YAMLError(f"nested deeper than {MAX_DEPTH} levels")
         try:
-            return super().compose_node(parent, index)
+            node = super().compose_node(parent, index)
         finally:
             self._depth -= 1
+        if isinstance(node, yaml.MappingNode):
+            children = [child for pair in node.value for child in pair]
+        else:
+            children = node.value if isinstance(node, yaml.SequenceNode) else []
+        size = 1 + sum(self._sizes[id(child)] for child in children)
+        if size > MAX_NODES:
+            raise yaml.YAMLError(
+                f"the data expands to more than {MAX_NODES} values (through aliases *name?)"
+            )
+        self._sizes[id(node)] = size
+        return node
 
     def construct_mapping(self, node, deep=False):
         keys = set()
@@ -226,7 +236,9 @@ def _read_yaml(path: Path):
         return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader)
     except yaml.YAMLError as error:
         message = " ".join(str(error).split())
-        raise ScenarioError(f"{path}: not valid YAML: {excerpt(message, 200)[1:-1]}") from None
+        if len(message) > 200:
+            message = message[:197] + "..."
+        raise ScenarioError(f"{path}: not valid YAML: {message}") from None
     except RecursionError:
         raise ScenarioError(f"{path}: nested deeper than {MAX_DEPTH} levels") from None
 
