@@ -8,9 +8,10 @@ import logging
 import math
 import sys
 import time
+import traceback
 from pathlib import Path
 
-from oac_drake.errors import InvalidInputError, OacDrakeError
+from oac_drake.errors import InvalidInputError, OacDrakeError, excerpt
 
 SUMMARY_KEYS = (
     ("status", "status", "{}"),
@@ -48,10 +49,39 @@ def summary_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def check_output_file(path: str | None, flag: str) -> None:
+    """Refuses a file ``path`` that cannot be written, before any work is done.
+
+    Creates the missing parent folders; leaves no file behind.
+
+    Raises:
+        InvalidInputError: naming ``flag``, the path and why.
+    """
+    if path is None:
+        return
+    target = Path(path)
+    try:
+        if target.is_dir():
+            raise InvalidInputError(f"{flag} {excerpt(path)} is a folder; give a file name")
+        existed = target.exists()
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with open(target, "a"):
+            pass
+        if not existed:
+            target.unlink()
+    except OSError as error:
+        raise InvalidInputError(
+            f"{flag} {excerpt(path)} cannot be written: {error.strerror or error}"
+        ) from None
+
+
 def _simulate(args) -> int:
     from oac_drake.scenarios.scenario import load_scenario
-    from oac_drake.simulation import run_scenario
+    from oac_drake.simulation import check_duration, run_scenario
 
+    check_output_file(args.json, "--json")
+    check_output_file(args.html, "--html")
+    check_duration(args.duration)
     scenario = load_scenario(args.scenario)
     if args.policy:
         scenario = scenario.replace(overload_policy=args.policy)
@@ -86,10 +116,21 @@ def _simulate(args) -> int:
     return 0
 
 
-def _expand(values: list[str], everything: list[str]) -> list[str]:
-    """'all' or names/files, comma- or space-separated."""
-    items = [v for value in values for v in value.split(",") if v]
-    return list(everything) if items in ([], ["all"]) else items
+def _expand(values: list[str], everything: list[str], flag: str) -> list[str]:
+    """'all' or names/files, comma- or space-separated, each at most once.
+
+    Raises:
+        InvalidInputError: ``flag`` names nothing, or a name twice.
+    """
+    items = [v.strip() for value in values for v in value.split(",") if v.strip()]
+    if not items:
+        raise InvalidInputError(f"{flag} names nothing; give 'all' or one or more names")
+    if items == ["all"]:
+        return list(everything)
+    repeated = sorted({item for item in items if items.count(item) > 1})
+    if repeated:
+        raise InvalidInputError(f"{flag} names {excerpt(repeated)} more than once")
+    return items
 
 
 def _controllers(values: list[str], include_baseline: bool) -> list[str]:
@@ -98,10 +139,12 @@ def _controllers(values: list[str], include_baseline: bool) -> list[str]:
 
     known = available_controllers()
     everything = known if include_baseline else [c for c in known if c != "none"]
-    controllers = _expand(values, everything)
+    controllers = _expand(values, everything, "--controllers")
     unknown = [c for c in controllers if c not in known]
     if unknown:
-        raise InvalidInputError(f"unknown controller(s) {unknown}; available: {known}")
+        raise InvalidInputError(
+            f"--controllers: unknown controller(s) {excerpt(unknown)}; available: {known}"
+        )
     return controllers
 
 
@@ -110,7 +153,7 @@ def _compare(args) -> int:
     from oac_drake.scenarios.scenario import builtin_scenarios
 
     controllers = _controllers(args.controllers, include_baseline=True)
-    scenarios = _expand(args.scenarios, builtin_scenarios())
+    scenarios = _expand(args.scenarios, builtin_scenarios(), "--scenarios")
     start = time.perf_counter()
     rows = compare(
         scenarios,
@@ -138,7 +181,7 @@ def _sweep(args) -> int:
     from oac_drake.analysis.sweep import FAULTS, summary_markdown, sweep
 
     controllers = _controllers(args.controllers, include_baseline=False)
-    faults = _expand(args.faults, list(FAULTS))
+    faults = _expand(args.faults, list(FAULTS), "--faults")
     start = time.perf_counter()
     rows, summary = sweep(
         args.trials,
@@ -162,6 +205,7 @@ def _sweep(args) -> int:
 def _bench(args) -> int:
     from oac_drake.bench import run_bench
 
+    check_output_file(args.out, "--out")
     report = run_bench(quick=args.quick)
     print(report)
     if args.out:
@@ -257,8 +301,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.run(args)
     except OacDrakeError as error:
-        print(f"oac-drake: error: {error}", file=sys.stderr)
+        # The user's input: one line naming the field or flag, exit 2.
+        print(f"oac-drake: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
+    except SystemExit as error:
+        if error.code is None or isinstance(error.code, int):
+            raise
+        # A failed Drake assertion (pydrake raises SystemExit): a bug of ours.
+        traceback.print_exc()
+        return 1
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from oac_drake.analysis.names import file_name
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.metrics import METRIC_KEYS
 
 #: Signals kept from each run for the plots, sampled every PLOT_PERIOD seconds.
@@ -129,6 +129,28 @@ def run_many(
         bar.close()
 
 
+def check_output_folder(out: Path, flag: str = "--out") -> Path:
+    """Makes the output folder ``out`` and checks it takes files, before any run.
+
+    Raises:
+        InvalidInputError: naming ``flag``, the path and why it cannot be used.
+    """
+    import tempfile
+
+    out = Path(out)
+    try:
+        if out.exists() and not out.is_dir():
+            raise InvalidInputError(f"{flag} {excerpt(str(out))} is a file; give a folder")
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as error:
+        raise InvalidInputError(
+            f"{flag} {excerpt(str(out))} cannot hold the results: {error.strerror or error}"
+        ) from None
+    return out
+
+
 def check_workers(workers: int | None) -> int | None:
     """``workers`` if it is None (the machine's cores) or an integer >= 1."""
     if workers is not None and not (isinstance(workers, int) and workers >= 1):
@@ -229,19 +251,31 @@ def compare(
 
     check_duration(duration)
     check_workers(workers)
-    # Every scenario loads before any run starts, and names are unique: they
-    # key the report's sections and the plots' files.
+    if not scenarios or not controllers:
+        raise InvalidInputError("compare needs at least one scenario and one controller")
+    repeated = sorted({c for c in controllers if controllers.count(c) > 1})
+    if repeated:
+        raise InvalidInputError(f"controllers {excerpt(repeated)} are named more than once")
+    # Every scenario loads before any run starts, and names are unique, also
+    # as file names: they key the report's sections and the plots' files.
     names: dict[str, str] = {}
+    files: dict[str, str] = {}
     for spec in scenarios:
         name = load_scenario(spec).name
         if name in names:
             raise InvalidInputError(
-                f"scenarios {names[name]!r} and {spec!r} are both named {name!r}; "
-                "rename one (the name keys the report and the plots)"
+                f"scenarios {excerpt(names[name])} and {excerpt(spec)} are both named "
+                f"{excerpt(name)}; rename one (the name keys the report and the plots)"
+            )
+        if file_name(name) in files:
+            raise InvalidInputError(
+                f"scenarios {excerpt(files[file_name(name)])} and {excerpt(name)} make the "
+                f"same file names {excerpt(file_name(name))}; rename one (names differing "
+                "only in characters other than A-Z, a-z, 0-9, '_', '.', '-' collide)"
             )
         names[name] = spec
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+        files[file_name(name)] = name
+    out = check_output_folder(out)
     specs = [RunSpec(s, c, duration, replay=html) for s in scenarios for c in controllers]
     results = run_many(specs, workers, progress, "compare", backend, address)
     ordered = [results[spec] for spec in specs]

@@ -24,6 +24,10 @@ FAULTS = (
     "start_inside_soi",
 )
 
+#: The most trials a sweep may hold: each runs every controller for ~4 s of
+#: simulated time, so 1000 trials of 4 controllers already take hours.
+MAX_TRIALS = 1000
+
 _NOMINAL = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
 _LINK_RADIUS = 0.07  # the shipped arm's thickest capsule
 
@@ -365,22 +369,29 @@ def sweep(
     Returns:
         The per-run rows and the summary rows.
     """
-    from oac_drake.analysis.compare import RunSpec, check_workers, run_many
-    from oac_drake.errors import InvalidInputError
+    from tqdm import tqdm
+
+    from oac_drake.analysis.compare import RunSpec, check_output_folder, check_workers, run_many
+    from oac_drake.errors import InvalidInputError, excerpt
     from oac_drake.simulation import check_duration
 
     unknown = [f for f in faults if f not in FAULTS]
     if unknown:
         raise InvalidInputError(f"unknown fault(s) {unknown}; choose from {list(FAULTS)}")
-    if not (isinstance(trials, int) and trials >= 1):
-        raise InvalidInputError(f"trials must be an integer >= 1; got {trials!r}")
+    if not faults or not controllers:
+        raise InvalidInputError("sweep needs at least one fault and one controller")
+    if isinstance(trials, bool) or not (isinstance(trials, int) and 1 <= trials <= MAX_TRIALS):
+        raise InvalidInputError(
+            f"trials must be an integer in [1, {MAX_TRIALS}]; got {excerpt(trials)}"
+        )
+    if isinstance(seed, bool) or not (isinstance(seed, int) and seed >= 0):
+        raise InvalidInputError(f"seed must be an integer >= 0; got {excerpt(seed)}")
     check_duration(duration)
     check_workers(workers)
-    out = Path(out)
-    folder = out / "trials"
-    folder.mkdir(parents=True, exist_ok=True)
+    out = check_output_folder(out)
+    folder = check_output_folder(out / "trials", "--out")
     plan = []
-    for trial in range(trials):
+    for trial in tqdm(range(trials), desc="trials", unit="trial", disable=not progress):
         fault = faults[trial % len(faults)]
         scenario = random_scenario(trial, seed, fault)
         path = folder / f"{scenario.name}.yaml"
