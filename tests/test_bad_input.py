@@ -59,3 +59,170 @@ def test_fault_fields_are_checked(field, value, allowed):
         scenario_from_dict(data)
     assert allowed in str(raised.value)
     assert repr(value) in str(raised.value) or str(value) in str(raised.value)
+
+
+# ---------------------------------------------------------------------------
+# Silent wrong answers
+
+
+def test_metrics_do_not_depend_on_the_control_period():
+    from oac_drake.simulation import run_scenario
+
+    result = run_scenario(BASE.replace(control_period=0.02, duration=0.3), "adaptive")
+    assert result.series.times.size == 301  # sampled at the plant's 1 ms step
+    assert result.metrics["ee_final_error_m"] > 0.01  # the slow controller lags
+
+
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"control_period": 1.0, "duration": 0.3}, "control_period"),
+        ({"control_period": 0.2}, "control_period"),
+        ({"control_period": 0.05, "duration": 0.03}, "control_period"),
+        ({"time_step": 1e300}, "time_step"),
+        ({"control_period": 1e-9}, "steps"),
+    ],
+)
+def test_periods_that_do_not_fit_the_run_are_refused(changes, field):
+    with pytest.raises(ScenarioError, match=field):
+        BASE.replace(**changes)
+
+
+def test_a_duration_override_shorter_than_the_control_period_is_refused():
+    from oac_drake.simulation import run_scenario
+
+    with pytest.raises(ScenarioError, match="control_period"):
+        run_scenario(BASE.replace(control_period=0.1), "none", duration=0.05)
+
+
+def test_obstacles_far_from_the_arm_are_checked_and_measured():
+    from oac_drake.simulation import run_scenario
+
+    swallowing = ObstacleConfig(center=[12.0, 0.0, 0.5], radius=12.3, soi_radius=12.3)
+    with pytest.raises(ScenarioError, match="base"):
+        build_scenario_diagram(BASE.replace(obstacles=[swallowing]), "none")
+    far = ObstacleConfig(center=[12.0, 0.0, 0.5], radius=11.0, soi_radius=11.0)
+    metrics = run_scenario(BASE.replace(obstacles=[far]), "none", duration=0.02).metrics
+    assert metrics["min_clearance_m"] == pytest.approx(0.32, abs=0.05)
+
+
+# ---------------------------------------------------------------------------
+# Scenario files
+
+
+def _write(tmp_path, text, name="s.yaml"):
+    path = tmp_path / name
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    return path
+
+
+BILLION_LAUGHS = "\n".join(
+    ["a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    + [
+        f"{chr(98 + i)}: &{chr(98 + i)} " + str([f"*{chr(97 + i)}"] * 9).replace("'", "")
+        for i in range(8)
+    ]
+    + ["name: *i"]
+)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (BILLION_LAUGHS, "expands"),
+        ("a: " + "[" * 5000 + "]" * 5000, "nested"),
+        (b"name: \xff\xfe\n", "UTF-8"),
+        ("name: x\nname: y\n", "duplicate key 'name'"),
+        ("- 1\n- 2\n", "mapping"),
+        ("{1: 2, [a]: b}", "YAML"),
+    ],
+)
+def test_malformed_files_are_one_bounded_error(tmp_path, text, message):
+    with pytest.raises(ScenarioError, match=message) as raised:
+        load_scenario(_write(tmp_path, text))
+    assert len(str(raised.value)) < 400
+
+
+def test_error_messages_quote_a_bounded_excerpt():
+    data = dict(BASE.to_dict(), duration="x" * 100_000)
+    with pytest.raises(ScenarioError, match="duration") as raised:
+        scenario_from_dict(data)
+    assert len(str(raised.value)) < 200
+
+
+def test_a_long_name_is_refused():
+    with pytest.raises(ScenarioError, match="name"):
+        BASE.replace(name="n" * 5000)
+
+
+def test_a_file_name_too_long_is_not_found():
+    with pytest.raises(ScenarioError, match="no scenario file"):
+        load_scenario("x" * 5000 + ".yaml")
+
+
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"control_period": True}, "control_period"),
+        ({"duration": "4"}, "duration"),
+        (
+            {"obstacles": [{"center": [0.3, 0.2, 0.75], "radius": "big", "soi_radius": 0.2}]},
+            "radius",
+        ),
+        ({"obstacles": [42]}, "obstacles"),
+        ({"obstacles": "none"}, "obstacles"),
+        ({"payload_mass": 1e300}, "payload_mass"),
+        ({"noise_seed": 2**70}, "noise_seed"),
+        ({"durations": [1e300]}, "durations"),
+        ({"initial_positions": [float("nan")] * 7}, "initial_positions"),
+    ],
+)
+def test_replace_checks_types_and_ranges(changes, field):
+    with pytest.raises(ScenarioError, match=field):
+        BASE.replace(**changes)
+
+
+def test_replace_accepts_an_obstacle_mapping():
+    scenario = BASE.replace(
+        obstacles=[{"center": [0.3, 0.2, 0.75], "radius": 0.05, "soi_radius": 0.1}]
+    )
+    assert isinstance(scenario.obstacles[0], ObstacleConfig)
+
+
+def test_too_many_obstacles_are_refused():
+    from oac_drake.scenarios.scenario import MAX_OBSTACLES
+
+    many = [ObstacleConfig(center=[2.0, 0.0, 0.5], radius=0.01, soi_radius=0.02)] * (
+        MAX_OBSTACLES + 1
+    )
+    with pytest.raises(ScenarioError, match="obstacles"):
+        BASE.replace(obstacles=many)
+
+
+# ---------------------------------------------------------------------------
+# Drake's errors
+
+
+def test_a_massless_model_is_an_invalid_model_error(tmp_path):
+    import re
+
+    from oac_drake.errors import InvalidModelError
+    from oac_drake.model.arm import default_arm_path
+    from oac_drake.simulation import run_scenario
+
+    text = default_arm_path().read_text()
+    text = re.sub(r'<mass value="[^"]*"/>', '<mass value="0"/>', text)
+    text = re.sub(r'(i[xyz]{2})="[^"]*"', r'\1="0"', text)
+    path = tmp_path / "massless.urdf"
+    path.write_text(text)
+    with pytest.raises(InvalidModelError, match="positive-definite"):
+        run_scenario(BASE.replace(arm_model=str(path)), "none", duration=0.01)
+
+
+def test_log_period_is_checked():
+    from oac_drake.errors import InvalidInputError
+    from oac_drake.simulation import run_scenario
+
+    for bad in (-1, 0.0, float("nan"), True, 10.0):
+        with pytest.raises(InvalidInputError, match="log_period"):
+            run_scenario(BASE, "none", duration=0.01, log_period=bad)
