@@ -1,5 +1,6 @@
 """Bad scenarios are refused before simulating, naming the field and the value."""
 
+import numpy as np
 import pytest
 
 from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
@@ -226,3 +227,181 @@ def test_log_period_is_checked():
     for bad in (-1, 0.0, float("nan"), True, 10.0):
         with pytest.raises(InvalidInputError, match="log_period"):
             run_scenario(BASE, "none", duration=0.01, log_period=bad)
+
+
+# ---------------------------------------------------------------------------
+# The command line: one line on stderr, exit 2, before any work
+
+
+def _cli_error(argv, capsys, *words):
+    from oac_drake.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("oac-drake: error:")
+    assert len(err) < 400
+    for word in words:
+        assert word in err
+    return err
+
+
+SIM = ["simulate", "--scenario", "elbow_sphere", "--duration", "0.01"]
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        ([*SIM, "--json", "/proc/x.json"], ["--json", "/proc/x.json"]),
+        ([*SIM, "--json", "{dir}"], ["--json", "folder"]),
+        ([*SIM, "--json", "{file}/m.json"], ["--json"]),
+        ([*SIM, "--html", "/proc/x.html"], ["--html"]),
+        (["compare", "--out", "{file}", "--scenarios", "elbow_sphere"], ["--out", "file"]),
+        (["sweep", "--out", "{file}", "--trials", "1"], ["--out"]),
+        (["bench", "--out", "{dir}"], ["--out", "folder"]),
+        (["compare", "--scenarios", "", "--out", "{dir}"], ["--scenarios", "nothing"]),
+        (["compare", "--controllers", "", "--out", "{dir}"], ["--controllers", "nothing"]),
+        (["compare", "--controllers", "adaptive", "adaptive"], ["--controllers", "adaptive"]),
+        (["compare", "--scenarios", "x" * 5000 + ".yaml"], ["no scenario file", "..."]),
+        (["sweep", "--seed", "-1", "--out", "{dir}"], ["seed", "-1", ">= 0"]),
+        (["sweep", "--trials", "1000000", "--out", "{dir}"], ["trials", "1000000"]),
+        ([*SIM, "--payload", "1e300"], ["payload_mass", "1e+300"]),
+        ([*SIM, "--duration", "nan"], ["duration", "nan"]),
+    ],
+)
+def test_cli_bad_input_is_one_line(tmp_path, capsys, argv, words):
+    (tmp_path / "file").write_text("")
+    argv = [a.format(dir=tmp_path, file=tmp_path / "file") for a in argv]
+    _cli_error(argv, capsys, *words)
+    assert not (tmp_path / "file").is_dir()
+
+
+def test_compare_refuses_names_that_collide_as_file_names(tmp_path):
+    import yaml
+
+    from oac_drake.analysis.compare import compare
+    from oac_drake.errors import InvalidInputError
+
+    paths = []
+    for name in ("arm α", "arm β"):
+        path = tmp_path / f"{len(paths)}.yaml"
+        path.write_text(yaml.safe_dump(dict(BASE.to_dict(), name=name)))
+        paths.append(str(path))
+    with pytest.raises(InvalidInputError, match="same file names"):
+        compare(paths, ["none"], tmp_path / "out", workers=1, duration=0.01, progress=False)
+
+
+def test_a_bug_of_ours_keeps_its_traceback(monkeypatch):
+    from oac_drake import cli
+
+    def broken(args):
+        raise KeyError("ours")
+
+    parser = cli.build_parser()
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    parser._subparsers._group_actions[0].choices["scenarios"].set_defaults(run=broken)
+    with pytest.raises(KeyError):
+        cli.main(["scenarios"])
+
+
+def test_a_drake_assertion_is_exit_1_with_a_traceback(monkeypatch, capsys):
+    from oac_drake import cli
+
+    def asserting(args):
+        raise SystemExit("Failure at drake/x.cc:1 in F(): condition 'y' failed.")
+
+    parser = cli.build_parser()
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    parser._subparsers._group_actions[0].choices["scenarios"].set_defaults(run=asserting)
+    assert cli.main(["scenarios"]) == 1
+    assert "Traceback" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------
+# Python API
+
+
+def _obstacles():
+    from oac_drake.core.obstacles import ObstacleSet
+
+    return ObstacleSet(np.zeros((3, 3)), soi_radii=0.1)
+
+
+def test_moved_takes_a_list_of_centres():
+    moved = _obstacles().moved([[1.0, 0, 0], [2.0, 0, 0], [3.0, 0, 0]])
+    assert moved.centers[2, 0] == 3.0
+
+
+@pytest.mark.parametrize(
+    "keep, rows",
+    [(np.array([0, 3]), 2), (np.array([-1]), 1), (np.array([True, False]), 1), ([0.5], 1)],
+)
+def test_moved_checks_keep(keep, rows):
+    from oac_drake.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match="keep"):
+        _obstacles().moved(np.zeros((rows, 3)), keep)
+
+
+@pytest.mark.parametrize(
+    "g, alpha, lengths, max_rows, message",
+    [
+        (np.zeros((2, 1)), np.zeros((2, 1)), np.ones(2), 2.7, "max_rows"),
+        (np.zeros((2, 1)), np.zeros((2, 1)), np.ones(2), True, "max_rows"),
+        ([[-1.0]], np.zeros((1, 1)), np.ones(1), 2, "g must be"),
+        (np.array([-1.0, -1.0]), np.zeros((1, 2)), np.ones(1), 2, "g must be"),
+        (np.full((2, 1), np.nan), np.zeros((2, 1)), np.ones(2), 2, "NaN"),
+        (np.zeros((2, 1)), np.zeros((1, 1)), np.ones(2), 2, "alpha"),
+        (np.zeros((2, 1)), np.zeros((2, 1)), np.ones(3), 2, "lengths"),
+    ],
+)
+def test_select_active_checks_its_arguments(g, alpha, lengths, max_rows, message):
+    from oac_drake.core.active_set import select_active
+    from oac_drake.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match=message):
+        select_active(g, alpha, lengths, max_rows)
+
+
+def test_point_jacobians_checks_the_link():
+    from oac_drake.core.jacobians import point_jacobians
+    from oac_drake.errors import InvalidInputError
+
+    axes = np.tile([0.0, 0.0, 1.0], (3, 1))
+    with pytest.raises(InvalidInputError, match="links"):
+        point_jacobians(np.zeros((1, 3)), np.array([3]), np.zeros((3, 3)), axes)
+
+
+def test_constraint_system_max_rows_must_be_an_integer():
+    from oac_drake.errors import InvalidInputError
+    from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+
+    arm = build_scenario_diagram(BASE, "none", monitors=False).arm
+    with pytest.raises(InvalidInputError, match="max_rows"):
+        ObstacleConstraintSystem(arm, max_rows=2.7)
+
+
+def test_constraint_system_refuses_a_foreign_obstacles_value():
+    from pydrake.common.value import Value
+
+    from oac_drake.errors import InvalidInputError
+    from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
+
+    arm = build_scenario_diagram(BASE, "none", monitors=False).arm
+    system = ObstacleConstraintSystem(arm)
+    context = system.CreateDefaultContext()
+    system.get_state_input_port().FixValue(context, np.zeros(14))
+    system.get_obstacles_input_port().FixValue(context, Value[object]([1, 2]))
+    with pytest.raises(InvalidInputError, match="ObstacleSet"):
+        system.get_constraint_values_output_port().Eval(context)
+
+
+@pytest.mark.parametrize("durations, t", [([1e300], 1.0), ([1.0], float("nan")), ([1e9, 1e9], 1.0)])
+def test_minimum_jerk_path_refuses_huge_and_nan_times(durations, t):
+    from oac_drake.core.min_jerk import MinimumJerkPath
+    from oac_drake.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError):
+        path = MinimumJerkPath(np.zeros((len(durations) + 1, 3)), durations)
+        path.evaluate(t)
+    with pytest.raises(InvalidInputError):
+        MinimumJerkPath(np.zeros((len(durations) + 1, 3)), durations).stacked(t)
