@@ -349,7 +349,6 @@ def test_moved_checks_keep(keep, rows):
         (np.zeros((2, 1)), np.zeros((2, 1)), np.ones(2), True, "max_rows"),
         ([[-1.0]], np.zeros((1, 1)), np.ones(1), 2, "g must be"),
         (np.array([-1.0, -1.0]), np.zeros((1, 2)), np.ones(1), 2, "g must be"),
-        (np.full((2, 1), np.nan), np.zeros((2, 1)), np.ones(2), 2, "NaN"),
         (np.zeros((2, 1)), np.zeros((1, 1)), np.ones(2), 2, "alpha"),
         (np.zeros((2, 1)), np.zeros((2, 1)), np.ones(3), 2, "lengths"),
     ],
@@ -360,6 +359,13 @@ def test_select_active_checks_its_arguments(g, alpha, lengths, max_rows, message
 
     with pytest.raises(InvalidInputError, match=message):
         select_active(g, alpha, lengths, max_rows)
+
+
+def test_a_nan_distance_is_active_not_clear():
+    from oac_drake.core.active_set import select_active
+
+    chosen = select_active(np.array([[np.nan], [1.0]]), np.zeros((2, 1)), np.ones(2), 4)
+    assert chosen.count == 1 and chosen.links.tolist() == [0]
 
 
 def test_point_jacobians_checks_the_link():

@@ -56,9 +56,6 @@ def _check_arrays(g, alpha, lengths) -> None:
         raise InvalidInputError(
             f"lengths must be a numpy array of shape ({g.shape[0]},); got shape {np.shape(lengths)}"
         )
-    # One reduction on the common path; inf - inf is NaN too, hence the recheck.
-    if g.size and np.isnan(np.add.reduce(g, axis=None)) and np.isnan(g).any():
-        raise InvalidInputError("g must not hold NaN: a NaN distance would never be active")
 
 
 def select_active(
@@ -70,6 +67,8 @@ def select_active(
     influence_distance: float = 0.0,
 ) -> ActiveSet:
     """Picks the active pairs (g < influence_distance), closest first, at most ``max_rows`` of them.
+
+    A NaN in ``g`` (an unknown distance) counts as active, never as clear.
 
     A pair whose critical point is clipped to the far end of its link (alpha =
     l_i) sits on the joint it shares with link i+1, whose own critical point is
@@ -92,14 +91,15 @@ def select_active(
             rows), a negative one only pairs that are deep inside.
 
     Raises:
-        InvalidInputError: ``max_rows`` is not an integer >= 0, the arrays are
-            not numpy arrays of matching shapes, or ``g`` holds a NaN.
+        InvalidInputError: ``max_rows`` is not an integer >= 0, or the arrays
+            are not numpy arrays of matching shapes.
     """
     if isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer)) or max_rows < 0:
         raise InvalidInputError(f"max_rows must be an integer >= 0; got {max_rows!r}")
     _check_arrays(g, alpha, lengths)
     check_policy(policy)
-    inside = g < influence_distance
+    # Not "g < influence_distance": a NaN distance is unknown, so it counts as active.
+    inside = ~(g >= influence_distance)
     if g.shape[0] > 1:
         inside[:-1] &= alpha[:-1] < lengths[:-1, None]
     flat = inside.ravel().nonzero()[0]
