@@ -11,6 +11,7 @@ from pydrake.geometry import GeometryId, QueryObject
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.errors import InvalidInputError
 
 
 class ClearanceMonitor(LeafSystem):
@@ -36,7 +37,7 @@ class ClearanceMonitor(LeafSystem):
         self,
         arm_geometry_ids: Iterable[GeometryId],
         num_obstacles: int,
-        max_distance: float = 10.0,
+        max_distance: float = np.inf,
     ):
         super().__init__()
         self._ids = set(arm_geometry_ids)
@@ -61,7 +62,12 @@ class ClearanceMonitor(LeafSystem):
 
     def _calc(self, context, output) -> None:
         query = cast(QueryObject, self._query_port.Eval(context))
-        obstacles = cast(ObstacleSet, self._obstacles_port.Eval(context))
+        obstacles = self._obstacles_port.Eval(context)
+        if not isinstance(obstacles, ObstacleSet):
+            raise InvalidInputError(
+                f"the obstacles input port carries {type(obstacles).__name__}; "
+                "it takes an ObstacleSet"
+            )
         clearance = np.full(self._k, np.inf)
         for center, radius, obstacle_id in zip(
             obstacles.centers, obstacles.physical_radii, obstacles.ids
