@@ -1,5 +1,4 @@
-"""Non-finite constraint rows, settings and outputs latch FAULT with a finite hold;
-configs keep to the scenario's control period."""
+"""Non-finite rows, settings and outputs latch FAULT; configs keep the scenario's period."""
 
 from __future__ import annotations
 
@@ -10,12 +9,10 @@ import pytest
 from harness import SystemHarness
 
 from oac_drake.core.evaluation import evaluate_constraints
-from oac_drake.core.obstacle_description import ObstacleConfig
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
 from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import load_scenario
-from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_controller import (
     AdaptiveConfigurationController,
     AdaptiveControllerConfig,
@@ -82,23 +79,34 @@ def test_a_nan_posture_reference_latches_fault_at_the_first_step(arm, caplog, wh
     assert all(np.isfinite(value).all() for value in outputs.values())
 
 
-@pytest.mark.parametrize(
-    "change",
-    [
-        {"obstacles": [ObstacleConfig(center=[0.3, 0.2, 0.75], radius=0.05, soi_radius=1e300)]},
-        {"position_noise": 1e300},
-    ],
-    ids=["soi_radius_1e300", "position_noise_1e300"],
-)
-def test_extreme_scenario_values_give_a_fault_and_a_finite_torque(caplog, change):
-    scenario = load_scenario("elbow_sphere").replace(**change)
+def test_an_soi_radius_of_1e300_gives_a_fault_and_a_finite_torque(arm, caplog):
+    """Rows whose values overflow inside the step: g = -1e300 is finite, E^2 is not."""
+    inputs = _inputs(arm)
+    points, axes = arm.chain_points_at(Q0)
+    huge = ObstacleSet(np.array([points[3] + [0.0, 0.1, 0.0]]), soi_radii=1e300)
+    inputs["active_constraints"] = evaluate_constraints(
+        points, axes, np.zeros(7), huge, 4, "closest"
+    ).active
+    controller = _controller(arm, 0)
     with caplog.at_level(logging.ERROR), np.errstate(over="ignore", invalid="ignore"):
-        result = run_scenario(scenario, "adaptive", duration=0.03)
-    assert FAULT in result.status_codes
-    assert result.metrics["status"] == "fault"
+        outputs = SystemHarness(controller, 0.001, **inputs).step(3)
+    assert int(outputs["status"][0]) == FAULT
     assert "FAULT latched" in caplog.text
-    torques = result.series.torques
-    assert np.isfinite(torques).all()
+    assert np.isfinite(outputs["actuation"]).all()
+
+
+def test_position_noise_of_1e300_gives_a_fault_and_a_finite_torque(arm, caplog):
+    """A measured state that is finite but absurd (noise of 1e300 rad)."""
+    controller = _controller(arm, 0)
+    harness = SystemHarness(controller, 0.001, **_inputs(arm))
+    harness.step()
+    noise = 1e300 * np.random.default_rng(0).standard_normal(7)
+    harness.fix(state=np.concatenate([Q0 + noise, np.zeros(7)]))
+    with caplog.at_level(logging.ERROR), np.errstate(over="ignore", invalid="ignore"):
+        outputs = harness.step(3)
+    assert int(outputs["status"][0]) == FAULT
+    assert "FAULT latched" in caplog.text
+    assert np.isfinite(outputs["actuation"]).all()
 
 
 @pytest.mark.parametrize(

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pydrake.common.value import Value
 
-from oac_drake.core.obstacle_description import ObstacleConfig
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
+from oac_drake.scenarios.scenario import ObstacleConfig
 from oac_drake.systems.obstacle_source import ObstacleSource
 
 SPECS = [

@@ -14,7 +14,7 @@ from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import LeafSystem
 
 import oac_drake
-from oac_drake.core.obstacle_description import ObstacleConfig
+from oac_drake.scenarios.scenario import ObstacleConfig
 from oac_drake.systems.adaptive_controller import AdaptiveConfigurationController
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.controller_base import ArmController

@@ -398,8 +398,11 @@ class AdaptiveConfigurationController(ArmController):
             x[s["hold_bias"]] = 0.0
 
     def _hold_torque(self, x, q, v):
-        """The damped hold; a joint never measured yet is only damped, and is
-        held where it is first measured."""
+        """The damped hold torque.
+
+        A joint never measured yet is only damped, and is held where it is
+        first measured.
+        """
         s = self._slices
         hold = x[s["hold_q"]]
         if not np.isfinite(hold).all():  # non-finite since initialization

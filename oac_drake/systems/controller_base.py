@@ -119,8 +119,14 @@ class ArmController(LeafSystem):
         return self._state_ticket
 
     def _declare_events(self, period: float) -> set:
-        """Periodic ``_update`` at ``period`` from t = 0 and ``_initialize`` at
-        initialization; returns the state ticket for the outputs' prerequisites."""
+        """Declares the periodic ``_update`` and the ``_initialize`` events.
+
+        The update runs at ``period`` from t = 0. Returns the state ticket,
+        for the outputs' prerequisites.
+
+        Raises:
+            InvalidInputError: ``period`` is not a finite number > 0.
+        """
         if not (np.isfinite(period) and period > 0):
             raise InvalidInputError(f"period must be a finite number > 0 [s]; got {period}")
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -241,7 +247,7 @@ class ArmController(LeafSystem):
 
     @property
     def redundancy(self) -> int:
-        """r = n - m, the rows of Y left after the end-effector task."""
+        """The redundancy r = n - m: the rows of Y left after the end-effector task."""
         return self._n - self._m
 
     def step_times_us(self) -> np.ndarray:

@@ -24,7 +24,8 @@ class VelocityCommandIntegrator(LeafSystem):
     """
 
     def __init__(self, num_joints: int, period: float):
-        """
+        """Declares the state, the two inputs, the events and the output.
+
         Args:
             num_joints: n, the size of the command.
             period: the integration (control) period [s].
@@ -86,7 +87,8 @@ class FiniteStateFilter(LeafSystem):
     """
 
     def __init__(self, num_joints: int):
-        """
+        """Declares the two inputs and the output.
+
         Args:
             num_joints: n; the ports carry [q; v] (2n).
         """

@@ -8,10 +8,10 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from oac_drake.core.obstacle_description import ObstacleConfig
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.validation import as_array, as_positive
 from oac_drake.errors import InvalidInputError
+from oac_drake.scenarios.scenario import ObstacleConfig
 
 
 class ObstacleSource(LeafSystem):
@@ -31,7 +31,8 @@ class ObstacleSource(LeafSystem):
     """
 
     def __init__(self, obstacles: Sequence[ObstacleConfig]):
-        """
+        """Validates the obstacles once and declares the outputs.
+
         Args:
             obstacles: the obstacles, as a scenario lists them.
 

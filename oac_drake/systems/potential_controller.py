@@ -165,7 +165,8 @@ class PotentialFieldController(ArmController):
     """
 
     def __init__(self, arm: ArmKinematics, config: PotentialControllerConfig | None = None):
-        """
+        """Checks the settings against the arm and declares the ports and state.
+
         Args:
             arm: the chain (kinematics only).
             config: settings; the defaults if None.
