@@ -39,7 +39,7 @@ def add_adaptive_controller(
     """
     b = wiring.builder
     config = with_scenario_period(config, wiring.scenario)
-    ctrl = b.AddNamedSystem("controller", AdaptiveConfigurationController(wiring.arm, config))
+    ctrl = wiring.add("controller", AdaptiveConfigurationController(wiring.arm, config))
     connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
     constraints = add_constraint_system(

@@ -34,7 +34,7 @@ def add_constraint_system(
     ``share_kinematics``, so that one kinematics pass per step serves both.
     """
     b = wiring.builder
-    constraints = b.AddNamedSystem(
+    constraints = wiring.add(
         "obstacle_constraints",
         ObstacleConstraintSystem(
             wiring.arm,

@@ -5,18 +5,25 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, System
 
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
-Config = TypeVar("Config")
+
+class _PeriodConfig(Protocol):
+    @property
+    def period(self) -> float | None: ...
+
+
+Config = TypeVar("Config", bound=_PeriodConfig)
+SystemT = TypeVar("SystemT", bound=System)
 
 
 @dataclass(frozen=True)
@@ -43,6 +50,11 @@ class ControllerWiring:
     ee_reference: OutputPort
     obstacles: OutputPort
     actuation: InputPort
+
+    def add(self, name: str, system: SystemT) -> SystemT:
+        """Adds ``system`` to the builder under ``name``; returns it, as its own type."""
+        self.builder.AddNamedSystem(name, system)
+        return system
 
 
 @dataclass(frozen=True)
@@ -88,7 +100,7 @@ def with_scenario_period(config: Config, scenario: Scenario) -> Config:
         InvalidInputError: the config sets another period than the scenario's.
     """
     if config.period is None:
-        return dataclasses.replace(config, period=scenario.control_period)
+        return dataclasses.replace(config, period=scenario.control_period)  # type: ignore[type-var]
     if config.period != scenario.control_period:
         raise InvalidInputError(
             f"{type(config).__name__}.period = {config.period} s differs from scenario "

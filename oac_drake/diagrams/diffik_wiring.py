@@ -47,8 +47,8 @@ def add_diffik_controller(wiring: ControllerWiring, config: DiffIkConfig) -> Add
     nominal = model.nominal_positions(scenario)
     tip = model.arm.tip_frame
 
-    diffik = b.AddNamedSystem("diffik", make_diffik_system(model, scenario, config))
-    inputs = b.AddNamedSystem(
+    diffik = wiring.add("diffik", make_diffik_system(model, scenario, config))
+    inputs = wiring.add(
         "diffik_inputs",
         DiffIkInputs(
             model.plant,
@@ -63,9 +63,9 @@ def add_diffik_controller(wiring: ControllerWiring, config: DiffIkConfig) -> Add
             lookahead=horizon if config.predict_obstacles else 0.0,
         ),
     )
-    posture = b.AddNamedSystem("diffik_nominal_posture", ConstantVectorSource(nominal))
-    sampler = b.AddNamedSystem("diffik_sampler", DiffIkSampler(n, period, model.command_order))
-    timer = b.AddNamedSystem("diffik_actuation_timer", TimedPassThrough(wiring.actuation.size()))
+    posture = wiring.add("diffik_nominal_posture", ConstantVectorSource(nominal))
+    sampler = wiring.add("diffik_sampler", DiffIkSampler(n, period, model.command_order))
+    timer = wiring.add("diffik_actuation_timer", TimedPassThrough(wiring.actuation.size()))
     kp, kd = config.tracking_gains(n)
     integrator, _ = add_joint_tracking(
         dataclasses.replace(wiring, actuation=timer.get_input_port()), "diffik", kp, kd

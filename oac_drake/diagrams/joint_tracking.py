@@ -42,24 +42,24 @@ def add_joint_tracking(
     b, arm, scenario = wiring.builder, wiring.arm, wiring.scenario
     n = arm.num_joints
     model = nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
-    integrator = b.AddNamedSystem(
+    integrator = wiring.add(
         f"{prefix}_integrator", VelocityCommandIntegrator(n, scenario.control_period)
     )
     b.Connect(wiring.state, integrator.get_state_input_port())
-    tracker = b.AddNamedSystem(
+    tracker = wiring.add(
         f"{prefix}_inverse_dynamics",
         InverseDynamicsController(model.plant, kp, np.zeros(n), kd, False),
     )
-    measured = b.AddNamedSystem(f"{prefix}_finite_state", FiniteStateFilter(n))
+    measured = wiring.add(f"{prefix}_finite_state", FiniteStateFilter(n))
     b.Connect(wiring.state, measured.get_measured_state_input_port())
     b.Connect(integrator.get_desired_state_output_port(), measured.get_desired_state_input_port())
     b.Connect(measured.get_state_output_port(), tracker.get_input_port_estimated_state())
     b.Connect(integrator.get_desired_state_output_port(), tracker.get_input_port_desired_state())
     # Generalized forces to actuator order (B is a permutation for our arms).
     B = model.plant.MakeActuationMatrix()
-    to_actuation = b.AddNamedSystem(f"{prefix}_to_actuation", MatrixGain(B.T))
+    to_actuation = wiring.add(f"{prefix}_to_actuation", MatrixGain(B.T))
     effort = arm.effort_limits()[np.argsort(arm.actuation_indices())]
-    saturation = b.AddNamedSystem(f"{prefix}_saturation", Saturation(-effort, effort))
+    saturation = wiring.add(f"{prefix}_saturation", Saturation(-effort, effort))
     b.Connect(tracker.get_output_port_generalized_force(), to_actuation.get_input_port())
     b.Connect(to_actuation.get_output_port(), saturation.get_input_port())
     b.Connect(saturation.get_output_port(), wiring.actuation)

@@ -58,7 +58,7 @@ def add_potential_controller(
     kp = per_joint(config.tracking_kp, default_kp, n, "tracking_kp")
     # Critical damping for the given kp unless kd is given.
     kd = per_joint(config.tracking_kd, 2.0 * np.sqrt(kp), n, "tracking_kd")
-    ctrl = b.AddNamedSystem("controller", PotentialFieldController(arm, config))
+    ctrl = wiring.add("controller", PotentialFieldController(arm, config))
     connect_controller_inputs(wiring, ctrl)
     constraints = add_constraint_system(
         wiring, ctrl, max_rows=MAX_ROWS, influence_distance=config.influence_distance

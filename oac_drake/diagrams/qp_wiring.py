@@ -38,7 +38,7 @@ def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> A
         if scenario.payload_mass > 0
         else wiring.arm
     )
-    ctrl = b.AddNamedSystem("controller", QpObstacleController(model, config))
+    ctrl = wiring.add("controller", QpObstacleController(model, config))
     connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
     # The QP computes its own kinematics (on its nominal model when the

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import final
+from typing import cast, final
 
 import numpy as np
 from pydrake.common.value import Value
@@ -164,7 +164,7 @@ class ArmController(LeafSystem):
     def _initialize(self, context, discrete_state) -> None:
         """Zeroed state, seeded by ``_start``; clears the step times."""
         x = np.zeros(self._state_size)
-        self._start(x, self._state_port.Eval(context))
+        self._start(x, cast(np.ndarray, self._state_port.Eval(context)))
         discrete_state.set_value(self._state_index, x)
         self._step_times_ns.clear()
 
@@ -173,8 +173,8 @@ class ArmController(LeafSystem):
         """One control period: the FAULT checks around ``_step``, or ``_hold``."""
         start = time.perf_counter_ns()
         x = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
-        state = self._state_port.Eval(context)
-        reference = self._reference_port.Eval(context)
+        state = cast(np.ndarray, self._state_port.Eval(context))
+        reference = cast(np.ndarray, self._reference_port.Eval(context))
         active = self._active_constraints(context)
         t = context.get_time()
         status = x[self._status_slice]
@@ -222,7 +222,9 @@ class ArmController(LeafSystem):
     def _active_constraints(self, context) -> ActiveConstraints:
         """The constraint input, or no constraint when it is not connected."""
         port = self._constraints_port
-        return port.Eval(context) if port.HasValue(context) else self._no_constraints
+        if not port.HasValue(context):
+            return self._no_constraints
+        return cast(ActiveConstraints, port.Eval(context))
 
     def _chain(self, context):
         """The shared kinematics, or None when that input is not connected."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -50,7 +52,7 @@ class VelocityCommandIntegrator(LeafSystem):
         return self._desired_port
 
     def _initialize(self, context, discrete_state):
-        measured = self._measured_port.Eval(context)
+        measured = cast(np.ndarray, self._measured_port.Eval(context))
         x = np.zeros(2 * self._n)
         # A joint not measured at the start is commanded to 0 (never NaN: the
         # tracker downstream would turn it into a NaN torque).
@@ -108,10 +110,10 @@ class FiniteStateFilter(LeafSystem):
         return self._state_port
 
     def _calc(self, context, output):
-        measured = self._measured_port.Eval(context)
+        measured = cast(np.ndarray, self._measured_port.Eval(context))
         if np.isfinite(measured).all():
             output.SetFromVector(measured)
             return
-        desired = self._desired_port.Eval(context)
+        desired = cast(np.ndarray, self._desired_port.Eval(context))
         filled = np.where(np.isfinite(measured), measured, desired)
         output.SetFromVector(np.where(np.isfinite(filled), filled, 0.0))
