@@ -179,6 +179,22 @@ def _scenarios(args) -> int:
     return 0
 
 
+def _arms(args) -> int:
+    import numpy as np
+
+    from oac_drake.model import nominal_arm
+    from oac_drake.model.robots import ROBOTS
+
+    print(f"{'name':8s} {'joints':>6s} {'reach [m]':>9s}  model")
+    for name, spec in ROBOTS.items():
+        arm = nominal_arm(name, "ee", 0.001)
+        points, _ = arm.chain_points_at(spec.q0)
+        # From X_2, as the scenario check measures it: joint 1 turns about it.
+        reach = float(np.linalg.norm(np.diff(points[1:], axis=0), axis=1).sum())
+        print(f"{name:8s} {arm.num_joints:6d} {reach:9.3f}  {spec.urdf_path()}")
+    return 0
+
+
 def _add_run_options(parser) -> None:
     """Where the runs of compare and sweep execute."""
     parser.add_argument("--workers", type=int, help="worker processes (default: the cores)")
@@ -244,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     listing = commands.add_parser("scenarios", help="list the built-in scenarios")
     listing.set_defaults(run=_scenarios)
+
+    arms = commands.add_parser("arms", help="list the arms loadable by name (needs [robots])")
+    arms.set_defaults(run=_arms)
     return parser
 
 

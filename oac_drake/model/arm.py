@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -12,6 +13,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     Body,
+    FixedOffsetFrame,
     Frame,
     ModelInstanceIndex,
     PrismaticJoint,
@@ -20,6 +22,8 @@ from pydrake.multibody.tree import (
 
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.errors import InvalidFrameError, InvalidModelError
+from oac_drake.model.robots import robot_spec
+from oac_drake.model.urdf_copy import loadable_source
 
 DEFAULT_ARM_MODEL = "oac_arm7"
 
@@ -193,24 +197,36 @@ def add_arm(
     X_WBase: RigidTransform | None = None,
     model_name: str | None = None,
     finalize: bool = True,
+    tip_in_body: tuple[str, Sequence[float]] | None = None,
 ) -> tuple[ModelInstanceIndex, ArmKinematics | None]:
     """Adds an arm model to ``plant`` and welds its base to the world.
 
     Args:
         plant: a plant that is not finalized yet.
-        model: a URDF/SDF path, a ``package://`` or ``file://`` URL, or None for
-            the shipped 7-DOF arm. ``package://`` references (in the URL or in
-            the model's meshes) resolve through ``ROS_PACKAGE_PATH`` and the
+        model: a URDF/SDF path, a ``package://`` or ``file://`` URL, a name of
+            :data:`~oac_drake.model.robots.ROBOTS` (``"panda"``; needs
+            ``pip install 'oac-drake[robots]'``), or None for the shipped
+            7-DOF arm. ``package://`` references (in the URL or in the model's
+            meshes) resolve through ``ROS_PACKAGE_PATH`` and the
             ``package.xml`` files in the model file's folder and the folders
-            above it, as in a ROS description package.
+            above it, as in a ROS description package. A URDF with STL or DAE
+            meshes, which Drake cannot read, and a registry arm are loaded
+            from a processed copy in ``$XDG_CACHE_HOME/oac-drake`` (or
+            ``~/.cache/oac-drake``), meshes converted to OBJ once per source
+            content (see :mod:`oac_drake.model.urdf_copy`).
         base_frame: the frame to weld; defaults to the model's root body frame.
-        tip_frame: name of the end-effector frame, the chain's last point.
+        tip_frame: name of the end-effector frame, the chain's last point. For
+            a registry arm whose model lacks a frame of this name (such as the
+            default ``"ee"``), it is added at the registry's tip.
         X_WBase: pose of the base in the world; identity if None.
         model_name: rename the model instance (to add two copies of an arm).
         finalize: finalize the plant and describe the chain. Pass False to add
             more to the plant first; then call :func:`arm_kinematics` after
             ``plant.Finalize()`` (Drake knows joint indices only then), and the
             second element returned is None.
+        tip_in_body: (body name, position in that body's frame [m]): add the
+            frame ``tip_frame`` there, for a model without a frame at its
+            flange or tool point; the file is not edited.
 
     Raises:
         InvalidModelError: the file is missing, cannot be parsed, or is not a
@@ -220,8 +236,10 @@ def add_arm(
     if plant.is_finalized():
         raise InvalidModelError("add_arm needs a plant that is not finalized yet")
     parser = Parser(plant, model_name) if model_name else Parser(plant)
-    source = str(default_arm_path() if model is None else model)
+    robot = robot_spec(model)
+    source = str(robot.urdf_path() if robot else default_arm_path() if model is None else model)
     _add_packages(parser.package_map(), source)
+    source = loadable_source(source, parser.package_map(), robot)
     try:
         if "://" in source:
             instances = parser.AddModelsFromUrl(source)
@@ -241,6 +259,12 @@ def add_arm(
     else:
         frame = _root_body(plant, instance, source).body_frame()
     plant.WeldFrames(plant.world_frame(), frame, X_WBase or RigidTransform())
+    if robot and tip_in_body is None and not plant.HasFrameNamed(tip_frame, instance):
+        tip_in_body = (robot.tip_body, robot.tip_offset)
+    if tip_in_body is not None:
+        body = _frame(plant, instance, tip_in_body[0], source).body()
+        X_BT = RigidTransform(np.asarray(tip_in_body[1], float))
+        plant.AddFrame(FixedOffsetFrame(tip_frame, body.body_frame(), X_BT))
     _frame(plant, instance, tip_frame, source)
     if not finalize:
         return instance, None

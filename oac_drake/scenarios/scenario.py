@@ -43,7 +43,8 @@ class Scenario:
     Attributes:
         name: short name, used in reports.
         description: what the scenario tests.
-        arm_model: URDF/SDF path or URL; null for the shipped 7-DOF arm.
+        arm_model: URDF/SDF path or URL, or a registry arm's name (``panda``,
+            see ``oac-drake arms``); null for the shipped 7-DOF arm.
         tip_frame: end-effector frame of the model.
         initial_positions: joint angles at t = 0 [rad], chain order.
         waypoints: end-effector positions to visit after the start [m]; the
@@ -128,7 +129,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: not valid YAML: {error}") from error
     scenario = scenario_from_dict(data, source=str(path))
     model = scenario.arm_model
-    if model and "://" not in model and not Path(model).is_absolute():
+    # A bare name (no separator, no suffix) is a registry arm, not a file.
+    is_path = model and ("/" in model or "\\" in model or "." in model)
+    if is_path and "://" not in model and not Path(model).is_absolute():
         # A model path in a scenario file is relative to that file.
         scenario = scenario.replace(arm_model=str((path.parent / model).resolve()))
     return scenario

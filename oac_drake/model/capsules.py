@@ -1,0 +1,153 @@
+"""Capsules that enclose each chain link's collision geometry."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, SceneGraphInspector, Sphere
+from pydrake.multibody.tree import BodyIndex
+
+from oac_drake.errors import InvalidModelError
+from oac_drake.model.arm import ArmKinematics
+
+#: Sides of the polygon standing in for a circle; it circumscribes the circle.
+CIRCLE_SIDES = 32
+
+
+@dataclass(frozen=True)
+class LinkCapsule:
+    """The points within ``radius`` of the segment p0 -> p1, fixed in a body.
+
+    Attributes:
+        link: chain index of the link (joint) the capsule moves with.
+        body_index: the chain body ``arm.bodies[link]``; p0 and p1 are in its frame.
+        p0: segment start in the body frame [m].
+        p1: segment end in the body frame [m].
+        radius: [m].
+    """
+
+    link: int
+    body_index: BodyIndex
+    p0: np.ndarray
+    p1: np.ndarray
+    radius: float
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance of each body-frame point (k, 3) to the segment [m]."""
+        return _segment_distance(np.asarray(points, float), self.p0, self.p1)
+
+    def volume(self) -> float:
+        """Capsule volume [m^3]."""
+        length = float(np.linalg.norm(self.p1 - self.p0))
+        return np.pi * self.radius**2 * (length + 4.0 * self.radius / 3.0)
+
+
+def fit_link_capsules(
+    arm: ArmKinematics, inspector: SceneGraphInspector
+) -> tuple[LinkCapsule, ...]:
+    """One capsule per body with collision geometry, for each link of the chain.
+
+    A link is its chain body and every body welded to it (a hand, a flange);
+    each capsule is expressed in the chain body's frame. A capsule encloses
+    every vertex of its body's collision shapes (the convex hull of a mesh,
+    the corners of a box, the circumscribed polygons of a cylinder's rims),
+    so it encloses the shapes themselves. A link without collision geometry
+    gets no capsule.
+
+    Args:
+        arm: the chain, in a plant registered with a SceneGraph.
+        inspector: that SceneGraph's ``model_inspector()``.
+
+    Raises:
+        InvalidModelError: a collision shape of a type this does not fit.
+    """
+    plant = arm.plant
+    context = plant.CreateDefaultContext()
+    chain_bodies = {body.index() for body in arm.bodies}
+    capsules = []
+    for link, chain_body in enumerate(arm.bodies):
+        welded = [chain_body] + [
+            b
+            for b in plant.GetBodiesWeldedTo(chain_body)
+            if b.index() not in chain_bodies and b.index() != plant.world_body().index()
+        ]
+        for body in welded:
+            X_CB = plant.CalcRelativeTransform(context, chain_body.body_frame(), body.body_frame())
+            points = [
+                X_CB.multiply(inspector.GetPoseInFrame(gid).multiply(_shape_points(inspector, gid)))
+                for gid in plant.GetCollisionGeometriesForBody(body)
+            ]
+            if points:
+                p0, p1, radius = fit_capsule(np.hstack(points).T)
+                capsules.append(LinkCapsule(link, chain_body.index(), p0, p1, radius))
+    return tuple(capsules)
+
+
+def fit_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """A small capsule (p0, p1, radius) enclosing every point of (k, 3) ``points``.
+
+    The axis is the points' principal direction through the centre of their
+    cross-section's bounding box; the radius is the largest distance from
+    that axis, and the segment is as short as that radius allows.
+    """
+    points = np.asarray(points, float)
+    if len(points) == 1:
+        return points[0].copy(), points[0].copy(), 0.0
+    centroid = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - centroid, full_matrices=False)
+    axis, u, w = vt[0], vt[1 % len(vt)], np.cross(vt[0], vt[1 % len(vt)])
+    across = np.stack([(points - centroid) @ u, (points - centroid) @ w], axis=1)
+    middle = 0.5 * (across.min(axis=0) + across.max(axis=0))
+    origin = centroid + middle[0] * u + middle[1] * w
+    along = (points - origin) @ axis
+    radial = np.linalg.norm(points - origin - np.outer(along, axis), axis=1)
+    radius = float(radial.max())
+    reach = np.sqrt(np.maximum(radius**2 - radial**2, 0.0))
+    start, end = float((along + reach).min()), float((along - reach).max())
+    if start > end:  # shorter than wide: a sphere about the axial middle
+        start = end = 0.5 * (along.min() + along.max())
+    p0, p1 = origin + start * axis, origin + end * axis
+    # Round-off in the square roots: grow by what the farthest point lacks.
+    radius = max(radius, float(_segment_distance(points, p0, p1).max()))
+    return p0, p1, radius * (1.0 + 1e-9)
+
+
+def _shape_points(inspector, gid) -> np.ndarray:
+    """Points (3, k) in the geometry frame whose convex hull contains the shape."""
+    shape = inspector.GetShape(gid)
+    if isinstance(shape, (Mesh, Convex)):
+        hull = shape.GetConvexHull()
+        return np.array([hull.vertex(i) for i in range(hull.num_vertices())]).T
+    if isinstance(shape, Box):
+        corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1)
+        return 0.5 * shape.size()[:, None] * corners
+    if isinstance(shape, (Cylinder, Capsule)):
+        angles = np.linspace(0.0, 2 * np.pi, CIRCLE_SIDES, endpoint=False)
+        rim = shape.radius() / np.cos(np.pi / CIRCLE_SIDES)
+        circle = np.stack([rim * np.cos(angles), rim * np.sin(angles)])
+        half = 0.5 * shape.length()
+        if isinstance(shape, Capsule):
+            half += shape.radius()  # the caps lie inside the end cylinders of this height
+        ends = [np.vstack([circle, np.full(CIRCLE_SIDES, z)]) for z in (-half, half)]
+        return np.hstack(ends)
+    if isinstance(shape, Sphere):
+        return _shape_points_of_box(2.0 * shape.radius())
+    raise InvalidModelError(
+        f"collision geometry {inspector.GetName(gid)!r} is a {type(shape).__name__}; "
+        "capsules are fitted to meshes, convex meshes, boxes, cylinders, capsules and spheres"
+    )
+
+
+def _shape_points_of_box(edge: float) -> np.ndarray:
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1)
+    return 0.5 * edge * corners
+
+
+def _segment_distance(points: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    direction = p1 - p0
+    length_sq = float(direction @ direction)
+    if length_sq == 0.0:
+        return np.linalg.norm(points - p0, axis=1)
+    t = np.clip((points - p0) @ direction / length_sq, 0.0, 1.0)
+    return np.linalg.norm(points - p0 - np.outer(t, direction), axis=1)
