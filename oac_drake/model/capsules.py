@@ -10,6 +10,7 @@ from pydrake.multibody.tree import BodyIndex
 
 from oac_drake.errors import InvalidModelError
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.mesh_cache import HULL_VERTEX_GRID
 
 #: Sides of the polygon standing in for a circle; it circumscribes the circle.
 CIRCLE_SIDES = 32
@@ -52,8 +53,10 @@ def fit_link_capsules(
     each capsule is expressed in the chain body's frame. A capsule encloses
     every vertex of its body's collision shapes (the convex hull of a mesh,
     the corners of a box, the circumscribed polygons of a cylinder's rims),
-    so it encloses the shapes themselves. A link without collision geometry
-    gets no capsule.
+    so it encloses the shapes themselves; the radius is padded by
+    :data:`~oac_drake.model.mesh_cache.HULL_VERTEX_GRID` so that it also
+    encloses the source mesh vertices a cached hull rounded. A link without
+    collision geometry gets no capsule.
 
     Args:
         arm: the chain, in a plant registered with a SceneGraph.
@@ -80,6 +83,7 @@ def fit_link_capsules(
             ]
             if points:
                 p0, p1, radius = fit_capsule(np.hstack(points).T)
+                radius += HULL_VERTEX_GRID
                 capsules.append(LinkCapsule(link, chain_body.index(), p0, p1, radius))
     return tuple(capsules)
 

@@ -7,12 +7,18 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from oac_drake.errors import InvalidModelError
 from oac_drake.model.robots import ROBOTS_EXTRA_HINT
 
 #: Mesh suffixes Drake reads as they are; the others are converted.
 DRAKE_MESH_SUFFIXES = (".obj", ".gltf", ".glb", ".vtk")
 CONVERTED_MESH_SUFFIXES = (".stl", ".dae")
+#: Grid [m] the vertices of a collision hull are rounded to before the hull is
+#: taken: near-duplicate vertices make sliver faces whose edge normals Drake's
+#: distance queries refuse. A hull vertex moves by at most sqrt(3)/2 of it.
+HULL_VERTEX_GRID = 1e-5
 
 
 def cache_dir() -> Path:
@@ -61,7 +67,8 @@ def obj_copy(source: Path, convex_hull: bool = False) -> Path:
         InvalidModelError: trimesh is missing, or cannot read the file (a DAE
             file also needs pycollada).
     """
-    kind = "-hull" if convex_hull else ""
+    # The recipe is part of the name: a cache written by another recipe is not reused.
+    kind = f"-hull{HULL_VERTEX_GRID:g}" if convex_hull else ""
     target = cache_dir() / "meshes" / f"{source.stem}-{file_digest(source)}{kind}.obj"
     if target.is_file():
         return target
@@ -79,7 +86,8 @@ def obj_copy(source: Path, convex_hull: bool = False) -> Path:
     if len(mesh.vertices) == 0:
         raise InvalidModelError(f"mesh {source} has no vertices")
     if convex_hull:
-        mesh = mesh.convex_hull
+        digits = round(-np.log10(HULL_VERTEX_GRID))
+        mesh = trimesh.Trimesh(np.round(mesh.vertices, digits), mesh.faces).convex_hull
     text = trimesh.exchange.obj.export_obj(mesh, include_normals=False, include_texture=False)
     write_atomically(target, text.encode())
     return target
