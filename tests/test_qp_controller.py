@@ -14,11 +14,8 @@ from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.scenarios.scenario import ObstacleConfig, Scenario, load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
-from oac_drake.systems.qp_controller import (
-    _RELATIVE_RELAX_MARGIN,
-    QpControllerConfig,
-    QpObstacleController,
-)
+from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
+from oac_drake.systems.qp_solver import RELATIVE_RELAX_MARGIN
 
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
 INFLUENCE = QpControllerConfig().influence_distance
@@ -263,7 +260,7 @@ def test_infeasible_barrier_is_relaxed_by_the_least_the_limits_allow(arm, caplog
     )
     assert violation(np.zeros(7)) > 1.0  # the case really is infeasible
     # Step (2) may give up to its margin more than the least violation, by design.
-    margin = config.barrier_relax_tolerance + _RELATIVE_RELAX_MARGIN * np.abs(lower)
+    margin = config.barrier_relax_tolerance + RELATIVE_RELAX_MARGIN * np.abs(lower)
     allowed = np.sqrt(best.fun) + np.sqrt(np.sum(weight * margin**2))
     assert np.sqrt(violation(step.qdd)) <= allowed
     assert violation(step.qdd) >= best.fun * (1 - 1e-4)  # SLSQP did find the optimum

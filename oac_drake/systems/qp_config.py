@@ -1,0 +1,165 @@
+"""Settings of the QP obstacle controller, and their checks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from oac_drake.errors import InvalidInputError
+
+
+@dataclass(frozen=True)
+class QpControllerConfig:
+    """Settings of :class:`QpObstacleController`.
+
+    Attributes:
+        period: control period [s]; 1 ms by default.
+        task_kp: stiffness of the end-effector task acceleration [1/s^2].
+        task_kd: damping of the end-effector task acceleration [1/s].
+        posture_kp: joint-space stiffness of the null-space posture task
+            [1/s^2] (scalar or per joint, chain order).
+        posture_kd: joint-space damping of the posture task [1/s].
+        posture_reference: joint angles the posture task pulls towards
+            (chain order); the configuration at initialization if None.
+        slack_weight: weight w_s of the task slack ||s||^2 [(s^2/m)^2].
+        posture_weight: weight w_p of the posture term [(s^2/rad)^2]; keep it
+            many orders below ``slack_weight`` so that it only decides the
+            redundant (null-space) motion.
+        regularization: weight of ||qdd||^2, keeps the problem strictly
+            convex in qdd [(s^2/rad)^2].
+        barrier_k0: k0 of the barrier gdd + k1 gdot + k0 g >= 0 [1/s^2].
+        barrier_k1: k1 of the barrier [1/s]. k0 = lambda^2, k1 = 2 lambda
+            makes the barrier a critically damped second-order filter on g.
+        influence_distance: pairs with g below this [m] get a barrier row;
+            the wiring passes it to the ObstacleConstraintSystem.
+        max_obstacle_rows: fixed number of barrier rows of the QP. More pairs
+            than this: the closest are kept and the overload is logged.
+        position_horizon: horizon T_p of the joint position bounds [s]: qdd
+            keeps q + v T_p + qdd T_p^2 / 2 within the position limits.
+        velocity_horizon: horizon T_v of the joint velocity bounds [s]: qdd
+            keeps v + qdd T_v within the velocity limits.
+        position_margin: the position limits are tightened by this [rad].
+        velocity_scale: the velocity limits are scaled by this (<= 1).
+        effort_limits: torque limits (chain order) [N m]; the actuators'
+            effort limits if None.
+        model_joint_damping: include the joints' viscous damping in the
+            inverse dynamics, treated implicitly as in the discrete plant.
+        stop_kd: joint damping of the damped stop after a solver failure or a
+            fault [N m s/rad] (scalar or per joint, chain order); None: the
+            arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
+        infeasible_fallback: what a step does when the QP cannot be solved:
+            "relax_barriers" (default) solves for the least barrier violation
+            the joint and torque limits allow and then tracks within that
+            (status BARRIERS_RELAXED); "damped_stop" applies the damped stop
+            at once (status SOLVER_FAILED).
+        barrier_relax_tolerance: a barrier relaxation below this [m/s^2, on
+            the normalized rows] is solver noise, not a relaxation.
+        barrier_relax_length: depth scale L [m] of the relaxation's weights
+            exp(-g / L) (clipped to e^-7..e^7): a pair L deeper in its SOI
+            weighs e times more.
+        relaxed_tolerance: a step whose task-slack norm exceeds this [m/s^2]
+            counts as relaxed (status RELAXED).
+        eps_abs, eps_rel, max_iter, check_termination, adaptive_rho_interval,
+        rho, scaling: OSQP settings. A fixed ``adaptive_rho_interval`` keeps
+            the solves deterministic (OSQP's default ties it to the measured
+            setup time); ``scaling`` is off because every row is normalized
+            each step (OSQP's Ruiz scaling is computed once, at setup, and
+            made the warm-started solves slower and less reliable).
+    """
+
+    period: float = 0.001
+    task_kp: float = 900.0
+    task_kd: float = 60.0
+    posture_kp: float | tuple = 25.0
+    posture_kd: float | tuple = 10.0
+    posture_reference: tuple[float, ...] | None = None
+    slack_weight: float = 1.0e6
+    posture_weight: float = 1.0e-4
+    regularization: float = 1.0e-8
+    barrier_k0: float = 900.0
+    barrier_k1: float = 60.0
+    influence_distance: float = 0.08
+    max_obstacle_rows: int = 16
+    position_horizon: float = 0.1
+    velocity_horizon: float = 0.02
+    position_margin: float = 0.02
+    velocity_scale: float = 0.95
+    effort_limits: tuple[float, ...] | None = None
+    model_joint_damping: bool = True
+    stop_kd: float | tuple | None = None
+    infeasible_fallback: str = "relax_barriers"
+    barrier_relax_length: float = 0.02
+    barrier_relax_tolerance: float = 1.0e-3
+    relaxed_tolerance: float = 1.0e-6
+    eps_abs: float = 1.0e-5
+    eps_rel: float = 1.0e-5
+    max_iter: int = 4000
+    check_termination: int = 5
+    adaptive_rho_interval: int = 25
+    rho: float = 1.0
+    scaling: int = 0
+
+
+def check_qp_config(c: QpControllerConfig, n: int) -> None:
+    """Refuses settings the controller of an n-joint arm cannot run with.
+
+    Args:
+        c: the settings.
+        n: number of joints of the arm.
+
+    Raises:
+        InvalidInputError: naming the setting, what it must be and its value.
+    """
+
+    def positive(name):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and value > 0):
+            raise InvalidInputError(f"{name} must be a finite number > 0; got {value!r}")
+
+    for name in ("period", "slack_weight", "position_horizon", "velocity_horizon"):
+        positive(name)
+    for name in (
+        "task_kp",
+        "task_kd",
+        "posture_weight",
+        "regularization",
+        "barrier_k0",
+        "barrier_k1",
+        "influence_distance",
+        "position_margin",
+    ):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and value >= 0):
+            raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+    if c.infeasible_fallback not in ("relax_barriers", "damped_stop"):
+        raise InvalidInputError(
+            "infeasible_fallback must be 'relax_barriers' or 'damped_stop'; "
+            f"got {c.infeasible_fallback!r}"
+        )
+    if not (np.isfinite(c.barrier_relax_length) and c.barrier_relax_length > 0):
+        raise InvalidInputError(
+            f"barrier_relax_length must be a finite number > 0; got {c.barrier_relax_length!r}"
+        )
+    if not (np.isfinite(c.barrier_relax_tolerance) and c.barrier_relax_tolerance >= 0):
+        raise InvalidInputError(
+            "barrier_relax_tolerance must be a finite number >= 0; "
+            f"got {c.barrier_relax_tolerance!r}"
+        )
+    if not 0 < c.velocity_scale <= 1:
+        raise InvalidInputError(f"velocity_scale must be in (0, 1]; got {c.velocity_scale}")
+    if int(c.max_obstacle_rows) != c.max_obstacle_rows or c.max_obstacle_rows < 0:
+        raise InvalidInputError(
+            f"max_obstacle_rows must be an integer >= 0; got {c.max_obstacle_rows!r}"
+        )
+    for name in ("posture_kp", "posture_kd", "stop_kd", "effort_limits", "posture_reference"):
+        value = getattr(c, name)
+        if value is None:
+            continue
+        array = np.asarray(value, float)
+        if array.ndim > 1 or (array.ndim == 1 and array.size != n):
+            raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
+        if not np.isfinite(array).all():
+            raise InvalidInputError(f"{name} must be finite; got {value!r}")
+        if name == "effort_limits" and np.any(array <= 0):
+            raise InvalidInputError(f"effort_limits must be > 0; got {value!r}")

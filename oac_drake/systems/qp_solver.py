@@ -1,0 +1,352 @@
+"""The obstacle QP's solver: a fixed sparsity pattern, OSQP warm-started, a two-stage fallback."""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from oac_drake.core.qp_rows import task_cost_hessian
+from oac_drake.core.throttled_log import ThrottledWarnings
+from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.osqp_problem import OsqpProblem
+from oac_drake.systems.qp_config import QpControllerConfig
+
+_log = logging.getLogger(__name__)
+
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+# Step (2) of the fallback lowers each barrier bound by this fraction of its
+# size on top of t*: OSQP's relative accuracy (eps_rel 1e-5) after scaling.
+RELATIVE_RELAX_MARGIN = 1.0e-3
+
+
+class QpSolution(NamedTuple):
+    """What :meth:`BarrierQpSolver.solve` found.
+
+    Attributes:
+        status: OK, BARRIERS_RELAXED or SOLVER_FAILED (a ControllerStatus code).
+        osqp_status: OSQP's status value of the task QP (0 if OSQP raised).
+        iterations: OSQP iterations of the task QP.
+        qdd: (n,) joint accelerations (zeros if SOLVER_FAILED).
+        slack: (m,) task slack (zeros if SOLVER_FAILED).
+    """
+
+    status: int
+    osqp_status: int
+    iterations: int
+    qdd: np.ndarray
+    slack: np.ndarray
+
+
+class BarrierQpSolver:
+    """The QP in z = [qdd (n); s (m)] with rows: task (m), barriers (K), joints (n), torques (n).
+
+    Each step the caller writes the blocks (:meth:`set_task` ... :meth:`set_torque_rows`)
+    and calls :meth:`solve`. OSQP is set up at the first solve and then only
+    updated (q, l, u and the values of A; P is constant) and warm-started.
+    When the task QP fails and ``config.infeasible_fallback`` is
+    "relax_barriers", the step is solved lexicographically: the least
+    depth-weighted barrier violation the joint and torque limits allow, then
+    the task QP within the barriers lowered by that much.
+
+    Args:
+        n: number of joints.
+        m: task dimension.
+        config: the QP's weights, fallback and OSQP settings.
+    """
+
+    def __init__(self, n: int, m: int, config: QpControllerConfig):
+        K = int(config.max_obstacle_rows)
+        self._n, self._m, self._K, self._config = n, m, K, config
+        self._nx = n + m
+        self.task = slice(0, m)
+        self.barriers = slice(m, m + K)
+        self.joints = slice(m + K, m + K + n)
+        self.torques = slice(m + K + n, m + K + 2 * n)
+        rows = m + K + 2 * n
+        mask = np.zeros((rows, self._nx), dtype=bool)
+        mask[self.task, :n] = True
+        mask[self.task, n:] = np.eye(m, dtype=bool)
+        mask[self.barriers, :n] = True
+        mask[self.joints, :n] = np.eye(n, dtype=bool)
+        mask[self.torques, :n] = True
+        # Column-major (CSC) order of the pattern's entries.
+        cols, rows_ = np.nonzero(mask.T)
+        self._A_rows, self._A_cols = rows_, cols
+        self._A = np.zeros(mask.shape)
+        self._A[self.task, n:] = -np.eye(m)
+        self._A[self.joints, :n] = np.eye(n)
+        hessian = task_cost_hessian(
+            n, m, config.slack_weight, config.posture_weight, config.regularization
+        )
+        self._P = sp.diags(hessian, format="csc")
+        self._l = np.zeros(rows)
+        self._u = np.zeros(rows)
+        self._q_cost = np.zeros(self._nx)
+        self._g = np.zeros(0)
+
+        # Least-violation QP of the fallback: z = [qdd (n), t (K)], rows = the
+        # barrier (with +t), joint-limit and torque rows of the task QP.
+        self._relax_rows = slice(m, rows)
+        relax_mask = np.zeros((K + 2 * n, n + K), dtype=bool)
+        relax_mask[:, :n] = mask[self._relax_rows, :n]
+        relax_mask[:K, n:] = np.eye(K, dtype=bool)
+        cols, rows_ = np.nonzero(relax_mask.T)
+        self._R_rows, self._R_cols = rows_, cols
+        self._R = np.zeros(relax_mask.shape)
+        self._R[:K, n:] = np.eye(K)
+        self._R_P = sp.diags(np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc")
+        self._R_Px = self._R_P.data.copy()
+
+        self._warnings = ThrottledWarnings(_log)
+        self._solve_ns: list[int] = []
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the OSQP problems, their warm start and the warnings (a new run)."""
+        self._osqp = self._relax_osqp = None
+        self._x_good = self._y_good = None
+        self._failing = 0
+        self._warnings.reset()
+
+    def solve_times_us(self) -> np.ndarray:
+        """Wall-clock duration of every task-QP ``solve()`` so far [us]."""
+        return np.asarray(self._solve_ns, dtype=float) / 1e3
+
+    def clear_solve_times(self) -> None:
+        self._solve_ns.clear()
+
+    # The blocks -----------------------------------------------------------
+    def set_task(self, jacobian: np.ndarray, rhs: np.ndarray) -> None:
+        """Task rows J_e qdd - s = rhs."""
+        self._A[self.task, : self._n] = jacobian
+        self._l[self.task] = self._u[self.task] = rhs
+
+    def set_posture_cost(self, linear: np.ndarray) -> None:
+        """The qdd part of the linear cost term."""
+        self._q_cost[: self._n] = linear
+
+    def set_barriers(self, rows: np.ndarray, lower: np.ndarray, g: np.ndarray) -> None:
+        """Barrier rows qdd >= lower (k <= K of them; the others are left free).
+
+        ``g`` (k,) weighs the rows in the fallback: the smaller g, the less a
+        row gives way.
+        """
+        k = rows.shape[0]
+        block, block_lower = self._A[self.barriers, : self._n], self._l[self.barriers]
+        block[:k] = rows
+        block_lower[:k] = lower
+        block[k:] = 0.0
+        block_lower[k:] = -np.inf
+        self._u[self.barriers] = np.inf
+        self._g = g
+
+    def set_joint_bounds(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Bounds lower <= qdd <= upper."""
+        self._l[self.joints] = lower
+        self._u[self.joints] = upper
+
+    def set_torque_rows(self, rows: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Rows lower <= rows qdd <= upper."""
+        self._A[self.torques, : self._n] = rows
+        self._l[self.torques], self._u[self.torques] = lower, upper
+
+    # Solving --------------------------------------------------------------
+    def solve(self, t: float) -> QpSolution:
+        """Solves the QP of the blocks set, with the fallback on failure.
+
+        Never raises: an exception of OSQP is logged and counts as a failure.
+
+        Args:
+            t: simulated time, for the warnings' throttling [s].
+
+        Returns:
+            The status and the solution.
+        """
+        n = self._n
+        status, osqp_status, iterations, sol = self._solve()
+        qdd, slack = sol[:n], sol[n:]
+        if status != ControllerStatus.OK and self._config.infeasible_fallback == "relax_barriers":
+            fallback = self._fallback(t)
+            if fallback is not None:
+                status, qdd, slack = fallback
+                if slack is None:  # the task residual of the least-violation qdd
+                    slack = self._A[self.task, :n] @ qdd - self._l[self.task]
+        if status == ControllerStatus.SOLVER_FAILED:
+            name = _osqp_status_name(osqp_status)
+            self._warnings.warn("failed", t, "OSQP failed (%s): damped stop", name)
+            qdd, slack = np.zeros(n), np.zeros(self._m)
+        return QpSolution(status, osqp_status, iterations, qdd, slack)
+
+    def _solve(self, report=True):
+        """Runs OSQP on the current data: (status, osqp status, iterations, x).
+
+        ``report=False`` (the fallback's re-solve) neither logs a failure nor
+        counts it.
+        """
+        try:
+            if self._osqp is None:
+                self._setup()
+            else:
+                self._osqp.update(
+                    q=self._q_cost,
+                    lower=self._l,
+                    upper=self._u,
+                    Ax=self._A[self._A_rows, self._A_cols],
+                )
+            start = time.perf_counter_ns()
+            osqp_status, iterations, sol, dual = self._osqp.solve()
+            if report:  # the fallback's re-solves are not the step's solve time
+                self._solve_ns.append(time.perf_counter_ns() - start)
+            ok = osqp_status == _SOLVED and math.isfinite(sol.sum())
+        except Exception as error:  # a step must never raise
+            _log.warning("OSQP raised %r", error)
+            self._osqp = None
+            osqp_status, iterations, sol, ok = 0, 0, np.zeros(self._nx), False
+        if ok:
+            if self._failing and report:
+                _log.info("task QP solved again after %d steps it failed", self._failing)
+                self._failing = 0
+            self._x_good = sol
+            self._y_good = dual
+            return ControllerStatus.OK, osqp_status, iterations, sol
+        if report:
+            self._failing += 1
+        if self._osqp is not None and self._x_good is not None:
+            self._osqp.warm_start(x=self._x_good, y=self._y_good)
+        return ControllerStatus.SOLVER_FAILED, osqp_status, iterations, sol
+
+    def _settings(self, relaxation: bool = False) -> dict:
+        """OSQP settings of the task QP, or of the fallback's relaxation QP.
+
+        The relaxation runs only on failing steps, on badly scaled data (a
+        violation can reach 1e3 m/s^2 on one row and 0 on the next): it gets
+        OSQP's own (Ruiz) scaling and four times the iterations.
+        """
+        c = self._config
+        settings = dict(
+            warm_starting=True,
+            polishing=False,
+            verbose=False,
+            eps_abs=c.eps_abs,
+            eps_rel=c.eps_rel,
+            max_iter=c.max_iter,
+            check_termination=c.check_termination,
+            adaptive_rho_interval=c.adaptive_rho_interval,
+            rho=c.rho,
+            scaling=c.scaling,
+        )
+        if relaxation:  # OSQP's default rho (0.1) and Ruiz scaling
+            settings.update(max_iter=4 * c.max_iter, rho=0.1, scaling=10)
+        return settings
+
+    def _setup(self):
+        A = self._A.copy()
+        # Placeholder values in unused barrier rows so that OSQP's scaling
+        # treats them like the normalized rows they will hold.
+        unused = ~np.isfinite(self._l[self.barriers]) & ~np.isfinite(self._u[self.barriers])
+        block = A[self.barriers]
+        block[unused, : self._n] = 1.0 / np.sqrt(self._n)
+        A[self.barriers] = block
+        problem = OsqpProblem(
+            self._P,
+            self._q_cost.copy(),
+            sp.csc_matrix(
+                (A[self._A_rows, self._A_cols], (self._A_rows, self._A_cols)), shape=A.shape
+            ),
+            self._l.copy(),
+            self._u.copy(),
+            **self._settings(),
+        )
+        # Setup used the placeholders; the real (zero) values go in now.
+        problem.update(Ax=self._A[self._A_rows, self._A_cols])
+        self._osqp = problem
+
+    def _relax_barriers(self):
+        """Step (1) of the fallback: the least barrier violation the limits allow.
+
+        Returns (qdd, t) or None if that QP fails too.
+        """
+        n, K, g = self._n, self._K, self._g
+        R = self._R
+        R[:, :n] = self._A[self._relax_rows, :n]
+        lo, hi = self._l[self._relax_rows], self._u[self._relax_rows]
+        values = R[self._R_rows, self._R_cols]
+        try:
+            if self._relax_osqp is None:
+                self._relax_osqp = OsqpProblem(
+                    self._R_P,
+                    np.zeros(n + K),
+                    sp.csc_matrix((values, (self._R_rows, self._R_cols)), shape=R.shape),
+                    lo.copy(),
+                    hi.copy(),
+                    **self._settings(relaxation=True),
+                )
+            else:
+                self._relax_osqp.update(lower=lo, upper=hi, Ax=values)
+            # Deeper pairs are nearer contact: they give way least.
+            depth = np.clip(-g / self._config.barrier_relax_length, -7.0, 7.0)
+            self._R_Px[n:] = 2.0
+            self._R_Px[n : n + g.size] = 2.0 * np.exp(depth)
+            self._relax_osqp.update(Px=self._R_Px)
+            status, _, z, _ = self._relax_osqp.solve()
+            ok = status == _SOLVED and np.isfinite(z).all()
+        except Exception as error:  # a step must never raise
+            _log.warning("OSQP raised %r in the barrier relaxation", error)
+            self._relax_osqp, ok = None, False
+        if not ok:
+            if self._relax_osqp is not None:  # do not warm-start from diverged iterates
+                self._relax_osqp.warm_start(x=np.zeros(n + K), y=np.zeros(R.shape[0]))
+            return None
+        return z[:n], np.maximum(z[n:], 0.0)
+
+    def _fallback(self, now):
+        """Steps (1) and (2) of the fallback at time ``now``: (status, qdd, slack) or None.
+
+        slack is None when step (2) failed and qdd is that of step (1).
+        """
+        n = self._n
+        relaxed = self._relax_barriers()
+        if relaxed is None:
+            return None
+        qdd_relax, t = relaxed
+        tolerance = self._config.barrier_relax_tolerance
+        relaxing = bool(np.max(t, initial=0.0) > tolerance)
+        bounds = self._l[self.barriers]
+        kept = bounds.copy()
+        # t* is only as accurate as the solver, i.e. relative to the size of the
+        # bound: lower each bound by that much more, or step (2) is left a
+        # sliver OSQP cannot find.
+        self._l[self.barriers] = bounds - t - (tolerance + RELATIVE_RELAX_MARGIN * np.abs(bounds))
+        status, _, _, sol = self._solve(report=False)
+        self._l[self.barriers] = kept
+        if status == ControllerStatus.OK:
+            qdd, slack = sol[:n], sol[n:]
+        else:
+            qdd, slack = qdd_relax, None
+            self._warnings.warn(
+                "resolve",
+                now,
+                "the task QP failed again within the relaxed barriers: using the "
+                "least-violation acceleration, tracking given up for the step",
+            )
+        if relaxing:
+            self._warnings.warn(
+                "relaxed",
+                now,
+                "the obstacle barriers cannot all hold within the joint and torque "
+                "limits: relaxed by up to %.3g m/s^2 (BARRIERS_RELAXED)",
+                float(t.max()),
+            )
+            return ControllerStatus.BARRIERS_RELAXED, qdd, slack
+        return ControllerStatus.OK, qdd, slack
+
+
+def _osqp_status_name(value: int) -> str:
+    known = osqp.SolverStatus._value2member_map_
+    return osqp.SolverStatus(value).name if value in known else str(value)
