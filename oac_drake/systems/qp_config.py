@@ -163,3 +163,34 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
             raise InvalidInputError(f"{name} must be finite; got {value!r}")
         if name == "effort_limits" and np.any(array <= 0):
             raise InvalidInputError(f"effort_limits must be > 0; got {value!r}")
+
+
+def osqp_settings(c: QpControllerConfig, relaxation: bool = False) -> dict:
+    """OSQP settings of the task QP, or of the fallback's least-violation QP.
+
+    The least-violation QP runs only on failing steps, on badly scaled data (a
+    violation can reach 1e3 m/s^2 on one row and 0 on the next): it gets
+    OSQP's own (Ruiz) scaling and four times the iterations.
+
+    Args:
+        c: the controller's settings.
+        relaxation: the settings of the least-violation QP.
+
+    Returns:
+        Keyword arguments of ``osqp.OSQP.setup``.
+    """
+    settings = dict(
+        warm_starting=True,
+        polishing=False,
+        verbose=False,
+        eps_abs=c.eps_abs,
+        eps_rel=c.eps_rel,
+        max_iter=c.max_iter,
+        check_termination=c.check_termination,
+        adaptive_rho_interval=c.adaptive_rho_interval,
+        rho=c.rho,
+        scaling=c.scaling,
+    )
+    if relaxation:  # OSQP's default rho (0.1) and Ruiz scaling
+        settings.update(max_iter=4 * c.max_iter, rho=0.1, scaling=10)
+    return settings

@@ -33,9 +33,6 @@ __all__ = ["TASK_DIMENSION", "QpControllerConfig", "QpObstacleController", "QpSt
 
 _log = logging.getLogger(__name__)
 
-_EMPTY = np.zeros(0)
-_EMPTY.setflags(write=False)
-
 #: Task dimension: the QP tracks the end-effector position.
 TASK_DIMENSION = 3
 
@@ -84,12 +81,11 @@ class QpObstacleController(ArmController):
         config = config or QpControllerConfig()
         n, m = arm.num_joints, TASK_DIMENSION
         check_qp_config(config, n)
-        self._arm, self._config = arm, config
+        self._config = config
         self._K = K = int(config.max_obstacle_rows)
         self._dt = float(config.period)
         self._max_gap = 2.0 * self._dt  # a longer gap: the drift is not differenced
-        plant = arm.plant
-        self._plant = plant
+        self._plant = plant = arm.plant
         self._instance = arm.model_instance
         self._context = plant.CreateDefaultContext()
         self._world = plant.world_frame()
@@ -137,16 +133,8 @@ class QpObstacleController(ArmController):
         self._uncounted_step = False  # the step at initialization is not counted
         self.last_step: QpStep | None = None
 
-        sizes = {
-            "torque": n,
-            "status": 2,
-            "hold_q": n,
-            "posture_ref": n,
-            "memory_time": 1,
-            "memory_keys": K,
-            "memory_jacobian": K * n,
-            "memory_b": K,
-        }
+        sizes = dict(torque=n, status=2, hold_q=n, posture_ref=n, memory_time=1)
+        sizes.update(memory_keys=K, memory_jacobian=K * n, memory_b=K)  # the drift's memory
         # NaN posture reference: not set yet (the first step sets it to q).
         self._declare_packed_state(sizes, defaults={"posture_ref": np.nan})
         self._declare_inputs(n, m)
@@ -243,7 +231,7 @@ class QpObstacleController(ArmController):
         torque = self._damped_stop(q_hold, v_hold)
         x[s["torque"]] = torque
         x[s["status"]][1] = active.count
-        self._record(t, ControllerStatus.FAULT, 0, 0, np.zeros(self._n), np.zeros(3), torque)
+        self.last_step = QpStep.held(t, torque, self._no_rows)
 
     def _step(self, x, t, state, reference, active, chain):
         s, c, qp = self._slices, self._config, self._qp
@@ -298,20 +286,10 @@ class QpObstacleController(ArmController):
         self._note_overload(active)
         x[s["torque"]] = torque
         x[s["status"]] = (status, active.count)
-        self._record(
-            t,
-            status,
-            osqp_status,
-            iterations,
-            qdd,
-            slack,
-            torque,
-            J_c,
-            barriers.bound,
-            drift,
-            g,
-            g_dot,
-        )
+        self.last_step = QpStep(
+            float(t), int(status), osqp_status, iterations, qdd, slack, torque,
+            J_c, barriers.bound, drift, g, g_dot,
+        )  # fmt: skip
         if self._uncounted_step:
             self._uncounted_step = False
             self._qp.clear_solve_times()
@@ -366,34 +344,3 @@ class QpObstacleController(ArmController):
         torque = -gravity - self._stop_kd * v
         torque = np.where(np.isfinite(torque), torque, 0.0)
         return np.clip(torque, -self._effort, self._effort)
-
-    def _record(
-        self,
-        t,
-        status,
-        osqp_status,
-        iterations,
-        qdd,
-        slack,
-        torque,
-        J_c=None,
-        lower=None,
-        drift=None,
-        g=None,
-        g_dot=None,
-    ):
-        empty = _EMPTY
-        self.last_step = QpStep(
-            float(t),
-            int(status),
-            osqp_status,
-            iterations,
-            qdd,
-            slack,
-            torque,
-            self._no_rows if J_c is None else J_c,
-            empty if lower is None else lower,
-            empty if drift is None else drift,
-            empty if g is None else g,
-            empty if g_dot is None else g_dot,
-        )

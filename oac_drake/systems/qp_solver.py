@@ -15,7 +15,8 @@ from oac_drake.core.qp_rows import task_cost_hessian
 from oac_drake.core.throttled_log import ThrottledWarnings
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.osqp_problem import OsqpProblem
-from oac_drake.systems.qp_config import QpControllerConfig
+from oac_drake.systems.qp_config import QpControllerConfig, osqp_settings
+from oac_drake.systems.qp_relaxation import LeastViolationQp
 
 _log = logging.getLogger(__name__)
 
@@ -90,18 +91,8 @@ class BarrierQpSolver:
         self._q_cost = np.zeros(self._nx)
         self._g = np.zeros(0)
 
-        # Least-violation QP of the fallback: z = [qdd (n), t (K)], rows = the
-        # barrier (with +t), joint-limit and torque rows of the task QP.
         self._relax_rows = slice(m, rows)
-        relax_mask = np.zeros((K + 2 * n, n + K), dtype=bool)
-        relax_mask[:, :n] = mask[self._relax_rows, :n]
-        relax_mask[:K, n:] = np.eye(K, dtype=bool)
-        cols, rows_ = np.nonzero(relax_mask.T)
-        self._R_rows, self._R_cols = rows_, cols
-        self._R = np.zeros(relax_mask.shape)
-        self._R[:K, n:] = np.eye(K)
-        self._R_P = sp.diags(np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc")
-        self._R_Px = self._R_P.data.copy()
+        self._relaxation = LeastViolationQp(n, K, mask[self._relax_rows, :n], config)
 
         self._warnings = ThrottledWarnings(_log)
         self._solve_ns: list[int] = []
@@ -109,7 +100,8 @@ class BarrierQpSolver:
 
     def reset(self) -> None:
         """Forgets the OSQP problems, their warm start and the warnings (a new run)."""
-        self._osqp = self._relax_osqp = None
+        self._osqp = None
+        self._relaxation.reset()
         self._x_good = self._y_good = None
         self._failing = 0
         self._warnings.reset()
@@ -221,30 +213,6 @@ class BarrierQpSolver:
             self._osqp.warm_start(x=self._x_good, y=self._y_good)
         return ControllerStatus.SOLVER_FAILED, osqp_status, iterations, sol
 
-    def _settings(self, relaxation: bool = False) -> dict:
-        """OSQP settings of the task QP, or of the fallback's relaxation QP.
-
-        The relaxation runs only on failing steps, on badly scaled data (a
-        violation can reach 1e3 m/s^2 on one row and 0 on the next): it gets
-        OSQP's own (Ruiz) scaling and four times the iterations.
-        """
-        c = self._config
-        settings = dict(
-            warm_starting=True,
-            polishing=False,
-            verbose=False,
-            eps_abs=c.eps_abs,
-            eps_rel=c.eps_rel,
-            max_iter=c.max_iter,
-            check_termination=c.check_termination,
-            adaptive_rho_interval=c.adaptive_rho_interval,
-            rho=c.rho,
-            scaling=c.scaling,
-        )
-        if relaxation:  # OSQP's default rho (0.1) and Ruiz scaling
-            settings.update(max_iter=4 * c.max_iter, rho=0.1, scaling=10)
-        return settings
-
     def _setup(self):
         A = self._A.copy()
         # Placeholder values in unused barrier rows so that OSQP's scaling
@@ -261,49 +229,11 @@ class BarrierQpSolver:
             ),
             self._l.copy(),
             self._u.copy(),
-            **self._settings(),
+            **osqp_settings(self._config),
         )
         # Setup used the placeholders; the real (zero) values go in now.
         problem.update(Ax=self._A[self._A_rows, self._A_cols])
         self._osqp = problem
-
-    def _relax_barriers(self):
-        """Step (1) of the fallback: the least barrier violation the limits allow.
-
-        Returns (qdd, t) or None if that QP fails too.
-        """
-        n, K, g = self._n, self._K, self._g
-        R = self._R
-        R[:, :n] = self._A[self._relax_rows, :n]
-        lo, hi = self._l[self._relax_rows], self._u[self._relax_rows]
-        values = R[self._R_rows, self._R_cols]
-        try:
-            if self._relax_osqp is None:
-                self._relax_osqp = OsqpProblem(
-                    self._R_P,
-                    np.zeros(n + K),
-                    sp.csc_matrix((values, (self._R_rows, self._R_cols)), shape=R.shape),
-                    lo.copy(),
-                    hi.copy(),
-                    **self._settings(relaxation=True),
-                )
-            else:
-                self._relax_osqp.update(lower=lo, upper=hi, Ax=values)
-            # Deeper pairs are nearer contact: they give way least.
-            depth = np.clip(-g / self._config.barrier_relax_length, -7.0, 7.0)
-            self._R_Px[n:] = 2.0
-            self._R_Px[n : n + g.size] = 2.0 * np.exp(depth)
-            self._relax_osqp.update(Px=self._R_Px)
-            status, _, z, _ = self._relax_osqp.solve()
-            ok = status == _SOLVED and np.isfinite(z).all()
-        except Exception as error:  # a step must never raise
-            _log.warning("OSQP raised %r in the barrier relaxation", error)
-            self._relax_osqp, ok = None, False
-        if not ok:
-            if self._relax_osqp is not None:  # do not warm-start from diverged iterates
-                self._relax_osqp.warm_start(x=np.zeros(n + K), y=np.zeros(R.shape[0]))
-            return None
-        return z[:n], np.maximum(z[n:], 0.0)
 
     def _fallback(self, now):
         """Steps (1) and (2) of the fallback at time ``now``: (status, qdd, slack) or None.
@@ -311,7 +241,8 @@ class BarrierQpSolver:
         slack is None when step (2) failed and qdd is that of step (1).
         """
         n = self._n
-        relaxed = self._relax_barriers()
+        rows = self._relax_rows
+        relaxed = self._relaxation.solve(self._A[rows, :n], self._l[rows], self._u[rows], self._g)
         if relaxed is None:
             return None
         qdd_relax, t = relaxed

@@ -6,6 +6,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from oac_drake.systems.controller_status import ControllerStatus
+
+_EMPTY = np.zeros(0)
+_EMPTY.setflags(write=False)
+
 
 class QpStep(NamedTuple):
     """What one control step computed (diagnostics, chain order).
@@ -37,3 +42,22 @@ class QpStep(NamedTuple):
     barrier_drift: np.ndarray
     g: np.ndarray
     g_dot: np.ndarray
+
+    @classmethod
+    def held(cls, t: float, torque: np.ndarray, no_rows: np.ndarray) -> QpStep:
+        """The record of a FAULT step: the damped stop ``torque``, no QP solved.
+
+        Args:
+            t: context time [s].
+            torque: (n,) the damped stop's torques [N m].
+            no_rows: a (0, n) array for the barrier Jacobian.
+
+        Returns:
+            The record, status FAULT, zero qdd and slack, no barrier rows.
+        """
+        n = torque.shape[0]
+        empty = _EMPTY
+        return cls(
+            float(t), int(ControllerStatus.FAULT), 0, 0, np.zeros(n), np.zeros(3), torque,
+            no_rows, empty, empty, empty, empty,
+        )  # fmt: skip
