@@ -1,9 +1,8 @@
 """The drift of the obstacle barriers, by finite differences over one control step.
 
-A barrier on g needs gdd = J_c qdd + drift, with drift = dJ_c/dt v - db/dt and
-b = J_c v - gdot = u^T dX_o. Neither derivative is available in closed form
-per pair, so both are differenced against the previous step's values of the
-same pair (matched by its key).
+gdd = J_c qdd + drift, drift = dJ_c/dt v - db/dt with b = J_c v - gdot
+(= u^T dX_o); both derivatives are differenced against the previous step's
+values of the same pair, matched by its key.
 """
 
 from __future__ import annotations

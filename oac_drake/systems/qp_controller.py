@@ -176,9 +176,8 @@ class QpObstacleController(ArmController):
         return self._relaxed
 
     # The update template -------------------------------------------------
-    def _initialize(
-        self, context, discrete_state
-    ):  # provided by ArmController once the contract lands
+    # provided by ArmController once the contract lands
+    def _initialize(self, context, discrete_state):
         x = np.zeros(self._state_size)
         self._start(x, self._state_port.Eval(context))
         # The QP's first torque at initialization: the plant's first step is actuated.
@@ -186,12 +185,14 @@ class QpObstacleController(ArmController):
         discrete_state.set_value(self._state_index, x)
         self._step_times_ns.clear()
 
-    def _update(self, context, discrete_state):  # provided by ArmController once the contract lands
+    # provided by ArmController once the contract lands
+    def _update(self, context, discrete_state):
         start = time.perf_counter_ns()
         self._dispatch(context, self._mutable_packed_state(discrete_state))
         self._step_times_ns.append(time.perf_counter_ns() - start)
 
-    def _dispatch(self, context, x):  # provided by ArmController once the contract lands
+    # provided by ArmController once the contract lands
+    def _dispatch(self, context, x):
         t, state = context.get_time(), self._state_port.Eval(context)
         reference, active = self._reference_port.Eval(context), self._active_constraints(context)
         status = x[self._slices["status"]]
