@@ -60,6 +60,9 @@ class ArmController(LeafSystem):
     written in place.
     """
 
+    #: Whether the initialization event also takes a first step.
+    step_at_initialization: bool = False
+
     def __init__(self):
         super().__init__()
         self._step_times_ns: list[int] = []
@@ -162,9 +165,15 @@ class ArmController(LeafSystem):
     # The template ------------------------------------------------------------
     @final
     def _initialize(self, context, discrete_state) -> None:
-        """Zeroed state, seeded by ``_start``; clears the step times."""
+        """Zeroed state, seeded by ``_start``; clears the step times.
+
+        A controller with ``step_at_initialization`` also takes its first
+        step here (untimed), so that the plant's first step is actuated.
+        """
         x = np.zeros(self._state_size)
         self._start(x, cast(np.ndarray, self._state_port.Eval(context)))
+        if self.step_at_initialization:
+            self._checked_step(context, x)
         discrete_state.set_value(self._state_index, x)
         self._step_times_ns.clear()
 
@@ -172,7 +181,13 @@ class ArmController(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         """One control period: the FAULT checks around ``_step``, or ``_hold``."""
         start = time.perf_counter_ns()
-        x = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+        self._checked_step(
+            context, discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+        )
+        self._step_times_ns.append(time.perf_counter_ns() - start)
+
+    def _checked_step(self, context, x: np.ndarray) -> None:
+        """``_step``, or ``_hold`` once FAULT is latched, on the inputs of ``context``."""
         state = cast(np.ndarray, self._state_port.Eval(context))
         reference = cast(np.ndarray, self._reference_port.Eval(context))
         active = self._active_constraints(context)
@@ -191,7 +206,6 @@ class ArmController(LeafSystem):
                 self._latch_fault(x, "non-finite output (a non-finite setting or state)")
                 status[1] = active.count
                 self._hold(x, t, state, active)
-        self._step_times_ns.append(time.perf_counter_ns() - start)
 
     def _latch_fault(self, x: np.ndarray, what: str) -> None:
         """Sets FAULT in the status slice and logs it."""
