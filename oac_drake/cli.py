@@ -20,6 +20,8 @@ SUMMARY_KEYS = (
     ("ee_rms_error_m", "ee rms [mm]", "{:.2f}", 1e3),
     ("ee_final_error_m", "ee final [mm]", "{:.2f}", 1e3),
     ("max_active_constraints", "max c", "{}"),
+    ("torque_rate_p99_Nm_per_s", "τ rate p99 [N m/s]", "{:.0f}"),
+    ("active_set_changes", "set changes", "{}"),
     ("controller_step_us_median", "step [us]", "{:.0f}"),
     ("steps_over_period", "late steps", "{}"),
     ("real_time_factor", "RTF", "{:.2f}"),

@@ -22,6 +22,10 @@ METRIC_KEYS = (
     "max_active_constraints",
     "kinetic_energy_integral_J_s",
     "torque_effort_N2m2s",
+    "torque_rate_p99_Nm_per_s",
+    "torque_rate_max_Nm_per_s",
+    "active_set_changes",
+    "ee_rms_jerk_m_per_s3",
     "controller_step_us_median",
     "controller_step_us_p99",
     "controller_step_us_max",
@@ -52,6 +56,7 @@ class TimeSeries:
     soi_clearance: np.ndarray  # (T,) min over pairs of d_c - r_o
     physical_clearance: np.ndarray  # (T,) min over obstacles of signed distance
     ee_error: np.ndarray  # (T,) |X_d - X|
+    ee_position: np.ndarray  # (T, 3) X
     torques: np.ndarray  # (T, n)
     kinetic_energy: np.ndarray  # (T,)
     active_count: np.ndarray  # (T,)
@@ -73,11 +78,13 @@ def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> 
     reference = logs["reference"][1].T
     soi = np.full(times.size, np.inf)
     ee_error = np.empty(times.size)
+    ee_position = np.empty((times.size, 3))
     energy = np.empty(times.size)
     active = np.zeros(times.size, dtype=int)
     for i, (t, x) in enumerate(zip(times, states)):
         plant.SetPositionsAndVelocities(context, arm.model_instance, x)
         points, _ = arm.chain_points(context)
+        ee_position[i] = points[-1]
         ee_error[i] = np.linalg.norm(reference[i, :3] - points[-1])
         energy[i] = plant.CalcKineticEnergy(context)
         obstacles = obstacles_at(t)
@@ -88,7 +95,40 @@ def time_series(arm: ArmKinematics, logs: dict, obstacles_at, max_rows: int) -> 
             active[i] = select_active(g, critical.alpha, critical.lengths, max_rows).count
     clearance = logs["clearance"][1]
     physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
-    return TimeSeries(times, soi, physical, ee_error, logs["actuation"][1].T, energy, active)
+    torques = logs["actuation"][1].T
+    return TimeSeries(times, soi, physical, ee_error, ee_position, torques, energy, active)
+
+
+def torque_rates(times: np.ndarray, torques: np.ndarray) -> np.ndarray:
+    """|dtau/dt| of every joint between consecutive samples [N m/s], shape (T-1, n).
+
+    A step in a joint torque within one sample shows as a rate of the step
+    over the sample period: what a drive's torque-rate monitor sees.
+    """
+    if times.size < 2:
+        return np.zeros((0, torques.shape[1] if torques.ndim == 2 else 0))
+    dt = np.diff(times)[:, None]
+    return np.abs(np.diff(torques, axis=0)) / dt
+
+
+def active_set_changes(active_count: np.ndarray) -> int:
+    """Samples at which the number of active constraints differs from the last."""
+    return int(np.count_nonzero(np.diff(active_count) != 0))
+
+
+def rms_jerk(times: np.ndarray, positions: np.ndarray) -> float | None:
+    """RMS of the third time derivative of ``positions`` (T, 3) [m/s^3].
+
+    Third differences over uniformly spaced samples; None when the run has
+    fewer than four samples or its samples are not uniformly spaced.
+    """
+    if times.size < 4:
+        return None
+    dt = np.diff(times)
+    if not np.allclose(dt, dt[0], rtol=1e-6, atol=0.0) or dt[0] <= 0:
+        return None
+    jerk = np.diff(positions, n=3, axis=0) / dt[0] ** 3
+    return float(np.sqrt(np.mean(np.sum(jerk**2, axis=1))))
 
 
 def summarize(
@@ -109,6 +149,9 @@ def summarize(
     finite_soi = series.soi_clearance[np.isfinite(series.soi_clearance)]
     penetration = float(max(0.0, -finite_soi.min())) if finite_soi.size else 0.0
     physical = series.physical_clearance
+    # The largest joint rate of each sample interval: a step in any one joint
+    # is what trips a drive, so the percentile is over time, not joints.
+    rates = torque_rates(series.times, series.torques).max(axis=1, initial=0.0)
     return {
         "status": status,
         "max_soi_penetration_m": penetration,
@@ -120,6 +163,10 @@ def summarize(
         "max_active_constraints": int(series.active_count.max()),
         "kinetic_energy_integral_J_s": float(np.sum(series.kinetic_energy * dt)),
         "torque_effort_N2m2s": float(np.sum(np.sum(series.torques**2, axis=1) * dt)),
+        "torque_rate_p99_Nm_per_s": float(np.percentile(rates, 99)) if rates.size else None,
+        "torque_rate_max_Nm_per_s": float(rates.max()) if rates.size else None,
+        "active_set_changes": active_set_changes(series.active_count),
+        "ee_rms_jerk_m_per_s3": rms_jerk(series.times, series.ee_position),
         "controller_step_us_median": float(np.median(step_us)) if step_us.size else None,
         "controller_step_us_p99": float(np.percentile(step_us, 99)) if step_us.size else None,
         "controller_step_us_max": float(step_us.max()) if step_us.size else None,

@@ -39,11 +39,12 @@ def test_compare_writes_every_file_and_records_failures(tmp_path):
     assert set(METRIC_KEYS) <= set(table[0])
     assert json.loads((out / "results.json").read_text())[0]["scenario"] == "elbow_sphere"
     for scenario in ("elbow_sphere", "moving_sphere"):
-        for plot in ("clearance", "ee_error", "torques", "kinetic_energy"):
+        for plot in ("clearance", "ee_error", "torques", "torque_rate", "kinetic_energy"):
             png = out / f"{scenario}_{plot}.png"
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = (out / "report.md").read_text()
     assert "## elbow_sphere" in report and "error:" in report and "drake" in report
+    assert "torque rate p99" in report and "active-set changes" in report
 
 
 def test_table_marks_the_best_of_each_column():

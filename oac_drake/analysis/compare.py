@@ -15,7 +15,7 @@ import numpy as np
 
 from oac_drake.analysis.names import file_name
 from oac_drake.errors import InvalidInputError
-from oac_drake.metrics import METRIC_KEYS
+from oac_drake.metrics import METRIC_KEYS, torque_rates
 
 #: Signals kept from each run for the plots, sampled every PLOT_PERIOD seconds.
 PLOT_PERIOD = 0.01
@@ -78,9 +78,24 @@ def run_one(spec: RunSpec) -> dict:
         "physical_clearance": s.physical_clearance[::stride],
         "ee_error": s.ee_error[::stride],
         "torques": s.torques[::stride],
+        "torque_rate": _block_max(
+            torque_rates(s.times, s.torques).max(axis=1, initial=0.0), stride
+        ),
         "kinetic_energy": s.kinetic_energy[::stride],
     }
     return {"metrics": metrics, "series": series, "replay": replay}
+
+
+def _block_max(values: np.ndarray, stride: int) -> np.ndarray:
+    """The largest value of each block of ``stride`` samples.
+
+    The plots keep every ``stride``-th sample; a torque step lasts one sample,
+    so its rate is kept as the block's maximum rather than dropped.
+    """
+    blocks = -(-values.size // stride)
+    padded = np.zeros(blocks * stride)
+    padded[: values.size] = values
+    return padded.reshape(blocks, stride).max(axis=1)
 
 
 BACKENDS = ("local", "ray")

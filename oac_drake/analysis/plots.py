@@ -59,6 +59,19 @@ def plot_scenario(scenario: str, runs: dict[str, dict], out: Path) -> dict[str, 
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for name, s in runs.items():
+        rate = np.asarray(s["torque_rate"])
+        ax.plot(s["time"][: rate.size], rate, color=colors[name], label=name, linewidth=0.8)
+    ax.set(
+        xlabel="time [s]",
+        ylabel="torque rate [N m/s]",
+        title=f"{scenario}: largest joint torque rate (max over each plotted interval)",
+    )
+    ax.set_yscale("symlog", linthresh=10.0)
+    ax.legend(fontsize=8)
+    files["torque_rate"] = _save(fig, out, f"{scenario}_torque_rate.png")
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name, s in runs.items():
         ax.plot(s["time"], s["kinetic_energy"], color=colors[name], label=name)
     ax.set(xlabel="time [s]", ylabel="kinetic energy [J]", title=f"{scenario}: kinetic energy")
     ax.legend(fontsize=8)

@@ -241,6 +241,11 @@ def _is_crash(row: dict) -> bool:
     return any(isinstance(v, float) and math.isnan(v) for v in row.values())
 
 
+def _p99(rows: list[dict], key: str) -> float | None:
+    values = [r[key] for r in rows if isinstance(r.get(key), (int, float))]
+    return float(np.percentile(values, 99)) if values else None
+
+
 def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
     """One summary row per (controller, fault), plus an "all" fault row."""
     summary = []
@@ -272,6 +277,13 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                     ),
                     "ee_rms_p50_m": float(np.percentile(rms, 50)) if rms.size else None,
                     "ee_rms_p90_m": float(np.percentile(rms, 90)) if rms.size else None,
+                    # Smoothness: the p99 over runs of each run's torque-rate p99,
+                    # the largest rate of any run, the p99 of active-set changes.
+                    "torque_rate_p99_Nm_per_s": _p99(ran, "torque_rate_p99_Nm_per_s"),
+                    "torque_rate_max_Nm_per_s": max(
+                        (r.get("torque_rate_max_Nm_per_s") or 0.0 for r in ran), default=None
+                    ),
+                    "active_set_changes_p99": _p99(ran, "active_set_changes"),
                     "aborts": sum(r["status"] == "aborted" for r in ran),
                     "solver_failures": sum(r["status"] == "solver_failed" for r in ran),
                     "barriers_relaxed": sum(
@@ -302,6 +314,9 @@ def summary_markdown(summary: list[dict]) -> str:
         "worst SOI pen [mm]",
         "ee RMS p50 [mm]",
         "ee RMS p90 [mm]",
+        "τ rate p99 [N m/s]",
+        "τ rate max [N m/s]",
+        "set changes p99",
         "aborts",
         "solver fails",
         "barriers relaxed",
@@ -314,6 +329,9 @@ def summary_markdown(summary: list[dict]) -> str:
 
         def mm(v):
             return "-" if v is None else f"{1e3 * v:.2f}"
+
+        def num(v):
+            return "-" if v is None else f"{v:.0f}"
 
         lines.append(
             "| "
@@ -329,6 +347,9 @@ def summary_markdown(summary: list[dict]) -> str:
                     mm(s["worst_soi_penetration_m"]),
                     mm(s["ee_rms_p50_m"]),
                     mm(s["ee_rms_p90_m"]),
+                    num(s.get("torque_rate_p99_Nm_per_s")),
+                    num(s.get("torque_rate_max_Nm_per_s")),
+                    num(s.get("active_set_changes_p99")),
                     str(s["aborts"]),
                     str(s["solver_failures"]),
                     str(s.get("barriers_relaxed", 0)),
