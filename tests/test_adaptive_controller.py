@@ -369,3 +369,56 @@ def test_a_misspelt_controller_overload_policy_is_refused(arm):
 
     with pytest.raises(InvalidInputError, match="'sometimes'"):
         AdaptiveConfigurationController(arm, AdaptiveControllerConfig(overload_policy="sometimes"))
+
+
+def _approaching(n, g, speed=0.05):
+    """One pair at constraint value g, approaching the SOI at ``speed`` [m/s]."""
+    row = _constraint(n, 1, False)
+    return row._replace(g=np.array([g]), error=np.array([-g]), error_rate=np.array([speed]))
+
+
+def _torque_jump(arm, zone, before, after):
+    """|torque change| when the pair goes from ``before`` to ``after`` in one step."""
+    harness = _Harness(arm, saturate=False, activation_zone=zone)
+    state = np.concatenate([Q0, np.zeros(7)])
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X, np.zeros(6)])
+    harness.step(state, reference, before)
+    first, _ = harness.step(state, reference, before)
+    second, _ = harness.step(state, reference, after)
+    return np.abs(second - first).max()
+
+
+def test_a_pair_entering_the_activation_zone_changes_the_torque_continuously(arm):
+    none = ActiveConstraints.none(7)
+    # Entering the zone's outer edge: the row comes in with a weight near 0.
+    entering = _torque_jump(arm, 0.01, none, _approaching(7, 0.00999))
+    # The patent's switch at the boundary: the approach-rate term steps in.
+    switched = _torque_jump(arm, 0.0, none, _approaching(7, -1e-5))
+    assert entering < 1e-3
+    assert switched > 10.0  # kv0 (2000) x 0.05 m/s on a 0.4 m lever, minus the posture row
+    # Across the SOI boundary inside the zone the torque changes as it does
+    # between two steps inside: with the state, not with the crossing.
+    crossing = _torque_jump(arm, 0.01, _approaching(7, 1e-5), _approaching(7, -1e-5))
+    inside = _torque_jump(arm, 0.01, _approaching(7, -3e-5), _approaching(7, -5e-5))
+    assert crossing < 0.02 * switched
+    assert crossing == pytest.approx(inside, rel=0.5)
+
+
+@pytest.mark.parametrize(
+    "name, penetration_mm, rms_mm",
+    [("elbow_sphere", 0.32, 1.40), ("two_spheres", 0.82, 2.20), ("moving_sphere", 1.50, 1.30)],
+)
+def test_avoidance_is_smooth_on_the_built_in_scenarios(name, penetration_mm, rms_mm):
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    metrics = run_scenario(load_scenario(name), "adaptive").metrics
+    assert metrics["collisions"] == 0
+    assert metrics["max_soi_penetration_m"] <= penetration_mm * 1e-3
+    assert metrics["ee_rms_error_m"] <= rms_mm * 1e-3
+    # Each obstacle is met once: at most one entry and one exit per obstacle.
+    assert metrics["active_set_changes"] <= 2 * 2
+    # Within twice the free move's torque rate (268 N m/s at the 99th percentile).
+    assert metrics["torque_rate_p99_Nm_per_s"] <= 550.0
+    assert metrics["torque_rate_max_Nm_per_s"] <= 5000.0

@@ -80,6 +80,7 @@ def _add_adaptive(wiring: ControllerWiring, with_constraints: bool = True):
         max_rows=ctrl.redundancy,
         overload_policy=scenario.overload_policy,
         task_dimension=config.task_dimension,
+        influence_distance=config.activation_zone,
         connect_rows=with_constraints,
     )
     return ctrl, constraints

@@ -58,6 +58,13 @@ class AdaptiveControllerConfig:
             that posture task's target becomes the joint's current angle
             (its integrals are the stored ones). False: it resumes its old
             target, which pulls the link back toward the obstacle.
+        activation_zone: width [m] of the zone outside each SOI across which
+            a pair's constraint row is weighed in (0 at the zone's outer edge,
+            1 at the SOI boundary) while the posture row it displaces is
+            weighed out, with a damper on the approach rate throughout. 0:
+            the patent's switch at the boundary (eq. 12), which steps the
+            torque each time a link crosses it. A pair within the zone counts
+            as active for the overload policy.
     """
 
     task_dimension: int = 3
@@ -89,6 +96,7 @@ class AdaptiveControllerConfig:
     saturate: bool = True
     overload_policy: str | None = None
     resume_posture_in_place: bool = True
+    activation_zone: float = 0.01
 
 
 def default_posture_gains(arm: ArmKinematics, joints) -> AdaptiveGains:
@@ -200,6 +208,7 @@ class AdaptiveConfigurationController(ArmController):
         self._n, self._m, self._r = n, m, r
         self._posture = np.array(posture)
         self._dt = config.period
+        self._zone = float(config.activation_zone)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
         posture_rows = config.posture or default_posture_gains(arm, posture)
@@ -379,7 +388,7 @@ class AdaptiveConfigurationController(ArmController):
         p = slice(m, m + r)
         posture_ref = x[s["posture_ref"]]
         displaced = x[s["posture_displaced"]]
-        if self._config.resume_posture_in_place:
+        if self._config.resume_posture_in_place and self._zone == 0.0:
             # A posture task that gets its row back takes the joint angle the
             # constraint left it at: pulling back to the old angle would drive
             # the link straight back into the SOI it just left.
@@ -399,22 +408,29 @@ class AdaptiveConfigurationController(ArmController):
         integrals = x[s["integrals"]].reshape(rows, 6)
         if c or np.count_nonzero(x[s["slot_keys"]]):
             slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
+        weight = used
         if c:
             rows_J = active.jacobian[:c]
             if self._chain_columns is not None:
                 rows_J = rows_J[:, self._chain_columns]
             jacobian[slot_rows] = rows_J
-            error[slot_rows] = active.error[:c]
-            rate[slot_rows] = active.error_rate[:c]
-            used = used.copy()
-            used[slot_rows] = True
-            dt_used = (self._dt * used)[:, None]
+            if self._zone > 0.0:
+                weight, dt_used = self._blend(
+                    x, q, active, c, slot_rows, error, rate, used, posture_ref
+                )
+            else:
+                error[slot_rows] = active.error[:c]
+                rate[slot_rows] = active.error_rate[:c]
+                used = used.copy()
+                used[slot_rows] = True
+                dt_used = (self._dt * used)[:, None]
+                weight = used
 
         forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
-        forces *= used
+        forces *= weight
         # Torque J_y^T F and the bias torque J_y^T d (kept for a hold after an
         # abort) in one product.
-        both = (forces, gains[:, 0] * used) @ jacobian
+        both = (forces, gains[:, 0] * weight) @ jacobian
         integrals += dt_used * integrands
         x[s["torque"]] = np.minimum(np.maximum(both[0], -self._effort), self._effort)
         overloaded = active.overloaded or active.count > r
@@ -430,6 +446,36 @@ class AdaptiveConfigurationController(ArmController):
         else:  # Y is the first m + r rows as they are
             x[s["error"]] = error[: m + r]
             x[s["gains"]] = gains[: m + r, :3].ravel()
+
+    def _blend(self, x, q, active, c, slot_rows, error, rate, used, posture_ref):
+        """Constraint rows weighed in across the activation zone.
+
+        A pair within ``activation_zone`` of its SOI takes a slot with weight
+        w rising smoothly from 0 at the zone's edge to 1 at the SOI boundary
+        (and 1 inside); the posture row it displaces keeps 1 - w of its force,
+        and its target follows the joint by w, so that it resumes in place.
+        Inside the zone the row's error is max(0, -g) (eq. 12) and its rate
+        -dg/dt throughout: a damper on the approach, so that the force grows
+        continuously with the state instead of stepping at the boundary.
+        """
+        m, r, zone = self._m, self._r, self._zone
+        g = active.g[:c]
+        s = np.clip(1.0 - g / zone, 0.0, 1.0)
+        w = s * s * (3.0 - 2.0 * s)
+        error[slot_rows] = np.maximum(active.error[:c], 0.0)
+        rate[slot_rows] = active.error_rate[:c]
+        weight = used.astype(float)
+        weight[slot_rows] = w
+        # The closest pair (largest w) displaces the lowest-priority posture row.
+        displaced = m + r - 1 - np.arange(c)
+        weight[displaced] = 1.0 - w
+        if self._config.resume_posture_in_place:
+            follow = r - 1 - np.arange(c)
+            joints = self._posture[follow]
+            posture_ref[follow] += w * (q[joints] - posture_ref[follow])
+        integrate = weight.copy()
+        integrate[slot_rows] = 1.0
+        return weight, (self._dt * integrate)[:, None]
 
     def _orientation_rows(self, jacobian, error, rate, feedforward, axes, reference, state):
         """Rows 3-5 of the m = 6 task: orientation error as a world rotation vector.
