@@ -455,15 +455,19 @@ class AdaptiveConfigurationController(ArmController):
         (and 1 inside); the posture row it displaces keeps 1 - w of its force,
         and its target follows the joint by w, so that it resumes in place.
         Inside the zone the row's error is max(0, -g) (eq. 12) and its rate
-        -dg/dt throughout: a damper on the approach, so that the force grows
-        continuously with the state instead of stepping at the boundary.
+        the approach speed max(0, -dg/dt), -dg/dt inside the SOI: a damper on
+        the approach, so that the force grows continuously with the state
+        instead of stepping at the boundary.
         """
         m, r, zone = self._m, self._r, self._zone
         g = active.g[:c]
         s = np.clip(1.0 - g / zone, 0.0, 1.0)
         w = s * s * (3.0 - 2.0 * s)
         error[slot_rows] = np.maximum(active.error[:c], 0.0)
-        rate[slot_rows] = active.error_rate[:c]
+        # Outside the SOI only an approach is damped: a link leaving is let go.
+        rate[slot_rows] = np.where(
+            g > 0.0, np.maximum(active.error_rate[:c], 0.0), active.error_rate[:c]
+        )
         weight = used.astype(float)
         weight[slot_rows] = w
         # The closest pair (largest w) displaces the lowest-priority posture row.
