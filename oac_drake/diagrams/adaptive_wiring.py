@@ -48,6 +48,7 @@ def add_adaptive_controller(
         max_rows=ctrl.redundancy,
         overload_policy=wiring.scenario.overload_policy,
         task_dimension=config.task_dimension,
+        influence_distance=config.activation_zone,
         connect_rows=config.obstacle_constraints,
     )
     return AddedController(

@@ -49,6 +49,13 @@ class AdaptiveControllerConfig:
         obstacle_constraints: False leaves the controller's
             ``active_constraints`` input unconnected in a scenario diagram
             (the "none" baseline: the same controller, blind to obstacles).
+        activation_zone: width [m] of the zone outside each SOI across which
+            a pair's constraint row is weighed in (0 at the zone's outer edge,
+            1 at the SOI boundary) while the posture row it displaces is
+            weighed out, with a damper on the approach speed throughout. 0:
+            the patent's switch at the boundary (eq. 12), which steps the
+            torque each time a link crosses it. A pair within the zone counts
+            as active for the overload policy.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0.
@@ -84,6 +91,7 @@ class AdaptiveControllerConfig:
     overload_policy: str | None = None
     resume_posture_in_place: bool = True
     obstacle_constraints: bool = True
+    activation_zone: float = 0.01
 
     def __post_init__(self):
         if self.period is not None and not (
@@ -92,6 +100,11 @@ class AdaptiveControllerConfig:
             raise InvalidInputError(
                 f"period must be None (the scenario's) or a finite number > 0 [s]; "
                 f"got {self.period!r}"
+            )
+        zone = self.activation_zone
+        if not (isinstance(zone, (int, float)) and math.isfinite(zone) and zone >= 0.0):
+            raise InvalidInputError(
+                f"activation_zone must be a finite distance >= 0 [m]; got {zone!r}"
             )
 
 

@@ -120,6 +120,7 @@ class AdaptiveConfigurationController(ArmController):
         self._n, self._m, self._r = n, m, r
         self._posture = np.array(posture)
         self._dt = DEFAULT_PERIOD if config.period is None else float(config.period)
+        self._zone = float(config.activation_zone)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
         posture_rows = config.posture or default_posture_gains(arm, posture)
@@ -282,7 +283,7 @@ class AdaptiveConfigurationController(ArmController):
         p = slice(m, m + r)
         posture_ref = x[s["posture_ref"]]
         displaced = x[s["posture_displaced"]]
-        if self._config.resume_posture_in_place:
+        if self._config.resume_posture_in_place and self._zone == 0.0:
             # A posture task that gets its row back takes the joint angle the
             # constraint left it at: pulling back to the old angle would drive
             # the link straight back into the SOI it just left.
@@ -302,19 +303,25 @@ class AdaptiveConfigurationController(ArmController):
         integrals = x[s["integrals"]].reshape(rows, 6)
         if c or np.count_nonzero(x[s["slot_keys"]]):
             slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
+        weight = used
         if c:
             jacobian[slot_rows] = active.jacobian[:c]
-            error[slot_rows] = active.error[:c]
-            rate[slot_rows] = active.error_rate[:c]
-            used = used.copy()
-            used[slot_rows] = True
-            dt_used = (self._dt * used)[:, None]
+            if self._zone > 0.0:
+                weight, dt_used = self._blend(
+                    q, active, c, slot_rows, error, rate, used, posture_ref
+                )
+            else:
+                error[slot_rows] = active.error[:c]
+                rate[slot_rows] = active.error_rate[:c]
+                weight = used.copy()
+                weight[slot_rows] = True
+                dt_used = (self._dt * weight)[:, None]
 
         forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
-        forces *= used
+        forces *= weight
         # Torque J_y^T F and the bias torque J_y^T d (kept for a hold after an
         # abort) in one product.
-        both = (forces, gains[:, 0] * used) @ jacobian
+        both = (forces, gains[:, 0] * weight) @ jacobian
         integrals += dt_used * integrands
         x[s["torque"]] = np.minimum(np.maximum(both[0], -self._effort), self._effort)
         overloaded = active.overloaded or active.count > r
@@ -346,6 +353,43 @@ class AdaptiveConfigurationController(ArmController):
         error[3:6] = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)
         rate[3:6] = reference[9:12] - J_w @ v
         feedforward[3:6, 0] = 0.0
+
+    def _blend(self, q, active, c, slot_rows, error, rate, used, posture_ref):
+        """Constraint rows weighed in across the activation zone.
+
+        A pair within ``activation_zone`` of its SOI takes a slot with weight
+        w rising smoothly from 0 at the zone's edge to 1 at the SOI boundary
+        (and 1 inside); the posture row it displaces keeps 1 - w of its force,
+        and its target follows the joint by w, so that it resumes in place.
+        In the zone the row's error is max(0, -g) (eq. 12) and its rate the
+        approach speed max(0, -dg/dt) (-dg/dt inside the SOI): a damper on the
+        approach, so that the force grows with the state instead of stepping
+        when the link reaches the boundary.
+
+        Returns:
+            The rows' weights in the torque, and their integration steps.
+        """
+        m, r, zone = self._m, self._r, self._zone
+        g = active.g[:c]
+        s = np.clip(1.0 - g / zone, 0.0, 1.0)
+        w = s * s * (3.0 - 2.0 * s)
+        error[slot_rows] = np.maximum(active.error[:c], 0.0)
+        # Outside the SOI only an approach is damped: a link leaving is let go.
+        rate[slot_rows] = np.where(
+            g > 0.0, np.maximum(active.error_rate[:c], 0.0), active.error_rate[:c]
+        )
+        weight = used.astype(float)
+        weight[slot_rows] = w
+        # Rows come closest first (largest w): the closest pair displaces the
+        # lowest-priority posture row, the next one the row above, and so on.
+        displaced = m + r - 1 - np.arange(c)
+        weight[displaced] = 1.0 - w
+        if self._config.resume_posture_in_place:
+            follow = r - 1 - np.arange(c)
+            posture_ref[follow] += w * (q[self._posture[follow]] - posture_ref[follow])
+        integrate = weight.copy()
+        integrate[slot_rows] = 1.0
+        return weight, (self._dt * integrate)[:, None]
 
     def _assign_slots(self, slot_keys, integrals, active, c) -> np.ndarray:
         """Maps the c kept constraints to slots, keeping a pair's slot and integrals.
