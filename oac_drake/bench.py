@@ -406,7 +406,7 @@ def _targets(loops: dict, plant: dict, static: dict, growth: float) -> list[str]
     target("growth from 1,000 to 10,000 static", f"{growth:.1f}×", "≤ 10× (linear)", growth <= 10.0)
     return [
         "",
-        "Targets (issue 6), from the figures above:",
+        "Speed targets, from the figures above:",
         "",
         "| target | measured | limit | status |",
         "|---|---|---|---|",

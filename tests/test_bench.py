@@ -16,7 +16,7 @@ def test_quick_bench_structure(tmp_path, capsys):
     for k in ("1", "10", "100", "1,000", "10,000"):
         assert f"| constraint module, {k} static obstacles |" in report
         assert f"| constraint module, {k} moving obstacles |" in report
-    costs, _, rest = report.partition("Targets (issue 6)")
+    costs, _, rest = report.partition("Speed targets")
     rows = [line for line in costs.splitlines() if line.startswith("| ") and "µs" not in line]
     floor = [row for row in rows if "idle Python LeafSystem" in row]
     assert len(floor) == 1 and re.search(r"\| \d+\.\d+ \(\d+\.\d+ × plant alone\) \|$", floor[0])

@@ -1,4 +1,4 @@
-"""Closed-loop runs of the built-in scenarios: the figures issue 3 promises."""
+"""Closed-loop runs of the built-in scenarios: the figures the README states."""
 
 import numpy as np
 import pytest
