@@ -11,7 +11,15 @@ from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 
 
-def main(argv=None) -> list[dict]:
+def main(argv: list[str] | None = None) -> list[dict]:
+    """Runs elbow_sphere under "none" and "adaptive", prints the table and the comparison.
+
+    Args:
+        argv: the command-line arguments; None reads ``sys.argv``.
+
+    Returns:
+        The metrics of the two runs, "none" first.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--short", action="store_true", help="simulate 2.5 s only")
     args = parser.parse_args(argv)

@@ -139,8 +139,9 @@ def run_scenario(
 
 
 def _check_mass_matrix(built: ScenarioDiagram, root_context) -> None:
-    """Refuses a model whose mass matrix at the initial pose is not positive-definite
-    (massless links): Drake would fail later, or the arm would not move at all.
+    """Refuses a model whose mass matrix at the initial pose is not positive-definite.
+
+    Massless links make it so: Drake would fail later, or the arm would not move at all.
 
     Raises:
         InvalidModelError: naming the model.

@@ -240,9 +240,11 @@ def test_returning_posture_row_resumes_where_the_constraint_left_it(arm, in_plac
 
 
 def test_constraint_pairs_keep_their_slot_and_integrals(arm):
-    """A pair keeps its row (and learned integrals) while it stays active; a
-    pair that leaves frees its row, zeroed, and a pair that comes back starts
-    fresh; the same active set twice gives the same rows."""
+    """A pair keeps its row (and learned integrals) while it stays active.
+
+    A pair that leaves frees its row, zeroed, and a pair that comes back starts
+    fresh; the same active set twice gives the same rows.
+    """
     harness = _Harness(arm, saturate=False)
     controller = harness.controller
     m, r = 3, 4
@@ -313,8 +315,10 @@ def _alone(arm, config=None, active=None, state=None):
 
 
 def test_a_joint_unmeasured_at_the_start_gets_a_finite_hold(arm):
-    """NaN at initialization latches FAULT; once the joint is measured again the
-    hold torque is finite (the joint is held where it is first seen)."""
+    """NaN at initialization latches FAULT; the hold torque is finite once the joint is measured.
+
+    The joint is held where it is first seen.
+    """
     state = np.concatenate([[0.0, np.nan, 0.0, -1.4, 0.0, 0.9, 0.0], np.zeros(7)])
     controller, simulator, context = _alone(arm, state=state)
     simulator.Initialize()
@@ -349,9 +353,12 @@ def _active_beside(arm, links, max_rows, policy="abort"):
     "policy, expected", [(None, ControllerStatus.ABORTED), ("closest", ControllerStatus.OVERLOADED)]
 )
 def test_more_pairs_than_rows_are_never_dropped_silently(arm, policy, expected):
-    """A constraint system with more rows than the controller's r passes 5 pairs
+    """More pairs than the controller's r: it aborts, or keeps the closest r if told so.
+
+    A constraint system with more rows than the controller's r passes 5 pairs
     unflagged: the controller aborts (the patent's rule) or, if told "closest",
-    keeps the closest r and reports OVERLOADED."""
+    keeps the closest r and reports OVERLOADED.
+    """
     from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
 
     active = _active_beside(arm, range(1, 6), max_rows=7)

@@ -96,8 +96,10 @@ def test_bad_run_options_are_refused(tmp_path, options, match):
 
 
 def test_a_drake_assertion_becomes_an_error_row(monkeypatch):
-    """pydrake raises SystemExit for a failed Drake assertion: one run's row,
-    not the end of the comparison."""
+    """A failed Drake assertion is one run's row, not the end of the comparison.
+
+    pydrake raises SystemExit for a failed Drake assertion.
+    """
     import oac_drake.simulation
 
     def assertion_failure(*args, **kwargs):

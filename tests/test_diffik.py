@@ -232,8 +232,10 @@ def test_sampler_faults_on_non_finite_inputs():
 
 
 def test_sampler_faults_on_a_non_finite_reference():
-    """A NaN end-effector reference is a FAULT on the status port, as for the
-    other controllers, not a silent zero velocity."""
+    """A NaN end-effector reference is a FAULT on the status port.
+
+    As for the other controllers; not a silent zero velocity.
+    """
     sampler = DiffIkSampler(7, 0.001)
     context = sampler.CreateDefaultContext()
     sampler.get_diffik_velocity_input_port().FixValue(context, np.full(7, 0.1))

@@ -121,8 +121,10 @@ def test_invalid_specs_raise(spec, field):
 
 @pytest.mark.parametrize("velocity", [(0.0, 0.0, 0.0), (0.3, -0.2, 0.1)])
 def test_drawn_poses_follow_the_obstacles(velocity):
-    """SceneGraph sees every obstacle where the source puts it, static or moving,
-    and a new obstacle set on the port is drawn anew (the static-set memo)."""
+    """SceneGraph sees every obstacle where the source puts it, static or moving.
+
+    A new obstacle set on the port is drawn anew (the static-set memo).
+    """
     from pydrake.geometry import SceneGraph
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -178,8 +180,10 @@ def test_drawn_poses_follow_the_obstacles(velocity):
     ],
 )
 def test_unchanging_obstacles_are_computed_once_per_run(spec, per_step):
-    """Obstacles that neither move nor come and go cost no callback per step;
-    any other set is computed anew at every step that asks for it."""
+    """Obstacles that neither move nor come and go cost no callback per step.
+
+    Any other set is computed anew at every step that asks for it.
+    """
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ZeroOrderHold

@@ -1,5 +1,7 @@
-"""Every LeafSystem of the package documents its ports in a ``.. pydrake_system::``
-block, and the block lists the ports the system declares, in order."""
+"""Every LeafSystem of the package documents its ports in a ``.. pydrake_system::`` block.
+
+The block lists the ports the system declares, in order.
+"""
 
 from __future__ import annotations
 

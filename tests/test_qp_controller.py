@@ -76,7 +76,7 @@ def obstacle_at_link(arm, q, link, direction, g0, r_o, approach):
 
 # (a) ------------------------------------------------------------------------
 def test_barrier_row_matches_finite_differences_of_g(arm):
-    """gdot and the gdd predicted by a barrier row match central differences of g.
+    """The gdot and gdd predicted by a barrier row match central differences of g.
 
     The arm follows q(t) = q + v t + qdd t^2 / 2 and the obstacle moves at a
     constant velocity; g is computed through the plant along that motion.
@@ -395,8 +395,11 @@ def test_crowded_deepest_pairs_give_way_least():
 
 
 def test_two_contexts_keep_their_own_posture_reference(arm):
-    """The posture reference is per context: initializing a second context of the
-    same controller at another configuration does not move the first one's."""
+    """The posture reference is per context.
+
+    Initializing a second context of the same controller at another
+    configuration does not move the first one's.
+    """
     q_a, q_b = Q_HOME, Q_HOME + np.array([0.3, -0.2, 0.4, 0.3, -0.3, 0.2, 0.5])
     v = np.zeros(7)
     reference = hold_reference(arm, q_a)

@@ -154,7 +154,7 @@ def test_torque_rows_bound_the_torque_within_the_limits(rng):
 
 
 def test_finite_difference_drift_matches_the_derivative(rng):
-    """drift = dJ/dt v - db/dt; first-order accurate in dt, exact for linear J and b."""
+    """The drift dJ/dt v - db/dt is first-order accurate in dt, exact for linear J and b."""
     k, n = 3, 7
     J0, J1 = rng.normal(size=(2, k, n))
     b0, b1, b2 = rng.normal(size=(3, k))

@@ -46,7 +46,9 @@ def _segment_distance(p, a, b):
 
 @pytest.mark.parametrize("trial", range(0, 40, 4))
 def test_fault_free_trials_leave_room_to_avoid(trial):
-    """Every obstacle of a fault-free trial keeps, over the whole run, its SOI
+    """A fault-free trial's SOIs keep clear of the base, the task and each other.
+
+    Every obstacle of a fault-free trial keeps, over the whole run, its SOI
     5 cm clear of the base column, 3 cm clear of the end-effector reference,
     and 8 cm clear of every other SOI (unless both are static and overlap
     deeply): a link is never caught between two SOIs, nor an SOI on the task.

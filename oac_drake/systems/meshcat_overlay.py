@@ -39,8 +39,10 @@ REFERENCE_RGBA = Rgba(0.1, 0.65, 0.2, 1.0)
 
 
 def _draw_on_top(meshcat: Meshcat, path: str) -> None:
-    """Renders the object at ``path`` over everything (critical points lie
-    on the link axes, inside the drawn links)."""
+    """Renders the object at ``path`` over everything.
+
+    Critical points lie on the link axes, inside the drawn links.
+    """
     meshcat.SetProperty(f"{path}/<object>", "material.depthTest", False)
     meshcat.SetProperty(f"{path}/<object>", "renderOrder", 10.0)
 
@@ -78,7 +80,8 @@ class ConstraintOverlay(LeafSystem):
         marker_radius: float = 0.015,
         segment_radius: float = 0.004,
     ):
-        """
+        """Creates the marker pool and the reference path in Meshcat, and declares the ports.
+
         Args:
             meshcat: a ``pydrake.geometry.Meshcat``.
             reference_at: callable t -> reference vector (first 3 values X_d),

@@ -57,7 +57,8 @@ class ObstacleConstraintSystem(LeafSystem):
         influence_distance: float = 0.0,
         prune_margin: float | None = None,
     ):
-        """
+        """Checks the settings and declares the ports and the evaluation cache entry.
+
         Args:
             arm: the chain description from :func:`~oac_drake.model.add_arm`.
             max_rows: r, the rows available for constraints; n - task_dimension

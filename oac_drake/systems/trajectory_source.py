@@ -33,7 +33,8 @@ class MinimumJerkTrajectorySource(LeafSystem):
         orientations: ArrayLike | None = None,
         start_time: float = 0.0,
     ):
-        """
+        """Builds the minimum-jerk paths through the waypoints and declares the output.
+
         Args:
             positions: (w, 3) position waypoints.
             durations: (w-1,) segment durations [s].
