@@ -44,7 +44,7 @@ class LeastViolationQp:
         self._R[:K, n:] = np.eye(K)
         self._P = sp.diags(np.concatenate([np.full(n, 2.0e-8), np.full(K, 2.0)]), format="csc")
         self._Px = self._P.data.copy()
-        self._osqp = None
+        self._osqp: OsqpProblem | None = None
 
     def reset(self) -> None:
         """Forgets the OSQP problem and its warm start (a new run)."""

@@ -100,9 +100,11 @@ class BarrierQpSolver:
 
     def reset(self) -> None:
         """Forgets the OSQP problems, their warm start and the warnings (a new run)."""
-        self._osqp = None
+        self._osqp: OsqpProblem | None = None
         self._relaxation.reset()
-        self._x_good = self._y_good = None
+        # The last solution and its duals: the warm start after a failed solve.
+        self._x_good: np.ndarray | None = None
+        self._y_good: np.ndarray | None = None
         self._failing = 0
         self._warnings.reset()
 
@@ -182,17 +184,18 @@ class BarrierQpSolver:
         counts it.
         """
         try:
-            if self._osqp is None:
-                self._setup()
+            problem = self._osqp
+            if problem is None:
+                problem = self._setup()
             else:
-                self._osqp.update(
+                problem.update(
                     q=self._q_cost,
                     lower=self._l,
                     upper=self._u,
                     Ax=self._A[self._A_rows, self._A_cols],
                 )
             start = time.perf_counter_ns()
-            osqp_status, iterations, sol, dual = self._osqp.solve()
+            osqp_status, iterations, sol, dual = problem.solve()
             if report:  # the fallback's re-solves are not the step's solve time
                 self._solve_ns.append(time.perf_counter_ns() - start)
             ok = osqp_status == _SOLVED and math.isfinite(sol.sum())
@@ -213,7 +216,7 @@ class BarrierQpSolver:
             self._osqp.warm_start(x=self._x_good, y=self._y_good)
         return ControllerStatus.SOLVER_FAILED, osqp_status, iterations, sol
 
-    def _setup(self):
+    def _setup(self) -> OsqpProblem:
         A = self._A.copy()
         # Placeholder values in unused barrier rows so that OSQP's scaling
         # treats them like the normalized rows they will hold.
@@ -234,6 +237,7 @@ class BarrierQpSolver:
         # Setup used the placeholders; the real (zero) values go in now.
         problem.update(Ax=self._A[self._A_rows, self._A_cols])
         self._osqp = problem
+        return problem
 
     def _fallback(self, now):
         """Steps (1) and (2) of the fallback at time ``now``: (status, qdd, slack) or None.
