@@ -19,7 +19,13 @@ from pydrake.common import Parallelism
 from pydrake.geometry import Capsule, SceneGraphInspector, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex, PrismaticJoint, RigidBody, SpatialInertia
+from pydrake.multibody.tree import (
+    Joint,
+    ModelInstanceIndex,
+    PrismaticJoint,
+    RigidBody,
+    SpatialInertia,
+)
 from pydrake.planning import DofMask, RobotDiagramBuilder, SceneGraphCollisionChecker
 
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
@@ -147,14 +153,15 @@ class CollisionModel:
 
 def _add_obstacle_bodies(
     plant: MultibodyPlant, scenario: Scenario
-) -> tuple[list[RigidBody], list[list[PrismaticJoint]]]:
+) -> tuple[list[RigidBody], list[list[Joint]]]:
     # Prismatic x, y, z joints rather than a floating body: DiffIK requires v = q̇.
     inertia = SpatialInertia.SolidSphereWithMass(0.1, 0.01)
-    bodies, joints = [], []
+    bodies: list[RigidBody] = []
+    joints: list[list[Joint]] = []
     for j, obstacle in enumerate(scenario.obstacles):
         model = plant.AddModelInstance(f"obstacle_{j}")
         parent = plant.world_frame()
-        axes_joints = []
+        axes_joints: list[Joint] = []
         for k, axis in enumerate("xyz"):
             name = f"obstacle_{j}" if axis == "z" else f"obstacle_{j}_carriage_{axis}"
             body = plant.AddRigidBody(name, model, inertia)
@@ -192,7 +199,8 @@ def _filter_arm_pairs(
 def _command_order(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
     active = DofMask.MakeFromModel(plant, instance)
     full_velocity = plant.GetVelocitiesFromArray(
-        instance, np.arange(plant.num_velocities(), dtype=float)
+        instance,
+        np.arange(plant.num_velocities(), dtype=float),  # type: ignore[arg-type]  # pydrake stub
     ).astype(int)
     selected = [int(i) for i in active.GetSelectedToFullIndex()]
     return np.array([selected.index(int(f)) for f in full_velocity], dtype=int)
@@ -221,7 +229,8 @@ def make_collision_model(
     with drake_messages_dropped("Allocating contexts"):
         # Only the arm is a robot instance: every obstacle body is environment,
         # so its joints are no active dofs of DiffIK's command.
-        checker = SceneGraphCollisionChecker(
+        # The stub lacks the keyword overload (model=..., **params) that pydrake has.
+        checker = SceneGraphCollisionChecker(  # type: ignore[call-arg]  # pydrake stub
             model=diagram,
             robot_model_instances=[instance],
             edge_step_size=0.05,
@@ -234,7 +243,10 @@ def make_collision_model(
         for i, link in enumerate(arm.bodies):
             checker.SetPaddingBetween(link, obstacle_body, float(distances.padding[j, i]))
     marker = np.arange(plant.num_positions(), dtype=float)
-    arm_indices = plant.GetPositionsFromArray(instance, marker).astype(int)
+    arm_indices = np.asarray(
+        plant.GetPositionsFromArray(instance, marker),  # type: ignore[arg-type]  # pydrake stub
+        dtype=np.int_,
+    )
     obstacle_indices = np.array(
         [[joint.position_start() for joint in axes] for axes in joints], dtype=int
     ).reshape(-1, 3)

@@ -72,7 +72,7 @@ def make_diffik_system(
             )
         )
     )
-    limit = SpatialVelocity(np.full(3, 10.0), np.full(3, config.max_ee_speed))
+    limit = SpatialVelocity(np.full(3, 10.0), np.full(3, config.max_ee_speed))  # type: ignore[arg-type]  # pydrake stub
     return Dik(
         recipe=recipe,
         task_frame=plant.world_frame().scoped_name().to_string(),

@@ -63,7 +63,7 @@ def add_diffik_controller(wiring: ControllerWiring, config: DiffIkConfig) -> Add
             lookahead=horizon if config.predict_obstacles else 0.0,
         ),
     )
-    posture = wiring.add("diffik_nominal_posture", ConstantVectorSource(nominal))
+    posture = wiring.add("diffik_nominal_posture", ConstantVectorSource(nominal))  # type: ignore[arg-type]  # pydrake stub
     sampler = wiring.add("diffik_sampler", DiffIkSampler(n, period, model.command_order))
     timer = wiring.add("diffik_actuation_timer", TimedPassThrough(wiring.actuation.size()))
     kp, kd = config.tracking_gains(n)

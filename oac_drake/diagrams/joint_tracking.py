@@ -48,7 +48,7 @@ def add_joint_tracking(
     b.Connect(wiring.state, integrator.get_state_input_port())
     tracker = wiring.add(
         f"{prefix}_inverse_dynamics",
-        InverseDynamicsController(model.plant, kp, np.zeros(n), kd, False),
+        InverseDynamicsController(model.plant, kp, np.zeros(n), kd, False),  # type: ignore[arg-type]  # pydrake stub
     )
     measured = wiring.add(f"{prefix}_finite_state", FiniteStateFilter(n))
     b.Connect(wiring.state, measured.get_measured_state_input_port())
@@ -59,7 +59,7 @@ def add_joint_tracking(
     B = model.plant.MakeActuationMatrix()
     to_actuation = wiring.add(f"{prefix}_to_actuation", MatrixGain(B.T))
     effort = arm.effort_limits()[np.argsort(arm.actuation_indices())]
-    saturation = wiring.add(f"{prefix}_saturation", Saturation(-effort, effort))
+    saturation = wiring.add(f"{prefix}_saturation", Saturation(-effort, effort))  # type: ignore[arg-type]  # pydrake stub
     b.Connect(tracker.get_output_port_generalized_force(), to_actuation.get_input_port())
     b.Connect(to_actuation.get_output_port(), saturation.get_input_port())
     b.Connect(saturation.get_output_port(), wiring.actuation)

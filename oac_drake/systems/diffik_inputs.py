@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
 from pydrake.multibody.math import SpatialVelocity
@@ -99,7 +101,7 @@ class DiffIkInputs(LeafSystem):
             },
         )
         bus = BusValue()
-        bus.Set(self._key, AbstractValue.Make(SpatialVelocity(np.zeros(3), np.zeros(3))))
+        bus.Set(self._key, AbstractValue.Make(SpatialVelocity(np.zeros(3), np.zeros(3))))  # type: ignore[arg-type]  # pydrake stub
         self._velocity_port = self.DeclareAbstractOutputPort(
             "desired_cartesian_velocities",
             lambda: Value[BusValue](bus),
@@ -153,8 +155,8 @@ class DiffIkInputs(LeafSystem):
         return q
 
     def _calc_position(self, context, output):
-        arm_q = self._state_port.Eval(context)[: self._n]
-        obstacles = self._obstacles_port.Eval(context)
+        arm_q = cast(np.ndarray, self._state_port.Eval(context))[: self._n]
+        obstacles = cast(ObstacleSet, self._obstacles_port.Eval(context))
         output.SetFromVector(self.full_positions(arm_q, obstacles))
 
     def tip_position(self, arm_q) -> np.ndarray:
@@ -171,8 +173,8 @@ class DiffIkInputs(LeafSystem):
         arm_q = np.asarray(arm_q, dtype=float)
         finite = np.isfinite(arm_q)
         q[self._arm_idx[finite]] = arm_q[finite]
-        self._plant.SetPositions(self._scratch, q)
-        return self._tip.CalcPoseInWorld(self._scratch).translation()
+        self._plant.SetPositions(self._scratch, q)  # type: ignore[arg-type]  # pydrake stub
+        return self._tip.CalcPoseInWorld(self._scratch).translation()  # type: ignore[return-value]  # pydrake stub
 
     def desired_velocity(self, arm_q, reference) -> np.ndarray:
         """The translational velocity DiffIK is asked for.
@@ -192,7 +194,7 @@ class DiffIkInputs(LeafSystem):
         return np.clip(v, -self._max_speed, self._max_speed)
 
     def _calc_velocity(self, context, output):
-        arm_q = self._state_port.Eval(context)[: self._n]
+        arm_q = cast(np.ndarray, self._state_port.Eval(context))[: self._n]
         v = self.desired_velocity(arm_q, self._reference_port.Eval(context))
         bus = output.get_mutable_value()
-        bus.Set(self._key, AbstractValue.Make(SpatialVelocity(np.zeros(3), v)))
+        bus.Set(self._key, AbstractValue.Make(SpatialVelocity(np.zeros(3), v)))  # type: ignore[arg-type]  # pydrake stub

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import cast
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
@@ -48,7 +49,8 @@ class DiffIkSampler(LeafSystem):
         n = num_joints
         self._n = n
         self._order = np.arange(n) if order is None else np.asarray(order, dtype=int)
-        self._index = self.DeclareDiscreteState(n + 2)
+        # An int: the stubs' Context.get_discrete_state takes an int, not the index type.
+        self._index = int(self.DeclareDiscreteState(n + 2))
         self._velocity_port = self.DeclareVectorInputPort("diffik_velocity", n)
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._reference_port = self.DeclareVectorInputPort("ee_reference", 9)
@@ -56,13 +58,13 @@ class DiffIkSampler(LeafSystem):
         self._command_port = self.DeclareVectorOutputPort(
             "commanded_velocity",
             BasicVector(n),
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._index).value()[:n]),
+            lambda c, o: o.SetFromVector(c.get_discrete_state(self._index).value()[:n]),  # type: ignore[arg-type]  # pydrake stub
             prerequisites_of_calc={self.xd_ticket()},
         )
         self._status_port = self.DeclareVectorOutputPort(
             "status",
             BasicVector(2),
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._index).value()[n:]),
+            lambda c, o: o.SetFromVector(c.get_discrete_state(self._index).value()[n:]),  # type: ignore[arg-type]  # pydrake stub
             prerequisites_of_calc={self.xd_ticket()},
         )
         self._times: list[float] = []
@@ -104,7 +106,7 @@ class DiffIkSampler(LeafSystem):
         elapsed = 0
         reference_port = self._reference_port
         reference_ok = not reference_port.HasValue(context) or bool(
-            np.isfinite(reference_port.Eval(context)).all()
+            np.isfinite(cast(np.ndarray, reference_port.Eval(context))).all()
         )
         if not (np.all(np.isfinite(state)) and reference_ok):
             v = np.zeros(n)
