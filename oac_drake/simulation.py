@@ -164,7 +164,7 @@ def _check_mass_matrix(built: ScenarioDiagram, root_context) -> None:
 
 def _controller_report(controller: AddedController, codes: np.ndarray) -> dict:
     """What a controller says about itself: step counts per status, solver times."""
-    report = {
+    report: dict[str, int | float | None] = {
         "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
         "steps_solver_failed": int(np.count_nonzero(codes == ControllerStatus.SOLVER_FAILED)),
         "steps_barriers_relaxed": int(np.count_nonzero(codes == ControllerStatus.BARRIERS_RELAXED)),

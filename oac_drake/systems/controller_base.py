@@ -115,7 +115,7 @@ class ArmController(LeafSystem):
         model = np.zeros(offset)
         for name, value in (defaults or {}).items():
             model[self._slices[name]] = value
-        self._state_index = self.DeclareDiscreteState(model)
+        self._state_index = self.DeclareDiscreteState(model)  # type: ignore[arg-type]  # pydrake stub
         self._state_ticket = {self.discrete_state_ticket(self._state_index)}
         if period is not None:
             self._declare_events(period)

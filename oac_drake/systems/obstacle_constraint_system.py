@@ -2,22 +2,22 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort, ValueProducer
 
 from oac_drake.core.active_set import check_policy
-from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
+from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 
 
 class _Evaluated(NamedTuple):
-    chain: tuple
-    evaluation: object
+    chain: tuple[np.ndarray, np.ndarray]
+    evaluation: ConstraintEvaluation
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -148,26 +148,26 @@ class ObstacleConstraintSystem(LeafSystem):
         """What happens when more than r pairs are active."""
         return self._policy
 
-    def get_state_input_port(self):
+    def get_state_input_port(self) -> InputPort:
         return self._state_port
 
-    def get_obstacles_input_port(self):
+    def get_obstacles_input_port(self) -> InputPort:
         return self._obstacles_port
 
-    def get_constraint_values_output_port(self):
+    def get_constraint_values_output_port(self) -> OutputPort:
         return self._values_port
 
-    def get_active_constraints_output_port(self):
+    def get_active_constraints_output_port(self) -> OutputPort:
         return self._active_port
 
-    def get_min_clearance_output_port(self):
+    def get_min_clearance_output_port(self) -> OutputPort:
         return self._clearance_port
 
-    def get_chain_kinematics_output_port(self):
+    def get_chain_kinematics_output_port(self) -> OutputPort:
         return self._chain_port
 
     def _calc_evaluation(self, context, value):
-        state = self._state_port.Eval(context)
+        state = cast(np.ndarray, self._state_port.Eval(context))
         obstacles = self._obstacles_port.Eval(context)
         if not isinstance(obstacles, ObstacleSet):
             raise InvalidInputError(
@@ -193,16 +193,16 @@ class ObstacleConstraintSystem(LeafSystem):
         )
 
     def _calc_values(self, context, output):
-        output.set_value(self._evaluation.Eval(context).evaluation.g)
+        output.set_value(cast(_Evaluated, self._evaluation.Eval(context)).evaluation.g)
 
     def _calc_active(self, context, output):
-        output.set_value(self._evaluation.Eval(context).evaluation.active)
+        output.set_value(cast(_Evaluated, self._evaluation.Eval(context)).evaluation.active)
 
     def _calc_chain(self, context, output):
-        output.set_value(self._evaluation.Eval(context).chain)
+        output.set_value(cast(_Evaluated, self._evaluation.Eval(context)).chain)
 
     def _calc_clearance(self, context, output):
-        evaluation = self._evaluation.Eval(context).evaluation
+        evaluation = cast(_Evaluated, self._evaluation.Eval(context)).evaluation
         g = evaluation.g if evaluation.kept is None else evaluation.g[:, evaluation.kept]
         if g.size:
             output.SetAtIndex(0, g.min())

@@ -205,12 +205,22 @@ class QpObstacleController(ArmController):
         M = plant.CalcMassMatrix(ctx)[self._mass_take]
         bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
         J_e = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kV, self._tip, self._origin[:, 0], self._world, self._world
+            ctx,
+            JacobianWrtVariable.kV,
+            self._tip,
+            self._origin[:, 0],  # type: ignore[arg-type]  # pydrake stub
+            self._world,
+            self._world,
         )[:, iv]
         Jdv_e = plant.CalcBiasTranslationalAcceleration(
-            ctx, JacobianWrtVariable.kV, self._tip, self._origin, self._world, self._world
+            ctx,
+            JacobianWrtVariable.kV,
+            self._tip,
+            self._origin,  # type: ignore[arg-type]  # pydrake stub
+            self._world,
+            self._world,
         )[:, 0]
-        X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]
+        X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]  # type: ignore[arg-type]  # pydrake stub
         A_tau, h = torque_model(M, bias, v, self._damping, self._dt_damping)
 
         qp.set_posture_cost(
@@ -298,7 +308,7 @@ class QpObstacleController(ArmController):
         if not positions_set:
             positions = np.zeros(self._n)
             positions[self._q_index] = q
-            plant.SetPositions(ctx, self._instance, positions)
+            plant.SetPositions(ctx, self._instance, positions)  # type: ignore[arg-type]  # pydrake stub
         gravity = plant.CalcGravityGeneralizedForces(ctx)[self._plant_v]
         torque = -gravity - self._stop_kd * v
         torque = np.where(np.isfinite(torque), torque, 0.0)
