@@ -25,7 +25,8 @@ class ActiveSet(NamedTuple):
 
     links: np.ndarray
     obstacles: np.ndarray
-    count: int
+    # Shadows tuple.count (mypy: incompatible override); the name is the API.
+    count: int  # type: ignore[assignment]
     overloaded: bool
     aborted: bool
 
