@@ -140,33 +140,17 @@ CONSTRUCTORS = {
     VelocityCommandIntegrator: lambda plant, arm: VelocityCommandIntegrator(arm.num_joints, 0.001),
 }
 
-#: Known drifts in files this test's author may not edit. Strict: a fixed
-#: docstring turns the xfail into a failure, and the entry is then removed.
-NO_BLOCK: set[str] = set()
-OUT_OF_DATE = NO_BLOCK
+LEAF_SYSTEMS = [pytest.param(cls, id=_key(cls)) for cls in _leaf_systems()]
 
 
-def _params(known: set[str]):
-    drift = pytest.mark.xfail(strict=True, reason="port block out of date")
-    return [
-        pytest.param(cls, id=_key(cls), marks=drift if _key(cls) in known else ())
-        for cls in _leaf_systems()
-    ]
-
-
-def test_known_drifts_name_existing_classes():
-    keys = {_key(cls) for cls in _leaf_systems()}
-    assert OUT_OF_DATE <= keys, sorted(OUT_OF_DATE - keys)
-
-
-@pytest.mark.parametrize("cls", _params(NO_BLOCK))
+@pytest.mark.parametrize("cls", LEAF_SYSTEMS)
 def test_leaf_system_has_port_block(cls):
     block = parse_port_block(cls.__doc__)
     assert block is not None, f"{_key(cls)}: its docstring has no '{DIRECTIVE}' block"
     assert block["name"] == cls.__name__, f"{_key(cls)}: the block is named {block['name']!r}"
 
 
-@pytest.mark.parametrize("cls", _params(OUT_OF_DATE))
+@pytest.mark.parametrize("cls", LEAF_SYSTEMS)
 def test_port_block_matches_declared_ports(cls, shipped_arm):
     key = _key(cls)
     make = CONSTRUCTORS.get(cls)
