@@ -20,12 +20,19 @@ from oac_drake.systems.controller_status import ControllerStatus
 
 @dataclass
 class RunResult:
-    """What a run produced: the metrics and the signals behind them."""
+    """What a run produced: the metrics and the signals behind them.
+
+    ``status_codes`` and ``constraint_counts`` are the controller's own status
+    port, per logged sample: its ControllerStatus code and the number of pairs
+    it was handed (for the adaptive controller, the pairs within its
+    activation zone).
+    """
 
     metrics: dict
     series: TimeSeries
     status_codes: np.ndarray
     built: ScenarioDiagram
+    constraint_counts: np.ndarray
 
 
 def check_duration(duration: float | None) -> float | None:
@@ -135,7 +142,8 @@ def run_scenario(
     metrics.update(_controller_report(built.controller, codes))
     metrics["scenario"] = scenario.name
     metrics["controller"] = built.controller_name
-    return RunResult(metrics, series, codes, built)
+    counts = logs["status"][1][1].astype(int)
+    return RunResult(metrics, series, codes, built, counts)
 
 
 def _check_mass_matrix(built: ScenarioDiagram, root_context) -> None:

@@ -33,12 +33,14 @@ def test_elbow_sphere_is_a_real_test_without_avoidance():
 
 
 def test_elbow_sphere_adaptive_avoids_and_tracks():
-    m = run("elbow_sphere", "adaptive").metrics
+    result = run("elbow_sphere", "adaptive")
+    m = result.metrics
     assert m["max_soi_penetration_m"] <= 0.002
     assert m["collisions"] == 0
     assert m["ee_rms_error_m"] <= 0.005
     assert m["ee_final_error_m"] <= 0.001
-    assert m["max_active_constraints"] >= 1
+    # The constraint row held the elbow (within the activation zone, outside the SOI).
+    assert result.constraint_counts.max() >= 1
 
 
 def test_elbow_sphere_with_unknown_payload():
@@ -59,7 +61,7 @@ def test_adaptive_holds_two_and_moving_obstacles(name):
 
 def test_two_spheres_holds_two_constraints_at_once():
     result = run("two_spheres", "adaptive")
-    assert result.metrics["max_active_constraints"] >= 2
+    assert result.constraint_counts.max() >= 2
 
 
 def test_moving_sphere_moves_fast_enough():
