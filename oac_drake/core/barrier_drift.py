@@ -11,7 +11,7 @@ import numpy as np
 
 
 def barrier_offsets(jacobian: np.ndarray, v: np.ndarray, g_dot: np.ndarray) -> np.ndarray:
-    """b = J_c v - gdot (= u^T dX_o), the part of gdot the joints do not make.
+    """B = J_c v - gdot (= u^T dX_o), the part of gdot the joints do not make.
 
     Args:
         jacobian: (k, n) J_c.
@@ -35,7 +35,7 @@ def finite_difference_drift(
     dt: float,
     max_gap: float,
 ) -> np.ndarray:
-    """drift ~ [(J_c(t) - J_c(t - dt)) v(t) - (b(t) - b(t - dt))] / dt per pair.
+    """Drift ~ [(J_c(t) - J_c(t - dt)) v(t) - (b(t) - b(t - dt))] / dt per pair.
 
     First-order accurate. A pair without a previous value, or a step ``dt``
     outside (0, max_gap], gets drift 0.

@@ -16,7 +16,7 @@ from oac_drake.core.critical_points import (
     critical_points_unchecked,
 )
 from oac_drake.core.jacobians import projected_jacobians
-from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 
 #: Below this many obstacles the exact pass is cheaper than the broadphase test.
 MIN_OBSTACLES_TO_PRUNE = 64
@@ -34,7 +34,8 @@ class ActiveConstraints(NamedTuple):
         jacobian: (c, n) J_c (23-24); column i is chain joint i (chain order).
         g: (c,) constraint values (15).
         links: (c,) link index of each row.
-        obstacle_ids: (c,) id of each row's obstacle.
+        obstacle_ids: (c,) shape id of each row's obstacle (its id, for
+            obstacles that are single spheres).
         points: (c, 3) critical points.
         normals: (c, 3) unit vectors from obstacle centre to critical point.
         count: number of active pairs before the cap at r.
@@ -142,8 +143,12 @@ def evaluate_constraints(
             kept = None
     critical = critical_points_unchecked(chain_points, centers)
     g_kept = critical.distances - soi[None, :]
+    g_candidates = g_kept
+    if obstacles.grouped:  # one candidate row per (link, shape), its nearest sphere
+        shapes = obstacles.shape_ids if kept is None else obstacles.shape_ids[kept]
+        g_candidates = nearest_per_shape(g_kept, shapes)
     chosen = select_active(
-        g_kept, critical.alpha, critical.lengths, max_rows, policy, influence_distance
+        g_candidates, critical.alpha, critical.lengths, max_rows, policy, influence_distance
     )
     links, obs = chosen.links, chosen.obstacles
     g = g_kept
@@ -184,7 +189,7 @@ def evaluate_constraints(
         rows.jacobian,
         rows.g,
         links,
-        obstacles.ids[full],
+        obstacles.shape_ids[full],
         points,
         rows.normals,
         chosen.count,

@@ -16,7 +16,7 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (broadcasting), exactly as np.cross, in two calls.
+    """A x b over the last axis (broadcasting), exactly as np.cross, in two calls.
 
     The outer product a_j b_k is contracted with the Levi-Civita symbol; on
     arrays of a few rows np.cross costs six times as much.
@@ -123,7 +123,8 @@ def projected_jacobians(
 
 def _sliding_ends(links, prismatic, fractions):
     """(which points, their fractions) for points on a link whose far end a
-    prismatic joint i+1 slides, or None (no fractions, or no such link)."""
+    prismatic joint i+1 slides, or None (no fractions, or no such link).
+    """
     if fractions is None or prismatic is None or not prismatic[1:].any():
         return None
     which = (links < prismatic.size - 1).nonzero()[0]

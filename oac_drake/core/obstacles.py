@@ -1,4 +1,12 @@
-"""A validated set of spherical obstacles, the value carried on obstacle ports."""
+"""A validated set of spherical obstacles, the value carried on obstacle ports.
+
+A shape that is not a sphere arrives as the spheres covering it
+(:mod:`oac_drake.core.sphere_cover`): each sphere has its own ``id`` and all
+share the shape's ``shape_id``. Constraints are kept per (link, shape): of the
+spheres of one shape only the nearest to a link is a candidate row
+(:func:`nearest_per_shape`), and rows carry the shape id, so a constraint row
+stays attached to the shape while its critical sphere changes.
+"""
 
 from __future__ import annotations
 
@@ -17,8 +25,10 @@ MAX_LINKS = 1024
 
 
 def pair_keys(links: np.ndarray, obstacle_ids: np.ndarray) -> np.ndarray:
-    """A key per link/obstacle pair, unique, exact in float64, and never 0
-    (controllers keep keys in their discrete state, 0 marking an empty slot)."""
+    """A key per link/obstacle pair, unique, exact in float64, and never 0.
+
+    (Controllers keep keys in their discrete state, 0 marking an empty slot).
+    """
     return obstacle_ids * float(MAX_LINKS) + (links + 1.0)
 
 
@@ -35,10 +45,14 @@ class ObstacleSet:
         ids: (k,) integer identities that stay with an obstacle while obstacles
             are added or removed, so a controller can tell that a constraint row
             still belongs to the same obstacle. Defaults to 0..k-1.
+        shape_ids: (k,) the shape each sphere covers (see the module's
+            docstring); the spheres of one shape are contiguous. Defaults to
+            ``ids`` (every sphere is its own shape).
 
     Raises:
         InvalidInputError: on wrong shapes, non-finite values, radii <= 0,
-            a physical radius larger than its SOI, or repeated ids.
+            a physical radius larger than its SOI, repeated ids, or the
+            spheres of a shape not contiguous.
     """
 
     centers: np.ndarray
@@ -46,6 +60,7 @@ class ObstacleSet:
     soi_radii: np.ndarray | float = 0.1
     physical_radii: np.ndarray | None = None
     ids: np.ndarray | None = field(default=None)
+    shape_ids: np.ndarray | None = field(default=None)
 
     def __post_init__(self):
         centers = as_array(self.centers, "obstacle centers", (None, 3))
@@ -83,12 +98,28 @@ class ObstacleSet:
                 f"obstacle ids must be in [0, 2**40) (controllers key a link/obstacle pair "
                 f"exactly in one float); got {ids.tolist()}"
             )
+        shapes = ids if self.shape_ids is None else np.asarray(self.shape_ids)
+        if shapes.shape != (k,) or not np.issubdtype(shapes.dtype, np.integer):
+            raise InvalidInputError(
+                f"obstacle shape_ids must be {k} integers; got {excerpt(self.shape_ids)}"
+            )
+        if k and (shapes.min() < 0 or shapes.max() >= MAX_OBSTACLE_ID):
+            raise InvalidInputError(
+                f"obstacle shape_ids must be in [0, 2**40); got {excerpt(shapes.tolist())}"
+            )
+        runs = 1 + int(np.count_nonzero(shapes[1:] != shapes[:-1])) if k else 0
+        if runs != np.unique(shapes).size:
+            raise InvalidInputError(
+                "the spheres of one shape must be contiguous in the set; got shape_ids "
+                f"{excerpt(shapes.tolist())}"
+            )
         for name, value in (
             ("centers", centers),
             ("velocities", velocities),
             ("soi_radii", soi),
             ("physical_radii", physical),
             ("ids", ids.astype(np.int64)),
+            ("shape_ids", shapes.astype(np.int64)),
         ):
             value = np.array(value)
             value.flags.writeable = False
@@ -126,6 +157,7 @@ class ObstacleSet:
             ("soi_radii", self.soi_radii[select]),
             ("physical_radii", self.physical_radii[select]),
             ("ids", self.ids[select]),
+            ("shape_ids", self.shape_ids[select]),
         ):
             value = np.array(value)
             value.flags.writeable = False
@@ -175,6 +207,15 @@ class ObstacleSet:
         return cached
 
     @property
+    def grouped(self) -> bool:
+        """True when some shape is covered by more than one sphere."""
+        cached = self.__dict__.get("_grouped")
+        if cached is None:
+            cached = self.count > 1 and bool(np.any(self.shape_ids[1:] == self.shape_ids[:-1]))
+            object.__setattr__(self, "_grouped", cached)
+        return cached
+
+    @property
     def count(self) -> int:
         """Number of obstacles k."""
         return self.centers.shape[0]
@@ -183,3 +224,31 @@ class ObstacleSet:
     def empty(cls) -> ObstacleSet:
         """A set with no obstacles."""
         return cls(np.zeros((0, 3)), soi_radii=np.zeros(0))
+
+
+def nearest_per_shape(g: np.ndarray, shape_ids: np.ndarray) -> np.ndarray:
+    """``g`` with every pair but the nearest of each (link, shape) set to +inf.
+
+    Args:
+        g: (n, k) constraint values of every (link, sphere) pair.
+        shape_ids: (k,) each sphere's shape, the spheres of a shape contiguous.
+
+    Returns:
+        (n, k): per link and shape, the smallest g (the first, on a tie) kept,
+        the others +inf, so a shape gives a link at most one candidate row.
+    """
+    k = shape_ids.shape[0]
+    if k < 2:
+        return g
+    first_of_run = np.empty(k, dtype=bool)
+    first_of_run[0] = True
+    np.not_equal(shape_ids[1:], shape_ids[:-1], out=first_of_run[1:])
+    starts = np.flatnonzero(first_of_run)
+    run = np.cumsum(first_of_run) - 1
+    smallest = np.minimum.reduceat(g, starts, axis=1)
+    is_min = g == smallest[:, run]
+    seen = np.cumsum(is_min, axis=1)
+    before = np.zeros((g.shape[0], starts.size), dtype=seen.dtype)
+    before[:, 1:] = seen[:, starts[1:] - 1]
+    keep = is_min & (seen - before[:, run] == 1)
+    return np.where(keep, g, np.inf)

@@ -184,7 +184,7 @@ def torque_model(
     damping: np.ndarray,
     period_damping: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """tau = A_tau qdd + h, with the joints' damping implicit as in the discrete plant.
+    """Tau = A_tau qdd + h, with the joints' damping implicit as in the discrete plant.
 
     Args:
         mass_matrix: (n, n) M(q).

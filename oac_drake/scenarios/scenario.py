@@ -12,10 +12,22 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from oac_drake.core.active_set import OVERLOAD_POLICIES
 from oac_drake.errors import ScenarioError, excerpt
+from oac_drake.scenarios.obstacle_config import OBSTACLE_SOURCES, CameraConfig, ObstacleConfig
+from oac_drake.scenarios.strict_yaml import MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, read_yaml
+
+__all__ = [
+    "MAX_DEPTH",
+    "MAX_FILE_BYTES",
+    "MAX_NODES",
+    "CameraConfig",
+    "ObstacleConfig",
+    "Scenario",
+    "load_scenario",
+    "scenario_from_dict",
+]
 
 #: The most simulation steps a run may take (duration over the finer of the
 #: plant's time step and the control period): about 10-30 minutes of compute.
@@ -37,35 +49,6 @@ MAX_DISTANCE = 1000.0
 MAX_TIME = 1e9
 #: The longest scenario name: it makes the plot and replay file names.
 MAX_NAME_LENGTH = 100
-#: Scenario files: at most this many bytes, values (aliases expanded) and
-#: levels of nesting.
-MAX_FILE_BYTES = 1_000_000
-MAX_NODES = 100_000
-MAX_DEPTH = 20
-
-
-@dataclass
-class ObstacleConfig:
-    """A spherical obstacle of a scenario.
-
-    Attributes:
-        center: centre at t = 0 (or at ``appear_time``) [m].
-        radius: physical radius [m]; the measured clearance is to this sphere.
-        soi_radius: radius of the sphere of influence [m], >= radius.
-        velocity: constant velocity of the centre [m/s].
-        appear_time: the obstacle exists from this time [s] ...
-        vanish_time: ... until this time [s]; null for never.
-    """
-
-    center: list[float]
-    radius: float
-    soi_radius: float
-    velocity: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    appear_time: float = 0.0
-    vanish_time: float | None = None
-
-    def __post_init__(self):
-        _coerce_fields(self, "obstacle")
 
 
 @dataclass
@@ -99,6 +82,12 @@ class Scenario:
             limits before the plant.
         actuation_delay_steps: control periods of delay between a
             controller's torque and the plant.
+        obstacle_source: what the controllers' obstacles come from: ``list``
+            (the obstacles as listed), ``scene`` (SceneGraph's geometry of
+            them, :class:`~oac_drake.systems.scene_graph_obstacles.SceneGraphObstacles`)
+            or ``camera`` (a depth camera's view of them,
+            :class:`~oac_drake.systems.point_cloud_obstacles.PointCloudObstacles`).
+        camera: the depth camera, for ``obstacle_source: camera``.
     """
 
     name: str
@@ -120,6 +109,8 @@ class Scenario:
     noise_seed: int = 0
     torque_saturation: bool = False
     actuation_delay_steps: int = 0
+    obstacle_source: str = "list"
+    camera: CameraConfig | None = None
 
     def __post_init__(self):
         _coerce_fields(self, "scenario")
@@ -160,7 +151,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 f"no scenario file {excerpt(text)}, and no built-in scenario of that name; "
                 f"built-ins: {', '.join(builtin_scenarios())}"
             )
-    data = _read_yaml(path)
+    data = read_yaml(path)
     scenario = scenario_from_dict(data, source=str(path))
     model = scenario.arm_model
     # A bare name (no separator, no suffix) is a registry arm, not a file.
@@ -169,81 +160,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         # A model path in a scenario file is relative to that file.
         scenario = scenario.replace(arm_model=str((path.parent / model).resolve()))
     return scenario
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """A safe loader refusing duplicate keys, alias bombs and deep nesting.
-
-    Aliases (``*name``) are bounded by the size of the data they expand to:
-    nested aliases grow it exponentially from a few hundred bytes.
-    """
-
-    def __init__(self, stream):
-        super().__init__(stream)
-        self._sizes: dict[int, int] = {}
-        self._depth = 0
-
-    def compose_node(self, parent, index):
-        self._depth += 1
-        if self._depth > MAX_DEPTH:
-            raise yaml.YAMLError(f"nested deeper than {MAX_DEPTH} levels")
-        try:
-            node = super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-        if isinstance(node, yaml.MappingNode):
-            children = [child for pair in node.value for child in pair]
-        else:
-            children = node.value if isinstance(node, yaml.SequenceNode) else []
-        size = 1 + sum(self._sizes[id(child)] for child in children)
-        if size > MAX_NODES:
-            raise yaml.YAMLError(
-                f"the data expands to more than {MAX_NODES} values (through aliases *name?)"
-            )
-        self._sizes[id(node)] = size
-        return node
-
-    def construct_mapping(self, node, deep=False):
-        keys = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=True)
-            try:
-                duplicate = key in keys
-            except TypeError:  # unhashable: the base class reports it
-                break
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {excerpt(key)}", key_node.start_mark
-                )
-            keys.add(key)
-        return super().construct_mapping(node, deep)
-
-
-def _read_yaml(path: Path):
-    """The data of a scenario file, read strictly (see :class:`_StrictLoader`)."""
-    try:
-        raw = path.read_bytes()
-    except OSError as error:
-        raise ScenarioError(f"{path}: cannot read: {error.strerror}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioError(
-            f"{path}: {len(raw)} bytes; a scenario file has at most {MAX_FILE_BYTES}"
-        )
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise ScenarioError(
-            f"{path}: not UTF-8 text (byte {error.start} is {raw[error.start]:#04x})"
-        ) from None
-    try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader)
-    except yaml.YAMLError as error:
-        message = " ".join(str(error).split())
-        if len(message) > 200:
-            message = message[:197] + "..."
-        raise ScenarioError(f"{path}: not valid YAML: {message}") from None
-    except RecursionError:
-        raise ScenarioError(f"{path}: nested deeper than {MAX_DEPTH} levels") from None
 
 
 def scenario_from_dict(data, source: str = "scenario") -> Scenario:
@@ -351,6 +267,10 @@ def _coerce(value, hint, where: str):
         if not isinstance(value, (list, tuple)):
             raise ScenarioError(f"{where} must be a list; got {excerpt(value)}")
         return [_coerce(v, args[0], where) for v in value]
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        if isinstance(value, hint):
+            return value
+        return hint(**_typed_fields(hint, value, where))
     if hint is float:
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
             raise ScenarioError(f"{where} must be a number; got {excerpt(value)}")
@@ -374,8 +294,7 @@ def _coerce(value, hint, where: str):
 
 
 def check_run_length(duration: float, time_step: float, control_period: float) -> None:
-    """Refuses a run that would take more than :data:`MAX_STEPS` steps, or whose
-    control period does not fit in it.
+    """Refuses a run of more than :data:`MAX_STEPS` steps, or too short for its control period.
 
     Raises:
         ScenarioError: naming the fields, the step count and the limit.
@@ -460,9 +379,16 @@ def _check(s: Scenario) -> None:
         where = f"obstacles[{i}]"
         point(f"{where}.center", o.center)
         point(f"{where}.velocity", o.velocity, 100.0)
-        positive(f"{where}.radius", o.radius, MAX_DISTANCE)
-        positive(f"{where}.soi_radius", o.soi_radius, MAX_DISTANCE)
-        if o.radius > o.soi_radius:
+        if o.kind != "sphere":
+            for j, extent in enumerate(o.size):
+                in_range(f"{where}.size[{j}]", extent, 0.0, MAX_DISTANCE)
+            positive(f"{where}.soi_margin", float(o.soi_margin or 0.0), MAX_DISTANCE)
+        elif o.radius is None or o.soi_radius is None:
+            raise ScenarioError(f"field '{where}': a sphere needs 'radius' and 'soi_radius'")
+        else:
+            positive(f"{where}.radius", o.radius, MAX_DISTANCE)
+            positive(f"{where}.soi_radius", o.soi_radius, MAX_DISTANCE)
+        if o.kind == "sphere" and o.radius > o.soi_radius:  # type: ignore[operator]
             raise ScenarioError(
                 f"field '{where}.radius' ({o.radius}) must not exceed "
                 f"'{where}.soi_radius' ({o.soi_radius}): the SOI encloses the obstacle"
@@ -475,3 +401,10 @@ def _check(s: Scenario) -> None:
                 f"field '{where}.vanish_time' ({o.vanish_time}) must be finite and after "
                 f"appear_time ({o.appear_time}), or null for never"
             )
+    if s.obstacle_source not in OBSTACLE_SOURCES:
+        raise ScenarioError(
+            f"field 'obstacle_source' must be one of {list(OBSTACLE_SOURCES)}; "
+            f"got {excerpt(s.obstacle_source)}"
+        )
+    if s.obstacle_source == "camera" and s.camera is None:
+        raise ScenarioError("'obstacle_source: camera' needs field 'camera'")
