@@ -9,7 +9,7 @@ import numpy as np
 
 from oac_drake.core.active_set import select_active
 from oac_drake.core.critical_points import critical_points_unchecked
-from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 from oac_drake.model.arm import ArmKinematics
 
 #: Keys of the metrics dictionary, in report order.
@@ -99,7 +99,9 @@ def time_series(
             critical = critical_points_unchecked(points, obstacles.centers)
             g = critical.distances - obstacles.soi_radii[None, :]
             soi[i] = g.min()
-            active[i] = select_active(g, critical.alpha, critical.lengths, max_rows).count
+            # A shape is one candidate per link, as the constraint system counts it.
+            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
+            active[i] = select_active(candidates, critical.alpha, critical.lengths, max_rows).count
     clearance = logs["clearance"][1]
     physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
     torques = logs["actuation"][1].T

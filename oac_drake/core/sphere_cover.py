@@ -81,7 +81,8 @@ def sphere_cover(kind: str, size, margin: float = 0.01) -> SphereCover:
         )
     lengths_may_be_zero = kind == "capsule"
     if np.any(size[:1] <= 0) or np.any(size[1:] < 0 if lengths_may_be_zero else size[1:] <= 0):
-        raise InvalidInputError(f"a {kind}'s size must be positive; got {size.tolist()}")
+        what = "radius" if kind == "sphere" else "size"
+        raise InvalidInputError(f"a {kind}'s {what} must be positive; got {size.tolist()}")
     if not (math.isfinite(margin) and margin >= MIN_MARGIN):
         raise InvalidInputError(f"the cover margin must be >= {MIN_MARGIN} m; got {margin!r}")
     if kind == "sphere":

@@ -130,7 +130,7 @@ def build_scenario_diagram(
     obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(specs))
     geometry = builder.AddNamedSystem(
         "obstacle_geometry",
-        ObstacleGeometry(scene_graph, [s.radius for s in specs], [s.soi_radius for s in specs]),
+        ObstacleGeometry(scene_graph, obstacles=specs, sphere_offsets=obstacles.sphere_offsets),
     )
     builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())
     builder.Connect(
@@ -172,7 +172,15 @@ def build_scenario_diagram(
     loggers = {}
     if monitors:
         monitor = builder.AddNamedSystem(
-            "clearance_monitor", ClearanceMonitor(arm_geometry, len(specs))
+            "clearance_monitor",
+            ClearanceMonitor(
+                arm_geometry,
+                len(specs),
+                obstacle_geometry_ids=[
+                    None if spec.kind == "sphere" else gid
+                    for spec, gid in zip(specs, geometry.geometry_ids)
+                ],
+            ),
         )
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
         builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())

@@ -1,4 +1,4 @@
-"""Registers obstacles with SceneGraph and moves their frames, for drawing."""
+"""Registers obstacles with SceneGraph as their real shapes and moves their frames."""
 
 from __future__ import annotations
 
@@ -8,26 +8,51 @@ from typing import cast
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
 from pydrake.geometry import (
+    Box,
+    Capsule,
+    CollisionFilterDeclaration,
+    Cylinder,
     FramePoseVector,
     GeometryFrame,
+    GeometryId,
     GeometryInstance,
+    GeometrySet,
     IllustrationProperties,
     MakePhongIllustrationProperties,
+    PerceptionProperties,
+    ProximityProperties,
+    RenderLabel,
+    Rgba,
     SceneGraph,
+    Shape,
     SourceId,
     Sphere,
 )
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.scenarios.obstacle_config import ObstacleConfig
 
 #: Where an obstacle that is absent at the current time is drawn (out of sight).
 PARKED = np.array([0.0, 0.0, -100.0])
+SOLID = [0.2, 0.3, 0.9, 1.0]
+TRANSLUCENT = [0.2, 0.6, 1.0, 0.15]
+
+
+def drake_shape(obstacle: ObstacleConfig) -> Shape:
+    """The Drake shape of a scenario obstacle."""
+    if obstacle.kind == "box":
+        return Box(*obstacle.size)
+    if obstacle.kind == "cylinder":
+        return Cylinder(*obstacle.size)
+    if obstacle.kind == "capsule":
+        return Capsule(*obstacle.size)
+    return Sphere(float(obstacle.radius))  # type: ignore[arg-type]
 
 
 class ObstacleGeometry(LeafSystem):
-    """A SceneGraph geometry source drawing each obstacle and its SOI.
+    """A SceneGraph geometry source for the obstacles, as their real shapes.
 
     .. pydrake_system::
 
@@ -37,33 +62,79 @@ class ObstacleGeometry(LeafSystem):
         output_ports:
         - geometry_pose
 
-    The physical sphere is drawn solid and the SOI translucent, with the
-    illustration role only: they exert no contact force. Absent obstacles are
-    parked at :data:`PARKED`.
+    Each obstacle is drawn solid, a sphere's SOI translucent. Given the
+    scenario's obstacles, each shape also has the proximity role (so
+    :class:`~oac_drake.systems.clearance_monitor.ClearanceMonitor` and
+    :class:`~oac_drake.systems.scene_graph_obstacles.SceneGraphObstacles` see
+    it; it is filtered against every other geometry, so it exerts no contact
+    force) and the perception role (a depth camera sees it). A shape's pose
+    is its first covering sphere's centre less that sphere's offset; absent
+    obstacles are parked at :data:`PARKED`.
     """
 
     def __init__(
         self,
         scene_graph: SceneGraph,
-        physical_radii: Sequence[float] | np.ndarray,
-        soi_radii: Sequence[float] | np.ndarray,
+        physical_radii: Sequence[float] | np.ndarray | None = None,
+        soi_radii: Sequence[float] | np.ndarray | None = None,
+        *,
+        obstacles: Sequence[ObstacleConfig] | None = None,
+        sphere_offsets: np.ndarray | None = None,
     ):
+        """Registers one frame per obstacle and its geometry.
+
+        Args:
+            scene_graph: where to register.
+            physical_radii: spheres only: the radii drawn (without ``obstacles``).
+            soi_radii: spheres only: the SOI radii drawn (without ``obstacles``).
+            obstacles: the scenario's obstacles, any kind; replaces the radii.
+            sphere_offsets: (m, 3) the covering spheres' offsets from their
+                shape's centre (``ObstacleSource.sphere_offsets``); zeros if None.
+        """
         super().__init__()
         self._source_id = scene_graph.RegisterSource("obstacles")
+        if obstacles is None:
+            obstacles = [
+                ObstacleConfig(center=[0.0, 0.0, 0.0], radius=float(r), soi_radius=float(soi))
+                for r, soi in zip(physical_radii or [], soi_radii or [])
+            ]
+            proximity = False
+        else:
+            proximity = True
         self._frames = []
-        for j, (radius, soi) in enumerate(zip(physical_radii, soi_radii)):
+        self._rotations = []
+        self._geometry_ids: list[GeometryId] = []
+        for j, obstacle in enumerate(obstacles):
             frame = scene_graph.RegisterFrame(self._source_id, GeometryFrame(f"obstacle_{j}"))
-            for name, r, rgba in (
-                (f"obstacle_{j}", radius, [0.2, 0.3, 0.9, 1.0]),
-                (f"obstacle_{j}_soi", soi, [0.2, 0.6, 1.0, 0.15]),
-            ):
-                geometry = GeometryInstance(RigidTransform(), Sphere(r), name)
-                properties: IllustrationProperties = MakePhongIllustrationProperties(
-                    rgba  # type: ignore[arg-type]  # pydrake stub
+            body = GeometryInstance(RigidTransform(), drake_shape(obstacle), f"obstacle_{j}")
+            body.set_illustration_properties(_illustration(SOLID))
+            if proximity:
+                body.set_proximity_properties(ProximityProperties())
+                perception = PerceptionProperties()
+                perception.AddProperty("phong", "diffuse", Rgba(*SOLID))
+                perception.AddProperty("label", "id", RenderLabel(j + 1))
+                body.set_perception_properties(perception)
+            self._geometry_ids.append(scene_graph.RegisterGeometry(self._source_id, frame, body))
+            if obstacle.kind == "sphere":
+                soi = GeometryInstance(
+                    RigidTransform(), Sphere(float(obstacle.soi_radius)), f"obstacle_{j}_soi"
                 )
-                geometry.set_illustration_properties(properties)
-                scene_graph.RegisterGeometry(self._source_id, frame, geometry)
+                soi.set_illustration_properties(_illustration(TRANSLUCENT))
+                scene_graph.RegisterGeometry(self._source_id, frame, soi)
             self._frames.append(frame)
+            self._rotations.append(RotationMatrix(obstacle.rotation))
+        if proximity and self._geometry_ids:
+            everything = GeometrySet(scene_graph.model_inspector().GetAllGeometryIds())
+            scene_graph.collision_filter_manager().Apply(
+                CollisionFilterDeclaration().ExcludeBetween(
+                    GeometrySet(self._geometry_ids), everything
+                )
+            )
+        counts = [len(o.cover().radii) for o in obstacles] if proximity else [1] * len(obstacles)
+        self._first_sphere = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+        m = int(np.sum(counts))
+        offsets = np.zeros((m, 3)) if sphere_offsets is None else np.asarray(sphere_offsets)
+        self._anchor = offsets[self._first_sphere] if m else np.zeros((0, 3))
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
         )
@@ -80,12 +151,20 @@ class ObstacleGeometry(LeafSystem):
 
     @property
     def source_id(self) -> SourceId:
+        """The geometry source the obstacles are registered under."""
         return self._source_id
 
+    @property
+    def geometry_ids(self) -> list[GeometryId]:
+        """The geometry of obstacle j's shape, for j in list order."""
+        return list(self._geometry_ids)
+
     def get_obstacles_input_port(self) -> InputPort:
+        """The obstacles to draw (an ObstacleSet)."""
         return self._obstacles_port
 
     def get_geometry_pose_output_port(self) -> OutputPort:
+        """The frames' poses, for SceneGraph's source pose port."""
         return self._pose_port
 
     def _calc(self, context, output) -> None:
@@ -96,8 +175,19 @@ class ObstacleGeometry(LeafSystem):
         # both objects alive, so "is" cannot match a recycled object.
         if self._drawn[0] is obstacles and self._drawn[1] is poses:
             return
-        centers = {int(i): c for i, c in zip(obstacles.ids, obstacles.centers)}
+        shapes = obstacles.shape_ids
+        first = np.ones(shapes.size, dtype=bool)
+        first[1:] = shapes[1:] != shapes[:-1]
+        centers = {
+            int(j): c - self._anchor[j]
+            for j, c in zip(shapes[first], obstacles.centers[first])
+            if 0 <= j < len(self._frames)
+        }
         poses.clear()
         for j, frame in enumerate(self._frames):
-            poses.set_value(frame, RigidTransform(centers.get(j, PARKED)))
+            poses.set_value(frame, RigidTransform(self._rotations[j], centers.get(j, PARKED)))
         self._drawn = (obstacles, poses)
+
+
+def _illustration(rgba) -> IllustrationProperties:
+    return MakePhongIllustrationProperties(rgba)  # type: ignore[arg-type]  # pydrake stub

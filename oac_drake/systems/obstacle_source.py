@@ -25,9 +25,12 @@ class ObstacleSource(LeafSystem):
         - centers
 
     Obstacle j sits at ``center_j + velocity_j * (t - max(appear_time_j, 0))``
-    while ``appear_time_j <= t < vanish_time_j`` and is absent otherwise; its id
-    is its index in the list given. ``obstacles`` holds those present at t,
-    ``centers`` (3k) the centres of all k, present or not, for logging.
+    while ``appear_time_j <= t < vanish_time_j`` and is absent otherwise.
+    ``obstacles`` holds those present at t, ``centers`` (3k) the centres of all
+    k, present or not, for logging. A sphere is one sphere whose id is its
+    index j in the list; another shape is the spheres covering it (see
+    :meth:`~oac_drake.scenarios.obstacle_config.ObstacleConfig.cover`), with
+    ids from k up, in list order, and shape id j.
     """
 
     def __init__(self, obstacles: Sequence[ObstacleConfig]):
@@ -52,8 +55,20 @@ class ObstacleSource(LeafSystem):
             if k
             else np.zeros((0, 3))
         )
-        self._soi = as_positive([o.soi_radius for o in obstacles], "obstacle soi_radius", (k,))
-        self._physical = as_positive([o.radius for o in obstacles], "obstacle radius", (k,))
+        covers = [o.cover() for o in obstacles]
+        counts = np.array([len(c.radii) for c in covers], dtype=int)
+        #: The shape of each covering sphere, and its offset from the shape's centre.
+        self._sphere_shape = np.repeat(np.arange(k), counts)
+        self._offsets = (
+            np.vstack([c.centers @ o.rotation.T for c, o in zip(covers, obstacles)])
+            if k
+            else np.zeros((0, 3))
+        )
+        m = int(counts.sum())
+        soi = np.concatenate([o.soi_of(c) for c, o in zip(covers, obstacles)]) if k else []
+        radii = np.concatenate([c.radii for c in covers]) if k else []
+        self._soi = as_positive(soi, "obstacle soi_radius", (m,))
+        self._physical = as_positive(radii, "obstacle radius", (m,))
         self._appear = np.array([o.appear_time for o in obstacles], dtype=float)
         self._vanish = np.array(
             [np.inf if o.vanish_time is None else o.vanish_time for o in obstacles], dtype=float
@@ -66,12 +81,26 @@ class ObstacleSource(LeafSystem):
                 f"obstacle {j}: vanish_time {self._vanish[j]} must be after "
                 f"appear_time {self._appear[j]}"
             )
-        self._ids = np.arange(k)
+        single = counts == 1
+        self._ids = (
+            np.where(
+                single[self._sphere_shape],
+                self._sphere_shape,
+                k + np.arange(m) - single[self._sphere_shape].cumsum(),
+            )
+            if m
+            else np.zeros(0, dtype=int)
+        )
         self._always = bool(np.all(self._appear <= 0.0) and np.all(np.isinf(self._vanish)))
         self._static = not self._velocities.any()
         # Validates radii and shapes once; static obstacles reuse this value.
         self._initial = ObstacleSet(
-            self._centers, self._velocities, self._soi, self._physical, self._ids
+            self._centers[self._sphere_shape] + self._offsets,
+            self._velocities[self._sphere_shape],
+            self._soi,
+            self._physical,
+            self._ids,
+            self._sphere_shape,
         )
         # Obstacles that neither move nor come and go are one value for the
         # whole run: computed once, not once per step.
@@ -91,7 +120,13 @@ class ObstacleSource(LeafSystem):
 
     @property
     def num_obstacles(self) -> int:
+        """k, the number of obstacles (shapes) listed."""
         return self._centers.shape[0]
+
+    @property
+    def sphere_offsets(self) -> np.ndarray:
+        """(m, 3) each covering sphere's offset from its shape's centre, world axes [m]."""
+        return self._offsets
 
     def get_obstacles_output_port(self):
         return self._obstacles_port
@@ -109,11 +144,12 @@ class ObstacleSource(LeafSystem):
         return (self._appear <= t) & (t < self._vanish)
 
     def obstacles_at(self, t: float) -> ObstacleSet:
-        """The obstacles present at time t."""
+        """The obstacles present at time t, shapes as their covering spheres."""
         if self._always and self._static:
             return self._initial
-        present = None if self._always else self.present_at(t)
-        centers = self.centers_at(t)
+        shape = self._sphere_shape
+        present = None if self._always else self.present_at(t)[shape]
+        centers = self.centers_at(t)[shape] + self._offsets
         return self._initial.moved(centers if present is None else centers[present], present)
 
     def _calc_obstacles(self, context, output):
