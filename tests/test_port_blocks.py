@@ -28,6 +28,7 @@ from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
 from oac_drake.systems.potential_controller import PotentialFieldController
 from oac_drake.systems.qp_controller import QpObstacleController
+from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
 from oac_drake.systems.timed_pass_through import TimedPassThrough
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
@@ -134,6 +135,7 @@ CONSTRUCTORS = {
     ObstacleSource: lambda plant, arm: ObstacleSource([ObstacleConfig([0.5, 0.0, 0.5], 0.1, 0.1)]),
     PotentialFieldController: lambda plant, arm: PotentialFieldController(arm),
     QpObstacleController: lambda plant, arm: QpObstacleController(arm),
+    SceneGraphObstacles: lambda plant, arm: SceneGraphObstacles(SceneGraph(), [], 0.001),
     TimedPassThrough: lambda plant, arm: TimedPassThrough(arm.num_joints),
     VelocityCommandIntegrator: lambda plant, arm: VelocityCommandIntegrator(arm.num_joints, 0.001),
 }

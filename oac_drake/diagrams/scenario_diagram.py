@@ -25,6 +25,10 @@ from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.faults import NoisyMeasurement
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
+from oac_drake.systems.scene_graph_obstacles import (
+    SceneGraphObstacles,
+    proximity_geometry_except,
+)
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
 
@@ -151,6 +155,16 @@ def build_scenario_diagram(
     state_port, actuation_input = _add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
     )
+    arm_geometry = [
+        gid
+        for body_index in plant.GetBodyIndices(instance)
+        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
+    ]
+    controller_obstacles = obstacles.get_obstacles_output_port()
+    if scenario.obstacle_source == "scene":
+        controller_obstacles = _add_scene_obstacles(
+            builder, scene_graph, scenario, geometry, arm_geometry
+        )
     wiring = ControllerWiring(
         builder=builder,
         plant=plant,
@@ -158,17 +172,12 @@ def build_scenario_diagram(
         scenario=scenario,
         state=state_port,
         ee_reference=trajectory.get_ee_reference_output_port(),
-        obstacles=obstacles.get_obstacles_output_port(),
+        obstacles=controller_obstacles,
         actuation=actuation_input,
     )
     added = add_controller(wiring, config)
     constraints = added.constraints
 
-    arm_geometry = [
-        gid
-        for body_index in plant.GetBodyIndices(instance)
-        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
-    ]
     loggers = {}
     if monitors:
         monitor = builder.AddNamedSystem(
@@ -268,6 +277,28 @@ def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, s
                     f"fixed base (clearance {result.distance - obstacle.radius:.3f} m); "
                     "obstacles must not intersect the base"
                 )
+
+
+def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm_geometry):
+    """SceneGraphObstacles over every proximity geometry but the arm's; returns its output.
+
+    A scenario shape keeps its SOI margin (a sphere's ``soi_radius - radius``);
+    other geometry gets 0.1 m.
+    """
+    named = proximity_geometry_except(scene_graph, arm_geometry)
+    margins_of = {
+        gid: (o.soi_margin if o.kind != "sphere" else o.soi_radius - o.radius)
+        for gid, o in zip(geometry.geometry_ids, scenario.obstacles)
+    }
+    margins = [margins_of.get(gid, 0.1) for gid in named]
+    cover_of = {gid: o.cover_margin for gid, o in zip(geometry.geometry_ids, scenario.obstacles)}
+    cover_margin = min(cover_of.values(), default=0.01)
+    scene = builder.AddNamedSystem(
+        "scene_graph_obstacles",
+        SceneGraphObstacles(scene_graph, named, scenario.control_period, margins, cover_margin),
+    )
+    builder.Connect(scene_graph.get_query_output_port(), scene.get_query_object_input_port())
+    return scene.get_obstacles_output_port()
 
 
 def _add_faults(builder, scenario: Scenario, arm: ArmKinematics, state_port, actuation_port):

@@ -1,0 +1,204 @@
+"""Obstacles read from SceneGraph: the geometry a user names, as covering spheres."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import cast
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.geometry import (
+    Box,
+    Capsule,
+    Convex,
+    Cylinder,
+    Ellipsoid,
+    GeometryId,
+    GeometrySet,
+    Mesh,
+    QueryObject,
+    Role,
+    SceneGraph,
+    SceneGraphInspector,
+    Sphere,
+)
+from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
+
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.sphere_cover import SphereCover, sphere_cover
+from oac_drake.errors import InvalidInputError
+
+
+def shape_cover(inspector: SceneGraphInspector, geometry_id: GeometryId, margin: float):
+    """(centres (m, 3) in the geometry's frame G, radii (m,)) covering its shape.
+
+    Spheres, boxes, cylinders and capsules are covered within ``margin``; an
+    ellipsoid, a mesh or a convex shape is covered as its bounding box in G
+    (a mesh's convex hull), which contains it but may reach farther than the
+    margin beyond it.
+
+    Raises:
+        InvalidInputError: a shape of another type (a half space has no cover).
+    """
+    shape = inspector.GetShape(geometry_id)
+    offset = np.zeros(3)
+    if isinstance(shape, Sphere):
+        cover = sphere_cover("sphere", [shape.radius()], margin)
+    elif isinstance(shape, Box):
+        cover = sphere_cover("box", [shape.width(), shape.depth(), shape.height()], margin)
+    elif isinstance(shape, Cylinder):
+        cover = sphere_cover("cylinder", [shape.radius(), shape.length()], margin)
+    elif isinstance(shape, Capsule):
+        cover = sphere_cover("capsule", [shape.radius(), shape.length()], margin)
+    elif isinstance(shape, Ellipsoid):
+        cover = sphere_cover("box", [2 * shape.a(), 2 * shape.b(), 2 * shape.c()], margin)
+    elif isinstance(shape, (Mesh, Convex)):
+        vertices = np.asarray(shape.GetConvexHull().vertices())
+        low, high = vertices.min(axis=0), vertices.max(axis=0)
+        offset = (low + high) / 2.0
+        cover = sphere_cover("box", np.maximum(high - low, 1e-6), margin)
+    else:
+        raise InvalidInputError(
+            f"geometry {inspector.GetName(geometry_id)!r} is a {type(shape).__name__}; "
+            "SceneGraphObstacles covers spheres, boxes, cylinders, capsules, ellipsoids, "
+            "meshes and convex shapes"
+        )
+    return SphereCover(cover.centers + offset, cover.radii, cover.excess)
+
+
+def proximity_geometry_except(
+    scene_graph: SceneGraph, excluded: Iterable[GeometryId]
+) -> list[GeometryId]:
+    """Every geometry with the proximity role but the ``excluded`` (e.g. the arm's)."""
+    inspector = scene_graph.model_inspector()
+    every = inspector.GetGeometryIds(
+        GeometrySet(inspector.GetAllGeometryIds()),
+        Role.kProximity,  # type: ignore[arg-type]  # pydrake stub
+    )
+    skip = set(excluded)
+    return sorted((gid for gid in every if gid not in skip), key=lambda gid: gid.get_value())
+
+
+class SceneGraphObstacles(LeafSystem):
+    """The obstacle set of SceneGraph geometry, following it as it moves.
+
+    .. pydrake_system::
+
+        name: SceneGraphObstacles
+        input_ports:
+        - query_object
+        output_ports:
+        - obstacles
+
+    Each named geometry is covered by spheres once, at construction, from the
+    inspector's shape (:func:`shape_cover`); every ``period`` the covers are
+    posed from the query object's frame poses, and the velocities are the
+    change since the previous update over the period (zero at the first).
+    Geometry i has shape id i; its spheres' SOI reaches ``soi_margin``
+    beyond them. The output is the set of the last update (held between).
+    """
+
+    def __init__(
+        self,
+        scene_graph: SceneGraph,
+        geometry_ids: Sequence[GeometryId],
+        period: float,
+        soi_margin: float | Sequence[float] = 0.1,
+        cover_margin: float = 0.01,
+    ):
+        """Covers the geometry and declares the update.
+
+        Args:
+            scene_graph: the SceneGraph whose geometry is read (already
+                registered: its inspector is read here).
+            geometry_ids: the geometry that is obstacle, e.g.
+                :func:`proximity_geometry_except` of the arm's.
+            period: update period [s], e.g. the control period.
+            soi_margin: how far each sphere's SOI reaches beyond it [m]; one
+                value, or one per geometry.
+            cover_margin: how far a cover may reach beyond its shape [m].
+
+        Raises:
+            InvalidInputError: a period or margin not > 0, or an unsupported shape.
+        """
+        super().__init__()
+        if not (np.isfinite(period) and period > 0):
+            raise InvalidInputError(f"period must be a finite number > 0; got {period!r}")
+        margins = np.broadcast_to(np.asarray(soi_margin, dtype=float), (len(geometry_ids),))
+        if not (np.isfinite(margins).all() and (margins > 0).all()):
+            raise InvalidInputError(f"soi_margin must be > 0; got {soi_margin!r}")
+        inspector = scene_graph.model_inspector()
+        frames: list = []
+        frame_of_sphere, centers, radii, soi, shape_ids = [], [], [], [], []
+        for i, gid in enumerate(geometry_ids):
+            cover = shape_cover(inspector, gid, cover_margin)
+            X_FG = inspector.GetPoseInFrame(gid)
+            frame = inspector.GetFrameId(gid)
+            if frame not in frames:
+                frames.append(frame)
+            frame_of_sphere.append(np.full(len(cover.radii), frames.index(frame)))
+            centers.append(X_FG.multiply(cover.centers.T).T)
+            radii.append(cover.radii)
+            soi.append(cover.radii + margins[i])
+            shape_ids.append(np.full(len(cover.radii), i))
+        self._frames = frames
+        self._period = float(period)
+        k = len(geometry_ids)
+        self._frame_of_sphere = np.concatenate(frame_of_sphere) if k else np.zeros(0, int)
+        self._centers_in_frame = np.vstack(centers) if k else np.zeros((0, 3))
+        m = self._centers_in_frame.shape[0]
+        self._template = ObstacleSet(
+            self._centers_in_frame.copy(),
+            None,
+            np.concatenate(soi) if k else np.zeros(0),
+            np.concatenate(radii) if k else None,
+            np.arange(m),
+            np.concatenate(shape_ids) if k else None,
+        )
+        self._query_port = self.DeclareAbstractInputPort("query_object", Value[QueryObject]())
+        self._state_index = self.DeclareAbstractState(Value[object](self._template))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
+        self._obstacles_port = self.DeclareStateOutputPort("obstacles", self._state_index)
+
+    @property
+    def num_spheres(self) -> int:
+        """m, the spheres covering all the geometry."""
+        return self._centers_in_frame.shape[0]
+
+    def get_query_object_input_port(self) -> InputPort:
+        """SceneGraph's query object."""
+        return self._query_port
+
+    def get_obstacles_output_port(self) -> OutputPort:
+        """The ObstacleSet of the last update."""
+        return self._obstacles_port
+
+    def centers(self, query: QueryObject) -> np.ndarray:
+        """(m, 3) world centres of the covering spheres in ``query``'s poses."""
+        poses = [query.GetPoseInWorld(frame) for frame in self._frames]
+        rotations = np.array([X.rotation().matrix() for X in poses]).reshape(-1, 3, 3)
+        translations = np.array([X.translation() for X in poses]).reshape(-1, 3)
+        f = self._frame_of_sphere
+        return np.einsum("sij,sj->si", rotations[f], self._centers_in_frame) + translations[f]
+
+    def _set(self, context, state, velocities: np.ndarray | None) -> None:
+        centers = self.centers(cast(QueryObject, self._query_port.Eval(context)))
+        previous = cast(ObstacleSet, context.get_abstract_state(self._state_index).get_value())
+        if velocities is None:
+            velocities = (centers - previous.centers) / self._period
+        obstacles = ObstacleSet(
+            centers,
+            velocities,
+            self._template.soi_radii,
+            self._template.physical_radii,
+            self._template.ids,
+            self._template.shape_ids,
+        )
+        state.get_mutable_abstract_state(self._state_index).set_value(obstacles)
+
+    def _initialize(self, context, state) -> None:
+        self._set(context, state, np.zeros_like(self._centers_in_frame))
+
+    def _update(self, context, state) -> None:
+        self._set(context, state, None)

@@ -1,0 +1,81 @@
+"""SceneGraphObstacles covers SceneGraph geometry and follows it as it moves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.geometry import SceneGraph
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from oac_drake.errors import InvalidInputError
+from oac_drake.scenarios.obstacle_config import ObstacleConfig
+from oac_drake.systems.obstacle_geometry import ObstacleGeometry
+from oac_drake.systems.obstacle_source import ObstacleSource
+from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
+
+PERIOD = 0.01
+BOX = ObstacleConfig(
+    center=[0.4, 0.0, 0.6],
+    kind="box",
+    size=[0.2, 0.1, 0.05],
+    rpy=[0.3, -0.2, 0.7],
+    velocity=[0.0, -0.3, 0.1],
+    soi_margin=0.08,
+)
+CAPSULE = ObstacleConfig(
+    center=[0.0, 0.5, 0.4], kind="capsule", size=[0.04, 0.2], rpy=[1.0, 0.0, 0.0], soi_margin=0.1
+)
+
+
+def _diagram():
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    source = builder.AddSystem(ObstacleSource([BOX, CAPSULE]))
+    geometry = builder.AddSystem(
+        ObstacleGeometry(
+            scene_graph, obstacles=[BOX, CAPSULE], sphere_offsets=source.sphere_offsets
+        )
+    )
+    builder.Connect(source.get_obstacles_output_port(), geometry.get_obstacles_input_port())
+    builder.Connect(
+        geometry.get_geometry_pose_output_port(),
+        scene_graph.get_source_pose_port(geometry.source_id),
+    )
+    scene = builder.AddSystem(
+        SceneGraphObstacles(scene_graph, geometry.geometry_ids, PERIOD, [0.08, 0.1])
+    )
+    builder.Connect(scene_graph.get_query_output_port(), scene.get_query_object_input_port())
+    return builder.Build(), source, scene
+
+
+def test_a_moving_box_is_followed_with_its_velocity():
+    diagram, source, scene = _diagram()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    simulator.AdvanceTo(0.3)
+    obstacles = scene.get_obstacles_output_port().Eval(scene.GetMyContextFromRoot(context))
+    # The output is the last update's: at most one period behind.
+    updated = round(context.get_time() / PERIOD) * PERIOD
+    truth = source.obstacles_at(updated)
+    assert obstacles.count == truth.count
+    for t in (updated, updated - PERIOD):
+        if np.allclose(obstacles.centers, source.obstacles_at(t).centers, atol=1e-9):
+            break
+    else:
+        pytest.fail("the covering spheres are not at the box's and capsule's pose")
+    np.testing.assert_allclose(obstacles.physical_radii, truth.physical_radii, atol=1e-12)
+    np.testing.assert_allclose(obstacles.soi_radii, truth.soi_radii, atol=1e-12)
+    box = obstacles.shape_ids == 0
+    np.testing.assert_allclose(
+        obstacles.velocities[box], np.tile(BOX.velocity, (box.sum(), 1)), atol=1e-9
+    )
+    np.testing.assert_allclose(obstacles.velocities[~box], 0.0, atol=1e-9)
+    assert set(np.unique(obstacles.shape_ids).tolist()) == {0, 1}
+
+
+def test_a_period_that_is_not_positive_is_refused():
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    with pytest.raises(InvalidInputError, match="period"):
+        SceneGraphObstacles(scene_graph, [], 0.0)
