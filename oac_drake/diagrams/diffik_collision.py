@@ -69,7 +69,14 @@ def collision_distances(
         The safety and influence distances and the (k, n) paddings.
     """
     radii = np.asarray(capsule_radii, dtype=float)
-    soi = np.array([o.soi_radius for o in scenario.obstacles], dtype=float)
+    # A shape that is not a sphere is modelled by its bounding sphere here.
+    soi = np.array(
+        [
+            o.soi_radius if o.kind == "sphere" else o.radius + o.soi_margin
+            for o in scenario.obstacles
+        ],
+        dtype=float,
+    )
     physical = np.array([o.radius for o in scenario.obstacles], dtype=float)
     if soi.size == 0:
         return CollisionDistances(0.0, influence_margin, np.zeros((0, radii.size)))
