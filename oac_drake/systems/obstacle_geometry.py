@@ -117,7 +117,7 @@ class ObstacleGeometry(LeafSystem):
             self._geometry_ids.append(scene_graph.RegisterGeometry(self._source_id, frame, body))
             if obstacle.kind == "sphere":
                 soi = GeometryInstance(
-                    RigidTransform(), Sphere(float(obstacle.soi_radius)), f"obstacle_{j}_soi"
+                    RigidTransform(), Sphere(float(obstacle.soi_radius or 0.0)), f"obstacle_{j}_soi"
                 )
                 soi.set_illustration_properties(_illustration(TRANSLUCENT))
                 scene_graph.RegisterGeometry(self._source_id, frame, soi)
@@ -175,12 +175,12 @@ class ObstacleGeometry(LeafSystem):
         # both objects alive, so "is" cannot match a recycled object.
         if self._drawn[0] is obstacles and self._drawn[1] is poses:
             return
-        shapes = obstacles.shape_ids
+        shapes = np.asarray(obstacles.shape_ids)
         first = np.ones(shapes.size, dtype=bool)
         first[1:] = shapes[1:] != shapes[:-1]
         centers = {
             int(j): c - self._anchor[j]
-            for j, c in zip(shapes[first], obstacles.centers[first])
+            for j, c in zip(shapes[first], np.asarray(obstacles.centers)[first])
             if 0 <= j < len(self._frames)
         }
         poses.clear()
@@ -190,4 +190,4 @@ class ObstacleGeometry(LeafSystem):
 
 
 def _illustration(rgba) -> IllustrationProperties:
-    return MakePhongIllustrationProperties(rgba)  # type: ignore[arg-type]  # pydrake stub
+    return MakePhongIllustrationProperties(rgba)

@@ -65,8 +65,10 @@ class ObstacleSource(LeafSystem):
             else np.zeros((0, 3))
         )
         m = int(counts.sum())
-        soi = np.concatenate([o.soi_of(c) for c, o in zip(covers, obstacles)]) if k else []
-        radii = np.concatenate([c.radii for c in covers]) if k else []
+        soi: np.ndarray | list = (
+            np.concatenate([o.soi_of(c) for c, o in zip(covers, obstacles)]) if k else []
+        )
+        radii: np.ndarray | list = np.concatenate([c.radii for c in covers]) if k else []
         self._soi = as_positive(soi, "obstacle soi_radius", (m,))
         self._physical = as_positive(radii, "obstacle radius", (m,))
         self._appear = np.array([o.appear_time for o in obstacles], dtype=float)

@@ -53,7 +53,8 @@ def shape_cover(inspector: SceneGraphInspector, geometry_id: GeometryId, margin:
     elif isinstance(shape, Ellipsoid):
         cover = sphere_cover("box", [2 * shape.a(), 2 * shape.b(), 2 * shape.c()], margin)
     elif isinstance(shape, (Mesh, Convex)):
-        vertices = np.asarray(shape.GetConvexHull().vertices())
+        hull = shape.GetConvexHull()
+        vertices = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
         low, high = vertices.min(axis=0), vertices.max(axis=0)
         offset = (low + high) / 2.0
         cover = sphere_cover("box", np.maximum(high - low, 1e-6), margin)
@@ -73,7 +74,7 @@ def proximity_geometry_except(
     inspector = scene_graph.model_inspector()
     every = inspector.GetGeometryIds(
         GeometrySet(inspector.GetAllGeometryIds()),
-        Role.kProximity,  # type: ignore[arg-type]  # pydrake stub
+        Role.kProximity,
     )
     skip = set(excluded)
     return sorted((gid for gid in every if gid not in skip), key=lambda gid: gid.get_value())
