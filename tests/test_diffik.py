@@ -132,7 +132,10 @@ def test_safety_distance_matches_formula(name):
     """phi_s = min over obstacles of (soi - r) - 0.07 m; influence 5 cm more; paddings fill in."""
     scenario = load_scenario(name)
     model = make_collision_model(scenario)
-    soi = np.array([o.soi_radius for o in scenario.obstacles])
+    # A non-sphere is its bounding sphere in DiffIK's model.
+    soi = np.array(
+        [o.soi_radius if o.kind == "sphere" else o.radius + o.soi_margin for o in scenario.obstacles]
+    )
     r = np.array([o.radius for o in scenario.obstacles])
     expected = float(np.min(soi - r) - 0.07)
     d = model.distances
