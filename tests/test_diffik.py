@@ -134,7 +134,10 @@ def test_safety_distance_matches_formula(name):
     model = make_collision_model(scenario)
     # A non-sphere is its bounding sphere in DiffIK's model.
     soi = np.array(
-        [o.soi_radius if o.kind == "sphere" else o.radius + o.soi_margin for o in scenario.obstacles]
+        [
+            o.soi_radius if o.kind == "sphere" else o.radius + o.soi_margin
+            for o in scenario.obstacles
+        ]
     )
     r = np.array([o.radius for o in scenario.obstacles])
     expected = float(np.min(soi - r) - 0.07)
