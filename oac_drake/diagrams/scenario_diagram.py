@@ -161,6 +161,11 @@ def build_scenario_diagram(
         for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
     ]
     controller_obstacles = obstacles.get_obstacles_output_port()
+    if scenario.obstacle_source == "camera":
+        raise ScenarioError(
+            f"scenario {scenario.name!r}: 'obstacle_source: camera' is not built yet; "
+            "use 'list' or 'scene'"
+        )
     if scenario.obstacle_source == "scene":
         controller_obstacles = _add_scene_obstacles(
             builder, scene_graph, scenario, geometry, arm_geometry
