@@ -8,6 +8,7 @@ from oac_drake.diagrams.controller_wiring import (
     ControllerWiring,
     with_scenario_period,
 )
+from oac_drake.model.arm import nominal_arm
 from oac_drake.systems.adaptive_controller import (
     AdaptiveConfigurationController,
     AdaptiveControllerConfig,
@@ -39,7 +40,14 @@ def add_adaptive_controller(
     """
     b = wiring.builder
     config = with_scenario_period(config, wiring.scenario)
-    ctrl = wiring.add("controller", AdaptiveConfigurationController(wiring.arm, config))
+    scenario = wiring.scenario
+    # The default gains are derived from the arm alone: the payload is unknown.
+    nominal = (
+        nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
+        if scenario.payload_mass > 0
+        else None
+    )
+    ctrl = wiring.add("controller", AdaptiveConfigurationController(wiring.arm, config, nominal))
     connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
     constraints = add_constraint_system(

@@ -48,6 +48,11 @@ class ArmKinematics:
     ``position_indices[i]`` and ``velocity_indices[i]`` locate joint i in the
     model instance's own position and velocity vectors (the order of the plant's
     per-instance state port), so chain-order arrays map to port order.
+
+    ``model_source`` is the file the model was loaded from (what the default
+    gains recognise the shipped arm by, :func:`is_shipped_arm`), and ``home`` a configuration in
+    chain order that the gains are derived around: a registry arm's ``q0``,
+    else None (the middle of the joint limits is used).
     """
 
     plant: MultibodyPlant
@@ -62,6 +67,8 @@ class ArmKinematics:
     position_indices: np.ndarray
     velocity_indices: np.ndarray
     forward: SerialChainKinematics
+    model_source: str = ""
+    home: np.ndarray | None = None
 
     @property
     def num_joints(self) -> int:
@@ -161,6 +168,14 @@ class ArmKinematics:
             plant.SetPositions(context, self.model_instance, q)
             diagonals[i] = np.diag(plant.CalcMassMatrix(context))[columns]
         return np.median(diagonals, axis=0)
+
+    def home_positions(self) -> np.ndarray:
+        """:attr:`home`, or the middle of the joint limits (at most +-pi), chain order."""
+        if self.home is not None:
+            return np.array(self.home, dtype=float)
+        lower = np.maximum(self.lower_position_limits(), -np.pi)
+        upper = np.minimum(self.upper_position_limits(), np.pi)
+        return 0.5 * (lower + upper)
 
     def effort_limits(self) -> np.ndarray:
         """Actuator effort limits in chain order (inf for unactuated joints)."""
@@ -271,7 +286,7 @@ def add_arm(
     if not finalize:
         return instance, None
     plant.Finalize()
-    return instance, arm_kinematics(plant, instance, tip_frame, source)
+    return instance, arm_kinematics(plant, instance, tip_frame, robot.name if robot else source)
 
 
 def nominal_arm(model: str | Path | None, tip_frame: str, time_step: float) -> ArmKinematics:
@@ -322,6 +337,7 @@ def arm_kinematics(
             f"{source}: tip frame {tip_frame!r} is on body {tip.body().name()!r}, "
             f"which is not welded to the last link {last_body.name()!r}"
         )
+    model_file, home = _model_file_and_home(source)
     context = plant.CreateDefaultContext()
     origins, axes, fixed, joint_axes = [], [], [], []
     previous = plant.world_frame()
@@ -361,7 +377,27 @@ def arm_kinematics(
         position_indices=position_indices,
         velocity_indices=velocity_indices,
         forward=forward,
+        model_source=model_file,
+        home=home,
     )
+
+
+def _model_file_and_home(source: str) -> tuple[str, np.ndarray | None]:
+    """The model file ``source`` names (a registry name, the shipped arm's, a path) and its home."""
+    robot = robot_spec(source)
+    if robot is not None:
+        return str(robot.urdf_path()), np.array(robot.q0, dtype=float)
+    if source == DEFAULT_ARM_MODEL:
+        return str(default_arm_path()), None
+    return source, None
+
+
+def is_shipped_arm(arm: ArmKinematics) -> bool:
+    """Whether ``arm`` was loaded from the shipped ``oac_arm7`` model file."""
+    try:
+        return Path(arm.model_source).resolve() == default_arm_path().resolve()
+    except (OSError, ValueError):
+        return False
 
 
 def _frame(plant, instance, name: str, source: str) -> Frame:

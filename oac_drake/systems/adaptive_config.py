@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.errors import InvalidInputError
@@ -20,11 +20,14 @@ class AdaptiveControllerConfig:
 
     Attributes:
         task_dimension: m = 3 (end-effector position) or 6 (full pose).
-        task: gains of the end-effector rows (stiff).
+        task: gains of the end-effector rows (stiff). None: the arm's
+            defaults (:func:`~oac_drake.systems.default_gains.task_gains`).
         posture: gains of the posture rows (soft; per row allowed, in the
             order of ``posture_joints``). None: :func:`default_posture_gains`
             for the arm.
-        constraint: gains of the obstacle-constraint rows (stiff).
+        constraint: gains of the obstacle-constraint rows (stiff). None: the
+            arm's defaults
+            (:func:`~oac_drake.systems.default_gains.constraint_gains`).
         posture_joints: chain indices of the joints whose angles fill the r
             redundant rows, highest priority first. Active constraints displace
             them from the end of this list. None: a default for 7 joints.
@@ -62,26 +65,9 @@ class AdaptiveControllerConfig:
     """
 
     task_dimension: int = 3
-    task: AdaptiveGains = field(
-        default_factory=lambda: AdaptiveGains(
-            kp0=10000.0,
-            kv0=400.0,
-            k=(4.0e4, 0.0, 0.0, 0.0, 0.0, 2.0e3),
-            h=(0.0,) * 6,
-            wp=1.0,
-            wv=0.05,
-        )
-    )
+    task: AdaptiveGains | None = None
     posture: AdaptiveGains | None = None
-    constraint: AdaptiveGains = field(
-        default_factory=lambda: AdaptiveGains(
-            kp0=40000.0,
-            kv0=2000.0,
-            k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0),
-            wp=1.0,
-            wv=0.02,
-        )
-    )
+    constraint: AdaptiveGains | None = None
     posture_joints: tuple[int, ...] | None = None
     posture_reference: tuple[float, ...] | None = None
     period: float | None = None
@@ -108,15 +94,16 @@ class AdaptiveControllerConfig:
             )
 
 
-def default_posture_gains(arm: ArmKinematics, joints) -> AdaptiveGains:
+def default_posture_gains(
+    arm: ArmKinematics, joints, task_dimension: int = 3, period: float = DEFAULT_PERIOD
+) -> AdaptiveGains:
     """Gains of the posture rows of ``joints`` (in that order) on ``arm``.
 
-    Soft rows: initial K_p, K_v per joint from
-    :func:`~oac_drake.systems.default_gains.posture_gains` (the shipped arm's
-    table, or the arm's inertia), and a slowly adapting bias.
+    Soft rows with a slowly adapting bias: the shipped arm's table, or gains
+    derived from the arm's self-motion inertia and gravity
+    (:func:`~oac_drake.systems.default_gains.posture_gains`).
     """
-    kp0, kv0 = posture_gains(arm, joints)
-    return AdaptiveGains(kp0=kp0, kv0=kv0, k=(400.0, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.05)
+    return posture_gains(arm, joints, task_dimension, period)
 
 
 def default_posture_joints(n: int, m: int) -> tuple[int, ...]:

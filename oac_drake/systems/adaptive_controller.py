@@ -23,7 +23,13 @@ from oac_drake.systems.adaptive_config import (
 )
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
-from oac_drake.systems.default_gains import hold_gains
+from oac_drake.systems.default_gains import (
+    arm_samples,
+    constraint_gains,
+    hold_gains,
+    posture_gains,
+    task_gains,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -94,7 +100,21 @@ class AdaptiveConfigurationController(ArmController):
         status: [code, active count c], code a ControllerStatus.
     """
 
-    def __init__(self, arm: ArmKinematics, config: AdaptiveControllerConfig | None = None):
+    def __init__(
+        self,
+        arm: ArmKinematics,
+        config: AdaptiveControllerConfig | None = None,
+        nominal: ArmKinematics | None = None,
+    ):
+        """Checks the settings against the arm and declares the ports and state.
+
+        Args:
+            arm: the arm the controller drives (its plant's indices and limits).
+            config: settings; the defaults if None.
+            nominal: the arm model the default gains are derived from; ``arm``
+                if None. A builder passes the arm without the scenario's
+                payload, which the controller is not told about.
+        """
         super().__init__()
         config = config or AdaptiveControllerConfig()
         n, m = arm.num_joints, config.task_dimension
@@ -123,18 +143,25 @@ class AdaptiveConfigurationController(ArmController):
         self._zone = float(config.activation_zone)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
-        posture_rows = config.posture or default_posture_gains(arm, posture)
-        self._table = np.vstack(
-            [config.task.as_rows(m), posture_rows.as_rows(r), config.constraint.as_rows(r)]
-        )
+        # Defaults come from the nominal arm: a payload the plant carries is
+        # unknown to the controller.
+        model = nominal or arm
+        samples = arm_samples(model)
+        task = config.task or task_gains(model, self._dt, samples)
+        posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
+        constraint = config.constraint or constraint_gains(model, self._dt, samples)
+        self._table = np.vstack([task.as_rows(m), posture_rows.as_rows(r), constraint.as_rows(r)])
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
         self._last_assignment = (None, None, None)
-        default_kp, default_kd = hold_gains(arm)
+        default_kp, default_kd = hold_gains(model, self._dt)
         self._hold_kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
         self._hold_kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
-        self._effort = arm.effort_limits() if config.saturate else np.full(n, np.inf)
+        # The plant clips at the effort limits whatever ``saturate`` says, so
+        # the anti-windup watches them either way.
+        self._limits = arm.effort_limits()
+        self._effort = self._limits if config.saturate else np.full(n, np.inf)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
@@ -322,8 +349,12 @@ class AdaptiveConfigurationController(ArmController):
         # Torque J_y^T F and the bias torque J_y^T d (kept for a hold after an
         # abort) in one product.
         both = (forces, gains[:, 0] * weight) @ jacobian
+        torque = both[0]
+        clipped = np.abs(torque) >= self._limits
+        if clipped.any():
+            dt_used = self._without_windup(dt_used, jacobian, integrands, torque, clipped)
         integrals += dt_used * integrands
-        x[s["torque"]] = np.minimum(np.maximum(both[0], -self._effort), self._effort)
+        x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         overloaded = active.overloaded or active.count > r
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]
@@ -390,6 +421,20 @@ class AdaptiveConfigurationController(ArmController):
         integrate = weight.copy()
         integrate[slot_rows] = 1.0
         return weight, (self._dt * integrate)[:, None]
+
+    def _without_windup(self, dt_used, jacobian, integrands, torque, clipped):
+        """The integration steps with the rows that would wind up frozen.
+
+        Conditional integration: while a joint's torque is at its effort
+        limit (which the plant enforces whether or not ``saturate`` clips it
+        here), a row whose adaptation would push that torque further past the
+        limit keeps its integrals. Each term's increment is q times its
+        signal squared, so its force moves with the sign of q; through row
+        i's Jacobian entry it pushes joint j further when
+        J_y[i, j] q_i sign(T_j) > 0.
+        """
+        push = jacobian[:, clipped] * (integrands[:, :1] * np.sign(torque[clipped]))
+        return dt_used * ~(push > 0.0).any(axis=1, keepdims=True)
 
     def _assign_slots(self, slot_keys, integrals, active, c) -> np.ndarray:
         """Maps the c kept constraints to slots, keeping a pair's slot and integrals.

@@ -1,42 +1,140 @@
-"""Default joint-space gains of the controllers, for any arm.
+"""Default gains of the controllers, for any arm.
 
-The tables were tuned on the shipped 7-joint arm and serve every 7-joint
-chain. Another chain gets gains from its own inertia (the typical diagonal
-of its mass matrix, :meth:`ArmKinematics.joint_inertias`): a joint-space PD
-of about 10 rad/s, critically damped, on each joint's own inertia, plus the
-floor the shipped arm's wrist uses, so that light distal joints are held too.
-These are starting points that run safely, not tuning: a user's arm deserves
-its own.
+The shipped arm (recognised by its model file, :func:`is_shipped_arm`) keeps
+the tables it was tuned with. Any other arm gets gains derived from its own
+mass matrix, gravity and effort limits (:mod:`oac_drake.systems.arm_gains`,
+reasoning in docs/robots.md). A derived gain is a starting point that keeps
+the loop stable on that arm, not a tuning: a user's arm deserves its own.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from oac_drake.model.arm import ArmKinematics
+from oac_drake.core.adaptive_law import AdaptiveGains
+from oac_drake.model.arm import ArmKinematics, is_shipped_arm
+from oac_drake.systems.arm_gains import (
+    ArmSample,
+    derived_hold_gains,
+    derived_posture_gains,
+    derived_tracking_kp,
+    sample_arm,
+    task_row_scale,
+)
 
 #: Hold after an abort (adaptive) and damped stop (QP), shipped 7-joint arm.
 SHIPPED_HOLD_KP = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)
 SHIPPED_HOLD_KD = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
 #: Initial posture gains (kp0, kv0) of the adaptive controller, by joint.
 SHIPPED_POSTURE = {6: (4.0, 0.4), 4: (20.0, 1.5), 5: (20.0, 1.5), 2: (60.0, 8.0)}
+#: Bias adaptation rate and rate weight of the adaptive posture rows.
+POSTURE_K_BIAS = 400.0
+POSTURE_WV = 0.05
+#: Joint-tracking acceleration gains of the shipped arm's "potential" pipeline
+#: [1/s^2], lower towards the wrist.
+SHIPPED_TRACKING_KP = (900.0, 900.0, 400.0, 400.0, 100.0, 100.0, 30.0)
 
-_SHIPPED_JOINTS = len(SHIPPED_HOLD_KP)
+
+def shipped_task_gains() -> AdaptiveGains:
+    """The adaptive task rows' gains as tuned on the shipped arm."""
+    return AdaptiveGains(
+        kp0=10000.0,
+        kv0=400.0,
+        k=(4.0e4, 0.0, 0.0, 0.0, 0.0, 2.0e3),
+        h=(0.0,) * 6,
+        wp=1.0,
+        wv=0.05,
+    )
 
 
-def hold_gains(arm: ArmKinematics) -> tuple[np.ndarray, np.ndarray]:
+def shipped_constraint_gains() -> AdaptiveGains:
+    """The adaptive obstacle-constraint rows' gains as tuned on the shipped arm."""
+    return AdaptiveGains(
+        kp0=40000.0, kv0=2000.0, k=(2.0e5, 0.0, 0.0, 0.0, 0.0, 0.0), wp=1.0, wv=0.02
+    )
+
+
+def _scaled(gains: AdaptiveGains, arm: ArmKinematics, period: float, samples) -> AdaptiveGains:
+    """``gains`` scaled to the arm by :func:`~oac_drake.systems.arm_gains.task_row_scale`."""
+    scale = task_row_scale(arm, period, float(gains.kp0), float(gains.kv0), samples)  # type: ignore[arg-type]
+    return AdaptiveGains(
+        kp0=float(gains.kp0) * scale.stiffness,  # type: ignore[arg-type]
+        kv0=float(gains.kv0) * scale.damping,  # type: ignore[arg-type]
+        k=tuple(float(k) * scale.stiffness for k in gains.k),
+        h=gains.h,
+        wp=gains.wp,
+        wv=gains.wv,
+    )
+
+
+def task_gains(
+    arm: ArmKinematics, period: float, samples: list[ArmSample] | None = None
+) -> AdaptiveGains:
+    """The adaptive task rows' gains: the shipped arm's, scaled to the arm's task mass."""
+    if is_shipped_arm(arm):
+        return shipped_task_gains()
+    return _scaled(shipped_task_gains(), arm, period, samples)
+
+
+def constraint_gains(
+    arm: ArmKinematics, period: float, samples: list[ArmSample] | None = None
+) -> AdaptiveGains:
+    """The adaptive constraint rows' gains, scaled as the task rows' are.
+
+    A constraint row pushes a point of the arm as a task row pushes the tip,
+    through the same arm, so the same mass ratio and effort bound apply.
+    """
+    if is_shipped_arm(arm):
+        return shipped_constraint_gains()
+    return _scaled(shipped_constraint_gains(), arm, period, samples)
+
+
+def hold_gains(arm: ArmKinematics, period: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
     """(kp, kd) per joint (chain order) of a joint-space hold or stop."""
-    if arm.num_joints == _SHIPPED_JOINTS:
+    if is_shipped_arm(arm):
         return np.array(SHIPPED_HOLD_KP), np.array(SHIPPED_HOLD_KD)
-    inertia = arm.joint_inertias()
-    return 100.0 * inertia + 5.0, 20.0 * inertia + 0.5
+    return derived_hold_gains(arm, period)
 
 
-def posture_gains(arm: ArmKinematics, joints) -> tuple[tuple, tuple]:
-    """Initial (kp0, kv0) of the adaptive controller's posture rows, one per joint."""
-    if arm.num_joints == _SHIPPED_JOINTS and all(j in SHIPPED_POSTURE for j in joints):
-        gains = [SHIPPED_POSTURE[j] for j in joints]
+def posture_gains(
+    arm: ArmKinematics,
+    joints,
+    task_dimension: int = 3,
+    period: float = 0.001,
+    samples: list[ArmSample] | None = None,
+) -> AdaptiveGains:
+    """Gains of the adaptive controller's posture rows of ``joints``, in that order.
+
+    Soft rows with a slowly adapting bias; on the shipped arm its table, on
+    another arm :func:`~oac_drake.systems.arm_gains.derived_posture_gains`.
+    """
+    if is_shipped_arm(arm) and all(j in SHIPPED_POSTURE for j in joints):
+        kp0 = tuple(SHIPPED_POSTURE[j][0] for j in joints)
+        kv0 = tuple(SHIPPED_POSTURE[j][1] for j in joints)
+        k_bias: float | tuple = POSTURE_K_BIAS
     else:
-        inertia = arm.joint_inertias()
-        gains = [(100.0 * inertia[j] + 4.0, 10.0 * inertia[j] + 0.4) for j in joints]
-    return tuple(float(g[0]) for g in gains), tuple(float(g[1]) for g in gains)
+        derived = derived_posture_gains(
+            arm, joints, task_dimension, period, POSTURE_K_BIAS, POSTURE_WV, samples
+        )
+        kp0, kv0, k_bias = derived.kp0, derived.kv0, derived.k_bias
+    zeros = (0.0,) * len(joints)
+    k = (k_bias, zeros, zeros, zeros, zeros, zeros) if isinstance(k_bias, tuple) else None
+    return AdaptiveGains(
+        kp0=kp0,
+        kv0=kv0,
+        k=k if k is not None else (POSTURE_K_BIAS, 0.0, 0.0, 0.0, 0.0, 0.0),
+        wp=1.0,
+        wv=POSTURE_WV,
+    )
+
+
+def tracking_kp(arm: ArmKinematics) -> np.ndarray:
+    """Joint-tracking acceleration gains [1/s^2] of the velocity-command pipelines."""
+    if is_shipped_arm(arm):
+        return np.array(SHIPPED_TRACKING_KP)
+    return derived_tracking_kp(arm)
+
+
+def arm_samples(arm: ArmKinematics) -> list[ArmSample] | None:
+    """The samples the derivations share, or None for the shipped arm (it uses its tables)."""
+    return None if is_shipped_arm(arm) else sample_arm(arm)

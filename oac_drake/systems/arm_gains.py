@@ -1,0 +1,297 @@
+"""Controller gains derived from an arm's own inertia, gravity and effort limits.
+
+Every function here reads the arm's plant (mass matrix, gravity forces,
+Jacobians) at a few configurations near the arm's home pose, once, at
+construction; nothing is used on a per-step path. The reasoning behind each
+rule is in docs/robots.md ("Gains derived from the arm").
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from oac_drake.model.arm import ArmKinematics
+
+#: Configurations sampled (the home pose and perturbations of it), their
+#: spread about the home pose [rad or m], and the seed of the perturbations.
+SAMPLES = 6
+SAMPLE_SPREAD = 0.15
+SAMPLE_SEED = 0
+#: Samples where the configuration Jacobian J_y is this ill-conditioned are
+#: skipped: n = J_y^{-1} is meaningless near a singularity.
+MAX_CONDITION = 1e6
+#: Bandwidth every posture row gets on its self-motion [rad/s].
+POSTURE_BANDWIDTH = 10.0
+#: Floor of a posture row's stiffness [N m/rad], which light rows take.
+POSTURE_KP_FLOOR = 4.0
+#: Posture error [rad] at which a posture row alone may use the joint's effort
+#: left after gravity.
+POSTURE_ERROR_AT_LIMIT = 0.05
+#: Bandwidth and stiffness floor of the joint-space hold [rad/s, N m/rad].
+HOLD_BANDWIDTH = 10.0
+HOLD_KP_FLOOR = 5.0
+#: Geometric mean of the task mass eigenvalues of the shipped arm at its
+#: demo pose [kg]: its task and constraint gains were tuned for this mass,
+#: and another arm's are scaled by the ratio of its own
+#: (tests/test_arm_gains.py measures it again).
+SHIPPED_TASK_MASS = 1.93
+#: Task error [m] at which the task rows alone may drive a joint to its limit.
+TASK_ERROR_AT_LIMIT = 0.005
+#: Joint error [rad] at which a joint tracker alone may use half the effort.
+TRACKING_ERROR_AT_HALF_EFFORT = 0.05
+#: The joint trackers' acceleration gain where effort does not bound it [1/s^2].
+TRACKING_KP_MAX = 900.0
+
+
+class ArmSample(NamedTuple):
+    """The arm's dynamics at one configuration, chain order.
+
+    Attributes:
+        q: the configuration.
+        mass: (n, n) mass matrix M.
+        gravity: (n,) generalized gravity forces.
+        gravity_stiffness: (n, n) G = d(gravity forces)/dq; a positive n^T G n
+            pushes a motion along n further.
+        task_jacobian: (3, n) J_e of the tip position.
+    """
+
+    q: np.ndarray
+    mass: np.ndarray
+    gravity: np.ndarray
+    gravity_stiffness: np.ndarray
+    task_jacobian: np.ndarray
+
+
+def sample_arm(arm: ArmKinematics, samples: int = SAMPLES) -> list[ArmSample]:
+    """The home pose and ``samples - 1`` perturbations of it within the limits.
+
+    G is a central difference of the gravity forces (step 1e-6), exact to
+    about 1e-9 relative for these smooth functions.
+    """
+    plant, n = arm.plant, arm.num_joints
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    home = np.clip(arm.home_positions(), lower, upper)
+    offsets = np.random.default_rng(SAMPLE_SEED).uniform(
+        -SAMPLE_SPREAD, SAMPLE_SPREAD, (samples - 1, n)
+    )
+    configurations = np.clip(np.vstack([home, home + offsets]), lower, upper)
+    columns = np.array([joint.velocity_start() for joint in arm.joints])
+    context = plant.CreateDefaultContext()
+    positions = plant.GetPositions(context, arm.model_instance)
+
+    def set_q(q):
+        positions[arm.position_indices] = q
+        plant.SetPositions(context, arm.model_instance, positions)
+
+    def gravity(q):
+        set_q(q)
+        return plant.CalcGravityGeneralizedForces(context)[columns]
+
+    result = []
+    step = 1e-6
+    for q in configurations:
+        stiffness = np.empty((n, n))
+        for j in range(n):
+            dq = np.zeros(n)
+            dq[j] = step
+            stiffness[:, j] = (gravity(q + dq) - gravity(q - dq)) / (2.0 * step)
+        set_q(q)
+        mass = plant.CalcMassMatrix(context)[np.ix_(columns, columns)]
+        points, axes = arm.chain_points(context)
+        jacobian = np.cross(axes, points[-1] - points[:-1]).T
+        jacobian[:, arm.prismatic] = axes[arm.prismatic].T
+        result.append(ArmSample(q, mass, gravity(q), stiffness, jacobian))
+    return result
+
+
+class PostureGains(NamedTuple):
+    """Initial gains of the adaptive controller's posture rows, one per row.
+
+    Attributes:
+        kp0, kv0: initial stiffness and damping.
+        k_bias: adaptation rate of the row's bias d.
+    """
+
+    kp0: tuple[float, ...]
+    kv0: tuple[float, ...]
+    k_bias: tuple[float, ...]
+
+
+def derived_posture_gains(
+    arm: ArmKinematics,
+    joints,
+    task_dimension: int,
+    period: float,
+    k_bias: float,
+    wv: float,
+    samples: list[ArmSample] | None = None,
+) -> PostureGains:
+    """Posture-row gains that keep every row's self-motion stable (docs/robots.md).
+
+    With the task rows holding the tip, posture row i drives the self-motion
+    n_i, the row's column of J_y^{-1}, whose inertia is I = n^T M n (not the
+    joint's own M_jj) and on which gravity acts as the stiffness
+    G = max(0, n^T G n). Linearized, the row is a PID on that motion with
+    P = kp0 + k wv, I = k, D = kv0, stable (Routh-Hurwitz) when
+    kv0 (P - G) > k I. Over the samples (the worst of each), the row gets
+
+    - kp0 = max(floor, 2 G + w^2 I), w = :data:`POSTURE_BANDWIDTH`: gravity
+      beaten twice over, and a bandwidth of its own; capped where
+      kp0 * :data:`POSTURE_ERROR_AT_LIMIT` would exceed the effort the joint
+      has left after gravity (never below 1.5 G + floor);
+    - kv0 = 2 sqrt((kp0 + k wv - G) I): critical damping on the self-motion,
+      at most M_jj / period, half the discrete bound 2 M_jj / period of the
+      joint's own inertia (the fastest mode a 1-step loop sees);
+    - the bias rate k, lowered to half the Routh bound
+      kv0 (kp0 - G) / (I - kv0 wv) where that bound is below it.
+
+    Args:
+        arm: the arm.
+        joints: chain indices of the posture joints, row order.
+        task_dimension: m, 3 or 6.
+        period: the control period [s].
+        k_bias: the bias adaptation rate of the posture rows.
+        wv: their rate weight W_v.
+        samples: :func:`sample_arm` of the arm, computed if None.
+    """
+    joints = np.asarray(joints, dtype=int)
+    samples = samples or sample_arm(arm)
+    n, m, r = arm.num_joints, task_dimension, joints.size
+    inertia, stiffness = np.zeros(r), np.zeros(r)
+    own = np.full(r, np.inf)
+    gravity = np.zeros(r)
+    for sample in samples:
+        jacobian = np.zeros((n, n))
+        jacobian[:3] = sample.task_jacobian
+        if m == 6:
+            jacobian[3:6] = _rotation_jacobian(arm, sample.q)
+        jacobian[m + np.arange(r), joints] = 1.0
+        if np.linalg.cond(jacobian) > MAX_CONDITION:
+            continue
+        motions = np.linalg.inv(jacobian)[:, m:]
+        inertia = np.maximum(inertia, np.einsum("ir,ij,jr->r", motions, sample.mass, motions))
+        stiffness = np.maximum(
+            stiffness, np.einsum("ir,ij,jr->r", motions, sample.gravity_stiffness, motions)
+        )
+        own = np.minimum(own, np.diag(sample.mass)[joints])
+        gravity = np.maximum(gravity, np.abs(sample.gravity[joints]))
+    if not np.isfinite(own).all():  # every sample singular: the joints' own inertia
+        own = np.min([np.diag(s.mass)[joints] for s in samples], axis=0)
+        inertia = own
+    kp0 = np.maximum(POSTURE_KP_FLOOR, 2.0 * stiffness + POSTURE_BANDWIDTH**2 * inertia)
+    effort = arm.effort_limits()[joints]
+    effort_cap = np.maximum(
+        (effort - gravity) / POSTURE_ERROR_AT_LIMIT, 1.5 * stiffness + POSTURE_KP_FLOOR
+    )
+    kp0 = np.minimum(kp0, effort_cap)
+    kv0 = 2.0 * np.sqrt(np.maximum(kp0 + k_bias * wv - stiffness, 0.0) * inertia)
+    kv0 = np.minimum(kv0, own / period)
+    excess = inertia - kv0 * wv
+    routh = np.where(excess > 0.0, kv0 * (kp0 - stiffness) / np.maximum(excess, 1e-12), np.inf)
+    k = np.minimum(k_bias, 0.5 * routh)
+    return PostureGains(
+        tuple(float(v) for v in kp0), tuple(float(v) for v in kv0), tuple(float(v) for v in k)
+    )
+
+
+def task_mass(samples: list[ArmSample]) -> tuple[float, float]:
+    """(typical, smallest) task mass of the tip [kg] over the samples.
+
+    The task mass is Lambda = (J_e M^{-1} J_e^T)^{-1}, the inertia the task
+    rows push at the tip; typical is the median of its eigenvalues'
+    geometric mean, smallest the least eigenvalue seen.
+    """
+    typical, smallest = [], np.inf
+    for sample in samples:
+        inverse = sample.task_jacobian @ np.linalg.solve(sample.mass, sample.task_jacobian.T)
+        eigenvalues = 1.0 / np.linalg.eigvalsh(inverse)
+        typical.append(float(np.exp(np.mean(np.log(eigenvalues)))))
+        smallest = min(smallest, float(eigenvalues.min()))
+    return float(np.median(typical)), smallest
+
+
+class RowScale(NamedTuple):
+    """Factors applied to the shipped arm's tuned task and constraint gains.
+
+    Attributes:
+        stiffness: multiplies kp0 and the adaptation rates (force per error).
+        damping: multiplies kv0.
+    """
+
+    stiffness: float
+    damping: float
+
+
+def task_row_scale(
+    arm: ArmKinematics,
+    period: float,
+    shipped_kp0: float,
+    shipped_kv0: float,
+    samples: list[ArmSample] | None = None,
+) -> RowScale:
+    """How the shipped arm's task and constraint gains scale to ``arm``.
+
+    The tuned gains are a bandwidth on the shipped arm's task mass
+    (:data:`SHIPPED_TASK_MASS`): the same bandwidth on another arm needs the
+    gains times the ratio s of its task mass (:func:`task_mass`) to that.
+    Two bounds then apply. The effort: a task error of
+    :data:`TASK_ERROR_AT_LIMIT` times the stiffness, through the lever
+    |J_e column j| of each joint, stays within joint j's effort limit (over
+    the samples), which lowers s where the arm's actuators are weak for its
+    size (``shipped_kp0`` is the stiffness that is scaled). The discrete damping bound: kv0 at most the smallest task mass over
+    the period (half the bound 2 m / period of a one-step loop).
+    """
+    samples = samples or sample_arm(arm)
+    typical, smallest = task_mass(samples)
+    scale = typical / SHIPPED_TASK_MASS
+    lever = np.max([np.linalg.norm(s.task_jacobian, axis=0) for s in samples], axis=0)
+    effort = arm.effort_limits()
+    with np.errstate(divide="ignore"):
+        allowed = np.where(lever > 1e-9, effort / (lever * TASK_ERROR_AT_LIMIT), np.inf)
+    scale = min(scale, float(allowed.min()) / shipped_kp0)
+    damping = min(scale, smallest / period / shipped_kv0)
+    return RowScale(scale, damping)
+
+
+def derived_hold_gains(
+    arm: ArmKinematics, period: float, samples: list[ArmSample] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(kp, kd) per joint of a joint-space hold or stop, from the arm.
+
+    kp_j = max(floor, w^2 M_jj + 2 G_jj) with w = :data:`HOLD_BANDWIDTH` and
+    G_jj the gravity stiffness on the joint (the worst over the samples, 0
+    where gravity restores), so gravity cannot tip a held joint; kd_j =
+    2 sqrt(kp_j M_jj), critical, at most M_jj / period (half the discrete
+    bound of an explicit 1-step damper on the joint's own inertia).
+    """
+    samples = samples or sample_arm(arm)
+    own = np.min([np.diag(s.mass) for s in samples], axis=0)
+    typical = np.median([np.diag(s.mass) for s in samples], axis=0)
+    stiffness = np.max([np.maximum(np.diag(s.gravity_stiffness), 0.0) for s in samples], axis=0)
+    kp = np.maximum(HOLD_KP_FLOOR, HOLD_BANDWIDTH**2 * typical + 2.0 * stiffness)
+    kd = np.minimum(2.0 * np.sqrt(kp * typical), own / period)
+    return kp, kd
+
+
+def derived_tracking_kp(arm: ArmKinematics, samples: list[ArmSample] | None = None) -> np.ndarray:
+    """Acceleration gains [1/s^2] of a joint tracker (InverseDynamicsController).
+
+    The tracker's torque for a joint error e is about M_jj kp e: kp_j is
+    :data:`TRACKING_KP_MAX` unless an error of
+    :data:`TRACKING_ERROR_AT_HALF_EFFORT` would then take more than half of
+    joint j's effort limit (the largest M_jj over the samples).
+    """
+    samples = samples or sample_arm(arm)
+    inertia = np.max([np.diag(s.mass) for s in samples], axis=0)
+    allowed = 0.5 * arm.effort_limits() / (inertia * TRACKING_ERROR_AT_HALF_EFFORT)
+    return np.minimum(TRACKING_KP_MAX, allowed)
+
+
+def _rotation_jacobian(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
+    """J_w (3, n): the world joint axes, zero for prismatic joints."""
+    _, axes = arm.forward.chain_points(np.asarray(q, float))
+    jacobian = axes.T.copy()
+    jacobian[:, arm.prismatic] = 0.0
+    return jacobian
