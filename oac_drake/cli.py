@@ -150,12 +150,33 @@ def _controllers(values: list[str], include_baseline: bool) -> list[str]:
     return controllers
 
 
+def _check_arms(names: list[str]) -> list[str]:
+    """The registry arm names given to --arms, refused if one is unknown."""
+    from oac_drake.model.robots import robot_names
+
+    unknown = [name for name in names if name not in robot_names()]
+    if unknown:
+        raise SystemExit(f"--arms: unknown arm(s) {unknown}; choose from {robot_names()}")
+    return names
+
+
+def _arm_scenarios(names: list[str]) -> list[str]:
+    """Every registry-arm scenario of the arms given to --arms."""
+    from oac_drake.scenarios.scenario import arm_scenarios
+
+    arms = _check_arms(names)
+    return [s for s in arm_scenarios() if s.split("_", 1)[0] in arms]
+
+
 def _compare(args) -> int:
     from oac_drake.analysis.compare import compare
     from oac_drake.scenarios.scenario import builtin_scenarios
 
     controllers = _controllers(args.controllers, include_baseline=True)
-    scenarios = _expand(args.scenarios, builtin_scenarios(), "--scenarios")
+    if args.arms:
+        scenarios = _arm_scenarios(args.arms)
+    else:
+        scenarios = _expand(args.scenarios, builtin_scenarios(), "--scenarios")
     start = time.perf_counter()
     rows = compare(
         scenarios,
@@ -195,6 +216,7 @@ def _sweep(args) -> int:
         args.duration,
         backend=args.backend,
         address=args.address,
+        arms=_check_arms(args.arms) if args.arms else None,
     )
     print(summary_markdown(summary))
     print(
@@ -218,10 +240,12 @@ def _bench(args) -> int:
 
 
 def _scenarios(args) -> int:
-    from oac_drake.scenarios.scenario import builtin_scenarios, load_scenario
+    from oac_drake.scenarios.scenario import arm_scenarios, builtin_scenarios, load_scenario
 
     for name in builtin_scenarios():
         print(f"{name:16s} {load_scenario(name).description}")
+    for name in arm_scenarios():
+        print(f"{name:16s} {load_scenario(name).description} (by name, not in 'all')")
     return 0
 
 
@@ -279,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     comp = commands.add_parser("compare", help="run controllers side by side on scenarios")
     comp.add_argument("--scenarios", nargs="+", default=["all"], help="all, or names/files")
     comp.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
+    comp.add_argument(
+        "--arms", nargs="+", metavar="NAME", help="instead of --scenarios: these arms' scenarios"
+    )
     comp.add_argument("--out", default="results", help="output folder")
     _add_run_options(comp)
     comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
@@ -294,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed", type=int, default=1, help="seed of the trials")
     sw.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     sw.add_argument("--faults", nargs="+", default=["all"], help="all, or fault names")
+    sw.add_argument(
+        "--arms", nargs="+", metavar="NAME", help="registry arms: --trials trials on each"
+    )
     _add_run_options(sw)
     sw.add_argument("--out", default="sweep", help="output folder")
     sw.add_argument("--duration", type=float, help="shorten every run to this [s]")

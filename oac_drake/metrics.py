@@ -24,6 +24,7 @@ METRIC_KEYS = (
     "max_active_constraints",
     "kinetic_energy_integral_J_s",
     "torque_effort_N2m2s",
+    "saturated_steps_fraction",
     "torque_rate_p99_Nm_per_s",
     "torque_rate_max_Nm_per_s",
     "active_set_changes",
@@ -62,6 +63,7 @@ class TimeSeries:
     torques: np.ndarray  # (T, n)
     kinetic_energy: np.ndarray  # (T,)
     active_count: np.ndarray  # (T,)
+    saturated: np.ndarray | None = None  # (T,) any logged torque at its effort limit
 
 
 def time_series(
@@ -103,7 +105,25 @@ def time_series(
     clearance = logs["clearance"][1]
     physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
     torques = logs["actuation"][1].T
-    return TimeSeries(times, soi, physical, ee_error, ee_position, torques, energy, active)
+    saturated = saturated_samples(torques, arm.effort_limits()[np.argsort(arm.actuation_indices())])
+    return TimeSeries(
+        times, soi, physical, ee_error, ee_position, torques, energy, active, saturated
+    )
+
+
+#: Relative tolerance of "at the limit": a torque clipped to its limit equals it
+#: up to rounding.
+SATURATION_TOLERANCE = 1e-9
+
+
+def saturated_samples(torques: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """(T,) whether any joint's torque is at (or beyond) its effort limit.
+
+    Args:
+        torques: (T, n) logged actuation, in the actuation port's order.
+        limits: (n,) effort limits in the same order (inf: no limit).
+    """
+    return np.any(np.abs(torques) >= limits * (1.0 - SATURATION_TOLERANCE), axis=1)
 
 
 def torque_rates(times: np.ndarray, torques: np.ndarray) -> np.ndarray:
@@ -170,6 +190,11 @@ def summarize(
         "max_active_constraints": int(series.active_count.max()),
         "kinetic_energy_integral_J_s": float(np.sum(series.kinetic_energy * dt)),
         "torque_effort_N2m2s": float(np.sum(np.sum(series.torques**2, axis=1) * dt)),
+        "saturated_steps_fraction": (
+            float(np.mean(series.saturated))
+            if series.saturated is not None and series.saturated.size
+            else None
+        ),
         "torque_rate_p99_Nm_per_s": float(np.percentile(rates, 99)) if rates.size else None,
         "torque_rate_max_Nm_per_s": float(rates.max()) if rates.size else None,
         "active_set_changes": active_set_changes(series.active_count),

@@ -142,12 +142,12 @@ def test_adaptive_forces_vectorized_matches_rowwise():
         np.testing.assert_allclose(integrands[i], q * signals)
 
 
-def _constraint(n, count, aborted, links=(3,), ids=(0,)):
+def _constraint(n, count, aborted, links=(3,), ids=(0,), error=0.01):
     c = len(links)
     J = np.zeros((c, n))
     J[:, 1] = 0.4
     return ActiveConstraints(
-        error=np.full(c, 0.01),
+        error=np.full(c, error),
         error_rate=np.zeros(c),
         jacobian=J,
         g=np.full(c, -0.01),
@@ -242,8 +242,12 @@ def test_returning_posture_row_resumes_where_the_constraint_left_it(arm, in_plac
 def test_constraint_pairs_keep_their_slot_and_integrals(arm):
     """A pair keeps its row (and learned integrals) while it stays active; a
     pair that leaves frees its row, zeroed, and a pair that comes back starts
-    fresh; the same active set twice gives the same rows."""
+    fresh; the same active set twice gives the same rows.
+    """
     harness = _Harness(arm, saturate=False)
+    # Small errors: no torque reaches its limit, where the anti-windup would
+    # freeze the integrals this test follows.
+    small = 0.001
     controller = harness.controller
     m, r = 3, 4
     X, _ = _tip(arm, Q0)
@@ -259,19 +263,19 @@ def test_constraint_pairs_keep_their_slot_and_integrals(arm):
         return packed[controller._slices["slot_keys"]].tolist()
 
     key_a, key_b = 5 * 1024 + 2 + 1, 7 * 1024 + 3 + 1  # pair_keys: id * 1024 + link + 1
-    harness.step(state, reference, _constraint(7, 1, False, links=(2,), ids=(5,)))
+    harness.step(state, reference, _constraint(7, 1, False, links=(2,), ids=(5,), error=small))
     assert keys() == [key_a, 0, 0, 0] and np.abs(integrals()[0]).sum() > 0
     learned_a = integrals()[0]
-    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5), error=small))
     assert keys() == [key_a, key_b, 0, 0]
     assert np.abs(integrals()[0] - learned_a).sum() > 0  # A went on learning in slot 0
-    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5), error=small))
     assert keys() == [key_a, key_b, 0, 0]  # the same set again: the same rows
-    harness.step(state, reference, _constraint(7, 1, False, links=(3,), ids=(7,)))
+    harness.step(state, reference, _constraint(7, 1, False, links=(3,), ids=(7,), error=small))
     assert keys() == [0, key_b, 0, 0]
     assert not integrals()[0].any()  # A's row was cleared when A left
     before = integrals()
-    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5), error=small))
     assert keys() == [key_a, key_b, 0, 0]
     # A came back into the free slot 0 from zero integrals: one step's worth,
     # the same as its very first step (same row error), and B kept learning.
@@ -314,7 +318,8 @@ def _alone(arm, config=None, active=None, state=None):
 
 def test_a_joint_unmeasured_at_the_start_gets_a_finite_hold(arm):
     """NaN at initialization latches FAULT; once the joint is measured again the
-    hold torque is finite (the joint is held where it is first seen)."""
+    hold torque is finite (the joint is held where it is first seen).
+    """
     state = np.concatenate([[0.0, np.nan, 0.0, -1.4, 0.0, 0.9, 0.0], np.zeros(7)])
     controller, simulator, context = _alone(arm, state=state)
     simulator.Initialize()
@@ -351,7 +356,8 @@ def _active_beside(arm, links, max_rows, policy="abort"):
 def test_more_pairs_than_rows_are_never_dropped_silently(arm, policy, expected):
     """A constraint system with more rows than the controller's r passes 5 pairs
     unflagged: the controller aborts (the patent's rule) or, if told "closest",
-    keeps the closest r and reports OVERLOADED."""
+    keeps the closest r and reports OVERLOADED.
+    """
     from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
 
     active = _active_beside(arm, range(1, 6), max_rows=7)

@@ -64,8 +64,13 @@ def _clear_of(chain, center, radius, soi, margin) -> bool:
     return d - soi > margin and (center[2] - radius > 0.2 or base > margin)
 
 
-def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
+def random_scenario(trial: int, seed: int, fault: str, arm_model: str | None = None) -> Scenario:
     """Trial ``trial`` of the sweep seeded ``seed``, carrying ``fault``.
+
+    ``arm_model`` is a registry arm's name (None: the shipped arm): the poses
+    are drawn about its home pose, on its upper arm and forearm (the links
+    between its second joint and its third-last one), and the base column
+    runs up to its shoulder.
 
     The end effector moves between the end points of two random poses near a
     nominal elbow-bent pose; 1 to 6 obstacles are placed beside the upper arm
@@ -88,9 +93,14 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
 
     rng = np.random.default_rng([seed, trial])
     plant = MultibodyPlant(0.001)
-    _, arm = add_arm(plant)
-    q_start = _NOMINAL + rng.uniform(-0.35, 0.35, 7)
-    q_goal = _NOMINAL + rng.uniform(-0.35, 0.35, 7)
+    _, arm = add_arm(plant, arm_model)
+    assert arm is not None
+    n = arm.num_joints
+    nominal = _NOMINAL if arm_model is None else arm.home_positions()
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    q_start = np.clip(nominal + rng.uniform(-0.35, 0.35, n), lower, upper)
+    q_goal = np.clip(nominal + rng.uniform(-0.35, 0.35, n), lower, upper)
+    links = (1, 5) if arm_model is None else (1, max(2, n - 2))
     goal = arm.chain_points_at(q_goal)[0][-1]
     move = float(rng.uniform(2.0, 3.0))
     delay = 0.3
@@ -108,7 +118,7 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
             break
         s = float(rng.uniform(0.3, 0.9))
         chain = arm.chain_points_at((1 - s) * q_start + s * q_goal)[0]
-        point, direction, axis = _point_on_arm(rng, chain)
+        point, direction, axis = _point_on_arm(rng, chain, links)
         radius = float(rng.uniform(0.03, 0.06))
         soi = radius + _LINK_RADIUS + float(rng.uniform(0.03, 0.06))
         center = point + direction * soi * float(rng.uniform(0.4, 0.9))
@@ -141,8 +151,9 @@ def random_scenario(trial: int, seed: int, fault: str) -> Scenario:
     elif fault in ("appearing_obstacle", "fast_obstacle", "start_inside_soi"):
         obstacles.append(_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move))
     return Scenario(
-        name=f"trial_{trial:04d}",
+        name=f"trial_{trial:04d}" if arm_model is None else f"trial_{arm_model}_{trial:04d}",
         description=f"sweep seed {seed}, trial {trial}, fault {fault}",
+        arm_model=arm_model,
         initial_positions=q_start.tolist(),
         waypoints=[goal.tolist()],
         durations=[move],
@@ -379,8 +390,12 @@ def sweep(
     progress: bool = True,
     backend: str = "local",
     address: str | None = None,
+    arms: list[str] | None = None,
 ) -> tuple[list[dict], list[dict]]:
     """Generates the trials, runs every controller on each, writes the results.
+
+    ``arms`` names registry arms: each gets ``trials`` trials of its own
+    (:func:`random_scenario` on that arm); None is the shipped arm.
 
     Trial i carries fault ``faults[i % len(faults)]``. Writes the trial
     scenarios (trials/*.yaml, rerunnable with ``simulate``), trials.csv,
@@ -413,23 +428,26 @@ def sweep(
     out = check_output_folder(out)
     folder = check_output_folder(out / "trials", "--out")
     plan = []
-    for trial in tqdm(range(trials), desc="trials", unit="trial", disable=not progress):
-        fault = faults[trial % len(faults)]
-        scenario = random_scenario(trial, seed, fault)
-        path = folder / f"{scenario.name}.yaml"
-        path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
-        plan.append((trial, fault, path))
+    for arm_model in arms or [None]:
+        for trial in tqdm(range(trials), desc="trials", unit="trial", disable=not progress):
+            fault = faults[trial % len(faults)]
+            scenario = random_scenario(trial, seed, fault, arm_model)
+            path = folder / f"{scenario.name}.yaml"
+            path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+            plan.append((arm_model, trial, fault, path))
     specs = {
-        (trial, controller): RunSpec(str(path), controller, duration, keep_series=False)
-        for trial, _, path in plan
+        (arm_model, trial, controller): RunSpec(str(path), controller, duration, keep_series=False)
+        for arm_model, trial, _, path in plan
         for controller in controllers
     }
     results = run_many(list(specs.values()), workers, progress, "sweep", backend, address)
     rows = []
-    for trial, fault, _ in plan:
+    for arm_model, trial, fault, _ in plan:
         for controller in controllers:
-            row = dict(results[specs[trial, controller]]["metrics"])
+            row = dict(results[specs[arm_model, trial, controller]]["metrics"])
             row.update(trial=trial, fault=fault, seed=seed, crash=_is_crash(row))
+            if arm_model is not None:
+                row["arm"] = arm_model
             rows.append(row)
     summary = summarize_sweep(rows)
     (out / "trials.json").write_text(json.dumps(rows, indent=2) + "\n")

@@ -12,6 +12,7 @@ from oac_drake.diagrams.controller_wiring import (
     with_scenario_period,
 )
 from oac_drake.diagrams.joint_tracking import add_joint_tracking
+from oac_drake.systems.default_gains import tracking_kp
 from oac_drake.systems.potential_controller import (
     PotentialControllerConfig,
     PotentialFieldController,
@@ -19,14 +20,6 @@ from oac_drake.systems.potential_controller import (
 
 #: Rows of the constraint system: every pair within the influence distance.
 MAX_ROWS = 16
-#: Joint tracking gains of the inverse-dynamics controller (chain order) of a
-#: 7-joint arm, lower towards the wrist; another arm gets 900 on every joint,
-#: as the "diffik" baseline uses. They are acceleration gains [1/s^2] (Drake's
-#: InverseDynamicsController multiplies them by the nominal mass matrix, so
-#: the light wrist is not over-driven); kd = 2 sqrt(kp) [1/s] is critical
-#: damping, and kd * dt <= 0.06 << 2 keeps the 1 ms loop stable.
-TRACKING_KP = np.array([900.0, 900.0, 400.0, 400.0, 100.0, 100.0, 30.0])
-TRACKING_KD = 2.0 * np.sqrt(TRACKING_KP)
 
 
 def add_potential_controller(
@@ -36,8 +29,13 @@ def add_potential_controller(
 
     The joint tracking (``potential_*`` systems, see
     :func:`~oac_drake.diagrams.joint_tracking.add_joint_tracking`) uses
-    ``config.tracking_kp`` (default :data:`TRACKING_KP` on a 7-joint arm, 900
-    on every joint of another) and ``config.tracking_kd`` (default 2 sqrt(kp)).
+    ``config.tracking_kp`` (default
+    :func:`~oac_drake.systems.default_gains.tracking_kp`: the shipped arm's
+    table, lower towards the wrist, or gains bounded by another arm's
+    inertia and effort limits) and ``config.tracking_kd`` (default 2 sqrt(kp),
+    critical damping; kd dt stays far below 2 at 1 ms). They are
+    acceleration gains [1/s^2]: Drake's InverseDynamicsController multiplies
+    them by the nominal mass matrix.
 
     Args:
         wiring: where the controller plugs in.
@@ -54,8 +52,7 @@ def add_potential_controller(
     b, arm = wiring.builder, wiring.arm
     n = arm.num_joints
     config = with_scenario_period(config, wiring.scenario)
-    default_kp = TRACKING_KP if n == TRACKING_KP.size else np.full(n, 900.0)
-    kp = per_joint(config.tracking_kp, default_kp, n, "tracking_kp")
+    kp = per_joint(config.tracking_kp, tracking_kp(arm), n, "tracking_kp")
     # Critical damping for the given kp unless kd is given.
     kd = per_joint(config.tracking_kd, 2.0 * np.sqrt(kp), n, "tracking_kd")
     ctrl = wiring.add("controller", PotentialFieldController(arm, config))

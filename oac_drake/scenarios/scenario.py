@@ -139,8 +139,18 @@ def builtin_scenarios() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
+def arm_scenarios() -> list[str]:
+    """Names of the scenarios on the registry arms (``oac-drake arms``).
+
+    Loadable by name like the built-ins, but not among them: "all" in
+    ``oac-drake compare`` is the shipped arm's built-ins.
+    """
+    folder = resources.files("oac_drake") / "scenarios" / "arms"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A built-in scenario by name, or a scenario from a YAML file.
+    """A built-in or registry-arm scenario by name, or a scenario from a YAML file.
 
     Raises:
         ScenarioError: the name is unknown, the file is missing, or a field
@@ -149,6 +159,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     text = str(name_or_path)
     if text in builtin_scenarios():
         path = Path(str(resources.files("oac_drake") / "scenarios" / "builtin" / f"{text}.yaml"))
+    elif text in arm_scenarios():
+        path = Path(str(resources.files("oac_drake") / "scenarios" / "arms" / f"{text}.yaml"))
     else:
         path = Path(text)
         try:
@@ -158,7 +170,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not found:
             raise ScenarioError(
                 f"no scenario file {excerpt(text)}, and no built-in scenario of that name; "
-                f"built-ins: {', '.join(builtin_scenarios())}"
+                f"built-ins: {', '.join(builtin_scenarios())}; "
+                f"arm scenarios: {', '.join(arm_scenarios())}"
             )
     data = _read_yaml(path)
     scenario = scenario_from_dict(data, source=str(path))

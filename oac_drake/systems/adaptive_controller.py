@@ -9,6 +9,7 @@ from pydrake.systems.framework import BasicVector
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
+from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
@@ -21,6 +22,8 @@ from oac_drake.systems.adaptive_config import (
     default_posture_gains,
     default_posture_joints,
 )
+from oac_drake.systems.adaptive_hold import capture_hold, hold_torque
+from oac_drake.systems.constraint_slots import assign_slots
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import (
@@ -352,7 +355,7 @@ class AdaptiveConfigurationController(ArmController):
         torque = both[0]
         clipped = np.abs(torque) >= self._limits
         if clipped.any():
-            dt_used = self._without_windup(dt_used, jacobian, integrands, torque, clipped)
+            dt_used = without_windup(dt_used, jacobian, integrands[:, 0], torque, clipped)
         integrals += dt_used * integrands
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         overloaded = active.overloaded or active.count > r
@@ -422,20 +425,6 @@ class AdaptiveConfigurationController(ArmController):
         integrate[slot_rows] = 1.0
         return weight, (self._dt * integrate)[:, None]
 
-    def _without_windup(self, dt_used, jacobian, integrands, torque, clipped):
-        """The integration steps with the rows that would wind up frozen.
-
-        Conditional integration: while a joint's torque is at its effort
-        limit (which the plant enforces whether or not ``saturate`` clips it
-        here), a row whose adaptation would push that torque further past the
-        limit keeps its integrals. Each term's increment is q times its
-        signal squared, so its force moves with the sign of q; through row
-        i's Jacobian entry it pushes joint j further when
-        J_y[i, j] q_i sign(T_j) > 0.
-        """
-        push = jacobian[:, clipped] * (integrands[:, :1] * np.sign(torque[clipped]))
-        return dt_used * ~(push > 0.0).any(axis=1, keepdims=True)
-
     def _assign_slots(self, slot_keys, integrals, active, c) -> np.ndarray:
         """Maps the c kept constraints to slots, keeping a pair's slot and integrals.
 
@@ -449,21 +438,8 @@ class AdaptiveConfigurationController(ArmController):
         last_keys, last_slots, last_rows = self._last_assignment
         if keys == last_keys and slots == last_slots:
             return last_rows
-        for i, key in enumerate(slots):
-            if key and key not in keys:
-                slots[i] = 0.0
-                integrals[m + r + i] = 0.0
-        rows = []
-        for key in keys:
-            if key in slots:
-                rows.append(slots.index(key))
-            else:
-                free = slots.index(0.0)
-                slots[free] = key
-                rows.append(free)
+        rows = assign_slots(slots, keys, integrals, m + r)
         slot_keys[:] = slots
-        rows = m + r + np.array(rows)
-        rows.setflags(write=False)
         self._last_assignment = (keys, slots, rows)
         return rows
 
@@ -478,29 +454,14 @@ class AdaptiveConfigurationController(ArmController):
     def _capture_hold(self, x, q):
         """The hold's target: q where measured (else the last one) and a finite bias."""
         s = self._slices
-        x[s["holding"]] = 1.0
-        if not np.isfinite(q).all():
-            x[s["hold_q"]] = np.where(np.isfinite(q), q, x[s["hold_q"]])
-        else:
-            x[s["hold_q"]] = q
-        if not np.isfinite(x[s["hold_bias"]]).all():
-            x[s["hold_bias"]] = 0.0
+        capture_hold(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q)
 
     def _hold_torque(self, x, q, v):
-        """The damped hold torque.
-
-        A joint never measured yet is only damped, and is held where it is
-        first measured.
-        """
+        """The damped hold torque about the captured configuration."""
         s = self._slices
-        hold = x[s["hold_q"]]
-        if not np.isfinite(hold).all():  # non-finite since initialization
-            hold[:] = np.where(np.isfinite(hold), hold, q)
-        q = np.where(np.isfinite(q), q, hold)
-        v = np.where(np.isfinite(v), v, 0.0)
-        stiffness = np.where(np.isfinite(hold), self._hold_kp * (hold - q), 0.0)
-        torque = x[s["hold_bias"]] + stiffness - self._hold_kd * v
-        return np.clip(np.where(np.isfinite(torque), torque, 0.0), -self._effort, self._effort)
+        return hold_torque(
+            x[s["hold_q"]], x[s["hold_bias"]], q, v, self._hold_kp, self._hold_kd, self._effort
+        )
 
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:

@@ -201,14 +201,20 @@ def task_mass(samples: list[ArmSample]) -> tuple[float, float]:
 
     The task mass is Lambda = (J_e M^{-1} J_e^T)^{-1}, the inertia the task
     rows push at the tip; typical is the median of its eigenvalues'
-    geometric mean, smallest the least eigenvalue seen.
+    geometric mean, smallest the least eigenvalue seen. Singular samples are
+    skipped.
     """
     typical, smallest = [], np.inf
     for sample in samples:
         inverse = sample.task_jacobian @ np.linalg.solve(sample.mass, sample.task_jacobian.T)
-        eigenvalues = 1.0 / np.linalg.eigvalsh(inverse)
+        mobility = np.linalg.eigvalsh(inverse)
+        if mobility.min() <= 1e-9 * mobility.max():  # a singular pose: no task mass
+            continue
+        eigenvalues = 1.0 / mobility
         typical.append(float(np.exp(np.mean(np.log(eigenvalues)))))
         smallest = min(smallest, float(eigenvalues.min()))
+    if not typical:  # every sample singular: the shipped arm's mass, unscaled
+        return SHIPPED_TASK_MASS, SHIPPED_TASK_MASS
     return float(np.median(typical)), smallest
 
 
@@ -240,8 +246,8 @@ def task_row_scale(
     :data:`TASK_ERROR_AT_LIMIT` times the stiffness, through the lever
     |J_e column j| of each joint, stays within joint j's effort limit (over
     the samples), which lowers s where the arm's actuators are weak for its
-    size (``shipped_kp0`` is the stiffness that is scaled). The discrete damping bound: kv0 at most the smallest task mass over
-    the period (half the bound 2 m / period of a one-step loop).
+    size (``shipped_kp0`` is the stiffness that is scaled). The discrete
+    damping bound: kv0 at most the smallest task mass over the period (half the bound 2 m / period of a one-step loop).
     """
     samples = samples or sample_arm(arm)
     typical, smallest = task_mass(samples)

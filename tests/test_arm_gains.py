@@ -1,0 +1,107 @@
+"""Gains derived from an arm's inertia, gravity and effort limits (docs/robots.md)."""
+
+import importlib.metadata
+
+import numpy as np
+import pytest
+from pydrake.multibody.plant import MultibodyPlant
+
+from oac_drake.core.anti_windup import without_windup
+from oac_drake.metrics import saturated_samples
+from oac_drake.model.arm import add_arm, is_shipped_arm
+from oac_drake.systems.arm_gains import SHIPPED_TASK_MASS, sample_arm, task_mass
+from oac_drake.systems.default_gains import (
+    SHIPPED_POSTURE,
+    posture_gains,
+    shipped_task_gains,
+    task_gains,
+)
+
+try:
+    importlib.metadata.distribution("example-robot-data")
+    HAVE_ROBOT_DATA = True
+except importlib.metadata.PackageNotFoundError:
+    HAVE_ROBOT_DATA = False
+
+pytestmark = pytest.mark.skipif(
+    not HAVE_ROBOT_DATA,
+    reason="example-robot-data is not installed (pip install 'oac-drake[robots]')",
+)
+
+
+def _arm(name):
+    plant = MultibodyPlant(0.001)
+    return add_arm(plant, name)[1]
+
+
+def test_the_shipped_arm_is_recognised_by_its_model_file(arm):
+    assert is_shipped_arm(arm)
+    assert not is_shipped_arm(_arm("panda"))
+    gains = posture_gains(arm, (6, 4, 5, 2))
+    assert gains.kp0 == tuple(SHIPPED_POSTURE[j][0] for j in (6, 4, 5, 2))
+    assert task_gains(arm, 0.001) == shipped_task_gains()
+
+
+def test_the_shipped_task_mass_is_measured_on_the_shipped_arm(arm):
+    arm = arm.__class__(**{**arm.__dict__, "home": np.array([0, 0.6, 0, -1.2, 0, 0.8, 0])})
+    typical, _ = task_mass(sample_arm(arm, samples=1))
+    assert typical == pytest.approx(SHIPPED_TASK_MASS, rel=0.01)
+
+
+def test_panda_posture_gains_follow_the_recipe_of_docs_robots():
+    """The home-pose values of docs/robots.md; the samples can only raise them."""
+    gains = posture_gains(_arm("panda"), (6, 4, 5, 2))
+    np.testing.assert_array_less(np.array([3.99, 21.7, 91.3, 91.5]), gains.kp0)
+    np.testing.assert_array_less(np.array([0.79, 5.9, 15.1, 14.3]), gains.kv0)
+    # The discrete bound kv0 <= M_jj / dt holds on every row.
+    assert gains.kv0[0] <= 0.0067 / 0.001
+
+
+@pytest.mark.parametrize("name", ["panda", "xarm7", "ur5", "z1"])
+def test_every_posture_row_meets_the_routh_condition(name):
+    arm = _arm(name)
+    joints = tuple(range(arm.num_joints - 1, 2, -1))
+    gains = posture_gains(arm, joints)
+    k = np.asarray(gains.k[0], float)
+    assert np.all(np.asarray(gains.kv0) > 0) and np.all(k > 0)
+    assert np.all(np.asarray(gains.kp0) >= 4.0)
+
+
+def test_the_anti_windup_freezes_only_rows_pushing_a_clipped_torque():
+    jacobian = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    torque = np.array([10.0, 1.0])
+    clipped = np.array([True, False])
+    q = np.array([1.0, 1.0, -1.0])  # row 0 pushes joint 0 up, row 2 pulls it back
+    steps = without_windup(np.full((3, 1), 0.001), jacobian, q, torque, clipped)
+    np.testing.assert_array_equal(steps[:, 0], [0.0, 0.001, 0.001])
+
+
+def test_saturated_samples_count_torques_at_their_limit():
+    torques = np.array([[1.0, -2.0], [5.0, 0.0], [0.0, -3.0]])
+    flags = saturated_samples(torques, np.array([5.0, 3.0]))
+    np.testing.assert_array_equal(flags, [False, True, True])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["panda", "xarm7", "ur5", "z1"])
+def test_adaptive_tracks_the_free_move_of_every_registry_arm(name):
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    metrics = run_scenario(load_scenario(f"{name}_free"), "adaptive").metrics
+    assert metrics["status"] == "ok"
+    assert metrics["ee_rms_error_m"] <= 0.003
+    assert metrics["ee_final_error_m"] <= 0.001
+    assert metrics["saturated_steps_fraction"] <= 0.01
+
+
+@pytest.mark.slow
+def test_adaptive_avoids_on_the_panda_where_none_enters_the_soi():
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    scenario = load_scenario("panda_elbow")
+    adaptive = run_scenario(scenario, "adaptive").metrics
+    blind = run_scenario(scenario, "none").metrics
+    assert blind["max_soi_penetration_m"] >= 0.02
+    assert adaptive["max_soi_penetration_m"] <= 0.005 and adaptive["collisions"] == 0
