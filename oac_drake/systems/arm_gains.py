@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from oac_drake.errors import InvalidModelError
 from oac_drake.model.arm import ArmKinematics
 
 #: Configurations sampled (the home pose and perturbations of it), their
@@ -69,6 +70,9 @@ def sample_arm(arm: ArmKinematics, samples: int = SAMPLES) -> list[ArmSample]:
 
     G is a central difference of the gravity forces (step 1e-6), exact to
     about 1e-9 relative for these smooth functions.
+
+    Raises:
+        InvalidModelError: the mass matrix is not positive-definite.
     """
     plant, n = arm.plant, arm.num_joints
     lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
@@ -99,6 +103,7 @@ def sample_arm(arm: ArmKinematics, samples: int = SAMPLES) -> list[ArmSample]:
             stiffness[:, j] = (gravity(q + dq) - gravity(q - dq)) / (2.0 * step)
         set_q(q)
         mass = plant.CalcMassMatrix(context)[np.ix_(columns, columns)]
+        _check_positive_definite(arm, mass)
         points, axes = arm.chain_points(context)
         jacobian = np.cross(axes, points[-1] - points[:-1]).T
         jacobian[:, arm.prismatic] = axes[arm.prismatic].T
@@ -293,6 +298,21 @@ def derived_tracking_kp(arm: ArmKinematics, samples: list[ArmSample] | None = No
     inertia = np.max([np.diag(s.mass) for s in samples], axis=0)
     allowed = 0.5 * arm.effort_limits() / (inertia * TRACKING_ERROR_AT_HALF_EFFORT)
     return np.minimum(TRACKING_KP_MAX, allowed)
+
+
+def _check_positive_definite(arm: ArmKinematics, mass: np.ndarray) -> None:
+    """Refuses a mass matrix no gain can be derived from (massless links)."""
+    try:
+        np.linalg.cholesky(mass)
+        well_conditioned = bool(np.linalg.cond(mass) < 1e12)
+    except np.linalg.LinAlgError:
+        well_conditioned = False
+    if not well_conditioned:
+        raise InvalidModelError(
+            f"the mass matrix of {arm.model_source or 'the arm'} is not positive-definite "
+            "(massless links?): no gains can be derived from it; every moving link needs "
+            "a mass and non-zero moments of inertia"
+        )
 
 
 def _rotation_jacobian(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
