@@ -252,7 +252,8 @@ def task_row_scale(
     |J_e column j| of each joint, stays within joint j's effort limit (over
     the samples), which lowers s where the arm's actuators are weak for its
     size (``shipped_kp0`` is the stiffness that is scaled). The discrete
-    damping bound: kv0 at most the smallest task mass over the period (half the bound 2 m / period of a one-step loop).
+    damping bound: kv0 at most the smallest task mass over the period (half
+    the bound 2 m / period of a one-step loop).
     """
     samples = samples or sample_arm(arm)
     typical, smallest = task_mass(samples)
