@@ -278,6 +278,7 @@ def _add_run_options(parser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``oac-drake`` argument parser, one sub-command per action."""
     from oac_drake.diagrams.controller_configs import controller_names
 
     parser = argparse.ArgumentParser(
@@ -343,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Runs the ``oac-drake`` command line; returns its exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
