@@ -142,12 +142,12 @@ def test_adaptive_forces_vectorized_matches_rowwise():
         np.testing.assert_allclose(integrands[i], q * signals)
 
 
-def _constraint(n, count, aborted, links=(3,), ids=(0,)):
+def _constraint(n, count, aborted, links=(3,), ids=(0,), error=0.01):
     c = len(links)
     J = np.zeros((c, n))
     J[:, 1] = 0.4
     return ActiveConstraints(
-        error=np.full(c, 0.01),
+        error=np.full(c, error),
         error_rate=np.zeros(c),
         jacobian=J,
         g=np.full(c, -0.01),
@@ -246,6 +246,9 @@ def test_constraint_pairs_keep_their_slot_and_integrals(arm):
     fresh; the same active set twice gives the same rows.
     """
     harness = _Harness(arm, saturate=False)
+    # Small errors: no torque reaches its limit, where the anti-windup would
+    # freeze the integrals this test follows.
+    small = 0.001
     controller = harness.controller
     m, r = 3, 4
     X, _ = _tip(arm, Q0)
@@ -261,19 +264,19 @@ def test_constraint_pairs_keep_their_slot_and_integrals(arm):
         return packed[controller._slices["slot_keys"]].tolist()
 
     key_a, key_b = 5 * 1024 + 2 + 1, 7 * 1024 + 3 + 1  # pair_keys: id * 1024 + link + 1
-    harness.step(state, reference, _constraint(7, 1, False, links=(2,), ids=(5,)))
+    harness.step(state, reference, _constraint(7, 1, False, links=(2,), ids=(5,), error=small))
     assert keys() == [key_a, 0, 0, 0] and np.abs(integrals()[0]).sum() > 0
     learned_a = integrals()[0]
-    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5), error=small))
     assert keys() == [key_a, key_b, 0, 0]
     assert np.abs(integrals()[0] - learned_a).sum() > 0  # A went on learning in slot 0
-    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5), error=small))
     assert keys() == [key_a, key_b, 0, 0]  # the same set again: the same rows
-    harness.step(state, reference, _constraint(7, 1, False, links=(3,), ids=(7,)))
+    harness.step(state, reference, _constraint(7, 1, False, links=(3,), ids=(7,), error=small))
     assert keys() == [0, key_b, 0, 0]
     assert not integrals()[0].any()  # A's row was cleared when A left
     before = integrals()
-    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5)))
+    harness.step(state, reference, _constraint(7, 2, False, links=(3, 2), ids=(7, 5), error=small))
     assert keys() == [key_a, key_b, 0, 0]
     # A came back into the free slot 0 from zero integrals: one step's worth,
     # the same as its very first step (same row error), and B kept learning.

@@ -9,6 +9,7 @@ from pydrake.systems.framework import BasicVector
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
+from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
@@ -21,9 +22,17 @@ from oac_drake.systems.adaptive_config import (
     default_posture_gains,
     default_posture_joints,
 )
+from oac_drake.systems.adaptive_hold import capture_hold, hold_torque
+from oac_drake.systems.constraint_slots import assign_slots
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
-from oac_drake.systems.default_gains import hold_gains
+from oac_drake.systems.default_gains import (
+    arm_samples,
+    constraint_gains,
+    hold_gains,
+    posture_gains,
+    task_gains,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -94,7 +103,21 @@ class AdaptiveConfigurationController(ArmController):
         status: [code, active count c], code a ControllerStatus.
     """
 
-    def __init__(self, arm: ArmKinematics, config: AdaptiveControllerConfig | None = None):
+    def __init__(
+        self,
+        arm: ArmKinematics,
+        config: AdaptiveControllerConfig | None = None,
+        nominal: ArmKinematics | None = None,
+    ):
+        """Checks the settings against the arm and declares the ports and state.
+
+        Args:
+            arm: the arm the controller drives (its plant's indices and limits).
+            config: settings; the defaults if None.
+            nominal: the arm model the default gains are derived from; ``arm``
+                if None. A builder passes the arm without the scenario's
+                payload, which the controller is not told about.
+        """
         super().__init__()
         config = config or AdaptiveControllerConfig()
         n, m = arm.num_joints, config.task_dimension
@@ -123,18 +146,25 @@ class AdaptiveConfigurationController(ArmController):
         self._zone = float(config.activation_zone)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
-        posture_rows = config.posture or default_posture_gains(arm, posture)
-        self._table = np.vstack(
-            [config.task.as_rows(m), posture_rows.as_rows(r), config.constraint.as_rows(r)]
-        )
+        # Defaults come from the nominal arm: a payload the plant carries is
+        # unknown to the controller.
+        model = nominal or arm
+        samples = arm_samples(model)
+        task = config.task or task_gains(model, self._dt, samples)
+        posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
+        constraint = config.constraint or constraint_gains(model, self._dt, samples)
+        self._table = np.vstack([task.as_rows(m), posture_rows.as_rows(r), constraint.as_rows(r)])
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
         self._last_assignment = (None, None, None)
-        default_kp, default_kd = hold_gains(arm)
+        default_kp, default_kd = hold_gains(model, self._dt)
         self._hold_kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
         self._hold_kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
-        self._effort = arm.effort_limits() if config.saturate else np.full(n, np.inf)
+        # The plant clips at the effort limits whatever ``saturate`` says, so
+        # the anti-windup watches them either way.
+        self._limits = arm.effort_limits()
+        self._effort = self._limits if config.saturate else np.full(n, np.inf)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
@@ -322,8 +352,12 @@ class AdaptiveConfigurationController(ArmController):
         # Torque J_y^T F and the bias torque J_y^T d (kept for a hold after an
         # abort) in one product.
         both = (forces, gains[:, 0] * weight) @ jacobian
+        torque = both[0]
+        clipped = np.abs(torque) >= self._limits
+        if clipped.any():
+            dt_used = without_windup(dt_used, jacobian, integrands[:, 0], torque, clipped)
         integrals += dt_used * integrands
-        x[s["torque"]] = np.minimum(np.maximum(both[0], -self._effort), self._effort)
+        x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         overloaded = active.overloaded or active.count > r
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]
@@ -404,21 +438,8 @@ class AdaptiveConfigurationController(ArmController):
         last_keys, last_slots, last_rows = self._last_assignment
         if keys == last_keys and slots == last_slots:
             return last_rows
-        for i, key in enumerate(slots):
-            if key and key not in keys:
-                slots[i] = 0.0
-                integrals[m + r + i] = 0.0
-        rows = []
-        for key in keys:
-            if key in slots:
-                rows.append(slots.index(key))
-            else:
-                free = slots.index(0.0)
-                slots[free] = key
-                rows.append(free)
+        rows = assign_slots(slots, keys, integrals, m + r)
         slot_keys[:] = slots
-        rows = m + r + np.array(rows)
-        rows.setflags(write=False)
         self._last_assignment = (keys, slots, rows)
         return rows
 
@@ -433,29 +454,14 @@ class AdaptiveConfigurationController(ArmController):
     def _capture_hold(self, x, q):
         """The hold's target: q where measured (else the last one) and a finite bias."""
         s = self._slices
-        x[s["holding"]] = 1.0
-        if not np.isfinite(q).all():
-            x[s["hold_q"]] = np.where(np.isfinite(q), q, x[s["hold_q"]])
-        else:
-            x[s["hold_q"]] = q
-        if not np.isfinite(x[s["hold_bias"]]).all():
-            x[s["hold_bias"]] = 0.0
+        capture_hold(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q)
 
     def _hold_torque(self, x, q, v):
-        """The damped hold torque.
-
-        A joint never measured yet is only damped, and is held where it is
-        first measured.
-        """
+        """The damped hold torque about the captured configuration."""
         s = self._slices
-        hold = x[s["hold_q"]]
-        if not np.isfinite(hold).all():  # non-finite since initialization
-            hold[:] = np.where(np.isfinite(hold), hold, q)
-        q = np.where(np.isfinite(q), q, hold)
-        v = np.where(np.isfinite(v), v, 0.0)
-        stiffness = np.where(np.isfinite(hold), self._hold_kp * (hold - q), 0.0)
-        torque = x[s["hold_bias"]] + stiffness - self._hold_kd * v
-        return np.clip(np.where(np.isfinite(torque), torque, 0.0), -self._effort, self._effort)
+        return hold_torque(
+            x[s["hold_q"]], x[s["hold_bias"]], q, v, self._hold_kp, self._hold_kd, self._effort
+        )
 
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
