@@ -23,7 +23,14 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import Context
 
 from oac_drake.core.forward_kinematics import SerialChainKinematics
-from oac_drake.errors import InvalidFrameError, InvalidModelError
+from oac_drake.errors import InvalidModelError
+from oac_drake.model.chain import (
+    find_frame,
+    instance_indices,
+    order_chain,
+    root_body,
+    welded_bodies,
+)
 from oac_drake.model.robots import robot_spec
 from oac_drake.model.urdf_copy import loadable_source
 
@@ -272,17 +279,17 @@ def add_arm(
         )
     (instance,) = instances
     if base_frame is not None:
-        frame = _frame(plant, instance, base_frame, source)
+        frame = find_frame(plant, instance, base_frame, source)
     else:
-        frame = _root_body(plant, instance, source).body_frame()
+        frame = root_body(plant, instance, source).body_frame()
     plant.WeldFrames(plant.world_frame(), frame, X_WBase or RigidTransform())
     if robot and tip_in_body is None and not plant.HasFrameNamed(tip_frame, instance):
         tip_in_body = (robot.tip_body, robot.tip_offset)
     if tip_in_body is not None:
-        body = _frame(plant, instance, tip_in_body[0], source).body()
+        body = find_frame(plant, instance, tip_in_body[0], source).body()
         X_BT = RigidTransform(np.asarray(tip_in_body[1], float))
         plant.AddFrame(FixedOffsetFrame(tip_frame, body.body_frame(), X_BT))
-    _frame(plant, instance, tip_frame, source)
+    find_frame(plant, instance, tip_frame, source)
     if not finalize:
         return instance, None
     plant.Finalize()
@@ -329,10 +336,10 @@ def arm_kinematics(
                 f"{source}: joint {joint.name()!r} is a {joint.type_name()} joint; "
                 "only revolute and prismatic joints are supported in a serial chain"
             )
-    ordered = _order_chain(plant, joints, source)
-    tip = _frame(plant, model_instance, tip_frame, source)
+    ordered = order_chain(plant, joints, source)
+    tip = find_frame(plant, model_instance, tip_frame, source)
     last_body = ordered[-1].child_body()
-    if tip.body().index() not in _welded(plant, last_body):
+    if tip.body().index() not in welded_bodies(plant, last_body):
         raise InvalidModelError(
             f"{source}: tip frame {tip_frame!r} is on body {tip.body().name()!r}, "
             f"which is not welded to the last link {last_body.name()!r}"
@@ -363,7 +370,7 @@ def arm_kinematics(
         prismatic,
         plant.CalcRelativeTransform(context, previous, tip).translation(),
     )
-    position_indices, velocity_indices = _instance_indices(plant, model_instance, ordered)
+    position_indices, velocity_indices = instance_indices(plant, model_instance, ordered)
     return ArmKinematics(
         plant=plant,
         model_instance=model_instance,
@@ -398,75 +405,3 @@ def is_shipped_arm(arm: ArmKinematics) -> bool:
         return Path(arm.model_source).resolve() == default_arm_path().resolve()
     except (OSError, ValueError):
         return False
-
-
-def _frame(plant, instance, name: str, source: str) -> Frame:
-    if plant.HasFrameNamed(name, instance):
-        return plant.GetFrameByName(name, instance)
-    names = sorted(plant.get_frame(i).name() for i in plant.GetFrameIndices(instance))
-    raise InvalidFrameError(
-        f"{source} has no frame named {name!r}; its frames are: {', '.join(names)}"
-    )
-
-
-def _root_body(plant, instance, source: str):
-    """The one body of ``instance`` that no joint of the instance moves."""
-    children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(instance)}
-    roots = [b for b in plant.GetBodyIndices(instance) if b not in children]
-    if len(roots) != 1:
-        names = [plant.get_body(b).name() for b in roots]
-        raise InvalidModelError(
-            f"{source} must have one root body to weld; found {names or 'none'} "
-            "(pass base_frame= to choose)"
-        )
-    return plant.get_body(roots[0])
-
-
-def _welded(plant, body) -> set:
-    return {b.index() for b in plant.GetBodiesWeldedTo(body)} | {body.index()}
-
-
-def _order_chain(plant, joints, source: str) -> list:
-    """Orders the joints from base to tip; refuses anything but one chain."""
-    world = plant.world_body()
-    by_parent_group: dict = {}
-    for joint in joints:
-        by_parent_group.setdefault(frozenset(_welded(plant, joint.parent_body())), []).append(joint)
-    for children in by_parent_group.values():
-        if len(children) > 1:
-            raise InvalidModelError(
-                f"{source} is not a serial chain: joints "
-                f"{[j.name() for j in children]} share one parent"
-            )
-    ordered = []
-    group = frozenset(_welded(plant, world))
-    while group in by_parent_group:
-        joint = by_parent_group.pop(group)[0]
-        ordered.append(joint)
-        group = frozenset(_welded(plant, joint.child_body()))
-    if by_parent_group or not ordered:
-        stray = [j.name() for js in by_parent_group.values() for j in js]
-        raise InvalidModelError(
-            f"{source} is not a serial chain from the welded base: joints {stray} "
-            "are not reached from it (is the base welded to the world?)"
-        )
-    return ordered
-
-
-def _instance_indices(plant, instance, ordered) -> tuple[np.ndarray, np.ndarray]:
-    marker_q = np.zeros(plant.num_positions())
-    marker_v = np.zeros(plant.num_velocities())
-    for i, joint in enumerate(ordered):
-        marker_q[joint.position_start()] = i + 1
-        marker_v[joint.velocity_start()] = i + 1
-    local_q = plant.GetPositionsFromArray(instance, marker_q)
-    local_v = plant.GetVelocitiesFromArray(instance, marker_v)
-    position_indices = np.array(
-        [int(np.flatnonzero(local_q == i + 1)[0]) for i in range(len(ordered))]
-    )
-    velocity_indices = np.array(
-        [int(np.flatnonzero(local_v == i + 1)[0]) for i in range(len(ordered))]
-    )
-    if len(local_q) != len(ordered) or len(local_v) != len(ordered):
-        raise InvalidModelError("the arm's model instance has degrees of freedom outside its chain")
-    return position_indices, velocity_indices

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -120,3 +121,29 @@ def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
         return order[-r:] if r <= len(order) else order
     # Generic: distal joints first, proximal joints displaced first.
     return tuple(range(n - 1, n - 1 - r, -1))
+
+
+def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[int, ...]:
+    """The posture joints ``config`` gives an arm of ``n`` joints, checked.
+
+    Raises:
+        InvalidInputError: a task dimension other than 3 or 6, no redundancy,
+            an unknown overload policy, or posture joints that are not r = n - m
+            distinct joint indices.
+    """
+    m = config.task_dimension
+    if m not in (3, 6):
+        raise InvalidInputError(f"task_dimension must be 3 or 6; got {m}")
+    if n <= m:
+        raise InvalidInputError(
+            f"the arm has {n} joints: no redundancy for a task of dimension {m}"
+        )
+    if config.overload_policy is not None:
+        check_policy(config.overload_policy)
+    r = n - m
+    posture = tuple(config.posture_joints or default_posture_joints(n, m))
+    if len(posture) != r or len(set(posture)) != r or not all(0 <= j < n for j in posture):
+        raise InvalidInputError(
+            f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
+        )
+    return posture

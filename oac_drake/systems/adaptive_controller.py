@@ -7,18 +7,18 @@ import logging
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
-from oac_drake.core.active_set import check_policy
+from oac_drake.core.activation_zone import zone_rows, zone_weights
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.core.validation import per_joint
-from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_config import (
     DEFAULT_PERIOD,
     AdaptiveControllerConfig,
+    checked_posture_joints,
     default_posture_gains,
     default_posture_joints,
 )
@@ -121,24 +121,8 @@ class AdaptiveConfigurationController(ArmController):
         super().__init__()
         config = config or AdaptiveControllerConfig()
         n, m = arm.num_joints, config.task_dimension
-        if m not in (3, 6):
-            raise InvalidInputError(f"task_dimension must be 3 or 6; got {m}")
-        if n <= m:
-            raise InvalidInputError(
-                f"the arm has {n} joints: no redundancy for a task of dimension {m}"
-            )
-        if config.overload_policy is not None:
-            check_policy(config.overload_policy)
+        posture = checked_posture_joints(config, n)
         r = n - m
-        posture = config.posture_joints or default_posture_joints(n, m)
-        if (
-            len(posture) != r
-            or sorted(set(posture)) != sorted(posture)
-            or not all(0 <= j < n for j in posture)
-        ):
-            raise InvalidInputError(
-                f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
-            )
         self._arm, self._config = arm, config
         self._n, self._m, self._r = n, m, r
         self._posture = np.array(posture)
@@ -389,35 +373,23 @@ class AdaptiveConfigurationController(ArmController):
         feedforward[3:6, 0] = 0.0
 
     def _blend(self, q, active, c, slot_rows, error, rate, used, posture_ref):
-        """Constraint rows weighed in across the activation zone.
+        """Constraint rows weighed in across the activation zone (see core.activation_zone).
 
-        A pair within ``activation_zone`` of its SOI takes a slot with weight
-        w rising smoothly from 0 at the zone's edge to 1 at the SOI boundary
-        (and 1 inside); the posture row it displaces keeps 1 - w of its force,
-        and its target follows the joint by w, so that it resumes in place.
-        In the zone the row's error is max(0, -g) (eq. 12) and its rate the
-        approach speed max(0, -dg/dt) (-dg/dt inside the SOI): a damper on the
-        approach, so that the force grows with the state instead of stepping
-        when the link reaches the boundary.
+        The posture row a pair displaces keeps 1 - w of its force, and its
+        target follows the joint by w, so that it resumes in place.
 
         Returns:
             The rows' weights in the torque, and their integration steps.
         """
-        m, r, zone = self._m, self._r, self._zone
+        m, r = self._m, self._r
         g = active.g[:c]
-        s = np.clip(1.0 - g / zone, 0.0, 1.0)
-        w = s * s * (3.0 - 2.0 * s)
-        error[slot_rows] = np.maximum(active.error[:c], 0.0)
-        # Outside the SOI only an approach is damped: a link leaving is let go.
-        rate[slot_rows] = np.where(
-            g > 0.0, np.maximum(active.error_rate[:c], 0.0), active.error_rate[:c]
-        )
+        w = zone_weights(g, self._zone)
+        error[slot_rows], rate[slot_rows] = zone_rows(g, active.error[:c], active.error_rate[:c])
         weight = used.astype(float)
         weight[slot_rows] = w
         # Rows come closest first (largest w): the closest pair displaces the
         # lowest-priority posture row, the next one the row above, and so on.
-        displaced = m + r - 1 - np.arange(c)
-        weight[displaced] = 1.0 - w
+        weight[m + r - 1 - np.arange(c)] = 1.0 - w
         if self._config.resume_posture_in_place:
             follow = r - 1 - np.arange(c)
             posture_ref[follow] += w * (q[self._posture[follow]] - posture_ref[follow])

@@ -1,0 +1,139 @@
+"""The summary of a sweep: one row per (controller, fault), and its Markdown table."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_COMPLETED = ("ok", "overloaded", "relaxed", "barriers_relaxed")
+
+
+def is_crash(row: dict) -> bool:
+    """Whether a run ended in an error or a NaN figure."""
+    if row.get("status") == "error":
+        return True
+    return any(isinstance(v, float) and math.isnan(v) for v in row.values())
+
+
+def _p99(rows: list[dict], key: str) -> float | None:
+    values = [r[key] for r in rows if isinstance(r.get(key), (int, float))]
+    return float(np.percentile(values, 99)) if values else None
+
+
+def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
+    """One summary row per (controller, fault), plus an "all" fault row."""
+    summary = []
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    faults = list(dict.fromkeys(r["fault"] for r in rows)) + ["all"]
+    for controller in controllers:
+        for fault in faults:
+            group = [
+                r
+                for r in rows
+                if r["controller"] == controller and (fault == "all" or r["fault"] == fault)
+            ]
+            if not group:
+                continue
+            ran = [r for r in group if not is_crash(r)]
+            rms = np.array([r["ee_rms_error_m"] for r in ran]) if ran else np.zeros(0)
+            within_r = [r for r in ran if r["max_active_constraints"] <= redundancy]
+            summary.append(
+                {
+                    "controller": controller,
+                    "fault": fault,
+                    "trials": len(group),
+                    "completed": sum(r["status"] in _COMPLETED for r in ran),
+                    "runs_with_collision": sum(r["collisions"] > 0 for r in ran),
+                    "collisions_when_c_le_r": sum(r["collisions"] > 0 for r in within_r),
+                    "trials_c_gt_r": len(ran) - len(within_r),
+                    "worst_soi_penetration_m": max(
+                        (r["max_soi_penetration_m"] for r in ran), default=0.0
+                    ),
+                    "ee_rms_p50_m": float(np.percentile(rms, 50)) if rms.size else None,
+                    "ee_rms_p90_m": float(np.percentile(rms, 90)) if rms.size else None,
+                    # Smoothness: the p99 over runs of each run's torque-rate p99,
+                    # the largest rate of any run, the p99 of active-set changes.
+                    "torque_rate_p99_Nm_per_s": _p99(ran, "torque_rate_p99_Nm_per_s"),
+                    "torque_rate_max_Nm_per_s": max(
+                        (r.get("torque_rate_max_Nm_per_s") or 0.0 for r in ran), default=None
+                    ),
+                    "active_set_changes_p99": _p99(ran, "active_set_changes"),
+                    "aborts": sum(r["status"] == "aborted" for r in ran),
+                    "solver_failures": sum(r["status"] == "solver_failed" for r in ran),
+                    "barriers_relaxed": sum(
+                        (r.get("steps_barriers_relaxed") or 0) > 0 for r in ran
+                    ),
+                    "faults_latched": sum(r["status"] == "fault" for r in ran),
+                    # Wall-clock, so machine-dependent: the worst single step,
+                    # and the steps of all runs that overran the control period.
+                    "worst_step_us": max(
+                        (r.get("controller_step_us_max") or 0.0 for r in ran), default=None
+                    ),
+                    "steps_over_period": sum(r.get("steps_over_period") or 0 for r in ran),
+                    "crashes": sum(is_crash(r) for r in group),
+                }
+            )
+    return summary
+
+
+def summary_markdown(summary: list[dict]) -> str:
+    """The sweep summary as a Markdown table, one row per (controller, fault)."""
+    header = [
+        "controller",
+        "fault",
+        "trials",
+        "completed",
+        "runs w/ collision",
+        "collisions (c≤r)",
+        "trials c>r",
+        "worst SOI pen [mm]",
+        "ee RMS p50 [mm]",
+        "ee RMS p90 [mm]",
+        "τ rate p99 [N m/s]",
+        "τ rate max [N m/s]",
+        "set changes p99",
+        "aborts",
+        "solver fails",
+        "barriers relaxed",
+        "worst step [ms]",
+        "steps > period",
+        "crashes",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for s in summary:
+
+        def mm(v):
+            return "-" if v is None else f"{1e3 * v:.2f}"
+
+        def num(v):
+            return "-" if v is None else f"{v:.0f}"
+
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    s["controller"],
+                    s["fault"],
+                    str(s["trials"]),
+                    str(s["completed"]),
+                    str(s["runs_with_collision"]),
+                    str(s["collisions_when_c_le_r"]),
+                    str(s["trials_c_gt_r"]),
+                    mm(s["worst_soi_penetration_m"]),
+                    mm(s["ee_rms_p50_m"]),
+                    mm(s["ee_rms_p90_m"]),
+                    num(s.get("torque_rate_p99_Nm_per_s")),
+                    num(s.get("torque_rate_max_Nm_per_s")),
+                    num(s.get("active_set_changes_p99")),
+                    str(s["aborts"]),
+                    str(s["solver_failures"]),
+                    str(s.get("barriers_relaxed", 0)),
+                    "-" if s.get("worst_step_us") is None else f"{s['worst_step_us'] / 1e3:.1f}",
+                    str(s.get("steps_over_period", 0)),
+                    str(s["crashes"]),
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines)

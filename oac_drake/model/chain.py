@@ -1,0 +1,85 @@
+"""Finding the serial chain of an arm model in a MultibodyPlant."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.tree import Frame
+
+from oac_drake.errors import InvalidFrameError, InvalidModelError
+
+
+def find_frame(plant, instance, name: str, source: str) -> Frame:
+    """The frame ``name`` of ``instance``; the error lists the frames there are."""
+    if plant.HasFrameNamed(name, instance):
+        return plant.GetFrameByName(name, instance)
+    names = sorted(plant.get_frame(i).name() for i in plant.GetFrameIndices(instance))
+    raise InvalidFrameError(
+        f"{source} has no frame named {name!r}; its frames are: {', '.join(names)}"
+    )
+
+
+def root_body(plant, instance, source: str):
+    """The one body of ``instance`` that no joint of the instance moves."""
+    children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(instance)}
+    roots = [b for b in plant.GetBodyIndices(instance) if b not in children]
+    if len(roots) != 1:
+        names = [plant.get_body(b).name() for b in roots]
+        raise InvalidModelError(
+            f"{source} must have one root body to weld; found {names or 'none'} "
+            "(pass base_frame= to choose)"
+        )
+    return plant.get_body(roots[0])
+
+
+def welded_bodies(plant, body) -> set:
+    """Indices of ``body`` and of every body welded to it."""
+    return {b.index() for b in plant.GetBodiesWeldedTo(body)} | {body.index()}
+
+
+def order_chain(plant, joints, source: str) -> list:
+    """Orders the joints from base to tip; refuses anything but one chain."""
+    world = plant.world_body()
+    by_parent_group: dict = {}
+    for joint in joints:
+        by_parent_group.setdefault(frozenset(welded_bodies(plant, joint.parent_body())), []).append(
+            joint
+        )
+    for children in by_parent_group.values():
+        if len(children) > 1:
+            raise InvalidModelError(
+                f"{source} is not a serial chain: joints "
+                f"{[j.name() for j in children]} share one parent"
+            )
+    ordered = []
+    group = frozenset(welded_bodies(plant, world))
+    while group in by_parent_group:
+        joint = by_parent_group.pop(group)[0]
+        ordered.append(joint)
+        group = frozenset(welded_bodies(plant, joint.child_body()))
+    if by_parent_group or not ordered:
+        stray = [j.name() for js in by_parent_group.values() for j in js]
+        raise InvalidModelError(
+            f"{source} is not a serial chain from the welded base: joints {stray} "
+            "are not reached from it (is the base welded to the world?)"
+        )
+    return ordered
+
+
+def instance_indices(plant, instance, ordered) -> tuple[np.ndarray, np.ndarray]:
+    """Where each chain joint sits in the model instance's positions and velocities."""
+    marker_q = np.zeros(plant.num_positions())
+    marker_v = np.zeros(plant.num_velocities())
+    for i, joint in enumerate(ordered):
+        marker_q[joint.position_start()] = i + 1
+        marker_v[joint.velocity_start()] = i + 1
+    local_q = plant.GetPositionsFromArray(instance, marker_q)
+    local_v = plant.GetVelocitiesFromArray(instance, marker_v)
+    position_indices = np.array(
+        [int(np.flatnonzero(local_q == i + 1)[0]) for i in range(len(ordered))]
+    )
+    velocity_indices = np.array(
+        [int(np.flatnonzero(local_v == i + 1)[0]) for i in range(len(ordered))]
+    )
+    if len(local_q) != len(ordered) or len(local_v) != len(ordered):
+        raise InvalidModelError("the arm's model instance has degrees of freedom outside its chain")
+    return position_indices, velocity_indices
