@@ -88,3 +88,13 @@ def test_the_check_sees_an_upward_import(tmp_path):
     )
     (module,) = [m for _, m in _imports(probe) if _unit(m)]
     assert LAYERS[_unit(module)] > LAYERS["systems"]
+
+
+#: One concept per file: a module past this many lines holds more than one.
+MAX_MODULE_LINES = 450
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_module_is_too_long(path):
+    lines = len(path.read_text().splitlines())
+    assert lines <= MAX_MODULE_LINES, f"{path.relative_to(PACKAGE)} has {lines} lines"
