@@ -61,7 +61,11 @@ def test_matches_reference_selection(case):
     eligible, kept = reference(g, alpha, lengths, max_rows, influence)
     assert result.count == len(eligible)
     assert result.overloaded == (len(eligible) > max_rows)
-    assert result.aborted == (len(eligible) > max_rows and policy == "abort")
+    # Only pairs inside their SOI abort the task; with an influence distance
+    # <= 0 every eligible pair is inside.
+    inside = len(eligible) if influence <= 0.0 else sum(value < 0.0 for value, _, _ in eligible)
+    assert result.violated == inside
+    assert result.aborted == (inside > max_rows and policy == "abort")
     assert len(result.links) == len(result.obstacles) == min(len(eligible), max_rows)
     assert [int(i) for i in result.links] == [i for _, i, _ in kept]
     assert [int(j) for j in result.obstacles] == [j for _, _, j in kept]
@@ -182,3 +186,19 @@ def test_a_misspelt_policy_is_refused_not_taken_for_closest():
     g = np.array([[-0.1, -0.2]])
     with pytest.raises(InvalidInputError, match="'Abort'"):
         select_active(g, np.zeros((1, 2)), np.ones(1), 1, "Abort")
+
+
+def test_pairs_only_near_their_soi_do_not_abort():
+    # Five pairs within 1 cm of their SOIs, two of them inside: with r = 4 the
+    # set is overloaded (more pairs than rows) but not aborted.
+    g = np.array([[0.004], [-0.002], [0.008], [-0.001], [0.006]])
+    alpha = np.zeros((5, 1))
+    lengths = np.ones(5)
+    near = select_active(g, alpha, lengths, 4, "abort", influence_distance=0.01)
+    assert (near.count, near.violated, near.overloaded, near.aborted) == (5, 2, True, False)
+    # Five inside: aborted, as the patent's rule asks.
+    inside = select_active(g - 0.01, alpha, lengths, 4, "abort", influence_distance=0.01)
+    assert (inside.violated, inside.aborted) == (5, True)
+    # With no influence distance every selected pair is inside.
+    plain = select_active(g - 0.01, alpha, lengths, 4, "abort")
+    assert plain.violated == plain.count == 5 and plain.aborted

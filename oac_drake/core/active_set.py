@@ -20,7 +20,11 @@ class ActiveSet(NamedTuple):
         obstacles: (c_kept,) obstacle index (position in the obstacle set).
         count: number of active pairs c before the cap at r.
         overloaded: True when c > r.
-        aborted: True when overloaded under the "abort" policy.
+        aborted: True, under the "abort" policy, when more than r pairs are
+            inside their SOI (g < 0): with a positive influence distance, the
+            pairs that are only near their SOI do not abort the task.
+        violated: number of selected pairs inside their SOI (g < 0, or NaN),
+            before the cap; ``count`` with an influence distance <= 0.
     """
 
     links: np.ndarray
@@ -29,6 +33,7 @@ class ActiveSet(NamedTuple):
     count: int  # type: ignore[assignment]
     overloaded: bool
     aborted: bool
+    violated: int = 0
 
 
 _NO_INDEX = np.zeros(0, dtype=np.intp)
@@ -107,10 +112,15 @@ def select_active(
     count = int(flat.size)
     if count == 0:  # the common case: nothing to sort or split
         return ActiveSet(_NO_INDEX, _NO_INDEX, 0, False, False)
+    # Pairs inside their SOI (or of unknown distance) among those selected.
+    violated = (
+        count if influence_distance <= 0.0 else int(np.count_nonzero(~(g.ravel()[flat] >= 0.0)))
+    )
     if count > 1:
         flat = flat[np.argsort(g.ravel()[flat], kind="stable")][:max_rows]
     elif max_rows == 0:
         flat = flat[:0]
     links, obstacles = np.divmod(flat, g.shape[1])
     overloaded = count > max_rows
-    return ActiveSet(links, obstacles, count, overloaded, overloaded and policy == "abort")
+    aborted = policy == "abort" and violated > max_rows
+    return ActiveSet(links, obstacles, count, overloaded, aborted, violated)

@@ -40,7 +40,9 @@ class ActiveConstraints(NamedTuple):
         normals: (c, 3) unit vectors from obstacle centre to critical point.
         count: number of active pairs before the cap at r.
         overloaded: count > r.
-        aborted: overloaded under the "abort" policy.
+        aborted: more than r pairs inside their SOI under the "abort" policy.
+        violated: number of active pairs inside their SOI (g < 0) before the
+            cap; ``count`` when the influence distance is <= 0.
     """
 
     error: np.ndarray
@@ -54,6 +56,7 @@ class ActiveConstraints(NamedTuple):
     count: int
     overloaded: bool
     aborted: bool
+    violated: int = 0
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:
@@ -161,7 +164,10 @@ def evaluate_constraints(
         active = _no_active(n)
         if chosen.count:  # active pairs but no rows for them (r = 0)
             active = active._replace(
-                count=chosen.count, overloaded=chosen.overloaded, aborted=chosen.aborted
+                count=chosen.count,
+                overloaded=chosen.overloaded,
+                aborted=chosen.aborted,
+                violated=chosen.violated,
             )
         return ConstraintEvaluation(critical, g, chosen, active, kept)
     full = chosen.obstacles
@@ -195,5 +201,6 @@ def evaluate_constraints(
         chosen.count,
         chosen.overloaded,
         chosen.aborted,
+        chosen.violated,
     )
     return ConstraintEvaluation(critical, g, chosen, active, kept)

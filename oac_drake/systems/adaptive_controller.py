@@ -416,8 +416,12 @@ class AdaptiveConfigurationController(ArmController):
         return rows
 
     def _aborts(self, active) -> bool:
-        """Whether these active constraints abort the task (see overload_policy)."""
-        over = active.count > self._r
+        """Whether these active constraints abort the task (see overload_policy).
+
+        Only pairs inside their SOI count (the patent's active constraints):
+        pairs that are only within the activation zone never abort the task.
+        """
+        over = (active.violated if self._zone > 0.0 else active.count) > self._r
         policy = self._config.overload_policy
         if policy is None:
             return active.aborted or (over and not active.overloaded)
