@@ -234,6 +234,11 @@ class AdaptiveConfigurationController(ArmController):
     def get_adaptive_gains_output_port(self):
         return self._gains_port
 
+    @property
+    def activation_zone(self) -> float:
+        """The zone [m] outside the SOIs: the constraint system's ``influence_distance``."""
+        return self._zone
+
     # Hooks of the update template ----------------------------------------
     def _start(self, x, state):
         q = state[self._q_index]
