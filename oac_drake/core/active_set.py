@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, cast
 
 import numpy as np
 
@@ -35,13 +35,13 @@ _NO_INDEX = np.zeros(0, dtype=np.intp)
 _NO_INDEX.setflags(write=False)
 
 
-def check_policy(policy: str) -> str:
+def check_policy(policy: str) -> OverloadPolicy:
     """Returns ``policy`` if it is one of :data:`OVERLOAD_POLICIES`."""
     if policy not in OVERLOAD_POLICIES:
         raise InvalidInputError(
             f"overload policy must be one of {OVERLOAD_POLICIES}; got {policy!r}"
         )
-    return policy
+    return cast(OverloadPolicy, policy)
 
 
 def _check_arrays(g, alpha, lengths) -> None:

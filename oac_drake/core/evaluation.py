@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from oac_drake.core.active_set import ActiveSet, select_active
+from oac_drake.core.active_set import ActiveSet, OverloadPolicy, select_active
 from oac_drake.core.broadphase import candidate_obstacles
 from oac_drake.core.constraint_rows import normals_from, rows_from_jacobian
 from oac_drake.core.critical_points import (
@@ -51,7 +51,8 @@ class ActiveConstraints(NamedTuple):
     obstacle_ids: np.ndarray
     points: np.ndarray
     normals: np.ndarray
-    count: int
+    # Shadows tuple.count (mypy: incompatible override); the name is the API.
+    count: int  # type: ignore[assignment]
     overloaded: bool
     aborted: bool
 
@@ -107,7 +108,7 @@ def evaluate_constraints(
     theta_dot: np.ndarray,
     obstacles: ObstacleSet,
     max_rows: int,
-    policy: str,
+    policy: OverloadPolicy,
     prismatic: np.ndarray | None = None,
     influence_distance: float = 0.0,
     prune_margin: float | None = None,

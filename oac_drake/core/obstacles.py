@@ -10,9 +10,10 @@ stays attached to the shape while its critical sphere changes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from oac_drake.core.validation import as_array, as_positive
 from oac_drake.errors import InvalidInputError, excerpt
@@ -32,7 +33,7 @@ def pair_keys(links: np.ndarray, obstacle_ids: np.ndarray) -> np.ndarray:
     return obstacle_ids * float(MAX_LINKS) + (links + 1.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class ObstacleSet:
     """k spherical obstacles at one instant.
 
@@ -55,32 +56,51 @@ class ObstacleSet:
             spheres of a shape not contiguous.
     """
 
+    # Always read-only arrays: the constructor fills in the defaults.
     centers: np.ndarray
-    velocities: np.ndarray | None = None
-    soi_radii: np.ndarray | float = 0.1
-    physical_radii: np.ndarray | None = None
-    ids: np.ndarray | None = field(default=None)
-    shape_ids: np.ndarray | None = field(default=None)
+    velocities: np.ndarray
+    soi_radii: np.ndarray
+    physical_radii: np.ndarray
+    ids: np.ndarray
+    shape_ids: np.ndarray
 
-    def __post_init__(self):
-        centers = as_array(self.centers, "obstacle centers", (None, 3))
+    def __init__(
+        self,
+        centers: ArrayLike,
+        velocities: ArrayLike | None = None,
+        soi_radii: ArrayLike = 0.1,
+        physical_radii: ArrayLike | None = None,
+        ids: ArrayLike | None = None,
+        shape_ids: ArrayLike | None = None,
+    ):
+        """Validates the obstacles and stores them as read-only arrays.
+
+        Args:
+            centers: see the class's attributes.
+            velocities: zeros if None.
+            soi_radii: an array, or one radius for all.
+            physical_radii: the SOI radii if None.
+            ids: 0..k-1 if None.
+            shape_ids: ``ids`` if None.
+        """
+        centers = as_array(centers, "obstacle centers", (None, 3))
         k = centers.shape[0]
         velocities = (
             np.zeros((k, 3))
-            if self.velocities is None
-            else as_array(self.velocities, "obstacle velocities", (k, 3))
+            if velocities is None
+            else as_array(velocities, "obstacle velocities", (k, 3))
         )
         soi = as_positive(
-            np.broadcast_to(np.asarray(self.soi_radii, dtype=float), (k,))
-            if np.ndim(self.soi_radii) == 0
-            else self.soi_radii,
+            np.broadcast_to(np.asarray(soi_radii, dtype=float), (k,))
+            if np.ndim(soi_radii) == 0
+            else soi_radii,
             "obstacle soi_radii",
             (k,),
         )
         physical = (
             soi.copy()
-            if self.physical_radii is None
-            else as_positive(self.physical_radii, "obstacle physical_radii", (k,))
+            if physical_radii is None
+            else as_positive(physical_radii, "obstacle physical_radii", (k,))
         )
         if np.any(physical > soi):
             j = int(np.argmax(physical > soi))
@@ -88,9 +108,10 @@ class ObstacleSet:
                 f"obstacle {j}: physical radius {physical[j]} exceeds its SOI radius "
                 f"{soi[j]}; the sphere of influence must enclose the obstacle"
             )
-        ids = np.arange(k) if self.ids is None else np.asarray(self.ids)
+        given_ids = ids
+        ids = np.arange(k) if given_ids is None else np.asarray(given_ids)
         if ids.shape != (k,) or not np.issubdtype(ids.dtype, np.integer):
-            raise InvalidInputError(f"obstacle ids must be {k} integers; got {self.ids!r}")
+            raise InvalidInputError(f"obstacle ids must be {k} integers; got {given_ids!r}")
         if np.unique(ids).size != k:
             raise InvalidInputError(f"obstacle ids must be unique; got {ids.tolist()}")
         if k and (ids.min() < 0 or ids.max() >= MAX_OBSTACLE_ID):
@@ -98,10 +119,10 @@ class ObstacleSet:
                 f"obstacle ids must be in [0, 2**40) (controllers key a link/obstacle pair "
                 f"exactly in one float); got {ids.tolist()}"
             )
-        shapes = ids if self.shape_ids is None else np.asarray(self.shape_ids)
+        shapes = ids if shape_ids is None else np.asarray(shape_ids)
         if shapes.shape != (k,) or not np.issubdtype(shapes.dtype, np.integer):
             raise InvalidInputError(
-                f"obstacle shape_ids must be {k} integers; got {excerpt(self.shape_ids)}"
+                f"obstacle shape_ids must be {k} integers; got {excerpt(shape_ids)}"
             )
         if k and (shapes.min() < 0 or shapes.max() >= MAX_OBSTACLE_ID):
             raise InvalidInputError(

@@ -189,9 +189,7 @@ class ConstraintOverlay(LeafSystem):
         )
         centers: dict[int, np.ndarray] = {}
         if obstacles is not None:
-            ids = obstacles.ids
-            assert ids is not None  # ObstacleSet.__post_init__ fills every field
-            centers = {int(i): c for i, c in zip(ids, obstacles.centers)}
+            centers = {int(i): c for i, c in zip(obstacles.ids, obstacles.centers)}
         shown = 0
         if active is not None:
             for row in range(len(active.obstacle_ids)):
