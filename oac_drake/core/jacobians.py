@@ -98,8 +98,13 @@ def projected_jacobians(
     Args:
         points: (c, 3) point positions.
         directions: (c, 3) unit vectors u to project on.
-        links, joint_origins, joint_axes, prismatic, fractions: as for
-            :func:`point_jacobians`.
+        links: (c,) index i of the link each point is fixed on (0-based).
+        joint_origins: (n, 3) world positions o_j of the joint origins.
+        joint_axes: (n, 3) world unit axes a_j.
+        prismatic: (n,) bool, True for prismatic joints; all revolute if None.
+        fractions: (c,) alpha / l of each point along its link's segment, for
+            critical points (see :func:`point_jacobians`); None for points
+            fixed on their link.
 
     Returns:
         (c, n) rows in chain order.
@@ -122,8 +127,10 @@ def projected_jacobians(
 
 
 def _sliding_ends(links, prismatic, fractions):
-    """(which points, their fractions) for points on a link whose far end a
-    prismatic joint i+1 slides, or None (no fractions, or no such link).
+    """The points on a link whose far end a prismatic joint i+1 slides.
+
+    Returns (which points, their fractions), or None (no fractions, or no
+    such link).
     """
     if fractions is None or prismatic is None or not prismatic[1:].any():
         return None
