@@ -78,12 +78,12 @@ def collision_distances(
     # A shape that is not a sphere is modelled by its bounding sphere here.
     soi = np.array(
         [
-            o.soi_radius if o.kind == "sphere" else o.radius + o.soi_margin
+            o.sphere_soi_radius if o.kind == "sphere" else o.physical_radius + o.shape_soi_margin
             for o in scenario.obstacles
         ],
         dtype=float,
     )
-    physical = np.array([o.radius for o in scenario.obstacles], dtype=float)
+    physical = np.array([o.physical_radius for o in scenario.obstacles], dtype=float)
     if soi.size == 0:
         return CollisionDistances(0.0, influence_margin, np.zeros((0, radii.size)))
     boundary = (soi - physical)[:, None] - radii[None, :]
@@ -180,7 +180,11 @@ def _add_obstacle_bodies(
             axes_joints.append(joint)
             parent = body.body_frame()
         plant.RegisterCollisionGeometry(
-            body, RigidTransform(), Sphere(obstacle.radius), f"obstacle_{j}", CoulombFriction()
+            body,
+            RigidTransform(),
+            Sphere(obstacle.physical_radius),
+            f"obstacle_{j}",
+            CoulombFriction(),
         )
         bodies.append(body)
         joints.append(axes_joints)

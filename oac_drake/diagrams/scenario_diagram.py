@@ -5,11 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Role
+from pydrake.geometry import Role, SceneGraph
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
 
 from oac_drake.diagrams.controller_configs import (
@@ -40,9 +40,9 @@ class ScenarioDiagram:
     step times, optional solver reports and the systems it added.
     """
 
-    diagram: object
-    plant: object
-    scene_graph: object
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
     arm: ArmKinematics
     controller: AddedController
     obstacle_source: ObstacleSource
@@ -56,10 +56,10 @@ class ScenarioDiagram:
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
         q = np.zeros(self.arm.num_joints)
         q[self.arm.position_indices] = self.scenario.initial_positions
-        self.plant.SetPositions(plant_context, self.arm.model_instance, q)
-        self.plant.SetVelocities(
-            plant_context, self.arm.model_instance, np.zeros(self.arm.num_joints)
-        )
+        instance = self.arm.model_instance
+        self.plant.SetPositions(plant_context, instance, q)  # type: ignore[arg-type]  # pydrake stub
+        rest = np.zeros(self.arm.num_joints)
+        self.plant.SetVelocities(plant_context, instance, rest)  # type: ignore[arg-type]  # pydrake stub
 
 
 def build_scenario_diagram(
@@ -131,11 +131,12 @@ def build_scenario_diagram(
         )
 
     specs = scenario.obstacles
-    obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(specs))
-    geometry = builder.AddNamedSystem(
-        "obstacle_geometry",
-        ObstacleGeometry(scene_graph, obstacles=specs, sphere_offsets=obstacles.sphere_offsets),
+    obstacles = ObstacleSource(specs)
+    builder.AddNamedSystem("obstacles", obstacles)
+    geometry = ObstacleGeometry(
+        scene_graph, obstacles=specs, sphere_offsets=obstacles.sphere_offsets
     )
+    builder.AddNamedSystem("obstacle_geometry", geometry)
     builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())
     builder.Connect(
         geometry.get_geometry_pose_output_port(),
@@ -143,14 +144,12 @@ def build_scenario_diagram(
     )
 
     start = arm.chain_points_at(scenario.initial_positions)[0][-1]
-    trajectory = builder.AddNamedSystem(
-        "ee_trajectory",
-        MinimumJerkTrajectorySource(
-            np.array([start, *scenario.waypoints]),
-            scenario.durations,
-            start_time=scenario.start_delay,
-        ),
+    trajectory = MinimumJerkTrajectorySource(
+        np.array([start, *scenario.waypoints]),
+        scenario.durations,
+        start_time=scenario.start_delay,
     )
+    builder.AddNamedSystem("ee_trajectory", trajectory)
     true_state_port = plant.get_state_output_port(instance)
     state_port, actuation_input = _add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
@@ -185,17 +184,15 @@ def build_scenario_diagram(
 
     loggers = {}
     if monitors:
-        monitor = builder.AddNamedSystem(
-            "clearance_monitor",
-            ClearanceMonitor(
-                arm_geometry,
-                len(specs),
-                obstacle_geometry_ids=[
-                    None if spec.kind == "sphere" else gid
-                    for spec, gid in zip(specs, geometry.geometry_ids)
-                ],
-            ),
+        monitor = ClearanceMonitor(
+            arm_geometry,
+            len(specs),
+            obstacle_geometry_ids=[
+                None if spec.kind == "sphere" else gid
+                for spec, gid in zip(specs, geometry.geometry_ids)
+            ],
         )
+        builder.AddNamedSystem("clearance_monitor", monitor)
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
         builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
         period = log_period or scenario.time_step
@@ -292,16 +289,14 @@ def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm
     """
     named = proximity_geometry_except(scene_graph, arm_geometry)
     margins_of = {
-        gid: (o.soi_margin if o.kind != "sphere" else o.soi_radius - o.radius)
+        gid: (o.shape_soi_margin if o.kind != "sphere" else o.sphere_soi_radius - o.physical_radius)
         for gid, o in zip(geometry.geometry_ids, scenario.obstacles)
     }
     margins = [margins_of.get(gid, 0.1) for gid in named]
     cover_of = {gid: o.cover_margin for gid, o in zip(geometry.geometry_ids, scenario.obstacles)}
     cover_margin = min(cover_of.values(), default=0.01)
-    scene = builder.AddNamedSystem(
-        "scene_graph_obstacles",
-        SceneGraphObstacles(scene_graph, named, scenario.control_period, margins, cover_margin),
-    )
+    scene = SceneGraphObstacles(scene_graph, named, scenario.control_period, margins, cover_margin)
+    builder.AddNamedSystem("scene_graph_obstacles", scene)
     builder.Connect(scene_graph.get_query_output_port(), scene.get_query_object_input_port())
     return scene.get_obstacles_output_port()
 
@@ -328,7 +323,8 @@ def _add_faults(builder, scenario: Scenario, arm: ArmKinematics, state_port, act
         state_port = noise.get_output_port()
     if scenario.torque_saturation:
         effort = arm.effort_limits()[np.argsort(arm.actuation_indices())]
-        saturation = builder.AddNamedSystem("torque_saturation", Saturation(-effort, effort))
+        saturation = Saturation(-effort, effort)  # type: ignore[arg-type]  # pydrake stub
+        builder.AddNamedSystem("torque_saturation", saturation)
         builder.Connect(saturation.get_output_port(), actuation_port)
         actuation_port = saturation.get_input_port()
     if scenario.actuation_delay_steps > 0:

@@ -125,6 +125,21 @@ class ObstacleConfig:
             self.radius = float(reach.max())
 
     @property
+    def physical_radius(self) -> float:
+        """``radius``, set by validation for every kind (another shape's bounding sphere) [m]."""
+        return _validated(self.radius, "radius")
+
+    @property
+    def sphere_soi_radius(self) -> float:
+        """A sphere's ``soi_radius``, set by validation (from ``soi_margin`` if not given) [m]."""
+        return _validated(self.soi_radius, "soi_radius")
+
+    @property
+    def shape_soi_margin(self) -> float:
+        """A shape other than a sphere's ``soi_margin``, which validation requires [m]."""
+        return _validated(self.soi_margin, "soi_margin")
+
+    @property
     def rotation(self) -> np.ndarray:
         """R_WS, the shape's orientation in the world (3, 3)."""
         return rpy_matrix(self.rpy)
@@ -137,8 +152,22 @@ class ObstacleConfig:
     def soi_of(self, cover: SphereCover) -> np.ndarray:
         """SOI radii of the covering spheres [m]."""
         if self.kind == "sphere":
-            return np.full(len(cover.radii), float(self.soi_radius))  # type: ignore[arg-type]
-        return cover.radii + float(self.soi_margin)  # type: ignore[arg-type]
+            return np.full(len(cover.radii), self.sphere_soi_radius)
+        return cover.radii + self.shape_soi_margin
+
+
+def _validated(value: float | None, name: str) -> float:
+    """``value`` of a field that validation sets, as a float.
+
+    Raises:
+        ScenarioError: the field is None, i.e. it was cleared after validation.
+    """
+    if value is None:
+        raise ScenarioError(
+            f"field {name!r} of this obstacle is unset; it must be a number (it was "
+            "cleared after the obstacle was validated)"
+        )
+    return float(value)
 
 
 @dataclass

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import numbers
 import typing
@@ -168,8 +167,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     scenario = scenario_from_dict(data, source=str(path))
     model = scenario.arm_model
     # A bare name (no separator, no suffix) is a registry arm, not a file.
-    is_path = model and ("/" in model or "\\" in model or "." in model)
-    if is_path and "://" not in model and not Path(model).is_absolute():
+    is_path = model is not None and ("/" in model or "\\" in model or "." in model)
+    if is_path and model is not None and "://" not in model and not Path(model).is_absolute():
         # A model path in a scenario file is relative to that file.
         scenario = scenario.replace(arm_model=str((path.parent / model).resolve()))
     return scenario
@@ -226,9 +225,16 @@ def _typed_fields(cls, data, where: str) -> dict:
     return values
 
 
-@functools.cache
-def _hints(cls) -> dict:
-    return typing.get_type_hints(cls)
+#: Each config dataclass's resolved field types, by class.
+_HINTS: dict[type, dict] = {}
+
+
+def _hints(cls: type) -> dict:
+    # A dict rather than functools.cache: mypy does not take a class as Hashable.
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = typing.get_type_hints(cls)
+    return hints
 
 
 def _coerce_fields(instance, where: str) -> None:
@@ -401,11 +407,11 @@ def _check(s: Scenario) -> None:
         else:
             positive(f"{where}.radius", o.radius, MAX_DISTANCE)
             positive(f"{where}.soi_radius", o.soi_radius, MAX_DISTANCE)
-        if o.kind == "sphere" and o.radius > o.soi_radius:  # type: ignore[operator]
-            raise ScenarioError(
-                f"field '{where}.radius' ({o.radius}) must not exceed "
-                f"'{where}.soi_radius' ({o.soi_radius}): the SOI encloses the obstacle"
-            )
+            if o.radius > o.soi_radius:
+                raise ScenarioError(
+                    f"field '{where}.radius' ({o.radius}) must not exceed "
+                    f"'{where}.soi_radius' ({o.soi_radius}): the SOI encloses the obstacle"
+                )
         in_range(f"{where}.appear_time", o.appear_time, -MAX_TIME, MAX_TIME)
         if o.vanish_time is not None and not (
             math.isfinite(o.vanish_time) and o.vanish_time > o.appear_time

@@ -48,7 +48,7 @@ def drake_shape(obstacle: ObstacleConfig) -> Shape:
         return Cylinder(*obstacle.size)
     if obstacle.kind == "capsule":
         return Capsule(*obstacle.size)
-    return Sphere(float(obstacle.radius))  # type: ignore[arg-type]
+    return Sphere(obstacle.physical_radius)
 
 
 class ObstacleGeometry(LeafSystem):
@@ -117,7 +117,7 @@ class ObstacleGeometry(LeafSystem):
             self._geometry_ids.append(scene_graph.RegisterGeometry(self._source_id, frame, body))
             if obstacle.kind == "sphere":
                 soi = GeometryInstance(
-                    RigidTransform(), Sphere(float(obstacle.soi_radius or 0.0)), f"obstacle_{j}_soi"
+                    RigidTransform(), Sphere(obstacle.sphere_soi_radius), f"obstacle_{j}_soi"
                 )
                 soi.set_illustration_properties(_illustration(TRANSLUCENT))
                 scene_graph.RegisterGeometry(self._source_id, frame, soi)
