@@ -108,7 +108,7 @@ def _simulate(args) -> int:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(result.metrics, indent=2) + "\n")
         print(f"metrics written to {args.json}")
-    if args.html:
+    if args.html and meshcat is not None:  # with --html, meshcat is always made above
         from oac_drake.replay import save_replay
 
         path = save_replay(meshcat, args.html)

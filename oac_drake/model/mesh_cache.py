@@ -83,6 +83,10 @@ def obj_copy(source: Path, convex_hull: bool = False) -> Path:
         mesh = trimesh.load(str(source), force="mesh", process=False)
     except Exception as error:  # trimesh raises many types for unreadable files
         raise InvalidModelError(f"cannot convert mesh {source} to OBJ: {error}") from error
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise InvalidModelError(
+            f"mesh {source} reads as a {type(mesh).__name__}, not one triangle mesh"
+        )
     if len(mesh.vertices) == 0:
         raise InvalidModelError(f"mesh {source} has no vertices")
     if convex_hull:
