@@ -161,8 +161,8 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
         run_scenario(scenario, name, duration=0.05)  # warm-up: imports, first solves
     # Round-robin, so that a slow spell of the machine falls on every
     # controller's runs alike rather than on one controller's.
-    runs = {name: [] for name in controllers}
-    lean = {name: [] for name in controllers}
+    runs: dict[str, list] = {name: [] for name in controllers}
+    lean: dict[str, list] = {name: [] for name in controllers}
     for _ in range(repeats):
         for name in controllers:
             runs[name].append(run_scenario(scenario, name, duration=duration).metrics)
@@ -181,7 +181,7 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
 
 
 def scattered_obstacles(k: int, seed: int = 0, moving: bool = False) -> ObstacleSet:
-    """k spheres scattered in a 2.4 m x 2.4 m x 1.5 m box around the arm."""
+    """K spheres scattered in a 2.4 m x 2.4 m x 1.5 m box around the arm."""
     rng = np.random.default_rng(seed)
     centers = rng.uniform([-1.2, -1.2, 0.0], [1.2, 1.2, 1.5], size=(k, 3))
     velocities = rng.normal(scale=0.2, size=(k, 3)) if moving else None
@@ -189,8 +189,9 @@ def scattered_obstacles(k: int, seed: int = 0, moving: bool = False) -> Obstacle
 
 
 def constraint_module(counts, samples: int, moving: bool) -> dict:
-    """The ObstacleConstraintSystem's evaluation (kinematics, critical points,
-    active set, rows) for k obstacles, through its Drake port.
+    """The ObstacleConstraintSystem's evaluation for k obstacles, through its Drake port.
+
+    The evaluation is the kinematics, critical points, active set and rows.
 
     For moving obstacles each sample also moves the ObstacleSet, as the
     obstacle source does every step.
@@ -204,6 +205,7 @@ def constraint_module(counts, samples: int, moving: bool) -> dict:
 
     plant = MultibodyPlant(0.001)
     _, arm = add_arm(plant)
+    assert arm is not None  # a finalized plant: add_arm describes the chain
     system = ObstacleConstraintSystem(
         arm, max_rows=4, overload_policy="closest", prune_margin=PRUNE_MARGIN
     )
@@ -269,7 +271,6 @@ def _versions() -> str:
 
 def run_bench(quick: bool = False) -> str:
     """Runs every measurement; returns the Markdown report."""
-
     started = time.perf_counter()
     steps = 300 if quick else 3000
     duration = 0.5 if quick else 4.0

@@ -107,7 +107,7 @@ def random_scenario(trial: int, seed: int, fault: str, arm_model: str | None = N
     duration = delay + move + 0.7
     start_chain = arm.chain_points_at(q_start)[0]
     start_ee = start_chain[-1]
-    obstacles = []
+    obstacles: list[ObstacleConfig] = []
     times = np.linspace(0.0, duration, 201)  # ~20 ms apart: ~1 cm of relative motion
     tau = np.clip((times - delay) / move, 0.0, 1.0)
     ee_path = start_ee + (10 * tau**3 - 15 * tau**4 + 6 * tau**5)[:, None] * (goal - start_ee)
@@ -296,7 +296,8 @@ def sweep(
     out = check_output_folder(out)
     folder = check_output_folder(out / "trials", "--out")
     plan = []
-    for arm_model in arms or [None]:
+    arm_models: list[str | None] = list(arms) if arms else [None]
+    for arm_model in arm_models:
         for trial in tqdm(range(trials), desc="trials", unit="trial", disable=not progress):
             fault = faults[trial % len(faults)]
             scenario = random_scenario(trial, seed, fault, arm_model)

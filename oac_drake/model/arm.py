@@ -287,7 +287,7 @@ def add_arm(
         tip_in_body = (robot.tip_body, robot.tip_offset)
     if tip_in_body is not None:
         body = find_frame(plant, instance, tip_in_body[0], source).body()
-        X_BT = RigidTransform(np.asarray(tip_in_body[1], float))
+        X_BT = RigidTransform(np.asarray(tip_in_body[1], float))  # type: ignore[arg-type]  # pydrake stub
         plant.AddFrame(FixedOffsetFrame(tip_frame, body.body_frame(), X_BT))
     find_frame(plant, instance, tip_frame, source)
     if not finalize:

@@ -141,7 +141,11 @@ class AdaptiveConfigurationController(ArmController):
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
-        self._last_assignment = (None, None, None)
+        self._last_assignment: tuple[list | None, list | None, np.ndarray | None] = (
+            None,
+            None,
+            None,
+        )
         default_kp, default_kd = hold_gains(model, self._dt)
         self._hold_kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
         self._hold_kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
@@ -413,7 +417,7 @@ class AdaptiveConfigurationController(ArmController):
         slots = slot_keys.tolist()
         # Most steps keep the pairs of the step before, in the same slots.
         last_keys, last_slots, last_rows = self._last_assignment
-        if keys == last_keys and slots == last_slots:
+        if last_rows is not None and keys == last_keys and slots == last_slots:
             return last_rows
         rows = assign_slots(slots, keys, integrals, m + r)
         slot_keys[:] = slots
@@ -446,4 +450,4 @@ class AdaptiveConfigurationController(ArmController):
 
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
-    return arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()
+    return np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())

@@ -14,7 +14,8 @@ class QpControllerConfig:
     """Settings of :class:`QpObstacleController`.
 
     Attributes:
-        period: control period [s]; 1 ms by default.
+        period: control period [s]; 1 ms by default. None: the scenario's in
+            a scenario diagram, 1 ms for a controller built alone.
         task_kp: stiffness of the end-effector task acceleration [1/s^2].
         task_kd: damping of the end-effector task acceleration [1/s].
         posture_kp: joint-space stiffness of the null-space posture task
@@ -68,7 +69,7 @@ class QpControllerConfig:
             made the warm-started solves slower and less reliable).
     """
 
-    period: float = 0.001
+    period: float | None = 0.001
     task_kp: float = 900.0
     task_kd: float = 60.0
     posture_kp: float | tuple = 25.0
@@ -117,7 +118,9 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
         if not (np.isfinite(value) and value > 0):
             raise InvalidInputError(f"{name} must be a finite number > 0; got {value!r}")
 
-    for name in ("period", "slack_weight", "position_horizon", "velocity_horizon"):
+    if c.period is not None:  # None: the scenario's, filled in by the builder
+        positive("period")
+    for name in ("slack_weight", "position_horizon", "velocity_horizon"):
         positive(name)
     for name in (
         "task_kp",

@@ -84,7 +84,7 @@ class QpObstacleController(ArmController):
         check_qp_config(config, n)
         self._config = config
         self._K = K = int(config.max_obstacle_rows)
-        self._dt = float(config.period)
+        self._dt = 0.001 if config.period is None else float(config.period)
         self._max_gap = 2.0 * self._dt  # a longer gap: the drift is not differenced
         self._plant = plant = arm.plant
         self._instance = arm.model_instance
