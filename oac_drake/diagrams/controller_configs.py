@@ -8,17 +8,23 @@ from types import MappingProxyType
 from oac_drake.diagrams.adaptive_wiring import add_adaptive_controller
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.diagrams.diffik_wiring import add_diffik_controller
+from oac_drake.diagrams.khatib_wiring import add_khatib_controller
 from oac_drake.diagrams.potential_wiring import add_potential_controller
 from oac_drake.diagrams.qp_wiring import add_qp_controller
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
 from oac_drake.systems.diffik_config import DiffIkConfig
+from oac_drake.systems.khatib_config import KhatibControllerConfig
 from oac_drake.systems.potential_controller import PotentialControllerConfig
 from oac_drake.systems.qp_controller import QpControllerConfig
 
 #: A config of one of the controllers.
 ControllerConfig = (
-    AdaptiveControllerConfig | QpControllerConfig | DiffIkConfig | PotentialControllerConfig
+    AdaptiveControllerConfig
+    | QpControllerConfig
+    | DiffIkConfig
+    | PotentialControllerConfig
+    | KhatibControllerConfig
 )
 
 #: Every controller name with its default config, in listing order:
@@ -29,7 +35,9 @@ ControllerConfig = (
 #: - "diffik": Drake's DifferentialInverseKinematicsSystem with its
 #:   CollisionConstraint, tracked by inverse dynamics;
 #: - "potential": null-space repulsive velocities (Maciejewski and Klein 1985) on
-#:   the same critical points, tracked by inverse dynamics.
+#:   the same critical points, tracked by inverse dynamics;
+#: - "khatib": Khatib's operational-space control (1986) with FIRST repulsion
+#:   of the same critical points, model-based torques.
 #:
 #: A period of None is the scenario's control period.
 DEFAULT_CONFIGS: Mapping[str, ControllerConfig] = MappingProxyType(
@@ -39,6 +47,7 @@ DEFAULT_CONFIGS: Mapping[str, ControllerConfig] = MappingProxyType(
         "qp": QpControllerConfig(period=None),
         "diffik": DiffIkConfig(),
         "potential": PotentialControllerConfig(),
+        "khatib": KhatibControllerConfig(),
     }
 )
 
@@ -68,10 +77,12 @@ def resolve_controller(controller: str | ControllerConfig) -> tuple[str, Control
         return "diffik", controller
     if isinstance(controller, PotentialControllerConfig):
         return "potential", controller
+    if isinstance(controller, KhatibControllerConfig):
+        return "khatib", controller
     raise InvalidInputError(
         f"controller must be a name ({', '.join(DEFAULT_CONFIGS)}) or one of their configs "
         f"(AdaptiveControllerConfig, QpControllerConfig, DiffIkConfig, "
-        f"PotentialControllerConfig); got {controller!r}"
+        f"PotentialControllerConfig, KhatibControllerConfig); got {controller!r}"
     )
 
 
@@ -85,4 +96,6 @@ def add_controller(wiring: ControllerWiring, config: ControllerConfig) -> AddedC
         return add_diffik_controller(wiring, config)
     if isinstance(config, PotentialControllerConfig):
         return add_potential_controller(wiring, config)
+    if isinstance(config, KhatibControllerConfig):
+        return add_khatib_controller(wiring, config)
     raise InvalidInputError(f"not a controller config: {config!r}")

@@ -1,0 +1,129 @@
+"""Settings of Khatib's operational-space controller, and their checks."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from oac_drake.core.operational_space import FirstParameters, check_first
+from oac_drake.errors import InvalidInputError
+
+#: Control period of a controller whose config leaves it to the builder [s].
+DEFAULT_PERIOD = 0.001
+
+
+@dataclass(frozen=True)
+class KhatibControllerConfig:
+    """Settings of :class:`~oac_drake.systems.khatib_controller.KhatibController`.
+
+    Every gain is an acceleration gain: the controller multiplies it by the
+    arm's own inertia (Lambda for the task, M for the posture and the stop,
+    the point's lambda for a repulsion), so the defaults suit any arm; the
+    torque limits are the arm's effort limits.
+
+    Attributes:
+        period: control period [s]. None: the scenario's control period when
+            a builder adds the controller, :data:`DEFAULT_PERIOD` when it is
+            constructed directly.
+        task_kp: K_p of the end-effector task [1/s^2].
+        task_kd: K_v of the end-effector task [1/s].
+        posture_kp: joint-space stiffness of the null-space posture
+            T_null = M (kp (q_ref - q) - kd qdot) [1/s^2] (scalar or per
+            joint, chain order).
+        posture_kd: its damping [1/s].
+        posture_reference: q_ref (chain order); the configuration at
+            initialization if None.
+        influence_distance: rho_0 [m], measured from the SOI boundary: rows
+            with g below it are repelled; the wiring passes it to the
+            ObstacleConstraintSystem.
+        repulsion_gain: eta of the FIRST force f = eta (1/rho - 1/rho_0) / rho^2
+            [m^4/s^2].
+        min_distance: rho_min [m]: below it (and inside the SOI) the force
+            keeps its value at rho_min.
+        approach_damping: k_d [1/s] of the approach damping
+            k_d max(-rho_dot, 0) (1 - rho/rho_0) added to the force.
+        max_obstacle_rows: rows of the constraint system: every pair within
+            rho_0, closest first, up to this many (more: status OVERLOADED).
+        inertia_conditioning: eigenvalues of J M^-1 J^T below this fraction of
+            its largest are raised to it before Lambda is formed.
+        row_mobility_floor: a repulsion row with j M^-1 j^T below this
+            [1/kg] (a point the joints can hardly move) gets no torque.
+        effort_limits: torque limits (chain order) [N m]; the arm's actuator
+            effort limits if None.
+        model_joint_damping: compensate the joints' viscous damping.
+        stop_kd: damping of the damped stop after a FAULT,
+            T = -tau_g - M kd qdot [1/s].
+    """
+
+    period: float | None = None
+    task_kp: float = 900.0
+    task_kd: float = 60.0
+    posture_kp: float | tuple = 25.0
+    posture_kd: float | tuple = 10.0
+    posture_reference: tuple[float, ...] | None = None
+    influence_distance: float = 0.08
+    repulsion_gain: float = 1.0e-4
+    min_distance: float = 0.002
+    approach_damping: float = 0.0
+    max_obstacle_rows: int = 16
+    inertia_conditioning: float = 1.0e-4
+    row_mobility_floor: float = 1.0e-6
+    effort_limits: tuple[float, ...] | None = None
+    model_joint_damping: bool = True
+    stop_kd: float = 20.0
+
+    def __post_init__(self):
+        if self.period is not None and not (
+            isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0
+        ):
+            raise InvalidInputError(
+                f"period must be None (the scenario's) or a finite number > 0 [s]; "
+                f"got {self.period!r}"
+            )
+
+    @property
+    def repulsion(self) -> FirstParameters:
+        """The FIRST shape for :func:`~oac_drake.core.operational_space.first_repulsion`."""
+        return FirstParameters(
+            self.influence_distance, self.repulsion_gain, self.min_distance, self.approach_damping
+        )
+
+
+def check_khatib_config(c: KhatibControllerConfig, n: int) -> None:
+    """Refuses settings the controller of an n-joint arm cannot run with.
+
+    Args:
+        c: the settings.
+        n: number of joints of the arm.
+
+    Raises:
+        InvalidInputError: naming the setting, what it must be and its value.
+    """
+    check_first(c.repulsion)
+    for name in ("task_kp", "task_kd", "stop_kd", "row_mobility_floor"):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and value >= 0):
+            raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+    if not 0 < c.inertia_conditioning < 1:
+        raise InvalidInputError(
+            f"inertia_conditioning must be in (0, 1); got {c.inertia_conditioning!r}"
+        )
+    if int(c.max_obstacle_rows) != c.max_obstacle_rows or c.max_obstacle_rows < 0:
+        raise InvalidInputError(
+            f"max_obstacle_rows must be an integer >= 0; got {c.max_obstacle_rows!r}"
+        )
+    for name in ("posture_kp", "posture_kd", "effort_limits", "posture_reference"):
+        value = getattr(c, name)
+        if value is None:
+            continue
+        array = np.asarray(value, float)
+        if array.ndim > 1 or (array.ndim == 1 and array.size != n):
+            raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
+        if not np.isfinite(array).all():
+            raise InvalidInputError(f"{name} must be finite; got {value!r}")
+        if name == "effort_limits" and np.any(array <= 0):
+            raise InvalidInputError(f"effort_limits must be > 0; got {value!r}")
+        if name in ("posture_kp", "posture_kd") and np.any(array < 0):
+            raise InvalidInputError(f"{name} must be >= 0; got {value!r}")

@@ -1,0 +1,234 @@
+"""Khatib's operational-space control with FIRST obstacle repulsion, as a Drake LeafSystem."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector
+
+from oac_drake.core.operational_space import (
+    first_repulsion,
+    null_space_torque_projector,
+    operational_space_torque,
+    repulsion_torques,
+    row_inertias,
+    task_space_inertia,
+)
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.controller_base import ArmController
+from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.khatib_config import (
+    DEFAULT_PERIOD,
+    KhatibControllerConfig,
+    check_khatib_config,
+)
+
+__all__ = ["TASK_DIMENSION", "KhatibController", "KhatibControllerConfig", "KhatibStep"]
+
+#: Task dimension: the end-effector position.
+TASK_DIMENSION = 3
+_OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
+
+
+class KhatibStep(NamedTuple):
+    """What one control step computed (diagnostics, chain order).
+
+    Attributes:
+        time: context time of the step [s].
+        torque: (n,) the torque output, after the clip to the effort limits [N m].
+        repulsion_torque: (n,) T_o, the rows' FIRST torques [N m].
+        forces: (c,) f of each row [m/s^2].
+        inertias: (c,) lambda of each row [kg].
+    """
+
+    time: float
+    torque: np.ndarray
+    repulsion_torque: np.ndarray
+    forces: np.ndarray
+    inertias: np.ndarray
+
+
+class KhatibController(ArmController):
+    """Operational-space control of the end effector with FIRST repulsion (Khatib, 1986).
+
+    .. pydrake_system::
+
+        name: KhatibController
+        input_ports:
+        - state
+        - ee_reference
+        - active_constraints
+        - chain_kinematics (unused)
+        output_ports:
+        - actuation
+        - status
+
+    Each control period, on the arm's dynamic model (``arm.plant``, a nominal
+    model without a scenario's payload), the end-effector position task
+    F = Lambda (a* - Jdot qdot) with a* = xdd_d + K_v (xd_d - xd) + K_p (x_d - x),
+    a joint-space posture M (kp (q_ref - q) - kd qdot) through the dynamically
+    consistent null-space projector N^T, the compensation of Coriolis, gravity
+    and joint damping h, and for every row of ``active_constraints`` (pairs
+    within the influence distance of their SOI, from an ObstacleConstraintSystem)
+    the FIRST force along its normal, through the row's inertia:
+    T = J^T F + N^T T_null + h + sum j^T lambda f, clipped to the effort limits
+    (:mod:`oac_drake.core.operational_space`, docs/khatib.md). ``actuation``
+    is in the plant's actuation order for the arm; ``status`` is [code, count]:
+    OK, OVERLOADED (more pairs within the influence distance than rows), or
+    FAULT, after which a damped stop -tau_g - M kd qdot is held.
+    """
+
+    step_at_initialization = True  # gravity is compensated from the plant's first step
+
+    def __init__(self, arm: ArmKinematics, config: KhatibControllerConfig | None = None):
+        """Builds the controller for ``arm``.
+
+        Args:
+            arm: the chain and the dynamic model the controller uses; its plant
+                may be a separate model of the same arm (same joints and state
+                order), e.g. without a payload.
+            config: settings; the defaults if None.
+
+        Raises:
+            InvalidInputError: a setting out of its range (see KhatibControllerConfig).
+        """
+        super().__init__()
+        config = config or KhatibControllerConfig()
+        n, m = arm.num_joints, TASK_DIMENSION
+        check_khatib_config(config, n)
+        self._config = config
+        self._repulsion = config.repulsion
+        self._K = int(config.max_obstacle_rows)
+        period = DEFAULT_PERIOD if config.period is None else float(config.period)
+        self._plant = plant = arm.plant
+        self._instance = arm.model_instance
+        self._context = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
+        self._tip = arm.tip_frame
+        self._origin = np.zeros((3, 1))
+        self._origin_flat = np.zeros(3)
+        iv = np.array([j.velocity_start() for j in arm.joints])
+        start = int(iv[0])
+        contiguous = np.array_equal(iv, np.arange(start, start + n))
+        self._plant_take = slice(start, start + n) if contiguous else iv
+        self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
+        self._q_index = arm.position_indices
+        self._q_take, self._v_take = arm.state_selectors()
+
+        def per_joint(value):
+            return np.broadcast_to(np.asarray(value, float), (n,)).copy()
+
+        self._effort = arm.effort_limits() if config.effort_limits is None else per_joint(
+            config.effort_limits
+        )
+        self._damping = (
+            np.array([j.default_damping_vector()[0] for j in arm.joints])
+            if config.model_joint_damping
+            else np.zeros(n)
+        )
+        self._post_kp = per_joint(config.posture_kp)
+        self._post_kd = per_joint(config.posture_kd)
+        self.last_step: KhatibStep | None = None
+
+        self._declare_inputs(n, m)
+        state_ticket = self._declare_packed_state(
+            dict(torque=n, status=2, hold_q=n, posture_ref=n),
+            defaults={"posture_ref": np.nan},  # NaN: set from q by the first step
+            period=period,
+            outputs=("torque",),
+        )
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation",
+            BasicVector(n),
+            self._packed_output("torque", arm.actuation_indices()),
+            prerequisites_of_calc=state_ticket,
+        )
+        self._declare_status_output()
+
+    def get_actuation_output_port(self):
+        return self._actuation_port
+
+    @property
+    def config(self) -> KhatibControllerConfig:
+        """The controller's settings."""
+        return self._config
+
+    # The hooks ------------------------------------------------------------
+    def _start(self, x, state):
+        """Seeds a run: the posture reference and the hold configuration."""
+        q = state[self._q_index]
+        x[self._slices["posture_ref"]] = self._posture_start(q)
+        x[self._slices["hold_q"]] = np.where(np.isfinite(q), q, 0.0)
+
+    def _hold(self, x, t, state, active):
+        """The damped stop about the last finite configuration."""
+        s = self._slices
+        q, v = state[self._q_take], state[self._v_take]
+        q_hold = np.where(np.isfinite(q), q, x[s["hold_q"]])
+        v_hold = np.where(np.isfinite(v), v, 0.0)
+        positions = np.zeros(self._n)
+        positions[self._q_index] = q_hold
+        plant, ctx = self._plant, self._context
+        plant.SetPositions(ctx, self._instance, positions)
+        gravity = plant.CalcGravityGeneralizedForces(ctx)[self._plant_take]
+        M = plant.CalcMassMatrix(ctx)[self._mass_take]
+        torque = -gravity - self._config.stop_kd * (M @ v_hold)
+        torque = np.where(np.isfinite(torque), torque, 0.0)
+        x[s["torque"]] = np.clip(torque, -self._effort, self._effort)
+        x[s["status"]][1] = active.count
+        self.last_step = None
+
+    def _step(self, x, t, state, reference, active, chain):
+        s, c = self._slices, self._config
+        q, v = state[self._q_take], state[self._v_take]
+        x[s["hold_q"]] = q
+        q_ref = x[s["posture_ref"]]
+        if q_ref[0] != q_ref[0]:  # NaN: no initialization event ran
+            q_ref[:] = self._posture_start(q)
+
+        plant, ctx, iv = self._plant, self._context, self._plant_take
+        plant.SetPositionsAndVelocities(ctx, self._instance, state)
+        M = plant.CalcMassMatrix(ctx)[self._mass_take]
+        bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
+        bias += self._damping * v
+        J = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, self._tip, self._origin_flat, self._world, self._world
+        )[:, iv]
+        jdot_v = plant.CalcBiasTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, self._tip, self._origin, self._world, self._world
+        )[:, 0]
+        X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]
+
+        M_inv = np.linalg.inv(M)
+        inertia = task_space_inertia(J, M_inv, c.inertia_conditioning)
+        projector_t = null_space_torque_projector(J, M_inv, inertia)
+        acceleration = (
+            reference[6:9]
+            + c.task_kd * (reference[3:6] - J @ v)
+            + c.task_kp * (reference[0:3] - X)
+        )
+        null_torque = M @ (self._post_kp * (q_ref - q) - self._post_kd * v)
+        torque = operational_space_torque(
+            J, inertia, projector_t, acceleration, jdot_v, null_torque, bias
+        )
+
+        k = min(active.g.shape[0], self._K)
+        rows = active.jacobian[:k]
+        forces = first_repulsion(active.g[:k], -active.error_rate[:k], self._repulsion)
+        inertias = row_inertias(rows, M_inv, c.row_mobility_floor)
+        repulsion = repulsion_torques(rows, inertias, forces)
+        torque = np.minimum(np.maximum(torque + repulsion, -self._effort), self._effort)
+
+        overloaded = active.overloaded or active.count > self._K
+        x[s["torque"]] = torque
+        x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
+        self.last_step = KhatibStep(float(t), torque, repulsion, forces, inertias)
+
+    def _posture_start(self, q):
+        """The posture reference a run starts from: the configured one, or q."""
+        reference = self._config.posture_reference
+        if reference is None:
+            return np.where(np.isfinite(q), q, 0.0)
+        return np.asarray(reference, float)
