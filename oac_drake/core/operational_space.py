@@ -29,9 +29,10 @@ joints through the point's own operational-space inertia along u,
 
 so that, alone, it accelerates the point along u by exactly f. The inertia
 along u is a scalar, defined wherever j != 0, unlike the 3 x 3 inertia of a
-point on the first links, whose Jacobian has rank 2 or less. Below
-``min_distance`` f keeps its value there (bounded at and inside the SOI), and
-an optional damping of the approach speed, faded in across the influence
+point on the first links, whose Jacobian has rank 2 or less; lambda is capped
+(a point near an axis has an inertia along u without bound). Below
+``min_distance`` f continues as its tangent there (a bounded stiffness, and a
+force that still grows with the depth inside the SOI), and an optional damping of the approach speed, faded in across the influence
 distance, is added to it. docs/khatib.md has the design and the tuning.
 """
 
@@ -50,15 +51,15 @@ class FirstParameters(NamedTuple):
     Attributes:
         influence_distance: rho_0 [m]; rows with rho >= rho_0 feel nothing.
         gain: eta [m^4/s^2]: f = eta (1/rho - 1/rho_0) / rho^2 [m/s^2].
-        min_distance: rho_min [m]: below it f keeps its value at rho_min.
+        min_distance: rho_min [m]: below it f continues as its tangent.
         approach_damping: k_d [1/s]: an approaching row (rho_dot < 0) also
             gets k_d (-rho_dot) (1 - rho / rho_0) [m/s^2].
     """
 
     influence_distance: float = 0.08
-    gain: float = 1.0e-4
-    min_distance: float = 0.002
-    approach_damping: float = 0.0
+    gain: float = 1.0e-5
+    min_distance: float = 0.0074
+    approach_damping: float = 20.0
 
 
 def check_first(parameters: FirstParameters) -> None:
@@ -80,19 +81,55 @@ def check_first(parameters: FirstParameters) -> None:
         raise InvalidInputError(f"approach_damping must be a finite number >= 0; got {k_d}")
 
 
+def stable_min_distance(gain: float, influence_distance: float, period: float) -> float:
+    """The rho_min at which the FIRST force's stiffness is (0.1 / period)^2.
+
+    -df/drho < 3 eta / rho^4, so at rho_min = (3 eta (period / 0.1)^2)^(1/4)
+    and above, a row's repulsion alone is a spring of natural frequency at
+    most 0.1 / period: ten times slower than the control period's own limit,
+    so the sampled loop (one period of delay) stays well damped. Below
+    rho_min the tangent keeps that stiffness. At most half of rho_0.
+
+    Args:
+        gain: eta [m^4/s^2].
+        influence_distance: rho_0 [m].
+        period: the control period [s].
+
+    Returns:
+        rho_min [m].
+    """
+    return min((3.0 * gain * (period / 0.1) ** 2) ** 0.25, 0.5 * influence_distance)
+
+
+def _first_parts(rho: np.ndarray, parameters: FirstParameters):
+    """(f, U) of the FIRST potential, continued below rho_min as its tangent force."""
+    rho_0, eta, rho_min = parameters.influence_distance, parameters.gain, parameters.min_distance
+    clipped = np.minimum(np.maximum(rho, rho_min), rho_0)
+    inverse = 1.0 / clipped
+    excess = inverse - 1.0 / rho_0
+    force = eta * excess * inverse * inverse
+    potential = 0.5 * eta * excess * excess
+    # Below rho_min: f grows linearly with the depth delta at the slope it has at
+    # rho_min (-df/drho = eta (3/rho^4 - 2/(rho_0 rho^3)) > 0 there).
+    depth = np.maximum(rho_min - rho, 0.0)
+    slope = eta * (3.0 / rho_min**4 - 2.0 / (rho_0 * rho_min**3))
+    return force + slope * depth, potential + force * depth + 0.5 * slope * depth * depth
+
+
 def first_potential(rho: np.ndarray, parameters: FirstParameters) -> np.ndarray:
     """U(rho) = eta/2 (1/rho - 1/rho_0)^2 inside the influence distance, 0 beyond.
 
+    Below ``min_distance`` U continues as the integral of the tangent force of
+    :func:`first_repulsion` (quadratic in the depth below rho_min).
+
     Args:
-        rho: (c,) distances from the SOI boundary [m], each > 0.
-        parameters: the repulsion's shape (``min_distance`` is not applied).
+        rho: (c,) distances from the SOI boundary [m] (g; negative inside).
+        parameters: the repulsion's shape.
 
     Returns:
         (c,) the potential per unit inertia [m^2/s^2].
     """
-    rho = np.asarray(rho, float)
-    excess = np.maximum(1.0 / rho - 1.0 / parameters.influence_distance, 0.0)
-    return 0.5 * parameters.gain * excess * excess
+    return _first_parts(np.asarray(rho, float), parameters)[1]
 
 
 def first_repulsion(
@@ -100,9 +137,11 @@ def first_repulsion(
 ) -> np.ndarray:
     """The repulsive acceleration of each row along its normal [m/s^2].
 
-    f = eta (1/rho - 1/rho_0) / rho^2 (= -dU/drho) for rho < rho_0, with rho
-    raised to ``min_distance``, plus k_d max(-rho_dot, 0) (1 - rho/rho_0):
-    zero from rho_0 on, non-increasing in rho, finite for any rho.
+    f = eta (1/rho - 1/rho_0) / rho^2 (= -dU/drho) for rho_min <= rho < rho_0;
+    below rho_min (and inside the SOI, rho < 0) its tangent there, so that f
+    keeps growing with the depth at a bounded stiffness; plus
+    k_d max(-rho_dot, 0) (1 - rho/rho_0). Zero from rho_0 on, non-increasing
+    in rho, finite for any finite rho.
 
     Args:
         rho: (c,) distances from the SOI boundary [m] (g; negative inside).
@@ -112,30 +151,30 @@ def first_repulsion(
     Returns:
         (c,) f >= 0.
     """
-    rho_0 = parameters.influence_distance
-    inverse = 1.0 / np.maximum(rho, parameters.min_distance)
-    force = parameters.gain * np.maximum(inverse - 1.0 / rho_0, 0.0) * inverse * inverse
+    force = _first_parts(rho, parameters)[0]
     if parameters.approach_damping > 0.0:
-        fade = np.clip(1.0 - rho / rho_0, 0.0, 1.0)
+        fade = np.clip(1.0 - rho / parameters.influence_distance, 0.0, 1.0)
         force = force + parameters.approach_damping * np.maximum(-rho_dot, 0.0) * fade
     return force
 
 
-def row_inertias(rows: np.ndarray, mass_inverse: np.ndarray, floor: float) -> np.ndarray:
+def row_inertias(rows: np.ndarray, mass_inverse: np.ndarray, max_inertia: float) -> np.ndarray:
     """lambda_i = 1 / (j_i M^-1 j_i^T): each row point's inertia along its normal [kg].
+
+    A point the joints can hardly move along its normal (near an axis, or on
+    the base link, j -> 0) has an inertia without bound; it is capped at
+    ``max_inertia``, so its torque j^T lambda f goes to zero with j, smoothly.
 
     Args:
         rows: (c, n) the rows j_i = u_i^T J_x,c,i.
         mass_inverse: (n, n) M^-1.
-        floor: j M^-1 j^T below this (a row the joints hardly move) gives 0,
-            not a huge inertia [1/kg].
+        max_inertia: the cap of lambda [kg], > 0.
 
     Returns:
-        (c,) lambda_i, 0 for the rows below ``floor``.
+        (c,) lambda_i, each in (0, max_inertia].
     """
     mobility = np.einsum("ij,jk,ik->i", rows, mass_inverse, rows)
-    safe = np.where(mobility > floor, mobility, 1.0)
-    return np.where(mobility > floor, 1.0 / safe, 0.0)
+    return 1.0 / np.maximum(mobility, 1.0 / max_inertia)
 
 
 def repulsion_torques(rows: np.ndarray, inertias: np.ndarray, forces: np.ndarray) -> np.ndarray:

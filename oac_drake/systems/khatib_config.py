@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from oac_drake.core.operational_space import FirstParameters, check_first
+from oac_drake.core.operational_space import FirstParameters, check_first, stable_min_distance
 from oac_drake.errors import InvalidInputError
 
 #: Control period of a controller whose config leaves it to the builder [s].
@@ -41,15 +41,19 @@ class KhatibControllerConfig:
         repulsion_gain: eta of the FIRST force f = eta (1/rho - 1/rho_0) / rho^2
             [m^4/s^2].
         min_distance: rho_min [m]: below it (and inside the SOI) the force
-            keeps its value at rho_min.
+            continues as its tangent at rho_min, a spring of bounded
+            stiffness. None: the distance at which the stiffness is
+            (0.1 / period)^2 (:func:`~oac_drake.core.operational_space.stable_min_distance`).
         approach_damping: k_d [1/s] of the approach damping
             k_d max(-rho_dot, 0) (1 - rho/rho_0) added to the force.
         max_obstacle_rows: rows of the constraint system: every pair within
             rho_0, closest first, up to this many (more: status OVERLOADED).
         inertia_conditioning: eigenvalues of J M^-1 J^T below this fraction of
             its largest are raised to it before Lambda is formed.
-        row_mobility_floor: a repulsion row with j M^-1 j^T below this
-            [1/kg] (a point the joints can hardly move) gets no torque.
+        max_row_inertia: cap of a repulsion row's inertia lambda [kg]; the
+            arm's mass if None. A point the joints can hardly move along its
+            normal (near an axis) has an inertia without bound and, uncapped,
+            would take the whole effort budget.
         effort_limits: torque limits (chain order) [N m]; the arm's actuator
             effort limits if None.
         model_joint_damping: compensate the joints' viscous damping.
@@ -64,12 +68,12 @@ class KhatibControllerConfig:
     posture_kd: float | tuple = 10.0
     posture_reference: tuple[float, ...] | None = None
     influence_distance: float = 0.08
-    repulsion_gain: float = 1.0e-4
-    min_distance: float = 0.002
-    approach_damping: float = 0.0
+    repulsion_gain: float = 1.0e-5
+    min_distance: float | None = None
+    approach_damping: float = 20.0
     max_obstacle_rows: int = 16
     inertia_conditioning: float = 1.0e-4
-    row_mobility_floor: float = 1.0e-6
+    max_row_inertia: float | None = None
     effort_limits: tuple[float, ...] | None = None
     model_joint_damping: bool = True
     stop_kd: float = 20.0
@@ -85,9 +89,17 @@ class KhatibControllerConfig:
 
     @property
     def repulsion(self) -> FirstParameters:
-        """The FIRST shape for :func:`~oac_drake.core.operational_space.first_repulsion`."""
+        """The FIRST shape for :func:`~oac_drake.core.operational_space.first_repulsion`.
+
+        A ``min_distance`` of None is derived from the gain and the period
+        (:data:`DEFAULT_PERIOD` if that is None too).
+        """
+        rho_min = self.min_distance
+        if rho_min is None:
+            period = DEFAULT_PERIOD if self.period is None else self.period
+            rho_min = stable_min_distance(self.repulsion_gain, self.influence_distance, period)
         return FirstParameters(
-            self.influence_distance, self.repulsion_gain, self.min_distance, self.approach_damping
+            self.influence_distance, self.repulsion_gain, rho_min, self.approach_damping
         )
 
 
@@ -101,11 +113,22 @@ def check_khatib_config(c: KhatibControllerConfig, n: int) -> None:
     Raises:
         InvalidInputError: naming the setting, what it must be and its value.
     """
-    check_first(c.repulsion)
-    for name in ("task_kp", "task_kd", "stop_kd", "row_mobility_floor"):
+    for name in ("repulsion_gain", "influence_distance"):  # before rho_min is derived
         value = getattr(c, name)
         if not (np.isfinite(value) and value >= 0):
             raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+    check_first(c.repulsion)
+    for name in ("task_kp", "task_kd", "stop_kd"):
+        value = getattr(c, name)
+        if not (np.isfinite(value) and value >= 0):
+            raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+    if c.max_row_inertia is not None and not (
+        np.isfinite(c.max_row_inertia) and c.max_row_inertia > 0
+    ):
+        raise InvalidInputError(
+            f"max_row_inertia must be None (the arm's mass) or a finite number > 0 [kg]; "
+            f"got {c.max_row_inertia!r}"
+        )
     if not 0 < c.inertia_conditioning < 1:
         raise InvalidInputError(
             f"inertia_conditioning must be in (0, 1); got {c.inertia_conditioning!r}"

@@ -128,6 +128,11 @@ class KhatibController(ArmController):
             if config.model_joint_damping
             else np.zeros(n)
         )
+        self._max_row_inertia = (
+            sum(body.default_mass() for body in arm.bodies)
+            if config.max_row_inertia is None
+            else float(config.max_row_inertia)
+        )
         self._post_kp = per_joint(config.posture_kp)
         self._post_kd = per_joint(config.posture_kd)
         self.last_step: KhatibStep | None = None
@@ -149,6 +154,11 @@ class KhatibController(ArmController):
 
     def get_actuation_output_port(self):
         return self._actuation_port
+
+    @property
+    def plant(self):
+        """The MultibodyPlant of the model the controller computes with."""
+        return self._plant
 
     @property
     def config(self) -> KhatibControllerConfig:
@@ -217,7 +227,7 @@ class KhatibController(ArmController):
         k = min(active.g.shape[0], self._K)
         rows = active.jacobian[:k]
         forces = first_repulsion(active.g[:k], -active.error_rate[:k], self._repulsion)
-        inertias = row_inertias(rows, M_inv, c.row_mobility_floor)
+        inertias = row_inertias(rows, M_inv, self._max_row_inertia)
         repulsion = repulsion_torques(rows, inertias, forces)
         torque = np.minimum(np.maximum(torque + repulsion, -self._effort), self._effort)
 
