@@ -13,10 +13,14 @@ import time
 import tracemalloc
 from datetime import datetime, timezone
 from importlib import metadata
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from oac_drake.core.obstacles import ObstacleSet
+
+if TYPE_CHECKING:
+    from pydrake.systems.framework import Diagram
 
 OBSTACLE_COUNTS = (1, 10, 100, 1_000, 10_000)
 
@@ -114,7 +118,7 @@ def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
     from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
 
     built = build_scenario_diagram(scenario, controller, monitors=False)
-    simulator = Simulator(built.diagram)
+    simulator = Simulator(cast("Diagram", built.diagram))
     built.set_initial_state(simulator.get_mutable_context())
     simulator.Initialize()
     return _best_rtf(simulator, duration)
@@ -128,7 +132,7 @@ def python_systems(controller: str) -> list[str]:
     built = build_scenario_diagram(load_scenario("elbow_sphere"), controller, monitors=False)
     return [
         system.get_name()
-        for system in built.diagram.GetSystems()
+        for system in cast("Diagram", built.diagram).GetSystems()
         if not type(system).__module__.startswith("pydrake")
     ]
 
@@ -161,8 +165,8 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
         run_scenario(scenario, name, duration=0.05)  # warm-up: imports, first solves
     # Round-robin, so that a slow spell of the machine falls on every
     # controller's runs alike rather than on one controller's.
-    runs = {name: [] for name in controllers}
-    lean = {name: [] for name in controllers}
+    runs: dict[str, list[dict]] = {name: [] for name in controllers}
+    lean: dict[str, list[float]] = {name: [] for name in controllers}
     for _ in range(repeats):
         for name in controllers:
             runs[name].append(run_scenario(scenario, name, duration=duration).metrics)
@@ -181,7 +185,7 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
 
 
 def scattered_obstacles(k: int, seed: int = 0, moving: bool = False) -> ObstacleSet:
-    """k spheres scattered in a 2.4 m x 2.4 m x 1.5 m box around the arm."""
+    """An ObstacleSet of k spheres scattered in a 2.4 m x 2.4 m x 1.5 m box around the arm."""
     rng = np.random.default_rng(seed)
     centers = rng.uniform([-1.2, -1.2, 0.0], [1.2, 1.2, 1.5], size=(k, 3))
     velocities = rng.normal(scale=0.2, size=(k, 3)) if moving else None
@@ -189,8 +193,10 @@ def scattered_obstacles(k: int, seed: int = 0, moving: bool = False) -> Obstacle
 
 
 def constraint_module(counts, samples: int, moving: bool) -> dict:
-    """The ObstacleConstraintSystem's evaluation (kinematics, critical points,
-    active set, rows) for k obstacles, through its Drake port.
+    """Times the ObstacleConstraintSystem's evaluation for k obstacles, through its port.
+
+    The evaluation is the kinematics, the critical points, the active set and
+    the rows.
 
     For moving obstacles each sample also moves the ObstacleSet, as the
     obstacle source does every step.
@@ -204,6 +210,7 @@ def constraint_module(counts, samples: int, moving: bool) -> dict:
 
     plant = MultibodyPlant(0.001)
     _, arm = add_arm(plant)
+    assert arm is not None  # add_arm finalizes the plant by default
     system = ObstacleConstraintSystem(
         arm, max_rows=4, overload_policy="closest", prune_margin=PRUNE_MARGIN
     )
@@ -214,13 +221,14 @@ def constraint_module(counts, samples: int, moving: bool) -> dict:
     for k in counts:
         obstacles = scattered_obstacles(k, moving=moving)
         system.get_obstacles_input_port().FixValue(context, Value[object](obstacles))
+        velocities = np.zeros((k, 3)) if obstacles.velocities is None else obstacles.velocities
         times = []
         for i in range(samples + 20):
             state[0] = 1e-4 * i  # a new state: the cache must recompute
             start = time.perf_counter_ns()
             if moving:
                 t = 1e-3 * i
-                current = obstacles.moved(obstacles.centers + t * obstacles.velocities)
+                current = obstacles.moved(obstacles.centers + t * velocities)
                 system.get_obstacles_input_port().FixValue(context, Value[object](current))
             system.get_state_input_port().FixValue(context, state)
             port.Eval(context)
@@ -269,14 +277,13 @@ def _versions() -> str:
 
 def run_bench(quick: bool = False) -> str:
     """Runs every measurement; returns the Markdown report."""
-
     started = time.perf_counter()
     steps = 300 if quick else 3000
     duration = 0.5 if quick else 4.0
     samples = 30 if quick else 300
     repeats = 1 if quick else 3
     counts = OBSTACLE_COUNTS
-    controllers = ["adaptive", "qp", "diffik", "potential"]
+    controllers = ["adaptive", "qp", "diffik", "potential", "khatib"]
     if quick:
         controllers = [c for c in controllers if c in ("adaptive", "qp")]
     plant = plant_step(steps, repeats)

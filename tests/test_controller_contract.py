@@ -31,7 +31,7 @@ from oac_drake.scenarios.scenario import ObstacleConfig, Scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
 
-CONTROLLERS = ["adaptive", "none", "qp", "diffik", "potential"]
+CONTROLLERS = ["adaptive", "none", "qp", "diffik", "potential", "khatib"]
 Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
 PERIOD = 0.001
 VALID_CODES = {int(code) for code in ControllerStatus}

@@ -31,7 +31,9 @@ from oac_drake.systems.khatib_controller import (
 )
 
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
-FIRST = FirstParameters(influence_distance=0.08, gain=1.0e-5, min_distance=0.004, approach_damping=0.0)
+FIRST = FirstParameters(
+    influence_distance=0.08, gain=1.0e-5, min_distance=0.004, approach_damping=0.0
+)
 
 
 @pytest.fixture()
@@ -49,7 +51,7 @@ def random_model(rng, n=7, m=3):
 
 # The core: task-space inertia and the null space ----------------------------
 def minimum_kinetic_energy(M, J, xdot):
-    """min 1/2 qdot^T M qdot over J qdot = xdot, by a null-space parametrization."""
+    """The least kinetic energy 1/2 qdot^T M qdot with J qdot = xdot (null-space basis)."""
     particular = np.linalg.lstsq(J, xdot, rcond=None)[0]
     _, _, vt = np.linalg.svd(J)
     Z = vt[J.shape[0] :].T  # a basis of J's null space
@@ -81,7 +83,10 @@ def test_task_inertia_of_a_two_link_arm_matches_its_closed_form():
     c2 = np.cos(q2)
     M = np.array(
         [
-            [(m1 + m2) * l1**2 + m2 * l2**2 + 2 * m2 * l1 * l2 * c2, m2 * l2**2 + m2 * l1 * l2 * c2],
+            [
+                (m1 + m2) * l1**2 + m2 * l2**2 + 2 * m2 * l1 * l2 * c2,
+                m2 * l2**2 + m2 * l1 * l2 * c2,
+            ],
             [m2 * l2**2 + m2 * l1 * l2 * c2, m2 * l2**2],
         ]
     )
@@ -122,7 +127,12 @@ def test_operational_space_torque_gives_the_commanded_task_acceleration(rng):
     M_inv = np.linalg.inv(M)
     inertia = task_space_inertia(J, M_inv, 1e-12)
     projector_t = null_space_torque_projector(J, M_inv, inertia)
-    a, jdot_v, null, h = rng.normal(size=3), rng.normal(size=3), rng.normal(size=7), rng.normal(size=7)
+    a, jdot_v, null, h = (
+        rng.normal(size=3),
+        rng.normal(size=3),
+        rng.normal(size=7),
+        rng.normal(size=7),
+    )
     torque = operational_space_torque(J, inertia, projector_t, a, jdot_v, null, h)
     qdd = M_inv @ (torque - h)  # M qdd + h = T
     np.testing.assert_allclose(J @ qdd + jdot_v, a, atol=1e-10)
@@ -133,7 +143,9 @@ def test_first_force_is_the_negative_gradient_of_the_potential():
     rho = np.linspace(-0.03, 0.079, 60)  # below rho_min and inside the SOI too
     h = 1e-7
     gradient = (first_potential(rho + h, FIRST) - first_potential(rho - h, FIRST)) / (2 * h)
-    np.testing.assert_allclose(first_repulsion(rho, np.zeros_like(rho), FIRST), -gradient, rtol=1e-6)
+    np.testing.assert_allclose(
+        first_repulsion(rho, np.zeros_like(rho), FIRST), -gradient, rtol=1e-6
+    )
 
 
 def test_first_force_in_space_is_along_the_normal():
@@ -201,7 +213,12 @@ def test_approach_damping_acts_on_approach_only_and_fades_out():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("influence_distance", 0.0), ("min_distance", 0.1), ("gain", -1.0), ("approach_damping", np.nan)],
+    [
+        ("influence_distance", 0.0),
+        ("min_distance", 0.1),
+        ("gain", -1.0),
+        ("approach_damping", np.nan),
+    ],
 )
 def test_bad_first_parameters_are_refused(field, value):
     with pytest.raises(InvalidInputError, match=field.split("_")[0]):
@@ -219,7 +236,9 @@ def test_one_row_repulsion_accelerates_its_point_by_f(rng):
     # A row the joints can hardly move: lambda is capped, its torque vanishes with it.
     tiny = 1e-6 * rows[:1]
     assert row_inertias(tiny, M_inv, 5.0)[0] == 5.0
-    np.testing.assert_allclose(repulsion_torques(tiny, np.array([5.0]), np.array([3.0])), 15.0 * tiny[0])
+    np.testing.assert_allclose(
+        repulsion_torques(tiny, np.array([5.0]), np.array([3.0])), 15.0 * tiny[0]
+    )
 
 
 def test_repulsion_torque_is_the_joint_gradient_of_the_potential(arm):
@@ -284,7 +303,9 @@ def hold_reference(arm, q):
 
 def test_at_rest_on_its_reference_the_torque_is_gravity_compensation(arm, shipped_arm):
     plant = shipped_arm[0]
-    torque, status = Harness(arm).step(0.0, Q_HOME, np.zeros(7), hold_reference(arm, Q_HOME), ActiveConstraints.none(7))
+    torque, status = Harness(arm).step(
+        0.0, Q_HOME, np.zeros(7), hold_reference(arm, Q_HOME), ActiveConstraints.none(7)
+    )
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, Q_HOME)
     np.testing.assert_allclose(torque, -plant.CalcGravityGeneralizedForces(context), atol=1e-6)

@@ -1,5 +1,8 @@
-"""Every LeafSystem of the package documents its ports in a ``.. pydrake_system::``
-block, and the block lists the ports the system declares, in order."""
+"""Every LeafSystem of the package has a port block matching its declared ports.
+
+The docstring of each has a ``.. pydrake_system::`` block, and the block lists
+the ports the system declares, in order.
+"""
 
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ from oac_drake.systems.diffik_inputs import DiffIkInputs
 from oac_drake.systems.diffik_sampler import DiffIkSampler
 from oac_drake.systems.faults import NoisyMeasurement
 from oac_drake.systems.joint_command import FiniteStateFilter, VelocityCommandIntegrator
+from oac_drake.systems.khatib_controller import KhatibController
 from oac_drake.systems.meshcat_overlay import ConstraintOverlay
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
@@ -125,6 +129,7 @@ CONSTRUCTORS = {
     DiffIkInputs: _diffik_inputs,
     DiffIkSampler: lambda plant, arm: DiffIkSampler(arm.num_joints, 0.001),
     FiniteStateFilter: lambda plant, arm: FiniteStateFilter(arm.num_joints),
+    KhatibController: lambda plant, arm: KhatibController(arm),
     MinimumJerkTrajectorySource: lambda plant, arm: MinimumJerkTrajectorySource(
         [[0.5, 0.0, 0.5], [0.5, 0.1, 0.5]], [1.0]
     ),

@@ -32,8 +32,9 @@ along u is a scalar, defined wherever j != 0, unlike the 3 x 3 inertia of a
 point on the first links, whose Jacobian has rank 2 or less; lambda is capped
 (a point near an axis has an inertia along u without bound). Below
 ``min_distance`` f continues as its tangent there (a bounded stiffness, and a
-force that still grows with the depth inside the SOI), and an optional damping of the approach speed, faded in across the influence
-distance, is added to it. docs/khatib.md has the design and the tuning.
+force that still grows with the depth inside the SOI), and an optional damping
+of the approach speed, faded in across the influence distance, is added to it.
+docs/khatib.md has the design and the tuning.
 """
 
 from __future__ import annotations

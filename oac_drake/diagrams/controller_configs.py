@@ -44,7 +44,7 @@ DEFAULT_CONFIGS: Mapping[str, ControllerConfig] = MappingProxyType(
     {
         "adaptive": AdaptiveControllerConfig(),
         "none": AdaptiveControllerConfig(obstacle_constraints=False),
-        "qp": QpControllerConfig(period=None),
+        "qp": QpControllerConfig(period=None),  # type: ignore[arg-type]  # None: the scenario's
         "diffik": DiffIkConfig(),
         "potential": PotentialControllerConfig(),
         "khatib": KhatibControllerConfig(),

@@ -120,8 +120,8 @@ class KhatibController(ArmController):
         def per_joint(value):
             return np.broadcast_to(np.asarray(value, float), (n,)).copy()
 
-        self._effort = arm.effort_limits() if config.effort_limits is None else per_joint(
-            config.effort_limits
+        self._effort = (
+            arm.effort_limits() if config.effort_limits is None else per_joint(config.effort_limits)
         )
         self._damping = (
             np.array([j.default_damping_vector()[0] for j in arm.joints])
@@ -181,7 +181,7 @@ class KhatibController(ArmController):
         positions = np.zeros(self._n)
         positions[self._q_index] = q_hold
         plant, ctx = self._plant, self._context
-        plant.SetPositions(ctx, self._instance, positions)
+        plant.SetPositions(ctx, self._instance, positions)  # type: ignore[arg-type]  # pydrake stub
         gravity = plant.CalcGravityGeneralizedForces(ctx)[self._plant_take]
         M = plant.CalcMassMatrix(ctx)[self._mass_take]
         torque = -gravity - self._config.stop_kd * (M @ v_hold)
@@ -204,20 +204,33 @@ class KhatibController(ArmController):
         bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
         bias += self._damping * v
         J = plant.CalcJacobianTranslationalVelocity(
-            ctx, JacobianWrtVariable.kV, self._tip, self._origin_flat, self._world, self._world
+            ctx,
+            JacobianWrtVariable.kV,
+            self._tip,
+            self._origin_flat,  # type: ignore[arg-type]  # pydrake stub
+            self._world,
+            self._world,
         )[:, iv]
         jdot_v = plant.CalcBiasTranslationalAcceleration(
-            ctx, JacobianWrtVariable.kV, self._tip, self._origin, self._world, self._world
+            ctx,
+            JacobianWrtVariable.kV,
+            self._tip,
+            self._origin,  # type: ignore[arg-type]  # pydrake stub
+            self._world,
+            self._world,
         )[:, 0]
-        X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]
+        X = plant.CalcPointsPositions(
+            ctx,
+            self._tip,
+            self._origin,  # type: ignore[arg-type]  # pydrake stub
+            self._world,
+        )[:, 0]
 
         M_inv = np.linalg.inv(M)
         inertia = task_space_inertia(J, M_inv, c.inertia_conditioning)
         projector_t = null_space_torque_projector(J, M_inv, inertia)
         acceleration = (
-            reference[6:9]
-            + c.task_kd * (reference[3:6] - J @ v)
-            + c.task_kp * (reference[0:3] - X)
+            reference[6:9] + c.task_kd * (reference[3:6] - J @ v) + c.task_kp * (reference[0:3] - X)
         )
         null_torque = M @ (self._post_kp * (q_ref - q) - self._post_kd * v)
         torque = operational_space_torque(
