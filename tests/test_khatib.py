@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.common.value import Value
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from oac_drake.core.evaluation import ActiveConstraints, evaluate_constraints
+from oac_drake.core.joint_limit_repulsion import joint_limit_torques
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.operational_space import (
     FirstParameters,
@@ -270,6 +272,23 @@ def test_repulsion_torque_is_the_joint_gradient_of_the_potential(arm):
     np.testing.assert_allclose(torque, -gradient, rtol=1e-4, atol=1e-9)
 
 
+# The core: joint limits -----------------------------------------------------
+LIMIT = FirstParameters(influence_distance=0.2, gain=3e-3, min_distance=0.03, approach_damping=0.0)
+
+
+def test_joint_limit_repulsion_pushes_a_joint_off_its_nearer_limit_by_f(rng):
+    M, _ = random_model(rng, n=3)
+    M_inv = np.linalg.inv(M)
+    limits = np.array([[-1.0, -1.0, -np.inf], [1.0, 1.0, np.inf]])
+    q = np.array([-0.95, 0.0, 5.0])  # near the lower limit, mid-range, unlimited
+    torque = joint_limit_torques(q, np.zeros(3), limits, M_inv, LIMIT)
+    assert np.isfinite(torque).all() and torque[1] == 0.0 and torque[2] == 0.0
+    f = first_repulsion(np.array([0.05]), np.zeros(1), LIMIT)[0]
+    assert (M_inv @ torque)[0] == pytest.approx(f)  # joint 0 accelerated up by f
+    upper = joint_limit_torques(-q, np.zeros(3), limits, M_inv, LIMIT)
+    assert (M_inv @ upper)[0] == pytest.approx(-f)  # and down from the upper limit
+
+
 # The system -----------------------------------------------------------------
 class Harness:
     """One controller and its context, stepped by hand through its update event."""
@@ -339,6 +358,31 @@ def test_more_pairs_than_rows_is_overloaded_and_the_closest_repel(arm):
     assert active.jacobian[0] @ np.linalg.solve(
         _mass(arm, Q_HOME), step.repulsion_torque
     ) == pytest.approx(step.forces[0])
+
+
+def test_projected_repulsion_does_not_accelerate_the_end_effector(arm):
+    points, axes = arm.chain_points_at(Q_HOME)
+    middle = 0.5 * (points[3] + points[4])
+    obstacles = ObstacleSet(np.array([middle + [0.0, 0.2, 0.0]]), soi_radii=np.array([0.17]))
+    active = evaluate_constraints(
+        points, axes, np.zeros(7), obstacles, 16, "closest", influence_distance=0.08
+    ).active
+    harness = Harness(arm, KhatibControllerConfig(project_repulsion=True))
+    harness.step(0.0, Q_HOME, np.zeros(7), hold_reference(arm, Q_HOME), active)
+    step = harness.controller.last_step
+    assert step is not None and np.abs(step.repulsion_torque).max() > 0.1
+    context = arm.plant.CreateDefaultContext()
+    arm.plant.SetPositions(context, Q_HOME)
+    J = arm.plant.CalcJacobianTranslationalVelocity(
+        context,
+        JacobianWrtVariable.kV,
+        arm.tip_frame,
+        np.zeros(3),
+        arm.plant.world_frame(),
+        arm.plant.world_frame(),
+    )
+    ee_acceleration = J @ np.linalg.solve(_mass(arm, Q_HOME), step.repulsion_torque)
+    np.testing.assert_allclose(ee_acceleration, 0.0, atol=1e-8)
 
 
 def _mass(arm, q):

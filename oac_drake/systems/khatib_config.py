@@ -46,6 +46,15 @@ class KhatibControllerConfig:
             (0.1 / period)^2 (:func:`~oac_drake.core.operational_space.stable_min_distance`).
         approach_damping: k_d [1/s] of the approach damping
             k_d max(-rho_dot, 0) (1 - rho/rho_0) added to the force.
+        project_repulsion: pass the repulsion torques through the task's
+            null-space projector N^T (the task keeps priority, obstacles are
+            avoided with the redundancy only) instead of adding them as they
+            are (Khatib 1986).
+        limit_influence_distance: rho_0 of the joint-limit repulsion [rad, or
+            m for a prismatic joint]: a joint closer than this to a limit is
+            pushed away from it (0: no joint-limit repulsion).
+        limit_gain: eta of the joint-limit repulsion [rad^4/s^2]; its
+            rho_min and approach damping follow the obstacles' rules.
         max_obstacle_rows: rows of the constraint system: every pair within
             rho_0, closest first, up to this many (more: status OVERLOADED).
         inertia_conditioning: eigenvalues of J M^-1 J^T below this fraction of
@@ -72,6 +81,9 @@ class KhatibControllerConfig:
     min_distance: float | None = None
     approach_damping: float = 20.0
     max_obstacle_rows: int = 16
+    project_repulsion: bool = False
+    limit_influence_distance: float = 0.2
+    limit_gain: float = 3.0e-3
     inertia_conditioning: float = 1.0e-4
     max_row_inertia: float | None = None
     effort_limits: tuple[float, ...] | None = None
@@ -102,6 +114,16 @@ class KhatibControllerConfig:
             self.influence_distance, self.repulsion_gain, rho_min, self.approach_damping
         )
 
+    @property
+    def limit_repulsion(self) -> FirstParameters | None:
+        """The joint-limit FIRST shape, None if ``limit_influence_distance`` is 0."""
+        rho_0 = self.limit_influence_distance
+        if rho_0 == 0:
+            return None
+        period = DEFAULT_PERIOD if self.period is None else self.period
+        rho_min = stable_min_distance(self.limit_gain, rho_0, period)
+        return FirstParameters(rho_0, self.limit_gain, rho_min, self.approach_damping)
+
 
 def check_khatib_config(c: KhatibControllerConfig, n: int) -> None:
     """Refuses settings the controller of an n-joint arm cannot run with.
@@ -113,11 +135,15 @@ def check_khatib_config(c: KhatibControllerConfig, n: int) -> None:
     Raises:
         InvalidInputError: naming the setting, what it must be and its value.
     """
-    for name in ("repulsion_gain", "influence_distance"):  # before rho_min is derived
+    for name in ("repulsion_gain", "influence_distance", "limit_gain", "limit_influence_distance"):
+        # before rho_min is derived from them
         value = getattr(c, name)
         if not (np.isfinite(value) and value >= 0):
             raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
     check_first(c.repulsion)
+    limits = c.limit_repulsion
+    if limits is not None:
+        check_first(limits)
     for name in ("task_kp", "task_kd", "stop_kd"):
         value = getattr(c, name)
         if not (np.isfinite(value) and value >= 0):

@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector
 
+from oac_drake.core.joint_limit_repulsion import joint_limit_torques
 from oac_drake.core.operational_space import (
     first_repulsion,
     null_space_torque_projector,
@@ -100,6 +101,8 @@ class KhatibController(ArmController):
         check_khatib_config(config, n)
         self._config = config
         self._repulsion = config.repulsion
+        self._limit_repulsion = config.limit_repulsion
+        self._limits = np.stack([arm.lower_position_limits(), arm.upper_position_limits()])
         self._K = int(config.max_obstacle_rows)
         period = DEFAULT_PERIOD if config.period is None else float(config.period)
         self._plant = plant = arm.plant
@@ -242,6 +245,12 @@ class KhatibController(ArmController):
         forces = first_repulsion(active.g[:k], -active.error_rate[:k], self._repulsion)
         inertias = row_inertias(rows, M_inv, self._max_row_inertia)
         repulsion = repulsion_torques(rows, inertias, forces)
+        if c.project_repulsion:
+            repulsion = projector_t @ repulsion
+        if self._limit_repulsion is not None:
+            repulsion = repulsion + joint_limit_torques(
+                q, v, self._limits, M_inv, self._limit_repulsion
+            )
         torque = np.minimum(np.maximum(torque + repulsion, -self._effort), self._effort)
 
         overloaded = active.overloaded or active.count > self._K
