@@ -132,7 +132,13 @@ def test_safety_distance_matches_formula(name):
     """phi_s = min over obstacles of (soi - r) - 0.07 m; influence 5 cm more; paddings fill in."""
     scenario = load_scenario(name)
     model = make_collision_model(scenario)
-    soi = np.array([o.soi_radius for o in scenario.obstacles])
+    # A non-sphere is its bounding sphere in DiffIK's model.
+    soi = np.array(
+        [
+            o.soi_radius if o.kind == "sphere" else o.radius + o.soi_margin
+            for o in scenario.obstacles
+        ]
+    )
     r = np.array([o.radius for o in scenario.obstacles])
     expected = float(np.min(soi - r) - 0.07)
     d = model.distances
@@ -232,8 +238,10 @@ def test_sampler_faults_on_non_finite_inputs():
 
 
 def test_sampler_faults_on_a_non_finite_reference():
-    """A NaN end-effector reference is a FAULT on the status port, as for the
-    other controllers, not a silent zero velocity."""
+    """A NaN end-effector reference is a FAULT on the status port.
+
+    As for the other controllers; not a silent zero velocity.
+    """
     sampler = DiffIkSampler(7, 0.001)
     context = sampler.CreateDefaultContext()
     sampler.get_diffik_velocity_input_port().FixValue(context, np.full(7, 0.1))

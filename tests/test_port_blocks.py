@@ -1,7 +1,6 @@
-"""Every LeafSystem of the package has a port block matching its declared ports.
+"""Every LeafSystem of the package documents its ports in a ``.. pydrake_system::`` block.
 
-The docstring of each has a ``.. pydrake_system::`` block, and the block lists
-the ports the system declares, in order.
+The block lists the ports the system declares, in order.
 """
 
 from __future__ import annotations
@@ -32,6 +31,7 @@ from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
 from oac_drake.systems.potential_controller import PotentialFieldController
 from oac_drake.systems.qp_controller import QpObstacleController
+from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
 from oac_drake.systems.timed_pass_through import TimedPassThrough
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
@@ -139,37 +139,22 @@ CONSTRUCTORS = {
     ObstacleSource: lambda plant, arm: ObstacleSource([ObstacleConfig([0.5, 0.0, 0.5], 0.1, 0.1)]),
     PotentialFieldController: lambda plant, arm: PotentialFieldController(arm),
     QpObstacleController: lambda plant, arm: QpObstacleController(arm),
+    SceneGraphObstacles: lambda plant, arm: SceneGraphObstacles(SceneGraph(), [], 0.001),
     TimedPassThrough: lambda plant, arm: TimedPassThrough(arm.num_joints),
     VelocityCommandIntegrator: lambda plant, arm: VelocityCommandIntegrator(arm.num_joints, 0.001),
 }
 
-#: Known drifts in files this test's author may not edit. Strict: a fixed
-#: docstring turns the xfail into a failure, and the entry is then removed.
-NO_BLOCK: set[str] = set()
-OUT_OF_DATE = NO_BLOCK
+LEAF_SYSTEMS = [pytest.param(cls, id=_key(cls)) for cls in _leaf_systems()]
 
 
-def _params(known: set[str]):
-    drift = pytest.mark.xfail(strict=True, reason="port block out of date")
-    return [
-        pytest.param(cls, id=_key(cls), marks=drift if _key(cls) in known else ())
-        for cls in _leaf_systems()
-    ]
-
-
-def test_known_drifts_name_existing_classes():
-    keys = {_key(cls) for cls in _leaf_systems()}
-    assert OUT_OF_DATE <= keys, sorted(OUT_OF_DATE - keys)
-
-
-@pytest.mark.parametrize("cls", _params(NO_BLOCK))
+@pytest.mark.parametrize("cls", LEAF_SYSTEMS)
 def test_leaf_system_has_port_block(cls):
     block = parse_port_block(cls.__doc__)
     assert block is not None, f"{_key(cls)}: its docstring has no '{DIRECTIVE}' block"
     assert block["name"] == cls.__name__, f"{_key(cls)}: the block is named {block['name']!r}"
 
 
-@pytest.mark.parametrize("cls", _params(OUT_OF_DATE))
+@pytest.mark.parametrize("cls", LEAF_SYSTEMS)
 def test_port_block_matches_declared_ports(cls, shipped_arm):
     key = _key(cls)
     make = CONSTRUCTORS.get(cls)

@@ -39,8 +39,10 @@ REFERENCE_RGBA = Rgba(0.1, 0.65, 0.2, 1.0)
 
 
 def _draw_on_top(meshcat: Meshcat, path: str) -> None:
-    """Renders the object at ``path`` over everything (critical points lie
-    on the link axes, inside the drawn links)."""
+    """Renders the object at ``path`` over everything.
+
+    Critical points lie on the link axes, inside the drawn links.
+    """
     meshcat.SetProperty(f"{path}/<object>", "material.depthTest", False)
     meshcat.SetProperty(f"{path}/<object>", "renderOrder", 10.0)
 
@@ -78,7 +80,8 @@ class ConstraintOverlay(LeafSystem):
         marker_radius: float = 0.015,
         segment_radius: float = 0.004,
     ):
-        """
+        """Creates the marker pool and the reference path in Meshcat, and declares the ports.
+
         Args:
             meshcat: a ``pydrake.geometry.Meshcat``.
             reference_at: callable t -> reference vector (first 3 values X_d),
@@ -186,7 +189,9 @@ class ConstraintOverlay(LeafSystem):
         )
         centers: dict[int, np.ndarray] = {}
         if obstacles is not None:
-            centers = {int(i): c for i, c in zip(obstacles.ids, obstacles.centers)}
+            ids = obstacles.ids
+            assert ids is not None  # ObstacleSet.__post_init__ fills every field
+            centers = {int(i): c for i, c in zip(ids, obstacles.centers)}
         shown = 0
         if active is not None:
             for row in range(len(active.obstacle_ids)):
