@@ -102,6 +102,7 @@ class KhatibController(ArmController):
         self._config = config
         self._repulsion = config.repulsion
         self._limit_repulsion = config.limit_repulsion
+        self._project_repulsion = bool(config.project_repulsion)
         self._limits = np.stack([arm.lower_position_limits(), arm.upper_position_limits()])
         self._K = int(config.max_obstacle_rows)
         period = DEFAULT_PERIOD if config.period is None else float(config.period)
@@ -245,7 +246,7 @@ class KhatibController(ArmController):
         forces = first_repulsion(active.g[:k], -active.error_rate[:k], self._repulsion)
         inertias = row_inertias(rows, M_inv, self._max_row_inertia)
         repulsion = repulsion_torques(rows, inertias, forces)
-        if c.project_repulsion:
+        if self._project_repulsion:
             repulsion = projector_t @ repulsion
         if self._limit_repulsion is not None:
             repulsion = repulsion + joint_limit_torques(
