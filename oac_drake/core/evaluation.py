@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from oac_drake.core.active_set import ActiveSet, select_active
+from oac_drake.core.active_set import ActiveSet, OverloadPolicy, select_active
 from oac_drake.core.broadphase import candidate_obstacles
 from oac_drake.core.constraint_rows import normals_from, rows_from_jacobian
 from oac_drake.core.critical_points import (
@@ -40,7 +40,9 @@ class ActiveConstraints(NamedTuple):
         normals: (c, 3) unit vectors from obstacle centre to critical point.
         count: number of active pairs before the cap at r.
         overloaded: count > r.
-        aborted: overloaded under the "abort" policy.
+        aborted: more than r pairs inside their SOI under the "abort" policy.
+        violated: number of active pairs inside their SOI (g < 0) before the
+            cap; ``count`` when the influence distance is <= 0.
     """
 
     error: np.ndarray
@@ -51,9 +53,11 @@ class ActiveConstraints(NamedTuple):
     obstacle_ids: np.ndarray
     points: np.ndarray
     normals: np.ndarray
-    count: int
+    # Shadows tuple.count (mypy: incompatible override); the name is the API.
+    count: int  # type: ignore[assignment]
     overloaded: bool
     aborted: bool
+    violated: int = 0
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:
@@ -107,7 +111,7 @@ def evaluate_constraints(
     theta_dot: np.ndarray,
     obstacles: ObstacleSet,
     max_rows: int,
-    policy: str,
+    policy: OverloadPolicy,
     prismatic: np.ndarray | None = None,
     influence_distance: float = 0.0,
     prune_margin: float | None = None,
@@ -161,7 +165,10 @@ def evaluate_constraints(
         active = _no_active(n)
         if chosen.count:  # active pairs but no rows for them (r = 0)
             active = active._replace(
-                count=chosen.count, overloaded=chosen.overloaded, aborted=chosen.aborted
+                count=chosen.count,
+                overloaded=chosen.overloaded,
+                aborted=chosen.aborted,
+                violated=chosen.violated,
             )
         return ConstraintEvaluation(critical, g, chosen, active, kept)
     full = chosen.obstacles
@@ -195,5 +202,6 @@ def evaluate_constraints(
         chosen.count,
         chosen.overloaded,
         chosen.aborted,
+        chosen.violated,
     )
     return ConstraintEvaluation(critical, g, chosen, active, kept)
