@@ -277,7 +277,7 @@ def run_bench(quick: bool = False) -> str:
     samples = 30 if quick else 300
     repeats = 1 if quick else 3
     counts = OBSTACLE_COUNTS
-    controllers = ["adaptive", "qp", "diffik", "potential"]
+    controllers = ["adaptive", "qp", "diffik", "potential", "khatib"]
     if quick:
         controllers = [c for c in controllers if c in ("adaptive", "qp")]
     plant = plant_step(steps, repeats)
