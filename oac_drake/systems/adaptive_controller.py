@@ -141,11 +141,8 @@ class AdaptiveConfigurationController(ArmController):
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
-        self._last_assignment: tuple[list | None, list | None, np.ndarray | None] = (
-            None,
-            None,
-            None,
-        )
+        self._last_assignment: tuple[list | None, list | None, np.ndarray | None]
+        self._last_assignment = (None, None, None)
         default_kp, default_kd = hold_gains(model, self._dt)
         self._hold_kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
         self._hold_kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
