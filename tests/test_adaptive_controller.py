@@ -10,7 +10,7 @@ from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.jacobians import point_jacobians
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.adaptive_controller import (
-    AdaptiveConfigurationController,
+    AdaptiveController,
     AdaptiveControllerConfig,
 )
 from oac_drake.systems.controller_status import ControllerStatus
@@ -22,7 +22,7 @@ class _Harness:
     """The controller alone in a Simulator, inputs fixed by hand, one update per step."""
 
     def __init__(self, arm, **config):
-        self.controller = AdaptiveConfigurationController(arm, AdaptiveControllerConfig(**config))
+        self.controller = AdaptiveController(arm, AdaptiveControllerConfig(**config))
         self.simulator = Simulator(self.controller)
         self.context = self.simulator.get_mutable_context()
         self.initialized = False
@@ -214,9 +214,9 @@ def test_non_finite_input_faults_and_holds(arm):
 
 def test_rejects_bad_configuration(arm):
     with pytest.raises(InvalidInputError, match="task_dimension"):
-        AdaptiveConfigurationController(arm, AdaptiveControllerConfig(task_dimension=4))
+        AdaptiveController(arm, AdaptiveControllerConfig(task_dimension=4))
     with pytest.raises(InvalidInputError, match="posture_joints"):
-        AdaptiveConfigurationController(arm, AdaptiveControllerConfig(posture_joints=(1, 1, 2, 3)))
+        AdaptiveController(arm, AdaptiveControllerConfig(posture_joints=(1, 1, 2, 3)))
     with pytest.raises(InvalidInputError, match="k must list 6"):
         AdaptiveGains(k=(1.0, 2.0))
     with pytest.raises(InvalidInputError, match=">= 0"):
@@ -302,7 +302,7 @@ def _alone(arm, config=None, active=None, state=None):
     """The adaptive controller alone in a Simulator, its inputs fixed."""
     from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
 
-    controller = AdaptiveConfigurationController(arm, config or AdaptiveControllerConfig())
+    controller = AdaptiveController(arm, config or AdaptiveControllerConfig())
     simulator = Simulator(controller)
     context = simulator.get_mutable_context()
     q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
@@ -378,7 +378,7 @@ def test_a_misspelt_controller_overload_policy_is_refused(arm):
     from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
 
     with pytest.raises(InvalidInputError, match="'sometimes'"):
-        AdaptiveConfigurationController(arm, AdaptiveControllerConfig(overload_policy="sometimes"))
+        AdaptiveController(arm, AdaptiveControllerConfig(overload_policy="sometimes"))
 
 
 def _approaching(n, g, speed=0.05):

@@ -14,13 +14,13 @@ from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
 from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.systems.adaptive_controller import (
-    AdaptiveConfigurationController,
+    AdaptiveController,
     AdaptiveControllerConfig,
 )
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.potential_controller import (
+    PotentialController,
     PotentialControllerConfig,
-    PotentialFieldController,
 )
 from oac_drake.systems.qp_controller import QpControllerConfig
 
@@ -42,8 +42,8 @@ def _inputs(arm, q=Q0):
 
 def _controller(arm, which: int, **settings):
     if which == 0:
-        return AdaptiveConfigurationController(arm, AdaptiveControllerConfig(**settings))
-    return PotentialFieldController(arm, PotentialControllerConfig(**settings))
+        return AdaptiveController(arm, AdaptiveControllerConfig(**settings))
+    return PotentialController(arm, PotentialControllerConfig(**settings))
 
 
 @pytest.mark.parametrize("row", ["g", "error_rate", "jacobian"])

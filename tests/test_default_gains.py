@@ -10,7 +10,7 @@ from oac_drake.model.arm import add_arm, default_arm_path
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_controller import (
-    AdaptiveConfigurationController,
+    AdaptiveController,
     AdaptiveControllerConfig,
 )
 from oac_drake.systems.controller_status import ControllerStatus
@@ -61,7 +61,7 @@ def test_every_controller_runs_a_six_joint_arm_with_its_defaults(six_joint_model
 
 
 def test_full_pose_task_runs_with_the_default_posture_gains(arm):
-    controller = AdaptiveConfigurationController(arm, AdaptiveControllerConfig(task_dimension=6))
+    controller = AdaptiveController(arm, AdaptiveControllerConfig(task_dimension=6))
     assert controller.redundancy == 1
     from pydrake.systems.analysis import Simulator
 

@@ -17,7 +17,7 @@ from pydrake.systems.framework import LeafSystem
 
 import oac_drake
 from oac_drake.scenarios.scenario import ObstacleConfig
-from oac_drake.systems.adaptive_controller import AdaptiveConfigurationController
+from oac_drake.systems.adaptive_controller import AdaptiveController
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.diffik_inputs import DiffIkInputs
@@ -29,8 +29,8 @@ from oac_drake.systems.meshcat_overlay import ConstraintOverlay
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
-from oac_drake.systems.potential_controller import PotentialFieldController
-from oac_drake.systems.qp_controller import QpObstacleController
+from oac_drake.systems.potential_controller import PotentialController
+from oac_drake.systems.qp_controller import QpController
 from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
 from oac_drake.systems.timed_pass_through import TimedPassThrough
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
@@ -122,7 +122,7 @@ def _diffik_inputs(plant, arm):
 #: How to build each LeafSystem of the package from the shipped arm's plant
 #: and ArmKinematics.
 CONSTRUCTORS = {
-    AdaptiveConfigurationController: lambda plant, arm: AdaptiveConfigurationController(arm),
+    AdaptiveController: lambda plant, arm: AdaptiveController(arm),
     ArmController: lambda plant, arm: _arm_controller(arm),
     ClearanceMonitor: lambda plant, arm: ClearanceMonitor([], 2),
     ConstraintOverlay: lambda plant, arm: ConstraintOverlay(_FakeMeshcat()),
@@ -137,8 +137,8 @@ CONSTRUCTORS = {
     ObstacleConstraintSystem: lambda plant, arm: ObstacleConstraintSystem(arm),
     ObstacleGeometry: lambda plant, arm: ObstacleGeometry(SceneGraph(), [0.05], [0.15]),
     ObstacleSource: lambda plant, arm: ObstacleSource([ObstacleConfig([0.5, 0.0, 0.5], 0.1, 0.1)]),
-    PotentialFieldController: lambda plant, arm: PotentialFieldController(arm),
-    QpObstacleController: lambda plant, arm: QpObstacleController(arm),
+    PotentialController: lambda plant, arm: PotentialController(arm),
+    QpController: lambda plant, arm: QpController(arm),
     SceneGraphObstacles: lambda plant, arm: SceneGraphObstacles(SceneGraph(), [], 0.001),
     TimedPassThrough: lambda plant, arm: TimedPassThrough(arm.num_joints),
     VelocityCommandIntegrator: lambda plant, arm: VelocityCommandIntegrator(arm.num_joints, 0.001),

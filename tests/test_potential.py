@@ -21,8 +21,8 @@ from oac_drake.core.potential import (
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.potential_controller import (
+    PotentialController,
     PotentialControllerConfig,
-    PotentialFieldController,
 )
 
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
@@ -279,7 +279,7 @@ def test_joint_clamping_keeps_the_task_within_the_bounds(arm):
 # LeafSystem ----------------------------------------------------------------
 class Harness:
     def __init__(self, arm, config=None):
-        self.controller = PotentialFieldController(arm, config)
+        self.controller = PotentialController(arm, config)
         self.context = self.controller.CreateDefaultContext()
         self.initialized = False
 

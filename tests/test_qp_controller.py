@@ -1,4 +1,4 @@
-"""Tests of the OSQP controller with second-order barriers (QpObstacleController)."""
+"""Tests of the OSQP controller with second-order barriers (QpController)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.scenarios.scenario import ObstacleConfig, Scenario, load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
-from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
+from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 from oac_drake.systems.qp_solver import RELATIVE_RELAX_MARGIN
 
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
@@ -32,7 +32,7 @@ class Harness:
     """One controller and its context, stepped by hand through its update event."""
 
     def __init__(self, arm, config=None):
-        self.controller = QpObstacleController(arm, config or QpControllerConfig())
+        self.controller = QpController(arm, config or QpControllerConfig())
         self.context = self.controller.CreateDefaultContext()
         self.initialized = False
 
@@ -340,7 +340,7 @@ def test_closed_loop_avoids_the_obstacle():
     assert metrics["ee_max_error_m"] <= 0.02
     assert metrics["status"] in ("ok", "relaxed")
     controller = result.built.controller
-    assert isinstance(controller.systems["controller"], QpObstacleController)
+    assert isinstance(controller.systems["controller"], QpController)
     solve_us = controller.solve_times_us()
     assert solve_us.size >= 4000 and np.isfinite(solve_us).all()
     assert np.isfinite(result.series.torques).all()
@@ -377,7 +377,7 @@ def test_bad_fallback_settings_are_refused(arm, field, value):
     from oac_drake.errors import InvalidInputError
 
     with pytest.raises(InvalidInputError, match=field):
-        QpObstacleController(arm, QpControllerConfig(**{field: value}))
+        QpController(arm, QpControllerConfig(**{field: value}))
 
 
 def test_crowded_deepest_pairs_give_way_least():

@@ -1,6 +1,6 @@
 """The blocks of the obstacle QP, each computed alone from numpy data.
 
-The QP of :class:`~oac_drake.systems.qp_controller.QpObstacleController` is in
+The QP of :class:`~oac_drake.systems.qp_controller.QpController` is in
 z = [qdd (n); s (m)]. Each function here returns one block of its cost or of
 its rows; the solver stacks them. Arrays are in the arm's chain order, and
 two-sided limits are (2, n) arrays: row 0 the lower, row 1 the upper limit.

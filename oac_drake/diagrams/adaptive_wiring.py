@@ -10,7 +10,7 @@ from oac_drake.diagrams.controller_wiring import (
 )
 from oac_drake.model.arm import nominal_arm
 from oac_drake.systems.adaptive_controller import (
-    AdaptiveConfigurationController,
+    AdaptiveController,
     AdaptiveControllerConfig,
 )
 
@@ -32,7 +32,7 @@ def add_adaptive_controller(
 
     Returns:
         The controller's ports and handles; ``systems["controller"]`` is the
-        AdaptiveConfigurationController.
+        AdaptiveController.
 
     Raises:
         InvalidInputError: the config's period is not the scenario's, or a
@@ -47,7 +47,7 @@ def add_adaptive_controller(
         if scenario.payload_mass > 0
         else None
     )
-    ctrl = wiring.add("controller", AdaptiveConfigurationController(wiring.arm, config, nominal))
+    ctrl = wiring.add("controller", AdaptiveController(wiring.arm, config, nominal))
     connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
     constraints = add_constraint_system(

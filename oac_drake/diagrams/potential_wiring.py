@@ -14,8 +14,8 @@ from oac_drake.diagrams.controller_wiring import (
 from oac_drake.diagrams.joint_tracking import add_joint_tracking
 from oac_drake.systems.default_gains import tracking_kp
 from oac_drake.systems.potential_controller import (
+    PotentialController,
     PotentialControllerConfig,
-    PotentialFieldController,
 )
 
 #: Rows of the constraint system: every pair within the influence distance.
@@ -43,7 +43,7 @@ def add_potential_controller(
 
     Returns:
         The pipeline's ports and handles; ``systems["controller"]`` is the
-        PotentialFieldController, ``systems["integrator"]`` its command integrator.
+        PotentialController, ``systems["integrator"]`` its command integrator.
 
     Raises:
         InvalidInputError: the config's period is not the scenario's, or a
@@ -55,7 +55,7 @@ def add_potential_controller(
     kp = per_joint(config.tracking_kp, tracking_kp(arm), n, "tracking_kp")
     # Critical damping for the given kp unless kd is given.
     kd = per_joint(config.tracking_kd, 2.0 * np.sqrt(kp), n, "tracking_kd")
-    ctrl = wiring.add("controller", PotentialFieldController(arm, config))
+    ctrl = wiring.add("controller", PotentialController(arm, config))
     connect_controller_inputs(wiring, ctrl)
     constraints = add_constraint_system(
         wiring, ctrl, max_rows=MAX_ROWS, influence_distance=config.influence_distance

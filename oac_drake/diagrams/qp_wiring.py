@@ -9,7 +9,7 @@ from oac_drake.diagrams.controller_wiring import (
     with_scenario_period,
 )
 from oac_drake.model.arm import nominal_arm
-from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
+from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 
 
 def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> AddedController:
@@ -25,7 +25,7 @@ def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> A
 
     Returns:
         The controller's ports and handles; ``systems["controller"]`` is the
-        QpObstacleController.
+        QpController.
 
     Raises:
         InvalidInputError: the config's period is not the scenario's, or a
@@ -38,7 +38,7 @@ def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> A
         if scenario.payload_mass > 0
         else wiring.arm
     )
-    ctrl = wiring.add("controller", QpObstacleController(model, config))
+    ctrl = wiring.add("controller", QpController(model, config))
     connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
     # The QP computes its own kinematics (on its nominal model when the

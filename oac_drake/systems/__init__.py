@@ -1,7 +1,7 @@
 """Drake LeafSystems wrapping the core."""
 
 from oac_drake.systems.adaptive_controller import (
-    AdaptiveConfigurationController,
+    AdaptiveController,
     AdaptiveControllerConfig,
 )
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
@@ -9,11 +9,11 @@ from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
-from oac_drake.systems.qp_controller import QpControllerConfig, QpObstacleController
+from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
 __all__ = [
-    "AdaptiveConfigurationController",
+    "AdaptiveController",
     "AdaptiveControllerConfig",
     "ClearanceMonitor",
     "ControllerStatus",
@@ -22,5 +22,5 @@ __all__ = [
     "ObstacleGeometry",
     "ObstacleSource",
     "QpControllerConfig",
-    "QpObstacleController",
+    "QpController",
 ]

@@ -17,7 +17,7 @@ DEFAULT_PERIOD = 0.001
 
 @dataclass(frozen=True)
 class AdaptiveControllerConfig:
-    """Settings of :class:`AdaptiveConfigurationController`.
+    """Settings of :class:`AdaptiveController`.
 
     Attributes:
         task_dimension: m = 3 (end-effector position) or 6 (full pose).

@@ -41,14 +41,14 @@ _ABORTED = int(ControllerStatus.ABORTED)
 
 __all__ = [
     "DEFAULT_PERIOD",
-    "AdaptiveConfigurationController",
+    "AdaptiveController",
     "AdaptiveControllerConfig",
     "default_posture_gains",
     "default_posture_joints",
 ]
 
 
-class AdaptiveConfigurationController(ArmController):
+class AdaptiveController(ArmController):
     """Configuration control with obstacle constraints, model-free and adaptive.
 
     Y = [X; Z] stacks the m end-effector coordinates and r = n - m redundant
@@ -74,7 +74,7 @@ class AdaptiveConfigurationController(ArmController):
 
     .. pydrake_system::
 
-        name: AdaptiveConfigurationController
+        name: AdaptiveController
         input_ports:
         - state
         - ee_reference

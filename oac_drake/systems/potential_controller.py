@@ -31,7 +31,7 @@ _OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
 
 @dataclass(frozen=True)
 class PotentialControllerConfig:
-    """Settings of :class:`PotentialFieldController`.
+    """Settings of :class:`PotentialController`.
 
     Attributes:
         period: control period [s]. None: the scenario's control period when
@@ -109,7 +109,7 @@ class PotentialControllerConfig:
         )
 
 
-class PotentialFieldController(ArmController):
+class PotentialController(ArmController):
     """Null-space repulsive velocities on the method's critical points (a baseline).
 
     Each control period it computes the joint velocity command of
@@ -139,7 +139,7 @@ class PotentialFieldController(ArmController):
 
     .. pydrake_system::
 
-        name: PotentialFieldController
+        name: PotentialController
         input_ports:
         - state
         - ee_reference

@@ -11,7 +11,7 @@ from oac_drake.errors import InvalidInputError
 
 @dataclass(frozen=True)
 class QpControllerConfig:
-    """Settings of :class:`QpObstacleController`.
+    """Settings of :class:`QpController`.
 
     Attributes:
         period: control period [s]; 1 ms by default. None: the scenario's in

@@ -27,7 +27,7 @@ from oac_drake.systems.qp_config import QpControllerConfig, check_qp_config
 from oac_drake.systems.qp_solver import BarrierQpSolver
 from oac_drake.systems.qp_step import QpStep
 
-__all__ = ["TASK_DIMENSION", "QpControllerConfig", "QpObstacleController", "QpStep"]
+__all__ = ["TASK_DIMENSION", "QpControllerConfig", "QpController", "QpStep"]
 
 _log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ _log = logging.getLogger(__name__)
 TASK_DIMENSION = 3
 
 
-class QpObstacleController(ArmController):
+class QpController(ArmController):
     """Operational-space QP control with second-order barriers on every obstacle pair.
 
     Each control period it solves, with OSQP, a QP in the joint accelerations
@@ -50,7 +50,7 @@ class QpObstacleController(ArmController):
 
     .. pydrake_system::
 
-        name: QpObstacleController
+        name: QpController
         input_ports:
         - state
         - ee_reference
