@@ -83,3 +83,17 @@ def per_joint(value, default, n: int, name: str) -> np.ndarray:
     if not np.isfinite(array).all():
         raise InvalidInputError(f"{name} must be finite; got {value!r}")
     return np.broadcast_to(array, (n,)).copy()
+
+
+def check_optional_period(period) -> None:
+    """Refuses a control period that is neither None (the scenario's) nor finite and > 0.
+
+    Raises:
+        InvalidInputError: naming the value and what is allowed.
+    """
+    if period is not None and not (
+        isinstance(period, (int, float)) and math.isfinite(period) and period > 0
+    ):
+        raise InvalidInputError(
+            f"period must be None (the scenario's) or a finite number > 0 [s]; got {period!r}"
+        )

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
+from oac_drake.core.validation import check_optional_period
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.default_gains import posture_gains
@@ -81,13 +82,7 @@ class AdaptiveControllerConfig:
     activation_zone: float = 0.01
 
     def __post_init__(self):
-        if self.period is not None and not (
-            isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0
-        ):
-            raise InvalidInputError(
-                f"period must be None (the scenario's) or a finite number > 0 [s]; "
-                f"got {self.period!r}"
-            )
+        check_optional_period(self.period)
         zone = self.activation_zone
         if not (isinstance(zone, (int, float)) and math.isfinite(zone) and zone >= 0.0):
             raise InvalidInputError(

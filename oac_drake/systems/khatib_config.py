@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from oac_drake.core.operational_space import FirstParameters, check_first, stable_min_distance
+from oac_drake.core.validation import check_optional_period
 from oac_drake.errors import InvalidInputError
 
 #: Control period of a controller whose config leaves it to the builder [s].
@@ -91,13 +91,7 @@ class KhatibControllerConfig:
     stop_kd: float = 20.0
 
     def __post_init__(self):
-        if self.period is not None and not (
-            isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0
-        ):
-            raise InvalidInputError(
-                f"period must be None (the scenario's) or a finite number > 0 [s]; "
-                f"got {self.period!r}"
-            )
+        check_optional_period(self.period)
 
     @property
     def repulsion(self) -> FirstParameters:

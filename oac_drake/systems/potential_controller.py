@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +15,7 @@ from oac_drake.core.potential import (
     joint_velocity_bounds,
     potential_velocity,
 )
-from oac_drake.core.validation import per_joint
+from oac_drake.core.validation import check_optional_period, per_joint
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
@@ -89,13 +88,7 @@ class PotentialControllerConfig:
     tracking_kd: float | tuple | None = None
 
     def __post_init__(self):
-        if self.period is not None and not (
-            isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period > 0
-        ):
-            raise InvalidInputError(
-                f"period must be None (the scenario's) or a finite number > 0 [s]; "
-                f"got {self.period!r}"
-            )
+        check_optional_period(self.period)
 
     @property
     def repulsion(self) -> RepulsionParameters:
