@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from oac_drake.diagrams.constraint_wiring import add_constraint_system, connect_controller_inputs
+from oac_drake.diagrams.constraint_wiring import (
+    add_constraint_system,
+    connect_controller_inputs,
+    payload_free_arm,
+)
 from oac_drake.diagrams.controller_wiring import (
     AddedController,
     ControllerWiring,
     with_scenario_period,
 )
-from oac_drake.model.arm import nominal_arm
 from oac_drake.systems.adaptive_controller import (
     AdaptiveController,
     AdaptiveControllerConfig,
@@ -40,13 +43,8 @@ def add_adaptive_controller(
     """
     b = wiring.builder
     config = with_scenario_period(config, wiring.scenario)
-    scenario = wiring.scenario
     # The default gains are derived from the arm alone: the payload is unknown.
-    nominal = (
-        nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
-        if scenario.payload_mass > 0
-        else None
-    )
+    nominal = payload_free_arm(wiring)
     ctrl = wiring.add("controller", AdaptiveController(wiring.arm, config, nominal))
     connect_controller_inputs(wiring, ctrl)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from oac_drake.diagrams.controller_wiring import ControllerWiring
+from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
+from oac_drake.model.arm import ArmKinematics, nominal_arm
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
@@ -58,3 +59,58 @@ def add_constraint_system(
             controller.get_active_constraints_input_port(),
         )
     return constraints
+
+
+def payload_free_arm(wiring: ControllerWiring) -> ArmKinematics | None:
+    """The scenario's arm without its payload, or None when it has none.
+
+    A controller's model of the arm: the payload a scenario adds to the plant
+    is unknown to every controller.
+    """
+    scenario = wiring.scenario
+    if scenario.payload_mass > 0:
+        return nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
+    return None
+
+
+def wire_model_based_controller(
+    wiring: ControllerWiring,
+    controller: ArmController,
+    *,
+    max_rows: int,
+    influence_distance: float,
+    **reports,
+) -> AddedController:
+    """Connects a controller that evaluates its own model of the arm.
+
+    Its constraint system reports every pair with g below
+    ``influence_distance``, closest first, up to ``max_rows`` (policy
+    "closest": such a controller never aborts), and shares no kinematics (the
+    controller evaluates its model, which may lack the payload).
+
+    Args:
+        wiring: where the controller plugs in.
+        controller: the controller, already added to the builder.
+        max_rows: rows of its constraint system.
+        influence_distance: [m] beyond the SOI boundary.
+        reports: optional AddedController reports (``solve_times_us``, ...).
+    """
+    connect_controller_inputs(wiring, controller)
+    actuation = controller.GetOutputPort("actuation")
+    wiring.builder.Connect(actuation, wiring.actuation)
+    constraints = add_constraint_system(
+        wiring,
+        controller,
+        max_rows=max_rows,
+        influence_distance=influence_distance,
+        share_kinematics=False,
+    )
+    return AddedController(
+        actuation=actuation,
+        status=controller.get_status_output_port(),
+        redundancy=controller.redundancy,
+        step_times_us=controller.step_times_us,
+        constraints=constraints,
+        systems={"controller": controller, "obstacle_constraints": constraints},
+        **reports,
+    )
