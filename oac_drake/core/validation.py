@@ -97,3 +97,28 @@ def check_optional_period(period) -> None:
         raise InvalidInputError(
             f"period must be None (the scenario's) or a finite number > 0 [s]; got {period!r}"
         )
+
+
+def check_joint_settings(
+    config, names: tuple[str, ...], n: int, *, positive: tuple[str, ...] = ()
+) -> None:
+    """Each setting ``names`` of ``config`` is None, a scalar, or n finite values.
+
+    Those in ``positive`` must be > 0; ``posture_kp`` and ``posture_kd`` >= 0.
+
+    Raises:
+        InvalidInputError: naming the setting, what it must be and its value.
+    """
+    for name in names:
+        value = getattr(config, name)
+        if value is None:
+            continue
+        array = np.asarray(value, float)
+        if array.ndim > 1 or (array.ndim == 1 and array.size != n):
+            raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
+        if not np.isfinite(array).all():
+            raise InvalidInputError(f"{name} must be finite; got {value!r}")
+        if name in positive and np.any(array <= 0):
+            raise InvalidInputError(f"{name} must be > 0; got {value!r}")
+        if name in ("posture_kp", "posture_kd") and np.any(array < 0):
+            raise InvalidInputError(f"{name} must be >= 0; got {value!r}")

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oac_drake.core.operational_space import FirstParameters, check_first, stable_min_distance
-from oac_drake.core.validation import check_optional_period
+from oac_drake.core.validation import check_joint_settings, check_optional_period
 from oac_drake.errors import InvalidInputError
 
 #: Control period of a controller whose config leaves it to the builder [s].
@@ -157,16 +157,9 @@ def check_khatib_config(c: KhatibControllerConfig, n: int) -> None:
         raise InvalidInputError(
             f"max_obstacle_rows must be an integer >= 0; got {c.max_obstacle_rows!r}"
         )
-    for name in ("posture_kp", "posture_kd", "effort_limits", "posture_reference"):
-        value = getattr(c, name)
-        if value is None:
-            continue
-        array = np.asarray(value, float)
-        if array.ndim > 1 or (array.ndim == 1 and array.size != n):
-            raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
-        if not np.isfinite(array).all():
-            raise InvalidInputError(f"{name} must be finite; got {value!r}")
-        if name == "effort_limits" and np.any(array <= 0):
-            raise InvalidInputError(f"effort_limits must be > 0; got {value!r}")
-        if name in ("posture_kp", "posture_kd") and np.any(array < 0):
-            raise InvalidInputError(f"{name} must be >= 0; got {value!r}")
+    check_joint_settings(
+        c,
+        ("posture_kp", "posture_kd", "effort_limits", "posture_reference"),
+        n,
+        positive=("effort_limits",),
+    )

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oac_drake.core.validation import check_joint_settings
 from oac_drake.errors import InvalidInputError
 
 
@@ -155,17 +156,12 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
         raise InvalidInputError(
             f"max_obstacle_rows must be an integer >= 0; got {c.max_obstacle_rows!r}"
         )
-    for name in ("posture_kp", "posture_kd", "stop_kd", "effort_limits", "posture_reference"):
-        value = getattr(c, name)
-        if value is None:
-            continue
-        array = np.asarray(value, float)
-        if array.ndim > 1 or (array.ndim == 1 and array.size != n):
-            raise InvalidInputError(f"{name} must be a scalar or {n} values; got {value!r}")
-        if not np.isfinite(array).all():
-            raise InvalidInputError(f"{name} must be finite; got {value!r}")
-        if name == "effort_limits" and np.any(array <= 0):
-            raise InvalidInputError(f"effort_limits must be > 0; got {value!r}")
+    check_joint_settings(
+        c,
+        ("posture_kp", "posture_kd", "stop_kd", "effort_limits", "posture_reference"),
+        n,
+        positive=("effort_limits",),
+    )
 
 
 def osqp_settings(c: QpControllerConfig, relaxation: bool = False) -> dict:
