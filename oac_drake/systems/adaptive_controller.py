@@ -205,12 +205,7 @@ class AdaptiveController(ArmController):
             sizes, period=self._dt, outputs=("torque", "error", "gains")
         )
         self._diagnostics = slice(self._slices["error"].start, self._slices["gains"].stop)
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation",
-            BasicVector(n),
-            self._packed_output("torque", self._actuation_index),
-            prerequisites_of_calc=state_ticket,
-        )
+        self._declare_actuation_output(self._actuation_index)
         self._error_port = self.DeclareVectorOutputPort(
             "configuration_error",
             BasicVector(n),

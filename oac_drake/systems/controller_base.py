@@ -136,6 +136,20 @@ class ArmController(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         return {self.discrete_state_ticket(self._state_index)}
 
+    def _declare_actuation_output(self, actuation_indices: np.ndarray):
+        """The ``actuation`` output port: the "torque" slice in actuator order.
+
+        ``actuation_indices`` (from ``ArmKinematics.actuation_indices``) scatter
+        the chain-order torques into the order of the plant's actuation input.
+        """
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation",
+            BasicVector(self._n),
+            self._packed_output("torque", actuation_indices),
+            prerequisites_of_calc=self._state_ticket,
+        )
+        return self._actuation_port
+
     def _declare_status_output(self):
         """The ``status`` output port ([code, count]) from the packed state."""
         self._status_port = self.DeclareVectorOutputPort(

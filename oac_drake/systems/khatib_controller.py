@@ -6,7 +6,6 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector
 
 from oac_drake.core.joint_limit_repulsion import joint_limit_torques
 from oac_drake.core.operational_space import (
@@ -142,18 +141,13 @@ class KhatibController(ArmController):
         self.last_step: KhatibStep | None = None
 
         self._declare_inputs(n, m)
-        state_ticket = self._declare_packed_state(
+        self._declare_packed_state(
             dict(torque=n, status=2, hold_q=n, posture_ref=n),
             defaults={"posture_ref": np.nan},  # NaN: set from q by the first step
             period=period,
             outputs=("torque",),
         )
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation",
-            BasicVector(n),
-            self._packed_output("torque", arm.actuation_indices()),
-            prerequisites_of_calc=state_ticket,
-        )
+        self._declare_actuation_output(arm.actuation_indices())
         self._declare_status_output()
 
     def get_actuation_output_port(self):

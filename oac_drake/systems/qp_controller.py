@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector
 
 from oac_drake.core.barrier_drift import barrier_offsets, finite_difference_drift
 from oac_drake.core.obstacles import pair_keys
@@ -138,15 +137,10 @@ class QpController(ArmController):
         sizes.update(memory_keys=K, memory_jacobian=K * n, memory_b=K)  # the drift's memory
         # NaN posture reference: not set yet (the first step sets it to q).
         self._declare_inputs(n, m)
-        state_ticket = self._declare_packed_state(
+        self._declare_packed_state(
             sizes, defaults={"posture_ref": np.nan}, period=self._dt, outputs=("torque",)
         )
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation",
-            BasicVector(n),
-            self._packed_output("torque", arm.actuation_indices()),
-            prerequisites_of_calc=state_ticket,
-        )
+        self._declare_actuation_output(arm.actuation_indices())
         self._declare_status_output()
 
     def get_actuation_output_port(self):
