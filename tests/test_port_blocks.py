@@ -29,6 +29,7 @@ from oac_drake.systems.meshcat_overlay import ConstraintOverlay
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
+from oac_drake.systems.point_cloud_obstacles import PointCloudObstacles
 from oac_drake.systems.potential_controller import PotentialController
 from oac_drake.systems.qp_controller import QpController
 from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
@@ -137,6 +138,7 @@ CONSTRUCTORS = {
     ObstacleConstraintSystem: lambda plant, arm: ObstacleConstraintSystem(arm),
     ObstacleGeometry: lambda plant, arm: ObstacleGeometry(SceneGraph(), [0.05], [0.15]),
     ObstacleSource: lambda plant, arm: ObstacleSource([ObstacleConfig([0.5, 0.0, 0.5], 0.1, 0.1)]),
+    PointCloudObstacles: lambda plant, arm: PointCloudObstacles(arm, []),
     PotentialController: lambda plant, arm: PotentialController(arm),
     QpController: lambda plant, arm: QpController(arm),
     SceneGraphObstacles: lambda plant, arm: SceneGraphObstacles(SceneGraph(), [], 0.001),

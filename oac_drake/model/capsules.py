@@ -155,3 +155,29 @@ def _segment_distance(points: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.
         return np.linalg.norm(points - p0, axis=1)
     t = np.clip((points - p0) @ direction / length_sq, 0.0, 1.0)
     return np.linalg.norm(points - p0 - np.outer(t, direction), axis=1)
+
+
+def fit_fixed_capsules(
+    arm: ArmKinematics, inspector: SceneGraphInspector
+) -> tuple[tuple[np.ndarray, np.ndarray, float], ...]:
+    """(p0, p1, radius) in the world enclosing each of the arm's bodies welded to the world.
+
+    The base of an arm does not move, so its capsule is in the world frame;
+    fitted and padded as :func:`fit_link_capsules` fits a link's.
+    """
+    plant = arm.plant
+    context = plant.CreateDefaultContext()
+    world = plant.world_body()
+    capsules = []
+    for body in plant.GetBodiesWeldedTo(world):
+        if body.model_instance() != arm.model_instance or body.index() == world.index():
+            continue
+        X_WB = plant.EvalBodyPoseInWorld(context, body)
+        points = [
+            X_WB.multiply(inspector.GetPoseInFrame(gid).multiply(_shape_points(inspector, gid)))
+            for gid in plant.GetCollisionGeometriesForBody(body)
+        ]
+        if points:
+            p0, p1, radius = fit_capsule(np.hstack(points).T)
+            capsules.append((p0, p1, radius + HULL_VERTEX_GRID))
+    return tuple(capsules)

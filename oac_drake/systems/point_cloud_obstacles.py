@@ -1,0 +1,295 @@
+"""Obstacles seen by a depth camera: a point cloud, cropped, thinned, without the arm."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import cast
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.perception import PointCloud
+from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from oac_drake.core.obstacles import MAX_OBSTACLE_ID, ObstacleSet
+from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.capsules import LinkCapsule
+
+#: Ids of a cluster's points: cluster id * this + the point's index in the frame.
+POINTS_PER_CLUSTER_ID = 1 << 13
+
+
+@dataclass(frozen=True)
+class PointCloudSettings:
+    """How a point cloud becomes obstacles.
+
+    Attributes:
+        rate: frames per second [Hz]: the cloud is read at this rate, and the
+            obstacles are held between frames.
+        workspace_min: lower corner of the box points are kept in [m].
+        workspace_max: upper corner [m].
+        voxel_size: edge of the voxels the cloud is thinned to [m].
+        point_soi: SOI radius of each point [m].
+        max_points: the most points kept: those nearest the arm's capsules.
+        self_margin: a point within a link capsule's radius plus this is the
+            arm's own [m].
+        cluster_distance: points closer than this are one cluster, one shape [m].
+        cluster_velocity: give each cluster the velocity of its centroid
+            between frames (else every point is at rest).
+    """
+
+    rate: float = 30.0
+    workspace_min: Sequence[float] = (-1.0, -1.0, 0.05)
+    workspace_max: Sequence[float] = (1.0, 1.0, 1.6)
+    voxel_size: float = 0.02
+    point_soi: float = 0.12
+    max_points: int = 256
+    self_margin: float = 0.03
+    cluster_distance: float = 0.05
+    cluster_velocity: bool = False
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """What one frame left: the obstacles and the clusters' centroids and ids."""
+
+    obstacles: ObstacleSet
+    centroids: np.ndarray
+    cluster_ids: np.ndarray
+    next_id: int
+
+
+class PointCloudObstacles(LeafSystem):
+    """The obstacle set of a depth camera's point cloud, minus the arm.
+
+    .. pydrake_system::
+
+        name: PointCloudObstacles
+        input_ports:
+        - point_cloud
+        - state
+        output_ports:
+        - obstacles
+
+    At ``rate`` (and at initialization) the cloud is cropped to the
+    workspace box, thinned by Drake's ``VoxelizedDownSample``, and every
+    point within a link capsule of the arm (posed from ``state``) plus
+    ``self_margin`` is dropped. Of the rest the ``max_points`` nearest the
+    arm's capsules are kept. Each point is a sphere obstacle of SOI
+    ``point_soi`` and physical radius half a voxel's diagonal. Points closer
+    than ``cluster_distance`` are one cluster, which is one shape (one
+    candidate row per link, the nearest point); a cluster keeps its id from
+    frame to frame when its centroid is the nearest of the last frame's,
+    within twice the cluster distance. The output is the last frame's set.
+    """
+
+    def __init__(
+        self,
+        arm: ArmKinematics,
+        capsules: Sequence[LinkCapsule],
+        settings: PointCloudSettings | None = None,
+        fixed_capsules: Sequence[tuple[np.ndarray, np.ndarray, float]] = (),
+    ):
+        """Expresses the capsules in the chain's joint frames and declares the update.
+
+        Args:
+            arm: the chain whose points are removed.
+            capsules: its link capsules (:func:`~oac_drake.model.capsules.fit_link_capsules`).
+            settings: the crop, thinning, filter and clustering.
+            fixed_capsules: (p0, p1, radius) in the world of geometry that does
+                not move (the arm's base), removed the same way.
+
+        Raises:
+            InvalidInputError: a setting out of its range.
+        """
+        super().__init__()
+        self._settings = s = settings or PointCloudSettings()
+        _check(s)
+        self._arm = arm
+        self._q_index = arm.state_selectors()[0]
+        self._period = 1.0 / s.rate
+        self._low = np.asarray(s.workspace_min, float)
+        self._high = np.asarray(s.workspace_max, float)
+        # Capsule ends in the frame M'_i that SerialChainKinematics.poses
+        # gives for their link: at runtime one batched transform poses them.
+        context = arm.plant.CreateDefaultContext()
+        q = np.zeros(arm.num_joints)
+        q_plant = arm.plant.GetPositions(context, arm.model_instance)
+        q[:] = np.asarray(q_plant)[arm.position_indices]
+        poses = arm.forward.poses(q)
+        links, ends = [], []
+        for capsule in capsules:
+            body = arm.plant.get_body(capsule.body_index)
+            X_WB = arm.plant.EvalBodyPoseInWorld(context, body).GetAsMatrix4()
+            X_MB = np.linalg.inv(poses[capsule.link]) @ X_WB
+            ends.append([X_MB[:3, :3] @ p + X_MB[:3, 3] for p in (capsule.p0, capsule.p1)])
+            links.append(capsule.link)
+        self._links = np.asarray(links, int)
+        self._ends_in_link = np.asarray(ends, float).reshape(-1, 2, 3)
+        self._radii = np.array([c.radius for c in capsules] + [f[2] for f in fixed_capsules])
+        self._fixed_ends = np.asarray([[f[0], f[1]] for f in fixed_capsules], float).reshape(
+            -1, 2, 3
+        )
+        self._physical_radius = 0.5 * np.sqrt(3.0) * s.voxel_size
+        self._cloud_port = self.DeclareAbstractInputPort("point_cloud", Value[PointCloud]())
+        self._state_port = self.DeclareVectorInputPort("state", 2 * arm.num_joints)
+        empty = _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), 0)
+        self._frame_index = self.DeclareAbstractState(Value[object](empty))
+        self._obstacles_index = self.DeclareAbstractState(Value[object](empty.obstacles))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self._obstacles_port = self.DeclareStateOutputPort("obstacles", self._obstacles_index)
+
+    @property
+    def period(self) -> float:
+        """Time between frames [s]."""
+        return self._period
+
+    def get_point_cloud_input_port(self) -> InputPort:
+        """The camera's cloud, in the world frame (``DepthImageToPointCloud``)."""
+        return self._cloud_port
+
+    def get_state_input_port(self) -> InputPort:
+        """The arm's state [q; v] (the plant's per-instance order)."""
+        return self._state_port
+
+    def get_obstacles_output_port(self) -> OutputPort:
+        """The ObstacleSet of the last frame."""
+        return self._obstacles_port
+
+    def capsule_segments(self, q: np.ndarray) -> np.ndarray:
+        """(c, 2, 3) world ends of every capsule (links, then fixed) at q (chain order)."""
+        poses = self._arm.forward.poses(q)[self._links]
+        moving = (
+            np.einsum("cij,ckj->cki", poses[:, :3, :3], self._ends_in_link) + poses[:, None, :3, 3]
+        )
+        return np.concatenate((moving, self._fixed_ends))
+
+    def arm_clearance(self, points: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(k,) distance of each world point (k, 3) to the arm's capsules' surfaces [m]."""
+        segments = self.capsule_segments(q)
+        if segments.shape[0] == 0:
+            return np.full(points.shape[0], np.inf)
+        start = segments[:, 0]
+        direction = segments[:, 1] - start
+        length_sq = np.maximum(np.einsum("cj,cj->c", direction, direction), 1e-18)
+        offset = points[:, None, :] - start[None]
+        t = np.clip(np.einsum("kcj,cj->kc", offset, direction) / length_sq, 0.0, 1.0)
+        gap = offset - t[..., None] * direction[None]
+        return (np.sqrt(np.einsum("kcj,kcj->kc", gap, gap)) - self._radii[None]).min(axis=1)
+
+    def points(self, cloud: PointCloud, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The kept points (k, 3), nearest the arm first, and their clearance to it (k,)."""
+        s = self._settings
+        cropped = cloud.Crop(self._low, self._high)  # type: ignore[arg-type]  # pydrake stub
+        if cropped.size() == 0:
+            return np.zeros((0, 3)), np.zeros(0)
+        thinned = cropped.VoxelizedDownSample(s.voxel_size)
+        xyz = thinned.xyzs().T
+        xyz = xyz[np.isfinite(xyz).all(axis=1)]
+        clearance = self.arm_clearance(xyz, q)
+        outside = clearance > s.self_margin
+        xyz, clearance = xyz[outside], clearance[outside]
+        if xyz.shape[0] > s.max_points:
+            nearest = np.argpartition(clearance, s.max_points - 1)[: s.max_points]
+            xyz, clearance = xyz[nearest], clearance[nearest]
+        order = np.argsort(clearance, kind="stable")
+        return xyz[order], clearance[order]
+
+    def _update(self, context, state) -> None:
+        s = self._settings
+        cloud = cast(PointCloud, self._cloud_port.Eval(context))
+        q = cast(np.ndarray, self._state_port.Eval(context))[self._q_index]
+        xyz, _ = self.points(cloud, q)
+        previous = cast(_Frame, context.get_abstract_state(self._frame_index).get_value())
+        frame = self._clustered(xyz, previous, s)
+        state.get_mutable_abstract_state(self._frame_index).set_value(frame)
+        state.get_mutable_abstract_state(self._obstacles_index).set_value(frame.obstacles)
+
+    def _clustered(self, xyz: np.ndarray, previous: _Frame, s: PointCloudSettings) -> _Frame:
+        """Groups the points into clusters, matches them to the last frame's, makes the set."""
+        k = xyz.shape[0]
+        if k == 0:
+            return _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), previous.next_id)
+        pairs = cKDTree(xyz).query_pairs(s.cluster_distance, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(k, k))
+        count, labels = connected_components(graph, directed=False)
+        sizes = np.bincount(labels, minlength=count)
+        centroids = np.zeros((count, 3))
+        np.add.at(centroids, labels, xyz)
+        centroids /= sizes[:, None]
+        ids, velocities, next_id = self._match(centroids, previous, s)
+        order = np.argsort(labels, kind="stable")
+        labels = labels[order]
+        point_velocity = velocities[labels]
+        obstacles = ObstacleSet(
+            xyz[order],
+            point_velocity if s.cluster_velocity else None,
+            np.full(k, s.point_soi),
+            np.full(k, self._physical_radius),
+            ids[labels] * POINTS_PER_CLUSTER_ID + np.arange(k),
+            ids[labels],
+        )
+        return _Frame(obstacles, centroids, ids, next_id)
+
+    def _match(
+        self, centroids: np.ndarray, previous: _Frame, s: PointCloudSettings
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """Cluster ids (kept from the last frame's nearest centroid) and centroid velocities."""
+        count = centroids.shape[0]
+        ids = np.full(count, -1, dtype=np.int64)
+        velocities = np.zeros((count, 3))
+        if previous.centroids.shape[0]:
+            gaps = np.linalg.norm(centroids[:, None] - previous.centroids[None], axis=2)
+            gate = 2.0 * s.cluster_distance
+            taken = np.zeros(gaps.shape[1], dtype=bool)
+            # Greedy, nearest pair first: each old cluster passes its id on once.
+            for flat in np.argsort(gaps, axis=None):
+                i, j = divmod(int(flat), gaps.shape[1])
+                if gaps[i, j] > gate:
+                    break
+                if ids[i] < 0 and not taken[j]:
+                    ids[i], taken[j] = j, True
+            matched = ids >= 0
+            velocities[matched] = (centroids[matched] - previous.centroids[ids[matched]]) / (
+                self._period
+            )
+            ids[matched] = previous.cluster_ids[ids[matched]]
+        fresh = ids < 0
+        next_id = previous.next_id
+        ids[fresh] = (next_id + np.arange(int(fresh.sum()))) % (
+            MAX_OBSTACLE_ID // POINTS_PER_CLUSTER_ID
+        )
+        return ids, velocities, next_id + int(fresh.sum())
+
+
+def _check(s: PointCloudSettings) -> None:
+    """Raises InvalidInputError naming the first setting out of its range."""
+    for name, low, high in (
+        ("rate", 0.1, 1000.0),
+        ("voxel_size", 1e-3, 1.0),
+        ("point_soi", 1e-3, 10.0),
+        ("self_margin", 0.0, 1.0),
+        ("cluster_distance", 1e-3, 10.0),
+    ):
+        value = getattr(s, name)
+        if not (np.isfinite(value) and low <= value <= high):
+            raise InvalidInputError(f"{name} must be in [{low:g}, {high:g}]; got {value!r}")
+    if not 1 <= s.max_points < POINTS_PER_CLUSTER_ID:
+        raise InvalidInputError(
+            f"max_points must be in [1, {POINTS_PER_CLUSTER_ID - 1}]; got {s.max_points}"
+        )
+    if not np.all(np.less(s.workspace_min, s.workspace_max)):
+        raise InvalidInputError(
+            f"workspace_min {list(s.workspace_min)} must be below workspace_max "
+            f"{list(s.workspace_max)} on every axis"
+        )
+    if 0.5 * np.sqrt(3.0) * s.voxel_size > s.point_soi:
+        raise InvalidInputError(
+            f"point_soi {s.point_soi} must be at least half a voxel's diagonal "
+            f"({0.5 * np.sqrt(3.0) * s.voxel_size:.4g} m for voxel_size {s.voxel_size})"
+        )
