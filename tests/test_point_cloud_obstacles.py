@@ -93,7 +93,7 @@ def test_the_arm_clearance_matches_brute_force(arm_in_scene):
 
 
 def test_the_arms_own_points_are_removed_and_others_kept(arm_in_scene):
-    system = _system(arm_in_scene, voxel_size=0.01, point_soi=0.1)
+    system = _system(arm_in_scene, voxel_size=0.01, point_soi=0.12)
     own = _surface_points(arm_in_scene)
     ball = np.array([0.6, -0.4, 0.7]) + 0.05 * np.random.default_rng(2).normal(size=(300, 3))
     obstacles = _frame(system, _context(system, np.vstack([own, ball])))
@@ -126,12 +126,12 @@ def test_crop_and_voxels(arm_in_scene):
 
 
 def test_the_cap_keeps_the_points_nearest_the_arm(arm_in_scene):
-    system = _system(arm_in_scene, max_points=20, voxel_size=0.01, point_soi=0.1)
+    system = _system(arm_in_scene, max_points=20, voxel_size=0.01, point_soi=0.12)
     line = np.column_stack([np.linspace(0.2, 0.9, 200), np.full(200, -0.35), np.full(200, 0.6)])
     everything = system.points(_cloud(line), Q)
     capped = _frame(system, _context(system, line))
     assert capped.count == 20
-    full = _system(arm_in_scene, max_points=4000, voxel_size=0.01, point_soi=0.1)
+    full = _system(arm_in_scene, max_points=4000, voxel_size=0.01, point_soi=0.12)
     xyz, clearance = full.points(_cloud(line), Q)
     assert xyz.shape[0] > 20
     kept = np.sort(system.arm_clearance(capped.centers, Q))
@@ -221,7 +221,8 @@ def test_without_cluster_velocity_points_are_at_rest(arm_in_scene):
         ({"voxel_size": -0.01}, "voxel_size"),
         ({"max_points": 0}, "max_points"),
         ({"workspace_min": (0, 0, 2), "workspace_max": (1, 1, 1)}, "workspace_min"),
-        ({"voxel_size": 0.5, "point_soi": 0.1}, "half a voxel"),
+        ({"voxel_size": 0.5, "point_soi": 0.2}, "half a voxel"),
+        ({"point_soi": 0.1, "self_margin": 0.03}, "thickest link capsule"),
     ],
 )
 def test_settings_out_of_range_are_refused(arm_in_scene, settings, match):

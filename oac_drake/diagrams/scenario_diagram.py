@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from pydrake.geometry import Role, SceneGraph
@@ -12,6 +13,7 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
 
+from oac_drake.diagrams.camera_wiring import add_camera_obstacles
 from oac_drake.diagrams.controller_configs import (
     ControllerConfig,
     add_controller,
@@ -20,8 +22,10 @@ from oac_drake.diagrams.controller_configs import (
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.scenarios.obstacle_config import CameraConfig
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
+from oac_drake.systems.diffik_config import DiffIkConfig
 from oac_drake.systems.faults import NoisyMeasurement
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
@@ -160,11 +164,13 @@ def build_scenario_diagram(
         for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
     ]
     controller_obstacles = obstacles.get_obstacles_output_port()
-    if scenario.obstacle_source == "camera":
-        raise ScenarioError(
-            f"scenario {scenario.name!r}: 'obstacle_source: camera' is not built yet; "
-            "use 'list' or 'scene'"
-        )
+    if scenario.obstacle_source == "camera" and not isinstance(config, DiffIkConfig):
+        # Only the camera's view reaches the controller; DiffIK keeps its
+        # own collision model of the scene's shapes.
+        camera = cast(CameraConfig, scenario.camera)
+        controller_obstacles = add_camera_obstacles(
+            builder, scene_graph, arm, camera, state_port
+        ).get_obstacles_output_port()
     if scenario.obstacle_source == "scene":
         controller_obstacles = _add_scene_obstacles(
             builder, scene_graph, scenario, geometry, arm_geometry

@@ -188,7 +188,9 @@ class CameraConfig:
         point_soi: SOI radius of each point [m].
         max_points: the most points kept, those nearest the arm first.
         self_margin: points within a link's capsule plus this are the arm's own [m].
-        cluster_distance: points closer than this are one obstacle [m].
+        cluster_distance: points closer than this are one obstacle (one shape) [m].
+        cluster_velocity: give each cluster its centroid's velocity between
+            frames (else the points are at rest).
     """
 
     position: list[float]
@@ -205,6 +207,7 @@ class CameraConfig:
     max_points: int = 256
     self_margin: float = 0.03
     cluster_distance: float = 0.05
+    cluster_velocity: bool = False
 
     def __post_init__(self):
         from oac_drake.scenarios.scenario import _coerce_fields

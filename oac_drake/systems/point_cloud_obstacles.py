@@ -131,6 +131,15 @@ class PointCloudObstacles(LeafSystem):
         self._links = np.asarray(links, int)
         self._ends_in_link = np.asarray(ends, float).reshape(-1, 2, 3)
         self._radii = np.array([c.radius for c in capsules] + [f[2] for f in fixed_capsules])
+        reach = max((c.radius for c in capsules), default=0.0) + s.self_margin
+        if s.point_soi <= reach:
+            # A link held at a point's SOI would have that point inside its
+            # filter volume: the point would vanish as the arm's own.
+            raise InvalidInputError(
+                f"point_soi {s.point_soi} must exceed the thickest link capsule's radius plus "
+                f"self_margin ({reach:.4g} m): points at a link's SOI would be removed "
+                "as the arm's own"
+            )
         self._fixed_ends = np.asarray([[f[0], f[1]] for f in fixed_capsules], float).reshape(
             -1, 2, 3
         )
