@@ -285,3 +285,21 @@ def test_docstring_port_blocks_match_the_declared_ports():
     ):
         assert isinstance(parts[key], cls)
         assert _documented_ports(cls) == _declared_ports(parts[key]), cls.__name__
+
+
+@pytest.mark.parametrize("source", ["list", "scene"])
+def test_a_covered_shape_is_placed_at_its_centre(source):
+    # Shape j of the obstacle port (its covering spheres) is model obstacle j.
+    scenario = load_scenario("table_and_bin").replace(obstacle_source=source)
+    built = sd.build_scenario_diagram(scenario, "diffik", monitors=False)
+    parts = built.controller.systems
+    model, inputs = parts["collision_model"], parts["inputs"]
+    root = built.diagram.CreateDefaultContext()
+    built.set_initial_state(root)
+    simulator = Simulator(built.diagram, root)
+    simulator.Initialize()
+    q = inputs.get_position_output_port().Eval(inputs.GetMyContextFromRoot(root))
+    for j, obstacle in enumerate(scenario.obstacles):
+        np.testing.assert_allclose(
+            q[model.obstacle_position_indices[j]], obstacle.center, atol=1e-9
+        )

@@ -133,7 +133,8 @@ class DiffIkInputs(LeafSystem):
         Args:
             arm_q: (n,) the arm's positions, instance order; non-finite entries
                 take the nominal posture's value.
-            obstacles: the obstacles present; an id outside [0, k) is ignored.
+            obstacles: the obstacles present; shape j is model obstacle j, and a
+                shape id outside [0, k) is ignored.
 
         Returns:
             (nq,) positions of the checker's plant.
@@ -144,12 +145,17 @@ class DiffIkInputs(LeafSystem):
         q[self._arm_idx[finite]] = arm_q[finite]
         centers = self._parked.copy()
         if obstacles.count:
-            ids = np.asarray(obstacles.ids, dtype=int)
+            # Obstacle j of the model is shape j; a shape arrives as the
+            # spheres covering it, whose centres average to the shape's
+            # centre (the covers are symmetric about it).
+            shapes = obstacles.shape_ids
+            starts = np.flatnonzero(np.r_[True, shapes[1:] != shapes[:-1]])
+            counts = np.diff(np.r_[starts, shapes.size])[:, None]
+            predicted = obstacles.centers + self._lookahead * obstacles.velocities
+            means = np.add.reduceat(predicted, starts, axis=0) / counts
+            ids = shapes[starts]
             known = (ids >= 0) & (ids < centers.shape[0])
-            predicted = np.asarray(obstacles.centers) + self._lookahead * np.asarray(
-                obstacles.velocities
-            )
-            centers[ids[known]] = predicted[known]
+            centers[ids[known]] = means[known]
         if centers.size:
             q[self._obs_flat] = centers.ravel()
         return q
