@@ -16,6 +16,7 @@ from importlib import metadata
 
 import numpy as np
 
+from oac_drake.analysis.perception_bench import perception_row
 from oac_drake.core.obstacles import ObstacleSet
 
 OBSTACLE_COUNTS = (1, 10, 100, 1_000, 10_000)
@@ -342,6 +343,7 @@ def run_bench(quick: bool = False) -> str:
                 f"| constraint module, {k:,} {label} obstacles | {r['median_us']:.1f} | "
                 f"{r['p99_us']:.1f} | {to_plant} | {to_diffik} | - |"
             )
+    lines.append(perception_row(3 if quick else 30))
     growth = static[10_000]["median_us"] / static[1_000]["median_us"]
     lines += [
         "",

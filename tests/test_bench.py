@@ -26,6 +26,11 @@ def test_quick_bench_structure(tmp_path, capsys):
         median = row.split("|")[2].strip()
         assert re.fullmatch(r"\d+(\.\d+)?", median), row
     assert "Peak memory" in report
+    perception = [
+        line for line in rows if line.startswith("| PointCloudObstacles, one camera frame")
+    ]
+    assert len(perception) == 1 and "76,800 points in" in perception[0]
+    assert re.search(r"target ≤ 2 ms: (met|NOT met)\)", perception[0])
     # The loop target's budget is worked out from this run's plant RTF.
     budget = re.search(
         r"may take (\d+\.\d) µs of wall time, of which the plant takes (\d+\.\d) µs: "

@@ -228,3 +228,22 @@ def test_without_cluster_velocity_points_are_at_rest(arm_in_scene):
 def test_settings_out_of_range_are_refused(arm_in_scene, settings, match):
     with pytest.raises(InvalidInputError, match=match):
         _system(arm_in_scene, **settings)
+
+
+def test_clusters_are_the_connected_components_of_the_distance_graph():
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial.distance import cdist
+
+    from oac_drake.systems.point_cloud_obstacles import _cluster_labels
+
+    rng = np.random.default_rng(3)
+    points = rng.uniform(0, 0.6, (250, 3))
+    labels = _cluster_labels(points, 0.05)
+    count, expected = connected_components(cdist(points, points) < 0.05, directed=False)
+    assert labels.max() + 1 == count > 5
+    # The same partition: each of our clusters is one of scipy's, and back.
+    pairs = set(zip(labels.tolist(), expected.tolist()))
+    assert len(pairs) == count
+    # Labels count up in the order of the clusters' first points.
+    first = [int(np.flatnonzero(labels == c)[0]) for c in range(count)]
+    assert first == sorted(first)

@@ -6,18 +6,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
+import numba
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from oac_drake.core.obstacles import MAX_OBSTACLE_ID, ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.model.capsules import LinkCapsule
+from oac_drake.systems.voxel_thinning import VoxelThinning
 
 #: Ids of a cluster's points: cluster id * this + the point's index in the frame.
 POINTS_PER_CLUSTER_ID = 1 << 13
@@ -76,7 +75,9 @@ class PointCloudObstacles(LeafSystem):
         - obstacles
 
     At ``rate`` (and at initialization) the cloud is cropped to the
-    workspace box, thinned by Drake's ``VoxelizedDownSample``, and every
+    workspace box and thinned to one point per voxel, the voxels and
+    centroids of Drake's ``VoxelizedDownSample``
+    (:class:`~oac_drake.systems.voxel_thinning.VoxelThinning`), and every
     point within a link capsule of the arm (posed from ``state``) plus
     ``self_margin`` is dropped. Of the rest the ``max_points`` nearest the
     arm's capsules are kept. Each point is a sphere obstacle of SOI
@@ -112,8 +113,9 @@ class PointCloudObstacles(LeafSystem):
         self._arm = arm
         self._q_index = arm.state_selectors()[0]
         self._period = 1.0 / s.rate
-        self._low = np.asarray(s.workspace_min, float)
-        self._high = np.asarray(s.workspace_max, float)
+        self._thinning = VoxelThinning(
+            np.asarray(s.workspace_min, float), np.asarray(s.workspace_max, float), s.voxel_size
+        )
         # Capsule ends in the frame M'_i that SerialChainKinematics.poses
         # gives for their link: at runtime one batched transform poses them.
         context = arm.plant.CreateDefaultContext()
@@ -158,6 +160,11 @@ class PointCloudObstacles(LeafSystem):
         """Time between frames [s]."""
         return self._period
 
+    @property
+    def capsule_radii(self) -> np.ndarray:
+        """(c,) radii of the capsules of :meth:`capsule_segments` [m]."""
+        return self._radii.copy()
+
     def get_point_cloud_input_port(self) -> InputPort:
         """The camera's cloud, in the world frame (``DepthImageToPointCloud``)."""
         return self._cloud_port
@@ -183,23 +190,14 @@ class PointCloudObstacles(LeafSystem):
         segments = self.capsule_segments(q)
         if segments.shape[0] == 0:
             return np.full(points.shape[0], np.inf)
-        start = segments[:, 0]
-        direction = segments[:, 1] - start
-        length_sq = np.maximum(np.einsum("cj,cj->c", direction, direction), 1e-18)
-        offset = points[:, None, :] - start[None]
-        t = np.clip(np.einsum("kcj,cj->kc", offset, direction) / length_sq, 0.0, 1.0)
-        gap = offset - t[..., None] * direction[None]
-        return (np.sqrt(np.einsum("kcj,kcj->kc", gap, gap)) - self._radii[None]).min(axis=1)
+        return _capsule_clearance(
+            np.ascontiguousarray(points, dtype=np.float64), segments, self._radii
+        )
 
     def points(self, cloud: PointCloud, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The kept points (k, 3), nearest the arm first, and their clearance to it (k,)."""
         s = self._settings
-        cropped = cloud.Crop(self._low, self._high)  # type: ignore[arg-type]  # pydrake stub
-        if cropped.size() == 0:
-            return np.zeros((0, 3)), np.zeros(0)
-        thinned = cropped.VoxelizedDownSample(s.voxel_size)
-        xyz = thinned.xyzs().T
-        xyz = xyz[np.isfinite(xyz).all(axis=1)]
+        xyz = self._thinning(cloud)
         clearance = self.arm_clearance(xyz, q)
         outside = clearance > s.self_margin
         xyz, clearance = xyz[outside], clearance[outside]
@@ -224,9 +222,8 @@ class PointCloudObstacles(LeafSystem):
         k = xyz.shape[0]
         if k == 0:
             return _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), previous.next_id)
-        pairs = cKDTree(xyz).query_pairs(s.cluster_distance, output_type="ndarray")
-        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(k, k))
-        count, labels = connected_components(graph, directed=False)
+        labels = _cluster_labels(np.ascontiguousarray(xyz, dtype=np.float64), s.cluster_distance)
+        count = int(labels.max()) + 1
         sizes = np.bincount(labels, minlength=count)
         centroids = np.zeros((count, 3))
         np.add.at(centroids, labels, xyz)
@@ -274,6 +271,58 @@ class PointCloudObstacles(LeafSystem):
             MAX_OBSTACLE_ID // POINTS_PER_CLUSTER_ID
         )
         return ids, velocities, next_id + int(fresh.sum())
+
+
+@numba.njit(cache=True)
+def _cluster_labels(points, distance):  # pragma: no cover - compiled
+    """(k,) cluster of each point: points closer than ``distance`` share one, 0, 1, ... in order."""
+    k = points.shape[0]
+    parent = np.arange(k)
+    limit = distance * distance
+    for i in range(k):
+        for j in range(i + 1, k):
+            dx = points[i, 0] - points[j, 0]
+            dy = points[i, 1] - points[j, 1]
+            dz = points[i, 2] - points[j, 2]
+            if dx * dx + dy * dy + dz * dz < limit:
+                a, b = i, j
+                while parent[a] != a:
+                    a = parent[a]
+                while parent[b] != b:
+                    b = parent[b]
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+    labels = np.empty(k, dtype=np.int64)
+    count = 0
+    for i in range(k):
+        root = i
+        while parent[root] != root:
+            root = parent[root]
+        if root == i:
+            labels[i] = count
+            count += 1
+        else:
+            labels[i] = labels[root]  # the root comes first: it is the smallest index
+    return labels
+
+
+@numba.njit(cache=True)
+def _capsule_clearance(points, segments, radii):  # pragma: no cover - compiled
+    """(k,) the least distance of each point to a capsule's surface (may be < 0)."""
+    k, c = points.shape[0], segments.shape[0]
+    out = np.full(k, np.inf)
+    for j in range(c):
+        ax, ay, az = segments[j, 0, 0], segments[j, 0, 1], segments[j, 0, 2]
+        dx, dy, dz = segments[j, 1, 0] - ax, segments[j, 1, 1] - ay, segments[j, 1, 2] - az
+        length_sq = max(dx * dx + dy * dy + dz * dz, 1e-18)
+        for i in range(k):
+            ox, oy, oz = points[i, 0] - ax, points[i, 1] - ay, points[i, 2] - az
+            t = min(max((ox * dx + oy * dy + oz * dz) / length_sq, 0.0), 1.0)
+            gx, gy, gz = ox - t * dx, oy - t * dy, oz - t * dz
+            gap = np.sqrt(gx * gx + gy * gy + gz * gz) - radii[j]
+            if gap < out[i]:
+                out[i] = gap
+    return out
 
 
 def _check(s: PointCloudSettings) -> None:
