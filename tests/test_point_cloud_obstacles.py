@@ -247,3 +247,29 @@ def test_clusters_are_the_connected_components_of_the_distance_graph():
     # Labels count up in the order of the clusters' first points.
     first = [int(np.flatnonzero(labels == c)[0]) for c in range(count)]
     assert first == sorted(first)
+
+
+def test_predicted_points_move_with_their_cluster_between_frames(arm_in_scene):
+    from pydrake.systems.analysis import Simulator
+
+    system = _system(arm_in_scene, rate=10.0, cluster_velocity=True, predict=True, voxel_size=0.01)
+    ball, velocity = np.array([0.7, -0.4, 0.7]), np.array([0.0, 0.3, 0.0])
+    context = _context(system, _ball(ball))
+    simulator = Simulator(system, context)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.05)
+    system.get_point_cloud_input_port().FixValue(
+        context, AbstractValue.Make(_cloud(_ball(ball + 0.1 * velocity)))
+    )
+    simulator.AdvanceTo(0.101)  # the frame at 0.1 s sees the ball moved
+    frame = system.get_obstacles_output_port().Eval(context)
+    simulator.AdvanceTo(0.151)  # half a frame later
+    later = system.get_obstacles_output_port().Eval(context)
+    np.testing.assert_allclose(frame.velocities, np.tile(velocity, (frame.count, 1)), atol=0.02)
+    np.testing.assert_allclose(later.centers, frame.centers + 0.05 * frame.velocities, atol=1e-9)
+    np.testing.assert_array_equal(later.ids, frame.ids)
+
+
+def test_prediction_needs_cluster_velocity(arm_in_scene):
+    with pytest.raises(InvalidInputError, match="cluster_velocity"):
+        _system(arm_in_scene, predict=True)

@@ -191,6 +191,8 @@ class CameraConfig:
         cluster_distance: points closer than this are one obstacle (one shape) [m].
         cluster_velocity: give each cluster its centroid's velocity between
             frames (else the points are at rest).
+        predict: between frames, move the points with their cluster's velocity
+            (needs ``cluster_velocity``) rather than hold them.
     """
 
     position: list[float]
@@ -208,6 +210,7 @@ class CameraConfig:
     self_margin: float = 0.03
     cluster_distance: float = 0.05
     cluster_velocity: bool = False
+    predict: bool = False
 
     def __post_init__(self):
         from oac_drake.scenarios.scenario import _coerce_fields
@@ -247,6 +250,11 @@ class CameraConfig:
             )
         if not np.all(np.less(self.workspace_min, self.workspace_max)):
             raise ScenarioError("field 'camera.workspace_min' must be below 'workspace_max'")
+        if self.predict and not self.cluster_velocity:
+            raise ScenarioError(
+                "field 'camera.predict' moves points with their cluster's velocity: "
+                "it needs 'camera.cluster_velocity: true'"
+            )
         if not 1 <= self.max_points <= 4096:
             raise ScenarioError(
                 f"field 'camera.max_points' must be in [1, 4096]; got {self.max_points}"

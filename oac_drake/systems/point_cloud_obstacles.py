@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
@@ -39,6 +40,9 @@ class PointCloudSettings:
         cluster_distance: points closer than this are one cluster, one shape [m].
         cluster_velocity: give each cluster the velocity of its centroid
             between frames (else every point is at rest).
+        predict: between frames, move each point with its cluster's velocity
+            from the frame's time (with ``cluster_velocity``), rather than
+            hold it where the frame saw it.
     """
 
     rate: float = 30.0
@@ -50,16 +54,18 @@ class PointCloudSettings:
     self_margin: float = 0.03
     cluster_distance: float = 0.05
     cluster_velocity: bool = False
+    predict: bool = False
 
 
 @dataclass(frozen=True)
 class _Frame:
-    """What one frame left: the obstacles and the clusters' centroids and ids."""
+    """What one frame left: the obstacles, the clusters' centroids and ids, its time."""
 
     obstacles: ObstacleSet
     centroids: np.ndarray
     cluster_ids: np.ndarray
     next_id: int
+    time: float = 0.0
 
 
 class PointCloudObstacles(LeafSystem):
@@ -153,7 +159,18 @@ class PointCloudObstacles(LeafSystem):
         self._obstacles_index = self.DeclareAbstractState(Value[object](empty.obstacles))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
-        self._obstacles_port = self.DeclareStateOutputPort("obstacles", self._obstacles_index)
+        if s.predict:
+            self._obstacles_port = self.DeclareAbstractOutputPort(
+                "obstacles",
+                lambda: Value[object](empty.obstacles),
+                self._calc_predicted,
+                prerequisites_of_calc={
+                    self.time_ticket(),
+                    self.abstract_state_ticket(self._frame_index),
+                },
+            )
+        else:
+            self._obstacles_port = self.DeclareStateOutputPort("obstacles", self._obstacles_index)
 
     @property
     def period(self) -> float:
@@ -213,9 +230,18 @@ class PointCloudObstacles(LeafSystem):
         q = cast(np.ndarray, self._state_port.Eval(context))[self._q_index]
         xyz, _ = self.points(cloud, q)
         previous = cast(_Frame, context.get_abstract_state(self._frame_index).get_value())
-        frame = self._clustered(xyz, previous, s)
+        frame = dataclasses.replace(self._clustered(xyz, previous, s), time=context.get_time())
         state.get_mutable_abstract_state(self._frame_index).set_value(frame)
         state.get_mutable_abstract_state(self._obstacles_index).set_value(frame.obstacles)
+
+    def _calc_predicted(self, context, output) -> None:
+        frame = cast(_Frame, context.get_abstract_state(self._frame_index).get_value())
+        obstacles = frame.obstacles
+        elapsed = context.get_time() - frame.time
+        if obstacles.static or elapsed <= 0.0:
+            output.set_value(obstacles)
+            return
+        output.set_value(obstacles.moved(obstacles.centers + elapsed * obstacles.velocities))
 
     def _clustered(self, xyz: np.ndarray, previous: _Frame, s: PointCloudSettings) -> _Frame:
         """Groups the points into clusters, matches them to the last frame's, makes the set."""
@@ -337,6 +363,10 @@ def _check(s: PointCloudSettings) -> None:
         value = getattr(s, name)
         if not (np.isfinite(value) and low <= value <= high):
             raise InvalidInputError(f"{name} must be in [{low:g}, {high:g}]; got {value!r}")
+    if s.predict and not s.cluster_velocity:
+        raise InvalidInputError(
+            "predict moves points with their cluster's velocity: it needs cluster_velocity"
+        )
     if not 1 <= s.max_points < POINTS_PER_CLUSTER_ID:
         raise InvalidInputError(
             f"max_points must be in [1, {POINTS_PER_CLUSTER_ID - 1}]; got {s.max_points}"

@@ -1,7 +1,9 @@
 # A ball comes at the forearm at 0.3 m/s, seen only through a 30 Hz depth
 # camera: the controllers get the camera's points (PointCloudObstacles),
 # never the ball itself. Without avoidance its path crosses the forearm; the
-# clearance is measured to the real ball in SceneGraph.
+# clearance is measured to the real ball in SceneGraph. Points move with their
+# cluster's velocity between frames: held, they step 1 cm toward the arm each
+# frame, and the constraint rows' torque steps with them.
 name: camera_ball
 description: a ball coming at the forearm at 0.3 m/s, seen only through a 30 Hz depth camera
 initial_positions: [0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0]
@@ -31,3 +33,5 @@ camera:
   max_points: 256
   self_margin: 0.03
   cluster_distance: 0.05
+  cluster_velocity: true   # each cluster moves with its centroid's velocity ...
+  predict: true            # ... between frames too, not held where the frame saw it
