@@ -92,7 +92,8 @@ def build(meshcat=None):
     builder.Connect(camera.depth_image_32F_output_port(), to_cloud.depth_image_input_port())
     builder.Connect(camera.body_pose_in_world_output_port(), to_cloud.camera_pose_input_port())
 
-    # The camera's points, 30 times a second, without the arm's own.
+    # The camera's points, 30 times a second, without the arm's own; each
+    # cluster of points moves with its centroid's velocity between frames.
     inspector = scene_graph.model_inspector()
     seen = builder.AddSystem(
         PointCloudObstacles(
@@ -103,6 +104,8 @@ def build(meshcat=None):
                 workspace_min=(-0.4, -0.7, 0.05),
                 workspace_max=(1.0, 0.9, 1.3),
                 point_soi=0.14,
+                cluster_velocity=True,
+                predict=True,
             ),
             fit_fixed_capsules(arm, inspector),
         )
