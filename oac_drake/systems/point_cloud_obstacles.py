@@ -91,7 +91,12 @@ class PointCloudObstacles(LeafSystem):
     than ``cluster_distance`` are one cluster, which is one shape (one
     candidate row per link, the nearest point); a cluster keeps its id from
     frame to frame when its centroid is the nearest of the last frame's,
-    within twice the cluster distance. The output is the last frame's set.
+    within twice the cluster distance. With ``cluster_velocity`` each point
+    has its cluster's centroid velocity. The output is the last frame's set,
+    held; with ``predict``, moved with those velocities since the frame.
+    ``point_soi`` must exceed the thickest link capsule's radius plus
+    ``self_margin``, so that a point at a link's SOI is never taken for the
+    arm's own.
     """
 
     def __init__(
@@ -191,7 +196,7 @@ class PointCloudObstacles(LeafSystem):
         return self._state_port
 
     def get_obstacles_output_port(self) -> OutputPort:
-        """The ObstacleSet of the last frame."""
+        """The ObstacleSet of the last frame (moved since, with ``predict``)."""
         return self._obstacles_port
 
     def capsule_segments(self, q: np.ndarray) -> np.ndarray:
