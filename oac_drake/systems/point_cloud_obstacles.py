@@ -345,12 +345,18 @@ def _capsule_clearance(points, segments, radii):  # pragma: no cover - compiled
     for j in range(c):
         ax, ay, az = segments[j, 0, 0], segments[j, 0, 1], segments[j, 0, 2]
         dx, dy, dz = segments[j, 1, 0] - ax, segments[j, 1, 1] - ay, segments[j, 1, 2] - az
-        length_sq = max(dx * dx + dy * dy + dz * dz, 1e-18)
+        inverse = 1.0 / max(dx * dx + dy * dy + dz * dz, 1e-18)
+        radius = radii[j]
         for i in range(k):
             ox, oy, oz = points[i, 0] - ax, points[i, 1] - ay, points[i, 2] - az
-            t = min(max((ox * dx + oy * dy + oz * dz) / length_sq, 0.0), 1.0)
+            t = min(max((ox * dx + oy * dy + oz * dz) * inverse, 0.0), 1.0)
             gx, gy, gz = ox - t * dx, oy - t * dy, oz - t * dz
-            gap = np.sqrt(gx * gx + gy * gy + gz * gz) - radii[j]
+            squared = gx * gx + gy * gy + gz * gz
+            # The square root only where this capsule may be the nearest.
+            reach = out[i] + radius
+            if reach > 0.0 and squared >= reach * reach:
+                continue
+            gap = np.sqrt(squared) - radius
             if gap < out[i]:
                 out[i] = gap
     return out
