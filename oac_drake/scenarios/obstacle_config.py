@@ -188,7 +188,11 @@ class CameraConfig:
         point_soi: SOI radius of each point [m].
         max_points: the most points kept, those nearest the arm first.
         self_margin: points within a link's capsule plus this are the arm's own [m].
-        cluster_distance: points closer than this are one obstacle [m].
+        cluster_distance: points closer than this are one obstacle (one shape) [m].
+        cluster_velocity: give each cluster its centroid's velocity between
+            frames (else the points are at rest).
+        predict: between frames, move the points with their cluster's velocity
+            (needs ``cluster_velocity``) rather than hold them.
     """
 
     position: list[float]
@@ -205,6 +209,8 @@ class CameraConfig:
     max_points: int = 256
     self_margin: float = 0.03
     cluster_distance: float = 0.05
+    cluster_velocity: bool = False
+    predict: bool = False
 
     def __post_init__(self):
         from oac_drake.scenarios.scenario import _coerce_fields
@@ -244,6 +250,11 @@ class CameraConfig:
             )
         if not np.all(np.less(self.workspace_min, self.workspace_max)):
             raise ScenarioError("field 'camera.workspace_min' must be below 'workspace_max'")
+        if self.predict and not self.cluster_velocity:
+            raise ScenarioError(
+                "field 'camera.predict' moves points with their cluster's velocity: "
+                "it needs 'camera.cluster_velocity: true'"
+            )
         if not 1 <= self.max_points <= 4096:
             raise ScenarioError(
                 f"field 'camera.max_points' must be in [1, 4096]; got {self.max_points}"
