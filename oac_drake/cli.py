@@ -230,12 +230,17 @@ def _bench(args) -> int:
     from oac_drake.bench import run_bench
 
     check_output_file(args.out, "--out")
+    check_output_file(args.json, "--json")
     report = run_bench(quick=args.quick)
-    print(report)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(report)
-        print(f"written to {args.out}")
+    print(report.markdown)
+    for path, text in (
+        (args.out, report.markdown),
+        (args.json, json.dumps(report.data, indent=2, allow_nan=False) + "\n"),
+    ):
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            Path(path).write_text(text)
+            print(f"written to {path}")
     return 0
 
 
@@ -333,6 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="measure the cost of a control step")
     bench.add_argument("--quick", action="store_true", help="fewer samples (under a minute)")
     bench.add_argument("--out", metavar="FILE", help="write the Markdown table to FILE")
+    bench.add_argument("--json", metavar="FILE", help="write the rows and targets as JSON to FILE")
     bench.set_defaults(run=_bench)
 
     listing = commands.add_parser("scenarios", help="list the built-in scenarios")

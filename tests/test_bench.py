@@ -1,59 +1,95 @@
-"""`oac-drake bench --quick` runs and reports every row (structure, not figures)."""
+"""`oac-drake bench --quick --json` runs and reports every row (structure and sanity, not speed)."""
 
-import re
+import json
+import math
+
+import pytest
 
 from oac_drake.bench import python_systems
 from oac_drake.cli import main
 
+ROW_FIELDS = {
+    "key",
+    "what",
+    "median_us",
+    "p99_us",
+    "to_plant_step",
+    "to_diffik_step",
+    "real_time_factor",
+    "to_plant_alone_rtf",
+}
 
-def test_quick_bench_structure(tmp_path, capsys):
-    out = tmp_path / "bench.md"
-    assert main(["bench", "--quick", "--out", str(out)]) == 0
-    report = out.read_text()
-    assert report.startswith("# Benchmarks")
-    assert "| plant alone, one 1 ms step |" in report
-    assert "`adaptive` controller step" in report and "`qp` controller step" in report
-    for k in ("1", "10", "100", "1,000", "10,000"):
-        assert f"| constraint module, {k} static obstacles |" in report
-        assert f"| constraint module, {k} moving obstacles |" in report
-    costs, _, rest = report.partition("Speed targets")
-    rows = [line for line in costs.splitlines() if line.startswith("| ") and "µs" not in line]
-    floor = [row for row in rows if "idle Python LeafSystem" in row]
-    assert len(floor) == 1 and re.search(r"\| \d+\.\d+ \(\d+\.\d+ × plant alone\) \|$", floor[0])
-    for row in rows[1:]:
-        if row in floor:  # an RTF only: it has no step of its own
-            continue
-        median = row.split("|")[2].strip()
-        assert re.fullmatch(r"\d+(\.\d+)?", median), row
-    assert "Peak memory" in report
-    # The loop target's budget is worked out from this run's plant RTF.
-    budget = re.search(
-        r"may take (\d+\.\d) µs of wall time, of which the plant takes (\d+\.\d) µs: "
-        r"(-?\d+\.\d) µs are left",
-        report,
+
+@pytest.fixture(scope="module")
+def quick_bench(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    assert (
+        main(["bench", "--quick", "--out", str(out / "b.md"), "--json", str(out / "b.json")]) == 0
     )
-    assert budget, report
-    total, plant, left = map(float, budget.groups())
-    plant_rtf = float(report.split("| plant alone, one 1 ms step |")[1].split("|")[4])
-    assert abs(plant - 1e3 / plant_rtf) < 0.1 + 0.01 * plant
-    assert abs(total - plant / 0.7) < 0.1 + 0.01 * total and abs(total - plant - left) <= 0.15
-    loop = re.search(
-        r"The `adaptive` loop alone takes (\d+\.\d) µs per step: its controller step "
-        r"(\d+\.\d) µs, the plant (\d+\.\d) µs, and (-?\d+\.\d) µs for the rest: the "
-        r"loop's other systems and Drake's calls into its (\d+) Python LeafSystems \(([^)]*)\)",
-        report,
+    return json.loads((out / "b.json").read_text()), (out / "b.md").read_text()
+
+
+def test_quick_bench_rows(quick_bench):
+    data, _ = quick_bench
+    rows = {row["key"]: row for row in data["rows"]}
+    assert len(rows) == len(data["rows"])  # keys are unique
+    expected = {"plant", "python_floor", "controller:adaptive", "controller:qp", "solver:qp"}
+    expected |= {
+        f"constraints:{kind}:{k}"
+        for kind in ("static", "moving")
+        for k in (1, 10, 100, 1000, 10000)
+    }
+    assert expected <= set(rows), sorted(expected - set(rows))
+    plant = rows["plant"]
+    for row in data["rows"]:
+        assert ROW_FIELDS <= set(row), row
+        assert row["to_diffik_step"] is None  # the quick run has no diffik
+        if row["median_us"] is not None:
+            assert row["median_us"] > 0, row
+            assert row["p99_us"] is None or row["p99_us"] >= row["median_us"], row
+            assert math.isclose(row["to_plant_step"], row["median_us"] / plant["median_us"])
+        if row["real_time_factor"] is not None:
+            assert row["real_time_factor"] > 0
+            assert math.isclose(
+                row["to_plant_alone_rtf"], row["real_time_factor"] / plant["real_time_factor"]
+            )
+    assert plant["to_plant_step"] == 1.0 and plant["to_plant_alone_rtf"] == 1.0
+    assert rows["python_floor"]["median_us"] is None and rows["python_floor"]["real_time_factor"]
+    for name in ("adaptive", "qp"):
+        assert rows[f"controller:{name}"]["measured_run_real_time_factor"] > 0
+    # The QP solve is a part of the qp controller's step.
+    assert rows["solver:qp"]["median_us"] < rows["controller:qp"]["median_us"]
+
+
+def test_quick_bench_budget_and_targets(quick_bench):
+    data, markdown = quick_bench
+    rows = {row["key"]: row for row in data["rows"]}
+    budget = data["budget"]
+    assert math.isclose(budget["plant_wall_us"], 1e3 / rows["plant"]["real_time_factor"])
+    loop = budget["adaptive_loop_wall_us"]
+    step = rows["controller:adaptive"]["median_us"]
+    assert math.isclose(loop, step + budget["plant_wall_us"] + budget["adaptive_rest_us"])
+    assert {"controller", "obstacle_constraints"} <= set(budget["adaptive_python_systems"])
+    growth = (
+        rows["constraints:static:10000"]["median_us"] / rows["constraints:static:1000"]["median_us"]
     )
-    assert loop, report
-    whole, step, plant_part, others = map(float, loop.groups()[:4])
-    assert abs(whole - step - plant_part - others) <= 0.15
-    assert int(loop.group(5)) == len(loop.group(6).split(", "))
-    assert "loop alone" in report and "measured run" in report
-    targets = [line for line in rest.splitlines() if line.startswith("| ")][1:]
-    assert len(targets) == 5  # the quick run has no diffik, so no ratio to it
-    assert all(line.rstrip(" |").endswith(("| met", "NOT met")) for line in targets), targets
+    assert math.isclose(data["growth_1k_to_10k"], growth)
+    assert data["peak_memory_10k_mb"] > 0
+    targets = data["targets"]
+    assert len(targets) == 7  # no diffik in the quick run: no ratio to it
+    for t in targets:
+        assert t["met"] == (
+            t["measured"] <= t["limit"] if t["at_most"] else t["measured"] >= t["limit"]
+        )
+    assert data["run"]["kernels"] in ("numba", "numpy") and data["run"]["quick"] is True
+    # The Markdown is made from the same rows.
+    assert markdown.startswith("# Benchmarks")
+    for row in data["rows"]:
+        assert f"| {row['what']} |" in markdown
+    assert markdown.count("| met |") + markdown.count("| NOT met |") == len(targets)
 
 
 def test_python_systems_lists_ours_not_drakes():
     names = python_systems("adaptive")
-    assert {"controller", "obstacle_constraints", "ee_trajectory"} <= set(names)
+    assert {"controller", "obstacle_constraints"} <= set(names)
     assert "plant" not in names and "scene_graph" not in names

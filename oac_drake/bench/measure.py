@@ -1,4 +1,4 @@
-"""``oac-drake bench``: the cost of a control step, side by side, in one run.
+"""The bench's measurements: each one a step cost or a real-time factor.
 
 Everything is measured in the same process and run, with warm-up, so the
 ratios (to the plant's own step, and to Drake's DiffIK controller) compare
@@ -7,12 +7,8 @@ like with like on whatever machine runs it.
 
 from __future__ import annotations
 
-import os
-import platform
 import time
 import tracemalloc
-from datetime import datetime, timezone
-from importlib import metadata
 
 import numpy as np
 
@@ -257,159 +253,3 @@ def peak_memory_10k() -> float:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak / 1e6
-
-
-def _versions() -> str:
-    parts = []
-    for package in ("oac-drake", "drake", "numpy", "osqp"):
-        try:
-            parts.append(f"{package} {metadata.version(package)}")
-        except metadata.PackageNotFoundError:
-            continue
-    return ", ".join(parts)
-
-
-def run_bench(quick: bool = False) -> str:
-    """Runs every measurement; returns the Markdown report."""
-    started = time.perf_counter()
-    steps = 300 if quick else 3000
-    duration = 0.5 if quick else 4.0
-    samples = 30 if quick else 300
-    repeats = 1 if quick else 3
-    counts = OBSTACLE_COUNTS
-    controllers = ["adaptive", "qp", "diffik", "potential", "khatib"]
-    if quick:
-        controllers = [c for c in controllers if c in ("adaptive", "qp")]
-    plant = plant_step(steps, repeats)
-    floor = python_floor_rtf(steps, repeats)
-    loops = controller_runs(controllers, duration, repeats)
-    static = constraint_module(counts, samples, moving=False)
-    moving = constraint_module(counts, samples, moving=True)
-    memory = peak_memory_10k()
-    diffik = loops.get("diffik", {}).get("median_us")
-
-    def ratios(median):
-        to_plant = f"{median / plant['median_us']:.2f}"
-        to_diffik = f"{median / diffik:.2f}" if diffik else "-"
-        return to_plant, to_diffik
-
-    lines = [
-        "# Benchmarks",
-        "",
-        f"Run {datetime.now(timezone.utc):%Y-%m-%d %H:%M UTC} with `oac-drake bench"
-        f"{' --quick' if quick else ''}`, {time.perf_counter() - started:.0f} s.",
-        f"Machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} cores, Python {platform.python_version()}; {_versions()}.",
-        "Threads: "
-        + ", ".join(
-            f"{v}={os.environ.get(v, 'unset')}"
-            for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OPENBLAS_CORETYPE")
-        )
-        + ".",
-        "",
-        "Per-step costs in microseconds (median, p99). Ratios are medians divided by the "
-        "plant's own 1 ms step and by the `diffik` controller's step, both measured in "
-        f"this run. Loop figures are the best of {repeats} run(s) each (lowest median "
-        "step, highest real-time factor), the controllers taking turns, so that a "
-        "neighbour's load on a shared machine is not charged to one row and not another.",
-        "",
-        "| what | median [µs] | p99 [µs] | × plant step | × diffik step | real-time factor |",
-        "|---|---|---|---|---|---|",
-        f"| plant alone, one 1 ms step | {plant['median_us']:.1f} | {plant['p99_us']:.1f} | 1.00 "
-        f"| {ratios(plant['median_us'])[1]} | {plant['real_time_factor']:.2f} |",
-        f"| plant closed by an idle Python LeafSystem (reads the state, writes a constant "
-        f"torque, computes nothing) | - | - | - | - | {floor:.2f} "
-        f"({floor / plant['real_time_factor']:.2f} × plant alone) |",
-    ]
-    for name, r in loops.items():
-        to_plant, to_diffik = ratios(r["median_us"])
-        lines.append(
-            f"| `{name}` controller step (its systems, constraint module included) | "
-            f"{r['median_us']:.1f} | {r['p99_us']:.1f} | {to_plant} | {to_diffik} | "
-            f"{r['lean_real_time_factor']:.2f} (loop alone, elbow_sphere; "
-            f"{r['lean_real_time_factor'] / plant['real_time_factor']:.2f} × plant alone); "
-            f"{r['real_time_factor']:.2f} measured run ("
-            f"{r['real_time_factor'] / plant['real_time_factor']:.2f} ×) |"
-        )
-        if r.get("solver_us_median") is not None:
-            lines.append(
-                f"| `{name}`: its QP solve alone | {r['solver_us_median']:.1f} | - | - | - | - |"
-            )
-    for label, table in (("static", static), ("moving", moving)):
-        for k, r in table.items():
-            to_plant, to_diffik = ratios(r["median_us"])
-            lines.append(
-                f"| constraint module, {k:,} {label} obstacles | {r['median_us']:.1f} | "
-                f"{r['p99_us']:.1f} | {to_plant} | {to_diffik} | - |"
-            )
-    growth = static[10_000]["median_us"] / static[1_000]["median_us"]
-    lines += [
-        "",
-        f"From 1,000 to 10,000 static obstacles the module's cost grows {growth:.1f}× "
-        "(10× would be linear). Peak memory of evaluating 10,000 obstacles (Python "
-        f"allocations, tracemalloc): {memory:.1f} MB.",
-    ]
-    # What the loop-RTF target leaves a controller, in the same run's terms.
-    plant_wall = 1e3 / plant["real_time_factor"]  # µs of wall time per 1 ms step
-    budget = 1e3 / (0.7 * plant["real_time_factor"]) - plant_wall
-    lines += [
-        "",
-        f"Budget of a control step under the loop target: at 0.7 × the plant-alone RTF a "
-        f"1 ms step may take {plant_wall + budget:.1f} µs of wall time, of which the plant "
-        f"takes {plant_wall:.1f} µs: {budget:.1f} µs are left for every other system of the "
-        f"loop. The idle Python LeafSystem alone adds {1e3 / floor - plant_wall:.1f} µs.",
-    ]
-    if "adaptive" in loops:
-        names = python_systems("adaptive")
-        loop_wall = 1e3 / loops["adaptive"]["lean_real_time_factor"]
-        step = loops["adaptive"]["median_us"]
-        lines[-1] += (
-            f" The `adaptive` loop alone takes {loop_wall:.1f} µs per step: its controller "
-            f"step {step:.1f} µs, the plant {plant_wall:.1f} µs, and "
-            f"{loop_wall - step - plant_wall:.1f} µs for the rest: the loop's other systems "
-            f"and Drake's calls into its {len(names)} Python LeafSystems ({', '.join(names)})."
-        )
-    lines += _targets(loops, plant, static, growth)
-    return "\n".join(lines) + "\n"
-
-
-def _targets(loops: dict, plant: dict, static: dict, growth: float) -> list[str]:
-    """The project's speed targets against this run's figures, met or not."""
-    rows = []
-
-    def target(what, value, limit, met):
-        rows.append(f"| {what} | {value} | {limit} | {'met' if met else 'NOT met'} |")
-
-    adaptive, qp, diffik = loops.get("adaptive"), loops.get("qp"), loops.get("diffik")
-    if adaptive:
-        target(
-            "`adaptive` step, 1 obstacle",
-            f"{adaptive['median_us']:.1f} µs",
-            "≤ 50 µs",
-            adaptive["median_us"] <= 50.0,
-        )
-        if diffik:
-            ratio = adaptive["median_us"] / diffik["median_us"]
-            target("`adaptive` step / `diffik` step", f"{ratio:.2f}", "≤ 0.5", ratio <= 0.5)
-        ratio = adaptive["lean_real_time_factor"] / plant["real_time_factor"]
-        target("`adaptive` loop RTF / plant-alone RTF", f"{ratio:.2f}", "≥ 0.7", ratio >= 0.7)
-    if qp:
-        target(
-            "`qp` step, OSQP included",
-            f"{qp['median_us']:.1f} µs",
-            "≤ 150 µs",
-            qp["median_us"] <= 150.0,
-        )
-    big = static[max(static)]["median_us"]
-    target(
-        f"constraint module, {max(static):,} static", f"{big:.1f} µs", "≤ 1000 µs", big <= 1000.0
-    )
-    target("growth from 1,000 to 10,000 static", f"{growth:.1f}×", "≤ 10× (linear)", growth <= 10.0)
-    return [
-        "",
-        "Speed targets, from the figures above:",
-        "",
-        "| target | measured | limit | status |",
-        "|---|---|---|---|",
-        *rows,
-    ]
