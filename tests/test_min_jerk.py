@@ -78,3 +78,25 @@ def test_stacked_equals_evaluate_everywhere():
 def test_rejects_a_start_time_that_is_not_finite(start):
     with pytest.raises(InvalidInputError, match="start_time"):
         MinimumJerkPath([[0.0], [1.0]], [1.0], start_time=start)
+
+
+@pytest.mark.parametrize(
+    ("waypoints", "durations", "start"),
+    [(WAYPOINTS, [1.0, 2.0], 0.5), (WAYPOINTS, [0.3, 0.05], 0.0), (WAYPOINTS[:1], [], 0.2)],
+)
+def test_drake_trajectory_source_matches_the_python_source(waypoints, durations, start):
+    from oac_drake.systems.trajectory_source import MinimumJerkReference
+
+    python = MinimumJerkTrajectorySource(waypoints, durations, start_time=start)
+    drake = MinimumJerkReference(waypoints, durations, start_time=start)
+    assert drake.end_time == python.end_time
+    context = drake.system.CreateDefaultContext()
+    port = drake.get_ee_reference_output_port()
+    assert port.size() == 9
+    # Before the start, across every break, and past the end (the holds).
+    for t in np.linspace(start - 1.0, python.end_time + 1.0, 997):
+        context.SetTime(t)
+        np.testing.assert_allclose(
+            port.Eval(context), python.reference_at(t), rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_array_equal(drake.reference_at(t), python.reference_at(t))

@@ -5,12 +5,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.value import Value
 from pydrake.geometry import Role, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import (
+    ConstantValueSource,
+    DiscreteTimeDelay,
+    LogVectorOutput,
+    Saturation,
+)
 
 from oac_drake.diagrams.controller_configs import (
     ControllerConfig,
@@ -29,7 +35,7 @@ from oac_drake.systems.scene_graph_obstacles import (
     SceneGraphObstacles,
     proximity_geometry_except,
 )
-from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
+from oac_drake.systems.trajectory_source import MinimumJerkReference
 
 
 @dataclass
@@ -38,6 +44,10 @@ class ScenarioDiagram:
 
     ``controller`` is what the controller's add function returned: its ports,
     step times, optional solver reports and the systems it added.
+    ``obstacle_source`` describes the obstacles over time (``obstacles_at``);
+    it is in the diagram only if they move or come and go, fixed ones being
+    a ``ConstantValueSource`` there (``obstacles`` is the port either way).
+    ``trajectory`` is the reference, its ``system`` Drake's TrajectorySource.
     """
 
     diagram: Diagram
@@ -46,10 +56,11 @@ class ScenarioDiagram:
     arm: ArmKinematics
     controller: AddedController
     obstacle_source: ObstacleSource
-    trajectory: MinimumJerkTrajectorySource
+    trajectory: MinimumJerkReference
     loggers: dict
     scenario: Scenario
     controller_name: str
+    obstacles: OutputPort
 
     def set_initial_state(self, root_context) -> None:
         """Puts the arm at the scenario's initial joint angles, at rest."""
@@ -132,24 +143,24 @@ def build_scenario_diagram(
 
     specs = scenario.obstacles
     obstacles = ObstacleSource(specs)
-    builder.AddNamedSystem("obstacles", obstacles)
+    obstacles_port = _add_obstacle_source(builder, obstacles)
     geometry = ObstacleGeometry(
         scene_graph, obstacles=specs, sphere_offsets=obstacles.sphere_offsets
     )
     builder.AddNamedSystem("obstacle_geometry", geometry)
-    builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())
+    builder.Connect(obstacles_port, geometry.get_obstacles_input_port())
     builder.Connect(
         geometry.get_geometry_pose_output_port(),
         scene_graph.get_source_pose_port(geometry.source_id),
     )
 
     start = arm.chain_points_at(scenario.initial_positions)[0][-1]
-    trajectory = MinimumJerkTrajectorySource(
+    trajectory = MinimumJerkReference(
         np.array([start, *scenario.waypoints]),
         scenario.durations,
         start_time=scenario.start_delay,
     )
-    builder.AddNamedSystem("ee_trajectory", trajectory)
+    builder.AddNamedSystem("ee_trajectory", trajectory.system)
     true_state_port = plant.get_state_output_port(instance)
     state_port, actuation_input = _add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
@@ -159,7 +170,7 @@ def build_scenario_diagram(
         for body_index in plant.GetBodyIndices(instance)
         for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
     ]
-    controller_obstacles = obstacles.get_obstacles_output_port()
+    controller_obstacles = obstacles_port
     if scenario.obstacle_source == "camera":
         raise ScenarioError(
             f"scenario {scenario.name!r}: 'obstacle_source: camera' is not built yet; "
@@ -194,7 +205,7 @@ def build_scenario_diagram(
         )
         builder.AddNamedSystem("clearance_monitor", monitor)
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
-        builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
+        builder.Connect(obstacles_port, monitor.get_obstacles_input_port())
         period = log_period or scenario.time_step
         reference_port = trajectory.get_ee_reference_output_port()
         loggers = {
@@ -223,7 +234,7 @@ def build_scenario_diagram(
         params.role = Role.kIllustration
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
         # Critical points, their segments to the obstacles, the reference path.
-        add_overlay(builder, meshcat, constraints, obstacles, trajectory)
+        add_overlay(builder, meshcat, constraints, obstacles_port, trajectory)
 
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name}_{controller_name}")
@@ -239,7 +250,22 @@ def build_scenario_diagram(
         loggers,
         scenario,
         controller_name,
+        obstacles_port,
     )
+
+
+def _add_obstacle_source(builder: DiagramBuilder, obstacles: ObstacleSource) -> OutputPort:
+    """Adds the obstacles as "obstacles" and returns their ObstacleSet port.
+
+    Obstacles that neither move nor come and go are one value for the whole
+    run: Drake's C++ ConstantValueSource holds it, with no Python call.
+    """
+    if obstacles.fixed:
+        source = ConstantValueSource(Value[object](obstacles.obstacles_at(0.0)))
+        builder.AddNamedSystem("obstacles", source)
+        return source.get_output_port(0)
+    builder.AddNamedSystem("obstacles", obstacles)
+    return obstacles.get_obstacles_output_port()
 
 
 def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, scene_graph):

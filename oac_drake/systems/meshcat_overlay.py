@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.geometry import Cylinder, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.obstacles import ObstacleSet
@@ -17,8 +17,10 @@ from oac_drake.errors import InvalidInputError
 
 if TYPE_CHECKING:
     from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
-    from oac_drake.systems.obstacle_source import ObstacleSource
-    from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
+    from oac_drake.systems.trajectory_source import (
+        MinimumJerkReference,
+        MinimumJerkTrajectorySource,
+    )
 
 #: Meshcat path under which the overlay draws (its own subtree).
 PREFIX = "/oac_overlay"
@@ -238,8 +240,8 @@ def add_overlay(
     builder: DiagramBuilder,
     meshcat: Meshcat,
     constraint_system: ObstacleConstraintSystem | None,
-    obstacle_source: ObstacleSource,
-    trajectory: MinimumJerkTrajectorySource,
+    obstacles: OutputPort,
+    trajectory: MinimumJerkTrajectorySource | MinimumJerkReference,
     **options: Any,
 ) -> ConstraintOverlay:
     """Adds a named "constraint_overlay" to ``builder`` and connects it.
@@ -248,8 +250,8 @@ def add_overlay(
         builder: the DiagramBuilder (before Build).
         meshcat: the Meshcat to draw in.
         constraint_system: an ObstacleConstraintSystem, or None (no markers).
-        obstacle_source: the ObstacleSource.
-        trajectory: the MinimumJerkTrajectorySource (its ``reference_at`` and
+        obstacles: the ObstacleSet output port the controllers read.
+        trajectory: the reference source (its ``reference_at`` and
             ``end_time`` give the path).
         options: keyword settings for :class:`ConstraintOverlay`.
 
@@ -270,6 +272,6 @@ def add_overlay(
             constraint_system.get_active_constraints_output_port(),
             overlay.get_active_constraints_input_port(),
         )
-    builder.Connect(obstacle_source.get_obstacles_output_port(), overlay.get_obstacles_input_port())
+    builder.Connect(obstacles, overlay.get_obstacles_input_port())
     builder.Connect(port, overlay.get_ee_reference_input_port())
     return overlay

@@ -1,10 +1,20 @@
-"""LeafSystem emitting the end-effector reference (X_d, dX_d, ddX_d)."""
+"""The end-effector reference (X_d, dX_d, ddX_d): a Python LeafSystem, or Drake's own.
+
+A position-only reference (m = 3) is a polynomial in time, so Drake's C++
+``TrajectorySource`` of a ``PiecewisePolynomial`` emits it
+(:class:`MinimumJerkReference`) and the loop has one Python system fewer; the
+m = 6 reference (rotation vectors along the shortest rotation) is not a
+polynomial and stays :class:`MinimumJerkTrajectorySource`.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
+from pydrake.polynomial import Polynomial
 from pydrake.systems.framework import BasicVector, LeafSystem, OutputPort
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from oac_drake.core.min_jerk import MinimumJerkPath
 from oac_drake.core.rotations import rotation_path_point
@@ -84,3 +94,73 @@ class MinimumJerkTrajectorySource(LeafSystem):
 
     def _calc(self, context, output):
         output.SetFromVector(self.reference_at(context.get_time()))
+
+
+def minimum_jerk_polynomial(path: MinimumJerkPath) -> PiecewisePolynomial:
+    """The minimum-jerk path as a piecewise quintic in time, one piece per segment.
+
+    Segment s is p_s + d_s (10 tau^3 - 15 tau^4 + 6 tau^5) with tau = (t - t_s) / T_s,
+    so in the segment's local time u = t - t_s its coefficients are
+    [p_s, 0, 0, 10 d_s / T^3, -15 d_s / T^4, 6 d_s / T^5]. Drake evaluates a
+    PiecewisePolynomial at the nearest end outside its breaks, which is the
+    path's hold before its start and after its end.
+    """
+    waypoints = path.waypoints
+    if path.durations.size == 0:  # one waypoint: hold it
+        return PiecewisePolynomial(waypoints[0][:, None])
+    pieces = []
+    for s, T in enumerate(path.durations):
+        delta = waypoints[s + 1] - waypoints[s]
+        pieces.append(
+            np.array(
+                [
+                    [Polynomial([p, 0.0, 0.0, 10 * d / T**3, -15 * d / T**4, 6 * d / T**5])]
+                    for p, d in zip(waypoints[s], delta)
+                ]
+            )
+        )
+    return PiecewisePolynomial(pieces, path.breaks.tolist())
+
+
+class MinimumJerkReference:
+    """A position reference through waypoints as Drake's ``TrajectorySource`` (no Python per step).
+
+    The same [X_d; dX_d; ddX_d] (9) as :class:`MinimumJerkTrajectorySource`
+    with m = 3 (to rounding: the polynomial's coefficients are formed once),
+    with its ``end_time``, ``reference_at`` and port, so a caller can use
+    either. ``system`` is the Drake system to add to a diagram.
+    """
+
+    task_dimension = 3
+
+    def __init__(self, positions: ArrayLike, durations: ArrayLike, start_time: float = 0.0):
+        """Builds the path and its TrajectorySource.
+
+        Args:
+            positions: (w, 3) position waypoints.
+            durations: (w-1,) segment durations [s].
+            start_time: when the first segment starts [s].
+        """
+        self._path = MinimumJerkPath(positions, durations, start_time)
+        if self._path.waypoints.shape[1] != 3:
+            raise InvalidInputError(
+                f"positions must be (w, 3) waypoints; got shape {self._path.waypoints.shape}"
+            )
+        self.system = TrajectorySource(
+            minimum_jerk_polynomial(self._path),
+            output_derivative_order=2,
+            zero_derivatives_beyond_limits=True,
+        )
+
+    @property
+    def end_time(self) -> float:
+        """When the last segment ends [s]."""
+        return self._path.end_time
+
+    def get_ee_reference_output_port(self) -> OutputPort:
+        """The [X_d; dX_d; ddX_d] output of the TrajectorySource."""
+        return self.system.get_output_port(0)
+
+    def reference_at(self, t: float) -> np.ndarray:
+        """The (9,) reference vector at time t, from the path itself."""
+        return self._path.stacked(t)
