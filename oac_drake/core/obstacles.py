@@ -172,8 +172,19 @@ class ObstacleSet:
         ):
             centers = as_array(centers, "obstacle centers", (velocities.shape[0], 3))
         moved = object.__new__(ObstacleSet)
+        centers = np.array(centers)
+        centers.flags.writeable = False
+        object.__setattr__(moved, "centers", centers)
+        if keep is None:
+            # The other fields are this set's read-only arrays: shared, not
+            # copied (a source that moves every obstacle calls this every step).
+            for name in ("velocities", "soi_radii", "physical_radii", "ids", "shape_ids"):
+                object.__setattr__(moved, name, getattr(self, name))
+            for cached in ("_static", "_grouped"):
+                if cached in self.__dict__:
+                    object.__setattr__(moved, cached, self.__dict__[cached])
+            return moved
         for name, value in (
-            ("centers", centers),
             ("velocities", velocities),
             ("soi_radii", self.soi_radii[select]),
             ("physical_radii", self.physical_radii[select]),
