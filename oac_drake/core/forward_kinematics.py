@@ -98,6 +98,17 @@ class SerialChainKinematics:
         # Steps of the prefix product (Hillis-Steele): log2(n + 1) batched matmuls.
         self._strides = tuple(1 << s for s in range(int(np.ceil(np.log2(n + 1)))))
 
+    @property
+    def terms(self) -> np.ndarray:
+        """(n + 1, 4, 16) read-only coefficients of the joint poses, for compiled kernels.
+
+        Joint i's pose in its parent is the sum over j of (1, sin q_i, cos q_i,
+        q_i)_j terms[i, j] (a row-major 4x4); the last row is the tip's, constant.
+        """
+        view = self._terms.view()
+        view.setflags(write=False)
+        return view
+
     def poses(self, q: np.ndarray) -> np.ndarray:
         """(n + 1, 4, 4) world poses of the joint frames M'_i at joint values q.
 

@@ -9,7 +9,11 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort, ValueProducer
 
 from oac_drake.core.active_set import check_policy
+from oac_drake.core.compiled.chain_kernels import CompiledChain
+from oac_drake.core.compiled.evaluation import CompiledEvaluation, CompiledEvaluator
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
+from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -17,7 +21,7 @@ from oac_drake.model.arm import ArmKinematics
 
 class _Evaluated(NamedTuple):
     chain: tuple[np.ndarray, np.ndarray]
-    evaluation: ConstraintEvaluation
+    evaluation: ConstraintEvaluation | CompiledEvaluation
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -100,6 +104,14 @@ class ObstacleConstraintSystem(LeafSystem):
         )
         self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
+        # The compiled kernels (OAC_DRAKE_KERNELS, see core.compiled), or the numpy path.
+        self._compiled: CompiledEvaluator | None = None
+        self._forward: SerialChainKinematics | CompiledChain = arm.forward
+        if use_numba():
+            self._forward = CompiledChain(arm.forward)
+            self._compiled = CompiledEvaluator(
+                n, r, self._policy, self._prismatic, self._influence, self._prune
+            )
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
@@ -174,7 +186,11 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        points, axes = self._arm.forward.chain_points(state[self._q_index])
+        points, axes = self._forward.chain_points(state[self._q_index])
+        if self._compiled is not None:
+            evaluation = self._compiled.evaluate(points, axes, state[self._v_index], obstacles)
+            value.set_value(_Evaluated((points, axes), evaluation))
+            return
         value.set_value(
             _Evaluated(
                 (points, axes),
@@ -193,7 +209,11 @@ class ObstacleConstraintSystem(LeafSystem):
         )
 
     def _calc_values(self, context, output):
-        output.set_value(cast(_Evaluated, self._evaluation.Eval(context)).evaluation.g)
+        evaluation = cast(_Evaluated, self._evaluation.Eval(context)).evaluation
+        if isinstance(evaluation, CompiledEvaluation):
+            output.set_value(evaluation.full_g())
+            return
+        output.set_value(evaluation.g)
 
     def _calc_active(self, context, output):
         output.set_value(cast(_Evaluated, self._evaluation.Eval(context)).evaluation.active)
@@ -203,6 +223,12 @@ class ObstacleConstraintSystem(LeafSystem):
 
     def _calc_clearance(self, context, output):
         evaluation = cast(_Evaluated, self._evaluation.Eval(context)).evaluation
+        if isinstance(evaluation, CompiledEvaluation):
+            smallest = evaluation.min_clearance
+            if smallest == np.inf and evaluation.obstacles.count and self._prune is not None:
+                smallest = self._prune  # every obstacle pruned
+            output.SetAtIndex(0, smallest)
+            return
         g = evaluation.g if evaluation.kept is None else evaluation.g[:, evaluation.kept]
         if g.size:
             output.SetAtIndex(0, g.min())

@@ -108,17 +108,14 @@ def minimum_jerk_polynomial(path: MinimumJerkPath) -> PiecewisePolynomial:
     waypoints = path.waypoints
     if path.durations.size == 0:  # one waypoint: hold it
         return PiecewisePolynomial(waypoints[0][:, None])
-    pieces = []
+    pieces: list = []
     for s, T in enumerate(path.durations):
         delta = waypoints[s + 1] - waypoints[s]
-        pieces.append(
-            np.array(
-                [
-                    [Polynomial([p, 0.0, 0.0, 10 * d / T**3, -15 * d / T**4, 6 * d / T**5])]
-                    for p, d in zip(waypoints[s], delta)
-                ]
-            )
-        )
+        column = []
+        for p, d in zip(waypoints[s], delta):
+            coefficients = np.array([p, 0.0, 0.0, 10 * d / T**3, -15 * d / T**4, 6 * d / T**5])
+            column.append([Polynomial(coefficients)])  # type: ignore[arg-type]  # pydrake stub
+        pieces.append(np.array(column))
     return PiecewisePolynomial(pieces, path.breaks.tolist())
 
 

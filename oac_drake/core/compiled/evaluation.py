@@ -1,0 +1,194 @@
+"""The constraint evaluation of one state through the numba kernels, into owned buffers.
+
+:class:`CompiledEvaluator` is :func:`~oac_drake.core.evaluation.evaluate_constraints`
+with its scratch arrays allocated once (grown when more obstacles arrive)
+instead of every step. Only the rows handed out (a few entries per active
+pair) are new arrays each call, so a caller may keep them.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from oac_drake.core.active_set import OverloadPolicy
+from oac_drake.core.compiled import constraint_kernels as kernels
+from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
+from oac_drake.core.obstacles import ObstacleSet
+
+
+class CompiledEvaluation(NamedTuple):
+    """What one call computed, and what it needs to give every pair's g on demand.
+
+    Attributes:
+        active: the active rows, as the numpy path gives them.
+        min_clearance: the smallest g of the obstacles evaluated (+inf if none).
+        pruned: whether the broadphase skipped some obstacles.
+        chain_points: the chain points of the call.
+        obstacles: the obstacles of the call.
+        evaluator: the evaluator that made it.
+    """
+
+    active: ActiveConstraints
+    min_clearance: float
+    pruned: bool
+    chain_points: np.ndarray
+    obstacles: ObstacleSet
+    evaluator: CompiledEvaluator
+
+    def full_g(self) -> np.ndarray:
+        """(n, k) g of every pair, +inf for pruned obstacles (the numpy path's ``g``).
+
+        Computed again here, into new arrays: the per-step call keeps its g in
+        scratch, and most steps never ask for all of them.
+        """
+        return self.evaluator.values(self.chain_points, self.obstacles)
+
+
+class CompiledEvaluator:
+    """Evaluates the obstacle constraints of an n-joint chain with the numba kernels.
+
+    The chain's n links are its segments X_i X_{i+1} (radius 0, segment i on
+    link i). Not for concurrent calls from several threads: the scratch is
+    shared.
+    """
+
+    def __init__(
+        self,
+        num_joints: int,
+        max_rows: int,
+        policy: OverloadPolicy,
+        prismatic: np.ndarray | None = None,
+        influence_distance: float = 0.0,
+        prune_margin: float | None = None,
+    ):
+        """Allocates the per-chain buffers; the per-obstacle ones grow on demand.
+
+        Args:
+            num_joints: n.
+            max_rows: r, rows available for constraints.
+            policy: "abort" or "closest".
+            prismatic: (n,) prismatic-joint mask, all revolute if None.
+            influence_distance: select pairs with g below this.
+            prune_margin: the broadphase margin, or None for no pruning.
+        """
+        n = num_joints
+        self._n, self._max_rows, self._policy = n, int(max_rows), policy
+        self._influence = float(influence_distance)
+        self._prune = None if prune_margin is None else float(prune_margin)
+        self._prismatic = np.zeros(n, bool) if prismatic is None else np.array(prismatic, bool)
+        self._settings = np.array(
+            [
+                self._max_rows,
+                self._influence,
+                -1.0 if self._prune is None else self._prune,
+                MIN_OBSTACLES_TO_PRUNE,
+            ]
+        )
+        self._segment_link = np.arange(n, dtype=np.int64)
+        self._segment_radius = np.zeros(n)
+        self._frames = np.zeros((n, 5))  # length, direction, radius (0: line links)
+        self._rows = np.empty((max(self._max_rows, 1), 8 + n))
+        self._none = ActiveConstraints.none(n)
+        self._capacity = 0
+        self._grow(16)
+
+    def _grow(self, k: int) -> None:
+        if k <= self._capacity:
+            return
+        capacity = max(k, 2 * self._capacity)
+        self._capacity = capacity
+        self._scratch = np.empty((3, self._n, capacity))
+        self._indices = np.empty((3, max(capacity, 2 * self._max_rows)), np.int64)
+        self._indices[0, :capacity] = np.arange(capacity)
+
+    def evaluate(
+        self,
+        chain_points: np.ndarray,
+        joint_axes: np.ndarray,
+        theta_dot: np.ndarray,
+        obstacles: ObstacleSet,
+    ) -> CompiledEvaluation:
+        """Critical points, g, the active set and its rows, for one state.
+
+        Args:
+            chain_points: (n+1, 3) joint origins and tip in the world.
+            joint_axes: (n, 3) world joint axes.
+            theta_dot: (n,) joint rates in chain order.
+            obstacles: the obstacles.
+        """
+        self._grow(obstacles.count)
+        kept, active_count, violated, smallest, count, pruned = kernels.evaluate_chain(
+            chain_points,
+            joint_axes,
+            theta_dot,
+            self._prismatic,
+            obstacles.centers,
+            obstacles.velocities,
+            obstacles.soi_radii,
+            obstacles.shape_ids,
+            obstacles.grouped,
+            self._settings,
+            self._frames,
+            self._segment_link,
+            self._scratch,
+            self._indices,
+            self._rows,
+        )
+        r = self._max_rows
+        flags = {
+            "count": active_count,
+            "overloaded": active_count > r,
+            "aborted": self._policy == "abort" and violated > r,
+            "violated": violated,
+        }
+        if kept == 0:
+            active = self._none._replace(**flags) if active_count else self._none
+        else:
+            rows = self._rows[:kept].copy()  # the rows handed out are the caller's
+            links = self._indices[2, :kept]
+            candidates = self._indices[1 if pruned else 0]
+            full = candidates[self._indices[2, r : r + kept]]
+            active = ActiveConstraints(
+                -rows[:, 6],
+                -rows[:, 7],
+                rows[:, 8:],
+                rows[:, 6],
+                self._segment_link[links],
+                obstacles.shape_ids[full],
+                rows[:, 0:3],
+                rows[:, 3:6],
+                **flags,
+            )
+        return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
+
+    def values(self, chain_points: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
+        """(n, k) g of every pair, +inf for the obstacles the broadphase skips, in new arrays."""
+        k = obstacles.count
+        centers, soi = obstacles.centers, obstacles.soi_radii
+        candidates = np.arange(k, dtype=np.int64)
+        count = k
+        if self._prune is not None and k >= MIN_OBSTACLES_TO_PRUNE:
+            count = kernels.candidates_in_box(chain_points, centers, soi, self._prune, candidates)
+        directions, lengths = np.empty((self._n, 3)), np.empty(self._n)
+        starts = chain_points[:-1]
+        kernels.segment_frames(starts, chain_points[1:], directions, lengths)
+        alpha, g = np.empty((self._n, count)), np.empty((self._n, count))
+        kernels.critical_values(
+            starts,
+            directions,
+            lengths,
+            self._segment_radius,
+            centers,
+            soi,
+            candidates,
+            count,
+            alpha,
+            g,
+        )
+        if count == k:
+            return g
+        full = np.full((self._n, k), np.inf)
+        full[:, candidates[:count]] = g
+        return full
