@@ -95,8 +95,6 @@ def test_python_systems_lists_ours_not_drakes():
     assert "plant" not in names and "scene_graph" not in names
 
 
-def test_fixed_obstacles_and_reference_are_drake_systems():
-    # elbow_sphere's obstacle is fixed and its reference a polynomial: neither
-    # is a Python system in the loop.
-    names = python_systems("adaptive")
-    assert "ee_trajectory" not in names and "obstacles" not in names
+def test_the_reference_is_a_drake_system():
+    # elbow_sphere's reference is a polynomial in time: Drake's TrajectorySource.
+    assert "ee_trajectory" not in python_systems("adaptive")

@@ -5,14 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.value import Value
 from pydrake.geometry import Role, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
-    ConstantValueSource,
     DiscreteTimeDelay,
     LogVectorOutput,
     Saturation,
@@ -44,9 +42,7 @@ class ScenarioDiagram:
 
     ``controller`` is what the controller's add function returned: its ports,
     step times, optional solver reports and the systems it added.
-    ``obstacle_source`` describes the obstacles over time (``obstacles_at``);
-    it is in the diagram only if they move or come and go, fixed ones being
-    a ``ConstantValueSource`` there (``obstacles`` is the port either way).
+    ``obstacles`` is the ObstacleSet port the controllers read.
     ``trajectory`` is the reference, its ``system`` Drake's TrajectorySource.
     """
 
@@ -257,13 +253,13 @@ def build_scenario_diagram(
 def _add_obstacle_source(builder: DiagramBuilder, obstacles: ObstacleSource) -> OutputPort:
     """Adds the obstacles as "obstacles" and returns their ObstacleSet port.
 
-    Obstacles that neither move nor come and go are one value for the whole
-    run: Drake's C++ ConstantValueSource holds it, with no Python call.
+    Fixed obstacles stay an ObstacleSource rather than Drake's
+    ConstantValueSource: the source's output depends on nothing, so Drake
+    computes it once and never calls into Python again, whereas a
+    ConstantValueSource's output depends on time and is cloned (a deep copy of
+    the Python value) every step, recomputing everything downstream of it
+    (see docs/benchmarks.md).
     """
-    if obstacles.fixed:
-        source = ConstantValueSource(Value[object](obstacles.obstacles_at(0.0)))
-        builder.AddNamedSystem("obstacles", source)
-        return source.get_output_port(0)
     builder.AddNamedSystem("obstacles", obstacles)
     return obstacles.get_obstacles_output_port()
 

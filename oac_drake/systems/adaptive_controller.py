@@ -10,6 +10,7 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.core.activation_zone import zone_rows, zone_weights
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
@@ -219,6 +220,43 @@ class AdaptiveController(ArmController):
             prerequisites_of_calc=state_ticket,
         )
         self._declare_status_output()
+        self._kernel = self._compiled_buffers() if use_numba() and m == 3 else None
+
+    def _compiled_buffers(self) -> dict:
+        """The compiled step's constant arrays and scratch, made once (see core.compiled)."""
+        from oac_drake.core.compiled import adaptive_kernels
+
+        gains = self._gains
+        rows = self._rows
+        return {
+            "step": adaptive_kernels.adaptive_step,
+            "prismatic": np.array(self._arm.prismatic, dtype=bool),
+            "posture": np.array(self._posture, dtype=np.int64),
+            "settings": np.array(
+                [
+                    self._dt,
+                    self._zone,
+                    float(self._config.resume_posture_in_place),
+                    float(gains.h is not None),
+                    0.0,
+                    0.0,
+                ]
+            ),
+            "initial": gains.initial,
+            "k": gains.k,
+            "h": np.zeros((rows, 6)) if gains.h is None else gains.h,
+            "weights": gains.weights,
+            "limits": np.array(self._limits, dtype=float),
+            "effort": np.array(self._effort, dtype=float),
+            "jacobian": self._jacobian_template.copy(),
+            "signals": np.zeros((rows, 6)),
+            "work": np.zeros((3, rows)),
+            "law_work": np.zeros((2, rows, 6)),
+            "layout": np.array(
+                [self._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
+            ),
+            "no_slots": _read_only(np.zeros(0, dtype=np.int64)),
+        }
 
     # Ports ---------------------------------------------------------------
     def get_actuation_output_port(self):
@@ -275,6 +313,9 @@ class AdaptiveController(ArmController):
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
             chain = self._arm.forward.chain_points(q)
+        if self._kernel is not None:
+            self._compiled_step(x, state, q, v, reference, active, chain)
+            return
         points, axes = chain
         tip = points[-1]
         J_e = cross(axes, tip - points[:-1]).T
@@ -356,6 +397,51 @@ class AdaptiveController(ArmController):
         else:  # Y is the first m + r rows as they are
             x[s["error"]] = error[: m + r]
             x[s["gains"]] = gains[: m + r, :3].ravel()
+
+    def _compiled_step(self, x, state, q, v, reference, active, chain):
+        """``_step`` past the abort check, for m = 3, in one numba call (core.compiled)."""
+        r, s, kernel = self._r, self._slices, self._kernel
+        c = min(active.error.shape[0], r)
+        slot_rows = kernel["no_slots"]
+        slot_keys = x[s["slot_keys"]]
+        if c or np.count_nonzero(slot_keys):
+            rows = self._rows
+            integrals = x[s["integrals"]].reshape(rows, 6)
+            assigned = self._assign_slots(slot_keys, integrals, active, c)
+            if c:
+                slot_rows = assigned
+        settings = kernel["settings"]
+        settings[4] = _OVERLOADED if active.overloaded or active.count > r else _OK
+        settings[5] = active.count
+        points, axes = chain
+        kernel["step"](
+            points,
+            axes,
+            kernel["prismatic"],
+            q,
+            v,
+            reference,
+            kernel["posture"],
+            state[self._posture_state],
+            slot_rows,
+            active.g[:c],
+            active.error[:c],
+            active.error_rate[:c],
+            active.jacobian[:c],
+            settings,
+            kernel["initial"],
+            kernel["k"],
+            kernel["h"],
+            kernel["weights"],
+            kernel["limits"],
+            kernel["effort"],
+            kernel["jacobian"],
+            kernel["signals"],
+            kernel["work"],
+            kernel["law_work"],
+            x,
+            kernel["layout"],
+        )
 
     def _orientation_rows(self, jacobian, error, rate, feedforward, axes, reference, state):
         """Rows 3-5 of the m = 6 task: orientation error as a world rotation vector.
@@ -443,3 +529,9 @@ class AdaptiveController(ArmController):
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
     return np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array``, write-protected: the slot rows are read-only, one kernel signature for all."""
+    array.setflags(write=False)
+    return array

@@ -126,11 +126,6 @@ class ObstacleSource(LeafSystem):
         return self._centers.shape[0]
 
     @property
-    def fixed(self) -> bool:
-        """True when the obstacles neither move nor come and go: one value for the run."""
-        return self._always and self._static
-
-    @property
     def sphere_offsets(self) -> np.ndarray:
         """(m, 3) each covering sphere's offset from its shape's centre, world axes [m]."""
         return self._offsets

@@ -1,0 +1,265 @@
+"""numba kernels of the adaptive controller's step: the law, the zone blend, the torque.
+
+Each piece is its own small function, the loop form of its numpy reference
+(named in its docstring): :func:`law_update` (eqs. 9-10), :func:`zone_blend`
+(the activation zone), :func:`joint_torque` (T = J_y^T F and the bias
+torque) and :func:`windup_steps` (conditional integration).
+:func:`adaptive_step` composes them with the row assembly of
+``AdaptiveController._step`` for a position task (m = 3), writing into the
+controller's packed state. The property tests hold them to the numpy path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Offsets of the packed state's slices that :func:`adaptive_step` writes, in this order.
+LAYOUT = (
+    "torque",
+    "error",
+    "gains",
+    "integrals",
+    "posture_ref",
+    "posture_displaced",
+    "status",
+    "hold_q",
+    "hold_bias",
+)
+
+
+@njit(cache=True)
+def law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains, integrands):
+    """:func:`~oac_drake.core.adaptive_law.adaptive_forces_of_signals`, into the buffers.
+
+    Row i: q = W_p E + W_v dE; integrands = q * signals; gains = initial +
+    k * integrals (+ h * integrands); F = sum(gains * signals).
+    """
+    for i in range(signals.shape[0]):
+        q = weights[i, 0] * signals[i, 1] + weights[i, 1] * signals[i, 2]
+        total = 0.0
+        for t in range(6):
+            integrand = q * signals[i, t]
+            integrands[i, t] = integrand
+            current = initial[i, t] + k[i, t] * integrals[i, t]
+            if has_h:
+                current += h[i, t] * integrand
+            gains[i, t] = current
+            total += current * signals[i, t]
+        forces[i] = total
+
+
+@njit(cache=True)
+def zone_blend(g, act_error, act_rate, zone, slot_rows, first_posture, error, rate, weight, steps):
+    """``AdaptiveController._blend`` with core.activation_zone's weights and rows.
+
+    Constraint row j (slot ``slot_rows[j]``) weighs w = s^2 (3 - 2 s), s =
+    clip(1 - g / zone, 0, 1), and tracks max(0, E) and the approach rate; the
+    posture row it displaces (from the last one up) keeps 1 - w. ``weight``
+    comes in as the rows in use (1/0) and ``steps`` as the same; the
+    constraint rows integrate at full step. Returns nothing: the blend weights
+    are left in ``weight[slot_rows]`` for the posture follow.
+    """
+    c = g.shape[0]
+    for j in range(c):
+        s = min(max(1.0 - g[j] / zone, 0.0), 1.0)
+        w = s * s * (3.0 - 2.0 * s)
+        row = slot_rows[j]
+        error[row] = max(act_error[j], 0.0)
+        rate[row] = max(act_rate[j], 0.0) if g[j] > 0.0 else act_rate[j]
+        weight[row] = w
+        weight[first_posture - j] = 1.0 - w
+    for i in range(weight.shape[0]):
+        steps[i] = weight[i]
+    for j in range(c):
+        steps[slot_rows[j]] = 1.0
+
+
+@njit(cache=True)
+def joint_torque(forces, gains, weight, jacobian, torque, bias):
+    """T = J_y^T (w F) and the bias torque J_y^T (w d), into ``torque`` and ``bias``."""
+    rows, n = jacobian.shape
+    for j in range(n):
+        torque[j] = 0.0
+        bias[j] = 0.0
+    for i in range(rows):
+        f = forces[i] * weight[i]
+        d = gains[i, 0] * weight[i]
+        for j in range(n):
+            torque[j] += f * jacobian[i, j]
+            bias[j] += d * jacobian[i, j]
+
+
+@njit(cache=True)
+def windup_steps(steps, jacobian, integrands, torque, limits):
+    """:func:`~oac_drake.core.anti_windup.without_windup`: steps zeroed on rows that wind up."""
+    rows, n = jacobian.shape
+    for i in range(rows):
+        q = integrands[i, 0]
+        for j in range(n):
+            if abs(torque[j]) >= limits[j] and jacobian[i, j] * (q * np.sign(torque[j])) > 0.0:
+                steps[i] = 0.0
+                break
+
+
+@njit(cache=True)
+def task_rows(points, axes, prismatic, v, reference, jacobian, signals):
+    """Rows 0-2 (the position task): J_e, E = X_d - X, dE = dX_d - J_e v, feedforward."""
+    n = axes.shape[0]
+    tip = points[n]
+    for a in range(3):
+        signals[a, 1] = reference[a] - tip[a]
+    for j in range(n):
+        if prismatic[j]:
+            c0, c1, c2 = axes[j, 0], axes[j, 1], axes[j, 2]
+        else:
+            r0, r1, r2 = tip[0] - points[j, 0], tip[1] - points[j, 1], tip[2] - points[j, 2]
+            c0 = axes[j, 1] * r2 - axes[j, 2] * r1
+            c1 = axes[j, 2] * r0 - axes[j, 0] * r2
+            c2 = axes[j, 0] * r1 - axes[j, 1] * r0
+        jacobian[0, j], jacobian[1, j], jacobian[2, j] = c0, c1, c2
+    for a in range(3):
+        speed = 0.0
+        for j in range(n):
+            speed += jacobian[a, j] * v[j]
+        signals[a, 2] = reference[3 + a] - speed
+        for t in range(3):
+            signals[a, 3 + t] = reference[3 * t + a]
+
+
+@njit(cache=True)
+def adaptive_step(
+    points,
+    axes,
+    prismatic,
+    q,
+    v,
+    reference,
+    posture,
+    posture_state,
+    slot_rows,
+    act_g,
+    act_error,
+    act_rate,
+    act_jacobian,
+    settings,
+    initial,
+    k,
+    h,
+    weights,
+    limits,
+    effort,
+    jacobian,
+    signals,
+    work,
+    law_work,
+    x,
+    layout,
+):
+    """One regular step of the adaptive controller for m = 3, written into ``x``.
+
+    Args:
+        points: (n+1, 3) chain points.
+        axes: (n, 3) world joint axes.
+        prismatic: (n,) prismatic-joint mask.
+        q: (n,) joint values, chain order.
+        v: (n,) joint rates, chain order.
+        reference: (9,) [X_d; dX_d; ddX_d].
+        posture: (r,) the posture rows' joints.
+        posture_state: (2r,) those joints' angles, then rates.
+        slot_rows: (c,) the slot row of each kept constraint.
+        act_g: (c,) g of the kept constraints.
+        act_error: (c,) their E_c.
+        act_rate: (c,) their dE_c/dt.
+        act_jacobian: (c, n) their J_c.
+        settings: (dt, zone, resume in place, has h, status code, count).
+        initial: (rows, 6) initial gains.
+        k: (rows, 6) integral rates.
+        h: (rows, 6) proportional gains.
+        weights: (rows, 2) W_p, W_v.
+        limits: (n,) effort limits (the anti-windup's).
+        effort: (n,) the clip of the output torque.
+        jacobian: (rows, n) scratch, the posture rows' constant entries set.
+        signals: (rows, 6) scratch.
+        work: (3, rows) scratch.
+        law_work: (2, rows, 6) scratch.
+        x: the packed state, written in place.
+        layout: offsets of :data:`LAYOUT` in ``x``.
+    """
+    rows, n = jacobian.shape
+    m = 3
+    r = posture.shape[0]
+    c = slot_rows.shape[0]
+    dt, zone = settings[0], settings[1]
+    resume, has_h = settings[2] > 0.0, settings[3] > 0.0
+    (o_torque, o_error, o_gains, o_integrals) = layout[0], layout[1], layout[2], layout[3]
+    o_ref, o_displaced, o_status = layout[4], layout[5], layout[6]
+    o_hold_q, o_bias = layout[7], layout[8]
+    for i in range(rows):  # the template: constraint rows zero, the posture rows' ones kept
+        signals[i, 0] = 1.0
+        for t in range(1, 6):
+            signals[i, t] = 0.0
+        if i >= m + r:
+            for j in range(n):
+                jacobian[i, j] = 0.0
+    task_rows(points, axes, prismatic, v, reference, jacobian, signals)
+    if resume and zone == 0.0 and c < r and x[o_displaced + r - c - 1] > 0.0:
+        for i in range(r - c):  # displaced rows that are kept again take the joint's angle
+            if x[o_displaced + i] > 0.0:
+                x[o_ref + i] = q[posture[i]]
+    for i in range(r):
+        x[o_displaced + i] = 1.0 if i >= r - c else 0.0
+        signals[m + i, 1] = x[o_ref + i] - posture_state[i]
+        signals[m + i, 2] = -posture_state[r + i]
+        signals[m + i, 3] = x[o_ref + i]
+    weight, steps, forces = work[0], work[1], work[2]
+    for i in range(rows):
+        weight[i] = 1.0 if i < m + r - c else 0.0
+        steps[i] = weight[i]
+    for j in range(c):
+        for col in range(n):
+            jacobian[slot_rows[j], col] = act_jacobian[j, col]
+    if c and zone > 0.0:
+        zone_blend(
+            act_g,
+            act_error,
+            act_rate,
+            zone,
+            slot_rows,
+            m + r - 1,
+            signals[:, 1],
+            signals[:, 2],
+            weight,
+            steps,
+        )
+        if resume:
+            for j in range(c):
+                follow = r - 1 - j
+                w = weight[slot_rows[j]]
+                x[o_ref + follow] += w * (q[posture[follow]] - x[o_ref + follow])
+    elif c:
+        for j in range(c):
+            row = slot_rows[j]
+            signals[row, 1] = act_error[j]
+            signals[row, 2] = act_rate[j]
+            weight[row] = 1.0
+            steps[row] = 1.0
+    integrals = x[o_integrals : o_integrals + 6 * rows].reshape(rows, 6)
+    gains, integrands = law_work[0], law_work[1]
+    law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains, integrands)
+    torque = x[o_torque : o_torque + n]
+    joint_torque(forces, gains, weight, jacobian, torque, x[o_bias : o_bias + n])
+    windup_steps(steps, jacobian, integrands, torque, limits)
+    for i in range(rows):
+        for t in range(6):
+            integrals[i, t] += (dt * steps[i]) * integrands[i, t]
+    for j in range(n):
+        torque[j] = min(max(torque[j], -effort[j]), effort[j])
+        x[o_hold_q + j] = q[j]
+    x[o_status] = settings[4]
+    x[o_status + 1] = settings[5]
+    for y in range(m + r):  # report rows in Y order: the slots take the displaced rows' places
+        row = y if y < m + r - c else slot_rows[y - (m + r - c)]
+        x[o_error + y] = signals[row, 1]
+        for t in range(3):
+            x[o_gains + 3 * y + t] = gains[row, t]
