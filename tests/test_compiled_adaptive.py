@@ -1,0 +1,136 @@
+"""The adaptive controller's numba kernels against the numpy reference (to 1e-12)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.common.value import Value
+from pydrake.systems.analysis import Simulator
+
+from oac_drake.core.activation_zone import zone_rows, zone_weights
+from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
+from oac_drake.core.anti_windup import without_windup
+from oac_drake.core.compiled import adaptive_kernels as kernels
+from oac_drake.core.compiled.switch import use_numba
+from oac_drake.core.evaluation import evaluate_constraints
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
+
+TOLERANCE = 1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), rows=st.integers(1, 12), with_h=st.booleans())
+def test_law_update_matches_adaptive_forces_of_signals(seed, rows, with_h):
+    rng = np.random.default_rng(seed)
+    signals = rng.normal(size=(rows, 6))
+    signals[:, 0] = 1.0
+    integrals = rng.normal(size=(rows, 6))
+    table = rng.uniform(0, 2, size=(rows, 20))
+    if not with_h:
+        table[:, 12:18] = 0.0
+    gains = GainTable.of(table)
+    forces, current, integrands = adaptive_forces_of_signals(signals, integrals, gains)
+    got = np.empty(rows), np.empty((rows, 6)), np.empty((rows, 6))
+    h = np.zeros((rows, 6)) if gains.h is None else gains.h
+    kernels.law_update(
+        signals, integrals, gains.initial, gains.k, h, gains.h is not None, gains.weights, *got
+    )
+    for expected, value in zip((forces, current, integrands), got):
+        np.testing.assert_allclose(value, expected, rtol=1e-13, atol=TOLERANCE)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), c=st.integers(1, 4), zone=st.sampled_from([0.02, 0.1]))
+def test_zone_blend_matches_the_activation_zone(seed, c, zone):
+    rng = np.random.default_rng(seed)
+    m, r = 3, 4
+    rows = m + 2 * r
+    g = rng.uniform(-0.05, 0.15, size=c)
+    act_error, act_rate = -g, rng.normal(size=c)
+    slot_rows = m + r + rng.permutation(r)[:c]
+    error, rate = np.zeros(rows), np.zeros(rows)
+    weight = (np.arange(rows) < m + r - c).astype(float)
+    steps = weight.copy()
+    kernels.zone_blend(
+        g, act_error, act_rate, zone, slot_rows, m + r - 1, error, rate, weight, steps
+    )
+    w = zone_weights(g, zone)
+    expected_error, expected_rate = zone_rows(g, act_error, act_rate)
+    np.testing.assert_allclose(weight[slot_rows], w, atol=TOLERANCE)
+    np.testing.assert_allclose(weight[m + r - 1 - np.arange(c)], 1.0 - w, atol=TOLERANCE)
+    np.testing.assert_array_equal(error[slot_rows], expected_error)
+    np.testing.assert_array_equal(rate[slot_rows], expected_rate)
+    assert np.all(steps[slot_rows] == 1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), rows=st.integers(1, 11), n=st.sampled_from([6, 7, 8]))
+def test_windup_steps_and_torque_match_numpy(seed, rows, n):
+    rng = np.random.default_rng(seed)
+    jacobian = rng.normal(size=(rows, n))
+    forces, weight = rng.normal(size=rows), rng.uniform(0, 1, size=rows)
+    gains = rng.normal(size=(rows, 6))
+    torque, bias = np.empty(n), np.empty(n)
+    kernels.joint_torque(forces, gains, weight, jacobian, torque, bias)
+    both = (forces * weight, gains[:, 0] * weight) @ jacobian
+    np.testing.assert_allclose(torque, both[0], atol=TOLERANCE)
+    np.testing.assert_allclose(bias, both[1], atol=TOLERANCE)
+    limits = np.abs(torque) * rng.uniform(0.5, 1.5, size=n)
+    integrands = rng.normal(size=(rows, 6))
+    steps = rng.uniform(0, 1e-3, size=rows)
+    clipped = np.abs(torque) >= limits
+    expected = steps[:, None]
+    if clipped.any():
+        expected = without_windup(steps[:, None], jacobian, integrands[:, 0], torque, clipped)
+    kernels.windup_steps(steps, jacobian, integrands, torque, limits)
+    np.testing.assert_array_equal(steps, expected[:, 0])
+
+
+def _controller_pair(arm, **config):
+    """The compiled controller and the same one on the numpy path."""
+    compiled = AdaptiveController(arm, AdaptiveControllerConfig(**config))
+    reference = AdaptiveController(arm, AdaptiveControllerConfig(**config))
+    reference._kernel = None
+    return compiled, reference
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+@pytest.mark.parametrize("zone", [0.0, 0.05])
+@pytest.mark.parametrize("resume", [True, False])
+def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
+    """Many steps with constraints coming and going: the packed states agree to 1e-12."""
+    rng = np.random.default_rng(7)
+    runs = []
+    pair = _controller_pair(arm, activation_zone=zone, resume_posture_in_place=resume)
+    assert pair[0]._kernel is not None and pair[1]._kernel is None
+    for controller in pair:
+        simulator = Simulator(controller)
+        context = simulator.get_mutable_context()
+        runs.append((controller, simulator, context))
+    q = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+    v = np.zeros(7)
+    counts = []
+    for step in range(120):
+        q = q + 0.01 * rng.normal(size=7)
+        v = rng.normal(scale=0.3, size=7)
+        points, axes = arm.chain_points_at(q)
+        # Obstacles near two links, moving in and out of the SOIs and the zone.
+        centers = points[[3, 5]] + 0.35 * np.sin(0.1 * step + np.array([[0.0], [1.0]]))
+        obstacles = ObstacleSet(centers, rng.normal(size=(2, 3)), 0.12)
+        active = evaluate_constraints(points, axes, v, obstacles, 4, "closest", None, zone).active
+        counts.append(active.count)
+        reference = np.concatenate([points[-1] + 0.02, rng.normal(size=6)])
+        states = []
+        for controller, simulator, context in runs:
+            controller.get_state_input_port().FixValue(context, np.concatenate([q, v]))
+            controller.get_ee_reference_input_port().FixValue(context, reference)
+            controller.get_active_constraints_input_port().FixValue(context, Value[object](active))
+            if step == 0:
+                simulator.Initialize()
+            simulator.AdvanceTo((step + 0.5) * 0.001)
+            states.append(context.get_discrete_state_vector().CopyToVector())
+        np.testing.assert_allclose(states[0], states[1], rtol=1e-12, atol=TOLERANCE)
+    assert 0 in counts and max(counts) >= 2  # pairs came and went
