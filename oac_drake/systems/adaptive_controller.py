@@ -10,12 +10,12 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.core.activation_zone import zone_rows, zone_weights
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
-from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.core.validation import per_joint
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
     DEFAULT_PERIOD,
     AdaptiveControllerConfig,
@@ -220,43 +220,8 @@ class AdaptiveController(ArmController):
             prerequisites_of_calc=state_ticket,
         )
         self._declare_status_output()
-        self._kernel = self._compiled_buffers() if use_numba() and m == 3 else None
-
-    def _compiled_buffers(self) -> dict:
-        """The compiled step's constant arrays and scratch, made once (see core.compiled)."""
-        from oac_drake.core.compiled import adaptive_kernels
-
-        gains = self._gains
-        rows = self._rows
-        return {
-            "step": adaptive_kernels.adaptive_step,
-            "prismatic": np.array(self._arm.prismatic, dtype=bool),
-            "posture": np.array(self._posture, dtype=np.int64),
-            "settings": np.array(
-                [
-                    self._dt,
-                    self._zone,
-                    float(self._config.resume_posture_in_place),
-                    float(gains.h is not None),
-                    0.0,
-                    0.0,
-                ]
-            ),
-            "initial": gains.initial,
-            "k": gains.k,
-            "h": np.zeros((rows, 6)) if gains.h is None else gains.h,
-            "weights": gains.weights,
-            "limits": np.array(self._limits, dtype=float),
-            "effort": np.array(self._effort, dtype=float),
-            "jacobian": self._jacobian_template.copy(),
-            "signals": np.zeros((rows, 6)),
-            "work": np.zeros((3, rows)),
-            "law_work": np.zeros((2, rows, 6)),
-            "layout": np.array(
-                [self._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
-            ),
-            "no_slots": _read_only(np.zeros(0, dtype=np.int64)),
-        }
+        # The compiled step (OAC_DRAKE_KERNELS, see core.compiled), or None.
+        self._kernel = CompiledAdaptiveStep.of(self, self._jacobian_template)
 
     # Ports ---------------------------------------------------------------
     def get_actuation_output_port(self):
@@ -313,15 +278,20 @@ class AdaptiveController(ArmController):
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
             chain = self._arm.forward.chain_points(q)
-        if self._kernel is not None:
-            self._compiled_step(x, state, q, v, reference, active, chain)
+        c = min(active.error.shape[0], r)  # constraints displace posture tasks from the end
+        integrals = x[s["integrals"]].reshape(self._rows, 6)
+        if c or np.count_nonzero(x[s["slot_keys"]]):
+            slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
+        overloaded = active.overloaded or active.count > r
+        if self._kernel is not None:  # the same step, compiled
+            kept = slot_rows if c else None
+            self._kernel.step(x, state, q, v, reference, active, chain, kept, overloaded)
             return
         points, axes = chain
         tip = points[-1]
         J_e = cross(axes, tip - points[:-1]).T
         if self._prismatic is not None:
             J_e[:, self._prismatic] = axes[self._prismatic].T
-        rows = self._rows
         jacobian = self._jacobian_template.copy()
         # The rows' signals (1, E, dE, Y_d, dY_d, ddY_d) side by side, filled
         # in place through views: constraint rows keep the template's zeros.
@@ -334,9 +304,7 @@ class AdaptiveController(ArmController):
         if m == 6:
             self._orientation_rows(jacobian, error, rate, feedforward, axes, reference, state)
 
-        # Redundant rows: constraints displace posture tasks from the end.
-        c = min(active.error.shape[0], r)
-        p = slice(m, m + r)
+        p = slice(m, m + r)  # the redundant rows: posture tasks the constraints leave
         posture_ref = x[s["posture_ref"]]
         displaced = x[s["posture_displaced"]]
         if self._config.resume_posture_in_place and self._zone == 0.0:
@@ -356,9 +324,6 @@ class AdaptiveController(ArmController):
         used = self._used_by_count[c]
         dt_used = self._dt_used_by_count[c]
 
-        integrals = x[s["integrals"]].reshape(rows, 6)
-        if c or np.count_nonzero(x[s["slot_keys"]]):
-            slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
         weight = used
         if c:
             jacobian[slot_rows] = active.jacobian[:c]
@@ -384,7 +349,6 @@ class AdaptiveController(ArmController):
             dt_used = without_windup(dt_used, jacobian, integrands[:, 0], torque, clipped)
         integrals += dt_used * integrands
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
-        overloaded = active.overloaded or active.count > r
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]
         x[s["hold_q"]] = q
@@ -397,51 +361,6 @@ class AdaptiveController(ArmController):
         else:  # Y is the first m + r rows as they are
             x[s["error"]] = error[: m + r]
             x[s["gains"]] = gains[: m + r, :3].ravel()
-
-    def _compiled_step(self, x, state, q, v, reference, active, chain):
-        """``_step`` past the abort check, for m = 3, in one numba call (core.compiled)."""
-        r, s, kernel = self._r, self._slices, self._kernel
-        c = min(active.error.shape[0], r)
-        slot_rows = kernel["no_slots"]
-        slot_keys = x[s["slot_keys"]]
-        if c or np.count_nonzero(slot_keys):
-            rows = self._rows
-            integrals = x[s["integrals"]].reshape(rows, 6)
-            assigned = self._assign_slots(slot_keys, integrals, active, c)
-            if c:
-                slot_rows = assigned
-        settings = kernel["settings"]
-        settings[4] = _OVERLOADED if active.overloaded or active.count > r else _OK
-        settings[5] = active.count
-        points, axes = chain
-        kernel["step"](
-            points,
-            axes,
-            kernel["prismatic"],
-            q,
-            v,
-            reference,
-            kernel["posture"],
-            state[self._posture_state],
-            slot_rows,
-            active.g[:c],
-            active.error[:c],
-            active.error_rate[:c],
-            active.jacobian[:c],
-            settings,
-            kernel["initial"],
-            kernel["k"],
-            kernel["h"],
-            kernel["weights"],
-            kernel["limits"],
-            kernel["effort"],
-            kernel["jacobian"],
-            kernel["signals"],
-            kernel["work"],
-            kernel["law_work"],
-            x,
-            kernel["layout"],
-        )
 
     def _orientation_rows(self, jacobian, error, rate, feedforward, axes, reference, state):
         """Rows 3-5 of the m = 6 task: orientation error as a world rotation vector.
@@ -529,9 +448,3 @@ class AdaptiveController(ArmController):
 
 def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
     return np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    """``array``, write-protected: the slot rows are read-only, one kernel signature for all."""
-    array.setflags(write=False)
-    return array

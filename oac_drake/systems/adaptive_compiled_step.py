@@ -1,0 +1,133 @@
+"""The adaptive controller's regular step through the numba kernels, its buffers owned once."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from oac_drake.core.compiled import adaptive_kernels
+from oac_drake.core.compiled.switch import use_numba
+from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.systems.controller_status import ControllerStatus
+
+if TYPE_CHECKING:
+    from oac_drake.systems.adaptive_controller import AdaptiveController
+
+_OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
+
+
+class CompiledAdaptiveStep:
+    """:func:`~oac_drake.core.compiled.adaptive_kernels.adaptive_step` with its arrays made once.
+
+    Holds the controller's constant arrays (gains, limits, the posture rows'
+    Jacobian) and the scratch of one step; not for concurrent steps from
+    several threads.
+    """
+
+    @classmethod
+    def of(
+        cls, controller: AdaptiveController, jacobian_template: np.ndarray
+    ) -> CompiledAdaptiveStep | None:
+        """The compiled step of ``controller``, or None on the numpy path or for m = 6."""
+        if not use_numba() or controller._m != 3:
+            return None
+        return cls(controller, jacobian_template)
+
+    def __init__(self, controller: AdaptiveController, jacobian_template: np.ndarray):
+        """Takes the settled settings of ``controller`` (a position task, m = 3).
+
+        Args:
+            controller: the controller, at the end of its constructor.
+            jacobian_template: (rows, n) the Jacobian rows that never change
+                (the posture rows), zeros elsewhere.
+        """
+        gains = controller._gains
+        rows = jacobian_template.shape[0]
+        config = controller._config
+        self._prismatic = np.array(controller._arm.prismatic, dtype=bool)
+        self._posture = np.array(controller._posture, dtype=np.int64)
+        self._posture_state = controller._posture_state
+        self._settings = np.array(
+            [
+                controller._dt,
+                controller._zone,
+                float(config.resume_posture_in_place),
+                float(gains.h is not None),
+                0.0,
+                0.0,
+            ]
+        )
+        self._initial, self._k, self._weights = gains.initial, gains.k, gains.weights
+        self._h = np.zeros((rows, 6)) if gains.h is None else gains.h
+        self._limits = np.array(controller._limits, dtype=float)
+        self._effort = np.array(controller._effort, dtype=float)
+        self._jacobian = jacobian_template.copy()
+        self._signals = np.zeros((rows, 6))
+        self._work = np.zeros((3, rows))
+        self._law_work = np.zeros((2, rows, 6))
+        self._layout = np.array(
+            [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
+        )
+        # Read-only like the slot rows of constraint_slots: one kernel signature.
+        self._no_slots = np.zeros(0, dtype=np.int64)
+        self._no_slots.setflags(write=False)
+
+    def step(
+        self,
+        x: np.ndarray,
+        state: np.ndarray,
+        q: np.ndarray,
+        v: np.ndarray,
+        reference: np.ndarray,
+        active: ActiveConstraints,
+        chain: tuple[np.ndarray, np.ndarray],
+        slot_rows: np.ndarray | None,
+        overloaded: bool,
+    ) -> None:
+        """One step into the packed state ``x``: torque, reports, integrals, hold target.
+
+        Args:
+            x: the packed state, written in place.
+            state: the arm's [q; v], plant order.
+            q: joint values, chain order.
+            v: joint rates, chain order.
+            reference: [X_d; dX_d; ddX_d].
+            active: the active constraints.
+            chain: (chain points, joint axes) at q.
+            slot_rows: the slot row of each kept constraint, None for none.
+            overloaded: whether more pairs are active than there are rows.
+        """
+        c = 0 if slot_rows is None else slot_rows.shape[0]
+        settings = self._settings
+        settings[4] = _OVERLOADED if overloaded else _OK
+        settings[5] = active.count
+        points, axes = chain
+        adaptive_kernels.adaptive_step(
+            points,
+            axes,
+            self._prismatic,
+            q,
+            v,
+            reference,
+            self._posture,
+            state[self._posture_state],
+            self._no_slots if slot_rows is None else slot_rows,
+            active.g[:c],
+            active.error[:c],
+            active.error_rate[:c],
+            active.jacobian[:c],
+            settings,
+            self._initial,
+            self._k,
+            self._h,
+            self._weights,
+            self._limits,
+            self._effort,
+            self._jacobian,
+            self._signals,
+            self._work,
+            self._law_work,
+            x,
+            self._layout,
+        )
