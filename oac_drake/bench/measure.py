@@ -7,6 +7,7 @@ like with like on whatever machine runs it.
 
 from __future__ import annotations
 
+import os
 import time
 import tracemalloc
 
@@ -253,3 +254,40 @@ def peak_memory_10k() -> float:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak / 1e6
+
+
+_FIRST_RUN = """
+import time
+start = time.perf_counter()
+from oac_drake.scenarios.scenario import load_scenario
+from oac_drake.simulation import run_scenario
+run_scenario(load_scenario("elbow_sphere"), "adaptive", duration=0.01)
+print(time.perf_counter() - start)
+"""
+
+
+def first_run_seconds() -> dict[str, float]:
+    """Import and first 10 ms closed loop (elbow_sphere, adaptive) in a new process [s].
+
+    Three processes: the numba kernels with an empty cache (they compile, and
+    write the cache), the same with that cache warm (they load), and the numpy
+    path (no kernels), so the compile cost is the difference to the last.
+    """
+    import subprocess
+    import sys
+    import tempfile
+
+    results = {}
+    with tempfile.TemporaryDirectory(prefix="oac-numba-cache-") as cache:
+        runs = (("numba_empty_cache", "numba"), ("numba_warm_cache", "numba"), ("numpy", "numpy"))
+        for name, kernels in runs:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache, OAC_DRAKE_KERNELS=kernels)
+            out = subprocess.run(
+                [sys.executable, "-c", _FIRST_RUN],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            results[name] = float(out.stdout.strip().splitlines()[-1])
+    return results

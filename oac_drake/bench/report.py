@@ -206,6 +206,16 @@ def _markdown(data: dict[str, Any]) -> str:
             f"{len(budget['adaptive_python_systems'])} Python LeafSystems "
             f"({', '.join(budget['adaptive_python_systems'])})."
         )
+    first = data["first_run_seconds"]
+    if first:
+        lines += [
+            "",
+            "Compile cost: a new process that imports the package and runs 10 ms of "
+            "elbow_sphere with `adaptive` takes "
+            f"{first['numba_empty_cache']:.2f} s with an empty numba cache (the kernels "
+            f"compile and are cached), {first['numba_warm_cache']:.2f} s with the cache "
+            f"warm, and {first['numpy']:.2f} s on the numpy path (`OAC_DRAKE_KERNELS=numpy`).",
+        ]
     lines += ["", "Speed targets, from the figures above:", ""]
     lines += ["| target | measured | limit | status |", "|---|---|---|---|"]
     for t in data["targets"]:
@@ -236,6 +246,7 @@ def run_bench(quick: bool = False) -> BenchReport:
     static = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=False)
     moving = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=True)
     memory = measure.peak_memory_10k()
+    first_run = None if quick else measure.first_run_seconds()
     rows = _rows(plant, floor, loops, static, moving)
     by_key = {row["key"]: row for row in rows}
     growth = static[10_000]["median_us"] / static[1_000]["median_us"]
@@ -264,6 +275,7 @@ def run_bench(quick: bool = False) -> BenchReport:
         "rows": rows,
         "growth_1k_to_10k": growth,
         "peak_memory_10k_mb": memory,
+        "first_run_seconds": first_run,
         "budget": budget,
         "targets": _targets(by_key, growth),
     }
