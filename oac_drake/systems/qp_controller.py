@@ -22,6 +22,7 @@ from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import hold_gains
+from oac_drake.systems.qp_compiled_blocks import CompiledQpBlocks
 from oac_drake.systems.qp_config import QpControllerConfig, check_qp_config
 from oac_drake.systems.qp_solver import BarrierQpSolver
 from oac_drake.systems.qp_step import QpStep
@@ -142,6 +143,8 @@ class QpController(ArmController):
         )
         self._declare_actuation_output(arm.actuation_indices())
         self._declare_status_output()
+        # The compiled blocks (OAC_DRAKE_KERNELS, see core.compiled), or None.
+        self._blocks = CompiledQpBlocks.of(self)
 
     def get_actuation_output_port(self):
         return self._actuation_port
@@ -215,25 +218,29 @@ class QpController(ArmController):
             self._world,
         )[:, 0]
         X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]  # type: ignore[arg-type]  # pydrake stub
-        A_tau, h = torque_model(M, bias, v, self._damping, self._dt_damping)
-
-        qp.set_posture_cost(
-            posture_cost(q, v, q_ref, self._post_kp, self._post_kd, c.posture_weight)
-        )
-        qp.set_task(*task_rows(J_e, Jdv_e, X, v, reference, c.task_kp, c.task_kd))
         k = min(active.g.shape[0], self._K)
-        J_c = np.asarray(active.jacobian[:k], float)
-        g = np.asarray(active.g[:k], float)
-        g_dot = -np.asarray(active.error_rate[:k], float)
-        drift = self._barrier_drift(x, t, v, J_c, g_dot, active, k)
-        barriers = barrier_rows(J_c, g, g_dot, drift, c.barrier_k0, c.barrier_k1)
-        qp.set_barriers(barriers.rows, barriers.lower, g)
-        qp.set_joint_bounds(
-            *joint_limit_bounds(
-                q, v, self._q_limits, self._v_limits, c.position_horizon, c.velocity_horizon
+        if self._blocks is not None:  # the same blocks, compiled
+            blocks = self._blocks.write(x, t, q, v, reference, M, bias, J_e, Jdv_e, X, active, k)
+            A_tau, h, J_c, bound, drift, g, g_dot = blocks
+        else:
+            A_tau, h = torque_model(M, bias, v, self._damping, self._dt_damping)
+            qp.set_posture_cost(
+                posture_cost(q, v, q_ref, self._post_kp, self._post_kd, c.posture_weight)
             )
-        )
-        qp.set_torque_rows(*torque_limit_rows(A_tau, h, self._effort_limits))
+            qp.set_task(*task_rows(J_e, Jdv_e, X, v, reference, c.task_kp, c.task_kd))
+            J_c = np.asarray(active.jacobian[:k], float)
+            g = np.asarray(active.g[:k], float)
+            g_dot = -np.asarray(active.error_rate[:k], float)
+            drift = self._barrier_drift(x, t, v, J_c, g_dot, active, k)
+            barriers = barrier_rows(J_c, g, g_dot, drift, c.barrier_k0, c.barrier_k1)
+            qp.set_barriers(barriers.rows, barriers.lower, g)
+            qp.set_joint_bounds(
+                *joint_limit_bounds(
+                    q, v, self._q_limits, self._v_limits, c.position_horizon, c.velocity_horizon
+                )
+            )
+            qp.set_torque_rows(*torque_limit_rows(A_tau, h, self._effort_limits))
+            bound = barriers.bound
 
         status, osqp_status, iterations, qdd, slack = qp.solve(t)
         if status == ControllerStatus.SOLVER_FAILED:
@@ -251,7 +258,7 @@ class QpController(ArmController):
         x[s["status"]] = (status, active.count)
         self.last_step = QpStep(
             float(t), int(status), osqp_status, iterations, qdd, slack, torque,
-            J_c, barriers.bound, drift, g, g_dot,
+            J_c, bound, drift, g, g_dot,
         )  # fmt: skip
         if self._uncounted_step:
             self._uncounted_step = False

@@ -150,6 +150,18 @@ class BarrierQpSolver:
         self._A[self.torques, : self._n] = rows
         self._l[self.torques], self._u[self.torques] = lower, upper
 
+    def data(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The dense A, l, u and linear cost q that the ``set_*`` methods write, as views.
+
+        For a compiled step that writes the blocks in place; it then passes the
+        barriers' g with :meth:`set_barrier_weights`.
+        """
+        return self._A, self._l, self._u, self._q_cost
+
+    def set_barrier_weights(self, g: np.ndarray) -> None:
+        """The barriers' g, which weighs them in the fallback (see :meth:`set_barriers`)."""
+        self._g = g
+
     # Solving --------------------------------------------------------------
     def solve(self, t: float) -> QpSolution:
         """Solves the QP of the blocks set, with the fallback on failure.

@@ -1,0 +1,137 @@
+"""numba kernels of the QP controller's per-step blocks (core.qp_rows, core.barrier_drift).
+
+Each kernel is the loop form of the numpy function named in its docstring;
+:func:`qp_blocks` composes them and writes the QP's data (the dense A, l, u
+and the linear cost) in place, as ``BarrierQpSolver``'s ``set_*`` methods
+would. The property tests hold them to the numpy functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+MIN_ROW_NORM = 1e-9  # core.qp_rows
+MAX_LINKS = 1024.0  # core.obstacles: pair keys
+
+
+@njit(cache=True)
+def barrier_drift(keys, jacobian, g_dot, v, memory_keys, memory_jacobian, memory_b, dt, gap, drift):
+    """:func:`~oac_drake.core.barrier_drift.finite_difference_drift`, and the memory's update.
+
+    b = J_c v - gdot is differenced against the previous step's value of the
+    same pair (matched by key). When dt != 0 the memory then takes this
+    step's keys, J_c and b (zeros in the unused slots).
+    """
+    k, n = jacobian.shape
+    b = np.empty(k)
+    for row in range(k):
+        total = 0.0
+        for j in range(n):
+            total += jacobian[row, j] * v[j]
+        b[row] = total - g_dot[row]
+    differenced = k > 0 and 0.0 < dt <= gap
+    for row in range(k):
+        drift[row] = 0.0
+        if not differenced:
+            continue
+        for slot in range(memory_keys.shape[0]):
+            if memory_keys[slot] == keys[row]:
+                total = 0.0
+                for j in range(n):
+                    total += (jacobian[row, j] - memory_jacobian[slot, j]) * v[j]
+                drift[row] = (total - (b[row] - memory_b[slot])) / dt
+                break
+    if not dt == 0.0:
+        for slot in range(memory_keys.shape[0]):
+            inside = slot < k
+            memory_keys[slot] = keys[slot] if inside else 0.0
+            memory_b[slot] = b[slot] if inside else 0.0
+            for j in range(n):
+                memory_jacobian[slot, j] = jacobian[slot, j] if inside else 0.0
+
+
+@njit(cache=True)
+def barrier_block(jacobian, g, g_dot, drift, k0, k1, A, lower, upper, first, bound):
+    """:func:`~oac_drake.core.qp_rows.barrier_rows` into rows first.. of A, l, u.
+
+    The K - k unused rows are zero and free (-inf, inf).
+    """
+    k, n = jacobian.shape
+    rows = upper.shape[0]
+    for row in range(rows):
+        upper[row] = np.inf
+        lower[row] = -np.inf
+        for j in range(n):
+            A[first + row, j] = 0.0
+    for row in range(k):
+        value = -k1 * g_dot[row] - k0 * g[row] - drift[row]
+        bound[row] = value
+        total = 0.0
+        for j in range(n):
+            total += jacobian[row, j] * jacobian[row, j]
+        norm = np.sqrt(total)
+        if np.isfinite(value) and norm > MIN_ROW_NORM:
+            scale = 1.0 / norm
+            lower[row] = value * scale
+        else:
+            scale = 0.0
+        for j in range(n):
+            A[first + row, j] = jacobian[row, j] * scale
+
+
+@njit(cache=True)
+def joint_bounds(q, v, q_limits, v_limits, horizon_p, horizon_v, lower, upper):
+    """:func:`~oac_drake.core.qp_rows.joint_limit_bounds` into ``lower`` and ``upper``."""
+    factor_p = 2.0 / horizon_p**2
+    factor_v = 1.0 / horizon_v
+    for j in range(q.shape[0]):
+        p_low = (q_limits[0, j] - q[j] - v[j] * horizon_p) * factor_p
+        p_high = (q_limits[1, j] - q[j] - v[j] * horizon_p) * factor_p
+        v_low = (v_limits[0, j] - v[j]) * factor_v
+        v_high = (v_limits[1, j] - v[j]) * factor_v
+        high = min(p_high, v_high)
+        low = max(p_low, v_low)
+        if low > high:
+            low, high = p_low, p_high
+        lower[j], upper[j] = low, high
+
+
+@njit(cache=True)
+def torque_block(
+    mass, period_damping, bias, damping, v, effort_limits, A, lower, upper, first, A_tau, h
+):
+    """:func:`~oac_drake.core.qp_rows.torque_model` and ``torque_limit_rows``, into A, l, u."""
+    n = v.shape[0]
+    for i in range(n):
+        h[i] = bias[i] + damping[i] * v[i]
+        total = 0.0
+        for j in range(n):
+            value = mass[i, j] + period_damping[i, j]
+            A_tau[i, j] = value
+            total += value * value
+        scale = 1.0 / np.sqrt(total)
+        for j in range(n):
+            A[first + i, j] = A_tau[i, j] * scale
+        lower[i] = (effort_limits[0, i] - h[i]) * scale
+        upper[i] = (effort_limits[1, i] - h[i]) * scale
+
+
+@njit(cache=True)
+def task_block(J_e, Jdv_e, X, v, reference, kp, kd, A, lower, upper):
+    """:func:`~oac_drake.core.qp_rows.task_rows`: J_e into A's first rows, l = u = the rhs."""
+    m, n = J_e.shape
+    for a in range(m):
+        speed = 0.0
+        for j in range(n):
+            A[a, j] = J_e[a, j]
+            speed += J_e[a, j] * v[j]
+        task = reference[2 * m + a] + kd * (reference[m + a] - speed) + kp * (reference[a] - X[a])
+        lower[a] = upper[a] = task - Jdv_e[a]
+
+
+@njit(cache=True)
+def posture_block(q, v, posture_reference, kp, kd, weight, linear):
+    """:func:`~oac_drake.core.qp_rows.posture_cost` into ``linear``."""
+    for j in range(q.shape[0]):
+        linear[j] = -2.0 * weight * (kp[j] * (posture_reference[j] - q[j]) - kd[j] * v[j])
