@@ -75,6 +75,7 @@ class CompiledEvaluator:
         """
         n = num_joints
         self._n, self._max_rows, self._policy = n, int(max_rows), policy
+        self._abort = policy == "abort"
         self._influence = float(influence_distance)
         self._prune = None if prune_margin is None else float(prune_margin)
         self._prismatic = np.zeros(n, bool) if prismatic is None else np.array(prismatic, bool)
@@ -137,29 +138,30 @@ class CompiledEvaluator:
             self._rows,
         )
         r = self._max_rows
-        flags = {
-            "count": active_count,
-            "overloaded": active_count > r,
-            "aborted": self._policy == "abort" and violated > r,
-            "violated": violated,
-        }
         if kept == 0:
-            active = self._none._replace(**flags) if active_count else self._none
+            active = self._none
+            if active_count:  # active pairs but no rows for them (r = 0)
+                aborted = self._abort and violated > r
+                active = active._replace(
+                    count=active_count, overloaded=True, aborted=aborted, violated=violated
+                )
         else:
             rows = self._rows[:kept].copy()  # the rows handed out are the caller's
-            links = self._indices[2, :kept]
-            candidates = self._indices[1 if pruned else 0]
-            full = candidates[self._indices[2, r : r + kept]]
+            indices = self._indices
+            full = indices[1 if pruned else 0][indices[2, r : r + kept]]
             active = ActiveConstraints(
                 -rows[:, 6],
                 -rows[:, 7],
                 rows[:, 8:],
                 rows[:, 6],
-                self._segment_link[links],
+                self._segment_link[indices[2, :kept]],
                 obstacles.shape_ids[full],
                 rows[:, 0:3],
                 rows[:, 3:6],
-                **flags,
+                active_count,
+                active_count > r,
+                self._abort and violated > r,
+                violated,
             )
         return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
 
