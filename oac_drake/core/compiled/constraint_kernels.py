@@ -367,3 +367,31 @@ def evaluate_chain(
         rows[:, 7],
     )
     return kept, active, violated, smallest, count, pruned
+
+
+@njit(cache=True)
+def active_arrays(rows, indices, segment_link, shape_ids, kept, max_rows, pruned):
+    """The kept pairs' fields of ``ActiveConstraints``, as new arrays (they leave the step).
+
+    From :func:`evaluate_chain`'s ``rows`` and ``indices``: E_c, dE_c/dt, J_c,
+    g, the link and the obstacle's shape of each row, the critical points and
+    the normals.
+    """
+    n = rows.shape[1] - 8
+    error, error_rate, g = np.empty(kept), np.empty(kept), np.empty(kept)
+    jacobian = np.empty((kept, n))
+    links, obstacle_ids = np.empty(kept, np.int64), np.empty(kept, np.int64)
+    points, normals = np.empty((kept, 3)), np.empty((kept, 3))
+    candidates = indices[1] if pruned else indices[0]
+    for row in range(kept):
+        g[row] = rows[row, 6]
+        error[row] = -rows[row, 6]
+        error_rate[row] = -rows[row, 7]
+        for j in range(n):
+            jacobian[row, j] = rows[row, 8 + j]
+        for a in range(3):
+            points[row, a] = rows[row, a]
+            normals[row, a] = rows[row, 3 + a]
+        links[row] = segment_link[indices[2, row]]
+        obstacle_ids[row] = shape_ids[candidates[indices[2, max_rows + row]]]
+    return error, error_rate, jacobian, g, links, obstacle_ids, points, normals

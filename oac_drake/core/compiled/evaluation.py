@@ -146,22 +146,11 @@ class CompiledEvaluator:
                     count=active_count, overloaded=True, aborted=aborted, violated=violated
                 )
         else:
-            rows = self._rows[:kept].copy()  # the rows handed out are the caller's
-            indices = self._indices
-            full = indices[1 if pruned else 0][indices[2, r : r + kept]]
+            arrays = kernels.active_arrays(
+                self._rows, self._indices, self._segment_link, obstacles.shape_ids, kept, r, pruned
+            )
             active = ActiveConstraints(
-                -rows[:, 6],
-                -rows[:, 7],
-                rows[:, 8:],
-                rows[:, 6],
-                self._segment_link[indices[2, :kept]],
-                obstacles.shape_ids[full],
-                rows[:, 0:3],
-                rows[:, 3:6],
-                active_count,
-                active_count > r,
-                self._abort and violated > r,
-                violated,
+                *arrays, active_count, active_count > r, self._abort and violated > r, violated
             )
         return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
 
