@@ -58,10 +58,8 @@ class CompiledAdaptiveStep:
                 0.0,
             ]
         )
-        self._initial, self._k, self._weights = gains.initial, gains.k, gains.weights
-        self._h = np.zeros((rows, 6)) if gains.h is None else gains.h
-        self._limits = np.array(controller._limits, dtype=float)
-        self._effort = np.array(controller._effort, dtype=float)
+        self._table = np.ascontiguousarray(controller._table, dtype=float)
+        self._limits = np.array([controller._limits, controller._effort], dtype=float)
         self._jacobian = jacobian_template.copy()
         self._signals = np.zeros((rows, 6))
         self._work = np.zeros((3, rows))
@@ -98,7 +96,6 @@ class CompiledAdaptiveStep:
             slot_rows: the slot row of each kept constraint, None for none.
             overloaded: whether more pairs are active than there are rows.
         """
-        c = 0 if slot_rows is None else slot_rows.shape[0]
         settings = self._settings
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
@@ -113,17 +110,13 @@ class CompiledAdaptiveStep:
             self._posture,
             state[self._posture_state],
             self._no_slots if slot_rows is None else slot_rows,
-            active.g[:c],
-            active.error[:c],
-            active.error_rate[:c],
-            active.jacobian[:c],
+            active.g,  # the kernel reads the first c rows
+            active.error,
+            active.error_rate,
+            active.jacobian,
             settings,
-            self._initial,
-            self._k,
-            self._h,
-            self._weights,
+            self._table,
             self._limits,
-            self._effort,
             self._jacobian,
             self._signals,
             self._work,

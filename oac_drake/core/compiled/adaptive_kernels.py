@@ -143,12 +143,8 @@ def adaptive_step(
     act_rate,
     act_jacobian,
     settings,
-    initial,
-    k,
-    h,
-    weights,
+    table,
     limits,
-    effort,
     jacobian,
     signals,
     work,
@@ -168,17 +164,15 @@ def adaptive_step(
         posture: (r,) the posture rows' joints.
         posture_state: (2r,) those joints' angles, then rates.
         slot_rows: (c,) the slot row of each kept constraint.
-        act_g: (c,) g of the kept constraints.
-        act_error: (c,) their E_c.
-        act_rate: (c,) their dE_c/dt.
-        act_jacobian: (c, n) their J_c.
+        act_g: (>= c,) g of the active constraints (the first c are kept).
+        act_error: (>= c,) their E_c.
+        act_rate: (>= c,) their dE_c/dt.
+        act_jacobian: (>= c, n) their J_c.
         settings: (dt, zone, resume in place, has h, status code, count).
-        initial: (rows, 6) initial gains.
-        k: (rows, 6) integral rates.
-        h: (rows, 6) proportional gains.
-        weights: (rows, 2) W_p, W_v.
-        limits: (n,) effort limits (the anti-windup's).
-        effort: (n,) the clip of the output torque.
+        table: (rows, 20) the gains (``AdaptiveGains.as_rows``): initial
+            values, k, h, W_p and W_v.
+        limits: (2, n) the effort limits the anti-windup watches, then the
+            clip of the output torque.
         jacobian: (rows, n) scratch, the posture rows' constant entries set.
         signals: (rows, 6) scratch.
         work: (3, rows) scratch.
@@ -221,7 +215,7 @@ def adaptive_step(
             jacobian[slot_rows[j], col] = act_jacobian[j, col]
     if c and zone > 0.0:
         zone_blend(
-            act_g,
+            act_g[:c],
             act_error,
             act_rate,
             zone,
@@ -246,15 +240,16 @@ def adaptive_step(
             steps[row] = 1.0
     integrals = x[o_integrals : o_integrals + 6 * rows].reshape(rows, 6)
     gains, integrands = law_work[0], law_work[1]
+    initial, k, h, weights = table[:, 0:6], table[:, 6:12], table[:, 12:18], table[:, 18:20]
     law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains, integrands)
     torque = x[o_torque : o_torque + n]
     joint_torque(forces, gains, weight, jacobian, torque, x[o_bias : o_bias + n])
-    windup_steps(steps, jacobian, integrands, torque, limits)
+    windup_steps(steps, jacobian, integrands, torque, limits[0])
     for i in range(rows):
         for t in range(6):
             integrals[i, t] += (dt * steps[i]) * integrands[i, t]
     for j in range(n):
-        torque[j] = min(max(torque[j], -effort[j]), effort[j])
+        torque[j] = min(max(torque[j], -limits[1, j]), limits[1, j])
         x[o_hold_q + j] = q[j]
     x[o_status] = settings[4]
     x[o_status + 1] = settings[5]

@@ -149,8 +149,20 @@ class CompiledEvaluator:
             arrays = kernels.active_arrays(
                 self._rows, self._indices, self._segment_link, obstacles.shape_ids, kept, r, pruned
             )
+            error, error_rate, jacobian, g, links, obstacle_ids, points, normals = arrays
             active = ActiveConstraints(
-                *arrays, active_count, active_count > r, self._abort and violated > r, violated
+                error,
+                error_rate,
+                jacobian,
+                g,
+                links,
+                obstacle_ids,
+                points,
+                normals,
+                active_count,
+                active_count > r,
+                self._abort and violated > r,
+                violated,
             )
         return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
 
