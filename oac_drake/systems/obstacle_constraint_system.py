@@ -49,7 +49,10 @@ class ObstacleConstraintSystem(LeafSystem):
     overload flags; ``chain_kinematics`` the (n+1, 3) chain points and (n, 3)
     world joint axes of the state; ``min_clearance`` the smallest g [m], +inf
     with no obstacle and exact whenever it is below the pruning margin. All
-    outputs come from one cached evaluation of the two inputs.
+    outputs come from one cached evaluation of the two inputs; on the compiled
+    path (``OAC_DRAKE_KERNELS``, see :mod:`oac_drake.core.compiled`) that
+    evaluation keeps every pair's g in scratch only, and ``constraint_values``
+    computes them again when it is evaluated (the loop never asks for it).
     """
 
     def __init__(

@@ -3,7 +3,8 @@
 Each kernel is the loop form of a numpy function of :mod:`oac_drake.core`
 (named in its docstring), which stays the reference: the kernels compute the
 same quantities in the same order of operations where it matters, and the
-property tests hold them to 1e-12. Outputs go to buffers the caller owns.
+property tests hold them to 1e-12. Outputs go to buffers the caller owns,
+but for :func:`active_arrays`, whose arrays leave the step.
 
 Links are given as segment arrays (``starts``, ``ends``, ``segment_radius``,
 one row per segment), so capsule links (a radius, several segments per link)
