@@ -102,6 +102,24 @@ def _controller_pair(arm, **config):
 @pytest.mark.parametrize("resume", [True, False])
 def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
     """Many steps with constraints coming and going: the packed states agree to 1e-12."""
+    _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, resume)
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+@pytest.mark.parametrize("n", [6, 8])
+def test_a_users_arm_of_other_joint_counts_takes_the_compiled_step(tmp_path, n):
+    from pydrake.multibody.plant import MultibodyPlant
+    from serial_arm import write_serial_arm
+
+    from oac_drake.model.arm import add_arm
+
+    _, arm = add_arm(MultibodyPlant(0.001), write_serial_arm(tmp_path, n))
+    q0 = np.resize([0.2, 0.5, -0.3, -0.9, 0.4], n) * np.resize([1, 1, -1], n)
+    _compare_steps(arm, q0, 0.05, True)
+
+
+def _compare_steps(arm, q, zone, resume):
+    n = q.shape[0]
     rng = np.random.default_rng(7)
     runs = []
     pair = _controller_pair(arm, activation_zone=zone, resume_posture_in_place=resume)
@@ -110,22 +128,23 @@ def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
         simulator = Simulator(controller)
         context = simulator.get_mutable_context()
         runs.append((controller, simulator, context))
-    q = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
-    v = np.zeros(7)
     counts = []
     for step in range(120):
-        q = q + 0.01 * rng.normal(size=7)
-        v = rng.normal(scale=0.3, size=7)
+        q = q + 0.01 * rng.normal(size=n)
+        v = rng.normal(scale=0.3, size=n)
         points, axes = arm.chain_points_at(q)
         # Obstacles near two links, moving in and out of the SOIs and the zone.
-        centers = points[[3, 5]] + 0.35 * np.sin(0.1 * step + np.array([[0.0], [1.0]]))
+        centers = points[[n // 2, n - 2]] + 0.35 * np.sin(0.1 * step + np.array([[0.0], [1.0]]))
         obstacles = ObstacleSet(centers, rng.normal(size=(2, 3)), 0.12)
-        active = evaluate_constraints(points, axes, v, obstacles, 4, "closest", None, zone).active
+        r = n - 3
+        active = evaluate_constraints(points, axes, v, obstacles, r, "closest", None, zone).active
         counts.append(active.count)
         reference = np.concatenate([points[-1] + 0.02, rng.normal(size=6)])
         states = []
         for controller, simulator, context in runs:
-            controller.get_state_input_port().FixValue(context, np.concatenate([q, v]))
+            state = np.zeros(2 * n)
+            state[arm.position_indices], state[n + arm.velocity_indices] = q, v
+            controller.get_state_input_port().FixValue(context, state)
             controller.get_ee_reference_input_port().FixValue(context, reference)
             controller.get_active_constraints_input_port().FixValue(context, Value[object](active))
             if step == 0:
