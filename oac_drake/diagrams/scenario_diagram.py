@@ -10,8 +10,12 @@ from pydrake.geometry import Role, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import (
+    DiscreteTimeDelay,
+    LogVectorOutput,
+    Saturation,
+)
 
 from oac_drake.diagrams.camera_wiring import add_camera_obstacles
 from oac_drake.diagrams.controller_configs import (
@@ -33,7 +37,7 @@ from oac_drake.systems.scene_graph_obstacles import (
     SceneGraphObstacles,
     proximity_geometry_except,
 )
-from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
+from oac_drake.systems.trajectory_source import MinimumJerkReference
 
 
 @dataclass
@@ -42,6 +46,8 @@ class ScenarioDiagram:
 
     ``controller`` is what the controller's add function returned: its ports,
     step times, optional solver reports and the systems it added.
+    ``obstacles`` is the ObstacleSet port the controllers read.
+    ``trajectory`` is the reference, its ``system`` Drake's TrajectorySource.
     """
 
     diagram: Diagram
@@ -50,10 +56,11 @@ class ScenarioDiagram:
     arm: ArmKinematics
     controller: AddedController
     obstacle_source: ObstacleSource
-    trajectory: MinimumJerkTrajectorySource
+    trajectory: MinimumJerkReference
     loggers: dict
     scenario: Scenario
     controller_name: str
+    obstacles: OutputPort
 
     def set_initial_state(self, root_context) -> None:
         """Puts the arm at the scenario's initial joint angles, at rest."""
@@ -136,24 +143,24 @@ def build_scenario_diagram(
 
     specs = scenario.obstacles
     obstacles = ObstacleSource(specs)
-    builder.AddNamedSystem("obstacles", obstacles)
+    obstacles_port = _add_obstacle_source(builder, obstacles)
     geometry = ObstacleGeometry(
         scene_graph, obstacles=specs, sphere_offsets=obstacles.sphere_offsets
     )
     builder.AddNamedSystem("obstacle_geometry", geometry)
-    builder.Connect(obstacles.get_obstacles_output_port(), geometry.get_obstacles_input_port())
+    builder.Connect(obstacles_port, geometry.get_obstacles_input_port())
     builder.Connect(
         geometry.get_geometry_pose_output_port(),
         scene_graph.get_source_pose_port(geometry.source_id),
     )
 
     start = arm.chain_points_at(scenario.initial_positions)[0][-1]
-    trajectory = MinimumJerkTrajectorySource(
+    trajectory = MinimumJerkReference(
         np.array([start, *scenario.waypoints]),
         scenario.durations,
         start_time=scenario.start_delay,
     )
-    builder.AddNamedSystem("ee_trajectory", trajectory)
+    builder.AddNamedSystem("ee_trajectory", trajectory.system)
     true_state_port = plant.get_state_output_port(instance)
     state_port, actuation_input = _add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
@@ -163,7 +170,7 @@ def build_scenario_diagram(
         for body_index in plant.GetBodyIndices(instance)
         for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
     ]
-    controller_obstacles = obstacles.get_obstacles_output_port()
+    controller_obstacles = obstacles_port
     if scenario.obstacle_source == "camera" and not isinstance(config, DiffIkConfig):
         # Only the camera's view reaches the controller; DiffIK keeps its
         # own collision model of the scene's shapes.
@@ -200,7 +207,7 @@ def build_scenario_diagram(
         )
         builder.AddNamedSystem("clearance_monitor", monitor)
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
-        builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
+        builder.Connect(obstacles_port, monitor.get_obstacles_input_port())
         period = log_period or scenario.time_step
         reference_port = trajectory.get_ee_reference_output_port()
         loggers = {
@@ -229,7 +236,7 @@ def build_scenario_diagram(
         params.role = Role.kIllustration
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
         # Critical points, their segments to the obstacles, the reference path.
-        add_overlay(builder, meshcat, constraints, obstacles, trajectory)
+        add_overlay(builder, meshcat, constraints, obstacles_port, trajectory)
 
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name}_{controller_name}")
@@ -245,7 +252,22 @@ def build_scenario_diagram(
         loggers,
         scenario,
         controller_name,
+        obstacles_port,
     )
+
+
+def _add_obstacle_source(builder: DiagramBuilder, obstacles: ObstacleSource) -> OutputPort:
+    """Adds the obstacles as "obstacles" and returns their ObstacleSet port.
+
+    Fixed obstacles stay an ObstacleSource rather than Drake's
+    ConstantValueSource: the source's output depends on nothing, so Drake
+    computes it once and never calls into Python again, whereas a
+    ConstantValueSource's output depends on time and is cloned (a deep copy of
+    the Python value) every step, recomputing everything downstream of it
+    (see docs/benchmarks.md).
+    """
+    builder.AddNamedSystem("obstacles", obstacles)
+    return obstacles.get_obstacles_output_port()
 
 
 def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, scene_graph):

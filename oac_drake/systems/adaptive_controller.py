@@ -15,6 +15,7 @@ from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.core.validation import per_joint
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
     DEFAULT_PERIOD,
     AdaptiveControllerConfig,
@@ -219,6 +220,8 @@ class AdaptiveController(ArmController):
             prerequisites_of_calc=state_ticket,
         )
         self._declare_status_output()
+        # The compiled step (OAC_DRAKE_KERNELS, see core.compiled), or None.
+        self._kernel = CompiledAdaptiveStep.of(self, self._jacobian_template)
 
     # Ports ---------------------------------------------------------------
     def get_actuation_output_port(self):
@@ -275,12 +278,20 @@ class AdaptiveController(ArmController):
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
             chain = self._arm.forward.chain_points(q)
+        c = min(active.error.shape[0], r)  # constraints displace posture tasks from the end
+        integrals = x[s["integrals"]].reshape(self._rows, 6)
+        if c or np.count_nonzero(x[s["slot_keys"]]):
+            slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
+        overloaded = active.overloaded or active.count > r
+        if self._kernel is not None:  # the same step, compiled
+            kept = slot_rows if c else None
+            self._kernel.step(x, state, q, v, reference, active, chain, kept, overloaded)
+            return
         points, axes = chain
         tip = points[-1]
         J_e = cross(axes, tip - points[:-1]).T
         if self._prismatic is not None:
             J_e[:, self._prismatic] = axes[self._prismatic].T
-        rows = self._rows
         jacobian = self._jacobian_template.copy()
         # The rows' signals (1, E, dE, Y_d, dY_d, ddY_d) side by side, filled
         # in place through views: constraint rows keep the template's zeros.
@@ -293,9 +304,7 @@ class AdaptiveController(ArmController):
         if m == 6:
             self._orientation_rows(jacobian, error, rate, feedforward, axes, reference, state)
 
-        # Redundant rows: constraints displace posture tasks from the end.
-        c = min(active.error.shape[0], r)
-        p = slice(m, m + r)
+        p = slice(m, m + r)  # the redundant rows: posture tasks the constraints leave
         posture_ref = x[s["posture_ref"]]
         displaced = x[s["posture_displaced"]]
         if self._config.resume_posture_in_place and self._zone == 0.0:
@@ -315,9 +324,6 @@ class AdaptiveController(ArmController):
         used = self._used_by_count[c]
         dt_used = self._dt_used_by_count[c]
 
-        integrals = x[s["integrals"]].reshape(rows, 6)
-        if c or np.count_nonzero(x[s["slot_keys"]]):
-            slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
         weight = used
         if c:
             jacobian[slot_rows] = active.jacobian[:c]
@@ -343,7 +349,6 @@ class AdaptiveController(ArmController):
             dt_used = without_windup(dt_used, jacobian, integrands[:, 0], torque, clipped)
         integrals += dt_used * integrands
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
-        overloaded = active.overloaded or active.count > r
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]
         x[s["hold_q"]] = q

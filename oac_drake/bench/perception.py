@@ -11,8 +11,6 @@ from oac_drake.core.obstacles import ObstacleSet
 
 #: The camera image the row is measured on (the default CameraConfig's).
 WIDTH, HEIGHT = 320, 240
-#: The per-frame target [µs].
-TARGET_US = 2000.0
 #: Share of the image's pixels that see the arm (the filter's work).
 ARM_SHARE = 0.2
 
@@ -54,7 +52,7 @@ def perception_frame(frames: int) -> dict:
     ObstacleSet), the arm's state changed every frame.
 
     Returns:
-        median_us, p99_us, points_in, points_out.
+        median_us, p99_us, points_in, points_out, width, height.
     """
     from pydrake.common.value import AbstractValue
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -102,16 +100,6 @@ def perception_frame(frames: int) -> dict:
         "p99_us": float(np.percentile(samples, 99)),
         "points_in": int(xyz.shape[1]),
         "points_out": int(kept),
+        "width": WIDTH,
+        "height": HEIGHT,
     }
-
-
-def perception_row(frames: int) -> str:
-    """The bench's Markdown row of :func:`perception_frame`, with the ≤ 2 ms target."""
-    r = perception_frame(frames)
-    met = "met" if r["median_us"] <= TARGET_US else "NOT met"
-    return (
-        f"| PointCloudObstacles, one camera frame ({WIDTH}×{HEIGHT} cloud, "
-        f"{r['points_in']:,} points in, {r['points_out']} obstacles out; rendering excluded; "
-        f"target ≤ {TARGET_US / 1e3:g} ms: {met}) | {r['median_us']:.1f} | {r['p99_us']:.1f} "
-        "| - | - | - |"
-    )
