@@ -16,6 +16,12 @@ from oac_drake.core.critical_points import (
     critical_points_unchecked,
 )
 from oac_drake.core.jacobians import projected_jacobians
+from oac_drake.core.joint_limit_rows import (
+    ROW_OBSTACLE,
+    JointLimitRows,
+    merge_limit_rows,
+    with_candidate_columns,
+)
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 
 #: Below this many obstacles the exact pass is cheaper than the broadphase test.
@@ -33,16 +39,21 @@ class ActiveConstraints(NamedTuple):
         error_rate: (c,) dE_c/dt (22).
         jacobian: (c, n) J_c (23-24); column i is chain joint i (chain order).
         g: (c,) constraint values (15).
-        links: (c,) link index of each row.
+        links: (c,) link index of each row (a joint-limit row: its joint).
         obstacle_ids: (c,) shape id of each row's obstacle (its id, for
-            obstacles that are single spheres).
-        points: (c, 3) critical points.
-        normals: (c, 3) unit vectors from obstacle centre to critical point.
+            obstacles that are single spheres); negative for the rows that
+            are not obstacle rows (see ``kinds``).
+        points: (c, 3) critical points (a joint-limit row: its joint's origin).
+        normals: (c, 3) unit vectors from obstacle centre to critical point
+            (zero for a joint-limit row).
         count: number of active pairs before the cap at r.
         overloaded: count > r.
         aborted: more than r pairs inside their SOI under the "abort" policy.
         violated: number of active pairs inside their SOI (g < 0) before the
             cap; ``count`` when the influence distance is <= 0.
+        kinds: (c,) what each row keeps off: ``ROW_OBSTACLE``,
+            ``ROW_JOINT_LIMIT`` or ``ROW_SELF`` (oac_drake.core.joint_limit_rows);
+            None: every row is an obstacle row.
     """
 
     error: np.ndarray
@@ -58,6 +69,7 @@ class ActiveConstraints(NamedTuple):
     overloaded: bool
     aborted: bool
     violated: int = 0
+    kinds: np.ndarray | None = None
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:
@@ -115,6 +127,8 @@ def evaluate_constraints(
     prismatic: np.ndarray | None = None,
     influence_distance: float = 0.0,
     prune_margin: float | None = None,
+    joint_limits: JointLimitRows | None = None,
+    theta: np.ndarray | None = None,
 ) -> ConstraintEvaluation:
     """Critical points, g of all pairs, the active set and its rows.
 
@@ -135,6 +149,9 @@ def evaluate_constraints(
             prune_margin >= max(influence_distance, 0); ``g`` is then exact
             for the kept obstacles and +inf for the skipped ones (all of which
             have g >= prune_margin).
+        joint_limits: if given (with ``theta``), the joint-limit rows join the
+            candidates of the one active set (two columns of g per joint).
+        theta: (n,) joint positions in chain order, for ``joint_limits``.
     """
     n = joint_axes.shape[0]
     centers, soi = obstacles.centers, obstacles.soi_radii
@@ -151,9 +168,20 @@ def evaluate_constraints(
     if obstacles.grouped:  # one candidate row per (link, shape), its nearest sphere
         shapes = obstacles.shape_ids if kept is None else obstacles.shape_ids[kept]
         g_candidates = nearest_per_shape(g_kept, shapes)
+    alpha = critical.alpha
+    limit_column = g_candidates.shape[1]
+    if joint_limits is not None and theta is not None:
+        g_candidates, alpha = with_candidate_columns(
+            g_candidates, alpha, joint_limits.values(theta)
+        )
     chosen = select_active(
-        g_candidates, critical.alpha, critical.lengths, max_rows, policy, influence_distance
+        g_candidates, alpha, critical.lengths, max_rows, policy, influence_distance
     )
+    selected = None  # the whole selection, when it has joint-limit candidates
+    if g_candidates.shape[1] > limit_column:  # keep the obstacle pairs for the rows below
+        selected = chosen
+        is_pair = chosen.obstacles < limit_column
+        chosen = chosen._replace(links=chosen.links[is_pair], obstacles=chosen.obstacles[is_pair])
     links, obs = chosen.links, chosen.obstacles
     g = g_kept
     if kept is not None:
@@ -170,7 +198,15 @@ def evaluate_constraints(
                 aborted=chosen.aborted,
                 violated=chosen.violated,
             )
-        return ConstraintEvaluation(critical, g, chosen, active, kept)
+        return _with_limits(
+            ConstraintEvaluation(critical, g, chosen, active, kept),
+            selected,
+            limit_column,
+            joint_limits,
+            theta,
+            theta_dot,
+            chain_points,
+        )
     full = chosen.obstacles
     points = critical.points[links, obs]
     distances = critical.distances[links, obs]
@@ -203,5 +239,24 @@ def evaluate_constraints(
         chosen.overloaded,
         chosen.aborted,
         chosen.violated,
+        np.full(links.size, ROW_OBSTACLE),
     )
-    return ConstraintEvaluation(critical, g, chosen, active, kept)
+    return _with_limits(
+        ConstraintEvaluation(critical, g, chosen, active, kept),
+        selected,
+        limit_column,
+        joint_limits,
+        theta,
+        theta_dot,
+        chain_points,
+    )
+
+
+def _with_limits(evaluation, selected, limit_column, joint_limits, theta, theta_dot, origins):
+    """The evaluation, with the selected joint-limit rows merged in selection order."""
+    if selected is None:
+        return evaluation
+    active = merge_limit_rows(
+        evaluation.active, selected, limit_column, joint_limits, theta, theta_dot, origins
+    )
+    return evaluation._replace(active=active)

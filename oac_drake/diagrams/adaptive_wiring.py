@@ -12,6 +12,7 @@ from oac_drake.diagrams.controller_wiring import (
     ControllerWiring,
     with_scenario_period,
 )
+from oac_drake.systems.adaptive_config import joint_limit_rows
 from oac_drake.systems.adaptive_controller import (
     AdaptiveController,
     AdaptiveControllerConfig,
@@ -24,7 +25,8 @@ def add_adaptive_controller(
     """Adds "obstacle_constraints" and the adaptive "controller" and connects them.
 
     The constraint system has r = n - m rows and the scenario's overload
-    policy; it shares its chain kinematics with the controller. With
+    policy, and the arm's joint-limit rows unless the config turns them off;
+    it shares its chain kinematics with the controller. With
     ``config.obstacle_constraints`` False its rows are left unconnected: the
     controller is blind to the obstacles (the "none" baseline), and the
     constraint system only measures.
@@ -56,6 +58,7 @@ def add_adaptive_controller(
         task_dimension=config.task_dimension,
         influence_distance=config.activation_zone,
         connect_rows=config.obstacle_constraints,
+        joint_limits=joint_limit_rows(config, wiring.arm),
     )
     return AddedController(
         actuation=ctrl.get_actuation_output_port(),

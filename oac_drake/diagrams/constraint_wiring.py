@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from oac_drake.core.joint_limit_rows import JointLimitRows
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.model.arm import ArmKinematics, nominal_arm
 from oac_drake.systems.controller_base import ArmController
@@ -27,12 +28,14 @@ def add_constraint_system(
     task_dimension: int = 3,
     connect_rows: bool = True,
     share_kinematics: bool = True,
+    joint_limits: JointLimitRows | None = None,
 ) -> ObstacleConstraintSystem:
     """Adds "obstacle_constraints" on the scenario's arm and obstacles.
 
     Its ``active_constraints`` feed the controller (unless ``connect_rows`` is
     False: the "none" baseline), and its ``chain_kinematics`` too when
     ``share_kinematics``, so that one kinematics pass per step serves both.
+    ``joint_limits`` adds the joint-limit rows to its active set.
     """
     b = wiring.builder
     constraints = wiring.add(
@@ -44,6 +47,7 @@ def add_constraint_system(
             task_dimension=task_dimension,
             influence_distance=influence_distance,
             prune_margin=PRUNE_MARGIN,
+            joint_limits=joint_limits,
         ),
     )
     b.Connect(wiring.state, constraints.get_state_input_port())

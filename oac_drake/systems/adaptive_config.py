@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
+from oac_drake.core.joint_limit_rows import JointLimitRows
 from oac_drake.core.validation import check_optional_period
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -61,6 +62,15 @@ class AdaptiveControllerConfig:
             the patent's switch at the boundary (eq. 12), which steps the
             torque each time a link crosses it. A pair within the zone counts
             as active for the overload policy.
+        joint_limit_constraints: keep the joints off their position limits
+            with constraint rows g = theta - theta_min - margin >= 0 and
+            g = theta_max - theta - margin >= 0 in the same active set as the
+            obstacle pairs (docs/limits.md). Like obstacle rows, they reach
+            the controller only with ``obstacle_constraints``.
+        joint_limit_margin: the joint-limit rows' influence margin [rad, or m
+            for a prismatic joint] (scalar or per joint, chain order); None:
+            3 % of each joint's range, within [0.01, 0.2]
+            (:func:`~oac_drake.core.joint_limit_rows.default_joint_limit_margins`).
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0.
@@ -80,6 +90,8 @@ class AdaptiveControllerConfig:
     resume_posture_in_place: bool = True
     obstacle_constraints: bool = True
     activation_zone: float = 0.01
+    joint_limit_constraints: bool = True
+    joint_limit_margin: float | tuple | None = None
 
     def __post_init__(self):
         check_optional_period(self.period)
@@ -142,3 +154,17 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
             f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
         )
     return posture
+
+
+def joint_limit_rows(config: AdaptiveControllerConfig, arm: ArmKinematics) -> JointLimitRows | None:
+    """The joint-limit rows ``config`` asks for on ``arm``, or None when they are off.
+
+    Raises:
+        InvalidInputError: a margin that is negative, not finite, or wider
+            than half a joint's range.
+    """
+    if not config.joint_limit_constraints:
+        return None
+    return JointLimitRows(
+        arm.lower_position_limits(), arm.upper_position_limits(), config.joint_limit_margin
+    )

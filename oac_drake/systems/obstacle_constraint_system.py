@@ -10,6 +10,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
+from oac_drake.core.joint_limit_rows import JointLimitRows
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -56,6 +57,7 @@ class ObstacleConstraintSystem(LeafSystem):
         task_dimension: int = 3,
         influence_distance: float = 0.0,
         prune_margin: float | None = None,
+        joint_limits: JointLimitRows | None = None,
     ):
         """Checks the settings and declares the ports and the evaluation cache entry.
 
@@ -76,6 +78,10 @@ class ObstacleConstraintSystem(LeafSystem):
                 of at least ``prune_margin`` for skipped obstacles. None (the
                 default) evaluates every pair exactly; the scenario builder
                 turns pruning on with 0.1 m.
+            joint_limits: if given, the joint-limit rows (docs/limits.md)
+                join the obstacle pairs in ``active_constraints``: one active
+                set, one cap r, one overload policy. ``constraint_values`` and
+                ``min_clearance`` stay the obstacles' only.
         """
         super().__init__()
         n = arm.num_joints
@@ -98,6 +104,11 @@ class ObstacleConstraintSystem(LeafSystem):
         self._prune = (
             None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
         )
+        if joint_limits is not None and joint_limits.num_joints != n:
+            raise InvalidInputError(
+                f"joint_limits are for {joint_limits.num_joints} joints; the arm has {n}"
+            )
+        self._joint_limits = joint_limits
         self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
@@ -174,7 +185,8 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        points, axes = self._arm.forward.chain_points(state[self._q_index])
+        q = state[self._q_index]
+        points, axes = self._arm.forward.chain_points(q)
         value.set_value(
             _Evaluated(
                 (points, axes),
@@ -188,6 +200,8 @@ class ObstacleConstraintSystem(LeafSystem):
                     self._prismatic,
                     self._influence,
                     self._prune,
+                    self._joint_limits,
+                    q,
                 ),
             )
         )

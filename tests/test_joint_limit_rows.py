@@ -1,0 +1,155 @@
+"""Joint-limit constraint rows: values, rows against finite differences, one active set with obstacles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oac_drake.core.evaluation import evaluate_constraints
+from oac_drake.core.joint_limit_rows import (
+    LOWER_LIMIT_ID,
+    ROW_JOINT_LIMIT,
+    ROW_OBSTACLE,
+    UPPER_LIMIT_ID,
+    JointLimitRows,
+    default_joint_limit_margins,
+)
+from oac_drake.core.obstacles import ObstacleSet, pair_keys
+from oac_drake.errors import InvalidInputError
+
+LOWER = np.array([-2.96, -2.09, -2.96, -2.09, -2.96, -2.09, -3.05])
+UPPER = -LOWER
+RNG = np.random.default_rng(20)
+
+
+def _g_of(limits: JointLimitRows, theta: np.ndarray) -> np.ndarray:
+    """g by its definition, distances to the limits less the margins."""
+    return np.stack([theta - limits.lower - limits.margin, limits.upper - theta - limits.margin], 1)
+
+
+def test_default_margins_follow_the_range_not_the_joint_count():
+    margins = default_joint_limit_margins(LOWER, UPPER)
+    np.testing.assert_allclose(margins, 0.03 * (UPPER - LOWER))
+    # The same joint in a longer chain keeps its margin.
+    longer = default_joint_limit_margins(np.tile(LOWER, 2), np.tile(UPPER, 2))
+    np.testing.assert_allclose(longer, np.tile(margins, 2))
+    bounded = default_joint_limit_margins(np.array([-0.1, -np.inf, -50.0]), [0.1, np.inf, 50.0])
+    np.testing.assert_allclose(bounded, [0.01, 0.2, 0.2])
+
+
+def test_values_and_rows_match_the_definition_and_finite_differences():
+    limits = JointLimitRows(LOWER, UPPER, 0.1)
+    h = 1e-6
+    for _ in range(20):
+        theta = RNG.uniform(LOWER, UPPER)
+        theta_dot = RNG.normal(size=7)
+        np.testing.assert_allclose(limits.values(theta), _g_of(limits, theta), atol=1e-15)
+        joints = np.repeat(np.arange(7), 2)
+        sides = np.tile([0, 1], 7)
+        rows = limits.rows(joints, sides, theta, theta_dot)
+        np.testing.assert_allclose(rows.g, _g_of(limits, theta)[joints, sides], atol=1e-15)
+        np.testing.assert_array_equal(rows.error, -rows.g)
+        fd = np.empty((14, 7))
+        for j in range(7):
+            step = np.zeros(7)
+            step[j] = h
+            plus = _g_of(limits, theta + step)[joints, sides]
+            minus = _g_of(limits, theta - step)[joints, sides]
+            fd[:, j] = (plus - minus) / (2 * h)
+        np.testing.assert_allclose(rows.jacobian, fd, atol=1e-6)
+        # dE/dt = -dg/dt along the motion.
+        np.testing.assert_allclose(rows.error_rate, -(fd @ theta_dot), atol=1e-6)
+        assert set(rows.ids[sides == 0]) == {LOWER_LIMIT_ID}
+        assert set(rows.ids[sides == 1]) == {UPPER_LIMIT_ID}
+
+
+def test_infinite_limits_never_activate():
+    limits = JointLimitRows([-np.inf, -1.0], [np.inf, 1.0], 0.1)
+    g = limits.values(np.array([1e6, 0.0]))
+    assert np.isinf(g[0]).all() and np.all(g[0] > 0)
+    np.testing.assert_allclose(g[1], [0.9, 0.9])
+
+
+@pytest.mark.parametrize(
+    "lower, upper, margin",
+    [
+        ([0.0, 0.0], [1.0], None),
+        ([1.0], [0.0], None),
+        ([np.nan], [1.0], None),
+        ([-1.0], [1.0], -0.1),
+        ([-1.0], [1.0], np.inf),
+        ([-1.0], [1.0], 1.5),
+    ],
+)
+def test_bad_settings_are_refused(lower, upper, margin):
+    with pytest.raises(InvalidInputError):
+        JointLimitRows(lower, upper, margin)
+
+
+def _straight_chain(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A vertical chain of n 0.3 m links with alternating z/y axes."""
+    points = np.zeros((n + 1, 3))
+    points[:, 2] = 0.3 * np.arange(n + 1)
+    axes = np.tile([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]], (n // 2 + 1, 1))[:n]
+    return points, axes
+
+
+def test_limit_rows_join_the_obstacle_pairs_in_one_active_set():
+    points, axes = _straight_chain(7)
+    obstacles = ObstacleSet(centers=[[0.2, 0.0, 0.9]], soi_radii=[0.25])  # g = -0.05 on links 2-3
+    limits = JointLimitRows(LOWER, UPPER, 0.1)
+    theta = np.zeros(7)
+    theta[1] = UPPER[1] - 0.08  # g = -0.02: inside the margin
+    theta[4] = LOWER[4] + 0.1 + 0.005  # g = 0.005: within a 0.01 influence distance
+    theta_dot = RNG.normal(size=7)
+    without = evaluate_constraints(points, axes, theta_dot, obstacles, 4, "closest", None, 0.01)
+    both = evaluate_constraints(
+        points, axes, theta_dot, obstacles, 4, "closest", None, 0.01, None, limits, theta
+    )
+    active = both.active
+    # Closest first over both kinds; the obstacle rows are unchanged.
+    assert np.all(np.diff(active.g) >= 0)
+    assert active.count == without.active.count + 2
+    obstacle = active.kinds == ROW_OBSTACLE
+    np.testing.assert_array_equal(active.g[obstacle], without.active.g)
+    np.testing.assert_array_equal(active.jacobian[obstacle], without.active.jacobian)
+    limit = active.kinds == ROW_JOINT_LIMIT
+    assert sorted(zip(active.links[limit], active.obstacle_ids[limit])) == [
+        (1, UPPER_LIMIT_ID),
+        (4, LOWER_LIMIT_ID),
+    ]
+    np.testing.assert_allclose(sorted(active.g[limit]), [-0.02, 0.005], atol=1e-12)
+    # Keys stay unique and never 0 (0 marks a free slot in the controllers).
+    keys = pair_keys(active.links, active.obstacle_ids)
+    assert len(set(keys.tolist())) == keys.size and np.all(keys != 0)
+    # The cap r and the overload flags count both kinds.
+    capped = evaluate_constraints(
+        points, axes, theta_dot, obstacles, 1, "closest", None, 0.01, None, limits, theta
+    )
+    assert capped.active.g.shape == (1,) and capped.active.overloaded
+    assert capped.active.count == active.count
+    aborted = evaluate_constraints(
+        points, axes, theta_dot, obstacles, 1, "abort", None, 0.01, None, limits, theta
+    )
+    assert aborted.active.aborted  # two rows inside (obstacle and joint 1): more than r = 1
+    # The obstacles' g matrix is the obstacles' only.
+    assert both.g.shape == without.g.shape
+
+
+def test_limit_rows_alone_without_obstacles():
+    points, axes = _straight_chain(7)
+    limits = JointLimitRows(LOWER, UPPER, 0.1)
+    theta = np.zeros(7)
+    theta[6] = UPPER[6] - 0.05
+    theta_dot = np.zeros(7)
+    theta_dot[6] = 0.3
+    evaluation = evaluate_constraints(
+        points, axes, theta_dot, ObstacleSet.empty(), 4, "abort", None, 0.0, None, limits, theta
+    )
+    active = evaluation.active
+    assert active.count == 1 and active.links.tolist() == [6]
+    np.testing.assert_allclose(active.error, [0.05], atol=1e-12)
+    np.testing.assert_allclose(active.error_rate, [0.3], atol=1e-12)  # approaching: E grows
+    np.testing.assert_array_equal(active.jacobian[0], -np.eye(7)[6])
+    np.testing.assert_array_equal(active.points[0], points[6])
+    assert active.kinds.tolist() == [ROW_JOINT_LIMIT]
