@@ -10,6 +10,7 @@ import numpy as np
 from oac_drake.core.active_set import select_active
 from oac_drake.core.critical_points import critical_points_unchecked
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
+from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.model.arm import ArmKinematics
 
 #: Keys of the metrics dictionary, in report order.
@@ -21,6 +22,10 @@ METRIC_KEYS = (
     "ee_rms_error_m",
     "ee_max_error_m",
     "ee_final_error_m",
+    "ee_rot_rms_error_rad",
+    "ee_rot_final_error_rad",
+    "min_joint_limit_margin_rad",
+    "min_self_clearance_m",
     "max_active_constraints",
     "kinetic_energy_integral_J_s",
     "torque_effort_N2m2s",
@@ -64,6 +69,9 @@ class TimeSeries:
     kinetic_energy: np.ndarray  # (T,)
     active_count: np.ndarray  # (T,)
     saturated: np.ndarray | None = None  # (T,) any logged torque at its effort limit
+    joint_limit_margin: np.ndarray | None = None  # (T,) min over joints of the distance to a limit
+    self_clearance: np.ndarray | None = None  # (T,) min signed distance of non-adjacent links
+    rotation_error: np.ndarray | None = None  # (T,) |rotation vector of R_d R^T|, m = 6 only
 
 
 def time_series(
@@ -76,7 +84,8 @@ def time_series(
 
     Args:
         arm: the arm of the run.
-        logs: sample_times and data of "state", "reference", "actuation", "clearance".
+        logs: sample_times and data of "state", "reference", "actuation",
+            "clearance", and "self_clearance" if logged.
         obstacles_at: function t -> ObstacleSet.
         max_rows: r, for counting active constraints the way a controller would.
     """
@@ -90,11 +99,16 @@ def time_series(
     ee_position = np.empty((times.size, 3))
     energy = np.empty(times.size)
     active = np.zeros(times.size, dtype=int)
+    # A full-pose reference [X_d; dX_d; ddX_d] has 18 entries, a position one 9.
+    rotation = np.empty(times.size) if reference.shape[1] == 18 else None
     for i, (t, x) in enumerate(zip(times, states)):
         plant.SetPositionsAndVelocities(context, arm.model_instance, x)
         points, _ = arm.chain_points(context)
         ee_position[i] = points[-1]
         ee_error[i] = np.linalg.norm(reference[i, :3] - points[-1])
+        if rotation is not None:
+            R = arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()
+            rotation[i] = np.linalg.norm(rotation_vector(rotation_matrix(reference[i, 3:6]) @ R.T))
         energy[i] = plant.CalcKineticEnergy(context)
         obstacles = obstacles_at(t)
         if obstacles.count:
@@ -108,9 +122,44 @@ def time_series(
     physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
     torques = logs["actuation"][1].T
     saturated = saturated_samples(torques, arm.effort_limits()[np.argsort(arm.actuation_indices())])
+    self_clearance = logs["self_clearance"][1][0] if "self_clearance" in logs else None
     return TimeSeries(
-        times, soi, physical, ee_error, ee_position, torques, energy, active, saturated
+        times,
+        soi,
+        physical,
+        ee_error,
+        ee_position,
+        torques,
+        energy,
+        active,
+        saturated,
+        joint_limit_margins(arm, states),
+        self_clearance,
+        rotation,
     )
+
+
+def joint_limit_margins(arm: ArmKinematics, states: np.ndarray) -> np.ndarray:
+    """(T,) the smallest distance of any joint to either of its limits, per sample [rad or m].
+
+    Negative past a limit; +inf for an arm without finite limits.
+
+    Args:
+        arm: the arm of the run.
+        states: (T, 2n) logged [q; v] in the plant's per-instance order.
+    """
+    q = states[:, arm.position_indices]
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    margins = np.minimum(q - lower, upper - q)
+    return np.min(margins, axis=1, initial=np.inf)
+
+
+def _smallest(values: np.ndarray | None) -> float | None:
+    """The smallest finite value of a series; None without one."""
+    if values is None:
+        return None
+    finite = values[np.isfinite(values)]
+    return float(finite.min()) if finite.size else None
 
 
 #: Relative tolerance of "at the limit": a torque clipped to its limit equals it
@@ -189,6 +238,16 @@ def summarize(
         "ee_rms_error_m": float(np.sqrt(np.mean(series.ee_error**2))),
         "ee_max_error_m": float(series.ee_error.max()),
         "ee_final_error_m": float(series.ee_error[-1]),
+        "ee_rot_rms_error_rad": (
+            None
+            if series.rotation_error is None
+            else float(np.sqrt(np.mean(series.rotation_error**2)))
+        ),
+        "ee_rot_final_error_rad": (
+            None if series.rotation_error is None else float(series.rotation_error[-1])
+        ),
+        "min_joint_limit_margin_rad": _smallest(series.joint_limit_margin),
+        "min_self_clearance_m": _smallest(series.self_clearance),
         "max_active_constraints": int(series.active_count.max()),
         "kinetic_energy_integral_J_s": float(np.sum(series.kinetic_energy * dt)),
         "torque_effort_N2m2s": float(np.sum(np.sum(series.torques**2, axis=1) * dt)),

@@ -1,4 +1,4 @@
-"""Joint-limit constraint rows: values, rows against finite differences, one active set with obstacles."""
+"""Joint-limit rows: values, rows against finite differences, one active set with obstacles."""
 
 from __future__ import annotations
 
@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 
 from oac_drake.core.evaluation import evaluate_constraints
+from oac_drake.core.extra_rows import ROW_JOINT_LIMIT, ROW_OBSTACLE, ChainState
 from oac_drake.core.joint_limit_rows import (
     LOWER_LIMIT_ID,
-    ROW_JOINT_LIMIT,
-    ROW_OBSTACLE,
     UPPER_LIMIT_ID,
     JointLimitRows,
     default_joint_limit_margins,
@@ -22,8 +21,17 @@ UPPER = -LOWER
 RNG = np.random.default_rng(20)
 
 
+def _state(theta, theta_dot=None, points=None, axes=None) -> ChainState:
+    """A ChainState with what the joint-limit rows read (poses are not)."""
+    n = theta.size
+    theta_dot = np.zeros(n) if theta_dot is None else theta_dot
+    points = np.zeros((n + 1, 3)) if points is None else points
+    axes = np.zeros((n, 3)) if axes is None else axes
+    return ChainState(theta, theta_dot, np.zeros((n + 1, 4, 4)), points, axes)
+
+
 def _g_of(limits: JointLimitRows, theta: np.ndarray) -> np.ndarray:
-    """g by its definition, distances to the limits less the margins."""
+    """The g of the definition: distances to the limits less the margins."""
     return np.stack([theta - limits.lower - limits.margin, limits.upper - theta - limits.margin], 1)
 
 
@@ -43,12 +51,11 @@ def test_values_and_rows_match_the_definition_and_finite_differences():
     for _ in range(20):
         theta = RNG.uniform(LOWER, UPPER)
         theta_dot = RNG.normal(size=7)
-        np.testing.assert_allclose(limits.values(theta), _g_of(limits, theta), atol=1e-15)
+        np.testing.assert_allclose(limits.values(_state(theta)), _g_of(limits, theta), atol=1e-15)
         joints = np.repeat(np.arange(7), 2)
         sides = np.tile([0, 1], 7)
-        rows = limits.rows(joints, sides, theta, theta_dot)
+        rows = limits.rows(joints, sides, _state(theta, theta_dot))
         np.testing.assert_allclose(rows.g, _g_of(limits, theta)[joints, sides], atol=1e-15)
-        np.testing.assert_array_equal(rows.error, -rows.g)
         fd = np.empty((14, 7))
         for j in range(7):
             step = np.zeros(7)
@@ -65,7 +72,7 @@ def test_values_and_rows_match_the_definition_and_finite_differences():
 
 def test_infinite_limits_never_activate():
     limits = JointLimitRows([-np.inf, -1.0], [np.inf, 1.0], 0.1)
-    g = limits.values(np.array([1e6, 0.0]))
+    g = limits.values(_state(np.array([1e6, 0.0])))
     assert np.isinf(g[0]).all() and np.all(g[0] > 0)
     np.testing.assert_allclose(g[1], [0.9, 0.9])
 
@@ -104,7 +111,17 @@ def test_limit_rows_join_the_obstacle_pairs_in_one_active_set():
     theta_dot = RNG.normal(size=7)
     without = evaluate_constraints(points, axes, theta_dot, obstacles, 4, "closest", None, 0.01)
     both = evaluate_constraints(
-        points, axes, theta_dot, obstacles, 4, "closest", None, 0.01, None, limits, theta
+        points,
+        axes,
+        theta_dot,
+        obstacles,
+        4,
+        "closest",
+        None,
+        0.01,
+        None,
+        [limits],
+        _state(theta, theta_dot, points, axes),
     )
     active = both.active
     # Closest first over both kinds; the obstacle rows are unchanged.
@@ -124,12 +141,32 @@ def test_limit_rows_join_the_obstacle_pairs_in_one_active_set():
     assert len(set(keys.tolist())) == keys.size and np.all(keys != 0)
     # The cap r and the overload flags count both kinds.
     capped = evaluate_constraints(
-        points, axes, theta_dot, obstacles, 1, "closest", None, 0.01, None, limits, theta
+        points,
+        axes,
+        theta_dot,
+        obstacles,
+        1,
+        "closest",
+        None,
+        0.01,
+        None,
+        [limits],
+        _state(theta, theta_dot, points, axes),
     )
     assert capped.active.g.shape == (1,) and capped.active.overloaded
     assert capped.active.count == active.count
     aborted = evaluate_constraints(
-        points, axes, theta_dot, obstacles, 1, "abort", None, 0.01, None, limits, theta
+        points,
+        axes,
+        theta_dot,
+        obstacles,
+        1,
+        "abort",
+        None,
+        0.01,
+        None,
+        [limits],
+        _state(theta, theta_dot, points, axes),
     )
     assert aborted.active.aborted  # two rows inside (obstacle and joint 1): more than r = 1
     # The obstacles' g matrix is the obstacles' only.
@@ -144,7 +181,17 @@ def test_limit_rows_alone_without_obstacles():
     theta_dot = np.zeros(7)
     theta_dot[6] = 0.3
     evaluation = evaluate_constraints(
-        points, axes, theta_dot, ObstacleSet.empty(), 4, "abort", None, 0.0, None, limits, theta
+        points,
+        axes,
+        theta_dot,
+        ObstacleSet.empty(),
+        4,
+        "abort",
+        None,
+        0.0,
+        None,
+        [limits],
+        _state(theta, theta_dot, points, axes),
     )
     active = evaluation.active
     assert active.count == 1 and active.links.tolist() == [6]

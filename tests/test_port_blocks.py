@@ -32,6 +32,7 @@ from oac_drake.systems.obstacle_source import ObstacleSource
 from oac_drake.systems.potential_controller import PotentialController
 from oac_drake.systems.qp_controller import QpController
 from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
+from oac_drake.systems.self_clearance_monitor import SelfClearanceMonitor
 from oac_drake.systems.timed_pass_through import TimedPassThrough
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
@@ -140,6 +141,7 @@ CONSTRUCTORS = {
     PotentialController: lambda plant, arm: PotentialController(arm),
     QpController: lambda plant, arm: QpController(arm),
     SceneGraphObstacles: lambda plant, arm: SceneGraphObstacles(SceneGraph(), [], 0.001),
+    SelfClearanceMonitor: lambda plant, arm: SelfClearanceMonitor([]),
     TimedPassThrough: lambda plant, arm: TimedPassThrough(arm.num_joints),
     VelocityCommandIntegrator: lambda plant, arm: VelocityCommandIntegrator(arm.num_joints, 0.001),
 }

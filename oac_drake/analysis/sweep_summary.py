@@ -21,6 +21,11 @@ def _p99(rows: list[dict], key: str) -> float | None:
     return float(np.percentile(values, 99)) if values else None
 
 
+def _smallest(rows: list[dict], key: str) -> float | None:
+    values = [r[key] for r in rows if isinstance(r.get(key), (int, float))]
+    return float(min(values)) if values else None
+
+
 def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
     """One summary row per (controller, fault), plus an "all" fault row."""
     summary = []
@@ -50,6 +55,8 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                     "worst_soi_penetration_m": max(
                         (r["max_soi_penetration_m"] for r in ran), default=0.0
                     ),
+                    "worst_joint_limit_margin_rad": _smallest(ran, "min_joint_limit_margin_rad"),
+                    "worst_self_clearance_m": _smallest(ran, "min_self_clearance_m"),
                     "ee_rms_p50_m": float(np.percentile(rms, 50)) if rms.size else None,
                     "ee_rms_p90_m": float(np.percentile(rms, 90)) if rms.size else None,
                     # Smoothness: the p99 over runs of each run's torque-rate p99,
@@ -88,6 +95,8 @@ def summary_markdown(summary: list[dict]) -> str:
         "collisions (c≤r)",
         "trials c>r",
         "worst SOI pen [mm]",
+        "worst joint margin [rad]",
+        "worst self clear [mm]",
         "ee RMS p50 [mm]",
         "ee RMS p90 [mm]",
         "τ rate p99 [N m/s]",
@@ -106,6 +115,9 @@ def summary_markdown(summary: list[dict]) -> str:
         def mm(v):
             return "-" if v is None else f"{1e3 * v:.2f}"
 
+        def rad(v):
+            return "-" if v is None else f"{v:.3f}"
+
         def num(v):
             return "-" if v is None else f"{v:.0f}"
 
@@ -121,6 +133,8 @@ def summary_markdown(summary: list[dict]) -> str:
                     str(s["collisions_when_c_le_r"]),
                     str(s["trials_c_gt_r"]),
                     mm(s["worst_soi_penetration_m"]),
+                    rad(s.get("worst_joint_limit_margin_rad")),
+                    mm(s.get("worst_self_clearance_m")),
                     mm(s["ee_rms_p50_m"]),
                     mm(s["ee_rms_p90_m"]),
                     num(s.get("torque_rate_p99_Nm_per_s")),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cache
 from typing import NamedTuple
 
@@ -15,13 +16,14 @@ from oac_drake.core.critical_points import (
     CriticalPoints,
     critical_points_unchecked,
 )
-from oac_drake.core.jacobians import projected_jacobians
-from oac_drake.core.joint_limit_rows import (
+from oac_drake.core.extra_rows import (
     ROW_OBSTACLE,
-    JointLimitRows,
-    merge_limit_rows,
+    ChainState,
+    RowSource,
+    merge_extra_rows,
     with_candidate_columns,
 )
+from oac_drake.core.jacobians import projected_jacobians
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 
 #: Below this many obstacles the exact pass is cheaper than the broadphase test.
@@ -52,7 +54,7 @@ class ActiveConstraints(NamedTuple):
         violated: number of active pairs inside their SOI (g < 0) before the
             cap; ``count`` when the influence distance is <= 0.
         kinds: (c,) what each row keeps off: ``ROW_OBSTACLE``,
-            ``ROW_JOINT_LIMIT`` or ``ROW_SELF`` (oac_drake.core.joint_limit_rows);
+            ``ROW_JOINT_LIMIT`` or ``ROW_SELF`` (oac_drake.core.extra_rows);
             None: every row is an obstacle row.
     """
 
@@ -127,8 +129,8 @@ def evaluate_constraints(
     prismatic: np.ndarray | None = None,
     influence_distance: float = 0.0,
     prune_margin: float | None = None,
-    joint_limits: JointLimitRows | None = None,
-    theta: np.ndarray | None = None,
+    extra_rows: Sequence[RowSource] = (),
+    chain_state: ChainState | None = None,
 ) -> ConstraintEvaluation:
     """Critical points, g of all pairs, the active set and its rows.
 
@@ -149,9 +151,10 @@ def evaluate_constraints(
             prune_margin >= max(influence_distance, 0); ``g`` is then exact
             for the kept obstacles and +inf for the skipped ones (all of which
             have g >= prune_margin).
-        joint_limits: if given (with ``theta``), the joint-limit rows join the
-            candidates of the one active set (two columns of g per joint).
-        theta: (n,) joint positions in chain order, for ``joint_limits``.
+        extra_rows: sources of rows that are not obstacle pairs (joint
+            limits, self-collision: :mod:`oac_drake.core.extra_rows`); their
+            candidates join the one active set.
+        chain_state: the chain's state, for ``extra_rows``.
     """
     n = joint_axes.shape[0]
     centers, soi = obstacles.centers, obstacles.soi_radii
@@ -169,18 +172,19 @@ def evaluate_constraints(
         shapes = obstacles.shape_ids if kept is None else obstacles.shape_ids[kept]
         g_candidates = nearest_per_shape(g_kept, shapes)
     alpha = critical.alpha
-    limit_column = g_candidates.shape[1]
-    if joint_limits is not None and theta is not None:
-        g_candidates, alpha = with_candidate_columns(
-            g_candidates, alpha, joint_limits.values(theta)
-        )
+    first_extra = g_candidates.shape[1]
+    widths: list[int] = []
+    if extra_rows and chain_state is not None:
+        blocks = [source.values(chain_state) for source in extra_rows]
+        widths = [block.shape[1] for block in blocks]
+        g_candidates, alpha = with_candidate_columns(g_candidates, alpha, blocks)
     chosen = select_active(
         g_candidates, alpha, critical.lengths, max_rows, policy, influence_distance
     )
-    selected = None  # the whole selection, when it has joint-limit candidates
-    if g_candidates.shape[1] > limit_column:  # keep the obstacle pairs for the rows below
+    selected = None  # the whole selection, when it has extra candidates
+    if widths:  # keep the obstacle pairs for the rows below
         selected = chosen
-        is_pair = chosen.obstacles < limit_column
+        is_pair = chosen.obstacles < first_extra
         chosen = chosen._replace(links=chosen.links[is_pair], obstacles=chosen.obstacles[is_pair])
     links, obs = chosen.links, chosen.obstacles
     g = g_kept
@@ -198,14 +202,13 @@ def evaluate_constraints(
                 aborted=chosen.aborted,
                 violated=chosen.violated,
             )
-        return _with_limits(
+        return _with_extra(
             ConstraintEvaluation(critical, g, chosen, active, kept),
             selected,
-            limit_column,
-            joint_limits,
-            theta,
-            theta_dot,
-            chain_points,
+            first_extra,
+            extra_rows,
+            widths,
+            chain_state,
         )
     full = chosen.obstacles
     points = critical.points[links, obs]
@@ -241,22 +244,21 @@ def evaluate_constraints(
         chosen.violated,
         np.full(links.size, ROW_OBSTACLE),
     )
-    return _with_limits(
+    return _with_extra(
         ConstraintEvaluation(critical, g, chosen, active, kept),
         selected,
-        limit_column,
-        joint_limits,
-        theta,
-        theta_dot,
-        chain_points,
+        first_extra,
+        extra_rows,
+        widths,
+        chain_state,
     )
 
 
-def _with_limits(evaluation, selected, limit_column, joint_limits, theta, theta_dot, origins):
-    """The evaluation, with the selected joint-limit rows merged in selection order."""
+def _with_extra(evaluation, selected, first_extra, sources, widths, chain_state):
+    """The evaluation, with the selected extra rows merged in selection order."""
     if selected is None:
         return evaluation
-    active = merge_limit_rows(
-        evaluation.active, selected, limit_column, joint_limits, theta, theta_dot, origins
+    active = merge_extra_rows(
+        evaluation.active, selected, first_extra, sources, widths, chain_state
     )
     return evaluation._replace(active=active)

@@ -58,7 +58,7 @@ def add_adaptive_controller(
         task_dimension=config.task_dimension,
         influence_distance=config.activation_zone,
         connect_rows=config.obstacle_constraints,
-        joint_limits=joint_limit_rows(config, wiring.arm),
+        extra_rows=[rows for rows in (joint_limit_rows(config, wiring.arm),) if rows is not None],
     )
     return AddedController(
         actuation=ctrl.get_actuation_output_port(),

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from oac_drake.core.joint_limit_rows import JointLimitRows
+from collections.abc import Sequence
+
+from oac_drake.core.extra_rows import RowSource
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.model.arm import ArmKinematics, nominal_arm
 from oac_drake.systems.controller_base import ArmController
@@ -28,14 +30,14 @@ def add_constraint_system(
     task_dimension: int = 3,
     connect_rows: bool = True,
     share_kinematics: bool = True,
-    joint_limits: JointLimitRows | None = None,
+    extra_rows: Sequence[RowSource] = (),
 ) -> ObstacleConstraintSystem:
     """Adds "obstacle_constraints" on the scenario's arm and obstacles.
 
     Its ``active_constraints`` feed the controller (unless ``connect_rows`` is
     False: the "none" baseline), and its ``chain_kinematics`` too when
     ``share_kinematics``, so that one kinematics pass per step serves both.
-    ``joint_limits`` adds the joint-limit rows to its active set.
+    ``extra_rows`` (joint limits, self-collision) join its active set.
     """
     b = wiring.builder
     constraints = wiring.add(
@@ -47,7 +49,7 @@ def add_constraint_system(
             task_dimension=task_dimension,
             influence_distance=influence_distance,
             prune_margin=PRUNE_MARGIN,
-            joint_limits=joint_limits,
+            extra_rows=extra_rows,
         ),
     )
     b.Connect(wiring.state, constraints.get_state_input_port())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.core.joint_limit_rows import JointLimitRows
 from oac_drake.core.validation import per_joint
 from oac_drake.diagrams.constraint_wiring import add_constraint_system, connect_controller_inputs
 from oac_drake.diagrams.controller_wiring import (
@@ -57,8 +58,19 @@ def add_potential_controller(
     kd = per_joint(config.tracking_kd, 2.0 * np.sqrt(kp), n, "tracking_kd")
     ctrl = wiring.add("controller", PotentialController(arm, config))
     connect_controller_inputs(wiring, ctrl)
+    joint_limits = (
+        JointLimitRows(
+            arm.lower_position_limits(), arm.upper_position_limits(), config.position_margin
+        )
+        if config.joint_limit_repulsion
+        else None
+    )
     constraints = add_constraint_system(
-        wiring, ctrl, max_rows=MAX_ROWS, influence_distance=config.influence_distance
+        wiring,
+        ctrl,
+        max_rows=MAX_ROWS,
+        influence_distance=config.influence_distance,
+        extra_rows=() if joint_limits is None else (joint_limits,),
     )
     integrator, actuation_port = add_joint_tracking(wiring, "potential", kp, kd)
     b.Connect(

@@ -20,6 +20,7 @@ from oac_drake.diagrams.controller_configs import (
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.model.self_pairs import self_collision_geometry_pairs
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.faults import NoisyMeasurement
@@ -29,6 +30,7 @@ from oac_drake.systems.scene_graph_obstacles import (
     SceneGraphObstacles,
     proximity_geometry_except,
 )
+from oac_drake.systems.self_clearance_monitor import SelfClearanceMonitor
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
 
@@ -195,6 +197,12 @@ def build_scenario_diagram(
         builder.AddNamedSystem("clearance_monitor", monitor)
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
         builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
+        self_monitor = builder.AddNamedSystem(
+            "self_clearance_monitor", SelfClearanceMonitor(self_collision_geometry_pairs(arm))
+        )
+        builder.Connect(
+            scene_graph.get_query_output_port(), self_monitor.get_query_object_input_port()
+        )
         period = log_period or scenario.time_step
         reference_port = trajectory.get_ee_reference_output_port()
         loggers = {
@@ -203,6 +211,9 @@ def build_scenario_diagram(
             "actuation": LogVectorOutput(added.actuation, builder, period),
             "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
             "status": LogVectorOutput(added.status, builder, period),
+            "self_clearance": LogVectorOutput(
+                self_monitor.get_self_clearance_output_port(), builder, period
+            ),
         }
         for name, logger in loggers.items():
             logger.set_name(f"log_{name}")

@@ -21,8 +21,10 @@ class LinkCapsule:
     """The points within ``radius`` of the segment p0 -> p1, fixed in a body.
 
     Attributes:
-        link: chain index of the link (joint) the capsule moves with.
-        body_index: the chain body ``arm.bodies[link]``; p0 and p1 are in its frame.
+        link: chain index of the link (joint) the capsule moves with; -1 for
+            the base.
+        body_index: the chain body ``arm.bodies[link]`` (the root body for
+            the base); p0 and p1 are in its frame.
         p0: segment start in the body frame [m].
         p1: segment end in the body frame [m].
         radius: [m].
@@ -76,16 +78,44 @@ def fit_link_capsules(
             if b.index() not in chain_bodies and b.index() != plant.world_body().index()
         ]
         for body in welded:
-            X_CB = plant.CalcRelativeTransform(context, chain_body.body_frame(), body.body_frame())
-            points = [
-                X_CB.multiply(inspector.GetPoseInFrame(gid).multiply(_shape_points(inspector, gid)))
-                for gid in plant.GetCollisionGeometriesForBody(body)
-            ]
-            if points:
-                p0, p1, radius = fit_capsule(np.hstack(points).T)
-                radius += HULL_VERTEX_GRID
-                capsules.append(LinkCapsule(link, chain_body.index(), p0, p1, radius))
+            capsule = _body_capsule(plant, context, inspector, link, chain_body, body)
+            if capsule is not None:
+                capsules.append(capsule)
     return tuple(capsules)
+
+
+def fit_base_capsules(
+    arm: ArmKinematics, inspector: SceneGraphInspector
+) -> tuple[LinkCapsule, ...]:
+    """Capsules of the arm's base: its root body and the arm's bodies welded to it.
+
+    As :func:`fit_link_capsules`, for the part before joint 0 (link -1),
+    each capsule in the root body's frame: the base can be hit by the arm's
+    own links.
+    """
+    plant = arm.plant
+    context = plant.CreateDefaultContext()
+    root = arm.joints[0].parent_body()
+    bodies = [root] + [
+        b
+        for b in plant.GetBodiesWeldedTo(root)
+        if b.index() != root.index() and b.model_instance() == arm.model_instance
+    ]
+    capsules = (_body_capsule(plant, context, inspector, -1, root, body) for body in bodies)
+    return tuple(capsule for capsule in capsules if capsule is not None)
+
+
+def _body_capsule(plant, context, inspector, link, frame_body, body) -> LinkCapsule | None:
+    """The capsule of ``body``'s collision shapes in ``frame_body``'s frame, None without any."""
+    X_CB = plant.CalcRelativeTransform(context, frame_body.body_frame(), body.body_frame())
+    points = [
+        X_CB.multiply(inspector.GetPoseInFrame(gid).multiply(_shape_points(inspector, gid)))
+        for gid in plant.GetCollisionGeometriesForBody(body)
+    ]
+    if not points:
+        return None
+    p0, p1, radius = fit_capsule(np.hstack(points).T)
+    return LinkCapsule(link, frame_body.index(), p0, p1, radius + HULL_VERTEX_GRID)
 
 
 def fit_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple, cast
 
 import numpy as np
@@ -10,7 +11,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
-from oac_drake.core.joint_limit_rows import JointLimitRows
+from oac_drake.core.extra_rows import ChainState, RowSource
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -57,7 +58,7 @@ class ObstacleConstraintSystem(LeafSystem):
         task_dimension: int = 3,
         influence_distance: float = 0.0,
         prune_margin: float | None = None,
-        joint_limits: JointLimitRows | None = None,
+        extra_rows: Sequence[RowSource] = (),
     ):
         """Checks the settings and declares the ports and the evaluation cache entry.
 
@@ -78,9 +79,10 @@ class ObstacleConstraintSystem(LeafSystem):
                 of at least ``prune_margin`` for skipped obstacles. None (the
                 default) evaluates every pair exactly; the scenario builder
                 turns pruning on with 0.1 m.
-            joint_limits: if given, the joint-limit rows (docs/limits.md)
-                join the obstacle pairs in ``active_constraints``: one active
-                set, one cap r, one overload policy. ``constraint_values`` and
+            extra_rows: sources of the arm's own constraint rows (joint
+                limits, self-collision; docs/limits.md), which join the
+                obstacle pairs in ``active_constraints``: one active set, one
+                cap r, one overload policy. ``constraint_values`` and
                 ``min_clearance`` stay the obstacles' only.
         """
         super().__init__()
@@ -104,11 +106,13 @@ class ObstacleConstraintSystem(LeafSystem):
         self._prune = (
             None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
         )
-        if joint_limits is not None and joint_limits.num_joints != n:
-            raise InvalidInputError(
-                f"joint_limits are for {joint_limits.num_joints} joints; the arm has {n}"
-            )
-        self._joint_limits = joint_limits
+        for source in extra_rows:
+            joints = getattr(source, "num_joints", n)
+            if joints != n:
+                raise InvalidInputError(
+                    f"a {type(source).__name__} for {joints} joints; the arm has {n}"
+                )
+        self._extra_rows = tuple(extra_rows)
         self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
@@ -185,23 +189,29 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        q = state[self._q_index]
-        points, axes = self._arm.forward.chain_points(q)
+        q, v = state[self._q_index], state[self._v_index]
+        chain_state = None
+        if self._extra_rows:
+            poses = self._arm.forward.poses(q)
+            points, axes = poses[:, :3, 3], poses[:-1, :3, 2]
+            chain_state = ChainState(q, v, poses, points, axes, self._prismatic)
+        else:
+            points, axes = self._arm.forward.chain_points(q)
         value.set_value(
             _Evaluated(
                 (points, axes),
                 evaluate_constraints(
                     points,
                     axes,
-                    state[self._v_index],
+                    v,
                     obstacles,
                     self._max_rows,
                     self._policy,
                     self._prismatic,
                     self._influence,
                     self._prune,
-                    self._joint_limits,
-                    q,
+                    self._extra_rows,
+                    chain_state,
                 ),
             )
         )

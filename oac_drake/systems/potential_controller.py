@@ -61,6 +61,12 @@ class PotentialControllerConfig:
         tracking_kp: joint-tracking gains of the inverse-dynamics controller
             the wiring adds (chain order) [1/s^2]; None: the wiring's default.
         tracking_kd: its damping [1/s]; None: critical damping 2 sqrt(kp).
+        joint_limit_repulsion: repel the joints from their position limits
+            as from obstacles: the wiring adds the joint-limit rows
+            (g = distance to the limit - ``position_margin``, rows +-e_i,
+            docs/limits.md) to the constraint system, and each row within the
+            influence distance gets the same null-space repulsion as a
+            critical point (rad/s instead of m/s).
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0.
@@ -86,6 +92,7 @@ class PotentialControllerConfig:
     max_clamped: int = 4
     tracking_kp: float | tuple | None = None
     tracking_kd: float | tuple | None = None
+    joint_limit_repulsion: bool = True
 
     def __post_init__(self):
         check_optional_period(self.period)

@@ -1,0 +1,148 @@
+"""Constraint rows that are not link/obstacle pairs, offered to the same active set.
+
+The arm's own limits (joint limits, self-collision; docs/limits.md) are
+inequalities g(theta) >= 0 exactly like the obstacle constraints (eq. 11 in
+docs/method.md). A source of such rows gives, for one state, the (n, j)
+matrix of its candidate values (row i: the link a candidate belongs to, +inf
+where it has none), which is appended to the obstacle pairs' (n, k) g matrix
+before :func:`~oac_drake.core.active_set.select_active`: one selection,
+closest first, one cap r, one overload policy, one count. The selected
+candidates then get their rows from their source and are merged with the
+obstacle rows in selection order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+#: Row kinds in :class:`~oac_drake.core.evaluation.ActiveConstraints`.
+ROW_OBSTACLE, ROW_JOINT_LIMIT, ROW_SELF = 0, 1, 2
+#: ``alpha`` of a candidate column that is not a link/obstacle pair: below any
+#: link length, so the active set never drops it as a duplicate of the next link.
+NOT_A_PAIR_ALPHA = -1.0
+
+
+class ChainState(NamedTuple):
+    """The chain at one instant, as the row sources need it (chain order).
+
+    Attributes:
+        theta: (n,) joint positions.
+        theta_dot: (n,) joint rates.
+        poses: (n + 1, 4, 4) world poses of the joint frames (see
+            :meth:`~oac_drake.core.forward_kinematics.SerialChainKinematics.poses`).
+        points: (n + 1, 3) chain points (the poses' origins).
+        axes: (n, 3) world joint axes.
+        prismatic: (n,) prismatic-joint mask, or None (all revolute).
+    """
+
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    poses: np.ndarray
+    points: np.ndarray
+    axes: np.ndarray
+    prismatic: np.ndarray | None = None
+
+
+class RowBlock(NamedTuple):
+    """The rows of c selected candidates of one source.
+
+    Attributes:
+        g: (c,) constraint values.
+        error_rate: (c,) dE_c/dt = -dg/dt.
+        jacobian: (c, n) dg/dtheta.
+        links: (c,) the link each row belongs to (its row in the candidates).
+        ids: (c,) negative ids (obstacle ids are >= 0), unique per candidate.
+        points: (c, 3) a point of the arm each row acts at.
+        normals: (c, 3) the row's direction in space, zero if it has none.
+        kind: the rows' kind (``ROW_JOINT_LIMIT``, ``ROW_SELF``).
+    """
+
+    g: np.ndarray
+    error_rate: np.ndarray
+    jacobian: np.ndarray
+    links: np.ndarray
+    ids: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    kind: int
+
+
+class RowSource(Protocol):
+    """What a source of extra constraint rows provides."""
+
+    def values(self, state: ChainState) -> np.ndarray:
+        """(n, j) candidate values g, +inf where a link has no candidate."""
+        ...
+
+    def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
+        """The rows of the candidates (links[i], columns[i]) of :meth:`values`."""
+        ...
+
+
+def with_candidate_columns(
+    g: np.ndarray, alpha: np.ndarray, blocks: Sequence[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``g`` and ``alpha`` with the (n, j) candidate blocks appended as columns.
+
+    The appended columns get :data:`NOT_A_PAIR_ALPHA`, so the active set's
+    rule for a critical point clipped to its link's far end never drops them.
+    """
+    extra = np.hstack(blocks)
+    return np.hstack([g, extra]), np.hstack([alpha, np.full(extra.shape, NOT_A_PAIR_ALPHA)])
+
+
+def merge_extra_rows(active, selected, first_column, sources, widths, state):
+    """The obstacle rows ``active`` with the selected extra rows, in selection order.
+
+    Args:
+        active: ActiveConstraints of the selected obstacle pairs, in order.
+        selected: the whole ActiveSet, extra candidates from column
+            ``first_column`` on, source after source.
+        first_column: the number of obstacle candidate columns.
+        sources: the row sources, in the order of their columns.
+        widths: the number of columns of each source.
+        state: the ChainState the candidates were evaluated at.
+
+    Returns:
+        An ActiveConstraints whose rows are the selection's, closest first,
+        with ``kinds`` telling the rows apart.
+    """
+    is_extra = selected.obstacles >= first_column
+    if not is_extra.any():
+        return active
+    links, columns = selected.links[is_extra], selected.obstacles[is_extra] - first_column
+    blocks = []
+    start = 0
+    for source, width in zip(sources, widths):
+        mine = (columns >= start) & (columns < start + width)
+        if mine.any():
+            blocks.append(
+                (np.flatnonzero(mine), source.rows(links[mine], columns[mine] - start, state))
+            )
+        start += width
+    # Where each row sits among [obstacle rows; extra rows, source by source].
+    extra_order = np.flatnonzero(is_extra)[np.concatenate([where for where, _ in blocks])]
+    order = np.argsort(np.concatenate([np.flatnonzero(~is_extra), extra_order]))
+    c = active.g.shape[0]
+    kinds = [np.full(c, ROW_OBSTACLE) if active.kinds is None else active.kinds]
+    kinds += [np.full(block.g.shape[0], block.kind) for _, block in blocks]
+    parts = [block for _, block in blocks]
+
+    def stacked(first, name):
+        return np.concatenate([first, *(getattr(block, name) for block in parts)])[order]
+
+    g = stacked(active.g, "g")
+    return active._replace(
+        error=-g,
+        error_rate=stacked(active.error_rate, "error_rate"),
+        jacobian=stacked(active.jacobian, "jacobian"),
+        g=g,
+        links=stacked(active.links, "links"),
+        obstacle_ids=stacked(active.obstacle_ids, "ids"),
+        points=stacked(active.points, "points"),
+        normals=stacked(active.normals, "normals"),
+        kinds=np.concatenate(kinds)[order],
+    )
