@@ -52,11 +52,9 @@ def closest_segment_points(
         b1: (c, 3) ends of the second segments.
     """
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a = np.einsum("ij,ij->i", d1, d1)
-    e = np.einsum("ij,ij->i", d2, d2)
-    f = np.einsum("ij,ij->i", d2, r)
-    c = np.einsum("ij,ij->i", d1, r)
-    b = np.einsum("ij,ij->i", d1, d2)
+    vectors = np.stack((d1, d2, r), axis=1)
+    gram = vectors @ vectors.transpose(0, 2, 1)  # every dot product in one product
+    a, b, c, e, f = gram[:, 0, 0], gram[:, 0, 1], gram[:, 0, 2], gram[:, 1, 1], gram[:, 1, 2]
     safe_a = np.where(a <= DEGENERATE, 1.0, a)
     safe_e = np.where(e <= DEGENERATE, 1.0, e)
     denominator = a * e - b * b
@@ -67,19 +65,22 @@ def closest_segment_points(
     t = np.empty((a.size, 5))
     s[:, 0] = (b * f - c * e) / safe_denominator
     t[:, 0] = (a * f - b * c) / safe_denominator
-    s[:, 1], t[:, 1] = 0.0, np.clip(f / safe_e, 0.0, 1.0)
-    s[:, 2], t[:, 2] = 1.0, np.clip((b + f) / safe_e, 0.0, 1.0)
-    s[:, 3], t[:, 3] = np.clip(-c / safe_a, 0.0, 1.0), 0.0
-    s[:, 4], t[:, 4] = np.clip((b - c) / safe_a, 0.0, 1.0), 1.0
+    s[:, 1:3] = (0.0, 1.0)
+    t[:, 1] = f / safe_e
+    t[:, 2] = (b + f) / safe_e
+    s[:, 3] = -c / safe_a
+    s[:, 4] = (b - c) / safe_a
+    t[:, 3:5] = (0.0, 1.0)
     inside = ~parallel & (s[:, 0] >= 0.0) & (s[:, 0] <= 1.0) & (t[:, 0] >= 0.0) & (t[:, 0] <= 1.0)
-    s[~inside, 0], t[~inside, 0] = 0.0, 0.0  # a valid pair, beaten by an edge candidate
+    np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s)
+    np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
     gaps = (r[:, None, :] + s[:, :, None] * d1[:, None, :]) - t[:, :, None] * d2[:, None, :]
-    squared = np.einsum("ckj,ckj->ck", gaps, gaps)
-    squared[~inside, 0] = np.inf
+    squared = np.add.reduce(gaps * gaps, axis=2)
+    squared[:, 0] = np.where(inside, squared[:, 0], np.inf)
     best = np.argmin(squared, axis=1)
     rows = np.arange(a.size)
     s_best, t_best = s[rows, best], t[rows, best]
     points_a = a0 + s_best[:, None] * d1
     points_b = b0 + t_best[:, None] * d2
-    distances = np.linalg.norm(points_b - points_a, axis=1)
+    distances = np.sqrt(squared[rows, best])
     return SegmentPairs(s_best, t_best, points_a, points_b, distances)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from oac_drake.diagrams.constraint_wiring import (
     add_constraint_system,
     connect_controller_inputs,
     payload_free_arm,
+    self_collision_sources,
 )
 from oac_drake.diagrams.controller_wiring import (
     AddedController,
@@ -25,7 +28,8 @@ def add_adaptive_controller(
     """Adds "obstacle_constraints" and the adaptive "controller" and connects them.
 
     The constraint system has r = n - m rows and the scenario's overload
-    policy, and the arm's joint-limit rows unless the config turns them off;
+    policy, and the arm's joint-limit and self-collision rows unless the
+    config turns them off;
     it shares its chain kinematics with the controller. With
     ``config.obstacle_constraints`` False its rows are left unconnected: the
     controller is blind to the obstacles (the "none" baseline), and the
@@ -45,10 +49,13 @@ def add_adaptive_controller(
     """
     b = wiring.builder
     config = with_scenario_period(config, wiring.scenario)
+    if config.task_dimension != wiring.scenario.task_dimension:
+        # The scenario's reference decides the task: its position, or its full pose.
+        config = replace(config, task_dimension=wiring.scenario.task_dimension)
     # The default gains are derived from the arm alone: the payload is unknown.
     nominal = payload_free_arm(wiring)
     ctrl = wiring.add("controller", AdaptiveController(wiring.arm, config, nominal))
-    connect_controller_inputs(wiring, ctrl)
+    connect_controller_inputs(wiring, ctrl, full_pose=config.task_dimension == 6)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
     constraints = add_constraint_system(
         wiring,
@@ -58,7 +65,10 @@ def add_adaptive_controller(
         task_dimension=config.task_dimension,
         influence_distance=config.activation_zone,
         connect_rows=config.obstacle_constraints,
-        extra_rows=[rows for rows in (joint_limit_rows(config, wiring.arm),) if rows is not None],
+        extra_rows=[
+            *(rows for rows in (joint_limit_rows(config, wiring.arm),) if rows is not None),
+            *self_collision_sources(wiring, config.self_collision, config.activation_zone),
+        ],
     )
     return AddedController(
         actuation=ctrl.get_actuation_output_port(),

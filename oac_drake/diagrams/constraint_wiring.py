@@ -5,8 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from oac_drake.core.extra_rows import RowSource
+from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.model.arm import ArmKinematics, nominal_arm
+from oac_drake.model.self_pairs import self_collision_rows
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
@@ -14,10 +16,19 @@ from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSyste
 PRUNE_MARGIN = 0.1
 
 
-def connect_controller_inputs(wiring: ControllerWiring, controller: ArmController) -> None:
-    """Feeds the controller the measured arm state and the end-effector reference."""
+def connect_controller_inputs(
+    wiring: ControllerWiring, controller: ArmController, full_pose: bool = False
+) -> None:
+    """Feeds the controller the measured arm state and the end-effector reference.
+
+    ``full_pose``: the pose reference (m = 6) when the scenario has one, else
+    the position reference.
+    """
+    reference = wiring.ee_reference
+    if full_pose and wiring.ee_pose_reference is not None:
+        reference = wiring.ee_pose_reference
     wiring.builder.Connect(wiring.state, controller.get_state_input_port())
-    wiring.builder.Connect(wiring.ee_reference, controller.get_ee_reference_input_port())
+    wiring.builder.Connect(reference, controller.get_ee_reference_input_port())
 
 
 def add_constraint_system(
@@ -67,6 +78,29 @@ def add_constraint_system(
     return constraints
 
 
+def self_collision_sources(
+    wiring: ControllerWiring, settings: SelfCollisionSettings | None, influence_distance: float
+) -> list[RowSource]:
+    """The arm's self-collision rows for a constraint system, [] when off or without geometry.
+
+    The capsules are fitted to the collision geometry in ``wiring.scene_graph``;
+    a wiring without a SceneGraph, or an arm with no pair left to check, has
+    none. Pairs farther than the constraint system's ``influence_distance``
+    plus :data:`PRUNE_MARGIN` are pruned by their bounding spheres, as the
+    obstacles are.
+    """
+    if settings is None or wiring.scene_graph is None:
+        return []
+    rows = self_collision_rows(
+        wiring.arm,
+        wiring.scene_graph.model_inspector(),
+        settings.margin,
+        settings.skip,
+        max(influence_distance, 0.0) + PRUNE_MARGIN,
+    )
+    return [rows] if rows.num_pairs else []
+
+
 def payload_free_arm(wiring: ControllerWiring) -> ArmKinematics | None:
     """The scenario's arm without its payload, or None when it has none.
 
@@ -85,6 +119,8 @@ def wire_model_based_controller(
     *,
     max_rows: int,
     influence_distance: float,
+    full_pose: bool = False,
+    extra_rows: Sequence[RowSource] = (),
     **reports,
 ) -> AddedController:
     """Connects a controller that evaluates its own model of the arm.
@@ -99,9 +135,12 @@ def wire_model_based_controller(
         controller: the controller, already added to the builder.
         max_rows: rows of its constraint system.
         influence_distance: [m] beyond the SOI boundary.
+        full_pose: the controller tracks the scenario's full pose (m = 6).
+        extra_rows: the arm's own constraint rows (self-collision) for its
+            constraint system.
         reports: optional AddedController reports (``solve_times_us``, ...).
     """
-    connect_controller_inputs(wiring, controller)
+    connect_controller_inputs(wiring, controller, full_pose)
     actuation = controller.GetOutputPort("actuation")
     wiring.builder.Connect(actuation, wiring.actuation)
     constraints = add_constraint_system(
@@ -110,6 +149,7 @@ def wire_model_based_controller(
         max_rows=max_rows,
         influence_distance=influence_distance,
         share_kinematics=False,
+        extra_rows=extra_rows,
     )
     return AddedController(
         actuation=actuation,

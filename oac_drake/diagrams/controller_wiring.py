@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Protocol, TypeVar
 
 import numpy as np
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, System
 
@@ -36,10 +37,15 @@ class ControllerWiring:
         arm: the arm's chain in ``plant``.
         scenario: the scenario being built.
         state: the measured arm state [q; v] (after any fault injection).
-        ee_reference: the end-effector reference [X_d; dX_d; ddX_d].
+        ee_reference: the end-effector position reference [X_d; dX_d; ddX_d] (9).
         obstacles: the ObstacleSet (abstract).
         actuation: where the controller's torques go (per-instance
             actuation order, before any injected delay or saturation).
+        scene_graph: the plant's SceneGraph, whose collision geometry the
+            self-collision rows are fitted to; None: no self-collision rows.
+        ee_pose_reference: the full-pose reference (18, see
+            MinimumJerkTrajectorySource) when the scenario has orientations,
+            for the controllers that track it; None otherwise.
     """
 
     builder: DiagramBuilder
@@ -50,6 +56,8 @@ class ControllerWiring:
     ee_reference: OutputPort
     obstacles: OutputPort
     actuation: InputPort
+    scene_graph: SceneGraph | None = None
+    ee_pose_reference: OutputPort | None = None
 
     def add(self, name: str, system: SystemT) -> SystemT:
         """Adds ``system`` to the builder under ``name``; returns it, as its own type."""

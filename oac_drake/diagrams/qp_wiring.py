@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from oac_drake.diagrams.constraint_wiring import payload_free_arm, wire_model_based_controller
+from dataclasses import replace
+
+from oac_drake.diagrams.constraint_wiring import (
+    payload_free_arm,
+    self_collision_sources,
+    wire_model_based_controller,
+)
 from oac_drake.diagrams.controller_wiring import (
     AddedController,
     ControllerWiring,
@@ -16,7 +22,9 @@ def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> A
 
     The constraint system reports every pair with g below the configured
     influence distance, closest first, up to ``max_obstacle_rows`` (policy
-    "closest": the QP never aborts).
+    "closest": the QP never aborts), the arm's self-collision pairs among
+    them unless ``config.self_collision`` is None. The QP's joint limits are
+    its own bounds, not rows.
 
     Args:
         wiring: where the controller plugs in.
@@ -31,12 +39,17 @@ def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> A
             setting is invalid.
     """
     config = with_scenario_period(config, wiring.scenario)
+    if config.task_dimension != wiring.scenario.task_dimension:
+        # The scenario's reference decides the task: its position, or its full pose.
+        config = replace(config, task_dimension=wiring.scenario.task_dimension)
     ctrl = wiring.add("controller", QpController(payload_free_arm(wiring) or wiring.arm, config))
     return wire_model_based_controller(
         wiring,
         ctrl,
         max_rows=config.max_obstacle_rows,
         influence_distance=config.influence_distance,
+        full_pose=config.task_dimension == 6,
+        extra_rows=self_collision_sources(wiring, config.self_collision, config.influence_distance),
         solve_times_us=ctrl.solve_times_us,
         relaxed_steps=ctrl.relaxed_steps,
     )

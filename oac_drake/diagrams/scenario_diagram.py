@@ -10,8 +10,14 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation
+from pydrake.systems.primitives import (
+    DiscreteTimeDelay,
+    LogVectorOutput,
+    MatrixGain,
+    Saturation,
+)
 
+from oac_drake.core.rotations import rotation_vector
 from oac_drake.diagrams.controller_configs import (
     ControllerConfig,
     add_controller,
@@ -62,6 +68,15 @@ class ScenarioDiagram:
         self.plant.SetPositions(plant_context, instance, q)  # type: ignore[arg-type]  # pydrake stub
         rest = np.zeros(self.arm.num_joints)
         self.plant.SetVelocities(plant_context, instance, rest)  # type: ignore[arg-type]  # pydrake stub
+
+
+def _tip_rotation_vector(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
+    """The world rotation vector of the tip frame at joint angles q (chain order)."""
+    context = arm.plant.CreateDefaultContext()
+    positions = np.zeros(arm.num_joints)
+    positions[arm.position_indices] = q
+    arm.plant.SetPositions(context, arm.model_instance, positions)  # type: ignore[arg-type]  # pydrake stub
+    return rotation_vector(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
 
 
 def build_scenario_diagram(
@@ -146,12 +161,24 @@ def build_scenario_diagram(
     )
 
     start = arm.chain_points_at(scenario.initial_positions)[0][-1]
+    orientations = None
+    if scenario.orientations is not None:  # the full pose, from the initial orientation
+        orientations = np.array([_tip_rotation_vector(arm, q0), *scenario.orientations])
     trajectory = MinimumJerkTrajectorySource(
         np.array([start, *scenario.waypoints]),
         scenario.durations,
+        orientations,
         start_time=scenario.start_delay,
     )
     builder.AddNamedSystem("ee_trajectory", trajectory)
+    position_reference = pose_reference = trajectory.get_ee_reference_output_port()
+    if orientations is not None:
+        # [p; rv; v; w; a; alpha] -> [p; v; a], for the controllers of the position only.
+        select = np.zeros((9, 18))
+        select[np.arange(9), [0, 1, 2, 6, 7, 8, 12, 13, 14]] = 1.0
+        selector = builder.AddNamedSystem("ee_position_reference", MatrixGain(select))
+        builder.Connect(pose_reference, selector.get_input_port())
+        position_reference = selector.get_output_port()
     true_state_port = plant.get_state_output_port(instance)
     state_port, actuation_input = _add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
@@ -177,9 +204,11 @@ def build_scenario_diagram(
         arm=arm,
         scenario=scenario,
         state=state_port,
-        ee_reference=trajectory.get_ee_reference_output_port(),
+        ee_reference=position_reference,
         obstacles=controller_obstacles,
         actuation=actuation_input,
+        scene_graph=scene_graph,
+        ee_pose_reference=None if orientations is None else pose_reference,
     )
     added = add_controller(wiring, config)
     constraints = added.constraints

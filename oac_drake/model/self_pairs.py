@@ -4,21 +4,26 @@ A link is a chain body with every body of the arm's model instance welded to
 it (a flange, a hand, a payload); the base is the root body's welded group,
 link :data:`BASE_LINK`. Adjacent links touch at their joint by construction
 (their collision shapes usually overlap there), so they are skipped by
-default; a model whose shapes overlap elsewhere names more pairs to skip.
+default, and so are the pairs whose capsules already overlap at the arm's
+home configuration: across a short link (a wrist) two links can overlap in
+every configuration, which no controller can change (the "always in
+collision" pairs a motion planner's set-up disables). A model whose shapes
+overlap elsewhere names the pairs to skip itself.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 
-from pydrake.geometry import GeometryId
+import numpy as np
+from pydrake.geometry import GeometryId, SceneGraphInspector
 from pydrake.multibody.tree import RigidBody
 
+from oac_drake.core.extra_rows import ChainState
+from oac_drake.core.self_collision_rows import BASE_LINK, DEFAULT_SELF_MARGIN, SelfCollisionRows
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
-
-#: Link index of the arm's base (the chain's links are 0..n-1).
-BASE_LINK = -1
+from oac_drake.model.capsules import LinkCapsule, fit_base_capsules, fit_link_capsules
 
 
 def link_bodies(arm: ArmKinematics) -> dict[int, list[RigidBody]]:
@@ -87,3 +92,81 @@ def self_collision_geometry_pairs(
         for ga in geometry[a]
         for gb in geometry[b]
     ]
+
+
+def self_collision_rows(
+    arm: ArmKinematics,
+    inspector: SceneGraphInspector,
+    margin: float = DEFAULT_SELF_MARGIN,
+    skip: Iterable[tuple[int, int]] | None = None,
+    prune_distance: float | None = None,
+) -> SelfCollisionRows:
+    """The self-collision rows of the arm's link capsules (fitted to its collision geometry).
+
+    Args:
+        arm: the arm, in a plant registered with a SceneGraph.
+        inspector: that SceneGraph's ``model_inspector()``.
+        margin: [m] the clearance the rows keep between capsules.
+        skip: link pairs never checked; None: :func:`default_skipped_pairs`.
+        prune_distance: see :class:`~oac_drake.core.self_collision_rows.SelfCollisionRows`.
+    """
+    capsules, links, ends, radii = _capsules_in_joint_frames(arm, inspector)
+    skipped = default_skipped_pairs(arm, inspector) if skip is None else list(skip)
+    checked = set(link_pairs(set(links.tolist()), skipped))
+    pairs = [
+        (i, j)
+        for i in range(len(capsules))
+        for j in range(i + 1, len(capsules))
+        if (min(links[i], links[j]), max(links[i], links[j])) in checked
+    ]
+    return SelfCollisionRows(arm.num_joints, links, ends, radii, pairs, margin, prune_distance)
+
+
+def default_skipped_pairs(
+    arm: ArmKinematics, inspector: SceneGraphInspector
+) -> list[tuple[int, int]]:
+    """Adjacent links, and the links whose capsules overlap at the arm's home configuration."""
+    capsules, links, ends, radii = _capsules_in_joint_frames(arm, inspector)
+    adjacent = {(a, a + 1) for a in range(BASE_LINK, arm.num_joints - 1)}
+    candidates = [
+        (i, j)
+        for i in range(len(capsules))
+        for j in range(i + 1, len(capsules))
+        if links[i] != links[j]
+        and (min(links[i], links[j]), max(links[i], links[j])) not in adjacent
+    ]
+    skipped = set(adjacent)
+    if candidates:
+        rows = SelfCollisionRows(arm.num_joints, links, ends, radii, candidates, 0.0)
+        home = arm.home_positions()
+        poses = arm.forward.poses(home)
+        state = ChainState(home, np.zeros_like(home), poses, poses[:, :3, 3], poses[:-1, :3, 2])
+        g = rows.values(state).min(axis=0)
+        for (i, j), value in zip(candidates, g):
+            if value < 0.0:
+                skipped.add((min(links[i], links[j]), max(links[i], links[j])))
+    return sorted(skipped)
+
+
+def _capsules_in_joint_frames(arm: ArmKinematics, inspector: SceneGraphInspector):
+    """The base's and links' capsules, their links, their ends in their joint frames, radii."""
+    plant = arm.plant
+    capsules: list[LinkCapsule] = [
+        *fit_base_capsules(arm, inspector),
+        *fit_link_capsules(arm, inspector),
+    ]
+    context = plant.CreateDefaultContext()
+    home = arm.home_positions()
+    positions = plant.GetPositions(context, arm.model_instance)
+    positions[arm.position_indices] = home
+    plant.SetPositions(context, arm.model_instance, positions)
+    poses = arm.forward.poses(home)
+    ends = np.empty((len(capsules), 2, 3))
+    for k, capsule in enumerate(capsules):
+        X_WB = plant.EvalBodyPoseInWorld(context, plant.get_body(capsule.body_index)).GetAsMatrix4()
+        X_FW = np.eye(4) if capsule.link == BASE_LINK else np.linalg.inv(poses[capsule.link])
+        local = X_FW @ X_WB
+        ends[k] = (local[:3, :3] @ np.stack([capsule.p0, capsule.p1]).T).T + local[:3, 3]
+    links = np.array([capsule.link for capsule in capsules], dtype=int)
+    radii = np.array([capsule.radius for capsule in capsules])
+    return capsules, links, ends, radii

@@ -64,6 +64,9 @@ class Scenario:
         waypoints: end-effector positions to visit after the start [m]; the
             path starts at the end effector's position in the initial pose.
         durations: one duration per waypoint [s] (minimum-jerk segments).
+        orientations: one end-effector orientation per waypoint (a world
+            rotation vector [rad]); given, the task is the full pose (m = 6),
+            starting from the initial pose's orientation; null: position (m = 3).
         start_delay: time the end effector holds its start before moving [s].
         obstacles: the obstacles.
         duration: simulated time [s].
@@ -94,6 +97,7 @@ class Scenario:
     waypoints: list[list[float]]
     durations: list[float]
     duration: float
+    orientations: list[list[float]] | None = None
     description: str = ""
     arm_model: str | None = None
     tip_frame: str = "ee"
@@ -118,6 +122,11 @@ class Scenario:
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+    @property
+    def task_dimension(self) -> int:
+        """m: 6 with orientations (the full pose), 3 without (the position)."""
+        return 3 if self.orientations is None else 6
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -385,6 +394,14 @@ def _check(s: Scenario) -> None:
         )
     for i, w in enumerate(s.waypoints):
         point(f"waypoints[{i}]", w)
+    if s.orientations is not None:
+        if len(s.orientations) != len(s.waypoints):
+            raise ScenarioError(
+                f"field 'orientations' needs one rotation vector per waypoint "
+                f"({len(s.waypoints)}); got {len(s.orientations)}"
+            )
+        for i, w in enumerate(s.orientations):
+            point(f"orientations[{i}]", w, math.pi)
     if not all(math.isfinite(c) for c in s.initial_positions):
         raise ScenarioError(
             f"field 'initial_positions' must be finite; got {excerpt(s.initial_positions)}"

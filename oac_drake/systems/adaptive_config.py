@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.core.joint_limit_rows import JointLimitRows
+from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.core.validation import check_optional_period
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -71,6 +72,10 @@ class AdaptiveControllerConfig:
             for a prismatic joint] (scalar or per joint, chain order); None:
             3 % of each joint's range, within [0.01, 0.2]
             (:func:`~oac_drake.core.joint_limit_rows.default_joint_limit_margins`).
+        self_collision: keep non-adjacent link capsules apart with constraint
+            rows g = d - r_a - r_b - margin >= 0 in the same active set
+            (docs/limits.md); None: no self-collision rows. A scenario
+            diagram fits the capsules to the arm's collision geometry.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0.
@@ -92,6 +97,7 @@ class AdaptiveControllerConfig:
     activation_zone: float = 0.01
     joint_limit_constraints: bool = True
     joint_limit_margin: float | tuple | None = None
+    self_collision: SelfCollisionSettings | None = SelfCollisionSettings()
 
     def __post_init__(self):
         check_optional_period(self.period)

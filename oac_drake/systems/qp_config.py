@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.core.validation import check_joint_settings
 from oac_drake.errors import InvalidInputError
 
@@ -17,7 +18,11 @@ class QpControllerConfig:
     Attributes:
         period: control period [s]; 1 ms by default. None: the scenario's in
             a scenario diagram, 1 ms for a controller built alone.
-        task_kp: stiffness of the end-effector task acceleration [1/s^2].
+        task_dimension: m = 3 (the end-effector position) or 6 (its full
+            pose; orientation error as the adaptive controller's). A scenario
+            diagram sets it from the scenario.
+        task_kp: stiffness of the end-effector task acceleration [1/s^2]
+            (orientation rows: [rad/s^2 per rad]).
         task_kd: damping of the end-effector task acceleration [1/s].
         posture_kp: joint-space stiffness of the null-space posture task
             [1/s^2] (scalar or per joint, chain order).
@@ -68,9 +73,14 @@ class QpControllerConfig:
             setup time); ``scaling`` is off because every row is normalized
             each step (OSQP's Ruiz scaling is computed once, at setup, and
             made the warm-started solves slower and less reliable).
+        self_collision: barrier rows g = d - r_a - r_b - margin >= 0 that keep
+            non-adjacent link capsules apart, among the obstacle pairs
+            (docs/limits.md); None: none. A scenario diagram fits the
+            capsules to the arm's collision geometry.
     """
 
     period: float | None = 0.001
+    task_dimension: int = 3
     task_kp: float = 900.0
     task_kd: float = 60.0
     posture_kp: float | tuple = 25.0
@@ -101,6 +111,7 @@ class QpControllerConfig:
     adaptive_rho_interval: int = 25
     rho: float = 1.0
     scaling: int = 0
+    self_collision: SelfCollisionSettings | None = SelfCollisionSettings()
 
 
 def check_qp_config(c: QpControllerConfig, n: int) -> None:
@@ -119,6 +130,8 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
         if not (np.isfinite(value) and value > 0):
             raise InvalidInputError(f"{name} must be a finite number > 0; got {value!r}")
 
+    if c.task_dimension not in (3, 6):
+        raise InvalidInputError(f"task_dimension must be 3 or 6; got {c.task_dimension!r}")
     if c.period is not None:  # None: the scenario's, filled in by the builder
         positive("period")
     for name in ("slack_weight", "position_horizon", "velocity_horizon"):

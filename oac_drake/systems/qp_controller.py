@@ -18,6 +18,7 @@ from oac_drake.core.qp_rows import (
     torque_limit_rows,
     torque_model,
 )
+from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
@@ -79,7 +80,7 @@ class QpController(ArmController):
         """
         super().__init__()
         config = config or QpControllerConfig()
-        n, m = arm.num_joints, TASK_DIMENSION
+        n, m = arm.num_joints, config.task_dimension
         check_qp_config(config, n)
         self._config = config
         self._K = K = int(config.max_obstacle_rows)
@@ -215,6 +216,8 @@ class QpController(ArmController):
             self._world,
         )[:, 0]
         X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]  # type: ignore[arg-type]  # pydrake stub
+        if self._m == 6:
+            J_e, Jdv_e, X = self._with_orientation(J_e, Jdv_e, X, reference)
         A_tau, h = torque_model(M, bias, v, self._damping, self._dt_damping)
 
         qp.set_posture_cost(
@@ -259,6 +262,27 @@ class QpController(ArmController):
             self._relaxed = 0
 
     # Parts of a step ------------------------------------------------------
+    def _with_orientation(self, J_p, Jdv_p, X, reference):
+        """J_e, Jdot_e v and X of the full pose (m = 6): the orientation rows below the position's.
+
+        The orientation's error is the world rotation vector of R_d R^T, as
+        the adaptive controller's; its "X" is set so that X_d - X is that error.
+        """
+        plant, ctx, iv = self._plant, self._context, self._plant_take
+        J_w = plant.CalcJacobianAngularVelocity(
+            ctx, JacobianWrtVariable.kV, self._tip, self._world, self._world
+        )[:, iv]
+        Jdv_w = plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, self._tip, self._origin[:, 0], self._world, self._world
+        ).rotational()
+        R = self._tip.CalcRotationMatrixInWorld(ctx).matrix()
+        error = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)
+        return (
+            np.vstack([J_p, J_w]),
+            np.concatenate([Jdv_p, Jdv_w]),
+            np.concatenate([X, reference[3:6] - error]),
+        )
+
     def _barrier_drift(self, x, t, v, J_c, g_dot, active, k):
         """The drift of the kept pairs' barriers; remembers this step's values for the next."""
         n, K, s = self._n, self._K, self._slices

@@ -1,0 +1,205 @@
+"""Self-collision as constraint rows: g = d - r_a - r_b - margin >= 0 for pairs of link capsules.
+
+Each link volume is a capsule, the points within r of a segment fixed on its
+link. For a pair (a, b), d is the distance of the two segments' closest
+points c_a and c_b (:mod:`oac_drake.core.segment_pairs`), and with the unit
+normal u = (c_b - c_a) / d,
+
+    dg/dtheta = u^T (J_b - J_a)
+
+where J_a, J_b are the Jacobians of c_a and c_b taken as points fixed on
+their links: as for an obstacle's critical point (eqs. 23-24 in
+docs/method.md), sliding a closest point along its segment changes d only
+to second order. The base (link -1) does not move. A row belongs to the
+pair's distal link b (its row in the candidate matrix) and has the id
+-3 - p for pair p, so that its key never meets an obstacle's or a joint
+limit's. Design reasoning: docs/limits.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from oac_drake.core.constraint_rows import MIN_DIRECTION_NORM
+from oac_drake.core.extra_rows import ROW_SELF, ChainState, RowBlock
+from oac_drake.core.jacobians import projected_jacobians
+from oac_drake.core.segment_pairs import closest_segment_points
+from oac_drake.errors import InvalidInputError
+
+#: Link index of the base (fixed in the world).
+BASE_LINK = -1
+#: ids of self-collision rows are FIRST_SELF_ID - p for pair p.
+FIRST_SELF_ID = -3
+#: Default margin [m]: the rows hold the capsules this far apart.
+DEFAULT_SELF_MARGIN = 0.02
+
+
+@dataclass(frozen=True)
+class SelfCollisionSettings:
+    """What a controller's self-collision rows check.
+
+    Attributes:
+        margin: [m] the clearance the rows keep between link capsules (their
+            "SOI": a pair's row is active while the capsules are closer).
+        skip: link pairs (a, b) never checked (chain indices, -1 the base);
+            None: adjacent links and the links whose capsules overlap at the
+            arm's home configuration
+            (:func:`~oac_drake.model.self_pairs.default_skipped_pairs`).
+    """
+
+    margin: float = DEFAULT_SELF_MARGIN
+    skip: tuple[tuple[int, int], ...] | None = None
+
+
+class SelfCollisionRows:
+    """The self-collision constraints of capsule pairs, precomputed for the per-step path.
+
+    Args:
+        num_joints: n.
+        links: (k,) each capsule's link: 0..n-1, or :data:`BASE_LINK`.
+        ends: (k, 2, 3) each capsule's segment ends, in its link's joint frame
+            (the frame of ``SerialChainKinematics.poses``), in the world for
+            the base.
+        radii: (k,) capsule radii [m].
+        pairs: (P, 2) capsule indices of the pairs checked; a pair's links
+            must differ.
+        margin: [m] >= 0, the clearance the rows keep.
+        prune_distance: if given, a pair whose capsules' bounding spheres
+            show g >= this [m] is not evaluated: its value is +inf (a
+            broadphase; the rows selected with an influence distance below
+            it are the same as without). None: every pair is exact.
+
+    Raises:
+        InvalidInputError: inconsistent shapes, a link out of range, a pair of
+            one link, a negative radius or margin.
+    """
+
+    def __init__(
+        self, num_joints, links, ends, radii, pairs, margin=DEFAULT_SELF_MARGIN, prune_distance=None
+    ):
+        """Checks the capsules and pairs and orders each pair proximal link first."""
+        links = np.asarray(links, dtype=int).ravel()
+        ends = np.asarray(ends, dtype=float)
+        radii = np.asarray(radii, dtype=float).ravel()
+        pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
+        k = links.size
+        if ends.shape != (k, 2, 3) or radii.shape != (k,) or not np.isfinite(ends).all():
+            raise InvalidInputError(
+                f"{k} capsules need (k, 2, 3) finite ends and (k,) radii; "
+                f"got {ends.shape} and {radii.shape}"
+            )
+        if k and (links.min() < BASE_LINK or links.max() >= num_joints):
+            raise InvalidInputError(f"capsule links must be in [-1, {num_joints}); got {links}")
+        if not (np.isfinite(radii).all() and (radii >= 0).all()):
+            raise InvalidInputError(f"capsule radii must be finite and >= 0; got {radii}")
+        if pairs.size and (pairs.min() < 0 or pairs.max() >= k):
+            raise InvalidInputError(f"pairs must index the {k} capsules; got {pairs.tolist()}")
+        if (links[pairs[:, 0]] == links[pairs[:, 1]]).any():
+            raise InvalidInputError("a self-collision pair must join two different links")
+        if not (np.isfinite(margin) and margin >= 0):
+            raise InvalidInputError(f"the self-collision margin must be >= 0 [m]; got {margin}")
+        # Proximal capsule first, so that the row's link is the pair's distal one.
+        swap = links[pairs[:, 0]] > links[pairs[:, 1]]
+        pairs[swap] = pairs[swap][:, ::-1]
+        self.num_joints = int(num_joints)
+        self.pairs = pairs
+        self.margin = float(margin)
+        self.radii = radii
+        self._links = links
+        # Homogeneous segment ends, (k, 4, 2); the base's pose is the identity.
+        self._ends = np.concatenate([ends, np.ones((k, 2, 1))], axis=2).transpose(0, 2, 1)
+        self._offset = radii[pairs[:, 0]] + radii[pairs[:, 1]] + self.margin
+        self._link_a = links[pairs[:, 0]]
+        self._link_b = links[pairs[:, 1]]
+        self._columns = np.arange(pairs.shape[0])
+        self._ids = FIRST_SELF_ID - self._columns
+        self._on_base = links == BASE_LINK
+        self._frames = np.where(self._on_base, 0, links)
+        # Bounding spheres: about the segment's middle, half its length plus the radius.
+        self._middles = np.concatenate([ends.mean(axis=1), np.ones((k, 1))], axis=1)[:, :, None]
+        bounds = 0.5 * np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1) + radii
+        self._prune = (
+            None
+            if prune_distance is None
+            else bounds[pairs[:, 0]] + bounds[pairs[:, 1]] + self.margin + float(prune_distance)
+        )
+
+    @property
+    def num_pairs(self) -> int:
+        """P, the number of capsule pairs checked."""
+        return self.pairs.shape[0]
+
+    def segments(self, poses: np.ndarray) -> np.ndarray:
+        """(k, 2, 3) the capsules' segment ends in the world."""
+        world = poses[self._frames] @ self._ends
+        world[self._on_base] = self._ends[self._on_base]
+        return world[:, :3, :].transpose(0, 2, 1)
+
+    def values(self, state: ChainState) -> np.ndarray:
+        """(n, P) g of every pair in the row of its distal link, +inf elsewhere (and if pruned)."""
+        g = np.full((self.num_joints, self.num_pairs), np.inf)
+        columns = self._columns
+        if self._prune is not None:
+            middles = (state.poses[self._frames] @ self._middles)[:, :3, 0]
+            middles[self._on_base] = self._middles[self._on_base, :3, 0]
+            gaps = middles[self.pairs[:, 0]] - middles[self.pairs[:, 1]]
+            near = np.einsum("ij,ij->i", gaps, gaps) < self._prune * self._prune
+            if not near.any():
+                return g
+            columns = columns[near]
+        closest = self._closest(state.poses, columns)
+        g[self._link_b[columns], columns] = closest.distances - self._offset[columns]
+        return g
+
+    def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
+        """The rows of the pairs ``columns`` (``links`` is each one's distal link)."""
+        closest = self._closest(state.poses, columns)
+        gap = closest.points_b - closest.points_a
+        distances = closest.distances
+        normals = gap / np.maximum(distances, MIN_DIRECTION_NORM)[:, None]
+        touching = distances <= MIN_DIRECTION_NORM
+        if touching.any():  # the segments cross: any direction normal to both will do
+            normals[touching] = self._crossing_normals(state.poses, columns[touching])
+        link_a, link_b = self._link_a[columns], self._link_b[columns]
+        origins, axes = state.points[:-1], state.axes
+        row_b = projected_jacobians(
+            closest.points_b, normals, link_b, origins, axes, state.prismatic
+        )
+        row_a = projected_jacobians(
+            closest.points_a, normals, np.maximum(link_a, 0), origins, axes, state.prismatic
+        )
+        row_a *= (link_a >= 0)[:, None]  # the base does not move
+        jacobian = row_b - row_a
+        g = distances - self._offset[columns]
+        return RowBlock(
+            g,
+            -(jacobian @ state.theta_dot),
+            jacobian,
+            links,
+            self._ids[columns],
+            closest.points_b,
+            normals,
+            ROW_SELF,
+        )
+
+    def _closest(self, poses: np.ndarray, columns: np.ndarray):
+        segments = self.segments(poses)
+        a, b = self.pairs[columns, 0], self.pairs[columns, 1]
+        return closest_segment_points(
+            segments[a, 0], segments[a, 1], segments[b, 0], segments[b, 1]
+        )
+
+    def _crossing_normals(self, poses: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """A unit normal to both segments of each pair (to the first if they are parallel)."""
+        segments = self.segments(poses)
+        a, b = self.pairs[columns, 0], self.pairs[columns, 1]
+        da = segments[a, 1] - segments[a, 0]
+        db = segments[b, 1] - segments[b, 0]
+        normal = np.cross(da, db)
+        norm = np.linalg.norm(normal, axis=1)
+        fallback = np.cross(da, np.where(np.abs(da[:, 2:3]) < 0.9, [[0, 0, 1.0]], [[1.0, 0, 0]]))
+        normal = np.where((norm > MIN_DIRECTION_NORM)[:, None], normal, fallback)
+        lengths = np.linalg.norm(normal, axis=1, keepdims=True)
+        return np.where(lengths > 0, normal / np.where(lengths > 0, lengths, 1.0), [[1.0, 0, 0]])

@@ -1,0 +1,139 @@
+"""Self-collision rows: g by its definition, rows against finite differences, the active set."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oac_drake.core.evaluation import evaluate_constraints
+from oac_drake.core.extra_rows import ROW_SELF, ChainState
+from oac_drake.core.forward_kinematics import SerialChainKinematics
+from oac_drake.core.obstacles import ObstacleSet, pair_keys
+from oac_drake.core.rotations import rotation_matrix
+from oac_drake.core.self_collision_rows import BASE_LINK, FIRST_SELF_ID, SelfCollisionRows
+from oac_drake.errors import InvalidInputError
+
+N = 7
+
+
+def _chain(seed: int, prismatic_joints=()):
+    """A 7-joint chain with tilted axes and offset frames (some joints prismatic)."""
+    rng = np.random.default_rng(seed)
+    fixed = np.tile(np.eye(4), (N, 1, 1))
+    for i in range(N):
+        fixed[i, :3, :3] = rotation_matrix(rng.normal(scale=0.6, size=3))
+        fixed[i, :3, 3] = rng.uniform(-0.1, 0.1, 3) + [0.0, 0.0, 0.25]
+    axes = rng.normal(size=(N, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    prismatic = np.zeros(N, dtype=bool)
+    prismatic[list(prismatic_joints)] = True
+    return SerialChainKinematics(fixed, axes, prismatic, [0.0, 0.0, 0.1]), prismatic
+
+
+def _rows(seed: int, margin: float = 0.02) -> SelfCollisionRows:
+    """A base capsule and one per link; every pair of links two or more apart."""
+    rng = np.random.default_rng(seed + 100)
+    links = np.arange(BASE_LINK, N)
+    ends = rng.uniform(-0.05, 0.05, size=(links.size, 2, 3))
+    ends[:, 1, 2] += 0.25  # along the link, roughly
+    radii = rng.uniform(0.02, 0.06, links.size)
+    pairs = [(i, j) for i in range(links.size) for j in range(i + 2, links.size)]
+    return SelfCollisionRows(N, links, ends, radii, pairs, margin)
+
+
+def _state(kinematics, prismatic, theta, theta_dot):
+    poses = kinematics.poses(theta)
+    return ChainState(
+        theta,
+        theta_dot,
+        poses,
+        poses[:, :3, 3],
+        poses[:-1, :3, 2],
+        prismatic if prismatic.any() else None,
+    )
+
+
+def _pair_g(rows: SelfCollisionRows, state: ChainState) -> np.ndarray:
+    """The g of every pair, from the candidate matrix."""
+    return rows.values(state).min(axis=0)
+
+
+@pytest.mark.parametrize("seed, prismatic_joints", [(0, ()), (1, ()), (2, (1, 3)), (3, (6,))])
+def test_rows_match_finite_differences(seed, prismatic_joints):
+    kinematics, prismatic = _chain(seed, prismatic_joints)
+    rows = _rows(seed)
+    rng = np.random.default_rng(seed)
+    h = 1e-6
+    for _ in range(5):
+        theta = rng.uniform(-1.5, 1.5, N)
+        theta_dot = rng.normal(size=N)
+        state = _state(kinematics, prismatic, theta, theta_dot)
+        columns = np.arange(rows.num_pairs)
+        links = rows._link_b[columns]
+        block = rows.rows(links, columns, state)
+        np.testing.assert_allclose(block.g, _pair_g(rows, state), atol=1e-15)
+        fd = np.empty((rows.num_pairs, N))
+        for j in range(N):
+            step = np.zeros(N)
+            step[j] = h
+            plus = _pair_g(rows, _state(kinematics, prismatic, theta + step, theta_dot))
+            minus = _pair_g(rows, _state(kinematics, prismatic, theta - step, theta_dot))
+            fd[:, j] = (plus - minus) / (2 * h)
+        np.testing.assert_allclose(block.jacobian, fd, atol=1e-6)
+        np.testing.assert_allclose(block.error_rate, -(fd @ theta_dot), atol=1e-5)
+        assert block.kind == ROW_SELF
+        np.testing.assert_array_equal(block.ids, FIRST_SELF_ID - columns)
+
+
+def test_g_is_the_capsule_clearance_less_the_margin():
+    kinematics, prismatic = _chain(4)
+    rows = _rows(4, margin=0.03)
+    state = _state(kinematics, prismatic, np.full(N, 0.4), np.zeros(N))
+    segments = rows.segments(state.poses)
+    g = _pair_g(rows, state)
+    radii = rows.radii
+    for p, (a, b) in enumerate(rows.pairs):
+        s = np.linspace(0, 1, 801)
+        pa = segments[a, 0] + s[:, None] * (segments[a, 1] - segments[a, 0])
+        pb = segments[b, 0] + s[:, None] * (segments[b, 1] - segments[b, 0])
+        d = np.linalg.norm(pa[:, None] - pb[None], axis=2).min()
+        assert g[p] == pytest.approx(d - radii[a] - radii[b] - 0.03, abs=2e-3)
+        assert g[p] <= d - radii[a] - radii[b] - 0.03 + 1e-12  # never above the sampled distance
+
+
+def test_base_capsule_is_fixed_and_rows_join_the_active_set():
+    kinematics, prismatic = _chain(5)
+    links = [BASE_LINK, 4]
+    ends = np.array([[[0.0, 0, 0], [0, 0, 0.1]], [[0.0, 0, 0], [0, 0, 0.1]]])
+    rows = SelfCollisionRows(N, links, ends, [0.05, 0.05], [(1, 0)], margin=0.0)
+    theta = np.zeros(N)
+    state = _state(kinematics, prismatic, theta, np.ones(N))
+    block = rows.rows(np.array([4]), np.array([0]), state)
+    # The base segment stays where it is given, in the world.
+    np.testing.assert_array_equal(rows.segments(state.poses)[0], ends[0])
+    # A huge margin makes the pair active: it comes out of the one selection with kind ROW_SELF.
+    wide = SelfCollisionRows(N, links, ends, [0.05, 0.05], [(0, 1)], margin=5.0)
+    evaluation = evaluate_constraints(
+        state.points, state.axes, state.theta_dot, ObstacleSet.empty(), 4, "closest",
+        None, 0.0, None, [wide], state,
+    )  # fmt: skip
+    active = evaluation.active
+    assert active.kinds.tolist() == [ROW_SELF] and active.links.tolist() == [4]
+    np.testing.assert_allclose(active.jacobian[0], block.jacobian[0], atol=1e-15)
+    assert np.all(pair_keys(active.links, active.obstacle_ids) != 0)
+
+
+@pytest.mark.parametrize(
+    "links, ends, radii, pairs, margin",
+    [
+        ([0, 1], np.zeros((2, 2, 3)), [0.1], [(0, 1)], 0.0),
+        ([0, 9], np.zeros((2, 2, 3)), [0.1, 0.1], [(0, 1)], 0.0),
+        ([2, 2], np.zeros((2, 2, 3)), [0.1, 0.1], [(0, 1)], 0.0),
+        ([0, 3], np.zeros((2, 2, 3)), [0.1, -0.1], [(0, 1)], 0.0),
+        ([0, 3], np.zeros((2, 2, 3)), [0.1, 0.1], [(0, 2)], 0.0),
+        ([0, 3], np.zeros((2, 2, 3)), [0.1, 0.1], [(0, 1)], -0.01),
+    ],
+)
+def test_bad_settings_are_refused(links, ends, radii, pairs, margin):
+    with pytest.raises(InvalidInputError):
+        SelfCollisionRows(N, links, ends, radii, pairs, margin)
