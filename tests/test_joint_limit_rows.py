@@ -32,7 +32,9 @@ def _state(theta, theta_dot=None, points=None, axes=None) -> ChainState:
 
 def _g_of(limits: JointLimitRows, theta: np.ndarray) -> np.ndarray:
     """The g of the definition: distances to the limits less the margins."""
-    return np.stack([theta - limits.lower - limits.margin, limits.upper - theta - limits.margin], 1)
+    lower = theta - limits.lower - limits.margin
+    upper = limits.upper - theta - limits.margin
+    return np.stack([lower, upper], 1) * limits.scale[:, None]
 
 
 def test_default_margins_follow_the_range_not_the_joint_count():
@@ -45,8 +47,9 @@ def test_default_margins_follow_the_range_not_the_joint_count():
     np.testing.assert_allclose(bounded, [0.01, 0.2, 0.2])
 
 
-def test_values_and_rows_match_the_definition_and_finite_differences():
-    limits = JointLimitRows(LOWER, UPPER, 0.1)
+@pytest.mark.parametrize("scale", [None, np.linspace(0.02, 0.9, 7)])
+def test_values_and_rows_match_the_definition_and_finite_differences(scale):
+    limits = JointLimitRows(LOWER, UPPER, 0.1, scale)
     h = 1e-6
     for _ in range(20):
         theta = RNG.uniform(LOWER, UPPER)
@@ -91,6 +94,8 @@ def test_infinite_limits_never_activate():
 def test_bad_settings_are_refused(lower, upper, margin):
     with pytest.raises(InvalidInputError):
         JointLimitRows(lower, upper, margin)
+    with pytest.raises(InvalidInputError):
+        JointLimitRows([-1.0], [1.0], 0.1, scale=0.0)
 
 
 def _straight_chain(n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -46,6 +46,11 @@ class JointLimitRows:
         upper: (n,) upper position limits (+inf: none).
         margin: influence margin per joint (scalar or (n,)), >= 0; None:
             :func:`default_joint_limit_margins`.
+        scale: a lever per joint (scalar or (n,)) > 0 [m per rad]: the rows
+            are g and J times it, the travel of a point at that distance from
+            the axis, so that gains tuned for metres fit the joint (see
+            :func:`~oac_drake.systems.default_gains.joint_limit_row_scales`);
+            1 (None): rows in the joint's own units.
 
     Raises:
         InvalidInputError: shapes that do not match, lower > upper, a NaN
@@ -53,7 +58,7 @@ class JointLimitRows:
             half a joint's range.
     """
 
-    def __init__(self, lower, upper, margin=None):
+    def __init__(self, lower, upper, margin=None, scale=None):
         """Checks the limits and margins and precomputes the shifted bounds."""
         lower = np.array(lower, dtype=float).ravel()
         upper = np.array(upper, dtype=float).ravel()
@@ -77,10 +82,13 @@ class JointLimitRows:
                 f"joint-limit margins {margin} leave no free range within the limits "
                 f"[{lower}, {upper}]: each must be at most half its joint's range"
             )
-        self.lower, self.upper, self.margin = lower, upper, margin
-        # g = sign * theta + offset: column 0 the lower limit, column 1 the upper.
-        self._offset = np.stack([-(lower + margin), upper - margin], axis=1)
-        self._sign = np.array([1.0, -1.0])
+        scale = np.broadcast_to(np.asarray(1.0 if scale is None else scale, float), (n,)).copy()
+        if not (np.isfinite(scale).all() and (scale > 0.0).all()):
+            raise InvalidInputError(f"joint-limit row scales must be finite and > 0; got {scale}")
+        self.lower, self.upper, self.margin, self.scale = lower, upper, margin, scale
+        # g = scale (sign * theta + offset): column 0 the lower limit, column 1 the upper.
+        self._offset = np.stack([-(lower + margin), upper - margin], axis=1) * scale[:, None]
+        self._slope = np.array([1.0, -1.0]) * scale[:, None]  # (n, 2)
         self._identity = np.eye(n)
         self._ids = np.array([LOWER_LIMIT_ID, UPPER_LIMIT_ID])
 
@@ -91,15 +99,16 @@ class JointLimitRows:
 
     def values(self, state: ChainState) -> np.ndarray:
         """(n, 2) g of every joint: column 0 the lower limit, column 1 the upper (inf: none)."""
-        return state.theta[:, None] * self._sign + self._offset
+        return state.theta[:, None] * self._slope + self._offset
 
     def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
         """The rows of the limits (joint ``links[i]``, side ``columns[i]``: 0 lower, 1 upper).
 
-        g = +-theta_i + offset, so J = +-e_i and dE_c/dt = -(+-theta_dot_i);
-        a row acts at its joint's origin and has no direction in space.
+        g = s (+-theta_i) + offset, so J = +-s e_i and dE_c/dt = -(+-s theta_dot_i),
+        s the joint's scale; a row acts at its joint's origin and has no
+        direction in space.
         """
-        sign = self._sign[columns]
+        sign = self._slope[links, columns]
         g = sign * state.theta[links] + self._offset[links, columns]
         jacobian = sign[:, None] * self._identity[links]
         error_rate = -sign * state.theta_dot[links]

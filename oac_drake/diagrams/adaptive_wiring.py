@@ -66,7 +66,11 @@ def add_adaptive_controller(
         influence_distance=config.activation_zone,
         connect_rows=config.obstacle_constraints,
         extra_rows=[
-            *(rows for rows in (joint_limit_rows(config, wiring.arm),) if rows is not None),
+            *(
+                rows
+                for rows in (joint_limit_rows(config, wiring.arm, nominal),)
+                if rows is not None
+            ),
             *self_collision_sources(wiring, config.self_collision, config.activation_zone),
         ],
     )

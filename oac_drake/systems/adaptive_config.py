@@ -12,7 +12,7 @@ from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.core.validation import check_optional_period
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
-from oac_drake.systems.default_gains import posture_gains
+from oac_drake.systems.default_gains import joint_limit_row_scales, posture_gains
 
 #: Control period of a controller whose config leaves it to the builder [s].
 DEFAULT_PERIOD = 0.001
@@ -25,7 +25,9 @@ class AdaptiveControllerConfig:
     Attributes:
         task_dimension: m = 3 (end-effector position) or 6 (full pose).
         task: gains of the end-effector rows (stiff). None: the arm's
-            defaults (:func:`~oac_drake.systems.default_gains.task_gains`).
+            defaults (:func:`~oac_drake.systems.default_gains.task_gains`,
+            and for the orientation rows of m = 6
+            :func:`~oac_drake.systems.default_gains.orientation_gains`).
         posture: gains of the posture rows (soft; per row allowed, in the
             order of ``posture_joints``). None: :func:`default_posture_gains`
             for the arm.
@@ -162,8 +164,14 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
     return posture
 
 
-def joint_limit_rows(config: AdaptiveControllerConfig, arm: ArmKinematics) -> JointLimitRows | None:
+def joint_limit_rows(
+    config: AdaptiveControllerConfig, arm: ArmKinematics, nominal: ArmKinematics | None = None
+) -> JointLimitRows | None:
     """The joint-limit rows ``config`` asks for on ``arm``, or None when they are off.
+
+    The rows are scaled to the constraint gains by the inertia of the joints
+    of ``nominal`` (``arm`` if None): the arm the controller's gains come from
+    (:func:`~oac_drake.systems.default_gains.joint_limit_row_scales`).
 
     Raises:
         InvalidInputError: a margin that is negative, not finite, or wider
@@ -172,5 +180,8 @@ def joint_limit_rows(config: AdaptiveControllerConfig, arm: ArmKinematics) -> Jo
     if not config.joint_limit_constraints:
         return None
     return JointLimitRows(
-        arm.lower_position_limits(), arm.upper_position_limits(), config.joint_limit_margin
+        arm.lower_position_limits(),
+        arm.upper_position_limits(),
+        config.joint_limit_margin,
+        joint_limit_row_scales(nominal or arm),
     )

@@ -30,6 +30,7 @@ from oac_drake.systems.default_gains import (
     arm_samples,
     constraint_gains,
     hold_gains,
+    orientation_gains,
     posture_gains,
     task_gains,
 )
@@ -137,7 +138,10 @@ class AdaptiveController(ArmController):
         task = config.task or task_gains(model, self._dt, samples)
         posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
         constraint = config.constraint or constraint_gains(model, self._dt, samples)
-        self._table = np.vstack([task.as_rows(m), posture_rows.as_rows(r), constraint.as_rows(r)])
+        task_table = task.as_rows(m)
+        if m == 6 and config.task is None:  # the rotation rows get the tip's rotational inertia
+            task_table[3:] = orientation_gains(model, self._dt, samples).as_rows(3)
+        self._table = np.vstack([task_table, posture_rows.as_rows(r), constraint.as_rows(r)])
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.

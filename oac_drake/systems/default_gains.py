@@ -14,11 +14,13 @@ import numpy as np
 from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.model.arm import ArmKinematics, is_shipped_arm
 from oac_drake.systems.arm_gains import (
+    SHIPPED_TASK_MASS,
     ArmSample,
     derived_hold_gains,
     derived_posture_gains,
     derived_tracking_kp,
     sample_arm,
+    task_mass,
     task_row_scale,
 )
 
@@ -74,6 +76,42 @@ def task_gains(
     if is_shipped_arm(arm):
         return shipped_task_gains()
     return _scaled(shipped_task_gains(), arm, period, samples)
+
+
+def orientation_gains(
+    arm: ArmKinematics, period: float, samples: list[ArmSample] | None = None
+) -> AdaptiveGains:
+    """The gains of the orientation rows of a full-pose task (m = 6) [N m/rad, ...].
+
+    The task rows' gains, scaled from the task mass they were set for to the
+    tip's rotational inertia Lambda_w = (J_w M^-1 J_w^T)^-1 (the median of its
+    eigenvalues' geometric mean over the samples): the same bandwidth for the
+    rotation as for the position. The damping also keeps kv0 at most half the
+    discrete bound 2 Lambda_w / period of the smallest eigenvalue seen.
+    """
+    samples = samples or sample_arm(arm)
+    position = task_gains(arm, period, samples)
+    mass = SHIPPED_TASK_MASS if is_shipped_arm(arm) else task_mass(samples)[0]
+    typical, smallest = [], np.inf
+    for sample in samples:
+        axes = arm.forward.chain_points(sample.q)[1]
+        J_w = np.where(arm.prismatic[:, None], 0.0, axes).T
+        mobility = np.linalg.eigvalsh(J_w @ np.linalg.solve(sample.mass, J_w.T))
+        if mobility.min() <= 1e-9 * mobility.max():  # a singular pose: no rotational inertia
+            continue
+        eigenvalues = 1.0 / mobility
+        typical.append(float(np.exp(np.mean(np.log(eigenvalues)))))
+        smallest = min(smallest, float(eigenvalues.min()))
+    scale = float(np.median(typical)) / mass
+    damping = min(scale, smallest / period / float(position.kv0))  # type: ignore[arg-type]
+    return AdaptiveGains(
+        kp0=float(position.kp0) * scale,  # type: ignore[arg-type]
+        kv0=float(position.kv0) * damping,  # type: ignore[arg-type]
+        k=tuple(float(k) * scale for k in position.k),
+        h=position.h,
+        wp=position.wp,
+        wv=position.wv,
+    )
 
 
 def constraint_gains(
@@ -138,3 +176,22 @@ def tracking_kp(arm: ArmKinematics) -> np.ndarray:
 def arm_samples(arm: ArmKinematics) -> list[ArmSample] | None:
     """The samples the derivations share, or None for the shipped arm (it uses its tables)."""
     return None if is_shipped_arm(arm) else sample_arm(arm)
+
+
+def joint_limit_row_scales(
+    arm: ArmKinematics, samples: list[ArmSample] | None = None
+) -> np.ndarray:
+    """The lever rho_i [m per rad] that puts joint i's limit rows on the constraint gains' scale.
+
+    The constraint rows' gains are a bandwidth on the task mass m (the shipped
+    arm's :data:`~oac_drake.systems.arm_gains.SHIPPED_TASK_MASS`, another
+    arm's own). A joint-limit row pushes one joint, of inertia I_i =
+    1 / (M^-1)_ii (the smallest over the samples); measured as the travel of
+    a point at rho_i = sqrt(I_i / m) from the axis, the same gains give the
+    joint the same bandwidth (joint stiffness rho_i^2 K = I_i K / m), where
+    the same gains in radians would be 100 times too stiff for a wrist.
+    """
+    samples = samples or sample_arm(arm)
+    mass = SHIPPED_TASK_MASS if is_shipped_arm(arm) else task_mass(samples)[0]
+    inertia = np.min([1.0 / np.diag(np.linalg.inv(s.mass)) for s in samples], axis=0)
+    return np.sqrt(inertia / mass)
