@@ -127,7 +127,7 @@ def test_absent_obstacle_is_parked():
     assert np.all(np.isfinite(inputs.full_positions(np.full(7, np.nan), ObstacleSet.empty())))
 
 
-@pytest.mark.parametrize("name", builtin_scenarios())
+@pytest.mark.parametrize("name", [n for n in builtin_scenarios() if load_scenario(n).obstacles])
 def test_safety_distance_matches_formula(name):
     """phi_s = min over obstacles of (soi - r) - 0.07 m; influence 5 cm more; paddings fill in."""
     scenario = load_scenario(name)

@@ -76,7 +76,7 @@ def _tip_rotation_vector(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
     positions = np.zeros(arm.num_joints)
     positions[arm.position_indices] = q
     arm.plant.SetPositions(context, arm.model_instance, positions)  # type: ignore[arg-type]  # pydrake stub
-    return rotation_vector(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
+    return rotation_vector(np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()))
 
 
 def build_scenario_diagram(
@@ -176,7 +176,7 @@ def build_scenario_diagram(
         # [p; rv; v; w; a; alpha] -> [p; v; a], for the controllers of the position only.
         select = np.zeros((9, 18))
         select[np.arange(9), [0, 1, 2, 6, 7, 8, 12, 13, 14]] = 1.0
-        selector = builder.AddNamedSystem("ee_position_reference", MatrixGain(select))
+        selector = builder.AddNamedSystem("ee_position_reference", MatrixGain(select))  # type: ignore[arg-type]  # pydrake stub
         builder.Connect(pose_reference, selector.get_input_port())
         position_reference = selector.get_output_port()
     true_state_port = plant.get_state_output_port(instance)
@@ -226,9 +226,8 @@ def build_scenario_diagram(
         builder.AddNamedSystem("clearance_monitor", monitor)
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
         builder.Connect(obstacles.get_obstacles_output_port(), monitor.get_obstacles_input_port())
-        self_monitor = builder.AddNamedSystem(
-            "self_clearance_monitor", SelfClearanceMonitor(self_collision_geometry_pairs(arm))
-        )
+        self_monitor = SelfClearanceMonitor(self_collision_geometry_pairs(arm))
+        builder.AddNamedSystem("self_clearance_monitor", self_monitor)
         builder.Connect(
             scene_graph.get_query_output_port(), self_monitor.get_query_object_input_port()
         )

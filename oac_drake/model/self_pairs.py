@@ -107,11 +107,13 @@ def self_collision_rows(
         arm: the arm, in a plant registered with a SceneGraph.
         inspector: that SceneGraph's ``model_inspector()``.
         margin: [m] the clearance the rows keep between capsules.
-        skip: link pairs never checked; None: :func:`default_skipped_pairs`.
+        skip: link pairs never checked; None: :func:`default_skipped_pairs`
+            with a clearance of twice the margin (pairs whose rows would be
+            active, or nearly, in the arm's rest pose).
         prune_distance: see :class:`~oac_drake.core.self_collision_rows.SelfCollisionRows`.
     """
     capsules, links, ends, radii = _capsules_in_joint_frames(arm, inspector)
-    skipped = default_skipped_pairs(arm, inspector) if skip is None else list(skip)
+    skipped = default_skipped_pairs(arm, inspector, 2.0 * margin) if skip is None else list(skip)
     checked = set(link_pairs(set(links.tolist()), skipped))
     pairs = [
         (i, j)
@@ -123,9 +125,13 @@ def self_collision_rows(
 
 
 def default_skipped_pairs(
-    arm: ArmKinematics, inspector: SceneGraphInspector
+    arm: ArmKinematics, inspector: SceneGraphInspector, clearance: float = 0.0
 ) -> list[tuple[int, int]]:
-    """Adjacent links, and the links whose capsules overlap at the arm's home configuration."""
+    """Adjacent links, and the links whose capsules are closer than ``clearance`` [m] at home.
+
+    Home is the arm's :meth:`~oac_drake.model.arm.ArmKinematics.home_positions`
+    (a registry arm's q0, else the middle of its limits).
+    """
     capsules, links, ends, radii = _capsules_in_joint_frames(arm, inspector)
     adjacent = {(a, a + 1) for a in range(BASE_LINK, arm.num_joints - 1)}
     candidates = [
@@ -143,7 +149,7 @@ def default_skipped_pairs(
         state = ChainState(home, np.zeros_like(home), poses, poses[:, :3, 3], poses[:-1, :3, 2])
         g = rows.values(state).min(axis=0)
         for (i, j), value in zip(candidates, g):
-            if value < 0.0:
+            if value < clearance:
                 skipped.add((min(links[i], links[j]), max(links[i], links[j])))
     return sorted(skipped)
 

@@ -273,7 +273,12 @@ class QpController(ArmController):
             ctx, JacobianWrtVariable.kV, self._tip, self._world, self._world
         )[:, iv]
         Jdv_w = plant.CalcBiasSpatialAcceleration(
-            ctx, JacobianWrtVariable.kV, self._tip, self._origin[:, 0], self._world, self._world
+            ctx,
+            JacobianWrtVariable.kV,
+            self._tip,
+            self._origin[:, 0],  # type: ignore[arg-type]  # pydrake stub
+            self._world,
+            self._world,
         ).rotational()
         R = self._tip.CalcRotationMatrixInWorld(ctx).matrix()
         error = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)

@@ -43,7 +43,7 @@ class SelfClearanceMonitor(LeafSystem):
         super().__init__()
         self._pairs = list(geometry_pairs)
         self._query_port = self.DeclareAbstractInputPort("query_object", Value[QueryObject]())
-        self._measured = self.DeclareDiscreteState(np.ones(len(self._pairs)))
+        self._measured = self.DeclareDiscreteState(np.ones(len(self._pairs)))  # type: ignore[arg-type]  # pydrake stub
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self._clearance_port = self.DeclareVectorOutputPort(
             "self_clearance",

@@ -11,4 +11,3 @@ waypoints:
   - [0.12, 0.0, 0.06]
 durations: [2.5]
 duration: 4.0
-overload_policy: closest

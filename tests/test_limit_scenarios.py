@@ -1,0 +1,34 @@
+"""The built-in scenarios of the arm's own limits, against their must-show figures."""
+
+from __future__ import annotations
+
+import pytest
+
+from oac_drake.scenarios import load_scenario
+from oac_drake.simulation import run_scenario
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["none", "adaptive", "qp"])
+def test_joint_limit(controller):
+    metrics = run_scenario(load_scenario("joint_limit"), controller).metrics
+    if controller == "none":
+        assert metrics["min_joint_limit_margin_rad"] <= 0.0  # joint 1 at its limit
+    else:
+        assert metrics["min_joint_limit_margin_rad"] >= 0.0
+        assert metrics["ee_rms_error_m"] <= 0.005
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["adaptive", "qp"])
+def test_pose_elbow(controller):
+    metrics = run_scenario(load_scenario("pose_elbow"), controller).metrics
+    assert metrics["max_soi_penetration_m"] <= 0.005
+    assert metrics["ee_rms_error_m"] <= 0.005
+    assert metrics["ee_rot_rms_error_rad"] <= 0.02
+
+
+def test_pose_scenario_is_a_full_pose_task():
+    scenario = load_scenario("pose_elbow")
+    assert scenario.task_dimension == 6
+    assert load_scenario("elbow_sphere").task_dimension == 3
