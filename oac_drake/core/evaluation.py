@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import cache
 from typing import NamedTuple
 
@@ -14,6 +15,12 @@ from oac_drake.core.critical_points import (
     MIN_SEGMENT_LENGTH,
     CriticalPoints,
     critical_points_unchecked,
+)
+from oac_drake.core.extra_rows import (
+    ChainState,
+    RowSource,
+    merge_extra_rows,
+    with_candidate_columns,
 )
 from oac_drake.core.jacobians import projected_jacobians
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
@@ -33,16 +40,21 @@ class ActiveConstraints(NamedTuple):
         error_rate: (c,) dE_c/dt (22).
         jacobian: (c, n) J_c (23-24); column i is chain joint i (chain order).
         g: (c,) constraint values (15).
-        links: (c,) link index of each row.
+        links: (c,) link index of each row (a joint-limit row: its joint).
         obstacle_ids: (c,) shape id of each row's obstacle (its id, for
-            obstacles that are single spheres).
-        points: (c, 3) critical points.
-        normals: (c, 3) unit vectors from obstacle centre to critical point.
+            obstacles that are single spheres); negative for the rows that
+            are not obstacle rows (see ``kinds``).
+        points: (c, 3) critical points (a joint-limit row: its joint's origin).
+        normals: (c, 3) unit vectors from obstacle centre to critical point
+            (zero for a joint-limit row).
         count: number of active pairs before the cap at r.
         overloaded: count > r.
         aborted: more than r pairs inside their SOI under the "abort" policy.
         violated: number of active pairs inside their SOI (g < 0) before the
             cap; ``count`` when the influence distance is <= 0.
+        kinds: (c,) what each row keeps off: ``ROW_OBSTACLE``,
+            ``ROW_JOINT_LIMIT`` or ``ROW_SELF`` (oac_drake.core.extra_rows);
+            None: every row is an obstacle row.
     """
 
     error: np.ndarray
@@ -58,6 +70,7 @@ class ActiveConstraints(NamedTuple):
     overloaded: bool
     aborted: bool
     violated: int = 0
+    kinds: np.ndarray | None = None
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:
@@ -115,6 +128,8 @@ def evaluate_constraints(
     prismatic: np.ndarray | None = None,
     influence_distance: float = 0.0,
     prune_margin: float | None = None,
+    extra_rows: Sequence[RowSource] = (),
+    chain_state: ChainState | None = None,
 ) -> ConstraintEvaluation:
     """Critical points, g of all pairs, the active set and its rows.
 
@@ -135,6 +150,10 @@ def evaluate_constraints(
             prune_margin >= max(influence_distance, 0); ``g`` is then exact
             for the kept obstacles and +inf for the skipped ones (all of which
             have g >= prune_margin).
+        extra_rows: sources of rows that are not obstacle pairs (joint
+            limits, self-collision: :mod:`oac_drake.core.extra_rows`); their
+            candidates join the one active set.
+        chain_state: the chain's state, for ``extra_rows``.
     """
     n = joint_axes.shape[0]
     centers, soi = obstacles.centers, obstacles.soi_radii
@@ -151,9 +170,21 @@ def evaluate_constraints(
     if obstacles.grouped:  # one candidate row per (link, shape), its nearest sphere
         shapes = obstacles.shape_ids if kept is None else obstacles.shape_ids[kept]
         g_candidates = nearest_per_shape(g_kept, shapes)
+    alpha = critical.alpha
+    first_extra = g_candidates.shape[1]
+    widths: list[int] = []
+    if extra_rows and chain_state is not None:
+        blocks = [source.values(chain_state) for source in extra_rows]
+        widths = [block.shape[1] for block in blocks]
+        g_candidates, alpha = with_candidate_columns(g_candidates, alpha, blocks)
     chosen = select_active(
-        g_candidates, critical.alpha, critical.lengths, max_rows, policy, influence_distance
+        g_candidates, alpha, critical.lengths, max_rows, policy, influence_distance
     )
+    selected = None  # the whole selection, when it has extra candidates
+    if widths:  # keep the obstacle pairs for the rows below
+        selected = chosen
+        is_pair = chosen.obstacles < first_extra
+        chosen = chosen._replace(links=chosen.links[is_pair], obstacles=chosen.obstacles[is_pair])
     links, obs = chosen.links, chosen.obstacles
     g = g_kept
     if kept is not None:
@@ -170,7 +201,14 @@ def evaluate_constraints(
                 aborted=chosen.aborted,
                 violated=chosen.violated,
             )
-        return ConstraintEvaluation(critical, g, chosen, active, kept)
+        return _with_extra(
+            ConstraintEvaluation(critical, g, chosen, active, kept),
+            selected,
+            first_extra,
+            extra_rows,
+            widths,
+            chain_state,
+        )
     full = chosen.obstacles
     points = critical.points[links, obs]
     distances = critical.distances[links, obs]
@@ -203,5 +241,23 @@ def evaluate_constraints(
         chosen.overloaded,
         chosen.aborted,
         chosen.violated,
+        None,  # every row an obstacle row; merge_extra_rows adds kinds
     )
-    return ConstraintEvaluation(critical, g, chosen, active, kept)
+    return _with_extra(
+        ConstraintEvaluation(critical, g, chosen, active, kept),
+        selected,
+        first_extra,
+        extra_rows,
+        widths,
+        chain_state,
+    )
+
+
+def _with_extra(evaluation, selected, first_extra, sources, widths, chain_state):
+    """The evaluation, with the selected extra rows merged in selection order."""
+    if selected is None:
+        return evaluation
+    active = merge_extra_rows(
+        evaluation.active, selected, first_extra, sources, widths, chain_state
+    )
+    return evaluation._replace(active=active)

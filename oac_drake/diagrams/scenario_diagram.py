@@ -14,9 +14,11 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
     DiscreteTimeDelay,
     LogVectorOutput,
+    MatrixGain,
     Saturation,
 )
 
+from oac_drake.core.rotations import rotation_vector
 from oac_drake.diagrams.camera_wiring import add_camera_obstacles
 from oac_drake.diagrams.controller_configs import (
     ControllerConfig,
@@ -26,6 +28,7 @@ from oac_drake.diagrams.controller_configs import (
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.model.self_pairs import self_collision_geometry_pairs
 from oac_drake.scenarios.obstacle_config import CameraConfig
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
@@ -37,7 +40,11 @@ from oac_drake.systems.scene_graph_obstacles import (
     SceneGraphObstacles,
     proximity_geometry_except,
 )
-from oac_drake.systems.trajectory_source import MinimumJerkReference
+from oac_drake.systems.self_clearance_monitor import SelfClearanceMonitor
+from oac_drake.systems.trajectory_source import (
+    MinimumJerkReference,
+    MinimumJerkTrajectorySource,
+)
 
 
 @dataclass
@@ -56,7 +63,7 @@ class ScenarioDiagram:
     arm: ArmKinematics
     controller: AddedController
     obstacle_source: ObstacleSource
-    trajectory: MinimumJerkReference
+    trajectory: MinimumJerkReference | MinimumJerkTrajectorySource
     loggers: dict
     scenario: Scenario
     controller_name: str
@@ -71,6 +78,15 @@ class ScenarioDiagram:
         self.plant.SetPositions(plant_context, instance, q)  # type: ignore[arg-type]  # pydrake stub
         rest = np.zeros(self.arm.num_joints)
         self.plant.SetVelocities(plant_context, instance, rest)  # type: ignore[arg-type]  # pydrake stub
+
+
+def _tip_rotation_vector(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
+    """The world rotation vector of the tip frame at joint angles q (chain order)."""
+    context = arm.plant.CreateDefaultContext()
+    positions = np.zeros(arm.num_joints)
+    positions[arm.position_indices] = q
+    arm.plant.SetPositions(context, arm.model_instance, positions)  # type: ignore[arg-type]  # pydrake stub
+    return rotation_vector(np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()))
 
 
 def build_scenario_diagram(
@@ -155,12 +171,29 @@ def build_scenario_diagram(
     )
 
     start = arm.chain_points_at(scenario.initial_positions)[0][-1]
-    trajectory = MinimumJerkReference(
-        np.array([start, *scenario.waypoints]),
-        scenario.durations,
-        start_time=scenario.start_delay,
-    )
-    builder.AddNamedSystem("ee_trajectory", trajectory.system)
+    orientations = None
+    if scenario.orientations is not None:  # the full pose, from the initial orientation
+        orientations = np.array([_tip_rotation_vector(arm, q0), *scenario.orientations])
+    positions = np.array([start, *scenario.waypoints])
+    trajectory: MinimumJerkReference | MinimumJerkTrajectorySource
+    if orientations is None:  # a polynomial: Drake's TrajectorySource emits it
+        trajectory = MinimumJerkReference(
+            positions, scenario.durations, start_time=scenario.start_delay
+        )
+        builder.AddNamedSystem("ee_trajectory", trajectory.system)
+    else:  # rotation vectors along the shortest rotation: not a polynomial
+        trajectory = MinimumJerkTrajectorySource(
+            positions, scenario.durations, orientations, start_time=scenario.start_delay
+        )
+        builder.AddNamedSystem("ee_trajectory", trajectory)
+    position_reference = pose_reference = trajectory.get_ee_reference_output_port()
+    if orientations is not None:
+        # [p; rv; v; w; a; alpha] -> [p; v; a], for the controllers of the position only.
+        select = np.zeros((9, 18))
+        select[np.arange(9), [0, 1, 2, 6, 7, 8, 12, 13, 14]] = 1.0
+        selector = builder.AddNamedSystem("ee_position_reference", MatrixGain(select))  # type: ignore[arg-type]  # pydrake stub
+        builder.Connect(pose_reference, selector.get_input_port())
+        position_reference = selector.get_output_port()
     true_state_port = plant.get_state_output_port(instance)
     state_port, actuation_input = _add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
@@ -188,9 +221,11 @@ def build_scenario_diagram(
         arm=arm,
         scenario=scenario,
         state=state_port,
-        ee_reference=trajectory.get_ee_reference_output_port(),
+        ee_reference=position_reference,
         obstacles=controller_obstacles,
         actuation=actuation_input,
+        scene_graph=scene_graph,
+        ee_pose_reference=None if orientations is None else pose_reference,
     )
     added = add_controller(wiring, config)
     constraints = added.constraints
@@ -208,6 +243,11 @@ def build_scenario_diagram(
         builder.AddNamedSystem("clearance_monitor", monitor)
         builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
         builder.Connect(obstacles_port, monitor.get_obstacles_input_port())
+        self_monitor = SelfClearanceMonitor(self_collision_geometry_pairs(arm))
+        builder.AddNamedSystem("self_clearance_monitor", self_monitor)
+        builder.Connect(
+            scene_graph.get_query_output_port(), self_monitor.get_query_object_input_port()
+        )
         period = log_period or scenario.time_step
         reference_port = trajectory.get_ee_reference_output_port()
         loggers = {
@@ -216,6 +256,9 @@ def build_scenario_diagram(
             "actuation": LogVectorOutput(added.actuation, builder, period),
             "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
             "status": LogVectorOutput(added.status, builder, period),
+            "self_clearance": LogVectorOutput(
+                self_monitor.get_self_clearance_output_port(), builder, period
+            ),
         }
         for name, logger in loggers.items():
             logger.set_name(f"log_{name}")

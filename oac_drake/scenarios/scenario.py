@@ -48,6 +48,8 @@ MAX_DISTANCE = 1000.0
 MAX_TIME = 1e9
 #: The longest scenario name: it makes the plot and replay file names.
 MAX_NAME_LENGTH = 100
+#: The arm's own limits a scenario can turn into constraint rows.
+ARM_LIMIT_ROWS = ("joint_limits", "self_collision")
 
 
 @dataclass
@@ -64,6 +66,9 @@ class Scenario:
         waypoints: end-effector positions to visit after the start [m]; the
             path starts at the end effector's position in the initial pose.
         durations: one duration per waypoint [s] (minimum-jerk segments).
+        orientations: one end-effector orientation per waypoint (a world
+            rotation vector [rad]); given, the task is the full pose (m = 6),
+            starting from the initial pose's orientation; null: position (m = 3).
         start_delay: time the end effector holds its start before moving [s].
         obstacles: the obstacles.
         duration: simulated time [s].
@@ -87,6 +92,9 @@ class Scenario:
             or ``camera`` (a depth camera's view of them,
             :class:`~oac_drake.systems.point_cloud_obstacles.PointCloudObstacles`).
         camera: the depth camera, for ``obstacle_source: camera``.
+        arm_limit_rows: the arm's own limits that the adaptive controller and
+            the QP keep as constraint rows besides their configs' settings:
+            ``joint_limits``, ``self_collision`` (docs/limits.md).
     """
 
     name: str
@@ -94,6 +102,7 @@ class Scenario:
     waypoints: list[list[float]]
     durations: list[float]
     duration: float
+    orientations: list[list[float]] | None = None
     description: str = ""
     arm_model: str | None = None
     tip_frame: str = "ee"
@@ -110,6 +119,7 @@ class Scenario:
     actuation_delay_steps: int = 0
     obstacle_source: str = "list"
     camera: CameraConfig | None = None
+    arm_limit_rows: list[str] = field(default_factory=list)
 
     def __post_init__(self):
         _coerce_fields(self, "scenario")
@@ -118,6 +128,11 @@ class Scenario:
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+    @property
+    def task_dimension(self) -> int:
+        """m: 6 with orientations (the full pose), 3 without (the position)."""
+        return 3 if self.orientations is None else 6
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -159,9 +174,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             found = False
         if not found:
             raise ScenarioError(
-                f"no scenario file {excerpt(text)}, and no built-in scenario of that name; "
-                f"built-ins: {', '.join(builtin_scenarios())}; "
-                f"arm scenarios: {', '.join(arm_scenarios())}"
+                f"no scenario file or built-in scenario {excerpt(text)}; "
+                f"built-ins: {', '.join(builtin_scenarios() + arm_scenarios())}"
             )
     data = read_yaml(path)
     scenario = scenario_from_dict(data, source=str(path))
@@ -344,6 +358,10 @@ def _check(s: Scenario) -> None:
                 f"field {name!r} must be a finite number >= {low:g} and <= {high:g}; got {value!r}"
             )
 
+    def one_of(name, value, allowed):
+        if value not in allowed:
+            raise ScenarioError(f"field {name!r} must be one of {allowed}; got {excerpt(value)}")
+
     def point(name, value, limit=MAX_DISTANCE):
         if len(value) != 3 or not all(math.isfinite(c) and abs(c) <= limit for c in value):
             raise ScenarioError(
@@ -385,15 +403,19 @@ def _check(s: Scenario) -> None:
         )
     for i, w in enumerate(s.waypoints):
         point(f"waypoints[{i}]", w)
+    if s.orientations is not None:
+        if len(s.orientations) != len(s.waypoints):
+            raise ScenarioError(
+                f"field 'orientations' needs one rotation vector per waypoint "
+                f"({len(s.waypoints)}); got {len(s.orientations)}"
+            )
+        for i, w in enumerate(s.orientations):
+            point(f"orientations[{i}]", w, math.pi)
     if not all(math.isfinite(c) for c in s.initial_positions):
         raise ScenarioError(
             f"field 'initial_positions' must be finite; got {excerpt(s.initial_positions)}"
         )
-    if s.overload_policy not in OVERLOAD_POLICIES:
-        raise ScenarioError(
-            f"field 'overload_policy' must be one of {OVERLOAD_POLICIES}; "
-            f"got {excerpt(s.overload_policy)}"
-        )
+    one_of("overload_policy", s.overload_policy, OVERLOAD_POLICIES)
     for i, o in enumerate(s.obstacles):
         where = f"obstacles[{i}]"
         point(f"{where}.center", o.center)
@@ -420,10 +442,8 @@ def _check(s: Scenario) -> None:
                 f"field '{where}.vanish_time' ({o.vanish_time}) must be finite and after "
                 f"appear_time ({o.appear_time}), or null for never"
             )
-    if s.obstacle_source not in OBSTACLE_SOURCES:
-        raise ScenarioError(
-            f"field 'obstacle_source' must be one of {list(OBSTACLE_SOURCES)}; "
-            f"got {excerpt(s.obstacle_source)}"
-        )
+    one_of("obstacle_source", s.obstacle_source, OBSTACLE_SOURCES)
+    for kind in s.arm_limit_rows:
+        one_of("arm_limit_rows", kind, ARM_LIMIT_ROWS)
     if s.obstacle_source == "camera" and s.camera is None:
         raise ScenarioError("'obstacle_source: camera' needs field 'camera'")

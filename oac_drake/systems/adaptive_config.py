@@ -7,10 +7,12 @@ from dataclasses import dataclass
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
+from oac_drake.core.joint_limit_rows import JointLimitRows
+from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.core.validation import check_optional_period
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
-from oac_drake.systems.default_gains import posture_gains
+from oac_drake.systems.default_gains import joint_limit_row_scales, posture_gains
 
 #: Control period of a controller whose config leaves it to the builder [s].
 DEFAULT_PERIOD = 0.001
@@ -23,7 +25,9 @@ class AdaptiveControllerConfig:
     Attributes:
         task_dimension: m = 3 (end-effector position) or 6 (full pose).
         task: gains of the end-effector rows (stiff). None: the arm's
-            defaults (:func:`~oac_drake.systems.default_gains.task_gains`).
+            defaults (:func:`~oac_drake.systems.default_gains.task_gains`,
+            and for the orientation rows of m = 6
+            :func:`~oac_drake.systems.default_gains.orientation_gains`).
         posture: gains of the posture rows (soft; per row allowed, in the
             order of ``posture_joints``). None: :func:`default_posture_gains`
             for the arm.
@@ -61,6 +65,21 @@ class AdaptiveControllerConfig:
             the patent's switch at the boundary (eq. 12), which steps the
             torque each time a link crosses it. A pair within the zone counts
             as active for the overload policy.
+        joint_limit_constraints: keep the joints off their position limits
+            with constraint rows g = theta - theta_min - margin >= 0 and
+            g = theta_max - theta - margin >= 0 in the same active set as the
+            obstacle pairs (docs/limits.md). Like obstacle rows, they reach
+            the controller only with ``obstacle_constraints``. Off by default
+            (a scenario's ``arm_limit_rows`` turns them on): docs/limits.md
+            says what they cost.
+        joint_limit_margin: the joint-limit rows' influence margin [rad, or m
+            for a prismatic joint] (scalar or per joint, chain order); None:
+            3 % of each joint's range, within [0.01, 0.2]
+            (:func:`~oac_drake.core.joint_limit_rows.default_joint_limit_margins`).
+        self_collision: keep non-adjacent link capsules apart with constraint
+            rows g = d - r_a - r_b - margin >= 0 in the same active set
+            (docs/limits.md); None: no self-collision rows. A scenario
+            diagram fits the capsules to the arm's collision geometry.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0.
@@ -80,6 +99,9 @@ class AdaptiveControllerConfig:
     resume_posture_in_place: bool = True
     obstacle_constraints: bool = True
     activation_zone: float = 0.01
+    joint_limit_constraints: bool = False
+    joint_limit_margin: float | tuple | None = None
+    self_collision: SelfCollisionSettings | None = None
 
     def __post_init__(self):
         check_optional_period(self.period)
@@ -142,3 +164,26 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
             f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
         )
     return posture
+
+
+def joint_limit_rows(
+    config: AdaptiveControllerConfig, arm: ArmKinematics, nominal: ArmKinematics | None = None
+) -> JointLimitRows | None:
+    """The joint-limit rows ``config`` asks for on ``arm``, or None when they are off.
+
+    The rows are scaled to the constraint gains by the inertia of the joints
+    of ``nominal`` (``arm`` if None): the arm the controller's gains come from
+    (:func:`~oac_drake.systems.default_gains.joint_limit_row_scales`).
+
+    Raises:
+        InvalidInputError: a margin that is negative, not finite, or wider
+            than half a joint's range.
+    """
+    if not config.joint_limit_constraints:
+        return None
+    return JointLimitRows(
+        arm.lower_position_limits(),
+        arm.upper_position_limits(),
+        config.joint_limit_margin,
+        joint_limit_row_scales(nominal or arm),
+    )

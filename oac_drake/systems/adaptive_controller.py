@@ -32,7 +32,7 @@ from oac_drake.systems.default_gains import (
     constraint_gains,
     hold_gains,
     posture_gains,
-    task_gains,
+    task_gain_table,
 )
 
 _log = logging.getLogger(__name__)
@@ -135,10 +135,10 @@ class AdaptiveController(ArmController):
         # unknown to the controller.
         model = nominal or arm
         samples = arm_samples(model)
-        task = config.task or task_gains(model, self._dt, samples)
         posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
         constraint = config.constraint or constraint_gains(model, self._dt, samples)
-        self._table = np.vstack([task.as_rows(m), posture_rows.as_rows(r), constraint.as_rows(r)])
+        task_table = task_gain_table(config.task, model, m, self._dt, samples)
+        self._table = np.vstack([task_table, posture_rows.as_rows(r), constraint.as_rows(r)])
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.

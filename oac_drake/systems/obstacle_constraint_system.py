@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple, cast
 
 import numpy as np
@@ -13,6 +14,7 @@ from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.compiled.evaluation import CompiledEvaluation, CompiledEvaluator
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
+from oac_drake.core.extra_rows import ChainState, RowSource
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
@@ -63,6 +65,7 @@ class ObstacleConstraintSystem(LeafSystem):
         task_dimension: int = 3,
         influence_distance: float = 0.0,
         prune_margin: float | None = None,
+        extra_rows: Sequence[RowSource] = (),
     ):
         """Checks the settings and declares the ports and the evaluation cache entry.
 
@@ -83,6 +86,11 @@ class ObstacleConstraintSystem(LeafSystem):
                 of at least ``prune_margin`` for skipped obstacles. None (the
                 default) evaluates every pair exactly; the scenario builder
                 turns pruning on with 0.1 m.
+            extra_rows: sources of the arm's own constraint rows (joint
+                limits, self-collision; docs/limits.md), which join the
+                obstacle pairs in ``active_constraints``: one active set, one
+                cap r, one overload policy. ``constraint_values`` and
+                ``min_clearance`` stay the obstacles' only.
         """
         super().__init__()
         n = arm.num_joints
@@ -105,12 +113,20 @@ class ObstacleConstraintSystem(LeafSystem):
         self._prune = (
             None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
         )
+        for source in extra_rows:
+            joints = getattr(source, "num_joints", n)
+            if joints != n:
+                raise InvalidInputError(
+                    f"a {type(source).__name__} for {joints} joints; the arm has {n}"
+                )
+        self._extra_rows = tuple(extra_rows)
         self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         # The compiled kernels (OAC_DRAKE_KERNELS, see core.compiled), or the numpy path.
         self._compiled: CompiledEvaluator | None = None
         self._forward: SerialChainKinematics | CompiledChain = arm.forward
-        if use_numba():
+        # The kernels know the obstacle pairs only: extra rows take the numpy path.
+        if use_numba() and not self._extra_rows:
             self._forward = CompiledChain(arm.forward)
             self._compiled = CompiledEvaluator(
                 n, r, self._policy, self._prismatic, self._influence, self._prune
@@ -189,24 +205,34 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        points, axes = self._forward.chain_points(state[self._q_index])
+        q, v = state[self._q_index], state[self._v_index]
         if self._compiled is not None:
-            evaluation = self._compiled.evaluate(points, axes, state[self._v_index], obstacles)
+            points, axes = self._forward.chain_points(q)
+            evaluation = self._compiled.evaluate(points, axes, v, obstacles)
             value.set_value(_Evaluated((points, axes), evaluation))
             return
+        chain_state = None
+        if self._extra_rows:
+            poses = self._arm.forward.poses(q)
+            points, axes = poses[:, :3, 3], poses[:-1, :3, 2]
+            chain_state = ChainState(q, v, poses, points, axes, self._prismatic)
+        else:
+            points, axes = self._arm.forward.chain_points(q)
         value.set_value(
             _Evaluated(
                 (points, axes),
                 evaluate_constraints(
                     points,
                     axes,
-                    state[self._v_index],
+                    v,
                     obstacles,
                     self._max_rows,
                     self._policy,
                     self._prismatic,
                     self._influence,
                     self._prune,
+                    self._extra_rows,
+                    chain_state,
                 ),
             )
         )
