@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from oac_drake.core.active_set import select_active
-from oac_drake.core.critical_points import critical_points_unchecked
+from oac_drake.core.critical_points import critical_points_unchecked, segment_critical_points
+from oac_drake.core.link_segments import nearest_per_link, world_segments
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 from oac_drake.model.arm import ArmKinematics
 
@@ -56,7 +57,7 @@ class TimeSeries:
     """Per-sample signals of a run (rows are samples)."""
 
     times: np.ndarray
-    soi_clearance: np.ndarray  # (T,) min over pairs of d_c - r_o
+    soi_clearance: np.ndarray  # (T,) min over pairs of g = d_c - r_link - r_o
     physical_clearance: np.ndarray  # (T,) min over obstacles of signed distance
     ee_error: np.ndarray  # (T,) |X_d - X|
     ee_position: np.ndarray  # (T, 3) X
@@ -79,6 +80,10 @@ def time_series(
         logs: sample_times and data of "state", "reference", "actuation", "clearance".
         obstacles_at: function t -> ObstacleSet.
         max_rows: r, for counting active constraints the way a controller would.
+
+    The SOI penetration is measured on the link volumes the constraints use:
+    the arm's capsules when it has them (g = d_c - r_link - r_o), else its
+    chain's segments.
     """
     plant = arm.plant
     context = plant.CreateDefaultContext()
@@ -90,6 +95,9 @@ def time_series(
     ee_position = np.empty((times.size, 3))
     energy = np.empty(times.size)
     active = np.zeros(times.size, dtype=int)
+    segments = arm.link_segments
+    # Capsules do not join end to end: no pair is left to the next link.
+    unclipped = np.full(0 if segments is None else segments.count, np.inf)
     for i, (t, x) in enumerate(zip(times, states)):
         plant.SetPositionsAndVelocities(context, arm.model_instance, x)
         points, _ = arm.chain_points(context)
@@ -97,7 +105,15 @@ def time_series(
         ee_error[i] = np.linalg.norm(reference[i, :3] - points[-1])
         energy[i] = plant.CalcKineticEnergy(context)
         obstacles = obstacles_at(t)
-        if obstacles.count:
+        if obstacles.count and segments is not None:
+            volumes = world_segments(segments, arm.forward.poses(x[arm.position_indices]))
+            critical = segment_critical_points(volumes.starts, volumes.ends, obstacles.centers)
+            g = critical.distances - volumes.radius[:, None] - obstacles.soi_radii[None, :]
+            soi[i] = g.min()
+            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
+            candidates = nearest_per_link(candidates, volumes.links)
+            active[i] = select_active(candidates, critical.alpha, unclipped, max_rows).count
+        elif obstacles.count:
             critical = critical_points_unchecked(points, obstacles.centers)
             g = critical.distances - obstacles.soi_radii[None, :]
             soi[i] = g.min()

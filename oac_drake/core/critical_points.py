@@ -63,8 +63,19 @@ def critical_points(X: ArrayLike, X_o: ArrayLike) -> CriticalPoints:
 
 def critical_points_unchecked(X: np.ndarray, X_o: np.ndarray) -> CriticalPoints:
     """:func:`critical_points` without argument checks, for the per-step path."""
-    starts = X[:-1]
-    segments = X[1:] - starts
+    return segment_critical_points(X[:-1], X[1:], X_o)
+
+
+def segment_critical_points(
+    starts: np.ndarray, ends: np.ndarray, X_o: np.ndarray
+) -> CriticalPoints:
+    """Eqs. 17-19 for arbitrary segments: starts (s, 3) -> ends (s, 3), no checks.
+
+    The critical-point core: a chain's links are the segments X[:-1] -> X[1:];
+    a link volume's capsules (:mod:`oac_drake.core.link_segments`) give their
+    own. ``alpha`` is measured from each segment's start.
+    """
+    segments = ends - starts
     # add.reduce: np.einsum and ndarray.sum cost more per call on arrays this small.
     lengths = np.sqrt(np.add.reduce(segments * segments, axis=1))
     # A zero-length segment has a zero "direction", so alpha = 0 and X_c = X_i.

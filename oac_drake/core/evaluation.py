@@ -14,8 +14,10 @@ from oac_drake.core.critical_points import (
     MIN_SEGMENT_LENGTH,
     CriticalPoints,
     critical_points_unchecked,
+    segment_critical_points,
 )
 from oac_drake.core.jacobians import projected_jacobians
+from oac_drake.core.link_segments import WorldSegments, nearest_per_link
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 
 #: Below this many obstacles the exact pass is cheaper than the broadphase test.
@@ -91,9 +93,14 @@ class ConstraintEvaluation(NamedTuple):
     """Everything computed for one state: all pairs, and the active rows.
 
     Attributes:
-        critical: critical points of the obstacles in ``kept`` (all if None).
-        g: (n, k) constraint values of every pair; +inf for pruned obstacles.
-        active_set: the selection, obstacle indices into the full set.
+        critical: critical points of the obstacles in ``kept`` (all if None),
+            one row per chain link, or per link segment when link volumes
+            are given (then ``alpha`` is measured from each segment's start).
+        g: (n, k) constraint values of every link and obstacle (with link
+            volumes, the smallest over the link's segments; +inf for a link
+            without any); +inf for pruned obstacles.
+        active_set: the selection, chain link indices, obstacle indices into
+            the full set.
         active: the rows.
         kept: indices of the obstacles that survived pruning, or None.
     """
@@ -115,6 +122,7 @@ def evaluate_constraints(
     prismatic: np.ndarray | None = None,
     influence_distance: float = 0.0,
     prune_margin: float | None = None,
+    segments: WorldSegments | None = None,
 ) -> ConstraintEvaluation:
     """Critical points, g of all pairs, the active set and its rows.
 
@@ -135,7 +143,28 @@ def evaluate_constraints(
             prune_margin >= max(influence_distance, 0); ``g`` is then exact
             for the kept obstacles and +inf for the skipped ones (all of which
             have g >= prune_margin).
+        segments: the link volumes in the world
+            (:func:`~oac_drake.core.link_segments.world_segments`), or None
+            for the chain's own segments X_i X_{i+1} with radius 0. With
+            them, a pair is a segment and an obstacle, g = d_c - r_link - r_o
+            with the critical point on the segment, and its Jacobian row is
+            that of the critical point as a point fixed on the owning link
+            (exact: the segment is fixed in the link's body). Rows still
+            carry the owning chain link in ``links``.
     """
+    if segments is not None:
+        return _evaluate_segments(
+            chain_points,
+            joint_axes,
+            theta_dot,
+            obstacles,
+            max_rows,
+            policy,
+            prismatic,
+            influence_distance,
+            prune_margin,
+            segments,
+        )
     n = joint_axes.shape[0]
     centers, soi = obstacles.centers, obstacles.soi_radii
     kept = None
@@ -205,3 +234,109 @@ def evaluate_constraints(
         chosen.violated,
     )
     return ConstraintEvaluation(critical, g, chosen, active, kept)
+
+
+def _evaluate_segments(
+    chain_points: np.ndarray,
+    joint_axes: np.ndarray,
+    theta_dot: np.ndarray,
+    obstacles: ObstacleSet,
+    max_rows: int,
+    policy: OverloadPolicy,
+    prismatic: np.ndarray | None,
+    influence_distance: float,
+    prune_margin: float | None,
+    segments: WorldSegments,
+) -> ConstraintEvaluation:
+    """:func:`evaluate_constraints` on link volumes (``segments`` given)."""
+    n = joint_axes.shape[0]
+    starts, ends, radius, owners = segments
+    centers, soi = obstacles.centers, obstacles.soi_radii
+    kept = None
+    if prune_margin is not None and obstacles.count >= MIN_OBSTACLES_TO_PRUNE and owners.size:
+        # Every critical point lies in the box of the segment ends; the
+        # largest radius widens the margin so that skipped pairs keep g >= it.
+        kept = candidate_obstacles(
+            np.concatenate((starts, ends)),
+            obstacles.centers_by_axis,
+            soi,
+            prune_margin + float(radius.max()),
+        )
+        if kept.size < obstacles.count:
+            centers, soi = centers[kept], soi[kept]
+        else:
+            kept = None
+    critical = segment_critical_points(starts, ends, centers)
+    g_kept = critical.distances - radius[:, None] - soi[None, :]
+    g_candidates = g_kept
+    if obstacles.grouped:  # one candidate row per (segment, shape), its nearest sphere
+        shapes = obstacles.shape_ids if kept is None else obstacles.shape_ids[kept]
+        g_candidates = nearest_per_shape(g_kept, shapes)
+    g_candidates = nearest_per_link(g_candidates, owners)
+    # Capsules are not joined end to end, so the chain's rule that a pair at a
+    # link's far end belongs to the next link does not apply: no length clips.
+    unclipped = np.full(owners.size, np.inf)
+    chosen = select_active(
+        g_candidates, critical.alpha, unclipped, max_rows, policy, influence_distance
+    )
+    rows_of, obs = chosen.links, chosen.obstacles
+    g = _per_link(g_kept, owners, n)
+    if kept is not None:
+        # Report in the full obstacle set's indexing.
+        g_full = np.full((n, obstacles.count), np.inf)
+        g_full[:, kept] = g
+        g = g_full
+        chosen = chosen._replace(obstacles=kept[obs])
+    links = owners[rows_of]
+    chosen = chosen._replace(links=links)
+    if links.size == 0:
+        active = _no_active(n)
+        if chosen.count:  # active pairs but no rows for them (r = 0)
+            active = active._replace(
+                count=chosen.count,
+                overloaded=chosen.overloaded,
+                aborted=chosen.aborted,
+                violated=chosen.violated,
+            )
+        return ConstraintEvaluation(critical, g, chosen, active, kept)
+    full = chosen.obstacles
+    points = critical.points[rows_of, obs]
+    distances = critical.distances[rows_of, obs]
+    normals = normals_from(points, obstacles.centers[full], distances, critical.directions[rows_of])
+    # Fixed in the link's body, a capsule's segment is not slid by a prismatic
+    # joint i+1: no fractions.
+    jacobian_rows = projected_jacobians(
+        points, normals, links, chain_points[:-1], joint_axes, prismatic
+    )
+    rows = rows_from_jacobian(
+        distances - radius[rows_of],
+        jacobian_rows,
+        normals,
+        None if obstacles.static else obstacles.velocities[full],
+        obstacles.soi_radii[full],
+        theta_dot,
+    )
+    active = ActiveConstraints(
+        rows.error,
+        rows.error_rate,
+        rows.jacobian,
+        rows.g,
+        links,
+        obstacles.shape_ids[full],
+        points,
+        rows.normals,
+        chosen.count,
+        chosen.overloaded,
+        chosen.aborted,
+        chosen.violated,
+    )
+    return ConstraintEvaluation(critical, g, chosen, active, kept)
+
+
+def _per_link(g_segments: np.ndarray, owners: np.ndarray, n: int) -> np.ndarray:
+    """(n, k) the smallest g over each link's segments (sorted by link); +inf without any."""
+    g = np.full((n, g_segments.shape[1]), np.inf)
+    if owners.size:
+        first = np.flatnonzero(np.concatenate(([True], owners[1:] != owners[:-1])))
+        g[owners[first]] = np.minimum.reduceat(g_segments, first, axis=0)
+    return g

@@ -20,6 +20,7 @@ from oac_drake.diagrams.controller_configs import (
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.model.link_volumes import attach_link_volumes
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.faults import NoisyMeasurement
@@ -114,6 +115,7 @@ def build_scenario_diagram(
         plant.WeldFrames(tip, payload.body_frame(), RigidTransform())
     plant.Finalize()
     arm = arm_kinematics(plant, instance, scenario.tip_frame, scenario.arm_model or "oac_arm7")
+    arm = attach_link_volumes(arm, "auto", scenario.arm_model, None, scenario.tip_frame, None)
     n = arm.num_joints
     if len(scenario.initial_positions) != n:
         raise InvalidInputError(

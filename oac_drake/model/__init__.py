@@ -8,15 +8,18 @@ from oac_drake.model.arm import (
     nominal_arm,
 )
 from oac_drake.model.capsules import LinkCapsule, fit_link_capsules
+from oac_drake.model.link_volumes import LINK_VOLUME_MODES, attach_link_volumes
 from oac_drake.model.robots import ROBOTS, RobotSpec, robot_names
 
 __all__ = [
+    "LINK_VOLUME_MODES",
     "ROBOTS",
     "ArmKinematics",
     "LinkCapsule",
     "RobotSpec",
     "add_arm",
     "arm_kinematics",
+    "attach_link_volumes",
     "default_arm_path",
     "fit_link_capsules",
     "nominal_arm",

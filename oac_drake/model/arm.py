@@ -23,6 +23,7 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import Context
 
 from oac_drake.core.forward_kinematics import SerialChainKinematics
+from oac_drake.core.link_segments import LinkSegments
 from oac_drake.errors import InvalidModelError
 from oac_drake.model.chain import (
     find_frame,
@@ -60,6 +61,10 @@ class ArmKinematics:
     gains recognise the shipped arm by, :func:`is_shipped_arm`), and ``home`` a configuration in
     chain order that the gains are derived around: a registry arm's ``q0``,
     else None (the middle of the joint limits is used).
+
+    ``link_segments`` are the link volumes the critical points are taken on:
+    capsules fixed on the links (see :mod:`oac_drake.model.link_volumes`), or
+    None for the chain's own segments X_i X_{i+1} with radius 0.
     """
 
     plant: MultibodyPlant
@@ -76,6 +81,7 @@ class ArmKinematics:
     forward: SerialChainKinematics
     model_source: str = ""
     home: np.ndarray | None = None
+    link_segments: LinkSegments | None = None
 
     @property
     def num_joints(self) -> int:
@@ -222,6 +228,7 @@ def add_arm(
     model_name: str | None = None,
     finalize: bool = True,
     tip_in_body: tuple[str, Sequence[float]] | None = None,
+    link_volumes: str = "auto",
 ) -> tuple[ModelInstanceIndex, ArmKinematics | None]:
     """Adds an arm model to ``plant`` and welds its base to the world.
 
@@ -251,6 +258,13 @@ def add_arm(
         tip_in_body: (body name, position in that body's frame [m]): add the
             frame ``tip_frame`` there, for a model without a frame at its
             flange or tool point; the file is not edited.
+        link_volumes: what the critical points are taken on (see
+            :func:`~oac_drake.model.link_volumes.attach_link_volumes`):
+            "auto" (capsules fitted to the collision geometry, except for the
+            shipped arm, whose chain is exact), "capsules" or "chain". With
+            ``finalize=False`` the arm described later by
+            :func:`arm_kinematics` has its chain; attach capsules with
+            ``attach_link_volumes``.
 
     Raises:
         InvalidModelError: the file is missing, cannot be parsed, or is not a
@@ -293,7 +307,13 @@ def add_arm(
     if not finalize:
         return instance, None
     plant.Finalize()
-    return instance, arm_kinematics(plant, instance, tip_frame, robot.name if robot else source)
+    arm = arm_kinematics(plant, instance, tip_frame, robot.name if robot else source)
+    # link_volumes fits its capsules with add_arm, in a plant of its own.
+    from oac_drake.model.link_volumes import attach_link_volumes
+
+    return instance, attach_link_volumes(
+        arm, link_volumes, model, base_frame, tip_frame, tip_in_body
+    )
 
 
 def nominal_arm(model: str | Path | None, tip_frame: str, time_step: float) -> ArmKinematics:

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, SceneGraphInspector, Sphere
 from pydrake.multibody.tree import BodyIndex
 
 from oac_drake.errors import InvalidModelError
-from oac_drake.model.arm import ArmKinematics
 from oac_drake.model.mesh_cache import HULL_VERTEX_GRID
+
+if TYPE_CHECKING:  # arm.py fits capsules with this module
+    from oac_drake.model.arm import ArmKinematics
 
 #: Sides of the polygon standing in for a circle; it circumscribes the circle.
 CIRCLE_SIDES = 32

@@ -10,6 +10,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
+from oac_drake.core.link_segments import world_segments
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -46,6 +47,11 @@ class ObstacleConstraintSystem(LeafSystem):
     world joint axes of the state; ``min_clearance`` the smallest g [m], +inf
     with no obstacle and exact whenever it is below the pruning margin. All
     outputs come from one cached evaluation of the two inputs.
+
+    An arm with link volumes (``arm.link_segments``, capsules fixed on its
+    links) has its critical points taken on their segments, g = d_c - r_link
+    - r_o, each row's Jacobian that of the critical point fixed on the owning
+    link; ``constraint_values`` then holds each link's smallest g.
     """
 
     def __init__(
@@ -100,6 +106,7 @@ class ObstacleConstraintSystem(LeafSystem):
         )
         self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
+        self._segments = arm.link_segments
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
@@ -174,7 +181,14 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        points, axes = self._arm.forward.chain_points(state[self._q_index])
+        q = state[self._q_index]
+        segments = None
+        if self._segments is None:
+            points, axes = self._arm.forward.chain_points(q)
+        else:
+            poses = self._arm.forward.poses(q)
+            points, axes = poses[:, :3, 3], poses[:-1, :3, 2]
+            segments = world_segments(self._segments, poses)
         value.set_value(
             _Evaluated(
                 (points, axes),
@@ -188,6 +202,7 @@ class ObstacleConstraintSystem(LeafSystem):
                     self._prismatic,
                     self._influence,
                     self._prune,
+                    segments,
                 ),
             )
         )
