@@ -1,5 +1,6 @@
 """Default gains: the shipped arm's tables, and gains from the inertia of any other arm."""
 
+import dataclasses
 import re
 
 import numpy as np
@@ -51,8 +52,15 @@ def test_another_arm_gets_gains_from_its_inertia(six_joint_model):
 
 @pytest.mark.parametrize("controller", ["adaptive", "qp", "diffik", "potential"])
 def test_every_controller_runs_a_six_joint_arm_with_its_defaults(six_joint_model, controller):
-    scenario = load_scenario("elbow_sphere").replace(
-        arm_model=str(six_joint_model), initial_positions=[0.0, 0.6, 0.0, -1.4, 0.0, 0.9]
+    demo = load_scenario("elbow_sphere")
+    # Not the shipped model, this arm's links are its capsules (7 cm thick):
+    # the demo's SOI, sized for the shipped arm's chain, would hold them at the
+    # start.
+    obstacles = [dataclasses.replace(o, soi_radius=0.12) for o in demo.obstacles]
+    scenario = demo.replace(
+        arm_model=str(six_joint_model),
+        initial_positions=[0.0, 0.6, 0.0, -1.4, 0.0, 0.9],
+        obstacles=obstacles,
     )
     result = run_scenario(scenario, controller, duration=0.5)
     assert result.metrics["status"] == "ok", result.metrics

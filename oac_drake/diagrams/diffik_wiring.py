@@ -20,6 +20,7 @@ from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiri
 from oac_drake.diagrams.diffik_collision import make_collision_model
 from oac_drake.diagrams.diffik_recipe import make_diffik_system
 from oac_drake.diagrams.joint_tracking import add_joint_tracking
+from oac_drake.systems.default_gains import with_arm_gains
 from oac_drake.systems.diffik_config import DiffIkConfig
 from oac_drake.systems.diffik_inputs import DiffIkInputs
 from oac_drake.systems.diffik_sampler import DiffIkSampler
@@ -40,6 +41,8 @@ def add_diffik_controller(wiring: ControllerWiring, config: DiffIkConfig) -> Add
     obstacle constraint system.
     """
     b, scenario, arm = wiring.builder, wiring.scenario, wiring.arm
+    config = with_arm_gains(config, arm)
+    assert config.position_gain is not None  # with_arm_gains filled it
     n = arm.num_joints
     period = scenario.control_period
     horizon = config.collision_horizon or period

@@ -322,3 +322,100 @@ def _rotation_jacobian(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
     jacobian = axes.T.copy()
     jacobian[:, arm.prismatic] = 0.0
     return jacobian
+
+
+class TrackerGains(NamedTuple):
+    """Task and posture gains of the model-based and velocity-level trackers.
+
+    Attributes:
+        task_kp: task acceleration stiffness [1/s^2] (qp, khatib).
+        task_kd: task acceleration damping [1/s] (qp, khatib).
+        posture_kp: (n,) posture acceleration stiffness [1/s^2] (qp, khatib).
+        posture_kd: (n,) posture acceleration damping [1/s] (qp, khatib).
+        task_velocity_gain: end-effector position correction [1/s]
+            (potential's ``task_gain``, diffik's ``position_gain``).
+        centering_gain: joint centering towards the posture [1/s]
+            (potential's ``centering_gain``, diffik's ``posture_gain``).
+    """
+
+    task_kp: float
+    task_kd: float
+    posture_kp: tuple[float, ...]
+    posture_kd: tuple[float, ...]
+    task_velocity_gain: float
+    centering_gain: float
+
+
+#: Outer (velocity-level) loop bandwidth over the inner loop's: the shipped
+#: arm's 20 1/s on its sqrt(900) = 30 rad/s task loop.
+OUTER_LOOP_RATIO = 2.0 / 3.0
+
+
+def derived_tracker_gains(
+    arm: ArmKinematics,
+    shipped: TrackerGains,
+    samples: list[ArmSample] | None = None,
+) -> TrackerGains:
+    """The trackers' gains for ``arm``: the shipped arm's bandwidths, bounded by its actuators.
+
+    These are acceleration gains (the QP and khatib controllers multiply them
+    by the arm's own inertia), so the shipped arm's bandwidths carry over to
+    any arm as long as its actuators can deliver them:
+
+    - task: kp_t = min(shipped kp_t, min_j (tau_j - |g_j|) / (|J_e,j| Lambda_max
+      e_t)), with e_t = :data:`TASK_ERROR_AT_LIMIT`, Lambda_max the largest
+      task-mass eigenvalue, |J_e,j| joint j's lever to the tip and g_j its
+      gravity load (the worst over the samples): a task error e_t alone
+      needs at most the effort gravity leaves; kd_t = 2 sqrt(kp_t), critical
+      (the shipped 900 and 60 are);
+    - posture, per joint: kp_j = min(shipped kp_p, (tau_j - |g_j|) / (2 M_jj
+      e_p)), with e_p = :data:`POSTURE_ERROR_AT_LIMIT` and M_jj the largest
+      over the samples: a posture error e_p takes at most half the effort left;
+      kd_j = 2 sqrt(kp_j);
+    - the velocity-level trackers (potential, diffik) close an outer loop on
+      top of a joint tracker: their task gain is :data:`OUTER_LOOP_RATIO`
+      times the task bandwidth sqrt(kp_t), their centering gain that ratio
+      times the slowest posture bandwidth, each at most the shipped value.
+
+    Args:
+        arm: the arm.
+        shipped: the shipped arm's gains, the bandwidths aimed at.
+        samples: :func:`sample_arm` of the arm, computed if None.
+    """
+    samples = samples or sample_arm(arm)
+    effort = arm.effort_limits()
+    gravity = np.max([np.abs(s.gravity) for s in samples], axis=0)
+    spare = np.maximum(effort - gravity, 0.0)
+    lever = np.max([np.linalg.norm(s.task_jacobian, axis=0) for s in samples], axis=0)
+    heaviest = _heaviest_task_mass(samples)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        task_bound = np.where(
+            lever > 1e-9, spare / (lever * heaviest * TASK_ERROR_AT_LIMIT), np.inf
+        )
+        inertia = np.max([np.diag(s.mass) for s in samples], axis=0)
+        posture_bound = spare / (2.0 * inertia * POSTURE_ERROR_AT_LIMIT)
+    task_kp = float(min(shipped.task_kp, task_bound.min()))
+    posture_kp = np.minimum(np.asarray(shipped.posture_kp, float), posture_bound)
+    return TrackerGains(
+        task_kp=task_kp,
+        task_kd=2.0 * float(np.sqrt(task_kp)),
+        posture_kp=tuple(float(v) for v in posture_kp),
+        posture_kd=tuple(2.0 * float(np.sqrt(v)) for v in posture_kp),
+        task_velocity_gain=float(
+            min(shipped.task_velocity_gain, OUTER_LOOP_RATIO * np.sqrt(task_kp))
+        ),
+        centering_gain=min(
+            shipped.centering_gain, OUTER_LOOP_RATIO * float(np.sqrt(posture_kp.min()))
+        ),
+    )
+
+
+def _heaviest_task_mass(samples: list[ArmSample]) -> float:
+    """The largest task-mass eigenvalue over the samples [kg], singular ones skipped."""
+    heaviest = 0.0
+    for sample in samples:
+        J = sample.task_jacobian
+        mobility = np.linalg.eigvalsh(J @ np.linalg.solve(sample.mass, J.T))
+        if mobility.min() > 1e-9 * mobility.max():
+            heaviest = max(heaviest, float(1.0 / mobility.min()))
+    return heaviest if heaviest > 0.0 else SHIPPED_TASK_MASS

@@ -9,14 +9,18 @@ the loop stable on that arm, not a tuning: a user's arm deserves its own.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.model.arm import ArmKinematics, is_shipped_arm
 from oac_drake.systems.arm_gains import (
     ArmSample,
+    TrackerGains,
     derived_hold_gains,
     derived_posture_gains,
+    derived_tracker_gains,
     derived_tracking_kp,
     sample_arm,
     task_row_scale,
@@ -33,6 +37,25 @@ POSTURE_WV = 0.05
 #: Joint-tracking acceleration gains of the shipped arm's "potential" pipeline
 #: [1/s^2], lower towards the wrist.
 SHIPPED_TRACKING_KP = (900.0, 900.0, 400.0, 400.0, 100.0, 100.0, 30.0)
+#: The QP's and khatib's task (kp, kd) and posture (kp, kd) acceleration gains,
+#: the potential task and centering gains and diffik's position and posture
+#: gains, as tuned on the shipped arm.
+SHIPPED_TASK_KP, SHIPPED_TASK_KD = 900.0, 60.0
+SHIPPED_POSTURE_KP, SHIPPED_POSTURE_KD = 25.0, 10.0
+SHIPPED_TASK_VELOCITY_GAIN, SHIPPED_CENTERING_GAIN = 20.0, 1.0
+#: Diffik's joint tracking on the shipped arm [1/s^2], every joint.
+SHIPPED_DIFFIK_KP = 900.0
+#: Config fields each tracker's gains fill when left None, by TrackerGains field.
+_TRACKER_FIELDS = {
+    "task_kp": "task_kp",
+    "task_kd": "task_kd",
+    "posture_kp": "posture_kp",
+    "posture_kd": "posture_kd",
+    "task_gain": "task_velocity_gain",
+    "position_gain": "task_velocity_gain",
+    "centering_gain": "centering_gain",
+    "posture_gain": "centering_gain",
+}
 
 
 def shipped_task_gains() -> AdaptiveGains:
@@ -138,3 +161,44 @@ def tracking_kp(arm: ArmKinematics) -> np.ndarray:
 def arm_samples(arm: ArmKinematics) -> list[ArmSample] | None:
     """The samples the derivations share, or None for the shipped arm (it uses its tables)."""
     return None if is_shipped_arm(arm) else sample_arm(arm)
+
+
+def tracker_gains(arm: ArmKinematics) -> TrackerGains:
+    """Task and posture gains of the qp, khatib, potential and diffik trackers.
+
+    The shipped arm's tuned values on the shipped arm; on another arm those
+    bandwidths bounded by its actuators
+    (:func:`~oac_drake.systems.arm_gains.derived_tracker_gains`).
+    """
+    n = arm.num_joints
+    shipped = TrackerGains(
+        SHIPPED_TASK_KP,
+        SHIPPED_TASK_KD,
+        (SHIPPED_POSTURE_KP,) * n,
+        (SHIPPED_POSTURE_KD,) * n,
+        SHIPPED_TASK_VELOCITY_GAIN,
+        SHIPPED_CENTERING_GAIN,
+    )
+    if is_shipped_arm(arm):
+        return shipped
+    return derived_tracker_gains(arm, shipped)
+
+
+def with_arm_gains(config, arm: ArmKinematics):
+    """``config`` (a dataclass) with its task and posture gains left None filled in for ``arm``.
+
+    The fields are those of :data:`_TRACKER_FIELDS` the config has; diffik's
+    joint-tracking ``kp`` left None becomes the shipped arm's 900 on the
+    shipped arm and :func:`tracking_kp` on another. Gains given explicitly
+    are kept.
+    """
+    names = {f.name for f in dataclasses.fields(config)}
+    missing = [name for name in _TRACKER_FIELDS if name in names and getattr(config, name) is None]
+    changes: dict = {}
+    if missing:
+        gains = tracker_gains(arm)._asdict()
+        changes = {name: gains[_TRACKER_FIELDS[name]] for name in missing}
+    if "kp" in names and config.kp is None:
+        shipped = is_shipped_arm(arm)
+        changes["kp"] = SHIPPED_DIFFIK_KP if shipped else tuple(float(v) for v in tracking_kp(arm))
+    return dataclasses.replace(config, **changes) if changes else config

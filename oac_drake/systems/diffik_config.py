@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oac_drake.errors import InvalidInputError
+
 
 @dataclass(frozen=True)
 class DiffIkConfig:
@@ -13,7 +15,10 @@ class DiffIkConfig:
 
     The defaults are those of the demo scenarios: a 50 ms collision horizon
     with obstacle prediction, and critically damped joint tracking at
-    900 1/s^2 on every joint.
+    900 1/s^2 on every joint of the shipped arm. ``position_gain``,
+    ``posture_gain`` and ``kp`` left None are derived from the arm
+    (:func:`~oac_drake.systems.default_gains.with_arm_gains`): the shipped
+    arm's 20, 1 and 900 on the shipped arm.
 
     Attributes:
         position_gain: K of the end-effector position correction [1/s].
@@ -34,16 +39,16 @@ class DiffIkConfig:
             means critical damping, 2 sqrt(kp).
     """
 
-    position_gain: float = 20.0
+    position_gain: float | None = None
     max_ee_speed: float = 1.0
     cartesian_qp_weight: float = 1.0e4
-    posture_gain: float = 1.0
+    posture_gain: float | None = None
     collision_horizon: float | None = 0.05
     predict_obstacles: bool = True
     influence_margin: float = 0.05
     joint_limit_min_margin: float = 0.0025
     joint_limit_influence_margin: float = 0.1
-    kp: float | tuple = 900.0
+    kp: float | tuple | None = None
     kd: tuple | None = None
 
     def tracking_gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -55,6 +60,11 @@ class DiffIkConfig:
         Returns:
             (kp, kd), each an n-vector.
         """
+        if self.kp is None:
+            raise InvalidInputError(
+                "DiffIkConfig.kp is None: fill it in for the arm first "
+                "(oac_drake.systems.default_gains.with_arm_gains)"
+            )
         kp = np.broadcast_to(np.asarray(self.kp, dtype=float), (n,)).copy()
         kd = 2.0 * np.sqrt(kp) if self.kd is None else np.asarray(self.kd, dtype=float)
         return kp, np.broadcast_to(kd, (n,)).copy()

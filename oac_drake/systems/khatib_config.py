@@ -32,7 +32,11 @@ class KhatibControllerConfig:
         posture_kp: joint-space stiffness of the null-space posture
             T_null = M (kp (q_ref - q) - kd qdot) [1/s^2] (scalar or per
             joint, chain order).
-        posture_kd: its damping [1/s].
+        posture_kd: its damping [1/s]. For these four gains None (the
+            default) derives them from the arm: the shipped arm's 900, 60, 25
+            and 10 on the shipped arm, those bandwidths bounded by the
+            actuators on another
+            (:func:`~oac_drake.systems.default_gains.tracker_gains`).
         posture_reference: q_ref (chain order); the configuration at
             initialization if None.
         influence_distance: rho_0 [m], measured from the SOI boundary: rows
@@ -71,10 +75,10 @@ class KhatibControllerConfig:
     """
 
     period: float | None = None
-    task_kp: float = 900.0
-    task_kd: float = 60.0
-    posture_kp: float | tuple = 25.0
-    posture_kd: float | tuple = 10.0
+    task_kp: float | None = None
+    task_kd: float | None = None
+    posture_kp: float | tuple | None = None
+    posture_kd: float | tuple | None = None
     posture_reference: tuple[float, ...] | None = None
     influence_distance: float = 0.08
     repulsion_gain: float = 1.0e-5

@@ -19,6 +19,7 @@ from oac_drake.core.operational_space import (
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.default_gains import with_arm_gains
 from oac_drake.systems.khatib_config import (
     DEFAULT_PERIOD,
     KhatibControllerConfig,
@@ -95,7 +96,7 @@ class KhatibController(ArmController):
             InvalidInputError: a setting out of its range (see KhatibControllerConfig).
         """
         super().__init__()
-        config = config or KhatibControllerConfig()
+        config = with_arm_gains(config or KhatibControllerConfig(), arm)
         n, m = arm.num_joints, TASK_DIMENSION
         check_khatib_config(config, n)
         self._config = config

@@ -20,6 +20,7 @@ from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.default_gains import with_arm_gains
 
 #: Task dimension: the end-effector position.
 TASK_DIMENSION = 3
@@ -38,7 +39,9 @@ class PotentialControllerConfig:
             constructed directly.
         task_gain: K_p of xdot_e = dX_d + K_p (X_d - X) [1/s].
         centering_gain: K_c of the joint-centering term [1/s] (scalar or per
-            joint, chain order).
+            joint, chain order). For both, None (the default) derives them
+            from the arm: the shipped arm's 20 and 1 on the shipped arm
+            (:func:`~oac_drake.systems.default_gains.tracker_gains`).
         posture_reference: q_0 of the centering term (chain order); the
             configuration at initialization if None.
         influence_distance: d_i [m]: pairs with g = d_c - r_o below it are
@@ -67,8 +70,8 @@ class PotentialControllerConfig:
     """
 
     period: float | None = None
-    task_gain: float = 20.0
-    centering_gain: float | tuple = 1.0
+    task_gain: float | None = None
+    centering_gain: float | tuple | None = None
     posture_reference: tuple[float, ...] | None = None
     influence_distance: float = 0.08
     full_gain_distance: float = 0.0
@@ -168,7 +171,9 @@ class PotentialController(ArmController):
         a fault) holds what the step computed, for diagnostics and tests.
         """
         super().__init__()
-        config = config or PotentialControllerConfig()
+        config = with_arm_gains(config or PotentialControllerConfig(), arm)
+        assert config.task_gain is not None  # with_arm_gains filled it
+        self._task_gain = config.task_gain
         n, m = arm.num_joints, TASK_DIMENSION
         if n <= m:
             raise InvalidInputError(f"the arm has {n} joints: no redundancy for a position task")
@@ -267,7 +272,7 @@ class PotentialController(ArmController):
             lower,
             upper,
             self._params,
-            task_gain=config.task_gain,
+            task_gain=self._task_gain,
             centering_gain=self._centering,
             task_epsilon=config.task_epsilon,
             task_damping=config.task_damping,

@@ -21,7 +21,11 @@ class QpControllerConfig:
         task_kd: damping of the end-effector task acceleration [1/s].
         posture_kp: joint-space stiffness of the null-space posture task
             [1/s^2] (scalar or per joint, chain order).
-        posture_kd: joint-space damping of the posture task [1/s].
+        posture_kd: joint-space damping of the posture task [1/s]. For these
+            four gains None (the default) derives them from the arm: the
+            shipped arm's 900, 60, 25 and 10 on the shipped arm, those
+            bandwidths bounded by the actuators on another
+            (:func:`~oac_drake.systems.default_gains.tracker_gains`).
         posture_reference: joint angles the posture task pulls towards
             (chain order); the configuration at initialization if None.
         slack_weight: weight w_s of the task slack ||s||^2 [(s^2/m)^2].
@@ -71,10 +75,10 @@ class QpControllerConfig:
     """
 
     period: float | None = 0.001
-    task_kp: float = 900.0
-    task_kd: float = 60.0
-    posture_kp: float | tuple = 25.0
-    posture_kd: float | tuple = 10.0
+    task_kp: float | None = None
+    task_kd: float | None = None
+    posture_kp: float | tuple | None = None
+    posture_kd: float | tuple | None = None
     posture_reference: tuple[float, ...] | None = None
     slack_weight: float = 1.0e6
     posture_weight: float = 1.0e-4

@@ -21,7 +21,7 @@ from oac_drake.core.qp_rows import (
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
-from oac_drake.systems.default_gains import hold_gains
+from oac_drake.systems.default_gains import hold_gains, with_arm_gains
 from oac_drake.systems.qp_config import QpControllerConfig, check_qp_config
 from oac_drake.systems.qp_solver import BarrierQpSolver
 from oac_drake.systems.qp_step import QpStep
@@ -78,9 +78,11 @@ class QpController(ArmController):
         step computed, for diagnostics and tests.
         """
         super().__init__()
-        config = config or QpControllerConfig()
+        config = with_arm_gains(config or QpControllerConfig(), arm)
         n, m = arm.num_joints, TASK_DIMENSION
         check_qp_config(config, n)
+        assert config.task_kp is not None and config.task_kd is not None  # with_arm_gains
+        self._task_kp, self._task_kd = config.task_kp, config.task_kd
         self._config = config
         self._K = K = int(config.max_obstacle_rows)
         self._dt = 0.001 if config.period is None else float(config.period)
@@ -220,7 +222,7 @@ class QpController(ArmController):
         qp.set_posture_cost(
             posture_cost(q, v, q_ref, self._post_kp, self._post_kd, c.posture_weight)
         )
-        qp.set_task(*task_rows(J_e, Jdv_e, X, v, reference, c.task_kp, c.task_kd))
+        qp.set_task(*task_rows(J_e, Jdv_e, X, v, reference, self._task_kp, self._task_kd))
         k = min(active.g.shape[0], self._K)
         J_c = np.asarray(active.jacobian[:k], float)
         g = np.asarray(active.g[:k], float)

@@ -12,6 +12,6 @@ durations: [3.0]
 duration: 4.0
 torque_saturation: true
 obstacles:
-- center: [0.108, 0.2, 0.772]
+- center: [0.108, 0.26, 0.772]
   radius: 0.05
-  soi_radius: 0.2
+  soi_radius: 0.12

@@ -15,4 +15,4 @@ obstacles:
 - center: [0.108, 0.4, 0.772]
   velocity: [0.0, -0.1, 0.0]
   radius: 0.05
-  soi_radius: 0.2
+  soi_radius: 0.15
