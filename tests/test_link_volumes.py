@@ -22,6 +22,7 @@ from oac_drake.core.link_segments import (
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError, InvalidModelError
 from oac_drake.model import add_arm, attach_link_volumes, default_arm_path, nominal_arm
+from oac_drake.scenarios.scenario import arm_scenarios, load_scenario
 
 try:
     importlib.metadata.distribution("example-robot-data")
@@ -240,3 +241,21 @@ def test_link_segments_are_sorted_by_link_and_placed_in_the_link_frames():
     volumes = world_segments(segments, poses)
     np.testing.assert_allclose(volumes.starts, [[0.2, 0, 0], [1.1, 0, 1.0]])
     np.testing.assert_allclose(volumes.ends, [[0.2, 0, 0.1], [1.1, 0, 1.1]])
+
+
+@needs_robot_data
+@pytest.mark.parametrize("name", [s for s in arm_scenarios() if not s.endswith("_free")])
+def test_arm_obstacle_scenarios_start_with_every_link_volume_outside_the_soi(name):
+    # A link volume inside its distance at the start leaves DiffIK's
+    # CollisionConstraint no feasible step (it stalls with solver_failed),
+    # and a controller nothing to avoid.
+    scenario = load_scenario(name)
+    arm = nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
+    volumes = world_segments(
+        arm.link_segments, arm.forward.poses(np.asarray(scenario.initial_positions, float))
+    )
+    for obstacle in scenario.obstacles:
+        centre = np.asarray(obstacle.center, float)[None, :]
+        critical = segment_critical_points(volumes.starts, volumes.ends, centre)
+        g = critical.distances[:, 0] - volumes.radius - obstacle.soi_radius
+        assert g.min() > 0.0, f"{name}: link {volumes.links[g.argmin()]} {g.min():.3f} m"
