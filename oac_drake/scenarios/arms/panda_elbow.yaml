@@ -1,5 +1,6 @@
-# Franka Emika Panda, 7-DOF: the same move past a sphere beside the elbow, outside its SOI at the start: without avoidance link 3 passes 78 mm into the
-# sphere of influence (placed from the qp free run's path); the elbow's self-motion avoids it.
+# Franka Emika Panda, 7-DOF: the same move past a sphere beside the elbow, outside its SOI at the
+# start: without avoidance the link capsules pass 91 mm into the sphere of influence (placed
+# from the none run's path, which ends inside it); the elbow's self-motion avoids it.
 name: panda_elbow
 description: 'Franka Emika Panda, 7-DOF: the same move past a sphere beside the elbow,
   outside its SOI at the start'
