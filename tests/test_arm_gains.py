@@ -105,3 +105,15 @@ def test_adaptive_avoids_on_the_panda_where_none_enters_the_soi():
     blind = run_scenario(scenario, "none").metrics
     assert blind["max_soi_penetration_m"] >= 0.02
     assert adaptive["max_soi_penetration_m"] <= 0.005 and adaptive["collisions"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["xarm7_elbow", "ur5_elbow", "z1_elbow"])
+def test_adaptive_keeps_every_arm_out_of_the_soi(name):
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    metrics = run_scenario(load_scenario(name), "adaptive").metrics
+    assert metrics["status"] == "ok", metrics
+    assert metrics["max_soi_penetration_m"] <= 0.005 and metrics["collisions"] == 0
+    assert metrics["saturated_steps_fraction"] <= 0.01

@@ -1,5 +1,5 @@
 # Franka Emika Panda, 7-DOF: the elbow move while a sphere sweeps across the
-# elbow's path at 0.1 m/s, 6 cm short of panda_elbow's sphere at t = 2 s; without
+# elbow's path at 0.1 m/s, past the spot of panda_elbow's sphere at t = 1.4 s; without
 # avoidance the link capsules pass 176 mm into its 0.15 m sphere of influence.
 name: panda_moving
 description: 'Franka Emika Panda, 7-DOF: the same move while a sphere sweeps across
