@@ -6,8 +6,8 @@ Panda's elbow by 8 cm), so its link volumes are described by capsules: a
 segment fixed in a link's body and a radius, zero or more per link. Each step
 the segments are placed in the world from the poses of the chain's joint frames
 (:meth:`~oac_drake.core.forward_kinematics.SerialChainKinematics.poses`), and the
-critical points are taken on them with g = d_c - r_link - r_o (docs/method.md,
-"Link volume").
+critical points are taken on them with g = d_c - r_link - r_o (docs/robots.md,
+"Link volumes in the critical points").
 """
 
 from __future__ import annotations
