@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from oac_drake.analysis.sweep_summary import is_crash, summarize_sweep, summary_markdown
+from oac_drake.core.link_segments import world_segments
 from oac_drake.scenarios.scenario import ObstacleConfig, Scenario
 
 #: The faults a trial can carry ("none" is the fault-free case).
@@ -55,11 +56,24 @@ def _segment_distance(points, a, b):
     return np.linalg.norm(points - (a + t[..., None] * ab), axis=-1)
 
 
-def _clear_of(chain, center, radius, soi, margin) -> bool:
-    """The SOI is clear of the chain (by margin) and the sphere clear of the base."""
-    from oac_drake.core.critical_points import critical_points_unchecked
+def _clear_of(chain, center, radius, soi, margin, volumes=None) -> bool:
+    """The SOI is clear of the links (by margin) and the sphere clear of the base.
 
-    d = critical_points_unchecked(chain, np.asarray(center)[None, :]).distances.min()
+    The links are the chain's segments, or ``volumes`` (the arm's capsules in
+    the world, :class:`~oac_drake.core.link_segments.WorldSegments`) if given.
+    """
+    from oac_drake.core.critical_points import (
+        critical_points_unchecked,
+        segment_critical_points,
+    )
+
+    if volumes is None:
+        d = critical_points_unchecked(chain, np.asarray(center)[None, :]).distances.min()
+    else:
+        critical = segment_critical_points(
+            volumes.starts, volumes.ends, np.asarray(center)[None, :]
+        )
+        d = (critical.distances[:, 0] - volumes.radius).min()
     base = np.linalg.norm(np.asarray(center)[:2]) - 0.1 - radius  # base cylinder
     return d - soi > margin and (center[2] - radius > 0.2 or base > margin)
 
@@ -106,6 +120,12 @@ def random_scenario(trial: int, seed: int, fault: str, arm_model: str | None = N
     delay = 0.3
     duration = delay + move + 0.7
     start_chain = arm.chain_points_at(q_start)[0]
+    # An arm with capsules starts with them clear of every SOI, as the chain would.
+    start_volumes = (
+        None
+        if arm.link_segments is None
+        else world_segments(arm.link_segments, arm.forward.poses(q_start))
+    )
     start_ee = start_chain[-1]
     obstacles: list[ObstacleConfig] = []
     times = np.linspace(0.0, duration, 201)  # ~20 ms apart: ~1 cm of relative motion
@@ -128,7 +148,7 @@ def random_scenario(trial: int, seed: int, fault: str, arm_model: str | None = N
             arrival = delay + s * move
             velocity = np.cross(axis, direction) * speed
             center = center - velocity * arrival
-        if not _clear_of(start_chain, center, radius, soi, 0.02):
+        if not _clear_of(start_chain, center, radius, soi, 0.02, start_volumes):
             continue
         if _segment_distance(center, start_ee, goal) < soi + 0.03:
             continue  # on the end effector's own path: not avoidable
