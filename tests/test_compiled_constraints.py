@@ -129,7 +129,8 @@ def test_a_users_arm_of_other_joint_counts_takes_the_compiled_path(tmp_path, n):
     from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
     plant = MultibodyPlant(0.001)
-    _, arm = add_arm(plant, write_serial_arm(tmp_path, n))
+    # The chain's own segments: link volumes (capsules) take the numpy path.
+    _, arm = add_arm(plant, write_serial_arm(tmp_path, n), link_volumes="chain")
     system = ObstacleConstraintSystem(arm, max_rows=n - 3, overload_policy="closest")
     assert (system._compiled is not None) == use_numba()
     context = system.CreateDefaultContext()

@@ -15,14 +15,17 @@ from oac_drake.core.critical_points import (
     MIN_SEGMENT_LENGTH,
     CriticalPoints,
     critical_points_unchecked,
+    segment_critical_points,
 )
 from oac_drake.core.extra_rows import (
+    NOT_A_PAIR_ALPHA,
     ChainState,
     RowSource,
     merge_extra_rows,
     with_candidate_columns,
 )
 from oac_drake.core.jacobians import projected_jacobians
+from oac_drake.core.link_segments import WorldSegments, nearest_per_link
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 
 #: Below this many obstacles the exact pass is cheaper than the broadphase test.
@@ -104,9 +107,14 @@ class ConstraintEvaluation(NamedTuple):
     """Everything computed for one state: all pairs, and the active rows.
 
     Attributes:
-        critical: critical points of the obstacles in ``kept`` (all if None).
-        g: (n, k) constraint values of every pair; +inf for pruned obstacles.
-        active_set: the selection, obstacle indices into the full set.
+        critical: critical points of the obstacles in ``kept`` (all if None),
+            one row per chain link, or per link segment when link volumes
+            are given (then ``alpha`` is measured from each segment's start).
+        g: (n, k) constraint values of every link and obstacle (with link
+            volumes, the smallest over the link's segments; +inf for a link
+            without any); +inf for pruned obstacles.
+        active_set: the selection, chain link indices, obstacle indices into
+            the full set.
         active: the rows.
         kept: indices of the obstacles that survived pruning, or None.
     """
@@ -130,6 +138,7 @@ def evaluate_constraints(
     prune_margin: float | None = None,
     extra_rows: Sequence[RowSource] = (),
     chain_state: ChainState | None = None,
+    segments: WorldSegments | None = None,
 ) -> ConstraintEvaluation:
     """Critical points, g of all pairs, the active set and its rows.
 
@@ -154,7 +163,30 @@ def evaluate_constraints(
             limits, self-collision: :mod:`oac_drake.core.extra_rows`); their
             candidates join the one active set.
         chain_state: the chain's state, for ``extra_rows``.
+        segments: the link volumes in the world
+            (:func:`~oac_drake.core.link_segments.world_segments`), or None
+            for the chain's own segments X_i X_{i+1} with radius 0. With
+            them, a pair is a segment and an obstacle, g = d_c - r_link - r_o
+            with the critical point on the segment, and its Jacobian row is
+            that of the critical point as a point fixed on the owning link
+            (exact: the segment is fixed in the link's body). Rows still
+            carry the owning chain link in ``links``.
     """
+    if segments is not None:
+        return _evaluate_segments(
+            chain_points,
+            joint_axes,
+            theta_dot,
+            obstacles,
+            max_rows,
+            policy,
+            prismatic,
+            influence_distance,
+            prune_margin,
+            segments,
+            extra_rows,
+            chain_state,
+        )
     n = joint_axes.shape[0]
     centers, soi = obstacles.centers, obstacles.soi_radii
     kept = None
@@ -261,3 +293,152 @@ def _with_extra(evaluation, selected, first_extra, sources, widths, chain_state)
         evaluation.active, selected, first_extra, sources, widths, chain_state
     )
     return evaluation._replace(active=active)
+
+
+def _evaluate_segments(
+    chain_points: np.ndarray,
+    joint_axes: np.ndarray,
+    theta_dot: np.ndarray,
+    obstacles: ObstacleSet,
+    max_rows: int,
+    policy: OverloadPolicy,
+    prismatic: np.ndarray | None,
+    influence_distance: float,
+    prune_margin: float | None,
+    segments: WorldSegments,
+    extra_rows: Sequence[RowSource] = (),
+    chain_state: ChainState | None = None,
+) -> ConstraintEvaluation:
+    """:func:`evaluate_constraints` on link volumes (``segments`` given).
+
+    The candidates are one row per segment; extra rows (by chain link) get
+    rows of their own below the segments', so that one selection ranks both.
+    """
+    n = joint_axes.shape[0]
+    starts, ends, radius, owners = segments
+    centers, soi = obstacles.centers, obstacles.soi_radii
+    kept = None
+    if prune_margin is not None and obstacles.count >= MIN_OBSTACLES_TO_PRUNE and owners.size:
+        # Every critical point lies in the box of the segment ends; the
+        # largest radius widens the margin so that skipped pairs keep g >= it.
+        kept = candidate_obstacles(
+            np.concatenate((starts, ends)),
+            obstacles.centers_by_axis,
+            soi,
+            prune_margin + float(radius.max()),
+        )
+        if kept.size < obstacles.count:
+            centers, soi = centers[kept], soi[kept]
+        else:
+            kept = None
+    critical = segment_critical_points(starts, ends, centers)
+    g_kept = critical.distances - radius[:, None] - soi[None, :]
+    g_candidates = g_kept
+    if obstacles.grouped:  # one candidate row per (segment, shape), its nearest sphere
+        shapes = obstacles.shape_ids if kept is None else obstacles.shape_ids[kept]
+        g_candidates = nearest_per_shape(g_kept, shapes)
+    g_candidates = nearest_per_link(g_candidates, owners)
+    # Capsules are not joined end to end, so the chain's rule that a pair at a
+    # link's far end belongs to the next link does not apply: no length clips.
+    alpha = critical.alpha
+    s_rows, first_extra = owners.size, g_candidates.shape[1]
+    widths: list[int] = []
+    if extra_rows and chain_state is not None:
+        blocks = [source.values(chain_state) for source in extra_rows]
+        widths = [block.shape[1] for block in blocks]
+        g_candidates, alpha = _with_link_rows(g_candidates, alpha, np.hstack(blocks))
+    unclipped = np.full(g_candidates.shape[0], np.inf)
+    chosen = select_active(g_candidates, alpha, unclipped, max_rows, policy, influence_distance)
+    selected = None  # the whole selection, extra candidates by chain link
+    if widths:
+        is_pair = chosen.obstacles < first_extra
+        selected = chosen._replace(links=np.where(is_pair, 0, chosen.links - s_rows))
+        chosen = chosen._replace(links=chosen.links[is_pair], obstacles=chosen.obstacles[is_pair])
+    rows_of, obs = chosen.links, chosen.obstacles
+    g = _per_link(g_kept, owners, n)
+    if kept is not None:
+        # Report in the full obstacle set's indexing.
+        g_full = np.full((n, obstacles.count), np.inf)
+        g_full[:, kept] = g
+        g = g_full
+        chosen = chosen._replace(obstacles=kept[obs])
+    links = owners[rows_of]
+    chosen = chosen._replace(links=links)
+    if links.size == 0:
+        active = _no_active(n)
+        if chosen.count:  # active pairs but no rows for them (r = 0)
+            active = active._replace(
+                count=chosen.count,
+                overloaded=chosen.overloaded,
+                aborted=chosen.aborted,
+                violated=chosen.violated,
+            )
+        return _with_extra(
+            ConstraintEvaluation(critical, g, chosen, active, kept),
+            selected,
+            first_extra,
+            extra_rows,
+            widths,
+            chain_state,
+        )
+    full = chosen.obstacles
+    points = critical.points[rows_of, obs]
+    distances = critical.distances[rows_of, obs]
+    normals = normals_from(points, obstacles.centers[full], distances, critical.directions[rows_of])
+    # Fixed in the link's body, a capsule's segment is not slid by a prismatic
+    # joint i+1: no fractions.
+    jacobian_rows = projected_jacobians(
+        points, normals, links, chain_points[:-1], joint_axes, prismatic
+    )
+    rows = rows_from_jacobian(
+        distances - radius[rows_of],
+        jacobian_rows,
+        normals,
+        None if obstacles.static else obstacles.velocities[full],
+        obstacles.soi_radii[full],
+        theta_dot,
+    )
+    active = ActiveConstraints(
+        rows.error,
+        rows.error_rate,
+        rows.jacobian,
+        rows.g,
+        links,
+        obstacles.shape_ids[full],
+        points,
+        rows.normals,
+        chosen.count,
+        chosen.overloaded,
+        chosen.aborted,
+        chosen.violated,
+    )
+    return _with_extra(
+        ConstraintEvaluation(critical, g, chosen, active, kept),
+        selected,
+        first_extra,
+        extra_rows,
+        widths,
+        chain_state,
+    )
+
+
+def _per_link(g_segments: np.ndarray, owners: np.ndarray, n: int) -> np.ndarray:
+    """(n, k) the smallest g over each link's segments (sorted by link); +inf without any."""
+    g = np.full((n, g_segments.shape[1]), np.inf)
+    if owners.size:
+        first = np.flatnonzero(np.concatenate(([True], owners[1:] != owners[:-1])))
+        g[owners[first]] = np.minimum.reduceat(g_segments, first, axis=0)
+    return g
+
+
+def _with_link_rows(
+    g: np.ndarray, alpha: np.ndarray, extra: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(s + n, k + j) candidates: the (s, k) segment pairs, then the (n, j) extra rows."""
+    s_rows, k = g.shape
+    n, j = extra.shape
+    g_all = np.full((s_rows + n, k + j), np.inf)
+    g_all[:s_rows, :k], g_all[s_rows:, k:] = g, extra
+    alpha_all = np.zeros_like(g_all)
+    alpha_all[:s_rows, :k], alpha_all[s_rows:, k:] = alpha, NOT_A_PAIR_ALPHA
+    return g_all, alpha_all

@@ -16,6 +16,7 @@ from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
 from oac_drake.core.extra_rows import ChainState, RowSource
 from oac_drake.core.forward_kinematics import SerialChainKinematics
+from oac_drake.core.link_segments import world_segments
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -55,6 +56,11 @@ class ObstacleConstraintSystem(LeafSystem):
     path (``OAC_DRAKE_KERNELS``, see :mod:`oac_drake.core.compiled`) that
     evaluation keeps every pair's g in scratch only, and ``constraint_values``
     computes them again when it is evaluated (the loop never asks for it).
+
+    An arm with link volumes (``arm.link_segments``, capsules fixed on its
+    links) has its critical points taken on their segments, g = d_c - r_link
+    - r_o, each row's Jacobian that of the critical point fixed on the owning
+    link; ``constraint_values`` then holds each link's smallest g.
     """
 
     def __init__(
@@ -122,11 +128,13 @@ class ObstacleConstraintSystem(LeafSystem):
         self._extra_rows = tuple(extra_rows)
         self._q_index, self._v_index = arm.state_selectors()
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
+        self._segments = arm.link_segments
         # The compiled kernels (OAC_DRAKE_KERNELS, see core.compiled), or the numpy path.
         self._compiled: CompiledEvaluator | None = None
         self._forward: SerialChainKinematics | CompiledChain = arm.forward
-        # The kernels know the obstacle pairs only: extra rows take the numpy path.
-        if use_numba() and not self._extra_rows:
+        # The kernels know the chain's own segments and obstacle pairs only:
+        # link volumes and extra rows take the numpy path.
+        if use_numba() and not self._extra_rows and self._segments is None:
             self._forward = CompiledChain(arm.forward)
             self._compiled = CompiledEvaluator(
                 n, r, self._policy, self._prismatic, self._influence, self._prune
@@ -211,11 +219,14 @@ class ObstacleConstraintSystem(LeafSystem):
             evaluation = self._compiled.evaluate(points, axes, v, obstacles)
             value.set_value(_Evaluated((points, axes), evaluation))
             return
-        chain_state = None
-        if self._extra_rows:
+        chain_state = segments = None
+        if self._extra_rows or self._segments is not None:
             poses = self._arm.forward.poses(q)
             points, axes = poses[:, :3, 3], poses[:-1, :3, 2]
-            chain_state = ChainState(q, v, poses, points, axes, self._prismatic)
+            if self._extra_rows:
+                chain_state = ChainState(q, v, poses, points, axes, self._prismatic)
+            if self._segments is not None:
+                segments = world_segments(self._segments, poses)
         else:
             points, axes = self._arm.forward.chain_points(q)
         value.set_value(
@@ -231,8 +242,9 @@ class ObstacleConstraintSystem(LeafSystem):
                     self._prismatic,
                     self._influence,
                     self._prune,
-                    self._extra_rows,
-                    chain_state,
+                    extra_rows=self._extra_rows,
+                    chain_state=chain_state,
+                    segments=segments,
                 ),
             )
         )

@@ -1,5 +1,6 @@
-# Franka Emika Panda, 7-DOF: the same move past a sphere beside the elbow, outside its SOI at the start: without avoidance link 3 passes 78 mm into the
-# sphere of influence (placed from the qp free run's path); the elbow's self-motion avoids it.
+# Franka Emika Panda, 7-DOF: the same move past a sphere beside the elbow, outside its SOI at the
+# start: without avoidance the link capsules pass 91 mm into the sphere of influence (placed
+# from the none run's path, which ends inside it); the elbow's self-motion avoids it.
 name: panda_elbow
 description: 'Franka Emika Panda, 7-DOF: the same move past a sphere beside the elbow,
   outside its SOI at the start'
@@ -12,6 +13,6 @@ durations: [3.0]
 duration: 4.0
 torque_saturation: true
 obstacles:
-- center: [0.108, 0.2, 0.772]
+- center: [0.108, 0.26, 0.772]
   radius: 0.05
-  soi_radius: 0.2
+  soi_radius: 0.12

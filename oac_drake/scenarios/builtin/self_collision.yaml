@@ -11,4 +11,4 @@ waypoints:
   - [0.12, 0.0, 0.06]
 durations: [2.5]
 duration: 4.0
-arm_limit_rows: [self_collision]
+arm_limit_rows: [joint_limits, self_collision]
