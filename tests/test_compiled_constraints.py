@@ -125,24 +125,35 @@ def test_a_users_arm_of_other_joint_counts_takes_the_compiled_path(tmp_path, n):
     from serial_arm import write_serial_arm
 
     from oac_drake.core.compiled.switch import use_numba
+    from oac_drake.core.link_segments import world_segments
     from oac_drake.model.arm import add_arm
     from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
     plant = MultibodyPlant(0.001)
-    # The chain's own segments: link volumes (capsules) take the numpy path.
-    _, arm = add_arm(plant, write_serial_arm(tmp_path, n), link_volumes="chain")
+    # As add_arm builds it by default: capsules fitted to its collision geometry.
+    _, arm = add_arm(plant, write_serial_arm(tmp_path, n))
+    assert arm.link_segments is not None and arm.link_segments.count
     system = ObstacleConstraintSystem(arm, max_rows=n - 3, overload_policy="closest")
-    assert (system._compiled is not None) == use_numba()
+    assert (system._compiled_segments is not None) == use_numba()
     context = system.CreateDefaultContext()
     q = np.linspace(0.1, 0.6, n)
-    points, axes = arm.forward.chain_points(q)
-    # Near the middle of every other link: no two pairs tie in g.
-    obstacles = ObstacleSet(0.5 * (points[:-1:2] + points[1::2]) + 0.03, soi_radii=0.1)
+    poses = arm.forward.poses(q)
+    points, axes = poses[:, :3, 3], poses[:-1, :3, 2]
+    segments = world_segments(arm.link_segments, poses)
+    # Off the middle of every other segment: no two pairs tie in g.
+    middles = 0.5 * (segments.starts[::2] + segments.ends[::2])
+    obstacles = ObstacleSet(middles + segments.radius[::2, None] + 0.03, soi_radii=0.1)
     system.get_obstacles_input_port().FixValue(context, Value[object](obstacles))
     state = np.zeros(2 * n)
     state[arm.position_indices] = q
     system.get_state_input_port().FixValue(context, state)
     active = system.get_active_constraints_output_port().Eval(context)
-    expected = evaluate_constraints(points, axes, np.zeros(n), obstacles, n - 3, "closest")
+    expected = evaluate_constraints(
+        points, axes, np.zeros(n), obstacles, n - 3, "closest", segments=segments
+    )
     assert active.count >= 2  # rows to compare
     _assert_same_active(expected.active, active)
+    values = system.get_constraint_values_output_port().Eval(context)
+    np.testing.assert_allclose(values, expected.g, rtol=0, atol=TOLERANCE)
+    clearance = system.get_min_clearance_output_port().Eval(context)[0]
+    assert abs(clearance - expected.g.min()) <= TOLERANCE

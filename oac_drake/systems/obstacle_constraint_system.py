@@ -12,6 +12,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.compiled.evaluation import CompiledEvaluation, CompiledEvaluator
+from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
 from oac_drake.core.extra_rows import ChainState, RowSource
@@ -131,14 +132,18 @@ class ObstacleConstraintSystem(LeafSystem):
         self._segments = arm.link_segments
         # The compiled kernels (OAC_DRAKE_KERNELS, see core.compiled), or the numpy path.
         self._compiled: CompiledEvaluator | None = None
+        self._compiled_segments: CompiledSegmentEvaluator | None = None
         self._forward: SerialChainKinematics | CompiledChain = arm.forward
-        # The kernels know the chain's own segments and obstacle pairs only:
-        # link volumes and extra rows take the numpy path.
-        if use_numba() and not self._extra_rows and self._segments is None:
-            self._forward = CompiledChain(arm.forward)
-            self._compiled = CompiledEvaluator(
-                n, r, self._policy, self._prismatic, self._influence, self._prune
-            )
+        # The kernels know obstacle pairs only: extra rows take the numpy path,
+        # and so do link volumes without any segment (nothing to evaluate).
+        if use_numba() and not self._extra_rows:
+            settings = (r, self._policy, self._prismatic, self._influence, self._prune)
+            if self._segments is None:
+                self._forward = CompiledChain(arm.forward)
+                self._compiled = CompiledEvaluator(n, *settings)
+            elif self._segments.count:
+                self._forward = CompiledChain(arm.forward)
+                self._compiled_segments = CompiledSegmentEvaluator(self._segments, n, *settings)
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
@@ -218,6 +223,11 @@ class ObstacleConstraintSystem(LeafSystem):
             points, axes = self._forward.chain_points(q)
             evaluation = self._compiled.evaluate(points, axes, v, obstacles)
             value.set_value(_Evaluated((points, axes), evaluation))
+            return
+        if self._compiled_segments is not None:
+            poses = cast(CompiledChain, self._forward).poses(q)
+            evaluation = self._compiled_segments.evaluate(poses, v, obstacles)
+            value.set_value(_Evaluated((poses[:, :3, 3], poses[:-1, :3, 2]), evaluation))
             return
         chain_state = segments = None
         if self._extra_rows or self._segments is not None:

@@ -52,11 +52,16 @@ class CompiledChain:
         self._terms = forward.terms
         self.num_joints = forward.num_joints
 
+    def poses(self, q: np.ndarray) -> np.ndarray:
+        """(n+1, 4, 4) world poses of the link frames at q, the last the tip's, in a new array."""
+        poses = np.empty((self.num_joints + 1, 4, 4))
+        chain_poses(self._terms, np.ascontiguousarray(q, dtype=float), poses)
+        return poses
+
     def chain_points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Chain points X (n+1, 3) and world joint axes (n, 3) at q (chain order).
 
         Both are views of one array of poses made for this call (a caller may keep them).
         """
-        poses = np.empty((self.num_joints + 1, 4, 4))
-        chain_poses(self._terms, np.ascontiguousarray(q, dtype=float), poses)
+        poses = self.poses(q)
         return poses[:, :3, 3], poses[:-1, :3, 2]

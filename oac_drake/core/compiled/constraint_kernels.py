@@ -72,10 +72,11 @@ def segment_frames(starts, ends, directions, lengths):
 def critical_values(
     starts, directions, lengths, segment_radius, centers, soi_radii, candidates, count, alpha, g
 ):
-    """:func:`~oac_drake.core.critical_points.critical_points_unchecked` and g (15).
+    """:func:`~oac_drake.core.critical_points.segment_critical_points` and g (15).
 
     For segment i and candidate obstacle ``candidates[jj]`` (jj < count):
-    alpha (17), the distance (18-19), and g = d - r_o - segment_radius[i],
+    alpha (17), the distance (18-19), and g = (d - segment_radius[i]) - r_o
+    (the numpy path's order; d - 0 is d, so line links get d - r_o exactly),
     into ``alpha[i, jj]`` and ``g[i, jj]``. Returns the smallest g (+inf if none,
     NaN if any is NaN).
     """
@@ -93,7 +94,7 @@ def critical_values(
             x0 = s0 + a * e0 - c0
             x1 = s1 + a * e1 - c1
             x2 = s2 + a * e2 - c2
-            value = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2) - soi_radii[j] - radius
+            value = (np.sqrt(x0 * x0 + x1 * x1 + x2 * x2) - radius) - soi_radii[j]
             alpha[i, jj] = a
             g[i, jj] = value
             if value < smallest or np.isnan(value):  # a NaN stays, as in numpy's min
@@ -198,6 +199,8 @@ def pair_rows(
     directions,
     lengths,
     segment_link,
+    segment_radius,
+    slides,
     alpha,
     links,
     columns,
@@ -219,9 +222,11 @@ def pair_rows(
     """Rows of the kept pairs (eqs. 15, 21-24): points, normals, J_c, g and dg/dt.
 
     :func:`~oac_drake.core.constraint_rows.normals_from`,
-    :func:`~oac_drake.core.jacobians.projected_jacobians` (with the sliding
-    far end of a prismatic joint i+1) and ``rows_from_jacobian``, row by row.
-    ``segment_link`` maps a segment to the link (joint) that moves it.
+    :func:`~oac_drake.core.jacobians.projected_jacobians` and
+    ``rows_from_jacobian``, row by row. ``segment_link`` maps a segment to the
+    link (joint) that moves it; g = (d - segment_radius) - r_o. With ``slides``
+    (a chain's line links) a prismatic joint i+1 slides link i's far end, and
+    with it the critical point; a capsule is fixed in its link's body.
     """
     n = joint_axes.shape[0]
     for row in range(kept):
@@ -260,7 +265,7 @@ def pair_rows(
                 c2 = b0 * o1 - b1 * o0
                 value = (w0 * b0 + w1 * b1 + w2 * b2) - (u0 * c0 + u1 * c1 + u2 * c2)
             jacobian[row, k] = value
-        if link + 1 < n and prismatic[link + 1]:
+        if slides and link + 1 < n and prismatic[link + 1]:
             # The far end slides with joint link+1: the point moves by (alpha / l) a.
             fraction = a / max(lengths[i], MIN_SEGMENT_LENGTH)
             b = joint_axes[link + 1]
@@ -268,7 +273,7 @@ def pair_rows(
         for k in range(n):
             rate += jacobian[row, k] * theta_dot[k]
         rate -= u0 * velocities[j, 0] + u1 * velocities[j, 1] + u2 * velocities[j, 2]
-        g[row] = distance - soi_radii[j]
+        g[row] = (distance - segment_radius[i]) - soi_radii[j]
         g_dot[row] = rate
 
 
@@ -349,6 +354,8 @@ def evaluate_chain(
         directions,
         lengths,
         segment_link,
+        frames[:, 4],
+        True,
         alpha,
         links,
         columns,

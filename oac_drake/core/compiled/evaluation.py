@@ -8,7 +8,7 @@ pair) are new arrays each call, so a caller may keep them.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -18,6 +18,14 @@ from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
 from oac_drake.core.obstacles import ObstacleSet
 
 
+class GValues(Protocol):
+    """An evaluator that gives every pair's g again, from the geometry of a call."""
+
+    def values(self, geometry: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
+        """(n, k) g of every pair, +inf for the obstacles the broadphase skips."""
+        ...
+
+
 class CompiledEvaluation(NamedTuple):
     """What one call computed, and what it needs to give every pair's g on demand.
 
@@ -25,7 +33,8 @@ class CompiledEvaluation(NamedTuple):
         active: the active rows, as the numpy path gives them.
         min_clearance: the smallest g of the obstacles evaluated (+inf if none).
         pruned: whether the broadphase skipped some obstacles.
-        chain_points: the chain points of the call.
+        geometry: what the evaluator places the links from: the chain points
+            of the call, or the link frames' poses on link volumes.
         obstacles: the obstacles of the call.
         evaluator: the evaluator that made it.
     """
@@ -33,9 +42,9 @@ class CompiledEvaluation(NamedTuple):
     active: ActiveConstraints
     min_clearance: float
     pruned: bool
-    chain_points: np.ndarray
+    geometry: np.ndarray
     obstacles: ObstacleSet
-    evaluator: CompiledEvaluator
+    evaluator: GValues
 
     def full_g(self) -> np.ndarray:
         """(n, k) g of every pair, +inf for pruned obstacles (the numpy path's ``g``).
@@ -43,7 +52,7 @@ class CompiledEvaluation(NamedTuple):
         Computed again here, into new arrays: the per-step call keeps its g in
         scratch, and most steps never ask for all of them.
         """
-        return self.evaluator.values(self.chain_points, self.obstacles)
+        return self.evaluator.values(self.geometry, self.obstacles)
 
 
 class CompiledEvaluator:
