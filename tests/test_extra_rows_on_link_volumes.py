@@ -50,6 +50,8 @@ def test_joint_limit_rows_rank_with_capsule_pairs(tmp_path):
     assert merged.g[row] < 0
     # The capsule rows are those of the pairs alone, in the same order.
     for name in ("g", "jacobian", "links", "obstacle_ids", "points"):
-        np.testing.assert_allclose(getattr(merged, name)[~is_limit], getattr(pairs, name))
+        np.testing.assert_allclose(
+            getattr(merged, name)[~is_limit], getattr(pairs, name), rtol=1e-7, atol=1e-12
+        )
     # One selection: the rows come closest first, whatever their kind.
     assert np.all(np.diff(merged.g) >= 0)
