@@ -38,6 +38,8 @@ def _random_layout(rng: np.random.Generator, n: int, s: int) -> LinkSegments:
     spheres = rng.random(s) < 0.15  # zero-length segments: spheres
     ends[spheres] = starts[spheres]
     radius = np.where(rng.random(s) < 0.25, 0.0, rng.uniform(0.0, 0.09, size=s))
+    if s >= 2 and rng.random() < 0.3:  # a capsule twice: its link's g ties
+        link[1], starts[1], ends[1], radius[1] = link[0], starts[0], ends[0], radius[0]
     frame_from_body = np.tile(np.eye(4), (n, 1, 1))
     for i in range(n):
         frame_from_body[i, :3, :3] = _random_rotation(rng)
