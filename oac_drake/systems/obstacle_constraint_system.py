@@ -181,6 +181,8 @@ class ObstacleConstraintSystem(LeafSystem):
             self._calc_clearance,
             prerequisites_of_calc=evaluation_ticket,
         )
+        if self._compiled is not None or self._compiled_segments is not None:
+            self._warm_up()
 
     @property
     def max_rows(self) -> int:
@@ -209,6 +211,22 @@ class ObstacleConstraintSystem(LeafSystem):
 
     def get_chain_kinematics_output_port(self) -> OutputPort:
         return self._chain_port
+
+    def _warm_up(self) -> None:
+        """Runs the kernels once, so that numba loads (or compiles) them here, not in a step.
+
+        A cold numba cache costs seconds on the first call, a warm one tens of
+        milliseconds: either would be a control step's deadline missed.
+        """
+        lower, upper = self._arm.lower_position_limits(), self._arm.upper_position_limits()
+        q = np.clip(np.zeros(self._n), lower, upper)
+        v = np.zeros(self._n)
+        far = ObstacleSet(np.full((1, 3), 1e3), soi_radii=0.1)
+        if self._compiled is not None:
+            points, axes = self._forward.chain_points(q)
+            self._compiled.evaluate(points, axes, v, far)
+        elif self._compiled_segments is not None:
+            self._compiled_segments.evaluate(cast(CompiledChain, self._forward).poses(q), v, far)
 
     def _calc_evaluation(self, context, value):
         state = cast(np.ndarray, self._state_port.Eval(context))
