@@ -10,6 +10,8 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from oac_drake.core.compiled.finite_kernels import inputs_finite, spans_finite
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
@@ -67,6 +69,9 @@ class ArmController(LeafSystem):
         super().__init__()
         self._step_times_ns: list[int] = []
         self._log = logging.getLogger(type(self).__module__)
+        # The FAULT checks: one compiled call each, or the numpy reference.
+        self._inputs_finite = inputs_finite if use_numba() else _numpy_inputs_finite
+        self._spans_finite = spans_finite if use_numba() else _numpy_spans_finite
 
     # Declarations ----------------------------------------------------------
     def _declare_inputs(self, n: int, m: int) -> None:
@@ -111,7 +116,10 @@ class ArmController(LeafSystem):
             offset += size
         self._state_size = offset
         self._status_slice = self._slices["status"]
-        self._output_slices = _spans(self._slices[name] for name in outputs)
+        self._output_spans = np.array(
+            [(part.start, part.stop) for part in _spans(self._slices[name] for name in outputs)],
+            dtype=np.int64,
+        ).reshape(-1, 2)
         model = np.zeros(offset)
         for name, value in (defaults or {}).items():
             model[self._slices[name]] = value
@@ -207,7 +215,7 @@ class ArmController(LeafSystem):
         active = self._active_constraints(context)
         t = context.get_time()
         status = x[self._status_slice]
-        if int(status[0]) != _FAULT and not all_finite(
+        if int(status[0]) != _FAULT and not self._inputs_finite(
             state, reference, active.g, active.error_rate, active.jacobian
         ):
             self._latch_fault(x, "non-finite input")
@@ -216,7 +224,7 @@ class ArmController(LeafSystem):
             self._hold(x, t, state, active)
         else:
             self._step(x, t, state, reference, active, self._chain(context))
-            if not all_finite(*[x[part] for part in self._output_slices]):
+            if not self._spans_finite(x, self._output_spans):
                 self._latch_fault(x, "non-finite output (a non-finite setting or state)")
                 status[1] = active.count
                 self._hold(x, t, state, active)
@@ -283,6 +291,16 @@ class ArmController(LeafSystem):
     def step_times_us(self) -> np.ndarray:
         """Wall-clock duration of every discrete update so far [us]."""
         return np.asarray(self._step_times_ns, dtype=float) / 1e3
+
+
+def _numpy_inputs_finite(state, reference, g, error_rate, jacobian) -> bool:
+    """:func:`~oac_drake.core.compiled.finite_kernels.inputs_finite` on the numpy path."""
+    return all_finite(state, reference, g, error_rate, jacobian)
+
+
+def _numpy_spans_finite(x: np.ndarray, spans: np.ndarray) -> bool:
+    """:func:`~oac_drake.core.compiled.finite_kernels.spans_finite` on the numpy path."""
+    return all_finite(*[x[start:stop] for start, stop in spans])
 
 
 def _spans(parts) -> tuple[slice, ...]:

@@ -1,0 +1,73 @@
+"""The compiled FAULT checks against the numpy reference, all_finite."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from oac_drake.core.compiled.finite_kernels import inputs_finite, spans_finite
+from oac_drake.core.validation import all_finite
+
+_SPOILERS = (np.nan, np.inf, -np.inf)
+
+
+def _arrays(rng, rows: int, n: int):
+    return (
+        rng.normal(size=2 * n),
+        rng.normal(size=9),
+        rng.normal(size=rows),
+        rng.normal(size=rows),
+        rng.normal(size=(rows, n)),
+    )
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    rows=st.integers(0, 4),
+    spoiled=st.integers(-1, 4),
+    spoiler=st.sampled_from(_SPOILERS),
+)
+def test_inputs_finite_matches_all_finite(seed, rows, spoiled, spoiler):
+    rng = np.random.default_rng(seed)
+    arrays = _arrays(rng, rows, 7)
+    if spoiled >= 0 and arrays[spoiled].size:
+        arrays[spoiled].flat[rng.integers(arrays[spoiled].size)] = spoiler
+    assert inputs_finite(*arrays) == all_finite(*arrays)
+
+
+def test_inputs_finite_rejects_each_kind_of_entry_in_each_array():
+    rng = np.random.default_rng(0)
+    assert inputs_finite(*_arrays(rng, 2, 7))
+    for spoiled in range(5):
+        for spoiler in _SPOILERS:
+            arrays = _arrays(rng, 2, 7)
+            arrays[spoiled].flat[-1] = spoiler
+            assert not inputs_finite(*arrays), (spoiled, spoiler)
+
+
+def test_inputs_finite_treats_an_overflowing_sum_as_all_finite_does():
+    big = np.full(3, 1e308)
+    empty = np.zeros(0)
+    assert not inputs_finite(big, empty, empty, empty, np.zeros((0, 7)))
+    with np.errstate(over="ignore"):
+        assert not all_finite(big)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    cuts=st.lists(st.integers(0, 40), min_size=2, max_size=6),
+    spoiled=st.integers(-1, 39),
+    spoiler=st.sampled_from(_SPOILERS),
+)
+def test_spans_finite_matches_all_finite_on_the_slices(seed, cuts, spoiled, spoiler):
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=40)
+    if spoiled >= 0:
+        x[spoiled] = spoiler
+    bounds = sorted(cuts)
+    spans = np.array(list(zip(bounds[:-1], bounds[1:])), dtype=np.int64).reshape(-1, 2)
+    expected = all_finite(*[x[start:stop] for start, stop in spans]) if len(spans) else True
+    assert spans_finite(x, spans) == expected
