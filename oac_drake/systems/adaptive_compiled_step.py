@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from oac_drake.systems.adaptive_controller import AdaptiveController
 
 _OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
+_adaptive_step = adaptive_kernels.adaptive_step
 
 
 class CompiledAdaptiveStep:
@@ -70,6 +71,21 @@ class CompiledAdaptiveStep:
         # Read-only like the slot rows of constraint_slots: one kernel signature.
         self._no_slots = np.zeros(0, dtype=np.int64)
         self._no_slots.setflags(write=False)
+        # The arguments that stay the same, for one attribute read per step.
+        self._fixed = (
+            self._prismatic,
+            self._posture,
+            self._posture_state,
+            self._no_slots,
+            self._settings,
+            self._table,
+            self._limits,
+            self._jacobian,
+            self._signals,
+            self._work,
+            self._law_work,
+            self._layout,
+        )
 
     def step(
         self,
@@ -96,31 +112,44 @@ class CompiledAdaptiveStep:
             slot_rows: the slot row of each kept constraint, None for none.
             overloaded: whether more pairs are active than there are rows.
         """
-        settings = self._settings
+        (
+            prismatic,
+            posture,
+            posture_state,
+            no_slots,
+            settings,
+            table,
+            limits,
+            jacobian,
+            signals,
+            work,
+            law_work,
+            layout,
+        ) = self._fixed
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
         points, axes = chain
-        adaptive_kernels.adaptive_step(
+        _adaptive_step(
             points,
             axes,
-            self._prismatic,
+            prismatic,
             q,
             v,
             reference,
-            self._posture,
-            state[self._posture_state],
-            self._no_slots if slot_rows is None else slot_rows,
+            posture,
+            state[posture_state],
+            no_slots if slot_rows is None else slot_rows,
             active.g,  # the kernel reads the first c rows
             active.error,
             active.error_rate,
             active.jacobian,
             settings,
-            self._table,
-            self._limits,
-            self._jacobian,
-            self._signals,
-            self._work,
-            self._law_work,
+            table,
+            limits,
+            jacobian,
+            signals,
+            work,
+            law_work,
             x,
-            self._layout,
+            layout,
         )

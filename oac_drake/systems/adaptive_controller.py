@@ -206,6 +206,9 @@ class AdaptiveController(ArmController):
             sizes, period=self._dt, outputs=("torque", "error", "gains")
         )
         self._diagnostics = slice(self._slices["error"].start, self._slices["gains"].stop)
+        # Where the step reads its latch and slot keys: no dict look-up per step.
+        self._status_code = self._slices["status"].start
+        self._slot_keys = self._slices["slot_keys"]
         self._declare_actuation_output(self._actuation_index)
         self._error_port = self.DeclareVectorOutputPort(
             "configuration_error",
@@ -258,35 +261,38 @@ class AdaptiveController(ArmController):
     def _step(self, x, t, state, reference, active, chain):
         m, r, s = self._m, self._r, self._slices
         q, v = state[self._q_take], state[self._v_take]  # chain order
-        status = x[s["status"]]
         # int(): numpy == IntEnum costs microseconds
-        latched = int(status[0]) == _ABORTED
+        latched = int(x[self._status_code]) == _ABORTED
         if not latched and self._aborts(active):
             _log.warning(
                 "%d constraints active with only r = %d rows: task aborted, holding the arm",
                 active.count,
                 r,
             )
-            status[0] = _ABORTED
+            x[self._status_code] = _ABORTED
             self._capture_hold(x, q)
             latched = True
         if latched:
-            status[1] = active.count
+            x[self._status_code + 1] = active.count
             x[s["torque"]] = self._hold_torque(x, q, v)
             return
 
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
             chain = self._arm.forward.chain_points(q)
-        c = min(active.error.shape[0], r)  # constraints displace posture tasks from the end
-        integrals = x[s["integrals"]].reshape(self._rows, 6)
-        if c or np.count_nonzero(x[s["slot_keys"]]):
-            slot_rows = self._assign_slots(x[s["slot_keys"]], integrals, active, c)
+        c = len(active.error)  # constraints displace posture tasks from the end
+        if c > r:
+            c = r
+        slot_keys = x[self._slot_keys]
+        if c or np.count_nonzero(slot_keys):
+            integrals = x[s["integrals"]].reshape(self._rows, 6)
+            slot_rows = self._assign_slots(slot_keys, integrals, active, c)
         overloaded = active.overloaded or active.count > r
         if self._kernel is not None:  # the same step, compiled
             kept = slot_rows if c else None
             self._kernel.step(x, state, q, v, reference, active, chain, kept, overloaded)
             return
+        integrals = x[s["integrals"]].reshape(self._rows, 6)
         points, axes = chain
         tip = points[-1]
         J_e = cross(axes, tip - points[:-1]).T
