@@ -116,6 +116,7 @@ class ArmController(LeafSystem):
             offset += size
         self._state_size = offset
         self._status_slice = self._slices["status"]
+        self._status_code = self._status_slice.start  # [code, count] from here
         self._output_spans = np.array(
             [(part.start, part.stop) for part in _spans(self._slices[name] for name in outputs)],
             dtype=np.int64,
@@ -203,35 +204,42 @@ class ArmController(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         """One control period: the FAULT checks around ``_step``, or ``_hold``."""
         start = time.perf_counter_ns()
-        self._checked_step(
-            context, discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
-        )
+        self._checked_step(context, discrete_state.get_mutable_value(self._state_index))
         self._step_times_ns.append(time.perf_counter_ns() - start)
 
     def _checked_step(self, context, x: np.ndarray) -> None:
-        """``_step``, or ``_hold`` once FAULT is latched, on the inputs of ``context``."""
+        """``_step``, or ``_hold`` once FAULT is latched, on the inputs of ``context``.
+
+        Each input is read once; the optional ones are looked at only when
+        they have a value (connected or fixed), and the chain only by a step.
+        """
         state = cast(np.ndarray, self._state_port.Eval(context))
         reference = cast(np.ndarray, self._reference_port.Eval(context))
-        active = self._active_constraints(context)
+        port = self._constraints_port
+        active = self._no_constraints
+        if port.HasValue(context):
+            active = cast(ActiveConstraints, port.Eval(context))
         t = context.get_time()
-        status = x[self._status_slice]
-        if int(status[0]) != _FAULT and not self._inputs_finite(
+        code = self._status_code
+        if int(x[code]) != _FAULT and not self._inputs_finite(
             state, reference, active.g, active.error_rate, active.jacobian
         ):
             self._latch_fault(x, "non-finite input")
-        if int(status[0]) == _FAULT:
-            status[1] = active.count
+        if int(x[code]) == _FAULT:
+            x[code + 1] = active.count
             self._hold(x, t, state, active)
-        else:
-            self._step(x, t, state, reference, active, self._chain(context))
-            if not self._spans_finite(x, self._output_spans):
-                self._latch_fault(x, "non-finite output (a non-finite setting or state)")
-                status[1] = active.count
-                self._hold(x, t, state, active)
+            return
+        port = self._chain_port
+        chain = port.Eval(context) if port.HasValue(context) else None
+        self._step(x, t, state, reference, active, chain)
+        if not self._spans_finite(x, self._output_spans):
+            self._latch_fault(x, "non-finite output (a non-finite setting or state)")
+            x[code + 1] = active.count
+            self._hold(x, t, state, active)
 
     def _latch_fault(self, x: np.ndarray, what: str) -> None:
         """Sets FAULT in the status slice and logs it."""
-        x[self._status_slice][0] = _FAULT
+        x[self._status_code] = _FAULT
         self._log.error("%s at %s: holding the arm (FAULT latched)", what, self.get_name())
 
     # Hooks -------------------------------------------------------------------

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from pydrake.common.value import Value
@@ -256,11 +256,15 @@ class ObstacleConstraintSystem(LeafSystem):
             return
         output.set_value(evaluation.g)
 
+    # The two outputs the loop reads every step: one cache read, one set each
+    # (EvalAbstract().get_value() is a fraction of a µs cheaper than Eval()).
     def _calc_active(self, context, output):
-        output.set_value(cast(_Evaluated, self._evaluation.Eval(context)).evaluation.active)
+        cached: Any = self._evaluation.EvalAbstract(context)  # pydrake stub: get_value -> None
+        output.set_value(cast(_Evaluated, cached.get_value()).evaluation.active)
 
     def _calc_chain(self, context, output):
-        output.set_value(cast(_Evaluated, self._evaluation.Eval(context)).chain)
+        cached: Any = self._evaluation.EvalAbstract(context)
+        output.set_value(cast(_Evaluated, cached.get_value()).chain)
 
     def _calc_clearance(self, context, output):
         evaluation = cast(_Evaluated, self._evaluation.Eval(context)).evaluation
