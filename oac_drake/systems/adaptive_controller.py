@@ -206,9 +206,7 @@ class AdaptiveController(ArmController):
             sizes, period=self._dt, outputs=("torque", "error", "gains")
         )
         self._diagnostics = slice(self._slices["error"].start, self._slices["gains"].stop)
-        # Where the step reads its latch and slot keys: no dict look-up per step.
-        self._status_code = self._slices["status"].start
-        self._slot_keys = self._slices["slot_keys"]
+        self._slot_keys = self._slices["slot_keys"]  # no dict look-up per step
         self._declare_actuation_output(self._actuation_index)
         self._error_port = self.DeclareVectorOutputPort(
             "configuration_error",
@@ -280,13 +278,9 @@ class AdaptiveController(ArmController):
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
             chain = self._arm.forward.chain_points(q)
-        c = len(active.error)  # constraints displace posture tasks from the end
-        if c > r:
-            c = r
-        slot_keys = x[self._slot_keys]
-        if c or np.count_nonzero(slot_keys):
-            integrals = x[s["integrals"]].reshape(self._rows, 6)
-            slot_rows = self._assign_slots(slot_keys, integrals, active, c)
+        c = min(len(active.error), r)  # constraints displace posture tasks from the end
+        if c or np.count_nonzero(x[self._slot_keys]):
+            slot_rows = self._assign_slots(x, active, c)
         overloaded = active.overloaded or active.count > r
         if self._kernel is not None:  # the same step, compiled
             kept = slot_rows if c else None
@@ -409,21 +403,21 @@ class AdaptiveController(ArmController):
         integrate[slot_rows] = 1.0
         return weight, (self._dt * integrate)[:, None]
 
-    def _assign_slots(self, slot_keys, integrals, active, c) -> np.ndarray:
+    def _assign_slots(self, x, active, c) -> np.ndarray:
         """Maps the c kept constraints to slots, keeping a pair's slot and integrals.
 
-        A slot whose pair is no longer active is cleared (its integrals zeroed),
-        so a newly active pair always starts from fresh integrals.
+        A slot whose pair is no longer active is cleared (its integrals in
+        ``x`` zeroed), so a newly active pair always starts from fresh integrals.
         """
         m, r = self._m, self._r
         keys = pair_keys(active.links[:c], active.obstacle_ids[:c]).tolist()
-        slots = slot_keys.tolist()
+        slots = x[self._slot_keys].tolist()
         # Most steps keep the pairs of the step before, in the same slots.
         last_keys, last_slots, last_rows = self._last_assignment
         if last_rows is not None and keys == last_keys and slots == last_slots:
             return last_rows
-        rows = assign_slots(slots, keys, integrals, m + r)
-        slot_keys[:] = slots
+        rows = assign_slots(slots, keys, x[self._slices["integrals"]].reshape(-1, 6), m + r)
+        x[self._slot_keys] = slots
         self._last_assignment = (keys, slots, rows)
         return rows
 
