@@ -33,7 +33,9 @@ class CompiledAdaptiveStep:
         """The compiled step of ``controller``, or None on the numpy path or for m = 6."""
         if not use_numba() or controller._m != 3:
             return None
-        return cls(controller, jacobian_template)
+        step = cls(controller, jacobian_template)
+        step.warm_up(controller._state_size)
+        return step
 
     def __init__(self, controller: AdaptiveController, jacobian_template: np.ndarray):
         """Takes the settled settings of ``controller`` (a position task, m = 3).
@@ -86,6 +88,30 @@ class CompiledAdaptiveStep:
             self._law_work,
             self._layout,
         )
+
+    def warm_up(self, state_size: int) -> None:
+        """Runs the kernel once per argument type a step gives it, on scratch arrays.
+
+        So numba loads (or compiles) it at construction, not in a control
+        step. The chain points come contiguous from the chain evaluator and
+        as strided views of the link poses from the link-volume one.
+        """
+        n = self._prismatic.size
+        q, reference = np.zeros(n), np.zeros(9)
+        poses = np.zeros((n + 1, 4, 4))
+        chains = ((np.zeros((n + 1, 3)), np.zeros((n, 3))), (poses[:, :3, 3], poses[:-1, :3, 2]))
+        for chain in chains:
+            self.step(
+                np.zeros(state_size),
+                np.zeros(2 * n),
+                q,
+                q,
+                reference,
+                ActiveConstraints.none(n),
+                chain,
+                None,
+                False,
+            )
 
     def step(
         self,

@@ -121,6 +121,7 @@ class ArmController(LeafSystem):
             [(part.start, part.stop) for part in _spans(self._slices[name] for name in outputs)],
             dtype=np.int64,
         ).reshape(-1, 2)
+        self._warm_up_checks()
         model = np.zeros(offset)
         for name, value in (defaults or {}).items():
             model[self._slices[name]] = value
@@ -184,6 +185,22 @@ class ArmController(LeafSystem):
             output.SetFromVector(values)
 
         return calc
+
+    def _warm_up_checks(self) -> None:
+        """Calls the FAULT checks once per argument type a step can give them.
+
+        numba loads a kernel from its cache (or compiles it) at its first call
+        for a type: here, at construction, instead of inside a control step.
+        Active rows come writable from the compiled evaluators and read-only
+        (the shared empty set) from the numpy one.
+        """
+        if not use_numba() or not hasattr(self, "_m"):  # no inputs declared yet
+            return
+        n, m = self._n, self._m
+        state, reference = np.zeros(2 * n), np.zeros(3 * m)
+        for active in (ActiveConstraints.none(n), _read_only_none(n)):
+            self._inputs_finite(state, reference, active.g, active.error_rate, active.jacobian)
+        self._spans_finite(np.zeros(self._state_size), self._output_spans)
 
     # The template ------------------------------------------------------------
     @final
@@ -320,3 +337,11 @@ def _spans(parts) -> tuple[slice, ...]:
         else:
             merged.append(part)
     return tuple(merged)
+
+
+def _read_only_none(n: int) -> ActiveConstraints:
+    """An empty ActiveConstraints with write-protected arrays, as the numpy path shares."""
+    none = ActiveConstraints.none(n)
+    for array in none[:8]:
+        array.setflags(write=False)
+    return none

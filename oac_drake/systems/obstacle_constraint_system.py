@@ -221,12 +221,15 @@ class ObstacleConstraintSystem(LeafSystem):
         lower, upper = self._arm.lower_position_limits(), self._arm.upper_position_limits()
         q = np.clip(np.zeros(self._n), lower, upper)
         v = np.zeros(self._n)
-        far = ObstacleSet(np.full((1, 3), 1e3), soi_radii=0.1)
-        if self._compiled is not None:
-            points, axes = self._forward.chain_points(q)
-            self._compiled.evaluate(points, axes, v, far)
-        elif self._compiled_segments is not None:
-            self._compiled_segments.evaluate(cast(CompiledChain, self._forward).poses(q), v, far)
+        points, axes = self._forward.chain_points(q)
+        # Both with active rows (an SOI over the whole arm) and without.
+        for soi in (10.0, 1e-3):
+            obstacles = ObstacleSet(points[-1:] + 1.0, soi_radii=soi)
+            if self._compiled is not None:
+                self._compiled.evaluate(points, axes, v, obstacles)
+            elif self._compiled_segments is not None:
+                poses = cast(CompiledChain, self._forward).poses(q)
+                self._compiled_segments.evaluate(poses, v, obstacles)
 
     def _calc_evaluation(self, context, value):
         state = cast(np.ndarray, self._state_port.Eval(context))
