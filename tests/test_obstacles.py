@@ -175,3 +175,15 @@ def test_pair_keys_are_distinct_where_the_old_keys_collided():
     keys = pair_keys(np.array([2, 4, 0, 6]), np.array([2000006, 0, 0, 2**40 - 1]))
     assert np.unique(keys).size == 4 and np.all(keys > 0)
     assert keys[-1] == (2**40 - 1) * 1024 + 7  # exact in float64
+
+
+def test_deepcopy_shares_the_immutable_set():
+    # Drake copies abstract values with deepcopy each update: the set is shared,
+    # which is safe because none of its arrays can be written.
+    import copy
+
+    obstacles = ObstacleSet(np.zeros((2, 3)), soi_radii=0.1)
+    assert copy.deepcopy(obstacles) is obstacles
+    for name in ("centers", "velocities", "soi_radii", "physical_radii", "ids", "shape_ids"):
+        with pytest.raises(ValueError):
+            getattr(obstacles, name)[...] = 1.0

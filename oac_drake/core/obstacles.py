@@ -146,6 +146,11 @@ class ObstacleSet:
             value.flags.writeable = False
             object.__setattr__(self, name, value)
 
+    def __deepcopy__(self, memo) -> ObstacleSet:
+        # Immutable (every array write-protected): a copy is the set itself.
+        # Drake copies abstract state and port values with deepcopy, per step.
+        return self
+
     def moved(self, centers: np.ndarray, keep: np.ndarray | slice | None = None) -> ObstacleSet:
         """The same obstacles (or those selected by ``keep``) at new centres.
 

@@ -67,6 +67,10 @@ class _Frame:
     next_id: int
     time: float = 0.0
 
+    def __deepcopy__(self, memo) -> _Frame:
+        # Never changed once made: Drake's per-update copy of the state can share it.
+        return self
+
 
 class PointCloudObstacles(LeafSystem):
     """The obstacle set of a depth camera's point cloud, minus the arm.
@@ -342,23 +346,33 @@ def _capsule_clearance(points, segments, radii):  # pragma: no cover - compiled
     """(k,) the least distance of each point to a capsule's surface (may be < 0)."""
     k, c = points.shape[0], segments.shape[0]
     out = np.full(k, np.inf)
+    # Per capsule: its start, its axis and 1 / |axis|^2, read once.
+    frames = np.empty((c, 8))
     for j in range(c):
-        ax, ay, az = segments[j, 0, 0], segments[j, 0, 1], segments[j, 0, 2]
-        dx, dy, dz = segments[j, 1, 0] - ax, segments[j, 1, 1] - ay, segments[j, 1, 2] - az
-        inverse = 1.0 / max(dx * dx + dy * dy + dz * dz, 1e-18)
-        radius = radii[j]
-        for i in range(k):
-            ox, oy, oz = points[i, 0] - ax, points[i, 1] - ay, points[i, 2] - az
-            t = min(max((ox * dx + oy * dy + oz * dz) * inverse, 0.0), 1.0)
+        for a in range(3):
+            frames[j, a] = segments[j, 0, a]
+            frames[j, 3 + a] = segments[j, 1, a] - segments[j, 0, a]
+        length2 = frames[j, 3] ** 2 + frames[j, 4] ** 2 + frames[j, 5] ** 2
+        frames[j, 6] = 1.0 / max(length2, 1e-18)
+        frames[j, 7] = radii[j]
+    for i in range(k):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        best = np.inf
+        for j in range(c):
+            ox, oy, oz = px - frames[j, 0], py - frames[j, 1], pz - frames[j, 2]
+            dx, dy, dz = frames[j, 3], frames[j, 4], frames[j, 5]
+            t = min(max((ox * dx + oy * dy + oz * dz) * frames[j, 6], 0.0), 1.0)
             gx, gy, gz = ox - t * dx, oy - t * dy, oz - t * dz
             squared = gx * gx + gy * gy + gz * gz
+            radius = frames[j, 7]
             # The square root only where this capsule may be the nearest.
-            reach = out[i] + radius
+            reach = best + radius
             if reach > 0.0 and squared >= reach * reach:
                 continue
             gap = np.sqrt(squared) - radius
-            if gap < out[i]:
-                out[i] = gap
+            if gap < best:
+                best = gap
+        out[i] = best
     return out
 
 
