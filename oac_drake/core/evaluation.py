@@ -225,22 +225,8 @@ def evaluate_constraints(
         g[:, kept] = g_kept
         chosen = chosen._replace(obstacles=kept[obs])
     if links.size == 0:
-        active = _no_active(n)
-        if chosen.count:  # active pairs but no rows for them (r = 0)
-            active = active._replace(
-                count=chosen.count,
-                overloaded=chosen.overloaded,
-                aborted=chosen.aborted,
-                violated=chosen.violated,
-            )
-        return _with_extra(
-            ConstraintEvaluation(critical, g, chosen, active, kept),
-            selected,
-            first_extra,
-            extra_rows,
-            widths,
-            chain_state,
-        )
+        evaluation = ConstraintEvaluation(critical, g, chosen, _without_rows(n, chosen), kept)
+        return _with_extra(evaluation, selected, first_extra, extra_rows, widths, chain_state)
     full = chosen.obstacles
     points = critical.points[links, obs]
     distances = critical.distances[links, obs]
@@ -260,28 +246,39 @@ def evaluate_constraints(
         obstacles.soi_radii[full],
         theta_dot,
     )
-    active = ActiveConstraints(
+    active = _pair_rows(rows, links, obstacles.shape_ids[full], points, chosen)
+    evaluation = ConstraintEvaluation(critical, g, chosen, active, kept)
+    return _with_extra(evaluation, selected, first_extra, extra_rows, widths, chain_state)
+
+
+def _without_rows(n: int, chosen: ActiveSet) -> ActiveConstraints:
+    """No rows, with the selection's counts (pairs may be active with r = 0)."""
+    active = _no_active(n)
+    if not chosen.count:
+        return active
+    return active._replace(
+        count=chosen.count,
+        overloaded=chosen.overloaded,
+        aborted=chosen.aborted,
+        violated=chosen.violated,
+    )
+
+
+def _pair_rows(rows, links, obstacle_ids, points, chosen: ActiveSet) -> ActiveConstraints:
+    """The obstacle pairs' rows with the selection's counts; every row an obstacle row."""
+    return ActiveConstraints(
         rows.error,
         rows.error_rate,
         rows.jacobian,
         rows.g,
         links,
-        obstacles.shape_ids[full],
+        obstacle_ids,
         points,
         rows.normals,
         chosen.count,
         chosen.overloaded,
         chosen.aborted,
         chosen.violated,
-        None,  # every row an obstacle row; merge_extra_rows adds kinds
-    )
-    return _with_extra(
-        ConstraintEvaluation(critical, g, chosen, active, kept),
-        selected,
-        first_extra,
-        extra_rows,
-        widths,
-        chain_state,
     )
 
 
@@ -365,22 +362,8 @@ def _evaluate_segments(
     links = owners[rows_of]
     chosen = chosen._replace(links=links)
     if links.size == 0:
-        active = _no_active(n)
-        if chosen.count:  # active pairs but no rows for them (r = 0)
-            active = active._replace(
-                count=chosen.count,
-                overloaded=chosen.overloaded,
-                aborted=chosen.aborted,
-                violated=chosen.violated,
-            )
-        return _with_extra(
-            ConstraintEvaluation(critical, g, chosen, active, kept),
-            selected,
-            first_extra,
-            extra_rows,
-            widths,
-            chain_state,
-        )
+        evaluation = ConstraintEvaluation(critical, g, chosen, _without_rows(n, chosen), kept)
+        return _with_extra(evaluation, selected, first_extra, extra_rows, widths, chain_state)
     full = chosen.obstacles
     points = critical.points[rows_of, obs]
     distances = critical.distances[rows_of, obs]
@@ -398,28 +381,9 @@ def _evaluate_segments(
         obstacles.soi_radii[full],
         theta_dot,
     )
-    active = ActiveConstraints(
-        rows.error,
-        rows.error_rate,
-        rows.jacobian,
-        rows.g,
-        links,
-        obstacles.shape_ids[full],
-        points,
-        rows.normals,
-        chosen.count,
-        chosen.overloaded,
-        chosen.aborted,
-        chosen.violated,
-    )
-    return _with_extra(
-        ConstraintEvaluation(critical, g, chosen, active, kept),
-        selected,
-        first_extra,
-        extra_rows,
-        widths,
-        chain_state,
-    )
+    active = _pair_rows(rows, links, obstacles.shape_ids[full], points, chosen)
+    evaluation = ConstraintEvaluation(critical, g, chosen, active, kept)
+    return _with_extra(evaluation, selected, first_extra, extra_rows, widths, chain_state)
 
 
 def _per_link(g_segments: np.ndarray, owners: np.ndarray, n: int) -> np.ndarray:
