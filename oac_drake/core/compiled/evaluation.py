@@ -146,33 +146,9 @@ class CompiledEvaluator:
             self._indices,
             self._rows,
         )
-        r = self._max_rows
-        if kept == 0:
-            active = self._none
-            if active_count:  # active pairs but no rows for them (r = 0)
-                aborted = self._abort and violated > r
-                active = active._replace(
-                    count=active_count, overloaded=True, aborted=aborted, violated=violated
-                )
-        else:
-            arrays = kernels.active_arrays(
-                self._rows, self._indices, self._segment_link, obstacles.shape_ids, kept, r, pruned
-            )
-            error, error_rate, jacobian, g, links, obstacle_ids, points, normals = arrays
-            active = ActiveConstraints(
-                error,
-                error_rate,
-                jacobian,
-                g,
-                links,
-                obstacle_ids,
-                points,
-                normals,
-                active_count,
-                active_count > r,
-                self._abort and violated > r,
-                violated,
-            )
+        active = kernel_active_constraints(
+            self, obstacles.shape_ids, kept, active_count, violated, pruned
+        )
         return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
 
     def values(self, chain_points: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
@@ -204,3 +180,41 @@ class CompiledEvaluator:
         full = np.full((self._n, k), np.inf)
         full[:, candidates[:count]] = g
         return full
+
+
+def kernel_active_constraints(
+    evaluator, shape_ids: np.ndarray, kept: int, active_count: int, violated: int, pruned: bool
+) -> ActiveConstraints:
+    """The ActiveConstraints of one kernel evaluation, from ``evaluator``'s row buffers.
+
+    ``evaluator`` is a compiled evaluator (its ``_rows``, ``_indices``,
+    ``_segment_link``, ``_none``, ``_max_rows`` and ``_abort``); ``kept`` rows
+    were written, of ``active_count`` active pairs, ``violated`` inside their SOI.
+    """
+    r = evaluator._max_rows
+    aborted = evaluator._abort and violated > r
+    if kept == 0:
+        if not active_count:
+            return evaluator._none
+        # Active pairs but no rows for them (r = 0).
+        return evaluator._none._replace(
+            count=active_count, overloaded=True, aborted=aborted, violated=violated
+        )
+    arrays = kernels.active_arrays(
+        evaluator._rows, evaluator._indices, evaluator._segment_link, shape_ids, kept, r, pruned
+    )
+    error, error_rate, jacobian, g, links, obstacle_ids, points, normals = arrays
+    return ActiveConstraints(
+        error,
+        error_rate,
+        jacobian,
+        g,
+        links,
+        obstacle_ids,
+        points,
+        normals,
+        active_count,
+        active_count > r,
+        aborted,
+        violated,
+    )

@@ -13,7 +13,7 @@ import numpy as np
 
 from oac_drake.core.active_set import OverloadPolicy
 from oac_drake.core.compiled import constraint_kernels as kernels
-from oac_drake.core.compiled.evaluation import CompiledEvaluation
+from oac_drake.core.compiled.evaluation import CompiledEvaluation, kernel_active_constraints
 from oac_drake.core.compiled.segment_kernels import evaluate_segments, place_segments
 from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
 from oac_drake.core.link_segments import LinkSegments
@@ -125,33 +125,9 @@ class CompiledSegmentEvaluator:
             self._indices,
             self._rows,
         )
-        r = self._max_rows
-        if kept == 0:
-            active = self._none
-            if active_count:  # active pairs but no rows for them (r = 0)
-                aborted = self._abort and violated > r
-                active = active._replace(
-                    count=active_count, overloaded=True, aborted=aborted, violated=violated
-                )
-        else:
-            arrays = kernels.active_arrays(
-                self._rows, self._indices, self._segment_link, obstacles.shape_ids, kept, r, pruned
-            )
-            error, error_rate, jacobian, g, links, obstacle_ids, points, normals = arrays
-            active = ActiveConstraints(
-                error,
-                error_rate,
-                jacobian,
-                g,
-                links,
-                obstacle_ids,
-                points,
-                normals,
-                active_count,
-                active_count > r,
-                self._abort and violated > r,
-                violated,
-            )
+        active = kernel_active_constraints(
+            self, obstacles.shape_ids, kept, active_count, violated, pruned
+        )
         return CompiledEvaluation(active, smallest, pruned, poses, obstacles, self)
 
     def values(self, geometry: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
