@@ -31,8 +31,13 @@ from oac_drake.systems.arm_gains import (
 #: Hold after an abort (adaptive) and damped stop (QP), shipped 7-joint arm.
 SHIPPED_HOLD_KP = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)
 SHIPPED_HOLD_KD = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
-#: Initial posture gains (kp0, kv0) of the adaptive controller, by joint.
-SHIPPED_POSTURE = {6: (4.0, 0.4), 4: (20.0, 1.5), 5: (20.0, 1.5), 2: (60.0, 8.0)}
+#: Initial posture gains (kp0, kv0) of the adaptive controller, by joint. The
+#: damping is heavy on purpose: it is what damps the self-motion a constraint
+#: row leaves unseen when it takes a posture row's place (docs/smooth_avoidance.md).
+#: Joints 2 and 6 sit just under M_jj / period, the most damping
+#: :func:`~oac_drake.systems.arm_gains.derived_posture_gains` allows any arm
+#: (half the discrete bound of the joint's own inertia).
+SHIPPED_POSTURE = {6: (4.0, 0.78), 4: (20.0, 6.0), 5: (20.0, 6.0), 2: (60.0, 24.0)}
 #: Bias adaptation rate and rate weight of the adaptive posture rows.
 POSTURE_K_BIAS = 400.0
 POSTURE_WV = 0.05
