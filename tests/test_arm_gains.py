@@ -42,6 +42,13 @@ def test_the_shipped_arm_is_recognised_by_its_model_file(arm):
     assert task_gains(arm, 0.001) == shipped_task_gains()
 
 
+def test_the_shipped_posture_damping_is_within_each_joints_discrete_bound(arm):
+    """kv0 < 2 M_jj / period on every sample: a 1 ms loop on the joint's own inertia stays stable."""
+    own = np.min([np.diag(sample.mass) for sample in sample_arm(arm)], axis=0)
+    for joint, (_, kv0) in SHIPPED_POSTURE.items():
+        assert kv0 * 0.001 < 2.0 * own[joint], f"joint {joint}: kv0 {kv0} N m s/rad"
+
+
 def test_the_shipped_task_mass_is_measured_on_the_shipped_arm(arm):
     arm = arm.__class__(**{**arm.__dict__, "home": np.array([0, 0.6, 0, -1.2, 0, 0.8, 0])})
     typical, _ = task_mass(sample_arm(arm, samples=1))

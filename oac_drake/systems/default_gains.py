@@ -32,12 +32,11 @@ from oac_drake.systems.arm_gains import (
 SHIPPED_HOLD_KP = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)
 SHIPPED_HOLD_KD = (40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 0.5)
 #: Initial posture gains (kp0, kv0) of the adaptive controller, by joint. The
-#: damping is heavy on purpose: it is what damps the self-motion a constraint
-#: row leaves unseen when it takes a posture row's place (docs/smooth_avoidance.md).
-#: Joints 2 and 6 sit just under M_jj / period, the most damping
-#: :func:`~oac_drake.systems.arm_gains.derived_posture_gains` allows any arm
-#: (half the discrete bound of the joint's own inertia).
-SHIPPED_POSTURE = {6: (4.0, 0.78), 4: (20.0, 6.0), 5: (20.0, 6.0), 2: (60.0, 24.0)}
+#: damping is heavy on purpose: it damps the self-motion that a constraint row
+#: leaves unseen when it takes a posture row's place (docs/smooth_avoidance.md).
+#: Every kv0 stays under the discrete bound 2 M_jj / period of the joint's own
+#: inertia (joint 2: 32 against 50 N m s/rad; joint 6: 0.78 against 1.6).
+SHIPPED_POSTURE = {6: (4.0, 0.78), 4: (20.0, 6.0), 5: (20.0, 6.0), 2: (60.0, 32.0)}
 #: Bias adaptation rate and rate weight of the adaptive posture rows.
 POSTURE_K_BIAS = 400.0
 POSTURE_WV = 0.05
