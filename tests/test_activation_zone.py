@@ -28,10 +28,21 @@ def test_weights_are_smooth_and_monotone(zone, g):
     assert abs(ends[2] - ends[3]) / h < 1e-3 / zone
 
 
-def test_rows_damp_only_an_approach_outside_the_soi():
-    g = np.array([0.004, 0.004, -0.002, -0.002])
+def test_rows_damp_an_approach_everywhere_and_a_recession_only_deep_in_the_soi():
+    zone = 0.01
+    g = np.array([0.004, 0.004, -0.002, -0.002, -0.005, -0.012])
     error = -g
-    rate = np.array([0.1, -0.1, 0.1, -0.1])  # dE/dt = -dg/dt: > 0 approaching
-    e, r = zone_rows(g, error, rate)
-    np.testing.assert_allclose(e, [0.0, 0.0, 0.002, 0.002])
-    np.testing.assert_allclose(r, [0.1, 0.0, 0.1, -0.1])
+    rate = np.array([0.1, -0.1, 0.1, -0.1, -0.1, -0.1])  # dE/dt = -dg/dt: > 0 approaching
+    e, r = zone_rows(g, error, rate, zone)
+    np.testing.assert_allclose(e, [0.0, 0.0, 0.002, 0.002, 0.005, 0.012])
+    # 2 mm deep the recession weighs 0.2^2 (3 - 0.4) = 0.104; from a zone deep, all of it.
+    np.testing.assert_allclose(r, [0.1, 0.0, 0.1, -0.0104, -0.05, -0.1])
+
+
+@given(st.floats(1e-3, 0.05), st.floats(-0.1, 0.1), st.floats(-1.0, 1.0))
+def test_the_rate_is_continuous_in_g(zone, g, rate):
+    """A link crossing the SOI boundary at speed: the rate changes by O(h), never by a step."""
+    h = 1e-9
+    gs = np.array([g - h, g + h])
+    _, rates = zone_rows(gs, -gs, np.full(2, rate), zone)
+    assert abs(rates[1] - rates[0]) <= 1.5 / zone * abs(rate) * 2 * h + 1e-15

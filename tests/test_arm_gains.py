@@ -43,7 +43,7 @@ def test_the_shipped_arm_is_recognised_by_its_model_file(arm):
 
 
 def test_the_shipped_posture_damping_is_within_each_joints_discrete_bound(arm):
-    """kv0 < 2 M_jj / period on every sample: a 1 ms loop on the joint's own inertia stays stable."""
+    """kv0 < 2 M_jj / period on every sample: a 1 ms loop on the joint alone stays stable."""
     own = np.min([np.diag(sample.mass) for sample in sample_arm(arm)], axis=0)
     for joint, (_, kv0) in SHIPPED_POSTURE.items():
         assert kv0 * 0.001 < 2.0 * own[joint], f"joint {joint}: kv0 {kv0} N m s/rad"

@@ -58,11 +58,11 @@ def test_zone_blend_matches_the_activation_zone(seed, c, zone):
         g, act_error, act_rate, zone, slot_rows, m + r - 1, error, rate, weight, steps
     )
     w = zone_weights(g, zone)
-    expected_error, expected_rate = zone_rows(g, act_error, act_rate)
+    expected_error, expected_rate = zone_rows(g, act_error, act_rate, zone)
     np.testing.assert_allclose(weight[slot_rows], w, atol=TOLERANCE)
     np.testing.assert_allclose(weight[m + r - 1 - np.arange(c)], 1.0 - w, atol=TOLERANCE)
     np.testing.assert_array_equal(error[slot_rows], expected_error)
-    np.testing.assert_array_equal(rate[slot_rows], expected_rate)
+    np.testing.assert_allclose(rate[slot_rows], expected_rate, rtol=0.0, atol=TOLERANCE)
     assert np.all(steps[slot_rows] == 1.0)
 
 

@@ -21,21 +21,28 @@ def zone_weights(g: np.ndarray, zone: float) -> np.ndarray:
 
 
 def zone_rows(
-    g: np.ndarray, error: np.ndarray, error_rate: np.ndarray
+    g: np.ndarray, error: np.ndarray, error_rate: np.ndarray, zone: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The error and rate a constraint row tracks, inside the zone or the SOI.
 
-    The error is the patent's max(0, -g) (eq. 12). The rate is -dg/dt inside
-    the SOI and, outside it, only the approach speed max(0, -dg/dt): a damper
-    on a link coming closer that lets a link leaving go.
+    The error is the patent's max(0, -g) (eq. 12). The rate keeps the approach
+    speed max(0, -dg/dt) everywhere: a damper on a link coming closer. A
+    receding link's rate min(0, -dg/dt) is weighed in with the depth inside
+    the SOI, by the smoothstep of clip(-g / zone, 0, 1): 0 at the SOI boundary,
+    the patent's full -dg/dt (eq. 22) from ``zone`` deep. Damping of a
+    receding link that stopped at the boundary would step the force there by
+    the damping times the exit speed; weighed so, the rate is continuous in g.
 
     Args:
         g: (c,) constraint values.
         error: (c,) E_c = -g of the rows (21).
         error_rate: (c,) dE_c/dt = -dg/dt (22).
+        zone: the activation zone's width [m], > 0.
 
     Returns:
         (error, rate) of the rows, each (c,).
     """
-    rate = np.where(g > 0.0, np.maximum(error_rate, 0.0), error_rate)
+    depth = np.clip(-g / zone, 0.0, 1.0)
+    receding = depth * depth * (3.0 - 2.0 * depth)
+    rate = np.maximum(error_rate, 0.0) + receding * np.minimum(error_rate, 0.0)
     return np.maximum(error, 0.0), rate

@@ -390,7 +390,9 @@ class AdaptiveController(ArmController):
         m, r = self._m, self._r
         g = active.g[:c]
         w = zone_weights(g, self._zone)
-        error[slot_rows], rate[slot_rows] = zone_rows(g, active.error[:c], active.error_rate[:c])
+        error[slot_rows], rate[slot_rows] = zone_rows(
+            g, active.error[:c], active.error_rate[:c], self._zone
+        )
         weight = used.astype(float)
         weight[slot_rows] = w
         # Rows come closest first (largest w): the closest pair displaces the

@@ -54,8 +54,9 @@ def zone_blend(g, act_error, act_rate, zone, slot_rows, first_posture, error, ra
     """``AdaptiveController._blend`` with core.activation_zone's weights and rows.
 
     Constraint row j (slot ``slot_rows[j]``) weighs w = s^2 (3 - 2 s), s =
-    clip(1 - g / zone, 0, 1), and tracks max(0, E) and the approach rate; the
-    posture row it displaces (from the last one up) keeps 1 - w. ``weight``
+    clip(1 - g / zone, 0, 1), and tracks max(0, E) and the approach rate plus
+    the receding rate weighed by the smoothstep of clip(-g / zone, 0, 1)
+    (``zone_rows``); the posture row it displaces (from the last one up) keeps 1 - w. ``weight``
     comes in as the rows in use (1/0) and ``steps`` as the same; the
     constraint rows integrate at full step. Returns nothing: the blend weights
     are left in ``weight[slot_rows]`` for the posture follow.
@@ -66,7 +67,9 @@ def zone_blend(g, act_error, act_rate, zone, slot_rows, first_posture, error, ra
         w = s * s * (3.0 - 2.0 * s)
         row = slot_rows[j]
         error[row] = max(act_error[j], 0.0)
-        rate[row] = max(act_rate[j], 0.0) if g[j] > 0.0 else act_rate[j]
+        depth = min(max(-g[j] / zone, 0.0), 1.0)
+        receding = depth * depth * (3.0 - 2.0 * depth)
+        rate[row] = max(act_rate[j], 0.0) + receding * min(act_rate[j], 0.0)
         weight[row] = w
         weight[first_posture - j] = 1.0 - w
     for i in range(weight.shape[0]):
