@@ -387,12 +387,9 @@ class AdaptiveController(ArmController):
         Returns:
             The rows' weights in the torque, and their integration steps.
         """
-        m, r = self._m, self._r
-        g = active.g[:c]
-        w = zone_weights(g, self._zone)
-        error[slot_rows], rate[slot_rows] = zone_rows(
-            g, active.error[:c], active.error_rate[:c], self._zone
-        )
+        m, r, g, zone = self._m, self._r, active.g[:c], self._zone
+        w, rows = zone_weights(g, zone), (active.error[:c], active.error_rate[:c])
+        error[slot_rows], rate[slot_rows] = zone_rows(g, *rows, zone)
         weight = used.astype(float)
         weight[slot_rows] = w
         # Rows come closest first (largest w): the closest pair displaces the
