@@ -415,6 +415,15 @@ def test_a_pair_entering_the_activation_zone_changes_the_torque_continuously(arm
     assert crossing == pytest.approx(inside, rel=0.5)
 
 
+def test_a_pair_leaving_its_soi_changes_the_torque_continuously(arm):
+    """A link pushed out of its SOI crosses g = 0 receding: its damping must not step there."""
+    # What the receding rate is worth where it is weighed in fully (a zone deep).
+    damping = _torque_jump(arm, 0.01, _approaching(7, -0.02, 0.0), _approaching(7, -0.02, -0.2))
+    crossing = _torque_jump(arm, 0.01, _approaching(7, -1e-5, -0.2), _approaching(7, 1e-5, -0.2))
+    assert damping > 10.0  # kv0 (2000) x 0.2 m/s on a 0.4 m lever
+    assert crossing < 0.01 * damping
+
+
 @pytest.mark.parametrize(
     "name, penetration_mm, rms_mm",
     [("elbow_sphere", 0.32, 1.40), ("two_spheres", 0.82, 2.20), ("moving_sphere", 1.50, 1.30)],
