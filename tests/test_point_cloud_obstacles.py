@@ -234,11 +234,11 @@ def test_clusters_are_the_connected_components_of_the_distance_graph():
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial.distance import cdist
 
-    from oac_drake.systems.point_cloud_obstacles import _cluster_labels
+    from oac_drake.core.compiled.cloud_kernels import cluster_labels
 
     rng = np.random.default_rng(3)
     points = rng.uniform(0, 0.6, (250, 3))
-    labels = _cluster_labels(points, 0.05)
+    labels = cluster_labels(points, 0.05)
     count, expected = connected_components(cdist(points, points) < 0.05, directed=False)
     assert labels.max() + 1 == count > 5
     # The same partition: each of our clusters is one of scipy's, and back.

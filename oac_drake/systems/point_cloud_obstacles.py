@@ -7,12 +7,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
-import numba
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
+from oac_drake.core.compiled.chain_kernels import chain_poses
+from oac_drake.core.compiled.cloud_kernels import (
+    capsule_clearance,
+    capsule_frames,
+    cluster_centroids,
+    cluster_labels,
+    nearest_outside,
+)
 from oac_drake.core.obstacles import MAX_OBSTACLE_ID, ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -161,6 +168,12 @@ class PointCloudObstacles(LeafSystem):
             -1, 2, 3
         )
         self._physical_radius = 0.5 * np.sqrt(3.0) * s.voxel_size
+        # Per-frame work space: the chain's poses, the capsules, the clearance.
+        self._terms = arm.forward.terms
+        self._poses = np.empty((arm.num_joints + 1, 4, 4))
+        self._frames = np.empty((self._radii.shape[0], 8))
+        self._clearance = np.empty(0)
+        self._chosen = np.empty(s.max_points, dtype=np.int64)
         self._cloud_port = self.DeclareAbstractInputPort("point_cloud", Value[PointCloud]())
         self._state_port = self.DeclareVectorInputPort("state", 2 * arm.num_joints)
         empty = _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), 0)
@@ -213,25 +226,36 @@ class PointCloudObstacles(LeafSystem):
 
     def arm_clearance(self, points: np.ndarray, q: np.ndarray) -> np.ndarray:
         """(k,) distance of each world point (k, 3) to the arm's capsules' surfaces [m]."""
-        segments = self.capsule_segments(q)
-        if segments.shape[0] == 0:
-            return np.full(points.shape[0], np.inf)
-        return _capsule_clearance(
-            np.ascontiguousarray(points, dtype=np.float64), segments, self._radii
+        xyz = np.array(np.asarray(points, dtype=np.float64).T)
+        clearance = np.empty(xyz.shape[1])
+        capsule_clearance(xyz[0], xyz[1], xyz[2], self._capsule_frames(q), clearance)
+        return clearance
+
+    def _capsule_frames(self, q: np.ndarray) -> np.ndarray:
+        """(c, 8) the capsules at q (chain order), for the compiled clearance."""
+        chain_poses(self._terms, np.ascontiguousarray(q, dtype=np.float64), self._poses)
+        capsule_frames(
+            self._poses,
+            self._links,
+            self._ends_in_link,
+            self._fixed_ends,
+            self._radii,
+            self._frames,
         )
+        return self._frames
 
     def points(self, cloud: PointCloud, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The kept points (k, 3), nearest the arm first, and their clearance to it (k,)."""
         s = self._settings
-        xyz = self._thinning(cloud)
-        clearance = self.arm_clearance(xyz, q)
-        outside = clearance > s.self_margin
-        xyz, clearance = xyz[outside], clearance[outside]
-        if xyz.shape[0] > s.max_points:
-            nearest = np.argpartition(clearance, s.max_points - 1)[: s.max_points]
-            xyz, clearance = xyz[nearest], clearance[nearest]
-        order = np.argsort(clearance, kind="stable")
-        return xyz[order], clearance[order]
+        xyz = self._thinning.thin(cloud)
+        k = xyz.shape[1]
+        if self._clearance.shape[0] < k:
+            self._clearance = np.empty(k)
+        clearance = self._clearance[:k]
+        capsule_clearance(xyz[0], xyz[1], xyz[2], self._capsule_frames(q), clearance)
+        m = nearest_outside(clearance, s.self_margin, s.max_points, self._chosen)
+        chosen = self._chosen[:m]
+        return np.ascontiguousarray(xyz[:, chosen].T), clearance[chosen]
 
     def _update(self, context, state) -> None:
         s = self._settings
@@ -257,12 +281,9 @@ class PointCloudObstacles(LeafSystem):
         k = xyz.shape[0]
         if k == 0:
             return _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), previous.next_id)
-        labels = _cluster_labels(np.ascontiguousarray(xyz, dtype=np.float64), s.cluster_distance)
+        labels = cluster_labels(xyz, s.cluster_distance)
         count = int(labels.max()) + 1
-        sizes = np.bincount(labels, minlength=count)
-        centroids = np.zeros((count, 3))
-        np.add.at(centroids, labels, xyz)
-        centroids /= sizes[:, None]
+        centroids = cluster_centroids(xyz, labels, count)
         ids, velocities, next_id = self._match(centroids, previous, s)
         order = np.argsort(labels, kind="stable")
         labels = labels[order]
@@ -306,74 +327,6 @@ class PointCloudObstacles(LeafSystem):
             MAX_OBSTACLE_ID // POINTS_PER_CLUSTER_ID
         )
         return ids, velocities, next_id + int(fresh.sum())
-
-
-@numba.njit(cache=True)
-def _cluster_labels(points, distance):  # pragma: no cover - compiled
-    """(k,) cluster of each point: points closer than ``distance`` share one, 0, 1, ... in order."""
-    k = points.shape[0]
-    parent = np.arange(k)
-    limit = distance * distance
-    for i in range(k):
-        for j in range(i + 1, k):
-            dx = points[i, 0] - points[j, 0]
-            dy = points[i, 1] - points[j, 1]
-            dz = points[i, 2] - points[j, 2]
-            if dx * dx + dy * dy + dz * dz < limit:
-                a, b = i, j
-                while parent[a] != a:
-                    a = parent[a]
-                while parent[b] != b:
-                    b = parent[b]
-                if a != b:
-                    parent[max(a, b)] = min(a, b)
-    labels = np.empty(k, dtype=np.int64)
-    count = 0
-    for i in range(k):
-        root = i
-        while parent[root] != root:
-            root = parent[root]
-        if root == i:
-            labels[i] = count
-            count += 1
-        else:
-            labels[i] = labels[root]  # the root comes first: it is the smallest index
-    return labels
-
-
-@numba.njit(cache=True)
-def _capsule_clearance(points, segments, radii):  # pragma: no cover - compiled
-    """(k,) the least distance of each point to a capsule's surface (may be < 0)."""
-    k, c = points.shape[0], segments.shape[0]
-    out = np.full(k, np.inf)
-    # Per capsule: its start, its axis and 1 / |axis|^2, read once.
-    frames = np.empty((c, 8))
-    for j in range(c):
-        for a in range(3):
-            frames[j, a] = segments[j, 0, a]
-            frames[j, 3 + a] = segments[j, 1, a] - segments[j, 0, a]
-        length2 = frames[j, 3] ** 2 + frames[j, 4] ** 2 + frames[j, 5] ** 2
-        frames[j, 6] = 1.0 / max(length2, 1e-18)
-        frames[j, 7] = radii[j]
-    for i in range(k):
-        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-        best = np.inf
-        for j in range(c):
-            ox, oy, oz = px - frames[j, 0], py - frames[j, 1], pz - frames[j, 2]
-            dx, dy, dz = frames[j, 3], frames[j, 4], frames[j, 5]
-            t = min(max((ox * dx + oy * dy + oz * dz) * frames[j, 6], 0.0), 1.0)
-            gx, gy, gz = ox - t * dx, oy - t * dy, oz - t * dz
-            squared = gx * gx + gy * gy + gz * gz
-            radius = frames[j, 7]
-            # The square root only where this capsule may be the nearest.
-            reach = best + radius
-            if reach > 0.0 and squared >= reach * reach:
-                continue
-            gap = np.sqrt(squared) - radius
-            if gap < best:
-                best = gap
-        out[i] = best
-    return out
 
 
 def _check(s: PointCloudSettings) -> None:

@@ -1,0 +1,284 @@
+"""numba kernels of a camera frame: voxel thinning, arm clearance, the cap, clusters.
+
+The systems' references: Drake's ``PointCloud.Crop`` and
+``VoxelizedDownSample`` for the thinning, and the numpy functions of
+``tests/test_cloud_kernels.py`` for the rest, which the kernels agree with
+(the clearance and the cap exactly, the clusters as a partition).
+
+Loops that read every point of a cloud run over contiguous one-dimensional
+arrays, so that LLVM vectorizes them; the buffers are the caller's, kept
+between frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def voxel_cells(flat, low, high, voxel, first, dims, cells):  # pragma: no cover - compiled
+    """Each point's cell in a dense grid of the box's voxels, -1 outside the box.
+
+    Args:
+        flat: (3n,) the points' x, y, z one after the other (a cloud's xyzs in
+            memory order).
+        low: (3,) the box's lower corner.
+        high: (3,) its upper corner.
+        voxel: the voxels' edge.
+        first: (3,) the grid's first voxel, floor(low / voxel).
+        dims: (3,) the grid's voxels along each axis.
+        cells: (n,) int32 output: (ix dims[1] + iy) dims[2] + iz, or -1.
+    """
+    n = flat.shape[0] // 3
+    l0, l1, l2 = low[0], low[1], low[2]
+    h0, h1, h2 = high[0], high[1], high[2]
+    f0, f1, f2 = np.float64(first[0]), np.float64(first[1]), np.float64(first[2])
+    d1, d2 = np.float64(dims[1]), np.float64(dims[2])
+    for i in range(n):
+        x = np.float64(flat[3 * i])
+        y = np.float64(flat[3 * i + 1])
+        z = np.float64(flat[3 * i + 2])
+        # NaN fails every comparison: points without a return are outside.
+        inside = (l0 <= x) & (x <= h0) & (l1 <= y) & (y <= h1) & (l2 <= z) & (z <= h2)
+        # Drake's voxel, floor(p / voxel); integers below 2^53 are exact in a double.
+        cell = ((np.floor(x / voxel) - f0) * d1 + (np.floor(y / voxel) - f1)) * d2 + (
+            np.floor(z / voxel) - f2
+        )
+        cells[i] = np.int32(cell if inside else -1.0)
+
+
+@njit(cache=True)
+def voxel_centroids(flat, cells, slot, sums, touched, centroids):  # pragma: no cover - compiled
+    """The centroid of each occupied cell's points, cells in order of first point.
+
+    Args:
+        flat: (3n,) the points, as for :func:`voxel_cells`.
+        cells: (n,) their cells (:func:`voxel_cells`).
+        slot: (grid cells,) int32, all -1: left all -1 on return.
+        sums: (n, 4) work space: x, y, z sums and the count of each cell.
+        touched: (n,) int32 work space: the occupied cells.
+        centroids: (3, n) output: the first k columns are the centroids.
+
+    Returns:
+        k, the number of occupied cells.
+    """
+    n = cells.shape[0]
+    k = 0
+    for i in range(n):
+        cell = cells[i]
+        if cell < 0:
+            continue
+        s = slot[cell]
+        if s < 0:
+            s = k
+            slot[cell] = k
+            touched[k] = cell
+            sums[k, 0] = 0.0
+            sums[k, 1] = 0.0
+            sums[k, 2] = 0.0
+            sums[k, 3] = 0.0
+            k += 1
+        sums[s, 0] += flat[3 * i]
+        sums[s, 1] += flat[3 * i + 1]
+        sums[s, 2] += flat[3 * i + 2]
+        sums[s, 3] += 1.0
+    for j in range(k):
+        count = sums[j, 3]
+        centroids[0, j] = sums[j, 0] / count
+        centroids[1, j] = sums[j, 1] / count
+        centroids[2, j] = sums[j, 2] / count
+        slot[touched[j]] = -1  # the grid is clean for the next frame
+    return k
+
+
+@njit(cache=True)
+def capsule_frames(poses, links, ends_in_link, fixed_ends, radii, frames):  # pragma: no cover
+    """Each capsule's start, axis, 1 / |axis|^2 and radius in the world, into frames (c, 8).
+
+    Args:
+        poses: (n+1, 4, 4) the chain's joint frames in the world.
+        links: (l,) the joint frame of each moving capsule.
+        ends_in_link: (l, 2, 3) its ends in that frame.
+        fixed_ends: (f, 2, 3) the ends of the capsules that do not move, in the world.
+        radii: (l + f,) the radii, moving capsules first.
+        frames: (l + f, 8) output.
+    """
+    moving = links.shape[0]
+    for j in range(moving + fixed_ends.shape[0]):
+        for end in range(2):
+            for a in range(3):
+                if j < moving:
+                    pose = poses[links[j]]
+                    p = ends_in_link[j, end]
+                    value = pose[a, 0] * p[0] + pose[a, 1] * p[1] + pose[a, 2] * p[2] + pose[a, 3]
+                else:
+                    value = fixed_ends[j - moving, end, a]
+                if end == 0:
+                    frames[j, a] = value
+                else:
+                    frames[j, 3 + a] = value - frames[j, a]
+        length2 = frames[j, 3] ** 2 + frames[j, 4] ** 2 + frames[j, 5] ** 2
+        frames[j, 6] = 1.0 / max(length2, 1e-18)
+        frames[j, 7] = radii[j]
+
+
+@njit(cache=True)
+def capsule_clearance(px, py, pz, frames, clearance):  # pragma: no cover - compiled
+    """The least distance of each point to a capsule's surface (< 0 inside), into clearance.
+
+    Args:
+        px: (k,) the points' x.
+        py: (k,) their y.
+        pz: (k,) their z.
+        frames: (c, 8) the capsules (:func:`capsule_frames`).
+        clearance: (k,) output; inf with no capsule.
+    """
+    k = px.shape[0]
+    for i in range(k):
+        clearance[i] = np.inf
+    # Capsule by capsule over all points: the inner loop has no branch and vectorizes.
+    for j in range(frames.shape[0]):
+        ax, ay, az = frames[j, 0], frames[j, 1], frames[j, 2]
+        dx, dy, dz = frames[j, 3], frames[j, 4], frames[j, 5]
+        inverse, radius = frames[j, 6], frames[j, 7]
+        for i in range(k):
+            ox, oy, oz = px[i] - ax, py[i] - ay, pz[i] - az
+            t = min(max((ox * dx + oy * dy + oz * dz) * inverse, 0.0), 1.0)
+            gx, gy, gz = ox - t * dx, oy - t * dy, oz - t * dz
+            gap = np.sqrt(gx * gx + gy * gy + gz * gz) - radius
+            clearance[i] = min(clearance[i], gap)
+
+
+@njit(cache=True)
+def _after(clearance, a, b):  # pragma: no cover - compiled
+    """True when point a comes after point b: larger clearance, or equal and a later index."""
+    return clearance[a] > clearance[b] or (clearance[a] == clearance[b] and a > b)
+
+
+@njit(cache=True)
+def _sift_down(clearance, heap, start, end):  # pragma: no cover - compiled
+    """Restores the max-heap heap[start:end] below start."""
+    root = start
+    while True:
+        child = 2 * root + 1
+        if child >= end:
+            return
+        if child + 1 < end and _after(clearance, heap[child + 1], heap[child]):
+            child += 1
+        if not _after(clearance, heap[child], heap[root]):
+            return
+        heap[root], heap[child] = heap[child], heap[root]
+        root = child
+
+
+@njit(cache=True)
+def nearest_outside(clearance, margin, count, chosen):  # pragma: no cover - compiled
+    """The points of clearance above margin, the count nearest, nearest first.
+
+    The order is by clearance, then index: a stable sort of the points
+    above the margin, cut to ``count``.
+
+    Args:
+        clearance: (k,) each point's clearance.
+        margin: points at or below it are left out.
+        count: the most points kept.
+        chosen: (>= count,) int64 output: the first m entries are the indices.
+
+    Returns:
+        m, the number chosen.
+    """
+    m = 0
+    # A max-heap of the nearest so far: a later point enters by beating its top.
+    for i in range(clearance.shape[0]):
+        value = clearance[i]
+        if not value > margin:
+            continue
+        if m < count:
+            chosen[m] = i
+            child = m
+            m += 1
+            while child > 0:
+                parent = (child - 1) // 2
+                if not _after(clearance, chosen[child], chosen[parent]):
+                    break
+                chosen[child], chosen[parent] = chosen[parent], chosen[child]
+                child = parent
+        elif value < clearance[chosen[0]]:
+            chosen[0] = i
+            _sift_down(clearance, chosen, 0, m)
+    for end in range(m - 1, 0, -1):
+        chosen[0], chosen[end] = chosen[end], chosen[0]
+        _sift_down(clearance, chosen, 0, end)
+    return m
+
+
+@njit(cache=True)
+def cluster_labels(points, distance):  # pragma: no cover - compiled
+    """(k,) cluster of each point: points closer than ``distance`` share one, 0, 1, ... in order.
+
+    The clusters are the connected components of the graph of pairs closer
+    than ``distance``; a cluster's label is its rank by its first point.
+    """
+    k = points.shape[0]
+    parent = np.arange(k)
+    limit = distance * distance
+    # Sweep along the widest axis: a pair at least ``distance`` apart along
+    # it is farther than ``distance``, and so is every later one.
+    axis = 0
+    widest = -1.0
+    for a in range(3):
+        extent = points[:, a].max() - points[:, a].min() if k else 0.0
+        if extent > widest:
+            axis, widest = a, extent
+    order = np.argsort(points[:, axis])
+    for a in range(k):
+        i = order[a]
+        for b in range(a + 1, k):
+            j = order[b]
+            if points[j, axis] - points[i, axis] >= distance:
+                break
+            dx = points[j, 0] - points[i, 0]
+            dy = points[j, 1] - points[i, 1]
+            dz = points[j, 2] - points[i, 2]
+            if dx * dx + dy * dy + dz * dz < limit:
+                root_i, root_j = i, j
+                while parent[root_i] != root_i:  # path halving keeps the trees shallow
+                    parent[root_i] = parent[parent[root_i]]
+                    root_i = parent[root_i]
+                while parent[root_j] != root_j:
+                    parent[root_j] = parent[parent[root_j]]
+                    root_j = parent[root_j]
+                if root_i != root_j:
+                    # The smaller index is the root: a component's root is its first point.
+                    parent[max(root_i, root_j)] = min(root_i, root_j)
+    labels = np.empty(k, dtype=np.int64)
+    count = 0
+    for i in range(k):
+        root = i
+        while parent[root] != root:
+            root = parent[root]
+        if root == i:
+            labels[i] = count
+            count += 1
+        else:
+            labels[i] = labels[root]  # the root comes first: it is the smallest index
+    return labels
+
+
+@njit(cache=True)
+def cluster_centroids(points, labels, count):  # pragma: no cover - compiled
+    """(count, 3) the mean of each cluster's points."""
+    sums = np.zeros((count, 3))
+    sizes = np.zeros(count)
+    for i in range(points.shape[0]):
+        c = labels[i]
+        sums[c, 0] += points[i, 0]
+        sums[c, 1] += points[i, 1]
+        sums[c, 2] += points[i, 2]
+        sizes[c] += 1.0
+    for c in range(count):
+        sums[c, 0] /= sizes[c]
+        sums[c, 1] /= sizes[c]
+        sums[c, 2] /= sizes[c]
+    return sums
