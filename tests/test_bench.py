@@ -102,3 +102,17 @@ def test_python_systems_lists_ours_not_drakes():
 def test_the_reference_is_a_drake_system():
     # elbow_sphere's reference is a polynomial in time: Drake's TrajectorySource.
     assert "ee_trajectory" not in python_systems("adaptive")
+
+
+def test_perception_stages_are_parts_of_a_frame():
+    from oac_drake.bench.perception import perception_stages
+
+    stages = perception_stages(10)
+    assert set(stages) == {
+        "frame_us",
+        "thinning_us",
+        "arm_filter_and_cap_us",
+        "clusters_and_plumbing_us",
+    }
+    # The thinning is one part of the frame: far from all of it, on any machine.
+    assert 0 < stages["thinning_us"] < stages["frame_us"]

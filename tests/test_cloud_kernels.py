@@ -15,6 +15,7 @@ from oac_drake.core.compiled.cloud_kernels import (
     capsule_frames,
     cluster_centroids,
     cluster_labels,
+    match_clusters,
     nearest_outside,
 )
 from oac_drake.systems.voxel_thinning import VoxelThinning
@@ -24,7 +25,7 @@ LOW, HIGH = np.array([-0.75, -0.5, 0.0625]), np.array([0.5, 0.75, 1.25])
 
 
 def _reference_clearance(points: np.ndarray, segments: np.ndarray, radii: np.ndarray):
-    """numpy: each point's least distance to a capsule's surface, every pair evaluated."""
+    """Each point's least distance to a capsule's surface in numpy, every pair evaluated."""
     start, axis = segments[:, 0], segments[:, 1] - segments[:, 0]
     inverse = 1.0 / np.maximum((axis**2).sum(axis=1), 1e-18)
     offset = points[:, None, :] - start[None]
@@ -180,3 +181,38 @@ def test_clusters_are_the_connected_components_numbered_by_first_point(seed, poi
         np.add.at(expected, labels, xyz)
         expected /= np.bincount(labels, minlength=count)[:, None]
         np.testing.assert_allclose(cluster_centroids(xyz, labels, count), expected, atol=1e-15)
+
+
+def _reference_match(centroids: np.ndarray, previous: np.ndarray, gate: float) -> np.ndarray:
+    """The numpy reference: every pair by distance (stable), greedy, each old cluster taken once."""
+    gaps = np.linalg.norm(centroids[:, None] - previous[None], axis=2)
+    matched = np.full(centroids.shape[0], -1)
+    taken = np.zeros(previous.shape[0], dtype=bool)
+    for flat in np.argsort(gaps, axis=None, kind="stable"):
+        i, j = divmod(int(flat), previous.shape[0])
+        if gaps[i, j] > gate:
+            break
+        if matched[i] < 0 and not taken[j]:
+            matched[i], taken[j] = j, True
+    return matched
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    count=st.integers(0, 40),
+    old=st.integers(0, 40),
+    gate=st.floats(0.01, 0.5),
+)
+def test_clusters_match_the_nearest_old_cluster_first(seed, count, old, gate):
+    rng = np.random.default_rng(seed)
+    previous = rng.uniform(0.0, 1.0, (old, 3))
+    centroids = rng.uniform(0.0, 1.0, (count, 3))
+    if count and old:
+        # Moved a little, and one duplicated: two centroids want one old cluster.
+        n = min(count, old)
+        centroids[:n] = previous[:n] + rng.normal(0.0, 0.3 * gate, (n, 3))
+        centroids[-1] = previous[0]
+    np.testing.assert_array_equal(
+        match_clusters(centroids, previous, gate), _reference_match(centroids, previous, gate)
+    )

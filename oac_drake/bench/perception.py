@@ -43,17 +43,8 @@ def synthetic_cloud(system, q: np.ndarray, seed: int = 0) -> np.ndarray:
     return np.vstack([arm, wall]).T
 
 
-def perception_frame(frames: int) -> dict:
-    """PointCloudObstacles' cost of one frame, through Drake's ports [µs].
-
-    The shipped arm at the bench's pose, the default settings, a
-    ``WIDTH`` x ``HEIGHT`` cloud on the input port; each frame is one
-    periodic update (crop, thinning, arm filter, cap, clusters and the
-    ObstacleSet), the arm's state changed every frame.
-
-    Returns:
-        median_us, p99_us, points_in, points_out, width, height.
-    """
+def _bench_frame():
+    """The bench's system, its simulator, the fixed cloud, the state and its q."""
     from pydrake.common.value import AbstractValue
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.perception import PointCloud
@@ -83,23 +74,85 @@ def perception_frame(frames: int) -> dict:
     system.get_state_input_port().FixValue(context, state)
     simulator = Simulator(system, context)
     simulator.Initialize()
-    warm_up, times = 3, []
-    for i in range(frames + warm_up):
-        state[0] = 1e-4 * i
-        system.get_state_input_port().FixValue(context, state)
-        # Events at t run at the start of the step from t: one frame per call.
-        end = (i + 1.5) * system.period
-        start = time.perf_counter_ns()
-        simulator.AdvanceTo(end)
-        if i >= warm_up:
-            times.append(time.perf_counter_ns() - start)
+    return system, simulator, cloud, state
+
+
+def _advance(system, simulator, state: np.ndarray, i: int) -> int:
+    """Runs frame i (the arm's state changed first); returns its time [ns]."""
+    state[0] = 1e-4 * i
+    system.get_state_input_port().FixValue(simulator.get_context(), state)
+    # Events at t run at the start of the step from t: one frame per call.
+    end = (i + 1.5) * system.period
+    start = time.perf_counter_ns()
+    simulator.AdvanceTo(end)
+    return time.perf_counter_ns() - start
+
+
+def perception_frame(frames: int) -> dict:
+    """PointCloudObstacles' cost of one frame, through Drake's ports [µs].
+
+    The shipped arm at the bench's pose, the default settings, a
+    ``WIDTH`` x ``HEIGHT`` cloud on the input port; each frame is one
+    periodic update (crop, thinning, arm filter, cap, clusters and the
+    ObstacleSet), the arm's state changed every frame.
+
+    Returns:
+        median_us, p99_us, points_in, points_out, width, height.
+    """
+    system, simulator, cloud, state = _bench_frame()
+    warm_up = 3
+    times = [_advance(system, simulator, state, i) for i in range(frames + warm_up)][warm_up:]
     samples = np.asarray(times, float) / 1e3
+    context = simulator.get_context()
     kept = cast(ObstacleSet, system.get_obstacles_output_port().Eval(context)).count
     return {
         "median_us": float(np.median(samples)),
         "p99_us": float(np.percentile(samples, 99)),
-        "points_in": int(xyz.shape[1]),
+        "points_in": int(cloud.size()),
         "points_out": int(kept),
         "width": WIDTH,
         "height": HEIGHT,
+    }
+
+
+def perception_stages(frames: int) -> dict:
+    """The frame of :func:`perception_frame` by stage, medians over ``frames`` [µs].
+
+    Each frame times, on the same cloud and state, the crop and thinning
+    alone (a :class:`~oac_drake.systems.voxel_thinning.VoxelThinning` of
+    the default settings), the kept points (thinning, arm filter and cap,
+    ``PointCloudObstacles.points``) and the whole frame; the filter and cap
+    are the second less the first, the clusters, the ObstacleSet and Drake's
+    plumbing the third less the second (differences of the medians).
+
+    Returns:
+        frame_us, thinning_us, arm_filter_and_cap_us, clusters_and_plumbing_us.
+    """
+    from oac_drake.systems.point_cloud_obstacles import PointCloudSettings
+    from oac_drake.systems.voxel_thinning import VoxelThinning
+
+    system, simulator, cloud, state = _bench_frame()
+    s = PointCloudSettings()
+    thinning = VoxelThinning(
+        np.asarray(s.workspace_min, float), np.asarray(s.workspace_max, float), s.voxel_size
+    )
+    warm_up = 3
+    thin, points, frame = [], [], []
+    for i in range(frames + warm_up):
+        start = time.perf_counter_ns()
+        thinning.thin(cloud)
+        middle = time.perf_counter_ns()
+        system.points(cloud, state[:7])
+        end = time.perf_counter_ns()
+        whole = _advance(system, simulator, state, i)
+        if i >= warm_up:
+            thin.append(middle - start)
+            points.append(end - middle)
+            frame.append(whole)
+    medians = [float(np.median(v)) / 1e3 for v in (thin, points, frame)]
+    return {
+        "frame_us": medians[2],
+        "thinning_us": medians[0],
+        "arm_filter_and_cap_us": medians[1] - medians[0],
+        "clusters_and_plumbing_us": medians[2] - medians[1],
     }

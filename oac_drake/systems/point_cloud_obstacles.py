@@ -18,6 +18,7 @@ from oac_drake.core.compiled.cloud_kernels import (
     capsule_frames,
     cluster_centroids,
     cluster_labels,
+    match_clusters,
     nearest_outside,
 )
 from oac_drake.core.obstacles import MAX_OBSTACLE_ID, ObstacleSet
@@ -306,16 +307,7 @@ class PointCloudObstacles(LeafSystem):
         ids = np.full(count, -1, dtype=np.int64)
         velocities = np.zeros((count, 3))
         if previous.centroids.shape[0]:
-            gaps = np.linalg.norm(centroids[:, None] - previous.centroids[None], axis=2)
-            gate = 2.0 * s.cluster_distance
-            taken = np.zeros(gaps.shape[1], dtype=bool)
-            # Greedy, nearest pair first: each old cluster passes its id on once.
-            for flat in np.argsort(gaps, axis=None):
-                i, j = divmod(int(flat), gaps.shape[1])
-                if gaps[i, j] > gate:
-                    break
-                if ids[i] < 0 and not taken[j]:
-                    ids[i], taken[j] = j, True
+            ids[:] = match_clusters(centroids, previous.centroids, 2.0 * s.cluster_distance)
             matched = ids >= 0
             velocities[matched] = (centroids[matched] - previous.centroids[ids[matched]]) / (
                 self._period

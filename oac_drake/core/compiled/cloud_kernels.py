@@ -282,3 +282,40 @@ def cluster_centroids(points, labels, count):  # pragma: no cover - compiled
         sums[c, 1] /= sizes[c]
         sums[c, 2] /= sizes[c]
     return sums
+
+
+@njit(cache=True)
+def match_clusters(centroids, previous, gate):  # pragma: no cover - compiled
+    """(count,) the last frame's cluster each centroid takes the id of, or -1.
+
+    Greedy, nearest pair first (ties by centroid, then old cluster): each
+    old cluster passes its id on once, to a centroid within ``gate`` of it.
+
+    Args:
+        centroids: (count, 3) this frame's cluster centroids.
+        previous: (p, 3) the last frame's.
+        gate: the farthest a cluster moves between frames.
+    """
+    count, p = centroids.shape[0], previous.shape[0]
+    gaps = np.empty(count * p)
+    pairs = np.empty(count * p, dtype=np.int64)
+    near = 0
+    for i in range(count):
+        for j in range(p):
+            dx = centroids[i, 0] - previous[j, 0]
+            dy = centroids[i, 1] - previous[j, 1]
+            dz = centroids[i, 2] - previous[j, 2]
+            gap = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if gap <= gate:
+                gaps[near] = gap
+                pairs[near] = i * p + j
+                near += 1
+    order = np.argsort(gaps[:near], kind="mergesort")
+    matched = np.full(count, -1, dtype=np.int64)
+    taken = np.zeros(p, dtype=np.bool_)
+    for a in range(near):
+        i, j = divmod(pairs[order[a]], p)
+        if matched[i] < 0 and not taken[j]:
+            matched[i] = j
+            taken[j] = True
+    return matched
