@@ -14,6 +14,7 @@ from oac_drake.core.compiled.cloud_kernels import (
     capsule_clearance,
     capsule_frames,
     cluster_centroids,
+    cluster_frame,
     cluster_labels,
     match_clusters,
     nearest_outside,
@@ -216,3 +217,42 @@ def test_clusters_match_the_nearest_old_cluster_first(seed, count, old, gate):
     np.testing.assert_array_equal(
         match_clusters(centroids, previous, gate), _reference_match(centroids, previous, gate)
     )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    points=st.integers(1, 200),
+    old=st.integers(0, 12),
+    next_id=st.integers(0, 50),
+)
+def test_cluster_frame_is_the_numpy_composition(seed, points, old, next_id):
+    rng = np.random.default_rng(seed)
+    xyz = rng.uniform(0.0, 0.5, (points, 3))
+    previous = rng.uniform(0.0, 0.5, (old, 3))
+    previous_ids = rng.permutation(100)[:old].astype(np.int64)
+    gate, period, id_range, per_cluster = 0.1, 1.0 / 30.0, 60, 1 << 13
+    centroids, ids, after, grouped, velocities, point_ids, shape_ids = cluster_frame(
+        xyz, 0.05, previous, previous_ids, gate, period, next_id, id_range, per_cluster
+    )
+    labels = _reference_labels(xyz, 0.05)
+    count = int(labels.max()) + 1
+    expected_centroids = np.zeros((count, 3))
+    np.add.at(expected_centroids, labels, xyz)
+    expected_centroids /= np.bincount(labels)[:, None]
+    np.testing.assert_allclose(centroids, expected_centroids, atol=1e-15)
+    matched = _reference_match(expected_centroids, previous, gate)
+    kept = matched >= 0
+    expected_ids = np.full(count, -1)
+    expected_ids[kept] = previous_ids[matched[kept]]
+    fresh = np.flatnonzero(~kept)
+    expected_ids[fresh] = (next_id + np.arange(fresh.size)) % id_range
+    np.testing.assert_array_equal(ids, expected_ids)
+    assert after == next_id + fresh.size
+    cluster_velocity = np.zeros((count, 3))
+    cluster_velocity[kept] = (expected_centroids[kept] - previous[matched[kept]]) / period
+    order = np.argsort(labels, kind="stable")
+    np.testing.assert_array_equal(grouped, xyz[order])
+    np.testing.assert_allclose(velocities, cluster_velocity[labels[order]], atol=1e-12)
+    np.testing.assert_array_equal(shape_ids, expected_ids[labels[order]])
+    np.testing.assert_array_equal(point_ids, shape_ids * per_cluster + np.arange(points))

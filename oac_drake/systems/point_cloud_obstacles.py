@@ -16,9 +16,7 @@ from oac_drake.core.compiled.chain_kernels import chain_poses
 from oac_drake.core.compiled.cloud_kernels import (
     capsule_clearance,
     capsule_frames,
-    cluster_centroids,
-    cluster_labels,
-    match_clusters,
+    cluster_frame,
     nearest_outside,
 )
 from oac_drake.core.obstacles import MAX_OBSTACLE_ID, ObstacleSet
@@ -282,43 +280,26 @@ class PointCloudObstacles(LeafSystem):
         k = xyz.shape[0]
         if k == 0:
             return _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), previous.next_id)
-        labels = cluster_labels(xyz, s.cluster_distance)
-        count = int(labels.max()) + 1
-        centroids = cluster_centroids(xyz, labels, count)
-        ids, velocities, next_id = self._match(centroids, previous, s)
-        order = np.argsort(labels, kind="stable")
-        labels = labels[order]
-        point_velocity = velocities[labels]
+        centroids, ids, next_id, grouped, velocities, point_ids, shape_ids = cluster_frame(
+            xyz,
+            s.cluster_distance,
+            previous.centroids,
+            previous.cluster_ids,
+            2.0 * s.cluster_distance,
+            self._period,
+            previous.next_id,
+            MAX_OBSTACLE_ID // POINTS_PER_CLUSTER_ID,
+            POINTS_PER_CLUSTER_ID,
+        )
         obstacles = ObstacleSet(
-            xyz[order],
-            point_velocity if s.cluster_velocity else None,
+            grouped,
+            velocities if s.cluster_velocity else None,
             np.full(k, s.point_soi),
             np.full(k, self._physical_radius),
-            ids[labels] * POINTS_PER_CLUSTER_ID + np.arange(k),
-            ids[labels],
+            point_ids,
+            shape_ids,
         )
-        return _Frame(obstacles, centroids, ids, next_id)
-
-    def _match(
-        self, centroids: np.ndarray, previous: _Frame, s: PointCloudSettings
-    ) -> tuple[np.ndarray, np.ndarray, int]:
-        """Cluster ids (kept from the last frame's nearest centroid) and centroid velocities."""
-        count = centroids.shape[0]
-        ids = np.full(count, -1, dtype=np.int64)
-        velocities = np.zeros((count, 3))
-        if previous.centroids.shape[0]:
-            ids[:] = match_clusters(centroids, previous.centroids, 2.0 * s.cluster_distance)
-            matched = ids >= 0
-            velocities[matched] = (centroids[matched] - previous.centroids[ids[matched]]) / (
-                self._period
-            )
-            ids[matched] = previous.cluster_ids[ids[matched]]
-        fresh = ids < 0
-        next_id = previous.next_id
-        ids[fresh] = (next_id + np.arange(int(fresh.sum()))) % (
-            MAX_OBSTACLE_ID // POINTS_PER_CLUSTER_ID
-        )
-        return ids, velocities, next_id + int(fresh.sum())
+        return _Frame(obstacles, centroids, ids, int(next_id))
 
 
 def _check(s: PointCloudSettings) -> None:

@@ -319,3 +319,73 @@ def match_clusters(centroids, previous, gate):  # pragma: no cover - compiled
             matched[i] = j
             taken[j] = True
     return matched
+
+
+@njit(cache=True)
+def cluster_frame(
+    points, distance, previous, previous_ids, gate, period, next_id, id_range, per_cluster
+):  # pragma: no cover - compiled
+    """One frame's clusters, their ids and velocities, and the points grouped by cluster.
+
+    Clusters by :func:`cluster_labels`; each keeps the id of the old cluster
+    :func:`match_clusters` gives it, with the velocity of its centroid from
+    there over ``period``; the others take new ids from ``next_id`` on
+    (modulo ``id_range``), in cluster order, at rest.
+
+    Args:
+        points: (k, 3) the frame's points, k >= 1.
+        distance: the cluster distance.
+        previous: (p, 3) the last frame's centroids.
+        previous_ids: (p,) their ids.
+        gate: the farthest a cluster moves between frames.
+        period: the time between frames.
+        next_id: the first new id.
+        id_range: ids are below it.
+        per_cluster: a point's id is its cluster's id times this plus its index.
+
+    Returns:
+        centroids (c, 3), ids (c,), the next new id, and per point, in cluster
+        order (stable): the points (k, 3), their cluster's velocity (k, 3),
+        their ids (k,) and their cluster's id (k,).
+    """
+    k = points.shape[0]
+    labels = cluster_labels(points, distance)
+    count = 0
+    for i in range(k):
+        count = max(count, labels[i] + 1)
+    centroids = cluster_centroids(points, labels, count)
+    ids = np.full(count, -1, dtype=np.int64)
+    velocities = np.zeros((count, 3))
+    if previous.shape[0]:
+        matched = match_clusters(centroids, previous, gate)
+        for c in range(count):
+            j = matched[c]
+            if j >= 0:
+                for a in range(3):
+                    velocities[c, a] = (centroids[c, a] - previous[j, a]) / period
+                ids[c] = previous_ids[j]
+    fresh = 0
+    for c in range(count):
+        if ids[c] < 0:
+            ids[c] = (next_id + fresh) % id_range
+            fresh += 1
+    # Grouped by cluster, in frame order within one: a stable counting sort.
+    start = np.zeros(count + 1, dtype=np.int64)
+    for i in range(k):
+        start[labels[i] + 1] += 1
+    for c in range(count):
+        start[c + 1] += start[c]
+    grouped = np.empty((k, 3))
+    point_velocities = np.empty((k, 3))
+    point_ids = np.empty(k, dtype=np.int64)
+    shape_ids = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        c = labels[i]
+        r = start[c]
+        start[c] += 1
+        for a in range(3):
+            grouped[r, a] = points[i, a]
+            point_velocities[r, a] = velocities[c, a]
+        shape_ids[r] = ids[c]
+        point_ids[r] = ids[c] * per_cluster + r
+    return centroids, ids, next_id + fresh, grouped, point_velocities, point_ids, shape_ids
