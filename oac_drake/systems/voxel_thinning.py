@@ -47,7 +47,7 @@ class VoxelThinning:
     def _resize(self, size: int) -> None:
         self._size = size
         self._cells = np.empty(size, dtype=np.int32)
-        self._sums = np.empty((size, 4))
+        self._sums = np.zeros((size, 4))  # kept all zero between calls
         self._touched = np.empty(size, dtype=np.int32)
         self._centroids = np.empty((3, size))
 

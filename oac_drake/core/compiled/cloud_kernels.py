@@ -56,7 +56,7 @@ def voxel_centroids(flat, cells, slot, sums, touched, centroids):  # pragma: no 
         flat: (3n,) the points, as for :func:`voxel_cells`.
         cells: (n,) their cells (:func:`voxel_cells`).
         slot: (grid cells,) int32, all -1: left all -1 on return.
-        sums: (n, 4) work space: x, y, z sums and the count of each cell.
+        sums: (n, 4) all zero: each cell's x, y, z sums and count, left all zero.
         touched: (n,) int32 work space: the occupied cells.
         centroids: (3, n) output: the first k columns are the centroids.
 
@@ -69,26 +69,29 @@ def voxel_centroids(flat, cells, slot, sums, touched, centroids):  # pragma: no 
         cell = cells[i]
         if cell < 0:
             continue
+        # A cell's first point takes row k: selects, not a branch, as one point
+        # in seven opens a cell, in no order a predictor could learn.
         s = slot[cell]
-        if s < 0:
-            s = k
-            slot[cell] = k
-            touched[k] = cell
-            sums[k, 0] = 0.0
-            sums[k, 1] = 0.0
-            sums[k, 2] = 0.0
-            sums[k, 3] = 0.0
-            k += 1
+        fresh = s < 0
+        s = k if fresh else s
+        slot[cell] = s
+        touched[k] = cell
         sums[s, 0] += flat[3 * i]
         sums[s, 1] += flat[3 * i + 1]
         sums[s, 2] += flat[3 * i + 2]
         sums[s, 3] += 1.0
+        k += fresh
     for j in range(k):
         count = sums[j, 3]
         centroids[0, j] = sums[j, 0] / count
         centroids[1, j] = sums[j, 1] / count
         centroids[2, j] = sums[j, 2] / count
-        slot[touched[j]] = -1  # the grid is clean for the next frame
+        # The grid and the sums are clean for the next frame.
+        slot[touched[j]] = -1
+        sums[j, 0] = 0.0
+        sums[j, 1] = 0.0
+        sums[j, 2] = 0.0
+        sums[j, 3] = 0.0
     return k
 
 
