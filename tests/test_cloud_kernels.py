@@ -146,7 +146,7 @@ def test_nearest_outside_is_a_stable_sort_cut_to_count(seed, points, count, leve
     clearance = np.round(rng.uniform(-0.1, 1.0, points) * levels) / levels
     margin = 0.03
     chosen = np.empty(count, dtype=np.int64)
-    m = nearest_outside(clearance, margin, count, chosen)
+    m = nearest_outside(clearance, margin, count, chosen, np.empty(count))
     outside = np.flatnonzero(clearance > margin)
     expected = outside[np.argsort(clearance[outside], kind="stable")][:count]
     np.testing.assert_array_equal(chosen[:m], expected)

@@ -173,6 +173,7 @@ class PointCloudObstacles(LeafSystem):
         self._frames = np.empty((self._radii.shape[0], 8))
         self._clearance = np.empty(0)
         self._chosen = np.empty(s.max_points, dtype=np.int64)
+        self._chosen_clearance = np.empty(s.max_points)
         self._cloud_port = self.DeclareAbstractInputPort("point_cloud", Value[PointCloud]())
         self._state_port = self.DeclareVectorInputPort("state", 2 * arm.num_joints)
         empty = _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), 0)
@@ -252,7 +253,9 @@ class PointCloudObstacles(LeafSystem):
             self._clearance = np.empty(k)
         clearance = self._clearance[:k]
         capsule_clearance(xyz[0], xyz[1], xyz[2], self._capsule_frames(q), clearance)
-        m = nearest_outside(clearance, s.self_margin, s.max_points, self._chosen)
+        m = nearest_outside(
+            clearance, s.self_margin, s.max_points, self._chosen, self._chosen_clearance
+        )
         chosen = self._chosen[:m]
         return np.ascontiguousarray(xyz[:, chosen].T), clearance[chosen]
 

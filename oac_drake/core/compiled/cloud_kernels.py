@@ -154,29 +154,33 @@ def capsule_clearance(px, py, pz, frames, clearance):  # pragma: no cover - comp
 
 
 @njit(cache=True)
-def _after(clearance, a, b):  # pragma: no cover - compiled
-    """True when point a comes after point b: larger clearance, or equal and a later index."""
-    return clearance[a] > clearance[b] or (clearance[a] == clearance[b] and a > b)
+def _sift_down(values, indices, value, index, end):  # pragma: no cover - compiled
+    """Puts (value, index) at the root of the max-heap values[:end] and sifts it down.
 
-
-@njit(cache=True)
-def _sift_down(clearance, heap, start, end):  # pragma: no cover - compiled
-    """Restores the max-heap heap[start:end] below start."""
-    root = start
+    Entries order by value, then index: a later point of equal clearance is
+    the larger.
+    """
+    root = 0
     while True:
         child = 2 * root + 1
         if child >= end:
-            return
-        if child + 1 < end and _after(clearance, heap[child + 1], heap[child]):
-            child += 1
-        if not _after(clearance, heap[child], heap[root]):
-            return
-        heap[root], heap[child] = heap[child], heap[root]
+            break
+        child_value, child_index = values[child], indices[child]
+        if child + 1 < end:
+            right_value, right_index = values[child + 1], indices[child + 1]
+            if right_value > child_value or (
+                right_value == child_value and right_index > child_index
+            ):
+                child, child_value, child_index = child + 1, right_value, right_index
+        if not (child_value > value or (child_value == value and child_index > index)):
+            break
+        values[root], indices[root] = child_value, child_index
         root = child
+    values[root], indices[root] = value, index
 
 
 @njit(cache=True)
-def nearest_outside(clearance, margin, count, chosen):  # pragma: no cover - compiled
+def nearest_outside(clearance, margin, count, chosen, values):  # pragma: no cover - compiled
     """The points of clearance above margin, the count nearest, nearest first.
 
     The order is by clearance, then index: a stable sort of the points
@@ -187,32 +191,34 @@ def nearest_outside(clearance, margin, count, chosen):  # pragma: no cover - com
         margin: points at or below it are left out.
         count: the most points kept.
         chosen: (>= count,) int64 output: the first m entries are the indices.
+        values: (>= count,) work space: their clearances.
 
     Returns:
         m, the number chosen.
     """
     m = 0
-    # A max-heap of the nearest so far: a later point enters by beating its top.
+    # A max-heap of the nearest so far, its values beside the indices (no
+    # gather in the sift); a later point enters by beating its top.
     for i in range(clearance.shape[0]):
         value = clearance[i]
         if not value > margin:
             continue
         if m < count:
-            chosen[m] = i
             child = m
             m += 1
             while child > 0:
                 parent = (child - 1) // 2
-                if not _after(clearance, chosen[child], chosen[parent]):
+                if value < values[parent]:  # equal: i, the latest index, is the larger
                     break
-                chosen[child], chosen[parent] = chosen[parent], chosen[child]
+                values[child], chosen[child] = values[parent], chosen[parent]
                 child = parent
-        elif value < clearance[chosen[0]]:
-            chosen[0] = i
-            _sift_down(clearance, chosen, 0, m)
+            values[child], chosen[child] = value, i
+        elif value < values[0]:
+            _sift_down(values, chosen, value, i, m)
     for end in range(m - 1, 0, -1):
-        chosen[0], chosen[end] = chosen[end], chosen[0]
-        _sift_down(clearance, chosen, 0, end)
+        value, index = values[end], chosen[end]
+        values[end], chosen[end] = values[0], chosen[0]
+        _sift_down(values, chosen, value, index, end)
     return m
 
 
