@@ -1,9 +1,9 @@
 """numba kernels of a camera frame: voxel thinning, arm clearance, the cap, clusters.
 
-The systems' references: Drake's ``PointCloud.Crop`` and
-``VoxelizedDownSample`` for the thinning, and the numpy functions of
-``tests/test_cloud_kernels.py`` for the rest, which the kernels agree with
-(the clearance and the cap exactly, the clusters as a partition).
+Their references: Drake's ``PointCloud.Crop`` and ``VoxelizedDownSample``
+for the thinning, and the numpy (and scipy) functions of
+``tests/test_cloud_kernels.py`` for the rest, which the kernels agree with:
+the clearance to 1e-12 m, the cap, the clusters and the matching exactly.
 
 Loops that read every point of a cloud run over contiguous one-dimensional
 arrays, so that LLVM vectorizes them; the buffers are the caller's, kept
