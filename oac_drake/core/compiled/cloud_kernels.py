@@ -223,6 +223,19 @@ def nearest_outside(clearance, margin, count, chosen, values):  # pragma: no cov
 
 
 @njit(cache=True)
+def stable_order(values):  # pragma: no cover - compiled
+    """(n,) the indices that sort finite values ascending, equal values in index order.
+
+    :func:`nearest_outside` with no margin and no cap (numba's own sorts take
+    seconds more to compile).
+    """
+    n = values.shape[0]
+    order = np.empty(n, dtype=np.int64)
+    nearest_outside(values, -np.inf, n, order, np.empty(n))
+    return order
+
+
+@njit(cache=True)
 def cluster_labels(points, distance):  # pragma: no cover - compiled
     """(k,) cluster of each point: points closer than ``distance`` share one, 0, 1, ... in order.
 
@@ -237,10 +250,15 @@ def cluster_labels(points, distance):  # pragma: no cover - compiled
     axis = 0
     widest = -1.0
     for a in range(3):
-        extent = points[:, a].max() - points[:, a].min() if k else 0.0
-        if extent > widest:
-            axis, widest = a, extent
-    order = np.argsort(points[:, axis])
+        low, high = np.inf, -np.inf
+        for i in range(k):
+            low, high = min(low, points[i, a]), max(high, points[i, a])
+        if high - low > widest:
+            axis, widest = a, high - low
+    along = np.empty(k)
+    for i in range(k):
+        along[i] = points[i, axis]
+    order = stable_order(along)
     for a in range(k):
         i = order[a]
         for b in range(a + 1, k):
@@ -319,7 +337,7 @@ def match_clusters(centroids, previous, gate):  # pragma: no cover - compiled
                 gaps[near] = gap
                 pairs[near] = i * p + j
                 near += 1
-    order = np.argsort(gaps[:near], kind="mergesort")
+    order = stable_order(gaps[:near])
     matched = np.full(count, -1, dtype=np.int64)
     taken = np.zeros(p, dtype=np.bool_)
     for a in range(near):
