@@ -150,6 +150,6 @@ def _compare_steps(arm, q, zone, resume):
             if step == 0:
                 simulator.Initialize()
             simulator.AdvanceTo((step + 0.5) * 0.001)
-            states.append(context.get_discrete_state_vector().CopyToVector())
+            states.append(context.get_discrete_state(controller._state_index).CopyToVector())
         np.testing.assert_allclose(states[0], states[1], rtol=1e-12, atol=TOLERANCE)
     assert 0 in counts and max(counts) >= 2  # pairs came and went

@@ -145,7 +145,7 @@ def test_compiled_blocks_write_the_numpy_blocks(arm):
                 controller.ExecuteInitializationEvents(context)
             else:
                 values = controller.EvalUniquePeriodicDiscreteUpdate(context)
-                context.SetDiscreteState(values.get_vector().CopyToVector())
+                context.SetDiscreteState(values)
             data.append([array.copy() for array in controller._qp.data()])
             last = controller.last_step
             data[-1] += [last.barrier_lower, last.barrier_drift, last.g, last.g_dot]

@@ -228,7 +228,7 @@ def test_sampler_faults_on_non_finite_inputs():
         sampler.get_diffik_velocity_input_port().FixValue(context, velocity)
         sampler.get_state_input_port().FixValue(context, measured)
         values = sampler.EvalUniquePeriodicDiscreteUpdate(context)
-        context.SetDiscreteState(values.get_vector().CopyToVector())
+        context.SetDiscreteState(values)
         command = sampler.get_commanded_velocity_output_port().Eval(context)
         status = sampler.get_status_output_port().Eval(context)
         assert status[0] == code
@@ -249,7 +249,7 @@ def test_sampler_faults_on_a_non_finite_reference():
     for reference, code in ((np.zeros(9), ControllerStatus.OK), (np.full(9, np.nan), 3)):
         sampler.get_ee_reference_input_port().FixValue(context, reference)
         values = sampler.EvalUniquePeriodicDiscreteUpdate(context)
-        context.SetDiscreteState(values.get_vector().CopyToVector())
+        context.SetDiscreteState(values)
         assert sampler.get_status_output_port().Eval(context)[0] == code
     np.testing.assert_array_equal(sampler.get_commanded_velocity_output_port().Eval(context), 0.0)
 

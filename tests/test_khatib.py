@@ -309,7 +309,7 @@ class Harness:
             self.initialized = True
         else:
             values = c.EvalUniquePeriodicDiscreteUpdate(ctx)
-            ctx.SetDiscreteState(values.get_vector().CopyToVector())
+            ctx.SetDiscreteState(values)
         return (
             c.get_actuation_output_port().Eval(ctx).copy(),
             c.get_status_output_port().Eval(ctx).copy(),

@@ -294,7 +294,7 @@ class Harness:
             c.ExecuteInitializationEvents(ctx)
             self.initialized = True
         values = c.EvalUniquePeriodicDiscreteUpdate(ctx)
-        ctx.SetDiscreteState(values.get_vector().CopyToVector())
+        ctx.SetDiscreteState(values)
         return (
             c.get_commanded_velocity_output_port().Eval(ctx),
             c.get_status_output_port().Eval(ctx),

@@ -47,7 +47,7 @@ class Harness:
             self.initialized = True
         else:
             values = c.EvalUniquePeriodicDiscreteUpdate(ctx)
-            ctx.SetDiscreteState(values.get_vector().CopyToVector())
+            ctx.SetDiscreteState(values)
         return c.last_step
 
     def outputs(self):

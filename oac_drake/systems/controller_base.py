@@ -68,6 +68,7 @@ class ArmController(LeafSystem):
     def __init__(self):
         super().__init__()
         self._step_times_ns: list[int] = []
+        self._actuation_group: int | None = None  # see _declare_actuation_output
         self._log = logging.getLogger(type(self).__module__)
         # The FAULT checks: one compiled call each, or the numpy reference.
         self._inputs_finite = inputs_finite if use_numba() else _numpy_inputs_finite
@@ -125,6 +126,7 @@ class ArmController(LeafSystem):
         model = np.zeros(offset)
         for name, value in (defaults or {}).items():
             model[self._slices[name]] = value
+        self._packed_model = model
         self._state_index = self.DeclareDiscreteState(model)  # type: ignore[arg-type]  # pydrake stub
         self._state_ticket = {self.discrete_state_ticket(self._state_index)}
         if period is not None:
@@ -151,13 +153,18 @@ class ArmController(LeafSystem):
 
         ``actuation_indices`` (from ``ArmKinematics.actuation_indices``) scatter
         the chain-order torques into the order of the plant's actuation input.
+        The torques are kept in a discrete state group of their own, written
+        by each update, so that the port is a state output port: the plant
+        reads it every step without a call into Python.
         """
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation",
-            BasicVector(self._n),
-            self._packed_output("torque", actuation_indices),
-            prerequisites_of_calc=self._state_ticket,
-        )
+        part = self._slices["torque"]
+        order = np.asarray(actuation_indices, dtype=np.int64)
+        self._torque_part = part
+        self._torque_order = order
+        model = np.zeros(self._n)
+        model[order] = self._packed_model[part]
+        self._actuation_group = self.DeclareDiscreteState(model)  # type: ignore[arg-type]  # pydrake stub
+        self._actuation_port = self.DeclareStateOutputPort("actuation", self._actuation_group)
         return self._actuation_port
 
     def _declare_status_output(self):
@@ -215,14 +222,23 @@ class ArmController(LeafSystem):
         if self.step_at_initialization:
             self._checked_step(context, x)
         discrete_state.set_value(self._state_index, x)
+        self._write_actuation(discrete_state, x)
         self._step_times_ns.clear()
 
     @final
     def _update(self, context, discrete_state) -> None:
         """One control period: the FAULT checks around ``_step``, or ``_hold``."""
         start = time.perf_counter_ns()
-        self._checked_step(context, discrete_state.get_mutable_value(self._state_index))
+        x = discrete_state.get_mutable_value(self._state_index)
+        self._checked_step(context, x)
+        self._write_actuation(discrete_state, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)
+
+    def _write_actuation(self, discrete_state, x: np.ndarray) -> None:
+        """Copies the torque slice of ``x`` into the actuation group, in actuator order."""
+        if self._actuation_group is not None:
+            actuation = discrete_state.get_mutable_value(self._actuation_group)
+            actuation[self._torque_order] = x[self._torque_part]
 
     def _checked_step(self, context, x: np.ndarray) -> None:
         """``_step``, or ``_hold`` once FAULT is latched, on the inputs of ``context``.
