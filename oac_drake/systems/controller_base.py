@@ -163,8 +163,9 @@ class ArmController(LeafSystem):
         self._torque_order = order
         model = np.zeros(self._n)
         model[order] = self._packed_model[part]
-        self._actuation_group = self.DeclareDiscreteState(model)  # type: ignore[arg-type]  # pydrake stub
-        self._actuation_port = self.DeclareStateOutputPort("actuation", self._actuation_group)
+        group = self.DeclareDiscreteState(model)  # type: ignore[arg-type]  # pydrake stub
+        self._actuation_group = int(group)
+        self._actuation_port = self.DeclareStateOutputPort("actuation", group)
         return self._actuation_port
 
     def _declare_status_output(self):
