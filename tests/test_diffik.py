@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 import oac_drake.diagrams.scenario_diagram as sd
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.diagrams.diffik_collision import collision_distances, make_collision_model
+from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import ObstacleConfig, builtin_scenarios, load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.controller_status import ControllerStatus
@@ -62,8 +63,8 @@ def test_moving_obstacle_moves_in_checker_model():
     checker, plant = model.checker, model.plant
     obstacle = model.obstacle_bodies[0]
     link = model.arm.bodies[3]  # link4, the forearm past the elbow
-    physical = scenario.obstacles[0].radius
-    padding = model.distances.padding[0, 3]
+    soi = scenario.obstacles[0].sphere_soi_radius
+    margin = DiffIkConfig().influence_margin
 
     root = built.diagram.CreateDefaultContext()
     built.set_initial_state(root)
@@ -93,7 +94,9 @@ def test_moving_obstacle_moves_in_checker_model():
         phi = clearance.distances()[rows[0]]
         points, _ = model.arm.chain_points(plant_context)
         axis_distance = _segment_distance(center, points[3], points[4])
-        assert phi == pytest.approx(axis_distance - CAPSULE_RADII[3] - physical - padding, abs=1e-6)
+        # Padded by minus the capsule radius: the centre line's distance to
+        # the SOI, less the influence margin.
+        assert phi == pytest.approx(axis_distance - soi - margin, abs=1e-6)
         distances.append(phi)
     # Moving at 0.25 m/s toward the arm: 0.25 m closer in y after 1 s, and nearer the link.
     assert distances[1] < distances[0] - 0.05
@@ -128,36 +131,29 @@ def test_absent_obstacle_is_parked():
 
 
 @pytest.mark.parametrize("name", [n for n in builtin_scenarios() if load_scenario(n).obstacles])
-def test_safety_distance_matches_formula(name):
-    """phi_s = min over obstacles of (soi - r) - 0.07 m; influence 5 cm more; paddings fill in."""
+def test_distances_and_paddings(name):
+    """phi_s = -margin, influence 0, each (obstacle, link) padded by minus the capsule radius."""
     scenario = load_scenario(name)
     model = make_collision_model(scenario)
-    # A non-sphere is its bounding sphere in DiffIK's model.
-    soi = np.array(
-        [
-            o.soi_radius if o.kind == "sphere" else o.radius + o.soi_margin
-            for o in scenario.obstacles
-        ]
-    )
-    r = np.array([o.radius for o in scenario.obstacles])
-    expected = float(np.min(soi - r) - 0.07)
+    margin = DiffIkConfig().influence_margin
     d = model.distances
-    assert d.safety == pytest.approx(expected, abs=1e-12)
-    assert d.influence == pytest.approx(expected + DiffIkConfig().influence_margin, abs=1e-12)
+    assert d.safety == pytest.approx(-margin, abs=1e-15)
+    assert d.influence == 0.0
+    assert d.inflation == pytest.approx(margin, abs=1e-15)
     np.testing.assert_allclose(
-        d.padding, (soi - r)[:, None] - CAPSULE_RADII[None, :] - expected, atol=1e-12
+        d.padding, np.broadcast_to(-CAPSULE_RADII, (len(scenario.obstacles), 7)), atol=1e-15
     )
-    assert np.all(d.padding >= 0)
     # The checker applies the paddings, and the recipe holds the distances.
     for j, obstacle in enumerate(model.obstacle_bodies):
         for i, link in enumerate(model.arm.bodies):
             assert model.checker.GetPaddingBetween(link, obstacle) == pytest.approx(d.padding[j, i])
-    recipe_distances = collision_distances(scenario, CAPSULE_RADII)
-    assert recipe_distances.safety == pytest.approx(d.safety)
-    if name == "elbow_sphere":
-        assert d.safety == pytest.approx(0.17 - 0.05 - 0.07)
-    if name == "crowded":
-        assert d.safety == pytest.approx(0.15 - 0.04 - 0.07)
+    assert collision_distances(scenario, CAPSULE_RADII).safety == pytest.approx(d.safety)
+
+
+@pytest.mark.parametrize("margin", [0.0, -0.01, float("nan")])
+def test_a_nonpositive_influence_margin_is_refused(margin):
+    with pytest.raises(InvalidInputError, match="influence_margin"):
+        collision_distances(load_scenario("elbow_sphere"), CAPSULE_RADII, margin)
 
 
 def test_recipe_uses_scenario_distances():
@@ -165,8 +161,8 @@ def test_recipe_uses_scenario_distances():
     diffik = built.controller.systems["diffik"]
     configs = [diffik.recipe().ingredient(i).GetConfig() for i in range(4)]
     collision = configs[3]
-    assert collision.safety_distance == pytest.approx(0.04)
-    assert collision.influence_distance == pytest.approx(0.09)
+    assert collision.safety_distance == pytest.approx(-DiffIkConfig().influence_margin)
+    assert collision.influence_distance == 0.0
     assert diffik.time_step() == pytest.approx(DiffIkConfig().collision_horizon)
     mask = configs[0].cartesian_axis_masks["oac_arm7::ee"]
     np.testing.assert_array_equal(mask, [0, 0, 0, 1, 1, 1])

@@ -2,12 +2,15 @@
 
 DiffIK's CollisionConstraint reads a ``SceneGraphCollisionChecker``, which
 needs a robot diagram of its own: here the scenario's arm (base welded as
-:func:`~oac_drake.model.arm.add_arm` welds it) and one sphere of each
-obstacle's physical radius on three prismatic joints, so that DiffIK's
-``position`` input can place the obstacles. Only the arm is a robot model
-instance; obstacles are environment, arm self-collision and the base are
-filtered out, and each (link, obstacle) pair is padded so that it is held at
-that obstacle's sphere of influence.
+:func:`~oac_drake.model.arm.add_arm` welds it) and one body per obstacle on
+three prismatic joints, so that DiffIK's ``position`` input can place the
+obstacles. The body carries the obstacle's influence spheres: each sphere of
+influence the other controllers see (a sphere's SOI, or the SOI of each
+sphere covering a box, cylinder or capsule), grown by the influence margin.
+Only the arm is a robot model instance; obstacles are environment, arm
+self-collision and the base are filtered out, and each (link, obstacle) pair
+is padded by minus the link's capsule radius, so that the checker's distance
+is the link's centre line's signed distance to the influence spheres.
 """
 
 from __future__ import annotations
@@ -16,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common import Parallelism
-from pydrake.geometry import Capsule, SceneGraphInspector, Sphere
-from pydrake.math import RigidTransform
+from pydrake.geometry import Box, Capsule, Cylinder, SceneGraphInspector, Shape, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import (
     Joint,
@@ -28,7 +31,9 @@ from pydrake.multibody.tree import (
 )
 from pydrake.planning import DofMask, RobotDiagramBuilder, SceneGraphCollisionChecker
 
+from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.scenarios.obstacle_config import ObstacleConfig
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.diffik_config import DiffIkConfig
 from oac_drake.systems.solver_output import drake_messages_dropped
@@ -41,17 +46,25 @@ PARK_DEPTH = 100.0
 class CollisionDistances:
     """The CollisionConstraint's distances and the checker's per-pair padding.
 
+    A link's checker distance to an obstacle is ``e - influence_margin``,
+    where e is the signed distance from the link's centre line to the
+    obstacle's SOI (negative inside): the constraint holds e >= 0 and acts
+    while e <= influence_margin.
+
     Attributes:
-        safety: phi_s, min over obstacles j and links i of
-            ``soi_j - r_j - r_capsule_i`` [m] (0 without obstacles).
-        influence: safety + the configured margin [m].
-        padding: (k, n) padding between chain link i and obstacle j:
-            ``soi_j - r_j - r_capsule_i - safety`` (>= 0).
+        safety: phi_s = -influence_margin [m].
+        influence: 0 [m]: a pair enters the QP once the link's centre line is
+            inside an influence sphere.
+        padding: (k, n) padding between obstacle j and chain link i: minus
+            the link's capsule radius (<= 0).
+        inflation: how far each influence sphere reaches beyond its SOI: the
+            influence margin [m].
     """
 
     safety: float
     influence: float
     padding: np.ndarray
+    inflation: float
 
 
 def collision_distances(
@@ -59,36 +72,111 @@ def collision_distances(
     capsule_radii: np.ndarray,
     influence_margin: float = DiffIkConfig.influence_margin,
 ) -> CollisionDistances:
-    """The distances that hold each (link, obstacle) pair at the obstacle's SOI boundary.
+    """The distances that hold each link's centre line outside every SOI.
 
-    A link of capsule radius r_c reaches the sphere of influence of an
-    obstacle of radius r at the physical distance ``soi_radius - r - r_c``;
-    the safety distance is the smallest of these, and each pair's remainder
-    becomes its padding.
+    The checker's signed distance between a link's capsule (radius r_c) and
+    an influence sphere (an SOI of radius s grown by the margin m) is
+    ``e + s - r_c - (s + m)``; with padding -r_c it is ``e - m``. Every pair
+    the constraint sees (e <= m) is therefore a penetration of the influence
+    sphere by at least the capsule radius, where Drake's distance gradient
+    has the right sign: ``SceneGraphCollisionChecker`` signs the gradient
+    with the padded distance, which reverses it for a pair that is apart
+    but closer than a positive padding.
 
     Args:
         scenario: the scenario whose obstacles are avoided.
         capsule_radii: (n,) per chain link, its capsule radius [m].
-        influence_margin: influence distance minus safety distance [m].
+        influence_margin: the band beyond the SOI in which a pair is
+            constrained [m], > 0.
 
     Returns:
-        The safety and influence distances and the (k, n) paddings.
+        The safety and influence distances, the (k, n) paddings and the
+        influence spheres' inflation.
+
+    Raises:
+        InvalidInputError: ``influence_margin`` is not a finite number > 0.
     """
+    if not (np.isfinite(influence_margin) and influence_margin > 0):
+        raise InvalidInputError(
+            f"DiffIkConfig.influence_margin must be a finite distance > 0 [m]; "
+            f"got {influence_margin!r}"
+        )
     radii = np.asarray(capsule_radii, dtype=float)
-    # A shape that is not a sphere is modelled by its bounding sphere here.
-    soi = np.array(
-        [
-            o.sphere_soi_radius if o.kind == "sphere" else o.physical_radius + o.shape_soi_margin
-            for o in scenario.obstacles
-        ],
-        dtype=float,
-    )
-    physical = np.array([o.physical_radius for o in scenario.obstacles], dtype=float)
-    if soi.size == 0:
-        return CollisionDistances(0.0, influence_margin, np.zeros((0, radii.size)))
-    boundary = (soi - physical)[:, None] - radii[None, :]
-    safety = float(boundary.min())
-    return CollisionDistances(safety, safety + influence_margin, boundary - safety)
+    padding = np.broadcast_to(-radii, (len(scenario.obstacles), radii.size)).copy()
+    return CollisionDistances(-float(influence_margin), 0.0, padding, float(influence_margin))
+
+
+def influence_shapes(
+    obstacle: ObstacleConfig, inflation: float
+) -> list[tuple[RigidTransform, Shape]]:
+    """An obstacle's influence region, as Drake shapes whose union it is.
+
+    The region holds the points within ``inflation`` of the SOI the other
+    controllers see: a sphere's SOI, or the union of the SOIs of the spheres
+    covering a shape (:meth:`~oac_drake.scenarios.obstacle_config.ObstacleConfig.cover`).
+    A box's cover is a grid of equal spheres, so that union is, but for
+    sub-millimetre scallops, the grid's box grown by the radius: a rounded
+    box, made of up to three boxes, twelve cylinders and eight spheres. A
+    capsule's cover is equal spheres along its axis, whose union is a
+    capsule. A cylinder's cover spheres are registered one by one.
+
+    Args:
+        obstacle: a scenario obstacle of any kind.
+        inflation: how far the region reaches beyond the SOI [m].
+
+    Returns:
+        (X_BG, shape) pairs: each shape's pose in the obstacle's body frame
+        (world axes, origin at the obstacle's centre).
+    """
+    if obstacle.kind == "sphere":
+        return [(RigidTransform(), Sphere(obstacle.sphere_soi_radius + inflation))]
+    rotation = RotationMatrix(obstacle.rotation)
+    cover = obstacle.cover()
+    radii = np.asarray(obstacle.soi_of(cover), dtype=float) + inflation
+    half = np.abs(np.asarray(cover.centers, dtype=float)).max(axis=0)
+    if obstacle.kind == "box":
+        local = _rounded_box(half, float(radii.max()))
+    elif obstacle.kind == "capsule" and half[2] > 0:
+        local = [(RigidTransform(), Capsule(float(radii.max()), 2.0 * float(half[2])))]
+    else:
+        local = [(RigidTransform(c), Sphere(float(r))) for c, r in zip(cover.centers, radii)]
+    pose = RigidTransform(rotation, np.zeros(3))  # type: ignore[arg-type]  # pydrake stub
+    return [(pose @ X, shape) for X, shape in local]
+
+
+#: Rotations taking a cylinder's z axis to the x, y and z axes.
+_AXIS_ROTATIONS = (
+    RotationMatrix.MakeYRotation(np.pi / 2),
+    RotationMatrix.MakeXRotation(-np.pi / 2),
+    RotationMatrix(),
+)
+
+
+def _rounded_box(half: np.ndarray, radius: float) -> list[tuple[RigidTransform, Shape]]:
+    # The points within ``radius`` of the box |x_a| <= half_a: per axis a slab
+    # grown along a, per edge a cylinder, per corner a sphere; pieces of zero
+    # volume (a zero half width) lie inside the others and are left out.
+    pieces: list[tuple[RigidTransform, Shape]] = []
+    flat = half <= 1e-12
+    for a in range(3):
+        grown = half.copy()
+        grown[a] += radius
+        if not np.any(flat & (np.arange(3) != a)):
+            pieces.append((RigidTransform(), Box(*(2.0 * grown))))
+    signs = [np.array([1.0]) if flat[a] else np.array([-1.0, 1.0]) for a in range(3)]
+    for a in range(3):
+        if flat[a]:
+            continue
+        b, c = (k for k in range(3) if k != a)
+        for sb in signs[b]:
+            for sc in signs[c]:
+                offset = np.zeros(3)
+                offset[b], offset[c] = sb * half[b], sc * half[c]
+                shape = Cylinder(radius, 2.0 * float(half[a]))
+                pieces.append((RigidTransform(_AXIS_ROTATIONS[a], offset), shape))  # type: ignore[arg-type]  # pydrake stub
+    corners = np.stack(np.meshgrid(*signs, indexing="ij"), axis=-1).reshape(-1, 3) * half
+    pieces.extend((RigidTransform(corner), Sphere(radius)) for corner in corners)
+    return pieces
 
 
 def capsule_radii(
@@ -121,7 +209,7 @@ class CollisionModel:
         checker: the SceneGraphCollisionChecker (owns the robot diagram).
         plant: the checker's plant.
         arm: the arm's chain in that plant.
-        obstacle_bodies: body of obstacle j (carries its sphere).
+        obstacle_bodies: body of obstacle j (carries its influence spheres).
         arm_position_indices: (n,) full-vector index of each instance-ordered arm position.
         obstacle_position_indices: (k, 3) full-vector indices of obstacle j's x, y, z.
         parked: (k, 3) positions of absent obstacles.
@@ -159,7 +247,7 @@ class CollisionModel:
 
 
 def _add_obstacle_bodies(
-    plant: MultibodyPlant, scenario: Scenario
+    plant: MultibodyPlant, scenario: Scenario, inflation: float
 ) -> tuple[list[RigidBody], list[list[Joint]]]:
     # Prismatic x, y, z joints rather than a floating body: DiffIK requires v = q̇.
     inertia = SpatialInertia.SolidSphereWithMass(0.1, 0.01)
@@ -179,13 +267,10 @@ def _add_obstacle_bodies(
             )
             axes_joints.append(joint)
             parent = body.body_frame()
-        plant.RegisterCollisionGeometry(
-            body,
-            RigidTransform(),
-            Sphere(obstacle.physical_radius),
-            f"obstacle_{j}",
-            CoulombFriction(),
-        )
+        for k, (pose, shape) in enumerate(influence_shapes(obstacle, inflation)):
+            plant.RegisterCollisionGeometry(
+                body, pose, shape, f"obstacle_{j}_{k}", CoulombFriction()
+            )
         bodies.append(body)
         joints.append(axes_joints)
     return bodies, joints
@@ -220,11 +305,12 @@ def _command_order(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.nd
 def make_collision_model(
     scenario: Scenario, influence_margin: float = DiffIkConfig.influence_margin
 ) -> CollisionModel:
-    """Builds the checker's diagram: the arm plus one movable sphere per obstacle.
+    """Builds the checker's diagram: the arm plus one movable body per obstacle.
 
     Args:
         scenario: the scenario whose arm and obstacles are modelled.
-        influence_margin: influence distance minus safety distance [m].
+        influence_margin: the band beyond the SOI in which a pair is
+            constrained [m], > 0.
 
     Returns:
         The checker, its plant and the indices DiffIK's inputs and output use.
@@ -232,7 +318,7 @@ def make_collision_model(
     builder = RobotDiagramBuilder(time_step=0.0)
     plant = builder.plant()
     instance, _ = add_arm(plant, scenario.arm_model, tip_frame=scenario.tip_frame, finalize=False)
-    bodies, joints = _add_obstacle_bodies(plant, scenario)
+    bodies, joints = _add_obstacle_bodies(plant, scenario, influence_margin)
     plant.Finalize()
     arm = arm_kinematics(plant, instance, scenario.tip_frame, scenario.arm_model or "oac_arm7")
     radii = capsule_radii(plant, builder.scene_graph().model_inspector(), arm)
