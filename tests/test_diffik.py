@@ -132,22 +132,38 @@ def test_absent_obstacle_is_parked():
 
 @pytest.mark.parametrize("name", [n for n in builtin_scenarios() if load_scenario(n).obstacles])
 def test_distances_and_paddings(name):
-    """phi_s = -margin, influence 0, each (obstacle, link) padded by minus the capsule radius."""
+    """phi_s = -margin, influence 0; the thinnest capsule is the margin, so no inflation.
+
+    Each (obstacle, link) pair is padded by margin - capsule radius.
+    """
     scenario = load_scenario(name)
     model = make_collision_model(scenario)
     margin = DiffIkConfig().influence_margin
     d = model.distances
     assert d.safety == pytest.approx(-margin, abs=1e-15)
     assert d.influence == 0.0
-    assert d.inflation == pytest.approx(margin, abs=1e-15)
+    assert d.inflation == 0.0
     np.testing.assert_allclose(
-        d.padding, np.broadcast_to(-CAPSULE_RADII, (len(scenario.obstacles), 7)), atol=1e-15
+        d.padding, np.broadcast_to(margin - CAPSULE_RADII, (len(scenario.obstacles), 7)), atol=1e-15
     )
+    assert np.all(d.padding <= 0.0)
     # The checker applies the paddings, and the recipe holds the distances.
     for j, obstacle in enumerate(model.obstacle_bodies):
         for i, link in enumerate(model.arm.bodies):
             assert model.checker.GetPaddingBetween(link, obstacle) == pytest.approx(d.padding[j, i])
     assert collision_distances(scenario, CAPSULE_RADII).safety == pytest.approx(d.safety)
+
+
+def test_thin_links_inflate_the_regions_so_no_padding_is_positive():
+    scenario = load_scenario("elbow_sphere")
+    radii = np.array([0.07, 0.02, 0.0, 0.0])
+    d = collision_distances(scenario, radii, 0.05, shaped=[True, True, False, True])
+    # The mesh link (radius 0, shaped) needs the full margin; the shapeless one is ignored.
+    assert d.inflation == pytest.approx(0.05)
+    np.testing.assert_allclose(d.padding, [[-0.07, -0.02, 0.0, 0.0]], atol=1e-15)
+    d = collision_distances(scenario, radii, 0.05, shaped=[True, True, False, False])
+    assert d.inflation == pytest.approx(0.03)
+    np.testing.assert_allclose(d.padding, [[-0.05, 0.0, 0.0, 0.0]], atol=1e-15)
 
 
 @pytest.mark.parametrize("margin", [0.0, -0.01, float("nan")])

@@ -13,12 +13,12 @@ from oac_drake.systems.diffik_config import DiffIkConfig
 MARGIN = DiffIkConfig().influence_margin
 
 
-def _ball_union_distance(points, obstacle: ObstacleConfig) -> np.ndarray:
+def _ball_union_distance(points, obstacle: ObstacleConfig, inflation: float) -> np.ndarray:
     # Distance from each point (relative to the obstacle's centre) to the
-    # union of its cover's SOI spheres grown by the margin, for points outside it.
+    # union of its cover's SOI spheres grown by ``inflation``, for points outside it.
     cover = obstacle.cover()
     centers = cover.centers @ obstacle.rotation.T
-    radii = obstacle.soi_of(cover) + MARGIN
+    radii = obstacle.soi_of(cover) + inflation
     gaps = np.linalg.norm(points[:, None, :] - centers[None, :, :], axis=2) - radii[None, :]
     return gaps.min(axis=1)
 
@@ -40,13 +40,15 @@ def _region_distance(model, scenario, points) -> np.ndarray:
             for result in query.ComputeSignedDistanceToPoint(p, 1.0):
                 if result.id_G in mine:
                     out[j, k] = min(out[j, k], result.distance)
-        assert len(mine) == len(influence_shapes(scenario.obstacles[j], MARGIN))
+        shapes = influence_shapes(scenario.obstacles[j], model.distances.inflation)
+        assert len(mine) == len(shapes)
         assert all(
             inspector.GetFrameId(g) == plant.GetBodyFrameIdOrThrow(body.index()) for g in mine
         )
     return out
 
 
+@pytest.mark.parametrize("arm", [None, "ur5"])
 @pytest.mark.parametrize(
     "obstacle",
     [
@@ -70,39 +72,48 @@ def _region_distance(model, scenario, points) -> np.ndarray:
     ],
     ids=["table", "rotated_box", "capsule", "cylinder", "sphere"],
 )
-def test_influence_region_is_the_union_of_the_cover_sois(obstacle):
-    """The checker's shapes hold every grown cover SOI, and exceed the union by < 1 mm."""
-    scenario = load_scenario("elbow_sphere").replace(obstacles=[obstacle])
+def test_influence_region_is_the_union_of_the_cover_sois(obstacle, arm):
+    """The checker's shapes hold every grown cover SOI, and exceed the union by < 2 mm.
+
+    The shipped arm's thinnest capsule (5 cm) is the margin: no inflation;
+    ur5's links are meshes: the regions are the SOIs grown by the margin.
+    """
+    name = "elbow_sphere" if arm is None else f"{arm}_elbow"
+    scenario = load_scenario(name).replace(obstacles=[obstacle])
     model = make_collision_model(scenario)
+    inflation = model.distances.inflation
+    assert inflation == pytest.approx(0.0 if arm is None else MARGIN, abs=1e-15)
     rng = np.random.default_rng(7)
     directions = rng.normal(size=(300, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     # Points around the obstacle from just outside its region to 15 cm beyond.
-    reach = obstacle.physical_radius + obstacle.soi_of(obstacle.cover()).max() + MARGIN
+    reach = obstacle.physical_radius + obstacle.soi_of(obstacle.cover()).max() + inflation
     offsets = directions * rng.uniform(0.3 * reach, reach + 0.15, size=(300, 1))
-    balls = _ball_union_distance(offsets, obstacle)
+    balls = _ball_union_distance(offsets, obstacle, inflation)
     outside = balls > 1e-3
     offsets, balls = offsets[outside], balls[outside]
     region = _region_distance(model, scenario, (offsets + obstacle.center)[None])[0]
     # Conservative: the region is never nearer than the union of balls is ...
     assert np.all(region <= balls + 1e-9)
     # ... and exceeds it only by the scallops between equal cover spheres.
-    assert np.max(balls - region) < 1e-3
+    assert np.max(balls - region) < 2e-3
 
 
-def _clearance_and_fd(model, q, h=1e-5):
+def _clearance_and_fd(model, q, influence=0.0, h=1e-4):
+    # None if a row enters or leaves the influence distance within +-h.
     checker = model.checker
     arm = model.arm_position_indices
-    clearance = checker.CalcRobotClearance(q, 0.0)
+    clearance = checker.CalcRobotClearance(q, influence)
     jacobian = clearance.jacobians()[:, arm]
     numeric = np.zeros_like(jacobian)
     for c, k in enumerate(arm):
         plus, minus = q.copy(), q.copy()
         plus[k] += h
         minus[k] -= h
-        above = checker.CalcRobotClearance(plus, 0.0).distances()
-        below = checker.CalcRobotClearance(minus, 0.0).distances()
-        assert above.size == below.size == clearance.size()
+        above = checker.CalcRobotClearance(plus, influence).distances()
+        below = checker.CalcRobotClearance(minus, influence).distances()
+        if not above.size == below.size == clearance.size():
+            return None
         numeric[:, c] = (above - below) / (2 * h)
     return clearance.distances(), jacobian, numeric
 
@@ -110,7 +121,8 @@ def _clearance_and_fd(model, q, h=1e-5):
 def test_table_and_bin_clearance_jacobians_match_finite_differences():
     """Rows of capsule against box, cylinder and sphere pieces: gradient right in sign and size.
 
-    Measured (Drake 1.51.1): at most 7e-4 off (EPA's penetration normal), |J| ~0.3-0.6.
+    Measured (Drake 1.51.1): at most 3.6e-3 off with |J| ~0.3-0.6, about 1 %
+    (the penetration normals of capsule against box and cylinder come from EPA).
     """
     scenario = load_scenario("table_and_bin")
     model = make_collision_model(scenario)
@@ -119,12 +131,19 @@ def test_table_and_bin_clearance_jacobians_match_finite_differences():
         q0[model.obstacle_position_indices[j]] = obstacle.center
     rng = np.random.default_rng(0)
     rows = 0
-    for _ in range(4):
+    for _ in range(8):
         q = q0.copy()
         q[model.arm_position_indices] += rng.normal(0.0, 0.3, 7)
-        phi, jacobian, numeric = _clearance_and_fd(model, q)
+        checked = _clearance_and_fd(model, q)
+        if checked is None:
+            continue
+        phi, jacobian, numeric = checked
         assert np.all(phi <= 1e-12)  # only pairs within the influence band
-        np.testing.assert_allclose(jacobian, numeric, atol=2e-3)
+        np.testing.assert_allclose(jacobian, numeric, atol=5e-3)
+        cosine = np.sum(jacobian * numeric, axis=1) / (
+            np.linalg.norm(jacobian, axis=1) * np.linalg.norm(numeric, axis=1)
+        )
+        assert np.all(cosine > 0.999)
         rows += phi.size
     assert rows > 30
 
@@ -146,19 +165,21 @@ def test_drake_signs_a_padded_gradient_by_the_padded_distance():
     obstacle = model.obstacle_bodies[0]
     for body in model.arm.bodies:
         model.checker.SetPaddingBetween(body, obstacle, 0.2)
-    # The influence sphere (0.22 m in radius) on the side of link 7, nearer
+    # The influence sphere (0.17 m in radius) on the side of link 7, nearer
     # and nearer until a link is within the padding but not touching it.
     for gap in np.arange(0.6, 0.2, -0.02):
         q[model.obstacle_position_indices[0]] = tip + [0.0, gap, 0.0]
-        phi, jacobian, numeric = _clearance_and_fd(model, q)
-        apart = (phi < 0.0) & (phi > -0.2)
+        phi, jacobian, numeric = _clearance_and_fd(model, q, influence=1.0)
+        # Apart (geometric distance phi + 0.2 > 0), on a link the joints move.
+        apart = (phi < 0.0) & (phi > -0.2) & (np.linalg.norm(numeric, axis=1) > 1e-6)
         if np.any(apart):
             break
     assert np.any(apart)
+    jacobian, numeric = jacobian[apart], numeric[apart]
     cosine = np.sum(jacobian * numeric, axis=1) / (
         np.linalg.norm(jacobian, axis=1) * np.linalg.norm(numeric, axis=1)
     )
-    np.testing.assert_allclose(cosine[apart], -1.0, atol=1e-6)
+    np.testing.assert_allclose(cosine, -1.0, atol=1e-6)
 
 
 @pytest.mark.slow

@@ -4,13 +4,14 @@ DiffIK's CollisionConstraint reads a ``SceneGraphCollisionChecker``, which
 needs a robot diagram of its own: here the scenario's arm (base welded as
 :func:`~oac_drake.model.arm.add_arm` welds it) and one body per obstacle on
 three prismatic joints, so that DiffIK's ``position`` input can place the
-obstacles. The body carries the obstacle's influence spheres: each sphere of
-influence the other controllers see (a sphere's SOI, or the SOI of each
-sphere covering a box, cylinder or capsule), grown by the influence margin.
-Only the arm is a robot model instance; obstacles are environment, arm
-self-collision and the base are filtered out, and each (link, obstacle) pair
-is padded by minus the link's capsule radius, so that the checker's distance
-is the link's centre line's signed distance to the influence spheres.
+obstacles. The body carries the obstacle's influence region: the sphere of
+influence the other controllers see (a sphere's SOI, or the union of the
+SOIs of the spheres covering a box, cylinder or capsule), grown by the
+inflation of :func:`collision_distances`. Only the arm is a robot model
+instance; obstacles are environment, arm self-collision and the base are
+filtered out, and each (link, obstacle) pair is padded so that the checker's
+distance is the link's centre line's signed distance to the SOI less the
+influence margin, with no padding positive.
 """
 
 from __future__ import annotations
@@ -53,12 +54,13 @@ class CollisionDistances:
 
     Attributes:
         safety: phi_s = -influence_margin [m].
-        influence: 0 [m]: a pair enters the QP once the link's centre line is
-            inside an influence sphere.
-        padding: (k, n) padding between obstacle j and chain link i: minus
-            the link's capsule radius (<= 0).
-        inflation: how far each influence sphere reaches beyond its SOI: the
-            influence margin [m].
+        influence: 0 [m]: a pair enters the QP once its padded distance is
+            at most 0, i.e. e <= influence_margin.
+        padding: (k, n) padding between obstacle j and chain link i:
+            ``influence_margin - r_capsule_i - inflation`` (<= 0).
+        inflation: how far each influence region reaches beyond its SOI [m]:
+            ``max(0, influence_margin - r)`` for the thinnest link's capsule
+            radius r, so that no padding is positive.
     """
 
     safety: float
@@ -71,27 +73,32 @@ def collision_distances(
     scenario: Scenario,
     capsule_radii: np.ndarray,
     influence_margin: float = DiffIkConfig.influence_margin,
+    shaped: np.ndarray | None = None,
 ) -> CollisionDistances:
     """The distances that hold each link's centre line outside every SOI.
 
     The checker's signed distance between a link's capsule (radius r_c) and
-    an influence sphere (an SOI of radius s grown by the margin m) is
-    ``e + s - r_c - (s + m)``; with padding -r_c it is ``e - m``. Every pair
-    the constraint sees (e <= m) is therefore a penetration of the influence
-    sphere by at least the capsule radius, where Drake's distance gradient
+    an SOI of radius s grown by the inflation x is ``e + s - r_c - (s + x)``;
+    with padding ``m - r_c - x`` it is ``e - m`` for the margin m. With no
+    padding positive, every pair the constraint sees (padded distance <= 0)
+    is a penetration of the influence region, where Drake's distance gradient
     has the right sign: ``SceneGraphCollisionChecker`` signs the gradient
     with the padded distance, which reverses it for a pair that is apart
     but closer than a positive padding.
 
     Args:
         scenario: the scenario whose obstacles are avoided.
-        capsule_radii: (n,) per chain link, its capsule radius [m].
+        capsule_radii: (n,) per chain link, its capsule radius [m] (0 for
+            shapes other than capsules and spheres).
         influence_margin: the band beyond the SOI in which a pair is
             constrained [m], > 0.
+        shaped: (n,) which links have collision shapes; all if None. A link
+            without shapes has no pairs: it sets no inflation and gets
+            padding 0.
 
     Returns:
         The safety and influence distances, the (k, n) paddings and the
-        influence spheres' inflation.
+        influence regions' inflation.
 
     Raises:
         InvalidInputError: ``influence_margin`` is not a finite number > 0.
@@ -101,9 +108,13 @@ def collision_distances(
             f"DiffIkConfig.influence_margin must be a finite distance > 0 [m]; "
             f"got {influence_margin!r}"
         )
+    margin = float(influence_margin)
     radii = np.asarray(capsule_radii, dtype=float)
-    padding = np.broadcast_to(-radii, (len(scenario.obstacles), radii.size)).copy()
-    return CollisionDistances(-float(influence_margin), 0.0, padding, float(influence_margin))
+    mask = np.ones(radii.size, dtype=bool) if shaped is None else np.asarray(shaped, dtype=bool)
+    inflation = max(0.0, margin - float(radii[mask].min())) if mask.any() else margin
+    row = np.where(mask, margin - radii - inflation, 0.0)
+    padding = np.broadcast_to(row, (len(scenario.obstacles), radii.size)).copy()
+    return CollisionDistances(-margin, 0.0, padding, inflation)
 
 
 def influence_shapes(
@@ -111,11 +122,12 @@ def influence_shapes(
 ) -> list[tuple[RigidTransform, Shape]]:
     """An obstacle's influence region, as Drake shapes whose union it is.
 
-    The region holds the points within ``inflation`` of the SOI the other
-    controllers see: a sphere's SOI, or the union of the SOIs of the spheres
-    covering a shape (:meth:`~oac_drake.scenarios.obstacle_config.ObstacleConfig.cover`).
-    A box's cover is a grid of equal spheres, so that union is, but for
-    sub-millimetre scallops, the grid's box grown by the radius: a rounded
+    The region holds the points inside, or within ``inflation`` of, the SOI
+    the other controllers see: a sphere's SOI, or the union of the SOIs of
+    the spheres covering a shape
+    (:meth:`~oac_drake.scenarios.obstacle_config.ObstacleConfig.cover`). A
+    box's cover is a grid of equal spheres, so that union is, but for
+    millimetre scallops, the grid's box grown by the radius: a rounded
     box, made of up to three boxes, twelve cylinders and eight spheres. A
     capsule's cover is equal spheres along its axis, whose union is a
     capsule. A cylinder's cover spheres are registered one by one.
@@ -209,7 +221,7 @@ class CollisionModel:
         checker: the SceneGraphCollisionChecker (owns the robot diagram).
         plant: the checker's plant.
         arm: the arm's chain in that plant.
-        obstacle_bodies: body of obstacle j (carries its influence spheres).
+        obstacle_bodies: body of obstacle j (carries its influence region).
         arm_position_indices: (n,) full-vector index of each instance-ordered arm position.
         obstacle_position_indices: (k, 3) full-vector indices of obstacle j's x, y, z.
         parked: (k, 3) positions of absent obstacles.
@@ -302,6 +314,18 @@ def _command_order(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.nd
     return np.array([selected.index(int(f)) for f in full_velocity], dtype=int)
 
 
+def _chain_capsule_radii(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    # Per chain link, its capsule radius and whether it has collision shapes.
+    builder = RobotDiagramBuilder(time_step=0.0)
+    plant = builder.plant()
+    instance, _ = add_arm(plant, scenario.arm_model, tip_frame=scenario.tip_frame, finalize=False)
+    plant.Finalize()
+    arm = arm_kinematics(plant, instance, scenario.tip_frame, scenario.arm_model or "oac_arm7")
+    radii = capsule_radii(plant, builder.scene_graph().model_inspector(), arm)
+    shaped = np.array([bool(plant.GetCollisionGeometriesForBody(b)) for b in arm.bodies])
+    return radii, shaped
+
+
 def make_collision_model(
     scenario: Scenario, influence_margin: float = DiffIkConfig.influence_margin
 ) -> CollisionModel:
@@ -315,13 +339,16 @@ def make_collision_model(
     Returns:
         The checker, its plant and the indices DiffIK's inputs and output use.
     """
+    # The inflation depends on the links' capsule radii, and geometry is
+    # registered before Finalize: the arm alone is read first.
+    radii, shaped = _chain_capsule_radii(scenario)
+    distances = collision_distances(scenario, radii, influence_margin, shaped)
     builder = RobotDiagramBuilder(time_step=0.0)
     plant = builder.plant()
     instance, _ = add_arm(plant, scenario.arm_model, tip_frame=scenario.tip_frame, finalize=False)
-    bodies, joints = _add_obstacle_bodies(plant, scenario, influence_margin)
+    bodies, joints = _add_obstacle_bodies(plant, scenario, distances.inflation)
     plant.Finalize()
     arm = arm_kinematics(plant, instance, scenario.tip_frame, scenario.arm_model or "oac_arm7")
-    radii = capsule_radii(plant, builder.scene_graph().model_inspector(), arm)
     diagram = builder.Build()
     with drake_messages_dropped("Allocating contexts"):
         # Only the arm is a robot instance: every obstacle body is environment,
@@ -335,7 +362,6 @@ def make_collision_model(
         )
     plant = checker.plant()
     _filter_arm_pairs(checker, instance, arm)
-    distances = collision_distances(scenario, radii, influence_margin)
     for j, obstacle_body in enumerate(bodies):
         for i, link in enumerate(arm.bodies):
             checker.SetPaddingBetween(link, obstacle_body, float(distances.padding[j, i]))
