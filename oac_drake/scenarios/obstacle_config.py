@@ -53,8 +53,8 @@ class ObstacleConfig:
     Attributes:
         center: centre at t = 0 (or at ``appear_time``) [m].
         radius: a sphere's physical radius [m]; for another kind, if not
-            given, the radius of the sphere bounding the shape (what a model
-            with spheres only, the diffik baseline's collision model, uses).
+            given, the radius of the sphere bounding the shape (its cover's
+            reach from the centre).
         soi_radius: a sphere's SOI radius [m], >= radius.
         velocity: constant velocity of the centre [m/s].
         appear_time: the obstacle exists from this time [s] ...
