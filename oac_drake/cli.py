@@ -220,6 +220,7 @@ def _sweep(args) -> int:
         backend=args.backend,
         address=args.address,
         arms=_check_arms(args.arms) if args.arms else None,
+        arm_limit_rows=args.arm_limit_rows,
     )
     print(summary_markdown(summary))
     print(
@@ -332,6 +333,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--faults", nargs="+", default=["all"], help="all, or fault names")
     sw.add_argument(
         "--arms", nargs="+", metavar="NAME", help="registry arms: --trials trials on each"
+    )
+    sw.add_argument(
+        "--arm-limit-rows",
+        nargs="+",
+        metavar="KIND",
+        help="turn these arm-limit rows on in every trial: joint_limits, self_collision",
     )
     _add_run_options(sw)
     sw.add_argument("--out", default="sweep", help="output folder")

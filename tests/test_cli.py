@@ -49,3 +49,10 @@ def test_compare_exits_non_zero_when_a_run_failed(tmp_path, capsys):
 def test_a_negative_duration_is_a_clear_error(capsys):
     assert main(["simulate", "--scenario", "elbow_sphere", "--duration", "-1"]) == 2
     assert "duration must be a finite number" in capsys.readouterr().err
+
+
+def test_sweep_refuses_unknown_arm_limit_rows(tmp_path, capsys):
+    argv = ["sweep", "--trials", "1", "--controllers", "adaptive", "--faults", "none"]
+    code = main([*argv, "--arm-limit-rows", "joint_limits", "wrist_pads", "--out", str(tmp_path)])
+    assert code == 2
+    assert "wrist_pads" in capsys.readouterr().err

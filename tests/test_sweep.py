@@ -13,6 +13,7 @@ from oac_drake.analysis.sweep import (
     sweep,
 )
 from oac_drake.errors import InvalidInputError
+from oac_drake.scenarios.scenario import load_scenario
 
 
 def test_trials_are_repeatable_and_valid():
@@ -142,3 +143,37 @@ def test_unknown_fault_is_refused(tmp_path):
 def test_a_sweep_without_trials_is_refused(tmp_path, trials):
     with pytest.raises(InvalidInputError, match="trials"):
         sweep(trials, 1, ["adaptive"], ["none"], tmp_path, progress=False)
+
+
+def test_arm_limit_rows_go_into_every_trial_and_row(tmp_path):
+    rows, summary = sweep(
+        2,
+        1,
+        ["adaptive"],
+        ["none"],
+        tmp_path,
+        workers=1,
+        duration=0.2,
+        progress=False,
+        arm_limit_rows=["self_collision", "joint_limits", "self_collision"],
+    )
+    expected = ["self_collision", "joint_limits"]
+    for path in sorted((tmp_path / "trials").glob("*.yaml")):
+        assert load_scenario(path).arm_limit_rows == expected
+    assert [r["arm_limit_rows"] for r in rows] == [expected, expected]
+    assert not [r for r in rows if r["crash"]], [r.get("error") for r in rows]
+    assert all(s["arm_limit_rows"] == expected for s in summary)
+    text = (tmp_path / "summary.md").read_text()
+    assert text.startswith("Arm-limit rows on in every trial: self_collision, joint_limits")
+
+
+def test_a_sweep_without_arm_limit_rows_records_none(tmp_path):
+    rows, summary = sweep(1, 1, ["adaptive"], ["none"], tmp_path, duration=0.1, progress=False)
+    assert rows[0]["arm_limit_rows"] == [] and summary[0]["arm_limit_rows"] == []
+    assert load_scenario(next((tmp_path / "trials").glob("*.yaml"))).arm_limit_rows == []
+
+
+def test_unknown_arm_limit_rows_are_refused(tmp_path):
+    with pytest.raises(InvalidInputError, match=r"elbow_pads.*joint_limits.*self_collision"):
+        sweep(1, 1, ["adaptive"], ["none"], tmp_path, progress=False, arm_limit_rows=["elbow_pads"])
+    assert not (tmp_path / "trials").exists()

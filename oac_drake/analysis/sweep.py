@@ -267,6 +267,28 @@ def _draw_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move):
 #: Run outcomes that count as completed: the arm tracked to the end (perhaps
 #: with relaxed tracking, an overload, or barriers relaxed within the limits),
 #: never held, stopped or faulted.
+def check_arm_limit_rows(names: list[str] | None) -> tuple[str, ...]:
+    """The arm-limit row kinds a sweep turns on, each once, in the order given.
+
+    Raises:
+        InvalidInputError: a name that is not one of
+            :data:`~oac_drake.scenarios.scenario.ARM_LIMIT_ROWS`, or not a string.
+    """
+    from oac_drake.errors import InvalidInputError, excerpt
+    from oac_drake.scenarios.scenario import ARM_LIMIT_ROWS
+
+    if names is None:
+        return ()
+    if isinstance(names, str):
+        names = [names]
+    unknown = [name for name in names if name not in ARM_LIMIT_ROWS]
+    if unknown:
+        raise InvalidInputError(
+            f"unknown arm-limit row kind(s) {excerpt(unknown)}; choose from {list(ARM_LIMIT_ROWS)}"
+        )
+    return tuple(dict.fromkeys(names))
+
+
 def sweep(
     trials: int,
     seed: int,
@@ -279,11 +301,16 @@ def sweep(
     backend: str = "local",
     address: str | None = None,
     arms: list[str] | None = None,
+    arm_limit_rows: list[str] | None = None,
 ) -> tuple[list[dict], list[dict]]:
     """Generates the trials, runs every controller on each, writes the results.
 
     ``arms`` names registry arms: each gets ``trials`` trials of its own
     (:func:`random_scenario` on that arm); None is the shipped arm.
+    ``arm_limit_rows`` (a subset of
+    :data:`~oac_drake.scenarios.scenario.ARM_LIMIT_ROWS`) goes into every
+    trial's scenario (its ``arm_limit_rows``, written to trials/*.yaml) and
+    into every row of trials.json and summary.json.
 
     Trial i carries fault ``faults[i % len(faults)]``. Writes the trial
     scenarios (trials/*.yaml, rerunnable with ``simulate``), trials.csv,
@@ -313,6 +340,7 @@ def sweep(
         raise InvalidInputError(f"seed must be an integer >= 0; got {excerpt(seed)}")
     check_duration(duration)
     check_workers(workers)
+    limit_rows = check_arm_limit_rows(arm_limit_rows)
     out = check_output_folder(out)
     folder = check_output_folder(out / "trials", "--out")
     plan = []
@@ -321,6 +349,8 @@ def sweep(
         for trial in tqdm(range(trials), desc="trials", unit="trial", disable=not progress):
             fault = faults[trial % len(faults)]
             scenario = random_scenario(trial, seed, fault, arm_model)
+            if limit_rows:
+                scenario = scenario.replace(arm_limit_rows=list(limit_rows))
             path = folder / f"{scenario.name}.yaml"
             path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
             plan.append((arm_model, trial, fault, path))
@@ -335,10 +365,13 @@ def sweep(
         for controller in controllers:
             row = dict(results[specs[arm_model, trial, controller]]["metrics"])
             row.update(trial=trial, fault=fault, seed=seed, crash=is_crash(row))
+            row["arm_limit_rows"] = list(limit_rows)
             if arm_model is not None:
                 row["arm"] = arm_model
             rows.append(row)
     summary = summarize_sweep(rows)
+    for entry in summary:
+        entry["arm_limit_rows"] = list(limit_rows)
     (out / "trials.json").write_text(json.dumps(rows, indent=2) + "\n")
     columns = list(dict.fromkeys(k for row in rows for k in row if k != "traceback"))
     with open(out / "trials.csv", "w", newline="") as stream:

@@ -85,7 +85,11 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
 
 
 def summary_markdown(summary: list[dict]) -> str:
-    """The sweep summary as a Markdown table, one row per (controller, fault)."""
+    """The sweep summary as a Markdown table, one row per (controller, fault).
+
+    A sweep with arm-limit rows on (its rows' ``arm_limit_rows``) says so in
+    a line above the table.
+    """
     header = [
         "controller",
         "fault",
@@ -110,6 +114,9 @@ def summary_markdown(summary: list[dict]) -> str:
         "crashes",
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    limit_rows = summary[0].get("arm_limit_rows") if summary else None
+    if limit_rows:
+        lines[:0] = [f"Arm-limit rows on in every trial: {', '.join(limit_rows)}", ""]
     for s in summary:
 
         def mm(v):
