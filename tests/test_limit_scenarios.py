@@ -32,3 +32,20 @@ def test_pose_scenario_is_a_full_pose_task():
     scenario = load_scenario("pose_elbow")
     assert scenario.task_dimension == 6
     assert load_scenario("elbow_sphere").task_dimension == 3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["none", "adaptive"])
+def test_self_collision(controller):
+    metrics = run_scenario(load_scenario("self_collision"), controller).metrics
+    if controller == "none":
+        assert metrics["min_self_clearance_m"] < 0.0  # the hand meets the base
+        return
+    assert metrics["min_self_clearance_m"] > 0.0
+    assert metrics["min_joint_limit_margin_rad"] >= 0.0
+    assert metrics["status"] == "ok"
+    # The target is out of reach with the hand held off the base: a bounded
+    # error, and the torques smooth (a row past its damping bound chatters at
+    # 1e5 N m/s).
+    assert metrics["ee_rms_error_m"] <= 0.03
+    assert metrics["torque_rate_p99_Nm_per_s"] <= 2000.0

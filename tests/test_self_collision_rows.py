@@ -30,7 +30,7 @@ def _chain(seed: int, prismatic_joints=()):
     return SerialChainKinematics(fixed, axes, prismatic, [0.0, 0.0, 0.1]), prismatic
 
 
-def _rows(seed: int, margin: float = 0.02) -> SelfCollisionRows:
+def _rows(seed: int, margin: float = 0.02, scale=None) -> SelfCollisionRows:
     """A base capsule and one per link; every pair of links two or more apart."""
     rng = np.random.default_rng(seed + 100)
     links = np.arange(BASE_LINK, N)
@@ -38,7 +38,7 @@ def _rows(seed: int, margin: float = 0.02) -> SelfCollisionRows:
     ends[:, 1, 2] += 0.25  # along the link, roughly
     radii = rng.uniform(0.02, 0.06, links.size)
     pairs = [(i, j) for i in range(links.size) for j in range(i + 2, links.size)]
-    return SelfCollisionRows(N, links, ends, radii, pairs, margin)
+    return SelfCollisionRows(N, links, ends, radii, pairs, margin, scale=scale)
 
 
 def _state(kinematics, prismatic, theta, theta_dot):
@@ -137,3 +137,36 @@ def test_base_capsule_is_fixed_and_rows_join_the_active_set():
 def test_bad_settings_are_refused(links, ends, radii, pairs, margin):
     with pytest.raises(InvalidInputError):
         SelfCollisionRows(N, links, ends, radii, pairs, margin)
+
+
+def test_scaled_rows_are_the_rows_times_their_scale_and_match_finite_differences():
+    kinematics, prismatic = _chain(6)
+    plain = _rows(6)
+    scale = np.random.default_rng(6).uniform(0.3, 1.0, plain.num_pairs)
+    scaled = _rows(6, scale=scale)
+    rng = np.random.default_rng(7)
+    h = 1e-6
+    for _ in range(3):
+        theta, theta_dot = rng.uniform(-1.5, 1.5, N), rng.normal(size=N)
+        state = _state(kinematics, prismatic, theta, theta_dot)
+        columns = np.arange(plain.num_pairs)
+        links = plain._link_b[columns]
+        one, other = plain.rows(links, columns, state), scaled.rows(links, columns, state)
+        np.testing.assert_allclose(other.g, scale * one.g, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(other.jacobian, scale[:, None] * one.jacobian, atol=1e-14)
+        np.testing.assert_allclose(other.error_rate, scale * one.error_rate, atol=1e-14)
+        np.testing.assert_allclose(_pair_g(scaled, state), other.g, atol=1e-15)
+        fd = np.empty((plain.num_pairs, N))
+        for j in range(N):
+            step = np.zeros(N)
+            step[j] = h
+            plus = _pair_g(scaled, _state(kinematics, prismatic, theta + step, theta_dot))
+            minus = _pair_g(scaled, _state(kinematics, prismatic, theta - step, theta_dot))
+            fd[:, j] = (plus - minus) / (2 * h)
+        np.testing.assert_allclose(other.jacobian, fd, atol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [0.0, -0.5, 1.5, np.nan, [0.5, 0.5]])
+def test_scales_outside_zero_to_one_are_refused(scale):
+    with pytest.raises(InvalidInputError, match="scales"):
+        _rows(0, scale=scale)

@@ -70,14 +70,28 @@ class SelfCollisionRows:
             show g >= this [m] is not evaluated: its value is +inf (a
             broadphase; the rows selected with an influence distance below
             it are the same as without). None: every pair is exact.
+        scale: a factor per pair (scalar or (P,)) in (0, 1]: the rows are g
+            and J times it, so that gains set for a heavier point keep a
+            light pair (a hand against the base) within their discrete
+            damping bound (see
+            :func:`~oac_drake.model.self_pairs.self_pair_row_scales`); the
+            pruning reads the unscaled distance. None: 1.
 
     Raises:
         InvalidInputError: inconsistent shapes, a link out of range, a pair of
-            one link, a negative radius or margin.
+            one link, a negative radius or margin, a scale outside (0, 1].
     """
 
     def __init__(
-        self, num_joints, links, ends, radii, pairs, margin=DEFAULT_SELF_MARGIN, prune_distance=None
+        self,
+        num_joints,
+        links,
+        ends,
+        radii,
+        pairs,
+        margin=DEFAULT_SELF_MARGIN,
+        prune_distance=None,
+        scale=None,
     ):
         """Checks the capsules and pairs and orders each pair proximal link first."""
         links = np.asarray(links, dtype=int).ravel()
@@ -100,6 +114,15 @@ class SelfCollisionRows:
             raise InvalidInputError("a self-collision pair must join two different links")
         if not (np.isfinite(margin) and margin >= 0):
             raise InvalidInputError(f"the self-collision margin must be >= 0 [m]; got {margin}")
+        scale = np.asarray(1.0 if scale is None else scale, float)
+        if scale.size not in (1, pairs.shape[0]) or scale.ndim > 1:
+            raise InvalidInputError(
+                f"self-collision row scales: one, or one per pair ({pairs.shape[0]}); "
+                f"got {scale.size}"
+            )
+        scale = np.broadcast_to(scale.ravel(), (pairs.shape[0],)).copy()
+        if not (np.isfinite(scale).all() and (scale > 0.0).all() and (scale <= 1.0).all()):
+            raise InvalidInputError(f"self-collision row scales must be in (0, 1]; got {scale}")
         # Proximal capsule first, so that the row's link is the pair's distal one.
         swap = links[pairs[:, 0]] > links[pairs[:, 1]]
         pairs[swap] = pairs[swap][:, ::-1]
@@ -107,6 +130,7 @@ class SelfCollisionRows:
         self.pairs = pairs
         self.margin = float(margin)
         self.radii = radii
+        self.scale = scale
         self._links = links
         # Homogeneous segment ends, (k, 4, 2); the base's pose is the identity.
         self._ends = np.concatenate([ends, np.ones((k, 2, 1))], axis=2).transpose(0, 2, 1)
@@ -150,7 +174,9 @@ class SelfCollisionRows:
                 return g
             columns = columns[near]
         closest = self._closest(state.poses, columns)
-        g[self._link_b[columns], columns] = closest.distances - self._offset[columns]
+        g[self._link_b[columns], columns] = self.scale[columns] * (
+            closest.distances - self._offset[columns]
+        )
         return g
 
     def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
@@ -171,8 +197,9 @@ class SelfCollisionRows:
             closest.points_a, normals, np.maximum(link_a, 0), origins, axes, state.prismatic
         )
         row_a *= (link_a >= 0)[:, None]  # the base does not move
-        jacobian = row_b - row_a
-        g = distances - self._offset[columns]
+        scale = self.scale[columns]
+        jacobian = scale[:, None] * (row_b - row_a)
+        g = scale * (distances - self._offset[columns])
         return RowBlock(
             g,
             -(jacobian @ state.theta_dot),

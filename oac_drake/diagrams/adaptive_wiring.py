@@ -73,7 +73,9 @@ def add_adaptive_controller(
                 for rows in (joint_limit_rows(config, wiring.arm, nominal),)
                 if rows is not None
             ),
-            *self_collision_sources(wiring, config.self_collision, config.activation_zone),
+            *self_collision_sources(
+                wiring, config.self_collision, config.activation_zone, nominal or wiring.arm
+            ),
         ],
     )
     return AddedController(

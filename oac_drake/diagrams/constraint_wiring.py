@@ -9,9 +9,10 @@ from typing import Any, TypeVar
 from oac_drake.core.extra_rows import RowSource
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
-from oac_drake.model.arm import ArmKinematics, nominal_arm
-from oac_drake.model.self_pairs import self_collision_rows
+from oac_drake.model.arm import ArmKinematics, is_shipped_arm, nominal_arm
+from oac_drake.model.self_pairs import self_collision_rows, self_pair_row_scales
 from oac_drake.scenarios.scenario import Scenario
+from oac_drake.systems.arm_gains import SHIPPED_TASK_MASS, sample_arm, task_mass
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
@@ -84,7 +85,10 @@ def add_constraint_system(
 
 
 def self_collision_sources(
-    wiring: ControllerWiring, settings: SelfCollisionSettings | None, influence_distance: float
+    wiring: ControllerWiring,
+    settings: SelfCollisionSettings | None,
+    influence_distance: float,
+    gains_arm: ArmKinematics | None = None,
 ) -> list[RowSource]:
     """The arm's self-collision rows for a constraint system, [] when off or without geometry.
 
@@ -93,15 +97,32 @@ def self_collision_sources(
     none. Pairs farther than the constraint system's ``influence_distance``
     plus :data:`PRUNE_MARGIN` are pruned by their bounding spheres, as the
     obstacles are.
+
+    ``gains_arm``: the rows are for the adaptive controller, whose
+    constraint gains are a bandwidth on that arm's task mass; each pair's rows
+    are scaled to it (:func:`~oac_drake.model.self_pairs.self_pair_row_scales`
+    over the arm's gain samples). None: unscaled rows (the QP's barriers do
+    not depend on a row's scale).
     """
     if settings is None or wiring.scene_graph is None:
         return []
+    scale = None
+    if gains_arm is not None:
+        samples = sample_arm(gains_arm)
+        mass = SHIPPED_TASK_MASS if is_shipped_arm(gains_arm) else task_mass(samples)[0]
+        configurations = [sample.q for sample in samples]
+        masses = [sample.mass for sample in samples]
+
+        def scale(rows):
+            return self_pair_row_scales(rows, gains_arm, configurations, masses, mass)
+
     rows = self_collision_rows(
         wiring.arm,
         wiring.scene_graph.model_inspector(),
         settings.margin,
         settings.skip,
         max(influence_distance, 0.0) + PRUNE_MARGIN,
+        scale,
     )
     return [rows] if rows.num_pairs else []
 

@@ -50,7 +50,7 @@ class LinkCapsule:
 
 
 def fit_link_capsules(
-    arm: ArmKinematics, inspector: SceneGraphInspector
+    arm: ArmKinematics, inspector: SceneGraphInspector, exact_shapes: bool = False
 ) -> tuple[LinkCapsule, ...]:
     """One capsule per body with collision geometry, for each link of the chain.
 
@@ -63,9 +63,14 @@ def fit_link_capsules(
     encloses the source mesh vertices a cached hull rounded. A link without
     collision geometry gets no capsule.
 
+    The enclosure of a capsule shape's circumscribed rims reaches a radius
+    past each of its ends. ``exact_shapes``: a body whose one collision shape
+    is a capsule or a sphere gets that shape itself.
+
     Args:
         arm: the chain, in a plant registered with a SceneGraph.
         inspector: that SceneGraph's ``model_inspector()``.
+        exact_shapes: see above.
 
     Raises:
         InvalidModelError: a collision shape of a type this does not fit.
@@ -81,14 +86,14 @@ def fit_link_capsules(
             if b.index() not in chain_bodies and b.index() != plant.world_body().index()
         ]
         for body in welded:
-            capsule = _body_capsule(plant, context, inspector, link, chain_body, body)
+            capsule = _body_capsule(plant, context, inspector, link, chain_body, body, exact_shapes)
             if capsule is not None:
                 capsules.append(capsule)
     return tuple(capsules)
 
 
 def fit_base_capsules(
-    arm: ArmKinematics, inspector: SceneGraphInspector
+    arm: ArmKinematics, inspector: SceneGraphInspector, exact_shapes: bool = False
 ) -> tuple[LinkCapsule, ...]:
     """Capsules of the arm's base: its root body and the arm's bodies welded to it.
 
@@ -104,13 +109,25 @@ def fit_base_capsules(
         for b in plant.GetBodiesWeldedTo(root)
         if b.index() != root.index() and b.model_instance() == arm.model_instance
     ]
-    capsules = (_body_capsule(plant, context, inspector, -1, root, body) for body in bodies)
+    capsules = (
+        _body_capsule(plant, context, inspector, -1, root, body, exact_shapes) for body in bodies
+    )
     return tuple(capsule for capsule in capsules if capsule is not None)
 
 
-def _body_capsule(plant, context, inspector, link, frame_body, body) -> LinkCapsule | None:
+def _body_capsule(
+    plant, context, inspector, link, frame_body, body, exact_shapes=False
+) -> LinkCapsule | None:
     """The capsule of ``body``'s collision shapes in ``frame_body``'s frame, None without any."""
     X_CB = plant.CalcRelativeTransform(context, frame_body.body_frame(), body.body_frame())
+    geometries = plant.GetCollisionGeometriesForBody(body)
+    if exact_shapes and len(geometries) == 1:
+        shape = inspector.GetShape(geometries[0])
+        if isinstance(shape, (Capsule, Sphere)):
+            half = 0.5 * shape.length() if isinstance(shape, Capsule) else 0.0
+            X_CG = X_CB.multiply(inspector.GetPoseInFrame(geometries[0]))
+            ends = X_CG.multiply(np.array([[0.0, 0.0], [0.0, 0.0], [-half, half]]))
+            return LinkCapsule(link, frame_body.index(), ends[:, 0], ends[:, 1], shape.radius())
     points = [
         X_CB.multiply(inspector.GetPoseInFrame(gid).multiply(_shape_points(inspector, gid)))
         for gid in plant.GetCollisionGeometriesForBody(body)

@@ -20,6 +20,7 @@ from pydrake.geometry import GeometryId, SceneGraphInspector
 from pydrake.multibody.tree import RigidBody
 
 from oac_drake.core.extra_rows import ChainState
+from oac_drake.core.jacobians import point_jacobians
 from oac_drake.core.self_collision_rows import BASE_LINK, DEFAULT_SELF_MARGIN, SelfCollisionRows
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -100,8 +101,15 @@ def self_collision_rows(
     margin: float = DEFAULT_SELF_MARGIN,
     skip: Iterable[tuple[int, int]] | None = None,
     prune_distance: float | None = None,
+    scale=None,
 ) -> SelfCollisionRows:
     """The self-collision rows of the arm's link capsules (fitted to its collision geometry).
+
+    A body whose one collision shape is a capsule or a sphere has that shape
+    as its capsule (``exact_shapes`` of
+    :func:`~oac_drake.model.capsules.fit_link_capsules`): an enclosure would
+    reach a radius past each end and make pairs across a joint look in
+    contact where their shapes are centimetres apart.
 
     Args:
         arm: the arm, in a plant registered with a SceneGraph.
@@ -111,6 +119,9 @@ def self_collision_rows(
             with a clearance of twice the margin (pairs whose rows would be
             active, or nearly, in the arm's rest pose).
         prune_distance: see :class:`~oac_drake.core.self_collision_rows.SelfCollisionRows`.
+        scale: see :class:`~oac_drake.core.self_collision_rows.SelfCollisionRows`;
+            a callable takes the unscaled rows and returns the scales
+            (:func:`self_pair_row_scales` with its other arguments bound).
     """
     capsules, links, ends, radii = _capsules_in_joint_frames(arm, inspector)
     skipped = default_skipped_pairs(arm, inspector, 2.0 * margin) if skip is None else list(skip)
@@ -121,7 +132,61 @@ def self_collision_rows(
         for j in range(i + 1, len(capsules))
         if (min(links[i], links[j]), max(links[i], links[j])) in checked
     ]
-    return SelfCollisionRows(arm.num_joints, links, ends, radii, pairs, margin, prune_distance)
+    rows = SelfCollisionRows(arm.num_joints, links, ends, radii, pairs, margin, prune_distance)
+    if callable(scale):
+        scale = scale(rows)
+    if scale is None:
+        return rows
+    return SelfCollisionRows(
+        arm.num_joints, links, ends, radii, pairs, margin, prune_distance, scale
+    )
+
+
+def self_pair_row_scales(
+    rows: SelfCollisionRows,
+    arm: ArmKinematics,
+    configurations: Iterable[np.ndarray],
+    mass_matrices: Iterable[np.ndarray],
+    task_mass: float,
+) -> np.ndarray:
+    """(P,) the factor min(1, sqrt(m_p / m)) that puts each pair's rows on the constraint gains.
+
+    The constraint gains are a bandwidth on the task mass m, and their
+    damping is near its discrete bound there. A pair's row pushes the
+    relative motion of its two closest points; m_p is the least inertia of
+    that motion, 1 / lambda_max((J_b - J_a) M^-1 (J_b - J_a)^T) over the
+    sampled configurations and the four pairs of segment ends (J of a point
+    fixed on its link, zero on the base). Rows times sqrt(m_p / m) give a pair
+    lighter than m (a hand against the base) the bandwidth the gains give m,
+    as the joint-limit rows' levers do; heavier pairs keep the gains.
+
+    Args:
+        rows: the pairs, unscaled.
+        arm: their arm (its chain kinematics).
+        configurations: sampled q, chain order.
+        mass_matrices: M at each, chain order.
+        task_mass: m [kg] > 0.
+    """
+    lightest = np.full(rows.num_pairs, np.inf)
+    a, b = rows.pairs[:, 0], rows.pairs[:, 1]
+    link_a, link_b = rows._link_a, rows._link_b
+    for q, mass in zip(configurations, mass_matrices):
+        poses = arm.forward.poses(np.asarray(q, float))
+        origins, axes = poses[:-1, :3, 3], poses[:-1, :3, 2]
+        prismatic = arm.prismatic if arm.prismatic.any() else None
+        segments = rows.segments(poses)
+        inverse = np.linalg.inv(mass)
+        for end_a in (0, 1):
+            for end_b in (0, 1):
+                jac_b = point_jacobians(segments[b, end_b], link_b, origins, axes, prismatic)
+                jac_a = point_jacobians(
+                    segments[a, end_a], np.maximum(link_a, 0), origins, axes, prismatic
+                )
+                relative = jac_b - jac_a * (link_a >= 0)[:, None, None]
+                mobility = np.linalg.eigvalsh(relative @ inverse @ relative.transpose(0, 2, 1))
+                with np.errstate(divide="ignore"):
+                    lightest = np.minimum(lightest, 1.0 / mobility[:, -1])
+    return np.minimum(1.0, np.sqrt(lightest / float(task_mass)))
 
 
 def default_skipped_pairs(
@@ -158,8 +223,8 @@ def _capsules_in_joint_frames(arm: ArmKinematics, inspector: SceneGraphInspector
     """The base's and links' capsules, their links, their ends in their joint frames, radii."""
     plant = arm.plant
     capsules: list[LinkCapsule] = [
-        *fit_base_capsules(arm, inspector),
-        *fit_link_capsules(arm, inspector),
+        *fit_base_capsules(arm, inspector, exact_shapes=True),
+        *fit_link_capsules(arm, inspector, exact_shapes=True),
     ]
     context = plant.CreateDefaultContext()
     home = arm.home_positions()
