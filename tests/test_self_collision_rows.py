@@ -170,3 +170,36 @@ def test_scaled_rows_are_the_rows_times_their_scale_and_match_finite_differences
 def test_scales_outside_zero_to_one_are_refused(scale):
     with pytest.raises(InvalidInputError, match="scales"):
         _rows(0, scale=scale)
+
+
+@pytest.mark.parametrize("prune_distance", [None, 0.05])
+def test_compiled_values_and_rows_match_the_numpy_reference(prune_distance):
+    from oac_drake.core.self_collision_rows import _SelfPairKernels
+
+    kinematics, prismatic = _chain(8, (2,))
+    plain = _rows(8)
+    scale = np.random.default_rng(8).uniform(0.3, 1.0, plain.num_pairs)
+    rows = SelfCollisionRows(
+        N, np.arange(BASE_LINK, N), plain._ends[:, :3, :].transpose(0, 2, 1), plain.radii,
+        plain.pairs, 0.02, prune_distance, scale,
+    )  # fmt: skip
+    compiled, reference = _SelfPairKernels(rows), None
+    rng = np.random.default_rng(9)
+    pruned = 0
+    for _ in range(20):
+        state = _state(kinematics, prismatic, rng.uniform(-2, 2, N), rng.normal(size=N))
+        rows._kernels = reference
+        expected = rows.values(state)
+        columns = np.arange(rows.num_pairs)
+        expected_rows = rows.rows(rows._link_b[columns], columns, state)
+        rows._kernels = compiled
+        got = rows.values(state)
+        got_rows = rows.rows(rows._link_b[columns], columns, state)
+        np.testing.assert_array_equal(np.isinf(got), np.isinf(expected))
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+        for name in ("g", "error_rate", "jacobian", "points", "normals"):
+            np.testing.assert_allclose(
+                getattr(got_rows, name), getattr(expected_rows, name), rtol=0, atol=1e-12
+            )
+        pruned += int(np.isinf(expected.min(axis=0)).sum())
+    assert (pruned > 0) == (prune_distance is not None)

@@ -22,10 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.constraint_rows import MIN_DIRECTION_NORM
 from oac_drake.core.extra_rows import ROW_SELF, ChainState, RowBlock
 from oac_drake.core.jacobians import projected_jacobians
-from oac_drake.core.segment_pairs import closest_segment_points
+from oac_drake.core.segment_pairs import SegmentPairs, closest_segment_points
 from oac_drake.errors import InvalidInputError
 
 #: Link index of the base (fixed in the world).
@@ -149,6 +150,7 @@ class SelfCollisionRows:
             if prune_distance is None
             else bounds[pairs[:, 0]] + bounds[pairs[:, 1]] + self.margin + float(prune_distance)
         )
+        self._kernels = _SelfPairKernels(self) if use_numba() else None
 
     @property
     def num_pairs(self) -> int:
@@ -163,6 +165,8 @@ class SelfCollisionRows:
 
     def values(self, state: ChainState) -> np.ndarray:
         """(n, P) g of every pair in the row of its distal link, +inf elsewhere (and if pruned)."""
+        if self._kernels is not None:
+            return self._kernels.values(state.poses)
         g = np.full((self.num_joints, self.num_pairs), np.inf)
         columns = self._columns
         if self._prune is not None:
@@ -212,6 +216,8 @@ class SelfCollisionRows:
         )
 
     def _closest(self, poses: np.ndarray, columns: np.ndarray):
+        if self._kernels is not None:
+            return self._kernels.closest(poses, columns)
         segments = self.segments(poses)
         a, b = self.pairs[columns, 0], self.pairs[columns, 1]
         return closest_segment_points(
@@ -230,3 +236,60 @@ class SelfCollisionRows:
         normal = np.where((norm > MIN_DIRECTION_NORM)[:, None], normal, fallback)
         lengths = np.linalg.norm(normal, axis=1, keepdims=True)
         return np.where(lengths > 0, normal / np.where(lengths > 0, lengths, 1.0), [[1.0, 0, 0]])
+
+
+class _SelfPairKernels:
+    """The compiled values and closest points of a :class:`SelfCollisionRows` (its scratch).
+
+    The kernels (:mod:`oac_drake.core.compiled.self_pair_kernels`) run once
+    here, so that numba loads or compiles them at construction, not in a
+    control step.
+    """
+
+    def __init__(self, rows: SelfCollisionRows):
+        """Takes the rows' constants in the kernels' layout and warms the kernels up."""
+        from oac_drake.core.compiled import self_pair_kernels
+
+        self._module = self_pair_kernels
+        k = rows.radii.size
+        self._frames = np.ascontiguousarray(rows._frames, dtype=np.int64)
+        self._on_base = np.ascontiguousarray(rows._on_base)
+        self._ends = np.ascontiguousarray(rows._ends)
+        self._middles = np.ascontiguousarray(rows._middles[:, :, 0])
+        self._pairs = np.ascontiguousarray(rows.pairs, dtype=np.int64)
+        self._link_b = np.ascontiguousarray(rows._link_b, dtype=np.int64)
+        self._offset = np.ascontiguousarray(rows._offset)
+        self._scale = np.ascontiguousarray(rows.scale)
+        self._prune = np.ascontiguousarray(np.zeros(0) if rows._prune is None else rows._prune)
+        self._segments = np.empty((k, 2, 3))
+        self._centres = np.empty((k, 3))
+        self._g = np.empty((rows.num_joints, rows.num_pairs))
+        poses = np.tile(np.eye(4), (rows.num_joints + 1, 1, 1))
+        self.values(poses)
+        self.closest(poses, np.arange(min(rows.num_pairs, 1), dtype=np.int64))
+
+    def values(self, poses: np.ndarray) -> np.ndarray:
+        """:meth:`SelfCollisionRows.values` at the link frames' ``poses``."""
+        self._place(poses)
+        self._module.self_pair_values(
+            self._segments, self._centres, self._pairs, self._link_b, self._offset,
+            self._scale, self._prune, self._g,
+        )  # fmt: skip
+        return self._g.copy()
+
+    def closest(self, poses: np.ndarray, columns: np.ndarray) -> SegmentPairs:
+        """The closest points of the pairs ``columns`` (only the points and distances)."""
+        self._place(poses)
+        c = columns.shape[0]
+        points_a, points_b, distances = np.empty((c, 3)), np.empty((c, 3)), np.empty(c)
+        self._module.self_pair_points(
+            self._segments, self._pairs, np.ascontiguousarray(columns, dtype=np.int64),
+            points_a, points_b, distances,
+        )  # fmt: skip
+        return SegmentPairs(np.empty(0), np.empty(0), points_a, points_b, distances)
+
+    def _place(self, poses: np.ndarray) -> None:
+        self._module.place_capsules(
+            np.ascontiguousarray(poses), self._frames, self._on_base, self._ends,
+            self._middles, self._segments, self._centres,
+        )  # fmt: skip
