@@ -94,24 +94,31 @@ class CompiledAdaptiveStep:
 
         So numba loads (or compiles) it at construction, not in a control
         step. The chain points come contiguous from the chain evaluator and
-        as strided views of the link poses from the link-volume one.
+        as strided views of the link poses from the link-volume one and the
+        numpy evaluation with extra rows; no active row comes as the
+        evaluators' fresh arrays or as the numpy evaluation's shared
+        read-only ones.
         """
         n = self._prismatic.size
         q, reference = np.zeros(n), np.zeros(9)
         poses = np.zeros((n + 1, 4, 4))
         chains = ((np.zeros((n + 1, 3)), np.zeros((n, 3))), (poses[:, :3, 3], poses[:-1, :3, 2]))
+        read_only = ActiveConstraints.none(n)
+        for array in read_only[:8]:
+            array.setflags(write=False)
         for chain in chains:
-            self.step(
-                np.zeros(state_size),
-                np.zeros(2 * n),
-                q,
-                q,
-                reference,
-                ActiveConstraints.none(n),
-                chain,
-                None,
-                False,
-            )
+            for active in (ActiveConstraints.none(n), read_only):
+                self.step(
+                    np.zeros(state_size),
+                    np.zeros(2 * n),
+                    q,
+                    q,
+                    reference,
+                    active,
+                    chain,
+                    None,
+                    False,
+                )
 
     def step(
         self,
