@@ -30,7 +30,7 @@ def _chain(seed: int, prismatic_joints=()):
     return SerialChainKinematics(fixed, axes, prismatic, [0.0, 0.0, 0.1]), prismatic
 
 
-def _rows(seed: int, margin: float = 0.02) -> SelfCollisionRows:
+def _rows(seed: int, margin: float = 0.02, scale=None) -> SelfCollisionRows:
     """A base capsule and one per link; every pair of links two or more apart."""
     rng = np.random.default_rng(seed + 100)
     links = np.arange(BASE_LINK, N)
@@ -38,7 +38,7 @@ def _rows(seed: int, margin: float = 0.02) -> SelfCollisionRows:
     ends[:, 1, 2] += 0.25  # along the link, roughly
     radii = rng.uniform(0.02, 0.06, links.size)
     pairs = [(i, j) for i in range(links.size) for j in range(i + 2, links.size)]
-    return SelfCollisionRows(N, links, ends, radii, pairs, margin)
+    return SelfCollisionRows(N, links, ends, radii, pairs, margin, scale=scale)
 
 
 def _state(kinematics, prismatic, theta, theta_dot):
@@ -137,3 +137,69 @@ def test_base_capsule_is_fixed_and_rows_join_the_active_set():
 def test_bad_settings_are_refused(links, ends, radii, pairs, margin):
     with pytest.raises(InvalidInputError):
         SelfCollisionRows(N, links, ends, radii, pairs, margin)
+
+
+def test_scaled_rows_are_the_rows_times_their_scale_and_match_finite_differences():
+    kinematics, prismatic = _chain(6)
+    plain = _rows(6)
+    scale = np.random.default_rng(6).uniform(0.3, 1.0, plain.num_pairs)
+    scaled = _rows(6, scale=scale)
+    rng = np.random.default_rng(7)
+    h = 1e-6
+    for _ in range(3):
+        theta, theta_dot = rng.uniform(-1.5, 1.5, N), rng.normal(size=N)
+        state = _state(kinematics, prismatic, theta, theta_dot)
+        columns = np.arange(plain.num_pairs)
+        links = plain._link_b[columns]
+        one, other = plain.rows(links, columns, state), scaled.rows(links, columns, state)
+        np.testing.assert_allclose(other.g, scale * one.g, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(other.jacobian, scale[:, None] * one.jacobian, atol=1e-14)
+        np.testing.assert_allclose(other.error_rate, scale * one.error_rate, atol=1e-14)
+        np.testing.assert_allclose(_pair_g(scaled, state), other.g, atol=1e-15)
+        fd = np.empty((plain.num_pairs, N))
+        for j in range(N):
+            step = np.zeros(N)
+            step[j] = h
+            plus = _pair_g(scaled, _state(kinematics, prismatic, theta + step, theta_dot))
+            minus = _pair_g(scaled, _state(kinematics, prismatic, theta - step, theta_dot))
+            fd[:, j] = (plus - minus) / (2 * h)
+        np.testing.assert_allclose(other.jacobian, fd, atol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [0.0, -0.5, 1.5, np.nan, [0.5, 0.5]])
+def test_scales_outside_zero_to_one_are_refused(scale):
+    with pytest.raises(InvalidInputError, match="scales"):
+        _rows(0, scale=scale)
+
+
+@pytest.mark.parametrize("prune_distance", [None, 0.05])
+def test_compiled_values_and_rows_match_the_numpy_reference(prune_distance):
+    from oac_drake.core.self_collision_rows import _SelfPairKernels
+
+    kinematics, prismatic = _chain(8, (2,))
+    plain = _rows(8)
+    scale = np.random.default_rng(8).uniform(0.3, 1.0, plain.num_pairs)
+    rows = SelfCollisionRows(
+        N, np.arange(BASE_LINK, N), plain._ends[:, :3, :].transpose(0, 2, 1), plain.radii,
+        plain.pairs, 0.02, prune_distance, scale,
+    )  # fmt: skip
+    compiled, reference = _SelfPairKernels(rows), None
+    rng = np.random.default_rng(9)
+    pruned = 0
+    for _ in range(20):
+        state = _state(kinematics, prismatic, rng.uniform(-2, 2, N), rng.normal(size=N))
+        rows._kernels = reference
+        expected = rows.values(state)
+        columns = np.arange(rows.num_pairs)
+        expected_rows = rows.rows(rows._link_b[columns], columns, state)
+        rows._kernels = compiled
+        got = rows.values(state)
+        got_rows = rows.rows(rows._link_b[columns], columns, state)
+        np.testing.assert_array_equal(np.isinf(got), np.isinf(expected))
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+        for name in ("g", "error_rate", "jacobian", "points", "normals"):
+            np.testing.assert_allclose(
+                getattr(got_rows, name), getattr(expected_rows, name), rtol=0, atol=1e-12
+            )
+        pruned += int(np.isinf(expected.min(axis=0)).sum())
+    assert (pruned > 0) == (prune_distance is not None)

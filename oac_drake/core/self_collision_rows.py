@@ -22,10 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.constraint_rows import MIN_DIRECTION_NORM
 from oac_drake.core.extra_rows import ROW_SELF, ChainState, RowBlock
 from oac_drake.core.jacobians import projected_jacobians
-from oac_drake.core.segment_pairs import closest_segment_points
+from oac_drake.core.segment_pairs import SegmentPairs, closest_segment_points
 from oac_drake.errors import InvalidInputError
 
 #: Link index of the base (fixed in the world).
@@ -70,14 +71,28 @@ class SelfCollisionRows:
             show g >= this [m] is not evaluated: its value is +inf (a
             broadphase; the rows selected with an influence distance below
             it are the same as without). None: every pair is exact.
+        scale: a factor per pair (scalar or (P,)) in (0, 1]: the rows are g
+            and J times it, so that gains set for a heavier point keep a
+            light pair (a hand against the base) within their discrete
+            damping bound (see
+            :func:`~oac_drake.model.self_pairs.self_pair_row_scales`); the
+            pruning reads the unscaled distance. None: 1.
 
     Raises:
         InvalidInputError: inconsistent shapes, a link out of range, a pair of
-            one link, a negative radius or margin.
+            one link, a negative radius or margin, a scale outside (0, 1].
     """
 
     def __init__(
-        self, num_joints, links, ends, radii, pairs, margin=DEFAULT_SELF_MARGIN, prune_distance=None
+        self,
+        num_joints,
+        links,
+        ends,
+        radii,
+        pairs,
+        margin=DEFAULT_SELF_MARGIN,
+        prune_distance=None,
+        scale=None,
     ):
         """Checks the capsules and pairs and orders each pair proximal link first."""
         links = np.asarray(links, dtype=int).ravel()
@@ -100,6 +115,15 @@ class SelfCollisionRows:
             raise InvalidInputError("a self-collision pair must join two different links")
         if not (np.isfinite(margin) and margin >= 0):
             raise InvalidInputError(f"the self-collision margin must be >= 0 [m]; got {margin}")
+        scale = np.asarray(1.0 if scale is None else scale, float)
+        if scale.size not in (1, pairs.shape[0]) or scale.ndim > 1:
+            raise InvalidInputError(
+                f"self-collision row scales: one, or one per pair ({pairs.shape[0]}); "
+                f"got {scale.size}"
+            )
+        scale = np.broadcast_to(scale.ravel(), (pairs.shape[0],)).copy()
+        if not (np.isfinite(scale).all() and (scale > 0.0).all() and (scale <= 1.0).all()):
+            raise InvalidInputError(f"self-collision row scales must be in (0, 1]; got {scale}")
         # Proximal capsule first, so that the row's link is the pair's distal one.
         swap = links[pairs[:, 0]] > links[pairs[:, 1]]
         pairs[swap] = pairs[swap][:, ::-1]
@@ -107,6 +131,7 @@ class SelfCollisionRows:
         self.pairs = pairs
         self.margin = float(margin)
         self.radii = radii
+        self.scale = scale
         self._links = links
         # Homogeneous segment ends, (k, 4, 2); the base's pose is the identity.
         self._ends = np.concatenate([ends, np.ones((k, 2, 1))], axis=2).transpose(0, 2, 1)
@@ -125,6 +150,7 @@ class SelfCollisionRows:
             if prune_distance is None
             else bounds[pairs[:, 0]] + bounds[pairs[:, 1]] + self.margin + float(prune_distance)
         )
+        self._kernels = _SelfPairKernels(self) if use_numba() else None
 
     @property
     def num_pairs(self) -> int:
@@ -139,6 +165,8 @@ class SelfCollisionRows:
 
     def values(self, state: ChainState) -> np.ndarray:
         """(n, P) g of every pair in the row of its distal link, +inf elsewhere (and if pruned)."""
+        if self._kernels is not None:
+            return self._kernels.values(state.poses)
         g = np.full((self.num_joints, self.num_pairs), np.inf)
         columns = self._columns
         if self._prune is not None:
@@ -150,7 +178,9 @@ class SelfCollisionRows:
                 return g
             columns = columns[near]
         closest = self._closest(state.poses, columns)
-        g[self._link_b[columns], columns] = closest.distances - self._offset[columns]
+        g[self._link_b[columns], columns] = self.scale[columns] * (
+            closest.distances - self._offset[columns]
+        )
         return g
 
     def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
@@ -171,8 +201,9 @@ class SelfCollisionRows:
             closest.points_a, normals, np.maximum(link_a, 0), origins, axes, state.prismatic
         )
         row_a *= (link_a >= 0)[:, None]  # the base does not move
-        jacobian = row_b - row_a
-        g = distances - self._offset[columns]
+        scale = self.scale[columns]
+        jacobian = scale[:, None] * (row_b - row_a)
+        g = scale * (distances - self._offset[columns])
         return RowBlock(
             g,
             -(jacobian @ state.theta_dot),
@@ -185,6 +216,8 @@ class SelfCollisionRows:
         )
 
     def _closest(self, poses: np.ndarray, columns: np.ndarray):
+        if self._kernels is not None:
+            return self._kernels.closest(poses, columns)
         segments = self.segments(poses)
         a, b = self.pairs[columns, 0], self.pairs[columns, 1]
         return closest_segment_points(
@@ -203,3 +236,60 @@ class SelfCollisionRows:
         normal = np.where((norm > MIN_DIRECTION_NORM)[:, None], normal, fallback)
         lengths = np.linalg.norm(normal, axis=1, keepdims=True)
         return np.where(lengths > 0, normal / np.where(lengths > 0, lengths, 1.0), [[1.0, 0, 0]])
+
+
+class _SelfPairKernels:
+    """The compiled values and closest points of a :class:`SelfCollisionRows` (its scratch).
+
+    The kernels (:mod:`oac_drake.core.compiled.self_pair_kernels`) run once
+    here, so that numba loads or compiles them at construction, not in a
+    control step.
+    """
+
+    def __init__(self, rows: SelfCollisionRows):
+        """Takes the rows' constants in the kernels' layout and warms the kernels up."""
+        from oac_drake.core.compiled import self_pair_kernels
+
+        self._module = self_pair_kernels
+        k = rows.radii.size
+        self._frames = np.ascontiguousarray(rows._frames, dtype=np.int64)
+        self._on_base = np.ascontiguousarray(rows._on_base)
+        self._ends = np.ascontiguousarray(rows._ends)
+        self._middles = np.ascontiguousarray(rows._middles[:, :, 0])
+        self._pairs = np.ascontiguousarray(rows.pairs, dtype=np.int64)
+        self._link_b = np.ascontiguousarray(rows._link_b, dtype=np.int64)
+        self._offset = np.ascontiguousarray(rows._offset)
+        self._scale = np.ascontiguousarray(rows.scale)
+        self._prune = np.ascontiguousarray(np.zeros(0) if rows._prune is None else rows._prune)
+        self._segments = np.empty((k, 2, 3))
+        self._centres = np.empty((k, 3))
+        self._g = np.empty((rows.num_joints, rows.num_pairs))
+        poses = np.tile(np.eye(4), (rows.num_joints + 1, 1, 1))
+        self.values(poses)
+        self.closest(poses, np.arange(min(rows.num_pairs, 1), dtype=np.int64))
+
+    def values(self, poses: np.ndarray) -> np.ndarray:
+        """:meth:`SelfCollisionRows.values` at the link frames' ``poses``."""
+        self._place(poses)
+        self._module.self_pair_values(
+            self._segments, self._centres, self._pairs, self._link_b, self._offset,
+            self._scale, self._prune, self._g,
+        )  # fmt: skip
+        return self._g.copy()
+
+    def closest(self, poses: np.ndarray, columns: np.ndarray) -> SegmentPairs:
+        """The closest points of the pairs ``columns`` (only the points and distances)."""
+        self._place(poses)
+        c = columns.shape[0]
+        points_a, points_b, distances = np.empty((c, 3)), np.empty((c, 3)), np.empty(c)
+        self._module.self_pair_points(
+            self._segments, self._pairs, np.ascontiguousarray(columns, dtype=np.int64),
+            points_a, points_b, distances,
+        )  # fmt: skip
+        return SegmentPairs(np.empty(0), np.empty(0), points_a, points_b, distances)
+
+    def _place(self, poses: np.ndarray) -> None:
+        self._module.place_capsules(
+            np.ascontiguousarray(poses), self._frames, self._on_base, self._ends,
+            self._middles, self._segments, self._centres,
+        )  # fmt: skip
