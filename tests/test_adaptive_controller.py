@@ -337,17 +337,19 @@ def test_a_joint_unmeasured_at_the_start_gets_a_finite_hold(arm):
     assert abs(torque[1]) <= 1e-9 + abs(controller._hold_kd[1] * 0.0)
 
 
-def _active_beside(arm, links, max_rows, policy="abort"):
+def _active_beside(arm, links, max_rows, policy="abort", soi=0.15, influence=0.0):
     from oac_drake.core.obstacles import ObstacleSet
     from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
     q0 = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
     X, _ = arm.chain_points_at(q0)
     centers = np.array([0.5 * (X[i] + X[i + 1]) + [0.0, 0.12, 0.0] for i in links])
-    system = ObstacleConstraintSystem(arm, max_rows=max_rows, overload_policy=policy)
+    system = ObstacleConstraintSystem(
+        arm, max_rows=max_rows, overload_policy=policy, influence_distance=influence
+    )
     context = system.CreateDefaultContext()
     system.get_state_input_port().FixValue(context, np.concatenate([q0, np.zeros(7)]))
-    obstacles = ObstacleSet(centers, soi_radii=0.15)
+    obstacles = ObstacleSet(centers, soi_radii=soi)
     system.get_obstacles_input_port().FixValue(context, Value[object](obstacles))
     return system.get_active_constraints_output_port().Eval(context)
 
@@ -367,6 +369,28 @@ def test_more_pairs_than_rows_are_never_dropped_silently(arm, policy, expected):
     active = _active_beside(arm, range(1, 6), max_rows=7)
     assert active.count > 4 and not active.overloaded  # more than r = 4, unflagged
     config = AdaptiveControllerConfig(overload_policy=policy)
+    controller, simulator, context = _alone(arm, config, active)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.005)
+    status = controller.get_status_output_port().Eval(context)
+    assert int(status[0]) == expected and int(status[1]) == active.count
+
+
+@pytest.mark.parametrize(
+    "soi, expected", [(0.115, ControllerStatus.OK), (0.125, ControllerStatus.OVERLOADED)]
+)
+def test_pairs_only_within_the_zone_do_not_overload(arm, soi, expected):
+    """Five pairs within the 1 cm activation zone: OVERLOADED only once they are inside their SOIs.
+
+    The centres lie 12 cm from their links: with SOI 11.5 cm every pair is
+    5 mm outside its SOI (weighed in, but no constraint of the method is
+    active); with 12.5 cm every pair is inside it.
+    """
+    from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
+
+    config = AdaptiveControllerConfig(overload_policy="closest")
+    active = _active_beside(arm, range(1, 6), 7, "closest", soi, config.activation_zone)
+    assert active.count >= 5 and active.violated == (5 if soi > 0.12 else 0)
     controller, simulator, context = _alone(arm, config, active)
     simulator.Initialize()
     simulator.AdvanceTo(0.005)
