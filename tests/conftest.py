@@ -1,12 +1,18 @@
-"""Shared fixtures: the shipped 7-DOF arm in a plain MultibodyPlant."""
+"""Shared fixtures: the shipped 7-DOF arm in a plain MultibodyPlant; seeded property tests."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import settings
 from pydrake.multibody.plant import MultibodyPlant
 
 from oac_drake.model.arm import add_arm
+
+# Every run draws the same examples (a seed per test, no example database):
+# a property test that passes in one run passes in CI.
+settings.register_profile("seeded", derandomize=True, database=None)
+settings.load_profile("seeded")
 
 
 @pytest.fixture(scope="session")

@@ -84,7 +84,10 @@ def _scale(value, factor):
         return [_scale(v, factor) for v in value]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return value
-    return value * factor
+    try:
+        return value * factor
+    except OverflowError:  # an int beyond any float: already as bad as it gets
+        return value
 
 
 @contextlib.contextmanager
