@@ -9,11 +9,12 @@ from typing import Any, TypeVar
 from oac_drake.core.extra_rows import RowSource
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
-from oac_drake.model.arm import ArmKinematics, is_shipped_arm, nominal_arm
+from oac_drake.model.arm import ArmKinematics, nominal_arm
 from oac_drake.model.self_pairs import self_collision_rows, self_pair_row_scales
 from oac_drake.scenarios.scenario import Scenario
-from oac_drake.systems.arm_gains import SHIPPED_TASK_MASS, sample_arm, task_mass
+from oac_drake.systems.arm_gains import sample_arm
 from oac_drake.systems.controller_base import ArmController
+from oac_drake.systems.default_gains import gains_task_mass
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
 ConfigT = TypeVar("ConfigT", bound=Any)
@@ -109,7 +110,7 @@ def self_collision_sources(
     scale = None
     if gains_arm is not None:
         samples = sample_arm(gains_arm)
-        mass = SHIPPED_TASK_MASS if is_shipped_arm(gains_arm) else task_mass(samples)[0]
+        mass = gains_task_mass(gains_arm, samples)
         configurations = [sample.q for sample in samples]
         masses = [sample.mass for sample in samples]
 

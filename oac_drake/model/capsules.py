@@ -130,7 +130,7 @@ def _body_capsule(
             return LinkCapsule(link, frame_body.index(), ends[:, 0], ends[:, 1], shape.radius())
     points = [
         X_CB.multiply(inspector.GetPoseInFrame(gid).multiply(_shape_points(inspector, gid)))
-        for gid in plant.GetCollisionGeometriesForBody(body)
+        for gid in geometries
     ]
     if not points:
         return None

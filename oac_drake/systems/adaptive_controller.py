@@ -281,8 +281,8 @@ class AdaptiveController(ArmController):
         c = min(len(active.error), r)  # constraints displace posture tasks from the end
         if c or np.count_nonzero(x[self._slot_keys]):
             slot_rows = self._assign_slots(x, active, c)
-        # Pairs only within the zone break no promise: those inside their SOI count.
-        overloaded = (active.violated if self._zone > 0.0 else active.count) > r
+        # A pair inside its SOI without a row (zone-only pairs break no promise).
+        overloaded = (active.violated if self._zone > 0.0 else active.count) > c
         if self._kernel is not None:  # the same step, compiled
             kept = slot_rows if c else None
             self._kernel.step(x, state, q, v, reference, active, chain, kept, overloaded)

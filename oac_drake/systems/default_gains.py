@@ -83,6 +83,16 @@ def shipped_constraint_gains() -> AdaptiveGains:
     )
 
 
+def gains_task_mass(arm: ArmKinematics, samples: list[ArmSample]) -> float:
+    """The task mass m [kg] the task and constraint gains are a bandwidth on.
+
+    The shipped arm's :data:`~oac_drake.systems.arm_gains.SHIPPED_TASK_MASS`
+    (its gains were tuned on it); another arm's typical tip task mass over
+    ``samples`` (:func:`~oac_drake.systems.arm_gains.task_mass`).
+    """
+    return SHIPPED_TASK_MASS if is_shipped_arm(arm) else task_mass(samples)[0]
+
+
 def _scaled(gains: AdaptiveGains, arm: ArmKinematics, period: float, samples) -> AdaptiveGains:
     """``gains`` scaled to the arm by :func:`~oac_drake.systems.arm_gains.task_row_scale`."""
     scale = task_row_scale(arm, period, float(gains.kp0), float(gains.kv0), samples)  # type: ignore[arg-type]
@@ -118,7 +128,7 @@ def orientation_gains(
     """
     samples = samples or sample_arm(arm)
     position = task_gains(arm, period, samples)
-    mass = SHIPPED_TASK_MASS if is_shipped_arm(arm) else task_mass(samples)[0]
+    mass = gains_task_mass(arm, samples)
     typical, smallest = [], np.inf
     for sample in samples:
         axes = arm.forward.chain_points(sample.q)[1]
@@ -219,7 +229,7 @@ def joint_limit_row_scales(
     the same gains in radians would be 100 times too stiff for a wrist.
     """
     samples = samples or sample_arm(arm)
-    mass = SHIPPED_TASK_MASS if is_shipped_arm(arm) else task_mass(samples)[0]
+    mass = gains_task_mass(arm, samples)
     inertia = np.min([1.0 / np.diag(np.linalg.inv(s.mass)) for s in samples], axis=0)
     return np.sqrt(inertia / mass)
 
