@@ -69,7 +69,7 @@ def test_one_step_matches_equations_9_and_10(arm):
         wv=0.5,
     )
     posture = AdaptiveGains(kp0=7.0, kv0=0.7, k=(3.0, 0, 0, 0, 0, 0), h=(0.5, 0, 0, 0, 0, 0))
-    harness = _Harness(arm, task=task, posture=posture, saturate=False)
+    harness = _Harness(arm, task=task, posture=posture, saturate=False, start_torque="zero")
     v = np.array([0.1, -0.2, 0.05, 0.3, -0.1, 0.2, 0.1])
     state = np.concatenate([Q0, v])
     X, J = _tip(arm, Q0)

@@ -80,6 +80,11 @@ class AdaptiveControllerConfig:
             rows g = d - r_a - r_b - margin >= 0 in the same active set
             (docs/limits.md); None: no self-collision rows. A scenario
             diagram fits the capsules to the arm's collision geometry.
+        start_torque: the torque the controller takes over at its start, as
+            the bias d(0) of its rows (:mod:`~oac_drake.systems.adaptive_start`):
+            "gravity" (default) the torque that holds the arm model at rest
+            at the start configuration, "zero" the patent's d(0) = 0, or n
+            joint torques [N m] in chain order (e.g. measured at switch-on).
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0.
@@ -102,6 +107,7 @@ class AdaptiveControllerConfig:
     joint_limit_constraints: bool = False
     joint_limit_margin: float | tuple | None = None
     self_collision: SelfCollisionSettings | None = None
+    start_torque: str | tuple = "gravity"
 
     def __post_init__(self):
         check_optional_period(self.period)

@@ -12,7 +12,6 @@ from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
-from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.core.validation import per_joint
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
@@ -24,6 +23,12 @@ from oac_drake.systems.adaptive_config import (
     default_posture_joints,
 )
 from oac_drake.systems.adaptive_hold import capture_hold, hold_torque
+from oac_drake.systems.adaptive_orientation import orientation_rows
+from oac_drake.systems.adaptive_start import (
+    check_start_torque,
+    gravity_holding_torque,
+    start_bias_integrals,
+)
 from oac_drake.systems.constraint_slots import assign_slots
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
@@ -134,6 +139,8 @@ class AdaptiveController(ArmController):
         # Defaults come from the nominal arm: a payload the plant carries is
         # unknown to the controller.
         model = nominal or arm
+        self._model = model
+        self._start_torque = check_start_torque(config.start_torque, n)
         samples = arm_samples(model)
         posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
         constraint = config.constraint or constraint_gains(model, self._dt, samples)
@@ -241,10 +248,21 @@ class AdaptiveController(ArmController):
 
     # Hooks of the update template ----------------------------------------
     def _start(self, x, state):
-        q = state[self._q_index]
+        s, q = self._slices, state[self._q_index]
         reference = self._config.posture_reference
-        x[self._slices["posture_ref"]] = q[self._posture] if reference is None else reference
-        x[self._slices["hold_q"]] = q
+        x[s["posture_ref"]] = q[self._posture] if reference is None else reference
+        x[s["hold_q"]] = q
+        torque = self._start_torque
+        if isinstance(torque, str):  # "zero" is the zeroed state as it is
+            if torque == "zero" or not np.isfinite(q).all():
+                return
+            torque = gravity_holding_torque(self._model, q)
+        integrals = x[s["integrals"]].reshape(self._rows, 6)
+        integrals[: self._m + self._r, 0] = start_bias_integrals(
+            self._arm, q, torque, self._posture_jacobian, self._table, self._m
+        )
+        x[s["hold_bias"]] = torque
+        x[s["torque"]] = np.clip(torque, -self._effort, self._effort)  # until the first step
 
     def _hold(self, x, t, state, active):
         """The damped hold after a FAULT, about the configuration at the fault."""
@@ -303,7 +321,8 @@ class AdaptiveController(ArmController):
         rate[:3] = reference[m : m + 3] - J_e @ v
         feedforward[:m] = reference.reshape(3, m).T  # [Y_d, dY_d, ddY_d] per task row
         if m == 6:
-            self._orientation_rows(jacobian, error, rate, feedforward, axes, reference, state)
+            rows = (jacobian, error, rate, feedforward)
+            orientation_rows(self._arm, self._context, self._v_index, reference, state, axes, rows)
 
         p = slice(m, m + r)  # the redundant rows: posture tasks the constraints leave
         posture_ref = x[s["posture_ref"]]
@@ -362,22 +381,6 @@ class AdaptiveController(ArmController):
         else:  # Y is the first m + r rows as they are
             x[s["error"]] = error[: m + r]
             x[s["gains"]] = gains[: m + r, :3].ravel()
-
-    def _orientation_rows(self, jacobian, error, rate, feedforward, axes, reference, state):
-        """Rows 3-5 of the m = 6 task: orientation error as a world rotation vector.
-
-        Orientation rows take no position-type feedforward (their "Y_d" is 0).
-        """
-        arm, n = self._arm, self._n
-        v = state[self._v_index]
-        arm.plant.SetPositions(self._context, arm.model_instance, state[:n])
-        R = _body_rotation(arm, self._context)
-        J_w = np.zeros((3, self._n))
-        J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
-        jacobian[3:6] = J_w
-        error[3:6] = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)
-        rate[3:6] = reference[9:12] - J_w @ v
-        feedforward[3:6, 0] = 0.0
 
     def _blend(self, q, active, c, slot_rows, error, rate, used, posture_ref):
         """Constraint rows weighed in across the activation zone (see core.activation_zone).
@@ -444,7 +447,3 @@ class AdaptiveController(ArmController):
         return hold_torque(
             x[s["hold_q"]], x[s["hold_bias"]], q, v, self._hold_kp, self._hold_kd, self._effort
         )
-
-
-def _body_rotation(arm: ArmKinematics, context) -> np.ndarray:
-    return np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())

@@ -1,0 +1,34 @@
+"""The orientation rows of the adaptive controller's full-pose task (m = 6)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oac_drake.core.rotations import rotation_matrix, rotation_vector
+from oac_drake.model.arm import ArmKinematics
+
+
+def orientation_rows(arm: ArmKinematics, context, v_index, reference, state, axes, rows) -> None:
+    """Writes rows 3-5 of the m = 6 task: orientation error as a world rotation vector.
+
+    Orientation rows take no position-type feedforward (their "Y_d" is 0).
+
+    Args:
+        arm: the arm, with its plant (for the tip's rotation).
+        context: a plant context of the controller's own, set to the state here.
+        v_index: the joint rates' indices in ``state``, chain order.
+        reference: [X_d; dX_d; ddX_d] of the pose task (18).
+        state: the arm's [q; v], plant order.
+        axes: (n, 3) world joint axes at the state.
+        rows: the step's (jacobian, error, rate, feedforward), written in place.
+    """
+    jacobian, error, rate, feedforward = rows
+    n = arm.num_joints
+    arm.plant.SetPositions(context, arm.model_instance, state[:n])
+    R = np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
+    J_w = np.zeros((3, n))
+    J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
+    jacobian[3:6] = J_w
+    error[3:6] = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)
+    rate[3:6] = reference[9:12] - J_w @ state[v_index]
+    feedforward[3:6, 0] = 0.0

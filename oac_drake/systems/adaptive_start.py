@@ -1,0 +1,105 @@
+"""The adaptive controller's start: the bias d(0) that takes over the torque holding the arm.
+
+A controller switched on with d(0) = 0 (the patent's start) outputs no
+torque in its first period, so the arm sags under gravity until the bias has
+learnt it back: on the shipped arm some 40 ms of torque rates above
+1,000 N m/s. Seeding the rows' bias integrals so that J_y^T d(0) equals the
+torque that was holding the arm (a bumpless transfer, the way a drive hands
+over from its brake or from the previous controller) removes that transient;
+the adaptation then learns only what the holding torque got wrong (a payload,
+a model error). This runs once, at initialization: the control step itself
+stays model-free.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oac_drake.core.jacobians import cross
+from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
+
+#: The choices of ``AdaptiveControllerConfig.start_torque`` besides n numbers.
+START_TORQUES = ("gravity", "zero")
+
+
+def check_start_torque(value, n: int) -> np.ndarray | str:
+    """``value`` as "gravity", "zero", or n finite torques (chain order).
+
+    Raises:
+        InvalidInputError: anything else.
+    """
+    if isinstance(value, str):
+        if value not in START_TORQUES:
+            raise InvalidInputError(
+                f"start_torque must be one of {START_TORQUES} or {n} joint torques; got {value!r}"
+            )
+        return value
+    try:
+        torque = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        torque = np.empty(0)
+    if torque.shape != (n,) or not np.isfinite(torque).all():
+        raise InvalidInputError(
+            f"start_torque must be one of {START_TORQUES} or {n} finite joint torques "
+            f"[N m] in chain order; got {value!r}"
+        )
+    return torque
+
+
+def gravity_holding_torque(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
+    """The joint torques (chain order) that hold ``arm`` at rest at ``q`` (chain order)."""
+    plant = arm.plant
+    context = plant.CreateDefaultContext()
+    positions = plant.GetPositions(context, arm.model_instance)
+    positions[arm.position_indices] = q
+    plant.SetPositions(context, arm.model_instance, positions)
+    columns = np.array([joint.velocity_start() for joint in arm.joints])
+    return -np.asarray(plant.CalcGravityGeneralizedForces(context))[columns]
+
+
+def start_bias_integrals(
+    arm: ArmKinematics,
+    q: np.ndarray,
+    torque: np.ndarray,
+    posture_jacobian: np.ndarray,
+    table: np.ndarray,
+    m: int,
+) -> np.ndarray:
+    """The bias integrals of the m + r rows of Y that put J_y^T d(0) = ``torque`` at ``q``.
+
+    The rows are those of a step with no active constraint: the task rows,
+    then the posture rows. A row whose bias does not adapt (k1 = 0) keeps its
+    d0 and the others take up the rest (least squares, so a singular J_y at
+    the start still gets the closest bias).
+
+    Args:
+        arm: the arm whose chain J_y is taken on.
+        q: (n,) the start configuration, chain order.
+        torque: (n,) the torque to take over, chain order.
+        posture_jacobian: (r, n) the posture rows of J_y.
+        table: (rows, 20) the controller's gain table (column 0: d0, 6: k1).
+        m: the task dimension.
+
+    Returns:
+        (m + r,) the integrals of the d term, to go in column 0 of the state.
+    """
+    points, axes = arm.forward.chain_points(q)
+    rows = [cross(axes, points[-1] - points[:-1]).T]
+    if arm.prismatic.any():
+        rows[0][:, arm.prismatic] = axes[arm.prismatic].T
+    if m == 6:
+        angular = axes.T.copy()
+        angular[:, arm.prismatic] = 0.0
+        rows.append(angular)
+    jacobian = np.vstack([*rows, posture_jacobian])
+    used = len(jacobian)
+    d0, k1 = table[:used, 0], table[:used, 6]
+    adaptive = k1 > 0.0
+    integrals = np.zeros(used)
+    if not adaptive.any():
+        return integrals
+    residual = torque - jacobian.T @ d0
+    solution = np.linalg.lstsq(jacobian[adaptive].T, residual, rcond=None)[0]
+    integrals[adaptive] = solution / k1[adaptive]
+    return integrals

@@ -1,0 +1,82 @@
+"""The adaptive controller's start: it takes over the torque holding the arm."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from oac_drake.errors import InvalidInputError
+from oac_drake.metrics import torque_rates
+from oac_drake.scenarios.scenario import load_scenario
+from oac_drake.simulation import run_scenario
+from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
+from oac_drake.systems.adaptive_start import check_start_torque, gravity_holding_torque
+
+Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+
+
+def _first_torques(arm, reference, **config):
+    """The actuation before the first step and after it, at rest at Q0."""
+    controller = AdaptiveController(arm, AdaptiveControllerConfig(saturate=False, **config))
+    simulator = Simulator(controller)
+    context = simulator.get_mutable_context()
+    controller.get_state_input_port().FixValue(context, np.concatenate([Q0, np.zeros(7)]))
+    controller.get_ee_reference_input_port().FixValue(context, reference)
+    simulator.Initialize()
+    before = controller.get_actuation_output_port().Eval(context).copy()
+    simulator.AdvanceTo(0.0005)
+    return before, controller.get_actuation_output_port().Eval(context).copy()
+
+
+def _at_rest_on_the_tip(arm):
+    points, _ = arm.chain_points_at(Q0)
+    return np.concatenate([points[-1], np.zeros(6)])
+
+
+def test_the_default_start_outputs_the_gravity_holding_torque(arm):
+    holding = gravity_holding_torque(arm, Q0)
+    assert np.abs(holding).max() > 10.0  # the shoulder carries the arm: a real torque
+    before, after = _first_torques(arm, _at_rest_on_the_tip(arm))
+    np.testing.assert_allclose(before, holding, atol=1e-9)
+    np.testing.assert_allclose(after, holding, atol=1e-6 * np.abs(holding).max())
+
+
+def test_a_given_start_torque_is_taken_over(arm):
+    torque = np.linspace(-3.0, 3.0, 7)
+    before, after = _first_torques(arm, _at_rest_on_the_tip(arm), start_torque=tuple(torque))
+    np.testing.assert_allclose(before, torque, atol=1e-9)
+    np.testing.assert_allclose(after, torque, atol=1e-6)
+
+
+def test_the_zero_start_outputs_no_bias(arm):
+    before, after = _first_torques(arm, _at_rest_on_the_tip(arm), start_torque="zero")
+    np.testing.assert_array_equal(before, np.zeros(7))
+    assert np.abs(after).max() < 1e-9
+
+
+@pytest.mark.parametrize(
+    "value, words",
+    [
+        ("warm", "'gravity', 'zero'"),
+        ((1.0, 2.0), "7 finite joint torques"),
+        ((np.nan,) * 7, "7 finite joint torques"),
+        ("", "'gravity', 'zero'"),
+    ],
+)
+def test_a_bad_start_torque_is_refused(arm, value, words):
+    with pytest.raises(InvalidInputError, match="start_torque") as error:
+        AdaptiveController(arm, AdaptiveControllerConfig(start_torque=value))
+    assert words in str(error.value)
+    with pytest.raises(InvalidInputError):
+        check_start_torque(value, 7)
+
+
+def test_the_arm_does_not_sag_at_the_start():
+    """Closed loop: the gravity start keeps the start-up torque rate of a free move small."""
+    scenario = load_scenario("elbow_sphere")
+    rates = {}
+    for start in ("gravity", "zero"):
+        run = run_scenario(scenario, AdaptiveControllerConfig(start_torque=start), duration=0.06)
+        series = run.series
+        rates[start] = torque_rates(series.times, series.torques).max()
+    assert rates["zero"] > 1_000.0  # the sag this start removes
+    assert rates["gravity"] < 550.0
