@@ -103,7 +103,7 @@ class AdaptiveControllerConfig:
     overload_policy: str | None = None
     resume_posture_in_place: bool = True
     obstacle_constraints: bool = True
-    activation_zone: float = 0.01
+    activation_zone: float = 0.03
     joint_limit_constraints: bool = False
     joint_limit_margin: float | tuple | None = None
     self_collision: SelfCollisionSettings | None = None
