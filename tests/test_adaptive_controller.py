@@ -465,3 +465,47 @@ def test_avoidance_is_smooth_on_the_built_in_scenarios(name, penetration_mm, rms
     # Within twice the free move's torque rate (268 N m/s at the 99th percentile).
     assert metrics["torque_rate_p99_Nm_per_s"] <= 550.0
     assert metrics["torque_rate_max_Nm_per_s"] <= 5000.0
+
+
+def _sliding_past_a_joint(arm, fade: bool) -> float:
+    """Largest torque change per 0.5 mm as a sphere slides along link 3 past joint 4."""
+    from oac_drake.core.evaluation import evaluate_constraints
+    from oac_drake.core.obstacles import ObstacleSet
+
+    zone, soi = 0.03, 0.1
+    points, axes = arm.chain_points_at(Q0)
+    along = points[4] - points[3]
+    along /= np.linalg.norm(along)
+    side = np.cross(along, axes[3])
+    side /= np.linalg.norm(side)
+    harness = _Harness(arm, saturate=False, activation_zone=zone)
+    state = np.concatenate([Q0, np.zeros(7)])
+    reference = np.concatenate([points[-1], np.zeros(6)])
+    torques, rows = [], set()
+    for s in np.arange(-0.06, 0.03, 0.0005):  # from inside link 3 to beyond its far end
+        center = points[4] + s * along + (soi + 0.015) * side
+        active = evaluate_constraints(
+            points,
+            axes,
+            np.zeros(7),
+            ObstacleSet(center[None], soi_radii=soi),
+            4,
+            "closest",
+            None,
+            zone,
+        ).active
+        assert active.chain_ends
+        rows.update(active.links.tolist())
+        torque, _ = harness.step(
+            state, reference, active if fade else active._replace(chain_ends=False)
+        )
+        torques.append(torque)
+    assert {3, 4} <= rows  # link 3's pair was there, and left at the joint
+    return float(np.abs(np.diff(torques, axis=0)).max())
+
+
+def test_a_pair_leaving_at_its_links_far_end_fades_out(arm):
+    """On the chain's segments a pair at its link's far end leaves the set: its row fades first."""
+    faded = _sliding_past_a_joint(arm, fade=True)
+    dropped = _sliding_past_a_joint(arm, fade=False)
+    assert dropped > 5.0 * faded

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from pydrake.common.value import Value
 from pydrake.systems.analysis import Simulator
 
-from oac_drake.core.activation_zone import zone_rows, zone_weights
+from oac_drake.core.activation_zone import displaced_shares, end_fades, zone_rows, zone_weights
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.compiled import adaptive_kernels as kernels
@@ -54,16 +54,50 @@ def test_zone_blend_matches_the_activation_zone(seed, c, zone):
     error, rate = np.zeros(rows), np.zeros(rows)
     weight = (np.arange(rows) < m + r - c).astype(float)
     steps = weight.copy()
+    fades, shares = rng.uniform(0.0, 1.0, size=c), np.zeros(c)
     kernels.zone_blend(
-        g, act_error, act_rate, zone, slot_rows, m + r - 1, error, rate, weight, steps
+        g,
+        act_error,
+        act_rate,
+        zone,
+        slot_rows,
+        m + r - 1,
+        error,
+        rate,
+        weight,
+        steps,
+        fades,
+        shares,
     )
-    w = zone_weights(g, zone)
+    w = zone_weights(g, zone) * fades
     expected_error, expected_rate = zone_rows(g, act_error, act_rate, zone)
     np.testing.assert_allclose(weight[slot_rows], w, atol=TOLERANCE)
-    np.testing.assert_allclose(weight[m + r - 1 - np.arange(c)], 1.0 - w, atol=TOLERANCE)
+    np.testing.assert_array_equal(shares, displaced_shares(w))
+    np.testing.assert_allclose(
+        weight[m + r - 1 - np.arange(c)], 1.0 - displaced_shares(w), atol=TOLERANCE
+    )
     np.testing.assert_array_equal(error[slot_rows], expected_error)
     np.testing.assert_allclose(rate[slot_rows], expected_rate, rtol=0.0, atol=TOLERANCE)
     assert np.all(steps[slot_rows] == 1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), c=st.integers(1, 6), with_kinds=st.booleans())
+def test_end_fades_match_the_numpy_fades(seed, c, with_kinds):
+    rng = np.random.default_rng(seed)
+    n, zone = 7, 0.03
+    chain_points = rng.normal(size=(n + 1, 3))
+    links = rng.integers(0, n, size=c)
+    # Points on their links, some within the zone of the far end, some at it.
+    along = rng.choice([0.0, 0.2, 0.97, 0.999, 1.0], size=c)
+    points = chain_points[links] + along[:, None] * (chain_points[links + 1] - chain_points[links])
+    kinds = rng.integers(0, 3, size=c) if with_kinds else np.zeros(0, dtype=np.int64)
+    fades = np.empty(c)
+    kernels.end_fades(chain_points, points, links, kinds, zone, fades)
+    expected = end_fades(chain_points, points, links, kinds == 0 if with_kinds else None, zone)
+    np.testing.assert_allclose(fades, expected, rtol=0.0, atol=TOLERANCE)
+    at_end = (along == 1.0) & (links < n - 1) & ((kinds == 0) if with_kinds else True)
+    assert np.all(fades[at_end] < 1e-20)  # gone at the end, to rounding
 
 
 @settings(max_examples=60, deadline=None)

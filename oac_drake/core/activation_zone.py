@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.core.extra_rows import ROW_OBSTACLE
+
 
 def zone_weights(g: np.ndarray, zone: float) -> np.ndarray:
     """W = s^2 (3 - 2 s), s = clip(1 - g / zone, 0, 1), for ``zone`` > 0.
@@ -46,3 +48,58 @@ def zone_rows(
     receding = depth * depth * (3.0 - 2.0 * depth)
     rate = np.maximum(error_rate, 0.0) + receding * np.minimum(error_rate, 0.0)
     return np.maximum(error, 0.0), rate
+
+
+def end_fades(
+    chain_points: np.ndarray,
+    points: np.ndarray,
+    links: np.ndarray,
+    obstacle_rows: np.ndarray | None,
+    zone: float,
+) -> np.ndarray:
+    """(c,) how much of each row's weight is left as its critical point nears its link's far end.
+
+    On the chain's own segments a pair whose critical point reaches the far
+    end of link i (the joint it shares with link i+1) leaves the active set,
+    since link i+1's pair is at least as close there (``select_active``).
+    Its row fades out before that, by the smoothstep of clip(e / zone, 0, 1),
+    e the point's distance from that end, so that the row is gone when it
+    leaves. The last link, and the rows that are not obstacle rows, keep 1.
+
+    Args:
+        chain_points: (n+1, 3) joint origins and tip.
+        points: (c, 3) the rows' critical points.
+        links: (c,) their links.
+        obstacle_rows: (c,) bool, which rows are obstacle rows; None: all.
+        zone: the fade's length [m], > 0.
+    """
+    last = chain_points.shape[0] - 2
+    ends = chain_points[np.minimum(links + 1, last + 1)]
+    s = np.clip(np.linalg.norm(ends - points, axis=1) / zone, 0.0, 1.0)
+    fades = s * s * (3.0 - 2.0 * s)
+    keep = links >= last if obstacle_rows is None else (links >= last) | ~obstacle_rows
+    return np.where(keep, 1.0, fades)
+
+
+def displaced_shares(weights: np.ndarray) -> np.ndarray:
+    """The constraint weights in decreasing order: the posture rows' shares, last row first.
+
+    The lowest-priority posture row gives way to the largest weight, the next
+    row to the next largest, and so on. Ordered by weight rather than by g,
+    the shares stay continuous when a row fades out (a fading row need not be
+    the farthest pair).
+    """
+    return np.sort(weights)[::-1]
+
+
+def constraint_weights(active, c: int, chain_points: np.ndarray, zone: float) -> np.ndarray:
+    """(c,) the weights of the first c rows of ``active`` (an ActiveConstraints).
+
+    The zone weight of each row's g, times its end fade when the rows are on
+    the chain's own segments (``active.chain_ends``, :func:`end_fades`).
+    """
+    w = zone_weights(active.g[:c], zone)
+    if not active.chain_ends:
+        return w
+    kinds = None if active.kinds is None else active.kinds[:c] == ROW_OBSTACLE
+    return w * end_fades(chain_points, active.points[:c], active.links[:c], kinds, zone)

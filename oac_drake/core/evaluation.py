@@ -58,6 +58,11 @@ class ActiveConstraints(NamedTuple):
         kinds: (c,) what each row keeps off: ``ROW_OBSTACLE``,
             ``ROW_JOINT_LIMIT`` or ``ROW_SELF`` (oac_drake.core.extra_rows);
             None: every row is an obstacle row.
+        chain_ends: the rows are on the chain's own segments, where a pair
+            whose critical point reaches its link's far end leaves the set
+            (:func:`~oac_drake.core.active_set.select_active`); a controller
+            that weighs rows in can fade those out first
+            (:func:`~oac_drake.core.activation_zone.end_fades`).
     """
 
     error: np.ndarray
@@ -74,6 +79,7 @@ class ActiveConstraints(NamedTuple):
     aborted: bool
     violated: int = 0
     kinds: np.ndarray | None = None
+    chain_ends: bool = False
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:
@@ -247,7 +253,7 @@ def evaluate_constraints(
         theta_dot,
     )
     active = _pair_rows(rows, links, obstacles.shape_ids[full], points, chosen)
-    evaluation = ConstraintEvaluation(critical, g, chosen, active, kept)
+    evaluation = ConstraintEvaluation(critical, g, chosen, active._replace(chain_ends=True), kept)
     return _with_extra(evaluation, selected, first_extra, extra_rows, widths, chain_state)
 
 

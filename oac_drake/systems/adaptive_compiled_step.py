@@ -59,13 +59,14 @@ class CompiledAdaptiveStep:
                 float(gains.h is not None),
                 0.0,
                 0.0,
+                0.0,
             ]
         )
         self._table = np.ascontiguousarray(controller._table, dtype=float)
         self._limits = np.array([controller._limits, controller._effort], dtype=float)
         self._jacobian = jacobian_template.copy()
         self._signals = np.zeros((rows, 6))
-        self._work = np.zeros((3, rows))
+        self._work = np.zeros((5, rows))
         self._law_work = np.zeros((2, rows, 6))
         self._layout = np.array(
             [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
@@ -73,6 +74,8 @@ class CompiledAdaptiveStep:
         # Read-only like the slot rows of constraint_slots: one kernel signature.
         self._no_slots = np.zeros(0, dtype=np.int64)
         self._no_slots.setflags(write=False)
+        self._no_kinds = np.zeros(0, dtype=np.int64)  # every row an obstacle row
+        self._no_kinds.setflags(write=False)
         # The arguments that stay the same, for one attribute read per step.
         self._fixed = (
             self._prismatic,
@@ -106,8 +109,10 @@ class CompiledAdaptiveStep:
         read_only = ActiveConstraints.none(n)
         for array in read_only[:8]:
             array.setflags(write=False)
+        # Rows merged with extra rows carry their kinds.
+        kinds = ActiveConstraints.none(n)._replace(kinds=np.zeros(0, dtype=np.int64))
         for chain in chains:
-            for active in (ActiveConstraints.none(n), read_only):
+            for active in (ActiveConstraints.none(n), read_only, kinds):
                 self.step(
                     np.zeros(state_size),
                     np.zeros(2 * n),
@@ -161,6 +166,8 @@ class CompiledAdaptiveStep:
         ) = self._fixed
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
+        settings[6] = active.chain_ends
+        kinds = self._no_kinds if active.kinds is None else active.kinds
         points, axes = chain
         _adaptive_step(
             points,
@@ -176,6 +183,9 @@ class CompiledAdaptiveStep:
             active.error,
             active.error_rate,
             active.jacobian,
+            active.points,
+            active.links,
+            kinds,
             settings,
             table,
             limits,

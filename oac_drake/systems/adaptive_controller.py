@@ -7,7 +7,7 @@ import logging
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
-from oac_drake.core.activation_zone import zone_rows, zone_weights
+from oac_drake.core.activation_zone import constraint_weights, displaced_shares, zone_rows
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
@@ -349,7 +349,7 @@ class AdaptiveController(ArmController):
             jacobian[slot_rows] = active.jacobian[:c]
             if self._zone > 0.0:
                 weight, dt_used = self._blend(
-                    q, active, c, slot_rows, error, rate, used, posture_ref
+                    q, active, c, slot_rows, error, rate, used, posture_ref, chain
                 )
             else:
                 error[slot_rows] = active.error[:c]
@@ -382,7 +382,7 @@ class AdaptiveController(ArmController):
             x[s["error"]] = error[: m + r]
             x[s["gains"]] = gains[: m + r, :3].ravel()
 
-    def _blend(self, q, active, c, slot_rows, error, rate, used, posture_ref):
+    def _blend(self, q, active, c, slot_rows, error, rate, used, posture_ref, chain):
         """Constraint rows weighed in across the activation zone (see core.activation_zone).
 
         The posture row a pair displaces keeps 1 - w of its force, and its
@@ -392,16 +392,17 @@ class AdaptiveController(ArmController):
             The rows' weights in the torque, and their integration steps.
         """
         m, r, g, zone = self._m, self._r, active.g[:c], self._zone
-        w, rows = zone_weights(g, zone), (active.error[:c], active.error_rate[:c])
-        error[slot_rows], rate[slot_rows] = zone_rows(g, *rows, zone)
+        w = constraint_weights(active, c, chain[0], zone)
+        error[slot_rows], rate[slot_rows] = zone_rows(
+            g, active.error[:c], active.error_rate[:c], zone
+        )
         weight = used.astype(float)
         weight[slot_rows] = w
-        # Rows come closest first (largest w): the closest pair displaces the
-        # lowest-priority posture row, the next one the row above, and so on.
-        weight[m + r - 1 - np.arange(c)] = 1.0 - w
+        shares = displaced_shares(w)  # the largest w displaces the last posture row
+        weight[m + r - 1 - np.arange(c)] = 1.0 - shares
         if self._config.resume_posture_in_place:
             follow = r - 1 - np.arange(c)
-            posture_ref[follow] += w * (q[self._posture[follow]] - posture_ref[follow])
+            posture_ref[follow] += shares * (q[self._posture[follow]] - posture_ref[follow])
         integrate = weight.copy()
         integrate[slot_rows] = 1.0
         return weight, (self._dt * integrate)[:, None]

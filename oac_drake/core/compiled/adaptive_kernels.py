@@ -50,28 +50,69 @@ def law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains,
 
 
 @njit(cache=True)
-def zone_blend(g, act_error, act_rate, zone, slot_rows, first_posture, error, rate, weight, steps):
+def end_fades(chain_points, act_points, act_links, act_kinds, zone, fades):
+    """:func:`~oac_drake.core.activation_zone.end_fades` into ``fades`` (its first c entries).
+
+    ``act_kinds`` empty: every row is an obstacle row.
+    """
+    last = chain_points.shape[0] - 2
+    for j in range(fades.shape[0]):
+        link = act_links[j]
+        if link >= last or (act_kinds.shape[0] > 0 and act_kinds[j] != 0):
+            fades[j] = 1.0
+            continue
+        e = 0.0
+        for a in range(3):
+            d = chain_points[link + 1, a] - act_points[j, a]
+            e += d * d
+        s = min(max(np.sqrt(e) / zone, 0.0), 1.0)
+        fades[j] = s * s * (3.0 - 2.0 * s)
+
+
+@njit(cache=True)
+def zone_blend(
+    g,
+    act_error,
+    act_rate,
+    zone,
+    slot_rows,
+    first_posture,
+    error,
+    rate,
+    weight,
+    steps,
+    fades,
+    shares,
+):
     """``AdaptiveController._blend`` with core.activation_zone's weights and rows.
 
-    Constraint row j (slot ``slot_rows[j]``) weighs w = s^2 (3 - 2 s), s =
-    clip(1 - g / zone, 0, 1), and tracks max(0, E) and the approach rate plus
-    the receding rate weighed by the smoothstep of clip(-g / zone, 0, 1)
-    (``zone_rows``); the posture row it displaces (from the last one up) keeps 1 - w. ``weight``
-    comes in as the rows in use (1/0) and ``steps`` as the same; the
-    constraint rows integrate at full step. Returns nothing: the blend weights
-    are left in ``weight[slot_rows]`` for the posture follow.
+    Constraint row j (slot ``slot_rows[j]``) weighs w = s^2 (3 - 2 s) times
+    ``fades[j]``, s = clip(1 - g / zone, 0, 1), and tracks max(0, E) and the
+    approach rate plus the receding rate weighed by the smoothstep of
+    clip(-g / zone, 0, 1) (``zone_rows``); the posture rows from the last one
+    up keep 1 - w of the weights in decreasing order (``displaced_shares``),
+    left in ``shares`` for the posture follow. ``weight`` comes in as the rows
+    in use (1/0) and ``steps`` as the same; the constraint rows integrate at
+    full step.
     """
     c = g.shape[0]
     for j in range(c):
         s = min(max(1.0 - g[j] / zone, 0.0), 1.0)
-        w = s * s * (3.0 - 2.0 * s)
+        w = s * s * (3.0 - 2.0 * s) * fades[j]
         row = slot_rows[j]
         error[row] = max(act_error[j], 0.0)
         depth = min(max(-g[j] / zone, 0.0), 1.0)
         receding = depth * depth * (3.0 - 2.0 * depth)
         rate[row] = max(act_rate[j], 0.0) + receding * min(act_rate[j], 0.0)
         weight[row] = w
-        weight[first_posture - j] = 1.0 - w
+        # Insertion into the decreasing shares (c <= r rows).
+        i = j
+        while i > 0 and shares[i - 1] < w:
+            shares[i] = shares[i - 1]
+            i -= 1
+        shares[i] = w
+    for j in range(c):
+        weight[first_posture - j] = 1.0 - shares[j]
     for i in range(weight.shape[0]):
         steps[i] = weight[i]
     for j in range(c):
@@ -145,6 +186,9 @@ def adaptive_step(
     act_error,
     act_rate,
     act_jacobian,
+    act_points,
+    act_links,
+    act_kinds,
     settings,
     table,
     limits,
@@ -171,14 +215,18 @@ def adaptive_step(
         act_error: (>= c,) their E_c.
         act_rate: (>= c,) their dE_c/dt.
         act_jacobian: (>= c, n) their J_c.
-        settings: (dt, zone, resume in place, has h, status code, count).
+        act_points: (>= c, 3) their critical points.
+        act_links: (>= c,) their links.
+        act_kinds: (>= c,) their row kinds, or empty for obstacle rows only.
+        settings: (dt, zone, resume in place, has h, status code, count,
+            whether the rows fade at their links' far ends).
         table: (rows, 20) the gains (``AdaptiveGains.as_rows``): initial
             values, k, h, W_p and W_v.
         limits: (2, n) the effort limits the anti-windup watches, then the
             clip of the output torque.
         jacobian: (rows, n) scratch, the posture rows' constant entries set.
         signals: (rows, 6) scratch.
-        work: (3, rows) scratch.
+        work: (5, rows) scratch.
         law_work: (2, rows, 6) scratch.
         x: the packed state, written in place.
         layout: offsets of :data:`LAYOUT` in ``x``.
@@ -217,6 +265,11 @@ def adaptive_step(
         for col in range(n):
             jacobian[slot_rows[j], col] = act_jacobian[j, col]
     if c and zone > 0.0:
+        fades, shares = work[3, :c], work[4, :c]
+        if settings[6] > 0.0:
+            end_fades(points, act_points, act_links, act_kinds, zone, fades)
+        else:
+            fades[:] = 1.0
         zone_blend(
             act_g[:c],
             act_error,
@@ -228,12 +281,13 @@ def adaptive_step(
             signals[:, 2],
             weight,
             steps,
+            fades,
+            shares,
         )
         if resume:
             for j in range(c):
                 follow = r - 1 - j
-                w = weight[slot_rows[j]]
-                x[o_ref + follow] += w * (q[posture[follow]] - x[o_ref + follow])
+                x[o_ref + follow] += shares[j] * (q[posture[follow]] - x[o_ref + follow])
     elif c:
         for j in range(c):
             row = slot_rows[j]

@@ -63,6 +63,9 @@ class CompiledEvaluator:
     shared.
     """
 
+    #: A pair at its link's far end leaves the set (see ActiveConstraints).
+    chain_ends = True
+
     def __init__(
         self,
         num_joints: int,
@@ -188,7 +191,7 @@ def kernel_active_constraints(
     """The ActiveConstraints of one kernel evaluation, from ``evaluator``'s row buffers.
 
     ``evaluator`` is a compiled evaluator (its ``_rows``, ``_indices``,
-    ``_segment_link``, ``_none``, ``_max_rows`` and ``_abort``); ``kept`` rows
+    ``_segment_link``, ``_none``, ``_max_rows``, ``_abort`` and ``chain_ends``); ``kept`` rows
     were written, of ``active_count`` active pairs, ``violated`` inside their SOI.
     """
     r = evaluator._max_rows
@@ -217,4 +220,5 @@ def kernel_active_constraints(
         active_count > r,
         aborted,
         violated,
+        chain_ends=evaluator.chain_ends,
     )

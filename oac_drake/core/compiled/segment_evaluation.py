@@ -30,6 +30,9 @@ class CompiledSegmentEvaluator:
     calls from several threads: the scratch is shared.
     """
 
+    #: Capsules keep a pair at a segment's end (see ActiveConstraints).
+    chain_ends = False
+
     def __init__(
         self,
         segments: LinkSegments,
