@@ -58,6 +58,11 @@ class ActiveConstraints(NamedTuple):
         kinds: (c,) what each row keeps off: ``ROW_OBSTACLE``,
             ``ROW_JOINT_LIMIT`` or ``ROW_SELF`` (oac_drake.core.extra_rows);
             None: every row is an obstacle row.
+        chain: the (n+1, 3) chain points and (n, 3) world joint axes of the
+            state the rows were computed from, or None. An
+            ObstacleConstraintSystem sets it (its ``chain_kinematics``).
+        chain_key: that state's bytes (``state.tobytes()``), or None: a
+            controller takes ``chain`` only when its own state has the same.
     """
 
     error: np.ndarray
@@ -74,6 +79,8 @@ class ActiveConstraints(NamedTuple):
     aborted: bool
     violated: int = 0
     kinds: np.ndarray | None = None
+    chain: tuple[np.ndarray, np.ndarray] | None = None
+    chain_key: bytes | None = None
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:

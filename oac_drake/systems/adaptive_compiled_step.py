@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     from oac_drake.systems.adaptive_controller import AdaptiveController
 
 _OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
-_adaptive_step = adaptive_kernels.adaptive_step
+_controller_step = adaptive_kernels.controller_step
 
 
 class CompiledAdaptiveStep:
@@ -70,15 +70,12 @@ class CompiledAdaptiveStep:
         self._layout = np.array(
             [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
         )
-        # Read-only like the slot rows of constraint_slots: one kernel signature.
-        self._no_slots = np.zeros(0, dtype=np.int64)
-        self._no_slots.setflags(write=False)
+        self._slot_rows = np.zeros(max(rows, 1), dtype=np.int64)
         # The arguments that stay the same, for one attribute read per step.
         self._fixed = (
             self._prismatic,
             self._posture,
             self._posture_state,
-            self._no_slots,
             self._settings,
             self._table,
             self._limits,
@@ -87,6 +84,7 @@ class CompiledAdaptiveStep:
             self._work,
             self._law_work,
             self._layout,
+            self._slot_rows,
         )
 
     def warm_up(self, state_size: int) -> None:
@@ -116,7 +114,7 @@ class CompiledAdaptiveStep:
                     reference,
                     active,
                     chain,
-                    None,
+                    0,
                     False,
                 )
 
@@ -129,10 +127,10 @@ class CompiledAdaptiveStep:
         reference: np.ndarray,
         active: ActiveConstraints,
         chain: tuple[np.ndarray, np.ndarray],
-        slot_rows: np.ndarray | None,
+        c: int,
         overloaded: bool,
     ) -> None:
-        """One step into the packed state ``x``: torque, reports, integrals, hold target.
+        """One step into the packed state ``x``: slots, torque, reports, integrals, hold target.
 
         Args:
             x: the packed state, written in place.
@@ -142,14 +140,13 @@ class CompiledAdaptiveStep:
             reference: [X_d; dX_d; ddX_d].
             active: the active constraints.
             chain: (chain points, joint axes) at q.
-            slot_rows: the slot row of each kept constraint, None for none.
+            c: the constraints kept (the first c of ``active``), <= r.
             overloaded: whether more pairs are active than there are rows.
         """
         (
             prismatic,
             posture,
             posture_state,
-            no_slots,
             settings,
             table,
             limits,
@@ -158,11 +155,12 @@ class CompiledAdaptiveStep:
             work,
             law_work,
             layout,
+            slot_rows,
         ) = self._fixed
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
         points, axes = chain
-        _adaptive_step(
+        _controller_step(
             points,
             axes,
             prismatic,
@@ -170,9 +168,12 @@ class CompiledAdaptiveStep:
             v,
             reference,
             posture,
-            state[posture_state],
-            no_slots if slot_rows is None else slot_rows,
-            active.g,  # the kernel reads the first c rows
+            state,
+            posture_state,
+            active.links,
+            active.obstacle_ids,
+            c,
+            active.g,  # the kernels read the first c rows
             active.error,
             active.error_rate,
             active.jacobian,
@@ -185,4 +186,5 @@ class CompiledAdaptiveStep:
             law_work,
             x,
             layout,
+            slot_rows,
         )

@@ -95,6 +95,8 @@ class AdaptiveController(ArmController):
         chain_kinematics: (abstract, optional) (chain points, joint axes) of
             the same state, from ObstacleConstraintSystem's output of that
             name: connected, it spares the controller its own kinematics pass.
+            Rows that carry the kinematics of the same state (see
+            ``ActiveConstraints.chain``) spare it the read of this input.
 
     Output ports:
         actuation: joint torques (n), in the order of the plant's actuation
@@ -103,6 +105,8 @@ class AdaptiveController(ArmController):
         adaptive_gains: (3n) d, K_p, K_v of the n rows of Y, row by row.
         status: [code, active count c], code a ControllerStatus.
     """
+
+    chain_from_rows = True
 
     def __init__(
         self,
@@ -142,8 +146,7 @@ class AdaptiveController(ArmController):
         self._gains = GainTable.of(self._table)
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
-        self._last_assignment: tuple[list | None, list | None, np.ndarray | None]
-        self._last_assignment = (None, None, None)
+        self._last_assignment: tuple = (None, None, None)
         default_kp, default_kd = hold_gains(model, self._dt)
         self._hold_kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
         self._hold_kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
@@ -155,10 +158,8 @@ class AdaptiveController(ArmController):
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
         self._q_take, self._v_take = arm.state_selectors()  # per step
-        # The posture joints' [angles; rates] in one gather from the state.
-        self._posture_state = np.concatenate(
-            [self._q_index[self._posture], self._v_index[self._posture]]
-        )
+        q_posture, v_posture = self._q_index[self._posture], self._v_index[self._posture]
+        self._posture_state = np.concatenate([q_posture, v_posture])  # one gather per step
         self._actuation_index = arm.actuation_indices()
         # Constant Jacobian rows of the posture tasks (chain order).
         self._posture_jacobian = np.zeros((r, n))
@@ -279,14 +280,13 @@ class AdaptiveController(ArmController):
         if chain is None:
             chain = self._arm.forward.chain_points(q)
         c = min(len(active.error), r)  # constraints displace posture tasks from the end
-        if c or np.count_nonzero(x[self._slot_keys]):
-            slot_rows = self._assign_slots(x, active, c)
         # A pair inside its SOI without a row (zone-only pairs break no promise).
         overloaded = (active.violated if self._zone > 0.0 else active.count) > c
-        if self._kernel is not None:  # the same step, compiled
-            kept = slot_rows if c else None
-            self._kernel.step(x, state, q, v, reference, active, chain, kept, overloaded)
+        if self._kernel is not None:  # the same step, compiled, the slots included
+            self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded)
             return
+        if c or np.count_nonzero(x[self._slot_keys]):
+            slot_rows = self._assign_slots(x, active, c)
         integrals = x[s["integrals"]].reshape(self._rows, 6)
         points, axes = chain
         tip = points[-1]

@@ -64,6 +64,10 @@ class ArmController(LeafSystem):
 
     #: Whether the initialization event also takes a first step.
     step_at_initialization: bool = False
+    #: Whether a step takes the chain kinematics that the active rows carry
+    #: (``ActiveConstraints.chain``, when computed from the same state) in
+    #: place of the ``chain_kinematics`` input.
+    chain_from_rows: bool = False
 
     def __init__(self):
         super().__init__()
@@ -263,8 +267,11 @@ class ArmController(LeafSystem):
             x[code + 1] = active.count
             self._hold(x, t, state, active)
             return
-        port = self._chain_port
-        chain = port.Eval(context) if port.HasValue(context) else None
+        # Rows of this very state carry its kinematics: one port Eval fewer.
+        chain = active.chain if self.chain_from_rows else None
+        if chain is None or active.chain_key != state.tobytes():
+            port = self._chain_port
+            chain = port.Eval(context) if port.HasValue(context) else None
         self._step(x, t, state, reference, active, chain)
         if not self._spans_finite(x, self._output_spans):
             self._latch_fault(x, "non-finite output (a non-finite setting or state)")

@@ -26,6 +26,13 @@ from oac_drake.model.arm import ArmKinematics
 class _Evaluated(NamedTuple):
     chain: tuple[np.ndarray, np.ndarray]
     evaluation: ConstraintEvaluation | CompiledEvaluation
+    active: ActiveConstraints  # the evaluation's, carrying the chain and its state
+
+
+def _evaluated(chain, evaluation, state: np.ndarray) -> _Evaluated:
+    """The cache entry: ``evaluation``'s active rows carry ``chain`` and the state's bytes."""
+    active = ActiveConstraints(*evaluation.active[:13], chain, state.tobytes())
+    return _Evaluated(chain, evaluation, active)
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -243,12 +250,13 @@ class ObstacleConstraintSystem(LeafSystem):
         if self._compiled is not None:
             points, axes = self._forward.chain_points(q)
             evaluation = self._compiled.evaluate(points, axes, v, obstacles)
-            value.set_value(_Evaluated((points, axes), evaluation))
+            value.set_value(_evaluated((points, axes), evaluation, state))
             return
         if self._compiled_segments is not None:
             poses = cast(CompiledChain, self._forward).poses(q)
             evaluation = self._compiled_segments.evaluate(poses, v, obstacles)
-            value.set_value(_Evaluated((poses[:, :3, 3], poses[:-1, :3, 2]), evaluation))
+            chain = (poses[:, :3, 3], poses[:-1, :3, 2])
+            value.set_value(_evaluated(chain, evaluation, state))
             return
         chain_state = segments = None
         if self._extra_rows or self._segments is not None:
@@ -261,7 +269,7 @@ class ObstacleConstraintSystem(LeafSystem):
         else:
             points, axes = self._arm.forward.chain_points(q)
         value.set_value(
-            _Evaluated(
+            _evaluated(
                 (points, axes),
                 evaluate_constraints(
                     points,
@@ -277,6 +285,7 @@ class ObstacleConstraintSystem(LeafSystem):
                     chain_state=chain_state,
                     segments=segments,
                 ),
+                state,
             )
         )
 
@@ -291,7 +300,7 @@ class ObstacleConstraintSystem(LeafSystem):
     # (EvalAbstract().get_value() is a fraction of a µs cheaper than Eval()).
     def _calc_active(self, context, output):
         cached: Any = self._evaluation.EvalAbstract(context)  # pydrake stub: get_value -> None
-        output.set_value(cast(_Evaluated, cached.get_value()).evaluation.active)
+        output.set_value(cast(_Evaluated, cached.get_value()).active)
 
     def _calc_chain(self, context, output):
         cached: Any = self._evaluation.EvalAbstract(context)

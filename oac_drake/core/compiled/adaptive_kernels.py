@@ -14,7 +14,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Offsets of the packed state's slices that :func:`adaptive_step` writes, in this order.
+from oac_drake.core.obstacles import MAX_LINKS
+
+#: Offsets of the packed state's slices that the kernels write, in this order
+#: (:func:`adaptive_step` all but the slot keys).
 LAYOUT = (
     "torque",
     "error",
@@ -25,7 +28,10 @@ LAYOUT = (
     "status",
     "hold_q",
     "hold_bias",
+    "slot_keys",
 )
+
+MAX_LINKS_FLOAT = float(MAX_LINKS)
 
 
 @njit(cache=True)
@@ -261,3 +267,118 @@ def adaptive_step(
         x[o_error + y] = signals[row, 1]
         for t in range(3):
             x[o_gains + 3 * y + t] = gains[row, t]
+
+
+@njit(cache=True)
+def assign_slot_rows(links, obstacle_ids, c, x, o_slots, r, integrals, first_row, rows_out):
+    """``constraint_slots.assign_slots`` on the packed state: the kept pairs' slot rows.
+
+    The pair keys are ``core.obstacles.pair_keys``. A slot whose pair is not
+    among the first c pairs is cleared (its integrals zeroed); a pair keeps
+    its slot, and a new one takes the first free slot. Writes the row of
+    each kept pair into ``rows_out[:c]``.
+    """
+    keys = np.empty(c)
+    for j in range(c):
+        keys[j] = obstacle_ids[j] * MAX_LINKS_FLOAT + (links[j] + 1.0)
+    for i in range(r):
+        key = x[o_slots + i]
+        if key != 0.0:
+            kept = False
+            for j in range(c):
+                if keys[j] == key:
+                    kept = True
+                    break
+            if not kept:
+                x[o_slots + i] = 0.0
+                for t in range(6):
+                    integrals[first_row + i, t] = 0.0
+    for j in range(c):
+        slot = -1
+        for i in range(r):
+            if x[o_slots + i] == keys[j]:
+                slot = i
+                break
+        if slot < 0:
+            for i in range(r):
+                if x[o_slots + i] == 0.0:
+                    slot = i
+                    break
+            if slot < 0:
+                raise ValueError("no free constraint slot")
+            x[o_slots + slot] = keys[j]
+        rows_out[j] = first_row + slot
+
+
+@njit(cache=True)
+def controller_step(
+    points,
+    axes,
+    prismatic,
+    q,
+    v,
+    reference,
+    posture,
+    state,
+    posture_state,
+    act_links,
+    act_obstacle_ids,
+    c,
+    act_g,
+    act_error,
+    act_rate,
+    act_jacobian,
+    settings,
+    table,
+    limits,
+    jacobian,
+    signals,
+    work,
+    law_work,
+    x,
+    layout,
+    slot_rows,
+):
+    """The slot assignment and :func:`adaptive_step` in one call.
+
+    The arguments are :func:`adaptive_step`'s, but for: ``state`` (2n) the
+    arm's [q; v] in plant order and ``posture_state`` the indices of the
+    posture joints' angles and rates in it; the kept pairs' ``act_links`` and
+    ``act_obstacle_ids`` (the first ``c`` of them); ``slot_rows`` (>= r)
+    scratch for their rows.
+    """
+    m = 3
+    r = posture.shape[0]
+    rows = jacobian.shape[0]
+    o_integrals = layout[3]
+    integrals = x[o_integrals : o_integrals + 6 * rows].reshape(rows, 6)
+    assign_slot_rows(
+        act_links, act_obstacle_ids, c, x, layout[9], r, integrals, m + r, slot_rows
+    )
+    gathered = np.empty(posture_state.shape[0])
+    for i in range(posture_state.shape[0]):
+        gathered[i] = state[posture_state[i]]
+    adaptive_step(
+        points,
+        axes,
+        prismatic,
+        q,
+        v,
+        reference,
+        posture,
+        gathered,
+        slot_rows[:c],
+        act_g,
+        act_error,
+        act_rate,
+        act_jacobian,
+        settings,
+        table,
+        limits,
+        jacobian,
+        signals,
+        work,
+        law_work,
+        x,
+        layout,
+    )
