@@ -17,9 +17,10 @@ def test_no_kernel_signature_is_added_in_a_step():
         arm_limit_rows=["joint_limits", "self_collision"]
     )
     built = build_scenario_diagram(scenario, "adaptive")
-    before = set(adaptive_kernels.adaptive_step.signatures)
+    step = adaptive_kernels.controller_step  # the step's entry, which calls adaptive_step
+    before = set(step.signatures)
     simulator = Simulator(built.diagram)
     built.set_initial_state(simulator.get_mutable_context())
     simulator.Initialize()
     simulator.AdvanceTo(0.05)  # the first steps: nothing active yet
-    assert set(adaptive_kernels.adaptive_step.signatures) == before
+    assert set(step.signatures) == before

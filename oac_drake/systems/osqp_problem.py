@@ -33,8 +33,11 @@ class OsqpProblem:
         #: The compiled solver, or None if this osqp lays it out differently.
         self.extension = solver if usable else None
 
-    def update(self, q=None, lower=None, upper=None, Px=None, Ax=None) -> None:
-        """New vectors and matrix values (same sparsity); None keeps the old ones."""
+    def update(self, q=None, lower=None, upper=None, Px=None, Ax=None, clipped=False) -> None:
+        """New vectors and matrix values (same sparsity); None keeps the old ones.
+
+        ``clipped``: ``lower`` and ``upper`` are already within OSQP's infinity.
+        """
         solver = self.extension
         if solver is None:
             given = {"q": q, "l": lower, "u": upper, "Px": Px, "Ax": Ax}
@@ -42,9 +45,10 @@ class OsqpProblem:
                 raise InvalidInputError("OSQP refused the new q, l or u (l > u somewhere)")
             self._wrapper.update(**{k: v for k, v in given.items() if v is not None})
             return
-        if lower is not None:  # OSQP's infinity stands for +-inf, as the wrapper does
+        # OSQP's infinity stands for +-inf, as the wrapper does.
+        if lower is not None and not clipped:
             lower = np.maximum(lower, -self._infinity)
-        if upper is not None:
+        if upper is not None and not clipped:
             upper = np.minimum(upper, self._infinity)
         # A refused update leaves the old data in place: solving that would
         # answer a different problem, so a refusal is an error here.

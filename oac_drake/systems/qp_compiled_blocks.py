@@ -9,10 +9,14 @@ import numpy as np
 from oac_drake.core.compiled import qp_kernels
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
-from oac_drake.core.obstacles import MAX_LINKS
 
 if TYPE_CHECKING:
     from oac_drake.systems.qp_controller import QpController
+
+_qp_blocks = qp_kernels.qp_blocks
+#: The packed state's slices that :func:`~oac_drake.core.compiled.qp_kernels.qp_blocks` reads
+#: and writes, in the order of its ``layout``.
+_LAYOUT = ("posture_ref", "memory_time", "memory_keys", "memory_jacobian", "memory_b")
 
 
 class QpBlocks(NamedTuple):
@@ -58,19 +62,41 @@ class CompiledQpBlocks:
             controller: the controller, at the end of its constructor.
         """
         c = controller._config
-        self._n, self._K, self._slices = controller._n, controller._K, controller._slices
-        self._solver = controller._qp
-        self._A, self._l, self._u, self._q_cost = controller._qp.data()
-        self._task, self._barriers = controller._qp.task, controller._qp.barriers
-        self._joints, self._torques = controller._qp.joints, controller._qp.torques
-        self._config = c
-        self._post_kp, self._post_kd = controller._post_kp, controller._post_kd
-        self._q_limits, self._v_limits = controller._q_limits, controller._v_limits
-        self._damping, self._dt_damping = controller._damping, controller._dt_damping
-        self._effort_limits = controller._effort_limits
-        self._max_gap = controller._max_gap
-        n = self._n
-        self._A_tau, self._h = np.empty((n, n)), np.empty(n)
+        n, K, slices = controller._n, controller._K, controller._slices
+        self._n, self._K = n, K
+        self._solver = solver = controller._qp
+        A, lower, upper, linear = solver.data()
+        pattern, values, infinity = solver.osqp_data()
+        self._layout = np.array([slices[name].start for name in _LAYOUT], dtype=np.int64)
+        self._settings = np.array(
+            [
+                c.posture_weight,
+                c.task_kp,
+                c.task_kd,
+                c.barrier_k0,
+                c.barrier_k1,
+                c.position_horizon,
+                c.velocity_horizon,
+                controller._max_gap,
+                infinity,
+            ],
+            dtype=float,
+        )
+        gains = np.array([controller._post_kp, controller._post_kd], dtype=float)
+        limits = np.vstack(
+            [controller._q_limits, controller._v_limits, controller._damping,
+             controller._effort_limits]
+        ).astype(float)  # fmt: skip
+        sections = np.array(
+            [solver.barriers.start, solver.joints.start, solver.torques.start], dtype=np.int64
+        )
+        period_damping = np.ascontiguousarray(controller._dt_damping, dtype=float)
+        self._A_tau, self._h = np.empty((n, n)), np.empty(n)  # used within the step only
+        # The arguments that stay the same, for one attribute read per step.
+        self._fixed = (
+            self._layout, self._settings, gains, limits, period_damping, A, lower, upper,
+            linear, sections, pattern, values, self._A_tau, self._h,
+        )  # fmt: skip
 
     def write(self, x, t, q, v, reference, M, bias, J_e, Jdv_e, X, active: ActiveConstraints, k):
         """Writes every block of the step's QP into the solver; returns the :class:`QpBlocks`.
@@ -89,42 +115,19 @@ class CompiledQpBlocks:
             active: the active constraints.
             k: the barrier rows used, <= K.
         """
-        s, c, K, n = self._slices, self._config, self._K, self._n
-        qp_kernels.posture_block(
-            q, v, x[s["posture_ref"]], self._post_kp, self._post_kd, c.posture_weight,
-            self._q_cost,
+        (
+            layout, settings, gains, limits, period_damping, A, lower, upper, linear, sections,
+            pattern, values, A_tau, h,
+        ) = self._fixed  # fmt: skip
+        # New each step: the step's record keeps them.
+        J_c, record = np.empty((k, self._n)), np.empty((4, k))
+        _qp_blocks(
+            t, q, v, reference, M, bias, J_e, Jdv_e, X, active.jacobian, active.g,
+            active.error_rate, active.links, active.obstacle_ids, x, layout, settings, gains,
+            limits, period_damping, A, lower, upper, linear, sections, pattern, values, A_tau,
+            h, J_c, record,
         )  # fmt: skip
-        task = self._task
-        qp_kernels.task_block(
-            J_e, Jdv_e, X, v, reference, c.task_kp, c.task_kd, self._A, self._l[task], self._u[task]
-        )
-        J_c = np.array(active.jacobian[:k], float)
-        g = np.array(active.g[:k], float)
-        g_dot = -np.array(active.error_rate[:k], float)
-        keys = active.obstacle_ids[:k] * float(MAX_LINKS) + (active.links[:k] + 1.0)
-        drift, bound = np.empty(k), np.empty(k)
-        memory_time = x[s["memory_time"]]
-        qp_kernels.barrier_drift(
-            keys, J_c, g_dot, v, x[s["memory_keys"]], x[s["memory_jacobian"]].reshape(K, n),
-            x[s["memory_b"]], t - memory_time[0], self._max_gap, drift,
-        )  # fmt: skip
-        if not t - memory_time[0] == 0.0:
-            memory_time[0] = t
-        barriers = self._barriers
-        qp_kernels.barrier_block(
-            J_c, g, g_dot, drift, c.barrier_k0, c.barrier_k1, self._A, self._l[barriers],
-            self._u[barriers], barriers.start, bound,
-        )  # fmt: skip
+        g, g_dot, drift, bound = record
         self._solver.set_barrier_weights(g)
-        joints = self._joints
-        qp_kernels.joint_bounds(
-            q, v, self._q_limits, self._v_limits, c.position_horizon, c.velocity_horizon,
-            self._l[joints], self._u[joints],
-        )  # fmt: skip
-        torques = self._torques
-        A_tau, h = self._A_tau, self._h  # used within the step only
-        qp_kernels.torque_block(
-            M, self._dt_damping, bias, self._damping, v, self._effort_limits, self._A,
-            self._l[torques], self._u[torques], torques.start, A_tau, h,
-        )  # fmt: skip
+        self._solver.data_written()
         return QpBlocks(A_tau, h, J_c, bound, drift, g, g_dot)

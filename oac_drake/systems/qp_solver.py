@@ -90,6 +90,11 @@ class BarrierQpSolver:
         self._u = np.zeros(rows)
         self._q_cost = np.zeros(self._nx)
         self._g = np.zeros(0)
+        # OSQP's data of one step: A's values in CSC order, then l and u clipped.
+        nnz = rows_.size
+        self._osqp_data = np.zeros(nnz + 2 * rows)
+        self._osqp_views = np.split(self._osqp_data, [nnz, nnz + rows])
+        self._data_written = False
 
         self._relax_rows = slice(m, rows)
         self._relaxation = LeastViolationQp(n, K, mask[self._relax_rows, :n], config)
@@ -162,6 +167,20 @@ class BarrierQpSolver:
         """The barriers' g, which weighs them in the fallback (see :meth:`set_barriers`)."""
         self._g = g
 
+    def osqp_data(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """A's pattern (2, nnz), the buffer of OSQP's data, and OSQP's infinity.
+
+        For a compiled step that writes, after the blocks, A's values at the
+        pattern, then l and u within OSQP's infinity, into the buffer, and
+        then calls :meth:`data_written`: the next solve sends them as they are.
+        """
+        pattern = np.stack([self._A_rows, self._A_cols]).astype(np.int64)
+        return pattern, self._osqp_data, float(osqp.constant("OSQP_INFTY"))
+
+    def data_written(self) -> None:
+        """The buffer of :meth:`osqp_data` holds this step's data (for the next solve only)."""
+        self._data_written = True
+
     # Solving --------------------------------------------------------------
     def solve(self, t: float) -> QpSolution:
         """Solves the QP of the blocks set, with the fallback on failure.
@@ -195,10 +214,14 @@ class BarrierQpSolver:
         ``report=False`` (the fallback's re-solve) neither logs a failure nor
         counts it.
         """
+        written, self._data_written = self._data_written, False
         try:
             problem = self._osqp
             if problem is None:
                 problem = self._setup()
+            elif written:
+                Ax, lower, upper = self._osqp_views
+                problem.update(q=self._q_cost, lower=lower, upper=upper, Ax=Ax, clipped=True)
             else:
                 problem.update(
                     q=self._q_cost,

@@ -352,9 +352,7 @@ def controller_step(
     rows = jacobian.shape[0]
     o_integrals = layout[3]
     integrals = x[o_integrals : o_integrals + 6 * rows].reshape(rows, 6)
-    assign_slot_rows(
-        act_links, act_obstacle_ids, c, x, layout[9], r, integrals, m + r, slot_rows
-    )
+    assign_slot_rows(act_links, act_obstacle_ids, c, x, layout[9], r, integrals, m + r, slot_rows)
     gathered = np.empty(posture_state.shape[0])
     for i in range(posture_state.shape[0]):
         gathered[i] = state[posture_state[i]]

@@ -135,3 +135,133 @@ def posture_block(q, v, posture_reference, kp, kd, weight, linear):
     """:func:`~oac_drake.core.qp_rows.posture_cost` into ``linear``."""
     for j in range(q.shape[0]):
         linear[j] = -2.0 * weight * (kp[j] * (posture_reference[j] - q[j]) - kd[j] * v[j])
+
+
+@njit(cache=True)
+def qp_blocks(
+    t,
+    q,
+    v,
+    reference,
+    mass,
+    bias,
+    J_e,
+    Jdv_e,
+    X,
+    act_jacobian,
+    act_g,
+    act_rate,
+    act_links,
+    act_ids,
+    x,
+    layout,
+    settings,
+    gains,
+    limits,
+    period_damping,
+    A,
+    lower,
+    upper,
+    linear,
+    sections,
+    pattern,
+    values,
+    A_tau,
+    h,
+    J_c,
+    record,
+):
+    """Every block of one step's QP, written as the ``set_*`` methods would, and OSQP's data.
+
+    Args:
+        t: the step's time [s].
+        q: (n,) joint values, chain order.
+        v: (n,) joint rates, chain order.
+        reference: (9,) [X_d; dX_d; ddX_d].
+        mass: (n, n) mass matrix.
+        bias: (n,) C v - tau_g.
+        J_e: (3, n) the tip's translational Jacobian.
+        Jdv_e: (3,) its bias acceleration.
+        X: (3,) its position.
+        act_jacobian: (>= k, n) the active rows' J_c (the first k are the barriers').
+        act_g: (>= k,) their g.
+        act_rate: (>= k,) their dE_c/dt.
+        act_links: (>= k,) their links.
+        act_ids: (>= k,) their obstacle ids.
+        x: the controller's packed state.
+        layout: offsets in ``x`` of posture_ref, memory_time, memory_keys,
+            memory_jacobian and memory_b.
+        settings: (posture weight, task kp, task kd, barrier k0, k1, position
+            horizon, velocity horizon, drift gap, OSQP's infinity).
+        gains: (2, n) posture kp, then kd.
+        limits: (7, n) the position limits (lower; upper), the velocity ones,
+            the joint damping, then the effort limits (lower; upper).
+        period_damping: (n, n) dt D.
+        A: the solver's dense A.
+        lower: its l.
+        upper: its u.
+        linear: its linear cost.
+        sections: the first rows of its barrier, joint and torque blocks.
+        pattern: (2, nnz) A's sparsity pattern (rows, columns) in CSC order.
+        values: (nnz + 2 rows) out: A's values there, then l and u clipped to
+            OSQP's infinity (what ``OsqpProblem.update`` sends).
+        A_tau: (n, n) out, the torque map M + dt D.
+        h: (n,) out, the torque offset.
+        J_c: (k, n) out, the barrier rows' Jacobians.
+        record: (4, k) out, their g, gdot, drift and bound.
+    """
+    k, n = J_c.shape
+    m = 3
+    K = sections[1] - sections[0]
+    g, g_dot, drift, bound = record[0], record[1], record[2], record[3]
+    keys = np.empty(k)
+    for row in range(k):
+        for j in range(n):
+            J_c[row, j] = act_jacobian[row, j]
+        g[row] = act_g[row]
+        g_dot[row] = -act_rate[row]
+        keys[row] = act_ids[row] * MAX_LINKS + (act_links[row] + 1.0)
+    o_ref, o_time, o_keys, o_jacobian, o_b = layout[0], layout[1], layout[2], layout[3], layout[4]
+    posture_block(q, v, x[o_ref : o_ref + n], gains[0], gains[1], settings[0], linear[:n])
+    task_block(J_e, Jdv_e, X, v, reference, settings[1], settings[2], A, lower[:m], upper[:m])
+    dt = t - x[o_time]
+    barrier_drift(
+        keys,
+        J_c,
+        g_dot,
+        v,
+        x[o_keys : o_keys + K],
+        x[o_jacobian : o_jacobian + K * n].reshape(K, n),
+        x[o_b : o_b + K],
+        dt,
+        settings[7],
+        drift,
+    )
+    if not dt == 0.0:
+        x[o_time] = t
+    first, joints, torques = sections[0], sections[1], sections[2]
+    barrier_block(
+        J_c, g, g_dot, drift, settings[3], settings[4], A, lower[first:joints],
+        upper[first:joints], first, bound,
+    )  # fmt: skip
+    joint_bounds(
+        q, v, limits[0:2], limits[2:4], settings[5], settings[6], lower[joints:torques],
+        upper[joints:torques],
+    )  # fmt: skip
+    torque_block(
+        mass, period_damping, bias, limits[4], v, limits[5:7], A, lower[torques:],
+        upper[torques:], torques, A_tau, h,
+    )  # fmt: skip
+    nnz = pattern.shape[1]
+    for e in range(nnz):
+        values[e] = A[pattern[0, e], pattern[1, e]]
+    infinity = settings[8]
+    rows = lower.shape[0]
+    for i in range(rows):
+        low, high = lower[i], upper[i]
+        if low < -infinity:  # as np.maximum: a NaN stays
+            low = -infinity
+        if high > infinity:
+            high = infinity
+        values[nnz + i] = low
+        values[nnz + rows + i] = high
