@@ -164,7 +164,9 @@ class ArmController(LeafSystem):
         part = self._slices["torque"]
         order = np.asarray(actuation_indices, dtype=np.int64)
         self._torque_part = part
-        self._torque_order = order
+        # The identity (the shipped arm) as a slice: a copy, not a scatter, per step.
+        identity = np.array_equal(order, np.arange(self._n))
+        self._torque_order: slice | np.ndarray = slice(None) if identity else order
         model = np.zeros(self._n)
         model[order] = self._packed_model[part]
         group = self.DeclareDiscreteState(model)  # type: ignore[arg-type]  # pydrake stub

@@ -135,6 +135,7 @@ class ObstacleConstraintSystem(LeafSystem):
                 )
         self._extra_rows = tuple(extra_rows)
         self._q_index, self._v_index = arm.state_selectors()
+        self._selectors = np.array([arm.position_indices, n + arm.velocity_indices], np.int64)
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._segments = arm.link_segments
         # The compiled kernels (OAC_DRAKE_KERNELS, see core.compiled), or the numpy path.
@@ -234,6 +235,11 @@ class ObstacleConstraintSystem(LeafSystem):
             obstacles = ObstacleSet(points[-1:] + 1.0, soi_radii=soi)
             if self._compiled is not None:
                 self._compiled.evaluate(points, axes, v, obstacles)
+                state = np.zeros(2 * self._n)
+                state[self._selectors[0]] = q
+                self._compiled.evaluate_state(
+                    cast(CompiledChain, self._forward), state, self._selectors, obstacles
+                )
             elif self._compiled_segments is not None:
                 poses = cast(CompiledChain, self._forward).poses(q)
                 self._compiled_segments.evaluate(poses, v, obstacles)
@@ -246,12 +252,13 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        q, v = state[self._q_index], state[self._v_index]
         if self._compiled is not None:
-            points, axes = self._forward.chain_points(q)
-            evaluation = self._compiled.evaluate(points, axes, v, obstacles)
-            value.set_value(_evaluated((points, axes), evaluation, state))
+            forward = cast(CompiledChain, self._forward)
+            evaluation = self._compiled.evaluate_state(forward, state, self._selectors, obstacles)
+            active = evaluation.active
+            value.set_value(_Evaluated(cast(tuple, active.chain), evaluation, active))
             return
+        q, v = state[self._q_index], state[self._v_index]
         if self._compiled_segments is not None:
             poses = cast(CompiledChain, self._forward).poses(q)
             evaluation = self._compiled_segments.evaluate(poses, v, obstacles)

@@ -1,10 +1,14 @@
-"""numba kernel of the serial chain's forward kinematics (core.forward_kinematics)."""
+"""numba kernels of the serial chain's forward kinematics (core.forward_kinematics).
+
+:func:`evaluate_state` runs it and the constraint evaluation in one call.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
+from oac_drake.core.compiled.constraint_kernels import evaluate_chain
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 
 
@@ -49,13 +53,13 @@ class CompiledChain:
         Args:
             forward: the chain, from :func:`~oac_drake.model.add_arm`.
         """
-        self._terms = forward.terms
+        self.terms = forward.terms
         self.num_joints = forward.num_joints
 
     def poses(self, q: np.ndarray) -> np.ndarray:
         """(n+1, 4, 4) world poses of the link frames at q, the last the tip's, in a new array."""
         poses = np.empty((self.num_joints + 1, 4, 4))
-        chain_poses(self._terms, np.ascontiguousarray(q, dtype=float), poses)
+        chain_poses(self.terms, np.ascontiguousarray(q, dtype=float), poses)
         return poses
 
     def chain_points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -65,3 +69,56 @@ class CompiledChain:
         """
         poses = self.poses(q)
         return poses[:, :3, 3], poses[:-1, :3, 2]
+
+
+@njit(cache=True)
+def evaluate_state(
+    terms,
+    state,
+    q_index,
+    v_index,
+    poses,
+    prismatic,
+    centers,
+    velocities,
+    soi_radii,
+    shape_ids,
+    grouped,
+    settings,
+    frames,
+    segment_link,
+    scratch,
+    indices,
+    rows,
+):
+    """:func:`chain_poses` and ``constraint_kernels.evaluate_chain`` at an arm state, in one call.
+
+    ``state`` is the arm's [q; v] in plant order; ``q_index`` and ``v_index``
+    (n,) int64 locate the chain's joint values and rates in it. The link
+    frames' world poses go into ``poses`` (n+1, 4, 4): their columns 3 and 2
+    are the chain points and joint axes the evaluation takes. The other
+    arguments, and what it returns, are ``evaluate_chain``'s.
+    """
+    n = q_index.shape[0]
+    q, v = np.empty(n), np.empty(n)
+    for i in range(n):
+        q[i] = state[q_index[i]]
+        v[i] = state[v_index[i]]
+    chain_poses(terms, q, poses)
+    return evaluate_chain(
+        poses[:, :3, 3],
+        poses[:-1, :3, 2],
+        v,
+        prismatic,
+        centers,
+        velocities,
+        soi_radii,
+        shape_ids,
+        grouped,
+        settings,
+        frames,
+        segment_link,
+        scratch,
+        indices,
+        rows,
+    )

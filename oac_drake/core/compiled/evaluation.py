@@ -13,7 +13,9 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from oac_drake.core.active_set import OverloadPolicy
+from oac_drake.core.compiled import chain_kernels
 from oac_drake.core.compiled import constraint_kernels as kernels
+from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
 from oac_drake.core.obstacles import ObstacleSet
 
@@ -151,6 +153,55 @@ class CompiledEvaluator:
         )
         return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
 
+    def evaluate_state(
+        self, chain: CompiledChain, state: np.ndarray, selectors: np.ndarray, obstacles: ObstacleSet
+    ) -> CompiledEvaluation:
+        """:meth:`evaluate` at the arm state ``state``, the chain's kinematics included.
+
+        One kernel call from the state to the rows. The rows carry the chain
+        points and joint axes (``ActiveConstraints.chain``) and the state's bytes.
+
+        Args:
+            chain: the arm's chain.
+            state: the arm's [q; v], plant order.
+            selectors: (2, n) int64, the chain's joint values, then its
+                rates, in ``state``.
+            obstacles: the obstacles.
+        """
+        self._grow(obstacles.count)
+        poses = np.empty((self._n + 1, 4, 4))
+        kept, active_count, violated, smallest, count, pruned = chain_kernels.evaluate_state(
+            chain.terms,
+            state,
+            selectors[0],
+            selectors[1],
+            poses,
+            self._prismatic,
+            obstacles.centers,
+            obstacles.velocities,
+            obstacles.soi_radii,
+            obstacles.shape_ids,
+            obstacles.grouped,
+            self._settings,
+            self._frames,
+            self._segment_link,
+            self._scratch,
+            self._indices,
+            self._rows,
+        )
+        points = poses[:, :3, 3]
+        active = kernel_active_constraints(
+            self,
+            obstacles.shape_ids,
+            kept,
+            active_count,
+            violated,
+            pruned,
+            (points, poses[:-1, :3, 2]),
+            state.tobytes(),
+        )
+        return CompiledEvaluation(active, smallest, pruned, points, obstacles, self)
+
     def values(self, chain_points: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
         """(n, k) g of every pair, +inf for the obstacles the broadphase skips, in new arrays."""
         k = obstacles.count
@@ -183,22 +234,32 @@ class CompiledEvaluator:
 
 
 def kernel_active_constraints(
-    evaluator, shape_ids: np.ndarray, kept: int, active_count: int, violated: int, pruned: bool
+    evaluator,
+    shape_ids: np.ndarray,
+    kept: int,
+    active_count: int,
+    violated: int,
+    pruned: bool,
+    chain: tuple[np.ndarray, np.ndarray] | None = None,
+    chain_key: bytes | None = None,
 ) -> ActiveConstraints:
     """The ActiveConstraints of one kernel evaluation, from ``evaluator``'s row buffers.
 
     ``evaluator`` is a compiled evaluator (its ``_rows``, ``_indices``,
     ``_segment_link``, ``_none``, ``_max_rows`` and ``_abort``); ``kept`` rows
-    were written, of ``active_count`` active pairs, ``violated`` inside their SOI.
+    were written, of ``active_count`` active pairs, ``violated`` inside their
+    SOI. ``chain`` and ``chain_key`` are the rows' ``chain`` and ``chain_key``.
     """
     r = evaluator._max_rows
     aborted = evaluator._abort and violated > r
     if kept == 0:
-        if not active_count:
+        if not active_count and chain is None:
             return evaluator._none
-        # Active pairs but no rows for them (r = 0).
-        return evaluator._none._replace(
-            count=active_count, overloaded=True, aborted=aborted, violated=violated
+        # No rows; pairs may be active without rows for them (r = 0).
+        none = evaluator._none
+        overloaded = active_count > 0
+        return ActiveConstraints(
+            *none[:8], active_count, overloaded, aborted, violated, None, chain, chain_key
         )
     arrays = kernels.active_arrays(
         evaluator._rows, evaluator._indices, evaluator._segment_link, shape_ids, kept, r, pruned
@@ -217,4 +278,7 @@ def kernel_active_constraints(
         active_count > r,
         aborted,
         violated,
+        None,
+        chain,
+        chain_key,
     )
