@@ -73,6 +73,7 @@ class ArmController(LeafSystem):
         super().__init__()
         self._step_times_ns: list[int] = []
         self._actuation_group: int | None = None  # see _declare_actuation_output
+        self._rows_seen = False  # whether the last step's active_constraints had a value
         self._log = logging.getLogger(type(self).__module__)
         # The FAULT checks: one compiled call each, or the numpy reference.
         self._inputs_finite = inputs_finite if use_numba() else _numpy_inputs_finite
@@ -255,10 +256,7 @@ class ArmController(LeafSystem):
         """
         state = cast(np.ndarray, self._state_port.Eval(context))
         reference = cast(np.ndarray, self._reference_port.Eval(context))
-        port = self._constraints_port
-        active = self._no_constraints
-        if port.HasValue(context):
-            active = cast(ActiveConstraints, port.Eval(context))
+        active = self._read_rows(context)
         t = context.get_time()
         code = self._status_code
         if int(x[code]) != _FAULT and not self._inputs_finite(
@@ -279,6 +277,26 @@ class ArmController(LeafSystem):
             self._latch_fault(x, "non-finite output (a non-finite setting or state)")
             x[code + 1] = active.count
             self._hold(x, t, state, active)
+
+    def _read_rows(self, context) -> ActiveConstraints:
+        """The ``active_constraints`` input, or no constraint when it has no value.
+
+        HasValue computes the value (it is the upstream output's Eval), so
+        once a step has found one the next steps Eval straight away; a failed
+        Eval that HasValue confirms sends them back to asking first.
+        """
+        port = self._constraints_port
+        if self._rows_seen:
+            try:
+                return cast(ActiveConstraints, port.Eval(context))
+            except RuntimeError:
+                if port.HasValue(context):
+                    raise
+                self._rows_seen = False
+        elif port.HasValue(context):
+            self._rows_seen = True
+            return cast(ActiveConstraints, port.Eval(context))
+        return self._no_constraints
 
     def _latch_fault(self, x: np.ndarray, what: str) -> None:
         """Sets FAULT in the status slice and logs it."""

@@ -56,14 +56,16 @@ class ObstacleConstraintSystem(LeafSystem):
     array of g (eq. 15 in docs/method.md); ``active_constraints`` the
     :class:`~oac_drake.core.ActiveConstraints` of the active pairs (E_c, dE_c/dt
     and J_c, eqs. 21-24; J_c's column i is chain joint i, whatever the plant's
-    velocity order), closest first, capped at r, with the count and the
-    overload flags; ``chain_kinematics`` the (n+1, 3) chain points and (n, 3)
-    world joint axes of the state; ``min_clearance`` the smallest g [m], +inf
-    with no obstacle and exact whenever it is below the pruning margin. All
-    outputs come from one cached evaluation of the two inputs; on the compiled
-    path (``OAC_DRAKE_KERNELS``, see :mod:`oac_drake.core.compiled`) that
-    evaluation keeps every pair's g in scratch only, and ``constraint_values``
-    computes them again when it is evaluated (the loop never asks for it).
+    velocity order), closest first, capped at r, with the count, the
+    overload flags and the state's chain kinematics (``chain``, keyed by the
+    state's bytes in ``chain_key``); ``chain_kinematics`` the (n+1, 3) chain
+    points and (n, 3) world joint axes of the state; ``min_clearance`` the
+    smallest g [m], +inf with no obstacle and exact whenever it is below the
+    pruning margin. All outputs come from one cached evaluation of the two
+    inputs; on the compiled path (``OAC_DRAKE_KERNELS``, see
+    :mod:`oac_drake.core.compiled`) that evaluation keeps every pair's g in
+    scratch only, and ``constraint_values`` computes them again when it is
+    evaluated (the loop never asks for it).
 
     An arm with link volumes (``arm.link_segments``, capsules fixed on its
     links) has its critical points taken on their segments, g = d_c - r_link

@@ -127,7 +127,7 @@ class CompiledQpBlocks:
             limits, period_damping, A, lower, upper, linear, sections, pattern, values, A_tau,
             h, J_c, record,
         )  # fmt: skip
-        g, g_dot, drift, bound = record
+        g = record[0]  # indexed, not unpacked: unpacking an array costs more
         self._solver.set_barrier_weights(g)
         self._solver.data_written()
-        return QpBlocks(A_tau, h, J_c, bound, drift, g, g_dot)
+        return QpBlocks(A_tau, h, J_c, record[3], record[2], g, record[1])

@@ -378,28 +378,28 @@ def evaluate_chain(
 
 
 @njit(cache=True)
-def active_arrays(rows, indices, segment_link, shape_ids, kept, max_rows, pruned):
-    """The kept pairs' fields of ``ActiveConstraints``, as new arrays (they leave the step).
+def active_arrays(
+    rows, indices, segment_link, shape_ids, kept, max_rows, pruned, scalars, jacobian, ids, vectors
+):
+    """The kept pairs' fields of ``ActiveConstraints``, into the given blocks.
 
-    From :func:`evaluate_chain`'s ``rows`` and ``indices``: E_c, dE_c/dt, J_c,
-    g, the link and the obstacle's shape of each row, the critical points and
-    the normals.
+    From :func:`evaluate_chain`'s ``rows`` and ``indices``: E_c, dE_c/dt and
+    g into ``scalars`` (3, kept), J_c into ``jacobian`` (kept, n), the link
+    and the obstacle's shape of each row into ``ids`` (2, kept) int64, the
+    critical points and the normals into ``vectors`` (2, kept, 3). The caller
+    makes the blocks each call (the fields leave the step): numba handing
+    new arrays back costs more than that.
     """
     n = rows.shape[1] - 8
-    error, error_rate, g = np.empty(kept), np.empty(kept), np.empty(kept)
-    jacobian = np.empty((kept, n))
-    links, obstacle_ids = np.empty(kept, np.int64), np.empty(kept, np.int64)
-    points, normals = np.empty((kept, 3)), np.empty((kept, 3))
     candidates = indices[1] if pruned else indices[0]
     for row in range(kept):
-        g[row] = rows[row, 6]
-        error[row] = -rows[row, 6]
-        error_rate[row] = -rows[row, 7]
+        scalars[2, row] = rows[row, 6]
+        scalars[0, row] = -rows[row, 6]
+        scalars[1, row] = -rows[row, 7]
         for j in range(n):
             jacobian[row, j] = rows[row, 8 + j]
         for a in range(3):
-            points[row, a] = rows[row, a]
-            normals[row, a] = rows[row, 3 + a]
-        links[row] = segment_link[indices[2, row]]
-        obstacle_ids[row] = shape_ids[candidates[indices[2, max_rows + row]]]
-    return error, error_rate, jacobian, g, links, obstacle_ids, points, normals
+            vectors[0, row, a] = rows[row, a]
+            vectors[1, row, a] = rows[row, 3 + a]
+        ids[0, row] = segment_link[indices[2, row]]
+        ids[1, row] = shape_ids[candidates[indices[2, max_rows + row]]]

@@ -261,19 +261,31 @@ def kernel_active_constraints(
         return ActiveConstraints(
             *none[:8], active_count, overloaded, aborted, violated, None, chain, chain_key
         )
-    arrays = kernels.active_arrays(
-        evaluator._rows, evaluator._indices, evaluator._segment_link, shape_ids, kept, r, pruned
-    )
-    error, error_rate, jacobian, g, links, obstacle_ids, points, normals = arrays
-    return ActiveConstraints(
-        error,
-        error_rate,
+    n = evaluator._rows.shape[1] - 8
+    scalars, jacobian = np.empty((3, kept)), np.empty((kept, n))
+    ids, vectors = np.empty((2, kept), np.int64), np.empty((2, kept, 3))
+    kernels.active_arrays(
+        evaluator._rows,
+        evaluator._indices,
+        evaluator._segment_link,
+        shape_ids,
+        kept,
+        r,
+        pruned,
+        scalars,
         jacobian,
-        g,
-        links,
-        obstacle_ids,
-        points,
-        normals,
+        ids,
+        vectors,
+    )
+    return ActiveConstraints(
+        scalars[0],  # indexed, not unpacked: unpacking an array costs more
+        scalars[1],
+        jacobian,
+        scalars[2],
+        ids[0],
+        ids[1],
+        vectors[0],
+        vectors[1],
         active_count,
         active_count > r,
         aborted,
