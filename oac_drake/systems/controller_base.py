@@ -268,7 +268,7 @@ class ArmController(LeafSystem):
             self._hold(x, t, state, active)
             return
         # Rows of this very state carry its kinematics: one port Eval fewer.
-        chain = active.chain if self.chain_from_rows else None
+        chain: object = active.chain if self.chain_from_rows else None
         if chain is None or active.chain_key != state.tobytes():
             port = self._chain_port
             chain = port.Eval(context) if port.HasValue(context) else None

@@ -31,7 +31,7 @@ class _Evaluated(NamedTuple):
 
 def _evaluated(chain, evaluation, state: np.ndarray) -> _Evaluated:
     """The cache entry: ``evaluation``'s active rows carry ``chain`` and the state's bytes."""
-    active = ActiveConstraints(*evaluation.active[:13], chain, state.tobytes())
+    active = evaluation.active._replace(chain=chain, chain_key=state.tobytes())
     return _Evaluated(chain, evaluation, active)
 
 

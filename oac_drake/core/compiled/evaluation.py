@@ -259,7 +259,21 @@ def kernel_active_constraints(
         none = evaluator._none
         overloaded = active_count > 0
         return ActiveConstraints(
-            *none[:8], active_count, overloaded, aborted, violated, None, chain, chain_key
+            none.error,
+            none.error_rate,
+            none.jacobian,
+            none.g,
+            none.links,
+            none.obstacle_ids,
+            none.points,
+            none.normals,
+            active_count,
+            overloaded,
+            aborted,
+            violated,
+            None,
+            chain,
+            chain_key,
         )
     n = evaluator._rows.shape[1] - 8
     scalars, jacobian = np.empty((3, kept)), np.empty((kept, n))
