@@ -15,8 +15,9 @@ from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.compiled import adaptive_kernels as kernels
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import evaluate_constraints
-from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.obstacles import ObstacleSet, pair_keys
 from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
+from oac_drake.systems.constraint_slots import assign_slots
 
 TOLERANCE = 1e-12
 
@@ -87,6 +88,27 @@ def test_windup_steps_and_torque_match_numpy(seed, rows, n):
         expected = without_windup(steps[:, None], jacobian, integrands[:, 0], torque, clipped)
     kernels.windup_steps(steps, jacobian, integrands, torque, limits)
     np.testing.assert_array_equal(steps, expected[:, 0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 6))
+def test_assign_slot_rows_matches_assign_slots(seed, r):
+    """Steps of pairs coming and going: the same slots, rows and cleared integrals."""
+    rng = np.random.default_rng(seed)
+    m, first = 3, 3 + r
+    x, slots = np.zeros(r), [0.0] * r
+    integrals = rng.normal(size=(m + 2 * r, 6))
+    reference = integrals.copy()
+    rows_out = np.zeros(r, dtype=np.int64)
+    for _ in range(12):
+        c = int(rng.integers(0, r + 1))
+        pairs = rng.choice(3 * 8, size=c, replace=False)  # (link, obstacle) pairs, distinct
+        links, ids = pairs % 3, pairs // 3 + 100
+        expected = assign_slots(slots, pair_keys(links, ids).tolist(), reference, first)
+        kernels.assign_slot_rows(links, ids, c, x, 0, r, integrals, first, rows_out)
+        np.testing.assert_array_equal(x, slots)
+        np.testing.assert_array_equal(rows_out[:c], expected)
+        np.testing.assert_array_equal(integrals, reference)
 
 
 def _controller_pair(arm, **config):

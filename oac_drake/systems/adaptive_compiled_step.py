@@ -19,7 +19,7 @@ _controller_step = adaptive_kernels.controller_step
 
 
 class CompiledAdaptiveStep:
-    """:func:`~oac_drake.core.compiled.adaptive_kernels.adaptive_step` with its arrays made once.
+    """:func:`~oac_drake.core.compiled.adaptive_kernels.controller_step` with its arrays made once.
 
     Holds the controller's constant arrays (gains, limits, the posture rows'
     Jacobian) and the scratch of one step; not for concurrent steps from

@@ -6,7 +6,9 @@ Each piece is its own small function, the loop form of its numpy reference
 torque) and :func:`windup_steps` (conditional integration).
 :func:`adaptive_step` composes them with the row assembly of
 ``AdaptiveController._step`` for a position task (m = 3), writing into the
-controller's packed state. The property tests hold them to the numpy path.
+controller's packed state; :func:`controller_step` puts the slot assignment
+(:func:`assign_slot_rows`) in front of it, for one call per step. The
+property tests hold them to the numpy path.
 """
 
 from __future__ import annotations
