@@ -236,7 +236,6 @@ class ObstacleConstraintSystem(LeafSystem):
         for soi in (10.0, 1e-3):
             obstacles = ObstacleSet(points[-1:] + 1.0, soi_radii=soi)
             if self._compiled is not None:
-                self._compiled.evaluate(points, axes, v, obstacles)
                 state = np.zeros(2 * self._n)
                 state[self._selectors[0]] = q
                 self._compiled.evaluate_state(
