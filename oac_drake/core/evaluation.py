@@ -63,6 +63,11 @@ class ActiveConstraints(NamedTuple):
             (:func:`~oac_drake.core.active_set.select_active`); a controller
             that weighs rows in can fade those out first
             (:func:`~oac_drake.core.activation_zone.end_fades`).
+        chain: the (n+1, 3) chain points and (n, 3) world joint axes of the
+            state the rows were computed from, or None. An
+            ObstacleConstraintSystem sets it (its ``chain_kinematics``).
+        chain_key: that state's bytes (``state.tobytes()``), or None: a
+            controller takes ``chain`` only when its own state has the same.
     """
 
     error: np.ndarray
@@ -80,6 +85,8 @@ class ActiveConstraints(NamedTuple):
     violated: int = 0
     kinds: np.ndarray | None = None
     chain_ends: bool = False
+    chain: tuple[np.ndarray, np.ndarray] | None = None
+    chain_key: bytes | None = None
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:

@@ -64,11 +64,16 @@ class ArmController(LeafSystem):
 
     #: Whether the initialization event also takes a first step.
     step_at_initialization: bool = False
+    #: Whether a step takes the chain kinematics that the active rows carry
+    #: (``ActiveConstraints.chain``, when computed from the same state) in
+    #: place of the ``chain_kinematics`` input.
+    chain_from_rows: bool = False
 
     def __init__(self):
         super().__init__()
         self._step_times_ns: list[int] = []
         self._actuation_group: int | None = None  # see _declare_actuation_output
+        self._rows_seen = False  # whether the last step's active_constraints had a value
         self._log = logging.getLogger(type(self).__module__)
         # The FAULT checks: one compiled call each, or the numpy reference.
         self._inputs_finite = inputs_finite if use_numba() else _numpy_inputs_finite
@@ -160,7 +165,9 @@ class ArmController(LeafSystem):
         part = self._slices["torque"]
         order = np.asarray(actuation_indices, dtype=np.int64)
         self._torque_part = part
-        self._torque_order = order
+        # The identity (the shipped arm) as a slice: a copy, not a scatter, per step.
+        identity = np.array_equal(order, np.arange(self._n))
+        self._torque_order: slice | np.ndarray = slice(None) if identity else order
         model = np.zeros(self._n)
         model[order] = self._packed_model[part]
         group = self.DeclareDiscreteState(model)  # type: ignore[arg-type]  # pydrake stub
@@ -249,10 +256,7 @@ class ArmController(LeafSystem):
         """
         state = cast(np.ndarray, self._state_port.Eval(context))
         reference = cast(np.ndarray, self._reference_port.Eval(context))
-        port = self._constraints_port
-        active = self._no_constraints
-        if port.HasValue(context):
-            active = cast(ActiveConstraints, port.Eval(context))
+        active = self._read_rows(context)
         t = context.get_time()
         code = self._status_code
         if int(x[code]) != _FAULT and not self._inputs_finite(
@@ -263,13 +267,36 @@ class ArmController(LeafSystem):
             x[code + 1] = active.count
             self._hold(x, t, state, active)
             return
-        port = self._chain_port
-        chain = port.Eval(context) if port.HasValue(context) else None
+        # Rows of this very state carry its kinematics: one port Eval fewer.
+        chain: object = active.chain if self.chain_from_rows else None
+        if chain is None or active.chain_key != state.tobytes():
+            port = self._chain_port
+            chain = port.Eval(context) if port.HasValue(context) else None
         self._step(x, t, state, reference, active, chain)
         if not self._spans_finite(x, self._output_spans):
             self._latch_fault(x, "non-finite output (a non-finite setting or state)")
             x[code + 1] = active.count
             self._hold(x, t, state, active)
+
+    def _read_rows(self, context) -> ActiveConstraints:
+        """The ``active_constraints`` input, or no constraint when it has no value.
+
+        HasValue computes the value (it is the upstream output's Eval), so
+        once a step has found one the next steps Eval straight away; a failed
+        Eval that HasValue confirms sends them back to asking first.
+        """
+        port = self._constraints_port
+        if self._rows_seen:
+            try:
+                return cast(ActiveConstraints, port.Eval(context))
+            except RuntimeError:
+                if port.HasValue(context):
+                    raise
+                self._rows_seen = False
+        elif port.HasValue(context):
+            self._rows_seen = True
+            return cast(ActiveConstraints, port.Eval(context))
+        return self._no_constraints
 
     def _latch_fault(self, x: np.ndarray, what: str) -> None:
         """Sets FAULT in the status slice and logs it."""

@@ -26,6 +26,13 @@ from oac_drake.model.arm import ArmKinematics
 class _Evaluated(NamedTuple):
     chain: tuple[np.ndarray, np.ndarray]
     evaluation: ConstraintEvaluation | CompiledEvaluation
+    active: ActiveConstraints  # the evaluation's, carrying the chain and its state
+
+
+def _evaluated(chain, evaluation, state: np.ndarray) -> _Evaluated:
+    """The cache entry: ``evaluation``'s active rows carry ``chain`` and the state's bytes."""
+    active = evaluation.active._replace(chain=chain, chain_key=state.tobytes())
+    return _Evaluated(chain, evaluation, active)
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -49,14 +56,16 @@ class ObstacleConstraintSystem(LeafSystem):
     array of g (eq. 15 in docs/method.md); ``active_constraints`` the
     :class:`~oac_drake.core.ActiveConstraints` of the active pairs (E_c, dE_c/dt
     and J_c, eqs. 21-24; J_c's column i is chain joint i, whatever the plant's
-    velocity order), closest first, capped at r, with the count and the
-    overload flags; ``chain_kinematics`` the (n+1, 3) chain points and (n, 3)
-    world joint axes of the state; ``min_clearance`` the smallest g [m], +inf
-    with no obstacle and exact whenever it is below the pruning margin. All
-    outputs come from one cached evaluation of the two inputs; on the compiled
-    path (``OAC_DRAKE_KERNELS``, see :mod:`oac_drake.core.compiled`) that
-    evaluation keeps every pair's g in scratch only, and ``constraint_values``
-    computes them again when it is evaluated (the loop never asks for it).
+    velocity order), closest first, capped at r, with the count, the
+    overload flags and the state's chain kinematics (``chain``, keyed by the
+    state's bytes in ``chain_key``); ``chain_kinematics`` the (n+1, 3) chain
+    points and (n, 3) world joint axes of the state; ``min_clearance`` the
+    smallest g [m], +inf with no obstacle and exact whenever it is below the
+    pruning margin. All outputs come from one cached evaluation of the two
+    inputs; on the compiled path (``OAC_DRAKE_KERNELS``, see
+    :mod:`oac_drake.core.compiled`) that evaluation keeps every pair's g in
+    scratch only, and ``constraint_values`` computes them again when it is
+    evaluated (the loop never asks for it).
 
     An arm with link volumes (``arm.link_segments``, capsules fixed on its
     links) has its critical points taken on their segments, g = d_c - r_link
@@ -128,6 +137,7 @@ class ObstacleConstraintSystem(LeafSystem):
                 )
         self._extra_rows = tuple(extra_rows)
         self._q_index, self._v_index = arm.state_selectors()
+        self._selectors = np.array([arm.position_indices, n + arm.velocity_indices], np.int64)
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._segments = arm.link_segments
         # The compiled kernels (OAC_DRAKE_KERNELS, see core.compiled), or the numpy path.
@@ -226,7 +236,11 @@ class ObstacleConstraintSystem(LeafSystem):
         for soi in (10.0, 1e-3):
             obstacles = ObstacleSet(points[-1:] + 1.0, soi_radii=soi)
             if self._compiled is not None:
-                self._compiled.evaluate(points, axes, v, obstacles)
+                state = np.zeros(2 * self._n)
+                state[self._selectors[0]] = q
+                self._compiled.evaluate_state(
+                    cast(CompiledChain, self._forward), state, self._selectors, obstacles
+                )
             elif self._compiled_segments is not None:
                 poses = cast(CompiledChain, self._forward).poses(q)
                 self._compiled_segments.evaluate(poses, v, obstacles)
@@ -239,16 +253,18 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        q, v = state[self._q_index], state[self._v_index]
         if self._compiled is not None:
-            points, axes = self._forward.chain_points(q)
-            evaluation = self._compiled.evaluate(points, axes, v, obstacles)
-            value.set_value(_Evaluated((points, axes), evaluation))
+            forward = cast(CompiledChain, self._forward)
+            evaluation = self._compiled.evaluate_state(forward, state, self._selectors, obstacles)
+            active = evaluation.active
+            value.set_value(_Evaluated(cast(tuple, active.chain), evaluation, active))
             return
+        q, v = state[self._q_index], state[self._v_index]
         if self._compiled_segments is not None:
             poses = cast(CompiledChain, self._forward).poses(q)
             evaluation = self._compiled_segments.evaluate(poses, v, obstacles)
-            value.set_value(_Evaluated((poses[:, :3, 3], poses[:-1, :3, 2]), evaluation))
+            chain = (poses[:, :3, 3], poses[:-1, :3, 2])
+            value.set_value(_evaluated(chain, evaluation, state))
             return
         chain_state = segments = None
         if self._extra_rows or self._segments is not None:
@@ -261,7 +277,7 @@ class ObstacleConstraintSystem(LeafSystem):
         else:
             points, axes = self._arm.forward.chain_points(q)
         value.set_value(
-            _Evaluated(
+            _evaluated(
                 (points, axes),
                 evaluate_constraints(
                     points,
@@ -277,6 +293,7 @@ class ObstacleConstraintSystem(LeafSystem):
                     chain_state=chain_state,
                     segments=segments,
                 ),
+                state,
             )
         )
 
@@ -291,7 +308,7 @@ class ObstacleConstraintSystem(LeafSystem):
     # (EvalAbstract().get_value() is a fraction of a µs cheaper than Eval()).
     def _calc_active(self, context, output):
         cached: Any = self._evaluation.EvalAbstract(context)  # pydrake stub: get_value -> None
-        output.set_value(cast(_Evaluated, cached.get_value()).evaluation.active)
+        output.set_value(cast(_Evaluated, cached.get_value()).active)
 
     def _calc_chain(self, context, output):
         cached: Any = self._evaluation.EvalAbstract(context)

@@ -13,7 +13,9 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from oac_drake.core.active_set import OverloadPolicy
+from oac_drake.core.compiled import chain_kernels
 from oac_drake.core.compiled import constraint_kernels as kernels
+from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
 from oac_drake.core.obstacles import ObstacleSet
 
@@ -154,6 +156,55 @@ class CompiledEvaluator:
         )
         return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
 
+    def evaluate_state(
+        self, chain: CompiledChain, state: np.ndarray, selectors: np.ndarray, obstacles: ObstacleSet
+    ) -> CompiledEvaluation:
+        """:meth:`evaluate` at the arm state ``state``, the chain's kinematics included.
+
+        One kernel call from the state to the rows. The rows carry the chain
+        points and joint axes (``ActiveConstraints.chain``) and the state's bytes.
+
+        Args:
+            chain: the arm's chain.
+            state: the arm's [q; v], plant order.
+            selectors: (2, n) int64, the chain's joint values, then its
+                rates, in ``state``.
+            obstacles: the obstacles.
+        """
+        self._grow(obstacles.count)
+        poses = np.empty((self._n + 1, 4, 4))
+        kept, active_count, violated, smallest, count, pruned = chain_kernels.evaluate_state(
+            chain.terms,
+            state,
+            selectors[0],
+            selectors[1],
+            poses,
+            self._prismatic,
+            obstacles.centers,
+            obstacles.velocities,
+            obstacles.soi_radii,
+            obstacles.shape_ids,
+            obstacles.grouped,
+            self._settings,
+            self._frames,
+            self._segment_link,
+            self._scratch,
+            self._indices,
+            self._rows,
+        )
+        points = poses[:, :3, 3]
+        active = kernel_active_constraints(
+            self,
+            obstacles.shape_ids,
+            kept,
+            active_count,
+            violated,
+            pruned,
+            (points, poses[:-1, :3, 2]),
+            state.tobytes(),
+        )
+        return CompiledEvaluation(active, smallest, pruned, points, obstacles, self)
+
     def values(self, chain_points: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
         """(n, k) g of every pair, +inf for the obstacles the broadphase skips, in new arrays."""
         k = obstacles.count
@@ -186,39 +237,80 @@ class CompiledEvaluator:
 
 
 def kernel_active_constraints(
-    evaluator, shape_ids: np.ndarray, kept: int, active_count: int, violated: int, pruned: bool
+    evaluator,
+    shape_ids: np.ndarray,
+    kept: int,
+    active_count: int,
+    violated: int,
+    pruned: bool,
+    chain: tuple[np.ndarray, np.ndarray] | None = None,
+    chain_key: bytes | None = None,
 ) -> ActiveConstraints:
     """The ActiveConstraints of one kernel evaluation, from ``evaluator``'s row buffers.
 
     ``evaluator`` is a compiled evaluator (its ``_rows``, ``_indices``,
-    ``_segment_link``, ``_none``, ``_max_rows``, ``_abort`` and ``chain_ends``); ``kept`` rows
-    were written, of ``active_count`` active pairs, ``violated`` inside their SOI.
+    ``_segment_link``, ``_none``, ``_max_rows``, ``_abort`` and ``chain_ends``);
+    ``kept`` rows were written, of ``active_count`` active pairs, ``violated``
+    inside their SOI. ``chain`` and ``chain_key`` are the rows' ``chain`` and
+    ``chain_key``.
     """
     r = evaluator._max_rows
     aborted = evaluator._abort and violated > r
     if kept == 0:
-        if not active_count:
+        if not active_count and chain is None:
             return evaluator._none
-        # Active pairs but no rows for them (r = 0).
-        return evaluator._none._replace(
-            count=active_count, overloaded=True, aborted=aborted, violated=violated
+        # No rows; pairs may be active without rows for them (r = 0).
+        none = evaluator._none
+        overloaded = active_count > 0
+        return ActiveConstraints(
+            none.error,
+            none.error_rate,
+            none.jacobian,
+            none.g,
+            none.links,
+            none.obstacle_ids,
+            none.points,
+            none.normals,
+            active_count,
+            overloaded,
+            aborted,
+            violated,
+            None,
+            False,  # no row to fade, as in the numpy evaluation
+            chain,
+            chain_key,
         )
-    arrays = kernels.active_arrays(
-        evaluator._rows, evaluator._indices, evaluator._segment_link, shape_ids, kept, r, pruned
-    )
-    error, error_rate, jacobian, g, links, obstacle_ids, points, normals = arrays
-    return ActiveConstraints(
-        error,
-        error_rate,
+    n = evaluator._rows.shape[1] - 8
+    scalars, jacobian = np.empty((3, kept)), np.empty((kept, n))
+    ids, vectors = np.empty((2, kept), np.int64), np.empty((2, kept, 3))
+    kernels.active_arrays(
+        evaluator._rows,
+        evaluator._indices,
+        evaluator._segment_link,
+        shape_ids,
+        kept,
+        r,
+        pruned,
+        scalars,
         jacobian,
-        g,
-        links,
-        obstacle_ids,
-        points,
-        normals,
+        ids,
+        vectors,
+    )
+    return ActiveConstraints(
+        scalars[0],  # indexed, not unpacked: unpacking an array costs more
+        scalars[1],
+        jacobian,
+        scalars[2],
+        ids[0],
+        ids[1],
+        vectors[0],
+        vectors[1],
         active_count,
         active_count > r,
         aborted,
         violated,
-        chain_ends=evaluator.chain_ends,
+        None,
+        evaluator.chain_ends,
+        chain,
+        chain_key,
     )
