@@ -89,16 +89,24 @@ def test_end_fades_match_the_numpy_fades(seed, c, with_kinds):
     n, zone = 7, 0.03
     chain_points = rng.normal(size=(n + 1, 3))
     links = rng.integers(0, n, size=c)
+    ids = rng.integers(0, 2, size=c)  # two obstacles: some rows have their successor's
     # Points on their links, some within the zone of the far end, some at it.
     along = rng.choice([0.0, 0.2, 0.97, 0.999, 1.0], size=c)
     points = chain_points[links] + along[:, None] * (chain_points[links + 1] - chain_points[links])
     kinds = rng.integers(0, 3, size=c) if with_kinds else np.zeros(0, dtype=np.int64)
     fades = np.empty(c)
-    kernels.end_fades(chain_points, points, links, kinds, zone, fades)
-    expected = end_fades(chain_points, points, links, kinds == 0 if with_kinds else None, zone)
+    kernels.end_fades(chain_points, points, links, ids, kinds, zone, fades)
+    obstacle_rows = kinds == 0 if with_kinds else np.ones(c, dtype=bool)
+    expected = end_fades(
+        chain_points, points, links, ids, obstacle_rows if with_kinds else None, zone
+    )
     np.testing.assert_allclose(fades, expected, rtol=0.0, atol=TOLERANCE)
-    at_end = (along == 1.0) & (links < n - 1) & ((kinds == 0) if with_kinds else True)
+    successor = (links[:, None] + 1 == links[None, :]) & (ids[:, None] == ids[None, :])
+    has_successor = (successor & obstacle_rows[None, :]).any(axis=1)
+    at_end = (along == 1.0) & (links < n - 1) & obstacle_rows & has_successor
     assert np.all(fades[at_end] < 1e-20)  # gone at the end, to rounding
+    # A row whose successor pair has no row keeps its weight.
+    assert np.all(fades[obstacle_rows & ~has_successor] == 1.0)
 
 
 @settings(max_examples=60, deadline=None)

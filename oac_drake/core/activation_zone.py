@@ -54,6 +54,7 @@ def end_fades(
     chain_points: np.ndarray,
     points: np.ndarray,
     links: np.ndarray,
+    obstacle_ids: np.ndarray,
     obstacle_rows: np.ndarray | None,
     zone: float,
 ) -> np.ndarray:
@@ -61,15 +62,19 @@ def end_fades(
 
     On the chain's own segments a pair whose critical point reaches the far
     end of link i (the joint it shares with link i+1) leaves the active set,
-    since link i+1's pair is at least as close there (``select_active``).
-    Its row fades out before that, by the smoothstep of clip(e / zone, 0, 1),
-    e the point's distance from that end, so that the row is gone when it
-    leaves. The last link, and the rows that are not obstacle rows, keep 1.
+    since link i+1's pair with the same obstacle is at least as close there
+    (``select_active``). When that pair has a row too, link i's row fades out
+    before it leaves, by the smoothstep of clip(e / zone, 0, 1), e the point's
+    distance from that end, so that the two rows of one point become one
+    without a step. A row whose successor pair has no row (the rows are
+    capped at r) keeps its weight: fading it would leave the contact to no
+    row. The last link, and the rows that are not obstacle rows, keep 1.
 
     Args:
         chain_points: (n+1, 3) joint origins and tip.
         points: (c, 3) the rows' critical points.
         links: (c,) their links.
+        obstacle_ids: (c,) their obstacles' ids.
         obstacle_rows: (c,) bool, which rows are obstacle rows; None: all.
         zone: the fade's length [m], > 0.
     """
@@ -77,7 +82,13 @@ def end_fades(
     ends = chain_points[np.minimum(links + 1, last + 1)]
     s = np.clip(np.linalg.norm(ends - points, axis=1) / zone, 0.0, 1.0)
     fades = s * s * (3.0 - 2.0 * s)
-    keep = links >= last if obstacle_rows is None else (links >= last) | ~obstacle_rows
+    successor = (links[:, None] + 1 == links[None, :]) & (
+        obstacle_ids[:, None] == obstacle_ids[None, :]
+    )
+    if obstacle_rows is not None:
+        successor &= obstacle_rows[None, :]
+    keep = ~successor.any(axis=1)
+    keep |= links >= last if obstacle_rows is None else (links >= last) | ~obstacle_rows
     return np.where(keep, 1.0, fades)
 
 
@@ -102,4 +113,5 @@ def constraint_weights(active, c: int, chain_points: np.ndarray, zone: float) ->
     if not active.chain_ends:
         return w
     kinds = None if active.kinds is None else active.kinds[:c] == ROW_OBSTACLE
-    return w * end_fades(chain_points, active.points[:c], active.links[:c], kinds, zone)
+    rows = active.points[:c], active.links[:c], active.obstacle_ids[:c]
+    return w * end_fades(chain_points, *rows, kinds, zone)

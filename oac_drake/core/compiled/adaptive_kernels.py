@@ -58,16 +58,28 @@ def law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains,
 
 
 @njit(cache=True)
-def end_fades(chain_points, act_points, act_links, act_kinds, zone, fades):
+def end_fades(chain_points, act_points, act_links, act_obstacle_ids, act_kinds, zone, fades):
     """:func:`~oac_drake.core.activation_zone.end_fades` into ``fades`` (its first c entries).
 
     ``act_kinds`` empty: every row is an obstacle row.
     """
     last = chain_points.shape[0] - 2
-    for j in range(fades.shape[0]):
+    c = fades.shape[0]
+    kinds = act_kinds.shape[0] > 0
+    for j in range(c):
+        fades[j] = 1.0
         link = act_links[j]
-        if link >= last or (act_kinds.shape[0] > 0 and act_kinds[j] != 0):
-            fades[j] = 1.0
+        if link >= last or (kinds and act_kinds[j] != 0):
+            continue
+        successor = False
+        for k in range(c):
+            if (
+                act_links[k] == link + 1
+                and act_obstacle_ids[k] == act_obstacle_ids[j]
+                and not (kinds and act_kinds[k] != 0)
+            ):
+                successor = True
+        if not successor:
             continue
         e = 0.0
         for a in range(3):
@@ -196,6 +208,7 @@ def adaptive_step(
     act_jacobian,
     act_points,
     act_links,
+    act_obstacle_ids,
     act_kinds,
     settings,
     table,
@@ -225,6 +238,7 @@ def adaptive_step(
         act_jacobian: (>= c, n) their J_c.
         act_points: (>= c, 3) their critical points.
         act_links: (>= c,) their links.
+        act_obstacle_ids: (>= c,) their obstacles' ids.
         act_kinds: (>= c,) their row kinds, or empty for obstacle rows only.
         settings: (dt, zone, resume in place, has h, status code, count,
             whether the rows fade at their links' far ends).
@@ -275,7 +289,7 @@ def adaptive_step(
     if c and zone > 0.0:
         fades, shares = work[3, :c], work[4, :c]
         if settings[6] > 0.0:
-            end_fades(points, act_points, act_links, act_kinds, zone, fades)
+            end_fades(points, act_points, act_links, act_obstacle_ids, act_kinds, zone, fades)
         else:
             fades[:] = 1.0
         zone_blend(
@@ -431,6 +445,7 @@ def controller_step(
         act_jacobian,
         act_points,
         act_links,
+        act_obstacle_ids,
         act_kinds,
         settings,
         table,
