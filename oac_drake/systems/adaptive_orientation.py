@@ -23,12 +23,17 @@ def orientation_rows(arm: ArmKinematics, context, v_index, reference, state, axe
         rows: the step's (jacobian, error, rate, feedforward), written in place.
     """
     jacobian, error, rate, feedforward = rows
-    n = arm.num_joints
-    arm.plant.SetPositions(context, arm.model_instance, state[:n])
+    arm.plant.SetPositions(context, arm.model_instance, state[: arm.num_joints])
     R = np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
-    J_w = np.zeros((3, n))
-    J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
+    J_w = angular_jacobian(arm, axes)
     jacobian[3:6] = J_w
     error[3:6] = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)
     rate[3:6] = reference[9:12] - J_w @ state[v_index]
     feedforward[3:6, 0] = 0.0
+
+
+def angular_jacobian(arm: ArmKinematics, axes: np.ndarray) -> np.ndarray:
+    """(3, n) the tip's angular-velocity Jacobian: the revolute joints' world axes."""
+    J_w = np.zeros((3, arm.num_joints))
+    J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
+    return J_w

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from oac_drake.core.jacobians import cross
+from oac_drake.core.jacobians import point_jacobians
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.adaptive_orientation import angular_jacobian
+from oac_drake.systems.arm_gains import chain_gravity
 
 #: The choices of ``AdaptiveControllerConfig.start_torque`` besides n numbers.
 START_TORQUES = ("gravity", "zero")
@@ -49,13 +51,7 @@ def check_start_torque(value, n: int) -> np.ndarray | str:
 
 def gravity_holding_torque(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
     """The joint torques (chain order) that hold ``arm`` at rest at ``q`` (chain order)."""
-    plant = arm.plant
-    context = plant.CreateDefaultContext()
-    positions = plant.GetPositions(context, arm.model_instance)
-    positions[arm.position_indices] = q
-    plant.SetPositions(context, arm.model_instance, positions)
-    columns = np.array([joint.velocity_start() for joint in arm.joints])
-    return -np.asarray(plant.CalcGravityGeneralizedForces(context))[columns]
+    return -chain_gravity(arm, arm.plant.CreateDefaultContext(), q)
 
 
 def start_bias_integrals(
@@ -85,13 +81,10 @@ def start_bias_integrals(
         (m + r,) the integrals of the d term, to go in column 0 of the state.
     """
     points, axes = arm.forward.chain_points(q)
-    rows = [cross(axes, points[-1] - points[:-1]).T]
-    if arm.prismatic.any():
-        rows[0][:, arm.prismatic] = axes[arm.prismatic].T
+    tip = np.array([arm.num_joints - 1])
+    rows = [point_jacobians(points[-1:], tip, points[:-1], axes, arm.prismatic)[0]]
     if m == 6:
-        angular = axes.T.copy()
-        angular[:, arm.prismatic] = 0.0
-        rows.append(angular)
+        rows.append(angular_jacobian(arm, axes))
     jacobian = np.vstack([*rows, posture_jacobian])
     used = len(jacobian)
     d0, k1 = table[:used, 0], table[:used, 6]

@@ -81,17 +81,11 @@ def sample_arm(arm: ArmKinematics, samples: int = SAMPLES) -> list[ArmSample]:
         -SAMPLE_SPREAD, SAMPLE_SPREAD, (samples - 1, n)
     )
     configurations = np.clip(np.vstack([home, home + offsets]), lower, upper)
-    columns = np.array([joint.velocity_start() for joint in arm.joints])
+    columns = _velocity_columns(arm)
     context = plant.CreateDefaultContext()
-    positions = plant.GetPositions(context, arm.model_instance)
-
-    def set_q(q):
-        positions[arm.position_indices] = q
-        plant.SetPositions(context, arm.model_instance, positions)
 
     def gravity(q):
-        set_q(q)
-        return plant.CalcGravityGeneralizedForces(context)[columns]
+        return chain_gravity(arm, context, q)
 
     result = []
     step = 1e-6
@@ -101,14 +95,31 @@ def sample_arm(arm: ArmKinematics, samples: int = SAMPLES) -> list[ArmSample]:
             dq = np.zeros(n)
             dq[j] = step
             stiffness[:, j] = (gravity(q + dq) - gravity(q - dq)) / (2.0 * step)
-        set_q(q)
+        gravity_q = gravity(q)  # leaves the context at q
         mass = plant.CalcMassMatrix(context)[np.ix_(columns, columns)]
         _check_positive_definite(arm, mass)
         points, axes = arm.chain_points(context)
         jacobian = np.cross(axes, points[-1] - points[:-1]).T
         jacobian[:, arm.prismatic] = axes[arm.prismatic].T
-        result.append(ArmSample(q, mass, gravity(q), stiffness, jacobian))
+        result.append(ArmSample(q, mass, gravity_q, stiffness, jacobian))
     return result
+
+
+def chain_gravity(arm: ArmKinematics, context, q: np.ndarray) -> np.ndarray:
+    """The generalized gravity forces on the arm's joints at ``q``, both in chain order.
+
+    Sets the arm's positions in ``context`` (a context of ``arm.plant``) to ``q``.
+    """
+    plant = arm.plant
+    positions = plant.GetPositions(context, arm.model_instance)
+    positions[arm.position_indices] = q
+    plant.SetPositions(context, arm.model_instance, positions)
+    return plant.CalcGravityGeneralizedForces(context)[_velocity_columns(arm)]
+
+
+def _velocity_columns(arm: ArmKinematics) -> np.ndarray:
+    """The arm's joints' columns in the plant's velocity vector, chain order."""
+    return np.array([joint.velocity_start() for joint in arm.joints])
 
 
 class PostureGains(NamedTuple):

@@ -324,18 +324,6 @@ class ArmController(LeafSystem):
         """
         return discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
 
-    def _active_constraints(self, context) -> ActiveConstraints:
-        """The constraint input, or no constraint when it is not connected."""
-        port = self._constraints_port
-        if not port.HasValue(context):
-            return self._no_constraints
-        return cast(ActiveConstraints, port.Eval(context))
-
-    def _chain(self, context):
-        """The shared kinematics, or None when that input is not connected."""
-        port = self._chain_port
-        return port.Eval(context) if port.HasValue(context) else None
-
     # Ports and properties ----------------------------------------------------
     def get_state_input_port(self):
         return self._state_port

@@ -78,6 +78,7 @@ def evaluate_state(
     q_index,
     v_index,
     poses,
+    joints,
     prismatic,
     centers,
     velocities,
@@ -96,11 +97,12 @@ def evaluate_state(
     ``state`` is the arm's [q; v] in plant order; ``q_index`` and ``v_index``
     (n,) int64 locate the chain's joint values and rates in it. The link
     frames' world poses go into ``poses`` (n+1, 4, 4): their columns 3 and 2
-    are the chain points and joint axes the evaluation takes. The other
-    arguments, and what it returns, are ``evaluate_chain``'s.
+    are the chain points and joint axes the evaluation takes; ``joints``
+    (2, n) is scratch for the gathered q and v. The other arguments, and what
+    it returns, are ``evaluate_chain``'s.
     """
     n = q_index.shape[0]
-    q, v = np.empty(n), np.empty(n)
+    q, v = joints[0], joints[1]
     for i in range(n):
         q[i] = state[q_index[i]]
         v[i] = state[v_index[i]]

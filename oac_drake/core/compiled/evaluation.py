@@ -93,6 +93,7 @@ class CompiledEvaluator:
         self._influence = float(influence_distance)
         self._prune = None if prune_margin is None else float(prune_margin)
         self._prismatic = np.zeros(n, bool) if prismatic is None else np.array(prismatic, bool)
+        self._joints = np.empty((2, n))  # evaluate_state's gathered q and v
         self._settings = np.array(
             [
                 self._max_rows,
@@ -179,6 +180,7 @@ class CompiledEvaluator:
             selectors[0],
             selectors[1],
             poses,
+            self._joints,
             self._prismatic,
             obstacles.centers,
             obstacles.velocities,
