@@ -62,3 +62,15 @@ def test_camera_ball_the_adaptive_controller_avoids_what_none_hits():
     adaptive = run_scenario(scenario, "adaptive", duration=2.4).metrics
     assert none["collisions"] > 0
     assert adaptive["collisions"] == 0 and adaptive["min_clearance_m"] > 0.01
+
+
+def test_the_cameras_velocity_memory_reaches_the_point_cloud_and_is_checked():
+    from oac_drake.diagrams.camera_wiring import point_cloud_settings
+    from oac_drake.errors import ScenarioError
+
+    camera = load_scenario("camera_ball").camera
+    assert point_cloud_settings(camera).velocity_memory == camera.velocity_memory == 0.5
+    smoother = dataclasses.replace(camera, velocity_memory=0.8)
+    assert point_cloud_settings(smoother).velocity_memory == 0.8
+    with pytest.raises(ScenarioError, match=r"camera.velocity_memory' must be in \[0, 0.95\]"):
+        dataclasses.replace(camera, velocity_memory=1.0)

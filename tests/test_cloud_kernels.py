@@ -19,6 +19,7 @@ from oac_drake.core.compiled.cloud_kernels import (
     match_clusters,
     nearest_outside,
 )
+from oac_drake.core.compiled.track_kernels import track_clusters
 from oac_drake.systems.voxel_thinning import VoxelThinning
 
 # Box corners a float32 represents exactly: Drake crops in float, the kernel in double.
@@ -219,21 +220,83 @@ def test_clusters_match_the_nearest_old_cluster_first(seed, count, old, gate):
     )
 
 
+def _reference_tracks(centroids, matched, tracks, period, memory):
+    """The tracks in state-space form, per axis: s <- F s + K (z - H F s); new ones at rest.
+
+    s = (position, velocity), F = [[1, T], [0, 1]], H = [1, 0] and the
+    fading-memory gains K = (1 - m^2, (1 - m)^2 / T).
+    """
+    transition = np.array([[1.0, period], [0.0, 1.0]])
+    gain = np.array([1.0 - memory**2, (1.0 - memory) ** 2 / period])
+    expected = np.concatenate([centroids, np.zeros_like(centroids)], axis=1)
+    kept = matched >= 0
+    state = tracks[matched[kept]].reshape(-1, 2, 3)  # (n, [position, velocity], axis)
+    predicted = np.einsum("ij,njk->nik", transition, state)
+    residual = centroids[kept] - predicted[:, 0]
+    expected[kept] = (predicted + gain[None, :, None] * residual[:, None, :]).reshape(-1, 6)
+    return expected
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    count=st.integers(0, 40),
+    old=st.integers(0, 40),
+    memory=st.one_of(st.just(0.0), st.floats(0.0, 0.95)),
+    period=st.floats(1e-3, 10.0),
+)
+def test_tracks_are_the_state_space_filter(seed, count, old, memory, period):
+    rng = np.random.default_rng(seed)
+    centroids = rng.uniform(-1.0, 1.0, (count, 3))
+    tracks = np.concatenate([rng.uniform(-1, 1, (old, 3)), rng.uniform(-2, 2, (old, 3))], 1)
+    # Each old track continued at most once; some clusters new.
+    matched = np.full(count, -1, dtype=np.int64)
+    n = min(count, old)
+    continued = rng.random(n) < 0.7
+    matched[:n][continued] = rng.permutation(old)[:n][continued]
+    positions, velocities = track_clusters(
+        centroids, matched, tracks[:, :3], tracks[:, 3:], period, memory
+    )
+    expected = _reference_tracks(centroids, matched, tracks, period, memory)
+    np.testing.assert_allclose(positions, expected[:, :3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(velocities, expected[:, 3:], rtol=0, atol=1e-12)
+    new = matched < 0
+    np.testing.assert_array_equal(positions[new], centroids[new])
+    np.testing.assert_array_equal(velocities[new], 0.0)
+    if memory == 0.0:  # no memory: the raw difference of the centroids over the period
+        raw = (centroids[~new] - tracks[matched[~new], :3]) / period
+        np.testing.assert_allclose(velocities[~new], raw, rtol=0, atol=1e-12)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
     points=st.integers(1, 200),
     old=st.integers(0, 12),
     next_id=st.integers(0, 50),
+    memory=st.floats(0.0, 0.95),
 )
-def test_cluster_frame_is_the_numpy_composition(seed, points, old, next_id):
+def test_cluster_frame_is_the_numpy_composition(seed, points, old, next_id, memory):
     rng = np.random.default_rng(seed)
     xyz = rng.uniform(0.0, 0.5, (points, 3))
     previous = rng.uniform(0.0, 0.5, (old, 3))
     previous_ids = rng.permutation(100)[:old].astype(np.int64)
+    tracks = np.concatenate(
+        [previous + rng.normal(0, 0.01, (old, 3)), rng.normal(0, 1, (old, 3))], 1
+    )
     gate, period, id_range, per_cluster = 0.1, 1.0 / 30.0, 60, 1 << 13
-    centroids, ids, after, grouped, velocities, point_ids, shape_ids = cluster_frame(
-        xyz, 0.05, previous, previous_ids, gate, period, next_id, id_range, per_cluster
+    centroids, ids, new_tracks, after, grouped, velocities, point_ids, shape_ids = cluster_frame(
+        xyz,
+        0.05,
+        previous,
+        previous_ids,
+        tracks,
+        gate,
+        period,
+        memory,
+        next_id,
+        id_range,
+        per_cluster,
     )
     labels = _reference_labels(xyz, 0.05)
     count = int(labels.max()) + 1
@@ -249,10 +312,10 @@ def test_cluster_frame_is_the_numpy_composition(seed, points, old, next_id):
     expected_ids[fresh] = (next_id + np.arange(fresh.size)) % id_range
     np.testing.assert_array_equal(ids, expected_ids)
     assert after == next_id + fresh.size
-    cluster_velocity = np.zeros((count, 3))
-    cluster_velocity[kept] = (expected_centroids[kept] - previous[matched[kept]]) / period
+    expected_tracks = _reference_tracks(expected_centroids, matched, tracks, period, memory)
+    np.testing.assert_allclose(new_tracks, expected_tracks, rtol=0, atol=1e-12)
     order = np.argsort(labels, kind="stable")
     np.testing.assert_array_equal(grouped, xyz[order])
-    np.testing.assert_allclose(velocities, cluster_velocity[labels[order]], atol=1e-12)
+    np.testing.assert_allclose(velocities, expected_tracks[labels[order], 3:], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(shape_ids, expected_ids[labels[order]])
     np.testing.assert_array_equal(point_ids, shape_ids * per_cluster + np.arange(points))

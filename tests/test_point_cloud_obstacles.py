@@ -169,8 +169,14 @@ def _ball(center, seed=0):
 
 
 def test_clusters_keep_their_id_and_get_their_velocity(arm_in_scene):
+    # No memory: the velocity is the centroids' difference over the period.
     system = _system(
-        arm_in_scene, rate=30.0, cluster_velocity=True, voxel_size=0.01, max_points=2000
+        arm_in_scene,
+        rate=30.0,
+        cluster_velocity=True,
+        velocity_memory=0.0,
+        voxel_size=0.01,
+        max_points=2000,
     )
     ball_a, ball_b = np.array([0.7, -0.4, 0.7]), np.array([-0.3, 0.6, 0.9])
     velocity = np.array([0.0, 0.3, 0.0])
@@ -223,6 +229,9 @@ def test_without_cluster_velocity_points_are_at_rest(arm_in_scene):
         ({"workspace_min": (0, 0, 2), "workspace_max": (1, 1, 1)}, "workspace_min"),
         ({"voxel_size": 0.5, "point_soi": 0.2}, "half a voxel"),
         ({"point_soi": 0.1, "self_margin": 0.03}, "thickest link capsule"),
+        ({"velocity_memory": -0.1}, r"velocity_memory must be in \[0, 0.95\]"),
+        ({"velocity_memory": 0.96}, r"velocity_memory must be in \[0, 0.95\]"),
+        ({"velocity_memory": float("nan")}, "velocity_memory"),
     ],
 )
 def test_settings_out_of_range_are_refused(arm_in_scene, settings, match):
@@ -252,7 +261,14 @@ def test_clusters_are_the_connected_components_of_the_distance_graph():
 def test_predicted_points_move_with_their_cluster_between_frames(arm_in_scene):
     from pydrake.systems.analysis import Simulator
 
-    system = _system(arm_in_scene, rate=10.0, cluster_velocity=True, predict=True, voxel_size=0.01)
+    system = _system(
+        arm_in_scene,
+        rate=10.0,
+        cluster_velocity=True,
+        velocity_memory=0.0,
+        predict=True,
+        voxel_size=0.01,
+    )
     ball, velocity = np.array([0.7, -0.4, 0.7]), np.array([0.0, 0.3, 0.0])
     context = _context(system, _ball(ball))
     simulator = Simulator(system, context)
@@ -273,3 +289,94 @@ def test_predicted_points_move_with_their_cluster_between_frames(arm_in_scene):
 def test_prediction_needs_cluster_velocity(arm_in_scene):
     with pytest.raises(InvalidInputError, match="cluster_velocity"):
         _system(arm_in_scene, predict=True)
+
+
+def _tracked(system, context, clouds):
+    """Runs a frame per cloud; returns each frame's (ids, tracks) of its clusters."""
+    frames = []
+    for points in clouds:
+        system.get_point_cloud_input_port().FixValue(context, AbstractValue.Make(_cloud(points)))
+        _frame(system, context)
+        frame = context.get_abstract_state(system._frame_index).get_value()
+        frames.append((frame.cluster_ids.copy(), frame.tracks.copy()))
+    return frames
+
+
+def _velocity_system(arm_in_scene, **settings):
+    return _system(
+        arm_in_scene, cluster_velocity=True, voxel_size=0.01, max_points=2000, **settings
+    )
+
+
+def test_the_tracked_velocity_filters_the_centroids_noise(arm_in_scene):
+    # A ball at a constant 0.3 m/s whose seen centroid jitters by 2 mm a frame
+    # (the visible voxels change): each centroid difference is off by ~0.1 m/s.
+    rng = np.random.default_rng(7)
+    start, velocity, frames = np.array([0.7, -0.4, 0.7]), np.array([0.0, 0.3, 0.0]), 60
+    clouds = [
+        _ball(start + velocity * n / 30.0 + rng.normal(0.0, 0.002, 3), seed=n)
+        for n in range(frames)
+    ]
+    errors = {}
+    for memory in (0.0, 0.5):
+        system = _velocity_system(arm_in_scene, velocity_memory=memory)
+        tracked = _tracked(system, _context(system, clouds[0]), clouds)
+        assert all(ids.tolist() == [tracked[0][0][0]] for ids, _ in tracked)  # one track
+        late = np.array([tracks[0, 3:] for _, tracks in tracked[15:]])  # past the start-up
+        errors[memory] = np.sqrt(((late - velocity) ** 2).sum(axis=1).mean())
+    assert errors[0.0] > 0.1
+    # White noise: the filter's velocity has ((1 - m) / (1 + m))^1.5 = 0.19 of
+    # the difference's error.
+    assert errors[0.5] < 0.35 * errors[0.0]
+
+
+def test_the_tracked_velocity_follows_a_step_of_speed(arm_in_scene):
+    system = _velocity_system(arm_in_scene)  # the default memory, 0.5
+    slow, fast = np.array([0.0, 0.3, 0.0]), np.array([0.0, -0.3, 0.2])
+    positions = [np.array([0.7, -0.4, 0.7])]
+    for n in range(1, 50):
+        positions.append(positions[-1] + (slow if n < 25 else fast) / 30.0)
+    clouds = [_ball(p) for p in positions]
+    velocities = np.array(
+        [tracks[0, 3:] for _, tracks in _tracked(system, _context(system, clouds[0]), clouds)]
+    )
+    step = np.linalg.norm(fast - slow)
+    assert np.linalg.norm(velocities[24] - slow) < 0.02  # settled before the step
+    # Smoothed: the first frame after the step moves a quarter of the way
+    # (beta = 0.25); then within 10 % of the step (plus the voxels' 2 cm/s)
+    # from 6 frames on, with no overshoot.
+    assert np.linalg.norm(velocities[25] - slow) < 0.4 * step
+    gaps = np.linalg.norm(velocities[30:] - fast, axis=1)
+    assert gaps.max() < 0.1 * step + 0.02
+
+
+def test_a_cluster_that_vanishes_loses_its_id_and_its_track(arm_in_scene):
+    system = _velocity_system(arm_in_scene)
+    a, b, velocity = np.array([0.7, -0.4, 0.7]), np.array([-0.3, 0.6, 0.9]), np.array([0, 0.3, 0])
+    moving = [np.vstack([_ball(a + velocity * n / 30.0), _ball(b)]) for n in range(12)]
+    gone = [_ball(b)]  # a frame without the first ball
+    back = [np.vstack([_ball(a + velocity * n / 30.0), _ball(b)]) for n in (13, 14)]
+    empty = [np.zeros((0, 3))]  # a frame without any point
+    again = [_ball(b)]
+    clouds = moving + gone + back + empty + again
+    tracked = _tracked(system, _context(system, clouds[0]), clouds)
+
+    def track_of(frame, center):
+        ids, tracks = frame
+        (row,) = np.flatnonzero(np.linalg.norm(tracks[:, :3] - center, axis=1) < 0.1)
+        return ids[row], tracks[row, 3:]
+
+    a_id, a_velocity = track_of(tracked[11], a + velocity * 11 / 30.0)
+    b_id, _ = track_of(tracked[11], b)
+    assert np.linalg.norm(a_velocity - velocity) < 0.03
+    # Gone for a frame: the state holds only the ball still seen.
+    ids, tracks = tracked[12]
+    assert ids.tolist() == [b_id] and tracks.shape == (1, 6)
+    # Back: a new id, starting at rest, not the old track's velocity.
+    new_id, new_velocity = track_of(tracked[13], a + velocity * 13 / 30.0)
+    assert new_id not in (a_id, b_id)
+    np.testing.assert_array_equal(new_velocity, 0.0)
+    assert track_of(tracked[13], b)[0] == b_id
+    # A frame without points ends every track.
+    assert tracked[15][0].size == 0 and tracked[15][1].shape == (0, 6)
+    assert track_of(tracked[16], b)[0] not in (a_id, b_id, new_id)

@@ -53,6 +53,7 @@ def point_cloud_settings(camera: CameraConfig) -> PointCloudSettings:
         self_margin=camera.self_margin,
         cluster_distance=camera.cluster_distance,
         cluster_velocity=camera.cluster_velocity,
+        velocity_memory=camera.velocity_memory,
         predict=camera.predict,
     )
 

@@ -189,8 +189,10 @@ class CameraConfig:
         max_points: the most points kept, those nearest the arm first.
         self_margin: points within a link's capsule plus this are the arm's own [m].
         cluster_distance: points closer than this are one obstacle (one shape) [m].
-        cluster_velocity: give each cluster its centroid's velocity between
-            frames (else the points are at rest).
+        cluster_velocity: give each cluster its track's velocity, its
+            centroids filtered over frames (else the points are at rest).
+        velocity_memory: the memory of each cluster's track, in [0, 0.95]
+            (0: the raw difference of two centroids; ``PointCloudSettings``).
         predict: between frames, move the points with their cluster's velocity
             (needs ``cluster_velocity``) rather than hold them.
     """
@@ -210,6 +212,7 @@ class CameraConfig:
     self_margin: float = 0.03
     cluster_distance: float = 0.05
     cluster_velocity: bool = False
+    velocity_memory: float = 0.5
     predict: bool = False
 
     def __post_init__(self):
@@ -236,6 +239,7 @@ class CameraConfig:
             ("point_soi", 1e-3, 10.0),
             ("self_margin", 0.0, 1.0),
             ("cluster_distance", 1e-3, 10.0),
+            ("velocity_memory", 0.0, 0.95),
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and low <= value <= high):

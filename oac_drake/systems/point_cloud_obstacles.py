@@ -28,6 +28,12 @@ from oac_drake.systems.voxel_thinning import VoxelThinning
 #: Ids of a cluster's points: cluster id * this + the point's index in the frame.
 POINTS_PER_CLUSTER_ID = 1 << 13
 
+#: The longest memory of a cluster's track (76 frames to follow a step of speed to 10 %).
+MAX_VELOCITY_MEMORY = 0.95
+
+#: The tracks of a frame without clusters.
+_NO_TRACKS = np.zeros((0, 6))
+
 
 @dataclass(frozen=True)
 class PointCloudSettings:
@@ -44,8 +50,15 @@ class PointCloudSettings:
         self_margin: a point within a link capsule's radius plus this is the
             arm's own [m].
         cluster_distance: points closer than this are one cluster, one shape [m].
-        cluster_velocity: give each cluster the velocity of its centroid
-            between frames (else every point is at rest).
+        cluster_velocity: give each cluster the velocity of its track: its
+            centroids filtered over frames (else every point is at rest).
+        velocity_memory: the memory m of each cluster's track, a critically
+            damped alpha-beta filter of its centroids (alpha = 1 - m^2,
+            beta = (1 - m)^2), in [0, 0.95]: 0 is the raw difference of the
+            last two centroids over the period; larger is smoother and
+            slower (at 0.5 the velocity's error from white centroid noise
+            is 0.19 of the raw difference's, and a step of speed is
+            followed to 10 % in 6 frames).
         predict: between frames, move each point with its cluster's velocity
             from the frame's time (with ``cluster_velocity``), rather than
             hold it where the frame saw it.
@@ -60,16 +73,22 @@ class PointCloudSettings:
     self_margin: float = 0.03
     cluster_distance: float = 0.05
     cluster_velocity: bool = False
+    velocity_memory: float = 0.5
     predict: bool = False
 
 
 @dataclass(frozen=True)
 class _Frame:
-    """What one frame left: the obstacles, the clusters' centroids and ids, its time."""
+    """What one frame left: the obstacles, the clusters' centroids, ids and tracks, its time.
+
+    ``tracks`` (c, 6) holds each cluster's filtered position and velocity:
+    the state the next frame's clusters of the same id continue.
+    """
 
     obstacles: ObstacleSet
     centroids: np.ndarray
     cluster_ids: np.ndarray
+    tracks: np.ndarray
     next_id: int
     time: float = 0.0
 
@@ -101,8 +120,11 @@ class PointCloudObstacles(LeafSystem):
     than ``cluster_distance`` are one cluster, which is one shape (one
     candidate row per link, the nearest point); a cluster keeps its id from
     frame to frame when its centroid is the nearest of the last frame's,
-    within twice the cluster distance. With ``cluster_velocity`` each point
-    has its cluster's centroid velocity. The output is the last frame's set,
+    within twice the cluster distance, and continues its track: a position
+    and velocity filtered over the frames (an alpha-beta filter of memory
+    ``velocity_memory``); a new cluster starts at rest, and a cluster not seen
+    in a frame loses its id and its track. With ``cluster_velocity`` each
+    point has its cluster's track velocity. The output is the last frame's set,
     held; with ``predict``, moved with those velocities since the frame.
     ``point_soi`` must exceed the thickest link capsule's radius plus
     ``self_margin``, so that a point at a link's SOI is never taken for the
@@ -176,7 +198,7 @@ class PointCloudObstacles(LeafSystem):
         self._chosen_clearance = np.empty(s.max_points)
         self._cloud_port = self.DeclareAbstractInputPort("point_cloud", Value[PointCloud]())
         self._state_port = self.DeclareVectorInputPort("state", 2 * arm.num_joints)
-        empty = _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), 0)
+        empty = _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), _NO_TRACKS, 0)
         self._frame_index = self.DeclareAbstractState(Value[object](empty))
         self._obstacles_index = self.DeclareAbstractState(Value[object](empty.obstacles))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
@@ -282,14 +304,22 @@ class PointCloudObstacles(LeafSystem):
         """Groups the points into clusters, matches them to the last frame's, makes the set."""
         k = xyz.shape[0]
         if k == 0:
-            return _Frame(ObstacleSet.empty(), np.zeros((0, 3)), np.zeros(0, int), previous.next_id)
-        centroids, ids, next_id, grouped, velocities, point_ids, shape_ids = cluster_frame(
+            return _Frame(
+                ObstacleSet.empty(),
+                np.zeros((0, 3)),
+                np.zeros(0, int),
+                _NO_TRACKS,
+                previous.next_id,
+            )
+        centroids, ids, tracks, next_id, grouped, velocities, point_ids, shape_ids = cluster_frame(
             xyz,
             s.cluster_distance,
             previous.centroids,
             previous.cluster_ids,
+            previous.tracks,
             2.0 * s.cluster_distance,
             self._period,
+            s.velocity_memory,
             previous.next_id,
             MAX_OBSTACLE_ID // POINTS_PER_CLUSTER_ID,
             POINTS_PER_CLUSTER_ID,
@@ -302,7 +332,7 @@ class PointCloudObstacles(LeafSystem):
             point_ids,
             shape_ids,
         )
-        return _Frame(obstacles, centroids, ids, int(next_id))
+        return _Frame(obstacles, centroids, ids, tracks, int(next_id))
 
 
 def _check(s: PointCloudSettings) -> None:
@@ -313,6 +343,7 @@ def _check(s: PointCloudSettings) -> None:
         ("point_soi", 1e-3, 10.0),
         ("self_margin", 0.0, 1.0),
         ("cluster_distance", 1e-3, 10.0),
+        ("velocity_memory", 0.0, MAX_VELOCITY_MEMORY),
     ):
         value = getattr(s, name)
         if not (np.isfinite(value) and low <= value <= high):

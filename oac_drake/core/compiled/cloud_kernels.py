@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from oac_drake.core.compiled.track_kernels import track_clusters
+
 
 @njit(cache=True)
 def voxel_cells(flat, low, high, voxel, first, dims, cells):  # pragma: no cover - compiled
@@ -350,30 +352,44 @@ def match_clusters(centroids, previous, gate):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def cluster_frame(
-    points, distance, previous, previous_ids, gate, period, next_id, id_range, per_cluster
+    points,
+    distance,
+    previous,
+    previous_ids,
+    tracks,
+    gate,
+    period,
+    memory,
+    next_id,
+    id_range,
+    per_cluster,
 ):  # pragma: no cover - compiled
     """One frame's clusters, their ids and velocities, and the points grouped by cluster.
 
     Clusters by :func:`cluster_labels`; each keeps the id of the old cluster
-    :func:`match_clusters` gives it, with the velocity of its centroid from
-    there over ``period``; the others take new ids from ``next_id`` on
-    (modulo ``id_range``), in cluster order, at rest.
+    :func:`match_clusters` gives it, and continues its track
+    (:func:`~oac_drake.core.compiled.track_kernels.track_clusters`, the
+    filtered velocity); the others take new ids from ``next_id`` on (modulo
+    ``id_range``), in cluster order, at rest.
 
     Args:
         points: (k, 3) the frame's points, k >= 1.
         distance: the cluster distance.
         previous: (p, 3) the last frame's centroids.
         previous_ids: (p,) their ids.
+        tracks: (p, 6) their filtered positions and velocities.
         gate: the farthest a cluster moves between frames.
         period: the time between frames.
+        memory: the tracks' filter memory, in [0, 1) (0: the centroid's
+            velocity from the last frame's over ``period``).
         next_id: the first new id.
         id_range: ids are below it.
         per_cluster: a point's id is its cluster's id times this plus its index.
 
     Returns:
-        centroids (c, 3), ids (c,), the next new id, and per point, in cluster
-        order (stable): the points (k, 3), their cluster's velocity (k, 3),
-        their ids (k,) and their cluster's id (k,).
+        centroids (c, 3), ids (c,), tracks (c, 6), the next new id, and per
+        point, in cluster order (stable): the points (k, 3), their cluster's
+        velocity (k, 3), their ids (k,) and their cluster's id (k,).
     """
     k = points.shape[0]
     labels = cluster_labels(points, distance)
@@ -382,15 +398,15 @@ def cluster_frame(
         count = max(count, labels[i] + 1)
     centroids = cluster_centroids(points, labels, count)
     ids = np.full(count, -1, dtype=np.int64)
-    velocities = np.zeros((count, 3))
+    matched = np.full(count, -1, dtype=np.int64)
     if previous.shape[0]:
         matched = match_clusters(centroids, previous, gate)
         for c in range(count):
-            j = matched[c]
-            if j >= 0:
-                for a in range(3):
-                    velocities[c, a] = (centroids[c, a] - previous[j, a]) / period
-                ids[c] = previous_ids[j]
+            if matched[c] >= 0:
+                ids[c] = previous_ids[matched[c]]
+    positions, velocities = track_clusters(
+        centroids, matched, tracks[:, :3], tracks[:, 3:], period, memory
+    )
     fresh = 0
     for c in range(count):
         if ids[c] < 0:
@@ -415,4 +431,5 @@ def cluster_frame(
             point_velocities[r, a] = velocities[c, a]
         shape_ids[r] = ids[c]
         point_ids[r] = ids[c] * per_cluster + r
-    return centroids, ids, next_id + fresh, grouped, point_velocities, point_ids, shape_ids
+    tracks = np.concatenate((positions, velocities), axis=1)
+    return centroids, ids, tracks, next_id + fresh, grouped, point_velocities, point_ids, shape_ids

@@ -33,5 +33,5 @@ camera:
   max_points: 256
   self_margin: 0.03
   cluster_distance: 0.05
-  cluster_velocity: true   # each cluster moves with its centroid's velocity ...
+  cluster_velocity: true   # each cluster moves with its tracked (filtered) velocity ...
   predict: true            # ... between frames too, not held where the frame saw it
