@@ -2,8 +2,11 @@
 
 import numpy as np
 import pytest
+from pydrake.common.value import Value
 from pydrake.systems.analysis import Simulator
 
+from oac_drake.core.evaluation import evaluate_constraints
+from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.metrics import torque_rates
 from oac_drake.scenarios.scenario import load_scenario
@@ -14,13 +17,15 @@ from oac_drake.systems.adaptive_start import check_start_torque, gravity_holding
 Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
 
 
-def _first_torques(arm, reference, **config):
+def _first_torques(arm, reference, active=None, **config):
     """The actuation before the first step and after it, at rest at Q0."""
     controller = AdaptiveController(arm, AdaptiveControllerConfig(saturate=False, **config))
     simulator = Simulator(controller)
     context = simulator.get_mutable_context()
     controller.get_state_input_port().FixValue(context, np.concatenate([Q0, np.zeros(7)]))
     controller.get_ee_reference_input_port().FixValue(context, reference)
+    if active is not None:
+        controller.get_active_constraints_input_port().FixValue(context, Value[object](active))
     simulator.Initialize()
     before = controller.get_actuation_output_port().Eval(context).copy()
     simulator.AdvanceTo(0.0005)
@@ -36,6 +41,35 @@ def test_the_default_start_outputs_the_gravity_holding_torque(arm):
     holding = gravity_holding_torque(arm, Q0)
     assert np.abs(holding).max() > 10.0  # the shoulder carries the arm: a real torque
     before, after = _first_torques(arm, _at_rest_on_the_tip(arm))
+    np.testing.assert_allclose(before, holding, atol=1e-9)
+    np.testing.assert_allclose(after, holding, atol=1e-6 * np.abs(holding).max())
+
+
+def _pairs_in_the_zone(arm, depths, zone):
+    """The rows at Q0 of spheres beside links 3 and 5, each ``depths[i]`` of ``zone`` in."""
+    points, axes = arm.chain_points_at(Q0)
+    soi, centers = 0.1, []
+    for link, depth in zip((3, 5), depths):
+        middle = 0.5 * (points[link] + points[link + 1])
+        along = points[link + 1] - points[link]
+        side = np.cross(along, [0.0, 0.0, 1.0])
+        side /= np.linalg.norm(side)
+        centers.append(middle + (soi + (1.0 - depth) * zone) * side)
+    obstacles = ObstacleSet(np.array(centers), soi_radii=soi)
+    return evaluate_constraints(points, axes, np.zeros(7), obstacles, 4, "closest", None, zone)
+
+
+@pytest.mark.parametrize("depths", [(0.1, 0.9), (0.5, 0.5), (0.95, 0.3)])
+def test_the_start_takes_over_with_pairs_already_in_the_zone(arm, depths):
+    # A pair in the zone displaces part of a posture row from the first step:
+    # the bias is seeded on the rows as weighted then, so the first step
+    # still outputs the holding torque.
+    zone = 0.03
+    evaluation = _pairs_in_the_zone(arm, depths, zone)
+    active = evaluation.active
+    assert len(active.g) >= 2 and (active.g > 0.0).all() and (active.g < zone).all()
+    holding = gravity_holding_torque(arm, Q0)
+    before, after = _first_torques(arm, _at_rest_on_the_tip(arm), active, activation_zone=zone)
     np.testing.assert_allclose(before, holding, atol=1e-9)
     np.testing.assert_allclose(after, holding, atol=1e-6 * np.abs(holding).max())
 

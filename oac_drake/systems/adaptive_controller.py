@@ -248,7 +248,7 @@ class AdaptiveController(ArmController):
         return self._zone
 
     # Hooks of the update template ----------------------------------------
-    def _start(self, x, state):
+    def _start(self, x, state, active):
         s, q = self._slices, state[self._q_index]
         reference = self._config.posture_reference
         x[s["posture_ref"]] = q[self._posture] if reference is None else reference
@@ -260,7 +260,7 @@ class AdaptiveController(ArmController):
             torque = gravity_holding_torque(self._model, q)
         integrals = x[s["integrals"]].reshape(self._rows, 6)
         integrals[: self._m + self._r, 0] = start_bias_integrals(
-            self._arm, q, torque, self._posture_jacobian, self._table, self._m
+            self._arm, q, torque, self._posture_jacobian, self._table, self._m, active, self._zone
         )
         x[s["hold_bias"]] = torque
         x[s["torque"]] = np.clip(torque, -self._effort, self._effort)  # until the first step

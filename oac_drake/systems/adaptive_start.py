@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.core.activation_zone import constraint_weights, displaced_shares
 from oac_drake.core.jacobians import point_jacobians
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -54,6 +55,27 @@ def gravity_holding_torque(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
     return -chain_gravity(arm, arm.plant.CreateDefaultContext(), q)
 
 
+def start_posture_weights(active, r: int, zone: float, chain_points: np.ndarray) -> np.ndarray:
+    """(r,) the weights of the posture rows in the first step, given its rows ``active``.
+
+    As in the step: each pair kept (at most r) displaces a posture row from
+    the last one up, which keeps 1 minus the pair's zone weight in decreasing
+    order (:mod:`~oac_drake.core.activation_zone`), or nothing with no zone.
+    The pairs' own rows start with fresh integrals and no error, so they add
+    no bias. Rows that are not finite displace nothing: the step refuses them.
+    """
+    weights = np.ones(r)
+    c = min(len(active.error), r)
+    if c == 0:
+        return weights
+    shares = np.ones(c)
+    if zone > 0.0:
+        shares = displaced_shares(constraint_weights(active, c, chain_points, zone))
+    if np.isfinite(shares).all():
+        weights[r - 1 - np.arange(c)] = 1.0 - shares
+    return weights
+
+
 def start_bias_integrals(
     arm: ArmKinematics,
     q: np.ndarray,
@@ -61,13 +83,17 @@ def start_bias_integrals(
     posture_jacobian: np.ndarray,
     table: np.ndarray,
     m: int,
+    active=None,
+    zone: float = 0.0,
 ) -> np.ndarray:
-    """The bias integrals of the m + r rows of Y that put J_y^T d(0) = ``torque`` at ``q``.
+    """The bias integrals of the m + r rows of Y that put J_y^T W d(0) = ``torque`` at ``q``.
 
-    The rows are those of a step with no active constraint: the task rows,
-    then the posture rows. A row whose bias does not adapt (k1 = 0) keeps its
-    d0 and the others take up the rest (least squares, so a singular J_y at
-    the start still gets the closest bias).
+    The rows are the task rows, then the posture rows with their weights W in
+    the first step, which the pairs in ``active`` (an ActiveConstraints, None:
+    no pair) displace (:func:`start_posture_weights`).
+    A row whose bias does not adapt (k1 = 0) keeps its d0 and the others take
+    up the rest (least squares, so a singular J_y at the start, or a posture
+    row fully displaced, still gets the closest bias).
 
     Args:
         arm: the arm whose chain J_y is taken on.
@@ -76,6 +102,8 @@ def start_bias_integrals(
         posture_jacobian: (r, n) the posture rows of J_y.
         table: (rows, 20) the controller's gain table (column 0: d0, 6: k1).
         m: the task dimension.
+        active: the first step's rows, or None.
+        zone: the controller's activation zone [m].
 
     Returns:
         (m + r,) the integrals of the d term, to go in column 0 of the state.
@@ -85,6 +113,9 @@ def start_bias_integrals(
     rows = [point_jacobians(points[-1:], tip, points[:-1], axes, arm.prismatic)[0]]
     if m == 6:
         rows.append(angular_jacobian(arm, axes))
+    if active is not None:
+        weights = start_posture_weights(active, posture_jacobian.shape[0], zone, points)
+        posture_jacobian = posture_jacobian * weights[:, None]
     jacobian = np.vstack([*rows, posture_jacobian])
     used = len(jacobian)
     d0, k1 = table[:used, 0], table[:used, 6]

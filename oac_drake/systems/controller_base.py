@@ -56,7 +56,7 @@ class ArmController(LeafSystem):
     A subclass calls, in its constructor, :meth:`_declare_inputs`,
     :meth:`_declare_packed_state` (naming its output slices), its own output
     ports (with :meth:`_packed_output`), then :meth:`_declare_status_output`;
-    and implements the hooks ``_start(x, state)``,
+    and implements the hooks ``_start(x, state, active)``,
     ``_step(x, t, state, reference, active, chain)`` and
     ``_hold(x, t, state, active)``, where ``x`` is the packed state vector,
     written in place.
@@ -226,7 +226,7 @@ class ArmController(LeafSystem):
         step here (untimed), so that the plant's first step is actuated.
         """
         x = np.zeros(self._state_size)
-        self._start(x, cast(np.ndarray, self._state_port.Eval(context)))
+        self._start(x, cast(np.ndarray, self._state_port.Eval(context)), self._read_rows(context))
         if self.step_at_initialization:
             self._checked_step(context, x)
         discrete_state.set_value(self._state_index, x)
@@ -304,8 +304,8 @@ class ArmController(LeafSystem):
         self._log.error("%s at %s: holding the arm (FAULT latched)", what, self.get_name())
 
     # Hooks -------------------------------------------------------------------
-    def _start(self, x: np.ndarray, state: np.ndarray) -> None:
-        """Seeds the zeroed packed state ``x`` from the initial ``state``."""
+    def _start(self, x: np.ndarray, state: np.ndarray, active: ActiveConstraints) -> None:
+        """Seeds the zeroed packed state ``x`` from the initial ``state`` and rows."""
 
     def _step(self, x, t: float, state, reference, active: ActiveConstraints, chain) -> None:
         """One regular control step: writes the outputs into ``x``."""

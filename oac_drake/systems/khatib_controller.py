@@ -165,7 +165,7 @@ class KhatibController(ArmController):
         return self._config
 
     # The hooks ------------------------------------------------------------
-    def _start(self, x, state):
+    def _start(self, x, state, active):
         """Seeds a run: the posture reference and the hold configuration."""
         q = state[self._q_index]
         x[self._slices["posture_ref"]] = self._posture_start(q)

@@ -232,7 +232,7 @@ class PotentialController(ArmController):
         return self._config
 
     # Hooks of the update template ----------------------------------------
-    def _start(self, x, state):
+    def _start(self, x, state, active):
         q = state[self._q_index]
         self.last_step = None
         if self._reference is not None:

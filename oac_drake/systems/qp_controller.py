@@ -171,7 +171,7 @@ class QpController(ArmController):
         return self._relaxed
 
     # The hooks ------------------------------------------------------------
-    def _start(self, x, state):
+    def _start(self, x, state, active):
         """Seeds a run: the posture reference, the hold configuration, no drift memory."""
         q = state[self._q_index]
         x[self._slices["posture_ref"]] = self._posture_start(q)
