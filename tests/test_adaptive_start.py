@@ -5,6 +5,7 @@ import pytest
 from pydrake.common.value import Value
 from pydrake.systems.analysis import Simulator
 
+from oac_drake.core.activation_zone import constraint_weights, displaced_shares
 from oac_drake.core.evaluation import evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
@@ -12,7 +13,11 @@ from oac_drake.metrics import torque_rates
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
-from oac_drake.systems.adaptive_start import check_start_torque, gravity_holding_torque
+from oac_drake.systems.adaptive_start import (
+    check_start_torque,
+    gravity_holding_torque,
+    start_bias_integrals,
+)
 
 Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
 
@@ -59,19 +64,47 @@ def _pairs_in_the_zone(arm, depths, zone):
     return evaluate_constraints(points, axes, np.zeros(7), obstacles, 4, "closest", None, zone)
 
 
-@pytest.mark.parametrize("depths", [(0.1, 0.9), (0.5, 0.5), (0.95, 0.3)])
+@pytest.mark.parametrize("depths", [(0.1, 0.3), (0.2, 0.2), (0.3, 0.1)])
 def test_the_start_takes_over_with_pairs_already_in_the_zone(arm, depths):
     # A pair in the zone displaces part of a posture row from the first step:
     # the bias is seeded on the rows as weighted then, so the first step
     # still outputs the holding torque.
     zone = 0.03
-    evaluation = _pairs_in_the_zone(arm, depths, zone)
-    active = evaluation.active
+    active = _pairs_in_the_zone(arm, depths, zone).active
     assert len(active.g) >= 2 and (active.g > 0.0).all() and (active.g < zone).all()
     holding = gravity_holding_torque(arm, Q0)
     before, after = _first_torques(arm, _at_rest_on_the_tip(arm), active, activation_zone=zone)
     np.testing.assert_allclose(before, holding, atol=1e-9)
     np.testing.assert_allclose(after, holding, atol=1e-6 * np.abs(holding).max())
+
+
+def test_a_posture_row_nearly_displaced_at_the_start_gets_no_outsized_bias(arm):
+    # Deep in the zone the displaced posture row weighs almost nothing; scaled
+    # by 1 / weight its bias would be huge when the pair leaves. It gets none,
+    # the other rows take what they can, and the first step is no further
+    # from the holding torque than with the bias seeded as if no pair were near.
+    zone, holding = 0.03, gravity_holding_torque(arm, Q0)
+    active = _pairs_in_the_zone(arm, (0.99, 0.2), zone).active
+    reference = _at_rest_on_the_tip(arm)
+    _, after = _first_torques(arm, reference, active, activation_zone=zone)
+    controller = AdaptiveController(arm, AdaptiveControllerConfig(activation_zone=zone))
+    table, m = controller._table, controller._m
+    seeded = start_bias_integrals(arm, Q0, holding, controller._posture_jacobian, table, m)
+    weighted = start_bias_integrals(
+        arm, Q0, holding, controller._posture_jacobian, table, m, active, zone
+    )
+    assert np.abs(weighted).max() <= 2.0 * np.abs(seeded).max()
+    # Seeded as if no pair were near, the first step would miss the displaced
+    # part of each posture row's bias torque.
+    points, _ = arm.chain_points_at(Q0)
+    shares = displaced_shares(constraint_weights(active, len(active.g), points, zone))
+    r = controller._r
+    missing = np.zeros(r)
+    missing[r - 1 - np.arange(len(shares))] = shares
+    d = table[m : m + r, 0] + table[m : m + r, 6] * seeded[m:]
+    unweighted_miss = np.abs(controller._posture_jacobian.T @ (missing * d)).max()
+    assert unweighted_miss > 0.3  # N m within one period: a step of 300 N m/s and more
+    assert np.abs(after - holding).max() < unweighted_miss
 
 
 def test_a_given_start_torque_is_taken_over(arm):

@@ -22,6 +22,12 @@ from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_orientation import angular_jacobian
 from oac_drake.systems.arm_gains import chain_gravity
 
+#: A posture row weighed less than this in the first step gets no bias: its
+#: share would be scaled up by 1 / weight and come back that large when the
+#: pair leaves. At this bound the scale is at most 2, and what a lighter row
+#: leaves out is at most half its share.
+MIN_SEEDED_WEIGHT = 0.5
+
 #: The choices of ``AdaptiveControllerConfig.start_torque`` besides n numbers.
 START_TORQUES = ("gravity", "zero")
 
@@ -62,7 +68,8 @@ def start_posture_weights(active, r: int, zone: float, chain_points: np.ndarray)
     the last one up, which keeps 1 minus the pair's zone weight in decreasing
     order (:mod:`~oac_drake.core.activation_zone`), or nothing with no zone.
     The pairs' own rows start with fresh integrals and no error, so they add
-    no bias. Rows that are not finite displace nothing: the step refuses them.
+    no bias. A weight below :data:`MIN_SEEDED_WEIGHT` counts as 0. Rows that
+    are not finite displace nothing: the step refuses them.
     """
     weights = np.ones(r)
     c = min(len(active.error), r)
@@ -73,7 +80,7 @@ def start_posture_weights(active, r: int, zone: float, chain_points: np.ndarray)
         shares = displaced_shares(constraint_weights(active, c, chain_points, zone))
     if np.isfinite(shares).all():
         weights[r - 1 - np.arange(c)] = 1.0 - shares
-    return weights
+    return np.where(weights < MIN_SEEDED_WEIGHT, 0.0, weights)
 
 
 def start_bias_integrals(
