@@ -14,6 +14,7 @@ from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
 from oac_drake.systems.adaptive_start import (
+    MIN_SEEDED_WEIGHT,
     check_start_torque,
     gravity_holding_torque,
     start_bias_integrals,
@@ -93,7 +94,7 @@ def test_a_posture_row_nearly_displaced_at_the_start_gets_no_outsized_bias(arm):
     weighted = start_bias_integrals(
         arm, Q0, holding, controller._posture_jacobian, table, m, active, zone
     )
-    assert np.abs(weighted).max() <= 2.0 * np.abs(seeded).max()
+    assert np.abs(weighted).max() <= np.abs(seeded).max() / MIN_SEEDED_WEIGHT
     # Seeded as if no pair were near, the first step would miss the displaced
     # part of each posture row's bias torque.
     points, _ = arm.chain_points_at(Q0)

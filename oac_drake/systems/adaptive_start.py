@@ -24,9 +24,9 @@ from oac_drake.systems.arm_gains import chain_gravity
 
 #: A posture row weighed less than this in the first step gets no bias: its
 #: share would be scaled up by 1 / weight and come back that large when the
-#: pair leaves. At this bound the scale is at most 2, and what a lighter row
-#: leaves out is at most half its share.
-MIN_SEEDED_WEIGHT = 0.5
+#: pair leaves. At this bound the scale is at most 10, and what a lighter row
+#: leaves out is at most a tenth of its share.
+MIN_SEEDED_WEIGHT = 0.1
 
 #: The choices of ``AdaptiveControllerConfig.start_torque`` besides n numbers.
 START_TORQUES = ("gravity", "zero")
