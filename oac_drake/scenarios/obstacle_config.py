@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from oac_drake.core.compiled.track_kernels import MAX_VELOCITY_MEMORY
 from oac_drake.core.sphere_cover import SHAPE_KINDS, SphereCover, shape_size_count, sphere_cover
 from oac_drake.errors import InvalidInputError, ScenarioError, excerpt
 
@@ -239,7 +240,7 @@ class CameraConfig:
             ("point_soi", 1e-3, 10.0),
             ("self_margin", 0.0, 1.0),
             ("cluster_distance", 1e-3, 10.0),
-            ("velocity_memory", 0.0, 0.95),
+            ("velocity_memory", 0.0, MAX_VELOCITY_MEMORY),
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and low <= value <= high):

@@ -19,6 +19,7 @@ from oac_drake.core.compiled.cloud_kernels import (
     cluster_frame,
     nearest_outside,
 )
+from oac_drake.core.compiled.track_kernels import MAX_VELOCITY_MEMORY
 from oac_drake.core.obstacles import MAX_OBSTACLE_ID, ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
@@ -27,9 +28,6 @@ from oac_drake.systems.voxel_thinning import VoxelThinning
 
 #: Ids of a cluster's points: cluster id * this + the point's index in the frame.
 POINTS_PER_CLUSTER_ID = 1 << 13
-
-#: The longest memory of a cluster's track (76 frames to follow a step of speed to 10 %).
-MAX_VELOCITY_MEMORY = 0.95
 
 #: The tracks of a frame without clusters.
 _NO_TRACKS = np.zeros((0, 6))

@@ -17,6 +17,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: The longest memory of a cluster's track (76 frames to follow a step of speed to 10 %).
+MAX_VELOCITY_MEMORY = 0.95
+
 
 @njit(cache=True)
 def track_clusters(centroids, matched, positions, velocities, period, memory):  # pragma: no cover

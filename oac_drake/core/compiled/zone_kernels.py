@@ -34,6 +34,7 @@ def end_fades(chain_points, act_points, act_links, act_obstacle_ids, act_kinds, 
                 and not (kinds and act_kinds[k] != 0)
             ):
                 successor = True
+                break
         if not successor:
             continue
         e = 0.0
