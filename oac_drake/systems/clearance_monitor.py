@@ -12,6 +12,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
+from oac_drake.systems.self_clearance_monitor import SEARCH_MARGIN
 
 
 class ClearanceMonitor(LeafSystem):
@@ -34,6 +35,11 @@ class ClearanceMonitor(LeafSystem):
     geometry (``ComputeSignedDistancePairClosestPoints``), so a box is
     measured as a box. It measures the model's collision shapes, not the
     segment model the controllers use.
+
+    A sphere's query is bounded by the last evaluation's distance plus
+    ``SEARCH_MARGIN``, so that SceneGraph's broadphase skips the far arm
+    geometry; when no arm geometry lies within the bound the query is
+    repeated with ``max_distance``, so the output is exact either way.
     """
 
     def __init__(
@@ -60,6 +66,10 @@ class ClearanceMonitor(LeafSystem):
         )
         self._k = num_obstacles
         self._max_distance = max_distance
+        # Search radii only (per obstacle, the last nearest distance plus
+        # SEARCH_MARGIN): the output never depends on them.
+        self._reach = np.full(num_obstacles, np.inf)
+        self._laid_out: tuple[ObstacleSet, tuple[list, list]] | None = None
         self._query_port = self.DeclareAbstractInputPort("query_object", Value[QueryObject]())
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
@@ -88,26 +98,50 @@ class ClearanceMonitor(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
+        pairwise, spheres = self._layout(obstacles)
         clearance = np.full(self._k, np.inf)
-        pairwise = {
-            j
-            for j in np.unique(obstacles.shape_ids).tolist()
-            if self._shape_geometry[j] is not None
-        }
-        for j in pairwise:
-            shape = self._shape_geometry[j]
+        for j, shape in pairwise:
             clearance[j] = min(
                 query.ComputeSignedDistancePairClosestPoints(arm, shape).distance
                 for arm in self._arm_ids
             )
-        for center, radius, obstacle_id in zip(
-            obstacles.centers, obstacles.physical_radii, obstacles.shape_ids
-        ):
-            if int(obstacle_id) in pairwise:
-                continue
-            nearest = np.inf
-            for result in query.ComputeSignedDistanceToPoint(center, self._max_distance):
-                if result.id_G in self._ids and result.distance < nearest:
-                    nearest = result.distance
-            clearance[obstacle_id] = min(clearance[obstacle_id], nearest - radius)
+        reach = self._reach
+        for center, radius, j in spheres:
+            nearest = self._nearest_to(query, center, min(reach[j], self._max_distance))
+            if nearest == np.inf and reach[j] < self._max_distance:
+                nearest = self._nearest_to(query, center, self._max_distance)
+            # Exact either way: a geometry not reported is farther than the reach.
+            reach[j] = max(nearest, 0.0) + SEARCH_MARGIN
+            clearance[j] = min(clearance[j], nearest - radius)
         output.SetFromVector(clearance)
+
+    def _nearest_to(self, query: QueryObject, center: np.ndarray, reach: float) -> float:
+        """The smallest distance from ``center`` to an arm geometry within ``reach`` (else inf)."""
+        ids = self._ids
+        return min(
+            (
+                result.distance
+                for result in query.ComputeSignedDistanceToPoint(center, reach)  # type: ignore[arg-type]  # pydrake stub
+                if result.id_G in ids
+            ),
+            default=np.inf,
+        )
+
+    def _layout(self, obstacles: ObstacleSet) -> tuple[list, list]:
+        """The shapes measured pairwise and the spheres measured from their centres.
+
+        Kept for the last ObstacleSet seen (immutable): a fixed set is laid
+        out once.
+        """
+        if self._laid_out is not None and self._laid_out[0] is obstacles:
+            return self._laid_out[1]
+        ids = obstacles.shape_ids.tolist()
+        pairwise_ids = {j for j in ids if self._shape_geometry[j] is not None}
+        pairwise = [(j, self._shape_geometry[j]) for j in sorted(pairwise_ids)]
+        spheres = [
+            (center, radius, j)
+            for center, radius, j in zip(obstacles.centers, obstacles.physical_radii.tolist(), ids)
+            if j not in pairwise_ids
+        ]
+        self._laid_out = (obstacles, (pairwise, spheres))
+        return pairwise, spheres

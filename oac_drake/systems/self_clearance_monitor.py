@@ -10,6 +10,9 @@ from pydrake.common.value import Value
 from pydrake.geometry import GeometryId, QueryObject
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
+#: How far past the last evaluation's nearest pair the next one searches [m].
+SEARCH_MARGIN = 0.02
+
 
 class SelfClearanceMonitor(LeafSystem):
     """The smallest signed distance between the arm's non-adjacent link volumes.
@@ -32,6 +35,14 @@ class SelfClearanceMonitor(LeafSystem):
     out until the next initialization (a discrete state of one flag per pair).
     It measures the model's collision shapes, not the capsules the
     controllers use.
+
+    Each evaluation asks SceneGraph once for every unfiltered pair within a
+    search distance (``ComputeSignedDistancePairwiseClosestPoints``, whose
+    broadphase skips the far pairs) and measures the pairs SceneGraph filters
+    one by one. The search distance is the last evaluation's result plus
+    ``SEARCH_MARGIN``; when no measured pair lies within it the search is
+    repeated without a bound, so the output is the exact minimum whatever the
+    distance (docs/design.md, "Measuring a run").
     """
 
     def __init__(self, geometry_pairs: Iterable[tuple[GeometryId, GeometryId]]):
@@ -42,6 +53,12 @@ class SelfClearanceMonitor(LeafSystem):
         """
         super().__init__()
         self._pairs = list(geometry_pairs)
+        # (id_A, id_B) -> pair index, both orders, for the pairs SceneGraph
+        # reports; the indices of the pairs it filters. Set at initialization.
+        self._reported: dict[tuple[GeometryId, GeometryId], int] | None = None
+        self._filtered: list[int] = []
+        # A search radius only: the output never depends on it.
+        self._search = np.inf
         self._query_port = self.DeclareAbstractInputPort("query_object", Value[QueryObject]())
         self._measured = self.DeclareDiscreteState(np.ones(len(self._pairs)))  # type: ignore[arg-type]  # pydrake stub
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
@@ -66,7 +83,7 @@ class SelfClearanceMonitor(LeafSystem):
         return self._clearance_port
 
     def _distances(self, context, measured: np.ndarray) -> np.ndarray:
-        """Signed distances of the pairs flagged in ``measured``."""
+        """Signed distances of the pairs flagged in ``measured``, one query each."""
         query = cast(QueryObject, self._query_port.Eval(context))
         return np.array(
             [
@@ -76,9 +93,58 @@ class SelfClearanceMonitor(LeafSystem):
             ]
         )
 
+    def _sort_pairs(self, query: QueryObject) -> None:
+        """Splits the pairs into those SceneGraph reports and those it filters."""
+        inspector = query.inspector()
+        reported: dict[tuple[GeometryId, GeometryId], int] = {}
+        self._filtered = []
+        for i, (a, b) in enumerate(self._pairs):
+            if inspector.CollisionFiltered(a, b):
+                self._filtered.append(i)
+            else:
+                reported[(a, b)] = reported[(b, a)] = i
+        self._reported = reported
+        self._search = np.inf
+
+    def _nearest(self, query: QueryObject, measured: np.ndarray) -> float:
+        """The smallest signed distance of the measured pairs (see the class notes)."""
+        if self._reported is None:
+            self._sort_pairs(query)
+        reported = cast(dict, self._reported)
+        nearest = direct = min(
+            (
+                query.ComputeSignedDistancePairClosestPoints(*self._pairs[i]).distance
+                for i in self._filtered
+                if measured[i]
+            ),
+            default=np.inf,
+        )
+        if not reported:
+            return direct
+        for reach in (self._search, np.inf):
+            found = False
+            try:
+                pairs = query.ComputeSignedDistancePairwiseClosestPoints(reach)
+            except RuntimeError:
+                # A pair of shapes SceneGraph cannot measure, outside the
+                # arm: measure the arm's pairs one by one from now on.
+                self._reported, self._filtered = {}, list(range(len(self._pairs)))
+                return self._nearest(query, measured)
+            for pair in pairs:
+                i = reported.get((pair.id_A, pair.id_B))
+                if i is not None and measured[i]:
+                    found = True
+                    nearest = min(nearest, pair.distance)
+            # Exact: every measured pair not reported is farther than reach.
+            if found or direct <= reach or reach == np.inf:
+                break
+        self._search = max(nearest, 0.0) + SEARCH_MARGIN
+        return nearest
+
     def _initialize(self, context, discrete_state) -> None:
         """Flags the pairs that do not overlap at the initial configuration."""
         if self._pairs:
+            self._sort_pairs(cast(QueryObject, self._query_port.Eval(context)))
             every = np.ones(len(self._pairs), dtype=bool)
             flags = (self._distances(context, every) >= 0.0).astype(float)
             discrete_state.set_value(self._measured, flags)
@@ -87,5 +153,5 @@ class SelfClearanceMonitor(LeafSystem):
         measured = context.get_discrete_state(self._measured).value() > 0.0
         nearest = np.inf
         if measured.any():
-            nearest = float(self._distances(context, measured).min())
+            nearest = self._nearest(cast(QueryObject, self._query_port.Eval(context)), measured)
         output.SetAtIndex(0, nearest)
