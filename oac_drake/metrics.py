@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oac_drake.core.active_set import select_active
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.critical_points import critical_points_unchecked, segment_critical_points
 from oac_drake.core.link_segments import nearest_per_link, world_segments
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
@@ -99,41 +100,24 @@ def time_series(
     times = logs["state"][0]
     states = logs["state"][1].T
     reference = logs["reference"][1].T
-    soi = np.full(times.size, np.inf)
     ee_error = np.empty(times.size)
     ee_position = np.empty((times.size, 3))
     energy = np.empty(times.size)
-    active = np.zeros(times.size, dtype=int)
     # A full-pose reference [X_d; dX_d; ddX_d] has 18 entries, a position one 9.
     rotation = np.empty(times.size) if reference.shape[1] == 18 else None
-    segments = arm.link_segments
-    # Capsules do not join end to end: no pair is left to the next link.
-    unclipped = np.full(0 if segments is None else segments.count, np.inf)
-    for i, (t, x) in enumerate(zip(times, states)):
+    last_body, tip_in_body = arm.bodies[-1], arm.tip_in_body
+    for i, x in enumerate(states):
         plant.SetPositionsAndVelocities(context, arm.model_instance, x)
-        points, _ = arm.chain_points(context)
-        ee_position[i] = points[-1]
-        ee_error[i] = np.linalg.norm(reference[i, :3] - points[-1])
+        # The tip as ArmKinematics.chain_points gives it, from the last body alone.
+        pose = plant.EvalBodyPoseInWorld(context, last_body).GetAsMatrix34()
+        ee_position[i] = pose[:, 3] + pose[:, :3] @ tip_in_body
+        ee_error[i] = np.linalg.norm(reference[i, :3] - ee_position[i])
         if rotation is not None:
             R = arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()
             rotation[i] = np.linalg.norm(rotation_vector(rotation_matrix(reference[i, 3:6]) @ R.T))
         energy[i] = plant.CalcKineticEnergy(context)
-        obstacles = obstacles_at(t)
-        if obstacles.count and segments is not None:
-            volumes = world_segments(segments, arm.forward.poses(x[arm.position_indices]))
-            critical = segment_critical_points(volumes.starts, volumes.ends, obstacles.centers)
-            g = critical.distances - volumes.radius[:, None] - obstacles.soi_radii[None, :]
-            soi[i] = g.min()
-            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
-            candidates = nearest_per_link(candidates, volumes.links)
-            active[i] = select_active(candidates, critical.alpha, unclipped, max_rows).count
-        elif obstacles.count:
-            critical = critical_points_unchecked(points, obstacles.centers)
-            g = critical.distances - obstacles.soi_radii[None, :]
-            soi[i] = g.min()
-            # A shape is one candidate per link, as the constraint system counts it.
-            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
-            active[i] = select_active(candidates, critical.alpha, critical.lengths, max_rows).count
+    replay = compiled_soi_replay if use_numba() else soi_replay
+    soi, active = replay(arm, times, states, obstacles_at, max_rows)
     clearance = logs["clearance"][1]
     physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
     torques = logs["actuation"][1].T
@@ -153,6 +137,103 @@ def time_series(
         self_clearance,
         rotation,
     )
+
+
+def soi_replay(
+    arm: ArmKinematics,
+    times: np.ndarray,
+    states: np.ndarray,
+    obstacles_at: Callable[[float], ObstacleSet],
+    max_rows: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample, the smallest g of any pair and the pairs inside their SOI (numpy).
+
+    The reference for :func:`compiled_soi_replay`. The pairs are counted as a
+    controller's constraint system counts them (a shape is one candidate per
+    link; a pair at its link's far end is left to the next link), on the
+    link volumes the constraints use: the arm's capsules when it has them,
+    else its chain's segments.
+
+    Args:
+        arm: the arm of the run.
+        times: (T,) sample times [s].
+        states: (T, 2n) logged [q; v] in the plant's per-instance order.
+        obstacles_at: function t -> ObstacleSet.
+        max_rows: r, for the selection.
+
+    Returns:
+        (T,) smallest g [m] (+inf without obstacles) and (T,) active pair counts.
+    """
+    soi = np.full(times.size, np.inf)
+    active = np.zeros(times.size, dtype=int)
+    segments = arm.link_segments
+    # Capsules do not join end to end: no pair is left to the next link.
+    unclipped = np.full(0 if segments is None else segments.count, np.inf)
+    if segments is not None and not segments.count:
+        return soi, active  # no link volume: nothing to measure
+    for i, (t, x) in enumerate(zip(times, states)):
+        obstacles = obstacles_at(t)
+        if not obstacles.count:
+            continue
+        q = x[arm.position_indices]
+        if segments is not None:
+            volumes = world_segments(segments, arm.forward.poses(q))
+            critical = segment_critical_points(volumes.starts, volumes.ends, obstacles.centers)
+            g = critical.distances - volumes.radius[:, None] - obstacles.soi_radii[None, :]
+            soi[i] = g.min()
+            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
+            candidates = nearest_per_link(candidates, volumes.links)
+            active[i] = select_active(candidates, critical.alpha, unclipped, max_rows).count
+        else:
+            points, _ = arm.forward.chain_points(q)
+            critical = critical_points_unchecked(points, obstacles.centers)
+            g = critical.distances - obstacles.soi_radii[None, :]
+            soi[i] = g.min()
+            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
+            active[i] = select_active(candidates, critical.alpha, critical.lengths, max_rows).count
+    return soi, active
+
+
+def compiled_soi_replay(
+    arm: ArmKinematics,
+    times: np.ndarray,
+    states: np.ndarray,
+    obstacles_at: Callable[[float], ObstacleSet],
+    max_rows: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`soi_replay` through the constraint system's numba evaluators, one call a sample."""
+    from oac_drake.core.compiled.chain_kernels import CompiledChain
+    from oac_drake.core.compiled.evaluation import CompiledEvaluator
+    from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
+
+    soi = np.full(times.size, np.inf)
+    active = np.zeros(times.size, dtype=int)
+    n, segments = arm.num_joints, arm.link_segments
+    prismatic = arm.prismatic if arm.prismatic.any() else None
+    chain = CompiledChain(arm.forward)
+    if segments is not None and not segments.count:
+        return soi, active  # no link volume: nothing to measure
+    chain_evaluator = segment_evaluator = None
+    if segments is None:
+        chain_evaluator = CompiledEvaluator(n, max_rows, "closest", prismatic)
+    else:
+        segment_evaluator = CompiledSegmentEvaluator(segments, n, max_rows, "closest", prismatic)
+    q_all, v_all = states[:, arm.position_indices], states[:, n + arm.velocity_indices]
+    for i, t in enumerate(times):
+        obstacles = obstacles_at(t)
+        if not obstacles.count:
+            continue
+        q = np.ascontiguousarray(q_all[i])
+        v = np.ascontiguousarray(v_all[i])
+        if chain_evaluator is not None:
+            points, axes = chain.chain_points(q)
+            evaluation = chain_evaluator.evaluate(points, axes, v, obstacles)
+        else:
+            assert segment_evaluator is not None
+            evaluation = segment_evaluator.evaluate(chain.poses(q), v, obstacles)
+        soi[i] = evaluation.min_clearance
+        active[i] = evaluation.active.count
+    return soi, active
 
 
 def joint_limit_margins(arm: ArmKinematics, states: np.ndarray) -> np.ndarray:
