@@ -16,6 +16,7 @@ from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints, ConstraintEvaluation, evaluate_constraints
 from oac_drake.core.extra_rows import ChainState, RowSource
+from oac_drake.core.extra_selection import with_extra_candidates
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.link_segments import world_segments
 from oac_drake.core.obstacles import ObstacleSet
@@ -144,9 +145,10 @@ class ObstacleConstraintSystem(LeafSystem):
         self._compiled: CompiledEvaluator | None = None
         self._compiled_segments: CompiledSegmentEvaluator | None = None
         self._forward: SerialChainKinematics | CompiledChain = arm.forward
-        # The kernels know obstacle pairs only: extra rows take the numpy path,
-        # and so do link volumes without any segment (nothing to evaluate).
-        if use_numba() and not self._extra_rows:
+        # The kernels rank the obstacle pairs; extra rows are merged into
+        # their r closest (core.extra_selection). Link volumes without any
+        # segment take the numpy path (nothing to evaluate).
+        if use_numba():
             settings = (r, self._policy, self._prismatic, self._influence, self._prune)
             if self._segments is None:
                 self._forward = CompiledChain(arm.forward)
@@ -235,7 +237,10 @@ class ObstacleConstraintSystem(LeafSystem):
         # Both with active rows (an SOI over the whole arm) and without.
         for soi in (10.0, 1e-3):
             obstacles = ObstacleSet(points[-1:] + 1.0, soi_radii=soi)
-            if self._compiled is not None:
+            if self._extra_rows:
+                state = np.zeros(2 * self._n)
+                self._compiled_with_extra(q, v, obstacles, state)
+            elif self._compiled is not None:
                 state = np.zeros(2 * self._n)
                 state[self._selectors[0]] = q
                 self._compiled.evaluate_state(
@@ -253,13 +258,16 @@ class ObstacleConstraintSystem(LeafSystem):
                 f"the obstacles input port carries {type(obstacles).__name__}; "
                 "it takes an ObstacleSet"
             )
-        if self._compiled is not None:
+        if self._compiled is not None and not self._extra_rows:
             forward = cast(CompiledChain, self._forward)
             evaluation = self._compiled.evaluate_state(forward, state, self._selectors, obstacles)
             active = evaluation.active
             value.set_value(_Evaluated(cast(tuple, active.chain), evaluation, active))
             return
         q, v = state[self._q_index], state[self._v_index]
+        if self._extra_rows and (self._compiled is not None or self._compiled_segments is not None):
+            value.set_value(self._compiled_with_extra(q, v, obstacles, state))
+            return
         if self._compiled_segments is not None:
             poses = cast(CompiledChain, self._forward).poses(q)
             evaluation = self._compiled_segments.evaluate(poses, v, obstacles)
@@ -296,6 +304,29 @@ class ObstacleConstraintSystem(LeafSystem):
                 state,
             )
         )
+
+    def _compiled_with_extra(self, q, v, obstacles: ObstacleSet, state) -> _Evaluated:
+        """The compiled evaluation of the obstacle pairs, the extra rows merged in."""
+        poses = cast(CompiledChain, self._forward).poses(np.ascontiguousarray(q))
+        points, axes = poses[:, :3, 3], poses[:-1, :3, 2]
+        v = np.ascontiguousarray(v)
+        evaluation: CompiledEvaluation
+        if self._compiled is not None:
+            evaluation = self._compiled.evaluate(points, axes, v, obstacles)
+        else:
+            evaluation = cast(CompiledSegmentEvaluator, self._compiled_segments).evaluate(
+                poses, v, obstacles
+            )
+        active = with_extra_candidates(
+            evaluation.active,
+            self._extra_rows,
+            ChainState(q, v, poses, points, axes, self._prismatic),
+            self._max_rows,
+            self._policy == "abort",
+            self._influence,
+            pairs_first=self._compiled is None,
+        )
+        return _evaluated((points, axes), evaluation._replace(active=active), state)
 
     def _calc_values(self, context, output):
         evaluation = cast(_Evaluated, self._evaluation.Eval(context)).evaluation
