@@ -1,4 +1,4 @@
-"""What measures a run: the monitors' bounded queries and the metrics' SOI replay, exact against brute force."""
+"""What measures a run: the monitors' bounded queries and the SOI replay, against brute force."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from oac_drake.systems.self_clearance_monitor import SelfClearanceMonitor
 
 
 def _scene(self_pairs=None, filtered: int = 0):
-    """Plant, SceneGraph and both monitors; the first ``filtered`` pairs hidden by a collision filter."""
+    """Plant, SceneGraph and both monitors; the first ``filtered`` pairs hidden by a filter."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
     instance, _ = add_arm(plant, finalize=False)
