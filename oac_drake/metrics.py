@@ -8,6 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from oac_drake.core.active_set import select_active
+from oac_drake.core.compiled.chain_kernels import CompiledChain
+from oac_drake.core.compiled.evaluation import CompiledEvaluator
+from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.critical_points import critical_points_unchecked, segment_critical_points
 from oac_drake.core.link_segments import nearest_per_link, world_segments
@@ -202,10 +205,6 @@ def compiled_soi_replay(
     max_rows: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`soi_replay` through the constraint system's numba evaluators, one call a sample."""
-    from oac_drake.core.compiled.chain_kernels import CompiledChain
-    from oac_drake.core.compiled.evaluation import CompiledEvaluator
-    from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
-
     soi = np.full(times.size, np.inf)
     active = np.zeros(times.size, dtype=int)
     n, segments = arm.num_joints, arm.link_segments
