@@ -114,35 +114,42 @@ def merge_extra_rows(active, selected, first_column, sources, widths, state):
     if not is_extra.any():
         return active
     links, columns = selected.links[is_extra], selected.obstacles[is_extra] - first_column
-    blocks = []
+    # Each row is written where the selection puts it: the obstacle rows in
+    # their order at the pairs' places, each source's rows at its own.
+    extra_at = np.flatnonzero(is_extra)
+    pair_at = np.flatnonzero(~is_extra)
+    total, n = is_extra.size, active.jacobian.shape[1]
+    g, error_rate, jacobian = np.empty(total), np.empty(total), np.empty((total, n))
+    row_links, ids = np.empty(total, dtype=active.links.dtype), np.empty(total, dtype=np.int64)
+    points, normals = np.empty((total, 3)), np.empty((total, 3))
+    kinds = np.empty(total, dtype=np.int64)
+    merged = (g, error_rate, jacobian, row_links, ids, points, normals)
+    if pair_at.size:
+        pairs = (active.g, active.error_rate, active.jacobian, active.links,
+                 active.obstacle_ids, active.points, active.normals)  # fmt: skip
+        for out, part in zip(merged, pairs):
+            out[pair_at] = part
+        kinds[pair_at] = ROW_OBSTACLE if active.kinds is None else active.kinds
     start = 0
     for source, width in zip(sources, widths):
         mine = (columns >= start) & (columns < start + width)
         if mine.any():
-            blocks.append(
-                (np.flatnonzero(mine), source.rows(links[mine], columns[mine] - start, state))
-            )
+            block = source.rows(links[mine], columns[mine] - start, state)
+            at = extra_at[mine]
+            parts = (block.g, block.error_rate, block.jacobian, block.links, block.ids,
+                     block.points, block.normals)  # fmt: skip
+            for out, part in zip(merged, parts):
+                out[at] = part
+            kinds[at] = block.kind
         start += width
-    # Where each row sits among [obstacle rows; extra rows, source by source].
-    extra_order = np.flatnonzero(is_extra)[np.concatenate([where for where, _ in blocks])]
-    order = np.argsort(np.concatenate([np.flatnonzero(~is_extra), extra_order]))
-    c = active.g.shape[0]
-    kinds = [np.full(c, ROW_OBSTACLE) if active.kinds is None else active.kinds]
-    kinds += [np.full(block.g.shape[0], block.kind) for _, block in blocks]
-    parts = [block for _, block in blocks]
-
-    def stacked(first, name):
-        return np.concatenate([first, *(getattr(block, name) for block in parts)])[order]
-
-    g = stacked(active.g, "g")
     return active._replace(
         error=-g,
-        error_rate=stacked(active.error_rate, "error_rate"),
-        jacobian=stacked(active.jacobian, "jacobian"),
+        error_rate=error_rate,
+        jacobian=jacobian,
         g=g,
-        links=stacked(active.links, "links"),
-        obstacle_ids=stacked(active.obstacle_ids, "ids"),
-        points=stacked(active.points, "points"),
-        normals=stacked(active.normals, "normals"),
-        kinds=np.concatenate(kinds)[order],
+        links=row_links,
+        obstacle_ids=ids,
+        points=points,
+        normals=normals,
+        kinds=kinds,
     )
