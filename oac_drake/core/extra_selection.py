@@ -61,10 +61,15 @@ def with_extra_candidates(
     violated = active.violated + violated_extra
     overloaded, aborted = count > max_rows, abort and violated > max_rows
     pairs = active.g.shape[0]
+    rows = active._replace(count=count, overloaded=overloaded, aborted=aborted, violated=violated)
     if not links.size:
-        return active._replace(
-            count=count, overloaded=overloaded, aborted=aborted, violated=violated
-        )
+        return rows
+    if not pairs:
+        # Extra candidates alone: the matrix's order is their row-major order.
+        order = np.argsort(g_extra, kind="stable")[:max_rows]
+        rows = rows._replace(chain_ends=False)
+        selected = ActiveSet(links[order], 1 + columns[order], count, overloaded, aborted)
+        return merge_extra_rows(rows, selected, 1, sources, widths, state)
     g = np.concatenate((active.g, g_extra))
     is_extra = np.arange(g.size) >= pairs
     # Within each kind, the rank it comes in (the pairs' is their selection order).
@@ -74,26 +79,24 @@ def with_extra_candidates(
     else:  # a link's pairs, then its extra candidates, link by link
         kept = np.lexsort((rank, is_extra, np.concatenate((active.links, links)), g))[:max_rows]
     pair_rows = int(np.count_nonzero(kept < pairs))  # a prefix of the pairs' rows
-    rows = active._replace(
-        error=active.error[:pair_rows],
-        error_rate=active.error_rate[:pair_rows],
-        jacobian=active.jacobian[:pair_rows],
-        g=active.g[:pair_rows],
-        links=active.links[:pair_rows],
-        obstacle_ids=active.obstacle_ids[:pair_rows],
-        points=active.points[:pair_rows],
-        normals=active.normals[:pair_rows],
-        count=count,
-        overloaded=overloaded,
-        aborted=aborted,
-        violated=violated,
-    )
+    if pair_rows < pairs:
+        rows = rows._replace(
+            error=active.error[:pair_rows],
+            error_rate=active.error_rate[:pair_rows],
+            jacobian=active.jacobian[:pair_rows],
+            g=active.g[:pair_rows],
+            links=active.links[:pair_rows],
+            obstacle_ids=active.obstacle_ids[:pair_rows],
+            points=active.points[:pair_rows],
+            normals=active.normals[:pair_rows],
+        )
     if pair_rows == 0:
         rows = rows._replace(chain_ends=False)  # no pair row to fade, as in the numpy path
-    extra = kept[kept >= pairs] - pairs
+    is_kept_extra = kept >= pairs
+    extra = kept[is_kept_extra] - pairs
     chosen = np.zeros(kept.size, dtype=np.intp)
     chosen_links = np.zeros(kept.size, dtype=np.intp)
-    chosen[kept >= pairs] = 1 + columns[extra]  # column 0 stands for every pair
-    chosen_links[kept >= pairs] = links[extra]
+    chosen[is_kept_extra] = 1 + columns[extra]  # column 0 stands for every pair
+    chosen_links[is_kept_extra] = links[extra]
     selected = ActiveSet(chosen_links, chosen, count, overloaded, aborted)
     return merge_extra_rows(rows, selected, 1, sources, widths, state)
