@@ -9,7 +9,7 @@ import numpy as np
 
 from oac_drake.core.active_set import select_active
 from oac_drake.core.compiled.chain_kernels import CompiledChain
-from oac_drake.core.compiled.evaluation import CompiledEvaluator
+from oac_drake.core.compiled.evaluation import CompiledEvaluation, CompiledEvaluator
 from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.critical_points import critical_points_unchecked, segment_critical_points
@@ -183,17 +183,18 @@ def soi_replay(
             volumes = world_segments(segments, arm.forward.poses(q))
             critical = segment_critical_points(volumes.starts, volumes.ends, obstacles.centers)
             g = critical.distances - volumes.radius[:, None] - obstacles.soi_radii[None, :]
-            soi[i] = g.min()
-            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
-            candidates = nearest_per_link(candidates, volumes.links)
-            active[i] = select_active(candidates, critical.alpha, unclipped, max_rows).count
+            lengths = unclipped
         else:
             points, _ = arm.forward.chain_points(q)
             critical = critical_points_unchecked(points, obstacles.centers)
             g = critical.distances - obstacles.soi_radii[None, :]
-            soi[i] = g.min()
-            candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
-            active[i] = select_active(candidates, critical.alpha, critical.lengths, max_rows).count
+            lengths = critical.lengths
+        soi[i] = g.min()
+        # A shape is one candidate per link, as the constraint system counts it.
+        candidates = nearest_per_shape(g, obstacles.shape_ids) if obstacles.grouped else g
+        if segments is not None:
+            candidates = nearest_per_link(candidates, volumes.links)
+        active[i] = select_active(candidates, critical.alpha, lengths, max_rows).count
     return soi, active
 
 
@@ -212,24 +213,26 @@ def compiled_soi_replay(
     chain = CompiledChain(arm.forward)
     if segments is not None and not segments.count:
         return soi, active  # no link volume: nothing to measure
-    chain_evaluator = segment_evaluator = None
+    evaluate: Callable[[np.ndarray, np.ndarray, ObstacleSet], CompiledEvaluation]
     if segments is None:
-        chain_evaluator = CompiledEvaluator(n, max_rows, "closest", prismatic)
+        on_chain = CompiledEvaluator(n, max_rows, "closest", prismatic)
+
+        def evaluate(q, v, obstacles):
+            return on_chain.evaluate(*chain.chain_points(q), v, obstacles)
+
     else:
-        segment_evaluator = CompiledSegmentEvaluator(segments, n, max_rows, "closest", prismatic)
+        on_volumes = CompiledSegmentEvaluator(segments, n, max_rows, "closest", prismatic)
+
+        def evaluate(q, v, obstacles):
+            return on_volumes.evaluate(chain.poses(q), v, obstacles)
+
     q_all, v_all = states[:, arm.position_indices], states[:, n + arm.velocity_indices]
     for i, t in enumerate(times):
         obstacles = obstacles_at(t)
         if not obstacles.count:
             continue
-        q = np.ascontiguousarray(q_all[i])
-        v = np.ascontiguousarray(v_all[i])
-        if chain_evaluator is not None:
-            points, axes = chain.chain_points(q)
-            evaluation = chain_evaluator.evaluate(points, axes, v, obstacles)
-        else:
-            assert segment_evaluator is not None
-            evaluation = segment_evaluator.evaluate(chain.poses(q), v, obstacles)
+        q, v = np.ascontiguousarray(q_all[i]), np.ascontiguousarray(v_all[i])
+        evaluation = evaluate(q, v, obstacles)
         soi[i] = evaluation.min_clearance
         active[i] = evaluation.active.count
     return soi, active

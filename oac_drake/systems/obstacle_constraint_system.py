@@ -237,12 +237,11 @@ class ObstacleConstraintSystem(LeafSystem):
         # Both with active rows (an SOI over the whole arm) and without.
         for soi in (10.0, 1e-3):
             obstacles = ObstacleSet(points[-1:] + 1.0, soi_radii=soi)
+            state = np.zeros(2 * self._n)
+            state[self._selectors[0]] = q
             if self._extra_rows:
-                state = np.zeros(2 * self._n)
                 self._compiled_with_extra(q, v, obstacles, state)
             elif self._compiled is not None:
-                state = np.zeros(2 * self._n)
-                state[self._selectors[0]] = q
                 self._compiled.evaluate_state(
                     cast(CompiledChain, self._forward), state, self._selectors, obstacles
                 )

@@ -111,7 +111,7 @@ class SelfClearanceMonitor(LeafSystem):
         if self._reported is None:
             self._sort_pairs(query)
         reported = cast(dict, self._reported)
-        nearest = direct = min(
+        nearest = min(
             (
                 query.ComputeSignedDistancePairClosestPoints(*self._pairs[i]).distance
                 for i in self._filtered
@@ -120,9 +120,8 @@ class SelfClearanceMonitor(LeafSystem):
             default=np.inf,
         )
         if not reported:
-            return direct
+            return nearest
         for reach in (self._search, np.inf):
-            found = False
             try:
                 pairs = query.ComputeSignedDistancePairwiseClosestPoints(reach)
             except RuntimeError:
@@ -133,10 +132,9 @@ class SelfClearanceMonitor(LeafSystem):
             for pair in pairs:
                 i = reported.get((pair.id_A, pair.id_B))
                 if i is not None and measured[i]:
-                    found = True
                     nearest = min(nearest, pair.distance)
             # Exact: every measured pair not reported is farther than reach.
-            if found or direct <= reach or reach == np.inf:
+            if nearest <= reach:
                 break
         self._search = max(nearest, 0.0) + SEARCH_MARGIN
         return nearest
