@@ -60,3 +60,48 @@ def test_a_measurement_dropout_ends_in_a_fault_not_a_hang(controller):
     finite, status = run.stdout.split()[-2:]
     assert finite == "finite"
     assert int(status) == 3  # ControllerStatus.FAULT, reported during the dropout
+
+
+@pytest.mark.parametrize("controller", ["potential", "diffik"])
+def test_the_tracker_is_the_inverse_dynamics_controller_without_continuous_state(controller):
+    # Its torque equals InverseDynamicsController's with no integral gain, to
+    # the bit, and the loop has no continuous state for an integrator to step.
+    import numpy as np
+    from pydrake.systems.controllers import InverseDynamicsController
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.model.arm import nominal_arm
+    from oac_drake.scenarios.scenario import load_scenario
+
+    scenario = load_scenario("elbow_sphere")
+    built = build_scenario_diagram(scenario, controller, monitors=False)
+    diagram = built.diagram
+    assert diagram.num_continuous_states() == 0
+    tracker = diagram.GetSubsystemByName(f"{controller}_inverse_dynamics")
+    integrator = diagram.GetSubsystemByName(f"{controller}_integrator")
+    gains = diagram.GetSubsystemByName(f"{controller}_pd").D()
+    n = gains.shape[0]
+    kp, kd = np.diag(gains[:, :n]), np.diag(gains[:, n:])
+    model = nominal_arm(scenario.arm_model, scenario.tip_frame, scenario.time_step)
+    reference = InverseDynamicsController(model.plant, kp, np.zeros(n), kd, False)
+    reference_context = reference.CreateDefaultContext()
+
+    context = diagram.CreateDefaultContext()
+    built.set_initial_state(context)
+    plant = built.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    integrator_context = integrator.GetMyMutableContextFromRoot(context)
+    rng = np.random.default_rng(3)
+    q0 = plant.GetPositions(plant_context)
+    for _ in range(20):
+        measured = np.concatenate([q0 + rng.normal(scale=0.3, size=n), rng.normal(size=n)])
+        desired = measured + rng.normal(scale=0.05, size=2 * n)
+        plant.SetPositionsAndVelocities(plant_context, measured)
+        integrator_context.SetDiscreteState(desired)
+        torque = tracker.get_output_port_generalized_force().Eval(
+            tracker.GetMyContextFromRoot(context)
+        )
+        reference.get_input_port_estimated_state().FixValue(reference_context, measured)
+        reference.get_input_port_desired_state().FixValue(reference_context, desired)
+        expected = reference.get_output_port_control().Eval(reference_context)
+        np.testing.assert_array_equal(torque, expected)

@@ -32,8 +32,8 @@ def add_diffik_controller(wiring: ControllerWiring, config: DiffIkConfig) -> Add
 
     Systems added (named): ``diffik_inputs``, ``diffik_nominal_posture``,
     ``diffik`` (Drake's DifferentialInverseKinematicsSystem), ``diffik_sampler``,
-    the joint tracking (``diffik_integrator``, ``diffik_inverse_dynamics``,
-    ``diffik_to_actuation``, ``diffik_saturation``) and
+    the joint tracking (``diffik_integrator``, ``diffik_inverse_dynamics`` and
+    the rest of :func:`~oac_drake.diagrams.joint_tracking.add_joint_tracking`) and
     ``diffik_actuation_timer``. The controller's ``step_times_us()`` gives,
     per control period, the DiffIK evaluation plus the tracking computation
     [us], its ``solve_times_us()`` the DiffIK evaluations alone; its

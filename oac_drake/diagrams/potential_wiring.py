@@ -35,7 +35,7 @@ def add_potential_controller(
     table, lower towards the wrist, or gains bounded by another arm's
     inertia and effort limits) and ``config.tracking_kd`` (default 2 sqrt(kp),
     critical damping; kd dt stays far below 2 at 1 ms). They are
-    acceleration gains [1/s^2]: Drake's InverseDynamicsController multiplies
+    acceleration gains [1/s^2]: the tracker's inverse dynamics multiplies
     them by the nominal mass matrix.
 
     Args:

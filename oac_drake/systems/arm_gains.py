@@ -299,7 +299,7 @@ def derived_hold_gains(
 
 
 def derived_tracking_kp(arm: ArmKinematics, samples: list[ArmSample] | None = None) -> np.ndarray:
-    """Acceleration gains [1/s^2] of a joint tracker (InverseDynamicsController).
+    """Acceleration gains [1/s^2] of a joint tracker (inverse dynamics with a PD acceleration).
 
     The tracker's torque for a joint error e is about M_jj kp e: kp_j is
     :data:`TRACKING_KP_MAX` unless an error of

@@ -81,11 +81,12 @@ class FiniteStateFilter(LeafSystem):
         output_ports:
         - state
 
-    Drake's InverseDynamicsController refuses a non-finite state (a failed
-    assertion) and its PID integrates continuous states, which a NaN error
-    stalls forever: a sensor dropout would hang the simulation. Through this
-    filter the tracker sees the commanded state where the measurement is
-    missing (and 0 where that is missing too), so it follows the command.
+    A non-finite measured state would make the tracker's inverse-dynamics
+    torque non-finite and the plant's step with it (Drake's
+    InverseDynamicsController refuses one outright, and its PID's integral
+    state stalls the integrator on a NaN error). Through this filter the
+    tracker sees the commanded state where the measurement is missing (and 0
+    where that is missing too), so it follows the command.
     """
 
     def __init__(self, num_joints: int):
