@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
+from oac_drake.core.compiled import potential_kernels
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.jacobians import point_jacobians
 from oac_drake.core.potential import (
     PotentialCommand,
@@ -210,7 +212,7 @@ class PotentialController(ArmController):
         self._q_take, self._v_take = arm.state_selectors()  # per step
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
         self._tip_link = np.array([n - 1])
-        self.last_step: PotentialCommand | None = None
+        self._last_step: PotentialCommand | None = None
 
         sizes = {"command": n, "status": 2, "q_center": n}
         self._declare_inputs(n, m)
@@ -222,6 +224,7 @@ class PotentialController(ArmController):
             prerequisites_of_calc=ticket,
         )
         self._declare_status_output()
+        self._compiled = _CompiledPotentialStep(self) if use_numba() else None
 
     # Ports ---------------------------------------------------------------
     def get_commanded_velocity_output_port(self):
@@ -231,10 +234,17 @@ class PotentialController(ArmController):
     def config(self) -> PotentialControllerConfig:
         return self._config
 
+    @property
+    def last_step(self) -> PotentialCommand | None:
+        """What the last step computed (None before one and after a fault)."""
+        if self._compiled is not None and self._compiled.fresh:
+            return self._compiled.command()
+        return self._last_step
+
     # Hooks of the update template ----------------------------------------
     def _start(self, x, state, active):
         q = state[self._q_index]
-        self.last_step = None
+        self._forget_step()
         if self._reference is not None:
             x[self._slices["q_center"]] = self._reference
         elif np.isfinite(q).all():
@@ -245,7 +255,12 @@ class PotentialController(ArmController):
     def _hold(self, x, t, state, active):
         """Zero velocity: the integrated position command stops where it is."""
         x[self._slices["command"]] = 0.0
-        self.last_step = None
+        self._forget_step()
+
+    def _forget_step(self):
+        self._last_step = None
+        if self._compiled is not None:
+            self._compiled.fresh = False
 
     def _step(self, x, t, state, reference, active, chain):
         m, s = self._m, self._slices
@@ -254,6 +269,13 @@ class PotentialController(ArmController):
         if chain is None:
             chain = self._arm.forward.chain_points(q)
         points, axes = chain
+        status[0] = _OVERLOADED if active.overloaded else _OK
+        status[1] = active.count
+        if self._compiled is not None:
+            self._compiled.step(
+                x[s["command"]], q, v, points, axes, reference, active, x[s["q_center"]]
+            )
+            return
         tip = points[-1:]
         J_e = point_jacobians(tip, self._tip_link, points[:-1], axes, self._prismatic)[0]
         J_o = active.jacobian
@@ -287,7 +309,87 @@ class PotentialController(ArmController):
             obstacle_damping=config.obstacle_damping,
             max_clamped=config.max_clamped,
         )
-        self.last_step = command
+        self._last_step = command
         x[s["command"]] = command.velocity
-        status[0] = _OVERLOADED if active.overloaded else _OK
-        status[1] = active.count
+
+
+class _CompiledPotentialStep:
+    """A :class:`PotentialController`'s step through the numba kernel, buffers made once."""
+
+    def __init__(self, controller: PotentialController):
+        config, n, m = controller._config, controller._n, controller._m
+        params = controller._params
+        values = {
+            "influence_distance": params.influence_distance,
+            "full_gain_distance": params.full_gain_distance,
+            "repulsion_speed": params.speed,
+            "repulsion_exponent": params.exponent,
+            "max_repulsion_speed": params.max_speed,
+            "task_epsilon": config.task_epsilon,
+            "task_damping": config.task_damping,
+            "obstacle_epsilon": config.obstacle_epsilon,
+            "obstacle_damping": config.obstacle_damping,
+            "limit_gain": config.limit_gain,
+            "position_margin": config.position_margin,
+            "obstacle_feedforward": float(config.obstacle_feedforward),
+        }
+        settings = np.array([values[name] for name in potential_kernels.SETTINGS], dtype=float)
+        task_gain = np.broadcast_to(np.asarray(controller._task_gain, float), (m,)).copy()
+        prismatic = np.array(controller._arm.prismatic, dtype=bool)
+        self._fixed = (
+            settings,
+            int(config.max_clamped),
+            task_gain,
+            np.ascontiguousarray(controller._centering, dtype=float),
+        )
+        self._limits = (controller._q_min, controller._q_max, controller._v_max)
+        self._prismatic = prismatic
+        self._parts = np.zeros((len(potential_kernels.PARTS), n))
+        self._task_velocity, self._singular_values = np.zeros(m), np.zeros(m)
+        self._clamped = np.zeros(n, dtype=bool)
+        self._gains = np.zeros((3, 8))
+        self._rows = 0
+        self.fresh = False
+        # Compile or load the kernel now, not in the first control step.
+        points, axes = controller._arm.forward.chain_points(np.zeros(n))
+        self.step(np.zeros(n), np.zeros(n), np.zeros(n), points, axes, np.zeros(3 * m),
+                  controller._no_constraints, np.zeros(n))  # fmt: skip
+        self.fresh = False
+
+    def step(self, command, q, v, points, axes, reference, active, q_center):
+        """Writes the command of this step into ``command``."""
+        J_o, g = active.jacobian, active.g
+        c = g.shape[0]
+        if c > self._gains.shape[1]:
+            self._gains = np.zeros((3, c))
+        self._rows = c
+        settings, max_clamped, task_gain, centering = self._fixed
+        q_min, q_max, v_max = self._limits
+        _potential_step(
+            points, axes, self._prismatic, q, v, reference, J_o, g, active.error_rate,
+            settings, max_clamped, task_gain, centering, q_center, q_min, q_max, v_max,
+            command, self._parts, self._task_velocity, self._singular_values, self._clamped,
+            self._gains,
+        )  # fmt: skip
+        self.fresh = True
+
+    def command(self) -> PotentialCommand:
+        """The last step as the numpy path's PotentialCommand (copies)."""
+        parts, c = self._parts, self._rows
+        unclipped, task_term, centering_term, obstacle_term, lower, upper = parts.copy()
+        return PotentialCommand(
+            np.minimum(np.maximum(unclipped, lower), upper),
+            unclipped,
+            self._task_velocity.copy(),
+            task_term,
+            centering_term,
+            obstacle_term,
+            self._gains[0, :c].copy(),
+            self._gains[1, :c].copy(),
+            self._gains[2, :c].copy(),
+            self._clamped.copy(),
+            self._singular_values.copy(),
+        )
+
+
+_potential_step = potential_kernels.potential_step
