@@ -102,18 +102,19 @@ def test_the_kernel_matches_potential_velocity(seed, n, c, tight, feedforward):
         _settings(params, config), max_clamped, task_gain, centering, q_center,
         q_min, q_max, v_max, velocity, parts, task_velocity, singular_values, clamped, gains,
     )  # fmt: skip
-    close = dict(rtol=1e-9, atol=TOLERANCE)
     np.testing.assert_array_equal(parts[4], lower)
     np.testing.assert_array_equal(parts[5], upper)
     np.testing.assert_array_equal(clamped, expected.clamped)
-    np.testing.assert_allclose(velocity, expected.velocity, **close)
+    np.testing.assert_allclose(velocity, expected.velocity, rtol=1e-9, atol=TOLERANCE)
     terms = (expected.task_term, expected.centering_term, expected.obstacle_term)
     for row, value in zip(parts[:4], (expected.unclipped, *terms)):
-        np.testing.assert_allclose(row, value, **close)
-    np.testing.assert_allclose(task_velocity, expected.task_velocity, **close)
-    np.testing.assert_allclose(singular_values, expected.task_singular_values, **close)
+        np.testing.assert_allclose(row, value, rtol=1e-9, atol=TOLERANCE)
+    np.testing.assert_allclose(task_velocity, expected.task_velocity, rtol=1e-9, atol=TOLERANCE)
+    np.testing.assert_allclose(
+        singular_values, expected.task_singular_values, rtol=1e-9, atol=TOLERANCE
+    )
     for row, value in zip(gains[:, :c], (expected.alpha_h, expected.alpha_o, expected.target)):
-        np.testing.assert_allclose(row, value, **close)
+        np.testing.assert_allclose(row, value, rtol=1e-9, atol=TOLERANCE)
     assert np.all(velocity >= lower) and np.all(velocity <= upper)
 
 
