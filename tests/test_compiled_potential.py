@@ -19,10 +19,12 @@ from oac_drake.core.potential import (
 )
 from oac_drake.systems.potential_controller import PotentialController, PotentialControllerConfig
 
-#: Absolute agreement [rad/s]: the null-space projector N = I - J^+ J cancels
-#: O(1) terms, and the damped inverse near a singularity amplifies their
-#: rounding (LAPACK's SVD in numba and in numpy round differently) tenfold.
-TOLERANCE = 1e-9
+#: Absolute agreement [rad/s]. The null-space projector N = I - J^+ J cancels
+#: O(1) terms, so its rounding (LAPACK's SVD in numba and in numpy round
+#: differently) grows with the condition of J: random chains reach 1e7, where
+#: N's entries are 1e-9 of noise on either path. The built-in scenarios'
+#: closed-loop figures agree to about 1e-11 relative.
+TOLERANCE = 1e-8
 
 
 def _settings(params, config):
@@ -43,7 +45,7 @@ def _settings(params, config):
     return np.array([values[name] for name in kernels.SETTINGS])
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
     n=st.integers(4, 9),
