@@ -7,6 +7,8 @@ from typing import NamedTuple
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from oac_drake.core.compiled import khatib_kernels
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.joint_limit_repulsion import joint_limit_torques
 from oac_drake.core.operational_space import (
     first_repulsion,
@@ -139,7 +141,7 @@ class KhatibController(ArmController):
         )
         self._post_kp = per_joint(config.posture_kp)
         self._post_kd = per_joint(config.posture_kd)
-        self.last_step: KhatibStep | None = None
+        self._last_step: KhatibStep | None = None
 
         self._declare_inputs(n, m)
         self._declare_packed_state(
@@ -150,6 +152,7 @@ class KhatibController(ArmController):
         )
         self._declare_actuation_output(arm.actuation_indices())
         self._declare_status_output()
+        self._compiled = _CompiledKhatibStep(self) if use_numba() else None
 
     def get_actuation_output_port(self):
         return self._actuation_port
@@ -163,6 +166,18 @@ class KhatibController(ArmController):
     def config(self) -> KhatibControllerConfig:
         """The controller's settings."""
         return self._config
+
+    @property
+    def last_step(self) -> KhatibStep | None:
+        """What the last step computed (None before one and after a fault)."""
+        if self._compiled is not None and self._compiled.time is not None:
+            return self._compiled.last_step()
+        return self._last_step
+
+    def _forget_step(self):
+        self._last_step = None
+        if self._compiled is not None:
+            self._compiled.time = None
 
     # The hooks ------------------------------------------------------------
     def _start(self, x, state, active):
@@ -187,7 +202,7 @@ class KhatibController(ArmController):
         torque = np.where(np.isfinite(torque), torque, 0.0)
         x[s["torque"]] = np.clip(torque, -self._effort, self._effort)
         x[s["status"]][1] = active.count
-        self.last_step = None
+        self._forget_step()
 
     def _step(self, x, t, state, reference, active, chain):
         s, c = self._slices, self._config
@@ -225,6 +240,14 @@ class KhatibController(ArmController):
             self._world,
         )[:, 0]
 
+        k = min(active.g.shape[0], self._K)
+        overloaded = active.overloaded or active.count > self._K
+        x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
+        if self._compiled is not None:
+            self._compiled.step(x[s["torque"]], float(t), M, bias, J, jdot_v, X, state, reference,
+                                q_ref, active, k)  # fmt: skip
+            return
+
         M_inv = np.linalg.inv(M)
         inertia = task_space_inertia(J, M_inv, c.inertia_conditioning)
         projector_t = null_space_torque_projector(J, M_inv, inertia)
@@ -236,7 +259,6 @@ class KhatibController(ArmController):
             J, inertia, projector_t, acceleration, jdot_v, null_torque, bias
         )
 
-        k = min(active.g.shape[0], self._K)
         rows = active.jacobian[:k]
         forces = first_repulsion(active.g[:k], -active.error_rate[:k], self._repulsion)
         inertias = row_inertias(rows, M_inv, self._max_row_inertia)
@@ -248,11 +270,8 @@ class KhatibController(ArmController):
                 q, v, self._limits, M_inv, self._limit_repulsion
             )
         torque = np.minimum(np.maximum(torque + repulsion, -self._effort), self._effort)
-
-        overloaded = active.overloaded or active.count > self._K
         x[s["torque"]] = torque
-        x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
-        self.last_step = KhatibStep(float(t), torque, repulsion, forces, inertias)
+        self._last_step = KhatibStep(float(t), torque, repulsion, forces, inertias)
 
     def _posture_start(self, q):
         """The posture reference a run starts from: the configured one, or q."""
@@ -260,3 +279,76 @@ class KhatibController(ArmController):
         if reference is None:
             return np.where(np.isfinite(q), q, 0.0)
         return np.asarray(reference, float)
+
+
+class _CompiledKhatibStep:
+    """A :class:`KhatibController`'s step through the numba kernel, buffers made once."""
+
+    def __init__(self, controller: KhatibController):
+        config, n = controller._config, controller._n
+        repulsion = controller._repulsion
+        limits = controller._limit_repulsion
+        values = {
+            "task_kp": config.task_kp,
+            "task_kd": config.task_kd,
+            "inertia_conditioning": config.inertia_conditioning,
+            "max_row_inertia": controller._max_row_inertia,
+            "project_repulsion": float(controller._project_repulsion),
+            "influence_distance": repulsion.influence_distance,
+            "gain": repulsion.gain,
+            "min_distance": repulsion.min_distance,
+            "approach_damping": repulsion.approach_damping,
+            "limit_repulsion": float(limits is not None),
+        }
+        for name, value in zip(("influence_distance", "gain", "min_distance", "approach_damping"),
+                               limits or (1.0, 0.0, 0.5, 0.0)):  # fmt: skip
+            values[f"limit_{name}"] = value
+        self._settings = np.array([values[name] for name in khatib_kernels.SETTINGS], dtype=float)
+        self._constants = (
+            controller._post_kp,
+            controller._post_kd,
+            self._settings,
+        )
+        self._limits = np.ascontiguousarray(controller._limits)
+        self._effort = np.ascontiguousarray(controller._effort, dtype=float)
+        self._take = controller._q_take, controller._v_take
+        self._repulsion = np.zeros(n)
+        self._forces = np.zeros(max(controller._K, 1))
+        self._inertias = np.zeros(max(controller._K, 1))
+        self._k = 0
+        self._torque = np.zeros(n)
+        self.time: float | None = None
+        # Compile or load the kernel now, not in the first control step.
+        m = TASK_DIMENSION
+        none = controller._no_constraints
+        self.step(np.zeros(n), 0.0, np.eye(n), np.zeros(n), np.ones((m, n)), np.zeros(m),
+                  np.zeros(m), np.zeros(2 * n), np.zeros(3 * m), np.zeros(n), none, 0)  # fmt: skip
+        self.time = None
+
+    def step(self, torque, t, M, bias, J, jdot_v, X, state, reference, q_ref, active, k):
+        """Writes the torque of this step into ``torque``."""
+        q_take, v_take = self._take
+        posture_kp, posture_kd, settings = self._constants
+        _khatib_step(
+            np.ascontiguousarray(M), np.ascontiguousarray(bias), np.ascontiguousarray(J),
+            np.ascontiguousarray(jdot_v), np.ascontiguousarray(X), state[q_take], state[v_take],
+            reference, q_ref, posture_kp, posture_kd, settings, active.jacobian, active.g,
+            active.error_rate, k, self._limits, self._effort, torque, self._repulsion,
+            self._forces, self._inertias,
+        )  # fmt: skip
+        self._torque[:] = torque
+        self._k, self.time = k, t
+
+    def last_step(self) -> KhatibStep:
+        """The last step as the numpy path's KhatibStep (copies)."""
+        k = self._k
+        return KhatibStep(
+            float(self.time or 0.0),
+            self._torque.copy(),
+            self._repulsion.copy(),
+            self._forces[:k].copy(),
+            self._inertias[:k].copy(),
+        )
+
+
+_khatib_step = khatib_kernels.khatib_step
