@@ -203,3 +203,34 @@ def test_compiled_values_and_rows_match_the_numpy_reference(prune_distance):
             )
         pruned += int(np.isinf(expected.min(axis=0)).sum())
     assert (pruned > 0) == (prune_distance is not None)
+
+
+@pytest.mark.parametrize(
+    "b_direction", [(0.0, 1.0, 0.0), (1.0, 0.0, 0.0)], ids=["crossing", "collinear"]
+)
+def test_compiled_rows_of_touching_segments_take_a_normal_to_both(b_direction):
+    # Where the segments meet (d = 0) there is no gap to normalise: the row
+    # takes a unit normal to both segments (to the first, if they are parallel).
+    from oac_drake.core.compiled.self_pair_kernels import self_pair_rows
+    from oac_drake.core.constraint_rows import MIN_DIRECTION_NORM
+
+    a = np.array([[-0.5, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    b = np.array([[0.0, 0.0, 0.0], b_direction])
+    b[0] -= 0.5 * np.asarray(b_direction)
+    segments = np.stack([a, b])
+    n = 3
+    origins = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -0.5], [0.0, 0.0, -0.2]])
+    axes = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    g, rate, jacobian = np.empty(1), np.empty(1), np.empty((1, n))
+    points, normals = np.empty((1, 3)), np.empty((1, 3))
+    self_pair_rows(
+        segments, np.array([[0, 1]]), np.array([0]), np.array([0]), np.array([2]),
+        np.array([0.1]), np.array([1.0]), origins, axes, np.zeros(n, dtype=bool),
+        np.ones(n), MIN_DIRECTION_NORM, g, rate, jacobian, points, normals,
+    )  # fmt: skip
+    u = normals[0]
+    assert np.linalg.norm(u) == pytest.approx(1.0)
+    assert abs(u @ (a[1] - a[0])) < 1e-12
+    assert abs(u @ (b[1] - b[0])) < 1e-12
+    assert g[0] == pytest.approx(-0.1)
+    assert np.isfinite(jacobian).all() and rate[0] == pytest.approx(-jacobian[0].sum())

@@ -185,6 +185,8 @@ class SelfCollisionRows:
 
     def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
         """The rows of the pairs ``columns`` (``links`` is each one's distal link)."""
+        if self._kernels is not None:
+            return self._kernels.rows(links, columns, state, self._ids[columns])
         closest = self._closest(state.poses, columns)
         gap = closest.points_b - closest.points_a
         distances = closest.distances
@@ -257,7 +259,9 @@ class _SelfPairKernels:
         self._ends = np.ascontiguousarray(rows._ends)
         self._middles = np.ascontiguousarray(rows._middles[:, :, 0])
         self._pairs = np.ascontiguousarray(rows.pairs, dtype=np.int64)
+        self._link_a = np.ascontiguousarray(rows._link_a, dtype=np.int64)
         self._link_b = np.ascontiguousarray(rows._link_b, dtype=np.int64)
+        self._prismatic = np.zeros(rows.num_joints, dtype=bool)  # a state without the flags
         self._offset = np.ascontiguousarray(rows._offset)
         self._scale = np.ascontiguousarray(rows.scale)
         self._prune = np.ascontiguousarray(np.zeros(0) if rows._prune is None else rows._prune)
@@ -267,6 +271,10 @@ class _SelfPairKernels:
         poses = np.tile(np.eye(4), (rows.num_joints + 1, 1, 1))
         self.values(poses)
         self.closest(poses, np.arange(min(rows.num_pairs, 1), dtype=np.int64))
+        n = rows.num_joints
+        state = ChainState(np.zeros(n), np.zeros(n), poses, poses[:, :3, 3], poses[:-1, :3, 2])
+        first = np.arange(min(rows.num_pairs, 1), dtype=np.int64)
+        self.rows(first, first, state, first)
 
     def values(self, poses: np.ndarray) -> np.ndarray:
         """:meth:`SelfCollisionRows.values` at the link frames' ``poses``."""
@@ -287,6 +295,24 @@ class _SelfPairKernels:
             points_a, points_b, distances,
         )  # fmt: skip
         return SegmentPairs(np.empty(0), np.empty(0), points_a, points_b, distances)
+
+    def rows(
+        self, links: np.ndarray, columns: np.ndarray, state: ChainState, ids: np.ndarray
+    ) -> RowBlock:
+        """:meth:`SelfCollisionRows.rows` of the pairs ``columns``."""
+        self._place(state.poses)
+        c, n = columns.shape[0], state.theta_dot.shape[0]
+        g, error_rate, jacobian = np.empty(c), np.empty(c), np.empty((c, n))
+        points, normals = np.empty((c, 3)), np.empty((c, 3))
+        self._module.self_pair_rows(
+            self._segments, self._pairs, np.ascontiguousarray(columns, dtype=np.int64),
+            self._link_a, self._link_b, self._offset, self._scale,
+            np.ascontiguousarray(state.points[:-1]), np.ascontiguousarray(state.axes),
+            self._prismatic if state.prismatic is None else state.prismatic,
+            np.ascontiguousarray(state.theta_dot, dtype=float), MIN_DIRECTION_NORM,
+            g, error_rate, jacobian, points, normals,
+        )  # fmt: skip
+        return RowBlock(g, error_rate, jacobian, links, ids, points, normals, ROW_SELF)
 
     def _place(self, poses: np.ndarray) -> None:
         self._module.place_capsules(

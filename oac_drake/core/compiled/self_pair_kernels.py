@@ -128,3 +128,93 @@ def self_pair_points(segments, pairs, columns, points_a, points_b, distances):
             points_a[k, r] = segments[i, 0, r] + s * (segments[i, 1, r] - segments[i, 0, r])
             points_b[k, r] = segments[j, 0, r] + t * (segments[j, 1, r] - segments[j, 0, r])
         distances[k] = np.sqrt(squared)
+
+
+@njit(cache=True)
+def _crossing_normal(da, db, min_norm, out):
+    """A unit normal to both directions (to ``da`` alone if they are parallel), into ``out``."""
+    normal = np.empty(3)
+    normal[0] = da[1] * db[2] - da[2] * db[1]
+    normal[1] = da[2] * db[0] - da[0] * db[2]
+    normal[2] = da[0] * db[1] - da[1] * db[0]
+    norm = np.sqrt(normal[0] ** 2 + normal[1] ** 2 + normal[2] ** 2)
+    if not norm > min_norm:
+        other = (0.0, 0.0, 1.0) if abs(da[2]) < 0.9 else (1.0, 0.0, 0.0)
+        normal[0] = da[1] * other[2] - da[2] * other[1]
+        normal[1] = da[2] * other[0] - da[0] * other[2]
+        normal[2] = da[0] * other[1] - da[1] * other[0]
+    length = np.sqrt(normal[0] ** 2 + normal[1] ** 2 + normal[2] ** 2)
+    if length > 0:
+        for r in range(3):
+            out[r] = normal[r] / length
+    else:
+        out[0], out[1], out[2] = 1.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def _add_projected_row(point, normal, link, origins, axes, prismatic, sign, row):
+    """Adds sign * u^T J_p to ``row``, p a point fixed on ``link`` (as core.jacobians does).
+
+    u . (a_j x (p - o_j)) = a_j . (p x u) - u . (a_j x o_j) for a revolute
+    joint j <= link, u . a_j for a prismatic one.
+    """
+    pu0 = point[1] * normal[2] - point[2] * normal[1]
+    pu1 = point[2] * normal[0] - point[0] * normal[2]
+    pu2 = point[0] * normal[1] - point[1] * normal[0]
+    for j in range(link + 1):
+        a, o = axes[j], origins[j]
+        if prismatic[j]:
+            value = normal[0] * a[0] + normal[1] * a[1] + normal[2] * a[2]
+        else:
+            ao0 = a[1] * o[2] - a[2] * o[1]
+            ao1 = a[2] * o[0] - a[0] * o[2]
+            ao2 = a[0] * o[1] - a[1] * o[0]
+            value = (pu0 * a[0] + pu1 * a[1] + pu2 * a[2]) - (
+                normal[0] * ao0 + normal[1] * ao1 + normal[2] * ao2
+            )
+        row[j] += sign * value
+
+
+@njit(cache=True)
+def self_pair_rows(
+    segments, pairs, columns, link_a, link_b, offset, scale, origins, axes, prismatic,
+    theta_dot, min_norm, g, error_rate, jacobian, points_b, normals,
+):  # fmt: skip
+    """The rows of the pairs ``columns``: :meth:`SelfCollisionRows.rows` pair by pair.
+
+    g = scale (d - offset), the normal u from c_a to c_b (any normal to both
+    segments where they cross), the row scale u^T (J_b - J_a) with the base
+    (link -1) fixed, and dE_c/dt = -row . theta_dot. Outputs (c,), (c,),
+    (c, n), (c, 3), (c, 3).
+    """
+    n = theta_dot.shape[0]
+    point_a = np.empty(3)
+    for k in range(columns.shape[0]):
+        p = columns[k]
+        i, j = pairs[p, 0], pairs[p, 1]
+        s, t, squared = closest_parameters(
+            segments[i, 0], segments[i, 1], segments[j, 0], segments[j, 1]
+        )
+        for r in range(3):
+            point_a[r] = segments[i, 0, r] + s * (segments[i, 1, r] - segments[i, 0, r])
+            points_b[k, r] = segments[j, 0, r] + t * (segments[j, 1, r] - segments[j, 0, r])
+        distance = np.sqrt(squared)
+        if distance <= min_norm:
+            _crossing_normal(
+                segments[i, 1] - segments[i, 0], segments[j, 1] - segments[j, 0], min_norm,
+                normals[k],
+            )  # fmt: skip
+        else:
+            for r in range(3):
+                normals[k, r] = (points_b[k, r] - point_a[r]) / distance
+        row = jacobian[k]
+        row[:] = 0.0
+        _add_projected_row(points_b[k], normals[k], link_b[p], origins, axes, prismatic, 1.0, row)
+        if link_a[p] >= 0:
+            _add_projected_row(point_a, normals[k], link_a[p], origins, axes, prismatic, -1.0, row)
+        rate = 0.0
+        for c in range(n):
+            row[c] *= scale[p]
+            rate += row[c] * theta_dot[c]
+        error_rate[k] = -rate
+        g[k] = scale[p] * (distance - offset[p])
