@@ -205,3 +205,34 @@ def test_limit_rows_alone_without_obstacles():
     np.testing.assert_array_equal(active.jacobian[0], -np.eye(7)[6])
     np.testing.assert_array_equal(active.points[0], points[6])
     assert active.kinds.tolist() == [ROW_JOINT_LIMIT]
+
+
+@pytest.mark.parametrize("sources", [1, 2])
+def test_merged_extra_rows_are_their_sources_rows_in_selection_order(sources):
+    # Without obstacle rows, from one source (its block as it is) or from two
+    # (written row by row at their places): each merged row is its source's.
+    from oac_drake.core.active_set import ActiveSet
+    from oac_drake.core.evaluation import ActiveConstraints
+    from oac_drake.core.extra_rows import merge_extra_rows
+
+    theta, theta_dot = RNG.uniform(-1.0, 1.0, 7), RNG.normal(size=7)
+    state = _state(theta, theta_dot, RNG.normal(size=(8, 3)))
+    first = JointLimitRows(LOWER, UPPER, 0.1)
+    second = JointLimitRows(LOWER + 0.5, UPPER - 0.5, 0.2)
+    pool = [first, second][:sources]
+    widths = [2] * sources
+    # Selection order: link, then column over the sources' stacked columns.
+    links = np.array([5, 1, 3, 1])
+    columns = np.array([1, 0, 3, 2]) % (2 * sources)
+    selected = ActiveSet(links, 1 + columns, 4, False, False)
+    merged = merge_extra_rows(ActiveConstraints.none(7), selected, 1, pool, widths, state)
+    for i, (link, column) in enumerate(zip(links, columns)):
+        source = pool[column // 2]
+        row = source.rows(np.array([link]), np.array([column % 2]), state)
+        assert merged.g[i] == row.g[0] and merged.error[i] == -row.g[0]
+        assert merged.error_rate[i] == row.error_rate[0]
+        np.testing.assert_array_equal(merged.jacobian[i], row.jacobian[0])
+        np.testing.assert_array_equal(merged.points[i], row.points[0])
+        assert merged.links[i] == link and merged.obstacle_ids[i] == row.ids[0]
+    assert merged.kinds.tolist() == [ROW_JOINT_LIMIT] * 4
+    assert merged.jacobian.flags.c_contiguous and merged.obstacle_ids.dtype == np.int64
