@@ -85,16 +85,7 @@ def test_the_kernel_matches_the_operational_space_functions(seed, n, c, project,
     expected = _reference(M, bias, J, jdot_v, X, q, v, reference, q_ref, kp, kd, task, rows,
                           g, rate, k, limits, effort, repulsion, limit_repulsion, max_inertia,
                           project)  # fmt: skip
-    values = {
-        "task_kp": task[0], "task_kd": task[1], "inertia_conditioning": task[2],
-        "max_row_inertia": max_inertia, "project_repulsion": float(project),
-        "limit_repulsion": float(limits_on),
-    }  # fmt: skip
-    for name, value in zip(FirstParameters._fields, repulsion):
-        values[name] = value
-    for name, value in zip(FirstParameters._fields, limit_repulsion or (1.0, 0.0, 0.5, 0.0)):
-        values[f"limit_{name}"] = value
-    settings_array = np.array([values[name] for name in kernels.SETTINGS])
+    settings_array = kernels.step_settings(*task, max_inertia, project, repulsion, limit_repulsion)
     torque, push = np.empty(n), np.empty(n)
     forces, inertias = np.empty(max(c, 1)), np.empty(max(c, 1))
     kernels.khatib_step(

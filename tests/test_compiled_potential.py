@@ -27,24 +27,6 @@ from oac_drake.systems.potential_controller import PotentialController, Potentia
 TOLERANCE = 1e-8
 
 
-def _settings(params, config):
-    values = {
-        "influence_distance": params.influence_distance,
-        "full_gain_distance": params.full_gain_distance,
-        "repulsion_speed": params.speed,
-        "repulsion_exponent": params.exponent,
-        "max_repulsion_speed": params.max_speed,
-        "task_epsilon": config["task_epsilon"],
-        "task_damping": config["task_damping"],
-        "obstacle_epsilon": config["obstacle_epsilon"],
-        "obstacle_damping": config["obstacle_damping"],
-        "limit_gain": config["limit_gain"],
-        "position_margin": config["margin"],
-        "obstacle_feedforward": float(config["feedforward"]),
-    }
-    return np.array([values[name] for name in kernels.SETTINGS])
-
-
 @settings(max_examples=300, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -78,7 +60,7 @@ def test_the_kernel_matches_potential_velocity(seed, n, c, tight, feedforward):
     )  # fmt: skip
     config = dict(
         task_epsilon=0.05, task_damping=0.05, obstacle_epsilon=0.05, obstacle_damping=0.05,
-        limit_gain=5.0, margin=0.02, feedforward=feedforward,
+        limit_gain=5.0, position_margin=0.02, obstacle_feedforward=feedforward,
     )  # fmt: skip
     task_gain = rng.uniform(5.0, 30.0, m)
     centering = rng.uniform(0.5, 2.0, n)
@@ -101,7 +83,7 @@ def test_the_kernel_matches_potential_velocity(seed, n, c, tight, feedforward):
     gains = np.empty((3, max(c, 1)))
     kernels.potential_step(
         points, axes, prismatic, q, v, reference, J_o, g, error_rate,
-        _settings(params, config), max_clamped, task_gain, centering, q_center,
+        kernels.step_settings(params, **config), max_clamped, task_gain, centering, q_center,
         q_min, q_max, v_max, velocity, parts, task_velocity, singular_values, clamped, gains,
     )  # fmt: skip
     np.testing.assert_array_equal(parts[4], lower)

@@ -286,24 +286,16 @@ class _CompiledKhatibStep:
 
     def __init__(self, controller: KhatibController):
         config, n = controller._config, controller._n
-        repulsion = controller._repulsion
-        limits = controller._limit_repulsion
-        values = {
-            "task_kp": config.task_kp,
-            "task_kd": config.task_kd,
-            "inertia_conditioning": config.inertia_conditioning,
-            "max_row_inertia": controller._max_row_inertia,
-            "project_repulsion": float(controller._project_repulsion),
-            "influence_distance": repulsion.influence_distance,
-            "gain": repulsion.gain,
-            "min_distance": repulsion.min_distance,
-            "approach_damping": repulsion.approach_damping,
-            "limit_repulsion": float(limits is not None),
-        }
-        for name, value in zip(("influence_distance", "gain", "min_distance", "approach_damping"),
-                               limits or (1.0, 0.0, 0.5, 0.0)):  # fmt: skip
-            values[f"limit_{name}"] = value
-        self._settings = np.array([values[name] for name in khatib_kernels.SETTINGS], dtype=float)
+        assert config.task_kp is not None and config.task_kd is not None  # with_arm_gains
+        self._settings = khatib_kernels.step_settings(
+            config.task_kp,
+            config.task_kd,
+            config.inertia_conditioning,
+            controller._max_row_inertia,
+            controller._project_repulsion,
+            controller._repulsion,
+            controller._limit_repulsion,
+        )
         self._constants = (
             controller._post_kp,
             controller._post_kd,

@@ -318,22 +318,16 @@ class _CompiledPotentialStep:
 
     def __init__(self, controller: PotentialController):
         config, n, m = controller._config, controller._n, controller._m
-        params = controller._params
-        values = {
-            "influence_distance": params.influence_distance,
-            "full_gain_distance": params.full_gain_distance,
-            "repulsion_speed": params.speed,
-            "repulsion_exponent": params.exponent,
-            "max_repulsion_speed": params.max_speed,
-            "task_epsilon": config.task_epsilon,
-            "task_damping": config.task_damping,
-            "obstacle_epsilon": config.obstacle_epsilon,
-            "obstacle_damping": config.obstacle_damping,
-            "limit_gain": config.limit_gain,
-            "position_margin": config.position_margin,
-            "obstacle_feedforward": float(config.obstacle_feedforward),
-        }
-        settings = np.array([values[name] for name in potential_kernels.SETTINGS], dtype=float)
+        settings = potential_kernels.step_settings(
+            controller._params,
+            config.task_epsilon,
+            config.task_damping,
+            config.obstacle_epsilon,
+            config.obstacle_damping,
+            config.limit_gain,
+            config.position_margin,
+            config.obstacle_feedforward,
+        )
         task_gain = np.broadcast_to(np.asarray(controller._task_gain, float), (m,)).copy()
         prismatic = np.array(controller._arm.prismatic, dtype=bool)
         self._fixed = (

@@ -30,6 +30,36 @@ SETTINGS = (
 )
 
 
+def step_settings(
+    task_kp: float,
+    task_kd: float,
+    inertia_conditioning: float,
+    max_row_inertia: float,
+    project_repulsion: bool,
+    repulsion,
+    limit_repulsion,
+) -> np.ndarray:
+    """The float settings of :func:`khatib_step`, in :data:`SETTINGS` order.
+
+    ``repulsion`` and ``limit_repulsion`` are
+    :class:`~oac_drake.core.operational_space.FirstParameters` (the rows' and
+    the joint limits' shapes); ``limit_repulsion`` None turns the limits' off.
+    """
+    values = {
+        "task_kp": task_kp,
+        "task_kd": task_kd,
+        "inertia_conditioning": inertia_conditioning,
+        "max_row_inertia": max_row_inertia,
+        "project_repulsion": float(project_repulsion),
+        "limit_repulsion": float(limit_repulsion is not None),
+    }
+    fields = ("influence_distance", "gain", "min_distance", "approach_damping")
+    unused = (1.0, 0.0, 0.5, 0.0)  # finite values the kernel never reads
+    for name, value, limit in zip(fields, repulsion, limit_repulsion or unused):
+        values[name], values[f"limit_{name}"] = value, limit
+    return np.array([values[name] for name in SETTINGS], dtype=float)
+
+
 @njit(cache=True)
 def first_force(rho, rho_dot, rho_0, eta, rho_min, k_d):
     """:func:`~oac_drake.core.operational_space.first_repulsion` of one row."""

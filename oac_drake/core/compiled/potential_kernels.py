@@ -25,6 +25,41 @@ SETTINGS = (
     "position_margin",
     "obstacle_feedforward",
 )
+
+
+def step_settings(
+    params,
+    task_epsilon: float,
+    task_damping: float,
+    obstacle_epsilon: float,
+    obstacle_damping: float,
+    limit_gain: float,
+    position_margin: float,
+    obstacle_feedforward: bool,
+) -> np.ndarray:
+    """The float settings of :func:`potential_step`, in :data:`SETTINGS` order.
+
+    ``params`` is the repulsion's shape (a
+    :class:`~oac_drake.core.potential.RepulsionParameters`); the others are
+    the PotentialControllerConfig fields of those names.
+    """
+    values = {
+        "influence_distance": params.influence_distance,
+        "full_gain_distance": params.full_gain_distance,
+        "repulsion_speed": params.speed,
+        "repulsion_exponent": params.exponent,
+        "max_repulsion_speed": params.max_speed,
+        "task_epsilon": task_epsilon,
+        "task_damping": task_damping,
+        "obstacle_epsilon": obstacle_epsilon,
+        "obstacle_damping": obstacle_damping,
+        "limit_gain": limit_gain,
+        "position_margin": position_margin,
+        "obstacle_feedforward": float(obstacle_feedforward),
+    }
+    return np.array([values[name] for name in SETTINGS], dtype=float)
+
+
 #: Rows of the ``parts`` output of :func:`potential_step`.
 PARTS = ("unclipped", "task_term", "centering_term", "obstacle_term", "lower", "upper")
 
