@@ -157,3 +157,57 @@ def test_the_constraint_system_with_limit_rows_gives_the_numpy_rows(arm):
     ).active  # fmt: skip
     assert ROW_JOINT_LIMIT in active.kinds and 0 in active.kinds  # both kinds kept
     _assert_same_rows(expected._replace(chain=active.chain, chain_key=active.chain_key), active)
+
+
+def _numpy_selection(values, influence, pair_g, pair_links, max_rows, by_link):
+    """The selection of the numpy path's candidate matrix, by np.lexsort (the reference)."""
+    links, columns = np.nonzero(~(values >= influence))  # row-major
+    g_extra = values[links, columns]
+    violated = links.size if influence <= 0.0 else int(np.count_nonzero(~(g_extra >= 0.0)))
+    if not links.size:
+        return 0, 0, []
+    pairs = pair_g.size
+    g = np.concatenate((pair_g, g_extra))
+    is_extra = np.arange(g.size) >= pairs
+    rank = np.concatenate((np.arange(pairs), np.arange(links.size)))
+    keys = (rank, is_extra, np.concatenate((pair_links, links)), g) if by_link else (
+        rank, is_extra, g)  # fmt: skip
+    kept = np.lexsort(keys)[:max_rows]
+    return links.size, violated, [(bool(i >= pairs), int(i - pairs if i >= pairs else i))
+                                  for i in kept]  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    pairs=st.integers(0, 5),
+    width=st.integers(1, 6),
+    max_rows=st.integers(0, 6),
+    influence=st.sampled_from([0.0, 1.0, -1.0, 2.0]),
+    by_link=st.booleans(),
+)
+def test_the_selection_kernel_breaks_ties_as_the_candidate_matrix(
+    seed, pairs, width, max_rows, influence, by_link
+):
+    # Small integer values, so that g ties between pairs and extra candidates
+    # and across links, with NaN (unknown: active, last) and 0 (on the SOI).
+    from oac_drake.core.compiled.selection_kernels import select_with_extras
+
+    rng = np.random.default_rng(seed)
+    n = 4
+    values = rng.integers(-2, 4, size=(n, width)).astype(float)
+    values[rng.random((n, width)) < 0.15] = np.nan
+    values[rng.random((n, width)) < 0.2] = np.inf
+    pair_g = np.sort(rng.integers(-2, 3, size=pairs).astype(float))
+    pair_links = rng.integers(0, n, size=pairs)
+    if pairs and by_link:  # the pairs come in their own selection order
+        pair_links = pair_links[np.lexsort((pair_links, pair_g))]
+    size, slots = values.size, max(max_rows, 1)
+    out = (np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size),
+           np.empty(slots, np.bool_), np.empty(slots, np.int64))  # fmt: skip
+    active, violated, kept = select_with_extras(
+        values, influence, pair_g, pair_links, max_rows, by_link, *out
+    )
+    expected = _numpy_selection(values, influence, pair_g, pair_links, max_rows, by_link)
+    assert (active, violated) == expected[:2]
+    assert [(bool(e), int(i)) for e, i in zip(out[3][:kept], out[4][:kept])] == expected[2]

@@ -6,6 +6,9 @@ the obstacle pairs alone and keeps the r closest; no obstacle pair beyond
 those r can be among the r closest of the union, so merging the extra
 candidates into the kept rows gives the same selection, ties broken the same
 way (the order of the numpy path's candidate matrix), and the same counts.
+The gathering and the ranking are one numba call
+(:func:`~oac_drake.core.compiled.selection_kernels.select_with_extras`); the
+rows are merged by :func:`~oac_drake.core.extra_rows.merge_extra_rows`.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from oac_drake.core.active_set import ActiveSet
+from oac_drake.core.compiled.selection_kernels import select_with_extras as _select_with_extras
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.extra_rows import ChainState, RowSource, merge_extra_rows
 
@@ -50,36 +54,25 @@ def with_extra_candidates(
     """
     blocks = [source.values(state) for source in sources]
     widths = [block.shape[1] for block in blocks]
-    values = np.hstack(blocks)
-    # Not "g < influence": a NaN value is unknown, so it counts as active.
-    links, columns = np.nonzero(~(values >= influence_distance))  # row-major: the matrix's order
-    g_extra = values[links, columns]
-    violated_extra = (
-        links.size if influence_distance <= 0.0 else int(np.count_nonzero(~(g_extra >= 0.0)))
-    )
-    count = active.count + links.size
+    values = np.ascontiguousarray(blocks[0] if len(blocks) == 1 else np.hstack(blocks))
+    size, slots = values.size, max(max_rows, 1)
+    extra_links, extra_columns = np.empty(size, np.int64), np.empty(size, np.int64)
+    extra_g = np.empty(size)
+    kept_extra, kept_index = np.empty(slots, np.bool_), np.empty(slots, np.int64)
+    extra, violated_extra, kept = _select_with_extras(
+        values, float(influence_distance), active.g,
+        np.ascontiguousarray(active.links, dtype=np.int64), max_rows, not pairs_first,
+        extra_links, extra_columns, extra_g, kept_extra, kept_index,
+    )  # fmt: skip
+    count = active.count + extra
     violated = active.violated + violated_extra
     overloaded, aborted = count > max_rows, abort and violated > max_rows
-    pairs = active.g.shape[0]
     rows = active._replace(count=count, overloaded=overloaded, aborted=aborted, violated=violated)
-    if not links.size:
+    if not extra:
         return rows
-    if not pairs:
-        # Extra candidates alone: the matrix's order is their row-major order.
-        order = np.argsort(g_extra, kind="stable")[:max_rows]
-        rows = rows._replace(chain_ends=False)
-        selected = ActiveSet(links[order], 1 + columns[order], count, overloaded, aborted)
-        return merge_extra_rows(rows, selected, 1, sources, widths, state)
-    g = np.concatenate((active.g, g_extra))
-    is_extra = np.arange(g.size) >= pairs
-    # Within each kind, the rank it comes in (the pairs' is their selection order).
-    rank = np.concatenate((np.arange(pairs), np.arange(links.size)))
-    if pairs_first:
-        kept = np.lexsort((rank, is_extra, g))[:max_rows]
-    else:  # a link's pairs, then its extra candidates, link by link
-        kept = np.lexsort((rank, is_extra, np.concatenate((active.links, links)), g))[:max_rows]
-    pair_rows = int(np.count_nonzero(kept < pairs))  # a prefix of the pairs' rows
-    if pair_rows < pairs:
+    is_extra, index = kept_extra[:kept], kept_index[:kept]
+    pair_rows = kept - int(np.count_nonzero(is_extra))  # a prefix of the pairs' rows
+    if pair_rows < active.g.shape[0]:
         rows = rows._replace(
             error=active.error[:pair_rows],
             error_rate=active.error_rate[:pair_rows],
@@ -92,11 +85,9 @@ def with_extra_candidates(
         )
     if pair_rows == 0:
         rows = rows._replace(chain_ends=False)  # no pair row to fade, as in the numpy path
-    is_kept_extra = kept >= pairs
-    extra = kept[is_kept_extra] - pairs
-    chosen = np.zeros(kept.size, dtype=np.intp)
-    chosen_links = np.zeros(kept.size, dtype=np.intp)
-    chosen[is_kept_extra] = 1 + columns[extra]  # column 0 stands for every pair
-    chosen_links[is_kept_extra] = links[extra]
+    chosen, chosen_links = np.zeros(kept, dtype=np.intp), np.zeros(kept, dtype=np.intp)
+    candidates = index[is_extra]
+    chosen[is_extra] = 1 + extra_columns[candidates]  # column 0 stands for every pair
+    chosen_links[is_extra] = extra_links[candidates]
     selected = ActiveSet(chosen_links, chosen, count, overloaded, aborted)
     return merge_extra_rows(rows, selected, 1, sources, widths, state)
