@@ -18,6 +18,7 @@ from collections.abc import Iterable
 import numpy as np
 from pydrake.geometry import GeometryId, SceneGraphInspector
 from pydrake.multibody.tree import RigidBody
+from scipy.optimize import minimize
 
 from oac_drake.core.extra_rows import ChainState
 from oac_drake.core.jacobians import point_jacobians
@@ -117,14 +118,19 @@ def self_collision_rows(
         margin: [m] the clearance the rows keep between capsules.
         skip: link pairs never checked; None: :func:`default_skipped_pairs`
             with a clearance of twice the margin (pairs whose rows would be
-            active, or nearly, in the arm's rest pose).
+            active, or nearly, in the arm's rest pose) and the pairs across
+            one link that never come within the margin.
         prune_distance: see :class:`~oac_drake.core.self_collision_rows.SelfCollisionRows`.
         scale: see :class:`~oac_drake.core.self_collision_rows.SelfCollisionRows`;
             a callable takes the unscaled rows and returns the scales
             (:func:`self_pair_row_scales` with its other arguments bound).
     """
     capsules, links, ends, radii = _capsules_in_joint_frames(arm, inspector)
-    skipped = default_skipped_pairs(arm, inspector, 2.0 * margin) if skip is None else list(skip)
+    skipped = (
+        default_skipped_pairs(arm, inspector, 2.0 * margin, never_within=margin)
+        if skip is None
+        else list(skip)
+    )
     checked = set(link_pairs(set(links.tolist()), skipped))
     pairs = [
         (i, j)
@@ -190,12 +196,21 @@ def self_pair_row_scales(
 
 
 def default_skipped_pairs(
-    arm: ArmKinematics, inspector: SceneGraphInspector, clearance: float = 0.0
+    arm: ArmKinematics,
+    inspector: SceneGraphInspector,
+    clearance: float = 0.0,
+    never_within: float | None = None,
 ) -> list[tuple[int, int]]:
-    """Adjacent links, and the links whose capsules are closer than ``clearance`` [m] at home.
+    """Adjacent links, links closer than ``clearance`` [m] at home, and links that never near.
 
     Home is the arm's :meth:`~oac_drake.model.arm.ArmKinematics.home_positions`
-    (a registry arm's q0, else the middle of its limits).
+    (a registry arm's q0, else the middle of its limits). With
+    ``never_within`` [m], a pair of links across one link (a and a + 2, whose
+    relative pose depends only on the two joints between them) is skipped too
+    when its capsules cannot come within that distance anywhere in those two
+    joints' ranges (:func:`closest_across_one_link`): its row could never
+    bind, but across a short link it would sit in the activation zone in
+    every configuration, a small weight on the controller for good.
     """
     capsules, links, ends, radii = _capsules_in_joint_frames(arm, inspector)
     adjacent = {(a, a + 1) for a in range(BASE_LINK, arm.num_joints - 1)}
@@ -216,7 +231,77 @@ def default_skipped_pairs(
         for (i, j), value in zip(candidates, g):
             if value < clearance:
                 skipped.add((min(links[i], links[j]), max(links[i], links[j])))
+    if never_within is not None:
+        for pair, nearest in closest_across_one_link(arm, links, ends, radii).items():
+            if pair not in skipped and nearest >= never_within + NEVER_WITHIN_TOLERANCE:
+                skipped.add(pair)
     return sorted(skipped)
+
+
+#: [m] how much nearer than found a pair across one link is taken to come
+#: (the search's resolution), before it is skipped as never within reach.
+NEVER_WITHIN_TOLERANCE = 0.002
+#: Grid points per joint of :func:`closest_across_one_link`'s search.
+ACROSS_GRID = 37
+
+
+def closest_across_one_link(
+    arm: ArmKinematics, links: np.ndarray, ends: np.ndarray, radii: np.ndarray
+) -> dict[tuple[int, int], float]:
+    """The least clearance d - r_a - r_b [m] of each pair of links across one link.
+
+    Links a and a + 2 (the base, -1, and link 1 too) move relative to each
+    other only through joints a + 1 and a + 2, so their least clearance is a
+    search over those two joints' ranges (infinite limits: one turn): a
+    37 x 37 grid, then a bounded local minimisation from its best point.
+    The other joints stay at home. Cached per arm geometry.
+
+    Args:
+        arm: the arm.
+        links: (k,) each capsule's link.
+        ends: (k, 2, 3) capsule ends in their links' joint frames.
+        radii: (k,) capsule radii.
+    """
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    home = arm.home_positions()
+    key = (
+        arm.forward.terms.tobytes(), links.tobytes(), ends.tobytes(), radii.tobytes(),
+        lower.tobytes(), upper.tobytes(), home.tobytes(),
+    )  # fmt: skip
+    if key in _ACROSS_CACHE:
+        return _ACROSS_CACHE[key]
+    n = arm.num_joints
+    lower = np.where(np.isfinite(lower), lower, -np.pi)
+    upper = np.where(np.isfinite(upper), upper, np.pi)
+    found: dict[tuple[int, int], float] = {}
+    for a in range(BASE_LINK, n - 2):
+        capsule_pairs = [
+            (i, j) for i in np.flatnonzero(links == a) for j in np.flatnonzero(links == a + 2)
+        ]
+        if not capsule_pairs:
+            continue
+        rows = SelfCollisionRows(n, links, ends, radii, capsule_pairs, 0.0)
+        joints = np.array([a + 1, a + 2])
+
+        def clearance(x, rows=rows, joints=joints):
+            q = home.copy()
+            q[joints] = x
+            poses = arm.forward.poses(q)
+            state = ChainState(q, np.zeros(n), poses, poses[:, :3, 3], poses[:-1, :3, 2])
+            return float(rows.values(state).min())
+
+        grids = [np.linspace(lower[j], upper[j], ACROSS_GRID) for j in joints]
+        best = min((clearance(np.array([x, y])), (x, y)) for x in grids[0] for y in grids[1])
+        refined = minimize(
+            clearance, np.array(best[1]), method="L-BFGS-B",
+            bounds=list(zip(lower[joints], upper[joints])),
+        )  # fmt: skip
+        found[(a, a + 2)] = min(best[0], float(refined.fun))
+    _ACROSS_CACHE[key] = found
+    return found
+
+
+_ACROSS_CACHE: dict[tuple, dict[tuple[int, int], float]] = {}
 
 
 def _capsules_in_joint_frames(arm: ArmKinematics, inspector: SceneGraphInspector):
