@@ -98,3 +98,27 @@ def test_the_kernel_matches_the_operational_space_functions(seed, n, c, project,
     np.testing.assert_allclose(forces[:k], expected[2], rtol=RTOL, atol=1e-12)
     np.testing.assert_allclose(inertias[:k], expected[3], rtol=RTOL, atol=1e-12)
     assert np.all(np.abs(torque) <= effort)
+
+
+def test_the_controller_step_compiles_once_for_fresh_and_read_only_rows(arm):
+    # Read-only rows (the numpy evaluation's shared empty ones) would be a new
+    # numba signature, compiled inside a control step.
+    import pytest
+
+    from oac_drake.core.compiled.switch import use_numba
+    from oac_drake.core.evaluation import _no_active
+    from oac_drake.systems.khatib_controller import KhatibController
+
+    if not use_numba():
+        pytest.skip("the numpy path has no compiled step")
+    controller = KhatibController(arm)
+    compiled = controller._compiled
+    assert compiled is not None
+    signatures = len(kernels.khatib_step.signatures)
+    n = 7
+    for active in (_no_active(n), controller._no_constraints):
+        compiled.step(
+            np.zeros(n), 0.0, np.eye(n), np.zeros(n), np.ones((3, n)), np.zeros(3),
+            np.zeros(3), np.zeros(2 * n), np.zeros(9), np.zeros(n), active, 0,
+        )  # fmt: skip
+    assert len(kernels.khatib_step.signatures) == signatures

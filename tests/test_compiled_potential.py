@@ -141,3 +141,27 @@ def test_the_controller_takes_the_compiled_step_and_reports_it(arm):
     np.testing.assert_allclose(
         x[controller._slices["command"]], expected.velocity, rtol=1e-9, atol=TOLERANCE
     )
+
+
+@pytest.mark.skipif(not use_numba(), reason="the numpy path has no compiled step")
+def test_the_step_compiles_once_whatever_layout_its_inputs_come_in(arm):
+    # Chain points as views of the link poses or as arrays of their own, rows
+    # fresh or read-only: the kernel loaded at construction serves them all
+    # (a new signature would compile inside a control step).
+    from oac_drake.core.evaluation import _no_active
+
+    controller = PotentialController(arm, PotentialControllerConfig())
+    compiled = controller._compiled
+    assert compiled is not None
+    signatures = len(kernels.potential_step.signatures)
+    q, v = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0]), np.zeros(7)
+    poses = arm.forward.poses(q)
+    views = (poses[:, :3, 3], poses[:-1, :3, 2])
+    copies = tuple(np.array(part) for part in views)
+    read_only = _no_active(7)
+    fresh = controller._no_constraints
+    command = np.zeros(7)
+    for points, axes in (views, copies):
+        for active in (read_only, fresh):
+            compiled.step(command, q, v, points, axes, np.zeros(9), active, q)
+    assert len(kernels.potential_step.signatures) == signatures

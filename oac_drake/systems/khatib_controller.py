@@ -321,11 +321,14 @@ class _CompiledKhatibStep:
         """Writes the torque of this step into ``torque``."""
         q_take, v_take = self._take
         posture_kp, posture_kd, settings = self._constants
+        rows, g, rate = active.jacobian, active.g, active.error_rate
+        if not rows.flags.writeable:  # numba types read-only arrays apart: one signature
+            rows, g, rate = rows.copy(), g.copy(), rate.copy()
         _khatib_step(
             np.ascontiguousarray(M), np.ascontiguousarray(bias), np.ascontiguousarray(J),
             np.ascontiguousarray(jdot_v), np.ascontiguousarray(X), state[q_take], state[v_take],
-            reference, q_ref, posture_kp, posture_kd, settings, active.jacobian, active.g,
-            active.error_rate, k, self._limits, self._effort, torque, self._repulsion,
+            reference, q_ref, posture_kp, posture_kd, settings, rows, g,
+            rate, k, self._limits, self._effort, torque, self._repulsion,
             self._forces, self._inertias,
         )  # fmt: skip
         self._torque[:] = torque

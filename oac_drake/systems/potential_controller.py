@@ -352,7 +352,9 @@ class _CompiledPotentialStep:
 
     def step(self, command, q, v, points, axes, reference, active, q_center):
         """Writes the command of this step into ``command``."""
-        J_o, g = active.jacobian, active.g
+        J_o, g, rate = active.jacobian, active.g, active.error_rate
+        if not J_o.flags.writeable:  # numba types read-only arrays apart: one signature
+            J_o, g, rate = J_o.copy(), g.copy(), rate.copy()
         c = g.shape[0]
         if c > self._gains.shape[1]:
             self._gains = np.zeros((3, c))
@@ -360,7 +362,8 @@ class _CompiledPotentialStep:
         settings, max_clamped, task_gain, centering = self._fixed
         q_min, q_max, v_max = self._limits
         _potential_step(
-            points, axes, self._prismatic, q, v, reference, J_o, g, active.error_rate,
+            np.ascontiguousarray(points), np.ascontiguousarray(axes), self._prismatic, q, v,
+            reference, J_o, g, rate,
             settings, max_clamped, task_gain, centering, q_center, q_min, q_max, v_max,
             command, self._parts, self._task_velocity, self._singular_values, self._clamped,
             self._gains,
