@@ -119,6 +119,6 @@ def test_the_controller_step_compiles_once_for_fresh_and_read_only_rows(arm):
     for active in (_no_active(n), controller._no_constraints):
         compiled.step(
             np.zeros(n), 0.0, np.eye(n), np.zeros(n), np.ones((3, n)), np.zeros(3),
-            np.zeros(3), np.zeros(2 * n), np.zeros(9), np.zeros(n), active, 0,
+            np.zeros(3), np.zeros(n), np.zeros(n), np.zeros(9), np.zeros(n), active, 0,
         )  # fmt: skip
     assert len(kernels.khatib_step.signatures) == signatures

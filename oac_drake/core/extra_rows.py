@@ -114,24 +114,6 @@ def merge_extra_rows(active, selected, first_column, sources, widths, state):
     if not is_extra.any():
         return active
     links, columns = selected.links[is_extra], selected.obstacles[is_extra] - first_column
-    if links.size == is_extra.size:
-        # No obstacle row: a selection of one source's rows is that source's block.
-        start = 0
-        for source, width in zip(sources, widths):
-            if columns.min() >= start and columns.max() < start + width:
-                block = source.rows(links, columns - start, state)
-                return active._replace(
-                    error=-block.g,
-                    error_rate=block.error_rate,
-                    jacobian=np.ascontiguousarray(block.jacobian, dtype=float),
-                    g=block.g,
-                    links=block.links,
-                    obstacle_ids=np.asarray(block.ids, dtype=np.int64),
-                    points=np.ascontiguousarray(block.points, dtype=float),
-                    normals=np.ascontiguousarray(block.normals, dtype=float),
-                    kinds=np.full(links.size, block.kind, dtype=np.int64),
-                )
-            start += width
     # Each row is written where the selection puts it: the obstacle rows in
     # their order at the pairs' places, each source's rows at its own.
     extra_at = np.flatnonzero(is_extra)

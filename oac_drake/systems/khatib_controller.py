@@ -244,7 +244,7 @@ class KhatibController(ArmController):
         overloaded = active.overloaded or active.count > self._K
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         if self._compiled is not None:
-            self._compiled.step(x[s["torque"]], float(t), M, bias, J, jdot_v, X, state, reference,
+            self._compiled.step(x[s["torque"]], float(t), M, bias, J, jdot_v, X, q, v, reference,
                                 q_ref, active, k)  # fmt: skip
             return
 
@@ -287,7 +287,7 @@ class _CompiledKhatibStep:
     def __init__(self, controller: KhatibController):
         config, n = controller._config, controller._n
         assert config.task_kp is not None and config.task_kd is not None  # with_arm_gains
-        self._settings = khatib_kernels.step_settings(
+        settings = khatib_kernels.step_settings(
             config.task_kp,
             config.task_kd,
             config.inertia_conditioning,
@@ -296,14 +296,9 @@ class _CompiledKhatibStep:
             controller._repulsion,
             controller._limit_repulsion,
         )
-        self._constants = (
-            controller._post_kp,
-            controller._post_kd,
-            self._settings,
-        )
+        self._constants = (controller._post_kp, controller._post_kd, settings)
         self._limits = np.ascontiguousarray(controller._limits)
         self._effort = np.ascontiguousarray(controller._effort, dtype=float)
-        self._take = controller._q_take, controller._v_take
         self._repulsion = np.zeros(n)
         self._forces = np.zeros(max(controller._K, 1))
         self._inertias = np.zeros(max(controller._K, 1))
@@ -313,20 +308,20 @@ class _CompiledKhatibStep:
         # Compile or load the kernel now, not in the first control step.
         m = TASK_DIMENSION
         none = controller._no_constraints
-        self.step(np.zeros(n), 0.0, np.eye(n), np.zeros(n), np.ones((m, n)), np.zeros(m),
-                  np.zeros(m), np.zeros(2 * n), np.zeros(3 * m), np.zeros(n), none, 0)  # fmt: skip
+        zeros = np.zeros(n)
+        self.step(zeros.copy(), 0.0, np.eye(n), zeros, np.ones((m, n)), np.zeros(m),
+                  np.zeros(m), zeros, zeros, np.zeros(3 * m), zeros, none, 0)  # fmt: skip
         self.time = None
 
-    def step(self, torque, t, M, bias, J, jdot_v, X, state, reference, q_ref, active, k):
-        """Writes the torque of this step into ``torque``."""
-        q_take, v_take = self._take
+    def step(self, torque, t, M, bias, J, jdot_v, X, q, v, reference, q_ref, active, k):
+        """Writes the torque of this step into ``torque`` (q, v in chain order)."""
         posture_kp, posture_kd, settings = self._constants
         rows, g, rate = active.jacobian, active.g, active.error_rate
         if not rows.flags.writeable:  # numba types read-only arrays apart: one signature
             rows, g, rate = rows.copy(), g.copy(), rate.copy()
         _khatib_step(
             np.ascontiguousarray(M), np.ascontiguousarray(bias), np.ascontiguousarray(J),
-            np.ascontiguousarray(jdot_v), np.ascontiguousarray(X), state[q_take], state[v_take],
+            np.ascontiguousarray(jdot_v), np.ascontiguousarray(X), q, v,
             reference, q_ref, posture_kp, posture_kd, settings, rows, g,
             rate, k, self._limits, self._effort, torque, self._repulsion,
             self._forces, self._inertias,
