@@ -5,7 +5,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from oac_drake.core.activation_zone import zone_rows, zone_weights
+from oac_drake.core.activation_zone import (
+    row_steps,
+    zone_rows,
+    zone_weights,
+)
+from oac_drake.core.extra_rows import ROW_JOINT_LIMIT, ROW_OBSTACLE, ROW_SELF
 
 
 def test_weights_are_0_outside_the_zone_and_1_inside_the_soi():
@@ -46,3 +51,10 @@ def test_the_rate_is_continuous_in_g(zone, g, rate):
     gs = np.array([g - h, g + h])
     _, rates = zone_rows(gs, -gs, np.full(2, rate), zone)
     assert abs(rates[1] - rates[0]) <= 1.5 / zone * abs(rate) * 2 * h + 1e-15
+
+
+def test_only_joint_limit_rows_integrate_at_their_weight():
+    w = np.array([0.2, 0.5, 0.9])
+    np.testing.assert_array_equal(row_steps(w, None), [1.0, 1.0, 1.0])
+    kinds = np.array([ROW_OBSTACLE, ROW_JOINT_LIMIT, ROW_SELF])
+    np.testing.assert_array_equal(row_steps(w, kinds), [1.0, 0.5, 1.0])

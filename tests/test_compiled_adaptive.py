@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 from pydrake.common.value import Value
 from pydrake.systems.analysis import Simulator
 
-from oac_drake.core.activation_zone import displaced_shares, end_fades, zone_rows, zone_weights
+from oac_drake.core.activation_zone import (
+    displaced_shares,
+    end_fades,
+    row_steps,
+    zone_rows,
+    zone_weights,
+)
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.compiled import adaptive_kernels as kernels
@@ -43,14 +49,20 @@ def test_law_update_matches_adaptive_forces_of_signals(seed, rows, with_h):
         np.testing.assert_allclose(value, expected, rtol=1e-13, atol=TOLERANCE)
 
 
-@settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), c=st.integers(1, 4), zone=st.sampled_from([0.02, 0.1]))
-def test_zone_blend_matches_the_activation_zone(seed, c, zone):
+@settings(max_examples=100, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    c=st.integers(1, 4),
+    zone=st.sampled_from([0.02, 0.1]),
+    with_kinds=st.booleans(),
+)
+def test_zone_blend_matches_the_activation_zone(seed, c, zone, with_kinds):
     rng = np.random.default_rng(seed)
     m, r = 3, 4
     rows = m + 2 * r
     g = rng.uniform(-0.05, 0.15, size=c)
     act_error, act_rate = -g, rng.normal(size=c)
+    kinds = rng.integers(0, 3, size=c) if with_kinds else np.zeros(0, dtype=np.int64)
     slot_rows = m + r + rng.permutation(r)[:c]
     error, rate = np.zeros(rows), np.zeros(rows)
     weight = (np.arange(rows) < m + r - c).astype(float)
@@ -60,6 +72,7 @@ def test_zone_blend_matches_the_activation_zone(seed, c, zone):
         g,
         act_error,
         act_rate,
+        kinds,
         zone,
         slot_rows,
         m + r - 1,
@@ -79,7 +92,8 @@ def test_zone_blend_matches_the_activation_zone(seed, c, zone):
     )
     np.testing.assert_array_equal(error[slot_rows], expected_error)
     np.testing.assert_allclose(rate[slot_rows], expected_rate, rtol=0.0, atol=TOLERANCE)
-    assert np.all(steps[slot_rows] == 1.0)
+    expected_steps = row_steps(w, kinds if with_kinds else None)
+    np.testing.assert_allclose(steps[slot_rows], expected_steps, rtol=0.0, atol=TOLERANCE)
 
 
 @settings(max_examples=60, deadline=None)

@@ -236,3 +236,94 @@ def test_merged_extra_rows_are_their_sources_rows_in_selection_order(sources):
         assert merged.links[i] == link and merged.obstacle_ids[i] == row.ids[0]
     assert merged.kinds.tolist() == [ROW_JOINT_LIMIT] * 4
     assert merged.jacobian.flags.c_contiguous and merged.obstacle_ids.dtype == np.int64
+
+
+def _approach(limits: JointLimitRows, speed: float, step: float = 1e-3):
+    """Joint 1 turning at ``speed`` toward its upper limit: times and its upper row's g."""
+    start = -1.9  # half a second from the limit at 8 rad/s
+    theta = np.zeros(7)
+    times = np.arange(0.0, (UPPER[1] - start) / speed, step)
+    g = np.empty(times.size)
+    for i, t in enumerate(times):
+        theta[1] = start + speed * t
+        theta_dot = np.zeros(7)
+        theta_dot[1] = speed
+        g[i] = limits.values(_state(theta, theta_dot))[1, 1]
+    return times, g
+
+
+def _ramp_time(times: np.ndarray, g: np.ndarray, zone: float) -> float:
+    """How long g takes from the zone's outer edge to 0 (weight 0 to 1)."""
+    return times[np.argmax(g <= 0.0)] - times[np.argmax(g < zone)]
+
+
+@pytest.mark.parametrize("speed", [2.0, 4.0, 8.0])
+def test_braking_weighs_a_fast_joint_in_over_time_not_distance(speed):
+    zone, start, full, scale = 0.03, 0.3, 0.1, 0.6
+    braked = JointLimitRows(LOWER, UPPER, 0.1, scale, braking=(zone, start, full))
+    plain = JointLimitRows(LOWER, UPPER, 0.1, scale)
+    times, g = _approach(braked, speed)
+    _, g_plain = _approach(plain, speed)
+    # By distance the zone passes in zone / (scale speed): 6 to 25 ms here.
+    assert _ramp_time(times, g_plain, zone) == pytest.approx(zone / (scale * speed), abs=2e-3)
+    # By time: start - full, whatever the speed, to a step.
+    assert _ramp_time(times, g, zone) == pytest.approx(start - full, abs=2e-3)
+    # It begins `start` before the joint would reach the limit itself.
+    reach = (UPPER[1] + 1.9) / speed
+    assert times[np.argmax(g < zone)] == pytest.approx(reach - start, abs=2e-3)
+    # The time brings the row in; its error stays the position one.
+    assert np.all(g <= g_plain + 1e-15)
+    assert np.all(g >= np.minimum(g_plain, 0.0) - 1e-15)
+
+
+def test_braking_leaves_a_still_or_receding_joint_to_its_distance():
+    limits = JointLimitRows(LOWER, UPPER, 0.1, 0.5, braking=(0.03, 0.3, 0.1))
+    plain = JointLimitRows(LOWER, UPPER, 0.1, 0.5)
+    for _ in range(20):
+        theta = RNG.uniform(LOWER, UPPER)
+        theta_dot = RNG.normal(size=7)
+        g, g_plain = limits.values(_state(theta, theta_dot)), plain.values(_state(theta))
+        receding = np.stack([theta_dot >= 0.0, theta_dot <= 0.0], axis=1)  # lower, upper
+        np.testing.assert_array_equal(g[receding], g_plain[receding])
+        np.testing.assert_array_equal(limits.values(_state(theta)), g_plain)
+
+
+def test_braked_values_are_continuous_in_the_rate_and_match_the_rows():
+    limits = JointLimitRows(LOWER, UPPER, 0.1, np.linspace(0.05, 0.7, 7), (0.03, 0.3, 0.1))
+    joints, sides = np.repeat(np.arange(7), 2), np.tile([0, 1], 7)
+    h = 1e-7
+    for _ in range(50):
+        theta = RNG.uniform(LOWER, UPPER)
+        theta_dot = RNG.normal(scale=3.0, size=7)
+        g = limits.values(_state(theta, theta_dot))
+        # Lipschitz in the rate away from u = 0: zone l / ((start - full) u^2) at most.
+        nudged = limits.values(_state(theta, theta_dot + h))
+        assert np.all(np.abs(nudged - g) <= 1e3 * h)
+        rows = limits.rows(joints, sides, _state(theta, theta_dot))
+        np.testing.assert_allclose(rows.g, g[joints, sides], rtol=0, atol=1e-15)
+        # Jacobian and rate are the position constraint's.
+        slope = np.where(sides == 0, 1.0, -1.0) * limits.scale[joints]
+        np.testing.assert_array_equal(rows.jacobian[np.arange(14), joints], slope)
+        np.testing.assert_allclose(rows.error_rate, -slope * theta_dot[joints], atol=1e-15)
+
+
+def test_braking_a_joint_without_limits_stays_finite_and_silent():
+    import warnings
+
+    limits = JointLimitRows([-np.inf, -1.0], [np.inf, 1.0], 0.1, braking=(0.03, 0.3, 0.1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for rate in (0.0, 2.0, -2.0):
+            g = limits.values(_state(np.zeros(2), np.full(2, rate)))
+            assert np.all(g[0] == np.inf) and np.all(np.isfinite(g[1]))
+
+
+@pytest.mark.parametrize(
+    "braking", [(0.03, 0.1, 0.3), (0.0, 0.3, 0.1), (0.03, 0.3, 0.0), (0.03, 0.3), "fast", None]
+)
+def test_bad_braking_settings_are_refused(braking):
+    if braking is None:
+        assert JointLimitRows(LOWER, UPPER, 0.1).braking is None
+        return
+    with pytest.raises(InvalidInputError, match="braking"):
+        JointLimitRows(LOWER, UPPER, 0.1, braking=braking)

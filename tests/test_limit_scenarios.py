@@ -49,3 +49,27 @@ def test_self_collision(controller):
     # 1e5 N m/s).
     assert metrics["ee_rms_error_m"] <= 0.03
     assert metrics["torque_rate_p99_Nm_per_s"] <= 2000.0
+
+
+@pytest.mark.slow
+def test_joint_limit_rows_brake_a_fast_joint_early_not_hard():
+    # Trial 24 of the 200-trial sweep drives joint 1 at 3-4 rad/s toward its
+    # upper limit. Weighed in by distance only, its row met the joint inside
+    # the zone's few millimetres and braked it at ~95,000 N m/s.
+    from dataclasses import replace
+
+    from oac_drake.analysis.sweep import random_scenario
+    from oac_drake.systems.adaptive_config import AdaptiveControllerConfig
+
+    scenario = replace(
+        random_scenario(24, 1, "none"), arm_limit_rows=("joint_limits", "self_collision")
+    )
+    rates = {}
+    for braking in ((0.3, 0.1), None):
+        config = AdaptiveControllerConfig(joint_limit_braking=braking)
+        metrics = run_scenario(scenario, config).metrics
+        assert metrics["status"] == "ok"
+        assert metrics["collisions"] == 0
+        assert metrics["min_joint_limit_margin_rad"] > 0.0
+        rates[braking] = metrics["torque_rate_max_Nm_per_s"]
+    assert rates[(0.3, 0.1)] < 0.2 * rates[None]

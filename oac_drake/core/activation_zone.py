@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from oac_drake.core.extra_rows import ROW_OBSTACLE
+from oac_drake.core.extra_rows import ROW_JOINT_LIMIT, ROW_OBSTACLE
 
 
 def zone_weights(g: np.ndarray, zone: float) -> np.ndarray:
@@ -90,6 +90,25 @@ def end_fades(
     keep = ~successor.any(axis=1)
     keep |= links >= last if obstacle_rows is None else (links >= last) | ~obstacle_rows
     return np.where(keep, 1.0, fades)
+
+
+def row_steps(weights: np.ndarray, kinds: np.ndarray | None) -> np.ndarray:
+    """(c,) the fraction of a full integration step each constraint row's integrals take.
+
+    A constraint row integrates at full step whatever its weight, so that its
+    gains have adapted to the approach when it comes to count. A joint-limit
+    row takes its weight instead: braked (``JointLimitRows``' ``braking``),
+    its g holds still while the joint creeps toward the limit at a speed its
+    rate still reports, and at full step its integrals would wind up at a
+    weight near 0 until a small change of weight stepped the torque.
+
+    Args:
+        weights: (c,) the rows' weights.
+        kinds: (c,) their kinds, or None: every row an obstacle row.
+    """
+    if kinds is None:
+        return np.ones(weights.shape[0])
+    return np.where(kinds == ROW_JOINT_LIMIT, weights, 1.0)
 
 
 def displaced_shares(weights: np.ndarray) -> np.ndarray:

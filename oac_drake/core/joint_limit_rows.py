@@ -13,6 +13,8 @@ reasoning is in docs/limits.md.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from oac_drake.core.extra_rows import ROW_JOINT_LIMIT, ChainState, RowBlock
@@ -25,6 +27,7 @@ LOWER_LIMIT_ID, UPPER_LIMIT_ID = -1, -2
 MARGIN_FRACTION = 0.03
 #: Bounds of the default margin [rad or m].
 MIN_DEFAULT_MARGIN, MAX_DEFAULT_MARGIN = 0.01, 0.2
+_FAR = 1e300
 
 
 def default_joint_limit_margins(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -51,14 +54,25 @@ class JointLimitRows:
             the axis, so that gains tuned for metres fit the joint (see
             :func:`~oac_drake.systems.default_gains.joint_limit_row_scales`);
             1 (None): rows in the joint's own units.
+        braking: None, or (zone, start, full): a joint turning toward a limit
+            is also measured by its time to reach it, t = d / u (d the
+            distance left to the limit itself, u the approach speed, both in
+            the row's units), and its g is the smaller of the distance value
+            and zone (t - full) / (start - full). The row then enters the
+            activation zone (of width ``zone``) ``start`` seconds before the
+            joint would reach its limit and is fully weighed ``full``
+            seconds before, however fast it turns; below ``full`` its error
+            pushes the joint back. Jacobian and rate stay those of the
+            position constraint.
 
     Raises:
         InvalidInputError: shapes that do not match, lower > upper, a NaN
             limit, or a margin that is negative, not finite, or wider than
-            half a joint's range.
+            half a joint's range, or braking times that are not
+            0 < full < start (zone > 0).
     """
 
-    def __init__(self, lower, upper, margin=None, scale=None):
+    def __init__(self, lower, upper, margin=None, scale=None, braking=None):
         """Checks the limits and margins and precomputes the shifted bounds."""
         lower = np.array(lower, dtype=float).ravel()
         upper = np.array(upper, dtype=float).ravel()
@@ -86,6 +100,9 @@ class JointLimitRows:
         if not (np.isfinite(scale).all() and (scale > 0.0).all()):
             raise InvalidInputError(f"joint-limit row scales must be finite and > 0; got {scale}")
         self.lower, self.upper, self.margin, self.scale = lower, upper, margin, scale
+        self.braking = None if braking is None else check_braking(braking)
+        # The distance value plus this is the distance left to the limit itself.
+        self._to_limit = margin * scale
         # g = scale (sign * theta + offset): column 0 the lower limit, column 1 the upper.
         self._offset = np.stack([-(lower + margin), upper - margin], axis=1) * scale[:, None]
         self._slope = np.array([1.0, -1.0]) * scale[:, None]  # (n, 2)
@@ -99,7 +116,31 @@ class JointLimitRows:
 
     def values(self, state: ChainState) -> np.ndarray:
         """(n, 2) g of every joint: column 0 the lower limit, column 1 the upper (inf: none)."""
-        return state.theta[:, None] * self._slope + self._offset
+        g = state.theta[:, None] * self._slope + self._offset
+        if self.braking is None:
+            return g
+        return self._braked(g, state.theta_dot[:, None] * self._slope, self._to_limit[:, None])
+
+    def _braked(self, g: np.ndarray, g_rate: np.ndarray, to_limit: np.ndarray) -> np.ndarray:
+        """``g`` lowered to the time-to-contact value where that is smaller (see ``braking``).
+
+        ``g_rate`` is dg/dt and ``to_limit`` what g lacks of the distance to the limit itself.
+        """
+        zone, start, full = cast(tuple[float, float, float], self.braking)
+        approach = np.maximum(-g_rate, 0.0)
+        left = np.maximum(g + to_limit, 0.0)
+        # zone (left / approach - full) / (start - full), as a product: no division by 0.
+        timed = zone * (left - full * approach)
+        spread = (start - full) * approach
+        # The timed value is below g (spread > 0 there); a joint without a
+        # limit has g = inf, which must not meet spread = 0.
+        lower = timed < np.minimum(g, _FAR) * spread
+        braked = np.where(lower, timed / np.where(lower, spread, 1.0), g)
+        # The time only brings the row in: it is fully weighed from ``full``
+        # on, but its error stays the position one. Pushing on the time as
+        # well would be a damper with a gain of zone l / ((start - full) u^2),
+        # unbounded at low speed: unstable on a light wrist at a 1 ms step.
+        return np.minimum(g, np.maximum(braked, 0.0))
 
     def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
         """The rows of the limits (joint ``links[i]``, side ``columns[i]``: 0 lower, 1 upper).
@@ -110,6 +151,8 @@ class JointLimitRows:
         """
         sign = self._slope[links, columns]
         g = sign * state.theta[links] + self._offset[links, columns]
+        if self.braking is not None:
+            g = self._braked(g, sign * state.theta_dot[links], self._to_limit[links])
         jacobian = sign[:, None] * self._identity[links]
         error_rate = -sign * state.theta_dot[links]
         return RowBlock(
@@ -122,3 +165,22 @@ class JointLimitRows:
             np.zeros((links.size, 3)),
             ROW_JOINT_LIMIT,
         )
+
+
+def check_braking(braking) -> tuple[float, float, float]:
+    """``braking`` as three floats (zone, start, full), checked.
+
+    Raises:
+        InvalidInputError: not three numbers, or not zone > 0 and 0 < full < start.
+    """
+    try:
+        zone, start, full = (float(x) for x in braking)
+    except (TypeError, ValueError):
+        raise InvalidInputError(
+            f"joint-limit braking must be (zone [m], start [s], full [s]); got {braking!r}"
+        ) from None
+    if not (np.isfinite([zone, start, full]).all() and zone > 0.0 and 0.0 < full < start):
+        raise InvalidInputError(
+            f"joint-limit braking needs zone > 0 and times 0 < full < start [s]; got {braking!r}"
+        )
+    return zone, start, full

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
-from oac_drake.core.joint_limit_rows import JointLimitRows
+from oac_drake.core.joint_limit_rows import JointLimitRows, check_braking
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.core.validation import check_optional_period
 from oac_drake.errors import InvalidInputError
@@ -76,6 +76,15 @@ class AdaptiveControllerConfig:
             for a prismatic joint] (scalar or per joint, chain order); None:
             3 % of each joint's range, within [0.01, 0.2]
             (:func:`~oac_drake.core.joint_limit_rows.default_joint_limit_margins`).
+        joint_limit_braking: (start, full) [s]: a joint turning toward a
+            limit has its row weighed in by its time to reach the limit as
+            well as by its distance, from ``start`` seconds before it would
+            reach it to ``full`` seconds before, so that a fast joint is
+            braked early and over that time rather than within the zone's
+            few millimetres (``braking`` of
+            :class:`~oac_drake.core.joint_limit_rows.JointLimitRows`,
+            docs/limits.md). None, or an activation zone of 0: by distance
+            only.
         self_collision: keep non-adjacent link capsules apart with constraint
             rows g = d - r_a - r_b - margin >= 0 in the same active set
             (docs/limits.md); None: no self-collision rows. A scenario
@@ -106,6 +115,7 @@ class AdaptiveControllerConfig:
     activation_zone: float = 0.03
     joint_limit_constraints: bool = False
     joint_limit_margin: float | tuple | None = None
+    joint_limit_braking: tuple[float, float] | None = (0.3, 0.1)
     self_collision: SelfCollisionSettings | None = None
     start_torque: str | tuple = "gravity"
 
@@ -116,6 +126,15 @@ class AdaptiveControllerConfig:
             raise InvalidInputError(
                 f"activation_zone must be a finite distance >= 0 [m]; got {zone!r}"
             )
+        braking = self.joint_limit_braking
+        if braking is not None:
+            try:
+                check_braking((1.0, *braking))
+            except (InvalidInputError, TypeError):
+                raise InvalidInputError(
+                    "joint_limit_braking must be None or (start, full) [s] with "
+                    f"0 < full < start; got {braking!r}"
+                ) from None
 
 
 def default_posture_gains(
@@ -187,9 +206,13 @@ def joint_limit_rows(
     """
     if not config.joint_limit_constraints:
         return None
+    braking = None
+    if config.joint_limit_braking is not None and config.activation_zone > 0.0:
+        braking = (config.activation_zone, *config.joint_limit_braking)
     return JointLimitRows(
         arm.lower_position_limits(),
         arm.upper_position_limits(),
         config.joint_limit_margin,
         joint_limit_row_scales(nominal or arm),
+        braking,
     )

@@ -7,7 +7,7 @@ import logging
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
-from oac_drake.core.activation_zone import constraint_weights, displaced_shares, zone_rows
+from oac_drake.core import activation_zone as zones
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
@@ -388,23 +388,23 @@ class AdaptiveController(ArmController):
         The posture row a pair displaces keeps 1 - w of its force, and its
         target follows the joint by w, so that it resumes in place.
 
-        Returns:
-            The rows' weights in the torque, and their integration steps.
+        Returns the rows' weights in the torque, and their integration steps.
         """
         m, r, g, zone = self._m, self._r, active.g[:c], self._zone
-        w = constraint_weights(active, c, chain[0], zone)
-        error[slot_rows], rate[slot_rows] = zone_rows(
+        w = zones.constraint_weights(active, c, chain[0], zone)
+        error[slot_rows], rate[slot_rows] = zones.zone_rows(
             g, active.error[:c], active.error_rate[:c], zone
         )
         weight = used.astype(float)
         weight[slot_rows] = w
-        shares = displaced_shares(w)  # the largest w displaces the last posture row
+        shares = zones.displaced_shares(w)  # the largest w displaces the last posture row
         weight[m + r - 1 - np.arange(c)] = 1.0 - shares
         if self._config.resume_posture_in_place:
             follow = r - 1 - np.arange(c)
             posture_ref[follow] += shares * (q[self._posture[follow]] - posture_ref[follow])
         integrate = weight.copy()
-        integrate[slot_rows] = 1.0
+        kinds = None if active.kinds is None else active.kinds[:c]
+        integrate[slot_rows] = zones.row_steps(w, kinds)
         return weight, (self._dt * integrate)[:, None]
 
     def _assign_slots(self, x, active, c) -> np.ndarray:

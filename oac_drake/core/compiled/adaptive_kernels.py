@@ -215,6 +215,7 @@ def adaptive_step(
             act_g[:c],
             act_error,
             act_rate,
+            act_kinds,
             zone,
             slot_rows,
             m + r - 1,

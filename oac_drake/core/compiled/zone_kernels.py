@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from oac_drake.core.extra_rows import ROW_JOINT_LIMIT
+
 
 @njit(cache=True)
 def end_fades(chain_points, act_points, act_links, act_obstacle_ids, act_kinds, zone, fades):
@@ -50,6 +52,7 @@ def zone_blend(
     g,
     act_error,
     act_rate,
+    act_kinds,
     zone,
     slot_rows,
     first_posture,
@@ -69,7 +72,8 @@ def zone_blend(
     up keep 1 - w of the weights in decreasing order (``displaced_shares``),
     left in ``shares`` for the posture follow. ``weight`` comes in as the rows
     in use (1/0) and ``steps`` as the same; the constraint rows integrate at
-    full step.
+    full step, the joint-limit ones (``act_kinds``, empty: none) at their
+    weight's (``row_steps``).
     """
     c = g.shape[0]
     for j in range(c):
@@ -92,4 +96,5 @@ def zone_blend(
     for i in range(weight.shape[0]):
         steps[i] = weight[i]
     for j in range(c):
-        steps[slot_rows[j]] = 1.0
+        joint_limit = act_kinds.shape[0] > 0 and act_kinds[j] == ROW_JOINT_LIMIT
+        steps[slot_rows[j]] = weight[slot_rows[j]] if joint_limit else 1.0
