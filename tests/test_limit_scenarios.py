@@ -65,11 +65,11 @@ def test_joint_limit_rows_brake_a_fast_joint_early_not_hard():
         random_scenario(24, 1, "none"), arm_limit_rows=("joint_limits", "self_collision")
     )
     rates = {}
-    for braking in ((0.3, 0.1), None):
-        config = AdaptiveControllerConfig(joint_limit_braking=braking)
+    for braked in (True, False):
+        config = AdaptiveControllerConfig(**({} if braked else {"joint_limit_braking": None}))
         metrics = run_scenario(scenario, config).metrics
         assert metrics["status"] == "ok"
         assert metrics["collisions"] == 0
         assert metrics["min_joint_limit_margin_rad"] > 0.0
-        rates[braking] = metrics["torque_rate_max_Nm_per_s"]
-    assert rates[(0.3, 0.1)] < 0.2 * rates[None]
+        rates[braked] = metrics["torque_rate_max_Nm_per_s"]
+    assert rates[True] < 0.2 * rates[False]  # the default brakes

@@ -115,7 +115,7 @@ class AdaptiveControllerConfig:
     activation_zone: float = 0.03
     joint_limit_constraints: bool = False
     joint_limit_margin: float | tuple | None = None
-    joint_limit_braking: tuple[float, float] | None = (0.3, 0.1)
+    joint_limit_braking: tuple[float, float] | None = (0.2, 0.05)
     self_collision: SelfCollisionSettings | None = None
     start_torque: str | tuple = "gravity"
 
