@@ -327,3 +327,27 @@ def test_bad_braking_settings_are_refused(braking):
         return
     with pytest.raises(InvalidInputError, match="braking"):
         JointLimitRows(LOWER, UPPER, 0.1, braking=braking)
+
+
+def test_the_braked_values_kernel_matches_the_numpy_path():
+    import copy
+
+    from oac_drake.core.compiled.switch import use_numba
+
+    lower = np.array([-2.0, -np.inf, -1.0, -0.5, -3.0])
+    upper = np.array([2.0, np.inf, 1.5, 0.5, 3.0])
+    compiled = JointLimitRows(lower, upper, 0.1, np.linspace(0.05, 0.7, 5), (0.03, 0.2, 0.05))
+    assert (compiled._kernel_braking is not None) == use_numba()
+    reference = copy.copy(compiled)
+    reference._kernel_braking = None  # the numpy path
+    joints, sides = np.repeat(np.arange(5), 2), np.tile([0, 1], 5)
+    for _ in range(300):
+        theta = RNG.uniform(lower.clip(-3, 3), upper.clip(-3, 3))
+        theta_dot = RNG.normal(scale=RNG.choice([0.01, 1.0, 10.0]), size=5)
+        theta_dot[RNG.random(5) < 0.2] = 0.0
+        state = _state(theta, theta_dot, points=np.zeros((6, 3)))
+        np.testing.assert_allclose(
+            compiled.values(state), reference.values(state), rtol=1e-12, atol=1e-12
+        )
+        got, expected = compiled.rows(joints, sides, state), reference.rows(joints, sides, state)
+        np.testing.assert_allclose(got.g, expected.g, rtol=1e-12, atol=1e-12)

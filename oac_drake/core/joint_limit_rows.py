@@ -17,6 +17,8 @@ from typing import cast
 
 import numpy as np
 
+from oac_drake.core.compiled import limit_kernels
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.extra_rows import ROW_JOINT_LIMIT, ChainState, RowBlock
 from oac_drake.errors import InvalidInputError
 
@@ -108,6 +110,18 @@ class JointLimitRows:
         self._slope = np.array([1.0, -1.0]) * scale[:, None]  # (n, 2)
         self._identity = np.eye(n)
         self._ids = np.array([LOWER_LIMIT_ID, UPPER_LIMIT_ID])
+        # The braked values in one kernel call rather than a dozen numpy ones
+        # (22 µs of a step); loaded (or compiled) here, not in a step.
+        self._kernel_braking = None
+        if self.braking is not None and use_numba():
+            self._kernel_braking = np.array(self.braking)
+            zeros = np.zeros(n)
+            self.values(ChainState(zeros, zeros, np.zeros((n + 1, 4, 4)), zeros, zeros))
+            self.rows(
+                np.zeros(1, np.intp),
+                np.zeros(1, np.intp),
+                ChainState(zeros, zeros, np.zeros((n + 1, 4, 4)), np.zeros((n + 1, 3)), zeros),
+            )
 
     @property
     def num_joints(self) -> int:
@@ -116,6 +130,14 @@ class JointLimitRows:
 
     def values(self, state: ChainState) -> np.ndarray:
         """(n, 2) g of every joint: column 0 the lower limit, column 1 the upper (inf: none)."""
+        if self._kernel_braking is not None:
+            out = np.empty(self._offset.shape)
+            limit_kernels.limit_values(
+                np.ascontiguousarray(state.theta, dtype=float),
+                np.ascontiguousarray(state.theta_dot, dtype=float),
+                self._slope, self._offset, self._to_limit, self._kernel_braking, out,
+            )  # fmt: skip
+            return out
         g = state.theta[:, None] * self._slope + self._offset
         if self.braking is None:
             return g
@@ -151,7 +173,11 @@ class JointLimitRows:
         """
         sign = self._slope[links, columns]
         g = sign * state.theta[links] + self._offset[links, columns]
-        if self.braking is not None:
+        if self._kernel_braking is not None:
+            limit_kernels.brake(
+                g, sign * state.theta_dot[links], self._to_limit[links], self._kernel_braking
+            )
+        elif self.braking is not None:
             g = self._braked(g, sign * state.theta_dot[links], self._to_limit[links])
         jacobian = sign[:, None] * self._identity[links]
         error_rate = -sign * state.theta_dot[links]
