@@ -63,9 +63,9 @@ class JointLimitRows:
             and zone (t - full) / (start - full). The row then enters the
             activation zone (of width ``zone``) ``start`` seconds before the
             joint would reach its limit and is fully weighed ``full``
-            seconds before, however fast it turns; below ``full`` its error
-            pushes the joint back. Jacobian and rate stay those of the
-            position constraint.
+            seconds before, however fast it turns. The time value is
+            floored at 0, so that the error, the Jacobian and the rate stay
+            those of the position constraint.
 
     Raises:
         InvalidInputError: shapes that do not match, lower > upper, a NaN
