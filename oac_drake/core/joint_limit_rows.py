@@ -29,7 +29,6 @@ LOWER_LIMIT_ID, UPPER_LIMIT_ID = -1, -2
 MARGIN_FRACTION = 0.03
 #: Bounds of the default margin [rad or m].
 MIN_DEFAULT_MARGIN, MAX_DEFAULT_MARGIN = 0.01, 0.2
-_FAR = 1e300
 
 
 def default_joint_limit_margins(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -156,7 +155,7 @@ class JointLimitRows:
         spread = (start - full) * approach
         # The timed value is below g (spread > 0 there); a joint without a
         # limit has g = inf, which must not meet spread = 0.
-        lower = timed < np.minimum(g, _FAR) * spread
+        lower = timed < np.minimum(g, limit_kernels.FAR) * spread
         braked = np.where(lower, timed / np.where(lower, spread, 1.0), g)
         # The time only brings the row in: it is fully weighed from ``full``
         # on, but its error stays the position one. Pushing on the time as

@@ -10,7 +10,7 @@ from __future__ import annotations
 from numba import njit
 
 #: Larger than any g of a joint with limits: a joint without one has g = inf.
-_FAR = 1e300
+FAR = 1e300
 
 
 @njit(cache=True)
@@ -20,7 +20,7 @@ def _braked(g, rate, to_limit, zone, start, full):
     left = max(g + to_limit, 0.0)
     timed = zone * (left - full * approach)
     spread = (start - full) * approach
-    value = timed / spread if timed < min(g, _FAR) * spread else g
+    value = timed / spread if timed < min(g, FAR) * spread else g
     return min(g, max(value, 0.0))
 
 
