@@ -16,6 +16,8 @@ from oac_drake.core.critical_points import critical_points_unchecked, segment_cr
 from oac_drake.core.link_segments import nearest_per_link, world_segments
 from oac_drake.core.obstacles import ObstacleSet, nearest_per_shape
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
+from oac_drake.errors import InvalidInputError
+from oac_drake.measured_clearance import RunClearance
 from oac_drake.model.arm import ArmKinematics
 
 #: Keys of the metrics dictionary, in report order.
@@ -77,6 +79,10 @@ class TimeSeries:
     joint_limit_margin: np.ndarray | None = None  # (T,) min over joints of the distance to a limit
     self_clearance: np.ndarray | None = None  # (T,) min signed distance of non-adjacent links
     rotation_error: np.ndarray | None = None  # (T,) |rotation vector of R_d R^T|, m = 6 only
+    # Where the two clearances are SceneGraph's values (None: every sample);
+    # elsewhere a lower bound above zero and above the series' minimum.
+    physical_measured: np.ndarray | None = None
+    self_measured: np.ndarray | None = None
 
 
 def time_series(
@@ -84,15 +90,17 @@ def time_series(
     logs: dict,
     obstacles_at: Callable[[float], ObstacleSet],
     max_rows: int,
+    measured: RunClearance | None = None,
 ) -> TimeSeries:
     """Replays the logged plant state through the kinematics.
 
     Args:
         arm: the arm of the run.
         logs: sample_times and data of "state", "reference", "actuation",
-            "clearance", and "self_clearance" if logged.
+            and of "clearance" and "self_clearance" when logged.
         obstacles_at: function t -> ObstacleSet.
         max_rows: r, for counting active constraints the way a controller would.
+        measured: the clearances measured after the run, when not logged.
 
     The SOI penetration is measured on the link volumes the constraints use:
     the arm's capsules when it has them (g = d_c - r_link - r_o), else its
@@ -121,11 +129,18 @@ def time_series(
         energy[i] = plant.CalcKineticEnergy(context)
     replay = compiled_soi_replay if use_numba() else soi_replay
     soi, active = replay(arm, times, states, obstacles_at, max_rows)
-    clearance = logs["clearance"][1]
-    physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
+    physical_measured = self_measured = None
+    if "clearance" in logs:
+        clearance = logs["clearance"][1]
+        physical = clearance.min(axis=0) if clearance.shape[0] else np.full(times.size, np.inf)
+        self_clearance = logs["self_clearance"][1][0] if "self_clearance" in logs else None
+    elif measured is not None:
+        physical, physical_measured = measured.physical, measured.physical_measured
+        self_clearance, self_measured = measured.self_clearance, measured.self_measured
+    else:
+        raise InvalidInputError("time_series needs the clearance logs or the measured clearances")
     torques = logs["actuation"][1].T
     saturated = saturated_samples(torques, arm.effort_limits()[np.argsort(arm.actuation_indices())])
-    self_clearance = logs["self_clearance"][1][0] if "self_clearance" in logs else None
     return TimeSeries(
         times,
         soi,
@@ -139,6 +154,8 @@ def time_series(
         joint_limit_margins(arm, states),
         self_clearance,
         rotation,
+        physical_measured,
+        self_measured,
     )
 
 

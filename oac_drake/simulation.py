@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.diagrams.controller_configs import ControllerConfig
 from oac_drake.diagrams.controller_wiring import AddedController
 from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_diagram
 from oac_drake.errors import InvalidInputError, InvalidModelError, excerpt
+from oac_drake.measured_clearance import measure_run_clearance
 from oac_drake.metrics import TimeSeries, summarize, time_series
 from oac_drake.scenarios.scenario import MAX_CONTROL_PERIOD, Scenario, check_run_length
 from oac_drake.systems.controller_status import ControllerStatus
@@ -73,6 +76,7 @@ def run_scenario(
     *,
     meshcat=None,
     duration: float | None = None,
+    measure_every: int | None = None,
     **build_options,
 ) -> RunResult:
     """Simulates ``scenario`` under ``controller`` and computes its metrics.
@@ -84,11 +88,20 @@ def run_scenario(
             or a controller config.
         meshcat: draw the run there (and record it) if given.
         duration: simulate this long instead of ``scenario.duration``.
-        build_options: passed to :func:`build_scenario_diagram`.
+        measure_every: also measure SceneGraph's clearances exactly at every
+            this many samples (for plots; the metrics need none of them).
+        build_options: passed to :func:`build_scenario_diagram`;
+            ``log_clearance=True`` measures the clearances during the run, at
+            every sample.
+
+    The physical and self clearances are measured after the run
+    (:func:`~oac_drake.measured_clearance.measure_run_clearance`), at the
+    samples where they can be below zero or at their minimum: the series'
+    ``physical_measured`` and ``self_measured`` flag them.
 
     Raises:
-        InvalidInputError: a bad duration, ``monitors=False``, or what
-            :func:`build_scenario_diagram` refuses.
+        InvalidInputError: a bad duration or ``measure_every``,
+            ``monitors=False``, or what :func:`build_scenario_diagram` refuses.
     """
     check_duration(duration)
     if not isinstance(scenario, Scenario):
@@ -96,6 +109,13 @@ def run_scenario(
     end = scenario.duration if duration is None else duration
     check_run_length(end, scenario.time_step, scenario.control_period)
     _check_log_period(build_options.get("log_period"))
+    if measure_every is not None and (
+        not isinstance(measure_every, int) or isinstance(measure_every, bool) or measure_every < 1
+    ):
+        raise InvalidInputError(
+            f"measure_every must be None or a whole number of samples >= 1; got "
+            f"{excerpt(measure_every)}"
+        )
     if build_options.get("monitors", True) is False:
         raise InvalidInputError(
             "run_scenario measures the run and needs its monitors: monitors=False is for "
@@ -128,9 +148,15 @@ def run_scenario(
         name: (logger.FindLog(context).sample_times(), logger.FindLog(context).data())
         for name, logger in built.loggers.items()
     }
-    series = time_series(
-        built.arm, logs, built.obstacle_source.obstacles_at, built.controller.redundancy
-    )
+    obstacles_at = _remembered(built.obstacle_source.obstacles_at)
+    measured = None
+    if "clearance" not in logs:
+        times, states = logs["state"][0], logs["state"][1].T
+        also = None if measure_every is None else np.arange(0, times.size, measure_every)
+        measured = measure_run_clearance(
+            built, context, times, states, also, obstacles_at=obstacles_at
+        )
+    series = time_series(built.arm, logs, obstacles_at, built.controller.redundancy, measured)
     codes = logs["status"][1][0].astype(int)
     metrics = summarize(
         series,
@@ -144,6 +170,19 @@ def run_scenario(
     metrics["controller"] = built.controller_name
     counts = logs["status"][1][1].astype(int)
     return RunResult(metrics, series, codes, built, counts)
+
+
+def _remembered(obstacles_at: Callable[[float], ObstacleSet]) -> Callable[[float], ObstacleSet]:
+    """``obstacles_at``, each time's ObstacleSet made once (two replays ask for every sample's)."""
+    made: dict[float, ObstacleSet] = {}
+
+    def remembered(t: float) -> ObstacleSet:
+        found = made.get(t)
+        if found is None:
+            found = made[t] = obstacles_at(t)
+        return found
+
+    return remembered
 
 
 def _check_mass_matrix(built: ScenarioDiagram, root_context) -> None:

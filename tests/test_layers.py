@@ -24,6 +24,7 @@ LAYERS = {
     "diagrams": 4,
     "simulation": 5,
     "metrics": 5,
+    "measured_clearance": 5,
     "analysis": 6,
     "replay": 6,
     "bench": 6,

@@ -46,12 +46,18 @@ def run_one(spec: RunSpec) -> dict:
     try:
         scenario = load_scenario(spec.scenario)
         replay = None
+        # The plotted samples' clearances measured exactly, not bounded.
+        every = _plot_stride(scenario.time_step) if spec.keep_series else None
         if spec.replay:
             from oac_drake.replay import record_run
 
-            result, replay = record_run(scenario, spec.controller, spec.duration)
+            result, replay = record_run(
+                scenario, spec.controller, spec.duration, measure_every=every
+            )
         else:
-            result = run_scenario(scenario, spec.controller, duration=spec.duration)
+            result = run_scenario(
+                scenario, spec.controller, duration=spec.duration, measure_every=every
+            )
     # SystemExit too: pydrake turns a failed Drake assertion into one, and a
     # run must not take the whole comparison (or its worker) down with it.
     except (Exception, SystemExit) as error:  # recorded, never the end of the comparison
@@ -71,7 +77,7 @@ def run_one(spec: RunSpec) -> dict:
     if not spec.keep_series:
         return {"metrics": metrics, "series": None, "replay": replay}
     s = result.series
-    stride = max(1, int(round(PLOT_PERIOD / scenario.time_step)))
+    stride = _plot_stride(scenario.time_step)
     series = {
         "time": s.times[::stride],
         "soi_clearance": s.soi_clearance[::stride],
@@ -84,6 +90,11 @@ def run_one(spec: RunSpec) -> dict:
         "kinetic_energy": s.kinetic_energy[::stride],
     }
     return {"metrics": metrics, "series": series, "replay": replay}
+
+
+def _plot_stride(time_step: float) -> int:
+    """Samples between two plotted ones."""
+    return max(1, int(round(PLOT_PERIOD / time_step)))
 
 
 def _block_max(values: np.ndarray, stride: int) -> np.ndarray:

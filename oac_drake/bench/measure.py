@@ -145,8 +145,9 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
     """Closed loop on elbow_sphere: each controller's own step cost and the RTF.
 
     The RTF is given twice: for the loop alone (what a deployed diagram runs)
-    and for the measured run (with the SceneGraph clearance monitor and the
-    loggers that ``simulate`` and ``compare`` need). Each figure is the best of
+    and for the measured run: the whole of ``run_scenario`` (what ``simulate``,
+    ``compare`` and ``sweep`` pay per run: the build, the loop with its
+    loggers, and the metrics, clearances included, measured after it). Each figure is the best of
     ``repeats`` runs (lowest median, highest RTF), the controllers taking turns:
     on a shared machine the other runs measure the neighbours' load as well.
     """
@@ -160,9 +161,12 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
     # controller's runs alike rather than on one controller's.
     runs: dict[str, list] = {name: [] for name in controllers}
     lean: dict[str, list] = {name: [] for name in controllers}
+    measured: dict[str, list] = {name: [] for name in controllers}
     for _ in range(repeats):
         for name in controllers:
+            wall = time.perf_counter()
             runs[name].append(run_scenario(scenario, name, duration=duration).metrics)
+            measured[name].append(duration / (time.perf_counter() - wall))
             lean[name].append(lean_loop_rtf(scenario, name, duration))
     results = {}
     for name in controllers:
@@ -170,7 +174,7 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
         results[name] = {
             "median_us": best["controller_step_us_median"],
             "p99_us": best["controller_step_us_p99"],
-            "real_time_factor": max(m["real_time_factor"] for m in runs[name]),
+            "real_time_factor": max(measured[name]),
             "lean_real_time_factor": max(lean[name]),
             "solver_us_median": best.get("solver_us_median"),
         }

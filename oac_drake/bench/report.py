@@ -185,7 +185,8 @@ def _markdown(data: dict[str, Any]) -> str:
         "median step, highest real-time factor), the controllers taking turns, so that a "
         "neighbour's load on a shared machine is not charged to one row and not another. "
         "A controller's real-time factor is its loop alone on elbow_sphere (no monitors, "
-        "no loggers); the measured run's (with them) follows it.",
+        "no loggers); the measured run's follows it: the whole `run_scenario` call, "
+        "build, loggers and metrics included (the clearances are measured after the loop).",
         "",
         "| what | median [µs] | p99 [µs] | × plant step | × diffik step | real-time factor "
         "| × plant-alone RTF |",

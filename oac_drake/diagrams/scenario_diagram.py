@@ -56,6 +56,8 @@ class ScenarioDiagram:
     step times, optional solver reports and the systems it added.
     ``obstacles`` is the ObstacleSet port the controllers read.
     ``trajectory`` is the reference, its ``system`` Drake's TrajectorySource.
+    ``clearance_monitor`` and ``self_clearance_monitor`` are the measuring
+    systems (None without monitors).
     """
 
     diagram: Diagram
@@ -69,6 +71,8 @@ class ScenarioDiagram:
     scenario: Scenario
     controller_name: str
     obstacles: OutputPort
+    clearance_monitor: ClearanceMonitor | None = None
+    self_clearance_monitor: SelfClearanceMonitor | None = None
 
     def set_initial_state(self, root_context) -> None:
         """Puts the arm at the scenario's initial joint angles, at rest."""
@@ -97,6 +101,7 @@ def build_scenario_diagram(
     meshcat=None,
     log_period: float | None = None,
     monitors: bool = True,
+    log_clearance: bool = False,
 ) -> ScenarioDiagram:
     """Builds plant, obstacles, reference, constraint system and controller.
 
@@ -116,11 +121,16 @@ def build_scenario_diagram(
         meshcat: a ``pydrake.geometry.Meshcat`` or None.
         log_period: logging period; the plant's time step if None (the
             metrics then do not depend on how often the controller runs).
-        monitors: add the measuring systems (the SceneGraph clearance monitor
-            and the signal loggers that :func:`oac_drake.simulation.run_scenario`
-            reads). False builds only what a deployed loop has (plant,
-            obstacles, reference, constraint module, controller): the
-            ``clearance`` export and ``loggers`` are then absent.
+        monitors: add the measuring systems (the SceneGraph clearance
+            monitors and the signal loggers that
+            :func:`oac_drake.simulation.run_scenario` reads). False builds
+            only what a deployed loop has (plant, obstacles, reference,
+            constraint module, controller): the ``clearance`` export and
+            ``loggers`` are then absent.
+        log_clearance: also log the monitors' outputs every sample
+            ("clearance", "self_clearance"). Without it nothing evaluates
+            them during the run, and ``run_scenario`` measures the clearance
+            afterwards (:mod:`oac_drake.measured_clearance`).
 
     Raises:
         InvalidInputError: an unknown controller, a config period other
@@ -233,6 +243,8 @@ def build_scenario_diagram(
     constraints = added.constraints
 
     loggers = {}
+    monitor: ClearanceMonitor | None = None
+    self_monitor: SelfClearanceMonitor | None = None
     if monitors:
         monitor = ClearanceMonitor(
             arm_geometry,
@@ -256,12 +268,15 @@ def build_scenario_diagram(
             "state": LogVectorOutput(true_state_port, builder, period),
             "reference": LogVectorOutput(reference_port, builder, period),
             "actuation": LogVectorOutput(added.actuation, builder, period),
-            "clearance": LogVectorOutput(monitor.get_clearance_output_port(), builder, period),
             "status": LogVectorOutput(added.status, builder, period),
-            "self_clearance": LogVectorOutput(
-                self_monitor.get_self_clearance_output_port(), builder, period
-            ),
         }
+        if log_clearance:
+            loggers["clearance"] = LogVectorOutput(
+                monitor.get_clearance_output_port(), builder, period
+            )
+            loggers["self_clearance"] = LogVectorOutput(
+                self_monitor.get_self_clearance_output_port(), builder, period
+            )
         for name, logger in loggers.items():
             logger.set_name(f"log_{name}")
         builder.ExportOutput(monitor.get_clearance_output_port(), "clearance")
@@ -298,6 +313,8 @@ def build_scenario_diagram(
         scenario,
         controller_name,
         obstacles_port,
+        monitor,
+        self_monitor,
     )
 
 

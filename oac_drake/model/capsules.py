@@ -86,7 +86,9 @@ def fit_link_capsules(
             if b.index() not in chain_bodies and b.index() != plant.world_body().index()
         ]
         for body in welded:
-            capsule = _body_capsule(plant, context, inspector, link, chain_body, body, exact_shapes)
+            capsule = fit_body_capsule(
+                plant, context, inspector, link, chain_body, body, exact_shapes
+            )
             if capsule is not None:
                 capsules.append(capsule)
     return tuple(capsules)
@@ -110,15 +112,21 @@ def fit_base_capsules(
         if b.index() != root.index() and b.model_instance() == arm.model_instance
     ]
     capsules = (
-        _body_capsule(plant, context, inspector, -1, root, body, exact_shapes) for body in bodies
+        fit_body_capsule(plant, context, inspector, -1, root, body, exact_shapes) for body in bodies
     )
     return tuple(capsule for capsule in capsules if capsule is not None)
 
 
-def _body_capsule(
+def fit_body_capsule(
     plant, context, inspector, link, frame_body, body, exact_shapes=False
 ) -> LinkCapsule | None:
-    """The capsule of ``body``'s collision shapes in ``frame_body``'s frame, None without any."""
+    """The capsule enclosing ``body``'s collision shapes, in ``frame_body``'s frame.
+
+    Fitted and padded as :func:`fit_link_capsules` fits one, at the plant
+    ``context``'s configuration (which fixes where ``body`` lies in
+    ``frame_body``, welded to it); ``link`` is recorded as given. None for a
+    body without collision geometry.
+    """
     X_CB = plant.CalcRelativeTransform(context, frame_body.body_frame(), body.body_frame())
     geometries = plant.GetCollisionGeometriesForBody(body)
     if exact_shapes and len(geometries) == 1:

@@ -78,6 +78,11 @@ class ClearanceMonitor(LeafSystem):
             "clearance", BasicVector(num_obstacles), self._calc
         )
 
+    @property
+    def arm_geometry_ids(self) -> list[GeometryId]:
+        """The arm's collision geometry measured."""
+        return list(self._arm_ids)
+
     def get_query_object_input_port(self) -> InputPort:
         """SceneGraph's query object."""
         return self._query_port

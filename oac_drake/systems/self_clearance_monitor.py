@@ -74,6 +74,11 @@ class SelfClearanceMonitor(LeafSystem):
         """The number of geometry pairs measured."""
         return len(self._pairs)
 
+    def measured_pairs(self, context) -> list[tuple[GeometryId, GeometryId]]:
+        """The pairs measured in ``context``: those apart at its initialization."""
+        flags = context.get_discrete_state(self._measured).value()
+        return [pair for pair, flag in zip(self._pairs, flags) if flag > 0.0]
+
     def get_query_object_input_port(self) -> InputPort:
         """SceneGraph's query object."""
         return self._query_port

@@ -1,0 +1,367 @@
+"""A run's SceneGraph clearances, measured after the run where its metrics need them.
+
+The clearance monitors ask SceneGraph for signed distances; every step they
+did so cost about as much as the controller's own step. The metrics need
+less than the whole series: the smallest clearance and the samples below
+zero. So the run logs only the plant's state, and afterwards each monitor is
+evaluated at the samples that can matter, the diagram's context set to that
+sample's time and state: the same systems, the same queries, the same values.
+
+Which samples can matter is decided by a lower bound. Each arm body's
+collision shapes lie inside a capsule (:func:`~oac_drake.model.capsules.fit_body_capsule`),
+an obstacle inside its covering spheres, so a capsule-to-sphere or
+capsule-to-capsule distance that is not negative bounds SceneGraph's from
+below. Samples are measured in order of their bound until the next bound is
+neither negative nor below the smallest value measured: every sample left out
+is then known to lie above the minimum and outside collision. See
+docs/design.md, "Measuring a run".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, NamedTuple, cast
+
+import numpy as np
+from pydrake.geometry import GeometryId, QueryObject
+
+from oac_drake.core.compiled.chain_kernels import chain_poses
+from oac_drake.core.compiled.clearance_kernels import capsule_pair_gaps, capsule_sphere_gaps
+from oac_drake.core.compiled.switch import use_numba
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.segment_pairs import closest_segment_points
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.capsules import fit_body_capsule
+from oac_drake.model.link_volumes import frames_from_bodies
+
+if TYPE_CHECKING:
+    from oac_drake.diagrams.scenario_diagram import ScenarioDiagram
+
+#: Taken off every bound [m]: the rounding of its arithmetic and of SceneGraph's.
+BOUND_SLACK = 1e-9
+#: Samples per batch of the vectorized bounds (bounds memory: batch x bodies x spheres).
+BATCH = 256
+#: A capsule's link when it is fixed in the world.
+WORLD = -1
+
+
+class ArmCapsules(NamedTuple):
+    """One enclosing capsule per arm body with collision geometry.
+
+    Attributes:
+        link: (b,) chain link each capsule moves with; :data:`WORLD` when fixed.
+        start: (b, 3) segment start in that link's kinematic frame (the world's) [m].
+        end: (b, 3) segment end, likewise [m].
+        radius: (b,) [m].
+        of_geometry: each collision geometry's capsule index; a geometry
+            missing here (on a body that moves on joints of its own, such as
+            a gripper's finger) has no bound.
+    """
+
+    link: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    radius: np.ndarray
+    of_geometry: dict[GeometryId, int]
+
+
+def fit_arm_capsules(
+    arm: ArmKinematics, inspector, geometry_ids: Sequence[GeometryId]
+) -> ArmCapsules:
+    """The capsules of the bodies carrying ``geometry_ids``, from the SceneGraph ``inspector``.
+
+    A body welded to a chain body moves with that link, a body welded to the
+    world is fixed; any other body's geometry is left unbounded.
+    """
+    plant = arm.plant
+    context = plant.CreateDefaultContext()
+    world = plant.world_body()
+    owner: dict = {b.index(): (WORLD, world) for b in plant.GetBodiesWeldedTo(world)}
+    for chain_link, chain_body in enumerate(arm.bodies):
+        welded = plant.GetBodiesWeldedTo(chain_body)
+        owner.update({b.index(): (chain_link, chain_body) for b in welded})
+    to_frame = frames_from_bodies(arm)
+    rows: dict = {}  # body index -> capsule row
+    link: list[int] = []
+    start: list[np.ndarray] = []
+    end: list[np.ndarray] = []
+    radius: list[float] = []
+    of_geometry: dict[GeometryId, int] = {}
+    for gid in geometry_ids:
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+        if body is None or body.index() not in owner:
+            continue
+        if body.index() not in rows:
+            capsule_link, frame_body = owner[body.index()]
+            capsule = fit_body_capsule(
+                plant, context, inspector, capsule_link, frame_body, body, exact_shapes=True
+            )
+            if capsule is None:
+                continue
+            ends = np.array([capsule.p0, capsule.p1])
+            if capsule_link != WORLD:
+                X = to_frame[capsule_link]
+                ends = ends @ X[:3, :3].T + X[:3, 3]
+            rows[body.index()] = len(link)
+            link.append(capsule_link)
+            start.append(ends[0])
+            end.append(ends[1])
+            radius.append(capsule.radius)
+        of_geometry[gid] = rows[body.index()]
+    return ArmCapsules(
+        np.array(link, dtype=np.intp),
+        np.array(start).reshape(-1, 3),
+        np.array(end).reshape(-1, 3),
+        np.array(radius, dtype=float),
+        of_geometry,
+    )
+
+
+def world_capsules(
+    capsules: ArmCapsules, arm: ArmKinematics, states: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, b, 3) starts and ends of the capsules' segments at each logged state (T, 2n)."""
+    q_all = states[:, arm.position_indices]
+    moving = capsules.link != WORLD
+    if use_numba():
+        terms = arm.forward.terms
+        frames = np.empty((len(states), arm.num_joints + 1, 4, 4))
+        for i, q in enumerate(np.ascontiguousarray(q_all)):
+            chain_poses(terms, q, frames[i])
+    else:
+        frames = np.array([arm.forward.poses(q) for q in q_all]).reshape(
+            -1, arm.num_joints + 1, 4, 4
+        )
+    placed = frames[:, capsules.link[moving]]
+    rotations, origins = placed[..., :3, :3], placed[..., :3, 3]
+    starts = np.broadcast_to(capsules.start, (len(states), *capsules.start.shape)).copy()
+    ends = starts.copy()
+    ends[:] = capsules.end
+    starts[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.start[moving]) + origins
+    ends[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.end[moving]) + origins
+    return starts, ends
+
+
+def obstacle_bounds(
+    starts: np.ndarray,
+    ends: np.ndarray,
+    radius: np.ndarray,
+    obstacle_sets: Sequence[ObstacleSet],
+) -> np.ndarray:
+    """(T,) a lower bound of each sample's smallest arm-obstacle clearance, where it is >= 0.
+
+    The smallest over capsules and spheres of |centre - segment| - r_capsule
+    - r_obstacle, with the obstacles' physical radii; +inf without obstacles.
+    """
+    bounds = np.full(len(obstacle_sets), np.inf)
+    if not radius.size:
+        return bounds
+    # Consecutive samples sharing one ObstacleSet (fixed obstacles) share a batch.
+    begin = 0
+    while begin < len(obstacle_sets):
+        obstacles = obstacle_sets[begin]
+        stop = begin + 1
+        while (
+            stop < len(obstacle_sets) and stop - begin < BATCH and obstacle_sets[stop] is obstacles
+        ):
+            stop += 1
+        if obstacles.count:
+            if use_numba():
+                gaps = np.empty(stop - begin)
+                capsule_sphere_gaps(
+                    starts[begin:stop],
+                    ends[begin:stop],
+                    radius,
+                    obstacles.centers,
+                    obstacles.physical_radii,
+                    gaps,
+                )
+            else:
+                gaps = _point_segment_gaps(starts[begin:stop], ends[begin:stop], obstacles)
+                gaps = np.min(gaps - radius[None, :, None], axis=(1, 2))
+            bounds[begin:stop] = gaps - BOUND_SLACK
+        begin = stop
+    return bounds
+
+
+def _point_segment_gaps(starts: np.ndarray, ends: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
+    """(t, b, m) |centre - segment| - r_obstacle for t samples of b segments and m spheres."""
+    direction = ends - starts
+    length_sq = np.maximum(np.einsum("tbi,tbi->tb", direction, direction), 1e-300)
+    offsets = obstacles.centers[None, None, :, :] - starts[:, :, None, :]
+    along = np.einsum("tbmi,tbi->tbm", offsets, direction) / length_sq[..., None]
+    np.clip(along, 0.0, 1.0, out=along)
+    gaps = offsets - along[..., None] * direction[:, :, None, :]
+    return np.sqrt(np.einsum("tbmi,tbmi->tbm", gaps, gaps)) - obstacles.physical_radii
+
+
+def pair_bounds(
+    starts: np.ndarray, ends: np.ndarray, radius: np.ndarray, pairs: np.ndarray
+) -> np.ndarray:
+    """(T, p) a lower bound of each capsule pair's gap per sample; ``pairs`` (p, 2) capsule rows."""
+    samples = starts.shape[0]
+    if not len(pairs):
+        return np.zeros((samples, 0))
+    if use_numba():
+        gaps = np.empty((samples, len(pairs)))
+        capsule_pair_gaps(starts, ends, radius, pairs, gaps)
+        return gaps - BOUND_SLACK
+    a, b = pairs[:, 0], pairs[:, 1]
+    closest = closest_segment_points(
+        starts[:, a].reshape(-1, 3),
+        ends[:, a].reshape(-1, 3),
+        starts[:, b].reshape(-1, 3),
+        ends[:, b].reshape(-1, 3),
+    )
+    gaps = closest.distances.reshape(samples, len(pairs)) - radius[a] - radius[b]
+    return gaps - BOUND_SLACK
+
+
+def bounded_series(
+    lower: np.ndarray, measure: Callable[[int, int], float], also: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A per-sample minimum over p terms, measured where it can be below zero or at its minimum.
+
+    Terms are measured in order of their bound until the next bound is
+    neither negative nor below the smallest value measured.
+
+    Args:
+        lower: (T, p) a lower bound of each sample's terms, valid where it is >= 0.
+        measure: (sample, term) -> the term's value.
+        also: sample indices whose terms are all measured whatever their bound.
+
+    Returns:
+        (T,) each sample's smallest term, from the measured values and the
+        other terms' bounds; (T,) True where that is a measured value. The
+        series' minimum and its negative samples are those of the exact
+        series; a sample without terms is +inf, exactly.
+    """
+    samples, terms = lower.shape
+    values = lower.copy()
+    measured = np.zeros(lower.shape, dtype=bool)
+    smallest = np.inf
+    flat = lower.ravel()
+    for index in np.argsort(flat, kind="stable"):
+        if flat[index] >= 0.0 and flat[index] >= smallest:
+            break  # every later bound is at least as high
+        i, j = divmod(int(index), terms)
+        values[i, j] = measure(i, j)
+        measured[i, j] = True
+        smallest = min(smallest, values[i, j])
+    for i in () if also is None else also:
+        for j in np.flatnonzero(~measured[i]):
+            values[i, j] = measure(int(i), int(j))
+            measured[i, j] = True
+    if not terms:
+        return np.full(samples, np.inf), np.ones(samples, dtype=bool)
+    nearest = np.argmin(values, axis=1)
+    rows = np.arange(samples)
+    return values[rows, nearest], measured[rows, nearest]
+
+
+class RunClearance(NamedTuple):
+    """A run's clearances as :func:`measure_run_clearance` measured them.
+
+    Attributes:
+        physical: (T,) per sample, the smallest arm-obstacle clearance [m].
+        physical_measured: (T,) True where ``physical`` is SceneGraph's
+            value; elsewhere it is the capsule bound, which lies above zero
+            and above the series' minimum.
+        self_clearance: (T,) per sample, the smallest non-adjacent link gap [m].
+        self_measured: (T,) likewise for ``self_clearance``.
+    """
+
+    physical: np.ndarray
+    physical_measured: np.ndarray
+    self_clearance: np.ndarray
+    self_measured: np.ndarray
+
+
+def measure_run_clearance(
+    built: ScenarioDiagram,
+    root_context,
+    times: np.ndarray,
+    states: np.ndarray,
+    also: np.ndarray | None = None,
+    every_sample: bool = False,
+    obstacles_at: Callable[[float], ObstacleSet] | None = None,
+) -> RunClearance:
+    """The clearances of a finished run, through its diagram's monitors.
+
+    ``root_context`` is the run's, after it: this sets its time and the
+    plant's state to each measured sample's. The monitors depend on nothing
+    else (the obstacles are a function of time), so each value is the one
+    the monitor would have given during the run.
+
+    Args:
+        built: the run's diagram, built with its monitors.
+        root_context: the diagram's context.
+        times: (T,) logged sample times [s].
+        states: (T, 2n) logged plant states of the arm.
+        also: sample indices measured whatever their bound.
+        every_sample: measure every sample (no bound).
+        obstacles_at: t -> the ObstacleSet present; the run's obstacle
+            source's if None.
+    """
+    if obstacles_at is None:
+        obstacles_at = built.obstacle_source.obstacles_at
+    monitor, self_monitor = built.clearance_monitor, built.self_clearance_monitor
+    assert monitor is not None and self_monitor is not None
+    plant, instance = built.plant, built.arm.model_instance
+    plant_context = plant.GetMyMutableContextFromRoot(root_context)
+    monitor_context = monitor.GetMyContextFromRoot(root_context)
+    self_context = self_monitor.GetMyContextFromRoot(root_context)
+
+    query_port = built.scene_graph.get_query_output_port()
+    scene_context = built.scene_graph.GetMyContextFromRoot(root_context)
+    current = [-1]  # the sample the context holds
+    positions = np.ascontiguousarray(states[:, : plant.num_positions(instance)])
+
+    def at(i: int) -> None:
+        if current[0] != i:
+            plant.SetPositions(plant_context, instance, positions[i])
+            current[0] = i
+
+    def physical_at(i: int, _: int) -> float:
+        # The obstacles are a function of time; the arm's pairs are not, and
+        # leaving the time alone spares the obstacle geometry's recomputation.
+        root_context.SetTime(float(times[i]))
+        at(i)
+        clearance = cast(np.ndarray, monitor.get_clearance_output_port().Eval(monitor_context))
+        return float(np.min(clearance, initial=np.inf))
+
+    pairs = self_monitor.measured_pairs(self_context)
+
+    def pair_at(i: int, j: int) -> float:
+        # A pair's own query gives what the monitor's pairwise one reports for it.
+        at(i)
+        query = cast(QueryObject, query_port.Eval(scene_context))
+        return query.ComputeSignedDistancePairClosestPoints(*pairs[j]).distance
+
+    samples = len(times)
+    if every_sample:
+        physical, measured = bounded_series(np.full((samples, 1), -np.inf), physical_at)
+        self_values, self_measured = bounded_series(
+            np.full((samples, len(pairs)), -np.inf), pair_at
+        )
+        return RunClearance(physical, measured, self_values, self_measured)
+    inspector = built.scene_graph.model_inspector()
+    capsules = fit_arm_capsules(built.arm, inspector, monitor.arm_geometry_ids)
+    starts, ends = world_capsules(capsules, built.arm, states)
+    obstacle_sets = [obstacles_at(float(t)) for t in times]
+    lower = obstacle_bounds(starts, ends, capsules.radius, obstacle_sets)
+    if len(capsules.of_geometry) < len(monitor.arm_geometry_ids):
+        # Geometry without a capsule: no bound wherever an obstacle is present.
+        lower[np.array([s.count > 0 for s in obstacle_sets])] = -np.inf
+    physical, measured = bounded_series(lower[:, None], physical_at, also)
+    rows = capsules.of_geometry
+    bounded = [j for j, (a, b) in enumerate(pairs) if a in rows and b in rows]
+    self_lower = np.full((samples, len(pairs)), -np.inf)
+    capsule_pairs = np.array(
+        [(rows[pairs[j][0]], rows[pairs[j][1]]) for j in bounded], dtype=np.intp
+    )
+    self_lower[:, bounded] = pair_bounds(
+        starts, ends, capsules.radius, capsule_pairs.reshape(-1, 2)
+    )
+    self_values, self_measured = bounded_series(self_lower, pair_at)
+    return RunClearance(physical, measured, self_values, self_measured)

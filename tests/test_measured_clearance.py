@@ -1,0 +1,137 @@
+"""The clearances measured after a run equal the monitors' logged every step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from oac_drake.core.compiled.clearance_kernels import capsule_pair_gaps, capsule_sphere_gaps
+from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.segment_pairs import closest_segment_points
+from oac_drake.errors import InvalidInputError
+from oac_drake.measured_clearance import _point_segment_gaps, bounded_series
+from oac_drake.scenarios.scenario import load_scenario
+from oac_drake.simulation import run_scenario
+
+#: Metrics that time the run rather than describe it.
+TIMED = ("wall_time_s", "real_time_factor", "steps_over_period")
+
+
+def _described(metrics: dict) -> dict:
+    return {k: v for k, v in metrics.items() if k not in TIMED and "_us" not in k}
+
+
+@pytest.mark.parametrize(
+    "name, controller",
+    [
+        ("elbow_sphere", "none"),  # collides with a sphere
+        ("table_and_bin", "none"),  # with boxes, measured pairwise
+        ("self_collision", "none"),  # folds onto itself
+        ("moving_sphere", "adaptive"),  # a moving obstacle, no collision
+    ],
+)
+def test_measured_after_the_run_equals_logged_every_step(name, controller):
+    scenario = load_scenario(name)
+    live = run_scenario(scenario, controller, duration=2.6, log_clearance=True)
+    after = run_scenario(scenario, controller, duration=2.6, measure_every=10)
+    assert _described(after.metrics) == _described(live.metrics)
+    for kind in ("physical", "self"):
+        exact = getattr(live.series, f"{kind}_clearance")
+        values = getattr(after.series, f"{kind}_clearance")
+        measured = getattr(after.series, f"{kind}_measured")
+        assert live.series.physical_measured is None
+        np.testing.assert_array_equal(values[measured], exact[measured])
+        # Left out only where the bound proves the sample is neither a
+        # collision nor the minimum; the bound lies below the value.
+        assert np.all(values[~measured] <= exact[~measured])
+        assert np.all(values[~measured] >= max(exact.min(), 0.0))
+    # Every plotted sample is measured, and far fewer than every sample.
+    assert after.series.physical_measured[::10].all()
+    assert after.series.physical_measured.sum() < 0.5 * after.series.times.size
+
+
+def test_every_sample_can_be_logged_for_a_whole_exact_series():
+    scenario = load_scenario("elbow_sphere")
+    live = run_scenario(scenario, "none", duration=0.3, log_clearance=True)
+    assert live.series.physical_measured is None and live.series.self_measured is None
+    assert np.isfinite(live.series.physical_clearance).all()
+
+
+@pytest.mark.parametrize("every", [0, -3, 2.5, True, "10"])
+def test_bad_measure_every_is_refused(every):
+    with pytest.raises(InvalidInputError, match="measure_every"):
+        run_scenario(load_scenario("elbow_sphere"), "none", duration=0.01, measure_every=every)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    exact=arrays(
+        float, st.tuples(st.integers(1, 40), st.integers(0, 4)), elements=st.floats(-0.2, 1.0)
+    ),
+    slack=st.floats(0.0, 0.3),
+    seed=st.integers(0, 2**31),
+)
+def test_a_bounded_series_keeps_the_minimum_and_every_negative_sample(exact, slack, seed):
+    rng = np.random.default_rng(seed)
+    lower = exact - rng.uniform(0.0, slack, exact.shape)
+    calls = []
+
+    def measure(i, j):
+        calls.append((i, j))
+        return float(exact[i, j])
+
+    values, measured = bounded_series(lower, measure)
+    row_min = exact.min(axis=1, initial=np.inf)
+    assert values.min(initial=np.inf) == row_min.min(initial=np.inf)
+    np.testing.assert_array_equal(values < 0.0, row_min < 0.0)
+    np.testing.assert_array_equal(values[measured], row_min[measured])
+    assert len(set(calls)) == len(calls)  # no term measured twice
+
+
+def test_a_bounded_series_measures_the_samples_asked_for():
+    exact = np.array([[0.5], [0.1], [0.9], [0.7]])
+    values, measured = bounded_series(exact - 0.01, lambda i, j: exact[i, j], also=np.array([2]))
+    np.testing.assert_array_equal(measured, [False, True, True, False])
+    assert values[2] == 0.9 and values[1] == 0.1
+
+
+def _random_capsules(rng, samples, capsules):
+    starts = rng.uniform(-1, 1, (samples, capsules, 3))
+    ends = starts + rng.uniform(-0.5, 0.5, (samples, capsules, 3))
+    ends[:, 0] = starts[:, 0]  # a sphere: a segment of length 0
+    return starts, ends, rng.uniform(0.0, 0.2, capsules)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_capsule_sphere_kernel_equals_the_numpy_bound(seed):
+    rng = np.random.default_rng(seed)
+    starts, ends, radius = _random_capsules(rng, 30, 6)
+    obstacles = ObstacleSet(rng.uniform(-1.5, 1.5, (9, 3)), soi_radii=rng.uniform(0.05, 0.3, 9))
+    gaps = np.empty(30)
+    capsule_sphere_gaps(starts, ends, radius, obstacles.centers, obstacles.physical_radii, gaps)
+    reference = (_point_segment_gaps(starts, ends, obstacles) - radius[None, :, None]).min(
+        axis=(1, 2)
+    )
+    np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_capsule_pair_kernel_equals_the_closest_segment_points(seed):
+    rng = np.random.default_rng(seed)
+    starts, ends, radius = _random_capsules(rng, 30, 6)
+    ends[:, 2] = starts[:, 2] + (ends[:, 3] - starts[:, 3])  # parallel to capsule 3
+    pairs = np.array([(a, b) for a in range(6) for b in range(a + 1, 6)], dtype=np.intp)
+    gaps = np.empty((30, len(pairs)))
+    capsule_pair_gaps(starts, ends, radius, pairs, gaps)
+    a, b = pairs[:, 0], pairs[:, 1]
+    closest = closest_segment_points(
+        starts[:, a].reshape(-1, 3),
+        ends[:, a].reshape(-1, 3),
+        starts[:, b].reshape(-1, 3),
+        ends[:, b].reshape(-1, 3),
+    )
+    reference = closest.distances.reshape(30, -1) - radius[a] - radius[b]
+    np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
