@@ -245,9 +245,14 @@ def bounded_series(
         if flat[index] >= 0.0 and flat[index] >= smallest:
             break  # every later bound is at least as high
         i, j = divmod(int(index), terms)
-        values[i, j] = measure(i, j)
-        measured[i, j] = True
-        smallest = min(smallest, values[i, j])
+        if measured[i, j]:
+            continue
+        # The sample's other terms that the bound cannot clear yet, while
+        # the context holds this sample: one change of state for all of them.
+        for k in np.flatnonzero(~measured[i] & ((lower[i] < 0.0) | (lower[i] < smallest))):
+            values[i, k] = measure(i, int(k))
+            measured[i, k] = True
+        smallest = min(smallest, values[i, measured[i]].min())
     for i in () if also is None else also:
         for j in np.flatnonzero(~measured[i]):
             values[i, j] = measure(int(i), int(j))
