@@ -9,6 +9,7 @@ from pydrake.common.value import Value
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import ObstacleConfig
+from oac_drake.systems.obstacle_geometry import PARKED
 from oac_drake.systems.obstacle_source import ObstacleSource
 
 SPECS = [
@@ -161,6 +162,26 @@ def test_drawn_poses_follow_the_obstacles(velocity):
         np.testing.assert_allclose(
             poses.value(geometry._frames[0]).translation(), [0.1, 0.2, 0.3 + shift]
         )
+        # The obstacle the set leaves out is parked out of sight.
+        np.testing.assert_array_equal(poses.value(geometry._frames[1]).translation(), PARKED)
+
+
+def test_a_moving_source_places_every_covering_sphere_as_centers_at_does():
+    """The always-present fast path gives centers_at's centres to the bit, a box's cover included."""
+    specs = [
+        ObstacleConfig(
+            kind="box",
+            center=(0.5, 0.1, 0.4),
+            size=(0.2, 0.1, 0.3),
+            soi_margin=0.05,
+            velocity=(0.13, -0.07, 0.2),
+        ),
+        ObstacleConfig(center=(0.0, 0.4, 0.8), soi_radius=0.3, radius=0.1, velocity=(0, 0.1, 0)),
+    ]
+    source = ObstacleSource(specs)
+    for t in (-1.0, 0.0, 0.37, 1.1, 2.9):
+        expected = source.centers_at(t)[source._sphere_shape] + source.sphere_offsets
+        np.testing.assert_array_equal(source.obstacles_at(t).centers, expected)
 
 
 @pytest.mark.parametrize(

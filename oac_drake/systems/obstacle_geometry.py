@@ -138,6 +138,9 @@ class ObstacleGeometry(LeafSystem):
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
         )
+        # One transform per frame, reused: only its translation changes.
+        self._transforms = [RigidTransform(R, PARKED) for R in self._rotations]
+        self._laid_out: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
         # (obstacle set, pose vector) of the last calc
         self._drawn: tuple[ObstacleSet | None, FramePoseVector | None] = (None, None)
         # The poses depend on the obstacles alone: with a source whose
@@ -159,6 +162,17 @@ class ObstacleGeometry(LeafSystem):
         """The geometry of obstacle j's shape, for j in list order."""
         return list(self._geometry_ids)
 
+    def _layout(self, obstacles: ObstacleSet) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_first_rows` of the set, kept while its shape ids are the same array.
+
+        A moving source's sets share one read-only ``shape_ids`` array, so the
+        layout is worked out once, not once per step.
+        """
+        shapes = obstacles.shape_ids
+        if self._laid_out is None or self._laid_out[0] is not shapes:
+            self._laid_out = (shapes, _first_rows(shapes, len(self._frames)))
+        return self._laid_out[1]
+
     def get_obstacles_input_port(self) -> InputPort:
         """The obstacles to draw (an ObstacleSet)."""
         return self._obstacles_port
@@ -175,18 +189,23 @@ class ObstacleGeometry(LeafSystem):
         # both objects alive, so "is" cannot match a recycled object.
         if self._drawn[0] is obstacles and self._drawn[1] is poses:
             return
-        shapes = np.asarray(obstacles.shape_ids)
-        first = np.ones(shapes.size, dtype=bool)
-        first[1:] = shapes[1:] != shapes[:-1]
-        centers = {
-            int(j): c - self._anchor[j]
-            for j, c in zip(shapes[first], np.asarray(obstacles.centers)[first])
-            if 0 <= j < len(self._frames)
-        }
+        frames, rows = self._layout(obstacles)
+        places = np.tile(PARKED, (len(self._frames), 1))
+        places[frames] = obstacles.centers[rows] - self._anchor[frames]
         poses.clear()
-        for j, frame in enumerate(self._frames):
-            poses.set_value(frame, RigidTransform(self._rotations[j], centers.get(j, PARKED)))
+        for frame, transform, place in zip(self._frames, self._transforms, places):
+            transform.set_translation(place)
+            poses.set_value(frame, transform)
         self._drawn = (obstacles, poses)
+
+
+def _first_rows(shape_ids: np.ndarray, frame_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The frames (shapes) present and the row of each one's first covering sphere."""
+    shapes = np.asarray(shape_ids)
+    first = np.ones(shapes.size, dtype=bool)
+    first[1:] = shapes[1:] != shapes[:-1]
+    rows = np.flatnonzero(first & (shapes >= 0) & (shapes < frame_count))
+    return shapes[rows].astype(np.intp), rows
 
 
 def _illustration(rgba) -> IllustrationProperties:

@@ -106,6 +106,8 @@ class ObstacleSource(LeafSystem):
         )
         # Obstacles that neither move nor come and go are one value for the
         # whole run: computed once, not once per step.
+        self._sphere_centers = self._centers[self._sphere_shape]
+        self._sphere_velocities = self._velocities[self._sphere_shape]
         changes = {self.nothing_ticket() if self._always and self._static else self.time_ticket()}
         self._obstacles_port = self.DeclareAbstractOutputPort(
             "obstacles",
@@ -149,6 +151,11 @@ class ObstacleSource(LeafSystem):
         """The obstacles present at time t, shapes as their covering spheres."""
         if self._always and self._static:
             return self._initial
+        if self._always:
+            # Present all run: centres_at's arithmetic, in its order, on the
+            # spheres' own rows gathered once.
+            centers = self._sphere_centers + self._sphere_velocities * max(t, 0.0)
+            return self._initial.moved(centers + self._offsets)
         shape = self._sphere_shape
         present = None if self._always else self.present_at(t)[shape]
         centers = self.centers_at(t)[shape] + self._offsets
