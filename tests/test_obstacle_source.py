@@ -167,7 +167,7 @@ def test_drawn_poses_follow_the_obstacles(velocity):
 
 
 def test_a_moving_source_places_every_covering_sphere_as_centers_at_does():
-    """The always-present fast path gives centers_at's centres to the bit, a box's cover included."""
+    """The always-present fast path gives centers_at's centres to the bit, a box's cover too."""
     specs = [
         ObstacleConfig(
             kind="box",
