@@ -205,7 +205,15 @@ def pair_bounds(
     if use_numba():
         gaps = np.empty((samples, len(pairs)))
         capsule_pair_gaps(starts, ends, radius, pairs, gaps)
-        return gaps - BOUND_SLACK
+    else:
+        gaps = _pair_gaps(starts, ends, radius, pairs)
+    return gaps - BOUND_SLACK
+
+
+def _pair_gaps(
+    starts: np.ndarray, ends: np.ndarray, radius: np.ndarray, pairs: np.ndarray
+) -> np.ndarray:
+    """(T, p) each capsule pair's surface gap (numpy; ``capsule_pair_gaps``' reference)."""
     a, b = pairs[:, 0], pairs[:, 1]
     closest = closest_segment_points(
         starts[:, a].reshape(-1, 3),
@@ -213,8 +221,7 @@ def pair_bounds(
         starts[:, b].reshape(-1, 3),
         ends[:, b].reshape(-1, 3),
     )
-    gaps = closest.distances.reshape(samples, len(pairs)) - radius[a] - radius[b]
-    return gaps - BOUND_SLACK
+    return closest.distances.reshape(starts.shape[0], len(pairs)) - radius[a] - radius[b]
 
 
 def bounded_series(

@@ -10,9 +10,8 @@ from hypothesis.extra.numpy import arrays
 
 from oac_drake.core.compiled.clearance_kernels import capsule_pair_gaps, capsule_sphere_gaps
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.core.segment_pairs import closest_segment_points
 from oac_drake.errors import InvalidInputError
-from oac_drake.measured_clearance import _point_segment_gaps, bounded_series
+from oac_drake.measured_clearance import _pair_gaps, _point_segment_gaps, bounded_series
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 
@@ -126,12 +125,5 @@ def test_the_capsule_pair_kernel_equals_the_closest_segment_points(seed):
     pairs = np.array([(a, b) for a in range(6) for b in range(a + 1, 6)], dtype=np.intp)
     gaps = np.empty((30, len(pairs)))
     capsule_pair_gaps(starts, ends, radius, pairs, gaps)
-    a, b = pairs[:, 0], pairs[:, 1]
-    closest = closest_segment_points(
-        starts[:, a].reshape(-1, 3),
-        ends[:, a].reshape(-1, 3),
-        starts[:, b].reshape(-1, 3),
-        ends[:, b].reshape(-1, 3),
-    )
-    reference = closest.distances.reshape(30, -1) - radius[a] - radius[b]
+    reference = _pair_gaps(starts, ends, radius, pairs)
     np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)

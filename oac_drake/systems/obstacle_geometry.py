@@ -139,7 +139,7 @@ class ObstacleGeometry(LeafSystem):
             "obstacles", Value[object](ObstacleSet.empty())
         )
         # One transform per frame, reused: only its translation changes.
-        self._transforms = [RigidTransform(R, PARKED) for R in self._rotations]
+        self._transforms = [RigidTransform(R, PARKED.copy()) for R in self._rotations]  # type: ignore[arg-type]  # pydrake stub
         self._laid_out: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
         # (obstacle set, pose vector) of the last calc
         self._drawn: tuple[ObstacleSet | None, FramePoseVector | None] = (None, None)
