@@ -30,6 +30,7 @@ from oac_drake.core.compiled.clearance_kernels import capsule_pair_gaps, capsule
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.segment_pairs import closest_segment_points
+from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.model.capsules import fit_body_capsule
 from oac_drake.model.link_volumes import frames_from_bodies
@@ -314,11 +315,18 @@ def measure_run_clearance(
         every_sample: measure every sample (no bound).
         obstacles_at: t -> the ObstacleSet present; the run's obstacle
             source's if None.
+
+    Raises:
+        InvalidInputError: ``built`` has no monitors.
     """
     if obstacles_at is None:
         obstacles_at = built.obstacle_source.obstacles_at
     monitor, self_monitor = built.clearance_monitor, built.self_clearance_monitor
-    assert monitor is not None and self_monitor is not None
+    if monitor is None or self_monitor is None:
+        raise InvalidInputError(
+            "measure_run_clearance measures through the diagram's monitors: build it with "
+            "monitors=True"
+        )
     plant, instance = built.plant, built.arm.model_instance
     plant_context = plant.GetMyMutableContextFromRoot(root_context)
     monitor_context = monitor.GetMyContextFromRoot(root_context)

@@ -65,6 +65,18 @@ def test_bad_measure_every_is_refused(every):
         run_scenario(load_scenario("elbow_sphere"), "none", duration=0.01, measure_every=every)
 
 
+def test_a_diagram_without_monitors_is_refused():
+    from pydrake.systems.analysis import Simulator
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.measured_clearance import measure_run_clearance
+
+    built = build_scenario_diagram(load_scenario("elbow_sphere"), "none", monitors=False)
+    context = Simulator(built.diagram).get_mutable_context()
+    with pytest.raises(InvalidInputError, match="monitors=True"):
+        measure_run_clearance(built, context, np.zeros(1), np.zeros((1, 14)))
+
+
 @settings(max_examples=200, deadline=None)
 @given(
     exact=arrays(
