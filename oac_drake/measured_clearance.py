@@ -38,8 +38,11 @@ from oac_drake.model.link_volumes import frames_from_bodies
 if TYPE_CHECKING:
     from oac_drake.diagrams.scenario_diagram import ScenarioDiagram
 
-#: Taken off every bound [m]: the rounding of its arithmetic and of SceneGraph's.
-BOUND_SLACK = 1e-9
+#: Taken off every bound [m]. SceneGraph solves some shape pairs iteratively,
+#: to about a micrometre: a capsule pair of the shipped arm measures 3.3e-7 m
+#: above its analytic gap, and an error the other way must not put a bound
+#: above SceneGraph's value.
+BOUND_SLACK = 1e-6
 #: Samples per batch of the vectorized bounds (bounds memory: batch x bodies x spheres).
 BATCH = 256
 #: A capsule's link when it is fixed in the world.
