@@ -8,7 +8,7 @@ from typing import cast, final
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from oac_drake.core.compiled.finite_kernels import inputs_finite, spans_finite
 from oac_drake.core.compiled.switch import use_numba
@@ -73,6 +73,7 @@ class ArmController(LeafSystem):
         super().__init__()
         self._step_times_ns: list[int] = []
         self._actuation_group: int | None = None  # see _declare_actuation_output
+        self._status_group: int | None = None  # see _declare_status_output
         self._rows_seen = False  # whether the last step's active_constraints had a value
         self._log = logging.getLogger(type(self).__module__)
         # The FAULT checks: one compiled call each, or the numpy reference.
@@ -176,13 +177,14 @@ class ArmController(LeafSystem):
         return self._actuation_port
 
     def _declare_status_output(self):
-        """The ``status`` output port ([code, count]) from the packed state."""
-        self._status_port = self.DeclareVectorOutputPort(
-            "status",
-            BasicVector(2),
-            self._packed_output("status"),
-            prerequisites_of_calc=self._state_ticket,
-        )
+        """The ``status`` output port ([code, count]), a state output port as ``actuation`` is.
+
+        A logger reads it every step without a call into Python: each update
+        copies the packed state's status slice into a group of its own.
+        """
+        group = self.DeclareDiscreteState(self._packed_model[self._status_slice])  # type: ignore[arg-type]  # pydrake stub
+        self._status_group = int(group)
+        self._status_port = self.DeclareStateOutputPort("status", group)
         return self._status_port
 
     def _packed_output(self, name: str, order: np.ndarray | None = None):
@@ -243,10 +245,12 @@ class ArmController(LeafSystem):
         self._step_times_ns.append(time.perf_counter_ns() - start)
 
     def _write_actuation(self, discrete_state, x: np.ndarray) -> None:
-        """Copies the torque slice of ``x`` into the actuation group, in actuator order."""
+        """Copies the torque slice of ``x`` (in actuator order) and its status into their groups."""
         if self._actuation_group is not None:
             actuation = discrete_state.get_mutable_value(self._actuation_group)
             actuation[self._torque_order] = x[self._torque_part]
+        if self._status_group is not None:
+            discrete_state.get_mutable_value(self._status_group)[:] = x[self._status_slice]
 
     def _checked_step(self, context, x: np.ndarray) -> None:
         """``_step``, or ``_hold`` once FAULT is latched, on the inputs of ``context``.
