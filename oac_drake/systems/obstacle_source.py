@@ -104,10 +104,10 @@ class ObstacleSource(LeafSystem):
             self._ids,
             self._sphere_shape,
         )
-        # Obstacles that neither move nor come and go are one value for the
-        # whole run: computed once, not once per step.
         self._sphere_centers = self._centers[self._sphere_shape]
         self._sphere_velocities = self._velocities[self._sphere_shape]
+        # Obstacles that neither move nor come and go are one value for the
+        # whole run: computed once, not once per step.
         changes = {self.nothing_ticket() if self._always and self._static else self.time_ticket()}
         self._obstacles_port = self.DeclareAbstractOutputPort(
             "obstacles",
