@@ -139,3 +139,27 @@ def test_the_capsule_pair_kernel_equals_the_closest_segment_points(seed):
     capsule_pair_gaps(starts, ends, radius, pairs, gaps)
     reference = _pair_gaps(starts, ends, radius, pairs)
     np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
+
+
+def _system_names(built) -> set[str]:
+    return {system.get_name() for system in built.diagram.GetSystems()}
+
+
+def test_obstacles_enter_scene_graph_only_where_something_reads_them():
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+
+    spheres = build_scenario_diagram(load_scenario("moving_sphere"), "none")
+    assert "obstacle_geometry" not in _system_names(spheres)
+    boxes = build_scenario_diagram(load_scenario("table_and_bin"), "none")  # scene source, boxes
+    assert "obstacle_geometry" in _system_names(boxes)
+    forced = build_scenario_diagram(load_scenario("moving_sphere"), "none", obstacle_geometry=True)
+    assert "obstacle_geometry" in _system_names(forced)
+    with pytest.raises(InvalidInputError, match="obstacle_geometry=False"):
+        build_scenario_diagram(load_scenario("table_and_bin"), "none", obstacle_geometry=False)
+
+
+def test_a_run_measures_the_same_with_the_spheres_in_scene_graph_or_not():
+    scenario = load_scenario("moving_sphere")
+    without = run_scenario(scenario, "adaptive", duration=1.5)
+    with_shapes = run_scenario(scenario, "adaptive", duration=1.5, obstacle_geometry=True)
+    assert _described(without.metrics) == _described(with_shapes.metrics)

@@ -102,6 +102,7 @@ def build_scenario_diagram(
     log_period: float | None = None,
     monitors: bool = True,
     log_clearance: bool = False,
+    obstacle_geometry: bool | None = None,
 ) -> ScenarioDiagram:
     """Builds plant, obstacles, reference, constraint system and controller.
 
@@ -127,6 +128,11 @@ def build_scenario_diagram(
             only what a deployed loop has (plant, obstacles, reference,
             constraint module, controller): the ``clearance`` export and
             ``loggers`` are then absent.
+        obstacle_geometry: register the obstacles' shapes with SceneGraph.
+            None: when something reads them there (Meshcat, a camera or
+            scene source, a shape other than a sphere), since otherwise their
+            poses would cost a Python call every step for nothing. False
+            with such a reader is refused.
         log_clearance: also log the monitors' outputs every sample
             ("clearance", "self_clearance"). Without it nothing evaluates
             them during the run, and ``run_scenario`` measures the clearance
@@ -171,16 +177,38 @@ def build_scenario_diagram(
 
     specs = scenario.obstacles
     obstacles = ObstacleSource(specs)
-    obstacles_port = _add_obstacle_source(builder, obstacles)
-    geometry = ObstacleGeometry(
-        scene_graph, obstacles=specs, sphere_offsets=obstacles.sphere_offsets
-    )
-    builder.AddNamedSystem("obstacle_geometry", geometry)
-    builder.Connect(obstacles_port, geometry.get_obstacles_input_port())
-    builder.Connect(
-        geometry.get_geometry_pose_output_port(),
-        scene_graph.get_source_pose_port(geometry.source_id),
-    )
+    # Fixed obstacles as an ObstacleSource, not a ConstantValueSource (docs/design.md).
+    builder.AddNamedSystem("obstacles", obstacles)
+    obstacles_port = obstacles.get_obstacles_output_port()
+    # Only these read the obstacles' shapes from SceneGraph: a sphere is
+    # measured from its centre, and the plant's contact query filters them.
+    readers = [
+        reason
+        for reason, reads in (
+            ("Meshcat", meshcat is not None),
+            (f"the {scenario.obstacle_source} source", scenario.obstacle_source != "list"),
+            ("a non-sphere obstacle", any(spec.kind != "sphere" for spec in specs)),
+        )
+        if reads
+    ]
+    if obstacle_geometry is None:
+        obstacle_geometry = bool(readers)
+    elif not obstacle_geometry and readers:
+        raise InvalidInputError(
+            f"scenario {scenario.name!r}: obstacle_geometry=False, but {readers[0]} reads "
+            "the obstacles from SceneGraph; leave it None or True"
+        )
+    geometry = None
+    if obstacle_geometry:
+        geometry = ObstacleGeometry(
+            scene_graph, obstacles=specs, sphere_offsets=obstacles.sphere_offsets
+        )
+        builder.AddNamedSystem("obstacle_geometry", geometry)
+        builder.Connect(obstacles_port, geometry.get_obstacles_input_port())
+        builder.Connect(
+            geometry.get_geometry_pose_output_port(),
+            scene_graph.get_source_pose_port(geometry.source_id),
+        )
 
     start = arm.chain_points_at(scenario.initial_positions)[0][-1]
     orientations = None
@@ -243,6 +271,7 @@ def build_scenario_diagram(
     constraints = added.constraints
 
     loggers = {}
+    shape_ids = [None] * len(specs) if geometry is None else geometry.geometry_ids
     monitor: ClearanceMonitor | None = None
     self_monitor: SelfClearanceMonitor | None = None
     if monitors:
@@ -250,8 +279,7 @@ def build_scenario_diagram(
             arm_geometry,
             len(specs),
             obstacle_geometry_ids=[
-                None if spec.kind == "sphere" else gid
-                for spec, gid in zip(specs, geometry.geometry_ids)
+                None if spec.kind == "sphere" else gid for spec, gid in zip(specs, shape_ids)
             ],
         )
         builder.AddNamedSystem("clearance_monitor", monitor)
@@ -316,20 +344,6 @@ def build_scenario_diagram(
         monitor,
         self_monitor,
     )
-
-
-def _add_obstacle_source(builder: DiagramBuilder, obstacles: ObstacleSource) -> OutputPort:
-    """Adds the obstacles as "obstacles" and returns their ObstacleSet port.
-
-    Fixed obstacles stay an ObstacleSource rather than Drake's
-    ConstantValueSource: the source's output depends on nothing, so Drake
-    computes it once and never calls into Python again, whereas a
-    ConstantValueSource's output depends on time and is cloned (a deep copy of
-    the Python value) every step, recomputing everything downstream of it
-    (see docs/benchmarks.md).
-    """
-    builder.AddNamedSystem("obstacles", obstacles)
-    return obstacles.get_obstacles_output_port()
 
 
 def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, scene_graph):
