@@ -108,8 +108,8 @@ def build_scenario_diagram(
 
     Every system is named; the diagram exports ``state`` (the arm's state),
     ``actuation``, ``clearance`` (physical, per obstacle), ``min_soi_clearance``
-    and ``controller_status``. Obstacles are drawn (and moved) in SceneGraph
-    but exert no force. With ``meshcat`` given, the scene is drawn there, with
+    and ``controller_status``. Obstacles are moved in SceneGraph (see
+    ``obstacle_geometry``) but exert no force. With ``meshcat`` given, the scene is drawn there, with
     the active constraints and the reference path over it (a
     "constraint_overlay", see :mod:`oac_drake.systems.meshcat_overlay`).
 
