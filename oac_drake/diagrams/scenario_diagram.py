@@ -109,9 +109,9 @@ def build_scenario_diagram(
     Every system is named; the diagram exports ``state`` (the arm's state),
     ``actuation``, ``clearance`` (physical, per obstacle), ``min_soi_clearance``
     and ``controller_status``. Obstacles are moved in SceneGraph (see
-    ``obstacle_geometry``) but exert no force. With ``meshcat`` given, the scene is drawn there, with
-    the active constraints and the reference path over it (a
-    "constraint_overlay", see :mod:`oac_drake.systems.meshcat_overlay`).
+    ``obstacle_geometry``) but exert no force. With ``meshcat`` given, the
+    scene is drawn there, with the active constraints and the reference path
+    over it (a "constraint_overlay", see :mod:`oac_drake.systems.meshcat_overlay`).
 
     Args:
         scenario: what to simulate.
