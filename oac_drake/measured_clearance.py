@@ -299,7 +299,6 @@ def measure_run_clearance(
     times: np.ndarray,
     states: np.ndarray,
     also: np.ndarray | None = None,
-    every_sample: bool = False,
     obstacles_at: Callable[[float], ObstacleSet] | None = None,
 ) -> RunClearance:
     """The clearances of a finished run, through its diagram's monitors.
@@ -315,7 +314,6 @@ def measure_run_clearance(
         times: (T,) logged sample times [s].
         states: (T, 2n) logged plant states of the arm.
         also: sample indices measured whatever their bound.
-        every_sample: measure every sample (no bound).
         obstacles_at: t -> the ObstacleSet present; the run's obstacle
             source's if None.
 
@@ -362,12 +360,6 @@ def measure_run_clearance(
         return query.ComputeSignedDistancePairClosestPoints(*pairs[j]).distance
 
     samples = len(times)
-    if every_sample:
-        physical, measured = bounded_series(np.full((samples, 1), -np.inf), physical_at)
-        self_values, self_measured = bounded_series(
-            np.full((samples, len(pairs)), -np.inf), pair_at
-        )
-        return RunClearance(physical, measured, self_values, self_measured)
     inspector = built.scene_graph.model_inspector()
     capsules = fit_arm_capsules(built.arm, inspector, monitor.arm_geometry_ids)
     starts, ends = world_capsules(capsules, built.arm, states)

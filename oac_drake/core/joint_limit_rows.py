@@ -115,12 +115,9 @@ class JointLimitRows:
         if self.braking is not None and use_numba():
             self._kernel_braking = np.array(self.braking)
             zeros = np.zeros(n)
-            self.values(ChainState(zeros, zeros, np.zeros((n + 1, 4, 4)), zeros, zeros))
-            self.rows(
-                np.zeros(1, np.intp),
-                np.zeros(1, np.intp),
-                ChainState(zeros, zeros, np.zeros((n + 1, 4, 4)), np.zeros((n + 1, 3)), zeros),
-            )
+            rest = ChainState(zeros, zeros, np.zeros((n + 1, 4, 4)), np.zeros((n + 1, 3)), zeros)
+            self.values(rest)
+            self.rows(np.zeros(1, np.intp), np.zeros(1, np.intp), rest)
 
     @property
     def num_joints(self) -> int:

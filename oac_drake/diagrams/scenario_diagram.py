@@ -128,15 +128,15 @@ def build_scenario_diagram(
             only what a deployed loop has (plant, obstacles, reference,
             constraint module, controller): the ``clearance`` export and
             ``loggers`` are then absent.
+        log_clearance: also log the monitors' outputs every sample
+            ("clearance", "self_clearance"). Without it nothing evaluates
+            them during the run, and ``run_scenario`` measures the clearance
+            afterwards (:mod:`oac_drake.measured_clearance`).
         obstacle_geometry: register the obstacles' shapes with SceneGraph.
             None: when something reads them there (Meshcat, a camera or
             scene source, a shape other than a sphere), since otherwise their
             poses would cost a Python call every step for nothing. False
             with such a reader is refused.
-        log_clearance: also log the monitors' outputs every sample
-            ("clearance", "self_clearance"). Without it nothing evaluates
-            them during the run, and ``run_scenario`` measures the clearance
-            afterwards (:mod:`oac_drake.measured_clearance`).
 
     Raises:
         InvalidInputError: an unknown controller, a config period other
