@@ -8,12 +8,13 @@ evaluated at the samples that can matter, the diagram's context set to that
 sample's time and state: the same systems, the same queries, the same values.
 
 Which samples can matter is decided by a lower bound. Each arm body's
-collision shapes lie inside a capsule (:func:`~oac_drake.model.capsules.fit_body_capsule`),
-an obstacle inside its covering spheres, so a capsule-to-sphere or
-capsule-to-capsule distance that is not negative bounds SceneGraph's from
-below. Samples are measured in order of their bound until the next bound is
-neither negative nor below the smallest value measured: every sample left out
-is then known to lie above the minimum and outside collision. See
+collision shapes lie inside a capsule (:func:`~oac_drake.model.capsules.fit_body_capsule`)
+and inside the slab of their extent along its axis, an obstacle inside its
+covering spheres, so a gap between those volumes that is not negative
+bounds SceneGraph's distance from below. Samples are measured in order of
+their bound until the next bound is neither negative nor below the smallest
+value measured: every sample left out is then known to lie above the minimum
+and outside collision. See
 docs/design.md, "Measuring a run".
 """
 
@@ -32,7 +33,7 @@ from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.segment_pairs import closest_segment_points
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
-from oac_drake.model.capsules import fit_body_capsule
+from oac_drake.model.capsules import axial_extent, body_points, fit_body_capsule
 from oac_drake.model.link_volumes import frames_from_bodies
 
 if TYPE_CHECKING:
@@ -57,6 +58,8 @@ class ArmCapsules(NamedTuple):
         start: (b, 3) segment start in that link's kinematic frame (the world's) [m].
         end: (b, 3) segment end, likewise [m].
         radius: (b,) [m].
+        extent: (b, 2) the body's lowest and highest offset along the
+            capsule's axis from its start [m] (:func:`~oac_drake.model.capsules.axial_extent`).
         of_geometry: each collision geometry's capsule index; a geometry
             missing here (on a body that moves on joints of its own, such as
             a gripper's finger) has no bound.
@@ -66,6 +69,7 @@ class ArmCapsules(NamedTuple):
     start: np.ndarray
     end: np.ndarray
     radius: np.ndarray
+    extent: np.ndarray
     of_geometry: dict[GeometryId, int]
 
 
@@ -90,6 +94,7 @@ def fit_arm_capsules(
     start: list[np.ndarray] = []
     end: list[np.ndarray] = []
     radius: list[float] = []
+    extent: list[np.ndarray] = []
     of_geometry: dict[GeometryId, int] = {}
     for gid in geometry_ids:
         body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
@@ -102,6 +107,8 @@ def fit_arm_capsules(
             )
             if capsule is None:
                 continue
+            points = body_points(plant, context, inspector, frame_body, body)
+            extent.append(axial_extent(capsule, points))  # the same along the moved axis
             ends = np.array([capsule.p0, capsule.p1])
             if capsule_link != WORLD:
                 X = to_frame[capsule_link]
@@ -117,6 +124,7 @@ def fit_arm_capsules(
         np.array(start).reshape(-1, 3),
         np.array(end).reshape(-1, 3),
         np.array(radius, dtype=float),
+        np.array(extent, dtype=float).reshape(-1, 2),
         of_geometry,
     )
 
@@ -150,12 +158,15 @@ def obstacle_bounds(
     starts: np.ndarray,
     ends: np.ndarray,
     radius: np.ndarray,
+    extent: np.ndarray,
     obstacle_sets: Sequence[ObstacleSet],
 ) -> np.ndarray:
     """(T,) a lower bound of each sample's smallest arm-obstacle clearance, where it is >= 0.
 
-    The smallest over capsules and spheres of |centre - segment| - r_capsule
-    - r_obstacle, with the obstacles' physical radii; +inf without obstacles.
+    The smallest over bodies and spheres of the larger of |centre - segment|
+    - r_capsule - r_obstacle and the sphere's separation from the body's
+    slab (``extent``, :class:`ArmCapsules`), with the obstacles' physical
+    radii; +inf without obstacles.
     """
     bounds = np.full(len(obstacle_sets), np.inf)
     if not radius.size:
@@ -176,48 +187,86 @@ def obstacle_bounds(
                     starts[begin:stop],
                     ends[begin:stop],
                     radius,
+                    extent,
                     obstacles.centers,
                     obstacles.physical_radii,
                     gaps,
                 )
             else:
-                gaps = _point_segment_gaps(starts[begin:stop], ends[begin:stop], obstacles)
-                gaps = np.min(gaps - radius[None, :, None], axis=(1, 2))
+                gaps = _sphere_gaps(starts[begin:stop], ends[begin:stop], radius, extent, obstacles)
+                gaps = np.min(gaps, axis=(1, 2))
             bounds[begin:stop] = gaps - BOUND_SLACK
         begin = stop
     return bounds
 
 
-def _point_segment_gaps(starts: np.ndarray, ends: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
-    """(t, b, m) |centre - segment| - r_obstacle for t samples of b segments and m spheres."""
+def _axes(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(..., 3) unit axes of the segments, zero for a segment of length 0."""
+    direction = ends - starts
+    length = np.sqrt(np.einsum("...i,...i->...", direction, direction))
+    return direction / np.maximum(length, 1e-300)[..., None]
+
+
+def _slab_gaps(extent: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The separation of the intervals ``extent`` (..., 2) and [low, high] on one axis."""
+    return np.maximum(extent[..., 0] - high, low - extent[..., 1])
+
+
+def _sphere_gaps(
+    starts: np.ndarray,
+    ends: np.ndarray,
+    radius: np.ndarray,
+    extent: np.ndarray,
+    obstacles: ObstacleSet,
+) -> np.ndarray:
+    """(t, b, m) the body-sphere gap bounds of t samples of b bodies and m spheres.
+
+    numpy; ``capsule_sphere_gaps``' reference.
+    """
     direction = ends - starts
     length_sq = np.maximum(np.einsum("tbi,tbi->tb", direction, direction), 1e-300)
     offsets = obstacles.centers[None, None, :, :] - starts[:, :, None, :]
     along = np.einsum("tbmi,tbi->tbm", offsets, direction) / length_sq[..., None]
     np.clip(along, 0.0, 1.0, out=along)
     gaps = offsets - along[..., None] * direction[:, :, None, :]
-    return np.sqrt(np.einsum("tbmi,tbmi->tbm", gaps, gaps)) - obstacles.physical_radii
+    sphere = obstacles.physical_radii
+    capsule = np.sqrt(np.einsum("tbmi,tbmi->tbm", gaps, gaps)) - sphere - radius[None, :, None]
+    offset = np.einsum("tbmi,tbi->tbm", offsets, _axes(starts, ends))
+    slab = _slab_gaps(extent[None, :, None, :], offset - sphere, offset + sphere)
+    return np.maximum(capsule, slab)
 
 
 def pair_bounds(
-    starts: np.ndarray, ends: np.ndarray, radius: np.ndarray, pairs: np.ndarray
+    starts: np.ndarray,
+    ends: np.ndarray,
+    radius: np.ndarray,
+    extent: np.ndarray,
+    pairs: np.ndarray,
 ) -> np.ndarray:
-    """(T, p) a lower bound of each capsule pair's gap per sample; ``pairs`` (p, 2) capsule rows."""
+    """(T, p) a lower bound of each body pair's gap per sample; ``pairs`` (p, 2) capsule rows."""
     samples = starts.shape[0]
     if not len(pairs):
         return np.zeros((samples, 0))
     if use_numba():
         gaps = np.empty((samples, len(pairs)))
-        capsule_pair_gaps(starts, ends, radius, pairs, gaps)
+        capsule_pair_gaps(starts, ends, radius, extent, pairs, gaps)
     else:
-        gaps = _pair_gaps(starts, ends, radius, pairs)
+        gaps = _pair_gaps(starts, ends, radius, extent, pairs)
     return gaps - BOUND_SLACK
 
 
 def _pair_gaps(
-    starts: np.ndarray, ends: np.ndarray, radius: np.ndarray, pairs: np.ndarray
+    starts: np.ndarray,
+    ends: np.ndarray,
+    radius: np.ndarray,
+    extent: np.ndarray,
+    pairs: np.ndarray,
 ) -> np.ndarray:
-    """(T, p) each capsule pair's surface gap (numpy; ``capsule_pair_gaps``' reference)."""
+    """(T, p) each body pair's gap bound (numpy; ``capsule_pair_gaps``' reference).
+
+    The larger of the capsules' surface gap and each body's slab separation
+    from the other's capsule.
+    """
     a, b = pairs[:, 0], pairs[:, 1]
     closest = closest_segment_points(
         starts[:, a].reshape(-1, 3),
@@ -225,7 +274,16 @@ def _pair_gaps(
         starts[:, b].reshape(-1, 3),
         ends[:, b].reshape(-1, 3),
     )
-    return closest.distances.reshape(starts.shape[0], len(pairs)) - radius[a] - radius[b]
+    gaps = closest.distances.reshape(starts.shape[0], len(pairs)) - radius[a] - radius[b]
+    axes = _axes(starts, ends)
+    for own, other in ((a, b), (b, a)):
+        u, origin = axes[:, own], starts[:, own]
+        p0 = np.einsum("tpi,tpi->tp", starts[:, other] - origin, u)
+        p1 = np.einsum("tpi,tpi->tp", ends[:, other] - origin, u)
+        low = np.minimum(p0, p1) - radius[other]
+        high = np.maximum(p0, p1) + radius[other]
+        gaps = np.maximum(gaps, _slab_gaps(extent[own], low, high))
+    return gaps
 
 
 def bounded_series(
@@ -364,7 +422,7 @@ def measure_run_clearance(
     capsules = fit_arm_capsules(built.arm, inspector, monitor.arm_geometry_ids)
     starts, ends = world_capsules(capsules, built.arm, states)
     obstacle_sets = [obstacles_at(float(t)) for t in times]
-    lower = obstacle_bounds(starts, ends, capsules.radius, obstacle_sets)
+    lower = obstacle_bounds(starts, ends, capsules.radius, capsules.extent, obstacle_sets)
     if len(capsules.of_geometry) < len(monitor.arm_geometry_ids):
         # Geometry without a capsule: no bound wherever an obstacle is present.
         lower[np.array([s.count > 0 for s in obstacle_sets])] = -np.inf
@@ -376,7 +434,7 @@ def measure_run_clearance(
         [(rows[pairs[j][0]], rows[pairs[j][1]]) for j in bounded], dtype=np.intp
     )
     self_lower[:, bounded] = pair_bounds(
-        starts, ends, capsules.radius, capsule_pairs.reshape(-1, 2)
+        starts, ends, capsules.radius, capsules.extent, capsule_pairs.reshape(-1, 2)
     )
     self_values, self_measured = bounded_series(self_lower, pair_at)
     return RunClearance(physical, measured, self_values, self_measured)

@@ -11,7 +11,7 @@ from hypothesis.extra.numpy import arrays
 from oac_drake.core.compiled.clearance_kernels import capsule_pair_gaps, capsule_sphere_gaps
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
-from oac_drake.measured_clearance import _pair_gaps, _point_segment_gaps, bounded_series
+from oac_drake.measured_clearance import _pair_gaps, _sphere_gaps, bounded_series
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 
@@ -113,32 +113,81 @@ def _random_capsules(rng, samples, capsules):
     starts = rng.uniform(-1, 1, (samples, capsules, 3))
     ends = starts + rng.uniform(-0.5, 0.5, (samples, capsules, 3))
     ends[:, 0] = starts[:, 0]  # a sphere: a segment of length 0
-    return starts, ends, rng.uniform(0.0, 0.2, capsules)
+    radius = rng.uniform(0.0, 0.2, capsules)
+    # Extents along each axis: the capsule's own, one cut short, one unbounded.
+    length = np.linalg.norm(ends - starts, axis=2).min(axis=0)
+    extent = np.stack([-radius, length + radius], axis=1)
+    extent[1] = [0.3 * length[1], 0.6 * length[1]]
+    extent[0] = [-np.inf, np.inf]
+    return starts, ends, radius, extent
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_the_capsule_sphere_kernel_equals_the_numpy_bound(seed):
     rng = np.random.default_rng(seed)
-    starts, ends, radius = _random_capsules(rng, 30, 6)
+    starts, ends, radius, extent = _random_capsules(rng, 30, 6)
     obstacles = ObstacleSet(rng.uniform(-1.5, 1.5, (9, 3)), soi_radii=rng.uniform(0.05, 0.3, 9))
     gaps = np.empty(30)
-    capsule_sphere_gaps(starts, ends, radius, obstacles.centers, obstacles.physical_radii, gaps)
-    reference = (_point_segment_gaps(starts, ends, obstacles) - radius[None, :, None]).min(
-        axis=(1, 2)
+    capsule_sphere_gaps(
+        starts, ends, radius, extent, obstacles.centers, obstacles.physical_radii, gaps
     )
+    reference = _sphere_gaps(starts, ends, radius, extent, obstacles).min(axis=(1, 2))
     np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(5))
-def test_the_capsule_pair_kernel_equals_the_closest_segment_points(seed):
+def test_the_capsule_pair_kernel_equals_the_numpy_bound(seed):
     rng = np.random.default_rng(seed)
-    starts, ends, radius = _random_capsules(rng, 30, 6)
+    starts, ends, radius, extent = _random_capsules(rng, 30, 6)
     ends[:, 2] = starts[:, 2] + (ends[:, 3] - starts[:, 3])  # parallel to capsule 3
     pairs = np.array([(a, b) for a in range(6) for b in range(a + 1, 6)], dtype=np.intp)
     gaps = np.empty((30, len(pairs)))
-    capsule_pair_gaps(starts, ends, radius, pairs, gaps)
-    reference = _pair_gaps(starts, ends, radius, pairs)
+    capsule_pair_gaps(starts, ends, radius, extent, pairs, gaps)
+    reference = _pair_gaps(starts, ends, radius, extent, pairs)
     np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
+
+
+def test_the_body_bounds_lie_below_scene_graph_and_close_to_it_past_a_cylinder_end():
+    """Every self pair's bound at random configurations, against SceneGraph's distance.
+
+    The shipped arm's base is a cylinder: its capsule reaches a radius past
+    each end, and only the slab of its extent brings the bound of the link
+    above it to within millimetres of the distance.
+    """
+    from pydrake.systems.analysis import Simulator
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.measured_clearance import fit_arm_capsules, pair_bounds, world_capsules
+
+    built = build_scenario_diagram(load_scenario("elbow_sphere"), "none")
+    root = Simulator(built.diagram).get_mutable_context()
+    plant, arm = built.plant, built.arm
+    plant_context = plant.GetMyMutableContextFromRoot(root)
+    monitor = built.self_clearance_monitor
+    pairs = monitor.measured_pairs(monitor.GetMyContextFromRoot(root))
+    inspector = built.scene_graph.model_inspector()
+    capsules = fit_arm_capsules(arm, inspector, built.clearance_monitor.arm_geometry_ids)
+    rows = np.array([(capsules.of_geometry[a], capsules.of_geometry[b]) for a, b in pairs])
+    rng = np.random.default_rng(3)
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    states = np.zeros((40, 2 * arm.num_joints))
+    states[:, arm.position_indices] = rng.uniform(lower, upper, (40, arm.num_joints))
+    starts, ends = world_capsules(capsules, arm, states)
+    bounds = pair_bounds(starts, ends, capsules.radius, capsules.extent, rows)
+    scene_context = built.scene_graph.GetMyContextFromRoot(root)
+    base_gaps = []
+    for i, state in enumerate(states):
+        plant.SetPositions(plant_context, arm.model_instance, state[: arm.num_joints])
+        query = built.scene_graph.get_query_output_port().Eval(scene_context)
+        for j, (a, b) in enumerate(pairs):
+            distance = query.ComputeSignedDistancePairClosestPoints(a, b).distance
+            assert bounds[i, j] <= distance
+            if capsules.link[rows[j, 0]] == -1 and capsules.link[rows[j, 1]] == 1:
+                base_gaps.append(distance - bounds[i, j])
+    # The capsule alone stays 0.1 m (the base's radius) below: the slab is
+    # exact where link 1 stands above the base, within 3 cm where it tilts
+    # over the rim.
+    assert base_gaps and np.median(base_gaps) < 1e-4 and max(base_gaps) < 0.03
 
 
 def _system_names(built) -> set[str]:

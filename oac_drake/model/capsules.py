@@ -127,23 +127,55 @@ def fit_body_capsule(
     ``frame_body``, welded to it); ``link`` is recorded as given. None for a
     body without collision geometry.
     """
-    X_CB = plant.CalcRelativeTransform(context, frame_body.body_frame(), body.body_frame())
     geometries = plant.GetCollisionGeometriesForBody(body)
     if exact_shapes and len(geometries) == 1:
         shape = inspector.GetShape(geometries[0])
         if isinstance(shape, (Capsule, Sphere)):
             half = 0.5 * shape.length() if isinstance(shape, Capsule) else 0.0
+            X_CB = plant.CalcRelativeTransform(context, frame_body.body_frame(), body.body_frame())
             X_CG = X_CB.multiply(inspector.GetPoseInFrame(geometries[0]))
             ends = X_CG.multiply(np.array([[0.0, 0.0], [0.0, 0.0], [-half, half]]))
             return LinkCapsule(link, frame_body.index(), ends[:, 0], ends[:, 1], shape.radius())
+    points = body_points(plant, context, inspector, frame_body, body)
+    if points is None:
+        return None
+    p0, p1, radius = fit_capsule(points)
+    return LinkCapsule(link, frame_body.index(), p0, p1, radius + HULL_VERTEX_GRID)
+
+
+def body_points(plant, context, inspector, frame_body, body) -> np.ndarray | None:
+    """(k, 3) points in ``frame_body``'s frame whose convex hull holds ``body``'s collision shapes.
+
+    The points :func:`fit_body_capsule` fits to (hull vertices, box corners,
+    circumscribed rims); None for a body without collision geometry.
+    """
+    X_CB = plant.CalcRelativeTransform(context, frame_body.body_frame(), body.body_frame())
     points = [
         X_CB.multiply(inspector.GetPoseInFrame(gid).multiply(_shape_points(inspector, gid)))
-        for gid in geometries
+        for gid in plant.GetCollisionGeometriesForBody(body)
     ]
-    if not points:
-        return None
-    p0, p1, radius = fit_capsule(np.hstack(points).T)
-    return LinkCapsule(link, frame_body.index(), p0, p1, radius + HULL_VERTEX_GRID)
+    return np.hstack(points).T if points else None
+
+
+def axial_extent(capsule: LinkCapsule, points: np.ndarray | None) -> np.ndarray:
+    """[lowest, highest] of ``points`` (k, 3) along the capsule's axis, from p0 [m].
+
+    The body then lies in the capsule and in the slab between the planes
+    normal to the axis at these two offsets; a cylinder's slab is its own
+    end planes, well inside the capsule's caps. Padded as the capsule is; the
+    capsule's own projection [-r, length + r] without points or without an
+    axis (a sphere: no cut).
+    """
+    axis = capsule.p1 - capsule.p0
+    length = float(np.linalg.norm(axis))
+    if length == 0.0:
+        return np.array([-np.inf, np.inf])
+    own = np.array([-capsule.radius, length + capsule.radius])
+    if points is None:
+        return own
+    along = (np.asarray(points, float) - capsule.p0) @ (axis / length)
+    extent = np.array([along.min() - HULL_VERTEX_GRID, along.max() + HULL_VERTEX_GRID])
+    return np.array([max(extent[0], own[0]), min(extent[1], own[1])])
 
 
 def fit_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
