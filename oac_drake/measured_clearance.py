@@ -9,8 +9,8 @@ sample's time and state: the same systems, the same queries, the same values.
 
 Which samples can matter is decided by a lower bound. Each arm body's
 collision shapes lie inside a capsule (:func:`~oac_drake.model.capsules.fit_body_capsule`)
-and inside the slab of their extent along its axis, an obstacle inside its
-covering spheres, so a gap between those volumes that is not negative
+and inside an oriented box (:func:`~oac_drake.model.capsules.enclosing_box`),
+an obstacle inside its covering spheres, so a gap between those volumes that is not negative
 bounds SceneGraph's distance from below. Samples are measured in order of
 their bound until the next bound is neither negative nor below the smallest
 value measured: every sample left out is then known to lie above the minimum
@@ -33,7 +33,7 @@ from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.segment_pairs import closest_segment_points
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
-from oac_drake.model.capsules import axial_extent, body_points, fit_body_capsule
+from oac_drake.model.capsules import body_points, enclosing_box, fit_body_capsule
 from oac_drake.model.link_volumes import frames_from_bodies
 
 if TYPE_CHECKING:
@@ -58,8 +58,11 @@ class ArmCapsules(NamedTuple):
         start: (b, 3) segment start in that link's kinematic frame (the world's) [m].
         end: (b, 3) segment end, likewise [m].
         radius: (b,) [m].
-        extent: (b, 2) the body's lowest and highest offset along the
-            capsule's axis from its start [m] (:func:`~oac_drake.model.capsules.axial_extent`).
+        axes: (b, 3, 3) the unit axes (rows) of the box enclosing each body,
+            in its link's kinematic frame (the world's); the first is the
+            capsule's (:func:`~oac_drake.model.capsules.enclosing_box`).
+        extent: (b, 3, 2) the box's lowest and highest offset along each
+            axis from the capsule's start [m].
         of_geometry: each collision geometry's capsule index; a geometry
             missing here (on a body that moves on joints of its own, such as
             a gripper's finger) has no bound.
@@ -69,6 +72,7 @@ class ArmCapsules(NamedTuple):
     start: np.ndarray
     end: np.ndarray
     radius: np.ndarray
+    axes: np.ndarray
     extent: np.ndarray
     of_geometry: dict[GeometryId, int]
 
@@ -94,6 +98,7 @@ def fit_arm_capsules(
     start: list[np.ndarray] = []
     end: list[np.ndarray] = []
     radius: list[float] = []
+    axes: list[np.ndarray] = []
     extent: list[np.ndarray] = []
     of_geometry: dict[GeometryId, int] = {}
     for gid in geometry_ids:
@@ -105,14 +110,17 @@ def fit_arm_capsules(
             capsule = fit_body_capsule(
                 plant, context, inspector, capsule_link, frame_body, body, exact_shapes=True
             )
-            if capsule is None:
-                continue
             points = body_points(plant, context, inspector, frame_body, body)
-            extent.append(axial_extent(capsule, points))  # the same along the moved axis
+            if capsule is None or points is None:  # no collision geometry
+                continue
+            box_axes, box_extent = enclosing_box(capsule, points)
             ends = np.array([capsule.p0, capsule.p1])
             if capsule_link != WORLD:
                 X = to_frame[capsule_link]
                 ends = ends @ X[:3, :3].T + X[:3, 3]
+                box_axes = box_axes @ X[:3, :3].T  # offsets from p0 are unchanged
+            axes.append(box_axes)
+            extent.append(box_extent)
             rows[body.index()] = len(link)
             link.append(capsule_link)
             start.append(ends[0])
@@ -124,15 +132,20 @@ def fit_arm_capsules(
         np.array(start).reshape(-1, 3),
         np.array(end).reshape(-1, 3),
         np.array(radius, dtype=float),
-        np.array(extent, dtype=float).reshape(-1, 2),
+        np.array(axes, dtype=float).reshape(-1, 3, 3),
+        np.array(extent, dtype=float).reshape(-1, 3, 2),
         of_geometry,
     )
 
 
 def world_capsules(
     capsules: ArmCapsules, arm: ArmKinematics, states: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(T, b, 3) starts and ends of the capsules' segments at each logged state (T, 2n)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The capsules and boxes at each logged state (T, 2n), in the world.
+
+    Returns (T, b, 3) starts and ends of the capsules' segments and (T, b, 3, 3)
+    the boxes' axes (rows).
+    """
     q_all = states[:, arm.position_indices]
     moving = capsules.link != WORLD
     if use_numba():
@@ -151,22 +164,25 @@ def world_capsules(
     ends[:] = capsules.end
     starts[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.start[moving]) + origins
     ends[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.end[moving]) + origins
-    return starts, ends
+    axes = np.broadcast_to(capsules.axes, (len(states), *capsules.axes.shape)).copy()
+    axes[:, moving] = np.einsum("tbij,bkj->tbki", rotations, capsules.axes[moving])
+    return starts, ends, axes
 
 
 def obstacle_bounds(
     starts: np.ndarray,
     ends: np.ndarray,
     radius: np.ndarray,
+    axes: np.ndarray,
     extent: np.ndarray,
     obstacle_sets: Sequence[ObstacleSet],
 ) -> np.ndarray:
     """(T,) a lower bound of each sample's smallest arm-obstacle clearance, where it is >= 0.
 
-    The smallest over bodies and spheres of the larger of |centre - segment|
-    - r_capsule - r_obstacle and the sphere's separation from the body's
-    slab (``extent``, :class:`ArmCapsules`), with the obstacles' physical
-    radii; +inf without obstacles.
+    The smallest over bodies and spheres of the larger of the centre's
+    distances to the capsule and to the box (``axes``, ``extent``:
+    :class:`ArmCapsules`, the axes placed as by :func:`world_capsules`), less
+    the radii: the obstacles' physical ones; +inf without obstacles.
     """
     bounds = np.full(len(obstacle_sets), np.inf)
     if not radius.size:
@@ -181,30 +197,27 @@ def obstacle_bounds(
         ):
             stop += 1
         if obstacles.count:
+            batch = slice(begin, stop)
             if use_numba():
                 gaps = np.empty(stop - begin)
                 capsule_sphere_gaps(
-                    starts[begin:stop],
-                    ends[begin:stop],
+                    starts[batch],
+                    ends[batch],
                     radius,
+                    axes[batch],
                     extent,
                     obstacles.centers,
                     obstacles.physical_radii,
                     gaps,
                 )
             else:
-                gaps = _sphere_gaps(starts[begin:stop], ends[begin:stop], radius, extent, obstacles)
+                gaps = _sphere_gaps(
+                    starts[batch], ends[batch], radius, axes[batch], extent, obstacles
+                )
                 gaps = np.min(gaps, axis=(1, 2))
             bounds[begin:stop] = gaps - BOUND_SLACK
         begin = stop
     return bounds
-
-
-def _axes(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """(..., 3) unit axes of the segments, zero for a segment of length 0."""
-    direction = ends - starts
-    length = np.sqrt(np.einsum("...i,...i->...", direction, direction))
-    return direction / np.maximum(length, 1e-300)[..., None]
 
 
 def _slab_gaps(extent: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -216,6 +229,7 @@ def _sphere_gaps(
     starts: np.ndarray,
     ends: np.ndarray,
     radius: np.ndarray,
+    axes: np.ndarray,
     extent: np.ndarray,
     obstacles: ObstacleSet,
 ) -> np.ndarray:
@@ -231,15 +245,19 @@ def _sphere_gaps(
     gaps = offsets - along[..., None] * direction[:, :, None, :]
     sphere = obstacles.physical_radii
     capsule = np.sqrt(np.einsum("tbmi,tbmi->tbm", gaps, gaps)) - sphere - radius[None, :, None]
-    offset = np.einsum("tbmi,tbi->tbm", offsets, _axes(starts, ends))
-    slab = _slab_gaps(extent[None, :, None, :], offset - sphere, offset + sphere)
-    return np.maximum(capsule, slab)
+    # The centre's distance to the box: its excess over each axis' extent.
+    projected = np.einsum("tbmi,tbki->tbmk", offsets, axes)
+    low, high = extent[None, :, None, :, 0], extent[None, :, None, :, 1]
+    excess = np.maximum(np.maximum(low - projected, projected - high), 0.0)
+    box = np.sqrt(np.einsum("tbmk,tbmk->tbm", excess, excess)) - sphere
+    return np.maximum(capsule, box)
 
 
 def pair_bounds(
     starts: np.ndarray,
     ends: np.ndarray,
     radius: np.ndarray,
+    axes: np.ndarray,
     extent: np.ndarray,
     pairs: np.ndarray,
 ) -> np.ndarray:
@@ -249,9 +267,9 @@ def pair_bounds(
         return np.zeros((samples, 0))
     if use_numba():
         gaps = np.empty((samples, len(pairs)))
-        capsule_pair_gaps(starts, ends, radius, extent, pairs, gaps)
+        capsule_pair_gaps(starts, ends, radius, axes, extent, pairs, gaps)
     else:
-        gaps = _pair_gaps(starts, ends, radius, extent, pairs)
+        gaps = _pair_gaps(starts, ends, radius, axes, extent, pairs)
     return gaps - BOUND_SLACK
 
 
@@ -259,13 +277,14 @@ def _pair_gaps(
     starts: np.ndarray,
     ends: np.ndarray,
     radius: np.ndarray,
+    axes: np.ndarray,
     extent: np.ndarray,
     pairs: np.ndarray,
 ) -> np.ndarray:
     """(T, p) each body pair's gap bound (numpy; ``capsule_pair_gaps``' reference).
 
-    The larger of the capsules' surface gap and each body's slab separation
-    from the other's capsule.
+    The larger of the capsules' surface gap and, along each axis of either
+    body's box, the separation of that box from the other's capsule.
     """
     a, b = pairs[:, 0], pairs[:, 1]
     closest = closest_segment_points(
@@ -275,14 +294,13 @@ def _pair_gaps(
         ends[:, b].reshape(-1, 3),
     )
     gaps = closest.distances.reshape(starts.shape[0], len(pairs)) - radius[a] - radius[b]
-    axes = _axes(starts, ends)
     for own, other in ((a, b), (b, a)):
-        u, origin = axes[:, own], starts[:, own]
-        p0 = np.einsum("tpi,tpi->tp", starts[:, other] - origin, u)
-        p1 = np.einsum("tpi,tpi->tp", ends[:, other] - origin, u)
-        low = np.minimum(p0, p1) - radius[other]
-        high = np.maximum(p0, p1) + radius[other]
-        gaps = np.maximum(gaps, _slab_gaps(extent[own], low, high))
+        u, origin = axes[:, own], starts[:, own]  # (t, p, 3, 3), (t, p, 3)
+        p0 = np.einsum("tpi,tpki->tpk", starts[:, other] - origin, u)
+        p1 = np.einsum("tpi,tpki->tpk", ends[:, other] - origin, u)
+        reach = radius[other][None, :, None]
+        low, high = np.minimum(p0, p1) - reach, np.maximum(p0, p1) + reach
+        gaps = np.maximum(gaps, _slab_gaps(extent[own][None], low, high).max(axis=2))
     return gaps
 
 
@@ -420,9 +438,9 @@ def measure_run_clearance(
     samples = len(times)
     inspector = built.scene_graph.model_inspector()
     capsules = fit_arm_capsules(built.arm, inspector, monitor.arm_geometry_ids)
-    starts, ends = world_capsules(capsules, built.arm, states)
+    starts, ends, axes = world_capsules(capsules, built.arm, states)
     obstacle_sets = [obstacles_at(float(t)) for t in times]
-    lower = obstacle_bounds(starts, ends, capsules.radius, capsules.extent, obstacle_sets)
+    lower = obstacle_bounds(starts, ends, capsules.radius, axes, capsules.extent, obstacle_sets)
     if len(capsules.of_geometry) < len(monitor.arm_geometry_ids):
         # Geometry without a capsule: no bound wherever an obstacle is present.
         lower[np.array([s.count > 0 for s in obstacle_sets])] = -np.inf
@@ -434,7 +452,7 @@ def measure_run_clearance(
         [(rows[pairs[j][0]], rows[pairs[j][1]]) for j in bounded], dtype=np.intp
     )
     self_lower[:, bounded] = pair_bounds(
-        starts, ends, capsules.radius, capsules.extent, capsule_pairs.reshape(-1, 2)
+        starts, ends, capsules.radius, axes, capsules.extent, capsule_pairs.reshape(-1, 2)
     )
     self_values, self_measured = bounded_series(self_lower, pair_at)
     return RunClearance(physical, measured, self_values, self_measured)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.metadata
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -114,52 +116,51 @@ def _random_capsules(rng, samples, capsules):
     ends = starts + rng.uniform(-0.5, 0.5, (samples, capsules, 3))
     ends[:, 0] = starts[:, 0]  # a sphere: a segment of length 0
     radius = rng.uniform(0.0, 0.2, capsules)
-    # Extents along each axis: the capsule's own, one cut short, one unbounded.
-    length = np.linalg.norm(ends - starts, axis=2).min(axis=0)
-    extent = np.stack([-radius, length + radius], axis=1)
-    extent[1] = [0.3 * length[1], 0.6 * length[1]]
-    extent[0] = [-np.inf, np.inf]
-    return starts, ends, radius, extent
+    # Random orthonormal box axes per placement, random extents about the start.
+    axes = np.linalg.qr(rng.normal(size=(samples, capsules, 3, 3)))[0]
+    low = rng.uniform(-0.4, 0.0, (capsules, 3))
+    extent = np.stack([low, low + rng.uniform(0.0, 0.8, (capsules, 3))], axis=2)
+    return starts, ends, radius, axes, extent
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_the_capsule_sphere_kernel_equals_the_numpy_bound(seed):
     rng = np.random.default_rng(seed)
-    starts, ends, radius, extent = _random_capsules(rng, 30, 6)
+    starts, ends, radius, axes, extent = _random_capsules(rng, 30, 6)
     obstacles = ObstacleSet(rng.uniform(-1.5, 1.5, (9, 3)), soi_radii=rng.uniform(0.05, 0.3, 9))
     gaps = np.empty(30)
     capsule_sphere_gaps(
-        starts, ends, radius, extent, obstacles.centers, obstacles.physical_radii, gaps
+        starts, ends, radius, axes, extent, obstacles.centers, obstacles.physical_radii, gaps
     )
-    reference = _sphere_gaps(starts, ends, radius, extent, obstacles).min(axis=(1, 2))
+    reference = _sphere_gaps(starts, ends, radius, axes, extent, obstacles).min(axis=(1, 2))
     np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_the_capsule_pair_kernel_equals_the_numpy_bound(seed):
     rng = np.random.default_rng(seed)
-    starts, ends, radius, extent = _random_capsules(rng, 30, 6)
+    starts, ends, radius, axes, extent = _random_capsules(rng, 30, 6)
     ends[:, 2] = starts[:, 2] + (ends[:, 3] - starts[:, 3])  # parallel to capsule 3
     pairs = np.array([(a, b) for a in range(6) for b in range(a + 1, 6)], dtype=np.intp)
     gaps = np.empty((30, len(pairs)))
-    capsule_pair_gaps(starts, ends, radius, extent, pairs, gaps)
-    reference = _pair_gaps(starts, ends, radius, extent, pairs)
+    capsule_pair_gaps(starts, ends, radius, axes, extent, pairs, gaps)
+    reference = _pair_gaps(starts, ends, radius, axes, extent, pairs)
     np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
 
 
-def test_the_body_bounds_lie_below_scene_graph_and_close_to_it_past_a_cylinder_end():
-    """Every self pair's bound at random configurations, against SceneGraph's distance.
-
-    The shipped arm's base is a cylinder: its capsule reaches a radius past
-    each end, and only the slab of its extent brings the bound of the link
-    above it to within millimetres of the distance.
-    """
+def _bounds_and_distances(scenario, samples=40, seed=3):
+    """Every self pair's and obstacle's bound and SceneGraph distance at random configurations."""
     from pydrake.systems.analysis import Simulator
 
     from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
-    from oac_drake.measured_clearance import fit_arm_capsules, pair_bounds, world_capsules
+    from oac_drake.measured_clearance import (
+        fit_arm_capsules,
+        obstacle_bounds,
+        pair_bounds,
+        world_capsules,
+    )
 
-    built = build_scenario_diagram(load_scenario("elbow_sphere"), "none")
+    built = build_scenario_diagram(load_scenario(scenario), "none")
     root = Simulator(built.diagram).get_mutable_context()
     plant, arm = built.plant, built.arm
     plant_context = plant.GetMyMutableContextFromRoot(root)
@@ -168,26 +169,71 @@ def test_the_body_bounds_lie_below_scene_graph_and_close_to_it_past_a_cylinder_e
     inspector = built.scene_graph.model_inspector()
     capsules = fit_arm_capsules(arm, inspector, built.clearance_monitor.arm_geometry_ids)
     rows = np.array([(capsules.of_geometry[a], capsules.of_geometry[b]) for a, b in pairs])
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
-    states = np.zeros((40, 2 * arm.num_joints))
-    states[:, arm.position_indices] = rng.uniform(lower, upper, (40, arm.num_joints))
-    starts, ends = world_capsules(capsules, arm, states)
-    bounds = pair_bounds(starts, ends, capsules.radius, capsules.extent, rows)
+    states = np.zeros((samples, 2 * arm.num_joints))
+    states[:, arm.position_indices] = rng.uniform(lower, upper, (samples, arm.num_joints))
+    starts, ends, axes = world_capsules(capsules, arm, states)
+    bounds = pair_bounds(starts, ends, capsules.radius, axes, capsules.extent, rows)
+    # A sphere beside the arm at each configuration: the bound of its clearance.
+    reach = np.linalg.norm(starts.reshape(-1, 3), axis=1).max()
+    centers = rng.uniform(-reach, reach, (samples, 3))
+    spheres = [ObstacleSet(c[None], soi_radii=[0.1], physical_radii=[0.05]) for c in centers]
+    sphere_bounds = obstacle_bounds(starts, ends, capsules.radius, axes, capsules.extent, spheres)
     scene_context = built.scene_graph.GetMyContextFromRoot(root)
-    base_gaps = []
+    distances = np.empty_like(bounds)
+    sphere_distances = np.empty(samples)
     for i, state in enumerate(states):
         plant.SetPositions(plant_context, arm.model_instance, state[: arm.num_joints])
         query = built.scene_graph.get_query_output_port().Eval(scene_context)
         for j, (a, b) in enumerate(pairs):
-            distance = query.ComputeSignedDistancePairClosestPoints(a, b).distance
-            assert bounds[i, j] <= distance
-            if capsules.link[rows[j, 0]] == -1 and capsules.link[rows[j, 1]] == 1:
-                base_gaps.append(distance - bounds[i, j])
-    # The capsule alone stays 0.1 m (the base's radius) below: the slab is
-    # exact where link 1 stands above the base, within 3 cm where it tilts
-    # over the rim.
-    assert base_gaps and np.median(base_gaps) < 1e-4 and max(base_gaps) < 0.03
+            distances[i, j] = query.ComputeSignedDistancePairClosestPoints(a, b).distance
+        nearest = [
+            r.distance
+            for r in query.ComputeSignedDistanceToPoint(centers[i], 10.0)
+            if r.id_G in capsules.of_geometry
+        ]
+        sphere_distances[i] = min(nearest) - 0.05
+    base_link_1 = (capsules.link[rows[:, 0]] == -1) & (capsules.link[rows[:, 1]] == 1)
+    return bounds, distances, sphere_bounds, sphere_distances, base_link_1
+
+
+def _have_robot_data() -> bool:
+    try:
+        importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+def test_the_body_bounds_lie_below_scene_graph_and_close_to_it_past_a_cylinder_end():
+    """The shipped arm's bounds at random configurations, against SceneGraph's distances.
+
+    Its base is a cylinder: the capsule reaches a radius past each end, and
+    the box brings the bound of link 1, which stands on it, to within
+    millimetres of the distance.
+    """
+    bounds, distances, sphere_bounds, sphere_distances, base = _bounds_and_distances("elbow_sphere")
+    assert np.all(bounds <= distances) and np.all(sphere_bounds <= sphere_distances)
+    gaps = (distances - bounds)[:, base]
+    # The capsule alone stays 0.1 m (the base's radius) below: the box is
+    # exact where link 1 stands upright, within 3 cm where it tilts over the rim.
+    assert gaps.size and np.median(gaps) < 1e-4 and gaps.max() < 0.03
+
+
+@pytest.mark.skipif(
+    not _have_robot_data(),
+    reason="example-robot-data is not installed (pip install 'oac-drake[robots]')",
+)
+def test_the_body_bounds_of_a_mesh_arm_lie_below_scene_graph():
+    """The Panda's links are meshes: capsules and boxes fitted to their hulls."""
+    bounds, distances, sphere_bounds, sphere_distances, _ = _bounds_and_distances(
+        "panda_elbow", samples=25
+    )
+    assert np.all(bounds <= distances) and np.all(sphere_bounds <= sphere_distances)
+    # One capsule and one box per link leave a few centimetres on these
+    # rounded, jointed shapes (docs/design.md, "Measuring a run").
+    assert np.median(distances - bounds) < 0.05
 
 
 def _system_names(built) -> set[str]:

@@ -157,25 +157,37 @@ def body_points(plant, context, inspector, frame_body, body) -> np.ndarray | Non
     return np.hstack(points).T if points else None
 
 
-def axial_extent(capsule: LinkCapsule, points: np.ndarray | None) -> np.ndarray:
-    """[lowest, highest] of ``points`` (k, 3) along the capsule's axis, from p0 [m].
+def enclosing_box(capsule: LinkCapsule, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """An oriented box holding ``points`` (k, 3), as axes (3, 3) and extents (3, 2) [m].
 
-    The body then lies in the capsule and in the slab between the planes
-    normal to the axis at these two offsets; a cylinder's slab is its own
-    end planes, well inside the capsule's caps. Padded as the capsule is; the
-    capsule's own projection [-r, length + r] without points or without an
-    axis (a sphere: no cut).
+    The box's first axis is the capsule's (the points' principal direction
+    for a capsule of length 0), the other two the points' principal
+    directions across it; row i of the extents is the lowest and highest
+    offset of the points along axis i from the capsule's p0, padded as the
+    capsule is. A body lies in its capsule and in this box, so the distance
+    to either bounds the distance to the body from below: the box is the
+    tighter of the two past the flat ends of a cylinder or across a
+    boxy mesh, the capsule around a rounded one.
     """
+    points = np.asarray(points, float)
+    offsets = points - capsule.p0
     axis = capsule.p1 - capsule.p0
     length = float(np.linalg.norm(axis))
-    if length == 0.0:
-        return np.array([-np.inf, np.inf])
-    own = np.array([-capsule.radius, length + capsule.radius])
-    if points is None:
-        return own
-    along = (np.asarray(points, float) - capsule.p0) @ (axis / length)
-    extent = np.array([along.min() - HULL_VERTEX_GRID, along.max() + HULL_VERTEX_GRID])
-    return np.array([max(extent[0], own[0]), min(extent[1], own[1])])
+    if length > 0.0:
+        first = axis / length
+    else:
+        first = np.linalg.svd(offsets - offsets.mean(axis=0), full_matrices=True)[2][0]
+    across = offsets - np.outer(offsets @ first, first)
+    directions = np.linalg.svd(across - across.mean(axis=0), full_matrices=True)[2]
+    second = directions[0] - (directions[0] @ first) * first
+    if np.linalg.norm(second) < 1e-9:  # the points lie on the axis
+        second = np.cross(first, np.eye(3)[int(np.argmin(np.abs(first)))])
+    second /= np.linalg.norm(second)
+    axes = np.stack([first, second, np.cross(first, second)])
+    along = offsets @ axes.T
+    extent = np.stack([along.min(axis=0), along.max(axis=0)], axis=1)
+    extent += np.array([-HULL_VERTEX_GRID, HULL_VERTEX_GRID])
+    return axes, extent
 
 
 def fit_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
