@@ -10,10 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from oac_drake.core.clearance_bounds import _pair_gaps, _sphere_gaps
 from oac_drake.core.compiled.clearance_kernels import capsule_pair_gaps, capsule_sphere_gaps
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
-from oac_drake.measured_clearance import _pair_gaps, _sphere_gaps, bounded_series
+from oac_drake.measured_clearance import bounded_series
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 
@@ -152,13 +153,9 @@ def _bounds_and_distances(scenario, samples=40, seed=3):
     """Every self pair's and obstacle's bound and SceneGraph distance at random configurations."""
     from pydrake.systems.analysis import Simulator
 
+    from oac_drake.core.clearance_bounds import obstacle_bounds, pair_bounds
     from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
-    from oac_drake.measured_clearance import (
-        fit_arm_capsules,
-        obstacle_bounds,
-        pair_bounds,
-        world_capsules,
-    )
+    from oac_drake.measured_clearance import fit_arm_capsules, world_capsules
 
     built = build_scenario_diagram(load_scenario(scenario), "none")
     root = Simulator(built.diagram).get_mutable_context()
