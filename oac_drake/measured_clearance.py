@@ -9,7 +9,8 @@ sample's time and state: the same systems, the same queries, the same values.
 
 Which samples can matter is decided by a lower bound. Each arm body's
 collision shapes lie inside a capsule (:func:`~oac_drake.model.capsules.fit_body_capsule`)
-and inside an oriented box (:func:`~oac_drake.model.capsules.enclosing_box`),
+and inside slabs along 13 axes, an oriented box and its diagonals
+(:func:`~oac_drake.model.capsules.enclosing_slabs`),
 an obstacle inside its covering spheres, so a gap between those volumes that is not negative
 bounds SceneGraph's distance from below. Samples are measured in order of
 their bound until the next bound is neither negative nor below the smallest
@@ -32,7 +33,12 @@ from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
-from oac_drake.model.capsules import body_points, enclosing_box, fit_body_capsule
+from oac_drake.model.capsules import (
+    SLAB_DIRECTIONS,
+    body_points,
+    enclosing_slabs,
+    fit_body_capsule,
+)
 from oac_drake.model.link_volumes import frames_from_bodies
 
 if TYPE_CHECKING:
@@ -50,10 +56,11 @@ class ArmCapsules(NamedTuple):
         start: (b, 3) segment start in that link's kinematic frame (the world's) [m].
         end: (b, 3) segment end, likewise [m].
         radius: (b,) [m].
-        axes: (b, 3, 3) the unit axes (rows) of the box enclosing each body,
-            in its link's kinematic frame (the world's); the first is the
-            capsule's (:func:`~oac_drake.model.capsules.enclosing_box`).
-        extent: (b, 3, 2) the box's lowest and highest offset along each
+        axes: (b, 13, 3) the unit axes (rows) of the slabs enclosing each
+            body, in its link's kinematic frame (the world's): the first
+            three a box's, the first of them the capsule's
+            (:func:`~oac_drake.model.capsules.enclosing_slabs`).
+        extent: (b, 13, 2) each slab's lowest and highest offset along its
             axis from the capsule's start [m].
         of_geometry: each collision geometry's capsule index; a geometry
             missing here (on a body that moves on joints of its own, such as
@@ -105,14 +112,14 @@ def fit_arm_capsules(
             points = body_points(plant, context, inspector, frame_body, body)
             if capsule is None or points is None:  # no collision geometry
                 continue
-            box_axes, box_extent = enclosing_box(capsule, points)
+            slab_axes, slab_extent = enclosing_slabs(capsule, points)
             ends = np.array([capsule.p0, capsule.p1])
             if capsule_link != WORLD:
                 X = to_frame[capsule_link]
                 ends = ends @ X[:3, :3].T + X[:3, 3]
-                box_axes = box_axes @ X[:3, :3].T  # offsets from p0 are unchanged
-            axes.append(box_axes)
-            extent.append(box_extent)
+                slab_axes = slab_axes @ X[:3, :3].T  # offsets from p0 are unchanged
+            axes.append(slab_axes)
+            extent.append(slab_extent)
             rows[body.index()] = len(link)
             link.append(capsule_link)
             start.append(ends[0])
@@ -124,8 +131,8 @@ def fit_arm_capsules(
         np.array(start).reshape(-1, 3),
         np.array(end).reshape(-1, 3),
         np.array(radius, dtype=float),
-        np.array(axes, dtype=float).reshape(-1, 3, 3),
-        np.array(extent, dtype=float).reshape(-1, 3, 2),
+        np.array(axes, dtype=float).reshape(-1, len(SLAB_DIRECTIONS), 3),
+        np.array(extent, dtype=float).reshape(-1, len(SLAB_DIRECTIONS), 2),
         of_geometry,
     )
 
@@ -133,10 +140,10 @@ def fit_arm_capsules(
 def world_capsules(
     capsules: ArmCapsules, arm: ArmKinematics, states: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The capsules and boxes at each logged state (T, 2n), in the world.
+    """The capsules and slabs at each logged state (T, 2n), in the world.
 
-    Returns (T, b, 3) starts and ends of the capsules' segments and (T, b, 3, 3)
-    the boxes' axes (rows).
+    Returns (T, b, 3) starts and ends of the capsules' segments and (T, b, 13, 3)
+    the slabs' axes (rows).
     """
     q_all = states[:, arm.position_indices]
     moving = capsules.link != WORLD
@@ -157,7 +164,7 @@ def world_capsules(
     starts[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.start[moving]) + origins
     ends[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.end[moving]) + origins
     axes = np.broadcast_to(capsules.axes, (len(states), *capsules.axes.shape)).copy()
-    axes[:, moving] = np.einsum("tbij,bkj->tbki", rotations, capsules.axes[moving])
+    axes[:, moving] = capsules.axes[moving] @ np.swapaxes(rotations, -1, -2)  # rows R a_k
     return starts, ends, axes
 
 
@@ -276,10 +283,16 @@ def measure_run_clearance(
             plant.SetPositions(plant_context, instance, positions[i])
             current[0] = i
 
+    timed = [-1]  # the sample whose time the context holds
+
     def physical_at(i: int, _: int) -> float:
-        # The obstacles are a function of time; the arm's pairs are not, and
-        # leaving the time alone spares the obstacle geometry's recomputation.
-        root_context.SetTime(float(times[i]))
+        # The obstacles are a function of time; the arm's pairs are not. A
+        # change of time invalidates every obstacle output and SceneGraph's
+        # obstacle poses, so the time is left alone while the obstacles stay
+        # the same (one ObstacleSet object: fixed obstacles).
+        if timed[0] < 0 or obstacle_sets[i] is not obstacle_sets[timed[0]]:
+            root_context.SetTime(float(times[i]))
+            timed[0] = i
         at(i)
         clearance = cast(np.ndarray, monitor.get_clearance_output_port().Eval(monitor_context))
         return float(np.min(clearance, initial=np.inf))

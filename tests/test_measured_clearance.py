@@ -117,10 +117,14 @@ def _random_capsules(rng, samples, capsules):
     ends = starts + rng.uniform(-0.5, 0.5, (samples, capsules, 3))
     ends[:, 0] = starts[:, 0]  # a sphere: a segment of length 0
     radius = rng.uniform(0.0, 0.2, capsules)
-    # Random orthonormal box axes per placement, random extents about the start.
-    axes = np.linalg.qr(rng.normal(size=(samples, capsules, 3, 3)))[0]
-    low = rng.uniform(-0.4, 0.0, (capsules, 3))
-    extent = np.stack([low, low + rng.uniform(0.0, 0.8, (capsules, 3))], axis=2)
+    # Per placement a random box (orthonormal axes) and ten random slab
+    # axes; random extents about the start.
+    box = np.linalg.qr(rng.normal(size=(samples, capsules, 3, 3)))[0]
+    diagonals = rng.normal(size=(samples, capsules, 10, 3))
+    diagonals /= np.linalg.norm(diagonals, axis=3, keepdims=True)
+    axes = np.concatenate([box, diagonals], axis=2)
+    low = rng.uniform(-0.4, 0.0, (capsules, 13))
+    extent = np.stack([low, low + rng.uniform(0.0, 0.8, (capsules, 13))], axis=2)
     return starts, ends, radius, axes, extent
 
 

@@ -1,8 +1,8 @@
 """Lower bounds of arm clearances from enclosing volumes: capsules, boxes and spheres.
 
-Each arm body lies in its capsule and in its oriented box
-(:class:`~oac_drake.measured_clearance.ArmCapsules`), an obstacle in its
-covering spheres; a gap between the volumes that is not negative bounds the
+Each arm body lies in its capsule and in slabs along 13 axes, the first
+three an oriented box's (:class:`~oac_drake.measured_clearance.ArmCapsules`),
+an obstacle in its covering spheres; a gap between the volumes that is not negative bounds the
 distance between what they hold from below. numpy, with the numba kernels
 of :mod:`oac_drake.core.compiled.clearance_kernels` tested against it.
 """
@@ -37,10 +37,11 @@ def obstacle_bounds(
 ) -> np.ndarray:
     """(T,) a lower bound of each sample's smallest arm-obstacle clearance, where it is >= 0.
 
-    The smallest over bodies and spheres of the larger of the centre's
-    distances to the capsule and to the box (``axes``, ``extent``:
-    :class:`ArmCapsules`, the axes placed as by :func:`world_capsules`), less
-    the radii: the obstacles' physical ones; +inf without obstacles.
+    The smallest over bodies and spheres of the largest of the centre's
+    distances to the capsule and to the box and its separation from each
+    slab (``axes``, ``extent``: ``ArmCapsules``, the axes placed as by
+    ``world_capsules``), less the radii: the obstacles' physical ones; +inf
+    without obstacles.
     """
     bounds = np.full(len(obstacle_sets), np.inf)
     if not radius.size:
@@ -103,12 +104,13 @@ def _sphere_gaps(
     gaps = offsets - along[..., None] * direction[:, :, None, :]
     sphere = obstacles.physical_radii
     capsule = np.sqrt(np.einsum("tbmi,tbmi->tbm", gaps, gaps)) - sphere - radius[None, :, None]
-    # The centre's distance to the box: its excess over each axis' extent.
+    # The centre's excess over each slab: the box's three combine into the
+    # distance to the box, every slab's is a separation on its own.
     projected = np.einsum("tbmi,tbki->tbmk", offsets, axes)
     low, high = extent[None, :, None, :, 0], extent[None, :, None, :, 1]
     excess = np.maximum(np.maximum(low - projected, projected - high), 0.0)
-    box = np.sqrt(np.einsum("tbmk,tbmk->tbm", excess, excess)) - sphere
-    return np.maximum(capsule, box)
+    box = np.sqrt(np.einsum("tbmk,tbmk->tbm", excess[..., :3], excess[..., :3]))
+    return np.maximum(capsule, np.maximum(box, excess.max(axis=3)) - sphere)
 
 
 def pair_bounds(
@@ -141,8 +143,8 @@ def _pair_gaps(
 ) -> np.ndarray:
     """(T, p) each body pair's gap bound (numpy; ``capsule_pair_gaps``' reference).
 
-    The larger of the capsules' surface gap and, along each axis of either
-    body's box, the separation of that box from the other's capsule.
+    The larger of the capsules' surface gap and, along each slab axis of
+    either body, the separation of that slab from the other's capsule.
     """
     a, b = pairs[:, 0], pairs[:, 1]
     closest = closest_segment_points(
@@ -153,7 +155,7 @@ def _pair_gaps(
     )
     gaps = closest.distances.reshape(starts.shape[0], len(pairs)) - radius[a] - radius[b]
     for own, other in ((a, b), (b, a)):
-        u, origin = axes[:, own], starts[:, own]  # (t, p, 3, 3), (t, p, 3)
+        u, origin = axes[:, own], starts[:, own]  # (t, p, 13, 3), (t, p, 3)
         p0 = np.einsum("tpi,tpki->tpk", starts[:, other] - origin, u)
         p1 = np.einsum("tpi,tpki->tpk", ends[:, other] - origin, u)
         reach = radius[other][None, :, None]

@@ -157,17 +157,30 @@ def body_points(plant, context, inspector, frame_body, body) -> np.ndarray | Non
     return np.hstack(points).T if points else None
 
 
-def enclosing_box(capsule: LinkCapsule, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """An oriented box holding ``points`` (k, 3), as axes (3, 3) and extents (3, 2) [m].
+#: Directions of a body's slabs in its box's frame: the box's three axes,
+#: then the six edge and four corner diagonals (a 26-sided polytope).
+SLAB_DIRECTIONS = np.array(
+    [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    + [[1, 1, 0], [1, -1, 0], [1, 0, 1], [1, 0, -1], [0, 1, 1], [0, 1, -1]]
+    + [[1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1]],
+    dtype=float,
+)
+SLAB_DIRECTIONS /= np.linalg.norm(SLAB_DIRECTIONS, axis=1)[:, None]
 
-    The box's first axis is the capsule's (the points' principal direction
-    for a capsule of length 0), the other two the points' principal
-    directions across it; row i of the extents is the lowest and highest
-    offset of the points along axis i from the capsule's p0, padded as the
-    capsule is. A body lies in its capsule and in this box, so the distance
-    to either bounds the distance to the body from below: the box is the
-    tighter of the two past the flat ends of a cylinder or across a
-    boxy mesh, the capsule around a rounded one.
+
+def enclosing_slabs(capsule: LinkCapsule, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slabs holding ``points`` (k, 3): unit axes (13, 3) and extents (13, 2) [m].
+
+    The first three axes are an oriented box's: the capsule's axis (the
+    points' principal direction for a capsule of length 0) and the points'
+    principal directions across it. The other ten are that box's edge and
+    corner diagonals (:data:`SLAB_DIRECTIONS`). Row i of the extents is the
+    lowest and highest offset of the points along axis i from the capsule's
+    p0, padded as the capsule is. A body lies in its capsule and in every
+    slab, so the distance to any of them bounds the distance to the body from
+    below: the box is the tighter one past the flat ends of a cylinder, the
+    diagonals where a mesh's corners are cut off, the capsule around a
+    rounded shape.
     """
     points = np.asarray(points, float)
     offsets = points - capsule.p0
@@ -183,7 +196,7 @@ def enclosing_box(capsule: LinkCapsule, points: np.ndarray) -> tuple[np.ndarray,
     if np.linalg.norm(second) < 1e-9:  # the points lie on the axis
         second = np.cross(first, np.eye(3)[int(np.argmin(np.abs(first)))])
     second /= np.linalg.norm(second)
-    axes = np.stack([first, second, np.cross(first, second)])
+    axes = SLAB_DIRECTIONS @ np.stack([first, second, np.cross(first, second)])
     along = offsets @ axes.T
     extent = np.stack([along.min(axis=0), along.max(axis=0)], axis=1)
     extent += np.array([-HULL_VERTEX_GRID, HULL_VERTEX_GRID])

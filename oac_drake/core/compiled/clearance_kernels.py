@@ -3,8 +3,8 @@
 The loop forms of the numpy bounds in :mod:`oac_drake.measured_clearance`:
 per sample, the smallest gap between the arm's bodies and the obstacle
 spheres, and every body pair's gap, with no array allocated. A body lies in
-its capsule and in its oriented box, so each gap is the larger of the gaps
-to the two.
+its capsule and in its slabs (the first three an oriented box's), so each
+gap is the largest of the gaps to them.
 """
 
 from __future__ import annotations
@@ -20,11 +20,12 @@ def capsule_sphere_gaps(starts, ends, radius, axes, extent, centers, sphere_radi
     """Fills ``gaps`` (t,) with each placement's smallest body-to-sphere gap bound.
 
     ``starts`` and ``ends`` (t, b, 3) are the capsules' world segments at t
-    placements, ``radius`` (b,) their radii, ``axes`` (t, b, 3, 3) the
-    boxes' world axes (rows) and ``extent`` (b, 3, 2) their offsets along
-    them from the segment's start, ``centers`` (m, 3) and ``sphere_radius``
-    (m,) the spheres: the larger of the centre's distances to the capsule and
-    to the box, less the radii, the smallest over bodies and spheres.
+    placements, ``radius`` (b,) their radii, ``axes`` (t, b, s, 3) the
+    slabs' world axes (rows, the first three a box's) and ``extent`` (b, s,
+    2) their offsets along them from the segment's start, ``centers`` (m, 3)
+    and ``sphere_radius`` (m,) the spheres: the largest of the centre's
+    distances to the capsule and to the box and its separation from each
+    slab, less the radii, the smallest over bodies and spheres.
     """
     for i in range(starts.shape[0]):
         smallest = np.inf
@@ -38,22 +39,26 @@ def capsule_sphere_gaps(starts, ends, radius, axes, extent, centers, sphere_radi
                 gx, gy, gz = ox - along * dx, oy - along * dy, oz - along * dz
                 squared = gx * gx + gy * gy + gz * gz
                 value = np.sqrt(squared) - radius[b] - sphere_radius[m]
-                excess_sq = 0.0
-                for k in range(3):
+                if value >= smallest:
+                    continue  # the slabs can only raise it
+                excess_sq = largest = 0.0
+                for k in range(axes.shape[2]):
                     p = ox * axes[i, b, k, 0] + oy * axes[i, b, k, 1] + oz * axes[i, b, k, 2]
                     excess = max(extent[b, k, 0] - p, p - extent[b, k, 1], 0.0)
-                    excess_sq += excess * excess
-                value = max(value, np.sqrt(excess_sq) - sphere_radius[m])
+                    if k < 3:
+                        excess_sq += excess * excess
+                    largest = max(largest, excess)
+                value = max(value, max(np.sqrt(excess_sq), largest) - sphere_radius[m])
                 if value < smallest:
                     smallest = value
         gaps[i] = smallest
 
 
 @njit(cache=True)
-def _box_separation(start, axes, extent, other_start, other_end, other_radius):
-    """The largest separation, along the box's axes, of the box and another capsule."""
+def _slab_separation(start, axes, extent, other_start, other_end, other_radius):
+    """The largest separation of a body's slabs from another capsule, along their axes."""
     separation = -np.inf
-    for k in range(3):
+    for k in range(axes.shape[0]):
         p0 = p1 = 0.0
         for r in range(3):
             p0 += (other_start[r] - start[r]) * axes[k, r]
@@ -68,11 +73,11 @@ def capsule_pair_gaps(starts, ends, radius, axes, extent, pairs, gaps):
     """Fills ``gaps`` (t, p) with a bound of each body pair's gap at each of t placements.
 
     ``starts`` and ``ends`` (t, b, 3) are the capsules' world segments,
-    ``radius`` (b,) their radii, ``axes`` (t, b, 3, 3) and ``extent`` (b, 3, 2)
-    the boxes, ``pairs`` (p, 2) the body indices paired: the larger of
+    ``radius`` (b,) their radii, ``axes`` (t, b, s, 3) and ``extent`` (b, s, 2)
+    the slabs, ``pairs`` (p, 2) the body indices paired: the larger of
     :func:`~oac_drake.core.segment_pairs.closest_segment_points`' distance
-    less both radii and, along each axis of either body's box, the
-    separation of that box from the other's capsule.
+    less both radii and, along each slab axis of either body, the
+    separation of that slab from the other's capsule.
     """
     for i in range(starts.shape[0]):
         for j in range(pairs.shape[0]):
@@ -81,10 +86,10 @@ def capsule_pair_gaps(starts, ends, radius, axes, extent, pairs, gaps):
             value = np.sqrt(squared) - radius[a] - radius[b]
             value = max(
                 value,
-                _box_separation(
+                _slab_separation(
                     starts[i, a], axes[i, a], extent[a], starts[i, b], ends[i, b], radius[b]
                 ),
-                _box_separation(
+                _slab_separation(
                     starts[i, b], axes[i, b], extent[b], starts[i, a], ends[i, a], radius[a]
                 ),
             )
