@@ -42,8 +42,9 @@ def _random_obstacles(rng: np.random.Generator, k: int, moving: bool, grouped: b
 
 
 def _assert_same_active(reference, compiled) -> None:
-    # The kinematics the system's rows carry are not evaluate_constraints' to give.
-    for field in (f for f in reference._fields if f not in ("chain", "chain_key")):
+    # The kinematics and the evaluation the system's rows carry are not
+    # evaluate_constraints' to give.
+    for field in (f for f in reference._fields if f not in ("chain", "chain_key", "evaluation")):
         expected, got = getattr(reference, field), getattr(compiled, field)
         if isinstance(expected, np.ndarray):
             assert got.shape == expected.shape, field

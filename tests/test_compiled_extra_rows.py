@@ -20,7 +20,8 @@ from oac_drake.core.self_collision_rows import SelfCollisionRows
 
 
 def _assert_same_rows(reference, merged) -> None:
-    for field in reference._fields:
+    # Each path's rows carry their own evaluation object.
+    for field in (f for f in reference._fields if f != "evaluation"):
         expected, got = getattr(reference, field), getattr(merged, field)
         if isinstance(expected, np.ndarray):
             assert got is not None and got.shape == expected.shape, field

@@ -209,6 +209,29 @@ def test_state_changes_are_followed(built):
         _assert_same_active(active, expected.active)
 
 
+def test_outputs_share_one_evaluation_per_state(built, monkeypatch):
+    """The rows' port evaluates; the other three read it, and follow a new state."""
+    _, _, _, _, _, system = built
+    context = _standalone(system)
+    obstacles = ObstacleSet(np.array([[0.25, 0.1, 0.55], [0.5, 0.0, 0.8]]), soi_radii=0.3)
+    system.get_obstacles_input_port().FixValue(context, obstacles)
+    calls = []
+    evaluate = system._evaluate
+    monkeypatch.setattr(system, "_evaluate", lambda c: calls.append(1) or evaluate(c))
+    for q in (Q, Q + 0.05):
+        system.get_state_input_port().FixValue(context, np.concatenate([q, V]))
+        # The other outputs first, so that they, not the rows' port, start the evaluation.
+        values = np.asarray(system.get_constraint_values_output_port().Eval(context))
+        clearance = float(system.get_min_clearance_output_port().Eval(context)[0])
+        points, axes = system.get_chain_kinematics_output_port().Eval(context)
+        active = system.get_active_constraints_output_port().Eval(context)
+        assert active.evaluation is not None
+        assert active.chain[0] is points and active.chain[1] is axes
+        assert clearance == pytest.approx(values.min(), abs=1e-12)
+        assert active.g.size and np.isin(active.g, values).all()
+    assert len(calls) == 2
+
+
 def test_no_obstacles_gives_infinite_clearance_and_no_rows(built):
     _, _, _, _, _, system = built
     context = _standalone(system)

@@ -68,6 +68,10 @@ class ActiveConstraints(NamedTuple):
             ObstacleConstraintSystem sets it (its ``chain_kinematics``).
         chain_key: that state's bytes (``state.tobytes()``), or None: a
             controller takes ``chain`` only when its own state has the same.
+        evaluation: the evaluation the rows were selected from (every
+            pair's g, the smallest clearance), or None. An
+            ObstacleConstraintSystem sets it, so that its other outputs read
+            the rows' port instead of evaluating again.
     """
 
     error: np.ndarray
@@ -87,6 +91,7 @@ class ActiveConstraints(NamedTuple):
     chain_ends: bool = False
     chain: tuple[np.ndarray, np.ndarray] | None = None
     chain_key: bytes | None = None
+    evaluation: object | None = None
 
     @classmethod
     def none(cls, n: int) -> ActiveConstraints:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, NamedTuple, cast
+from typing import cast
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort, ValueProducer
+from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.compiled.chain_kernels import CompiledChain
@@ -24,16 +24,19 @@ from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 
 
-class _Evaluated(NamedTuple):
-    chain: tuple[np.ndarray, np.ndarray]
-    evaluation: ConstraintEvaluation | CompiledEvaluation
-    active: ActiveConstraints  # the evaluation's, carrying the chain and its state
+def _carrying(active: ActiveConstraints, evaluation) -> ActiveConstraints:
+    """``active`` with ``evaluation`` as its last field.
+
+    Built as a tuple, not by ``_replace``, which costs a microsecond a step.
+    The evaluation holds ``active`` without it, so no reference cycle forms.
+    """
+    return tuple.__new__(ActiveConstraints, (*active[:-1], evaluation))
 
 
-def _evaluated(chain, evaluation, state: np.ndarray) -> _Evaluated:
-    """The cache entry: ``evaluation``'s active rows carry ``chain`` and the state's bytes."""
+def _with_chain(chain, evaluation, state: np.ndarray) -> ActiveConstraints:
+    """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself."""
     active = evaluation.active._replace(chain=chain, chain_key=state.tobytes())
-    return _Evaluated(chain, evaluation, active)
+    return _carrying(active, evaluation)
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -160,15 +163,14 @@ class ObstacleConstraintSystem(LeafSystem):
         self._obstacles_port = self.DeclareAbstractInputPort(
             "obstacles", Value[object](ObstacleSet.empty())
         )
-        self._evaluation = self.DeclareCacheEntry(
-            "constraint_evaluation",
-            ValueProducer(allocate=lambda: Value[object](None), calc=self._calc_evaluation),
-            {
-                self.input_port_ticket(self._state_port.get_index()),
-                self.input_port_ticket(self._obstacles_port.get_index()),
-            },
-        )
-        evaluation_ticket = {self.cache_entry_ticket(self._evaluation.cache_index())}
+        # The rows' port is the one the loop reads every step: it evaluates,
+        # and the other outputs read it (its value carries the evaluation),
+        # so a step costs one calc into Python rather than a cache entry's
+        # and a port's. Every output depends on the two inputs alone.
+        evaluation_ticket = {
+            self.input_port_ticket(self._state_port.get_index()),
+            self.input_port_ticket(self._obstacles_port.get_index()),
+        }
         self._values_port = self.DeclareAbstractOutputPort(
             "constraint_values",
             lambda: Value[object](np.zeros((n, 0))),
@@ -249,7 +251,11 @@ class ObstacleConstraintSystem(LeafSystem):
                 poses = cast(CompiledChain, self._forward).poses(q)
                 self._compiled_segments.evaluate(poses, v, obstacles)
 
-    def _calc_evaluation(self, context, value):
+    def _calc_active(self, context, output):
+        output.set_value(self._evaluate(context))
+
+    def _evaluate(self, context) -> ActiveConstraints:
+        """The rows at the context's state and obstacles, carrying their evaluation."""
         state = cast(np.ndarray, self._state_port.Eval(context))
         obstacles = self._obstacles_port.Eval(context)
         if not isinstance(obstacles, ObstacleSet):
@@ -260,19 +266,15 @@ class ObstacleConstraintSystem(LeafSystem):
         if self._compiled is not None and not self._extra_rows:
             forward = cast(CompiledChain, self._forward)
             evaluation = self._compiled.evaluate_state(forward, state, self._selectors, obstacles)
-            active = evaluation.active
-            value.set_value(_Evaluated(cast(tuple, active.chain), evaluation, active))
-            return
+            # The kernel's rows carry the chain and the state already.
+            return _carrying(evaluation.active, evaluation)
         q, v = state[self._q_index], state[self._v_index]
         if self._extra_rows and (self._compiled is not None or self._compiled_segments is not None):
-            value.set_value(self._compiled_with_extra(q, v, obstacles, state))
-            return
+            return self._compiled_with_extra(q, v, obstacles, state)
         if self._compiled_segments is not None:
             poses = cast(CompiledChain, self._forward).poses(q)
             evaluation = self._compiled_segments.evaluate(poses, v, obstacles)
-            chain = (poses[:, :3, 3], poses[:-1, :3, 2])
-            value.set_value(_evaluated(chain, evaluation, state))
-            return
+            return _with_chain((poses[:, :3, 3], poses[:-1, :3, 2]), evaluation, state)
         chain_state = segments = None
         if self._extra_rows or self._segments is not None:
             poses = self._arm.forward.poses(q)
@@ -283,28 +285,23 @@ class ObstacleConstraintSystem(LeafSystem):
                 segments = world_segments(self._segments, poses)
         else:
             points, axes = self._arm.forward.chain_points(q)
-        value.set_value(
-            _evaluated(
-                (points, axes),
-                evaluate_constraints(
-                    points,
-                    axes,
-                    v,
-                    obstacles,
-                    self._max_rows,
-                    self._policy,
-                    self._prismatic,
-                    self._influence,
-                    self._prune,
-                    extra_rows=self._extra_rows,
-                    chain_state=chain_state,
-                    segments=segments,
-                ),
-                state,
-            )
+        evaluated = evaluate_constraints(
+            points,
+            axes,
+            v,
+            obstacles,
+            self._max_rows,
+            self._policy,
+            self._prismatic,
+            self._influence,
+            self._prune,
+            extra_rows=self._extra_rows,
+            chain_state=chain_state,
+            segments=segments,
         )
+        return _with_chain((points, axes), evaluated, state)
 
-    def _compiled_with_extra(self, q, v, obstacles: ObstacleSet, state) -> _Evaluated:
+    def _compiled_with_extra(self, q, v, obstacles: ObstacleSet, state) -> ActiveConstraints:
         """The compiled evaluation of the obstacle pairs, the extra rows merged in."""
         poses = cast(CompiledChain, self._forward).poses(np.ascontiguousarray(q))
         points, axes = poses[:, :3, 3], poses[:-1, :3, 2]
@@ -325,27 +322,24 @@ class ObstacleConstraintSystem(LeafSystem):
             self._influence,
             pairs_first=self._compiled is None,
         )
-        return _evaluated((points, axes), evaluation._replace(active=active), state)
+        return _with_chain((points, axes), evaluation._replace(active=active), state)
+
+    def _evaluation_of(self, context) -> ConstraintEvaluation | CompiledEvaluation:
+        rows = cast(ActiveConstraints, self._active_port.Eval(context))
+        return cast(ConstraintEvaluation | CompiledEvaluation, rows.evaluation)
 
     def _calc_values(self, context, output):
-        evaluation = cast(_Evaluated, self._evaluation.Eval(context)).evaluation
+        evaluation = self._evaluation_of(context)
         if isinstance(evaluation, CompiledEvaluation):
             output.set_value(evaluation.full_g())
             return
         output.set_value(evaluation.g)
 
-    # The two outputs the loop reads every step: one cache read, one set each
-    # (EvalAbstract().get_value() is a fraction of a µs cheaper than Eval()).
-    def _calc_active(self, context, output):
-        cached: Any = self._evaluation.EvalAbstract(context)  # pydrake stub: get_value -> None
-        output.set_value(cast(_Evaluated, cached.get_value()).active)
-
     def _calc_chain(self, context, output):
-        cached: Any = self._evaluation.EvalAbstract(context)
-        output.set_value(cast(_Evaluated, cached.get_value()).chain)
+        output.set_value(cast(ActiveConstraints, self._active_port.Eval(context)).chain)
 
     def _calc_clearance(self, context, output):
-        evaluation = cast(_Evaluated, self._evaluation.Eval(context)).evaluation
+        evaluation = self._evaluation_of(context)
         if isinstance(evaluation, CompiledEvaluation):
             smallest = evaluation.min_clearance
             if smallest == np.inf and evaluation.obstacles.count and self._prune is not None:
