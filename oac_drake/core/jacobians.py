@@ -126,6 +126,50 @@ def projected_jacobians(
     return rows
 
 
+def tip_motion(
+    chain_points: np.ndarray, joint_axes: np.ndarray, prismatic: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tip's translational Jacobian J and bias acceleration dJ/dt v at one state.
+
+    The tip is the last chain point. Column i of J is a_i x (X_tip - X_i) for
+    a revolute joint, a_i for a prismatic one. dJ/dt v is the tip's
+    acceleration at zero joint acceleration: each axis turns with the
+    angular velocity w_i of the links before it (da_i/dt = w_i x a_i), and a
+    revolute column's lever changes at the tip's velocity less that of the
+    joint's origin. The same as Drake's ``CalcJacobianTranslationalVelocity``
+    and ``CalcBiasTranslationalAcceleration`` for the tip frame, from the
+    chain's kinematics alone.
+
+    Args:
+        chain_points: (n+1, 3) joint origins and tip, world.
+        joint_axes: (n, 3) world unit axes.
+        prismatic: (n,) bool.
+        v: (n,) joint rates, chain order.
+
+    Returns:
+        J (3, n) and dJ/dt v (3,).
+    """
+    origins, tip = chain_points[:-1], chain_points[-1]
+    revolute = ~prismatic
+    spin = joint_axes * (v * revolute)[:, None]  # each joint's own angular velocity
+    slide = joint_axes * (v * prismatic)[:, None]
+    omega_before = np.cumsum(spin, axis=0) - spin  # of the links before each joint
+    # A point p's velocity from the joints before joint i:
+    # sum_j<i w_j x (p - X_j) + slides = W_i x p - sum_j<i w_j x X_j + sum_j<i slides.
+    moments = cross(spin, origins)
+    moments_before = np.cumsum(moments, axis=0) - moments
+    slides_before = np.cumsum(slide, axis=0) - slide
+    origin_velocity = cross(omega_before, origins) - moments_before + slides_before
+    omega = spin.sum(axis=0)
+    tip_velocity = cross(omega, tip) - moments.sum(axis=0) + slide.sum(axis=0)
+    levers = tip - origins
+    columns = np.where(revolute[:, None], cross(joint_axes, levers), joint_axes)
+    turning = cross(omega_before, joint_axes)  # da_i/dt
+    revolute_rate = cross(turning, levers) + cross(joint_axes, tip_velocity - origin_velocity)
+    rates = np.where(revolute[:, None], revolute_rate, turning)
+    return columns.T, v @ rates
+
+
 def _sliding_ends(links, prismatic, fractions):
     """The points on a link whose far end a prismatic joint i+1 slides.
 

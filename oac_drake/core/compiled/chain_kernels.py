@@ -72,6 +72,72 @@ class CompiledChain:
 
 
 @njit(cache=True)
+def tip_motion(points, axes, prismatic, v, jacobian, bias):
+    """``jacobians.tip_motion`` into ``jacobian`` (3, n) and ``bias`` (3,); that is its reference.
+
+    Two passes over the joints, on scalars: the first sums the tip's
+    velocity, the second the columns and their rates, each joint origin's
+    velocity from the running sums of the joints before it.
+    """
+    n = v.shape[0]
+    tip = points[n]
+    w0 = w1 = w2 = 0.0  # angular velocity of the links so far
+    m0 = m1 = m2 = 0.0  # sum of w_j x X_j
+    s0 = s1 = s2 = 0.0  # sum of the slides
+    for i in range(n):
+        a, p, rate = axes[i], points[i], v[i]
+        if prismatic[i]:
+            s0 += rate * a[0]
+            s1 += rate * a[1]
+            s2 += rate * a[2]
+        else:
+            x0, x1, x2 = rate * a[0], rate * a[1], rate * a[2]
+            m0 += x1 * p[2] - x2 * p[1]
+            m1 += x2 * p[0] - x0 * p[2]
+            m2 += x0 * p[1] - x1 * p[0]
+            w0 += x0
+            w1 += x1
+            w2 += x2
+    u0 = w1 * tip[2] - w2 * tip[1] - m0 + s0  # the tip's velocity
+    u1 = w2 * tip[0] - w0 * tip[2] - m1 + s1
+    u2 = w0 * tip[1] - w1 * tip[0] - m2 + s2
+    b0 = b1 = b2 = 0.0
+    w0 = w1 = w2 = m0 = m1 = m2 = s0 = s1 = s2 = 0.0
+    for i in range(n):
+        a, p, rate = axes[i], points[i], v[i]
+        t0 = w1 * a[2] - w2 * a[1]  # da_i/dt = w x a_i
+        t1 = w2 * a[0] - w0 * a[2]
+        t2 = w0 * a[1] - w1 * a[0]
+        if prismatic[i]:
+            jacobian[0, i], jacobian[1, i], jacobian[2, i] = a[0], a[1], a[2]
+            b0 += rate * t0
+            b1 += rate * t1
+            b2 += rate * t2
+            s0 += rate * a[0]
+            s1 += rate * a[1]
+            s2 += rate * a[2]
+            continue
+        l0, l1, l2 = tip[0] - p[0], tip[1] - p[1], tip[2] - p[2]
+        jacobian[0, i] = a[1] * l2 - a[2] * l1
+        jacobian[1, i] = a[2] * l0 - a[0] * l2
+        jacobian[2, i] = a[0] * l1 - a[1] * l0
+        d0 = u0 - (w1 * p[2] - w2 * p[1] - m0 + s0)  # the lever's rate
+        d1 = u1 - (w2 * p[0] - w0 * p[2] - m1 + s1)
+        d2 = u2 - (w0 * p[1] - w1 * p[0] - m2 + s2)
+        b0 += rate * (t1 * l2 - t2 * l1 + a[1] * d2 - a[2] * d1)
+        b1 += rate * (t2 * l0 - t0 * l2 + a[2] * d0 - a[0] * d2)
+        b2 += rate * (t0 * l1 - t1 * l0 + a[0] * d1 - a[1] * d0)
+        x0, x1, x2 = rate * a[0], rate * a[1], rate * a[2]
+        m0 += x1 * p[2] - x2 * p[1]
+        m1 += x2 * p[0] - x0 * p[2]
+        m2 += x0 * p[1] - x1 * p[0]
+        w0 += x0
+        w1 += x1
+        w2 += x2
+    bias[0], bias[1], bias[2] = b0, b1, b2
+
+
+@njit(cache=True)
 def evaluate_state(
     terms,
     state,
