@@ -11,6 +11,7 @@ from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.compiled.chain_kernels import tip_motion as tip_kernel
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.jacobians import tip_motion
+from oac_drake.systems.tip_motion import TipMotion
 
 
 def _random_chain(rng: np.random.Generator, n: int) -> tuple[SerialChainKinematics, np.ndarray]:
@@ -85,3 +86,20 @@ def test_the_kernel_gives_the_numpy_reference(seed, n):
     expected_J, expected_bias = tip_motion(points, axes, prismatic, v)
     np.testing.assert_allclose(J, expected_J, rtol=0, atol=1e-12)
     np.testing.assert_allclose(bias, expected_bias, rtol=0, atol=1e-12)
+
+
+def test_tip_motion_from_the_chain_and_from_the_plant_agree(shipped_arm):
+    """What the QP and Khatib controllers take: the rows' chain, or the plant at the same state."""
+    plant, _, arm = shipped_arm
+    motion = TipMotion(arm, slice(0, 7))
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q, v = rng.uniform(-2.5, 2.5, 7), rng.uniform(-3.0, 3.0, 7)
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        expected = [np.array(a) for a in motion.from_plant(context)]
+        poses = CompiledChain(arm.forward).poses(q)
+        got = motion.from_chain((poses[:, :3, 3], poses[:-1, :3, 2]), v)
+        for a, b in zip(got, expected, strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-11)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from pydrake.multibody.tree import JacobianWrtVariable
 
 from oac_drake.core.compiled import khatib_kernels
 from oac_drake.core.compiled.switch import use_numba
@@ -27,6 +26,7 @@ from oac_drake.systems.khatib_config import (
     KhatibControllerConfig,
     check_khatib_config,
 )
+from oac_drake.systems.tip_motion import TipMotion
 
 __all__ = ["TASK_DIMENSION", "KhatibController", "KhatibControllerConfig", "KhatibStep"]
 
@@ -63,7 +63,7 @@ class KhatibController(ArmController):
         - state
         - ee_reference
         - active_constraints
-        - chain_kinematics (unused)
+        - chain_kinematics (optional)
         output_ports:
         - actuation
         - status
@@ -80,10 +80,14 @@ class KhatibController(ArmController):
     (:mod:`oac_drake.core.operational_space`, docs/khatib.md). ``actuation``
     is in the plant's actuation order for the arm; ``status`` is [code, count]:
     OK, OVERLOADED (more pairs within the influence distance than rows), or
-    FAULT, after which a damped stop -tau_g - M kd qdot is held.
+    FAULT, after which a damped stop -tau_g - M kd qdot is held. The tip's x,
+    J and Jdot qdot come from the chain kinematics of the same state when the
+    rows carry them or ``chain_kinematics`` has a value, from the plant
+    otherwise (:class:`~oac_drake.systems.tip_motion.TipMotion`).
     """
 
     step_at_initialization = True  # gravity is compensated from the plant's first step
+    chain_from_rows = True
 
     def __init__(self, arm: ArmKinematics, config: KhatibControllerConfig | None = None):
         """Builds the controller for ``arm``.
@@ -111,15 +115,12 @@ class KhatibController(ArmController):
         self._plant = plant = arm.plant
         self._instance = arm.model_instance
         self._context = plant.CreateDefaultContext()
-        self._world = plant.world_frame()
-        self._tip = arm.tip_frame
-        self._origin = np.zeros((3, 1))
-        self._origin_flat = np.zeros(3)
         iv = np.array([j.velocity_start() for j in arm.joints])
         start = int(iv[0])
         contiguous = np.array_equal(iv, np.arange(start, start + n))
         self._plant_take = slice(start, start + n) if contiguous else iv
         self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
+        self._tip_motion = TipMotion(arm, self._plant_take)
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()
 
@@ -217,28 +218,10 @@ class KhatibController(ArmController):
         M = plant.CalcMassMatrix(ctx)[self._mass_take]
         bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
         bias += self._damping * v
-        J = plant.CalcJacobianTranslationalVelocity(
-            ctx,
-            JacobianWrtVariable.kV,
-            self._tip,
-            self._origin_flat,  # type: ignore[arg-type]  # pydrake stub
-            self._world,
-            self._world,
-        )[:, iv]
-        jdot_v = plant.CalcBiasTranslationalAcceleration(
-            ctx,
-            JacobianWrtVariable.kV,
-            self._tip,
-            self._origin,  # type: ignore[arg-type]  # pydrake stub
-            self._world,
-            self._world,
-        )[:, 0]
-        X = plant.CalcPointsPositions(
-            ctx,
-            self._tip,
-            self._origin,  # type: ignore[arg-type]  # pydrake stub
-            self._world,
-        )[:, 0]
+        if chain is not None:
+            J, jdot_v, X = self._tip_motion.from_chain(chain, v)
+        else:
+            J, jdot_v, X = self._tip_motion.from_plant(ctx)
 
         k = min(active.g.shape[0], self._K)
         overloaded = active.overloaded or active.count > self._K

@@ -9,9 +9,6 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from oac_drake.core.barrier_drift import barrier_offsets, finite_difference_drift
-from oac_drake.core.compiled.chain_kernels import tip_motion as chain_tip_motion
-from oac_drake.core.compiled.switch import use_numba
-from oac_drake.core.jacobians import tip_motion
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.qp_rows import (
     barrier_rows,
@@ -30,6 +27,7 @@ from oac_drake.systems.qp_compiled_blocks import CompiledQpBlocks
 from oac_drake.systems.qp_config import QpControllerConfig, check_qp_config
 from oac_drake.systems.qp_solver import BarrierQpSolver
 from oac_drake.systems.qp_step import QpStep
+from oac_drake.systems.tip_motion import TipMotion
 
 __all__ = ["TASK_DIMENSION", "QpControllerConfig", "QpController", "QpStep"]
 
@@ -50,8 +48,8 @@ class QpController(ArmController):
     It uses the arm's dynamic model (``arm.plant``) for the torques. The
     tip's position, Jacobian and bias acceleration (m = 3) come from the chain
     kinematics of the same state when the rows carry them or
-    ``chain_kinematics`` has a value (computed from the chain, as Drake's for
-    the tip frame to rounding), from the plant otherwise. ``actuation`` is in the
+    ``chain_kinematics`` has a value, from the plant otherwise
+    (:class:`~oac_drake.systems.tip_motion.TipMotion`). ``actuation`` is in the
     order of the plant's actuation input for the arm; ``status`` is [code,
     count], code a ControllerStatus. The design is described in docs/qp.md.
 
@@ -102,10 +100,6 @@ class QpController(ArmController):
         self._world = plant.world_frame()
         self._tip = arm.tip_frame
         self._origin = np.zeros((3, 1))
-        self._prismatic = arm.prismatic.copy()
-        # The tip's Jacobian and bias acceleration from the chain, written in
-        # place each step (the blocks copy them).
-        self._tip_jacobian, self._tip_bias = np.zeros((3, n)), np.zeros(3)
         self._plant_v = iv = np.array([j.velocity_start() for j in arm.joints])
         # The chain's velocities are usually one block of the plant's in chain
         # order: then the per-step gathers are plain slices (views).
@@ -113,6 +107,7 @@ class QpController(ArmController):
         contiguous = np.array_equal(iv, np.arange(start, start + n))
         self._plant_take = slice(start, start + n) if contiguous else iv
         self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
+        self._tip_motion = TipMotion(arm, self._plant_take)
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()  # per step
 
@@ -160,15 +155,6 @@ class QpController(ArmController):
         # The compiled blocks (OAC_DRAKE_KERNELS, see core.compiled), or None.
         # The kernels write a position task (m = 3); the full pose takes the numpy path.
         self._blocks = CompiledQpBlocks.of(self) if m == 3 else None
-        if m == 3 and use_numba():
-            # Load the tip kernel here, for the chains a step can be given:
-            # views of a pose array (the compiled rows') and plain arrays.
-            poses = np.zeros((n + 1, 4, 4))
-            for chain in (
-                (poses[:, :3, 3], poses[:-1, :3, 2]),
-                (np.zeros((n + 1, 3)), np.zeros((n, 3))),
-            ):
-                self._tip_from_chain(chain, np.zeros(n))
 
     def get_actuation_output_port(self):
         return self._actuation_port
@@ -226,9 +212,9 @@ class QpController(ArmController):
         M = plant.CalcMassMatrix(ctx)[self._mass_take]
         bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
         if chain is not None and self._m == 3:
-            J_e, Jdv_e, X = self._tip_from_chain(chain, v)
+            J_e, Jdv_e, X = self._tip_motion.from_chain(chain, v)
         else:
-            J_e, Jdv_e, X = self._tip_from_plant()
+            J_e, Jdv_e, X = self._tip_motion.from_plant(ctx)
         if self._m == 6:
             J_e, Jdv_e, X = self._with_orientation(J_e, Jdv_e, X, reference)
         k = min(active.g.shape[0], self._K)
@@ -279,38 +265,6 @@ class QpController(ArmController):
             self._relaxed = 0
 
     # Parts of a step ------------------------------------------------------
-    def _tip_from_chain(self, chain, v):
-        """J_e, Jdot_e v and X of the tip from the chain points and axes at this state."""
-        points, axes = chain
-        J, bias = self._tip_jacobian, self._tip_bias
-        if use_numba():
-            chain_tip_motion(points, axes, self._prismatic, v, J, bias)
-        else:
-            J[:], bias[:] = tip_motion(points, axes, self._prismatic, v)
-        return J, bias, points[-1]
-
-    def _tip_from_plant(self):
-        """J_e, Jdot_e v and X of the tip from the plant's context (its state set)."""
-        plant, ctx, iv = self._plant, self._context, self._plant_take
-        J_e = plant.CalcJacobianTranslationalVelocity(
-            ctx,
-            JacobianWrtVariable.kV,
-            self._tip,
-            self._origin[:, 0],  # type: ignore[arg-type]  # pydrake stub
-            self._world,
-            self._world,
-        )[:, iv]
-        Jdv_e = plant.CalcBiasTranslationalAcceleration(
-            ctx,
-            JacobianWrtVariable.kV,
-            self._tip,
-            self._origin,  # type: ignore[arg-type]  # pydrake stub
-            self._world,
-            self._world,
-        )[:, 0]
-        X = plant.CalcPointsPositions(ctx, self._tip, self._origin, self._world)[:, 0]  # type: ignore[arg-type]  # pydrake stub
-        return J_e, Jdv_e, X
-
     def _with_orientation(self, J_p, Jdv_p, X, reference):
         """J_e, Jdot_e v and X of the full pose (m = 6): the orientation rows below the position's.
 
