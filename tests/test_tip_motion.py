@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -11,6 +12,7 @@ from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.compiled.chain_kernels import tip_motion as tip_kernel
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.jacobians import tip_motion
+from oac_drake.errors import InvalidInputError
 from oac_drake.systems.tip_motion import TipMotion
 
 
@@ -103,3 +105,18 @@ def test_tip_motion_from_the_chain_and_from_the_plant_agree(shipped_arm):
         got = motion.from_chain((poses[:, :3, 3], poses[:-1, :3, 2]), v)
         for a, b in zip(got, expected, strict=True):
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-11)
+
+
+def test_a_chain_of_another_arm_is_refused(shipped_arm):
+    """The rows' chain must put the tip where the controller's own model does."""
+    plant, _, arm = shipped_arm
+    motion = TipMotion(arm, slice(0, 7))
+    context = plant.CreateDefaultContext()
+    q = np.linspace(-0.6, 0.6, 7)
+    plant.SetPositions(context, q)
+    motion.check_chain(arm.forward.chain_points(q), context)  # the same arm: accepted
+    points, axes = arm.forward.chain_points(q)
+    moved = points.copy()
+    moved[-1] += (0.0, 0.0, 0.01)  # a tool 1 cm longer
+    with pytest.raises(InvalidInputError, match="same arm"):
+        motion.check_chain((moved, axes), context)

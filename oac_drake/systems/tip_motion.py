@@ -8,7 +8,11 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from oac_drake.core.compiled.chain_kernels import tip_motion as chain_tip_motion
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.jacobians import tip_motion
+from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
+
+#: How far the chain's tip may be from the plant's before the chain counts as another arm's [m].
+SAME_TIP_TOLERANCE = 1e-6
 
 
 class TipMotion:
@@ -50,6 +54,25 @@ class TipMotion:
         else:
             J[:], bias[:] = tip_motion(points, axes, self._prismatic, v)
         return J, bias, points[-1]
+
+    def check_chain(self, chain, context) -> None:
+        """Refuses a chain whose tip is not where the plant puts this arm's tip at ``context``.
+
+        The rows' chain comes from the constraint system's arm; a controller
+        that takes it needs that arm to be its own. Called once, at the first
+        step that takes a chain: a wrong wiring is an error, not a drift.
+
+        Raises:
+            InvalidInputError: the two tips are more than 1 µm apart.
+        """
+        X = self.from_plant(context)[2]
+        gap = float(np.linalg.norm(np.asarray(chain[0])[-1] - X))
+        if not gap <= SAME_TIP_TOLERANCE:
+            raise InvalidInputError(
+                f"the chain kinematics the controller was given put the tip {gap:.3g} m from "
+                "where its own arm model does: the constraint system and the controller "
+                "must be built on the same arm (the same tip frame)"
+            )
 
     def from_plant(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(J, dJ/dt v, X) from the plant's queries at ``context``."""
