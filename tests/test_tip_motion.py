@@ -107,16 +107,38 @@ def test_tip_motion_from_the_chain_and_from_the_plant_agree(shipped_arm):
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-11)
 
 
-def test_a_chain_of_another_arm_is_refused(shipped_arm):
-    """The rows' chain must put the tip where the controller's own model does."""
-    plant, _, arm = shipped_arm
-    motion = TipMotion(arm, slice(0, 7))
-    context = plant.CreateDefaultContext()
+@pytest.mark.parametrize("name", ["adaptive", "qp", "potential", "khatib"])
+def test_a_chain_of_another_arm_is_refused(shipped_arm, name):
+    """A controller takes the chain it is given only if it puts the tip where its own arm does."""
+    from pydrake.common.value import Value
+
+    from oac_drake.systems.adaptive_controller import AdaptiveController
+    from oac_drake.systems.khatib_controller import KhatibController
+    from oac_drake.systems.potential_controller import PotentialController
+    from oac_drake.systems.qp_controller import QpController
+
+    systems = {
+        "adaptive": AdaptiveController,
+        "qp": QpController,
+        "potential": PotentialController,
+        "khatib": KhatibController,
+    }
+    _, _, arm = shipped_arm
     q = np.linspace(-0.6, 0.6, 7)
-    plant.SetPositions(context, q)
-    motion.check_chain(arm.forward.chain_points(q), context)  # the same arm: accepted
     points, axes = arm.forward.chain_points(q)
-    moved = points.copy()
-    moved[-1] += (0.0, 0.0, 0.01)  # a tool 1 cm longer
-    with pytest.raises(InvalidInputError, match="same arm"):
-        motion.check_chain((moved, axes), context)
+    longer = points.copy()
+    longer[-1] += (0.0, 0.0, 0.01)  # a tool 1 cm longer than this arm's
+    for chain, refused in (((points, axes), False), ((longer, axes), True)):
+        controller = systems[name](arm)
+        context = controller.CreateDefaultContext()
+        controller.get_state_input_port().FixValue(context, np.concatenate([q, np.zeros(7)]))
+        reference = np.concatenate([points[-1], np.zeros(6)])
+        controller.get_ee_reference_input_port().FixValue(context, reference)
+        controller.get_chain_kinematics_input_port().FixValue(context, Value[object](chain))
+        if refused:
+            with pytest.raises(InvalidInputError, match="same arm"):
+                controller.ExecuteInitializationEvents(context)
+                context.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(context))
+        else:
+            controller.ExecuteInitializationEvents(context)
+            context.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(context))

@@ -15,7 +15,9 @@ from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
+from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.tip_motion import check_same_tip
 
 _FAULT = int(ControllerStatus.FAULT)
 
@@ -56,12 +58,18 @@ class ArmController(LeafSystem):
     A subclass calls, in its constructor, :meth:`_declare_inputs`,
     :meth:`_declare_packed_state` (naming its output slices), its own output
     ports (with :meth:`_packed_output`), then :meth:`_declare_status_output`;
-    and implements the hooks ``_start(x, state, active)``,
+    sets ``_arm`` (its ArmKinematics) and ``_q_take`` (its joint values in
+    ``state``); and implements the hooks ``_start(x, state, active)``,
     ``_step(x, t, state, reference, active, chain)`` and
     ``_hold(x, t, state, active)``, where ``x`` is the packed state vector,
-    written in place.
+    written in place. The first chain a step is given (from the rows or the
+    input) must put the tip where ``_arm`` does, within 1 µm, or the step
+    raises InvalidInputError (a constraint system built on another arm).
     """
 
+    #: Set by the subclass: its arm, and where its joint values are in ``state``.
+    _arm: ArmKinematics
+    _q_take: slice | np.ndarray
     #: Whether the initialization event also takes a first step.
     step_at_initialization: bool = False
     #: Whether a step takes the chain kinematics that the active rows carry
@@ -75,6 +83,7 @@ class ArmController(LeafSystem):
         self._actuation_group: int | None = None  # see _declare_actuation_output
         self._status_group: int | None = None  # see _declare_status_output
         self._rows_seen = False  # whether the last step's active_constraints had a value
+        self._chain_checked = False  # whether a step took a chain, checked against _arm
         self._log = logging.getLogger(type(self).__module__)
         # The FAULT checks: one compiled call each, or the numpy reference.
         self._inputs_finite = inputs_finite if use_numba() else _numpy_inputs_finite
@@ -276,6 +285,9 @@ class ArmController(LeafSystem):
         if chain is None or active.chain_key != state.tobytes():
             port = self._chain_port
             chain = port.Eval(context) if port.HasValue(context) else None
+        if chain is not None and not self._chain_checked:
+            check_same_tip(chain, self._arm.forward.chain_points(state[self._q_take])[0][-1])
+            self._chain_checked = True
         self._step(x, t, state, reference, active, chain)
         if not self._spans_finite(x, self._output_spans):
             self._latch_fault(x, "non-finite output (a non-finite setting or state)")

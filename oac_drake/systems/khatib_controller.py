@@ -121,7 +121,7 @@ class KhatibController(ArmController):
         self._plant_take = slice(start, start + n) if contiguous else iv
         self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
         self._tip_motion = TipMotion(arm, self._plant_take)
-        self._chain_checked = False  # see TipMotion.check_chain
+        self._arm = arm  # the base checks a chain from the rows against it
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()
 
@@ -220,9 +220,6 @@ class KhatibController(ArmController):
         bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
         bias += self._damping * v
         if chain is not None:
-            if not self._chain_checked:
-                self._tip_motion.check_chain(chain, ctx)
-                self._chain_checked = True
             J, jdot_v, X = self._tip_motion.from_chain(chain, v)
         else:
             J, jdot_v, X = self._tip_motion.from_plant(ctx)

@@ -15,6 +15,25 @@ from oac_drake.model.arm import ArmKinematics
 SAME_TIP_TOLERANCE = 1e-6
 
 
+def check_same_tip(chain, tip: np.ndarray) -> None:
+    """Refuses a chain whose tip is not at ``tip``, where the controller's own arm has it.
+
+    The rows' chain comes from the constraint system's arm; a controller that
+    takes it needs that arm to be its own. Controllers call this once, at the
+    first step that takes a chain: a wrong wiring is an error, not a drift.
+
+    Raises:
+        InvalidInputError: the two tips are more than 1 µm apart.
+    """
+    gap = float(np.linalg.norm(np.asarray(chain[0])[-1] - tip))
+    if not gap <= SAME_TIP_TOLERANCE:
+        raise InvalidInputError(
+            f"the chain kinematics the controller was given put the tip {gap:.3g} m from "
+            "where its own arm model does: the constraint system and the controller "
+            "must be built on the same arm (the same tip frame)"
+        )
+
+
 class TipMotion:
     """X, J and dJ/dt v of an arm's tip at one state, from its chain or its plant.
 
@@ -54,25 +73,6 @@ class TipMotion:
         else:
             J[:], bias[:] = tip_motion(points, axes, self._prismatic, v)
         return J, bias, points[-1]
-
-    def check_chain(self, chain, context) -> None:
-        """Refuses a chain whose tip is not where the plant puts this arm's tip at ``context``.
-
-        The rows' chain comes from the constraint system's arm; a controller
-        that takes it needs that arm to be its own. Called once, at the first
-        step that takes a chain: a wrong wiring is an error, not a drift.
-
-        Raises:
-            InvalidInputError: the two tips are more than 1 µm apart.
-        """
-        X = self.from_plant(context)[2]
-        gap = float(np.linalg.norm(np.asarray(chain[0])[-1] - X))
-        if not gap <= SAME_TIP_TOLERANCE:
-            raise InvalidInputError(
-                f"the chain kinematics the controller was given put the tip {gap:.3g} m from "
-                "where its own arm model does: the constraint system and the controller "
-                "must be built on the same arm (the same tip frame)"
-            )
 
     def from_plant(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(J, dJ/dt v, X) from the plant's queries at ``context``."""
