@@ -18,9 +18,10 @@ SAME_TIP_TOLERANCE = 1e-6
 def check_same_tip(chain, tip: np.ndarray) -> None:
     """Refuses a chain whose tip is not at ``tip``, where the controller's own arm has it.
 
-    The rows' chain comes from the constraint system's arm; a controller that
-    takes it needs that arm to be its own. Controllers call this once, at the
-    first step that takes a chain: a wrong wiring is an error, not a drift.
+    The rows' chain comes from the constraint system's arm at the state it
+    read; a controller that takes it needs both to be its own. Controllers
+    call this once, at the first step that takes a chain: a wrong wiring is
+    an error, not a drift.
 
     Raises:
         InvalidInputError: the two tips are more than 1 µm apart.
@@ -29,8 +30,9 @@ def check_same_tip(chain, tip: np.ndarray) -> None:
     if not gap <= SAME_TIP_TOLERANCE:
         raise InvalidInputError(
             f"the chain kinematics the controller was given put the tip {gap:.3g} m from "
-            "where its own arm model does: the constraint system and the controller "
-            "must be built on the same arm (the same tip frame)"
+            "where its own arm model does at its state: the constraint system and the "
+            "controller must be built on the same arm (the same tip frame) and read the "
+            "same state"
         )
 
 
