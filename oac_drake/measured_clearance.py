@@ -106,12 +106,20 @@ def fit_arm_capsules(
             continue
         if body.index() not in rows:
             capsule_link, frame_body = owner[body.index()]
-            capsule = fit_body_capsule(
-                plant, context, inspector, capsule_link, frame_body, body, exact_shapes=True
-            )
             points = body_points(plant, context, inspector, frame_body, body)
-            if capsule is None or points is None:  # no collision geometry
+            if points is None:  # no collision geometry
                 continue
+            capsule = fit_body_capsule(
+                plant,
+                context,
+                inspector,
+                capsule_link,
+                frame_body,
+                body,
+                exact_shapes=True,
+                points=points,
+            )
+            assert capsule is not None  # the body has collision geometry
             slab_axes, slab_extent = enclosing_slabs(capsule, points)
             ends = np.array([capsule.p0, capsule.p1])
             if capsule_link != WORLD:

@@ -118,14 +118,15 @@ def fit_base_capsules(
 
 
 def fit_body_capsule(
-    plant, context, inspector, link, frame_body, body, exact_shapes=False
+    plant, context, inspector, link, frame_body, body, exact_shapes=False, points=None
 ) -> LinkCapsule | None:
     """The capsule enclosing ``body``'s collision shapes, in ``frame_body``'s frame.
 
     Fitted and padded as :func:`fit_link_capsules` fits one, at the plant
     ``context``'s configuration (which fixes where ``body`` lies in
     ``frame_body``, welded to it); ``link`` is recorded as given. None for a
-    body without collision geometry.
+    body without collision geometry. ``points``: the body's
+    :func:`body_points`, when the caller has them already.
     """
     geometries = plant.GetCollisionGeometriesForBody(body)
     if exact_shapes and len(geometries) == 1:
@@ -136,7 +137,8 @@ def fit_body_capsule(
             X_CG = X_CB.multiply(inspector.GetPoseInFrame(geometries[0]))
             ends = X_CG.multiply(np.array([[0.0, 0.0], [0.0, 0.0], [-half, half]]))
             return LinkCapsule(link, frame_body.index(), ends[:, 0], ends[:, 1], shape.radius())
-    points = body_points(plant, context, inspector, frame_body, body)
+    if points is None:
+        points = body_points(plant, context, inspector, frame_body, body)
     if points is None:
         return None
     p0, p1, radius = fit_capsule(points)

@@ -35,8 +35,7 @@ def _carrying(active: ActiveConstraints, evaluation) -> ActiveConstraints:
 
 def _with_chain(chain, evaluation, state: np.ndarray) -> ActiveConstraints:
     """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself."""
-    active = evaluation.active._replace(chain=chain, chain_key=state.tobytes())
-    return _carrying(active, evaluation)
+    return evaluation.active._replace(chain=chain, chain_key=state.tobytes(), evaluation=evaluation)
 
 
 class ObstacleConstraintSystem(LeafSystem):
