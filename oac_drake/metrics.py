@@ -9,7 +9,7 @@ import numpy as np
 
 from oac_drake.core.active_set import select_active
 from oac_drake.core.compiled.chain_kernels import CompiledChain
-from oac_drake.core.compiled.evaluation import CompiledEvaluation, CompiledEvaluator
+from oac_drake.core.compiled.evaluation import CompiledEvaluator, PackedObstacleSets
 from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.critical_points import critical_points_unchecked, segment_critical_points
@@ -222,36 +222,28 @@ def compiled_soi_replay(
     obstacles_at: Callable[[float], ObstacleSet],
     max_rows: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`soi_replay` through the constraint system's numba evaluators, one call a sample."""
+    """:func:`soi_replay` through the constraint system's numba evaluators, all samples in one call.
+
+    The samples' obstacle sets are gathered first (fixed obstacles are one
+    set for the whole run); the kernel then evaluates every sample as the
+    per-step evaluator does.
+    """
     soi = np.full(times.size, np.inf)
     active = np.zeros(times.size, dtype=int)
     n, segments = arm.num_joints, arm.link_segments
     prismatic = arm.prismatic if arm.prismatic.any() else None
-    chain = CompiledChain(arm.forward)
     if segments is not None and not segments.count:
         return soi, active  # no link volume: nothing to measure
-    evaluate: Callable[[np.ndarray, np.ndarray, ObstacleSet], CompiledEvaluation]
-    if segments is None:
-        on_chain = CompiledEvaluator(n, max_rows, "closest", prismatic)
-
-        def evaluate(q, v, obstacles):
-            return on_chain.evaluate(*chain.chain_points(q), v, obstacles)
-
-    else:
-        on_volumes = CompiledSegmentEvaluator(segments, n, max_rows, "closest", prismatic)
-
-        def evaluate(q, v, obstacles):
-            return on_volumes.evaluate(chain.poses(q), v, obstacles)
-
+    evaluator: CompiledEvaluator | CompiledSegmentEvaluator = (
+        CompiledEvaluator(n, max_rows, "closest", prismatic)
+        if segments is None
+        else CompiledSegmentEvaluator(segments, n, max_rows, "closest", prismatic)
+    )
+    sets = PackedObstacleSets.of([obstacles_at(t) for t in times])
     q_all, v_all = states[:, arm.position_indices], states[:, n + arm.velocity_indices]
-    for i, t in enumerate(times):
-        obstacles = obstacles_at(t)
-        if not obstacles.count:
-            continue
-        q, v = np.ascontiguousarray(q_all[i]), np.ascontiguousarray(v_all[i])
-        evaluation = evaluate(q, v, obstacles)
-        soi[i] = evaluation.min_clearance
-        active[i] = evaluation.active.count
+    smallest, count = evaluator.replay(CompiledChain(arm.forward).terms, q_all, v_all, sets)
+    has = sets.set_of_sample >= 0
+    soi[has], active[has] = smallest[has], count[has]
     return soi, active
 
 

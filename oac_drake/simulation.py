@@ -148,7 +148,10 @@ def run_scenario(
         name: (logger.FindLog(context).sample_times(), logger.FindLog(context).data())
         for name, logger in built.loggers.items()
     }
-    obstacles_at = _remembered(built.obstacle_source.obstacles_at)
+    source = built.obstacle_source
+    sample_times = logs["state"][0]
+    made = source.obstacles_over(sample_times)
+    obstacles_at = _remembered(source.obstacles_at, sample_times, made)
     measured = None
     if "clearance" not in logs:
         times, states = logs["state"][0], logs["state"][1].T
@@ -172,9 +175,18 @@ def run_scenario(
     return RunResult(metrics, series, codes, built, counts)
 
 
-def _remembered(obstacles_at: Callable[[float], ObstacleSet]) -> Callable[[float], ObstacleSet]:
-    """``obstacles_at``, each time's ObstacleSet made once (two replays ask for every sample's)."""
-    made: dict[float, ObstacleSet] = {}
+def _remembered(
+    obstacles_at: Callable[[float], ObstacleSet],
+    times: np.ndarray,
+    made_at_times: list[ObstacleSet],
+) -> Callable[[float], ObstacleSet]:
+    """``obstacles_at``, the logged samples' sets made beforehand and any other time's once.
+
+    The clearance measurement and the metrics' replay both ask for every
+    sample's set; ``made_at_times`` are those of ``times`` (from
+    ``ObstacleSource.obstacles_over``).
+    """
+    made: dict[float, ObstacleSet] = dict(zip(times.tolist(), made_at_times))
 
     def remembered(t: float) -> ObstacleSet:
         found = made.get(t)

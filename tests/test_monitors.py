@@ -154,3 +154,63 @@ def test_the_compiled_soi_replay_matches_the_numpy_one(tmp_path, volumes):
     assert expected[1].max() >= 2  # pairs inside their SOI to count
     np.testing.assert_allclose(got[0], expected[0], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(got[1], expected[1])
+
+
+@pytest.mark.parametrize("volumes", [False, True])
+@pytest.mark.parametrize("fixed", [True, False])
+def test_the_replay_kernel_gives_each_sample_what_the_per_step_evaluator_gives(
+    tmp_path, volumes, fixed
+):
+    """One kernel call for all samples, against one evaluator call a sample, to the bit."""
+    from pydrake.multibody.plant import MultibodyPlant
+    from serial_arm import write_serial_arm
+
+    from oac_drake.core.compiled.chain_kernels import CompiledChain
+    from oac_drake.core.compiled.evaluation import CompiledEvaluator, PackedObstacleSets
+    from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
+    from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE
+
+    plant = MultibodyPlant(0.001)
+    if volumes:
+        _, arm = add_arm(plant, write_serial_arm(tmp_path, 7), link_volumes="capsules")
+    else:
+        _, arm = add_arm(plant)
+    n = arm.num_joints
+    rng = np.random.default_rng(11)
+    q_all = np.linspace(0.0, 1.0, 300)[:, None] * rng.normal(scale=0.9, size=n)
+    v_all = rng.normal(scale=0.5, size=q_all.shape)
+    points, _ = arm.forward.chain_points(q_all[150])
+    # Enough spheres for the broadphase to prune, a few near the links.
+    k = MIN_OBSTACLES_TO_PRUNE + 40
+    centers = rng.uniform(-1.2, 1.2, size=(k, 3))
+    centers[:5] = points[1:6] + 0.03
+    base = ObstacleSet(centers, soi_radii=rng.uniform(0.05, 0.15, size=k))
+    if fixed:
+        per_sample = [base] * q_all.shape[0]
+    else:  # moving, the set empty for a stretch
+        path = centers[None] + np.linspace(0.0, 0.2, q_all.shape[0])[:, None, None]
+        per_sample = base.moved_along(path)
+        per_sample[40:60] = [ObstacleSet.empty()] * 20
+
+    def make():
+        prismatic = arm.prismatic if arm.prismatic.any() else None
+        if volumes:
+            return CompiledSegmentEvaluator(arm.link_segments, n, 3, "closest", prismatic)
+        return CompiledEvaluator(n, 3, "closest", prismatic)
+
+    chain = CompiledChain(arm.forward)
+    smallest, count = make().replay(chain.terms, q_all, v_all, PackedObstacleSets.of(per_sample))
+    one = make()
+    expected_smallest, expected_count = np.full(q_all.shape[0], np.inf), np.zeros(q_all.shape[0])
+    for i, obstacles in enumerate(per_sample):
+        if not obstacles.count:
+            continue
+        q, v = np.ascontiguousarray(q_all[i]), np.ascontiguousarray(v_all[i])
+        if volumes:
+            evaluation = one.evaluate(chain.poses(q), v, obstacles)
+        else:
+            evaluation = one.evaluate(*chain.chain_points(q), v, obstacles)
+        expected_smallest[i], expected_count[i] = evaluation.min_clearance, evaluation.active.count
+    assert expected_count.max() >= 2 and np.isfinite(expected_smallest).sum() >= 250
+    np.testing.assert_array_equal(smallest, expected_smallest)
+    np.testing.assert_array_equal(count, expected_count)

@@ -230,3 +230,49 @@ def test_unchanging_obstacles_are_computed_once_per_run(spec, per_step):
     held = sampler.get_output_port().Eval(sampler.GetMyContextFromRoot(simulator.get_context()))
     # The hold shows the sample of the last step begun, at t = 0.099.
     np.testing.assert_allclose(held.centers, source.obstacles_at(0.099).centers, atol=1e-12)
+
+
+_FIELDS = ("centers", "velocities", "soi_radii", "physical_radii", "ids", "shape_ids")
+
+
+@pytest.mark.parametrize(
+    "specs",
+    [
+        SPECS[:1],  # fixed, present all run
+        SPECS[:2],  # one of them moving, present all run
+        SPECS,  # some come and go
+        [
+            ObstacleConfig(
+                kind="box",
+                center=(0.3, 0.1, 0.6),
+                size=[0.2, 0.1, 0.3],
+                soi_margin=0.1,
+                velocity=(0.2, 0.0, -0.1),
+            )
+        ],
+    ],
+    ids=["fixed", "moving", "windows", "moving-box"],
+)
+def test_obstacles_over_gives_each_time_what_obstacles_at_gives(specs):
+    source = ObstacleSource(specs)
+    times = np.concatenate(([0.0], np.arange(1, 3500) * 1e-3, [3.0, 4.5]))
+    over = source.obstacles_over(times)
+    assert len(over) == times.size
+    for t, got in zip(times, over):
+        expected = source.obstacles_at(float(t))
+        for name in _FIELDS:
+            np.testing.assert_array_equal(getattr(got, name), getattr(expected, name))
+        assert got.grouped == expected.grouped and got.static == expected.static
+        assert not got.centers.flags.writeable
+    if len(specs) == 1 and not any(specs[0].velocity):
+        assert all(s is source.obstacles_at(0.0) for s in over)  # one set, not one a sample
+
+
+def test_moved_along_refuses_a_stack_of_the_wrong_shape_or_not_finite():
+    obstacles = ObstacleSet([[0.0, 0.0, 1.0], [0.5, 0.0, 1.0]], soi_radii=0.1)
+    with pytest.raises(InvalidInputError, match=r"shape \(T, 2, 3\)"):
+        obstacles.moved_along(np.zeros((4, 3, 3)))
+    stack = np.zeros((4, 2, 3))
+    stack[2, 1, 0] = np.nan
+    with pytest.raises(InvalidInputError, match="finite"):
+        obstacles.moved_along(stack)

@@ -201,6 +201,41 @@ class ObstacleSet:
             object.__setattr__(moved, name, value)
         return moved
 
+    def moved_along(self, centers: np.ndarray) -> list[ObstacleSet]:
+        """:meth:`moved` for each of T sets of centres: the same obstacles along a path.
+
+        The centres are checked once for the whole stack and kept as one
+        read-only array of which each set's are a view; the other fields are
+        shared as in :meth:`moved`. For replaying a run's samples.
+
+        Args:
+            centers: (T, k, 3) the centres at each of the T instants.
+
+        Raises:
+            InvalidInputError: the stack has the wrong shape or a non-finite entry.
+        """
+        k = self.count
+        stack = np.asarray(centers, dtype=float)
+        if stack.ndim != 3 or stack.shape[1:] != (k, 3):
+            raise InvalidInputError(
+                f"obstacle centers along a path must have shape (T, {k}, 3); got {stack.shape}"
+            )
+        if not np.isfinite(stack).all():
+            raise InvalidInputError("obstacle centers along a path must be finite")
+        stack = np.array(stack)
+        stack.flags.writeable = False
+        shared = {
+            name: getattr(self, name)
+            for name in ("velocities", "soi_radii", "physical_radii", "ids", "shape_ids")
+        }
+        shared.update({c: self.__dict__[c] for c in ("_static", "_grouped") if c in self.__dict__})
+        sets = []
+        for at in stack:
+            moved = object.__new__(ObstacleSet)
+            moved.__dict__.update(shared, centers=at)
+            sets.append(moved)
+        return sets
+
     def _checked_keep(self, keep) -> np.ndarray:
         """``keep`` as an index array or mask valid for this set."""
         k = self.count

@@ -161,6 +161,21 @@ class ObstacleSource(LeafSystem):
         centers = self.centers_at(t)[shape] + self._offsets
         return self._initial.moved(centers if present is None else centers[present], present)
 
+    def obstacles_over(self, times: np.ndarray) -> list[ObstacleSet]:
+        """:meth:`obstacles_at` at each of ``times``; sets present all run made at once.
+
+        Fixed obstacles are one set for every time; moving ones present all
+        run are placed for all times in one array operation (the arithmetic
+        of :meth:`obstacles_at`, so the centres are the same to the bit).
+        """
+        if self._always and self._static:
+            return [self._initial] * len(times)
+        if not self._always:
+            return [self.obstacles_at(float(t)) for t in times]
+        elapsed = np.maximum(np.asarray(times, dtype=float), 0.0)[:, None, None]
+        centers = self._sphere_centers + self._sphere_velocities * elapsed
+        return self._initial.moved_along(centers + self._offsets)
+
     def _calc_obstacles(self, context, output):
         output.set_value(self.obstacles_at(context.get_time()))
 

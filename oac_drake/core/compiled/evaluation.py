@@ -13,7 +13,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from oac_drake.core.active_set import OverloadPolicy
-from oac_drake.core.compiled import chain_kernels
+from oac_drake.core.compiled import chain_kernels, replay_kernels
 from oac_drake.core.compiled import constraint_kernels as kernels
 from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
@@ -55,6 +55,63 @@ class CompiledEvaluation(NamedTuple):
         scratch, and most steps never ask for all of them.
         """
         return self.evaluator.values(self.geometry, self.obstacles)
+
+
+class PackedObstacleSets(NamedTuple):
+    """The distinct obstacle sets of a run's samples, concatenated for one kernel call.
+
+    Attributes:
+        set_of_sample: (T,) int64, the set of each sample, -1 where it has no obstacle.
+        offsets: (S + 1,) int64, where set j's rows start; the last the total.
+        centers: (K, 3) the sets' centres, one after the other.
+        velocities: (K, 3) their velocities.
+        soi_radii: (K,) their SOI radii.
+        shape_ids: (K,) int64, their shapes.
+        grouped: (S,) each set's ``ObstacleSet.grouped``.
+        largest: the most obstacles in one set.
+    """
+
+    set_of_sample: np.ndarray
+    offsets: np.ndarray
+    centers: np.ndarray
+    velocities: np.ndarray
+    soi_radii: np.ndarray
+    shape_ids: np.ndarray
+    grouped: np.ndarray
+    largest: int
+
+    @classmethod
+    def of(cls, per_sample: list[ObstacleSet]) -> PackedObstacleSets:
+        """Packs the samples' sets; a set given for several samples (the same object) once."""
+        index: dict[int, int] = {}
+        distinct: list[ObstacleSet] = []
+        set_of_sample = np.full(len(per_sample), -1, dtype=np.int64)
+        for i, obstacles in enumerate(per_sample):
+            if not obstacles.count:
+                continue
+            j = index.get(id(obstacles))
+            if j is None:
+                j = index[id(obstacles)] = len(distinct)
+                distinct.append(obstacles)
+            set_of_sample[i] = j
+        counts = np.array([o.count for o in distinct], dtype=np.int64)
+        offsets = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+
+        def stacked(name: str, shape: tuple[int, ...], dtype=float) -> np.ndarray:
+            if not distinct:
+                return np.zeros(shape, dtype)
+            return np.ascontiguousarray(np.concatenate([getattr(o, name) for o in distinct]), dtype)
+
+        return cls(
+            set_of_sample,
+            offsets,
+            stacked("centers", (0, 3)),
+            stacked("velocities", (0, 3)),
+            stacked("soi_radii", (0,)),
+            stacked("shape_ids", (0,), np.int64),
+            np.array([o.grouped for o in distinct], dtype=np.bool_),
+            int(counts.max()) if counts.size else 0,
+        )
 
 
 class CompiledEvaluator:
@@ -206,6 +263,47 @@ class CompiledEvaluator:
             state.tobytes(),
         )
         return CompiledEvaluation(active, smallest, pruned, points, obstacles, self)
+
+    def replay(
+        self, terms: np.ndarray, q_all: np.ndarray, v_all: np.ndarray, sets: PackedObstacleSets
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`evaluate` at every sample of a run in one kernel call.
+
+        Args:
+            terms: the chain's constant terms (``CompiledChain.terms``).
+            q_all: (T, n) joint values, chain order.
+            v_all: (T, n) joint rates, chain order.
+            sets: the samples' obstacles.
+
+        Returns:
+            (T,) each sample's ``min_clearance`` (+inf without obstacles) and
+            (T,) its ``active.count``.
+        """
+        self._grow(sets.largest)
+        smallest = np.full(q_all.shape[0], np.inf)
+        count = np.zeros(q_all.shape[0], dtype=np.int64)
+        replay_kernels.replay_chain(
+            terms,
+            np.ascontiguousarray(q_all, dtype=float),
+            np.ascontiguousarray(v_all, dtype=float),
+            sets.set_of_sample,
+            sets.offsets,
+            sets.centers,
+            sets.velocities,
+            sets.soi_radii,
+            sets.shape_ids,
+            sets.grouped,
+            self._prismatic,
+            self._settings,
+            self._frames,
+            self._segment_link,
+            self._scratch,
+            self._indices,
+            self._rows,
+            smallest,
+            count,
+        )
+        return smallest, count
 
     def values(self, chain_points: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
         """(n, k) g of every pair, +inf for the obstacles the broadphase skips, in new arrays."""

@@ -13,7 +13,12 @@ import numpy as np
 
 from oac_drake.core.active_set import OverloadPolicy
 from oac_drake.core.compiled import constraint_kernels as kernels
-from oac_drake.core.compiled.evaluation import CompiledEvaluation, kernel_active_constraints
+from oac_drake.core.compiled.evaluation import (
+    CompiledEvaluation,
+    PackedObstacleSets,
+    kernel_active_constraints,
+)
+from oac_drake.core.compiled.replay_kernels import replay_segments
 from oac_drake.core.compiled.segment_kernels import evaluate_segments, place_segments
 from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
 from oac_drake.core.link_segments import LinkSegments
@@ -132,6 +137,42 @@ class CompiledSegmentEvaluator:
             self, obstacles.shape_ids, kept, active_count, violated, pruned
         )
         return CompiledEvaluation(active, smallest, pruned, poses, obstacles, self)
+
+    def replay(
+        self, terms: np.ndarray, q_all: np.ndarray, v_all: np.ndarray, sets: PackedObstacleSets
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`evaluate` at every sample of a run in one kernel call.
+
+        As ``CompiledEvaluator.replay``, the link frames placed from ``terms``
+        at each sample.
+        """
+        self._grow(sets.largest)
+        smallest = np.full(q_all.shape[0], np.inf)
+        count = np.zeros(q_all.shape[0], dtype=np.int64)
+        replay_segments(
+            terms,
+            np.ascontiguousarray(q_all, dtype=float),
+            np.ascontiguousarray(v_all, dtype=float),
+            sets.set_of_sample,
+            sets.offsets,
+            sets.centers,
+            sets.velocities,
+            sets.soi_radii,
+            sets.shape_ids,
+            sets.grouped,
+            self._prismatic,
+            self._settings,
+            self._layout,
+            self._segment_link,
+            self._ends,
+            self._frames,
+            self._scratch,
+            self._indices,
+            self._rows,
+            smallest,
+            count,
+        )
+        return smallest, count
 
     def values(self, geometry: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
         """(n, k) each link's smallest g over its segments, in new arrays.
