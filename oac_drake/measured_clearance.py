@@ -28,7 +28,7 @@ import numpy as np
 from pydrake.geometry import GeometryId, QueryObject
 
 from oac_drake.core.clearance_bounds import obstacle_bounds, pair_bounds
-from oac_drake.core.compiled.chain_kernels import chain_poses
+from oac_drake.core.compiled.chain_kernels import chain_poses_along
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
@@ -145,6 +145,16 @@ def fit_arm_capsules(
     )
 
 
+def chain_frames(arm: ArmKinematics, states: np.ndarray) -> np.ndarray:
+    """(T, n+1, 4, 4) the chain's link frames (the last the tip's) at each logged state (T, 2n)."""
+    q_all = np.ascontiguousarray(states[:, arm.position_indices], dtype=float)
+    if use_numba():
+        frames = np.empty((len(states), arm.num_joints + 1, 4, 4))
+        chain_poses_along(arm.forward.terms, q_all, frames)
+        return frames
+    return np.array([arm.forward.poses(q) for q in q_all]).reshape(-1, arm.num_joints + 1, 4, 4)
+
+
 def world_capsules(
     capsules: ArmCapsules, arm: ArmKinematics, states: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -153,17 +163,8 @@ def world_capsules(
     Returns (T, b, 3) starts and ends of the capsules' segments and (T, b, 13, 3)
     the slabs' axes (rows).
     """
-    q_all = states[:, arm.position_indices]
     moving = capsules.link != WORLD
-    if use_numba():
-        terms = arm.forward.terms
-        frames = np.empty((len(states), arm.num_joints + 1, 4, 4))
-        for i, q in enumerate(np.ascontiguousarray(q_all)):
-            chain_poses(terms, q, frames[i])
-    else:
-        frames = np.array([arm.forward.poses(q) for q in q_all]).reshape(
-            -1, arm.num_joints + 1, 4, 4
-        )
+    frames = chain_frames(arm, states)
     placed = frames[:, capsules.link[moving]]
     rotations, origins = placed[..., :3, :3], placed[..., :3, 3]
     starts = np.broadcast_to(capsules.start, (len(states), *capsules.start.shape)).copy()

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from oac_drake.core.compiled.chain_kernels import CompiledChain
+from oac_drake.core.compiled.chain_kernels import CompiledChain, chain_poses_along
 from oac_drake.core.compiled.evaluation import CompiledEvaluator
 from oac_drake.core.evaluation import evaluate_constraints
 from oac_drake.core.forward_kinematics import SerialChainKinematics
@@ -118,6 +118,19 @@ def test_compiled_forward_kinematics_matches_numpy(seed, n):
     points, axes = CompiledChain(chain).chain_points(q)
     np.testing.assert_allclose(points, expected_points, rtol=0, atol=TOLERANCE)
     np.testing.assert_allclose(axes, expected_axes, rtol=0, atol=TOLERANCE)
+
+
+@pytest.mark.parametrize("n", [1, 7, 9])
+def test_the_poses_along_a_run_are_each_samples_poses(n):
+    rng = np.random.default_rng(n)
+    chain = _random_chain(rng, n)
+    q_all = rng.uniform(-3.0, 3.0, size=(50, n))
+    frames = np.empty((50, n + 1, 4, 4))
+    chain_poses_along(chain.terms, q_all, frames)
+    compiled = CompiledChain(chain)
+    for q, got in zip(q_all, frames):
+        np.testing.assert_array_equal(got, compiled.poses(q))  # the same kernel, sample by sample
+        np.testing.assert_allclose(got, chain.poses(q), rtol=0, atol=TOLERANCE)
 
 
 @pytest.mark.parametrize("n", [6, 8])

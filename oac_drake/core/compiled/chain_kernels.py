@@ -44,6 +44,13 @@ def chain_poses(terms, q, poses):
                 )
 
 
+@njit(cache=True)
+def chain_poses_along(terms, q_all, frames):
+    """:func:`chain_poses` at each row of ``q_all`` (T, n), into ``frames`` (T, n+1, 4, 4)."""
+    for i in range(q_all.shape[0]):
+        chain_poses(terms, q_all[i], frames[i])
+
+
 class CompiledChain:
     """Chain points and world joint axes of a :class:`SerialChainKinematics`, compiled."""
 

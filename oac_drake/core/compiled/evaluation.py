@@ -280,30 +280,9 @@ class CompiledEvaluator:
             (T,) its ``active.count``.
         """
         self._grow(sets.largest)
-        smallest = np.full(q_all.shape[0], np.inf)
-        count = np.zeros(q_all.shape[0], dtype=np.int64)
-        replay_kernels.replay_chain(
-            terms,
-            np.ascontiguousarray(q_all, dtype=float),
-            np.ascontiguousarray(v_all, dtype=float),
-            sets.set_of_sample,
-            sets.offsets,
-            sets.centers,
-            sets.velocities,
-            sets.soi_radii,
-            sets.shape_ids,
-            sets.grouped,
-            self._prismatic,
-            self._settings,
-            self._frames,
-            self._segment_link,
-            self._scratch,
-            self._indices,
-            self._rows,
-            smallest,
-            count,
-        )
-        return smallest, count
+        own = (self._prismatic, self._settings, self._frames, self._segment_link)
+        scratch = (self._scratch, self._indices, self._rows)
+        return replay_packed(replay_kernels.replay_chain, terms, q_all, v_all, sets, own + scratch)
 
     def values(self, chain_points: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
         """(n, k) g of every pair, +inf for the obstacles the broadphase skips, in new arrays."""
@@ -334,6 +313,33 @@ class CompiledEvaluator:
         full = np.full((self._n, k), np.inf)
         full[:, candidates[:count]] = g
         return full
+
+
+def replay_packed(
+    kernel, terms: np.ndarray, q_all: np.ndarray, v_all: np.ndarray, sets, arrays: tuple
+) -> tuple[np.ndarray, np.ndarray]:
+    """Runs a ``replay_kernels`` kernel on a run's samples and an evaluator's ``arrays``.
+
+    Returns each sample's smallest g (+inf without obstacles) and active count.
+    """
+    smallest = np.full(q_all.shape[0], np.inf)
+    count = np.zeros(q_all.shape[0], dtype=np.int64)
+    kernel(
+        terms,
+        np.ascontiguousarray(q_all, dtype=float),
+        np.ascontiguousarray(v_all, dtype=float),
+        sets.set_of_sample,
+        sets.offsets,
+        sets.centers,
+        sets.velocities,
+        sets.soi_radii,
+        sets.shape_ids,
+        sets.grouped,
+        *arrays,
+        smallest,
+        count,
+    )
+    return smallest, count
 
 
 def kernel_active_constraints(

@@ -17,6 +17,7 @@ from oac_drake.core.compiled.evaluation import (
     CompiledEvaluation,
     PackedObstacleSets,
     kernel_active_constraints,
+    replay_packed,
 )
 from oac_drake.core.compiled.replay_kernels import replay_segments
 from oac_drake.core.compiled.segment_kernels import evaluate_segments, place_segments
@@ -147,32 +148,9 @@ class CompiledSegmentEvaluator:
         at each sample.
         """
         self._grow(sets.largest)
-        smallest = np.full(q_all.shape[0], np.inf)
-        count = np.zeros(q_all.shape[0], dtype=np.int64)
-        replay_segments(
-            terms,
-            np.ascontiguousarray(q_all, dtype=float),
-            np.ascontiguousarray(v_all, dtype=float),
-            sets.set_of_sample,
-            sets.offsets,
-            sets.centers,
-            sets.velocities,
-            sets.soi_radii,
-            sets.shape_ids,
-            sets.grouped,
-            self._prismatic,
-            self._settings,
-            self._layout,
-            self._segment_link,
-            self._ends,
-            self._frames,
-            self._scratch,
-            self._indices,
-            self._rows,
-            smallest,
-            count,
-        )
-        return smallest, count
+        own = (self._prismatic, self._settings, self._layout, self._segment_link, self._ends)
+        scratch = (self._frames, self._scratch, self._indices, self._rows)
+        return replay_packed(replay_segments, terms, q_all, v_all, sets, own + scratch)
 
     def values(self, geometry: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
         """(n, k) each link's smallest g over its segments, in new arrays.
