@@ -176,19 +176,12 @@ class ObstacleSet:
             or not np.isfinite(centers).all()
         ):
             centers = as_array(centers, "obstacle centers", (velocities.shape[0], 3))
-        moved = object.__new__(ObstacleSet)
         centers = np.array(centers)
         centers.flags.writeable = False
-        object.__setattr__(moved, "centers", centers)
         if keep is None:
-            # The other fields are this set's read-only arrays: shared, not
-            # copied (a source that moves every obstacle calls this every step).
-            for name in ("velocities", "soi_radii", "physical_radii", "ids", "shape_ids"):
-                object.__setattr__(moved, name, getattr(self, name))
-            for cached in ("_static", "_grouped"):
-                if cached in self.__dict__:
-                    object.__setattr__(moved, cached, self.__dict__[cached])
-            return moved
+            return self._at(centers)
+        moved = object.__new__(ObstacleSet)
+        object.__setattr__(moved, "centers", centers)
         for name, value in (
             ("velocities", velocities),
             ("soi_radii", self.soi_radii[select]),
@@ -199,6 +192,28 @@ class ObstacleSet:
             value = np.array(value)
             value.flags.writeable = False
             object.__setattr__(moved, name, value)
+        return moved
+
+    def _shared(self) -> dict:
+        """The fields (and cached flags) a moved set shares with this one, by name."""
+        shared = self.__dict__.get("_shared_fields")
+        if shared is None:
+            shared = {
+                name: getattr(self, name)
+                for name in ("velocities", "soi_radii", "physical_radii", "ids", "shape_ids")
+            }
+            object.__setattr__(self, "_shared_fields", shared)
+        flags = {c: self.__dict__[c] for c in ("_static", "_grouped") if c in self.__dict__}
+        return {**shared, **flags} if flags else shared
+
+    def _at(self, centers: np.ndarray) -> ObstacleSet:
+        """This set at ``centers``, (k, 3) read-only and finite, taken as they are (no check).
+
+        The other fields are this set's read-only arrays, shared, not copied:
+        a source that moves every obstacle calls this every step.
+        """
+        moved = object.__new__(ObstacleSet)
+        moved.__dict__.update(self._shared(), centers=centers)
         return moved
 
     def moved_along(self, centers: np.ndarray) -> list[ObstacleSet]:
@@ -224,17 +239,7 @@ class ObstacleSet:
             raise InvalidInputError("obstacle centers along a path must be finite")
         stack = np.array(stack)
         stack.flags.writeable = False
-        shared = {
-            name: getattr(self, name)
-            for name in ("velocities", "soi_radii", "physical_radii", "ids", "shape_ids")
-        }
-        shared.update({c: self.__dict__[c] for c in ("_static", "_grouped") if c in self.__dict__})
-        sets = []
-        for at in stack:
-            moved = object.__new__(ObstacleSet)
-            moved.__dict__.update(shared, centers=at)
-            sets.append(moved)
-        return sets
+        return [self._at(at) for at in stack]
 
     def _checked_keep(self, keep) -> np.ndarray:
         """``keep`` as an index array or mask valid for this set."""

@@ -155,7 +155,10 @@ class ObstacleSource(LeafSystem):
             # Present all run: centres_at's arithmetic, in its order, on the
             # spheres' own rows gathered once.
             centers = self._sphere_centers + self._sphere_velocities * max(t, 0.0)
-            return self._initial.moved(centers + self._offsets)
+            centers += self._offsets
+            # Finite: the validated centres, velocities and offsets, at a finite time.
+            centers.flags.writeable = False
+            return self._initial._at(centers)
         shape = self._sphere_shape
         present = None if self._always else self.present_at(t)[shape]
         centers = self.centers_at(t)[shape] + self._offsets
