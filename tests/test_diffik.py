@@ -315,3 +315,28 @@ def test_a_covered_shape_is_placed_at_its_centre(source):
         np.testing.assert_allclose(
             q[model.obstacle_position_indices[j]], obstacle.center, atol=1e-9
         )
+
+
+def test_positions_from_remembered_sets_are_those_of_a_fresh_computation():
+    """The last set's positions and the last shapes' grouping are kept; every answer as if new."""
+    box = ObstacleConfig(kind="box", center=[0.3, -0.2, 0.6], size=[0.2, 0.1, 0.3], soi_margin=0.05)
+    sphere = ObstacleConfig(center=[0.3, 0.2, 0.75], radius=0.05, soi_radius=0.17)
+    scenario = load_scenario("elbow_sphere").replace(obstacles=[sphere, box])
+    built = sd.build_scenario_diagram(scenario, "diffik")
+    inputs = built.controller.systems["inputs"]
+    covered = built.obstacle_source.obstacles_at(0.0)
+    assert covered.grouped  # the box is several spheres
+    lone = ObstacleSet([[0.1, 0.5, 0.9]], soi_radii=0.1, ids=[7], shape_ids=[0])
+    unknown = ObstacleSet([[0.0, 0.0, 2.0]], soi_radii=0.1, shape_ids=[5])  # no model obstacle 5
+    path = covered.moved_along(covered.centers + np.linspace(0.0, 0.1, 4)[:, None, None])
+    sets = [covered, covered, *path, lone, unknown, covered, ObstacleSet.empty(), path[1]]
+    rng = np.random.default_rng(3)
+    for obstacles in sets:
+        arm_q = rng.uniform(-1.0, 1.0, 7)
+        got = inputs.full_positions(arm_q, obstacles)
+        fresh = sd.build_scenario_diagram(scenario, "diffik").controller.systems["inputs"]
+        np.testing.assert_array_equal(got, fresh.full_positions(arm_q, obstacles))
+    # A joint without a finite value keeps the nominal posture's.
+    arm_q[2] = np.nan
+    got = inputs.full_positions(arm_q, covered)
+    assert np.isfinite(got).all() and got[inputs._arm_idx[3]] == arm_q[3]

@@ -84,6 +84,11 @@ class DiffIkInputs(LeafSystem):
         self._gain = float(position_gain)
         self._max_speed = float(max_speed)
         self._lookahead = float(lookahead)
+        # _obstacle_positions' memory: the last set and its answer, the last shape ids' grouping.
+        self._last_set: ObstacleSet | None = None
+        self._last_positions = np.zeros(0)
+        self._last_shapes: np.ndarray | None = None
+        self._grouping: tuple = ()
         n = self._arm_idx.size
         self._n = n
         self._state_port = self.DeclareVectorInputPort("state", 2 * n)
@@ -141,24 +146,45 @@ class DiffIkInputs(LeafSystem):
         """
         q = self._nominal.copy()
         arm_q = np.asarray(arm_q, dtype=float)
-        finite = np.isfinite(arm_q)
-        q[self._arm_idx[finite]] = arm_q[finite]
+        if np.isfinite(arm_q.sum()):  # every entry finite: one reduction, not a mask
+            q[self._arm_idx] = arm_q
+        else:
+            finite = np.isfinite(arm_q)
+            q[self._arm_idx[finite]] = arm_q[finite]
+        if self._obs_flat.size:
+            q[self._obs_flat] = self._obstacle_positions(obstacles)
+        return q
+
+    def _obstacle_positions(self, obstacles: ObstacleSet) -> np.ndarray:
+        """(3k,) the model obstacles' positions for ``obstacles``; absent ones parked.
+
+        Obstacle j of the model is shape j; a shape arrives as the spheres
+        covering it, whose centres average to the shape's centre (the covers
+        are symmetric about it). The last set's answer is kept (fixed
+        obstacles are one set all run), and the grouping of the last shape
+        ids (shared by the sets a moving source makes from one another).
+        """
+        if obstacles is self._last_set:
+            return self._last_positions
         centers = self._parked.copy()
         if obstacles.count:
-            # Obstacle j of the model is shape j; a shape arrives as the
-            # spheres covering it, whose centres average to the shape's
-            # centre (the covers are symmetric about it).
             shapes = obstacles.shape_ids
-            starts = np.flatnonzero(np.r_[True, shapes[1:] != shapes[:-1]])
-            counts = np.diff(np.r_[starts, shapes.size])[:, None]
+            if shapes is not self._last_shapes:
+                starts = np.flatnonzero(np.r_[True, shapes[1:] != shapes[:-1]])
+                counts = np.diff(np.r_[starts, shapes.size])[:, None]
+                ids = shapes[starts]
+                known = (ids >= 0) & (ids < centers.shape[0])
+                single = bool(np.all(counts == 1))
+                self._grouping = (starts, counts, ids[known], known, single)
+                self._last_shapes = shapes
+            starts, counts, targets, known, single = self._grouping
             predicted = obstacles.centers + self._lookahead * obstacles.velocities
-            means = np.add.reduceat(predicted, starts, axis=0) / counts
-            ids = shapes[starts]
-            known = (ids >= 0) & (ids < centers.shape[0])
-            centers[ids[known]] = means[known]
-        if centers.size:
-            q[self._obs_flat] = centers.ravel()
-        return q
+            # A one-sphere shape's mean is the sphere's centre, to the bit.
+            means = predicted if single else np.add.reduceat(predicted, starts, axis=0) / counts
+            centers[targets] = means[known]
+        positions = centers.ravel()
+        self._last_set, self._last_positions = obstacles, positions
+        return positions
 
     def _calc_position(self, context, output):
         arm_q = cast(np.ndarray, self._state_port.Eval(context))[: self._n]
