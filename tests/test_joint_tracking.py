@@ -105,3 +105,22 @@ def test_the_tracker_is_the_inverse_dynamics_controller_without_continuous_state
         reference.get_input_port_desired_state().FixValue(reference_context, desired)
         expected = reference.get_output_port_control().Eval(reference_context)
         np.testing.assert_array_equal(torque, expected)
+
+
+@pytest.mark.parametrize("controller", ["potential", "diffik"])
+def test_the_missing_measurement_filter_only_where_the_state_can_miss_one(controller):
+    # The plant's state (or it with Gaussian noise) is finite: no filter and
+    # its Python call per step. A state from elsewhere keeps it (the dropout
+    # test above fails without it).
+    import oac_drake.diagrams.scenario_diagram as sd
+    from oac_drake.scenarios.scenario import load_scenario
+
+    def names(scenario):
+        built = sd.build_scenario_diagram(scenario, controller, monitors=False)
+        return {system.get_name() for system in built.diagram.GetSystems()}
+
+    scenario = load_scenario("elbow_sphere")
+    assert f"{controller}_finite_state" not in names(scenario)
+    noisy = scenario.replace(position_noise=1e-3, velocity_noise=1e-2)
+    assert "measurement_noise" in names(noisy)
+    assert f"{controller}_finite_state" not in names(noisy)

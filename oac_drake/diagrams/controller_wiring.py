@@ -46,6 +46,10 @@ class ControllerWiring:
         ee_pose_reference: the full-pose reference (18, see
             MinimumJerkTrajectorySource) when the scenario has orientations,
             for the controllers that track it; None otherwise.
+        state_is_finite: ``state`` is finite by construction (the plant's
+            state, or that state plus Gaussian noise), so a tracker needs no
+            filter for missing measurements. False (the safe default) for a
+            state from anywhere else.
     """
 
     builder: DiagramBuilder
@@ -58,6 +62,7 @@ class ControllerWiring:
     actuation: InputPort
     scene_graph: SceneGraph | None = None
     ee_pose_reference: OutputPort | None = None
+    state_is_finite: bool = False
 
     def add(self, name: str, system: SystemT) -> SystemT:
         """Adds ``system`` to the builder under ``name``; returns it, as its own type."""

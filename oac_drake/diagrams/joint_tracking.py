@@ -55,10 +55,16 @@ def add_joint_tracking(
         f"{prefix}_integrator", VelocityCommandIntegrator(n, scenario.control_period)
     )
     b.Connect(wiring.state, integrator.get_state_input_port())
-    measured = wiring.add(f"{prefix}_finite_state", FiniteStateFilter(n))
-    b.Connect(wiring.state, measured.get_measured_state_input_port())
     desired = integrator.get_desired_state_output_port()
-    b.Connect(desired, measured.get_desired_state_input_port())
+    measured_state = wiring.state
+    if not wiring.state_is_finite:
+        # A missing measurement would make the torque non-finite: the filter
+        # puts the command in its place. A Python call every step, so only
+        # where the state can have one.
+        measured = wiring.add(f"{prefix}_finite_state", FiniteStateFilter(n))
+        b.Connect(wiring.state, measured.get_measured_state_input_port())
+        b.Connect(desired, measured.get_desired_state_input_port())
+        measured_state = measured.get_state_output_port()
     # desired + (-measured) is the exact difference, as the PID forms it.
     negated = wiring.add(f"{prefix}_negated_state", MatrixGain(-np.eye(2 * n)))  # type: ignore[arg-type]  # pydrake stub
     error = wiring.add(f"{prefix}_state_error", Adder(2, 2 * n))
@@ -68,12 +74,12 @@ def add_joint_tracking(
     # InverseDynamics keeps a pointer to the plant, and its binding does not
     # keep the plant's owner alive: the system (which the diagram keeps) does.
     tracker.nominal_model = model  # type: ignore[attr-defined]
-    b.Connect(measured.get_state_output_port(), negated.get_input_port())
+    b.Connect(measured_state, negated.get_input_port())
     b.Connect(desired, error.get_input_port(0))
     b.Connect(negated.get_output_port(), error.get_input_port(1))
     b.Connect(error.get_output_port(), pd.get_input_port())
     b.Connect(pd.get_output_port(), tracker.get_input_port_desired_acceleration())
-    b.Connect(measured.get_state_output_port(), tracker.get_input_port_estimated_state())
+    b.Connect(measured_state, tracker.get_input_port_estimated_state())
     # Generalized forces to actuator order (B is a permutation for our arms).
     B = model.plant.MakeActuationMatrix()
     to_actuation = wiring.add(f"{prefix}_to_actuation", MatrixGain(B.T))

@@ -266,6 +266,8 @@ def build_scenario_diagram(
         actuation=actuation_input,
         scene_graph=scene_graph,
         ee_pose_reference=None if orientations is None else pose_reference,
+        # Finite by construction: the plant's state, or it plus Gaussian noise.
+        state_is_finite=isinstance(state_port.get_system(), (MultibodyPlant, NoisyMeasurement)),
     )
     added = add_controller(wiring, config)
     constraints = added.constraints
