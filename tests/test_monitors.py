@@ -123,18 +123,22 @@ def test_the_clearance_monitor_gives_the_exact_distance_as_the_sphere_jumps(scen
     assert fallbacks > 0
 
 
-@pytest.mark.parametrize("volumes", [False, True])
-def test_the_compiled_soi_replay_matches_the_numpy_one(tmp_path, volumes):
+def _replay_arm(tmp_path, volumes: bool):
+    """The shipped arm (chain segments), or a 7-joint serial arm with link capsules."""
     from pydrake.multibody.plant import MultibodyPlant
     from serial_arm import write_serial_arm
 
-    from oac_drake.metrics import compiled_soi_replay, soi_replay
-
     plant = MultibodyPlant(0.001)
     if volumes:
-        _, arm = add_arm(plant, write_serial_arm(tmp_path, 7), link_volumes="capsules")
-    else:
-        _, arm = add_arm(plant)
+        return add_arm(plant, write_serial_arm(tmp_path, 7), link_volumes="capsules")[1]
+    return add_arm(plant)[1]
+
+
+@pytest.mark.parametrize("volumes", [False, True])
+def test_the_compiled_soi_replay_matches_the_numpy_one(tmp_path, volumes):
+    from oac_drake.metrics import compiled_soi_replay, soi_replay
+
+    arm = _replay_arm(tmp_path, volumes)
     n = arm.num_joints
     rng = np.random.default_rng(4)
     times = np.arange(200) * 1e-3
@@ -162,19 +166,12 @@ def test_the_replay_kernel_gives_each_sample_what_the_per_step_evaluator_gives(
     tmp_path, volumes, fixed
 ):
     """One kernel call for all samples, against one evaluator call a sample, to the bit."""
-    from pydrake.multibody.plant import MultibodyPlant
-    from serial_arm import write_serial_arm
-
     from oac_drake.core.compiled.chain_kernels import CompiledChain
     from oac_drake.core.compiled.evaluation import CompiledEvaluator, PackedObstacleSets
     from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
     from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE
 
-    plant = MultibodyPlant(0.001)
-    if volumes:
-        _, arm = add_arm(plant, write_serial_arm(tmp_path, 7), link_volumes="capsules")
-    else:
-        _, arm = add_arm(plant)
+    arm = _replay_arm(tmp_path, volumes)
     n = arm.num_joints
     rng = np.random.default_rng(11)
     q_all = np.linspace(0.0, 1.0, 300)[:, None] * rng.normal(scale=0.9, size=n)
