@@ -64,12 +64,14 @@ def with_extra_candidates(
         np.ascontiguousarray(active.links, dtype=np.int64), max_rows, not pairs_first,
         extra_links, extra_columns, extra_g, kept_extra, kept_index,
     )  # fmt: skip
+    if not extra:
+        # No extra candidate is active: the pairs' counts and flags stand
+        # (none inside its zone is inside its margin either).
+        return active
     count = active.count + extra
     violated = active.violated + violated_extra
     overloaded, aborted = count > max_rows, abort and violated > max_rows
     rows = active._replace(count=count, overloaded=overloaded, aborted=aborted, violated=violated)
-    if not extra:
-        return rows
     is_extra, index = kept_extra[:kept], kept_index[:kept]
     pair_rows = kept - int(np.count_nonzero(is_extra))  # a prefix of the pairs' rows
     if pair_rows < active.g.shape[0]:

@@ -34,8 +34,13 @@ def _carrying(active: ActiveConstraints, evaluation) -> ActiveConstraints:
 
 
 def _with_chain(chain, evaluation, state: np.ndarray) -> ActiveConstraints:
-    """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself."""
-    return evaluation.active._replace(chain=chain, chain_key=state.tobytes(), evaluation=evaluation)
+    """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself.
+
+    Built as a tuple (the last three fields replaced), not by ``_replace``.
+    """
+    return tuple.__new__(
+        ActiveConstraints, (*evaluation.active[:-3], chain, state.tobytes(), evaluation)
+    )
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -321,7 +326,9 @@ class ObstacleConstraintSystem(LeafSystem):
             self._influence,
             pairs_first=self._compiled is None,
         )
-        return _with_chain((points, axes), evaluation._replace(active=active), state)
+        if active is not evaluation.active:  # extra rows merged in
+            evaluation = evaluation._replace(active=active)
+        return _with_chain((points, axes), evaluation, state)
 
     def _evaluation_of(self, context) -> ConstraintEvaluation | CompiledEvaluation:
         rows = cast(ActiveConstraints, self._active_port.Eval(context))
