@@ -228,12 +228,10 @@ def compiled_soi_replay(
     set for the whole run); the kernel then evaluates every sample as the
     per-step evaluator does.
     """
-    soi = np.full(times.size, np.inf)
-    active = np.zeros(times.size, dtype=int)
     n, segments = arm.num_joints, arm.link_segments
     prismatic = arm.prismatic if arm.prismatic.any() else None
-    if segments is not None and not segments.count:
-        return soi, active  # no link volume: nothing to measure
+    if segments is not None and not segments.count:  # no link volume: nothing to measure
+        return np.full(times.size, np.inf), np.zeros(times.size, dtype=int)
     evaluator: CompiledEvaluator | CompiledSegmentEvaluator = (
         CompiledEvaluator(n, max_rows, "closest", prismatic)
         if segments is None
@@ -241,10 +239,8 @@ def compiled_soi_replay(
     )
     sets = PackedObstacleSets.of([obstacles_at(t) for t in times])
     q_all, v_all = states[:, arm.position_indices], states[:, n + arm.velocity_indices]
-    smallest, count = evaluator.replay(CompiledChain(arm.forward).terms, q_all, v_all, sets)
-    has = sets.set_of_sample >= 0
-    soi[has], active[has] = smallest[has], count[has]
-    return soi, active
+    # +inf and 0 where a sample has no obstacle, as the kernel leaves them.
+    return evaluator.replay(CompiledChain(arm.forward).terms, q_all, v_all, sets)
 
 
 def joint_limit_margins(arm: ArmKinematics, states: np.ndarray) -> np.ndarray:

@@ -195,16 +195,15 @@ class ObstacleSet:
         return moved
 
     def _shared(self) -> dict:
-        """The fields (and cached flags) a moved set shares with this one, by name."""
+        """The fields and flags a moved set shares with this one, by name (made once)."""
         shared = self.__dict__.get("_shared_fields")
         if shared is None:
-            shared = {
-                name: getattr(self, name)
-                for name in ("velocities", "soi_radii", "physical_radii", "ids", "shape_ids")
-            }
+            names = ("velocities", "soi_radii", "physical_radii", "ids", "shape_ids")
+            shared = {name: getattr(self, name) for name in names}
+            # The flags depend on velocities and shape ids only: computed here once.
+            shared.update(_static=self.static, _grouped=self.grouped)
             object.__setattr__(self, "_shared_fields", shared)
-        flags = {c: self.__dict__[c] for c in ("_static", "_grouped") if c in self.__dict__}
-        return {**shared, **flags} if flags else shared
+        return shared
 
     def _at(self, centers: np.ndarray) -> ObstacleSet:
         """This set at ``centers``, (k, 3) read-only and finite, taken as they are (no check).
