@@ -86,3 +86,47 @@ def test_noise_streams_are_per_context():
     Simulator(diagram).Initialize()  # a third one, started mid-run
     streams += [[sample(sim, k) for sim in (first, second)] for k in range(4, 6)]
     np.testing.assert_array_equal(np.array(streams), np.column_stack([expected, expected]))
+
+
+def test_normal_stream_draws_are_the_generators_in_order():
+    """Draw k is the k-th standard_normal(width) of default_rng(seed), in any access order."""
+    from oac_drake.systems.faults import NormalStream
+
+    width, count = 3, 2 * NormalStream.BLOCK + 5
+    generator = np.random.default_rng(11)
+    expected = np.array([generator.standard_normal(width) for _ in range(count)])
+    stream = NormalStream(11, width)
+    # Across block boundaries, backwards, and a block skipped over.
+    order = [0, 1, NormalStream.BLOCK - 1, NormalStream.BLOCK, 3, count - 1, 2, count - 2]
+    for k in order + list(range(count)):
+        np.testing.assert_array_equal(stream.draw(k), expected[k])
+    with pytest.raises(ValueError):
+        stream.draw(0)[0] = 1.0  # the stream's own memory
+
+
+def test_noise_goes_on_from_a_copied_context():
+    """A context copied mid-run draws what the original draws from there on."""
+    from pydrake.systems.analysis import InitializeParams, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from oac_drake.systems.faults import NoisyMeasurement
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(np.zeros(4)))
+    noise = builder.AddSystem(NoisyMeasurement(2, 0.5, 2.0, period=0.001, seed=3))
+    builder.Connect(source.get_output_port(), noise.get_state_input_port())
+    builder.ExportOutput(noise.get_output_port(), "y")
+    diagram = builder.Build()
+    original = Simulator(diagram)
+    original.Initialize()
+    original.AdvanceTo(0.0105)
+    copy = Simulator(diagram, original.get_context().Clone())
+    copy.Initialize(InitializeParams(suppress_initialization_events=True))
+    port = diagram.GetOutputPort("y")
+    for k in range(11, 20):
+        original.AdvanceTo(k * 0.001 + 0.0005)
+        copy.AdvanceTo(k * 0.001 + 0.0005)
+        y = port.Eval(original.get_context())
+        np.testing.assert_array_equal(port.Eval(copy.get_context()), y)
+        assert np.all(y != 0.0)

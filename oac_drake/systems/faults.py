@@ -3,8 +3,48 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import Value
 from pydrake.systems.framework import InputPort, LeafSystem
+
+
+class NormalStream:
+    """The draws of one seeded generator, each addressed by its index.
+
+    Draw k is the k-th ``standard_normal(width)`` of ``default_rng(seed)``:
+    a pure function of (seed, k), so any number of contexts can share the
+    stream, each keeping only its own index. Draws are made a block at a
+    time; the generator's state at each block's start is kept (a few hundred
+    bytes a block), so an index already passed is regenerated from its
+    block rather than from the stream's start.
+    """
+
+    BLOCK = 1024
+
+    def __init__(self, seed: int, width: int):
+        self._width = width
+        generator = np.random.default_rng(seed)
+        self._generator = generator
+        self._starts = [generator.bit_generator.state]
+        self._block: tuple[int, np.ndarray] = (-1, np.empty((0, width)))
+
+    def draw(self, k: int) -> np.ndarray:
+        """Draw ``k`` (read-only; a view into the stream's block)."""
+        b, i = divmod(k, self.BLOCK)
+        index, values = self._block
+        if index != b:
+            values = self._make(b)
+            self._block = (b, values)
+        return values[i]
+
+    def _make(self, b: int) -> np.ndarray:
+        generator = self._generator
+        while len(self._starts) <= b:  # the states of the blocks before b
+            generator.bit_generator.state = self._starts[-1]
+            generator.standard_normal(self.BLOCK * self._width)
+            self._starts.append(generator.bit_generator.state)
+        generator.bit_generator.state = self._starts[b]
+        values = generator.standard_normal((self.BLOCK, self._width))
+        values.flags.writeable = False
+        return values
 
 
 class NoisyMeasurement(LeafSystem):
@@ -18,9 +58,10 @@ class NoisyMeasurement(LeafSystem):
         output_ports:
         - measured_state
 
-    The noise is discrete state drawn from a seeded generator held in each
-    context's abstract state, so runs repeat and contexts draw independently;
-    a controller updating at a draw's instant reads the previous draw (see
+    The noise is discrete state, and so is the index of its draw in a seeded
+    stream (:class:`NormalStream`): runs repeat, contexts draw independently,
+    and a context copied mid-run goes on with the same draws. A controller
+    updating at a draw's instant reads the previous draw (see
     docs/design.md).
     """
 
@@ -35,16 +76,12 @@ class NoisyMeasurement(LeafSystem):
         super().__init__()
         n = num_joints
         self._std = np.concatenate([np.full(n, position_std), np.full(n, velocity_std)])
-        self._seed = seed
+        self._stream = NormalStream(seed, 2 * n)
         self._noise = self.DeclareDiscreteState(2 * n)
-        self._pending = self.DeclareDiscreteState(2 * n)
-        # Value[object] is deep-copied with the state, so contexts never share it.
-        self._generator = self.DeclareAbstractState(Value[object](np.random.default_rng(seed)))
+        self._index = self.DeclareDiscreteState(1)  # the next draw's
         self._input = self.DeclareVectorInputPort("state", 2 * n)
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._restart)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._draw)
-        self.DeclareInitializationDiscreteUpdateEvent(self._take)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._take)
+        self.DeclareInitializationDiscreteUpdateEvent(self._restart)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._draw)
         self.DeclareVectorOutputPort(
             "measured_state",
             2 * n,
@@ -58,19 +95,17 @@ class NoisyMeasurement(LeafSystem):
     def get_state_input_port(self) -> InputPort:
         return self._input
 
-    def _restart(self, context, state):
-        state.get_mutable_abstract_state(self._generator).set_value(
-            np.random.default_rng(self._seed)
-        )
-        self._draw(context, state)
+    def _restart(self, context, discrete_state):
+        self._write(discrete_state, 0)
 
-    def _draw(self, context, state):
-        generator = state.get_mutable_abstract_state(self._generator).get_value()
-        pending = state.get_mutable_discrete_state(self._pending)
-        pending.SetFromVector(self._std * generator.standard_normal(self._std.size))
+    def _draw(self, context, discrete_state):
+        self._write(discrete_state, int(context.get_discrete_state(self._index).value()[0]))
 
-    def _take(self, context, discrete_state):
-        discrete_state.set_value(self._noise, context.get_discrete_state(self._pending).value())
+    def _write(self, discrete_state, k: int) -> None:
+        # Every discrete update of this instant reads the noise before this
+        # one: the controllers see the previous draw, all alike.
+        discrete_state.set_value(self._noise, self._std * self._stream.draw(k))
+        discrete_state.set_value(self._index, [k + 1.0])
 
     def _measure(self, context, output):
         noise = context.get_discrete_state(self._noise).value()
