@@ -29,6 +29,7 @@ from pydrake.geometry import GeometryId, QueryObject
 
 from oac_drake.core.clearance_bounds import obstacle_bounds, pair_bounds
 from oac_drake.core.compiled.chain_kernels import chain_poses_along
+from oac_drake.core.compiled.clearance_kernels import place_capsules
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.errors import InvalidInputError
@@ -163,16 +164,35 @@ def world_capsules(
     Returns (T, b, 3) starts and ends of the capsules' segments and (T, b, 13, 3)
     the slabs' axes (rows).
     """
-    moving = capsules.link != WORLD
     frames = chain_frames(arm, states)
+    if not use_numba():
+        return placed_capsules(capsules, frames)
+    count, bodies = len(states), len(capsules.link)
+    starts, ends = np.empty((count, bodies, 3)), np.empty((count, bodies, 3))
+    axes = np.empty((count, *capsules.axes.shape))
+    place_capsules(
+        frames, capsules.link, capsules.start, capsules.end, capsules.axes, starts, ends, axes
+    )
+    return starts, ends, axes
+
+
+def placed_capsules(
+    capsules: ArmCapsules, frames: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`world_capsules` from the link frames (T, n+1, 4, 4).
+
+    numpy; the reference of the kernel ``place_capsules``.
+    """
+    moving = capsules.link != WORLD
     placed = frames[:, capsules.link[moving]]
     rotations, origins = placed[..., :3, :3], placed[..., :3, 3]
-    starts = np.broadcast_to(capsules.start, (len(states), *capsules.start.shape)).copy()
+    count = len(frames)
+    starts = np.broadcast_to(capsules.start, (count, *capsules.start.shape)).copy()
     ends = starts.copy()
     ends[:] = capsules.end
     starts[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.start[moving]) + origins
     ends[:, moving] = np.einsum("tbij,bj->tbi", rotations, capsules.end[moving]) + origins
-    axes = np.broadcast_to(capsules.axes, (len(states), *capsules.axes.shape)).copy()
+    axes = np.broadcast_to(capsules.axes, (count, *capsules.axes.shape)).copy()
     axes[:, moving] = capsules.axes[moving] @ np.swapaxes(rotations, -1, -2)  # rows R a_k
     return starts, ends, axes
 

@@ -153,6 +153,34 @@ def test_the_capsule_pair_kernel_equals_the_numpy_bound(seed):
     np.testing.assert_allclose(gaps, reference, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_the_capsule_placement_kernel_equals_the_numpy_placement(seed):
+    """World capsules and slab axes from link frames, fixed capsules among them."""
+    from oac_drake.core.compiled.clearance_kernels import place_capsules
+    from oac_drake.measured_clearance import ArmCapsules, placed_capsules
+
+    rng = np.random.default_rng(seed)
+    samples, links, bodies = 20, 5, 7
+    frames = np.zeros((samples, links + 1, 4, 4))
+    frames[..., :3, :3] = np.linalg.qr(rng.normal(size=(samples, links + 1, 3, 3)))[0]
+    frames[..., :3, 3] = rng.uniform(-1, 1, (samples, links + 1, 3))
+    frames[..., 3, 3] = 1.0
+    link = rng.integers(-1, links + 1, bodies)
+    link[0] = -1  # fixed in the world
+    _, ends, radius, axes, extent = _random_capsules(rng, 1, bodies)
+    capsules = ArmCapsules(
+        link, rng.uniform(-0.3, 0.3, (bodies, 3)), ends[0], radius, axes[0], extent, {}
+    )
+    starts_k, ends_k = np.empty((samples, bodies, 3)), np.empty((samples, bodies, 3))
+    axes_k = np.empty((samples, bodies, 13, 3))
+    place_capsules(
+        frames, link, capsules.start, capsules.end, capsules.axes, starts_k, ends_k, axes_k
+    )
+    for kernel, reference in zip((starts_k, ends_k, axes_k), placed_capsules(capsules, frames)):
+        np.testing.assert_allclose(kernel, reference, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(starts_k[:, 0], np.broadcast_to(capsules.start[0], (samples, 3)))
+
+
 def _bounds_and_distances(scenario, samples=40, seed=3):
     """Every self pair's and obstacle's bound and SceneGraph distance at random configurations."""
     from pydrake.systems.analysis import Simulator

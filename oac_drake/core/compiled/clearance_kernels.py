@@ -16,6 +16,37 @@ from oac_drake.core.compiled.self_pair_kernels import closest_parameters
 
 
 @njit(cache=True)
+def place_capsules(frames, link, start, end, axes, starts, ends, placed_axes):
+    """Fills the world capsules and slab axes of t placements of the arm.
+
+    ``frames`` (t, n+1, 4, 4) are the chain's link frames, ``link`` (b,) each
+    capsule's link (negative: fixed in the world), ``start`` and ``end``
+    (b, 3) its segment and ``axes`` (b, s, 3) its slabs' axes (rows) in that
+    link's frame; ``starts`` and ``ends`` (t, b, 3) and ``placed_axes``
+    (t, b, s, 3) receive them in the world.
+    """
+    for i in range(frames.shape[0]):
+        for b in range(link.shape[0]):
+            if link[b] < 0:
+                starts[i, b] = start[b]
+                ends[i, b] = end[b]
+                placed_axes[i, b] = axes[b]
+                continue
+            X = frames[i, link[b]]
+            for r in range(3):
+                starts[i, b, r] = (
+                    X[r, 0] * start[b, 0] + X[r, 1] * start[b, 1] + X[r, 2] * start[b, 2]
+                ) + X[r, 3]
+                ends[i, b, r] = (
+                    X[r, 0] * end[b, 0] + X[r, 1] * end[b, 1] + X[r, 2] * end[b, 2]
+                ) + X[r, 3]
+                for k in range(axes.shape[1]):
+                    placed_axes[i, b, k, r] = (
+                        X[r, 0] * axes[b, k, 0] + X[r, 1] * axes[b, k, 1] + X[r, 2] * axes[b, k, 2]
+                    )
+
+
+@njit(cache=True)
 def capsule_sphere_gaps(starts, ends, radius, axes, extent, centers, sphere_radius, gaps):
     """Fills ``gaps`` (t,) with each placement's smallest body-to-sphere gap bound.
 
