@@ -217,40 +217,22 @@ def bounded_series(
         series; a sample without terms is +inf, exactly.
     """
     samples, terms = lower.shape
-    # The rows the loop touches, as Python lists (bounds, values, measured):
-    # the loop runs once per measured sample, up to every sample of a run,
-    # and a numpy call on a row of a few terms costs more than its work.
-    rows: dict[int, tuple[list, list, list]] = {}
+    values = lower.copy()
+    measured = np.zeros(lower.shape, dtype=bool)
     smallest = np.inf
-    columns = range(terms)
-    flat = lower.reshape(-1)
-    for index in np.argsort(flat, kind="stable").tolist():
-        bound = float(flat[index])
-        if bound >= 0.0 and bound >= smallest:
+    flat = lower.ravel()
+    for index in np.argsort(flat, kind="stable"):
+        if flat[index] >= 0.0 and flat[index] >= smallest:
             break  # every later bound is at least as high
-        i, j = divmod(index, terms)
-        row = rows.get(i)
-        if row is None:
-            row = rows[i] = (lower[i].tolist(), lower[i].tolist(), [False] * terms)
-        row_bounds, row_values, row_done = row
-        if row_done[j]:
+        i, j = divmod(int(index), terms)
+        if measured[i, j]:
             continue
         # The sample's other terms that the bound cannot clear yet, while
         # the context holds this sample: one change of state for all of them.
-        cannot_clear = [
-            k
-            for k in columns
-            if not row_done[k] and (row_bounds[k] < 0.0 or row_bounds[k] < smallest)
-        ]
-        for k in cannot_clear:
-            row_values[k] = measure(i, k)
-            row_done[k] = True
-        smallest = min(smallest, *(row_values[k] for k in cannot_clear))
-    values = lower.copy()
-    measured = np.zeros(lower.shape, dtype=bool)
-    for i, (_, row_values, row_done) in rows.items():
-        values[i] = row_values
-        measured[i] = row_done
+        for k in np.flatnonzero(~measured[i] & ((lower[i] < 0.0) | (lower[i] < smallest))):
+            values[i, k] = measure(i, int(k))
+            measured[i, k] = True
+        smallest = min(smallest, values[i, measured[i]].min())
     for i in () if also is None else also:
         for j in np.flatnonzero(~measured[i]):
             values[i, j] = measure(int(i), int(j))
