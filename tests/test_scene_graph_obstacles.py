@@ -79,3 +79,71 @@ def test_a_period_that_is_not_positive_is_refused():
     scene_graph = builder.AddSystem(SceneGraph())
     with pytest.raises(InvalidInputError, match="period"):
         SceneGraphObstacles(scene_graph, [], 0.0)
+
+
+def _stopping_box(stop: float, speed: float):
+    """A box on its own frame moving along x at ``speed`` until ``stop``, then standing still."""
+    from pydrake.common.value import Value
+    from pydrake.geometry import (
+        Box,
+        FramePoseVector,
+        GeometryFrame,
+        GeometryInstance,
+        ProximityProperties,
+    )
+    from pydrake.math import RigidTransform
+    from pydrake.systems.framework import LeafSystem
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    source_id = scene_graph.RegisterSource("mover")
+    frame_id = scene_graph.RegisterFrame(source_id, GeometryFrame("box"))
+    geometry_id = scene_graph.RegisterGeometry(
+        source_id, frame_id, GeometryInstance(RigidTransform(), Box(0.1, 0.1, 0.1), "box")
+    )
+    scene_graph.AssignRole(source_id, geometry_id, ProximityProperties())
+
+    class Mover(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareAbstractOutputPort("poses", lambda: Value(FramePoseVector()), self._calc)
+
+        def _calc(self, context, output):
+            poses = output.get_mutable_value()
+            poses.clear()
+            x = speed * min(context.get_time(), stop)
+            poses.set_value(frame_id, RigidTransform([x, 0.0, 0.5]))
+
+    mover = builder.AddSystem(Mover())
+    builder.Connect(mover.get_output_port(), scene_graph.get_source_pose_port(source_id))
+    scene = builder.AddSystem(SceneGraphObstacles(scene_graph, [geometry_id], PERIOD))
+    builder.Connect(scene_graph.get_query_output_port(), scene.get_query_object_input_port())
+    return builder.Build(), scene
+
+
+def test_a_box_that_stops_has_no_velocity_and_one_set_while_it_stands():
+    diagram, scene = _stopping_box(stop=0.05, speed=0.4)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    port = scene.get_obstacles_output_port()
+
+    def current():
+        return port.Eval(scene.GetMyContextFromRoot(context))
+
+    simulator.AdvanceTo(0.035)
+    moving = current()
+    np.testing.assert_allclose(moving.velocities, np.tile([0.4, 0.0, 0.0], (moving.count, 1)))
+    simulator.AdvanceTo(0.075)  # the first update after the stop: the last step's motion
+    simulator.AdvanceTo(0.085)
+    standing = current()
+    np.testing.assert_array_equal(standing.velocities, 0.0)
+    assert standing.static
+    np.testing.assert_allclose(standing.centers.mean(axis=0), [0.02, 0.0, 0.5], atol=1e-12)
+    simulator.AdvanceTo(0.2)
+    assert current() is standing  # nothing moved: the set held is not made again
+    # Another context of the same diagram starts from its own initial set.
+    other = Simulator(diagram)
+    other.AdvanceTo(0.035)
+    again = port.Eval(scene.GetMyContextFromRoot(other.get_context()))
+    np.testing.assert_array_equal(again.centers, moving.centers)
+    np.testing.assert_array_equal(again.velocities, moving.velocities)

@@ -215,6 +215,20 @@ class ObstacleSet:
         moved.__dict__.update(self._shared(), centers=centers)
         return moved
 
+    def _in_motion(self, centers: np.ndarray, velocities: np.ndarray) -> ObstacleSet:
+        """This set at ``centers`` moving at ``velocities``, both (k, 3), read-only and finite.
+
+        Taken as they are (no check); the other fields are this set's arrays,
+        shared: a source that poses and differences every obstacle calls this
+        every step.
+        """
+        fields = dict(self._shared())
+        del fields["_static"]  # of this set's velocities, not of these
+        fields.update(centers=centers, velocities=velocities)
+        moved = object.__new__(ObstacleSet)
+        moved.__dict__.update(fields)
+        return moved
+
     def moved_along(self, centers: np.ndarray) -> list[ObstacleSet]:
         """:meth:`moved` for each of T sets of centres: the same obstacles along a path.
 

@@ -156,6 +156,9 @@ class SceneGraphObstacles(LeafSystem):
             np.arange(m),
             np.concatenate(shape_ids) if k else None,
         )
+        # The last set made and the frame poses it was made from (a memo,
+        # checked against the context's own set before it is used).
+        self._last: tuple[ObstacleSet, bytes] | None = None
         self._query_port = self.DeclareAbstractInputPort("query_object", Value[QueryObject]())
         self._state_index = self.DeclareAbstractState(Value[object](self._template))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
@@ -177,29 +180,48 @@ class SceneGraphObstacles(LeafSystem):
 
     def centers(self, query: QueryObject) -> np.ndarray:
         """(m, 3) world centres of the covering spheres in ``query``'s poses."""
+        return self._posed(*self._frame_poses(query))
+
+    def _frame_poses(self, query: QueryObject) -> tuple[np.ndarray, np.ndarray]:
         poses = [query.GetPoseInWorld(frame) for frame in self._frames]
         rotations = np.array([X.rotation().matrix() for X in poses]).reshape(-1, 3, 3)
         translations = np.array([X.translation() for X in poses]).reshape(-1, 3)
+        return rotations, translations
+
+    def _posed(self, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
         f = self._frame_of_sphere
         return np.einsum("sij,sj->si", rotations[f], self._centers_in_frame) + translations[f]
 
-    def _set(self, context, state, velocities: np.ndarray | None) -> None:
-        centers = self.centers(cast(QueryObject, self._query_port.Eval(context)))
-        previous = cast(ObstacleSet, context.get_abstract_state(self._state_index).get_value())
-        if velocities is None:
-            velocities = (centers - previous.centers) / self._period
-        obstacles = ObstacleSet(
-            centers,
-            velocities,
-            self._template.soi_radii,
-            self._template.physical_radii,
-            self._template.ids,
-            self._template.shape_ids,
+    def _set(self, context, state, initial: bool) -> None:
+        rotations, translations = self._frame_poses(
+            cast(QueryObject, self._query_port.Eval(context))
         )
+        key = rotations.tobytes() + translations.tobytes()
+        previous = cast(ObstacleSet, context.get_abstract_state(self._state_index).get_value())
+        last = self._last
+        if not initial and last is not None and last[0] is previous and last[1] == key:
+            if previous.static:
+                # The same poses as for the set held, which stands still: the
+                # update would write that set again (the state starts as it is).
+                return
+        centers = self._posed(rotations, translations)
+        if not np.isfinite(centers).all():
+            raise InvalidInputError(
+                "SceneGraphObstacles: the query object poses the named geometry at a "
+                "non-finite position"
+            )
+        if initial:
+            velocities = np.zeros_like(centers)
+        else:
+            velocities = (centers - previous.centers) / self._period
+        centers.flags.writeable = False
+        velocities.flags.writeable = False
+        obstacles = self._template._in_motion(centers, velocities)
+        self._last = (obstacles, key)
         state.get_mutable_abstract_state(self._state_index).set_value(obstacles)
 
     def _initialize(self, context, state) -> None:
-        self._set(context, state, np.zeros_like(self._centers_in_frame))
+        self._set(context, state, initial=True)
 
     def _update(self, context, state) -> None:
-        self._set(context, state, None)
+        self._set(context, state, initial=False)
