@@ -12,10 +12,10 @@ from oac_drake.scenarios import load_scenario
 
 
 @pytest.mark.skipif(not use_numba(), reason="the numpy reference has no kernels to load")
-def test_no_kernel_signature_is_added_in_a_step():
-    scenario = load_scenario("elbow_sphere").replace(
-        arm_limit_rows=["joint_limits", "self_collision"]
-    )
+@pytest.mark.parametrize("name", ["elbow_sphere", "pose_elbow"])
+def test_no_kernel_signature_is_added_in_a_step(name):
+    """Position and full-pose tasks alike."""
+    scenario = load_scenario(name).replace(arm_limit_rows=["joint_limits", "self_collision"])
     built = build_scenario_diagram(scenario, "adaptive")
     step = adaptive_kernels.controller_step  # the step's entry, which calls adaptive_step
     before = set(step.signatures)

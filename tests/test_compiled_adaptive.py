@@ -196,11 +196,20 @@ def test_a_users_arm_of_other_joint_counts_takes_the_compiled_step(tmp_path, n):
     _compare_steps(arm, q0, 0.05, True)
 
 
-def _compare_steps(arm, q, zone, resume):
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+@pytest.mark.parametrize("zone", [0.0, 0.05])
+def test_the_compiled_full_pose_step_matches_the_numpy_step(arm, zone):
+    """The full pose: orientation rows from the tip's rotation, with a constraint row."""
+    _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, True, m=6)
+
+
+def _compare_steps(arm, q, zone, resume, m=3):
     n = q.shape[0]
     rng = np.random.default_rng(7)
     runs = []
-    pair = _controller_pair(arm, activation_zone=zone, resume_posture_in_place=resume)
+    pair = _controller_pair(
+        arm, activation_zone=zone, resume_posture_in_place=resume, task_dimension=m
+    )
     assert pair[0]._kernel is not None and pair[1]._kernel is None
     for controller in pair:
         simulator = Simulator(controller)
@@ -214,10 +223,14 @@ def _compare_steps(arm, q, zone, resume):
         # Obstacles near two links, moving in and out of the SOIs and the zone.
         centers = points[[n // 2, n - 2]] + 0.35 * np.sin(0.1 * step + np.array([[0.0], [1.0]]))
         obstacles = ObstacleSet(centers, rng.normal(size=(2, 3)), 0.12)
-        r = n - 3
+        r = n - m
         active = evaluate_constraints(points, axes, v, obstacles, r, "closest", None, zone).active
         counts.append(active.count)
-        reference = np.concatenate([points[-1] + 0.02, rng.normal(size=6)])
+        if m == 3:
+            reference = np.concatenate([points[-1] + 0.02, rng.normal(size=6)])
+        else:  # an orientation about the tip's, turning
+            pose = np.concatenate([points[-1] + 0.02, rng.normal(scale=1.0, size=3)])
+            reference = np.concatenate([pose, rng.normal(size=12)])
         states = []
         for controller, simulator, context in runs:
             state = np.zeros(2 * n)

@@ -25,3 +25,20 @@ def test_round_trip_at_angle_pi_minus_gap(gap):
 
 def test_identity_is_the_zero_vector():
     np.testing.assert_array_equal(rotation_vector(np.eye(3)), np.zeros(3))
+
+
+def test_a_rotation_path_gives_rotation_path_point_bit_for_bit():
+    """The segment constants made once change no bit of the path's points."""
+    from oac_drake.core.rotations import RotationPath, rotation_path_point
+
+    rng = np.random.default_rng(4)
+    waypoints = rng.normal(scale=1.5, size=(4, 3))
+    path = RotationPath(waypoints)
+    for s in np.concatenate([np.linspace(0.0, 3.5, 301), [0.0, 1.0, 2.0, 3.0]]):
+        s_dot, s_ddot = rng.normal(size=2)
+        for ours, theirs in zip(
+            path.point(s, s_dot, s_ddot), rotation_path_point(waypoints, s, s_dot, s_ddot)
+        ):
+            np.testing.assert_array_equal(ours, theirs)
+    single = RotationPath(waypoints[:1])
+    np.testing.assert_array_equal(single.point(0.3, 1.0, 1.0)[0], waypoints[0])

@@ -59,3 +59,36 @@ def rotation_path_point(
     R = R_a @ rotation_matrix(tau * relative)
     axis_world = R_a @ relative
     return rotation_vector(R), axis_world * s_dot, axis_world * s_ddot
+
+
+class RotationPath:
+    """:func:`rotation_path_point` along fixed waypoints, each segment's constants made once.
+
+    A segment's start rotation R_a, relative rotation vector w_a and world
+    axis R_a w_a depend on the waypoints only; :meth:`point` computes the
+    rest as :func:`rotation_path_point` does, so the two agree bit for bit.
+    """
+
+    def __init__(self, rotvecs: np.ndarray):
+        """Takes (w, 3) rotation vectors of the orientation waypoints."""
+        self._rotvecs = np.array(rotvecs, dtype=float)
+        self._segments = []
+        for a in range(max(self._rotvecs.shape[0] - 1, 0)):
+            R_a = rotation_matrix(self._rotvecs[a])
+            relative = rotation_vector(R_a.T @ rotation_matrix(self._rotvecs[a + 1]))
+            self._segments.append((R_a, relative, R_a @ relative))
+
+    def point(self, s: float, s_dot: float, s_ddot: float):
+        """Orientation, angular velocity and acceleration at progress s (see rotation_path_point).
+
+        s in [0, w - 1] along the waypoints (a minimum-jerk progress holds
+        there); beyond either end the nearest segment is extended.
+        """
+        last = self._rotvecs.shape[0] - 1
+        if last == 0:
+            return self._rotvecs[0].copy(), np.zeros(3), np.zeros(3)
+        a = max(min(int(np.floor(s)), last - 1), 0)  # the first segment before it, too
+        tau = s - a
+        R_a, relative, axis_world = self._segments[a]
+        R = R_a @ rotation_matrix(tau * relative)
+        return rotation_vector(R), axis_world * s_dot, axis_world * s_ddot

@@ -30,15 +30,15 @@ class CompiledAdaptiveStep:
     def of(
         cls, controller: AdaptiveController, jacobian_template: np.ndarray
     ) -> CompiledAdaptiveStep | None:
-        """The compiled step of ``controller``, or None on the numpy path or for m = 6."""
-        if not use_numba() or controller._m != 3:
+        """The compiled step of ``controller``, or None on the numpy path."""
+        if not use_numba():
             return None
         step = cls(controller, jacobian_template)
         step.warm_up(controller._state_size)
         return step
 
     def __init__(self, controller: AdaptiveController, jacobian_template: np.ndarray):
-        """Takes the settled settings of ``controller`` (a position task, m = 3).
+        """Takes the settled settings of ``controller`` (m = 3 or 6).
 
         Args:
             controller: the controller, at the end of its constructor.
@@ -72,6 +72,9 @@ class CompiledAdaptiveStep:
             [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
         )
         self._slot_rows = np.zeros(max(rows, 1), dtype=np.int64)
+        self._m = controller._m
+        self._no_rotation = np.eye(3)  # a position task reads no tip rotation
+        self._rotation_work = np.zeros((3, 3, 3))
         self._no_kinds = np.zeros(0, dtype=np.int64)  # every row an obstacle row
         self._no_kinds.setflags(write=False)
         # The arguments that stay the same, for one attribute read per step.
@@ -88,6 +91,7 @@ class CompiledAdaptiveStep:
             self._law_work,
             self._layout,
             self._slot_rows,
+            self._rotation_work,
         )
 
     def warm_up(self, state_size: int) -> None:
@@ -101,7 +105,7 @@ class CompiledAdaptiveStep:
         read-only ones.
         """
         n = self._prismatic.size
-        q, reference = np.zeros(n), np.zeros(9)
+        q, reference = np.zeros(n), np.zeros(3 * self._m)
         poses = np.zeros((n + 1, 4, 4))
         chains = ((np.zeros((n + 1, 3)), np.zeros((n, 3))), (poses[:, :3, 3], poses[:-1, :3, 2]))
         read_only = ActiveConstraints.none(n)
@@ -134,6 +138,7 @@ class CompiledAdaptiveStep:
         chain: tuple[np.ndarray, np.ndarray],
         c: int,
         overloaded: bool,
+        rotation: np.ndarray | None = None,
     ) -> None:
         """One step into the packed state ``x``: slots, torque, reports, integrals, hold target.
 
@@ -147,6 +152,7 @@ class CompiledAdaptiveStep:
             chain: (chain points, joint axes) at q.
             c: the constraints kept (the first c of ``active``), <= r.
             overloaded: whether more pairs are active than there are rows.
+            rotation: (3, 3) the tip's rotation in the world, for m = 6.
         """
         (
             prismatic,
@@ -161,6 +167,7 @@ class CompiledAdaptiveStep:
             law_work,
             layout,
             slot_rows,
+            rotation_work,
         ) = self._fixed
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
@@ -174,6 +181,8 @@ class CompiledAdaptiveStep:
             q,
             v,
             reference,
+            self._no_rotation if rotation is None else rotation,
+            rotation_work,
             posture,
             state,
             posture_state,

@@ -17,7 +17,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from oac_drake.core.min_jerk import MinimumJerkPath
-from oac_drake.core.rotations import rotation_path_point
+from oac_drake.core.rotations import RotationPath
 from oac_drake.errors import InvalidInputError
 
 
@@ -62,6 +62,7 @@ class MinimumJerkTrajectorySource(LeafSystem):
                     f"{self._position.waypoints.shape}; got {rotvecs.shape}"
                 )
             self._orientations = rotvecs
+            self._rotation_path = RotationPath(rotvecs)
             # The scalar 0 -> 1 progress along each segment, shared by both.
             self._progress = MinimumJerkPath(
                 np.arange(rotvecs.shape[0], dtype=float)[:, None], durations, start_time
@@ -87,8 +88,8 @@ class MinimumJerkTrajectorySource(LeafSystem):
             return self._position.stacked(t)
         p, v, a = self._position.evaluate(t)
         s, s_dot, s_ddot = self._progress.evaluate(t)
-        rotvec, omega, alpha = rotation_path_point(
-            self._orientations, float(s[0]), float(s_dot[0]), float(s_ddot[0])
+        rotvec, omega, alpha = self._rotation_path.point(
+            float(s[0]), float(s_dot[0]), float(s_ddot[0])
         )
         return np.concatenate([p, rotvec, v, omega, a, alpha])
 

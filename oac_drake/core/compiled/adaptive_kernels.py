@@ -5,7 +5,8 @@ Each piece is its own small function, the loop form of its numpy reference
 ``zone_blend`` and ``end_fades`` (the activation zone), :func:`joint_torque`
 (T = J_y^T F and the bias torque) and :func:`windup_steps` (conditional
 integration). :func:`adaptive_step` composes them with the row assembly of
-``AdaptiveController._step`` for a position task (m = 3), writing into the
+``AdaptiveController._step`` (a position task, m = 3, or the full pose,
+m = 6, with :func:`orientation_rows`), writing into the
 controller's packed state; :func:`controller_step` puts the slot assignment
 (:func:`assign_slot_rows`) in front of it, for one call per step. The
 property tests hold them to the numpy path.
@@ -16,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from oac_drake.core.compiled.rotation_kernels import rotation_matrix_into, rotation_vector_into
 from oac_drake.core.compiled.zone_kernels import end_fades, zone_blend
 from oac_drake.core.obstacles import MAX_LINKS
 
@@ -87,8 +89,12 @@ def windup_steps(steps, jacobian, integrands, torque, limits):
 
 @njit(cache=True)
 def task_rows(points, axes, prismatic, v, reference, jacobian, signals):
-    """Rows 0-2 (the position task): J_e, E = X_d - X, dE = dX_d - J_e v, feedforward."""
+    """Rows 0-2 (the position task): J_e, E = X_d - X, dE = dX_d - J_e v, feedforward.
+
+    ``reference`` is [X_d; dX_d; ddX_d] of the task, 3m entries (m = 3 or 6).
+    """
     n = axes.shape[0]
+    m = reference.shape[0] // 3
     tip = points[n]
     for a in range(3):
         signals[a, 1] = reference[a] - tip[a]
@@ -105,9 +111,51 @@ def task_rows(points, axes, prismatic, v, reference, jacobian, signals):
         speed = 0.0
         for j in range(n):
             speed += jacobian[a, j] * v[j]
-        signals[a, 2] = reference[3 + a] - speed
+        signals[a, 2] = reference[m + a] - speed
         for t in range(3):
-            signals[a, 3 + t] = reference[3 * t + a]
+            signals[a, 3 + t] = reference[m * t + a]
+
+
+@njit(cache=True)
+def orientation_rows(axes, prismatic, v, reference, rotation, rotation_work, jacobian, signals):
+    """Rows 3-5 of the full pose (m = 6): ``systems.adaptive_orientation.orientation_rows``.
+
+    J_w (the revolute joints' world axes), E = the world rotation vector of
+    R_d R^T, dE = w_d - J_w v, and feedforward (0, w_d, dw_d): orientation
+    rows take no position-type feedforward.
+
+    Args:
+        axes: (n, 3) world joint axes.
+        prismatic: (n,) prismatic-joint mask.
+        v: (n,) joint rates, chain order.
+        reference: (18,) [X_d; dX_d; ddX_d], the orientation a rotation vector.
+        rotation: (3, 3) the tip frame's rotation in the world, R.
+        rotation_work: (3, 3, 3) scratch.
+        jacobian: the step's rows, 3-5 written.
+        signals: the step's signals, rows 3-5 written.
+    """
+    n = axes.shape[0]
+    desired, product, error = rotation_work[0], rotation_work[1], rotation_work[2, 0]
+    rotation_matrix_into(reference[3:6], desired)
+    for i in range(3):
+        for j in range(3):
+            product[i, j] = (
+                desired[i, 0] * rotation[j, 0]
+                + desired[i, 1] * rotation[j, 1]
+                + desired[i, 2] * rotation[j, 2]
+            )
+    rotation_vector_into(product, error)
+    for a in range(3):
+        row = 3 + a
+        speed = 0.0
+        for j in range(n):
+            jacobian[row, j] = 0.0 if prismatic[j] else axes[j, a]
+            speed += jacobian[row, j] * v[j]
+        signals[row, 1] = error[a]
+        signals[row, 2] = reference[9 + a] - speed
+        signals[row, 3] = 0.0
+        signals[row, 4] = reference[9 + a]
+        signals[row, 5] = reference[15 + a]
 
 
 @njit(cache=True)
@@ -118,6 +166,8 @@ def adaptive_step(
     q,
     v,
     reference,
+    rotation,
+    rotation_work,
     posture,
     posture_state,
     slot_rows,
@@ -139,7 +189,7 @@ def adaptive_step(
     x,
     layout,
 ):
-    """One regular step of the adaptive controller for m = 3, written into ``x``.
+    """One regular step of the adaptive controller, written into ``x``.
 
     Args:
         points: (n+1, 3) chain points.
@@ -147,7 +197,9 @@ def adaptive_step(
         prismatic: (n,) prismatic-joint mask.
         q: (n,) joint values, chain order.
         v: (n,) joint rates, chain order.
-        reference: (9,) [X_d; dX_d; ddX_d].
+        reference: (3m,) [X_d; dX_d; ddX_d], m = 3 (position) or 6 (pose).
+        rotation: (3, 3) the tip's rotation in the world (read for m = 6).
+        rotation_work: (3, 3, 3) scratch (for m = 6).
         posture: (r,) the posture rows' joints.
         posture_state: (2r,) those joints' angles, then rates.
         slot_rows: (c,) the slot row of each kept constraint.
@@ -173,7 +225,7 @@ def adaptive_step(
         layout: offsets of :data:`LAYOUT` in ``x``.
     """
     rows, n = jacobian.shape
-    m = 3
+    m = reference.shape[0] // 3
     r = posture.shape[0]
     c = slot_rows.shape[0]
     dt, zone = settings[0], settings[1]
@@ -189,6 +241,8 @@ def adaptive_step(
             for j in range(n):
                 jacobian[i, j] = 0.0
     task_rows(points, axes, prismatic, v, reference, jacobian, signals)
+    if m == 6:
+        orientation_rows(axes, prismatic, v, reference, rotation, rotation_work, jacobian, signals)
     if resume and zone == 0.0 and c < r and x[o_displaced + r - c - 1] > 0.0:
         for i in range(r - c):  # displaced rows that are kept again take the joint's angle
             if x[o_displaced + i] > 0.0:
@@ -308,6 +362,8 @@ def controller_step(
     q,
     v,
     reference,
+    rotation,
+    rotation_work,
     posture,
     state,
     posture_state,
@@ -340,7 +396,7 @@ def controller_step(
     scratch for their rows; ``work`` (6, rows), its last row scratch for the
     gather.
     """
-    m = 3
+    m = reference.shape[0] // 3
     r = posture.shape[0]
     rows = jacobian.shape[0]
     o_integrals = layout[3]
@@ -356,6 +412,8 @@ def controller_step(
         q,
         v,
         reference,
+        rotation,
+        rotation_work,
         posture,
         gathered,
         slot_rows[:c],
