@@ -9,6 +9,7 @@ import numpy as np
 from oac_drake.core.compiled import adaptive_kernels
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.systems.adaptive_orientation import tip_rotation
 from oac_drake.systems.controller_status import ControllerStatus
 
 if TYPE_CHECKING:
@@ -73,7 +74,9 @@ class CompiledAdaptiveStep:
         )
         self._slot_rows = np.zeros(max(rows, 1), dtype=np.int64)
         self._m = controller._m
-        self._no_rotation = np.eye(3)  # a position task reads no tip rotation
+        # The full pose reads the tip's rotation from the plant, as the numpy path does.
+        self._arm, self._context = controller._arm, controller._context
+        self._no_rotation = np.eye(3)  # a position task reads none
         self._rotation_work = np.zeros((3, 3, 3))
         self._no_kinds = np.zeros(0, dtype=np.int64)  # every row an obstacle row
         self._no_kinds.setflags(write=False)
@@ -138,7 +141,6 @@ class CompiledAdaptiveStep:
         chain: tuple[np.ndarray, np.ndarray],
         c: int,
         overloaded: bool,
-        rotation: np.ndarray | None = None,
     ) -> None:
         """One step into the packed state ``x``: slots, torque, reports, integrals, hold target.
 
@@ -152,7 +154,6 @@ class CompiledAdaptiveStep:
             chain: (chain points, joint axes) at q.
             c: the constraints kept (the first c of ``active``), <= r.
             overloaded: whether more pairs are active than there are rows.
-            rotation: (3, 3) the tip's rotation in the world, for m = 6.
         """
         (
             prismatic,
@@ -181,7 +182,7 @@ class CompiledAdaptiveStep:
             q,
             v,
             reference,
-            self._no_rotation if rotation is None else rotation,
+            tip_rotation(self._arm, self._context, state) if self._m == 6 else self._no_rotation,
             rotation_work,
             posture,
             state,

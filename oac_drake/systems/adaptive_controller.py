@@ -301,8 +301,7 @@ class AdaptiveController(ArmController):
         # A pair inside its SOI without a row (zone-only pairs break no promise).
         overloaded = (active.violated if self._zone > 0.0 else active.count) > c
         if self._kernel is not None:  # the same step, compiled, the slots included
-            rotation = self._tip_rotation(state) if m == 6 else None
-            self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded, rotation)
+            self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded)
             return
         if c or np.count_nonzero(x[self._slot_keys]):
             slot_rows = self._assign_slots(x, active, c)
@@ -382,13 +381,6 @@ class AdaptiveController(ArmController):
         else:  # Y is the first m + r rows as they are
             x[s["error"]] = error[: m + r]
             x[s["gains"]] = gains[: m + r, :3].ravel()
-
-    def _tip_rotation(self, state) -> np.ndarray:
-        """R, the tip frame's rotation in the world at ``state`` (``orientation_rows``' R)."""
-        arm = self._arm
-        arm.plant.SetPositions(self._context, arm.model_instance, state[: arm.num_joints])
-        # C order, as the kernel was loaded for (pydrake may hand Eigen's column order).
-        return np.ascontiguousarray(arm.tip_frame.CalcRotationMatrixInWorld(self._context).matrix())
 
     def _blend(self, q, active, c, slot_rows, error, rate, used, posture_ref, chain):
         """Constraint rows weighed in across the activation zone (see core.activation_zone).

@@ -23,8 +23,7 @@ def orientation_rows(arm: ArmKinematics, context, v_index, reference, state, axe
         rows: the step's (jacobian, error, rate, feedforward), written in place.
     """
     jacobian, error, rate, feedforward = rows
-    arm.plant.SetPositions(context, arm.model_instance, state[: arm.num_joints])
-    R = np.asarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
+    R = tip_rotation(arm, context, state)
     J_w = angular_jacobian(arm, axes)
     jacobian[3:6] = J_w
     error[3:6] = rotation_vector(rotation_matrix(reference[3:6]) @ R.T)
@@ -37,3 +36,14 @@ def angular_jacobian(arm: ArmKinematics, axes: np.ndarray) -> np.ndarray:
     J_w = np.zeros((3, arm.num_joints))
     J_w[:, ~arm.prismatic] = axes[~arm.prismatic].T
     return J_w
+
+
+def tip_rotation(arm: ArmKinematics, context, state) -> np.ndarray:
+    """(3, 3) R, the tip frame's rotation in the world at ``state`` (plant order [q; v]).
+
+    ``context`` is a plant context of the caller's own, set to the state here.
+    C order, as the compiled step was loaded for (pydrake may hand Eigen's
+    column order).
+    """
+    arm.plant.SetPositions(context, arm.model_instance, state[: arm.num_joints])
+    return np.ascontiguousarray(arm.tip_frame.CalcRotationMatrixInWorld(context).matrix())
