@@ -54,23 +54,31 @@ def test_saturation_clips_at_effort_limits():
     assert result.built.diagram.HasSubsystemNamed("torque_saturation")
 
 
-def test_noise_streams_are_per_context():
-    """Two Simulators of one diagram each draw the stream a lone one draws.
-
-    Initializing one does not restart the other.
-    """
-    from pydrake.systems.analysis import Simulator
+def _noise_diagram(joints: int, position_std: float, velocity_std: float, seed: int):
+    """NoisyMeasurement of a zero state at 1 kHz, its output exported as "y"."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
     from oac_drake.systems.faults import NoisyMeasurement
 
     builder = DiagramBuilder()
-    source = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
-    noise = builder.AddSystem(NoisyMeasurement(1, 1.0, 1.0, period=0.001, seed=7))
+    source = builder.AddSystem(ConstantVectorSource(np.zeros(2 * joints)))
+    noise = builder.AddSystem(
+        NoisyMeasurement(joints, position_std, velocity_std, period=0.001, seed=seed)
+    )
     builder.Connect(source.get_output_port(), noise.get_state_input_port())
     builder.ExportOutput(noise.get_output_port(), "y")
-    diagram = builder.Build()
+    return builder.Build()
+
+
+def test_noise_streams_are_per_context():
+    """Two Simulators of one diagram each draw the stream a lone one draws.
+
+    Initializing one does not restart the other.
+    """
+    from pydrake.systems.analysis import Simulator
+
+    diagram = _noise_diagram(1, 1.0, 1.0, seed=7)
 
     def sample(simulator, k):
         simulator.AdvanceTo(k * 0.001)
@@ -107,17 +115,8 @@ def test_normal_stream_draws_are_the_generators_in_order():
 def test_noise_goes_on_from_a_copied_context():
     """A context copied mid-run draws what the original draws from there on."""
     from pydrake.systems.analysis import InitializeParams, Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
 
-    from oac_drake.systems.faults import NoisyMeasurement
-
-    builder = DiagramBuilder()
-    source = builder.AddSystem(ConstantVectorSource(np.zeros(4)))
-    noise = builder.AddSystem(NoisyMeasurement(2, 0.5, 2.0, period=0.001, seed=3))
-    builder.Connect(source.get_output_port(), noise.get_state_input_port())
-    builder.ExportOutput(noise.get_output_port(), "y")
-    diagram = builder.Build()
+    diagram = _noise_diagram(2, 0.5, 2.0, seed=3)
     original = Simulator(diagram)
     original.Initialize()
     original.AdvanceTo(0.0105)
