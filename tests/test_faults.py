@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 
@@ -110,6 +111,8 @@ def test_normal_stream_draws_are_the_generators_in_order():
         np.testing.assert_array_equal(stream.draw(k), expected[k])
     with pytest.raises(ValueError):
         stream.draw(0)[0] = 1.0  # the stream's own memory
+    with pytest.raises(InvalidInputError, match="draw index"):
+        stream.draw(-1)
 
 
 def test_noise_goes_on_from_a_copied_context():

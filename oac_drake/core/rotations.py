@@ -87,7 +87,7 @@ class RotationPath:
         last = self._rotvecs.shape[0] - 1
         if last == 0:
             return self._rotvecs[0].copy(), np.zeros(3), np.zeros(3)
-        a = max(min(int(np.floor(s)), last - 1), 0)  # the first segment before it, too
+        a = max(min(int(np.floor(s)), last - 1), 0)  # before the start: the first segment
         tau = s - a
         R_a, relative, axis_world = self._segments[a]
         R = R_a @ rotation_matrix(tau * relative)

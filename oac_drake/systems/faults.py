@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import InputPort, LeafSystem
 
+from oac_drake.errors import InvalidInputError
+
 
 class NormalStream:
     """The draws of one seeded generator, each addressed by its index.
@@ -27,7 +29,13 @@ class NormalStream:
         self._block: tuple[int, np.ndarray] = (-1, np.empty((0, width)))
 
     def draw(self, k: int) -> np.ndarray:
-        """Draw ``k`` (read-only; a view into the stream's block)."""
+        """Draw ``k`` (read-only; a view into the stream's block).
+
+        Raises:
+            InvalidInputError: ``k`` < 0 (a context's draw index set by hand).
+        """
+        if k < 0:
+            raise InvalidInputError(f"a noise draw index must be >= 0; got {k}")
         b, i = divmod(k, self.BLOCK)
         index, values = self._block
         if index != b:

@@ -24,7 +24,7 @@ def rotation_matrix_into(rotvec, out):
         return
     k0, k1, k2 = rotvec[0] / angle, rotvec[1] / angle, rotvec[2] / angle
     s, c = math.sin(angle), 1.0 - math.cos(angle)
-    # K = [k]x and K @ K = k k^T - |k|^2 I, entry by entry.
+    # K = [k]x; I + sin K + (1 - cos) K K summed as rotation_matrix sums it.
     K = ((0.0, -k2, k1), (k2, 0.0, -k0), (-k1, k0, 0.0))
     for i in range(3):
         for j in range(3):
