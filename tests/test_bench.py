@@ -35,6 +35,7 @@ def test_quick_bench_rows(quick_bench):
     assert len(rows) == len(data["rows"])  # keys are unique
     expected = {"plant", "python_floor", "controller:adaptive", "controller:qp", "solver:qp"}
     expected.add("perception:point_cloud")
+    expected |= {f"path:adaptive:{key}" for key in ("noise", "scene", "pose")}
     expected |= {
         f"constraints:{kind}:{k}"
         for kind in ("static", "moving")
@@ -58,6 +59,10 @@ def test_quick_bench_rows(quick_bench):
     assert rows["python_floor"]["median_us"] is None and rows["python_floor"]["real_time_factor"]
     for name in ("adaptive", "qp"):
         assert rows[f"controller:{name}"]["measured_run_real_time_factor"] > 0
+    # The paths elbow_sphere's loop does not take: loops alone, no step of their own.
+    for key in ("noise", "scene", "pose"):
+        path = rows[f"path:adaptive:{key}"]
+        assert path["median_us"] is None and path["real_time_factor"] > 0, path
     # The perception row is measured on a full 320x240 cloud, thinned to fewer obstacles.
     frame = rows["perception:point_cloud"]
     assert frame["points_in"] == 320 * 240 and 0 < frame["points_out"] < frame["points_in"]

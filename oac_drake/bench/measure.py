@@ -117,6 +117,38 @@ def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
     return _best_rtf(simulator, duration)
 
 
+#: Loops the elbow_sphere rows do not take, each through a system of its own:
+#: (key, what, scenario name, changes to it).
+PATH_LOOPS = (
+    (
+        "noise",
+        "elbow_sphere with measurement noise (`NoisyMeasurement`)",
+        "elbow_sphere",
+        {"position_noise": 0.002, "velocity_noise": 0.02},
+    ),
+    (
+        "scene",
+        "table_and_bin, obstacles read from SceneGraph (`SceneGraphObstacles`)",
+        "table_and_bin",
+        {},
+    ),
+    ("pose", "pose_elbow, the full pose (m = 6) and its orientation reference", "pose_elbow", {}),
+)
+
+
+def path_loops(duration: float, repeats: int = 1) -> dict[str, float]:
+    """The `adaptive` loop alone's best real-time factor on each of :data:`PATH_LOOPS`."""
+    from oac_drake.scenarios.scenario import load_scenario
+
+    best: dict[str, float] = {}
+    for _ in range(repeats):
+        for key, _what, name, changes in PATH_LOOPS:
+            scenario = load_scenario(name).replace(**changes)
+            rtf = lean_loop_rtf(scenario, "adaptive", duration)
+            best[key] = max(best.get(key, 0.0), rtf)
+    return best
+
+
 def python_systems(controller: str) -> list[str]:
     """Names of the Python LeafSystems in the lean ``elbow_sphere`` loop of ``controller``."""
     from oac_drake.diagrams.scenario_diagram import build_scenario_diagram

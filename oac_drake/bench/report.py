@@ -74,7 +74,7 @@ class _Rows:
         )
 
 
-def _rows(plant, floor, loops, static, moving, perception) -> list[dict[str, Any]]:
+def _rows(plant, floor, loops, static, moving, perception, paths) -> list[dict[str, Any]]:
     rows = _Rows(plant, loops.get("diffik", {}).get("median_us"))
     rows.add(
         "plant",
@@ -100,6 +100,9 @@ def _rows(plant, floor, loops, static, moving, perception) -> list[dict[str, Any
         )
         if r.get("solver_us_median") is not None:
             rows.add(f"solver:{name}", f"`{name}`: its QP solve alone", r["solver_us_median"])
+    for key, what, _name, _changes in measure.PATH_LOOPS:
+        if key in paths:
+            rows.add(f"path:adaptive:{key}", f"`adaptive` loop alone: {what}", rtf=paths[key])
     for label, table in (("static", static), ("moving", moving)):
         for k, r in table.items():
             rows.add(
@@ -257,12 +260,13 @@ def run_bench(quick: bool = False) -> BenchReport:
     plant = measure.plant_step(steps, repeats)
     floor = measure.python_floor_rtf(steps, repeats)
     loops = measure.controller_runs(controllers, duration, repeats)
+    paths = measure.path_loops(duration, repeats)
     static = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=False)
     moving = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=True)
     memory = measure.peak_memory_10k()
     perception = perception_frame(3 if quick else 30)
     first_run = None if quick else measure.first_run_seconds()
-    rows = _rows(plant, floor, loops, static, moving, perception)
+    rows = _rows(plant, floor, loops, static, moving, perception, paths)
     by_key = {row["key"]: row for row in rows}
     growth = static[10_000]["median_us"] / static[1_000]["median_us"]
     plant_wall = 1e3 / plant["real_time_factor"]  # µs of wall time per 1 ms step
