@@ -114,6 +114,26 @@ def merge_extra_rows(active, selected, first_column, sources, widths, state):
     if not is_extra.any():
         return active
     links, columns = selected.links[is_extra], selected.obstacles[is_extra] - first_column
+    if links.size == is_extra.size:
+        # Every row an extra candidate's: when all are one source's, in the
+        # selection's order, that source's block is the rows as they are.
+        lowest, highest = int(columns.min()), int(columns.max())
+        start = 0
+        for source, width in zip(sources, widths):
+            if start <= lowest and highest < start + width:
+                block = source.rows(links, columns - start, state)
+                return active._replace(
+                    error=-block.g,
+                    error_rate=block.error_rate,
+                    jacobian=block.jacobian,
+                    g=block.g,
+                    links=np.asarray(block.links, dtype=active.links.dtype),
+                    obstacle_ids=np.asarray(block.ids, dtype=np.int64),
+                    points=block.points,
+                    normals=block.normals,
+                    kinds=np.full(links.size, block.kind, dtype=np.int64),
+                )
+            start += width
     # Each row is written where the selection puts it: the obstacle rows in
     # their order at the pairs' places, each source's rows at its own.
     extra_at = np.flatnonzero(is_extra)

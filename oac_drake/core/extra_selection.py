@@ -71,11 +71,15 @@ def with_extra_candidates(
     count = active.count + extra
     violated = active.violated + violated_extra
     overloaded, aborted = count > max_rows, abort and violated > max_rows
-    rows = active._replace(count=count, overloaded=overloaded, aborted=aborted, violated=violated)
     is_extra, index = kept_extra[:kept], kept_index[:kept]
     pair_rows = kept - int(np.count_nonzero(is_extra))  # a prefix of the pairs' rows
-    if pair_rows < active.g.shape[0]:
-        rows = rows._replace(
+    changes: dict = dict(count=count, overloaded=overloaded, aborted=aborted, violated=violated)
+    if pair_rows == 0:
+        changes["chain_ends"] = False  # no pair row to fade, as in the numpy path
+    # The pairs' rows cut to those kept; with only extra rows kept, the merge
+    # writes every row field anyway.
+    if pair_rows < active.g.shape[0] and (pair_rows or not kept):
+        changes.update(
             error=active.error[:pair_rows],
             error_rate=active.error_rate[:pair_rows],
             jacobian=active.jacobian[:pair_rows],
@@ -85,8 +89,7 @@ def with_extra_candidates(
             points=active.points[:pair_rows],
             normals=active.normals[:pair_rows],
         )
-    if pair_rows == 0:
-        rows = rows._replace(chain_ends=False)  # no pair row to fade, as in the numpy path
+    rows = active._replace(**changes)
     chosen, chosen_links = np.zeros(kept, dtype=np.intp), np.zeros(kept, dtype=np.intp)
     candidates = index[is_extra]
     chosen[is_extra] = 1 + extra_columns[candidates]  # column 0 stands for every pair
