@@ -119,7 +119,7 @@ def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
 
 #: Loops the elbow_sphere rows do not take, each through a system of its own:
 #: (key, what, scenario name, changes to it).
-PATH_LOOPS = (
+PATH_LOOPS: tuple[tuple[str, str, str, dict[str, float]], ...] = (
     (
         "noise",
         "elbow_sphere with measurement noise (`NoisyMeasurement`)",
