@@ -47,7 +47,9 @@ def rotation_path_point(
 
     Between waypoints a and a+1 the orientation is R_a exp(tau * w_a) with w_a
     the relative rotation vector and tau = s - a, so the world angular velocity
-    is R_a w_a * ds/dt (constant axis within a segment).
+    is R_a w_a * ds/dt (constant axis within a segment). The plain form of
+    :class:`RotationPath`, which makes each segment's constants once, and its
+    tested reference.
     """
     last = rotvecs.shape[0] - 1
     a = min(int(np.floor(s)), max(last - 1, 0))

@@ -199,11 +199,10 @@ class SceneGraphObstacles(LeafSystem):
         key = rotations.tobytes() + translations.tobytes()
         previous = cast(ObstacleSet, context.get_abstract_state(self._state_index).get_value())
         last = self._last
-        if not initial and last is not None and last[0] is previous and last[1] == key:
-            if previous.static:
-                # The same poses as for the set held, which stands still: the
-                # update would write that set again (the state starts as it is).
-                return
+        if not initial and last and last[0] is previous and last[1] == key and previous.static:
+            # The same poses as for the set held, which stands still: the
+            # update would write that set again (the state starts as it is).
+            return
         centers = self._posed(rotations, translations)
         if not np.isfinite(centers).all():
             raise InvalidInputError(
