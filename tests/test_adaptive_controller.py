@@ -334,7 +334,7 @@ def test_a_joint_unmeasured_at_the_start_gets_a_finite_hold(arm):
     torque = controller.get_actuation_output_port().Eval(context)
     assert np.isfinite(torque).all()
     # Held where it was first measured: no stiffness pull at that very angle.
-    assert abs(torque[1]) <= 1e-9 + abs(controller._hold_kd[1] * 0.0)
+    assert abs(torque[1]) <= 1e-9
 
 
 def _active_beside(arm, links, max_rows, policy="abort", soi=0.15, influence=0.0):

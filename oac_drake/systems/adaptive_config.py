@@ -42,9 +42,12 @@ class AdaptiveControllerConfig:
         period: control period [s]. None: the scenario's control period
             when a builder adds the controller, :data:`DEFAULT_PERIOD` when
             it is constructed directly.
-        hold_kp, hold_kd: joint-space gains of the damped hold used after an
-            abort or a fault (per joint, chain order, or scalars). None: the
-            arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
+        hold_kp, hold_kd, hold_ki: joint-space gains (>= 0) of the hold
+            used after an abort or a fault (:mod:`~oac_drake.systems.adaptive_hold`;
+            per joint, chain order, or scalars). None: the arm's defaults
+            (:func:`~oac_drake.systems.default_gains.hold_gains`; ki = kp /
+            :data:`~oac_drake.systems.adaptive_hold.HOLD_INTEGRAL_TIME`);
+            hold_ki = 0: no integral, the hold rests on the model's gravity.
         saturate: clip torques to the actuators' effort limits.
         overload_policy: what more than r active pairs do. None (default):
             what the constraint system's flags say (its policy, with its
@@ -108,6 +111,7 @@ class AdaptiveControllerConfig:
     period: float | None = None
     hold_kp: float | tuple | None = None
     hold_kd: float | tuple | None = None
+    hold_ki: float | tuple | None = None
     saturate: bool = True
     overload_policy: str | None = None
     resume_posture_in_place: bool = True

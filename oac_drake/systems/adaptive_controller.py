@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from functools import partial
 
 import numpy as np
 from pydrake.systems.framework import BasicVector
@@ -12,7 +13,6 @@ from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
-from oac_drake.core.validation import per_joint
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
@@ -22,7 +22,7 @@ from oac_drake.systems.adaptive_config import (
     default_posture_gains,
     default_posture_joints,
 )
-from oac_drake.systems.adaptive_hold import capture_hold, hold_torque
+from oac_drake.systems.adaptive_hold import capture_hold, checked_hold_gains, hold_torque
 from oac_drake.systems.adaptive_orientation import orientation_rows
 from oac_drake.systems.adaptive_start import (
     check_start_torque,
@@ -35,7 +35,6 @@ from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import (
     arm_samples,
     constraint_gains,
-    hold_gains,
     posture_gains,
     task_gain_table,
 )
@@ -73,10 +72,11 @@ class AdaptiveController(ArmController):
 
     If more than r pairs are active and the constraint system's policy is
     "abort", the controller latches ABORTED, logs it, and holds the arm with a
-    damped joint-space PD about the configuration at the abort plus the bias
-    torque J_y^T d it had learned then (the gravity it had absorbed). A
-    non-finite input, constraint row or output (e.g. from a non-finite
-    setting) latches FAULT with the same hold.
+    joint-space PID about the configuration at the abort, starting from the
+    nominal model's gravity torque there (:mod:`~oac_drake.systems.adaptive_hold`:
+    the bias J_y^T d learned by then carries the task's forces too, and would
+    carry the arm on). A non-finite input, constraint row or output (e.g.
+    from a non-finite setting) latches FAULT with the same hold.
 
     .. pydrake_system::
 
@@ -154,9 +154,7 @@ class AdaptiveController(ArmController):
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
         self._last_assignment: tuple = (None, None, None)
-        default_kp, default_kd = hold_gains(model, self._dt)
-        self._hold_kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
-        self._hold_kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
+        self._hold_gains = checked_hold_gains(config, model, self._dt)
         # The plant clips at the effort limits whatever ``saturate`` says, so
         # the anti-windup watches them either way.
         self._limits = arm.effort_limits()
@@ -440,11 +438,12 @@ class AdaptiveController(ArmController):
     def _capture_hold(self, x, q):
         """The hold's target: q where measured (else the last one) and a finite bias."""
         s = self._slices
-        capture_hold(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q)
+        gravity = partial(gravity_holding_torque, self._model)
+        capture_hold(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q, gravity)
 
     def _hold_torque(self, x, q, v):
-        """The damped hold torque about the captured configuration."""
+        """The hold torque about the captured configuration; advances its integral."""
         s = self._slices
         return hold_torque(
-            x[s["hold_q"]], x[s["hold_bias"]], q, v, self._hold_kp, self._hold_kd, self._effort
+            x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q, v, self._hold_gains, self._effort
         )

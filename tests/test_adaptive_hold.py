@@ -1,0 +1,174 @@
+"""The adaptive controller's hold after an abort: it keeps the arm where it stopped."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oac_drake.analysis.sweep import random_scenario
+from oac_drake.core.rotations import rotation_matrix, rotation_vector
+from oac_drake.errors import InvalidInputError
+from oac_drake.scenarios.scenario import load_scenario
+from oac_drake.simulation import run_scenario
+from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
+from oac_drake.systems.adaptive_hold import capture_hold, hold_torque
+from oac_drake.systems.controller_status import ControllerStatus
+from tests.test_robots import needs_robot_data
+
+DT = 0.001
+
+
+def test_capture_starts_from_the_model_gravity():
+    q = np.array([0.1, -0.2, 0.3])
+    holding, hold_q, bias = np.zeros(1), np.zeros(3), np.array([9.0, 9.0, 9.0])
+    capture_hold(holding, hold_q, bias, q, lambda at: 2.0 * at)
+    assert holding[0] == 1.0
+    np.testing.assert_array_equal(hold_q, q)
+    np.testing.assert_array_equal(bias, 2.0 * q)
+
+
+def test_capture_keeps_the_last_measured_angle_of_a_lost_joint():
+    hold_q, bias = np.array([0.5, 0.6, 0.7]), np.zeros(3)
+    capture_hold(np.zeros(1), hold_q, bias, np.array([0.1, np.nan, 0.3]), lambda at: -at)
+    np.testing.assert_array_equal(hold_q, [0.1, 0.6, 0.3])
+    np.testing.assert_array_equal(bias, [-0.1, -0.6, -0.3])
+
+
+def test_capture_without_any_measurement_falls_back_to_a_finite_bias():
+    never = np.full(2, np.nan)
+    learned = np.array([1.0, 2.0])
+    capture_hold(np.zeros(1), never.copy(), learned, never, lambda at: at)
+    np.testing.assert_array_equal(learned, [1.0, 2.0])
+    broken = np.array([np.inf, 2.0])
+    capture_hold(np.zeros(1), never.copy(), broken, never, lambda at: at)
+    np.testing.assert_array_equal(broken, [0.0, 0.0])
+
+
+def _hold_one_joint(load: float, ki: float, effort: float, seconds: float = 4.0):
+    """A 1 kg m^2 joint under a constant load the hold's bias does not know.
+
+    Returns the angles and the hold's biases over time (semi-implicit Euler).
+    """
+    kp, kd, inertia = 100.0, 20.0, 1.0
+    gains = (np.array([kp]), np.array([kd]), np.array([ki * DT]), 100)
+    holding, hold_q, bias = np.ones(1), np.zeros(1), np.zeros(1)
+    q, v = np.zeros(1), np.zeros(1)
+    angles, biases = [], []
+    for _ in range(int(seconds / DT)):
+        torque = hold_torque(holding, hold_q, bias, q, v, gains, np.array([effort]))
+        v = v + DT * (torque - load) / inertia
+        q = q + DT * v
+        angles.append(q[0])
+        biases.append(bias[0])
+    return np.array(angles), np.array(biases)
+
+
+def test_integral_takes_the_load_the_model_missed():
+    load = 5.0
+    angles, biases = _hold_one_joint(load, ki=200.0, effort=50.0)
+    assert abs(angles[-1]) < 1e-4
+    assert biases[-1] == pytest.approx(load, rel=1e-3)
+    # Without it the spring alone carries the load: a sag of load / kp.
+    sagging, _ = _hold_one_joint(load, ki=0.0, effort=50.0)
+    assert sagging[-1] == pytest.approx(-load / 100.0, rel=1e-3)
+
+
+def test_integral_does_not_wind_up_against_the_effort_limit():
+    gains = (np.full(2, 100.0), np.full(2, 20.0), np.full(2, 0.2), 100)
+    bias, at_rest = np.array([1.0, 1.0]), np.ones(1)
+    # Joint 0 is 1 rad off (clipped at 50 N m), joint 1 0.01 rad (not clipped).
+    off = np.array([-1.0, -0.01])
+    torque = hold_torque(at_rest, np.zeros(2), bias, off, np.zeros(2), gains, 50.0)
+    np.testing.assert_allclose(torque, [50.0, 2.0])
+    np.testing.assert_allclose(bias, [1.0, 1.002])
+    # A load beyond the limit: the bias stays within it.
+    _, biases = _hold_one_joint(load=80.0, ki=200.0, effort=50.0, seconds=2.0)
+    assert np.all(np.abs(biases) <= 50.0)
+
+
+def test_integral_waits_until_the_arm_has_braked():
+    gains = (np.full(2, 100.0), np.full(2, 20.0), np.full(2, 0.2), 3)
+    holding, bias = np.ones(1), np.zeros(2)
+    off, turning, still = np.array([-0.01, -0.01]), np.array([0.1, 0.0]), np.array([0.01, 0.0])
+    # Braking: one joint still turns at 0.1 rad/s.
+    hold_torque(holding, np.zeros(2), bias, off, turning, gains, 50.0)
+    np.testing.assert_array_equal(bias, [0.0, 0.0])
+    # At rest: the braking is over, and the integral goes on when it moves again.
+    hold_torque(holding, np.zeros(2), bias, off, still, gains, 50.0)
+    np.testing.assert_allclose(bias, [0.002, 0.002])
+    hold_torque(holding, np.zeros(2), bias, off, turning, gains, 50.0)
+    np.testing.assert_allclose(bias, [0.004, 0.004])
+    # Never at rest: the braking ends after its steps.
+    holding, bias = np.ones(1), np.zeros(2)
+    for expected in (0.0, 0.0, 0.002, 0.004):
+        hold_torque(holding, np.zeros(2), bias, off, turning, gains, 50.0)
+        np.testing.assert_allclose(bias, [expected, expected])
+
+
+def test_braking_time_comes_from_the_hold_gains(arm):
+    controller = AdaptiveController(
+        arm,
+        AdaptiveControllerConfig(
+            hold_kp=(200.0, 5.0, 0.0, 1, 1, 1, 1), hold_kd=(40.0, 0.5, 9.0, 0, 0, 0, 0)
+        ),
+    )
+    kp, kd, ki_dt, steps = controller._hold_gains
+    # The slowest stiff joint: 40 / (2 * 200) = 0.1 s, times 4 = 400 periods.
+    assert steps == 400
+    np.testing.assert_allclose(ki_dt, kp / 0.5 * 0.001)
+
+
+def test_refuses_negative_hold_gains(arm):
+    for name in ("hold_kp", "hold_kd", "hold_ki"):
+        with pytest.raises(InvalidInputError, match=name):
+            AdaptiveController(arm, AdaptiveControllerConfig(**{name: -1.0}))
+
+
+def _drift_after_abort(result) -> np.ndarray:
+    """The tip's distance [m] from where it was when the controller aborted, from then on."""
+    codes = result.status_codes
+    aborted = np.flatnonzero(codes == int(ControllerStatus.ABORTED))
+    assert aborted.size, "the run did not abort"
+    tip = result.series.ee_position[aborted[0] :]
+    return np.linalg.norm(tip - tip[0], axis=1)
+
+
+def test_shipped_arm_stays_where_it_aborted():
+    # Sweep trial 7 (start inside an SOI): the arm aborts at 1.41 s while
+    # moving. A hold resting on the rows' learned bias carried it 0.4 m on.
+    scenario = random_scenario(7, 1, "start_inside_soi")
+    result = run_scenario(scenario, "adaptive", duration=2.4)
+    drift = _drift_after_abort(result)
+    assert drift.max() < 0.01
+    assert drift[-1] < 0.005
+    assert result.metrics["collisions"] == 0
+
+
+@needs_robot_data
+def test_full_pose_on_xarm7_stays_where_it_aborted():
+    # xarm7 with an orientation task (a 0.3 rad turn about z from the
+    # start): two pairs for its one redundant row abort the task at 2.31 s.
+    # A hold on the learned bias drove the tip 0.15 m on into the obstacle.
+    base = load_scenario("xarm7_elbow")
+    arm = run_scenario(base, "none", duration=0.002).built.arm
+    context = arm.plant.CreateDefaultContext()
+    arm.plant.SetPositions(context, arm.model_instance, np.array(base.initial_positions))
+    start = arm.tip_frame.CalcRotationMatrixInWorld(context).matrix()
+    turned = rotation_vector(rotation_matrix(np.array([0.0, 0.0, 0.3])) @ start)
+    scenario = base.replace(orientations=[turned.tolist()] * len(base.waypoints))
+    result = run_scenario(scenario, "adaptive", duration=2.9)
+    drift = _drift_after_abort(result)
+    assert drift.max() < 0.01
+    assert result.metrics["collisions"] == 0
+    assert result.series.physical_clearance.min() > 0.03
+
+
+def test_integral_brings_the_arm_back_under_a_payload_the_model_missed():
+    # Sweep trial 23 aborts at 1.60 s; with 2 kg at the tip the model's
+    # gravity torque is short, and the spring alone would hold the tip some
+    # 35 mm below where it stopped.
+    scenario = random_scenario(23, 1, "start_inside_soi").replace(payload_mass=2.0)
+    held = _drift_after_abort(run_scenario(scenario, "adaptive"))
+    spring_only = _drift_after_abort(run_scenario(scenario, AdaptiveControllerConfig(hold_ki=0.0)))
+    assert spring_only[-1] > 0.02
+    assert held[-1] < 0.005
