@@ -193,11 +193,13 @@ def test_abort_holds_and_latches(arm, caplog):
     assert "aborted" in caplog.text
     assert np.isfinite(torque).all()
     # Latched: stays aborted after the overload clears; moving the arm away
-    # from the hold configuration is resisted by the hold PD.
-    moved = np.concatenate([Q0 + 0.01, np.zeros(7)])
+    # from the hold configuration is resisted by the hold PD (it does work
+    # against the displacement).
+    displacement = np.full(7, 0.01)
+    moved = np.concatenate([Q0 + displacement, np.zeros(7)])
     torque_moved, status = harness.step(moved, reference, ActiveConstraints.none(7))
     assert status[0] == ControllerStatus.ABORTED
-    assert np.all((torque_moved - torque) <= 0.0)
+    assert np.dot(torque_moved - torque, displacement) < 0.0
 
 
 def test_non_finite_input_faults_and_holds(arm):

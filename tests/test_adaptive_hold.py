@@ -11,7 +11,7 @@ from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
-from oac_drake.systems.adaptive_hold import capture_hold, hold_torque
+from oac_drake.systems.adaptive_hold import HoldGains, capture_hold, hold_torque
 from oac_drake.systems.controller_status import ControllerStatus
 from tests.test_robots import needs_robot_data
 
@@ -49,13 +49,13 @@ def _hold_one_joint(load: float, ki: float, effort: float, seconds: float = 4.0)
 
     Returns the angles and the hold's biases over time (semi-implicit Euler).
     """
-    kp, kd, inertia = 100.0, 20.0, 1.0
-    gains = (np.array([kp]), np.array([kd]), np.array([ki * DT]), 100)
+    inertia = 1.0
+    gains = HoldGains(np.array([100.0]), np.array([20.0]), np.array([ki * DT]), 100)
     holding, hold_q, bias = np.ones(1), np.zeros(1), np.zeros(1)
-    q, v = np.zeros(1), np.zeros(1)
+    q, v, mass = np.zeros(1), np.zeros(1), np.eye(1)
     angles, biases = [], []
     for _ in range(int(seconds / DT)):
-        torque = hold_torque(holding, hold_q, bias, q, v, gains, np.array([effort]))
+        torque = hold_torque(holding, hold_q, bias, q, v, mass, gains, np.array([effort]))
         v = v + DT * (torque - load) / inertia
         q = q + DT * v
         angles.append(q[0])
@@ -74,11 +74,11 @@ def test_integral_takes_the_load_the_model_missed():
 
 
 def test_integral_does_not_wind_up_against_the_effort_limit():
-    gains = (np.full(2, 100.0), np.full(2, 20.0), np.full(2, 0.2), 100)
+    gains = HoldGains(np.full(2, 100.0), np.full(2, 20.0), np.full(2, 0.2), 100)
     bias, at_rest = np.array([1.0, 1.0]), np.ones(1)
     # Joint 0 is 1 rad off (clipped at 50 N m), joint 1 0.01 rad (not clipped).
     off = np.array([-1.0, -0.01])
-    torque = hold_torque(at_rest, np.zeros(2), bias, off, np.zeros(2), gains, 50.0)
+    torque = hold_torque(at_rest, np.zeros(2), bias, off, np.zeros(2), np.eye(2), gains, 50.0)
     np.testing.assert_allclose(torque, [50.0, 2.0])
     np.testing.assert_allclose(bias, [1.0, 1.002])
     # A load beyond the limit: the bias stays within it.
@@ -87,35 +87,75 @@ def test_integral_does_not_wind_up_against_the_effort_limit():
 
 
 def test_integral_waits_until_the_arm_has_braked():
-    gains = (np.full(2, 100.0), np.full(2, 20.0), np.full(2, 0.2), 3)
-    holding, bias = np.ones(1), np.zeros(2)
+    gains = HoldGains(np.full(2, 100.0), np.full(2, 20.0), np.full(2, 0.2), 3)
+    holding, bias, mass = np.ones(1), np.zeros(2), np.eye(2)
     off, turning, still = np.array([-0.01, -0.01]), np.array([0.1, 0.0]), np.array([0.01, 0.0])
+
+    def step(v):
+        hold_torque(holding, np.zeros(2), bias, off, v, mass, gains, 50.0)
+
     # Braking: one joint still turns at 0.1 rad/s.
-    hold_torque(holding, np.zeros(2), bias, off, turning, gains, 50.0)
+    step(turning)
     np.testing.assert_array_equal(bias, [0.0, 0.0])
     # At rest: the braking is over, and the integral goes on when it moves again.
-    hold_torque(holding, np.zeros(2), bias, off, still, gains, 50.0)
+    step(still)
     np.testing.assert_allclose(bias, [0.002, 0.002])
-    hold_torque(holding, np.zeros(2), bias, off, turning, gains, 50.0)
+    step(turning)
     np.testing.assert_allclose(bias, [0.004, 0.004])
     # Never at rest: the braking ends after its steps.
-    holding, bias = np.ones(1), np.zeros(2)
+    holding[0], bias[:] = 1.0, 0.0
     for expected in (0.0, 0.0, 0.002, 0.004):
-        hold_torque(holding, np.zeros(2), bias, off, turning, gains, 50.0)
+        step(turning)
         np.testing.assert_allclose(bias, [expected, expected])
 
 
-def test_braking_time_comes_from_the_hold_gains(arm):
-    controller = AdaptiveController(
-        arm,
-        AdaptiveControllerConfig(
-            hold_kp=(200.0, 5.0, 0.0, 1, 1, 1, 1), hold_kd=(40.0, 0.5, 9.0, 0, 0, 0, 0)
-        ),
+def _brake_two_joints(mass_seen_by_hold, seconds=1.0):
+    """Two joints whose counter-rotation has 1 % of either one's inertia, braked from 1 rad/s.
+
+    The torque reaches the joints a period after its sample, as in a scenario.
+    Returns the largest speed over the last 0.1 s and the number of steps whose
+    torque changed sign on a joint.
+    """
+    mass = np.array([[1.0, 0.99], [0.99, 1.0]])
+    gains = HoldGains(np.full(2, 100.0), np.full(2, 20.0), np.zeros(2), 0)
+    holding, hold_q, bias = np.ones(1), np.zeros(2), np.zeros(2)
+    q, v, applied = np.zeros(2), np.array([1.0, -1.0]), np.zeros(2)
+    speeds, torques = [], []
+    for _ in range(int(seconds / DT)):
+        torque = hold_torque(holding, hold_q, bias, q, v, mass_seen_by_hold(mass), gains, 1e3)
+        v = v + DT * np.linalg.solve(mass, applied)
+        q = q + DT * v
+        applied = torque
+        speeds.append(np.abs(v).max())
+        torques.append(torque)
+    flips = np.count_nonzero(np.diff(np.sign(np.array(torques)), axis=0))
+    return max(speeds[-100:]), flips
+
+
+def test_hold_brakes_a_mode_with_a_small_inertia():
+    # Through the mass matrix: the mode brakes at the joints' own rate.
+    speed, flips = _brake_two_joints(lambda mass: mass)
+    assert speed < 1e-3
+    assert flips <= 4
+    # A diagonal PD with the same per-joint gains (what the hold was): D dt is
+    # 0.02 on each joint and 2 on the light mode, which rings and grows.
+    speed, flips = _brake_two_joints(lambda mass: np.diag(np.diag(mass)))
+    assert speed > 1.0
+    assert flips > 100
+
+
+def test_hold_gains_are_rates_of_the_arm_inertia(arm):
+    kp, kd = (200.0, 5.0, 0.0, 1, 1, 1, 1), (40.0, 0.5, 9.0, 0, 0, 0, 0)
+    controller = AdaptiveController(arm, AdaptiveControllerConfig(hold_kp=kp, hold_kd=kd))
+    gains = controller._hold_gains
+    inertia = arm.joint_inertias()
+    np.testing.assert_allclose(gains.stiffness_rate, np.array(kp) / inertia)
+    np.testing.assert_allclose(
+        gains.damping_rate, np.minimum(np.array(kd) / inertia, 0.5 / controller._dt)
     )
-    kp, kd, ki_dt, steps = controller._hold_gains
-    # The slowest stiff joint: 40 / (2 * 200) = 0.1 s, times 4 = 400 periods.
-    assert steps == 400
-    np.testing.assert_allclose(ki_dt, kp / 0.5 * 0.001)
+    np.testing.assert_allclose(gains.integral_step, np.array(kp) / 0.5 * controller._dt)
+    # The braking: 4 times the slowest stiff joint's D / (2 P) = kd / (2 kp).
+    assert gains.braking_steps == round(4.0 * 40.0 / 400.0 / controller._dt)
 
 
 def test_refuses_negative_hold_gains(arm):
@@ -139,8 +179,8 @@ def test_shipped_arm_stays_where_it_aborted():
     scenario = random_scenario(7, 1, "start_inside_soi")
     result = run_scenario(scenario, "adaptive", duration=2.4)
     drift = _drift_after_abort(result)
-    assert drift.max() < 0.01
-    assert drift[-1] < 0.005
+    assert drift.max() < 0.005
+    assert drift[-1] < 0.002
     assert result.metrics["collisions"] == 0
 
 
@@ -148,7 +188,8 @@ def test_shipped_arm_stays_where_it_aborted():
 def test_full_pose_on_xarm7_stays_where_it_aborted():
     # xarm7 with an orientation task (a 0.3 rad turn about z from the
     # start): two pairs for its one redundant row abort the task at 2.31 s.
-    # A hold on the learned bias drove the tip 0.15 m on into the obstacle.
+    # A hold on the learned bias drove the tip 0.15 m on into the obstacle;
+    # this one holds it within about 1 mm.
     base = load_scenario("xarm7_elbow")
     arm = run_scenario(base, "none", duration=0.002).built.arm
     context = arm.plant.CreateDefaultContext()
@@ -158,17 +199,31 @@ def test_full_pose_on_xarm7_stays_where_it_aborted():
     scenario = base.replace(orientations=[turned.tolist()] * len(base.waypoints))
     result = run_scenario(scenario, "adaptive", duration=2.9)
     drift = _drift_after_abort(result)
-    assert drift.max() < 0.01
+    assert drift.max() < 0.005
     assert result.metrics["collisions"] == 0
     assert result.series.physical_clearance.min() > 0.03
 
 
 def test_integral_brings_the_arm_back_under_a_payload_the_model_missed():
     # Sweep trial 23 aborts at 1.60 s; with 2 kg at the tip the model's
-    # gravity torque is short, and the spring alone would hold the tip some
-    # 35 mm below where it stopped.
+    # gravity torque is short, and the spring alone holds the tip some 26 mm
+    # below where it stopped. In the 1.4 s left the integral takes most of it.
     scenario = random_scenario(23, 1, "start_inside_soi").replace(payload_mass=2.0)
     held = _drift_after_abort(run_scenario(scenario, "adaptive"))
     spring_only = _drift_after_abort(run_scenario(scenario, AdaptiveControllerConfig(hold_ki=0.0)))
     assert spring_only[-1] > 0.02
-    assert held[-1] < 0.005
+    assert held[-1] < 0.25 * spring_only[-1]
+
+
+def test_hold_brakes_from_full_speed_without_chattering():
+    # Sweep trial 150 (fast_obstacle) aborts at 1.63 s with the arm swinging
+    # at its effort limits; braked, it passes joint 1 near 0, where joints 0
+    # and 2 line up. A diagonal PD chattered there between the effort limits
+    # (69 steps of more than 50,000 N m/s in 1.83-1.89 s).
+    result = run_scenario(random_scenario(150, 1, "fast_obstacle"), "adaptive")
+    codes = result.status_codes
+    latched = np.flatnonzero(codes == int(ControllerStatus.ABORTED))[0]
+    rates = np.abs(np.diff(result.series.torques[latched + 5 :], axis=0)) / DT
+    assert rates.max() < 20_000
+    drift = _drift_after_abort(result)
+    assert drift[-1] < 0.01

@@ -14,6 +14,7 @@ from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems import adaptive_hold as hold
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
     DEFAULT_PERIOD,
@@ -22,7 +23,6 @@ from oac_drake.systems.adaptive_config import (
     default_posture_gains,
     default_posture_joints,
 )
-from oac_drake.systems.adaptive_hold import capture_hold, checked_hold_gains, hold_torque
 from oac_drake.systems.adaptive_orientation import orientation_rows
 from oac_drake.systems.adaptive_start import (
     check_start_torque,
@@ -72,8 +72,8 @@ class AdaptiveController(ArmController):
 
     If more than r pairs are active and the constraint system's policy is
     "abort", the controller latches ABORTED, logs it, and holds the arm with a
-    joint-space PID about the configuration at the abort, starting from the
-    nominal model's gravity torque there (:mod:`~oac_drake.systems.adaptive_hold`:
+    joint-space PID about the abort's configuration, through the model's mass
+    matrix and from its gravity torque there (:mod:`~oac_drake.systems.adaptive_hold`:
     the bias J_y^T d learned by then carries the task's forces too, and would
     carry the arm on). A non-finite input, constraint row or output (e.g.
     from a non-finite setting) latches FAULT with the same hold.
@@ -154,7 +154,8 @@ class AdaptiveController(ArmController):
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
         self._last_assignment: tuple = (None, None, None)
-        self._hold_gains = checked_hold_gains(config, model, self._dt)
+        self._hold_gains = hold.checked_hold_gains(config, model, self._dt)
+        self._hold_context = model.plant.CreateDefaultContext()  # scratch of the hold's M(q)
         # The plant clips at the effort limits whatever ``saturate`` says, so
         # the anti-windup watches them either way.
         self._limits = arm.effort_limits()
@@ -439,11 +440,11 @@ class AdaptiveController(ArmController):
         """The hold's target: q where measured (else the last one) and a finite bias."""
         s = self._slices
         gravity = partial(gravity_holding_torque, self._model)
-        capture_hold(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q, gravity)
+        hold.capture_hold(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q, gravity)
 
     def _hold_torque(self, x, q, v):
         """The hold torque about the captured configuration; advances its integral."""
         s = self._slices
-        return hold_torque(
-            x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q, v, self._hold_gains, self._effort
-        )
+        mass = hold.hold_mass(self._model, self._hold_context, q, x[s["hold_q"]])
+        held = (x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]])
+        return hold.hold_torque(*held, q, v, mass, self._hold_gains, self._effort)

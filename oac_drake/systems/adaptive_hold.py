@@ -3,6 +3,15 @@
 The hold brakes the arm and keeps it at the configuration where it was
 latched: a PD about that configuration on top of a bias torque, and an
 integral of the hold error that moves the bias to what the arm needs there.
+The PD acts through the nominal model's mass matrix at the measured
+configuration, M(q) (P e - D v), with per-joint rates P = kp / M_jj and
+D = kd / M_jj of the arm's typical inertia M_jj: at a typical configuration
+that is the joint-space PD kp e - kd v, and it brakes every mode of the arm
+at the same rate. A diagonal kd does not: where two joint axes line up (a
+7-joint arm with its shoulder joint near 0), their counter-rotation moves
+one link only, and its inertia is a small fraction of either diagonal
+entry; there kd dt / M of that mode reached 2.4 and the hold chattered
+between the effort limits.
 
 The bias starts from the nominal model's gravity torque at the hold
 configuration, not from the adaptive rows' bias J_y^T d at the latch: that
@@ -21,11 +30,14 @@ cannot wind up against them.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from oac_drake.core.validation import per_joint
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.arm_gains import chain_mass_matrix
 from oac_drake.systems.default_gains import hold_gains
 
 #: The hold's integral time [s]: its default integral gain is kp / this.
@@ -49,13 +61,37 @@ HOLD_REST_SPEED = 0.05
 HOLD_BRAKING_TIMES = 4.0
 
 
-def checked_hold_gains(config, model: ArmKinematics, period: float) -> tuple:
-    """(kp, kd, ki period, braking steps) from ``config``'s hold_kp, hold_kd, hold_ki.
+#: The largest damping rate D times the period: with the torque applied a
+#: period after its sample, D dt < 1 is the bound of a stable damper.
+HOLD_MAX_DAMPING_STEP = 0.5
 
-    The gains per joint; None takes the arm's defaults
+
+class HoldGains(NamedTuple):
+    """The hold's gains, per joint (chain order).
+
+    Attributes:
+        stiffness_rate: P = kp / M_jj [1/s^2].
+        damping_rate: D = kd / M_jj [1/s], at most
+            :data:`HOLD_MAX_DAMPING_STEP` / period.
+        integral_step: ki times the period [N m / rad].
+        braking_steps: the control periods the braking lasts at most.
+    """
+
+    stiffness_rate: np.ndarray
+    damping_rate: np.ndarray
+    integral_step: np.ndarray
+    braking_steps: int
+
+
+def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains:
+    """The hold's gains from ``config``'s hold_kp, hold_kd, hold_ki on ``model``.
+
+    None takes the arm's defaults
     (:func:`~oac_drake.systems.default_gains.hold_gains`, ki = kp /
-    :data:`HOLD_INTEGRAL_TIME`). The braking steps: the control periods in
-    :data:`HOLD_BRAKING_TIMES` times the slowest joint's kd / (2 kp).
+    :data:`HOLD_INTEGRAL_TIME`); kp and kd are turned into rates with the
+    arm's typical inertia (:meth:`~oac_drake.model.arm.ArmKinematics.joint_inertias`).
+    The braking steps: :data:`HOLD_BRAKING_TIMES` times the slowest joint's
+    D / (2 P), in control periods.
 
     Raises:
         InvalidInputError: a gain that is not a scalar or n finite values >= 0.
@@ -68,9 +104,11 @@ def checked_hold_gains(config, model: ArmKinematics, period: float) -> tuple:
     for name, gain in (("hold_kp", kp), ("hold_kd", kd), ("hold_ki", ki)):
         if (gain < 0.0).any():
             raise InvalidInputError(f"{name} must be >= 0 on every joint; got {gain.tolist()}")
-    stiff = kp > 0.0
-    braking = HOLD_BRAKING_TIMES * np.max(kd[stiff] / (2.0 * kp[stiff]), initial=0.0)
-    return kp, kd, ki * period, round(braking / period)
+    inertia = model.joint_inertias()
+    stiffness, damping = kp / inertia, np.minimum(kd / inertia, HOLD_MAX_DAMPING_STEP / period)
+    stiff = stiffness > 0.0
+    braking = HOLD_BRAKING_TIMES * np.max(damping[stiff] / (2.0 * stiffness[stiff]), initial=0.0)
+    return HoldGains(stiffness, damping, ki * period, round(braking / period))
 
 
 def capture_hold(
@@ -102,8 +140,18 @@ def capture_hold(
         hold_bias[:] = 0.0
 
 
-def hold_torque(holding, hold_q, hold_bias, q, v, gains, effort) -> np.ndarray:
-    """The torque bias + kp (q_hold - q) - kd v, clipped to the effort limits.
+def hold_mass(model: ArmKinematics, context, q, hold_q) -> np.ndarray:
+    """The nominal model's (n, n) mass matrix at ``q``, chain order.
+
+    A joint not measured takes the hold's target, or 0 if it has none yet
+    (the matrix must be finite for the damping of the others).
+    """
+    at = np.where(np.isfinite(q), q, np.where(np.isfinite(hold_q), hold_q, 0.0))
+    return chain_mass_matrix(model, context, at)
+
+
+def hold_torque(holding, hold_q, hold_bias, q, v, mass, gains: HoldGains, effort) -> np.ndarray:
+    """The torque bias + M (P (q_hold - q) - D v), clipped to the effort limits.
 
     Once the arm has braked (every joint slower than :data:`HOLD_REST_SPEED`,
     or the braking steps over; counted in ``holding``), advances the hold's
@@ -120,17 +168,18 @@ def hold_torque(holding, hold_q, hold_bias, q, v, gains, effort) -> np.ndarray:
         hold_bias: the (n,) bias slice of the state.
         q: (n,) the measured positions, chain order.
         v: (n,) the measured velocities, chain order.
-        gains: (kp, kd, ki dt) each (n,), and the braking steps
-            (:func:`checked_hold_gains`).
+        mass: (n, n) the nominal model's mass matrix at q (non-finite
+            entries of q taken from the target).
+        gains: from :func:`checked_hold_gains`.
         effort: (n,) the torque limits (inf where not clipped).
     """
-    kp, kd, ki_dt, delay = gains
+    stiffness, damping, ki_dt, delay = gains
     if not np.isfinite(hold_q).all():  # non-finite since initialization
         hold_q[:] = np.where(np.isfinite(hold_q), hold_q, q)
     q = np.where(np.isfinite(q), q, hold_q)
     v = np.where(np.isfinite(v), v, 0.0)
     error = np.where(np.isfinite(hold_q), hold_q - q, 0.0)
-    torque = hold_bias + kp * error - kd * v
+    torque = hold_bias + mass @ (stiffness * error - damping * v)
     torque = np.where(np.isfinite(torque), torque, 0.0)
     if holding[0] <= delay:  # braking: steps since the latch
         holding[0] = delay + 1.0 if np.all(np.abs(v) < HOLD_REST_SPEED) else holding[0] + 1.0
