@@ -5,13 +5,9 @@ latched: a PD about that configuration on top of a bias torque, and an
 integral of the hold error that moves the bias to what the arm needs there.
 The PD acts through the nominal model's mass matrix at the measured
 configuration, M(q) (P e - D v), with per-joint rates P = kp / M_jj and
-D = kd / M_jj of the arm's typical inertia M_jj: at a typical configuration
-that is the joint-space PD kp e - kd v, and it brakes every mode of the arm
-at the same rate. A diagonal kd does not: where two joint axes line up (a
-7-joint arm with its shoulder joint near 0), their counter-rotation moves
-one link only, and its inertia is a small fraction of either diagonal
-entry; there kd dt / M of that mode reached 2.4 and the hold chattered
-between the effort limits.
+D = kd / M_jj of the arm's typical inertia M_jj, so that every mode of the
+arm brakes at the joints' rates (:mod:`~oac_drake.systems.joint_stop`: a
+diagonal kd chattered between the effort limits where two joint axes line up).
 
 The bias starts from the nominal model's gravity torque at the hold
 configuration, not from the adaptive rows' bias J_y^T d at the latch: that
@@ -39,6 +35,7 @@ from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.arm_gains import chain_mass_matrix
 from oac_drake.systems.default_gains import hold_gains
+from oac_drake.systems.joint_stop import damping_rates, joint_rates
 
 #: The hold's integral time [s]: its default integral gain is kp / this.
 #: A joint with inertia M under kp, kd = 2 sqrt(kp M) and ki = kp / T is
@@ -61,18 +58,13 @@ HOLD_REST_SPEED = 0.05
 HOLD_BRAKING_TIMES = 4.0
 
 
-#: The largest damping rate D times the period: with the torque applied a
-#: period after its sample, D dt < 1 is the bound of a stable damper.
-HOLD_MAX_DAMPING_STEP = 0.5
-
-
 class HoldGains(NamedTuple):
     """The hold's gains, per joint (chain order).
 
     Attributes:
         stiffness_rate: P = kp / M_jj [1/s^2].
         damping_rate: D = kd / M_jj [1/s], at most
-            :data:`HOLD_MAX_DAMPING_STEP` / period.
+            :data:`~oac_drake.systems.joint_stop.MAX_DAMPING_STEP` / period.
         integral_step: ki times the period [N m / rad].
         braking_steps: the control periods the braking lasts at most.
     """
@@ -104,8 +96,7 @@ def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains
     for name, gain in (("hold_kp", kp), ("hold_kd", kd), ("hold_ki", ki)):
         if (gain < 0.0).any():
             raise InvalidInputError(f"{name} must be >= 0 on every joint; got {gain.tolist()}")
-    inertia = model.joint_inertias()
-    stiffness, damping = kp / inertia, np.minimum(kd / inertia, HOLD_MAX_DAMPING_STEP / period)
+    stiffness, damping = joint_rates(kp, model), damping_rates(kd, model, period)
     stiff = stiffness > 0.0
     braking = HOLD_BRAKING_TIMES * np.max(damping[stiff] / (2.0 * stiffness[stiff]), initial=0.0)
     return HoldGains(stiffness, damping, ki * period, round(braking / period))

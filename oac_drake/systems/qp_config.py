@@ -57,8 +57,10 @@ class QpControllerConfig:
         model_joint_damping: include the joints' viscous damping in the
             inverse dynamics, treated implicitly as in the discrete plant.
         stop_kd: joint damping of the damped stop after a solver failure or a
-            fault [N m s/rad] (scalar or per joint, chain order); None: the
-            arm's defaults (:func:`~oac_drake.systems.default_gains.hold_gains`).
+            fault [N m s/rad] (scalar or per joint, chain order), applied
+            through the mass matrix at the arm's typical inertia
+            (:mod:`~oac_drake.systems.joint_stop`); None: the arm's defaults
+            (:func:`~oac_drake.systems.default_gains.hold_gains`).
         infeasible_fallback: what a step does when the QP cannot be solved:
             "relax_barriers" (default) solves for the least barrier violation
             the joint and torque limits allow and then tracks within that

@@ -23,6 +23,7 @@ from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import hold_gains, with_arm_gains
+from oac_drake.systems.joint_stop import damped_stop_torque, damping_rates
 from oac_drake.systems.qp_compiled_blocks import CompiledQpBlocks
 from oac_drake.systems.qp_config import QpControllerConfig, check_qp_config
 from oac_drake.systems.qp_solver import BarrierQpSolver
@@ -134,7 +135,7 @@ class QpController(ArmController):
         self._post_kp = np.broadcast_to(np.asarray(config.posture_kp, float), (n,)).copy()
         self._post_kd = np.broadcast_to(np.asarray(config.posture_kd, float), (n,)).copy()
         stop_kd = hold_gains(arm)[1] if config.stop_kd is None else config.stop_kd
-        self._stop_kd = np.broadcast_to(np.asarray(stop_kd, float), (n,)).copy()
+        self._stop_rates = damping_rates(np.broadcast_to(stop_kd, (n,)), arm, self._dt)
         self._no_rows = np.zeros((0, n))
         self._no_rows.setflags(write=False)
 
@@ -330,13 +331,12 @@ class QpController(ArmController):
         return np.where(np.isfinite(q), q, 0.0) if reference is None else reference
 
     def _damped_stop(self, q, v, positions_set=False):
-        """Gravity compensation minus joint damping, clipped to the effort limits."""
+        """Gravity compensation minus damping through M (joint_stop), clipped to the limits."""
         plant, ctx = self._plant, self._context
         if not positions_set:
             positions = np.zeros(self._n)
             positions[self._q_index] = q
             plant.SetPositions(ctx, self._instance, positions)  # type: ignore[arg-type]  # pydrake stub
         gravity = plant.CalcGravityGeneralizedForces(ctx)[self._plant_v]
-        torque = -gravity - self._stop_kd * v
-        torque = np.where(np.isfinite(torque), torque, 0.0)
-        return np.clip(torque, -self._effort, self._effort)
+        mass = plant.CalcMassMatrix(ctx)[self._mass_take]
+        return damped_stop_torque(-gravity, mass, self._stop_rates, v, self._effort)

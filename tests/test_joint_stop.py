@@ -1,0 +1,55 @@
+"""Braking through the mass matrix: every mode of the arm at the joints' own rates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oac_drake.systems.joint_stop import MAX_DAMPING_STEP, damped_stop_torque, damping_rates
+from oac_drake.systems.qp_controller import QpController, QpControllerConfig
+
+DT = 0.001
+#: Two joints whose counter-rotation has 1 % of either one's inertia.
+LIGHT_MODE = np.array([[1.0, 0.99], [0.99, 1.0]])
+
+
+def _brake(mass_seen_by_stop, seconds=0.5):
+    """Brakes LIGHT_MODE from a counter-rotation at 1 rad/s, the torque a period late.
+
+    Returns the largest speed over the last 0.1 s.
+    """
+    rates = np.full(2, 20.0)
+    v, applied, speeds = np.array([1.0, -1.0]), np.zeros(2), []
+    for _ in range(int(seconds / DT)):
+        torque = damped_stop_torque(np.zeros(2), mass_seen_by_stop, rates, v, np.full(2, 1e3))
+        v = v + DT * np.linalg.solve(LIGHT_MODE, applied)
+        applied = torque
+        speeds.append(np.abs(v).max())
+    return max(speeds[-100:])
+
+
+def test_a_light_mode_brakes_through_the_mass_matrix():
+    assert _brake(LIGHT_MODE) < 1e-3
+    # The same rates on a diagonal (kd = D M_jj): 2 on the light mode, which grows.
+    assert _brake(np.diag(np.diag(LIGHT_MODE))) > 1.0
+
+
+def test_stop_torque_is_finite_and_clipped():
+    torque = damped_stop_torque(
+        np.array([1.0, np.nan]), np.eye(2), np.ones(2), np.array([-100.0, 0.0]), np.full(2, 50.0)
+    )
+    np.testing.assert_array_equal(torque, [50.0, 0.0])
+
+
+def test_damping_rates_are_per_joint_inertia_and_capped(arm):
+    kd = np.array([40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 1e6])
+    rates = damping_rates(kd, arm, DT)
+    inertia = arm.joint_inertias()
+    np.testing.assert_allclose(rates[:6], kd[:6] / inertia[:6])
+    assert rates[6] == MAX_DAMPING_STEP / DT
+
+
+def test_qp_stop_uses_the_rates_of_its_kd(arm):
+    controller = QpController(arm, QpControllerConfig(stop_kd=3.0))
+    np.testing.assert_allclose(
+        controller._stop_rates, np.minimum(3.0 / arm.joint_inertias(), MAX_DAMPING_STEP / DT)
+    )
