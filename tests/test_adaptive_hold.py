@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from oac_drake.analysis.sweep import random_scenario
+from oac_drake.core.joint_hold import HoldGains, capture_hold, hold_torque
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.errors import InvalidInputError
 from oac_drake.scenarios.scenario import load_scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
-from oac_drake.systems.adaptive_hold import HoldGains, capture_hold, hold_torque
 from oac_drake.systems.controller_status import ControllerStatus
 from tests.test_robots import needs_robot_data
 
@@ -147,7 +147,7 @@ def test_hold_brakes_a_mode_with_a_small_inertia():
 def test_hold_gains_are_rates_of_the_arm_inertia(arm):
     kp, kd = (200.0, 5.0, 0.0, 1, 1, 1, 1), (40.0, 0.5, 9.0, 0, 0, 0, 0)
     controller = AdaptiveController(arm, AdaptiveControllerConfig(hold_kp=kp, hold_kd=kd))
-    gains = controller._hold_gains
+    gains = controller._hold_law.gains
     inertia = arm.joint_inertias()
     np.testing.assert_allclose(gains.stiffness_rate, np.array(kp) / inertia)
     np.testing.assert_allclose(

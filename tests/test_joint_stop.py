@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from oac_drake.systems.joint_stop import MAX_DAMPING_STEP, damped_stop_torque, damping_rates
+from oac_drake.core.joint_hold import MAX_DAMPING_STEP, damped_stop_torque
+from oac_drake.systems.joint_stop import damping_rates
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 
 DT = 0.001

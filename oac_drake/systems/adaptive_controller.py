@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-from functools import partial
 
 import numpy as np
 from pydrake.systems.framework import BasicVector
@@ -14,7 +13,6 @@ from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.model.arm import ArmKinematics
-from oac_drake.systems import adaptive_hold as hold
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
     DEFAULT_PERIOD,
@@ -23,6 +21,7 @@ from oac_drake.systems.adaptive_config import (
     default_posture_gains,
     default_posture_joints,
 )
+from oac_drake.systems.adaptive_hold import HoldLaw
 from oac_drake.systems.adaptive_orientation import orientation_rows
 from oac_drake.systems.adaptive_start import (
     check_start_torque,
@@ -154,12 +153,11 @@ class AdaptiveController(ArmController):
         # The last slot assignment (keys, slots after it, rows): a cache that is
         # used only when both inputs match, so any context may call.
         self._last_assignment: tuple = (None, None, None)
-        self._hold_gains = hold.checked_hold_gains(config, model, self._dt)
-        self._hold_context = model.plant.CreateDefaultContext()  # scratch of the hold's M(q)
         # The plant clips at the effort limits whatever ``saturate`` says, so
         # the anti-windup watches them either way.
         self._limits = arm.effort_limits()
         self._effort = self._limits if config.saturate else np.full(n, np.inf)
+        self._hold_law = HoldLaw(config, model, self._dt, self._effort)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
@@ -437,14 +435,11 @@ class AdaptiveController(ArmController):
         return over and policy == "abort"
 
     def _capture_hold(self, x, q):
-        """The hold's target: q where measured (else the last one) and a finite bias."""
+        """The hold's target: q where measured (else the last one) and the model's gravity."""
         s = self._slices
-        gravity = partial(gravity_holding_torque, self._model)
-        hold.capture_hold(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q, gravity)
+        self._hold_law.capture(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q)
 
     def _hold_torque(self, x, q, v):
         """The hold torque about the captured configuration; advances its integral."""
         s = self._slices
-        mass = hold.hold_mass(self._model, self._hold_context, q, x[s["hold_q"]])
-        held = (x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]])
-        return hold.hold_torque(*held, q, v, mass, self._hold_gains, self._effort)
+        return self._hold_law.torque(x[s["holding"]], x[s["hold_q"]], x[s["hold_bias"]], q, v)

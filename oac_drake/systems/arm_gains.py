@@ -117,19 +117,6 @@ def chain_gravity(arm: ArmKinematics, context, q: np.ndarray) -> np.ndarray:
     return plant.CalcGravityGeneralizedForces(context)[_velocity_columns(arm)]
 
 
-def chain_mass_matrix(arm: ArmKinematics, context, q: np.ndarray) -> np.ndarray:
-    """The (n, n) joint-space mass matrix of the arm's joints at ``q``, chain order.
-
-    Sets the arm's positions in ``context`` (a context of ``arm.plant``) to ``q``.
-    """
-    plant = arm.plant
-    positions = plant.GetPositions(context, arm.model_instance)
-    positions[arm.position_indices] = q
-    plant.SetPositions(context, arm.model_instance, positions)
-    columns = _velocity_columns(arm)
-    return plant.CalcMassMatrix(context)[np.ix_(columns, columns)]
-
-
 def _velocity_columns(arm: ArmKinematics) -> np.ndarray:
     """The arm's joints' columns in the plant's velocity vector, chain order."""
     return np.array([joint.velocity_start() for joint in arm.joints])

@@ -17,11 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.core.joint_hold import MAX_DAMPING_STEP
 from oac_drake.model.arm import ArmKinematics
-
-#: The largest damping rate times the period: with the torque applied a
-#: period after its sample, D dt < 1 bounds a stable damper.
-MAX_DAMPING_STEP = 0.5
 
 
 def joint_rates(gains: np.ndarray, arm: ArmKinematics) -> np.ndarray:
@@ -37,16 +34,29 @@ def damping_rates(kd: np.ndarray, arm: ArmKinematics, period: float) -> np.ndarr
     return np.minimum(joint_rates(kd, arm), MAX_DAMPING_STEP / period)
 
 
-def damped_stop_torque(gravity_torque, mass, rates, v, effort) -> np.ndarray:
-    """The torque gravity_torque - M D v, non-finite entries 0, clipped to the effort limits.
+class MassMatrixAt:
+    """The arm model's (n, n) mass matrix at configurations in chain order, on its own context.
 
-    Args:
-        gravity_torque: (n,) the torque holding the arm's weight.
-        mass: (n, n) the mass matrix at the measured configuration.
-        rates: (n,) the damping rates D [1/s].
-        v: (n,) the joint velocities (finite).
-        effort: (n,) the torque limits (inf where not clipped).
+    For the holds and stops: the positions are written into a buffer kept for
+    the purpose and the block of the arm's joints is a view where they are
+    one block of the plant's velocities.
     """
-    torque = gravity_torque - mass @ (rates * v)
-    torque = np.where(np.isfinite(torque), torque, 0.0)
-    return np.clip(torque, -effort, effort)
+
+    def __init__(self, arm: ArmKinematics):
+        plant = arm.plant
+        self._plant, self._instance = plant, arm.model_instance
+        self._context = plant.CreateDefaultContext()
+        self._positions = np.array(plant.GetPositions(self._context, arm.model_instance))
+        self._q_index = arm.position_indices
+        columns = np.array([joint.velocity_start() for joint in arm.joints])
+        start = int(columns[0])
+        if np.array_equal(columns, np.arange(start, start + columns.size)):
+            self._take: tuple = (slice(start, start + columns.size),) * 2
+        else:
+            self._take = np.ix_(columns, columns)
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """M at ``q`` (n,), chain order; ``q`` must be finite."""
+        self._positions[self._q_index] = q
+        self._plant.SetPositions(self._context, self._instance, self._positions)  # type: ignore[arg-type]  # pydrake stub
+        return self._plant.CalcMassMatrix(self._context)[self._take]

@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from oac_drake.core.barrier_drift import barrier_offsets, finite_difference_drift
+from oac_drake.core.joint_hold import damped_stop_torque
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.qp_rows import (
     barrier_rows,
@@ -23,7 +24,7 @@ from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import hold_gains, with_arm_gains
-from oac_drake.systems.joint_stop import damped_stop_torque, damping_rates
+from oac_drake.systems.joint_stop import damping_rates
 from oac_drake.systems.qp_compiled_blocks import CompiledQpBlocks
 from oac_drake.systems.qp_config import QpControllerConfig, check_qp_config
 from oac_drake.systems.qp_solver import BarrierQpSolver
