@@ -9,7 +9,8 @@ arm's typical inertia, which brake every mode of the arm at the joints'
 rates, where a diagonal kd v does not (a light mode, such as two joint axes
 lined up, rings under it and chatters between the effort limits). The
 mass matrix and the gravity torque come from the arm model
-(:mod:`oac_drake.systems.joint_stop`); here they are inputs.
+(:mod:`oac_drake.systems.joint_stop`, :mod:`oac_drake.systems.adaptive_hold`);
+here they are inputs.
 """
 
 from __future__ import annotations

@@ -43,10 +43,10 @@ class AdaptiveControllerConfig:
             when a builder adds the controller, :data:`DEFAULT_PERIOD` when
             it is constructed directly.
         hold_kp, hold_kd, hold_ki: joint-space gains (>= 0) of the hold
-            used after an abort or a fault (:mod:`~oac_drake.systems.adaptive_hold`;
+            used after an abort or a fault (:mod:`~oac_drake.core.joint_hold`;
             per joint, chain order, or scalars). None: the arm's defaults
             (:func:`~oac_drake.systems.default_gains.hold_gains`; ki = kp /
-            :data:`~oac_drake.systems.adaptive_hold.HOLD_INTEGRAL_TIME`);
+            :data:`~oac_drake.core.joint_hold.HOLD_INTEGRAL_TIME`);
             hold_ki = 0: no integral, the hold rests on the model's gravity.
         saturate: clip torques to the actuators' effort limits.
         overload_policy: what more than r active pairs do. None (default):

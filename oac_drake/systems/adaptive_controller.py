@@ -72,7 +72,7 @@ class AdaptiveController(ArmController):
     If more than r pairs are active and the constraint system's policy is
     "abort", the controller latches ABORTED, logs it, and holds the arm with a
     joint-space PID about the abort's configuration, through the model's mass
-    matrix and from its gravity torque there (:mod:`~oac_drake.systems.adaptive_hold`:
+    matrix and from its gravity torque there (:mod:`~oac_drake.core.joint_hold`:
     the bias J_y^T d learned by then carries the task's forces too, and would
     carry the arm on). A non-finite input, constraint row or output (e.g.
     from a non-finite setting) latches FAULT with the same hold.

@@ -76,6 +76,21 @@ class HoldLaw:
         self._mass_at = MassMatrixAt(model)
         self._kernel = use_numba()
         self._work = np.empty((2, model.num_joints))  # scratch, overwritten every call
+        if self._kernel:
+            self._warm_up(model.num_joints)
+
+    def _warm_up(self, n: int) -> None:
+        """Loads (or compiles) the kernel now, not in the step that first holds the arm.
+
+        With the model's own mass matrix, so that the argument types are the
+        step's (Drake's matrices are column-major, a block of a larger plant's
+        strided).
+        """
+        mass = self._mass_at(np.zeros(n))
+        hold_torque_into(
+            np.ones(1), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), mass, *self.gains,
+            self._effort, HOLD_REST_SPEED, self._work, np.empty(n),
+        )  # fmt: skip
 
     def capture(self, holding: np.ndarray, hold_q: np.ndarray, hold_bias: np.ndarray, q) -> None:
         """Latches the hold (:func:`~oac_drake.core.joint_hold.capture_hold`) on the model."""

@@ -1,16 +1,16 @@
-"""Braking the arm in joint space through its mass matrix: the stops and holds of the controllers.
+"""The arm model's side of the joint-space holds and stops: rates and mass matrices.
 
-A per-joint damping kd_j (N m s/rad) on a diagonal, tau = -kd v, brakes
-joint j at the rate kd_j / M_jj only while the arm moves along that joint
-alone. A mode of the arm that moves little mass has an inertia far below
+The holds and stops (:mod:`oac_drake.core.joint_hold`) damp through the
+mass matrix, tau = -M(q) D v, with per-joint rates D_j = kd_j / M̄_jj of the
+arm's typical inertia M̄, so that every mode brakes at those rates. A
+diagonal kd v brakes joint j at kd_j / M_jj only while the arm moves along
+that joint alone: a mode that moves little mass has an inertia far below
 any diagonal entry (on a 7-joint arm with its shoulder joint near 0, joints
-0 and 2 line up and their counter-rotation moves one link), and there
-kd dt / M of that mode exceeds the bound of a damper whose torque reaches
-the plant a period after its sample (D dt < 1): it rings and chatters
-between the effort limits. Damping through the mass matrix, tau = -M(q) D v
-with per-joint rates D_j = kd_j / M̄_jj of the arm's typical inertia M̄,
-brakes every mode at those rates and, at a typical configuration, is close
-to the diagonal damping the gains were set for.
+0 and 2 line up and their counter-rotation moves one link), there kd dt / M
+exceeds the bound of a damper whose torque reaches the plant a period after
+its sample (D dt < 1), and the damping rings and chatters between the
+effort limits. At a typical configuration -M D v is close to the diagonal
+damping the gains were set for.
 """
 
 from __future__ import annotations

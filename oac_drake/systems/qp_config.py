@@ -59,7 +59,7 @@ class QpControllerConfig:
         stop_kd: joint damping of the damped stop after a solver failure or a
             fault [N m s/rad] (scalar or per joint, chain order), applied
             through the mass matrix at the arm's typical inertia
-            (:mod:`~oac_drake.systems.joint_stop`); None: the arm's defaults
+            (:mod:`~oac_drake.core.joint_hold`); None: the arm's defaults
             (:func:`~oac_drake.systems.default_gains.hold_gains`).
         infeasible_fallback: what a step does when the QP cannot be solved:
             "relax_barriers" (default) solves for the least barrier violation

@@ -332,7 +332,7 @@ class QpController(ArmController):
         return np.where(np.isfinite(q), q, 0.0) if reference is None else reference
 
     def _damped_stop(self, q, v, positions_set=False):
-        """Gravity compensation minus damping through M (joint_stop), clipped to the limits."""
+        """Gravity compensation minus damping through M (core.joint_hold), clipped to the limits."""
         plant, ctx = self._plant, self._context
         if not positions_set:
             positions = np.zeros(self._n)
