@@ -109,7 +109,7 @@ def test_integral_waits_until_the_arm_has_braked():
         np.testing.assert_allclose(bias, [expected, expected])
 
 
-def _brake_two_joints(mass_seen_by_hold, seconds=1.0):
+def _brake_two_joints(mass_seen_by_hold, seconds=1.0, integral=0.0):
     """Two joints whose counter-rotation has 1 % of either one's inertia, braked from 1 rad/s.
 
     The torque reaches the joints a period after its sample, as in a scenario.
@@ -117,7 +117,7 @@ def _brake_two_joints(mass_seen_by_hold, seconds=1.0):
     torque changed sign on a joint.
     """
     mass = np.array([[1.0, 0.99], [0.99, 1.0]])
-    gains = HoldGains(np.full(2, 100.0), np.full(2, 20.0), np.zeros(2), 0)
+    gains = HoldGains(np.full(2, 100.0), np.full(2, 20.0), np.full(2, integral * DT), 0)
     holding, hold_q, bias = np.ones(1), np.zeros(2), np.zeros(2)
     q, v, applied = np.zeros(2), np.array([1.0, -1.0]), np.zeros(2)
     speeds, torques = [], []
@@ -144,6 +144,13 @@ def test_hold_brakes_a_mode_with_a_small_inertia():
     assert flips > 100
 
 
+def test_hold_integral_is_stable_on_a_light_mode():
+    # The integral through the mass matrix too: the light mode sees the rates
+    # P = 100, D = 20, I = 200 (D > I / P), and comes to rest in 3 s.
+    speed, _ = _brake_two_joints(lambda mass: mass, seconds=3.0, integral=200.0)
+    assert speed < 1e-3
+
+
 def test_hold_gains_are_rates_of_the_arm_inertia(arm):
     kp, kd = (200.0, 5.0, 0.0, 1, 1, 1, 1), (40.0, 0.5, 9.0, 0, 0, 0, 0)
     controller = AdaptiveController(arm, AdaptiveControllerConfig(hold_kp=kp, hold_kd=kd))
@@ -153,7 +160,7 @@ def test_hold_gains_are_rates_of_the_arm_inertia(arm):
     np.testing.assert_allclose(
         gains.damping_rate, np.minimum(np.array(kd) / inertia, 0.5 / controller._dt)
     )
-    np.testing.assert_allclose(gains.integral_step, np.array(kp) / 0.5 * controller._dt)
+    np.testing.assert_allclose(gains.integral_step, np.array(kp) / 0.5 / inertia * controller._dt)
     # The braking: 4 times the slowest stiff joint's D / (2 P) = kd / (2 kp).
     assert gains.braking_steps == round(4.0 * 40.0 / 400.0 / controller._dt)
 

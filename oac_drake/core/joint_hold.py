@@ -20,9 +20,11 @@ from typing import NamedTuple
 import numpy as np
 
 #: The hold's integral time [s]: its default integral gain is kp / this.
-#: A joint with inertia M under kp, kd = 2 sqrt(kp M) and ki = kp / T is
-#: stable for T > 1 / (2 w), w = sqrt(kp / M) (Routh); the hold's gains put
-#: w at 10 rad/s or more, so 0.5 s keeps a margin of ten.
+#: Through the mass matrix every mode of the arm sees the rates P, D and
+#: I = P / T, and s^3 + D s^2 + P s + I is stable for D > 1 / T (Routh); D
+#: is 2 sqrt(P), 20 /s or more, for the arm's derived gains, so 0.5 s keeps
+#: a margin of ten. (A diagonal integral would not: on a light mode its
+#: gain over the mode's inertia is a hundred times larger.)
 HOLD_INTEGRAL_TIME = 0.5
 
 #: The speed [rad/s or m/s] below which every joint must be for the arm to
@@ -52,7 +54,7 @@ class HoldGains(NamedTuple):
         stiffness_rate: P = kp / M_jj [1/s^2].
         damping_rate: D = kd / M_jj [1/s], at most
             :data:`MAX_DAMPING_STEP` / period.
-        integral_step: ki times the period [N m / rad].
+        integral_step: I = ki / M_jj times the period [1/s].
         braking_steps: the control periods the braking lasts at most.
     """
 
@@ -96,7 +98,7 @@ def hold_torque(holding, hold_q, hold_bias, q, v, mass, gains: HoldGains, effort
 
     Once the arm has braked (every joint slower than :data:`HOLD_REST_SPEED`,
     or the braking steps over; counted in ``holding``), advances the hold's
-    integral in place: ``hold_bias`` += ki dt (q_hold - q) on the joints
+    integral in place: ``hold_bias`` += M I dt (q_hold - q) on the joints
     whose torque was not clipped, kept within the limits. A joint never
     measured yet is only damped, and is held where it is first measured
     (``hold_q`` is updated in place); non-finite measurements count as the
@@ -111,7 +113,7 @@ def hold_torque(holding, hold_q, hold_bias, q, v, mass, gains: HoldGains, effort
         v: (n,) the measured velocities, chain order.
         mass: (n, n) the nominal model's mass matrix at q (non-finite
             entries of q taken from the target).
-        gains: from :func:`checked_hold_gains`.
+        gains: from :func:`~oac_drake.systems.adaptive_hold.checked_hold_gains`.
         effort: (n,) the torque limits (inf where not clipped).
     """
     stiffness, damping, ki_dt, delay = gains
@@ -127,7 +129,7 @@ def hold_torque(holding, hold_q, hold_bias, q, v, mass, gains: HoldGains, effort
         holding[0] = delay + 1.0 if np.all(np.abs(v) < HOLD_REST_SPEED) else holding[0] + 1.0
     if holding[0] > delay:
         clipped = np.abs(torque) >= effort
-        hold_bias += np.where(clipped, 0.0, ki_dt * error)
+        hold_bias += np.where(clipped, 0.0, mass @ (ki_dt * error))
         np.clip(hold_bias, -effort, effort, out=hold_bias)
     return np.clip(torque, -effort, effort)
 

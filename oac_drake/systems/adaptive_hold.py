@@ -60,7 +60,8 @@ def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains
     stiffness, damping = joint_rates(kp, model), damping_rates(kd, model, period)
     stiff = stiffness > 0.0
     braking = HOLD_BRAKING_TIMES * np.max(damping[stiff] / (2.0 * stiffness[stiff]), initial=0.0)
-    return HoldGains(stiffness, damping, ki * period, round(braking / period))
+    integral = joint_rates(ki, model) * period
+    return HoldGains(stiffness, damping, integral, round(braking / period))
 
 
 class HoldLaw:

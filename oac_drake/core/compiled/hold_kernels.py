@@ -47,13 +47,15 @@ def hold_torque_into(
     integrating = holding[0] > braking_steps
     for i in range(n):
         torque = 0.0
+        increment = 0.0
         for j in range(n):
             torque += mass[i, j] * command[j]
+            increment += mass[i, j] * (integral_step[j] * error[j])
         torque += hold_bias[i]
         if not math.isfinite(torque):
             torque = 0.0
         if integrating:
             if not abs(torque) >= effort[i]:
-                hold_bias[i] += integral_step[i] * error[i]
+                hold_bias[i] += increment
             hold_bias[i] = min(max(hold_bias[i], -effort[i]), effort[i])
         out[i] = min(max(torque, -effort[i]), effort[i])
