@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import SpatialInertia
 
 from oac_drake.core.joint_hold import MAX_DAMPING_STEP, damped_stop_torque
-from oac_drake.systems.joint_stop import damping_rates
+from oac_drake.model.arm import add_arm
+from oac_drake.systems.joint_stop import MassMatrixAt, damping_rates
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 
 DT = 0.001
@@ -54,3 +57,20 @@ def test_qp_stop_uses_the_rates_of_its_kd(arm):
     np.testing.assert_allclose(
         controller._stop_rates, np.minimum(3.0 / arm.joint_inertias(), MAX_DAMPING_STEP / DT)
     )
+
+
+def test_mass_matrix_of_an_arm_in_a_larger_plant():
+    # A free body in the plant as well: the arm's block of the plant's mass
+    # matrix, whichever columns its joints have.
+    plant = MultibodyPlant(0.001)
+    plant.AddRigidBody("crate", SpatialInertia.SolidBoxWithMass(2.0, 0.3, 0.3, 0.3))
+    _, arm = add_arm(plant)
+    q = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+    context = plant.CreateDefaultContext()
+    positions = plant.GetPositions(context, arm.model_instance)
+    positions[arm.position_indices] = q
+    plant.SetPositions(context, arm.model_instance, positions)
+    columns = [joint.velocity_start() for joint in arm.joints]
+    expected = plant.CalcMassMatrix(context)[np.ix_(columns, columns)]
+    assert plant.num_velocities() == 13
+    np.testing.assert_allclose(MassMatrixAt(arm)(q), expected, rtol=1e-14, atol=0)
