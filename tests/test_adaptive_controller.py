@@ -13,6 +13,7 @@ from oac_drake.systems.adaptive_controller import (
     AdaptiveController,
     AdaptiveControllerConfig,
 )
+from oac_drake.systems.adaptive_start import gravity_holding_torque
 from oac_drake.systems.controller_status import ControllerStatus
 
 Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
@@ -322,7 +323,8 @@ def _alone(arm, config=None, active=None, state=None):
 def test_a_joint_unmeasured_at_the_start_gets_a_finite_hold(arm):
     """NaN at initialization latches FAULT; the hold torque is finite once the joint is measured.
 
-    The joint is held where it is first seen.
+    The joint is held where it is first seen, and from then on the hold
+    carries the arm's weight there (the model's gravity torque).
     """
     state = np.concatenate([[0.0, np.nan, 0.0, -1.4, 0.0, 0.9, 0.0], np.zeros(7)])
     controller, simulator, context = _alone(arm, state=state)
@@ -335,8 +337,10 @@ def test_a_joint_unmeasured_at_the_start_gets_a_finite_hold(arm):
     simulator.AdvanceTo(0.006)
     torque = controller.get_actuation_output_port().Eval(context)
     assert np.isfinite(torque).all()
-    # Held where it was first measured: no stiffness pull at that very angle.
-    assert abs(torque[1]) <= 1e-9
+    # Held where it was first measured, at rest: no stiffness pull at that
+    # very configuration, only its weight.
+    weight = gravity_holding_torque(arm, state[:7])
+    np.testing.assert_allclose(torque, weight, rtol=1e-9, atol=1e-9)
 
 
 def _active_beside(arm, links, max_rows, policy="abort", soi=0.15, influence=0.0):

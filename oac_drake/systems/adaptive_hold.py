@@ -74,6 +74,7 @@ class HoldLaw:
     def __init__(self, config, model: ArmKinematics, period: float, effort: np.ndarray):
         self.gains = checked_hold_gains(config, model, period)
         self._model, self._effort = model, effort
+        self._limits = (-effort, effort)
         self._mass_at = MassMatrixAt(model)
         self._kernel = use_numba()
         self._work = np.empty((2, model.num_joints))  # scratch, overwritten every call
@@ -98,17 +99,25 @@ class HoldLaw:
         capture_hold(holding, hold_q, hold_bias, q, partial(gravity_holding_torque, self._model))
 
     def torque(self, holding, hold_q, hold_bias, q, v) -> np.ndarray:
-        """One step of the hold (:func:`~oac_drake.core.joint_hold.hold_torque`): the torque."""
+        """One step of the hold (:func:`~oac_drake.core.joint_hold.hold_torque`): the torque.
+
+        A hold latched before every joint was measured (a FAULT on the first
+        state) could not start from gravity: its bias becomes the model's
+        gravity torque at the step that has seen every joint.
+        """
+        unseen = not np.isfinite(hold_q).all()
         at = q
         if not np.isfinite(q).all():  # the matrix must be finite for the joints measured
             at = np.where(np.isfinite(q), q, np.where(np.isfinite(hold_q), hold_q, 0.0))
         mass = self._mass_at(at)
         if not self._kernel:
-            return hold_torque(holding, hold_q, hold_bias, q, v, mass, self.gains, self._effort)
-        out = np.empty_like(q)
-        stiffness, damping, integral_step, braking_steps = self.gains
-        hold_torque_into(
-            holding, hold_q, hold_bias, q, v, mass, stiffness, damping, integral_step,
-            braking_steps, self._effort, HOLD_REST_SPEED, self._work, out,
-        )  # fmt: skip
+            out = hold_torque(holding, hold_q, hold_bias, q, v, mass, self.gains, self._effort)
+        else:
+            out = np.empty_like(q)
+            hold_torque_into(
+                holding, hold_q, hold_bias, q, v, mass, *self.gains, self._effort,
+                HOLD_REST_SPEED, self._work, out,
+            )  # fmt: skip
+        if unseen and np.isfinite(hold_q).all():
+            hold_bias[:] = np.clip(gravity_holding_torque(self._model, hold_q), *self._limits)
         return out
