@@ -46,8 +46,8 @@ def test_stop_torque_is_finite_and_clipped():
 
 def test_damping_rates_are_per_joint_inertia_and_capped(arm):
     kd = np.array([40.0, 40.0, 20.0, 20.0, 2.0, 2.0, 1e6])
-    rates = damping_rates(kd, arm, DT)
     inertia = arm.joint_inertias()
+    rates = damping_rates(kd, inertia, DT)
     np.testing.assert_allclose(rates[:6], kd[:6] / inertia[:6])
     assert rates[6] == MAX_DAMPING_STEP / DT
 

@@ -357,8 +357,8 @@ class AdaptiveController(ArmController):
 
         forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
         forces *= weight
-        # Torque J_y^T F and the bias torque J_y^T d (kept for a hold after an
-        # abort) in one product.
+        # Torque J_y^T F and the bias torque J_y^T d in one product; the hold
+        # replaces the bias with the model's gravity torque when it latches.
         both = (forces, gains[:, 0] * weight) @ jacobian
         torque = both[0]
         clipped = np.abs(torque) >= self._limits

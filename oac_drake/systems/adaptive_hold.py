@@ -32,7 +32,7 @@ from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_start import gravity_holding_torque
 from oac_drake.systems.default_gains import hold_gains
-from oac_drake.systems.joint_stop import MassMatrixAt, damping_rates, joint_rates
+from oac_drake.systems.joint_stop import MassMatrixAt, damping_rates
 
 
 def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains:
@@ -57,11 +57,11 @@ def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains
     for name, gain in (("hold_kp", kp), ("hold_kd", kd), ("hold_ki", ki)):
         if (gain < 0.0).any():
             raise InvalidInputError(f"{name} must be >= 0 on every joint; got {gain.tolist()}")
-    stiffness, damping = joint_rates(kp, model), damping_rates(kd, model, period)
+    inertia = model.joint_inertias()
+    stiffness, damping = kp / inertia, damping_rates(kd, inertia, period)
     stiff = stiffness > 0.0
     braking = HOLD_BRAKING_TIMES * np.max(damping[stiff] / (2.0 * stiffness[stiff]), initial=0.0)
-    integral = joint_rates(ki, model) * period
-    return HoldGains(stiffness, damping, integral, round(braking / period))
+    return HoldGains(stiffness, damping, ki / inertia * period, round(braking / period))
 
 
 class HoldLaw:

@@ -21,17 +21,16 @@ from oac_drake.core.joint_hold import MAX_DAMPING_STEP
 from oac_drake.model.arm import ArmKinematics
 
 
-def joint_rates(gains: np.ndarray, arm: ArmKinematics) -> np.ndarray:
-    """(n,) per-joint gains [N m / rad or N m s / rad] as rates of the arm's typical inertia.
+def damping_rates(kd, inertia: np.ndarray, period: float) -> np.ndarray:
+    """(n,) damping rates D = kd / M̄ [1/s], at most :data:`MAX_DAMPING_STEP` / ``period``.
 
-    Divides by :meth:`~oac_drake.model.arm.ArmKinematics.joint_inertias`.
+    Args:
+        kd: (n,) or scalar joint damping [N m s / rad].
+        inertia: (n,) the arm's typical inertia M̄
+            (:meth:`~oac_drake.model.arm.ArmKinematics.joint_inertias`).
+        period: the control period [s].
     """
-    return np.asarray(gains, dtype=float) / arm.joint_inertias()
-
-
-def damping_rates(kd: np.ndarray, arm: ArmKinematics, period: float) -> np.ndarray:
-    """(n,) damping rates D = kd / M̄ [1/s], at most :data:`MAX_DAMPING_STEP` / ``period``."""
-    return np.minimum(joint_rates(kd, arm), MAX_DAMPING_STEP / period)
+    return np.minimum(np.asarray(kd, dtype=float) / inertia, MAX_DAMPING_STEP / period)
 
 
 class MassMatrixAt:

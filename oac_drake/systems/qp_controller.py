@@ -136,7 +136,7 @@ class QpController(ArmController):
         self._post_kp = np.broadcast_to(np.asarray(config.posture_kp, float), (n,)).copy()
         self._post_kd = np.broadcast_to(np.asarray(config.posture_kd, float), (n,)).copy()
         stop_kd = hold_gains(arm)[1] if config.stop_kd is None else config.stop_kd
-        self._stop_rates = damping_rates(np.broadcast_to(stop_kd, (n,)), arm, self._dt)
+        self._stop_rates = damping_rates(stop_kd, arm.joint_inertias(), self._dt)
         self._no_rows = np.zeros((0, n))
         self._no_rows.setflags(write=False)
 
