@@ -71,7 +71,9 @@ def test_metrics_do_not_depend_on_the_control_period():
 
     result = run_scenario(BASE.replace(control_period=0.02, duration=0.3), "adaptive")
     assert result.series.times.size == 301  # sampled at the plant's 1 ms step
-    assert result.metrics["ee_final_error_m"] > 0.01  # the slow controller lags
+    # while the torque changes only at the controller's 20 ms updates
+    changes = np.count_nonzero(np.any(np.diff(result.series.torques, axis=0) != 0.0, axis=1))
+    assert 10 <= changes <= 16
 
 
 @pytest.mark.parametrize(

@@ -19,6 +19,7 @@ from oac_drake.core.activation_zone import (
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.compiled import adaptive_kernels as kernels
+from oac_drake.core.compiled import slot_kernels
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet, pair_keys
@@ -161,7 +162,7 @@ def test_assign_slot_rows_matches_assign_slots(seed, r):
         pairs = rng.choice(3 * 8, size=c, replace=False)  # (link, obstacle) pairs, distinct
         links, ids = pairs % 3, pairs // 3 + 100
         expected = assign_slots(slots, pair_keys(links, ids).tolist(), reference, first)
-        kernels.assign_slot_rows(links, ids, c, x, 0, r, integrals, first, rows_out)
+        slot_kernels.assign_slot_rows(links, ids, c, x, 0, r, integrals, first, rows_out)
         np.testing.assert_array_equal(x, slots)
         np.testing.assert_array_equal(rows_out[:c], expected)
         np.testing.assert_array_equal(integrals, reference)
@@ -181,6 +182,19 @@ def _controller_pair(arm, **config):
 def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
     """Many steps with constraints coming and going: the packed states agree to 1e-12."""
     _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, resume)
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+def test_the_compiled_step_bounds_the_posture_dampers_as_the_numpy_step(arm):
+    """About a straight elbow, where the bound scales the posture rows' damping."""
+    from oac_drake.core.discrete_damping import damping_scale
+    from oac_drake.systems.joint_stop import MassMatrixAt
+
+    q = np.array([0.177, 1.145, 0.426, -0.105, 0.323, 2.09, 0.291])
+    controller = AdaptiveController(arm, AdaptiveControllerConfig())
+    kv = controller._table[3:7, 2]
+    assert damping_scale(MassMatrixAt(arm)(q), controller._posture, kv, 0.001, 1.5) < 0.8
+    _compare_steps(arm, q, 0.05, True)
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")

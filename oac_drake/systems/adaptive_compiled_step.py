@@ -61,6 +61,7 @@ class CompiledAdaptiveStep:
                 0.0,
                 0.0,
                 0.0,
+                controller._damping_bound if controller._mass_at is not None else 0.0,
             ]
         )
         self._table = np.ascontiguousarray(controller._table, dtype=float)
@@ -73,6 +74,12 @@ class CompiledAdaptiveStep:
             [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
         )
         self._slot_rows = np.zeros(max(rows, 1), dtype=np.int64)
+        n, r = self._prismatic.size, self._posture.size
+        self._damping_work = np.zeros((n + 2 * r + 1, n))
+        # The model's mass matrix at q for the dampers' bound (its own array
+        # type: a Drake matrix), or a stand-in the kernel does not read.
+        self._mass_at = controller._mass_at
+        self._no_mass = np.zeros((n, n))
         self._m = controller._m
         # The full pose reads the tip's rotation from the plant, as the numpy path does.
         self._arm, self._context = controller._arm, controller._context
@@ -95,6 +102,7 @@ class CompiledAdaptiveStep:
             self._layout,
             self._slot_rows,
             self._rotation_work,
+            self._damping_work,
         )
 
     def warm_up(self, state_size: int) -> None:
@@ -169,6 +177,7 @@ class CompiledAdaptiveStep:
             layout,
             slot_rows,
             rotation_work,
+            damping_work,
         ) = self._fixed
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
@@ -203,6 +212,8 @@ class CompiledAdaptiveStep:
             signals,
             work,
             law_work,
+            self._no_mass if self._mass_at is None else self._mass_at(q),
+            damping_work,
             x,
             layout,
             slot_rows,

@@ -97,6 +97,15 @@ class AdaptiveControllerConfig:
             "gravity" (default) the torque that holds the arm model at rest
             at the start configuration, "zero" the patent's d(0) = 0, or n
             joint torques [N m] in chain order (e.g. measured at switch-on).
+        posture_damping_step: the most of a joint velocity that the posture
+            rows' dampers may take out in one control period on the arm's
+            lightest mode at the measured configuration: period *
+            lambda_max(M(q)^-1 D) <= this, D the posture rows' damping, M the
+            arm model's mass matrix (:mod:`~oac_drake.core.discrete_damping`).
+            A damper sampled once a period diverges past 2; where the arm
+            is light (an elbow stretched straight) the shipped arm's posture
+            damping would pass it. In [0, 2); 0 leaves the damping as
+            adapted, and the step reads no model.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0.
@@ -122,9 +131,20 @@ class AdaptiveControllerConfig:
     joint_limit_braking: tuple[float, float] | None = (0.2, 0.05)
     self_collision: SelfCollisionSettings | None = None
     start_torque: str | tuple = "gravity"
+    posture_damping_step: float = 1.5
 
     def __post_init__(self):
         check_optional_period(self.period)
+        step = self.posture_damping_step
+        if not (
+            isinstance(step, (int, float))
+            and not isinstance(step, bool)
+            and math.isfinite(step)
+            and 0.0 <= step < 2.0
+        ):
+            raise InvalidInputError(
+                f"posture_damping_step must be a number in [0, 2) (0: no bound); got {step!r}"
+            )
         zone = self.activation_zone
         if not (isinstance(zone, (int, float)) and math.isfinite(zone) and zone >= 0.0):
             raise InvalidInputError(

@@ -10,6 +10,7 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.core import activation_zone as zones
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
+from oac_drake.core.discrete_damping import bound_damping
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.model.arm import ArmKinematics
@@ -158,6 +159,8 @@ class AdaptiveController(ArmController):
         self._limits = arm.effort_limits()
         self._effort = self._limits if config.saturate else np.full(n, np.inf)
         self._hold_law = HoldLaw(config, model, self._dt, self._effort)
+        self._damping_bound = float(config.posture_damping_step)  # read with the model's M(q)
+        self._mass_at = self._hold_law.mass_at if self._damping_bound > 0.0 else None
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
@@ -290,7 +293,6 @@ class AdaptiveController(ArmController):
             x[self._status_code + 1] = active.count
             x[s["torque"]] = self._hold_torque(x, q, v)
             return
-
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
             chain = self._arm.forward.chain_points(q)
@@ -356,6 +358,9 @@ class AdaptiveController(ArmController):
                 dt_used = (self._dt * weight)[:, None]
 
         forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
+        if self._mass_at is not None:  # the posture dampers within the discrete bound
+            mass, bound = self._mass_at(q), (self._dt, self._damping_bound)
+            bound_damping(forces[p], gains[p, 2], rate[p], weight[p], mass, self._posture, *bound)
         forces *= weight
         # Torque J_y^T F and the bias torque J_y^T d in one product; the hold
         # replaces the bias with the model's gravity torque when it latches.

@@ -4,12 +4,13 @@ Each piece is its own small function, the loop form of its numpy reference
 (named in its docstring): :func:`law_update` (eqs. 9-10), ``zone_kernels``'
 ``zone_blend`` and ``end_fades`` (the activation zone), :func:`joint_torque`
 (T = J_y^T F and the bias torque) and :func:`windup_steps` (conditional
-integration). :func:`adaptive_step` composes them with the row assembly of
+integration), with ``damping_kernels``' bound on the posture dampers.
+:func:`adaptive_step` composes them with the row assembly of
 ``AdaptiveController._step`` (a position task, m = 3, or the full pose,
 m = 6, with :func:`orientation_rows`), writing into the
 controller's packed state; :func:`controller_step` puts the slot assignment
-(:func:`assign_slot_rows`) in front of it, for one call per step. The
-property tests hold them to the numpy path.
+(``slot_kernels.assign_slot_rows``) in front of it, for one call per step.
+The property tests hold them to the numpy path.
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from oac_drake.core.compiled.damping_kernels import bound_damping
 from oac_drake.core.compiled.rotation_kernels import rotation_matrix_into, rotation_vector_into
+from oac_drake.core.compiled.slot_kernels import assign_slot_rows
 from oac_drake.core.compiled.zone_kernels import end_fades, zone_blend
-from oac_drake.core.obstacles import MAX_LINKS
 
 #: Offsets of the packed state's slices that the kernels write, in this order
 #: (:func:`adaptive_step` all but the slot keys).
@@ -35,8 +37,6 @@ LAYOUT = (
     "hold_bias",
     "slot_keys",
 )
-
-MAX_LINKS_FLOAT = float(MAX_LINKS)
 
 
 @njit(cache=True)
@@ -186,6 +186,8 @@ def adaptive_step(
     signals,
     work,
     law_work,
+    mass,
+    damping_work,
     x,
     layout,
 ):
@@ -212,7 +214,8 @@ def adaptive_step(
         act_obstacle_ids: (>= c,) their obstacles' ids.
         act_kinds: (>= c,) their row kinds, or empty for obstacle rows only.
         settings: (dt, zone, resume in place, has h, status code, count,
-            whether the rows fade at their links' far ends).
+            whether the rows fade at their links' far ends, the posture
+            dampers' bound, 0 for none).
         table: (rows, 20) the gains (``AdaptiveGains.as_rows``): initial
             values, k, h, W_p and W_v.
         limits: (2, n) the effort limits the anti-windup watches, then the
@@ -221,6 +224,9 @@ def adaptive_step(
         signals: (rows, 6) scratch.
         work: (>= 5, rows) scratch.
         law_work: (2, rows, 6) scratch.
+        mass: (n, n) the arm model's mass matrix at q (read when the
+            dampers' bound is set).
+        damping_work: (n + 2r + 1, n) scratch.
         x: the packed state, written in place.
         layout: offsets of :data:`LAYOUT` in ``x``.
     """
@@ -295,6 +301,12 @@ def adaptive_step(
     gains, integrands = law_work[0], law_work[1]
     initial, k, h, weights = table[:, 0:6], table[:, 6:12], table[:, 12:18], table[:, 18:20]
     law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains, integrands)
+    if settings[7] > 0.0:  # the posture dampers within the discrete bound
+        posture_rows = slice(m, m + r)
+        bound_damping(
+            forces[posture_rows], gains[posture_rows, 2], signals[posture_rows, 2],
+            weight[posture_rows], mass, posture, dt, settings[7], work[3, :r], damping_work,
+        )  # fmt: skip
     torque = x[o_torque : o_torque + n]
     joint_torque(forces, gains, weight, jacobian, torque, x[o_bias : o_bias + n])
     windup_steps(steps, jacobian, integrands, torque, limits[0])
@@ -311,47 +323,6 @@ def adaptive_step(
         x[o_error + y] = signals[row, 1]
         for t in range(3):
             x[o_gains + 3 * y + t] = gains[row, t]
-
-
-@njit(cache=True)
-def assign_slot_rows(links, obstacle_ids, c, x, o_slots, r, integrals, first_row, rows_out):
-    """``constraint_slots.assign_slots`` on the packed state: the kept pairs' slot rows.
-
-    The pair keys are ``core.obstacles.pair_keys``. A slot whose pair is not
-    among the first c pairs is cleared (its integrals zeroed); a pair keeps
-    its slot, and a new one takes the first free slot. Writes the row of
-    each kept pair into ``rows_out[:c]``.
-    """
-    keys = np.empty(c)
-    for j in range(c):
-        keys[j] = obstacle_ids[j] * MAX_LINKS_FLOAT + (links[j] + 1.0)
-    for i in range(r):
-        key = x[o_slots + i]
-        if key != 0.0:
-            kept = False
-            for j in range(c):
-                if keys[j] == key:
-                    kept = True
-                    break
-            if not kept:
-                x[o_slots + i] = 0.0
-                for t in range(6):
-                    integrals[first_row + i, t] = 0.0
-    for j in range(c):
-        slot = -1
-        for i in range(r):
-            if x[o_slots + i] == keys[j]:
-                slot = i
-                break
-        if slot < 0:
-            for i in range(r):
-                if x[o_slots + i] == 0.0:
-                    slot = i
-                    break
-            if slot < 0:
-                raise ValueError("no free constraint slot")
-            x[o_slots + slot] = keys[j]
-        rows_out[j] = first_row + slot
 
 
 @njit(cache=True)
@@ -383,6 +354,8 @@ def controller_step(
     signals,
     work,
     law_work,
+    mass,
+    damping_work,
     x,
     layout,
     slot_rows,
@@ -432,6 +405,8 @@ def controller_step(
         signals,
         work,
         law_work,
+        mass,
+        damping_work,
         x,
         layout,
     )

@@ -1,0 +1,109 @@
+"""numba kernels of the posture dampers' discrete bound (:mod:`oac_drake.core.discrete_damping`).
+
+Allocation-free: a Cholesky factor of the mass matrix, the damped joints'
+columns of its inverse, and the largest eigenvalue of their block by Jacobi
+rotations, all in caller-owned scratch. The property tests hold them to the
+numpy reference and to ``numpy.linalg.eigvalsh``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def largest_eigenvalue(a):
+    """The largest eigenvalue of the symmetric ``a`` (r, r) by cyclic Jacobi rotations.
+
+    ``a`` is overwritten (diagonalized). Jacobi converges quadratically and to
+    full precision on a symmetric matrix; these are at most n x n.
+    """
+    r = a.shape[0]
+    for _ in range(30):
+        off, total = 0.0, 0.0
+        for i in range(r):
+            for j in range(r):
+                total += a[i, j] * a[i, j]
+                if i != j:
+                    off += a[i, j] * a[i, j]
+        if off <= 1e-32 * total:
+            break
+        for p in range(r - 1):
+            for q in range(p + 1, r):
+                if a[p, q] == 0.0:
+                    continue
+                tau = (a[q, q] - a[p, p]) / (2.0 * a[p, q])
+                if tau >= 0.0:
+                    t = 1.0 / (tau + math.sqrt(1.0 + tau * tau))
+                else:
+                    t = -1.0 / (-tau + math.sqrt(1.0 + tau * tau))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = t * c
+                for k in range(r):  # A J
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(r):  # J^T (A J)
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+    largest = a[0, 0]
+    for i in range(1, r):
+        largest = max(largest, a[i, i])
+    return largest
+
+
+@njit(cache=True)
+def damping_scale(mass, joints, damping, period, bound, work):
+    """:func:`~oac_drake.core.discrete_damping.damping_scale`, without allocating.
+
+    (M^-1)_ab = (L^-1 e_a) . (L^-1 e_b) with M = L L^T, so only the damped
+    joints' columns of L^-1 are solved for. ``work`` (n + 2r + 1, n) is
+    scratch: L, those columns, the block and the dampings' roots.
+    """
+    n, r = mass.shape[0], joints.shape[0]
+    if r == 0:
+        return 1.0
+    lower = work[:n]
+    for j in range(n):  # Cholesky, column by column
+        total = mass[j, j]
+        for k in range(j):
+            total -= lower[j, k] * lower[j, k]
+        lower[j, j] = math.sqrt(total)
+        for i in range(j + 1, n):
+            total = mass[i, j]
+            for k in range(j):
+                total -= lower[i, k] * lower[j, k]
+            lower[i, j] = total / lower[j, j]
+    columns = work[n : n + r]
+    for a in range(r):  # L y = e_joint
+        for i in range(n):
+            total = 1.0 if i == joints[a] else 0.0
+            for k in range(i):
+                total -= lower[i, k] * columns[a, k]
+            columns[a, i] = total / lower[i, i]
+    block, roots = work[n + r : n + 2 * r, :r], work[n + 2 * r, :r]
+    for a in range(r):
+        roots[a] = math.sqrt(max(damping[a], 0.0))
+    for a in range(r):
+        for b in range(r):
+            dot = 0.0
+            for i in range(n):
+                dot += columns[a, i] * columns[b, i]
+            block[a, b] = roots[a] * dot * roots[b]
+    largest = period * largest_eigenvalue(block)
+    return 1.0 if largest <= bound else bound / largest
+
+
+@njit(cache=True)
+def bound_damping(forces, damping, rate, weight, mass, joints, period, bound, damped, work):
+    """:func:`~oac_drake.core.discrete_damping.bound_damping`; ``damped`` (r,) scratch."""
+    for i in range(joints.shape[0]):
+        damped[i] = damping[i] * weight[i]
+    scale = damping_scale(mass, joints, damped, period, bound, work)
+    if scale < 1.0:
+        for i in range(joints.shape[0]):
+            forces[i] -= (1.0 - scale) * damping[i] * rate[i]
+    return scale

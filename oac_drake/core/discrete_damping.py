@@ -1,0 +1,76 @@
+"""The discrete bound on joint dampers sampled once a control period.
+
+A damper tau = -D v held for one period dt changes the joint velocities of an
+arm of mass matrix M by -dt M^-1 D v. On the eigenvector of M^-1 D with the
+largest eigenvalue lambda that is v_{k+1} = (1 - dt lambda) v_k: past
+dt lambda = 1 the damper reverses the velocity every period, past 2 the
+reversal grows, and the torque swings between the effort limits at half the
+control rate. M changes with the configuration, so a damping that is safe
+where the arm is heavy can pass 2 where it is light: two joint axes lined up
+(an elbow stretched straight) make a mode, their counter-rotation, that moves
+a single link. docs/method.md ("The posture rows' damping bound") has the
+measurements that led here.
+
+:func:`damping_scale` is the factor on D that keeps dt lambda at a bound.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def damping_scale(
+    mass: np.ndarray, joints: np.ndarray, damping: np.ndarray, period: float, bound: float
+) -> float:
+    """The factor s <= 1 for which period * lambda_max(M^-1 diag(s d)) is at most ``bound``.
+
+    D is zero off ``joints``, so only their block of M^-1 counts: the
+    eigenvalues of D^1/2 (M^-1)_jj D^1/2 are those of M^-1 D that are not zero.
+
+    Args:
+        mass: (n, n) the arm's mass matrix at the configuration.
+        joints: (r,) the damped joints.
+        damping: (r,) their dampings d (a negative one counts as 0).
+        period: the control period [s].
+        bound: the largest period * lambda allowed, > 0.
+
+    Returns:
+        1 where the damping is within the bound, else bound / (period * lambda).
+    """
+    if len(joints) == 0:
+        return 1.0
+    mobility = np.linalg.inv(mass)[np.ix_(joints, joints)]
+    root = np.sqrt(np.maximum(damping, 0.0))
+    largest = period * np.linalg.eigvalsh(root[:, None] * mobility * root[None, :])[-1]
+    return 1.0 if largest <= bound else bound / largest
+
+
+def bound_damping(
+    forces: np.ndarray,
+    damping: np.ndarray,
+    rate: np.ndarray,
+    weight: np.ndarray,
+    mass: np.ndarray,
+    joints: np.ndarray,
+    period: float,
+    bound: float,
+) -> float:
+    """Scales the damping part K_v dE of rows' forces in place, to :func:`damping_scale`'s bound.
+
+    Args:
+        forces: (r,) the rows' forces, K_v dE among their terms; changed in place.
+        damping: (r,) their K_v.
+        rate: (r,) their dE.
+        weight: (r,) their weights in the torque (D = diag(weight K_v)).
+        mass: (n, n) the arm's mass matrix at the configuration.
+        joints: (r,) the rows' joints.
+        period: the control period [s].
+        bound: the largest period * lambda allowed, > 0.
+
+    Returns:
+        the scale applied (1: the forces are untouched).
+    """
+    scale = damping_scale(mass, joints, damping * weight, period, bound)
+    if scale < 1.0:
+        forces -= (1.0 - scale) * damping * rate
+    return scale

@@ -1,0 +1,139 @@
+"""The posture dampers' discrete bound: the scale, its kernel, the closed loop it keeps stable."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from oac_drake.core.compiled import damping_kernels as kernels
+from oac_drake.core.discrete_damping import damping_scale
+from oac_drake.errors import InvalidInputError
+from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
+from oac_drake.systems.joint_stop import MassMatrixAt
+
+PERIOD = 0.001
+#: A configuration of the shipped arm with its elbow nearly straight (joint 3 at
+#: -0.105 rad): joints 2 and 4 line up and their counter-rotation is light.
+STRETCHED = np.array([0.177, 1.145, 0.426, -0.105, 0.323, 2.09, 0.291])
+BENT = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+#: The shipped arm's posture joints and their posture damping [N m s/rad].
+POSTURE = np.array([6, 4, 5, 2])
+POSTURE_KV = np.array([0.78, 6.0, 6.0, 32.0])
+
+
+def _largest_step(mass, joints, damping):
+    """Period * lambda_max(M^-1 D) from the whole n x n product (no block reduction)."""
+    full = np.zeros(mass.shape[0])
+    full[joints] = damping
+    return PERIOD * np.max(np.linalg.eigvals(np.linalg.solve(mass, np.diag(full))).real)
+
+
+def _random_mass(rng, n):
+    """An SPD matrix with one light mode, like an arm with two axes lined up."""
+    basis = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    inertias = rng.uniform(0.05, 2.0, size=n)
+    inertias[0] = rng.uniform(1e-3, 1e-2)
+    return basis @ np.diag(inertias) @ basis.T
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 8), bound=st.sampled_from([0.5, 1.5]))
+def test_the_scaled_damping_meets_the_bound_and_the_kernel_agrees(seed, n, bound):
+    rng = np.random.default_rng(seed)
+    mass = _random_mass(rng, n)
+    joints = rng.permutation(n)[: rng.integers(1, n + 1)]
+    damping = rng.uniform(0.0, 40.0, size=joints.size)
+    scale = damping_scale(mass, joints, damping, PERIOD, bound)
+    before = _largest_step(mass, joints, damping)
+    after = _largest_step(mass, joints, scale * damping)
+    if before <= bound:
+        assert scale == 1.0
+    else:
+        assert after == pytest.approx(bound, rel=1e-9)
+    assert after <= bound * (1 + 1e-9)
+    work = np.full((n + 2 * joints.size + 1, n), np.nan)  # the kernel writes before it reads
+    compiled = kernels.damping_scale(
+        np.asfortranarray(mass), joints.astype(np.int64), damping, PERIOD, bound, work
+    )
+    assert compiled == pytest.approx(scale, rel=1e-12, abs=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 8))
+def test_the_jacobi_eigenvalue_is_numpys_largest(seed, r):
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(r, r))
+    a = a @ a.T if seed % 2 else a + a.T  # positive semi-definite or indefinite
+    if seed % 3 == 0 and r > 1:
+        a[0, 1:] = a[1:, 0] = 0.0  # a block already diagonal
+    expected = np.linalg.eigvalsh(a)[-1]
+    got = kernels.largest_eigenvalue(a.copy())
+    assert got == pytest.approx(expected, rel=1e-12, abs=1e-12 * np.abs(a).max())
+
+
+def test_no_damped_joint_and_no_damping_leave_the_scale_at_one():
+    mass = np.diag([1.0, 2.0, 3.0])
+    assert damping_scale(mass, np.zeros(0, dtype=int), np.zeros(0), PERIOD, 1.5) == 1.0
+    assert damping_scale(mass, np.array([0, 2]), np.array([-5.0, 0.0]), PERIOD, 1.5) == 1.0
+
+
+def test_an_explicit_damper_past_the_bound_diverges_and_the_scaled_one_settles():
+    """v+ = v - dt M^-1 D v on a light mode: growing each period, then dying out."""
+    rng = np.random.default_rng(3)
+    mass = _random_mass(rng, 4)
+    joints, damping = np.arange(4), np.full(4, 30.0)
+    assert _largest_step(mass, joints, damping) > 2.0
+    scale = damping_scale(mass, joints, damping, PERIOD, 1.5)
+    for factor, grows in ((1.0, True), (scale, False)):
+        step = np.eye(4) - PERIOD * np.linalg.solve(mass, np.diag(factor * damping))
+        v = rng.normal(size=4)
+        for _ in range(50):
+            v = step @ v
+        assert bool(np.linalg.norm(v) > 1e3) == grows
+
+
+def test_the_shipped_posture_damping_passes_the_bound_where_the_elbow_is_straight(arm):
+    mass_at = MassMatrixAt(arm)
+    assert _largest_step(mass_at(BENT), POSTURE, POSTURE_KV) < 1.5
+    assert damping_scale(mass_at(BENT), POSTURE, POSTURE_KV, PERIOD, 1.5) == 1.0
+    assert _largest_step(mass_at(STRETCHED), POSTURE, POSTURE_KV) > 2.0
+    scale = damping_scale(mass_at(STRETCHED), POSTURE, POSTURE_KV, PERIOD, 1.5)
+    assert 0.5 < scale < 0.75
+
+
+@pytest.mark.parametrize("bad", [-0.1, 2.0, 3.0, float("nan"), float("inf"), True, "1"])
+def test_a_bound_outside_0_to_2_is_refused(bad):
+    with pytest.raises(InvalidInputError, match="posture_damping_step"):
+        AdaptiveControllerConfig(posture_damping_step=bad)
+
+
+def _torque_rate_p99(scenario, controller) -> float:
+    """The run's torque rate p99 over joints and periods [N m/s], from its logged actuation."""
+    from pydrake.systems.analysis import Simulator
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+
+    built = build_scenario_diagram(scenario, controller)
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    built.set_initial_state(context)
+    simulator.AdvanceTo(scenario.duration)
+    log = built.loggers["actuation"].FindLog(context)
+    rates = np.abs(np.diff(log.data(), axis=1)) / np.diff(log.sample_times())
+    return float(np.percentile(rates, 99))
+
+
+def test_the_bound_stops_a_stretched_elbow_from_chattering_in_closed_loop():
+    """Sweep trial 67 (seed 1, no fault) reaches far: the elbow straightens at 2.3 s.
+
+    Without the bound its posture dampers pass the discrete limit there and
+    joint 2 swings between its effort limits each period from 3.57 s on.
+    """
+    from oac_drake.analysis.sweep import random_scenario
+
+    scenario = random_scenario(67, 1, "none")
+    unbounded = AdaptiveControllerConfig(posture_damping_step=0.0)
+    assert _torque_rate_p99(scenario, unbounded) > 100_000
+    assert _torque_rate_p99(scenario, "adaptive") < 10_000
