@@ -29,6 +29,7 @@ from oac_drake.systems.adaptive_start import (
     gravity_holding_torque,
     start_bias_integrals,
 )
+from oac_drake.systems.chain_mass_matrix import ChainMassMatrix
 from oac_drake.systems.constraint_slots import assign_slots
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
@@ -62,8 +63,8 @@ class AdaptiveController(ArmController):
     constraints displace posture tasks from the lowest priority up. Each row's
     force follows equation 9 with gains adapted by equation 10 (diagonal form,
     see :mod:`oac_drake.core.adaptive_law`); constraint rows have no
-    feedforward (13); the torque is T = J_y^T F (no inverse of J_y, no mass
-    matrix, Coriolis or gravity model: only kinematics is used).
+    feedforward (13); the torque is T = J_y^T F (no inverse of J_y, no
+    dynamics model; the model's mass matrix only bounds the posture damping).
 
     Integrals are discrete state, advanced once per control period. A posture
     row that is displaced keeps its integrals frozen and resumes them when it
@@ -140,10 +141,8 @@ class AdaptiveController(ArmController):
         self._zone = float(config.activation_zone)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
-        # Defaults come from the nominal arm: a payload the plant carries is
-        # unknown to the controller.
-        model = nominal or arm
-        self._model = model
+        # Defaults come from the nominal arm: the controller knows no payload.
+        model = self._model = nominal or arm
         self._start_torque = check_start_torque(config.start_torque, n)
         samples = arm_samples(model)
         posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
@@ -159,8 +158,8 @@ class AdaptiveController(ArmController):
         self._limits = arm.effort_limits()
         self._effort = self._limits if config.saturate else np.full(n, np.inf)
         self._hold_law = HoldLaw(config, model, self._dt, self._effort)
-        self._damping_bound = float(config.posture_damping_step)  # read with the model's M(q)
-        self._mass_at = self._hold_law.mass_at if self._damping_bound > 0.0 else None
+        self._damping_bound = float(config.posture_damping_step)  # with the model's M(q):
+        self._mass_at = ChainMassMatrix(model) if self._damping_bound > 0.0 else None
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices

@@ -75,7 +75,7 @@ class HoldLaw:
         self.gains = checked_hold_gains(config, model, period)
         self._model, self._effort = model, effort
         self._limits = (-effort, effort)
-        self.mass_at = MassMatrixAt(model)  # the model's M(q), a scratch context of its own
+        self._mass_at = MassMatrixAt(model)
         self._kernel = use_numba()
         self._work = np.empty((2, model.num_joints))  # scratch, overwritten every call
         if self._kernel:
@@ -88,7 +88,7 @@ class HoldLaw:
         step's (Drake's matrices are column-major, a block of a larger plant's
         strided).
         """
-        mass = self.mass_at(np.zeros(n))
+        mass = self._mass_at(np.zeros(n))
         hold_torque_into(
             np.ones(1), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), mass, *self.gains,
             self._effort, HOLD_REST_SPEED, self._work, np.empty(n),
@@ -109,7 +109,7 @@ class HoldLaw:
         at = q
         if not np.isfinite(q).all():  # the matrix must be finite for the joints measured
             at = np.where(np.isfinite(q), q, np.where(np.isfinite(hold_q), hold_q, 0.0))
-        mass = self.mass_at(at)
+        mass = self._mass_at(at)
         if not self._kernel:
             out = hold_torque(holding, hold_q, hold_bias, q, v, mass, self.gains, self._effort)
         else:

@@ -1,0 +1,59 @@
+"""The joint-space mass matrix of a serial chain from its link frames: composite-rigid-body sums.
+
+Each link l is rigid with its joint frame M'_l (the chain's poses: origin on
+the joint, z along its axis) and carries a constant mass m, centre of mass c
+and rotational inertia I about c in that frame. In the world, about the
+world origin, its spatial inertia is (m, h = m c_W, K = I_W + m (|c_W|^2 E -
+c_W c_W^T)), and these add. Joint j moves the links from j on with the twist
+S_j = (a_j, p_j x a_j) (revolute; (0, a_j) prismatic), so
+
+    M_jk = S_j^T I^c_max(j,k) S_k,   I^c_k = sum of the links' inertias from k on,
+
+plus each joint's reflected rotor inertia on the diagonal. This is the
+reference of ``core/compiled/mass_kernels.py``; tests hold both to Drake's
+``MultibodyPlant.CalcMassMatrix``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def chain_mass_matrix(
+    poses: np.ndarray, prismatic: np.ndarray, inertias: np.ndarray, reflected: np.ndarray
+) -> np.ndarray:
+    """(n, n) M at the configuration whose link frames are ``poses``.
+
+    Args:
+        poses: (>= n, 4, 4) world poses of the joint frames M'_0..M'_{n-1}.
+        prismatic: (n,) True for a prismatic joint.
+        inertias: (n, 13) per link, in its frame: mass, centre of mass (3),
+            rotational inertia about it (3 x 3, row-major).
+        reflected: (n,) the joints' reflected rotor inertias.
+    """
+    n = prismatic.shape[0]
+    rotations, origins = poses[:n, :3, :3], poses[:n, :3, 3]
+    mass = inertias[:, 0]
+    com = origins + np.einsum("lij,lj->li", rotations, inertias[:, 1:4])
+    about_com = rotations @ inertias[:, 4:].reshape(n, 3, 3) @ rotations.transpose(0, 2, 1)
+    squared = np.einsum("li,li->l", com, com)
+    second = about_com + mass[:, None, None] * (
+        squared[:, None, None] * np.eye(3) - com[:, :, None] * com[:, None, :]
+    )
+    first = mass[:, None] * com
+    # Composites: link k and everything after it.
+    mass_c = np.cumsum(mass[::-1])[::-1]
+    first_c = np.cumsum(first[::-1], axis=0)[::-1]
+    second_c = np.cumsum(second[::-1], axis=0)[::-1]
+    axes = poses[:n, :3, 2]
+    angular = np.where(prismatic[:, None], 0.0, axes)
+    linear = np.where(prismatic[:, None], axes, np.cross(origins, axes))
+    result = np.diag(np.asarray(reflected, dtype=float)).copy()
+    for k in range(n):
+        # Momentum of the composite from k on, moving with joint k's unit twist.
+        momentum = mass_c[k] * linear[k] - np.cross(first_c[k], angular[k])
+        spin = np.cross(first_c[k], linear[k]) + second_c[k] @ angular[k]
+        column = angular[: k + 1] @ spin + linear[: k + 1] @ momentum
+        result[: k + 1, k] += column
+        result[k, :k] += column[:k]
+    return result

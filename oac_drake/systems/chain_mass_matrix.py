@@ -1,0 +1,51 @@
+"""The arm model's mass matrix at q from the chain's poses and its links' inertias."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oac_drake.core.chain_mass import chain_mass_matrix
+from oac_drake.core.compiled.chain_kernels import CompiledChain
+from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
+from oac_drake.core.compiled.switch import use_numba
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.link_inertias import chain_link_inertias
+
+
+class ChainMassMatrix:
+    """M(q) of the arm's joints (chain order), as the plant's ``CalcMassMatrix`` gives it.
+
+    For a per-step path: the compiled kernel writes into buffers owned here
+    (a call's result is overwritten by the next), with no call into Drake;
+    with ``OAC_DRAKE_KERNELS=numpy`` the numpy reference, in a new array.
+    Not for concurrent calls from several threads.
+    """
+
+    def __init__(self, arm: ArmKinematics):
+        n = arm.num_joints
+        self._inertias, self._reflected = chain_link_inertias(arm)
+        self._prismatic = np.array(arm.prismatic, dtype=bool)
+        self._forward = arm.forward
+        self._kernel = use_numba()
+        if self._kernel:
+            self._terms = CompiledChain(arm.forward).terms
+            self._poses, self._links = np.zeros((n + 1, 4, 4)), np.zeros((n, 13))
+            self._out = np.zeros((n, n))
+            self(np.zeros(n))  # loads (or compiles) the kernel now, not in a step
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """M at ``q`` (n,), chain order."""
+        if not self._kernel:
+            poses = self._forward.poses(np.asarray(q, dtype=float))
+            return chain_mass_matrix(poses, self._prismatic, self._inertias, self._reflected)
+        chain_mass_matrix_into(
+            self._terms,
+            np.ascontiguousarray(q, dtype=float),
+            self._prismatic,
+            self._inertias,
+            self._reflected,
+            self._poses,
+            self._links,
+            self._out,
+        )
+        return self._out
