@@ -158,7 +158,7 @@ class AdaptiveController(ArmController):
         self._limits = arm.effort_limits()
         self._effort = self._limits if config.saturate else np.full(n, np.inf)
         self._hold_law = HoldLaw(config, model, self._dt, self._effort)
-        self._damping_bound = float(config.posture_damping_step)  # with the model's M(q):
+        self._damping_bound = float(config.posture_damping_step)  # 0: no bound, no model read
         self._mass_at = ChainMassMatrix(model) if self._damping_bound > 0.0 else None
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
