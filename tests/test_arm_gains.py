@@ -124,3 +124,26 @@ def test_adaptive_keeps_every_arm_out_of_the_soi(name):
     assert metrics["status"] == "ok", metrics
     assert metrics["max_soi_penetration_m"] <= 0.005 and metrics["collisions"] == 0
     assert metrics["saturated_steps_fraction"] <= 0.01
+
+
+def test_an_arm_whose_home_is_stretched_straight_gets_sane_posture_gains(tmp_path):
+    """A user's copy of the shipped model: not recognised, so its gains are derived.
+
+    Its home is the middle of its limits, the arm straight up: the samples
+    about it are near-singular for the posture rows, and one of them used to
+    make joint 6's row 101,680 N m/rad stiff.
+    """
+    import shutil
+
+    from oac_drake.model.arm import default_arm_path
+    from oac_drake.systems.arm_gains import POSTURE_ERROR_AT_LIMIT
+
+    copy = tmp_path / "my_arm.urdf"
+    shutil.copy(default_arm_path(), copy)
+    arm = _arm(copy)
+    assert not is_shipped_arm(arm)
+    assert np.allclose(arm.home_positions(), 0.0)
+    gains = posture_gains(arm, (6, 4, 5, 2))
+    effort = arm.effort_limits()[[6, 4, 5, 2]]
+    # within what the joint can push at the row's design error
+    np.testing.assert_array_less(gains.kp0, effort / POSTURE_ERROR_AT_LIMIT)

@@ -21,8 +21,11 @@ SAMPLES = 6
 SAMPLE_SPREAD = 0.15
 SAMPLE_SEED = 0
 #: Samples where the configuration Jacobian J_y is this ill-conditioned are
-#: skipped: n = J_y^{-1} is meaningless near a singularity.
-MAX_CONDITION = 1e6
+#: skipped: n = J_y^{-1} is meaningless near a singularity. An arm whose home
+#: (the middle of its limits) is stretched straight has samples at 1e3-1e4,
+#: where one row's self-motion inertia came out 1,000 kg m^2 and its
+#: stiffness 1e5 N m/rad; the registry arms' samples are below 11.
+MAX_CONDITION = 1e3
 #: Bandwidth every posture row gets on its self-motion [rad/s].
 POSTURE_BANDWIDTH = 10.0
 #: Floor of a posture row's stiffness [N m/rad], which light rows take.
