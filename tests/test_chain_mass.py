@@ -6,6 +6,7 @@ import importlib.metadata
 
 import numpy as np
 import pytest
+from drake_mass import DrakeMassMatrix
 from pydrake.multibody.plant import MultibodyPlant
 
 from oac_drake.core.chain_mass import chain_mass_matrix
@@ -13,7 +14,6 @@ from oac_drake.core.compiled.chain_kernels import CompiledChain
 from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
 from oac_drake.model.arm import add_arm
 from oac_drake.model.link_inertias import chain_link_inertias
-from oac_drake.systems.joint_stop import MassMatrixAt
 
 try:
     importlib.metadata.distribution("example-robot-data")
@@ -25,7 +25,7 @@ except importlib.metadata.PackageNotFoundError:
 def _agree_with_drake(arm, samples=40):
     """Both forms against the plant at random configurations within the limits."""
     inertias, reflected = chain_link_inertias(arm)
-    drake = MassMatrixAt(arm)
+    drake = DrakeMassMatrix(arm)
     terms = CompiledChain(arm.forward).terms
     n = arm.num_joints
     poses, links, out = np.zeros((n + 1, 4, 4)), np.zeros((n, 13)), np.zeros((n, n))

@@ -187,13 +187,14 @@ def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
 def test_the_compiled_step_bounds_the_posture_dampers_as_the_numpy_step(arm):
     """About a straight elbow, where the bound scales the posture rows' damping."""
+    from drake_mass import DrakeMassMatrix
+
     from oac_drake.core.discrete_damping import damping_scale
-    from oac_drake.systems.joint_stop import MassMatrixAt
 
     q = np.array([0.177, 1.145, 0.426, -0.105, 0.323, 2.09, 0.291])
     controller = AdaptiveController(arm, AdaptiveControllerConfig())
     kv = controller._table[3:7, 2]
-    assert damping_scale(MassMatrixAt(arm)(q), controller._posture, kv, 0.001, 1.5) < 0.8
+    assert damping_scale(DrakeMassMatrix(arm)(q), controller._posture, kv, 0.001, 1.5) < 0.8
     _compare_steps(arm, q, 0.05, True)
 
 

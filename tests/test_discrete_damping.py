@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from drake_mass import DrakeMassMatrix
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -11,7 +12,6 @@ from oac_drake.core.compiled import damping_kernels as kernels
 from oac_drake.core.discrete_damping import damping_scale
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.adaptive_controller import AdaptiveControllerConfig
-from oac_drake.systems.joint_stop import MassMatrixAt
 
 PERIOD = 0.001
 #: A configuration of the shipped arm with its elbow nearly straight (joint 3 at
@@ -95,7 +95,7 @@ def test_an_explicit_damper_past_the_bound_diverges_and_the_scaled_one_settles()
 
 
 def test_the_shipped_posture_damping_passes_the_bound_where_the_elbow_is_straight(arm):
-    mass_at = MassMatrixAt(arm)
+    mass_at = DrakeMassMatrix(arm)
     assert _largest_step(mass_at(BENT), POSTURE, POSTURE_KV) < 1.5
     assert damping_scale(mass_at(BENT), POSTURE, POSTURE_KV, PERIOD, 1.5) == 1.0
     assert _largest_step(mass_at(STRETCHED), POSTURE, POSTURE_KV) > 2.0

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+from drake_mass import DrakeMassMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 
 from oac_drake.core.joint_hold import MAX_DAMPING_STEP, damped_stop_torque
 from oac_drake.model.arm import add_arm
-from oac_drake.systems.joint_stop import MassMatrixAt, damping_rates
+from oac_drake.systems.chain_mass_matrix import ChainMassMatrix
+from oac_drake.systems.joint_stop import damping_rates
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 
 DT = 0.001
@@ -73,4 +75,7 @@ def test_mass_matrix_of_an_arm_in_a_larger_plant():
     columns = [joint.velocity_start() for joint in arm.joints]
     expected = plant.CalcMassMatrix(context)[np.ix_(columns, columns)]
     assert plant.num_velocities() == 13
-    np.testing.assert_allclose(MassMatrixAt(arm)(q), expected, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(DrakeMassMatrix(arm)(q), expected, rtol=1e-14, atol=0)
+    # the controllers' own, from the chain: the same matrix to rounding
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(ChainMassMatrix(arm)(q), expected, rtol=0, atol=1e-13 * scale)

@@ -48,12 +48,9 @@ def chain_mass_matrix(
     axes = poses[:n, :3, 2]
     angular = np.where(prismatic[:, None], 0.0, axes)
     linear = np.where(prismatic[:, None], axes, np.cross(origins, axes))
-    result = np.diag(np.asarray(reflected, dtype=float)).copy()
-    for k in range(n):
-        # Momentum of the composite from k on, moving with joint k's unit twist.
-        momentum = mass_c[k] * linear[k] - np.cross(first_c[k], angular[k])
-        spin = np.cross(first_c[k], linear[k]) + second_c[k] @ angular[k]
-        column = angular[: k + 1] @ spin + linear[: k + 1] @ momentum
-        result[: k + 1, k] += column
-        result[k, :k] += column[:k]
-    return result
+    # Momentum (linear, then about the origin) of the composite from k on,
+    # moving with joint k's unit twist; M_jk for j <= k is S_j . that.
+    momentum = mass_c[:, None] * linear - np.cross(first_c, angular)
+    spin = np.cross(first_c, linear) + np.einsum("kij,kj->ki", second_c, angular)
+    upper = np.triu(angular @ spin.T + linear @ momentum.T)
+    return upper + np.triu(upper, 1).T + np.diag(np.asarray(reflected, dtype=float))

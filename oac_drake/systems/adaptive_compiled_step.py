@@ -61,7 +61,7 @@ class CompiledAdaptiveStep:
                 0.0,
                 0.0,
                 0.0,
-                controller._damping_bound if controller._mass_at is not None else 0.0,
+                controller._damping_bound,
             ]
         )
         self._table = np.ascontiguousarray(controller._table, dtype=float)
@@ -76,9 +76,9 @@ class CompiledAdaptiveStep:
         self._slot_rows = np.zeros(max(rows, 1), dtype=np.int64)
         n, r = self._prismatic.size, self._posture.size
         self._damping_work = np.zeros((n + 2 * r + 1, n))
-        # The model's mass matrix at q for the dampers' bound (its own array
-        # type: a Drake matrix), or a stand-in the kernel does not read.
-        self._mass_at = controller._mass_at
+        # The model's mass matrix at q for the dampers' bound, or a stand-in
+        # of its type that the kernel does not read.
+        self._mass_at = controller._mass_at if controller._damping_bound > 0.0 else None
         self._no_mass = np.zeros((n, n))
         self._m = controller._m
         # The full pose reads the tip's rotation from the plant, as the numpy path does.

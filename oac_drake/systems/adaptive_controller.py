@@ -157,9 +157,10 @@ class AdaptiveController(ArmController):
         # the anti-windup watches them either way.
         self._limits = arm.effort_limits()
         self._effort = self._limits if config.saturate else np.full(n, np.inf)
-        self._hold_law = HoldLaw(config, model, self._dt, self._effort)
-        self._damping_bound = float(config.posture_damping_step)  # 0: no bound, no model read
-        self._mass_at = ChainMassMatrix(model) if self._damping_bound > 0.0 else None
+        # The model's mass matrix: the posture dampers' bound and the hold's.
+        self._mass_at = ChainMassMatrix(model)
+        self._damping_bound = float(config.posture_damping_step)  # 0: no bound
+        self._hold_law = HoldLaw(config, model, self._dt, self._effort, self._mass_at)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
         self._v_index = n + arm.velocity_indices
@@ -357,7 +358,7 @@ class AdaptiveController(ArmController):
                 dt_used = (self._dt * weight)[:, None]
 
         forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
-        if self._mass_at is not None:  # the posture dampers within the discrete bound
+        if self._damping_bound > 0.0:  # the posture dampers within the discrete bound
             mass, bound = self._mass_at(q), (self._dt, self._damping_bound)
             bound_damping(forces[p], gains[p, 2], rate[p], weight[p], mass, self._posture, *bound)
         forces *= weight

@@ -7,8 +7,8 @@ adaptive rows' bias J_y^T d at the latch: that one is whatever the rows
 needed to move the arm along its task and around its obstacles at that
 instant (on a 7-joint arm some 5 N m on a vertical joint, which gravity
 does not load), and a spring of the arm's hold stiffness lets it carry the
-arm 0.1-1 m on (docs/design.md, "The hold"). The model is used in the hold
-only, as at the start; the control step stays model-free.
+arm 0.1-1 m on (docs/design.md, "The hold"). The mass matrix is the
+controller's (``ChainMassMatrix``), shared with its posture-damping bound.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_start import gravity_holding_torque
 from oac_drake.systems.default_gains import hold_gains
-from oac_drake.systems.joint_stop import MassMatrixAt, damping_rates
+from oac_drake.systems.joint_stop import damping_rates
 
 
 def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains:
@@ -71,11 +71,12 @@ class HoldLaw:
     slices of the controller's packed state, passed in.
     """
 
-    def __init__(self, config, model: ArmKinematics, period: float, effort: np.ndarray):
+    def __init__(self, config, model: ArmKinematics, period: float, effort: np.ndarray, mass_at):
+        """``mass_at``: the model's mass matrix at a finite q (n,), chain order."""
         self.gains = checked_hold_gains(config, model, period)
         self._model, self._effort = model, effort
         self._limits = (-effort, effort)
-        self._mass_at = MassMatrixAt(model)
+        self._mass_at = mass_at
         self._kernel = use_numba()
         self._work = np.empty((2, model.num_joints))  # scratch, overwritten every call
         if self._kernel:

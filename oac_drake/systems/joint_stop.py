@@ -1,4 +1,4 @@
-"""The arm model's side of the joint-space holds and stops: rates and mass matrices.
+"""The arm model's side of the joint-space holds and stops: their damping rates.
 
 The holds and stops (:mod:`oac_drake.core.joint_hold`) damp through the
 mass matrix, tau = -M(q) D v, with per-joint rates D_j = kd_j / M̄_jj of the
@@ -18,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 
 from oac_drake.core.joint_hold import MAX_DAMPING_STEP
-from oac_drake.model.arm import ArmKinematics
 
 
 def damping_rates(kd, inertia: np.ndarray, period: float) -> np.ndarray:
@@ -31,31 +30,3 @@ def damping_rates(kd, inertia: np.ndarray, period: float) -> np.ndarray:
         period: the control period [s].
     """
     return np.minimum(np.asarray(kd, dtype=float) / inertia, MAX_DAMPING_STEP / period)
-
-
-class MassMatrixAt:
-    """The arm model's (n, n) mass matrix at configurations in chain order, on its own context.
-
-    For the holds and stops: the positions are written into a buffer kept for
-    the purpose and the block of the arm's joints is a view where they are
-    one block of the plant's velocities.
-    """
-
-    def __init__(self, arm: ArmKinematics):
-        plant = arm.plant
-        self._plant, self._instance = plant, arm.model_instance
-        self._context = plant.CreateDefaultContext()
-        self._positions = np.array(plant.GetPositions(self._context, arm.model_instance))
-        self._q_index = arm.position_indices
-        columns = np.array([joint.velocity_start() for joint in arm.joints])
-        start = int(columns[0])
-        if np.array_equal(columns, np.arange(start, start + columns.size)):
-            self._take: tuple = (slice(start, start + columns.size),) * 2
-        else:
-            self._take = np.ix_(columns, columns)
-
-    def __call__(self, q: np.ndarray) -> np.ndarray:
-        """M at ``q`` (n,), chain order; ``q`` must be finite."""
-        self._positions[self._q_index] = q
-        self._plant.SetPositions(self._context, self._instance, self._positions)  # type: ignore[arg-type]  # pydrake stub
-        return self._plant.CalcMassMatrix(self._context)[self._take]
