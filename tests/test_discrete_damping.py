@@ -53,7 +53,7 @@ def test_the_scaled_damping_meets_the_bound_and_the_kernel_agrees(seed, n, bound
     else:
         assert after == pytest.approx(bound, rel=1e-9)
     assert after <= bound * (1 + 1e-9)
-    work = np.full((n + 2 * joints.size + 1, n), np.nan)  # the kernel writes before it reads
+    work = np.full((n + 3 * joints.size + 1, n), np.nan)  # the kernel writes before it reads
     compiled = kernels.damping_scale(
         np.asfortranarray(mass), joints.astype(np.int64), damping, PERIOD, bound, work
     )
@@ -71,6 +71,19 @@ def test_the_jacobi_eigenvalue_is_numpys_largest(seed, r):
     expected = np.linalg.eigvalsh(a)[-1]
     got = kernels.largest_eigenvalue(a.copy())
     assert got == pytest.approx(expected, rel=1e-12, abs=1e-12 * np.abs(a).max())
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 8), margin=st.sampled_from([-1e-6, 1e-6]))
+def test_the_cholesky_test_says_whether_every_eigenvalue_is_below_the_limit(seed, r, margin):
+    """Limits just above and just below the largest eigenvalue, of PSD and indefinite blocks."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(r, r))
+    a = a @ a.T if seed % 2 else a + a.T
+    largest = np.linalg.eigvalsh(a)[-1]
+    limit = largest + margin * max(1.0, abs(largest))
+    work = np.full((r, r), np.nan)
+    assert kernels.below(a, limit, work) == (margin > 0)
 
 
 def test_no_damped_joint_and_no_damping_leave_the_scale_at_one():

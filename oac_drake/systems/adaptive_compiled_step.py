@@ -75,11 +75,10 @@ class CompiledAdaptiveStep:
         )
         self._slot_rows = np.zeros(max(rows, 1), dtype=np.int64)
         n, r = self._prismatic.size, self._posture.size
-        self._damping_work = np.zeros((n + 2 * r + 1, n))
-        # The model's mass matrix at q for the dampers' bound, or a stand-in
-        # of its type that the kernel does not read.
-        self._mass_at = controller._mass_at if controller._damping_bound > 0.0 else None
-        self._no_mass = np.zeros((n, n))
+        self._damping_work = np.zeros((n + 3 * r + 1, n))
+        # The model the kernel computes the mass matrix at q from, for the
+        # dampers' bound (read only when the bound is set).
+        self._model, self._mass_work, self._mass = controller._mass_at.kernel_arrays()
         self._m = controller._m
         # The full pose reads the tip's rotation from the plant, as the numpy path does.
         self._arm, self._context = controller._arm, controller._context
@@ -102,6 +101,9 @@ class CompiledAdaptiveStep:
             self._layout,
             self._slot_rows,
             self._rotation_work,
+            self._model,
+            self._mass_work,
+            self._mass,
             self._damping_work,
         )
 
@@ -177,6 +179,9 @@ class CompiledAdaptiveStep:
             layout,
             slot_rows,
             rotation_work,
+            model,
+            mass_work,
+            mass,
             damping_work,
         ) = self._fixed
         settings[4] = _OVERLOADED if overloaded else _OK
@@ -212,7 +217,9 @@ class CompiledAdaptiveStep:
             signals,
             work,
             law_work,
-            self._no_mass if self._mass_at is None else self._mass_at(q),
+            model,
+            mass_work,
+            mass,
             damping_work,
             x,
             layout,

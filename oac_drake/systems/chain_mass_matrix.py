@@ -27,11 +27,21 @@ class ChainMassMatrix:
         self._prismatic = np.array(arm.prismatic, dtype=bool)
         self._forward = arm.forward
         self._kernel = use_numba()
+        self._terms = CompiledChain(arm.forward).terms if self._kernel else np.zeros((0, 0))
+        self._poses, self._links = np.zeros((n + 1, 4, 4)), np.zeros((n, 13))
+        self._out = np.zeros((n, n))
         if self._kernel:
-            self._terms = CompiledChain(arm.forward).terms
-            self._poses, self._links = np.zeros((n + 1, 4, 4)), np.zeros((n, 13))
-            self._out = np.zeros((n, n))
             self(np.zeros(n))  # loads (or compiles) the kernel now, not in a step
+
+    def kernel_arrays(self) -> tuple[tuple, tuple, np.ndarray]:
+        """What a kernel that computes M itself takes (``mass_kernels.chain_mass_matrix_into``).
+
+        Returns ((pose terms, link inertias, reflected inertias), (poses,
+        links) scratch, the (n, n) output), the arrays this object owns: a
+        kernel writing into them overwrites the result of a call here.
+        """
+        model = (self._terms, self._inertias, self._reflected)
+        return model, (self._poses, self._links), self._out
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """M at ``q`` (n,), chain order."""

@@ -9,7 +9,8 @@ integration), with ``damping_kernels``' bound on the posture dampers.
 ``AdaptiveController._step`` (a position task, m = 3, or the full pose,
 m = 6, with :func:`orientation_rows`), writing into the
 controller's packed state; :func:`controller_step` puts the slot assignment
-(``slot_kernels.assign_slot_rows``) in front of it, for one call per step.
+(``slot_kernels.assign_slot_rows``) and the model's mass matrix
+(``mass_kernels``) in front of it, for one call per step.
 The property tests hold them to the numpy path.
 """
 
@@ -19,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from oac_drake.core.compiled.damping_kernels import bound_damping
+from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
 from oac_drake.core.compiled.rotation_kernels import rotation_matrix_into, rotation_vector_into
 from oac_drake.core.compiled.slot_kernels import assign_slot_rows
 from oac_drake.core.compiled.zone_kernels import end_fades, zone_blend
@@ -226,7 +228,7 @@ def adaptive_step(
         law_work: (2, rows, 6) scratch.
         mass: (n, n) the arm model's mass matrix at q (read when the
             dampers' bound is set).
-        damping_work: (n + 2r + 1, n) scratch.
+        damping_work: (n + 3r + 1, n) scratch.
         x: the packed state, written in place.
         layout: offsets of :data:`LAYOUT` in ``x``.
     """
@@ -354,21 +356,30 @@ def controller_step(
     signals,
     work,
     law_work,
+    model,
+    mass_work,
     mass,
     damping_work,
     x,
     layout,
     slot_rows,
 ):
-    """The slot assignment and :func:`adaptive_step` in one call.
+    """The slot assignment, the model's mass matrix and :func:`adaptive_step` in one call.
 
     The arguments are :func:`adaptive_step`'s, but for: ``state`` (2n) the
     arm's [q; v] in plant order and ``posture_state`` the indices of the
     posture joints' angles and rates in it; the kept pairs' ``act_links`` and
     ``act_obstacle_ids`` (the first ``c`` of them); ``slot_rows`` (>= r)
     scratch for their rows; ``work`` (6, rows), its last row scratch for the
-    gather.
+    gather. With the dampers' bound set, ``mass`` is computed here at q from
+    ``model`` (the chain's pose terms, then each link's 13 inertia numbers and
+    its joint's reflected inertia, ``ChainMassMatrix.kernel_model``) with
+    ``mass_work`` (the chain's poses, then the links' composites) as scratch.
     """
+    if settings[7] > 0.0:
+        terms, inertias, reflected = model
+        poses, links = mass_work
+        chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, links, mass)
     m = reference.shape[0] // 3
     r = posture.shape[0]
     rows = jacobian.shape[0]

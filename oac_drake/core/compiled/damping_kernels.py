@@ -1,7 +1,8 @@
 """numba kernels of the posture dampers' discrete bound (:mod:`oac_drake.core.discrete_damping`).
 
 Allocation-free: a Cholesky factor of the mass matrix, the damped joints'
-columns of its inverse, and the largest eigenvalue of their block by Jacobi
+columns of its inverse, a Cholesky test of whether their block's eigenvalues
+are all within the bound, and only if not its largest eigenvalue by Jacobi
 rotations, all in caller-owned scratch. The property tests hold them to the
 numpy reference and to ``numpy.linalg.eigvalsh``.
 """
@@ -60,8 +61,9 @@ def damping_scale(mass, joints, damping, period, bound, work):
     """:func:`~oac_drake.core.discrete_damping.damping_scale`, without allocating.
 
     (M^-1)_ab = (L^-1 e_a) . (L^-1 e_b) with M = L L^T, so only the damped
-    joints' columns of L^-1 are solved for. ``work`` (n + 2r + 1, n) is
-    scratch: L, those columns, the block and the dampings' roots.
+    joints' columns of L^-1 are solved for. ``work`` (n + 3r + 1, n) is
+    scratch: L, those columns, the block, the dampings' roots and the factor
+    of :func:`below`.
     """
     n, r = mass.shape[0], joints.shape[0]
     if r == 0:
@@ -93,8 +95,34 @@ def damping_scale(mass, joints, damping, period, bound, work):
             for i in range(n):
                 dot += columns[a, i] * columns[b, i]
             block[a, b] = roots[a] * dot * roots[b]
+    if below(block, bound / period, work[n + 2 * r + 1 : n + 3 * r + 1, :r]):
+        return 1.0  # no eigenvalue reaches the bound: no need to know the largest
     largest = period * largest_eigenvalue(block)
     return 1.0 if largest <= bound else bound / largest
+
+
+@njit(cache=True)
+def below(a, limit, work):
+    """Whether every eigenvalue of the symmetric ``a`` (r, r) is below ``limit``.
+
+    True iff limit I - a is positive definite, which its Cholesky factor (in
+    ``work``, (r, r) scratch) decides in r^3/6 operations: a fraction of the
+    Jacobi rotations, and the common case of a step.
+    """
+    r = a.shape[0]
+    for j in range(r):
+        total = limit - a[j, j]
+        for k in range(j):
+            total -= work[j, k] * work[j, k]
+        if not total > 0.0:
+            return False
+        work[j, j] = math.sqrt(total)
+        for i in range(j + 1, r):
+            total = -a[i, j]
+            for k in range(j):
+                total -= work[i, k] * work[j, k]
+            work[i, j] = total / work[j, j]
+    return True
 
 
 @njit(cache=True)
