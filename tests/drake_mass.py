@@ -28,3 +28,26 @@ class DrakeMassMatrix:
         self._positions[self._q_index] = q
         self._plant.SetPositions(self._context, self._instance, self._positions)  # type: ignore[arg-type]  # pydrake stub
         return self._plant.CalcMassMatrix(self._context)[self._take]
+
+
+class DrakeBiasTorque:
+    """The plant's ``CalcBiasTerm - CalcGravityGeneralizedForces`` of the arm's joints at (q, v)."""
+
+    def __init__(self, arm: ArmKinematics):
+        plant = arm.plant
+        self._plant, self._instance = plant, arm.model_instance
+        self._context = plant.CreateDefaultContext()
+        self._positions = np.array(plant.GetPositions(self._context, arm.model_instance))
+        self._velocities = np.array(plant.GetVelocities(self._context, arm.model_instance))
+        self._q_index, self._v_index = arm.position_indices, arm.velocity_indices
+        self._columns = np.array([joint.velocity_start() for joint in arm.joints])
+
+    def __call__(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(q, v) v - tau_g(q) at ``q`` and ``v`` (n,), chain order."""
+        self._positions[self._q_index] = q
+        self._velocities[self._v_index] = v
+        plant, context = self._plant, self._context
+        plant.SetPositions(context, self._instance, self._positions)  # type: ignore[arg-type]  # pydrake stub
+        plant.SetVelocities(context, self._instance, self._velocities)  # type: ignore[arg-type]  # pydrake stub
+        bias = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+        return bias[self._columns]

@@ -1,4 +1,4 @@
-"""The chain mass matrix (numpy reference and kernel) against Drake's CalcMassMatrix."""
+"""The chain's mass matrix and bias torque (numpy references and kernels) against Drake's."""
 
 from __future__ import annotations
 
@@ -6,14 +6,15 @@ import importlib.metadata
 
 import numpy as np
 import pytest
-from drake_mass import DrakeMassMatrix
+from drake_mass import DrakeBiasTorque, DrakeMassMatrix
 from pydrake.multibody.plant import MultibodyPlant
 
-from oac_drake.core.chain_mass import chain_mass_matrix
+from oac_drake.core.chain_mass import chain_bias_torque, chain_mass_matrix
 from oac_drake.core.compiled.chain_kernels import CompiledChain
-from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
+from oac_drake.core.compiled.mass_kernels import chain_dynamics_into, chain_mass_matrix_into
 from oac_drake.model.arm import add_arm
 from oac_drake.model.link_inertias import chain_link_inertias
+from oac_drake.systems.chain_mass_matrix import ChainDynamics
 
 try:
     importlib.metadata.distribution("example-robot-data")
@@ -39,6 +40,36 @@ def _agree_with_drake(arm, samples=40):
         np.testing.assert_allclose(reference, expected, rtol=0, atol=1e-12 * scale)
         chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, links, out)
         np.testing.assert_allclose(out, reference, rtol=0, atol=1e-13 * scale)
+    _bias_agrees_with_drake(arm, inertias, reflected, terms, lower, upper, samples)
+
+
+def _bias_agrees_with_drake(arm, inertias, reflected, terms, lower, upper, samples):
+    """C v - tau_g at random states, and M with it from the one-pass kernel and ChainDynamics."""
+    drake_mass, drake_bias = DrakeMassMatrix(arm), DrakeBiasTorque(arm)
+    gravity = arm.plant.gravity_field().gravity_vector()
+    n = arm.num_joints
+    prismatic = np.array(arm.prismatic, dtype=bool)
+    poses, links, work = np.zeros((n + 1, 4, 4)), np.zeros((n, 13)), np.zeros((n, 6))
+    mass, bias = np.zeros((n, n)), np.zeros(n)
+    dynamics = ChainDynamics(arm)
+    rng = np.random.default_rng(5)
+    for i in range(samples):
+        q = rng.uniform(lower, upper)
+        v = np.zeros(n) if i == 0 else rng.uniform(-3.0, 3.0, n)  # at rest: gravity alone
+        expected = drake_bias(q, v)
+        scale = np.abs(expected).max()
+        reference = chain_bias_torque(arm.forward.poses(q), prismatic, inertias, v, gravity)
+        np.testing.assert_allclose(reference, expected, rtol=0, atol=1e-12 * scale)
+        chain_dynamics_into(
+            terms, q, v, prismatic, inertias, reflected, gravity, poses, links, work, mass, bias
+        )
+        np.testing.assert_allclose(bias, reference, rtol=0, atol=1e-13 * scale)
+        expected_mass = drake_mass(q)
+        mass_scale = np.abs(expected_mass).max()
+        np.testing.assert_allclose(mass, expected_mass, rtol=0, atol=1e-12 * mass_scale)
+        both = dynamics.mass_and_bias(q, v)
+        np.testing.assert_allclose(both[0], expected_mass, rtol=0, atol=1e-12 * mass_scale)
+        np.testing.assert_allclose(both[1], expected, rtol=0, atol=1e-12 * scale)
 
 
 def test_the_shipped_arm(arm):

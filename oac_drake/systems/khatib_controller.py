@@ -18,6 +18,7 @@ from oac_drake.core.operational_space import (
     task_space_inertia,
 )
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.chain_mass_matrix import ChainDynamics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import with_arm_gains
@@ -121,6 +122,7 @@ class KhatibController(ArmController):
         self._plant_take = slice(start, start + n) if contiguous else iv
         self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
         self._tip_motion = TipMotion(arm, self._plant_take)
+        self._dynamics = ChainDynamics(arm)
         self._arm = arm  # the base checks a chain from the rows against it
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()
@@ -214,15 +216,14 @@ class KhatibController(ArmController):
         if q_ref[0] != q_ref[0]:  # NaN: no initialization event ran
             q_ref[:] = self._posture_start(q)
 
-        plant, ctx, iv = self._plant, self._context, self._plant_take
-        plant.SetPositionsAndVelocities(ctx, self._instance, state)
-        M = plant.CalcMassMatrix(ctx)[self._mass_take]
-        bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
-        bias += self._damping * v
+        # The model's M and C v - tau_g from the chain (no context to set).
+        M, bias = self._dynamics.mass_and_bias(q, v)
+        bias = bias + self._damping * v
         if chain is not None:
             J, jdot_v, X = self._tip_motion.from_chain(chain, v)
         else:
-            J, jdot_v, X = self._tip_motion.from_plant(ctx)
+            self._plant.SetPositionsAndVelocities(self._context, self._instance, state)
+            J, jdot_v, X = self._tip_motion.from_plant(self._context)
 
         k = min(active.g.shape[0], self._K)
         overloaded = active.overloaded or active.count > self._K

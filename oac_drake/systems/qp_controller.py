@@ -21,6 +21,7 @@ from oac_drake.core.qp_rows import (
 )
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.chain_mass_matrix import ChainDynamics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import hold_gains, with_arm_gains
@@ -110,6 +111,7 @@ class QpController(ArmController):
         self._plant_take = slice(start, start + n) if contiguous else iv
         self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
         self._tip_motion = TipMotion(arm, self._plant_take)
+        self._dynamics = ChainDynamics(arm)
         self._arm = arm  # the base checks a chain from the rows against it
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()  # per step
@@ -210,14 +212,16 @@ class QpController(ArmController):
         if q_ref[0] != q_ref[0]:  # NaN: no initialization event ran
             q_ref[:] = self._posture_start(q)
 
-        plant, ctx, iv = self._plant, self._context, self._plant_take
-        plant.SetPositionsAndVelocities(ctx, self._instance, state)
-        M = plant.CalcMassMatrix(ctx)[self._mass_take]
-        bias = plant.CalcBiasTerm(ctx)[iv] - plant.CalcGravityGeneralizedForces(ctx)[iv]
+        # The model's M and C v - tau_g from the chain (no context to set);
+        # the plant's context only where its frames are read.
+        M, bias = self._dynamics.mass_and_bias(q, v)
+        positions_set = chain is None or self._m == 6
+        if positions_set:
+            self._plant.SetPositionsAndVelocities(self._context, self._instance, state)
         if chain is not None and self._m == 3:
             J_e, Jdv_e, X = self._tip_motion.from_chain(chain, v)
         else:
-            J_e, Jdv_e, X = self._tip_motion.from_plant(ctx)
+            J_e, Jdv_e, X = self._tip_motion.from_plant(self._context)
         if self._m == 6:
             J_e, Jdv_e, X = self._with_orientation(J_e, Jdv_e, X, reference)
         k = min(active.g.shape[0], self._K)
@@ -246,7 +250,7 @@ class QpController(ArmController):
 
         status, osqp_status, iterations, qdd, slack = qp.solve(t)
         if status == ControllerStatus.SOLVER_FAILED:
-            torque = self._damped_stop(q, v, positions_set=True)
+            torque = self._damped_stop(q, v, positions_set)
         else:  # OK, or BARRIERS_RELAXED by the fallback
             torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
             if status == ControllerStatus.OK:

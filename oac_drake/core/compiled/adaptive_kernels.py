@@ -373,7 +373,7 @@ def controller_step(
     scratch for their rows; ``work`` (6, rows), its last row scratch for the
     gather. With the dampers' bound set, ``mass`` is computed here at q from
     ``model`` (the chain's pose terms, then each link's 13 inertia numbers and
-    its joint's reflected inertia, ``ChainMassMatrix.kernel_model``) with
+    its joint's reflected inertia, ``ChainMassMatrix.kernel_arrays``) with
     ``mass_work`` (the chain's poses, then the links' composites) as scratch.
     """
     if settings[7] > 0.0:

@@ -1,8 +1,10 @@
-"""numba kernel of a serial chain's mass matrix (:mod:`oac_drake.core.chain_mass`), allocation-free.
+"""numba kernels of a serial chain's dynamics (:mod:`oac_drake.core.chain_mass`), allocation-free.
 
-The chain's poses by ``chain_kernels.chain_poses``, then the composite-rigid-
-body sums in scalar loops: about a microsecond for seven joints, where the
-same matrix through Drake's Python binding costs three to four.
+The chain's poses by ``chain_kernels.chain_poses``, the links' inertias in
+the world, then the composite-rigid-body sums of the mass matrix and the
+recursive Newton-Euler sums of the bias torque, in scalar loops: about a
+microsecond each for seven joints, where the same through Drake's Python
+binding costs three to four a quantity, setting the state included.
 """
 
 from __future__ import annotations
@@ -13,23 +15,9 @@ from oac_drake.core.compiled.chain_kernels import chain_poses
 
 
 @njit(cache=True)
-def chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, links, out):
-    """:func:`~oac_drake.core.chain_mass.chain_mass_matrix` at ``q``, into ``out`` (n, n).
-
-    Args:
-        terms: the chain's pose coefficients (``CompiledChain.terms``).
-        q: (n,) joint values, chain order.
-        prismatic: (n,) prismatic-joint mask.
-        inertias: (n, 13) per link in its frame: mass, centre of mass,
-            rotational inertia about it (row-major).
-        reflected: (n,) the joints' reflected rotor inertias.
-        poses: (n + 1, 4, 4) scratch, left holding the chain's poses at q.
-        links: (n, 13) scratch: each link's (m, m c, K) in the world, then
-            their composites.
-        out: (n, n) the mass matrix.
-    """
-    n = q.shape[0]
-    chain_poses(terms, q, poses)
+def world_link_inertias(poses, inertias, links):
+    """Each link's (m, h = m c, K about the world origin) in the world, into ``links`` (n, 13)."""
+    n = links.shape[0]
     for link in range(n):
         mass = inertias[link, 0]
         com = links[link, 1:4]  # the world centre of mass first, m c below
@@ -53,6 +41,12 @@ def chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, link
         links[link, 0] = mass
         for r in range(3):
             com[r] *= mass
+
+
+@njit(cache=True)
+def mass_from_links(poses, prismatic, links, reflected, out):
+    """The mass matrix from the links' world inertias; ``links`` left holding their composites."""
+    n = links.shape[0]
     for link in range(n - 2, -1, -1):
         for e in range(13):
             links[link, e] += links[link + 1, e]
@@ -83,3 +77,103 @@ def chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, link
             out[j, k] = value
             out[k, j] = value
         out[k, k] += reflected[k]
+
+
+@njit(cache=True)
+def chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, links, out):
+    """:func:`~oac_drake.core.chain_mass.chain_mass_matrix` at ``q``, into ``out`` (n, n).
+
+    Args:
+        terms: the chain's pose coefficients (``CompiledChain.terms``).
+        q: (n,) joint values, chain order.
+        prismatic: (n,) prismatic-joint mask.
+        inertias: (n, 13) per link in its frame: mass, centre of mass,
+            rotational inertia about it (row-major).
+        reflected: (n,) the joints' reflected rotor inertias.
+        poses: (n + 1, 4, 4) scratch, left holding the chain's poses at q.
+        links: (n, 13) scratch: each link's (m, m c, K) in the world, then
+            their composites.
+        out: (n, n) the mass matrix.
+    """
+    chain_poses(terms, q, poses)
+    world_link_inertias(poses, inertias, links)
+    mass_from_links(poses, prismatic, links, reflected, out)
+
+
+@njit(cache=True)
+def bias_from_links(poses, prismatic, links, v, gravity, work, out):
+    """:func:`~oac_drake.core.chain_mass.chain_bias_torque` from the links' world inertias.
+
+    ``links`` holds each link's own (m, h, K) (not the composites); ``work``
+    (n, 6) is scratch for the links' wrenches.
+    """
+    n = links.shape[0]
+    wx = wy = wz = 0.0  # the link's twist (w, u) and its acceleration (a, b)
+    ux = uy = uz = 0.0
+    ax = ay = az = 0.0
+    bx, by, bz = -gravity[0], -gravity[1], -gravity[2]
+    for i in range(n):
+        kx, ky, kz = poses[i, 0, 2], poses[i, 1, 2], poses[i, 2, 2]
+        if prismatic[i]:
+            sx, sy, sz, tx, ty, tz = 0.0, 0.0, 0.0, kx, ky, kz
+        else:
+            px, py, pz = poses[i, 0, 3], poses[i, 1, 3], poses[i, 2, 3]
+            sx, sy, sz = kx, ky, kz
+            tx, ty, tz = py * kz - pz * ky, pz * kx - px * kz, px * ky - py * kx
+        rate = v[i]
+        wx, wy, wz = wx + sx * rate, wy + sy * rate, wz + sz * rate
+        ux, uy, uz = ux + tx * rate, uy + ty * rate, uz + tz * rate
+        # (V x S) v = (w x s, w x t + u x s) v
+        ax += (wy * sz - wz * sy) * rate
+        ay += (wz * sx - wx * sz) * rate
+        az += (wx * sy - wy * sx) * rate
+        bx += (wy * tz - wz * ty + uy * sz - uz * sy) * rate
+        by += (wz * tx - wx * tz + uz * sx - ux * sz) * rate
+        bz += (wx * ty - wy * tx + ux * sy - uy * sx) * rate
+        m, hx, hy, hz = links[i, 0], links[i, 1], links[i, 2], links[i, 3]
+        k = links[i, 4:13]
+        # I V = (K w + h x u, m u - h x w); I A the same with (a, b)
+        nx = k[0] * wx + k[1] * wy + k[2] * wz + hy * uz - hz * uy
+        ny = k[3] * wx + k[4] * wy + k[5] * wz + hz * ux - hx * uz
+        nz = k[6] * wx + k[7] * wy + k[8] * wz + hx * uy - hy * ux
+        fx = m * ux - (hy * wz - hz * wy)
+        fy = m * uy - (hz * wx - hx * wz)
+        fz = m * uz - (hx * wy - hy * wx)
+        # f = I A + V x* I V, V x* (n, f) = (w x n + u x f, w x f)
+        work[i, 0] = k[0] * ax + k[1] * ay + k[2] * az + hy * bz - hz * by
+        work[i, 0] += wy * nz - wz * ny + uy * fz - uz * fy
+        work[i, 1] = k[3] * ax + k[4] * ay + k[5] * az + hz * bx - hx * bz
+        work[i, 1] += wz * nx - wx * nz + uz * fx - ux * fz
+        work[i, 2] = k[6] * ax + k[7] * ay + k[8] * az + hx * by - hy * bx
+        work[i, 2] += wx * ny - wy * nx + ux * fy - uy * fx
+        work[i, 3] = m * bx - (hy * az - hz * ay) + wy * fz - wz * fy
+        work[i, 4] = m * by - (hz * ax - hx * az) + wz * fx - wx * fz
+        work[i, 5] = m * bz - (hx * ay - hy * ax) + wx * fy - wy * fx
+    for i in range(n - 1, -1, -1):
+        if i < n - 1:
+            for e in range(6):
+                work[i, e] += work[i + 1, e]
+        kx, ky, kz = poses[i, 0, 2], poses[i, 1, 2], poses[i, 2, 2]
+        if prismatic[i]:
+            out[i] = kx * work[i, 3] + ky * work[i, 4] + kz * work[i, 5]
+        else:
+            px, py, pz = poses[i, 0, 3], poses[i, 1, 3], poses[i, 2, 3]
+            tx, ty, tz = py * kz - pz * ky, pz * kx - px * kz, px * ky - py * kx
+            out[i] = kx * work[i, 0] + ky * work[i, 1] + kz * work[i, 2]
+            out[i] += tx * work[i, 3] + ty * work[i, 4] + tz * work[i, 5]
+
+
+@njit(cache=True)
+def chain_dynamics_into(
+    terms, q, v, prismatic, inertias, reflected, gravity, poses, links, work, mass, bias
+):
+    """The mass matrix and the bias torque at (q, v) in one pass, into ``mass`` and ``bias``.
+
+    :func:`chain_mass_matrix_into`'s arguments, and: ``v`` (n,) the joint
+    rates, ``gravity`` (3,) the world's gravity vector, ``work`` (n, 6)
+    scratch, ``bias`` (n,) C(q, v) v - tau_g(q).
+    """
+    chain_poses(terms, q, poses)
+    world_link_inertias(poses, inertias, links)
+    bias_from_links(poses, prismatic, links, v, gravity, work, bias)
+    mass_from_links(poses, prismatic, links, reflected, mass)
