@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from oac_drake.core.compiled import adaptive_kernels
+from oac_drake.core.compiled.packed import PackedArrays
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.systems.adaptive_orientation import tip_rotation
@@ -52,7 +53,7 @@ class CompiledAdaptiveStep:
         self._prismatic = np.array(controller._arm.prismatic, dtype=bool)
         self._posture = np.array(controller._posture, dtype=np.int64)
         self._posture_state = controller._posture_state
-        self._settings = np.array(
+        settings = np.array(
             [
                 controller._dt,
                 controller._zone,
@@ -64,48 +65,50 @@ class CompiledAdaptiveStep:
                 controller._damping_bound,
             ]
         )
-        self._table = np.ascontiguousarray(controller._table, dtype=float)
-        self._limits = np.array([controller._limits, controller._effort], dtype=float)
-        self._jacobian = jacobian_template.copy()
-        self._signals = np.zeros((rows, 6))
-        self._work = np.zeros((6, rows))
-        self._law_work = np.zeros((2, rows, 6))
-        self._layout = np.array(
+        table = np.ascontiguousarray(controller._table, dtype=float)
+        limits = np.array([controller._limits, controller._effort], dtype=float)
+        layout = np.array(
             [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
         )
-        self._slot_rows = np.zeros(max(rows, 1), dtype=np.int64)
         n, r = self._prismatic.size, self._posture.size
-        self._damping_work = np.zeros((n + 3 * r + 1, n))
         # The model the kernel computes the mass matrix at q from, for the
         # dampers' bound (read only when the bound is set).
-        self._model, self._mass_work, self._mass = controller._mass_at.kernel_arrays()
+        (terms, inertias, reflected), (poses, links), mass = controller._mass_at.kernel_arrays()
+        arrays = {
+            "settings": settings,
+            "table": table,
+            "limits": limits,
+            "jacobian": jacobian_template,
+            "signals": np.zeros((rows, 6)),
+            "work": np.zeros((6, rows)),
+            "law_work": np.zeros((2, rows, 6)),
+            "rotation_work": np.zeros((3, 3, 3)),
+            "terms": terms,
+            "inertias": inertias,
+            "reflected": reflected,
+            "poses": poses,
+            "links": links,
+            "mass": mass,
+            "damping_work": np.zeros((n + 3 * r + 1, n)),
+            "posture": self._posture,
+            "posture_state": controller._posture_state,
+            "layout": layout,
+            "slot_rows": np.zeros(max(rows, 1), dtype=np.int64),
+        }
+        # One buffer of each type for the constant and scratch arrays: two
+        # arguments for the kernel to unbox, not nineteen.
+        packed = PackedArrays(
+            [arrays[name] for name in adaptive_kernels.PACKED_FLOATS],
+            [arrays[name] for name in adaptive_kernels.PACKED_INTS],
+        )
+        self._packed = (packed.floats, packed.ints, packed.layout)
+        self._settings = packed.views[0]  # written per step: status, count, fade flag
         self._m = controller._m
         # The full pose reads the tip's rotation from the plant, as the numpy path does.
         self._arm, self._context = controller._arm, controller._context
         self._no_rotation = np.eye(3)  # a position task reads none
-        self._rotation_work = np.zeros((3, 3, 3))
         self._no_kinds = np.zeros(0, dtype=np.int64)  # every row an obstacle row
         self._no_kinds.setflags(write=False)
-        # The arguments that stay the same, for one attribute read per step.
-        self._fixed = (
-            self._prismatic,
-            self._posture,
-            self._posture_state,
-            self._settings,
-            self._table,
-            self._limits,
-            self._jacobian,
-            self._signals,
-            self._work,
-            self._law_work,
-            self._layout,
-            self._slot_rows,
-            self._rotation_work,
-            self._model,
-            self._mass_work,
-            self._mass,
-            self._damping_work,
-        )
 
     def warm_up(self, state_size: int) -> None:
         """Runs the kernel once per argument type a step gives it, on scratch arrays.
@@ -165,25 +168,7 @@ class CompiledAdaptiveStep:
             c: the constraints kept (the first c of ``active``), <= r.
             overloaded: whether more pairs are active than there are rows.
         """
-        (
-            prismatic,
-            posture,
-            posture_state,
-            settings,
-            table,
-            limits,
-            jacobian,
-            signals,
-            work,
-            law_work,
-            layout,
-            slot_rows,
-            rotation_work,
-            model,
-            mass_work,
-            mass,
-            damping_work,
-        ) = self._fixed
+        settings, (floats, ints, places) = self._settings, self._packed
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
         settings[6] = active.chain_ends
@@ -192,15 +177,12 @@ class CompiledAdaptiveStep:
         _controller_step(
             points,
             axes,
-            prismatic,
+            self._prismatic,
             q,
             v,
             reference,
             tip_rotation(self._arm, self._context, state) if self._m == 6 else self._no_rotation,
-            rotation_work,
-            posture,
             state,
-            posture_state,
             active.links,
             active.obstacle_ids,
             c,
@@ -210,18 +192,8 @@ class CompiledAdaptiveStep:
             active.jacobian,
             active.points,
             kinds,
-            settings,
-            table,
-            limits,
-            jacobian,
-            signals,
-            work,
-            law_work,
-            model,
-            mass_work,
-            mass,
-            damping_work,
             x,
-            layout,
-            slot_rows,
+            floats,
+            ints,
+            places,
         )

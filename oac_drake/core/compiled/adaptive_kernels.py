@@ -21,6 +21,7 @@ from numba import njit
 
 from oac_drake.core.compiled.damping_kernels import bound_damping
 from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
+from oac_drake.core.compiled.packed import view_1d, view_2d, view_3d
 from oac_drake.core.compiled.rotation_kernels import rotation_matrix_into, rotation_vector_into
 from oac_drake.core.compiled.slot_kernels import assign_slot_rows
 from oac_drake.core.compiled.zone_kernels import end_fades, zone_blend
@@ -327,6 +328,16 @@ def adaptive_step(
             x[o_gains + 3 * y + t] = gains[row, t]
 
 
+#: The float arrays :func:`controller_step` takes packed (``packed.PackedArrays``),
+#: in this order, then the integer ones.
+PACKED_FLOATS = (
+    *("settings", "table", "limits", "jacobian", "signals", "work", "law_work"),
+    *("rotation_work", "terms", "inertias", "reflected", "poses", "links", "mass"),
+    "damping_work",
+)
+PACKED_INTS = ("posture", "posture_state", "layout", "slot_rows")
+
+
 @njit(cache=True)
 def controller_step(
     points,
@@ -336,10 +347,7 @@ def controller_step(
     v,
     reference,
     rotation,
-    rotation_work,
-    posture,
     state,
-    posture_state,
     act_links,
     act_obstacle_ids,
     c,
@@ -349,36 +357,45 @@ def controller_step(
     act_jacobian,
     act_points,
     act_kinds,
-    settings,
-    table,
-    limits,
-    jacobian,
-    signals,
-    work,
-    law_work,
-    model,
-    mass_work,
-    mass,
-    damping_work,
     x,
-    layout,
-    slot_rows,
+    floats,
+    ints,
+    places,
 ):
     """The slot assignment, the model's mass matrix and :func:`adaptive_step` in one call.
 
-    The arguments are :func:`adaptive_step`'s, but for: ``state`` (2n) the
-    arm's [q; v] in plant order and ``posture_state`` the indices of the
-    posture joints' angles and rates in it; the kept pairs' ``act_links`` and
-    ``act_obstacle_ids`` (the first ``c`` of them); ``slot_rows`` (>= r)
-    scratch for their rows; ``work`` (6, rows), its last row scratch for the
-    gather. With the dampers' bound set, ``mass`` is computed here at q from
-    ``model`` (the chain's pose terms, then each link's 13 inertia numbers and
-    its joint's reflected inertia, ``ChainMassMatrix.kernel_arrays``) with
-    ``mass_work`` (the chain's poses, then the links' composites) as scratch.
+    The per-step arguments are :func:`adaptive_step`'s, and: ``state`` (2n)
+    the arm's [q; v] in plant order; the kept pairs' ``act_links`` and
+    ``act_obstacle_ids`` (the first ``c`` of them). The constant and scratch
+    arrays come packed, ``floats`` and ``ints`` with their ``places``
+    (``packed.PackedArrays``), in the order of :data:`PACKED_FLOATS` and
+    :data:`PACKED_INTS`: :func:`adaptive_step`'s, and ``posture_state`` the
+    indices of the posture joints' angles and rates in ``state``,
+    ``slot_rows`` (>= r) scratch for the kept pairs' rows, ``work`` (6, rows)
+    with its last row scratch for the gather. With the dampers' bound set,
+    ``mass`` is computed here at q from ``terms`` (the chain's pose terms),
+    ``inertias`` (each link's 13 inertia numbers) and ``reflected`` (the
+    joints' reflected inertias; ``ChainMassMatrix.kernel_arrays``), with
+    ``poses`` and ``links`` as scratch.
     """
+    settings = view_1d(floats, places, 0)
+    table = view_2d(floats, places, 1)
+    limits = view_2d(floats, places, 2)
+    jacobian = view_2d(floats, places, 3)
+    signals = view_2d(floats, places, 4)
+    work = view_2d(floats, places, 5)
+    law_work = view_3d(floats, places, 6)
+    rotation_work = view_3d(floats, places, 7)
+    mass = view_2d(floats, places, 13)
+    damping_work = view_2d(floats, places, 14)
+    posture = view_1d(ints, places, 15)
+    posture_state = view_1d(ints, places, 16)
+    layout = view_1d(ints, places, 17)
+    slot_rows = view_1d(ints, places, 18)
     if settings[7] > 0.0:
-        terms, inertias, reflected = model
-        poses, links = mass_work
+        terms, inertias = view_3d(floats, places, 8), view_2d(floats, places, 9)
+        reflected, poses = view_1d(floats, places, 10), view_3d(floats, places, 11)
+        links = view_2d(floats, places, 12)
         chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, links, mass)
     m = reference.shape[0] // 3
     r = posture.shape[0]
