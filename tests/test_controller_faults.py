@@ -153,3 +153,35 @@ def test_an_unknown_controller_is_refused_with_the_names():
         build_scenario_diagram(load_scenario("elbow_sphere"), "pid")
     with pytest.raises(InvalidInputError, match="AdaptiveControllerConfig"):
         build_scenario_diagram(load_scenario("elbow_sphere"), {"period": 0.001})
+
+
+@pytest.mark.parametrize("bad", ["row", "state_noise"])
+def test_the_compiled_steps_own_checks_latch_fault_as_the_base_does(arm, caplog, bad):
+    """With a chain checked, the compiled adaptive step runs the FAULT checks in its kernel.
+
+    A non-finite row is refused before the step writes anything; a finite
+    but absurd state (1e300 rad) gives non-finite outputs, found after it.
+    """
+    inputs = _inputs(arm)
+    inputs["chain_kinematics"] = arm.chain_points_at(Q0)
+    controller = _controller(arm, 0)
+    harness = SystemHarness(controller, 0.001, **inputs)
+    assert int(harness.step(2)["status"][0]) != FAULT
+    if not controller.checks_in_step:
+        pytest.skip("the numpy path checks in the base")
+    assert controller._chain_checked  # later steps check in the kernel
+    if bad == "row":
+        active = inputs["active_constraints"]
+        jacobian = active.jacobian.copy()
+        jacobian[0, 0] = np.nan
+        harness.fix(active_constraints=active._replace(jacobian=jacobian))
+        message = "non-finite input"
+    else:
+        noise = 1e300 * np.random.default_rng(0).standard_normal(7)
+        harness.fix(state=np.concatenate([Q0 + noise, np.zeros(7)]))
+        message = "non-finite output"
+    with caplog.at_level(logging.ERROR), np.errstate(over="ignore", invalid="ignore"):
+        outputs = harness.step(3)  # the overflow reaches the gains a step after the integrals
+    assert int(outputs["status"][0]) == FAULT
+    assert message in caplog.text
+    assert all(np.isfinite(value).all() for value in outputs.values())

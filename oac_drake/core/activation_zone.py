@@ -134,3 +134,57 @@ def constraint_weights(active, c: int, chain_points: np.ndarray, zone: float) ->
     kinds = None if active.kinds is None else active.kinds[:c] == ROW_OBSTACLE
     rows = active.points[:c], active.links[:c], active.obstacle_ids[:c]
     return w * end_fades(chain_points, *rows, kinds, zone)
+
+
+def blend_rows(
+    active,
+    c: int,
+    slot_rows: np.ndarray,
+    chain_points: np.ndarray,
+    rows: tuple[int, int, float, float],
+    error: np.ndarray,
+    rate: np.ndarray,
+    used: np.ndarray,
+    posture_ref: np.ndarray,
+    joints: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The adaptive step's constraint rows weighed in across the zone (numpy path).
+
+    The kept rows' error and rate (:func:`zone_rows`) go into ``error`` and
+    ``rate`` at ``slot_rows``; the posture row a pair displaces keeps 1 - w
+    of its force (:func:`displaced_shares`), and with ``joints`` its target
+    follows the joint by that share, so that it resumes in place. The
+    compiled step's ``zone_kernels.zone_blend`` is the same.
+
+    Args:
+        active: the ActiveConstraints; its first ``c`` rows are kept.
+        c: the rows kept.
+        slot_rows: (c,) the row of Y each one takes.
+        chain_points: (n+1, 3) the chain's points (for the end fades).
+        rows: (m, r, zone, period): the task and redundant rows' counts, the
+            zone's width [m] and the control period [s].
+        error: (rows,) the rows' errors, written at ``slot_rows``.
+        rate: (rows,) their rates, the same.
+        used: (rows,) bool, the rows in use.
+        posture_ref: (r,) the posture targets, moved in place.
+        joints: (r,) the posture joints' values, or None: targets held.
+
+    Returns:
+        The rows' weights in the torque, and their integration steps (rows, 1).
+    """
+    m, r, zone, period = rows
+    w = constraint_weights(active, c, chain_points, zone)
+    error[slot_rows], rate[slot_rows] = zone_rows(
+        active.g[:c], active.error[:c], active.error_rate[:c], zone
+    )
+    weight = used.astype(float)
+    weight[slot_rows] = w
+    shares = displaced_shares(w)  # the largest w displaces the last posture row
+    weight[m + r - 1 - np.arange(c)] = 1.0 - shares
+    if joints is not None:
+        follow = r - 1 - np.arange(c)
+        posture_ref[follow] += shares * (joints[follow] - posture_ref[follow])
+    integrate = weight.copy()
+    kinds = None if active.kinds is None else active.kinds[:c]
+    integrate[slot_rows] = row_steps(w, kinds)
+    return weight, (period * integrate)[:, None]

@@ -94,9 +94,10 @@ class CompiledAdaptiveStep:
             "posture_state": controller._posture_state,
             "layout": layout,
             "slot_rows": np.zeros(max(rows, 1), dtype=np.int64),
+            "spans": controller._output_spans,
         }
         # One buffer of each type for the constant and scratch arrays: two
-        # arguments for the kernel to unbox, not nineteen.
+        # arguments for the kernel to unbox, not twenty.
         packed = PackedArrays(
             [arrays[name] for name in adaptive_kernels.PACKED_FLOATS],
             [arrays[name] for name in adaptive_kernels.PACKED_INTS],
@@ -154,8 +155,13 @@ class CompiledAdaptiveStep:
         chain: tuple[np.ndarray, np.ndarray],
         c: int,
         overloaded: bool,
-    ) -> None:
+    ) -> int:
         """One step into the packed state ``x``: slots, torque, reports, integrals, hold target.
+
+        Returns ``finite_kernels``' STEPPED, or NONFINITE_INPUT (the state,
+        the reference or a row is not finite: nothing is written) or
+        NONFINITE_OUTPUT (an output span of ``x`` is not), the base
+        controller's FAULT checks.
 
         Args:
             x: the packed state, written in place.
@@ -174,7 +180,7 @@ class CompiledAdaptiveStep:
         settings[6] = active.chain_ends
         kinds = self._no_kinds if active.kinds is None else active.kinds
         points, axes = chain
-        _controller_step(
+        return _controller_step(
             points,
             axes,
             self._prismatic,

@@ -10,6 +10,7 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.core import activation_zone as zones
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
+from oac_drake.core.compiled.finite_kernels import NONFINITE_INPUT
 from oac_drake.core.discrete_damping import bound_damping
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
@@ -229,8 +230,10 @@ class AdaptiveController(ArmController):
             prerequisites_of_calc=state_ticket,
         )
         self._declare_status_output()
-        # The compiled step (OAC_DRAKE_KERNELS, see core.compiled), or None.
+        # The compiled step (OAC_DRAKE_KERNELS, see core.compiled), or None;
+        # it runs the base's FAULT checks itself.
         self._kernel = CompiledAdaptiveStep.of(self, self._jacobian_template)
+        self.checks_in_step = self._kernel is not None
 
     # Ports ---------------------------------------------------------------
     def get_actuation_output_port(self):
@@ -280,7 +283,14 @@ class AdaptiveController(ArmController):
         q, v = state[self._q_take], state[self._v_take]  # chain order
         # int(): numpy == IntEnum costs microseconds
         latched = int(x[self._status_code]) == _ABORTED
-        if not latched and self._aborts(active):
+        aborts = not latched and self._aborts(active)
+        if (
+            (latched or aborts)
+            and self.checks_in_step
+            and not self._finite_inputs(state, reference, active)
+        ):
+            return NONFINITE_INPUT  # a FAULT takes precedence over the abort, as on the numpy path
+        if aborts:
             _log.warning(
                 "%d constraints active with only r = %d rows: task aborted, holding the arm",
                 active.count,
@@ -292,16 +302,15 @@ class AdaptiveController(ArmController):
         if latched:
             x[self._status_code + 1] = active.count
             x[s["torque"]] = self._hold_torque(x, q, v)
-            return
+            return None
         # Kinematics: shared from the constraint system when it is connected.
         if chain is None:
             chain = self._arm.forward.chain_points(q)
         c = min(len(active.error), r)  # constraints displace posture tasks from the end
         # A pair inside its SOI without a row (zone-only pairs break no promise).
         overloaded = (active.violated if self._zone > 0.0 else active.count) > c
-        if self._kernel is not None:  # the same step, compiled, the slots included
-            self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded)
-            return
+        if self._kernel is not None:  # the same step, compiled, the slots and checks included
+            return self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded)
         if c or np.count_nonzero(x[self._slot_keys]):
             slot_rows = self._assign_slots(x, active, c)
         integrals = x[s["integrals"]].reshape(self._rows, 6)
@@ -347,8 +356,10 @@ class AdaptiveController(ArmController):
         if c:
             jacobian[slot_rows] = active.jacobian[:c]
             if self._zone > 0.0:
-                weight, dt_used = self._blend(
-                    q, active, c, slot_rows, error, rate, used, posture_ref, chain
+                joints = q[self._posture] if self._config.resume_posture_in_place else None
+                sizes = (m, r, self._zone, self._dt)
+                weight, dt_used = zones.blend_rows(
+                    active, c, slot_rows, chain[0], sizes, error, rate, used, posture_ref, joints
                 )
             else:
                 error[slot_rows] = active.error[:c]
@@ -383,31 +394,7 @@ class AdaptiveController(ArmController):
         else:  # Y is the first m + r rows as they are
             x[s["error"]] = error[: m + r]
             x[s["gains"]] = gains[: m + r, :3].ravel()
-
-    def _blend(self, q, active, c, slot_rows, error, rate, used, posture_ref, chain):
-        """Constraint rows weighed in across the activation zone (see core.activation_zone).
-
-        The posture row a pair displaces keeps 1 - w of its force, and its
-        target follows the joint by w, so that it resumes in place.
-
-        Returns the rows' weights in the torque, and their integration steps.
-        """
-        m, r, g, zone = self._m, self._r, active.g[:c], self._zone
-        w = zones.constraint_weights(active, c, chain[0], zone)
-        error[slot_rows], rate[slot_rows] = zones.zone_rows(
-            g, active.error[:c], active.error_rate[:c], zone
-        )
-        weight = used.astype(float)
-        weight[slot_rows] = w
-        shares = zones.displaced_shares(w)  # the largest w displaces the last posture row
-        weight[m + r - 1 - np.arange(c)] = 1.0 - shares
-        if self._config.resume_posture_in_place:
-            follow = r - 1 - np.arange(c)
-            posture_ref[follow] += shares * (q[self._posture[follow]] - posture_ref[follow])
-        integrate = weight.copy()
-        kinds = None if active.kinds is None else active.kinds[:c]
-        integrate[slot_rows] = zones.row_steps(w, kinds)
-        return weight, (self._dt * integrate)[:, None]
+        return None
 
     def _assign_slots(self, x, active, c) -> np.ndarray:
         """Maps the c kept constraints to slots, keeping a pair's slot and integrals.

@@ -10,7 +10,12 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 
-from oac_drake.core.compiled.finite_kernels import inputs_finite, spans_finite
+from oac_drake.core.compiled.finite_kernels import (
+    NONFINITE_INPUT,
+    NONFINITE_OUTPUT,
+    inputs_finite,
+    spans_finite,
+)
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.validation import all_finite
@@ -76,6 +81,12 @@ class ArmController(LeafSystem):
     #: (``ActiveConstraints.chain``, when computed from the same state) in
     #: place of the ``chain_kinematics`` input.
     chain_from_rows: bool = False
+    #: Whether ``_step`` runs the FAULT checks itself (a compiled step, in
+    #: its one kernel call) and returns a code for them: None or
+    #: ``finite_kernels.STEPPED``, ``NONFINITE_INPUT`` (nothing written) or
+    #: ``NONFINITE_OUTPUT``. Until a step has checked its chain, the checks
+    #: run here all the same.
+    checks_in_step: bool = False
 
     def __init__(self):
         super().__init__()
@@ -272,8 +283,11 @@ class ArmController(LeafSystem):
         active = self._read_rows(context)
         t = context.get_time()
         code = self._status_code
-        if int(x[code]) != _FAULT and not self._inputs_finite(
-            state, reference, active.g, active.error_rate, active.jacobian
+        checked_here = not (self.checks_in_step and self._chain_checked)
+        if (
+            checked_here
+            and int(x[code]) != _FAULT
+            and not self._finite_inputs(state, reference, active)
         ):
             self._latch_fault(x, "non-finite input")
         if int(x[code]) == _FAULT:
@@ -288,11 +302,21 @@ class ArmController(LeafSystem):
         if chain is not None and not self._chain_checked:
             check_same_tip(chain, self._arm.forward.chain_points(state[self._q_take])[0][-1])
             self._chain_checked = True
-        self._step(x, t, state, reference, active, chain)
-        if not self._spans_finite(x, self._output_spans):
+        result = self._step(x, t, state, reference, active, chain)
+        if result == NONFINITE_INPUT:
+            self._latch_fault(x, "non-finite input")
+        elif result == NONFINITE_OUTPUT or (
+            checked_here and not self._spans_finite(x, self._output_spans)
+        ):
             self._latch_fault(x, "non-finite output (a non-finite setting or state)")
-            x[code + 1] = active.count
-            self._hold(x, t, state, active)
+        else:
+            return
+        x[code + 1] = active.count
+        self._hold(x, t, state, active)
+
+    def _finite_inputs(self, state, reference, active: ActiveConstraints) -> bool:
+        """The FAULT check of a step's inputs: the state, the reference, the rows' values."""
+        return self._inputs_finite(state, reference, active.g, active.error_rate, active.jacobian)
 
     def _read_rows(self, context) -> ActiveConstraints:
         """The ``active_constraints`` input, or no constraint when it has no value.
@@ -323,8 +347,11 @@ class ArmController(LeafSystem):
     def _start(self, x: np.ndarray, state: np.ndarray, active: ActiveConstraints) -> None:
         """Seeds the zeroed packed state ``x`` from the initial ``state`` and rows."""
 
-    def _step(self, x, t: float, state, reference, active: ActiveConstraints, chain) -> None:
-        """One regular control step: writes the outputs into ``x``."""
+    def _step(self, x, t: float, state, reference, active: ActiveConstraints, chain) -> int | None:
+        """One regular control step: writes the outputs into ``x``.
+
+        Returns None, or with ``checks_in_step`` the code of its FAULT checks.
+        """
         raise NotImplementedError
 
     def _hold(self, x, t: float, state, active: ActiveConstraints) -> None:

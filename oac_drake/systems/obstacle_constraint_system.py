@@ -24,15 +24,6 @@ from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 
 
-def _carrying(active: ActiveConstraints, evaluation) -> ActiveConstraints:
-    """``active`` with ``evaluation`` as its last field.
-
-    Built as a tuple, not by ``_replace``, which costs a microsecond a step.
-    The evaluation holds ``active`` without it, so no reference cycle forms.
-    """
-    return tuple.__new__(ActiveConstraints, (*active[:-1], evaluation))
-
-
 def _with_chain(chain, evaluation, state: np.ndarray) -> ActiveConstraints:
     """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself.
 
@@ -248,7 +239,7 @@ class ObstacleConstraintSystem(LeafSystem):
             if self._extra_rows:
                 self._compiled_with_extra(q, v, obstacles, state)
             elif self._compiled is not None:
-                self._compiled.evaluate_state(
+                self._compiled.rows_at_state(
                     cast(CompiledChain, self._forward), state, self._selectors, obstacles
                 )
             elif self._compiled_segments is not None:
@@ -269,9 +260,8 @@ class ObstacleConstraintSystem(LeafSystem):
             )
         if self._compiled is not None and not self._extra_rows:
             forward = cast(CompiledChain, self._forward)
-            evaluation = self._compiled.evaluate_state(forward, state, self._selectors, obstacles)
-            # The kernel's rows carry the chain and the state already.
-            return _carrying(evaluation.active, evaluation)
+            # The kernel's rows carry the chain, the state and the evaluation.
+            return self._compiled.rows_at_state(forward, state, self._selectors, obstacles)
         q, v = state[self._q_index], state[self._v_index]
         if self._extra_rows and (self._compiled is not None or self._compiled_segments is not None):
             return self._compiled_with_extra(q, v, obstacles, state)

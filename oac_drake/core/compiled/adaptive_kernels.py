@@ -20,6 +20,13 @@ import numpy as np
 from numba import njit
 
 from oac_drake.core.compiled.damping_kernels import bound_damping
+from oac_drake.core.compiled.finite_kernels import (
+    NONFINITE_INPUT,
+    NONFINITE_OUTPUT,
+    STEPPED,
+    inputs_finite,
+    spans_finite,
+)
 from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
 from oac_drake.core.compiled.packed import view_1d, view_2d, view_3d
 from oac_drake.core.compiled.rotation_kernels import rotation_matrix_into, rotation_vector_into
@@ -335,7 +342,7 @@ PACKED_FLOATS = (
     *("rotation_work", "terms", "inertias", "reflected", "poses", "links", "mass"),
     "damping_work",
 )
-PACKED_INTS = ("posture", "posture_state", "layout", "slot_rows")
+PACKED_INTS = ("posture", "posture_state", "layout", "slot_rows", "spans")
 
 
 @njit(cache=True)
@@ -364,20 +371,22 @@ def controller_step(
 ):
     """The slot assignment, the model's mass matrix and :func:`adaptive_step` in one call.
 
-    The per-step arguments are :func:`adaptive_step`'s, and: ``state`` (2n)
-    the arm's [q; v] in plant order; the kept pairs' ``act_links`` and
-    ``act_obstacle_ids`` (the first ``c`` of them). The constant and scratch
-    arrays come packed, ``floats`` and ``ints`` with their ``places``
-    (``packed.PackedArrays``), in the order of :data:`PACKED_FLOATS` and
-    :data:`PACKED_INTS`: :func:`adaptive_step`'s, and ``posture_state`` the
-    indices of the posture joints' angles and rates in ``state``,
-    ``slot_rows`` (>= r) scratch for the kept pairs' rows, ``work`` (6, rows)
-    with its last row scratch for the gather. With the dampers' bound set,
-    ``mass`` is computed here at q from ``terms`` (the chain's pose terms),
-    ``inertias`` (each link's 13 inertia numbers) and ``reflected`` (the
-    joints' reflected inertias; ``ChainMassMatrix.kernel_arrays``), with
-    ``poses`` and ``links`` as scratch.
+    The per-step arguments are :func:`adaptive_step`'s, and ``state`` (2n),
+    the arm's [q; v] in plant order. The constant and scratch arrays come
+    packed (``floats``, ``ints``, their ``places``: ``packed.PackedArrays``)
+    in the order of :data:`PACKED_FLOATS` and :data:`PACKED_INTS`:
+    :func:`adaptive_step`'s, ``posture_state`` the posture joints' indices
+    in ``state``, ``slot_rows`` (>= r) scratch, ``work`` (6, rows) with its
+    last row for the gather. With the dampers' bound set, ``mass`` is
+    computed here at q from ``terms``, ``inertias`` and ``reflected``
+    (``ChainMassMatrix.kernel_arrays``), ``poses`` and ``links`` scratch.
+    The base controller's FAULT checks run here too, on the state, the
+    reference and the rows first, on the output ``spans`` (s, 2) of ``x``
+    last: the code returned says which failed (``finite_kernels.STEPPED``
+    if none).
     """
+    if not inputs_finite(state, reference, act_g, act_rate, act_jacobian):
+        return NONFINITE_INPUT
     settings = view_1d(floats, places, 0)
     table = view_2d(floats, places, 1)
     limits = view_2d(floats, places, 2)
@@ -438,3 +447,4 @@ def controller_step(
         x,
         layout,
     )
+    return STEPPED if spans_finite(x, view_2d(ints, places, 19)) else NONFINITE_OUTPUT

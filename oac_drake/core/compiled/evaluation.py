@@ -214,13 +214,15 @@ class CompiledEvaluator:
         )
         return CompiledEvaluation(active, smallest, pruned, chain_points, obstacles, self)
 
-    def evaluate_state(
+    def rows_at_state(
         self, chain: CompiledChain, state: np.ndarray, selectors: np.ndarray, obstacles: ObstacleSet
-    ) -> CompiledEvaluation:
-        """:meth:`evaluate` at the arm state ``state``, the chain's kinematics included.
+    ) -> ActiveConstraints:
+        """:meth:`evaluate`'s rows at the arm state ``state``, the chain's kinematics included.
 
         One kernel call from the state to the rows. The rows carry the chain
-        points and joint axes (``ActiveConstraints.chain``) and the state's bytes.
+        points and joint axes (``ActiveConstraints.chain``), the state's bytes
+        and, as ``evaluation``, the call's :class:`CompiledEvaluation` (whose
+        own ``active`` is the empty set).
 
         Args:
             chain: the arm's chain.
@@ -252,7 +254,10 @@ class CompiledEvaluator:
             self._rows,
         )
         points = poses[:, :3, 3]
-        active = kernel_active_constraints(
+        # The rows carry the evaluation, which does not carry them back
+        # (its ``active`` is the empty set): no reference cycle per step.
+        evaluation = CompiledEvaluation(self._none, smallest, pruned, points, obstacles, self)
+        return kernel_active_constraints(
             self,
             obstacles.shape_ids,
             kept,
@@ -261,8 +266,8 @@ class CompiledEvaluator:
             pruned,
             (points, poses[:-1, :3, 2]),
             state.tobytes(),
+            evaluation,
         )
-        return CompiledEvaluation(active, smallest, pruned, points, obstacles, self)
 
     def replay(
         self, terms: np.ndarray, q_all: np.ndarray, v_all: np.ndarray, sets: PackedObstacleSets
@@ -351,40 +356,38 @@ def kernel_active_constraints(
     pruned: bool,
     chain: tuple[np.ndarray, np.ndarray] | None = None,
     chain_key: bytes | None = None,
+    evaluation: object | None = None,
 ) -> ActiveConstraints:
     """The ActiveConstraints of one kernel evaluation, from ``evaluator``'s row buffers.
 
     ``evaluator`` is a compiled evaluator (its ``_rows``, ``_indices``,
     ``_segment_link``, ``_none``, ``_max_rows``, ``_abort`` and ``chain_ends``);
     ``kept`` rows were written, of ``active_count`` active pairs, ``violated``
-    inside their SOI. ``chain`` and ``chain_key`` are the rows' ``chain`` and
-    ``chain_key``.
+    inside their SOI. ``chain``, ``chain_key`` and ``evaluation`` are the
+    rows' fields of those names. Built as tuples: the NamedTuple's own
+    constructor is a Python call of 17 arguments, on the loop's path.
     """
     r = evaluator._max_rows
     aborted = evaluator._abort and violated > r
     if kept == 0:
-        if not active_count and chain is None:
+        if not active_count and chain is None and evaluation is None:
             return evaluator._none
         # No rows; pairs may be active without rows for them (r = 0).
         none = evaluator._none
-        overloaded = active_count > 0
-        return ActiveConstraints(
-            none.error,
-            none.error_rate,
-            none.jacobian,
-            none.g,
-            none.links,
-            none.obstacle_ids,
-            none.points,
-            none.normals,
-            active_count,
-            overloaded,
-            aborted,
-            violated,
-            None,
-            False,  # no row to fade, as in the numpy evaluation
-            chain,
-            chain_key,
+        return tuple.__new__(
+            ActiveConstraints,
+            (
+                *none[:8],
+                active_count,
+                active_count > 0,
+                aborted,
+                violated,
+                None,
+                False,  # no row to fade, as in the numpy evaluation
+                chain,
+                chain_key,
+                evaluation,
+            ),
         )
     n = evaluator._rows.shape[1] - 8
     scalars, jacobian = np.empty((3, kept)), np.empty((kept, n))
@@ -402,21 +405,25 @@ def kernel_active_constraints(
         ids,
         vectors,
     )
-    return ActiveConstraints(
-        scalars[0],  # indexed, not unpacked: unpacking an array costs more
-        scalars[1],
-        jacobian,
-        scalars[2],
-        ids[0],
-        ids[1],
-        vectors[0],
-        vectors[1],
-        active_count,
-        active_count > r,
-        aborted,
-        violated,
-        None,
-        evaluator.chain_ends,
-        chain,
-        chain_key,
+    return tuple.__new__(
+        ActiveConstraints,
+        (
+            scalars[0],  # indexed, not unpacked: unpacking an array costs more
+            scalars[1],
+            jacobian,
+            scalars[2],
+            ids[0],
+            ids[1],
+            vectors[0],
+            vectors[1],
+            active_count,
+            active_count > r,
+            aborted,
+            violated,
+            None,
+            evaluator.chain_ends,
+            chain,
+            chain_key,
+            evaluation,
+        ),
     )

@@ -17,6 +17,10 @@ import math
 import numpy as np
 from numba import njit
 
+#: The codes of a step that runs these checks itself (``ArmController.checks_in_step``):
+#: stepped, refused a non-finite input (nothing written), or wrote a non-finite output.
+STEPPED, NONFINITE_INPUT, NONFINITE_OUTPUT = 0, 1, 2
+
 
 @njit(cache=True)
 def _sum_into(total: float, values: np.ndarray) -> float:
