@@ -30,19 +30,16 @@ class DrakeMassMatrix:
         return self._plant.CalcMassMatrix(self._context)[self._take]
 
 
-class DrakeBiasTorque:
+class DrakeBiasTorque(DrakeMassMatrix):
     """The plant's ``CalcBiasTerm - CalcGravityGeneralizedForces`` of the arm's joints at (q, v)."""
 
     def __init__(self, arm: ArmKinematics):
-        plant = arm.plant
-        self._plant, self._instance = plant, arm.model_instance
-        self._context = plant.CreateDefaultContext()
-        self._positions = np.array(plant.GetPositions(self._context, arm.model_instance))
-        self._velocities = np.array(plant.GetVelocities(self._context, arm.model_instance))
-        self._q_index, self._v_index = arm.position_indices, arm.velocity_indices
+        super().__init__(arm)
+        self._velocities = np.array(self._plant.GetVelocities(self._context, arm.model_instance))
+        self._v_index = arm.velocity_indices
         self._columns = np.array([joint.velocity_start() for joint in arm.joints])
 
-    def __call__(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, v) v - tau_g(q) at ``q`` and ``v`` (n,), chain order."""
         self._positions[self._q_index] = q
         self._velocities[self._v_index] = v

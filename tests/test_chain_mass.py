@@ -56,7 +56,7 @@ def _bias_agrees_with_drake(arm, inertias, reflected, terms, lower, upper, sampl
     for i in range(samples):
         q = rng.uniform(lower, upper)
         v = np.zeros(n) if i == 0 else rng.uniform(-3.0, 3.0, n)  # at rest: gravity alone
-        expected = drake_bias(q, v)
+        expected = drake_bias.bias(q, v)
         scale = np.abs(expected).max()
         reference = chain_bias_torque(arm.forward.poses(q), prismatic, inertias, v, gravity)
         np.testing.assert_allclose(reference, expected, rtol=0, atol=1e-12 * scale)

@@ -14,6 +14,16 @@ from numba import njit
 from oac_drake.core.compiled.chain_kernels import chain_poses
 
 
+@njit(cache=True, inline="always")
+def joint_twist(poses, prismatic, k):
+    """Joint k's unit twist S_k at the world origin: (a_k, p_k x a_k), or (0, a_k) prismatic."""
+    ax, ay, az = poses[k, 0, 2], poses[k, 1, 2], poses[k, 2, 2]
+    if prismatic[k]:
+        return 0.0, 0.0, 0.0, ax, ay, az
+    px, py, pz = poses[k, 0, 3], poses[k, 1, 3], poses[k, 2, 3]
+    return ax, ay, az, py * az - pz * ay, pz * ax - px * az, px * ay - py * ax
+
+
 @njit(cache=True)
 def world_link_inertias(poses, inertias, links):
     """Each link's (m, h = m c, K about the world origin) in the world, into ``links`` (n, 13)."""
@@ -51,13 +61,7 @@ def mass_from_links(poses, prismatic, links, reflected, out):
         for e in range(13):
             links[link, e] += links[link + 1, e]
     for k in range(n):
-        ax, ay, az = poses[k, 0, 2], poses[k, 1, 2], poses[k, 2, 2]
-        if prismatic[k]:
-            wx, wy, wz, vx, vy, vz = 0.0, 0.0, 0.0, ax, ay, az
-        else:
-            px, py, pz = poses[k, 0, 3], poses[k, 1, 3], poses[k, 2, 3]
-            wx, wy, wz = ax, ay, az
-            vx, vy, vz = py * az - pz * ay, pz * ax - px * az, px * ay - py * ax
+        wx, wy, wz, vx, vy, vz = joint_twist(poses, prismatic, k)
         mass, hx, hy, hz = links[k, 0], links[k, 1], links[k, 2], links[k, 3]
         # momentum = m v - h x w; spin = h x v + K w
         lx = mass * vx - (hy * wz - hz * wy)
@@ -67,13 +71,8 @@ def mass_from_links(poses, prismatic, links, reflected, out):
         sy = hz * vx - hx * vz + links[k, 7] * wx + links[k, 8] * wy + links[k, 9] * wz
         sz = hx * vy - hy * vx + links[k, 10] * wx + links[k, 11] * wy + links[k, 12] * wz
         for j in range(k + 1):
-            bx, by, bz = poses[j, 0, 2], poses[j, 1, 2], poses[j, 2, 2]
-            if prismatic[j]:
-                value = bx * lx + by * ly + bz * lz
-            else:
-                px, py, pz = poses[j, 0, 3], poses[j, 1, 3], poses[j, 2, 3]
-                ux, uy, uz = py * bz - pz * by, pz * bx - px * bz, px * by - py * bx
-                value = bx * sx + by * sy + bz * sz + ux * lx + uy * ly + uz * lz
+            bx, by, bz, ux, uy, uz = joint_twist(poses, prismatic, j)
+            value = bx * sx + by * sy + bz * sz + ux * lx + uy * ly + uz * lz
             out[j, k] = value
             out[k, j] = value
         out[k, k] += reflected[k]
@@ -113,13 +112,7 @@ def bias_from_links(poses, prismatic, links, v, gravity, work, out):
     ax = ay = az = 0.0
     bx, by, bz = -gravity[0], -gravity[1], -gravity[2]
     for i in range(n):
-        kx, ky, kz = poses[i, 0, 2], poses[i, 1, 2], poses[i, 2, 2]
-        if prismatic[i]:
-            sx, sy, sz, tx, ty, tz = 0.0, 0.0, 0.0, kx, ky, kz
-        else:
-            px, py, pz = poses[i, 0, 3], poses[i, 1, 3], poses[i, 2, 3]
-            sx, sy, sz = kx, ky, kz
-            tx, ty, tz = py * kz - pz * ky, pz * kx - px * kz, px * ky - py * kx
+        sx, sy, sz, tx, ty, tz = joint_twist(poses, prismatic, i)
         rate = v[i]
         wx, wy, wz = wx + sx * rate, wy + sy * rate, wz + sz * rate
         ux, uy, uz = ux + tx * rate, uy + ty * rate, uz + tz * rate
@@ -153,14 +146,9 @@ def bias_from_links(poses, prismatic, links, v, gravity, work, out):
         if i < n - 1:
             for e in range(6):
                 work[i, e] += work[i + 1, e]
-        kx, ky, kz = poses[i, 0, 2], poses[i, 1, 2], poses[i, 2, 2]
-        if prismatic[i]:
-            out[i] = kx * work[i, 3] + ky * work[i, 4] + kz * work[i, 5]
-        else:
-            px, py, pz = poses[i, 0, 3], poses[i, 1, 3], poses[i, 2, 3]
-            tx, ty, tz = py * kz - pz * ky, pz * kx - px * kz, px * ky - py * kx
-            out[i] = kx * work[i, 0] + ky * work[i, 1] + kz * work[i, 2]
-            out[i] += tx * work[i, 3] + ty * work[i, 4] + tz * work[i, 5]
+        sx, sy, sz, tx, ty, tz = joint_twist(poses, prismatic, i)
+        out[i] = sx * work[i, 0] + sy * work[i, 1] + sz * work[i, 2]
+        out[i] += tx * work[i, 3] + ty * work[i, 4] + tz * work[i, 5]
 
 
 @njit(cache=True)
