@@ -152,3 +152,16 @@ def test_compiled_blocks_write_the_numpy_blocks(arm):
         for compiled, numpy in zip(*data):
             np.testing.assert_allclose(compiled, numpy, rtol=1e-12, atol=TOLERANCE)
     assert 0 in counts and max(counts) >= 2  # barriers came and went
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 9))
+def test_the_solved_torque_is_the_numpy_expression_to_the_bit(seed, n):
+    """Clipped where |A qdd + h| passes the effort limit, and the slack's norm."""
+    rng = np.random.default_rng(seed)
+    A_tau, qdd, h = rng.normal(size=(n, n)) * 50, rng.normal(size=n), rng.normal(size=n) * 20
+    effort, slack = rng.uniform(1.0, 60.0, size=n), rng.normal(size=3) * 1e-3
+    torque = np.empty(n)
+    residual = kernels.solved_torque(A_tau @ qdd, h, effort, slack, torque)
+    np.testing.assert_array_equal(torque, np.minimum(np.maximum(A_tau @ qdd + h, -effort), effort))
+    assert residual == pytest.approx(np.sqrt(slack @ slack), rel=1e-15)

@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from oac_drake.core.barrier_drift import barrier_offsets, finite_difference_drift
+from oac_drake.core.compiled.qp_kernels import solved_torque
 from oac_drake.core.joint_hold import damped_stop_torque
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.qp_rows import (
@@ -252,16 +253,22 @@ class QpController(ArmController):
         if status == ControllerStatus.SOLVER_FAILED:
             torque = self._damped_stop(q, v, positions_set)
         else:  # OK, or BARRIERS_RELAXED by the fallback
-            torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
+            if self._blocks is not None:  # the same expressions, in one call
+                torque = np.empty(self._n)
+                residual = solved_torque(A_tau @ qdd, h, self._effort, slack, torque)
+            else:
+                torque = np.minimum(np.maximum(A_tau @ qdd + h, -self._effort), self._effort)
+                residual = math.sqrt(slack @ slack)
             if status == ControllerStatus.OK:
-                if math.sqrt(slack @ slack) > c.relaxed_tolerance:
+                if residual > c.relaxed_tolerance:
                     status = ControllerStatus.RELAXED
                     self._relaxed += 1
                 if active.overloaded or active.count > self._K:
                     status = ControllerStatus.OVERLOADED
         self._note_overload(active)
         x[s["torque"]] = torque
-        x[s["status"]] = (status, active.count)
+        x[self._status_code] = status
+        x[self._status_code + 1] = active.count
         self.last_step = QpStep(
             float(t), int(status), osqp_status, iterations, qdd, slack, torque,
             J_c, bound, drift, g, g_dot,

@@ -8,6 +8,8 @@ would. The property tests hold them to the numpy functions.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -265,3 +267,19 @@ def qp_blocks(
             high = infinity
         values[nnz + i] = low
         values[nnz + rows + i] = high
+
+
+@njit(cache=True)
+def solved_torque(moved, h, effort, slack, torque):
+    """T = A_tau qdd + h clipped to +-effort, into ``torque``; returns |slack|.
+
+    ``moved`` is A_tau qdd (numpy's product, so that T is the numpy path's to
+    the bit). The rest of ``QpController._step``'s numpy expressions for a
+    solved step, in one call.
+    """
+    for i in range(torque.shape[0]):
+        torque[i] = min(max(moved[i] + h[i], -effort[i]), effort[i])
+    total = 0.0
+    for k in range(slack.shape[0]):
+        total += slack[k] * slack[k]
+    return math.sqrt(total)
