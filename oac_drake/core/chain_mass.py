@@ -31,23 +31,12 @@ def chain_mass_matrix(
             rotational inertia about it (3 x 3, row-major).
         reflected: (n,) the joints' reflected rotor inertias.
     """
-    n = prismatic.shape[0]
-    rotations, origins = poses[:n, :3, :3], poses[:n, :3, 3]
-    mass = inertias[:, 0]
-    com = origins + np.einsum("lij,lj->li", rotations, inertias[:, 1:4])
-    about_com = rotations @ inertias[:, 4:].reshape(n, 3, 3) @ rotations.transpose(0, 2, 1)
-    squared = np.einsum("li,li->l", com, com)
-    second = about_com + mass[:, None, None] * (
-        squared[:, None, None] * np.eye(3) - com[:, :, None] * com[:, None, :]
-    )
-    first = mass[:, None] * com
+    mass, first, second = _world_inertias(poses, inertias)
     # Composites: link k and everything after it.
     mass_c = np.cumsum(mass[::-1])[::-1]
     first_c = np.cumsum(first[::-1], axis=0)[::-1]
     second_c = np.cumsum(second[::-1], axis=0)[::-1]
-    axes = poses[:n, :3, 2]
-    angular = np.where(prismatic[:, None], 0.0, axes)
-    linear = np.where(prismatic[:, None], axes, np.cross(origins, axes))
+    angular, linear = _unit_twists(poses, prismatic)
     # Momentum (linear, then about the origin) of the composite from k on,
     # moving with joint k's unit twist; M_jk for j <= k is S_j . that.
     momentum = mass_c[:, None] * linear - np.cross(first_c, angular)
@@ -81,18 +70,8 @@ def chain_bias_torque(
         v: (n,) joint rates.
         gravity: (3,) the gravity vector in the world [m/s^2].
     """
-    n = prismatic.shape[0]
-    rotations, origins, axes = poses[:n, :3, :3], poses[:n, :3, 3], poses[:n, :3, 2]
-    mass = inertias[:, 0]
-    com = origins + np.einsum("lij,lj->li", rotations, inertias[:, 1:4])
-    about_com = rotations @ inertias[:, 4:].reshape(n, 3, 3) @ rotations.transpose(0, 2, 1)
-    first = mass[:, None] * com
-    second = about_com + mass[:, None, None] * (
-        np.einsum("li,li->l", com, com)[:, None, None] * np.eye(3)
-        - com[:, :, None] * com[:, None, :]
-    )
-    angular = np.where(prismatic[:, None], 0.0, axes)  # the joints' unit twists S_j
-    linear = np.where(prismatic[:, None], axes, np.cross(origins, axes))
+    mass, first, second = _world_inertias(poses, inertias)
+    angular, linear = _unit_twists(poses, prismatic)  # the joints' unit twists S_j
     spin = np.cumsum(angular * v[:, None], axis=0)  # V_i = (w_i, v_i)
     drift = np.cumsum(linear * v[:, None], axis=0)
     # (V_j x S_j) v_j, V_j x S = (w x s, w x s_v + v x s_w)
@@ -111,3 +90,26 @@ def chain_bias_torque(
     torque = np.cumsum(torque[::-1], axis=0)[::-1]
     force = np.cumsum(force[::-1], axis=0)[::-1]
     return np.einsum("li,li->l", angular, torque) + np.einsum("li,li->l", linear, force)
+
+
+def _world_inertias(poses: np.ndarray, inertias: np.ndarray):
+    """Each link's (m, h = m c_W, K about the world origin): (n,), (n, 3), (n, 3, 3)."""
+    n = inertias.shape[0]
+    rotations, origins = poses[:n, :3, :3], poses[:n, :3, 3]
+    mass = inertias[:, 0]
+    com = origins + np.einsum("lij,lj->li", rotations, inertias[:, 1:4])
+    about_com = rotations @ inertias[:, 4:].reshape(n, 3, 3) @ rotations.transpose(0, 2, 1)
+    squared = np.einsum("li,li->l", com, com)
+    second = about_com + mass[:, None, None] * (
+        squared[:, None, None] * np.eye(3) - com[:, :, None] * com[:, None, :]
+    )
+    return mass, mass[:, None] * com, second
+
+
+def _unit_twists(poses: np.ndarray, prismatic: np.ndarray):
+    """The joints' unit twists S_j at the world origin: angular (n, 3), linear (n, 3)."""
+    n = prismatic.shape[0]
+    origins, axes = poses[:n, :3, 3], poses[:n, :3, 2]
+    angular = np.where(prismatic[:, None], 0.0, axes)
+    linear = np.where(prismatic[:, None], axes, np.cross(origins, axes))
+    return angular, linear

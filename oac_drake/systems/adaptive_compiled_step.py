@@ -51,8 +51,7 @@ class CompiledAdaptiveStep:
         rows = jacobian_template.shape[0]
         config = controller._config
         self._prismatic = np.array(controller._arm.prismatic, dtype=bool)
-        self._posture = np.array(controller._posture, dtype=np.int64)
-        self._posture_state = controller._posture_state
+        posture = np.array(controller._posture, dtype=np.int64)
         settings = np.array(
             [
                 controller._dt,
@@ -70,10 +69,10 @@ class CompiledAdaptiveStep:
         layout = np.array(
             [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
         )
-        n, r = self._prismatic.size, self._posture.size
+        n, r = self._prismatic.size, posture.size
         # The model the kernel computes the mass matrix at q from, for the
         # dampers' bound (read only when the bound is set).
-        (terms, inertias, reflected), (poses, links), mass = controller._mass_at.kernel_arrays()
+        terms, inertias, reflected = controller._mass_at.model_arrays()
         arrays = {
             "settings": settings,
             "table": table,
@@ -86,11 +85,11 @@ class CompiledAdaptiveStep:
             "terms": terms,
             "inertias": inertias,
             "reflected": reflected,
-            "poses": poses,
-            "links": links,
-            "mass": mass,
+            "poses": np.zeros((n + 1, 4, 4)),
+            "links": np.zeros((n, 13)),
+            "mass": np.zeros((n, n)),
             "damping_work": np.zeros((n + 3 * r + 1, n)),
-            "posture": self._posture,
+            "posture": posture,
             "posture_state": controller._posture_state,
             "layout": layout,
             "slot_rows": np.zeros(max(rows, 1), dtype=np.int64),

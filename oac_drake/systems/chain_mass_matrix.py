@@ -33,15 +33,13 @@ class ChainMassMatrix:
         if self._kernel:
             self(np.zeros(n))  # loads (or compiles) the kernel now, not in a step
 
-    def kernel_arrays(self) -> tuple[tuple, tuple, np.ndarray]:
-        """What a kernel that computes M itself takes (``mass_kernels.chain_mass_matrix_into``).
+    def model_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What a kernel that computes M itself takes: pose terms, link and rotor inertias.
 
-        Returns ((pose terms, link inertias, reflected inertias), (poses,
-        links) scratch, the (n, n) output), the arrays this object owns: a
-        kernel writing into them overwrites the result of a call here.
+        ``mass_kernels.chain_mass_matrix_into``'s ``terms``, ``inertias`` and
+        ``reflected``; the kernel brings its own scratch.
         """
-        model = (self._terms, self._inertias, self._reflected)
-        return model, (self._poses, self._links), self._out
+        return self._terms, self._inertias, self._reflected
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """M at ``q`` (n,), chain order."""

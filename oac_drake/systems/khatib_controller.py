@@ -120,9 +120,10 @@ class KhatibController(ArmController):
         start = int(iv[0])
         contiguous = np.array_equal(iv, np.arange(start, start + n))
         self._plant_take = slice(start, start + n) if contiguous else iv
-        self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
         self._tip_motion = TipMotion(arm, self._plant_take)
+        # M and C v - tau_g of the step and of the stop, from the chain.
         self._dynamics = ChainDynamics(arm)
+        self._at_rest = np.zeros(n)
         self._arm = arm  # the base checks a chain from the rows against it
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()
@@ -196,13 +197,8 @@ class KhatibController(ArmController):
         q, v = state[self._q_take], state[self._v_take]
         q_hold = np.where(np.isfinite(q), q, x[s["hold_q"]])
         v_hold = np.where(np.isfinite(v), v, 0.0)
-        positions = np.zeros(self._n)
-        positions[self._q_index] = q_hold
-        plant, ctx = self._plant, self._context
-        plant.SetPositions(ctx, self._instance, positions)  # type: ignore[arg-type]  # pydrake stub
-        gravity = plant.CalcGravityGeneralizedForces(ctx)[self._plant_take]
-        M = plant.CalcMassMatrix(ctx)[self._mass_take]
-        torque = -gravity - self._config.stop_kd * (M @ v_hold)
+        M, gravity_torque = self._dynamics.mass_and_bias(q_hold, self._at_rest)  # -tau_g at rest
+        torque = gravity_torque - self._config.stop_kd * (M @ v_hold)
         torque = np.where(np.isfinite(torque), torque, 0.0)
         x[s["torque"]] = np.clip(torque, -self._effort, self._effort)
         x[s["status"]][1] = active.count

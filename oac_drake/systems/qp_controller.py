@@ -104,15 +104,16 @@ class QpController(ArmController):
         self._world = plant.world_frame()
         self._tip = arm.tip_frame
         self._origin = np.zeros((3, 1))
-        self._plant_v = iv = np.array([j.velocity_start() for j in arm.joints])
+        iv = np.array([j.velocity_start() for j in arm.joints])
         # The chain's velocities are usually one block of the plant's in chain
         # order: then the per-step gathers are plain slices (views).
         start = int(iv[0])
         contiguous = np.array_equal(iv, np.arange(start, start + n))
         self._plant_take = slice(start, start + n) if contiguous else iv
-        self._mass_take = (self._plant_take,) * 2 if contiguous else np.ix_(iv, iv)
         self._tip_motion = TipMotion(arm, self._plant_take)
+        # M and C v - tau_g of the step and of the damped stop, from the chain.
         self._dynamics = ChainDynamics(arm)
+        self._at_rest = np.zeros(n)
         self._arm = arm  # the base checks a chain from the rows against it
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()  # per step
@@ -216,8 +217,7 @@ class QpController(ArmController):
         # The model's M and C v - tau_g from the chain (no context to set);
         # the plant's context only where its frames are read.
         M, bias = self._dynamics.mass_and_bias(q, v)
-        positions_set = chain is None or self._m == 6
-        if positions_set:
+        if chain is None or self._m == 6:
             self._plant.SetPositionsAndVelocities(self._context, self._instance, state)
         if chain is not None and self._m == 3:
             J_e, Jdv_e, X = self._tip_motion.from_chain(chain, v)
@@ -251,7 +251,7 @@ class QpController(ArmController):
 
         status, osqp_status, iterations, qdd, slack = qp.solve(t)
         if status == ControllerStatus.SOLVER_FAILED:
-            torque = self._damped_stop(q, v, positions_set)
+            torque = self._damped_stop(q, v)
         else:  # OK, or BARRIERS_RELAXED by the fallback
             if self._blocks is not None:  # the same expressions, in one call
                 torque = np.empty(self._n)
@@ -342,13 +342,7 @@ class QpController(ArmController):
         reference = self._config.posture_reference
         return np.where(np.isfinite(q), q, 0.0) if reference is None else reference
 
-    def _damped_stop(self, q, v, positions_set=False):
+    def _damped_stop(self, q, v):
         """Gravity compensation minus damping through M (core.joint_hold), clipped to the limits."""
-        plant, ctx = self._plant, self._context
-        if not positions_set:
-            positions = np.zeros(self._n)
-            positions[self._q_index] = q
-            plant.SetPositions(ctx, self._instance, positions)  # type: ignore[arg-type]  # pydrake stub
-        gravity = plant.CalcGravityGeneralizedForces(ctx)[self._plant_v]
-        mass = plant.CalcMassMatrix(ctx)[self._mass_take]
-        return damped_stop_torque(-gravity, mass, self._stop_rates, v, self._effort)
+        mass, gravity_torque = self._dynamics.mass_and_bias(q, self._at_rest)  # -tau_g at rest
+        return damped_stop_torque(gravity_torque, mass, self._stop_rates, v, self._effort)

@@ -379,7 +379,7 @@ def controller_step(
     in ``state``, ``slot_rows`` (>= r) scratch, ``work`` (6, rows) with its
     last row for the gather. With the dampers' bound set, ``mass`` is
     computed here at q from ``terms``, ``inertias`` and ``reflected``
-    (``ChainMassMatrix.kernel_arrays``), ``poses`` and ``links`` scratch.
+    (``ChainMassMatrix.model_arrays``), ``poses`` and ``links`` scratch.
     The base controller's FAULT checks run here too, on the state, the
     reference and the rows first, on the output ``spans`` (s, 2) of ``x``
     last: the code returned says which failed (``finite_kernels.STEPPED``
