@@ -45,8 +45,10 @@ class SelfCollisionSettings:
         margin: [m] the clearance the rows keep between link capsules (their
             "SOI": a pair's row is active while the capsules are closer).
         skip: link pairs (a, b) never checked (chain indices, -1 the base);
-            None: adjacent links and the links whose capsules overlap at the
-            arm's home configuration
+            None: adjacent links, the links whose capsules overlap at the
+            arm's home configuration, and pairs across one link whose
+            capsules cannot come within ``margin`` anywhere in the two
+            joints' ranges
             (:func:`~oac_drake.model.self_pairs.default_skipped_pairs`).
     """
 

@@ -8,6 +8,7 @@ from oac_drake.model.arm import (
     nominal_arm,
 )
 from oac_drake.model.capsules import LinkCapsule, fit_link_capsules
+from oac_drake.model.link_inertias import chain_link_inertias
 from oac_drake.model.link_volumes import LINK_VOLUME_MODES, attach_link_volumes
 from oac_drake.model.robots import ROBOTS, RobotSpec, robot_names
 
@@ -20,6 +21,7 @@ __all__ = [
     "add_arm",
     "arm_kinematics",
     "attach_link_volumes",
+    "chain_link_inertias",
     "default_arm_path",
     "fit_link_capsules",
     "nominal_arm",

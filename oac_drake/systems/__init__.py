@@ -5,22 +5,40 @@ from oac_drake.systems.adaptive_controller import (
     AdaptiveControllerConfig,
 )
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
+from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.khatib_config import KhatibControllerConfig
+from oac_drake.systems.khatib_controller import KhatibController
+from oac_drake.systems.meshcat_overlay import ConstraintOverlay
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
+from oac_drake.systems.point_cloud_obstacles import PointCloudObstacles, PointCloudSettings
+from oac_drake.systems.potential_controller import PotentialController, PotentialControllerConfig
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
+from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
+from oac_drake.systems.self_clearance_monitor import SelfClearanceMonitor
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
 __all__ = [
     "AdaptiveController",
     "AdaptiveControllerConfig",
+    "ArmController",
     "ClearanceMonitor",
+    "ConstraintOverlay",
     "ControllerStatus",
+    "KhatibController",
+    "KhatibControllerConfig",
     "MinimumJerkTrajectorySource",
     "ObstacleConstraintSystem",
     "ObstacleGeometry",
     "ObstacleSource",
-    "QpControllerConfig",
+    "PointCloudObstacles",
+    "PointCloudSettings",
+    "PotentialController",
+    "PotentialControllerConfig",
     "QpController",
+    "QpControllerConfig",
+    "SceneGraphObstacles",
+    "SelfClearanceMonitor",
 ]

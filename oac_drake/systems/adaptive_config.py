@@ -66,8 +66,9 @@ class AdaptiveControllerConfig:
             1 at the SOI boundary) while the posture row it displaces is
             weighed out, with a damper on the approach speed throughout. 0:
             the patent's switch at the boundary (eq. 12), which steps the
-            torque each time a link crosses it. A pair within the zone counts
-            as active for the overload policy.
+            torque each time a link crosses it. Only pairs inside their SOI
+            count for the overload policy: a pair only within the zone never
+            aborts the task or reports OVERLOADED.
         joint_limit_constraints: keep the joints off their position limits
             with constraint rows g = theta - theta_min - margin >= 0 and
             g = theta_max - theta - margin >= 0 in the same active set as the

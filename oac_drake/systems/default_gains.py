@@ -93,12 +93,20 @@ def gains_task_mass(arm: ArmKinematics, samples: list[ArmSample]) -> float:
     return SHIPPED_TASK_MASS if is_shipped_arm(arm) else task_mass(samples)[0]
 
 
+def _one_gain(value: float | tuple) -> float:
+    """A gain that every task row shares, as a number (the task tables give one)."""
+    if isinstance(value, tuple):
+        raise TypeError(f"a task gain is one number for all task rows; got {value!r}")
+    return float(value)
+
+
 def _scaled(gains: AdaptiveGains, arm: ArmKinematics, period: float, samples) -> AdaptiveGains:
     """``gains`` scaled to the arm by :func:`~oac_drake.systems.arm_gains.task_row_scale`."""
-    scale = task_row_scale(arm, period, float(gains.kp0), float(gains.kv0), samples)  # type: ignore[arg-type]
+    kp0, kv0 = _one_gain(gains.kp0), _one_gain(gains.kv0)
+    scale = task_row_scale(arm, period, kp0, kv0, samples)
     return AdaptiveGains(
-        kp0=float(gains.kp0) * scale.stiffness,  # type: ignore[arg-type]
-        kv0=float(gains.kv0) * scale.damping,  # type: ignore[arg-type]
+        kp0=kp0 * scale.stiffness,
+        kv0=kv0 * scale.damping,
         k=tuple(float(k) * scale.stiffness for k in gains.k),
         h=gains.h,
         wp=gains.wp,
@@ -140,10 +148,11 @@ def orientation_gains(
         typical.append(float(np.exp(np.mean(np.log(eigenvalues)))))
         smallest = min(smallest, float(eigenvalues.min()))
     scale = float(np.median(typical)) / mass
-    damping = min(scale, smallest / period / float(position.kv0))  # type: ignore[arg-type]
+    kp0, kv0 = _one_gain(position.kp0), _one_gain(position.kv0)
+    damping = min(scale, smallest / period / kv0)
     return AdaptiveGains(
-        kp0=float(position.kp0) * scale,  # type: ignore[arg-type]
-        kv0=float(position.kv0) * damping,  # type: ignore[arg-type]
+        kp0=kp0 * scale,
+        kv0=kv0 * damping,
         k=tuple(float(k) * scale for k in position.k),
         h=position.h,
         wp=position.wp,
