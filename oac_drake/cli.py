@@ -22,6 +22,7 @@ SUMMARY_KEYS = (
     ("ee_final_error_m", "ee final [mm]", "{:.2f}", 1e3),
     ("ee_rot_rms_error_rad", "rot rms [mrad]", "{:.1f}", 1e3),
     ("min_joint_limit_margin_rad", "joint margin [rad]", "{:.3f}"),
+    ("max_joint_speed_ratio", "speed / limit", "{:.2f}"),
     ("min_self_clearance_m", "self clear [mm]", "{:.1f}", 1e3),
     ("max_active_constraints", "max c", "{}"),
     ("torque_rate_p99_Nm_per_s", "τ rate p99 [N m/s]", "{:.0f}"),

@@ -32,6 +32,7 @@ METRIC_KEYS = (
     "ee_rot_rms_error_rad",
     "ee_rot_final_error_rad",
     "min_joint_limit_margin_rad",
+    "max_joint_speed_ratio",
     "min_self_clearance_m",
     "max_active_constraints",
     "kinetic_energy_integral_J_s",
@@ -83,6 +84,7 @@ class TimeSeries:
     # elsewhere a lower bound above zero and above the series' minimum.
     physical_measured: np.ndarray | None = None
     self_measured: np.ndarray | None = None
+    joint_speed_ratio: np.ndarray | None = None  # (T,) max over joints of |v_i| / v_max,i
 
 
 def time_series(
@@ -156,6 +158,7 @@ def time_series(
         rotation,
         physical_measured,
         self_measured,
+        joint_speed_ratios(arm, states),
     )
 
 
@@ -258,6 +261,32 @@ def joint_limit_margins(arm: ArmKinematics, states: np.ndarray) -> np.ndarray:
     return np.min(margins, axis=1, initial=np.inf)
 
 
+def joint_speed_ratios(arm: ArmKinematics, states: np.ndarray) -> np.ndarray | None:
+    """(T,) the largest |v_i| / v_max,i over the joints with a velocity limit, per sample.
+
+    Above 1 a joint is past its velocity limit, where a real arm's drive
+    faults. The limits are the model's upper velocity limits; joints without
+    a finite positive one are left out, and an arm with none gives None.
+
+    Args:
+        arm: the arm of the run.
+        states: (T, 2n) logged [q; v] in the plant's per-instance order.
+    """
+    limits = arm.velocity_limits()
+    limited = np.isfinite(limits) & (limits > 0.0)
+    if not limited.any():
+        return None
+    v = states[:, arm.num_joints + arm.velocity_indices[limited]]
+    return np.max(np.abs(v) / limits[limited], axis=1, initial=0.0)
+
+
+def _largest(values: np.ndarray | None) -> float | None:
+    """The largest value of a series; None without one (or for an empty one)."""
+    if values is None or not values.size:
+        return None
+    return float(values.max())
+
+
 def _smallest(values: np.ndarray | None) -> float | None:
     """The smallest finite value of a series; None without one."""
     if values is None:
@@ -351,6 +380,7 @@ def summarize(
             None if series.rotation_error is None else float(series.rotation_error[-1])
         ),
         "min_joint_limit_margin_rad": _smallest(series.joint_limit_margin),
+        "max_joint_speed_ratio": _largest(series.joint_speed_ratio),
         "min_self_clearance_m": _smallest(series.self_clearance),
         "max_active_constraints": int(series.active_count.max()),
         "kinetic_energy_integral_J_s": float(np.sum(series.kinetic_energy * dt)),

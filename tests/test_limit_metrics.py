@@ -8,7 +8,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from oac_drake.core.extra_rows import ChainState
-from oac_drake.metrics import TimeSeries, joint_limit_margins, summarize
+from oac_drake.metrics import TimeSeries, joint_limit_margins, joint_speed_ratios, summarize
 from oac_drake.model.arm import add_arm, arm_kinematics
 from oac_drake.model.self_pairs import (
     default_skipped_pairs,
@@ -40,6 +40,27 @@ def test_joint_limit_margins_are_the_nearest_limit(arm):
     np.testing.assert_allclose(margins, [np.min(upper), 0.25, -0.01], atol=1e-12)
 
 
+def test_joint_speed_ratios_are_the_fastest_joint_against_its_limit(arm):
+    limits = arm.velocity_limits()
+    states = np.zeros((3, 14))
+    states[1, 7 + 2] = -0.5 * limits[2]
+    states[2, 7 + 1] = 2.0 * limits[1]  # past its limit, the other joints slower
+    states[2, 7 + 5] = 1.5 * limits[5]
+    np.testing.assert_allclose(joint_speed_ratios(arm, states), [0.0, 0.5, 2.0], atol=1e-12)
+
+
+def test_joints_without_a_velocity_limit_are_left_out(arm, monkeypatch):
+    limits = arm.velocity_limits().copy()
+    limits[1] = np.inf
+    monkeypatch.setattr(type(arm), "velocity_limits", lambda self: limits)
+    states = np.zeros((1, 14))
+    states[0, 7 + 1] = 100.0  # no limit: not counted
+    states[0, 7 + 3] = 0.25 * limits[3]
+    np.testing.assert_allclose(joint_speed_ratios(arm, states), [0.25])
+    monkeypatch.setattr(type(arm), "velocity_limits", lambda self: np.zeros(7))
+    assert joint_speed_ratios(arm, states) is None
+
+
 def test_summary_reports_the_new_figures_and_none_where_not_measured():
     samples = 4
     series = TimeSeries(
@@ -54,9 +75,11 @@ def test_summary_reports_the_new_figures_and_none_where_not_measured():
         joint_limit_margin=np.array([0.3, 0.2, 0.1, 0.4]),
         self_clearance=np.array([np.inf, 0.05, -0.01, 0.02]),
         rotation_error=np.array([0.0, 0.03, 0.04, 0.0]),
+        joint_speed_ratio=np.array([0.2, 1.3, 0.9, 0.0]),
     )
     metrics = summarize(series, "ok", np.zeros(0), 1.0)
     assert metrics["min_joint_limit_margin_rad"] == pytest.approx(0.1)
+    assert metrics["max_joint_speed_ratio"] == pytest.approx(1.3)
     assert metrics["min_self_clearance_m"] == pytest.approx(-0.01)
     assert metrics["ee_rot_rms_error_rad"] == pytest.approx(np.sqrt((0.03**2 + 0.04**2) / 4))
     assert metrics["ee_rot_final_error_rad"] == 0.0
@@ -64,7 +87,12 @@ def test_summary_reports_the_new_figures_and_none_where_not_measured():
                          "physical_clearance", "ee_error", "ee_position", "torques",
                          "kinetic_energy", "active_count")])  # fmt: skip
     metrics = summarize(plain, "ok", np.zeros(0), 1.0)
-    for key in ("min_joint_limit_margin_rad", "min_self_clearance_m", "ee_rot_rms_error_rad"):
+    for key in (
+        "min_joint_limit_margin_rad",
+        "max_joint_speed_ratio",
+        "min_self_clearance_m",
+        "ee_rot_rms_error_rad",
+    ):
         assert metrics[key] is None
 
 

@@ -28,6 +28,12 @@ def test_metrics_have_every_key():
     assert all(np.isfinite(v) for v in metrics.values() if isinstance(v, float))
 
 
+def test_a_run_reports_its_fastest_joint_against_its_limit():
+    ratio = run("elbow_sphere", "adaptive").metrics["max_joint_speed_ratio"]
+    # The minimum-jerk move is slow next to the arm's limits, but it moves.
+    assert 0.05 < ratio < 1.0
+
+
 def test_elbow_sphere_is_a_real_test_without_avoidance():
     assert run("elbow_sphere", "none").metrics["max_soi_penetration_m"] >= 0.020
 

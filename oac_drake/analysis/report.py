@@ -20,6 +20,7 @@ COLUMNS = (
     ("ee_rot_rms_error_rad", "rotation RMS [mrad]", 1e3, "{:.1f}", "min"),
     ("ee_rot_final_error_rad", "rotation final [mrad]", 1e3, "{:.1f}", "min"),
     ("min_joint_limit_margin_rad", "min joint-limit margin [rad]", None, "{:.3f}", "max"),
+    ("max_joint_speed_ratio", "max joint speed / limit", None, "{:.2f}", "min"),
     ("min_self_clearance_m", "min self clearance [mm]", 1e3, "{:.1f}", "max"),
     ("max_active_constraints", "max active", None, "{}", None),
     ("torque_effort_N2m2s", "effort [N²m²s]", None, "{:.0f}", "min"),

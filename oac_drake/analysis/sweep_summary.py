@@ -56,6 +56,14 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                         (r["max_soi_penetration_m"] for r in ran), default=0.0
                     ),
                     "worst_joint_limit_margin_rad": _smallest(ran, "min_joint_limit_margin_rad"),
+                    "worst_joint_speed_ratio": max(
+                        (
+                            r["max_joint_speed_ratio"]
+                            for r in ran
+                            if r.get("max_joint_speed_ratio") is not None
+                        ),
+                        default=None,
+                    ),
                     "worst_self_clearance_m": _smallest(ran, "min_self_clearance_m"),
                     "ee_rms_p50_m": float(np.percentile(rms, 50)) if rms.size else None,
                     "ee_rms_p90_m": float(np.percentile(rms, 90)) if rms.size else None,
@@ -100,6 +108,7 @@ def summary_markdown(summary: list[dict]) -> str:
         "trials c>r",
         "worst SOI pen [mm]",
         "worst joint margin [rad]",
+        "worst speed / limit",
         "worst self clear [mm]",
         "ee RMS p50 [mm]",
         "ee RMS p90 [mm]",
@@ -141,6 +150,9 @@ def summary_markdown(summary: list[dict]) -> str:
                     str(s["trials_c_gt_r"]),
                     mm(s["worst_soi_penetration_m"]),
                     rad(s.get("worst_joint_limit_margin_rad")),
+                    "-"
+                    if s.get("worst_joint_speed_ratio") is None
+                    else f"{s['worst_joint_speed_ratio']:.2f}",
                     mm(s.get("worst_self_clearance_m")),
                     mm(s["ee_rms_p50_m"]),
                     mm(s["ee_rms_p90_m"]),
