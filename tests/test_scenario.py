@@ -4,7 +4,9 @@ import pytest
 import yaml
 
 from oac_drake.errors import ScenarioError
+from oac_drake.scenarios.obstacle_config import ObstacleConfig
 from oac_drake.scenarios.scenario import builtin_scenarios, load_scenario, scenario_from_dict
+from oac_drake.scenarios.strict_yaml import read_yaml
 
 BASE = load_scenario("elbow_sphere").to_dict()
 
@@ -78,3 +80,26 @@ def test_a_relative_model_path_is_relative_to_the_scenario_file(tmp_path, monkey
     data["arm_model"] = "package://somewhere/arm.urdf"  # URLs are left as they are
     (folder / "url.yaml").write_text(yaml.safe_dump(data))
     assert load_scenario(folder / "url.yaml").arm_model == "package://somewhere/arm.urdf"
+
+
+def test_numbers_in_exponent_form_are_numbers(tmp_path):
+    path = tmp_path / "numbers.yaml"
+    path.write_text("a: 1e-3\nb: -2E+4\nc: 1.5e-3\nd: '1e-3'\ne: 1e3x\n")
+    assert read_yaml(path) == {"a": 0.001, "b": -20000.0, "c": 0.0015, "d": "1e-3", "e": "1e3x"}
+
+
+def test_a_shape_radius_must_bound_the_shape():
+    box = dict(center=[0.25, 0.0, 0.1], kind="box", size=[0.3, 0.3, 0.2], soi_margin=0.05)
+    bounding = ObstacleConfig(**box).physical_radius
+    assert ObstacleConfig(**box, radius=bounding).physical_radius == bounding
+    # A smaller radius would let the base-overlap check pass a box through the base.
+    for radius in (float("nan"), -5.0, 0.001, 0.9 * bounding):
+        with pytest.raises(ScenarioError, match="'radius' of a box"):
+            ObstacleConfig(**box, radius=radius)
+
+
+def test_a_sphere_refuses_fields_it_would_ignore():
+    with pytest.raises(ScenarioError, match="not 'size'"):
+        ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.2, size=[1.0, 2.0, 3.0])
+    with pytest.raises(ScenarioError, match="not both"):
+        ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.2, soi_margin=0.1)

@@ -111,6 +111,7 @@ def test_summary_counts_crashes_and_overloads():
             "ee_rms_error_m": 0.002,
             "controller_step_us_max": 800.0,
             "steps_over_period": 0,
+            "max_joint_speed_ratio": 0.7,
         },
         {
             "controller": "a",
@@ -122,6 +123,7 @@ def test_summary_counts_crashes_and_overloads():
             "ee_rms_error_m": 0.1,
             "controller_step_us_max": 6500.0,
             "steps_over_period": 40,
+            "max_joint_speed_ratio": 2.5,
         },
         {"controller": "a", "fault": "none", "status": "error", "error": "boom"},
     ]
@@ -132,6 +134,9 @@ def test_summary_counts_crashes_and_overloads():
     # Timing over the runs that ran: the worst step, and all overruns added up.
     assert none["worst_step_us"] == 6500.0 and none["steps_over_period"] == 40
     assert "| 6.5 | 40 |" in summary_markdown([none])
+    # The fastest joint of any run that ran, against its limit.
+    assert none["worst_joint_speed_ratio"] == 2.5
+    assert "| 2.50 |" in summary_markdown([none])
 
 
 def test_unknown_fault_is_refused(tmp_path):

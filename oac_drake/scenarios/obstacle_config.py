@@ -53,9 +53,9 @@ class ObstacleConfig:
 
     Attributes:
         center: centre at t = 0 (or at ``appear_time``) [m].
-        radius: a sphere's physical radius [m]; for another kind, if not
-            given, the radius of the sphere bounding the shape (its cover's
-            reach from the centre).
+        radius: a sphere's physical radius [m]; for another kind, the radius
+            of a sphere about its centre that bounds the shape, at least its
+            cover's reach from the centre (that reach if not given).
         soi_radius: a sphere's SOI radius [m], >= radius.
         velocity: constant velocity of the centre [m/s].
         appear_time: the obstacle exists from this time [s] ...
@@ -98,6 +98,15 @@ class ObstacleConfig:
         if self.kind == "sphere":
             if self.radius is None:
                 raise ScenarioError("a sphere obstacle needs field 'radius'")
+            if self.size:
+                raise ScenarioError(
+                    f"a sphere takes field 'radius', not 'size'; got size {excerpt(self.size)}"
+                )
+            if self.soi_radius is not None and self.soi_margin is not None:
+                raise ScenarioError(
+                    "a sphere takes one of fields 'soi_radius' and 'soi_margin', not both; "
+                    f"got {excerpt(self.soi_radius)} and {excerpt(self.soi_margin)}"
+                )
             if self.soi_radius is None and self.soi_margin is not None:
                 self.soi_radius = self.radius + self.soi_margin
             if self.soi_radius is None:
@@ -121,9 +130,17 @@ class ObstacleConfig:
             cover = self.cover()
         except InvalidInputError as error:
             raise ScenarioError(str(error)) from None
+        reach = float((np.linalg.norm(cover.centers, axis=1) + cover.radii).max())
         if self.radius is None:
-            reach = np.linalg.norm(cover.centers, axis=1) + cover.radii
-            self.radius = float(reach.max())
+            self.radius = reach
+        elif not (math.isfinite(self.radius) and self.radius >= reach * (1.0 - 1e-9)):
+            # The base-overlap check and the clearance bounds take it as a
+            # bounding sphere: a smaller one would let the shape through.
+            raise ScenarioError(
+                f"field 'radius' of a {self.kind} is the radius of a sphere about its centre "
+                f"that bounds it, at least {reach:.4g} m here; got {excerpt(self.radius)} "
+                "(leave it out to have it computed)"
+            )
 
     @property
     def physical_radius(self) -> float:
