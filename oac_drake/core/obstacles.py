@@ -33,6 +33,14 @@ def pair_keys(links: np.ndarray, obstacle_ids: np.ndarray) -> np.ndarray:
     return obstacle_ids * float(MAX_LINKS) + (links + 1.0)
 
 
+def _integers(value) -> np.ndarray:
+    """``value`` as an array; a ragged one as an empty float array, which the checks refuse."""
+    try:
+        return np.asarray(value)
+    except ValueError:  # a ragged list: numpy refuses to make an array of it
+        return np.zeros(0)
+
+
 @dataclass(frozen=True, init=False)
 class ObstacleSet:
     """k spherical obstacles at one instant.
@@ -90,13 +98,11 @@ class ObstacleSet:
             if velocities is None
             else as_array(velocities, "obstacle velocities", (k, 3))
         )
-        soi = as_positive(
-            np.broadcast_to(np.asarray(soi_radii, dtype=float), (k,))
-            if np.ndim(soi_radii) == 0
-            else soi_radii,
-            "obstacle soi_radii",
-            (k,),
-        )
+        if np.ndim(soi_radii) == 0:  # one radius for all
+            one = as_positive(soi_radii, "obstacle soi_radii", ())
+            soi = np.full(k, float(one))
+        else:
+            soi = as_positive(soi_radii, "obstacle soi_radii", (k,))
         physical = (
             soi.copy()
             if physical_radii is None
@@ -109,7 +115,7 @@ class ObstacleSet:
                 f"{soi[j]}; the sphere of influence must enclose the obstacle"
             )
         given_ids = ids
-        ids = np.arange(k) if given_ids is None else np.asarray(given_ids)
+        ids = np.arange(k) if given_ids is None else _integers(given_ids)
         if ids.shape != (k,) or not np.issubdtype(ids.dtype, np.integer):
             raise InvalidInputError(f"obstacle ids must be {k} integers; got {given_ids!r}")
         if np.unique(ids).size != k:
@@ -119,7 +125,7 @@ class ObstacleSet:
                 f"obstacle ids must be in [0, 2**40) (controllers key a link/obstacle pair "
                 f"exactly in one float); got {ids.tolist()}"
             )
-        shapes = ids if shape_ids is None else np.asarray(shape_ids)
+        shapes = ids if shape_ids is None else _integers(shape_ids)
         if shapes.shape != (k,) or not np.issubdtype(shapes.dtype, np.integer):
             raise InvalidInputError(
                 f"obstacle shape_ids must be {k} integers; got {excerpt(shape_ids)}"
@@ -243,14 +249,18 @@ class ObstacleSet:
             InvalidInputError: the stack has the wrong shape or a non-finite entry.
         """
         k = self.count
-        stack = np.asarray(centers, dtype=float)
+        try:
+            stack = np.array(centers, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(
+                f"obstacle centers along a path must be numbers; got {excerpt(centers)}"
+            ) from None
         if stack.ndim != 3 or stack.shape[1:] != (k, 3):
             raise InvalidInputError(
                 f"obstacle centers along a path must have shape (T, {k}, 3); got {stack.shape}"
             )
         if not np.isfinite(stack).all():
             raise InvalidInputError("obstacle centers along a path must be finite")
-        stack = np.array(stack)
         stack.flags.writeable = False
         return [self._at(at) for at in stack]
 

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, excerpt
 
 #: The kinds of shape a cover is made for.
 SHAPE_KINDS = ("sphere", "box", "cylinder", "capsule")
@@ -74,15 +74,22 @@ def sphere_cover(kind: str, size, margin: float = 0.01) -> SphereCover:
             :data:`MAX_COVER_SPHERES` spheres.
     """
     count = shape_size_count(kind)
-    size = np.asarray(size, dtype=float).ravel()
+    size_given = size
+    try:
+        size = np.asarray(size, dtype=float).ravel()
+    except (TypeError, ValueError):
+        size = np.full(0, np.nan)  # not numbers: refused below, quoting the value
+        given = excerpt(size_given)
+    else:
+        given = excerpt(size.tolist())
     if size.shape != (count,) or not np.isfinite(size).all():
-        raise InvalidInputError(
-            f"a {kind}'s size must be {count} finite numbers; got {size.tolist()}"
-        )
+        raise InvalidInputError(f"a {kind}'s size must be {count} finite numbers; got {given}")
     lengths_may_be_zero = kind == "capsule"
     if np.any(size[:1] <= 0) or np.any(size[1:] < 0 if lengths_may_be_zero else size[1:] <= 0):
         what = "radius" if kind == "sphere" else "size"
         raise InvalidInputError(f"a {kind}'s {what} must be positive; got {size.tolist()}")
+    if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
+        raise InvalidInputError(f"the cover margin must be a number [m]; got {excerpt(margin)}")
     if not (math.isfinite(margin) and margin >= MIN_MARGIN):
         raise InvalidInputError(f"the cover margin must be >= {MIN_MARGIN} m; got {margin!r}")
     if kind == "sphere":

@@ -20,8 +20,16 @@ from oac_drake.core.extra_selection import with_extra_candidates
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.link_segments import world_segments
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
+
+
+def _is_integer(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
 def _with_chain(chain, evaluation, state: np.ndarray) -> ActiveConstraints:
@@ -80,7 +88,7 @@ class ObstacleConstraintSystem(LeafSystem):
         task_dimension: int = 3,
         influence_distance: float = 0.0,
         prune_margin: float | None = None,
-        extra_rows: Sequence[RowSource] = (),
+        extra_rows: Sequence[RowSource] | None = (),
     ):
         """Checks the settings and declares the ports and the evaluation cache entry.
 
@@ -109,26 +117,49 @@ class ObstacleConstraintSystem(LeafSystem):
         """
         super().__init__()
         n = arm.num_joints
-        if max_rows is not None and (
-            isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer))
-        ):
+        if max_rows is not None and not _is_integer(max_rows):
             raise InvalidInputError(f"max_rows must be an integer >= 0 or None; got {max_rows!r}")
-        r = n - task_dimension if max_rows is None else int(max_rows)
+        if max_rows is None:
+            if not _is_integer(task_dimension) or not 0 <= task_dimension <= n:
+                raise InvalidInputError(
+                    f"task_dimension must be an integer from 0 to the arm's {n} joints "
+                    f"(3: a position task, 6: the full pose); got {excerpt(task_dimension)}"
+                )
+            r = n - int(task_dimension)
+        else:
+            r = int(max_rows)
         if r < 0:
             raise InvalidInputError(f"max_rows must be >= 0; got {r}")
         self._arm = arm
         self._n = n
         self._max_rows = r
         self._policy = check_policy(overload_policy)
-        if not np.isfinite(influence_distance):
-            raise InvalidInputError(f"influence_distance must be finite; got {influence_distance}")
+        if not _is_number(influence_distance) or not np.isfinite(influence_distance):
+            raise InvalidInputError(
+                f"influence_distance must be a finite number [m]; got {excerpt(influence_distance)}"
+            )
         self._influence = float(influence_distance)
-        if prune_margin is not None and not prune_margin >= 0:
-            raise InvalidInputError(f"prune_margin must be >= 0 or None; got {prune_margin}")
+        if prune_margin is not None and not (_is_number(prune_margin) and prune_margin >= 0):
+            raise InvalidInputError(
+                f"prune_margin must be a number >= 0 [m] or None; got {excerpt(prune_margin)}"
+            )
         self._prune = (
             None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
         )
+        extra_rows = () if extra_rows is None else extra_rows
+        if isinstance(extra_rows, (str, bytes)) or not hasattr(extra_rows, "__iter__"):
+            raise InvalidInputError(
+                f"extra_rows must be a sequence of row sources; got {excerpt(extra_rows)}"
+            )
         for source in extra_rows:
+            if not (
+                callable(getattr(source, "values", None))
+                and callable(getattr(source, "rows", None))
+            ):
+                raise InvalidInputError(
+                    "extra_rows takes row sources (with values() and rows(), e.g. "
+                    f"JointLimitRows, SelfCollisionRows); got {excerpt(source)}"
+                )
             joints = getattr(source, "num_joints", n)
             if joints != n:
                 raise InvalidInputError(
