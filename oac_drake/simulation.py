@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -46,7 +47,7 @@ def check_duration(duration: float | None) -> float | None:
             Drake's simulator, an infinite one would never end).
     """
     if duration is not None and not (
-        isinstance(duration, (int, float))
+        isinstance(duration, numbers.Real)  # numpy's scalars too
         and not isinstance(duration, bool)
         and math.isfinite(duration)
         and duration > 0
@@ -54,12 +55,12 @@ def check_duration(duration: float | None) -> float | None:
         raise InvalidInputError(
             f"duration must be a finite number of seconds > 0; got {excerpt(duration)}"
         )
-    return duration
+    return None if duration is None else float(duration)
 
 
 def _check_log_period(log_period) -> None:
     if log_period is not None and not (
-        isinstance(log_period, (int, float))
+        isinstance(log_period, numbers.Real)
         and not isinstance(log_period, bool)
         and math.isfinite(log_period)
         and 0 < log_period <= MAX_CONTROL_PERIOD
@@ -103,7 +104,7 @@ def run_scenario(
         InvalidInputError: a bad duration or ``measure_every``,
             ``monitors=False``, or what :func:`build_scenario_diagram` refuses.
     """
-    check_duration(duration)
+    duration = check_duration(duration)
     if not isinstance(scenario, Scenario):
         raise InvalidInputError(f"scenario must be a Scenario; got {excerpt(scenario)}")
     end = scenario.duration if duration is None else duration

@@ -103,3 +103,10 @@ def test_a_sphere_refuses_fields_it_would_ignore():
         ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.2, size=[1.0, 2.0, 3.0])
     with pytest.raises(ScenarioError, match="not both"):
         ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.2, soi_margin=0.1)
+
+
+@pytest.mark.parametrize("name", ["two\nlines", "tab\there", "bell\x07"])
+def test_a_name_is_one_printable_line(name):
+    data = load_scenario("elbow_sphere").to_dict() | {"name": name}
+    with pytest.raises(ScenarioError, match="field 'name'"):
+        scenario_from_dict(data)

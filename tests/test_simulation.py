@@ -107,6 +107,11 @@ def test_a_duration_that_cannot_end_well_is_refused(duration):
         run_scenario(load_scenario("elbow_sphere"), "none", duration=duration)
 
 
+def test_a_numpy_duration_is_a_duration():
+    metrics = run_scenario(load_scenario("elbow_sphere"), "none", duration=np.float32(0.05)).metrics
+    assert metrics["status"] == "ok"
+
+
 def test_no_waypoints_holds_the_start():
     scenario = load_scenario("elbow_sphere").replace(waypoints=[], durations=[])
     metrics = run_scenario(scenario, "adaptive", duration=0.5).metrics

@@ -373,6 +373,11 @@ def _check(s: Scenario) -> None:
             f"field 'name' must have 1 to {MAX_NAME_LENGTH} characters; got {len(s.name)}: "
             f"{excerpt(s.name)}"
         )
+    if not s.name.isprintable():
+        # Tables, file names and logs carry the name on one line.
+        raise ScenarioError(
+            f"field 'name' must be printable characters on one line; got {excerpt(s.name)}"
+        )
     positive("duration", s.duration)
     positive("control_period", s.control_period, MAX_CONTROL_PERIOD)
     positive("time_step", s.time_step, MAX_TIME_STEP)
