@@ -63,7 +63,7 @@ def _check_log_period(log_period) -> None:
         isinstance(log_period, numbers.Real)
         and not isinstance(log_period, bool)
         and math.isfinite(log_period)
-        and 0 < log_period <= MAX_CONTROL_PERIOD
+        and 0 < float(log_period) <= MAX_CONTROL_PERIOD
     ):
         raise InvalidInputError(
             f"log_period must be None (the plant's time step) or a number of seconds in "
