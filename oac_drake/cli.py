@@ -81,6 +81,26 @@ def check_output_file(path: str | None, flag: str) -> None:
         ) from None
 
 
+def _write_output(path: str, text: str, flag: str) -> None:
+    """Writes ``text`` to the file ``path`` given to ``flag``.
+
+    Raises:
+        InvalidInputError: the write failed (a full disk, say: no pre-check
+            foresees that); names ``flag``, the file and why.
+    """
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(text)
+    except OSError as error:
+        raise _write_error(flag, path, error) from None
+
+
+def _write_error(flag: str, path, error: OSError) -> InvalidInputError:
+    return InvalidInputError(
+        f"{flag} {excerpt(str(path))} could not be written: {error.strerror or error}"
+    )
+
+
 def _simulate(args) -> int:
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import check_duration, run_scenario
@@ -109,13 +129,15 @@ def _simulate(args) -> int:
     result = run_scenario(scenario, args.controller, meshcat=meshcat, duration=args.duration)
     print(summary_table([result.metrics]))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result.metrics, indent=2) + "\n")
+        _write_output(args.json, json.dumps(result.metrics, indent=2) + "\n", "--json")
         print(f"metrics written to {args.json}")
     if args.html and meshcat is not None:  # with --html, meshcat is always made above
         from oac_drake.replay import save_replay
 
-        path = save_replay(meshcat, args.html)
+        try:
+            path = save_replay(meshcat, args.html)
+        except OSError as error:
+            raise _write_error("--html", args.html, error) from None
         print(f"replay written to {path} ({path.stat().st_size / 1e6:.1f} MB; opens offline)")
     if meshcat is not None and args.wait:
         input("Replay is in Meshcat; press Enter to quit.")
@@ -154,13 +176,19 @@ def _controllers(values: list[str], include_baseline: bool) -> list[str]:
     return controllers
 
 
-def _check_arms(names: list[str]) -> list[str]:
-    """The registry arm names given to --arms, refused if one is unknown."""
+def _check_arms(values: list[str]) -> list[str]:
+    """The registry arm names given to --arms ('all', comma- or space-separated).
+
+    Raises:
+        InvalidInputError: a name that is not a registry arm; lists those that are.
+    """
     from oac_drake.model.robots import robot_names
 
-    unknown = [name for name in names if name not in robot_names()]
+    known = robot_names()
+    names = _expand(values, known, "--arms")
+    unknown = [name for name in names if name not in known]
     if unknown:
-        raise SystemExit(f"--arms: unknown arm(s) {unknown}; choose from {robot_names()}")
+        raise InvalidInputError(f"--arms: unknown arm(s) {excerpt(unknown)}; choose from {known}")
     return names
 
 
@@ -209,6 +237,7 @@ def _sweep(args) -> int:
 
     controllers = _controllers(args.controllers, include_baseline=False)
     faults = _expand(args.faults, list(FAULTS), "--faults")
+    arms = _check_arms(args.arms) if args.arms else None
     start = time.perf_counter()
     rows, summary = sweep(
         args.trials,
@@ -220,7 +249,7 @@ def _sweep(args) -> int:
         args.duration,
         backend=args.backend,
         address=args.address,
-        arms=_check_arms(args.arms) if args.arms else None,
+        arms=arms,
         arm_limit_rows=args.arm_limit_rows,
     )
     print(summary_markdown(summary))
@@ -238,13 +267,12 @@ def _bench(args) -> int:
     check_output_file(args.json, "--json")
     report = run_bench(quick=args.quick)
     print(report.markdown)
-    for path, text in (
-        (args.out, report.markdown),
-        (args.json, json.dumps(report.data, indent=2, allow_nan=False) + "\n"),
+    for flag, path, text in (
+        ("--out", args.out, report.markdown),
+        ("--json", args.json, json.dumps(report.data, indent=2, allow_nan=False) + "\n"),
     ):
         if path:
-            Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(text)
+            _write_output(path, text, flag)
             print(f"written to {path}")
     return 0
 
@@ -277,7 +305,9 @@ def _arms(args) -> int:
 
 def _add_run_options(parser) -> None:
     """Where the runs of compare and sweep execute."""
-    parser.add_argument("--workers", type=int, help="worker processes (default: the cores)")
+    parser.add_argument(
+        "--workers", type=int, help="worker processes (default: the cores; at most 4 per core)"
+    )
     parser.add_argument(
         "--backend",
         choices=["local", "ray"],
@@ -315,7 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--scenarios", nargs="+", default=["all"], help="all, or names/files")
     comp.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     comp.add_argument(
-        "--arms", nargs="+", metavar="NAME", help="instead of --scenarios: these arms' scenarios"
+        "--arms",
+        nargs="+",
+        metavar="NAME",
+        help="instead of --scenarios: these registry arms' scenarios (all, or names)",
     )
     comp.add_argument("--out", default="results", help="output folder")
     _add_run_options(comp)
@@ -333,7 +366,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     sw.add_argument("--faults", nargs="+", default=["all"], help="all, or fault names")
     sw.add_argument(
-        "--arms", nargs="+", metavar="NAME", help="registry arms: --trials trials on each"
+        "--arms",
+        nargs="+",
+        metavar="NAME",
+        help="registry arms (all, or names): --trials trials on each",
     )
     sw.add_argument(
         "--arm-limit-rows",

@@ -14,6 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from oac_drake.analysis.names import file_name
+from oac_drake.analysis.run_checks import (
+    check_backend,
+    check_output_folder,
+    check_run,
+    check_workers,
+    import_ray,
+    output_error,
+)
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.metrics import METRIC_KEYS, torque_rates
 
@@ -109,9 +117,6 @@ def _block_max(values: np.ndarray, stride: int) -> np.ndarray:
     return padded.reshape(blocks, stride).max(axis=1)
 
 
-BACKENDS = ("local", "ray")
-
-
 def _error_row(spec: RunSpec, message: str) -> dict:
     return {
         "metrics": {
@@ -143,8 +148,7 @@ def run_many(
     """
     from tqdm import tqdm
 
-    if backend not in BACKENDS:
-        raise InvalidInputError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    check_backend(backend, address)
     workers = check_workers(workers) or os.cpu_count() or 1
     bar = tqdm(total=len(specs), desc=desc, unit="run", disable=not progress)
     try:
@@ -153,35 +157,6 @@ def run_many(
         return _run_local(specs, workers, bar)
     finally:
         bar.close()
-
-
-def check_output_folder(out: Path, flag: str = "--out") -> Path:
-    """Makes the output folder ``out`` and checks it takes files, before any run.
-
-    Raises:
-        InvalidInputError: naming ``flag``, the path and why it cannot be used.
-    """
-    import tempfile
-
-    out = Path(out)
-    try:
-        if out.exists() and not out.is_dir():
-            raise InvalidInputError(f"{flag} {excerpt(str(out))} is a file; give a folder")
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out):
-            pass
-    except OSError as error:
-        raise InvalidInputError(
-            f"{flag} {excerpt(str(out))} cannot hold the results: {error.strerror or error}"
-        ) from None
-    return out
-
-
-def check_workers(workers: int | None) -> int | None:
-    """``workers`` if it is None (the machine's cores) or an integer >= 1."""
-    if workers is not None and not (isinstance(workers, int) and workers >= 1):
-        raise InvalidInputError(f"workers must be an integer >= 1 (or unset); got {workers!r}")
-    return workers
 
 
 def _run_local(specs, workers, bar) -> dict:
@@ -206,19 +181,18 @@ def _run_local(specs, workers, bar) -> dict:
 
 
 def _run_ray(specs, workers, address, bar) -> dict:
-    try:
-        import ray
-    except ImportError as error:
-        raise InvalidInputError(
-            "--backend ray needs Ray; install it with: pip install 'oac-drake[ray]'"
-        ) from error
+    ray = import_ray()
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     started = not ray.is_initialized()
     if started:
-        if address:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        try:
+            if address:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        except ConnectionError as error:  # e.g. 'auto' with no cluster running
+            where = f"--address {excerpt(address)}" if address else "--backend ray"
+            raise InvalidInputError(f"{where}: Ray cannot start: {error}") from None
     try:
         task = ray.remote(num_cpus=1, max_retries=1)(run_one)
         refs = {task.remote(spec): spec for spec in specs}
@@ -276,6 +250,7 @@ def compare(
 
     check_duration(duration)
     check_workers(workers)
+    check_backend(backend, address)
     if not scenarios or not controllers:
         raise InvalidInputError("compare needs at least one scenario and one controller")
     repeated = sorted({c for c in controllers if controllers.count(c) > 1})
@@ -286,7 +261,9 @@ def compare(
     names: dict[str, str] = {}
     files: dict[str, str] = {}
     for spec in scenarios:
-        name = load_scenario(spec).name
+        scenario = load_scenario(spec)
+        check_run(scenario, duration)
+        name = scenario.name
         if name in names:
             raise InvalidInputError(
                 f"scenarios {excerpt(names[name])} and {excerpt(spec)} are both named "
@@ -305,19 +282,22 @@ def compare(
     results = run_many(specs, workers, progress, "compare", backend, address)
     ordered = [results[spec] for spec in specs]
     rows = [r["metrics"] for r in ordered]
-    _write_tables(rows, out)
-    plots = {}
-    for scenario in dict.fromkeys(row["scenario"] for row in rows):
-        runs = {
-            r["metrics"]["controller"]: r["series"]
-            for r in ordered
-            if r["metrics"]["scenario"] == scenario and r["series"] is not None
-        }
-        if runs:
-            plots[scenario] = plot_scenario(scenario, runs, out)
-    report = write_report(rows, plots, out, duration)
-    if html:
-        _write_replays(ordered, out, report)
+    try:
+        _write_tables(rows, out)
+        plots = {}
+        for scenario in dict.fromkeys(row["scenario"] for row in rows):
+            runs = {
+                r["metrics"]["controller"]: r["series"]
+                for r in ordered
+                if r["metrics"]["scenario"] == scenario and r["series"] is not None
+            }
+            if runs:
+                plots[scenario] = plot_scenario(scenario, runs, out)
+        report = write_report(rows, plots, out, duration)
+        if html:
+            _write_replays(ordered, out, report)
+    except OSError as error:  # a full disk, say: check_output_folder cannot foresee it
+        raise output_error(out, error) from None
     return rows
 
 

@@ -323,8 +323,16 @@ def sweep(
     """
     from tqdm import tqdm
 
-    from oac_drake.analysis.compare import RunSpec, check_output_folder, check_workers, run_many
+    from oac_drake.analysis.compare import RunSpec, run_many
+    from oac_drake.analysis.run_checks import (
+        check_backend,
+        check_output_folder,
+        check_run,
+        check_workers,
+        output_error,
+    )
     from oac_drake.errors import InvalidInputError, excerpt
+    from oac_drake.model.robots import robot_names
     from oac_drake.simulation import check_duration
 
     unknown = [f for f in faults if f not in FAULTS]
@@ -340,6 +348,12 @@ def sweep(
         raise InvalidInputError(f"seed must be an integer >= 0; got {excerpt(seed)}")
     check_duration(duration)
     check_workers(workers)
+    check_backend(backend, address)
+    unknown = [arm for arm in arms or () if arm not in robot_names()]
+    if unknown:
+        raise InvalidInputError(
+            f"--arms: unknown arm(s) {excerpt(unknown)}; choose from {robot_names()}"
+        )
     limit_rows = check_arm_limit_rows(arm_limit_rows)
     out = check_output_folder(out)
     folder = check_output_folder(out / "trials", "--out")
@@ -351,8 +365,13 @@ def sweep(
             scenario = random_scenario(trial, seed, fault, arm_model)
             if limit_rows:
                 scenario = scenario.replace(arm_limit_rows=list(limit_rows))
+            # Refused here, as simulate does: in a worker it only counts as a crash.
+            check_run(scenario, duration)
             path = folder / f"{scenario.name}.yaml"
-            path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+            try:
+                path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+            except OSError as error:  # a full disk, say: check_output_folder cannot foresee it
+                raise output_error(out, error) from None
             plan.append((arm_model, trial, fault, path))
     specs = {
         (arm_model, trial, controller): RunSpec(str(path), controller, duration, keep_series=False)
@@ -372,6 +391,14 @@ def sweep(
     summary = summarize_sweep(rows)
     for entry in summary:
         entry["arm_limit_rows"] = list(limit_rows)
+    try:
+        _write_results(rows, summary, out)
+    except OSError as error:  # a full disk, say: check_output_folder cannot foresee it
+        raise output_error(out, error) from None
+    return rows, summary
+
+
+def _write_results(rows: list[dict], summary: list[dict], out: Path) -> None:
     (out / "trials.json").write_text(json.dumps(rows, indent=2) + "\n")
     columns = list(dict.fromkeys(k for row in rows for k in row if k != "traceback"))
     with open(out / "trials.csv", "w", newline="") as stream:
@@ -380,4 +407,3 @@ def sweep(
         writer.writerows(rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(summary_markdown(summary) + "\n")
-    return rows, summary

@@ -32,8 +32,9 @@ from oac_drake.model.chain import (
     root_body,
     welded_bodies,
 )
-from oac_drake.model.robots import robot_spec
+from oac_drake.model.robots import robot_names, robot_spec
 from oac_drake.model.urdf_copy import loadable_source
+from oac_drake.model.urdf_limits import check_urdf_limits
 
 DEFAULT_ARM_MODEL = "oac_arm7"
 
@@ -277,13 +278,14 @@ def add_arm(
     robot = robot_spec(model)
     source = str(robot.urdf_path() if robot else default_arm_path() if model is None else model)
     _add_packages(parser.package_map(), source)
+    if "://" not in source and not Path(source).is_file():
+        raise InvalidModelError(_not_found(source))
+    check_urdf_limits(source, parser.package_map())
     source = loadable_source(source, parser.package_map(), robot)
     try:
         if "://" in source:
             instances = parser.AddModelsFromUrl(source)
         else:
-            if not Path(source).is_file():
-                raise InvalidModelError(f"arm model file not found: {source}")
             instances = parser.AddModels(Path(source))
     except RuntimeError as error:
         raise InvalidModelError(f"cannot load arm model {source}: {error}") from error
@@ -314,6 +316,16 @@ def add_arm(
     return instance, attach_link_volumes(
         arm, link_volumes, model, base_frame, tip_frame, tip_in_body
     )
+
+
+def _not_found(source: str) -> str:
+    """Why ``source`` loads nothing; a bare name is taken for a mistyped registry arm."""
+    if robot_spec(source) is None and not any(c in source for c in "/\\."):
+        return (
+            f"arm model {source!r} is neither a registry arm ({', '.join(robot_names())}) "
+            "nor a model file; give one of those names or a URDF/SDF path"
+        )
+    return f"arm model file not found: {source}"
 
 
 def nominal_arm(model: str | Path | None, tip_frame: str, time_step: float) -> ArmKinematics:

@@ -44,7 +44,7 @@ def loadable_source(source: str, package_map, robot: RobotSpec | None = None) ->
     Raises:
         InvalidModelError: a mesh file is missing or cannot be converted.
     """
-    path = _local_path(source, package_map)
+    path = local_path(source, package_map)
     if path is None or path.suffix.lower() != ".urdf" or not path.is_file():
         return source
     try:
@@ -79,7 +79,8 @@ def loadable_source(source: str, package_map, robot: RobotSpec | None = None) ->
     return str(target)
 
 
-def _local_path(source: str, package_map) -> Path | None:
+def local_path(source: str, package_map) -> Path | None:
+    """The file ``source`` names on this machine (a path, file:// or package:// URL), else None."""
     if source.startswith("file://"):
         return Path(source.removeprefix("file://"))
     if source.startswith("package://"):

@@ -368,15 +368,11 @@ def _check(s: Scenario) -> None:
                 f"field {name!r} must be 3 finite numbers within ±{limit:g}; got {excerpt(value)}"
             )
 
-    if not 0 < len(s.name) <= MAX_NAME_LENGTH:
+    # Tables, file names and logs carry the name, on one line.
+    if not (0 < len(s.name) <= MAX_NAME_LENGTH and s.name.isprintable()):
         raise ScenarioError(
-            f"field 'name' must have 1 to {MAX_NAME_LENGTH} characters; got {len(s.name)}: "
-            f"{excerpt(s.name)}"
-        )
-    if not s.name.isprintable():
-        # Tables, file names and logs carry the name on one line.
-        raise ScenarioError(
-            f"field 'name' must be printable characters on one line; got {excerpt(s.name)}"
+            f"field 'name' must be 1 to {MAX_NAME_LENGTH} printable characters on one line; "
+            f"got {len(s.name)}: {excerpt(s.name)}"
         )
     positive("duration", s.duration)
     positive("control_period", s.control_period, MAX_CONTROL_PERIOD)

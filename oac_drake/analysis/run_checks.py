@@ -1,0 +1,156 @@
+"""The checks that compare and sweep run before any run: output folder, workers, backend, lengths.
+
+Each refuses what would otherwise fail inside a worker (an error row, a
+crash counted by a sweep) or hang (an unreachable Ray address), with an
+error naming the command-line flag.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+from pathlib import Path
+
+from oac_drake.errors import InvalidInputError, excerpt
+
+BACKENDS = ("local", "ray")
+
+#: The most worker processes per core: beyond it they only wait for one another.
+WORKERS_PER_CORE = 4
+
+#: How long a Ray address may take to accept a TCP connection [s].
+RAY_CONNECT_TIMEOUT = 5.0
+
+
+def check_output_folder(out: Path, flag: str = "--out") -> Path:
+    """Makes the output folder ``out`` and checks it takes files, before any run.
+
+    Raises:
+        InvalidInputError: naming ``flag``, the path and why it cannot be used.
+    """
+    import tempfile
+
+    out = Path(out)
+    try:
+        if out.exists() and not out.is_dir():
+            raise InvalidInputError(f"{flag} {excerpt(str(out))} is a file; give a folder")
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as error:
+        raise InvalidInputError(
+            f"{flag} {excerpt(str(out))} cannot hold the results: {error.strerror or error}"
+        ) from None
+    return out
+
+
+def max_workers() -> int:
+    """The most worker processes a run may ask for: :data:`WORKERS_PER_CORE` per core."""
+    return WORKERS_PER_CORE * (os.cpu_count() or 1)
+
+
+def check_workers(workers: int | None) -> int | None:
+    """``workers`` if it is None (the machine's cores) or an integer in [1, :func:`max_workers`].
+
+    Raises:
+        InvalidInputError: otherwise, naming the allowed range.
+    """
+    limit = max_workers()
+    if workers is not None and not (
+        isinstance(workers, int) and not isinstance(workers, bool) and 1 <= workers <= limit
+    ):
+        raise InvalidInputError(
+            f"workers must be an integer in [1, {limit}] ({WORKERS_PER_CORE} per core), "
+            f"or unset for the machine's cores; got {excerpt(workers)}"
+        )
+    return workers
+
+
+def check_backend(backend: str, address: str | None) -> None:
+    """Refuses an unknown ``backend``, and an ``address`` that cannot be used with it.
+
+    With the "ray" backend, Ray must be installed and ``address`` (if given)
+    must accept a TCP connection within :data:`RAY_CONNECT_TIMEOUT` seconds:
+    ``ray.init`` retries an unreachable address forever.
+
+    Raises:
+        InvalidInputError: naming ``--backend`` or ``--address`` and why.
+    """
+    if backend not in BACKENDS:
+        raise InvalidInputError(
+            f"--backend: unknown backend {excerpt(backend)}; choose one of {list(BACKENDS)}"
+        )
+    if address is None:
+        return
+    if backend != "ray":
+        raise InvalidInputError(
+            f"--address {excerpt(address)} is a Ray cluster address; it needs --backend ray "
+            f"(the {backend!r} backend runs on this machine)"
+        )
+    import_ray()
+    _check_ray_address(address)
+
+
+def import_ray():
+    """The ray module, or an error saying how to install it."""
+    try:
+        import ray
+    except ImportError as error:
+        raise InvalidInputError(
+            "--backend ray needs Ray; install it with: pip install 'oac-drake[ray]'"
+        ) from error
+    return ray
+
+
+def _check_ray_address(address: str) -> None:
+    """Refuses a ``HOST:PORT`` (or ``ray://HOST:PORT``) that takes no TCP connection."""
+    if not isinstance(address, str) or not address.strip():
+        raise InvalidInputError(f"--address must be HOST:PORT; got {excerpt(address)}")
+    if address in ("auto", "local"):
+        return  # Ray's own keywords: it finds (or starts) the cluster and fails fast
+    host, _, port_text = address.removeprefix("ray://").rpartition(":")
+    host = host.strip("[]")  # an IPv6 literal, [::1]:6379
+    if not host or not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise InvalidInputError(
+            f"--address {excerpt(address)} is not HOST:PORT (a port in 1-65535), "
+            "ray://HOST:PORT, 'auto' or 'local'"
+        )
+    try:
+        with socket.create_connection((host, int(port_text)), timeout=RAY_CONNECT_TIMEOUT):
+            pass
+    except OSError as error:
+        timed_out = isinstance(error, TimeoutError)
+        reason = f"no answer in {RAY_CONNECT_TIMEOUT:g} s" if timed_out else error.strerror or error
+        raise InvalidInputError(
+            f"--address {excerpt(address)}: no Ray cluster answers there ({reason}); "
+            "start one with 'ray start --head' or fix the address"
+        ) from None
+
+
+def check_run(scenario, duration: float | None) -> None:
+    """Refuses a run of ``scenario`` that ``run_scenario`` would refuse for its length.
+
+    Checked before any run starts, as ``simulate`` does: inside a worker the
+    refusal would only become an error row (or a crash of a sweep).
+
+    Raises:
+        ScenarioError: ``duration`` (or the scenario's own) is shorter than a
+            control period or takes too many steps; names the scenario.
+    """
+    from oac_drake.errors import ScenarioError
+    from oac_drake.scenarios.scenario import check_run_length
+
+    end = scenario.duration if duration is None else duration
+    try:
+        check_run_length(end, scenario.time_step, scenario.control_period)
+    except ScenarioError as error:
+        given = "its duration" if duration is None else f"duration {duration:g} s"
+        raise ScenarioError(f"scenario {scenario.name!r} with {given}: {error}") from None
+
+
+def output_error(out: Path, error: OSError, flag: str = "--out") -> InvalidInputError:
+    """The error for a result file in ``out`` that could not be written."""
+    where = excerpt(str(error.filename or out))
+    return InvalidInputError(
+        f"{flag} {excerpt(str(out))}: {where} could not be written: {error.strerror or error}"
+    )
