@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, excerpt
 
 
 def as_array(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -122,3 +123,90 @@ def check_joint_settings(
             raise InvalidInputError(f"{name} must be > 0; got {value!r}")
         if name in ("posture_kp", "posture_kd") and np.any(array < 0):
             raise InvalidInputError(f"{name} must be >= 0; got {value!r}")
+
+
+def _is_real(value) -> bool:
+    """A real number, numpy's included; not a bool (True would pass as 1)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _allowed(kind: str, low, high, low_open: bool, high_open: bool, unit: str) -> str:
+    """The words of what a number check allows, e.g. "a finite number in (0, 2)"."""
+    if low is not None and high is not None:
+        text = f"{kind} in {'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
+    elif low is not None:
+        text = f"{kind} {'>' if low_open else '>='} {low}"
+    elif high is not None:
+        text = f"{kind} {'<' if high_open else '<='} {high}"
+    else:
+        text = kind
+    return f"{text} [{unit}]" if unit else text
+
+
+def _finite(number) -> bool:
+    try:
+        return math.isfinite(number)
+    except OverflowError:  # an int beyond the floats
+        return False
+
+
+def _within(number, low, high, low_open: bool, high_open: bool) -> bool:
+    return (low is None or (number > low if low_open else number >= low)) and (
+        high is None or (number < high if high_open else number <= high)
+    )
+
+
+def check_number(
+    value,
+    name: str,
+    *,
+    low=None,
+    high=None,
+    low_open: bool = False,
+    high_open: bool = False,
+    integer: bool = False,
+    unit: str = "",
+) -> None:
+    """Refuses ``value`` unless it is one finite real number within the bounds.
+
+    ``integer``: it must be an int (numpy's too); 4.0 is refused, as OSQP and
+    the row counts refuse it. A bound of None is no bound.
+
+    Raises:
+        InvalidInputError: naming ``name``, what is allowed and the value.
+    """
+    ok = _is_real(value) and (isinstance(value, numbers.Integral) if integer else _finite(value))
+    if not (ok and _within(value, low, high, low_open, high_open)):
+        kind = "an integer" if integer else "a finite number"
+        allowed = _allowed(kind, low, high, low_open, high_open, unit)
+        raise InvalidInputError(f"{name} must be {allowed}; got {excerpt(value)}")
+
+
+def check_numbers(value, name: str, *, low=None, low_open: bool = False, unit: str = "") -> None:
+    """Refuses ``value`` unless it is a number or a flat list of them, finite and within bounds.
+
+    For a per-joint setting checked before the arm is known: its length is
+    the arm's check.
+
+    Raises:
+        InvalidInputError: naming ``name``, what is allowed and the value.
+    """
+    entries = value if isinstance(value, (list, tuple)) else [value]
+    if isinstance(value, np.ndarray):  # a nested array is refused below: not a flat list
+        entries = list(value) if value.ndim == 1 else [value.item() if value.ndim == 0 else value]
+    for entry in entries:
+        if not (_is_real(entry) and _finite(entry) and _within(entry, low, None, low_open, False)):
+            allowed = _allowed("a finite number", low, None, low_open, False, unit)
+            raise InvalidInputError(
+                f"{name} must be {allowed} or a list of them (one per joint); got {excerpt(value)}"
+            )
+
+
+def check_flag(value, name: str) -> None:
+    """Refuses ``value`` unless it is True or False (None or 0 would pass as false).
+
+    Raises:
+        InvalidInputError: naming ``name`` and the value.
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidInputError(f"{name} must be True or False; got {excerpt(value)}")

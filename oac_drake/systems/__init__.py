@@ -14,7 +14,8 @@ from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSyste
 from oac_drake.systems.obstacle_geometry import ObstacleGeometry
 from oac_drake.systems.obstacle_source import ObstacleSource
 from oac_drake.systems.point_cloud_obstacles import PointCloudObstacles, PointCloudSettings
-from oac_drake.systems.potential_controller import PotentialController, PotentialControllerConfig
+from oac_drake.systems.potential_config import PotentialControllerConfig
+from oac_drake.systems.potential_controller import PotentialController
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
 from oac_drake.systems.self_clearance_monitor import SelfClearanceMonitor

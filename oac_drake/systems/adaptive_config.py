@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
+
+import numpy as np
 
 from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.core.joint_limit_rows import JointLimitRows, check_braking
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
-from oac_drake.core.validation import check_optional_period
-from oac_drake.errors import InvalidInputError
+from oac_drake.core.validation import check_flag, check_optional_period
+from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.default_gains import joint_limit_row_scales, posture_gains
 
@@ -37,8 +40,8 @@ class AdaptiveControllerConfig:
         posture_joints: chain indices of the joints whose angles fill the r
             redundant rows, highest priority first. Active constraints displace
             them from the end of this list. None: a default for 7 joints.
-        posture_reference: target angles of those joints; the initial
-            configuration if None.
+        posture_reference: target angles of those joints, within their
+            position limits; the initial configuration if None.
         period: control period [s]. None: the scenario's control period
             when a builder adds the controller, :data:`DEFAULT_PERIOD` when
             it is constructed directly.
@@ -109,7 +112,9 @@ class AdaptiveControllerConfig:
             adapted, and the step reads no model.
 
     Raises:
-        InvalidInputError: ``period`` is not None and not a finite number > 0.
+        InvalidInputError: ``period`` is not None and not a finite number > 0,
+            or another setting of the wrong type or out of its range (those
+            that depend on the arm: when the controller is built).
     """
 
     task_dimension: int = 3
@@ -136,6 +141,27 @@ class AdaptiveControllerConfig:
 
     def __post_init__(self):
         check_optional_period(self.period)
+        for name in ("task", "posture", "constraint"):
+            gains = getattr(self, name)
+            if gains is not None and not isinstance(gains, AdaptiveGains):
+                raise InvalidInputError(
+                    f"{name} must be None (the arm's defaults) or an AdaptiveGains; "
+                    f"got {excerpt(gains)}"
+                )
+        for name in (
+            "saturate",
+            "resume_posture_in_place",
+            "obstacle_constraints",
+            "joint_limit_constraints",
+        ):
+            check_flag(getattr(self, name), name)
+        if self.self_collision is not None and not isinstance(
+            self.self_collision, SelfCollisionSettings
+        ):
+            raise InvalidInputError(
+                "self_collision must be None or a SelfCollisionSettings; "
+                f"got {excerpt(self.self_collision)}"
+            )
         step = self.posture_damping_step
         if not (
             isinstance(step, (int, float))
@@ -195,12 +221,13 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
 
     Raises:
         InvalidInputError: a task dimension other than 3 or 6, no redundancy,
-            an unknown overload policy, or posture joints that are not r = n - m
-            distinct joint indices.
+            an unknown overload policy, posture joints that are not r = n - m
+            distinct joint indices, or a posture reference that is not r
+            numbers.
     """
     m = config.task_dimension
-    if m not in (3, 6):
-        raise InvalidInputError(f"task_dimension must be 3 or 6; got {m}")
+    if not isinstance(m, numbers.Integral) or isinstance(m, bool) or m not in (3, 6):
+        raise InvalidInputError(f"task_dimension must be 3 or 6; got {excerpt(m)}")
     if n <= m:
         raise InvalidInputError(
             f"the arm has {n} joints: no redundancy for a task of dimension {m}"
@@ -208,12 +235,57 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
     if config.overload_policy is not None:
         check_policy(config.overload_policy)
     r = n - m
-    posture = tuple(config.posture_joints or default_posture_joints(n, m))
+    joints = config.posture_joints
+    if joints is not None and (
+        not isinstance(joints, (list, tuple, np.ndarray))
+        or (isinstance(joints, np.ndarray) and joints.ndim != 1)
+        or not all(isinstance(j, numbers.Integral) and not isinstance(j, bool) for j in joints)
+    ):
+        raise InvalidInputError(
+            f"posture_joints must be None or a list of {r} joint indices; got {excerpt(joints)}"
+        )
+    posture = tuple(int(j) for j in joints) if joints is not None else ()
+    posture = posture or default_posture_joints(n, m)
     if len(posture) != r or len(set(posture)) != r or not all(0 <= j < n for j in posture):
         raise InvalidInputError(
             f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
         )
+    reference = config.posture_reference
+    if reference is not None and (
+        not isinstance(reference, (list, tuple, np.ndarray))
+        or (isinstance(reference, np.ndarray) and reference.ndim != 1)
+        or len(reference) != r
+        or not all(isinstance(q, numbers.Real) and not isinstance(q, bool) for q in reference)
+    ):
+        # NaN passes: the first step latches FAULT on it, as on a NaN state.
+        raise InvalidInputError(
+            f"posture_reference must be None or {r} angles, one per posture joint "
+            f"{posture}; got {excerpt(reference)}"
+        )
     return posture
+
+
+def check_posture_reference(config: AdaptiveControllerConfig, arm: ArmKinematics) -> None:
+    """Refuses a posture reference outside its posture joints' position limits.
+
+    A target the joint cannot reach is pulled at for the whole run, and drags
+    the task off with status OK (146 mm rms at 1e6 rad on the shipped arm).
+
+    Raises:
+        InvalidInputError: naming the joint, the value and its limits; or what
+            :func:`checked_posture_joints` refuses.
+    """
+    posture = checked_posture_joints(config, arm.num_joints)
+    if config.posture_reference is None:
+        return
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    for joint, value in zip(posture, config.posture_reference):
+        if value < lower[joint] or value > upper[joint]:  # NaN is neither
+            raise InvalidInputError(
+                f"posture_reference for joint {joint} ({arm.joints[joint].name()}) is "
+                f"{float(value):.6g}, outside its position limits [{lower[joint]:.4g}, "
+                f"{upper[joint]:.4g}]"
+            )
 
 
 def joint_limit_rows(

@@ -19,6 +19,7 @@ from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
     DEFAULT_PERIOD,
     AdaptiveControllerConfig,
+    check_posture_reference,
     checked_posture_joints,
     default_posture_gains,
     default_posture_joints,
@@ -134,6 +135,7 @@ class AdaptiveController(ArmController):
         config = config or AdaptiveControllerConfig()
         n, m = arm.num_joints, config.task_dimension
         posture = checked_posture_joints(config, n)
+        check_posture_reference(config, arm)
         r = n - m
         self._arm, self._config = arm, config
         self._n, self._m, self._r = n, m, r

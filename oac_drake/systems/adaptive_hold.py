@@ -28,11 +28,15 @@ from oac_drake.core.joint_hold import (
     hold_torque,
 )
 from oac_drake.core.validation import per_joint
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_start import gravity_holding_torque
 from oac_drake.systems.default_gains import hold_gains
 from oac_drake.systems.joint_stop import damping_rates
+
+#: The most braking steps: a count the kernel's int and the float state hold
+#: exactly (25 days at 1 ms). A softer hold brakes until the arm is at rest.
+MAX_BRAKING_STEPS = 2**31 - 1
 
 
 def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains:
@@ -47,21 +51,41 @@ def checked_hold_gains(config, model: ArmKinematics, period: float) -> HoldGains
     slowest joint's D / (2 P), in control periods.
 
     Raises:
-        InvalidInputError: a gain that is not a scalar or n finite values >= 0.
+        InvalidInputError: a gain that is not a scalar or n finite values >= 0,
+            or one too large for a finite rate.
     """
     n = model.num_joints
     default_kp, default_kd = hold_gains(model, period)
-    kp = per_joint(config.hold_kp, default_kp, n, "hold_kp")
-    kd = per_joint(config.hold_kd, default_kd, n, "hold_kd")
-    ki = per_joint(config.hold_ki, kp / HOLD_INTEGRAL_TIME, n, "hold_ki")
-    for name, gain in (("hold_kp", kp), ("hold_kd", kd), ("hold_ki", ki)):
-        if (gain < 0.0).any():
-            raise InvalidInputError(f"{name} must be >= 0 on every joint; got {gain.tolist()}")
     inertia = model.joint_inertias()
+    # kp's default ki, kp / HOLD_INTEGRAL_TIME, must have a finite rate too.
+    kp = _checked_gain(
+        config.hold_kp, default_kp, n, "hold_kp", min(HOLD_INTEGRAL_TIME, 1.0) * inertia
+    )
+    kd = _checked_gain(config.hold_kd, default_kd, n, "hold_kd", inertia)
+    ki = _checked_gain(config.hold_ki, kp / HOLD_INTEGRAL_TIME, n, "hold_ki", inertia)
     stiffness, damping = kp / inertia, damping_rates(kd, inertia, period)
     stiff = stiffness > 0.0
-    braking = HOLD_BRAKING_TIMES * np.max(damping[stiff] / (2.0 * stiffness[stiff]), initial=0.0)
-    return HoldGains(stiffness, damping, ki / inertia * period, round(braking / period))
+    with np.errstate(over="ignore"):  # a tiny kp: braking without end, capped below
+        braking = HOLD_BRAKING_TIMES * np.max(
+            damping[stiff] / (2.0 * stiffness[stiff]), initial=0.0
+        )
+    steps = min(braking / period, MAX_BRAKING_STEPS)
+    return HoldGains(stiffness, damping, ki / inertia * period, round(steps))
+
+
+def _checked_gain(value, default, n: int, name: str, inertia: np.ndarray) -> np.ndarray:
+    """A hold gain as n values >= 0 whose rates (gain / ``inertia``) are finite."""
+    gain = per_joint(value, default, n, name)
+    if (gain < 0.0).any():
+        raise InvalidInputError(f"{name} must be >= 0 on every joint; got {gain.tolist()}")
+    with np.errstate(over="ignore"):
+        finite = np.isfinite(gain / inertia).all()
+    if not finite:  # from the float range's end: no hold can use it
+        raise InvalidInputError(
+            f"{name} must be small enough for a finite rate {name} / M_jj on "
+            f"every joint; got {excerpt(value if value is not None else gain.tolist())}"
+        )
+    return gain
 
 
 class HoldLaw:

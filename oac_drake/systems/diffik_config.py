@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oac_drake.core.validation import check_flag, check_number, check_numbers, per_joint
 from oac_drake.errors import InvalidInputError
 
 
@@ -35,8 +36,13 @@ class DiffIkConfig:
             JointVelocityLimitConstraint's attenuation band near position
             limits [rad].
         kp, kd: joint-tracking gains of the inverse-dynamics controller; they
-            are scaled by the mass matrix (units 1/s^2 and 1/s). kd None
-            means critical damping, 2 sqrt(kp).
+            are scaled by the mass matrix (units 1/s^2 and 1/s; a scalar or
+            one per joint, kp > 0, kd >= 0). kd None means critical
+            damping, 2 sqrt(kp).
+
+    Raises:
+        InvalidInputError: a setting of the wrong type or out of its range,
+            named with its value.
     """
 
     position_gain: float | None = None
@@ -51,6 +57,35 @@ class DiffIkConfig:
     kp: float | tuple | None = None
     kd: tuple | None = None
 
+    def __post_init__(self):
+        # Checked here: Drake's own checks end in a SystemExit, and a NaN or
+        # negative gain runs on into collisions.
+        for name in ("position_gain", "posture_gain"):
+            value = getattr(self, name)
+            if value is not None:
+                check_number(value, name, low=0, unit="1/s")
+        check_number(self.max_ee_speed, "max_ee_speed", low=0, low_open=True, unit="m/s")
+        check_number(self.cartesian_qp_weight, "cartesian_qp_weight", low=0)
+        if self.collision_horizon is not None:
+            check_number(
+                self.collision_horizon, "collision_horizon", low=0, low_open=True, unit="s"
+            )
+        check_flag(self.predict_obstacles, "predict_obstacles")
+        check_number(self.influence_margin, "influence_margin", low=0, low_open=True, unit="m")
+        check_number(self.joint_limit_min_margin, "joint_limit_min_margin", low=0, unit="rad")
+        check_number(
+            self.joint_limit_influence_margin,
+            "joint_limit_influence_margin",
+            low=self.joint_limit_min_margin,
+            low_open=True,  # Drake's rule
+            unit="rad",
+        )
+        if self.kp is not None:
+            # kp = 0 tracks nothing; kd = 2 sqrt(kp) needs kp >= 0.
+            check_numbers(self.kp, "kp", low=0, low_open=True, unit="1/s^2")
+        if self.kd is not None:
+            check_numbers(self.kd, "kd", low=0, unit="1/s")
+
     def tracking_gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The joint-tracking gains for an n-joint arm.
 
@@ -59,12 +94,15 @@ class DiffIkConfig:
 
         Returns:
             (kp, kd), each an n-vector.
+
+        Raises:
+            InvalidInputError: kp is None, or kp or kd is neither a scalar
+                nor n values.
         """
         if self.kp is None:
             raise InvalidInputError(
                 "DiffIkConfig.kp is None: fill it in for the arm first "
                 "(oac_drake.systems.default_gains.with_arm_gains)"
             )
-        kp = np.broadcast_to(np.asarray(self.kp, dtype=float), (n,)).copy()
-        kd = 2.0 * np.sqrt(kp) if self.kd is None else np.asarray(self.kd, dtype=float)
-        return kp, np.broadcast_to(kd, (n,)).copy()
+        kp = per_joint(self.kp, None, n, "kp")
+        return kp, per_joint(self.kd, 2.0 * np.sqrt(kp), n, "kd")

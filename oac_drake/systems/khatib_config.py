@@ -4,14 +4,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from oac_drake.core.operational_space import FirstParameters, check_first, stable_min_distance
-from oac_drake.core.validation import check_joint_settings, check_optional_period
-from oac_drake.errors import InvalidInputError
+from oac_drake.core.validation import (
+    check_flag,
+    check_joint_settings,
+    check_number,
+    check_optional_period,
+    per_joint,
+)
+from oac_drake.errors import InvalidInputError, excerpt
+from oac_drake.systems.qp_config import MAX_OBSTACLE_ROWS
 
 #: Control period of a controller whose config leaves it to the builder [s].
 DEFAULT_PERIOD = 0.001
+#: The smallest rho_min [m]: the tangent below it has the stiffness
+#: 3 eta / rho_min^4, already far beyond what a control period can follow at
+#: a micrometre, and beyond the floats' range as rho_min nears 0.
+MIN_DISTANCE = 1.0e-6
 
 
 @dataclass(frozen=True)
@@ -44,7 +53,8 @@ class KhatibControllerConfig:
             ObstacleConstraintSystem.
         repulsion_gain: eta of the FIRST force f = eta (1/rho - 1/rho_0) / rho^2
             [m^4/s^2].
-        min_distance: rho_min [m]: below it (and inside the SOI) the force
+        min_distance: rho_min [m], in [:data:`MIN_DISTANCE`,
+            ``influence_distance``): below it (and inside the SOI) the force
             continues as its tangent at rho_min, a spring of bounded
             stiffness. None: the distance at which the stiffness is
             (0.1 / period)^2 (:func:`~oac_drake.core.operational_space.stable_min_distance`).
@@ -133,34 +143,60 @@ def check_khatib_config(c: KhatibControllerConfig, n: int) -> None:
     Raises:
         InvalidInputError: naming the setting, what it must be and its value.
     """
-    for name in ("repulsion_gain", "influence_distance", "limit_gain", "limit_influence_distance"):
-        # before rho_min is derived from them
-        value = getattr(c, name)
-        if not (np.isfinite(value) and value >= 0):
-            raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+    check_number(c.influence_distance, "influence_distance", low=0, low_open=True, unit="m")
+    for name in (
+        "repulsion_gain",
+        "limit_gain",
+        "limit_influence_distance",
+        "approach_damping",
+        "task_kp",
+        "task_kd",
+        "stop_kd",
+    ):
+        check_number(getattr(c, name), name, low=0)  # before rho_min is derived from them
+    if c.min_distance is not None:
+        check_number(
+            c.min_distance,
+            "min_distance",
+            low=MIN_DISTANCE,
+            high=c.influence_distance,
+            high_open=True,
+            unit="m",
+        )
+    elif c.repulsion.min_distance < MIN_DISTANCE:
+        raise InvalidInputError(
+            f"repulsion_gain {excerpt(c.repulsion_gain)} gives a min_distance of "
+            f"{c.repulsion.min_distance:.3g} m, below {MIN_DISTANCE} m: raise the gain "
+            "or give min_distance"
+        )
     check_first(c.repulsion)
     limits = c.limit_repulsion
     if limits is not None:
+        if limits.min_distance < MIN_DISTANCE:
+            # rho_min = min(from the gain, rho_0 / 2): name the one that set it
+            name = "limit_influence_distance"
+            if limits.min_distance < 0.5 * limits.influence_distance:
+                name = "limit_gain"
+            raise InvalidInputError(
+                f"{name} {excerpt(getattr(c, name))} gives the joint-limit repulsion a "
+                f"min_distance of {limits.min_distance:.3g}, below {MIN_DISTANCE}: raise it "
+                "(limit_influence_distance = 0: no joint-limit repulsion)"
+            )
         check_first(limits)
-    for name in ("task_kp", "task_kd", "stop_kd"):
+    if c.max_row_inertia is not None:
+        check_number(c.max_row_inertia, "max_row_inertia", low=0, low_open=True, unit="kg")
+    check_number(
+        c.inertia_conditioning, "inertia_conditioning", low=0, high=1, low_open=True, high_open=True
+    )
+    check_number(
+        c.max_obstacle_rows, "max_obstacle_rows", low=0, high=MAX_OBSTACLE_ROWS, integer=True
+    )
+    check_flag(c.project_repulsion, "project_repulsion")
+    check_flag(c.model_joint_damping, "model_joint_damping")
+    for name in ("posture_kp", "posture_kd", "effort_limits", "posture_reference"):
         value = getattr(c, name)
-        if not (np.isfinite(value) and value >= 0):
-            raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
-    if c.max_row_inertia is not None and not (
-        np.isfinite(c.max_row_inertia) and c.max_row_inertia > 0
-    ):
-        raise InvalidInputError(
-            f"max_row_inertia must be None (the arm's mass) or a finite number > 0 [kg]; "
-            f"got {c.max_row_inertia!r}"
-        )
-    if not 0 < c.inertia_conditioning < 1:
-        raise InvalidInputError(
-            f"inertia_conditioning must be in (0, 1); got {c.inertia_conditioning!r}"
-        )
-    if int(c.max_obstacle_rows) != c.max_obstacle_rows or c.max_obstacle_rows < 0:
-        raise InvalidInputError(
-            f"max_obstacle_rows must be an integer >= 0; got {c.max_obstacle_rows!r}"
-        )
+        if value is not None:
+            per_joint(value, 0.0, n, name)  # numbers, n or one, finite
     check_joint_settings(
         c,
         ("posture_kp", "posture_kd", "effort_limits", "posture_reference"),

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
@@ -12,106 +10,23 @@ from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.jacobians import point_jacobians
 from oac_drake.core.potential import (
     PotentialCommand,
-    RepulsionParameters,
     check_repulsion,
     joint_velocity_bounds,
     potential_velocity,
 )
-from oac_drake.core.validation import check_optional_period, per_joint
-from oac_drake.errors import InvalidInputError
+from oac_drake.core.validation import (
+    per_joint,
+)
+from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import with_arm_gains
+from oac_drake.systems.potential_config import DEFAULT_PERIOD, PotentialControllerConfig
 
 #: Task dimension: the end-effector position.
 TASK_DIMENSION = 3
-#: Control period of a controller whose config leaves it to the builder [s].
-DEFAULT_PERIOD = 0.001
 _OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
-
-
-@dataclass(frozen=True)
-class PotentialControllerConfig:
-    """Settings of :class:`PotentialController`.
-
-    Attributes:
-        period: control period [s]. None: the scenario's control period when
-            a builder adds the controller, :data:`DEFAULT_PERIOD` when it is
-            constructed directly.
-        task_gain: K_p of xdot_e = dX_d + K_p (X_d - X) [1/s].
-        centering_gain: K_c of the joint-centering term [1/s] (scalar or per
-            joint, chain order). For both, None (the default) derives them
-            from the arm: the shipped arm's 20 and 1 on the shipped arm
-            (:func:`~oac_drake.systems.default_gains.tracker_gains`).
-        posture_reference: q_0 of the centering term (chain order); the
-            configuration at initialization if None.
-        influence_distance: d_i [m]: pairs with g = d_c - r_o below it are
-            repelled; the wiring passes it to the ObstacleConstraintSystem.
-        full_gain_distance: g at which alpha_h reaches 1 [m].
-        repulsion_speed: v_0, alpha_o at the SOI boundary (g = 0) [m/s].
-        repulsion_exponent: p of alpha_o = v_0 ((d_i - g) / d_i)^p.
-        max_repulsion_speed: cap of alpha_o [m/s].
-        obstacle_feedforward: add max(0, u^T dX_o) (a moving obstacle's
-            approach speed) to the requested normal speed.
-        task_epsilon, task_damping: eps, lambda of the damped J_e^+ [m/rad].
-        obstacle_epsilon, obstacle_damping: eps, lambda of the damped
-            inverse of the obstacle rows [m/rad].
-        velocity_scale: the joint velocity limits are scaled by this (<= 1).
-        limit_gain: k_l of the position-limit velocity bound
-            k_l (q_max - margin - q) [1/s].
-        position_margin: margin inside the joint position limits [rad].
-        max_clamped: at most this many joints are fixed at a bound by joint
-            clamping before the command is clipped.
-        tracking_kp: joint-tracking gains of the inverse-dynamics controller
-            the wiring adds (chain order) [1/s^2]; None: the wiring's default.
-        tracking_kd: its damping [1/s]; None: critical damping 2 sqrt(kp).
-        joint_limit_repulsion: repel the joints from their position limits
-            as from obstacles: the wiring adds the joint-limit rows
-            (g = distance to the limit - ``position_margin``, rows +-e_i,
-            docs/limits.md) to the constraint system, and each row within the
-            influence distance gets the same null-space repulsion as a
-            critical point (rad/s instead of m/s).
-
-    Raises:
-        InvalidInputError: ``period`` is not None and not a finite number > 0.
-    """
-
-    period: float | None = None
-    task_gain: float | None = None
-    centering_gain: float | tuple | None = None
-    posture_reference: tuple[float, ...] | None = None
-    influence_distance: float = 0.08
-    full_gain_distance: float = 0.0
-    repulsion_speed: float = 0.15
-    repulsion_exponent: float = 2.0
-    max_repulsion_speed: float = 0.5
-    obstacle_feedforward: bool = True
-    task_epsilon: float = 0.05
-    task_damping: float = 0.05
-    obstacle_epsilon: float = 0.05
-    obstacle_damping: float = 0.05
-    velocity_scale: float = 0.95
-    limit_gain: float = 5.0
-    position_margin: float = 0.02
-    max_clamped: int = 4
-    tracking_kp: float | tuple | None = None
-    tracking_kd: float | tuple | None = None
-    joint_limit_repulsion: bool = True
-
-    def __post_init__(self):
-        check_optional_period(self.period)
-
-    @property
-    def repulsion(self) -> RepulsionParameters:
-        """The repulsion shape for :func:`~oac_drake.core.potential.potential_velocity`."""
-        return RepulsionParameters(
-            self.influence_distance,
-            self.full_gain_distance,
-            self.repulsion_speed,
-            self.repulsion_exponent,
-            self.max_repulsion_speed,
-        )
 
 
 class PotentialController(ArmController):
@@ -186,10 +101,6 @@ class PotentialController(ArmController):
         n, m = arm.num_joints, TASK_DIMENSION
         if n <= m:
             raise InvalidInputError(f"the arm has {n} joints: no redundancy for a position task")
-        if not 0 < config.velocity_scale <= 1:
-            raise InvalidInputError(
-                f"velocity_scale must be in (0, 1]; got {config.velocity_scale}"
-            )
         check_repulsion(config.repulsion)
         self._arm, self._config = arm, config
         self._n, self._m = n, m
@@ -199,15 +110,18 @@ class PotentialController(ArmController):
         self._v_max = arm.velocity_limits() * config.velocity_scale
         self._q_min = arm.lower_position_limits()
         self._q_max = arm.upper_position_limits()
-        if not config.limit_gain > 0 or not config.position_margin >= 0:
-            raise InvalidInputError("limit_gain must be > 0 and position_margin >= 0")
+        # More than n clamps are n: each one fixes a joint.
+        self._max_clamped = min(int(config.max_clamped), n)
         self._reference = (
             None
             if config.posture_reference is None
             else np.asarray(config.posture_reference, float)
         )
         if self._reference is not None and self._reference.shape != (n,):
-            raise InvalidInputError(f"posture_reference must have {n} values")
+            raise InvalidInputError(
+                f"posture_reference must have {n} values (chain order); "
+                f"got {excerpt(config.posture_reference)}"
+            )
         self._q_index = arm.position_indices
         self._q_take, self._v_take = arm.state_selectors()  # per step
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
@@ -307,7 +221,7 @@ class PotentialController(ArmController):
             task_damping=config.task_damping,
             obstacle_epsilon=config.obstacle_epsilon,
             obstacle_damping=config.obstacle_damping,
-            max_clamped=config.max_clamped,
+            max_clamped=self._max_clamped,
         )
         self._last_step = command
         x[s["command"]] = command.velocity
@@ -332,7 +246,7 @@ class _CompiledPotentialStep:
         prismatic = np.array(controller._arm.prismatic, dtype=bool)
         self._fixed = (
             settings,
-            int(config.max_clamped),
+            controller._max_clamped,
             task_gain,
             np.ascontiguousarray(controller._centering, dtype=float),
         )

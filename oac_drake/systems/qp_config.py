@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
-import numpy as np
-
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
-from oac_drake.core.validation import check_joint_settings
-from oac_drake.errors import InvalidInputError
+from oac_drake.core.validation import (
+    check_flag,
+    check_joint_settings,
+    check_number,
+    check_numbers,
+    per_joint,
+)
+from oac_drake.errors import InvalidInputError, excerpt
 
 
 @dataclass(frozen=True)
@@ -44,9 +49,11 @@ class QpControllerConfig:
             makes the barrier a critically damped second-order filter on g.
         influence_distance: pairs with g below this [m] get a barrier row;
             the wiring passes it to the ObstacleConstraintSystem.
-        max_obstacle_rows: fixed number of barrier rows of the QP. More pairs
-            than this: the closest are kept and the overload is logged.
-        position_horizon: horizon T_p of the joint position bounds [s]: qdd
+        max_obstacle_rows: fixed number of barrier rows of the QP, an int in
+            [0, :data:`MAX_OBSTACLE_ROWS`]. More pairs than this: the closest
+            are kept and the overload is logged.
+        position_horizon: horizon T_p of the joint position bounds [s] (both
+            horizons within :data:`HORIZON_RANGE`): qdd
             keeps q + v T_p + qdd T_p^2 / 2 within the position limits.
         velocity_horizon: horizon T_v of the joint velocity bounds [s]: qdd
             keeps v + qdd T_v within the velocity limits.
@@ -78,7 +85,10 @@ class QpControllerConfig:
             the solves deterministic (OSQP's default ties it to the measured
             setup time); ``scaling`` is off because every row is normalized
             each step (OSQP's Ruiz scaling is computed once, at setup, and
-            made the warm-started solves slower and less reliable).
+            made the warm-started solves slower and less reliable). They
+            follow OSQP's rules: ints where it takes ints, rho > 0, eps_abs
+            and eps_rel >= 0 and not both 0, max_iter >= 1, scaling at most
+            :data:`MAX_SCALING`.
         self_collision: barrier rows g = d - r_a - r_b - margin >= 0 that keep
             non-adjacent link capsules apart, among the obstacle pairs
             (docs/limits.md); None: none. A scenario diagram fits the
@@ -120,8 +130,25 @@ class QpControllerConfig:
     self_collision: SelfCollisionSettings | None = None
 
 
+#: The most barrier rows a config may ask for: the QP's matrices and the
+#: drift memory are sized by it, and 1000 pairs are far more than any scene
+#: needs with the closest kept.
+MAX_OBSTACLE_ROWS = 1024
+#: The horizons' range [s]: below it 2 / T_p^2 leaves the floats' range (and
+#: the QP's), above it the bounds no longer restrain a step.
+HORIZON_RANGE = (1.0e-6, 1.0e3)
+#: The largest int OSQP takes (its OSQPInt is 32 bits).
+OSQP_MAX_INT = 2**31 - 1
+#: OSQP's Ruiz scaling converges in a few passes (its default is 10); a huge
+#: count would only stall the setup.
+MAX_SCALING = 100
+
+
 def check_qp_config(c: QpControllerConfig, n: int) -> None:
     """Refuses settings the controller of an n-joint arm cannot run with.
+
+    The OSQP settings get OSQP's own rules (its ``validate_settings``),
+    checked here once instead of refused by OSQP at every step.
 
     Args:
         c: the settings.
@@ -130,18 +157,14 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
     Raises:
         InvalidInputError: naming the setting, what it must be and its value.
     """
-
-    def positive(name):
-        value = getattr(c, name)
-        if not (np.isfinite(value) and value > 0):
-            raise InvalidInputError(f"{name} must be a finite number > 0; got {value!r}")
-
-    if c.task_dimension not in (3, 6):
-        raise InvalidInputError(f"task_dimension must be 3 or 6; got {c.task_dimension!r}")
+    m = c.task_dimension
+    if not isinstance(m, numbers.Integral) or isinstance(m, bool) or m not in (3, 6):
+        raise InvalidInputError(f"task_dimension must be 3 or 6; got {excerpt(c.task_dimension)}")
     if c.period is not None:  # None: the scenario's, filled in by the builder
-        positive("period")
-    for name in ("slack_weight", "position_horizon", "velocity_horizon"):
-        positive(name)
+        check_number(c.period, "period", low=0, low_open=True, unit="s")
+    check_number(c.slack_weight, "slack_weight", low=0, low_open=True)
+    for name in ("position_horizon", "velocity_horizon"):
+        check_number(getattr(c, name), name, low=HORIZON_RANGE[0], high=HORIZON_RANGE[1], unit="s")
     for name in (
         "task_kp",
         "task_kd",
@@ -151,36 +174,56 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
         "barrier_k1",
         "influence_distance",
         "position_margin",
+        "barrier_relax_tolerance",
+        "relaxed_tolerance",
     ):
-        value = getattr(c, name)
-        if not (np.isfinite(value) and value >= 0):
-            raise InvalidInputError(f"{name} must be a finite number >= 0; got {value!r}")
+        check_number(getattr(c, name), name, low=0)
     if c.infeasible_fallback not in ("relax_barriers", "damped_stop"):
         raise InvalidInputError(
             "infeasible_fallback must be 'relax_barriers' or 'damped_stop'; "
-            f"got {c.infeasible_fallback!r}"
+            f"got {excerpt(c.infeasible_fallback)}"
         )
-    if not (np.isfinite(c.barrier_relax_length) and c.barrier_relax_length > 0):
+    check_number(c.barrier_relax_length, "barrier_relax_length", low=0, low_open=True, unit="m")
+    check_number(c.velocity_scale, "velocity_scale", low=0, high=1, low_open=True)
+    check_number(
+        c.max_obstacle_rows, "max_obstacle_rows", low=0, high=MAX_OBSTACLE_ROWS, integer=True
+    )
+    check_flag(c.model_joint_damping, "model_joint_damping")
+    if c.self_collision is not None and not isinstance(c.self_collision, SelfCollisionSettings):
         raise InvalidInputError(
-            f"barrier_relax_length must be a finite number > 0; got {c.barrier_relax_length!r}"
+            "self_collision must be None or a SelfCollisionSettings; "
+            f"got {excerpt(c.self_collision)}"
         )
-    if not (np.isfinite(c.barrier_relax_tolerance) and c.barrier_relax_tolerance >= 0):
-        raise InvalidInputError(
-            "barrier_relax_tolerance must be a finite number >= 0; "
-            f"got {c.barrier_relax_tolerance!r}"
-        )
-    if not 0 < c.velocity_scale <= 1:
-        raise InvalidInputError(f"velocity_scale must be in (0, 1]; got {c.velocity_scale}")
-    if int(c.max_obstacle_rows) != c.max_obstacle_rows or c.max_obstacle_rows < 0:
-        raise InvalidInputError(
-            f"max_obstacle_rows must be an integer >= 0; got {c.max_obstacle_rows!r}"
-        )
+    _check_osqp_settings(c)
+    for name in ("posture_kp", "posture_kd", "stop_kd", "effort_limits", "posture_reference"):
+        value = getattr(c, name)
+        if value is not None:
+            per_joint(value, 0.0, n, name)  # numbers, n or one, finite
+    # A negative stop damping would push the arm it should stop.
+    if c.stop_kd is not None:
+        check_numbers(c.stop_kd, "stop_kd", low=0, unit="N m s/rad")
     check_joint_settings(
         c,
         ("posture_kp", "posture_kd", "stop_kd", "effort_limits", "posture_reference"),
         n,
         positive=("effort_limits",),
     )
+
+
+def _check_osqp_settings(c: QpControllerConfig) -> None:
+    """OSQP's rules for the settings the config exposes, and ints where it takes ints."""
+    check_number(c.eps_abs, "eps_abs", low=0)
+    check_number(c.eps_rel, "eps_rel", low=0)
+    if c.eps_abs == 0 and c.eps_rel == 0:
+        raise InvalidInputError(
+            "eps_abs and eps_rel must not both be 0 (OSQP refuses that); got 0 and 0"
+        )
+    # The least-violation QP runs 4 max_iter: that count must fit OSQP's int too.
+    check_number(c.max_iter, "max_iter", low=1, high=OSQP_MAX_INT // 4, integer=True)
+    for name in ("check_termination", "adaptive_rho_interval"):
+        check_number(getattr(c, name), name, low=0, high=OSQP_MAX_INT, integer=True)
+    check_number(c.rho, "rho", low=0, low_open=True)
+    check_number(c.scaling, "scaling", low=0, high=MAX_SCALING, integer=True)
 
 
 def osqp_settings(c: QpControllerConfig, relaxation: bool = False) -> dict:
@@ -201,14 +244,14 @@ def osqp_settings(c: QpControllerConfig, relaxation: bool = False) -> dict:
         warm_starting=True,
         polishing=False,
         verbose=False,
-        eps_abs=c.eps_abs,
-        eps_rel=c.eps_rel,
-        max_iter=c.max_iter,
-        check_termination=c.check_termination,
-        adaptive_rho_interval=c.adaptive_rho_interval,
-        rho=c.rho,
-        scaling=c.scaling,
+        eps_abs=float(c.eps_abs),
+        eps_rel=float(c.eps_rel),
+        max_iter=int(c.max_iter),
+        check_termination=int(c.check_termination),
+        adaptive_rho_interval=int(c.adaptive_rho_interval),
+        rho=float(c.rho),
+        scaling=int(c.scaling),
     )
     if relaxation:  # OSQP's default rho (0.1) and Ruiz scaling
-        settings.update(max_iter=4 * c.max_iter, rho=0.1, scaling=10)
+        settings.update(max_iter=4 * int(c.max_iter), rho=0.1, scaling=10)
     return settings
