@@ -110,3 +110,14 @@ def test_a_name_is_one_printable_line(name):
     data = load_scenario("elbow_sphere").to_dict() | {"name": name}
     with pytest.raises(ScenarioError, match="field 'name'"):
         scenario_from_dict(data)
+
+
+def test_an_obstacle_error_names_the_file_and_the_obstacle(tmp_path):
+    data = load_scenario("elbow_sphere").to_dict()
+    data["obstacles"] = data["obstacles"] + [
+        {"center": [0.5, 0.3, 0.5], "kind": "box", "size": [0.1, 0.1], "soi_margin": 0.05}
+    ]
+    path = tmp_path / "bad_box.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ScenarioError, match=r"bad_box\.yaml: obstacles\[1\]: field 'size'"):
+        load_scenario(path)

@@ -82,6 +82,18 @@ class ObstacleConfig:
     soi_margin: float | None = None
     cover_margin: float = 0.01
 
+    @classmethod
+    def from_mapping(cls, item: dict, typed_fields, where: str) -> ObstacleConfig:
+        """The obstacle of a mapping; every error names ``where`` it is (file, index).
+
+        ``typed_fields`` checks the keys and types (the scenario module's).
+        """
+        try:
+            return cls(**typed_fields(cls, item, where))
+        except ScenarioError as error:
+            text = str(error)
+            raise ScenarioError(text if text.startswith(where) else f"{where}: {text}") from None
+
     def __post_init__(self):
         from oac_drake.scenarios.scenario import _coerce_fields
 

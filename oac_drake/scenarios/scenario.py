@@ -194,7 +194,7 @@ def scenario_from_dict(data, source: str = "scenario") -> Scenario:
         raise ScenarioError(f"{source}: a scenario must be a mapping; got {type(data).__name__}")
     values = _typed_fields(Scenario, data, source)
     values["obstacles"] = [
-        ObstacleConfig(**_typed_fields(ObstacleConfig, item, f"{source}: obstacles[{i}]"))
+        ObstacleConfig.from_mapping(item, _typed_fields, f"{source}: obstacles[{i}]")
         for i, item in enumerate(values.get("obstacles") or [])
     ]
     try:
@@ -276,7 +276,7 @@ def _obstacle_list(value) -> list:
     obstacles = []
     for i, item in enumerate(value):
         if isinstance(item, dict):
-            item = ObstacleConfig(**_typed_fields(ObstacleConfig, item, f"obstacles[{i}]"))
+            item = ObstacleConfig.from_mapping(item, _typed_fields, f"obstacles[{i}]")
         elif not isinstance(item, ObstacleConfig):
             raise ScenarioError(
                 f"field 'obstacles[{i}]' must be an ObstacleConfig or a mapping; "
