@@ -120,6 +120,38 @@ def test_a_negative_velocity_limit_is_an_invalid_model(tmp_path):
         add_arm(MultibodyPlant(0.001), path)
 
 
+def test_a_fixed_joints_limits_are_not_checked(tmp_path):
+    # Drake ignores a fixed joint's <limit>: a tool flange's swapped limits load.
+    text = serial_arm_urdf(7).replace(
+        '<joint name="ee_joint" type="fixed">',
+        '<joint name="ee_joint" type="fixed"><limit lower="0.1" upper="-0.1" velocity="-1"/>',
+    )
+    path = tmp_path / "fixed_limits.urdf"
+    path.write_text(text)
+    instance, _ = add_arm(MultibodyPlant(0.001), path)
+    assert instance is not None
+
+
+def test_an_unreadable_model_is_an_invalid_model(tmp_path, monkeypatch):
+    import xml.etree.ElementTree as ET
+
+    path = _arm_with(tmp_path, '<limit lower="-2" upper="2" effort="150" velocity="2"/>')
+
+    def refused(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(ET, "parse", refused)
+    with pytest.raises(InvalidModelError, match="cannot read arm model"):
+        add_arm(MultibodyPlant(0.001), path)
+
+
+def test_an_empty_address_means_none():
+    from oac_drake.analysis.run_checks import check_backend
+
+    check_backend("local", "")
+    check_backend("ray", "") if importlib.util.find_spec("ray") else None
+
+
 def test_swapped_sdf_limits_are_an_invalid_model(tmp_path):
     path = tmp_path / "bad.sdf"
     path.write_text(

@@ -249,3 +249,9 @@ def test_adaptive_soft_hold_gains_cap_the_braking_steps(arm, kp):
     assert 0 <= gains.braking_steps <= MAX_BRAKING_STEPS
     if kp == 1e-20:
         assert gains.braking_steps == MAX_BRAKING_STEPS
+
+
+def test_numpy_zero_d_gains_and_a_range_of_posture_joints_are_accepted(arm):
+    QpController(arm, QpControllerConfig(task_kp=np.array(900.0)))
+    config = AdaptiveControllerConfig(posture_joints=range(3, 7))
+    assert AdaptiveController(arm, config) is not None

@@ -16,6 +16,7 @@ from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSyste
     [
         (lambda: ObstacleSet([[0.0, 0.0, 0.0]], soi_radii="a"), "soi_radii"),
         (lambda: ObstacleSet([[0.0, 0.0, 0.0]], soi_radii=-1.0), "soi_radii"),
+        (lambda: ObstacleSet(np.zeros((2, 3)), soi_radii=[0.1, [0.2]]), "soi_radii"),
         (lambda: ObstacleSet(np.zeros((2, 3)), ids=[[1, 2], [3]]), "ids"),
         (lambda: ObstacleSet(np.zeros((2, 3)), shape_ids=[[1, 2], [3]]), "shape_ids"),
         (lambda: ObstacleSet([[0.0, 0.0, 0.0]]).moved_along("abc"), "along a path"),
@@ -28,6 +29,10 @@ from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSyste
 def test_core_objects_name_the_bad_field(build, field):
     with pytest.raises(InvalidInputError, match=field):
         build()
+
+
+def test_a_numpy_zero_d_margin_is_a_number():
+    assert sphere_cover("box", [0.1, 0.1, 0.1], np.array(0.01)).radii.size > 0
 
 
 def test_one_soi_radius_for_all_still_broadcasts():

@@ -84,8 +84,16 @@ def test_a_relative_model_path_is_relative_to_the_scenario_file(tmp_path, monkey
 
 def test_numbers_in_exponent_form_are_numbers(tmp_path):
     path = tmp_path / "numbers.yaml"
-    path.write_text("a: 1e-3\nb: -2E+4\nc: 1.5e-3\nd: '1e-3'\ne: 1e3x\n")
-    assert read_yaml(path) == {"a": 0.001, "b": -20000.0, "c": 0.0015, "d": "1e-3", "e": "1e3x"}
+    path.write_text("a: 1e-3\nb: -2E+4\nc: 1.5e0\nd: '1e-3'\ne: 1e3x\nf: .5e-2\ng: 2.E0\n")
+    assert read_yaml(path) == {
+        "a": 0.001,
+        "b": -20000.0,
+        "c": 1.5,
+        "d": "1e-3",
+        "e": "1e3x",
+        "f": 0.005,
+        "g": 2.0,
+    }
 
 
 def test_a_shape_radius_must_bound_the_shape():
@@ -102,7 +110,32 @@ def test_a_sphere_refuses_fields_it_would_ignore():
     with pytest.raises(ScenarioError, match="not 'size'"):
         ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.2, size=[1.0, 2.0, 3.0])
     with pytest.raises(ScenarioError, match="not both"):
-        ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.2, soi_margin=0.1)
+        ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.25, soi_margin=0.1)
+
+
+def test_a_sphere_given_by_its_margin_survives_a_copy_and_a_file():
+    import dataclasses
+
+    sphere = ObstacleConfig(center=[0.5, 0.0, 0.3], radius=0.05, soi_margin=0.03)
+    assert dataclasses.replace(sphere, center=[0.4, 0.0, 0.3]).sphere_soi_radius == 0.08
+    scenario = load_scenario("elbow_sphere").replace(obstacles=[sphere])
+    again = scenario_from_dict(yaml.safe_load(yaml.safe_dump(scenario.to_dict())))
+    assert again.obstacles[0].sphere_soi_radius == pytest.approx(0.08)
+
+
+@pytest.mark.parametrize(
+    "kind, size, bound",
+    [
+        ("box", [0.3, 0.1, 0.05], 0.5 * (0.3**2 + 0.1**2 + 0.05**2) ** 0.5),
+        ("cylinder", [0.05, 0.2], (0.05**2 + 0.1**2) ** 0.5),
+        ("capsule", [0.05, 0.2], 0.15),
+    ],
+)
+def test_a_shape_radius_may_be_its_exact_bounding_sphere(kind, size, bound):
+    shape = dict(center=[0.5, 0.0, 0.5], kind=kind, size=size, soi_margin=0.05)
+    assert ObstacleConfig(**shape, radius=bound).physical_radius == bound
+    with pytest.raises(ScenarioError, match=f"at least {bound:.4g} m"):
+        ObstacleConfig(**shape, radius=0.99 * bound)
 
 
 @pytest.mark.parametrize("name", ["two\nlines", "tab\there", "bell\x07"])

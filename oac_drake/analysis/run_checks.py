@@ -80,7 +80,7 @@ def check_backend(backend: str, address: str | None) -> None:
         raise InvalidInputError(
             f"--backend: unknown backend {excerpt(backend)}; choose one of {list(BACKENDS)}"
         )
-    if address is None:
+    if address is None or address == "":  # no address: Ray starts a local cluster
         return
     if backend != "ray":
         raise InvalidInputError(

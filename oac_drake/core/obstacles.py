@@ -33,6 +33,14 @@ def pair_keys(links: np.ndarray, obstacle_ids: np.ndarray) -> np.ndarray:
     return obstacle_ids * float(MAX_LINKS) + (links + 1.0)
 
 
+def _is_scalar(value) -> bool:
+    """Whether ``value`` is one number (a ragged list is not, and is refused later)."""
+    try:
+        return np.ndim(value) == 0
+    except ValueError:
+        return False
+
+
 def _integers(value) -> np.ndarray:
     """``value`` as an array; a ragged one as an empty float array, which the checks refuse."""
     try:
@@ -98,7 +106,7 @@ class ObstacleSet:
             if velocities is None
             else as_array(velocities, "obstacle velocities", (k, 3))
         )
-        if np.ndim(soi_radii) == 0:  # one radius for all
+        if _is_scalar(soi_radii):  # one radius for all
             one = as_positive(soi_radii, "obstacle soi_radii", ())
             soi = np.full(k, float(one))
         else:

@@ -88,6 +88,8 @@ def sphere_cover(kind: str, size, margin: float = 0.01) -> SphereCover:
     if np.any(size[:1] <= 0) or np.any(size[1:] < 0 if lengths_may_be_zero else size[1:] <= 0):
         what = "radius" if kind == "sphere" else "size"
         raise InvalidInputError(f"a {kind}'s {what} must be positive; got {size.tolist()}")
+    if isinstance(margin, np.ndarray) and margin.ndim == 0:
+        margin = margin.item()
     if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
         raise InvalidInputError(f"the cover margin must be a number [m]; got {excerpt(margin)}")
     if not (math.isfinite(margin) and margin >= MIN_MARGIN):

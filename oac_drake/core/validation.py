@@ -175,6 +175,8 @@ def check_number(
     Raises:
         InvalidInputError: naming ``name``, what is allowed and the value.
     """
+    if isinstance(value, np.ndarray) and value.ndim == 0:  # numpy's 0-d array: its number
+        value = value.item()
     ok = _is_real(value) and (isinstance(value, numbers.Integral) if integer else _finite(value))
     if not (ok and _within(value, low, high, low_open, high_open)):
         kind = "an integer" if integer else "a finite number"

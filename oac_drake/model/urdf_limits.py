@@ -14,6 +14,9 @@ from pathlib import Path
 from oac_drake.errors import InvalidModelError
 from oac_drake.model.urdf_copy import local_path
 
+#: The URDF joint types whose <limit> Drake reads.
+_LIMITED_TYPES = ("revolute", "prismatic", "continuous")
+
 
 def check_urdf_limits(source: str, package_map=None) -> None:
     """Refuses a URDF joint whose limits Drake would assert on while parsing.
@@ -32,9 +35,14 @@ def check_urdf_limits(source: str, package_map=None) -> None:
         root = ET.parse(path).getroot()
     except ET.ParseError:
         return  # loadable_source and Drake report it
+    except OSError as error:
+        raise InvalidModelError(
+            f"cannot read arm model {source}: {error.strerror or error}"
+        ) from None
     for joint in root.iter("joint"):
         limit = joint.find("limit")
-        if limit is None:
+        # Drake reads the limits of the joints that move; a fixed joint's are ignored.
+        if limit is None or joint.get("type") not in _LIMITED_TYPES:
             continue
         name = joint.get("name")
         lower, upper, velocity = (_number(limit.get(key)) for key in ("lower", "upper", "velocity"))

@@ -40,6 +40,14 @@ def rpy_matrix(rpy) -> np.ndarray:
     )
 
 
+def _bounding_radius(kind: str, size: list[float]) -> float:
+    """The smallest sphere about a shape's centre that holds it (box, cylinder, capsule) [m]."""
+    if kind == "box":
+        return 0.5 * math.hypot(*size)
+    radius, length = size
+    return math.hypot(radius, length / 2.0) if kind == "cylinder" else radius + length / 2.0
+
+
 @dataclass
 class ObstacleConfig:
     """An obstacle of a scenario: a sphere (the default), box, cylinder or capsule.
@@ -114,10 +122,17 @@ class ObstacleConfig:
                 raise ScenarioError(
                     f"a sphere takes field 'radius', not 'size'; got size {excerpt(self.size)}"
                 )
-            if self.soi_radius is not None and self.soi_margin is not None:
+            soi, margin = self.soi_radius, self.soi_margin
+            # Validation fills soi_radius in from soi_margin: a copy carries both, agreeing.
+            if (
+                soi is not None
+                and margin is not None
+                and not math.isclose(soi, self.radius + margin, rel_tol=1e-12, abs_tol=1e-15)
+            ):
                 raise ScenarioError(
-                    "a sphere takes one of fields 'soi_radius' and 'soi_margin', not both; "
-                    f"got {excerpt(self.soi_radius)} and {excerpt(self.soi_margin)}"
+                    "a sphere takes one of fields 'soi_radius' and 'soi_margin', not both "
+                    f"(unless soi_radius = radius + soi_margin); got {excerpt(self.soi_radius)} "
+                    f"and {excerpt(self.soi_margin)}"
                 )
             if self.soi_radius is None and self.soi_margin is not None:
                 self.soi_radius = self.radius + self.soi_margin
@@ -142,15 +157,16 @@ class ObstacleConfig:
             cover = self.cover()
         except InvalidInputError as error:
             raise ScenarioError(str(error)) from None
-        reach = float((np.linalg.norm(cover.centers, axis=1) + cover.radii).max())
         if self.radius is None:
-            self.radius = reach
-        elif not (math.isfinite(self.radius) and self.radius >= reach * (1.0 - 1e-9)):
+            self.radius = float((np.linalg.norm(cover.centers, axis=1) + cover.radii).max())
+            return
+        bound = _bounding_radius(self.kind, self.size)
+        if not (math.isfinite(self.radius) and self.radius >= bound * (1.0 - 1e-9)):
             # The base-overlap check and the clearance bounds take it as a
             # bounding sphere: a smaller one would let the shape through.
             raise ScenarioError(
                 f"field 'radius' of a {self.kind} is the radius of a sphere about its centre "
-                f"that bounds it, at least {reach:.4g} m here; got {excerpt(self.radius)} "
+                f"that bounds it, at least {bound:.4g} m here; got {excerpt(self.radius)} "
                 "(leave it out to have it computed)"
             )
 

@@ -237,7 +237,7 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
     r = n - m
     joints = config.posture_joints
     if joints is not None and (
-        not isinstance(joints, (list, tuple, np.ndarray))
+        not isinstance(joints, (list, tuple, range, np.ndarray))
         or (isinstance(joints, np.ndarray) and joints.ndim != 1)
         or not all(isinstance(j, numbers.Integral) and not isinstance(j, bool) for j in joints)
     ):
