@@ -151,6 +151,7 @@ class ObstacleConstraintSystem(LeafSystem):
             raise InvalidInputError(
                 f"extra_rows must be a sequence of row sources; got {excerpt(extra_rows)}"
             )
+        extra_rows = tuple(extra_rows)  # a generator is read once
         for source in extra_rows:
             if not (
                 callable(getattr(source, "values", None))
@@ -165,7 +166,7 @@ class ObstacleConstraintSystem(LeafSystem):
                 raise InvalidInputError(
                     f"a {type(source).__name__} for {joints} joints; the arm has {n}"
                 )
-        self._extra_rows = tuple(extra_rows)
+        self._extra_rows = extra_rows
         self._q_index, self._v_index = arm.state_selectors()
         self._selectors = np.array([arm.position_indices, n + arm.velocity_indices], np.int64)
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
