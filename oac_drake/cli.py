@@ -55,32 +55,6 @@ def summary_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def check_output_file(path: str | None, flag: str) -> None:
-    """Refuses a file ``path`` that cannot be written, before any work is done.
-
-    Creates the missing parent folders; leaves no file behind.
-
-    Raises:
-        InvalidInputError: naming ``flag``, the path and why.
-    """
-    if path is None:
-        return
-    target = Path(path)
-    try:
-        if target.is_dir():
-            raise InvalidInputError(f"{flag} {excerpt(path)} is a folder; give a file name")
-        existed = target.exists()
-        target.parent.mkdir(parents=True, exist_ok=True)
-        with open(target, "a"):
-            pass
-        if not existed:
-            target.unlink()
-    except OSError as error:
-        raise InvalidInputError(
-            f"{flag} {excerpt(path)} cannot be written: {error.strerror or error}"
-        ) from None
-
-
 def _write_output(path: str, text: str, flag: str) -> None:
     """Writes ``text`` to the file ``path`` given to ``flag``.
 
@@ -88,20 +62,17 @@ def _write_output(path: str, text: str, flag: str) -> None:
         InvalidInputError: the write failed (a full disk, say: no pre-check
             foresees that); names ``flag``, the file and why.
     """
+    from oac_drake.analysis.run_checks import output_error
+
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(text)
     except OSError as error:
-        raise _write_error(flag, path, error) from None
-
-
-def _write_error(flag: str, path, error: OSError) -> InvalidInputError:
-    return InvalidInputError(
-        f"{flag} {excerpt(str(path))} could not be written: {error.strerror or error}"
-    )
+        raise output_error(Path(path), error, flag) from None
 
 
 def _simulate(args) -> int:
+    from oac_drake.analysis.run_checks import check_output_file, output_error
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import check_duration, run_scenario
 
@@ -137,7 +108,7 @@ def _simulate(args) -> int:
         try:
             path = save_replay(meshcat, args.html)
         except OSError as error:
-            raise _write_error("--html", args.html, error) from None
+            raise output_error(Path(args.html), error, "--html") from None
         print(f"replay written to {path} ({path.stat().st_size / 1e6:.1f} MB; opens offline)")
     if meshcat is not None and args.wait:
         input("Replay is in Meshcat; press Enter to quit.")
@@ -261,6 +232,7 @@ def _sweep(args) -> int:
 
 
 def _bench(args) -> int:
+    from oac_drake.analysis.run_checks import check_output_file
     from oac_drake.bench import run_bench
 
     check_output_file(args.out, "--out")

@@ -9,9 +9,8 @@ under "Animations" in the control panel plays, pauses and scrubs it.
 from __future__ import annotations
 
 import re
-import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 if TYPE_CHECKING:
     from pydrake.geometry import Meshcat
@@ -123,38 +122,10 @@ def write_replay(
         InvalidInputError: ``path`` is a folder, or its folder cannot be made
             (checked before the run).
     """
-    path = check_replay_path(path)
+    from oac_drake.analysis.run_checks import check_output_file
+
+    path = cast(Path, check_output_file(path, "replay path"))
     return write_html(record_run(scenario, controller, duration)[1], path)
-
-
-def check_replay_path(path: str | Path) -> Path:
-    """``path`` as a Path, refused before a run if no replay can be written there.
-
-    Makes the missing parent folders (as :func:`write_html` would); a full
-    disk is only found when writing.
-
-    Raises:
-        InvalidInputError: ``path`` is not a str or Path, is a folder, or its
-            parent cannot be made or is not a folder.
-    """
-    from oac_drake.errors import InvalidInputError, excerpt
-
-    if not isinstance(path, (str, Path)) or not str(path):
-        raise InvalidInputError(f"replay path must be a file name; got {excerpt(path)}")
-    path = Path(path)
-    if path.is_dir():
-        raise InvalidInputError(f"replay path {excerpt(str(path))} is a folder; give a file name")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # A file made and removed at once: the folder takes files (not so in /proc).
-        with tempfile.TemporaryFile(dir=path.parent):
-            pass
-    except OSError as error:
-        raise InvalidInputError(
-            f"replay path {excerpt(str(path))}: its folder {excerpt(str(path.parent))} "
-            f"cannot hold it: {error.strerror or error}"
-        ) from None
-    return path
 
 
 def external_urls(html: str) -> list[str]:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -12,6 +10,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.validation import check_number
 from oac_drake.diagrams.controller_configs import ControllerConfig
 from oac_drake.diagrams.controller_wiring import AddedController
 from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_diagram
@@ -46,28 +45,16 @@ def check_duration(duration: float | None) -> float | None:
         InvalidInputError: otherwise (a negative or NaN end time would fail in
             Drake's simulator, an infinite one would never end).
     """
-    if duration is not None and not (
-        isinstance(duration, numbers.Real)  # numpy's scalars too
-        and not isinstance(duration, bool)
-        and math.isfinite(duration)
-        and duration > 0
-    ):
-        raise InvalidInputError(
-            f"duration must be a finite number of seconds > 0; got {excerpt(duration)}"
-        )
-    return None if duration is None else float(duration)
+    if duration is None:
+        return None
+    check_number(duration, "duration", low=0, low_open=True, unit="s")
+    return float(duration)
 
 
 def _check_log_period(log_period) -> None:
-    if log_period is not None and not (
-        isinstance(log_period, numbers.Real)
-        and not isinstance(log_period, bool)
-        and math.isfinite(log_period)
-        and 0 < float(log_period) <= MAX_CONTROL_PERIOD
-    ):
-        raise InvalidInputError(
-            f"log_period must be None (the plant's time step) or a number of seconds in "
-            f"(0, {MAX_CONTROL_PERIOD:g}]; got {excerpt(log_period)}"
+    if log_period is not None:  # None: the plant's time step
+        check_number(
+            log_period, "log_period", low=0, low_open=True, high=MAX_CONTROL_PERIOD, unit="s"
         )
 
 

@@ -44,6 +44,36 @@ def check_output_folder(out: Path, flag: str = "--out") -> Path:
     return out
 
 
+def check_output_file(path: str | Path | None, flag: str) -> Path | None:
+    """``path`` as a Path, refused before any work if no file can be written there.
+
+    Creates the missing parent folders; leaves no file behind (a full disk is
+    only found when writing: :func:`output_error`).
+
+    Raises:
+        InvalidInputError: naming ``flag``, the path and why.
+    """
+    if path is None:
+        return None
+    if not isinstance(path, (str, Path)) or not str(path):
+        raise InvalidInputError(f"{flag} must be a file name; got {excerpt(path)}")
+    target = Path(path)
+    try:
+        if target.is_dir():
+            raise InvalidInputError(f"{flag} {excerpt(str(path))} is a folder; give a file name")
+        existed = target.exists()
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with open(target, "a"):
+            pass
+        if not existed:
+            target.unlink()
+    except OSError as error:
+        raise InvalidInputError(
+            f"{flag} {excerpt(str(path))} cannot be written: {error.strerror or error}"
+        ) from None
+    return target
+
+
 def max_workers() -> int:
     """The most worker processes a run may ask for: :data:`WORKERS_PER_CORE` per core."""
     return WORKERS_PER_CORE * (os.cpu_count() or 1)
@@ -149,8 +179,9 @@ def check_run(scenario, duration: float | None) -> None:
 
 
 def output_error(out: Path, error: OSError, flag: str = "--out") -> InvalidInputError:
-    """The error for a result file in ``out`` that could not be written."""
-    where = excerpt(str(error.filename or out))
+    """The error for ``out`` (a result file, or the folder of one) that could not be written."""
+    written = Path(error.filename) if error.filename else out
+    where = "" if written == out else f": {excerpt(str(written))}"
     return InvalidInputError(
-        f"{flag} {excerpt(str(out))}: {where} could not be written: {error.strerror or error}"
+        f"{flag} {excerpt(str(out))}{where} could not be written: {error.strerror or error}"
     )

@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from oac_drake.core.validation import check_number
 from oac_drake.errors import InvalidInputError, excerpt
 
 #: The kinds of shape a cover is made for.
@@ -88,12 +89,8 @@ def sphere_cover(kind: str, size, margin: float = 0.01) -> SphereCover:
     if np.any(size[:1] <= 0) or np.any(size[1:] < 0 if lengths_may_be_zero else size[1:] <= 0):
         what = "radius" if kind == "sphere" else "size"
         raise InvalidInputError(f"a {kind}'s {what} must be positive; got {size.tolist()}")
-    if isinstance(margin, np.ndarray) and margin.ndim == 0:
-        margin = margin.item()
-    if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)):
-        raise InvalidInputError(f"the cover margin must be a number [m]; got {excerpt(margin)}")
-    if not (math.isfinite(margin) and margin >= MIN_MARGIN):
-        raise InvalidInputError(f"the cover margin must be >= {MIN_MARGIN} m; got {margin!r}")
+    check_number(margin, "the cover margin", low=MIN_MARGIN, unit="m")
+    margin = float(margin)
     if kind == "sphere":
         return SphereCover(np.zeros((1, 3)), size.copy(), 0.0)
     if kind == "capsule":

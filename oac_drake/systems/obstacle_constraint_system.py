@@ -20,16 +20,9 @@ from oac_drake.core.extra_selection import with_extra_candidates
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.link_segments import world_segments
 from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.validation import check_number
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
-
-
-def _is_integer(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
 def _with_chain(chain, evaluation, state: np.ndarray) -> ActiveConstraints:
@@ -117,32 +110,20 @@ class ObstacleConstraintSystem(LeafSystem):
         """
         super().__init__()
         n = arm.num_joints
-        if max_rows is not None and not _is_integer(max_rows):
-            raise InvalidInputError(f"max_rows must be an integer >= 0 or None; got {max_rows!r}")
-        if max_rows is None:
-            if not _is_integer(task_dimension) or not 0 <= task_dimension <= n:
-                raise InvalidInputError(
-                    f"task_dimension must be an integer from 0 to the arm's {n} joints "
-                    f"(3: a position task, 6: the full pose); got {excerpt(task_dimension)}"
-                )
+        if max_rows is None:  # m = 3: a position task, 6: the full pose
+            check_number(task_dimension, "task_dimension", low=0, high=n, integer=True)
             r = n - int(task_dimension)
         else:
+            check_number(max_rows, "max_rows", low=0, integer=True)
             r = int(max_rows)
-        if r < 0:
-            raise InvalidInputError(f"max_rows must be >= 0; got {r}")
         self._arm = arm
         self._n = n
         self._max_rows = r
         self._policy = check_policy(overload_policy)
-        if not _is_number(influence_distance) or not np.isfinite(influence_distance):
-            raise InvalidInputError(
-                f"influence_distance must be a finite number [m]; got {excerpt(influence_distance)}"
-            )
+        check_number(influence_distance, "influence_distance", unit="m")
         self._influence = float(influence_distance)
-        if prune_margin is not None and not (_is_number(prune_margin) and prune_margin >= 0):
-            raise InvalidInputError(
-                f"prune_margin must be a number >= 0 [m] or None; got {excerpt(prune_margin)}"
-            )
+        if prune_margin is not None:
+            check_number(prune_margin, "prune_margin", low=0, unit="m")
         self._prune = (
             None if prune_margin is None else max(self._influence, 0.0) + float(prune_margin)
         )
