@@ -6,7 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from oac_drake.core.activation_zone import (
+    lead_zones,
     row_steps,
+    start_ramp,
     zone_rows,
     zone_weights,
 )
@@ -53,8 +55,33 @@ def test_the_rate_is_continuous_in_g(zone, g, rate):
     assert abs(rates[1] - rates[0]) <= 1.5 / zone * abs(rate) * 2 * h + 1e-15
 
 
-def test_only_joint_limit_rows_integrate_at_their_weight():
+def test_obstacle_and_joint_limit_rows_integrate_at_their_weight():
     w = np.array([0.2, 0.5, 0.9])
-    np.testing.assert_array_equal(row_steps(w, None), [1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(row_steps(w, None), w)
     kinds = np.array([ROW_OBSTACLE, ROW_JOINT_LIMIT, ROW_SELF])
-    np.testing.assert_array_equal(row_steps(w, kinds), [1.0, 0.5, 1.0])
+    np.testing.assert_array_equal(row_steps(w, kinds), [0.2, 0.5, 1.0])
+
+
+def test_lead_zones_widen_only_approaching_obstacle_rows_up_to_the_widest():
+    rates = np.array([0.5, -0.5, 2.0, 0.5])
+    kinds = np.array([ROW_OBSTACLE, ROW_OBSTACLE, ROW_OBSTACLE, ROW_JOINT_LIMIT])
+    zones = lead_zones(rates, kinds, 0.03, (0.1, 0.09))
+    np.testing.assert_allclose(zones, [0.08, 0.03, 0.09, 0.03])
+    np.testing.assert_array_equal(lead_zones(rates, None, 0.03, (0.0, 0.09)), np.full(4, 0.03))
+
+
+def test_a_wider_zone_weighs_a_fast_pair_in_from_farther_out():
+    g = np.array([0.05, 0.05])
+    zones = lead_zones(np.array([0.0, 0.5]), None, 0.03, (0.1, 0.09))
+    w = zone_weights(g, zones)
+    assert w[0] == 0.0 and 0.0 < w[1] < 1.0
+
+
+def test_the_start_ramp_brings_the_rates_in_smoothly():
+    assert start_ramp(0.0, 0.05) == 0.0 and start_ramp(0.05, 0.05) == 1.0
+    assert start_ramp(0.0, 0.0) == 1.0
+    values = [start_ramp(t, 0.05) for t in np.linspace(0.0, 0.06, 61)]
+    assert np.all(np.diff(values) >= 0.0)
+    assert max(np.diff(values)) < 0.04  # no step: at most 1.5 / 50 per millisecond
+    _, rate = zone_rows(np.array([-0.01]), np.array([0.01]), np.array([0.2]), 0.03, 0.5)
+    assert rate[0] == pytest.approx(0.1)

@@ -417,9 +417,14 @@ def _approaching(n, g, speed=0.05):
     return row._replace(g=np.array([g]), error=np.array([-g]), error_rate=np.array([speed]))
 
 
-def _torque_jump(arm, zone, before, after):
-    """|torque change| when the pair goes from ``before`` to ``after`` in one step."""
-    harness = _Harness(arm, saturate=False, activation_zone=zone)
+def _torque_jump(arm, zone, before, after, **config):
+    """|torque change| when the pair goes from ``before`` to ``after`` in one step.
+
+    The zone alone unless ``config`` says otherwise: no widening by speed,
+    no start ramp.
+    """
+    config = {"zone_lead": 0.0, "start_ramp": 0.0, **config}
+    harness = _Harness(arm, saturate=False, activation_zone=zone, **config)
     state = np.concatenate([Q0, np.zeros(7)])
     X, _ = _tip(arm, Q0)
     reference = np.concatenate([X, np.zeros(6)])
@@ -443,6 +448,40 @@ def test_a_pair_entering_the_activation_zone_changes_the_torque_continuously(arm
     inside = _torque_jump(arm, 0.01, _approaching(7, -3e-5), _approaching(7, -5e-5))
     assert crossing < 0.02 * switched
     assert crossing == pytest.approx(inside, rel=0.5)
+
+
+def test_a_fast_pair_enters_at_the_edge_of_its_widened_zone_continuously(arm):
+    none = ActiveConstraints.none(7)
+    lead = {"zone_lead": 0.1}
+    # At 0.5 m/s the zone is 1 + 5 cm: a pair at 5.999 cm weighs in near 0 ...
+    entering = _torque_jump(arm, 0.01, none, _approaching(7, 0.05999, 0.5), **lead)
+    # ... and at 3 cm it already brakes, where the 1 cm zone would not yet.
+    braking = _torque_jump(arm, 0.01, none, _approaching(7, 0.03, 0.5), **lead)
+    unwidened = _torque_jump(arm, 0.01, none, _approaching(7, 0.03, 0.5))
+    assert entering < 1e-3
+    assert braking > 1.0 and unwidened < 1e-9
+
+
+def test_the_start_ramp_brings_a_moving_pairs_damper_in_over_its_time(arm):
+    """A pair already approaching in the zone at switch-on: no full damper in the first step."""
+    state = np.concatenate([Q0, np.zeros(7)])
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X, np.zeros(6)])
+
+    def torques(ramp, active):
+        harness = _Harness(arm, saturate=False, zone_lead=0.0, start_ramp=ramp)
+        return np.array([harness.step(state, reference, active)[0] for _ in range(80)])
+
+    pair, none = _approaching(7, 0.005, 0.2), ActiveConstraints.none(7)
+    for ramp in (0.0, 0.05):
+        damper = np.abs(torques(ramp, pair) - torques(ramp, none)).max(axis=1)
+        if ramp == 0.0:
+            full = damper[0]
+            assert full > 5.0  # the damper is all there in the first step
+        else:
+            assert damper[0] < 0.1 * full  # not at switch-on
+            assert np.abs(np.diff(damper)).max() < 0.1 * full  # brought in over the ramp
+            assert damper[60] == pytest.approx(full, rel=0.2)  # all of it after 50 ms
 
 
 def test_a_pair_leaving_its_soi_changes_the_torque_continuously(arm):

@@ -17,6 +17,9 @@ from tests.test_robots import needs_robot_data
 
 DT = 0.001
 
+#: The adaptive controller without its speed governor (docs/smooth_avoidance.md).
+UNGOVERNED = AdaptiveControllerConfig(speed_governor=None)
+
 
 def test_capture_starts_from_the_model_gravity():
     q = np.array([0.1, -0.2, 0.3])
@@ -183,8 +186,9 @@ def _drift_after_abort(result) -> np.ndarray:
 def test_shipped_arm_stays_where_it_aborted():
     # Sweep trial 7 (start inside an SOI): the arm aborts at 1.41 s while
     # moving. A hold resting on the rows' learned bias carried it 0.4 m on.
+    # Without the speed governor, which slows the arm enough not to abort here.
     scenario = random_scenario(7, 1, "start_inside_soi")
-    result = run_scenario(scenario, "adaptive", duration=2.4)
+    result = run_scenario(scenario, UNGOVERNED, duration=2.4)
     drift = _drift_after_abort(result)
     assert drift.max() < 0.005
     assert drift[-1] < 0.002
@@ -227,7 +231,8 @@ def test_hold_brakes_from_full_speed_without_chattering():
     # at its effort limits; braked, it passes joint 1 near 0, where joints 0
     # and 2 line up. A diagonal PD chattered there between the effort limits
     # (69 steps of more than 50,000 N m/s in 1.83-1.89 s).
-    result = run_scenario(random_scenario(150, 1, "fast_obstacle"), "adaptive")
+    # Without the speed governor, which slows the arm enough not to abort here.
+    result = run_scenario(random_scenario(150, 1, "fast_obstacle"), UNGOVERNED)
     codes = result.status_codes
     latched = np.flatnonzero(codes == int(ControllerStatus.ABORTED))[0]
     rates = np.abs(np.diff(result.series.torques[latched + 5 :], axis=0)) / DT

@@ -12,6 +12,7 @@ from pydrake.systems.analysis import Simulator
 from oac_drake.core.activation_zone import (
     displaced_shares,
     end_fades,
+    lead_zones,
     row_steps,
     zone_rows,
     zone_weights,
@@ -56,8 +57,10 @@ def test_law_update_matches_adaptive_forces_of_signals(seed, rows, with_h):
     c=st.integers(1, 4),
     zone=st.sampled_from([0.02, 0.1]),
     with_kinds=st.booleans(),
+    lead=st.sampled_from([(0.0, 0.0), (0.1, 0.09), (0.05, 0.3)]),
+    rate_scale=st.sampled_from([1.0, 0.0, 0.37]),
 )
-def test_zone_blend_matches_the_activation_zone(seed, c, zone, with_kinds):
+def test_zone_blend_matches_the_activation_zone(seed, c, zone, with_kinds, lead, rate_scale):
     rng = np.random.default_rng(seed)
     m, r = 3, 4
     rows = m + 2 * r
@@ -83,9 +86,12 @@ def test_zone_blend_matches_the_activation_zone(seed, c, zone, with_kinds):
         steps,
         fades,
         shares,
+        *lead,
+        rate_scale,
     )
-    w = zone_weights(g, zone) * fades
-    expected_error, expected_rate = zone_rows(g, act_error, act_rate, zone)
+    zones = lead_zones(act_rate, kinds if with_kinds else None, zone, lead)
+    w = zone_weights(g, zones) * fades
+    expected_error, expected_rate = zone_rows(g, act_error, act_rate, zone, rate_scale)
     np.testing.assert_allclose(weight[slot_rows], w, atol=TOLERANCE)
     np.testing.assert_array_equal(shares, displaced_shares(w))
     np.testing.assert_allclose(

@@ -147,6 +147,9 @@ def test_the_bound_stops_a_stretched_elbow_from_chattering_in_closed_loop():
     from oac_drake.analysis.sweep import random_scenario
 
     scenario = random_scenario(67, 1, "none")
-    unbounded = AdaptiveControllerConfig(posture_damping_step=0.0)
+    # The speed governor alone keeps this elbow from chattering: the bound is
+    # measured without it.
+    unbounded = AdaptiveControllerConfig(posture_damping_step=0.0, speed_governor=None)
+    bounded = AdaptiveControllerConfig(speed_governor=None)
     assert _torque_rate_p99(scenario, unbounded) > 100_000
-    assert _torque_rate_p99(scenario, "adaptive") < 10_000
+    assert _torque_rate_p99(scenario, bounded) < 10_000

@@ -66,7 +66,9 @@ def test_joint_limit_rows_brake_a_fast_joint_early_not_hard():
     )
     rates = {}
     for braked in (True, False):
-        config = AdaptiveControllerConfig(**({} if braked else {"joint_limit_braking": None}))
+        # Without the speed governor, which brakes the joint before its row does.
+        settings = {} if braked else {"joint_limit_braking": None}
+        config = AdaptiveControllerConfig(speed_governor=None, **settings)
         metrics = run_scenario(scenario, config).metrics
         assert metrics["status"] == "ok"
         assert metrics["collisions"] == 0

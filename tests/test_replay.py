@@ -195,8 +195,12 @@ def test_replay_records_arm_and_overlay(elbow_replay):
     tracks = _animation_tracks(elbow_replay.read_text(encoding="utf-8"))
     assert any("oac_arm7/link4" in path for path in tracks)
     visible = tracks[SLOT0][".visible"]
-    assert visible[0] == (0, False)  # no constraint at the start
-    assert any(value for _, value in visible)  # the elbow enters the SOI
+    # The elbow is within the constraint system's influence distance (the
+    # widest zone, 9 cm) of the sphere all run: its slot is shown throughout,
+    # and its critical point moves along the link as the arm goes past.
+    assert visible[0] == (0, True) and all(value for _, value in visible)
+    positions = {tuple(np.round(value, 4)) for _, value in tracks[SLOT0][".position"]}
+    assert len(positions) > 20
     assert len(tracks[f"{PREFIX}/reference"][".position"]) > 100
 
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from oac_drake.core.extra_rows import ROW_JOINT_LIMIT, ROW_OBSTACLE
+from oac_drake.core.extra_rows import ROW_OBSTACLE, ROW_SELF
 
 
-def zone_weights(g: np.ndarray, zone: float) -> np.ndarray:
-    """W = s^2 (3 - 2 s), s = clip(1 - g / zone, 0, 1), for ``zone`` > 0.
+def zone_weights(g: np.ndarray, zone: float | np.ndarray) -> np.ndarray:
+    """W = s^2 (3 - 2 s), s = clip(1 - g / zone, 0, 1), for ``zone`` > 0 (one, or one per row).
 
     0 at g >= zone, 1 at g <= 0, with zero slope at both ends.
     """
@@ -22,8 +22,26 @@ def zone_weights(g: np.ndarray, zone: float) -> np.ndarray:
     return s * s * (3.0 - 2.0 * s)
 
 
+def lead_zones(
+    error_rate: np.ndarray, kinds: np.ndarray | None, zone: float, lead: tuple[float, float]
+) -> np.ndarray:
+    """(c,) each row's zone: ``zone`` widened by ``lead`` = (T, widest) of its approach speed.
+
+    An obstacle row's zone is min(zone + T max(0, dE/dt), widest), so a fast
+    link is weighed in from farther out and its approach damper ramps in over
+    a longer way; a slow one keeps ``zone``. The other rows (joint limits,
+    self-collision) keep ``zone``. T = 0 leaves every row at ``zone``.
+    """
+    time, widest = lead
+    zones = np.full(error_rate.shape[0], zone)
+    if time > 0.0:
+        widened = np.minimum(zone + time * np.maximum(error_rate, 0.0), max(widest, zone))
+        zones = widened if kinds is None else np.where(kinds == ROW_OBSTACLE, widened, zone)
+    return zones
+
+
 def zone_rows(
-    g: np.ndarray, error: np.ndarray, error_rate: np.ndarray, zone: float
+    g: np.ndarray, error: np.ndarray, error_rate: np.ndarray, zone: float, rate_scale: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """The error and rate a constraint row tracks, inside the zone or the SOI.
 
@@ -40,6 +58,7 @@ def zone_rows(
         error: (c,) E_c = -g of the rows (21).
         error_rate: (c,) dE_c/dt = -dg/dt (22).
         zone: the activation zone's width [m], > 0.
+        rate_scale: the factor on the rate (the start ramp, :func:`start_ramp`).
 
     Returns:
         (error, rate) of the rows, each (c,).
@@ -47,7 +66,19 @@ def zone_rows(
     depth = np.clip(-g / zone, 0.0, 1.0)
     receding = depth * depth * (3.0 - 2.0 * depth)
     rate = np.maximum(error_rate, 0.0) + receding * np.minimum(error_rate, 0.0)
-    return np.maximum(error, 0.0), rate
+    return np.maximum(error, 0.0), rate_scale * rate
+
+
+def start_ramp(t: float, ramp: float) -> float:
+    """The smoothstep of clip(t / ramp, 0, 1): 0 at switch-on, 1 from ``ramp`` [s] on; 1 for ramp 0.
+
+    A pair already moving in the zone when the controller starts would meet
+    the full approach damper in the first step; its rate comes in over ``ramp``.
+    """
+    if ramp <= 0.0:
+        return 1.0
+    s = min(max(t / ramp, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
 
 
 def end_fades(
@@ -95,20 +126,19 @@ def end_fades(
 def row_steps(weights: np.ndarray, kinds: np.ndarray | None) -> np.ndarray:
     """(c,) the fraction of a full integration step each constraint row's integrals take.
 
-    A constraint row integrates at full step whatever its weight, so that its
-    gains have adapted to the approach when it comes to count. A joint-limit
-    row takes its weight instead: braked (``JointLimitRows``' ``braking``),
-    its g holds still while the joint creeps toward the limit at a speed its
-    rate still reports, and at full step its integrals would wind up at a
-    weight near 0 until a small change of weight stepped the torque.
+    Obstacle and joint-limit rows integrate at their weight's step: a row
+    adapts as much as it counts, so a pair that sits far out in a (widened)
+    zone does not wind its gains up at a weight near 0 for a small change of
+    weight to step the torque with later. Self-collision rows integrate at
+    full step whatever their weight.
 
     Args:
         weights: (c,) the rows' weights.
         kinds: (c,) their kinds, or None: every row an obstacle row.
     """
     if kinds is None:
-        return np.ones(weights.shape[0])
-    return np.where(kinds == ROW_JOINT_LIMIT, weights, 1.0)
+        return weights.copy()
+    return np.where(kinds == ROW_SELF, 1.0, weights)
 
 
 def displaced_shares(weights: np.ndarray) -> np.ndarray:
@@ -122,16 +152,20 @@ def displaced_shares(weights: np.ndarray) -> np.ndarray:
     return np.sort(weights)[::-1]
 
 
-def constraint_weights(active, c: int, chain_points: np.ndarray, zone: float) -> np.ndarray:
+def constraint_weights(
+    active, c: int, chain_points: np.ndarray, zone: float, lead: tuple[float, float] = (0.0, 0.0)
+) -> np.ndarray:
     """(c,) the weights of the first c rows of ``active`` (an ActiveConstraints).
 
-    The zone weight of each row's g, times its end fade when the rows are on
-    the chain's own segments (``active.chain_ends``, :func:`end_fades`).
+    The zone weight of each row's g in its own zone (:func:`lead_zones`),
+    times its end fade when the rows are on the chain's own segments
+    (``active.chain_ends``, :func:`end_fades`, over ``zone``).
     """
-    w = zone_weights(active.g[:c], zone)
+    row_kinds = None if active.kinds is None else active.kinds[:c]
+    w = zone_weights(active.g[:c], lead_zones(active.error_rate[:c], row_kinds, zone, lead))
     if not active.chain_ends:
         return w
-    kinds = None if active.kinds is None else active.kinds[:c] == ROW_OBSTACLE
+    kinds = None if row_kinds is None else row_kinds == ROW_OBSTACLE
     rows = active.points[:c], active.links[:c], active.obstacle_ids[:c]
     return w * end_fades(chain_points, *rows, kinds, zone)
 
@@ -147,6 +181,8 @@ def blend_rows(
     used: np.ndarray,
     posture_ref: np.ndarray,
     joints: np.ndarray | None,
+    lead: tuple[float, float] = (0.0, 0.0),
+    rate_scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The adaptive step's constraint rows weighed in across the zone (numpy path).
 
@@ -168,14 +204,16 @@ def blend_rows(
         used: (rows,) bool, the rows in use.
         posture_ref: (r,) the posture targets, moved in place.
         joints: (r,) the posture joints' values, or None: targets held.
+        lead: (T, widest) the zones' widening by approach speed (:func:`lead_zones`).
+        rate_scale: the rows' rate factor (:func:`start_ramp`).
 
     Returns:
         The rows' weights in the torque, and their integration steps (rows, 1).
     """
     m, r, zone, period = rows
-    w = constraint_weights(active, c, chain_points, zone)
+    w = constraint_weights(active, c, chain_points, zone, lead)
     error[slot_rows], rate[slot_rows] = zone_rows(
-        active.g[:c], active.error[:c], active.error_rate[:c], zone
+        active.g[:c], active.error[:c], active.error_rate[:c], zone, rate_scale
     )
     weight = used.astype(float)
     weight[slot_rows] = w

@@ -65,7 +65,7 @@ def add_adaptive_controller(
         max_rows=ctrl.redundancy,
         overload_policy=wiring.scenario.overload_policy,
         task_dimension=config.task_dimension,
-        influence_distance=config.activation_zone,
+        influence_distance=ctrl.activation_zone,
         connect_rows=config.obstacle_constraints,
         extra_rows=[
             *(

@@ -62,6 +62,10 @@ class CompiledAdaptiveStep:
                 0.0,
                 0.0,
                 controller._damping_bound,
+                controller._lead[0],
+                controller._lead[1],
+                1.0,  # the rate scale, set per step
+                float(controller._governor is not None),
             ]
         )
         table = np.ascontiguousarray(controller._table, dtype=float)
@@ -89,6 +93,9 @@ class CompiledAdaptiveStep:
             "links": np.zeros((n, 13)),
             "mass": np.zeros((n, n)),
             "damping_work": np.zeros((n + 3 * r + 1, n)),
+            "governor_limits": controller._governor_limits,
+            "governor_settings": controller._governor_settings,
+            "governor_work": np.zeros((n + 3, n)),
             "posture": posture,
             "posture_state": controller._posture_state,
             "layout": layout,
@@ -154,6 +161,7 @@ class CompiledAdaptiveStep:
         chain: tuple[np.ndarray, np.ndarray],
         c: int,
         overloaded: bool,
+        rate_scale: float = 1.0,
     ) -> int:
         """One step into the packed state ``x``: slots, torque, reports, integrals, hold target.
 
@@ -172,11 +180,13 @@ class CompiledAdaptiveStep:
             chain: (chain points, joint axes) at q.
             c: the constraints kept (the first c of ``active``), <= r.
             overloaded: whether more pairs are active than there are rows.
+            rate_scale: the constraint rows' rate factor (the start ramp).
         """
         settings, (floats, ints, places) = self._settings, self._packed
         settings[4] = _OVERLOADED if overloaded else _OK
         settings[5] = active.count
         settings[6] = active.chain_ends
+        settings[10] = rate_scale
         kinds = self._no_kinds if active.kinds is None else active.kinds
         points, axes = chain
         return _controller_step(

@@ -12,7 +12,8 @@ from oac_drake.core.active_set import check_policy
 from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.core.joint_limit_rows import JointLimitRows, check_braking
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
-from oac_drake.core.validation import check_flag, check_optional_period
+from oac_drake.core.speed_governor import SpeedGovernor
+from oac_drake.core.validation import check_flag, check_number, check_optional_period
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.default_gains import joint_limit_row_scales, posture_gains
@@ -72,6 +73,21 @@ class AdaptiveControllerConfig:
             torque each time a link crosses it. Only pairs inside their SOI
             count for the overload policy: a pair only within the zone never
             aborts the task or reports OVERLOADED.
+        zone_lead: T [s]: an obstacle pair's zone is widened by T times its
+            approach speed, up to ``widest_zone``, so that a fast link meets
+            its approach damper from farther out and over a longer way
+            (docs/smooth_avoidance.md). 0: every zone is ``activation_zone``.
+        widest_zone: the widest a zone gets [m] (the constraint system's
+            influence distance: ``AdaptiveController.activation_zone``); at
+            least ``activation_zone``.
+        start_ramp: [s] over which the constraint rows' rates come in from
+            the controller's start (t = 0), so that a pair already moving in
+            the zone does not meet the full approach damper in the first
+            step. 0: no ramp.
+        speed_governor: bounds each joint's speed below its velocity limit
+            and brakes it before its position limits
+            (:class:`~oac_drake.core.speed_governor.SpeedGovernor`, its
+            settings); None: no governor.
         joint_limit_constraints: keep the joints off their position limits
             with constraint rows g = theta - theta_min - margin >= 0 and
             g = theta_max - theta - margin >= 0 in the same active set as the
@@ -132,6 +148,10 @@ class AdaptiveControllerConfig:
     resume_posture_in_place: bool = True
     obstacle_constraints: bool = True
     activation_zone: float = 0.03
+    zone_lead: float = 0.1
+    widest_zone: float = 0.09
+    start_ramp: float = 0.05
+    speed_governor: SpeedGovernor | None = SpeedGovernor()
     joint_limit_constraints: bool = False
     joint_limit_margin: float | tuple | None = None
     joint_limit_braking: tuple[float, float] | None = (0.2, 0.05)
@@ -176,6 +196,14 @@ class AdaptiveControllerConfig:
         if not (isinstance(zone, (int, float)) and math.isfinite(zone) and zone >= 0.0):
             raise InvalidInputError(
                 f"activation_zone must be a finite distance >= 0 [m]; got {zone!r}"
+            )
+        check_number(self.zone_lead, "zone_lead", low=0.0, unit="s")
+        check_number(self.widest_zone, "widest_zone", low=zone, unit="m")
+        check_number(self.start_ramp, "start_ramp", low=0.0, unit="s")
+        governor = self.speed_governor
+        if governor is not None and not isinstance(governor, SpeedGovernor):
+            raise InvalidInputError(
+                f"speed_governor must be a SpeedGovernor or None; got {excerpt(governor)}"
             )
         braking = self.joint_limit_braking
         if braking is not None:
@@ -313,3 +341,22 @@ def joint_limit_rows(
         joint_limit_row_scales(nominal or arm),
         braking,
     )
+
+
+def zone_lead(config: AdaptiveControllerConfig) -> tuple[float, float]:
+    """(T, widest): the zones' widening by approach speed; none without a zone."""
+    if config.activation_zone <= 0.0:
+        return (0.0, 0.0)
+    return (float(config.zone_lead), float(config.widest_zone))
+
+
+def governor_arrays(
+    config: AdaptiveControllerConfig, arm: ArmKinematics
+) -> tuple[np.ndarray, np.ndarray]:
+    """The speed governor's per-joint limits (4, n) and settings (5,) on ``arm``.
+
+    The defaults' when the governor is off: the compiled step takes them either way.
+    """
+    governor = config.speed_governor or SpeedGovernor()
+    lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
+    return governor.limits(lower, upper, arm.velocity_limits()), governor.as_array()

@@ -14,6 +14,7 @@ from oac_drake.core.compiled.finite_kernels import NONFINITE_INPUT
 from oac_drake.core.discrete_damping import bound_damping
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
+from oac_drake.core.speed_governor import governor_torque
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
@@ -23,6 +24,8 @@ from oac_drake.systems.adaptive_config import (
     checked_posture_joints,
     default_posture_gains,
     default_posture_joints,
+    governor_arrays,
+    zone_lead,
 )
 from oac_drake.systems.adaptive_hold import HoldLaw
 from oac_drake.systems.adaptive_orientation import orientation_rows
@@ -142,6 +145,9 @@ class AdaptiveController(ArmController):
         self._posture = np.array(posture)
         self._dt = DEFAULT_PERIOD if config.period is None else float(config.period)
         self._zone = float(config.activation_zone)
+        self._lead = zone_lead(config)
+        self._governor = config.speed_governor
+        self._governor_limits, self._governor_settings = governor_arrays(config, arm)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
         # Defaults come from the nominal arm: the controller knows no payload.
@@ -249,8 +255,8 @@ class AdaptiveController(ArmController):
 
     @property
     def activation_zone(self) -> float:
-        """The zone [m] outside the SOIs: the constraint system's ``influence_distance``."""
-        return self._zone
+        """The widest zone [m] outside the SOIs: the constraint system's ``influence_distance``."""
+        return max(self._zone, self._lead[1])
 
     # Hooks of the update template ----------------------------------------
     def _start(self, x, state, active):
@@ -265,8 +271,9 @@ class AdaptiveController(ArmController):
             torque = gravity_holding_torque(self._model, q)
         integrals = x[s["integrals"]].reshape(self._rows, 6)
         integrals[: self._m + self._r, 0] = start_bias_integrals(
-            self._arm, q, torque, self._posture_jacobian, self._table, self._m, active, self._zone
-        )
+            self._arm, q, torque, self._posture_jacobian, self._table, self._m, active, self._zone,
+            self._lead,
+        )  # fmt: skip
         x[s["hold_bias"]] = torque
         x[s["torque"]] = np.clip(torque, -self._effort, self._effort)  # until the first step
 
@@ -305,14 +312,14 @@ class AdaptiveController(ArmController):
             x[self._status_code + 1] = active.count
             x[s["torque"]] = self._hold_torque(x, q, v)
             return None
-        # Kinematics: shared from the constraint system when it is connected.
-        if chain is None:
+        if chain is None:  # shared from the constraint system when it is connected
             chain = self._arm.forward.chain_points(q)
         c = min(len(active.error), r)  # constraints displace posture tasks from the end
         # A pair inside its SOI without a row (zone-only pairs break no promise).
         overloaded = (active.violated if self._zone > 0.0 else active.count) > c
+        ramp = zones.start_ramp(t, self._config.start_ramp)
         if self._kernel is not None:  # the same step, compiled, the slots and checks included
-            return self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded)
+            return self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded, ramp)
         if c or np.count_nonzero(x[self._slot_keys]):
             slot_rows = self._assign_slots(x, active, c)
         integrals = x[s["integrals"]].reshape(self._rows, 6)
@@ -361,8 +368,9 @@ class AdaptiveController(ArmController):
                 joints = q[self._posture] if self._config.resume_posture_in_place else None
                 sizes = (m, r, self._zone, self._dt)
                 weight, dt_used = zones.blend_rows(
-                    active, c, slot_rows, chain[0], sizes, error, rate, used, posture_ref, joints
-                )
+                    active, c, slot_rows, chain[0], sizes, error, rate, used, posture_ref, joints,
+                    self._lead, ramp,
+                )  # fmt: skip
             else:
                 error[slot_rows] = active.error[:c]
                 rate[slot_rows] = active.error_rate[:c]
@@ -383,6 +391,9 @@ class AdaptiveController(ArmController):
         if clipped.any():
             dt_used = without_windup(dt_used, jacobian, integrands[:, 0], torque, clipped)
         integrals += dt_used * integrands
+        if self._governor is not None:  # after the law: its integrals do not see it
+            arrays = (self._governor_limits, self._mass_at(q), self._dt, self._governor_settings)
+            torque = torque + governor_torque(q, v, *arrays)
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]

@@ -61,7 +61,9 @@ def gravity_holding_torque(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
     return -chain_gravity(arm, arm.plant.CreateDefaultContext(), q)
 
 
-def start_posture_weights(active, r: int, zone: float, chain_points: np.ndarray) -> np.ndarray:
+def start_posture_weights(
+    active, r: int, zone: float, chain_points: np.ndarray, lead: tuple[float, float] = (0.0, 0.0)
+) -> np.ndarray:
     """(r,) the weights of the posture rows in the first step, given its rows ``active``.
 
     As in the step: each pair kept (at most r) displaces a posture row from
@@ -77,7 +79,7 @@ def start_posture_weights(active, r: int, zone: float, chain_points: np.ndarray)
         return weights
     shares = np.ones(c)
     if zone > 0.0:
-        shares = displaced_shares(constraint_weights(active, c, chain_points, zone))
+        shares = displaced_shares(constraint_weights(active, c, chain_points, zone, lead))
     if np.isfinite(shares).all():
         weights[r - 1 - np.arange(c)] = 1.0 - shares
     return np.where(weights < MIN_SEEDED_WEIGHT, 0.0, weights)
@@ -92,6 +94,7 @@ def start_bias_integrals(
     m: int,
     active=None,
     zone: float = 0.0,
+    lead: tuple[float, float] = (0.0, 0.0),
 ) -> np.ndarray:
     """The bias integrals of the m + r rows of Y that put J_y^T W d(0) = ``torque`` at ``q``.
 
@@ -111,6 +114,7 @@ def start_bias_integrals(
         m: the task dimension.
         active: the first step's rows, or None.
         zone: the controller's activation zone [m].
+        lead: its zones' widening by approach speed (T, widest).
 
     Returns:
         (m + r,) the integrals of the d term, to go in column 0 of the state.
@@ -121,7 +125,7 @@ def start_bias_integrals(
     if m == 6:
         rows.append(angular_jacobian(arm, axes))
     if active is not None:
-        weights = start_posture_weights(active, posture_jacobian.shape[0], zone, points)
+        weights = start_posture_weights(active, posture_jacobian.shape[0], zone, points, lead)
         posture_jacobian = posture_jacobian * weights[:, None]
     jacobian = np.vstack([*rows, posture_jacobian])
     used = len(jacobian)

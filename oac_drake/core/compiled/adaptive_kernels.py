@@ -7,7 +7,7 @@ Each piece is its own small function, the loop form of its numpy reference
 integration), with ``damping_kernels``' bound on the posture dampers.
 :func:`adaptive_step` composes them with the row assembly of
 ``AdaptiveController._step`` (a position task, m = 3, or the full pose,
-m = 6, with :func:`orientation_rows`), writing into the
+m = 6: ``task_row_kernels``), writing into the
 controller's packed state; :func:`controller_step` puts the slot assignment
 (``slot_kernels.assign_slot_rows``) and the model's mass matrix
 (``mass_kernels``) in front of it, for one call per step.
@@ -27,10 +27,11 @@ from oac_drake.core.compiled.finite_kernels import (
     inputs_finite,
     spans_finite,
 )
+from oac_drake.core.compiled.governor_kernels import govern
 from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
 from oac_drake.core.compiled.packed import view_1d, view_2d, view_3d
-from oac_drake.core.compiled.rotation_kernels import rotation_matrix_into, rotation_vector_into
 from oac_drake.core.compiled.slot_kernels import assign_slot_rows
+from oac_drake.core.compiled.task_row_kernels import orientation_rows, task_rows
 from oac_drake.core.compiled.zone_kernels import end_fades, zone_blend
 
 #: Offsets of the packed state's slices that the kernels write, in this order
@@ -98,77 +99,6 @@ def windup_steps(steps, jacobian, integrands, torque, limits):
 
 
 @njit(cache=True)
-def task_rows(points, axes, prismatic, v, reference, jacobian, signals):
-    """Rows 0-2 (the position task): J_e, E = X_d - X, dE = dX_d - J_e v, feedforward.
-
-    ``reference`` is [X_d; dX_d; ddX_d] of the task, 3m entries (m = 3 or 6).
-    """
-    n = axes.shape[0]
-    m = reference.shape[0] // 3
-    tip = points[n]
-    for a in range(3):
-        signals[a, 1] = reference[a] - tip[a]
-    for j in range(n):
-        if prismatic[j]:
-            c0, c1, c2 = axes[j, 0], axes[j, 1], axes[j, 2]
-        else:
-            r0, r1, r2 = tip[0] - points[j, 0], tip[1] - points[j, 1], tip[2] - points[j, 2]
-            c0 = axes[j, 1] * r2 - axes[j, 2] * r1
-            c1 = axes[j, 2] * r0 - axes[j, 0] * r2
-            c2 = axes[j, 0] * r1 - axes[j, 1] * r0
-        jacobian[0, j], jacobian[1, j], jacobian[2, j] = c0, c1, c2
-    for a in range(3):
-        speed = 0.0
-        for j in range(n):
-            speed += jacobian[a, j] * v[j]
-        signals[a, 2] = reference[m + a] - speed
-        for t in range(3):
-            signals[a, 3 + t] = reference[m * t + a]
-
-
-@njit(cache=True)
-def orientation_rows(axes, prismatic, v, reference, rotation, rotation_work, jacobian, signals):
-    """Rows 3-5 of the full pose (m = 6): ``systems.adaptive_orientation.orientation_rows``.
-
-    J_w (the revolute joints' world axes), E = the world rotation vector of
-    R_d R^T, dE = w_d - J_w v, and feedforward (0, w_d, dw_d): orientation
-    rows take no position-type feedforward.
-
-    Args:
-        axes: (n, 3) world joint axes.
-        prismatic: (n,) prismatic-joint mask.
-        v: (n,) joint rates, chain order.
-        reference: (18,) [X_d; dX_d; ddX_d], the orientation a rotation vector.
-        rotation: (3, 3) the tip frame's rotation in the world, R.
-        rotation_work: (3, 3, 3) scratch.
-        jacobian: the step's rows, 3-5 written.
-        signals: the step's signals, rows 3-5 written.
-    """
-    n = axes.shape[0]
-    desired, product, error = rotation_work[0], rotation_work[1], rotation_work[2, 0]
-    rotation_matrix_into(reference[3:6], desired)
-    for i in range(3):
-        for j in range(3):
-            product[i, j] = (
-                desired[i, 0] * rotation[j, 0]
-                + desired[i, 1] * rotation[j, 1]
-                + desired[i, 2] * rotation[j, 2]
-            )
-    rotation_vector_into(product, error)
-    for a in range(3):
-        row = 3 + a
-        speed = 0.0
-        for j in range(n):
-            jacobian[row, j] = 0.0 if prismatic[j] else axes[j, a]
-            speed += jacobian[row, j] * v[j]
-        signals[row, 1] = error[a]
-        signals[row, 2] = reference[9 + a] - speed
-        signals[row, 3] = 0.0
-        signals[row, 4] = reference[9 + a]
-        signals[row, 5] = reference[15 + a]
-
-
-@njit(cache=True)
 def adaptive_step(
     points,
     axes,
@@ -198,6 +128,9 @@ def adaptive_step(
     law_work,
     mass,
     damping_work,
+    governor_limits,
+    governor_settings,
+    governor_work,
     x,
     layout,
 ):
@@ -225,7 +158,9 @@ def adaptive_step(
         act_kinds: (>= c,) their row kinds, or empty for obstacle rows only.
         settings: (dt, zone, resume in place, has h, status code, count,
             whether the rows fade at their links' far ends, the posture
-            dampers' bound, 0 for none).
+            dampers' bound, 0 for none, the zones' lead time, the widest
+            zone, this step's rate scale (the start ramp), whether the
+            speed governor acts).
         table: (rows, 20) the gains (``AdaptiveGains.as_rows``): initial
             values, k, h, W_p and W_v.
         limits: (2, n) the effort limits the anti-windup watches, then the
@@ -237,6 +172,9 @@ def adaptive_step(
         mass: (n, n) the arm model's mass matrix at q (read when the
             dampers' bound is set).
         damping_work: (n + 3r + 1, n) scratch.
+        governor_limits: (4, n) ``SpeedGovernor.limits``.
+        governor_settings: (5,) ``SpeedGovernor.as_array``.
+        governor_work: (n + 3, n) scratch.
         x: the packed state, written in place.
         layout: offsets of :data:`LAYOUT` in ``x``.
     """
@@ -295,6 +233,9 @@ def adaptive_step(
             steps,
             fades,
             shares,
+            settings[8],
+            settings[9],
+            settings[10],
         )
         if resume:
             for j in range(c):
@@ -323,6 +264,8 @@ def adaptive_step(
     for i in range(rows):
         for t in range(6):
             integrals[i, t] += (dt * steps[i]) * integrands[i, t]
+    if settings[11] > 0.0:  # the speed governor, after the law (its integrals do not see it)
+        govern(q, v, governor_limits, mass, dt, governor_settings, governor_work, torque)
     for j in range(n):
         torque[j] = min(max(torque[j], -limits[1, j]), limits[1, j])
         x[o_hold_q + j] = q[j]
@@ -340,7 +283,7 @@ def adaptive_step(
 PACKED_FLOATS = (
     *("settings", "table", "limits", "jacobian", "signals", "work", "law_work"),
     *("rotation_work", "terms", "inertias", "reflected", "poses", "links", "mass"),
-    "damping_work",
+    *("damping_work", "governor_limits", "governor_settings", "governor_work"),
 )
 PACKED_INTS = ("posture", "posture_state", "layout", "slot_rows", "spans")
 
@@ -397,11 +340,14 @@ def controller_step(
     rotation_work = view_3d(floats, places, 7)
     mass = view_2d(floats, places, 13)
     damping_work = view_2d(floats, places, 14)
-    posture = view_1d(ints, places, 15)
-    posture_state = view_1d(ints, places, 16)
-    layout = view_1d(ints, places, 17)
-    slot_rows = view_1d(ints, places, 18)
-    if settings[7] > 0.0:
+    governor_limits = view_2d(floats, places, 15)
+    governor_settings = view_1d(floats, places, 16)
+    governor_work = view_2d(floats, places, 17)
+    posture = view_1d(ints, places, 18)
+    posture_state = view_1d(ints, places, 19)
+    layout = view_1d(ints, places, 20)
+    slot_rows = view_1d(ints, places, 21)
+    if settings[7] > 0.0 or settings[11] > 0.0:
         terms, inertias = view_3d(floats, places, 8), view_2d(floats, places, 9)
         reflected, poses = view_1d(floats, places, 10), view_3d(floats, places, 11)
         links = view_2d(floats, places, 12)
@@ -444,7 +390,10 @@ def controller_step(
         law_work,
         mass,
         damping_work,
+        governor_limits,
+        governor_settings,
+        governor_work,
         x,
         layout,
     )
-    return STEPPED if spans_finite(x, view_2d(ints, places, 19)) else NONFINITE_OUTPUT
+    return STEPPED if spans_finite(x, view_2d(ints, places, 22)) else NONFINITE_OUTPUT

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from oac_drake.core.extra_rows import ROW_JOINT_LIMIT
+from oac_drake.core.extra_rows import ROW_OBSTACLE, ROW_SELF
 
 
 @njit(cache=True)
@@ -62,28 +62,37 @@ def zone_blend(
     steps,
     fades,
     shares,
+    lead,
+    widest,
+    rate_scale,
 ):
     """``AdaptiveController._blend`` with core.activation_zone's weights and rows.
 
     Constraint row j (slot ``slot_rows[j]``) weighs w = s^2 (3 - 2 s) times
-    ``fades[j]``, s = clip(1 - g / zone, 0, 1), and tracks max(0, E) and the
+    ``fades[j]``, s = clip(1 - g / z_j, 0, 1), z_j its zone widened by
+    ``lead`` seconds of its approach speed up to ``widest`` (obstacle rows;
+    ``lead_zones``), and tracks max(0, E) and ``rate_scale`` times the
     approach rate plus the receding rate weighed by the smoothstep of
     clip(-g / zone, 0, 1) (``zone_rows``); the posture rows from the last one
     up keep 1 - w of the weights in decreasing order (``displaced_shares``),
     left in ``shares`` for the posture follow. ``weight`` comes in as the rows
     in use (1/0) and ``steps`` as the same; the constraint rows integrate at
-    full step, the joint-limit ones (``act_kinds``, empty: none) at their
-    weight's (``row_steps``).
+    their weight's step, the self-collision ones (``act_kinds``, empty: none)
+    at full step (``row_steps``).
     """
     c = g.shape[0]
+    kinds = act_kinds.shape[0] > 0
     for j in range(c):
-        s = min(max(1.0 - g[j] / zone, 0.0), 1.0)
+        z = zone
+        if lead > 0.0 and not (kinds and act_kinds[j] != ROW_OBSTACLE):
+            z = min(zone + lead * max(act_rate[j], 0.0), max(widest, zone))
+        s = min(max(1.0 - g[j] / z, 0.0), 1.0)
         w = s * s * (3.0 - 2.0 * s) * fades[j]
         row = slot_rows[j]
         error[row] = max(act_error[j], 0.0)
         depth = min(max(-g[j] / zone, 0.0), 1.0)
         receding = depth * depth * (3.0 - 2.0 * depth)
-        rate[row] = max(act_rate[j], 0.0) + receding * min(act_rate[j], 0.0)
+        rate[row] = rate_scale * (max(act_rate[j], 0.0) + receding * min(act_rate[j], 0.0))
         weight[row] = w
         # Insertion into the decreasing shares (c <= r rows).
         i = j
@@ -96,5 +105,5 @@ def zone_blend(
     for i in range(weight.shape[0]):
         steps[i] = weight[i]
     for j in range(c):
-        joint_limit = act_kinds.shape[0] > 0 and act_kinds[j] == ROW_JOINT_LIMIT
-        steps[slot_rows[j]] = weight[slot_rows[j]] if joint_limit else 1.0
+        self_row = kinds and act_kinds[j] == ROW_SELF
+        steps[slot_rows[j]] = 1.0 if self_row else weight[slot_rows[j]]
