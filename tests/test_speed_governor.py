@@ -47,8 +47,9 @@ def test_a_joint_at_rest_inside_its_margin_is_pushed_back_out():
     assert tau[1] < 0.0 and tau[0] == 0.0
 
 
-def test_a_joint_without_a_velocity_limit_is_not_governed():
-    limits = GOVERNOR.limits(LOWER, UPPER, np.array([np.inf, 1.5, 2.0]))
+@pytest.mark.parametrize("none", [np.inf, 0.0])
+def test_a_joint_without_a_velocity_limit_is_not_governed(none):
+    limits = GOVERNOR.limits(LOWER, UPPER, np.array([none, 1.5, 2.0]))
     tau = _torque([0.0, 0.0, 0.0], [50.0, 0.0, 0.0], limits)
     np.testing.assert_array_equal(tau, 0.0)
 

@@ -64,9 +64,10 @@ class SpeedGovernor:
     def limits(self, lower: np.ndarray, upper: np.ndarray, v_max: np.ndarray) -> np.ndarray:
         """(4, n) the governor's per-joint constants: v_max, lower, upper, margin.
 
-        A joint without a velocity limit (inf) is not governed; a joint
-        without position limits has only the speed bound.
+        A joint without a velocity limit (inf, or a model's 0 for none) is
+        not governed; a joint without position limits has only the speed bound.
         """
+        v_max = np.where(np.asarray(v_max, dtype=float) > 0.0, v_max, np.inf)
         span = np.where(np.isfinite(upper - lower), upper - lower, 0.0)
         return np.array([v_max, lower, upper, self.margin * span], dtype=float)
 

@@ -57,6 +57,25 @@ def largest_eigenvalue(a):
 
 
 @njit(cache=True)
+def cholesky_into(mass, lower):
+    """The lower Cholesky factor L (M = L L^T) of the positive definite ``mass``, into ``lower``.
+
+    Column by column; only the lower triangle (diagonal included) is written.
+    """
+    n = mass.shape[0]
+    for j in range(n):
+        total = mass[j, j]
+        for k in range(j):
+            total -= lower[j, k] * lower[j, k]
+        lower[j, j] = math.sqrt(total)
+        for i in range(j + 1, n):
+            total = mass[i, j]
+            for k in range(j):
+                total -= lower[i, k] * lower[j, k]
+            lower[i, j] = total / lower[j, j]
+
+
+@njit(cache=True)
 def damping_scale(mass, joints, damping, period, bound, work):
     """:func:`~oac_drake.core.discrete_damping.damping_scale`, without allocating.
 
@@ -69,16 +88,7 @@ def damping_scale(mass, joints, damping, period, bound, work):
     if r == 0:
         return 1.0
     lower = work[:n]
-    for j in range(n):  # Cholesky, column by column
-        total = mass[j, j]
-        for k in range(j):
-            total -= lower[j, k] * lower[j, k]
-        lower[j, j] = math.sqrt(total)
-        for i in range(j + 1, n):
-            total = mass[i, j]
-            for k in range(j):
-                total -= lower[i, k] * lower[j, k]
-            lower[i, j] = total / lower[j, j]
+    cholesky_into(mass, lower)
     columns = work[n : n + r]
     for a in range(r):  # L y = e_joint
         for i in range(n):

@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from oac_drake.core.compiled.damping_kernels import cholesky_into
+
 
 @njit(cache=True)
 def _smoothed(excess, width):
@@ -35,16 +37,7 @@ def inverse_diagonal(mass, factor, column, out):
     ``column`` (n) each L^-1 e_j in turn.
     """
     n = mass.shape[0]
-    for j in range(n):
-        s = mass[j, j]
-        for k in range(j):
-            s -= factor[j, k] * factor[j, k]
-        factor[j, j] = np.sqrt(s)
-        for i in range(j + 1, n):
-            t = mass[i, j]
-            for k in range(j):
-                t -= factor[i, k] * factor[j, k]
-            factor[i, j] = t / factor[j, j]
+    cholesky_into(mass, factor)
     for j in range(n):
         total = 0.0
         for i in range(j, n):
