@@ -191,6 +191,16 @@ def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+@pytest.mark.parametrize("zone", [0.0, 0.05])
+def test_the_compiled_step_governs_fast_joints_as_the_numpy_step(arm, zone):
+    """Joint rates well past 0.8 of their limits, with rows inside their SOIs: the governor acts."""
+    controller = AdaptiveController(arm, AdaptiveControllerConfig())
+    limits, _ = controller._governor_limits, controller._governor_settings
+    assert np.isfinite(limits[0]).all() and limits[0].max() < 2.5  # 2 rad/s rates pass 0.8 v_max
+    _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, True, speed=2.0)
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
 def test_the_compiled_step_bounds_the_posture_dampers_as_the_numpy_step(arm):
     """About a straight elbow, where the bound scales the posture rows' damping."""
     from drake_mass import DrakeMassMatrix
@@ -224,7 +234,7 @@ def test_the_compiled_full_pose_step_matches_the_numpy_step(arm, zone):
     _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, True, m=6)
 
 
-def _compare_steps(arm, q, zone, resume, m=3):
+def _compare_steps(arm, q, zone, resume, m=3, speed=0.3):
     n = q.shape[0]
     rng = np.random.default_rng(7)
     runs = []
@@ -239,7 +249,7 @@ def _compare_steps(arm, q, zone, resume, m=3):
     counts = []
     for step in range(120):
         q = q + 0.01 * rng.normal(size=n)
-        v = rng.normal(scale=0.3, size=n)
+        v = rng.normal(scale=speed, size=n)
         points, axes = arm.chain_points_at(q)
         # Obstacles near two links, moving in and out of the SOIs and the zone.
         centers = points[[n // 2, n - 2]] + 0.35 * np.sin(0.1 * step + np.array([[0.0], [1.0]]))

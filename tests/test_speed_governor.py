@@ -6,7 +6,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from oac_drake.core.compiled.governor_kernels import govern, inverse_diagonal
-from oac_drake.core.speed_governor import SpeedGovernor, governor_torque, speed_bound
+from oac_drake.core.speed_governor import (
+    SpeedGovernor,
+    governor_share,
+    governor_torque,
+    speed_bound,
+)
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.adaptive_config import AdaptiveControllerConfig
 
@@ -86,7 +91,7 @@ def test_the_kernel_matches_the_numpy_reference(n, seed):
     v = rng.normal(scale=2.0, size=n)
     expected = governor_torque(q, v, limits, mass, 0.001, GOVERNOR.as_array())
     torque = np.zeros(n)
-    govern(q, v, limits, mass, 0.001, GOVERNOR.as_array(), np.zeros((n + 3, n)), torque)
+    govern(q, v, limits, mass, 0.001, GOVERNOR.as_array(), np.zeros((n + 3, n)), 1.0, torque)
     np.testing.assert_allclose(torque, expected, rtol=1e-12, atol=1e-9)
 
 
@@ -140,3 +145,11 @@ def test_the_governor_takes_a_fault_free_sweep_trial_within_the_smoothness_bound
     assert governed["collisions"] == 0 and governed["status"] == "ok"
     assert free["torque_rate_max_Nm_per_s"] > 2.0 * governed["torque_rate_max_Nm_per_s"]
     assert governed["max_joint_speed_ratio"] < free["max_joint_speed_ratio"]
+
+
+def test_the_governor_gives_way_deep_inside_an_soi():
+    assert governor_share(np.zeros(0), 0.03) == 1.0
+    assert governor_share(np.array([0.02, 0.001]), 0.03) == 1.0  # outside every SOI
+    assert 0.9 < governor_share(np.array([0.02, -0.003]), 0.03) < 1.0
+    assert governor_share(np.array([-0.05, 0.01]), 0.03) == 0.0
+    assert governor_share(np.array([-0.05]), 0.0) == 1.0  # no zone: never gives way

@@ -127,3 +127,17 @@ def governor_torque(
         return np.zeros(q.shape[0])
     inertia = 1.0 / np.diag(np.linalg.inv(mass))
     return np.where(governed, -settings[0] * inertia / period * excess, 0.0)
+
+
+def governor_share(g: np.ndarray, width: float) -> float:
+    """The share of the governor's torque at the kept rows' values ``g``: 1 - smoothstep(depth / w).
+
+    Depth is how far the deepest row is inside its SOI (or margin), max(0, -min g).
+    Deep inside an SOI the evasion needs the arm's speed more than the speed
+    bound does: the governor gives way over w = ``width`` of depth (the activation
+    zone's width; 0: it never gives way).
+    """
+    if g.shape[0] == 0 or width <= 0.0:
+        return 1.0
+    s = min(max(-float(np.min(g)) / width, 0.0), 1.0)
+    return 1.0 - s * s * (3.0 - 2.0 * s)

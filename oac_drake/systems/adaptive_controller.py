@@ -14,7 +14,7 @@ from oac_drake.core.compiled.finite_kernels import NONFINITE_INPUT
 from oac_drake.core.discrete_damping import bound_damping
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
-from oac_drake.core.speed_governor import governor_torque
+from oac_drake.core.speed_governor import governor_share, governor_torque
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
@@ -391,9 +391,10 @@ class AdaptiveController(ArmController):
         if clipped.any():
             dt_used = without_windup(dt_used, jacobian, integrands[:, 0], torque, clipped)
         integrals += dt_used * integrands
-        if self._governor is not None:  # after the law: its integrals do not see it
+        share = governor_share(active.g[:c], self._zone) if self._governor is not None else 0.0
+        if share > 0.0:  # after the law: its integrals do not see it
             arrays = (self._governor_limits, self._mass_at(q), self._dt, self._governor_settings)
-            torque = torque + governor_torque(q, v, *arrays)
+            torque = torque + share * governor_torque(q, v, *arrays)
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]

@@ -265,7 +265,15 @@ def adaptive_step(
         for t in range(6):
             integrals[i, t] += (dt * steps[i]) * integrands[i, t]
     if settings[11] > 0.0:  # the speed governor, after the law (its integrals do not see it)
-        govern(q, v, governor_limits, mass, dt, governor_settings, governor_work, torque)
+        share = 1.0
+        if c and zone > 0.0:  # giving way deep in an SOI (``governor_share``)
+            deepest = act_g[0]
+            for j in range(1, c):
+                deepest = min(deepest, act_g[j])
+            s = min(max(-deepest / zone, 0.0), 1.0)
+            share = 1.0 - s * s * (3.0 - 2.0 * s)
+        if share > 0.0:
+            govern(q, v, governor_limits, mass, dt, governor_settings, governor_work, share, torque)
     for j in range(n):
         torque[j] = min(max(torque[j], -limits[1, j]), limits[1, j])
         x[o_hold_q + j] = q[j]

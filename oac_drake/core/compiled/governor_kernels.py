@@ -50,8 +50,8 @@ def inverse_diagonal(mass, factor, column, out):
 
 
 @njit(cache=True)
-def govern(q, v, limits, mass, period, settings, work, torque):
-    """Adds the governor's torque at (q, v) to ``torque`` (n) in place.
+def govern(q, v, limits, mass, period, settings, work, share, torque):
+    """Adds ``share`` of the governor's torque at (q, v) to ``torque`` (n) in place.
 
     ``limits`` (4, n): v_max, lower, upper, margin (``SpeedGovernor.limits``);
     ``settings`` (5,): ``SpeedGovernor.as_array``; ``work`` (n + 3, n)
@@ -76,4 +76,4 @@ def govern(q, v, limits, mass, period, settings, work, torque):
     inverse_diagonal(mass, work[:n], work[n + 1], diagonal)
     for i in range(n):
         if excess[i] != 0.0:
-            torque[i] -= settings[0] / diagonal[i] / period * excess[i]
+            torque[i] -= share * (settings[0] / diagonal[i] / period * excess[i])
