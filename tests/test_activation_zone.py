@@ -56,10 +56,12 @@ def test_the_rate_is_continuous_in_g(zone, g, rate):
 
 
 def test_obstacle_and_joint_limit_rows_integrate_at_their_weight():
-    w = np.array([0.2, 0.5, 0.9])
-    np.testing.assert_array_equal(row_steps(w, None), w)
-    kinds = np.array([ROW_OBSTACLE, ROW_JOINT_LIMIT, ROW_SELF])
-    np.testing.assert_array_equal(row_steps(w, kinds), [0.2, 0.5, 1.0])
+    w = np.array([0.2, 0.5, 0.9, 0.0])
+    g = np.array([0.02, 0.01, 0.01, 0.05])
+    np.testing.assert_array_equal(row_steps(w, None, g, 0.03), w)
+    kinds = np.array([ROW_OBSTACLE, ROW_JOINT_LIMIT, ROW_SELF, ROW_SELF])
+    # A self row integrates at full step within the zone, not beyond it.
+    np.testing.assert_array_equal(row_steps(w, kinds, g, 0.03), [0.2, 0.5, 1.0, 0.0])
 
 
 def test_lead_zones_widen_only_approaching_obstacle_rows_up_to_the_widest():

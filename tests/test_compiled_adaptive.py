@@ -99,7 +99,7 @@ def test_zone_blend_matches_the_activation_zone(seed, c, zone, with_kinds, lead,
     )
     np.testing.assert_array_equal(error[slot_rows], expected_error)
     np.testing.assert_allclose(rate[slot_rows], expected_rate, rtol=0.0, atol=TOLERANCE)
-    expected_steps = row_steps(w, kinds if with_kinds else None)
+    expected_steps = row_steps(w, kinds if with_kinds else None, g, zone)
     np.testing.assert_allclose(steps[slot_rows], expected_steps, rtol=0.0, atol=TOLERANCE)
 
 
@@ -255,7 +255,11 @@ def _compare_steps(arm, q, zone, resume, m=3, speed=0.3):
         centers = points[[n // 2, n - 2]] + 0.35 * np.sin(0.1 * step + np.array([[0.0], [1.0]]))
         obstacles = ObstacleSet(centers, rng.normal(size=(2, 3)), 0.12)
         r = n - m
-        active = evaluate_constraints(points, axes, v, obstacles, r, "closest", None, zone).active
+        # Out to the widest zone, as the wiring asks: weights from the widening too.
+        influence = pair[0].activation_zone
+        active = evaluate_constraints(
+            points, axes, v, obstacles, r, "closest", None, influence
+        ).active
         counts.append(active.count)
         if m == 3:
             reference = np.concatenate([points[-1] + 0.02, rng.normal(size=6)])

@@ -117,7 +117,8 @@ def test_bad_governor_settings_are_refused(field, value):
 
 def test_bad_zone_settings_are_refused():
     with pytest.raises(InvalidInputError, match="widest_zone"):
-        AdaptiveControllerConfig(activation_zone=0.05, widest_zone=0.04)
+        AdaptiveControllerConfig(widest_zone=-0.01)
+    AdaptiveControllerConfig(activation_zone=0.12)  # wider than the default widest zone
     with pytest.raises(InvalidInputError, match="zone_lead"):
         AdaptiveControllerConfig(zone_lead=-1.0)
     with pytest.raises(InvalidInputError, match="start_ramp"):
@@ -153,3 +154,17 @@ def test_the_governor_gives_way_deep_inside_an_soi():
     assert 0.9 < governor_share(np.array([0.02, -0.003]), 0.03) < 1.0
     assert governor_share(np.array([-0.05, 0.01]), 0.03) == 0.0
     assert governor_share(np.array([-0.05]), 0.0) == 1.0  # no zone: never gives way
+
+
+def test_only_obstacle_rows_make_the_governor_give_way():
+    g, kinds = np.array([-0.05, 0.01]), np.array([1, 0])  # a joint-limit row deep in its margin
+    assert governor_share(g, 0.03, kinds) == 1.0
+    assert governor_share(g, 0.03, np.array([0, 1])) == 0.0
+
+
+def test_the_zones_lead_is_off_without_a_lead_or_a_zone_and_never_narrower_than_the_zone():
+    from oac_drake.systems.adaptive_config import zone_lead
+
+    assert zone_lead(AdaptiveControllerConfig(zone_lead=0.0)) == (0.0, 0.0)
+    assert zone_lead(AdaptiveControllerConfig(activation_zone=0.0)) == (0.0, 0.0)
+    assert zone_lead(AdaptiveControllerConfig(activation_zone=0.12)) == (0.1, 0.12)

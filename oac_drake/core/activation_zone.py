@@ -123,22 +123,28 @@ def end_fades(
     return np.where(keep, 1.0, fades)
 
 
-def row_steps(weights: np.ndarray, kinds: np.ndarray | None) -> np.ndarray:
+def row_steps(
+    weights: np.ndarray, kinds: np.ndarray | None, g: np.ndarray, zone: float
+) -> np.ndarray:
     """(c,) the fraction of a full integration step each constraint row's integrals take.
 
     Obstacle and joint-limit rows integrate at their weight's step: a row
     adapts as much as it counts, so a pair that sits far out in a (widened)
     zone does not wind its gains up at a weight near 0 for a small change of
     weight to step the torque with later. Self-collision rows integrate at
-    full step whatever their weight.
+    full step within ``zone`` of their margin (g < zone), whatever their
+    weight, and not at all beyond it (the constraint system reports them out
+    to the widest zone).
 
     Args:
         weights: (c,) the rows' weights.
         kinds: (c,) their kinds, or None: every row an obstacle row.
+        g: (c,) the rows' values.
+        zone: the activation zone's width [m].
     """
     if kinds is None:
         return weights.copy()
-    return np.where(kinds == ROW_SELF, 1.0, weights)
+    return np.where(kinds == ROW_SELF, (g < zone).astype(float), weights)
 
 
 def displaced_shares(weights: np.ndarray) -> np.ndarray:
@@ -224,5 +230,5 @@ def blend_rows(
         posture_ref[follow] += shares * (joints[follow] - posture_ref[follow])
     integrate = weight.copy()
     kinds = None if active.kinds is None else active.kinds[:c]
-    integrate[slot_rows] = row_steps(w, kinds)
+    integrate[slot_rows] = row_steps(w, kinds, active.g[:c], zone)
     return weight, (period * integrate)[:, None]

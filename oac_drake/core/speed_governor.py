@@ -129,14 +129,18 @@ def governor_torque(
     return np.where(governed, -settings[0] * inertia / period * excess, 0.0)
 
 
-def governor_share(g: np.ndarray, width: float) -> float:
+def governor_share(g: np.ndarray, width: float, kinds: np.ndarray | None = None) -> float:
     """The share of the governor's torque at the kept rows' values ``g``: 1 - smoothstep(depth / w).
 
-    Depth is how far the deepest row is inside its SOI (or margin), max(0, -min g).
+    Depth is how far the deepest obstacle row (``kinds`` 0, or every row for
+    None) is inside its SOI, max(0, -min g); a joint-limit or self row deep in
+    its margin keeps the governor, whose braking before the stops it needs.
     Deep inside an SOI the evasion needs the arm's speed more than the speed
     bound does: the governor gives way over w = ``width`` of depth (the activation
     zone's width; 0: it never gives way).
     """
+    if kinds is not None:  # the rows' kinds, the first g.shape[0] of them
+        g = g[kinds[: g.shape[0]] == 0]
     if g.shape[0] == 0 or width <= 0.0:
         return 1.0
     s = min(max(-float(np.min(g)) / width, 0.0), 1.0)

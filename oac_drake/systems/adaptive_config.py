@@ -78,12 +78,13 @@ class AdaptiveControllerConfig:
             its approach damper from farther out and over a longer way
             (docs/smooth_avoidance.md). 0: every zone is ``activation_zone``.
         widest_zone: the widest a zone gets [m] (the constraint system's
-            influence distance: ``AdaptiveController.activation_zone``); at
-            least ``activation_zone``.
+            influence distance: ``AdaptiveController.activation_zone``); a
+            value below ``activation_zone`` counts as ``activation_zone``.
         start_ramp: [s] over which the constraint rows' rates come in from
-            the controller's start (t = 0), so that a pair already moving in
-            the zone does not meet the full approach damper in the first
-            step. 0: no ramp.
+            t = 0 (the simulator's start: a context started later has no
+            ramp), so that a pair already moving in the zone does not meet
+            the full approach damper in the first step. 0, or an activation
+            zone of 0: no ramp.
         speed_governor: bounds each joint's speed below its velocity limit
             and brakes it before its position limits
             (:class:`~oac_drake.core.speed_governor.SpeedGovernor`, its
@@ -198,7 +199,7 @@ class AdaptiveControllerConfig:
                 f"activation_zone must be a finite distance >= 0 [m]; got {zone!r}"
             )
         check_number(self.zone_lead, "zone_lead", low=0.0, unit="s")
-        check_number(self.widest_zone, "widest_zone", low=zone, unit="m")
+        check_number(self.widest_zone, "widest_zone", low=0.0, unit="m")
         check_number(self.start_ramp, "start_ramp", low=0.0, unit="s")
         governor = self.speed_governor
         if governor is not None and not isinstance(governor, SpeedGovernor):
@@ -345,9 +346,9 @@ def joint_limit_rows(
 
 def zone_lead(config: AdaptiveControllerConfig) -> tuple[float, float]:
     """(T, widest): the zones' widening by approach speed; none without a zone."""
-    if config.activation_zone <= 0.0:
+    if config.activation_zone <= 0.0 or config.zone_lead <= 0.0:
         return (0.0, 0.0)
-    return (float(config.zone_lead), float(config.widest_zone))
+    return (float(config.zone_lead), max(float(config.widest_zone), config.activation_zone))
 
 
 def governor_arrays(

@@ -49,6 +49,7 @@ _log = logging.getLogger(__name__)
 
 _OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
 _ABORTED = int(ControllerStatus.ABORTED)
+_NO_MASS = np.zeros((0, 0))  # the step reads no model
 
 __all__ = [
     "DEFAULT_PERIOD",
@@ -69,20 +70,18 @@ class AdaptiveController(ArmController):
     force follows equation 9 with gains adapted by equation 10 (diagonal form,
     see :mod:`oac_drake.core.adaptive_law`); constraint rows have no
     feedforward (13); the torque is T = J_y^T F (no inverse of J_y, no
-    dynamics model; the model's mass matrix only bounds the posture damping).
+    dynamics model; the model's mass matrix only bounds the posture damping
+    and scales the speed governor, :mod:`~oac_drake.core.speed_governor`).
 
     Integrals are discrete state, advanced once per control period. A posture
     row that is displaced keeps its integrals frozen and resumes them when it
     returns; a constraint row starts from zero integrals when its pair becomes
     active and keeps them while the same pair (link, obstacle id) stays active.
 
-    If more than r pairs are active and the constraint system's policy is
-    "abort", the controller latches ABORTED, logs it, and holds the arm with a
-    joint-space PID about the abort's configuration, through the model's mass
-    matrix and from its gravity torque there (:mod:`~oac_drake.core.joint_hold`:
-    the bias J_y^T d learned by then carries the task's forces too, and would
-    carry the arm on). A non-finite input, constraint row or output (e.g.
-    from a non-finite setting) latches FAULT with the same hold.
+    More than r pairs active under the "abort" policy latch ABORTED (logged):
+    a joint-space PID holds the arm about that configuration, through the
+    model's mass matrix and from its gravity (:mod:`~oac_drake.core.joint_hold`).
+    A non-finite input, row or output latches FAULT with the same hold.
 
     .. pydrake_system::
 
@@ -379,21 +378,21 @@ class AdaptiveController(ArmController):
                 dt_used = (self._dt * weight)[:, None]
 
         forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
+        mass = self._mass_at(q) if self._damping_bound > 0.0 or self._governor else _NO_MASS
         if self._damping_bound > 0.0:  # the posture dampers within the discrete bound
-            mass, bound = self._mass_at(q), (self._dt, self._damping_bound)
+            bound = (self._dt, self._damping_bound)
             bound_damping(forces[p], gains[p, 2], rate[p], weight[p], mass, self._posture, *bound)
         forces *= weight
-        # Torque J_y^T F and the bias torque J_y^T d in one product; the hold
-        # replaces the bias with the model's gravity torque when it latches.
+        # T = J_y^T F and the bias torque J_y^T d (the hold's, until it latches) in one product.
         both = (forces, gains[:, 0] * weight) @ jacobian
         torque = both[0]
         clipped = np.abs(torque) >= self._limits
         if clipped.any():
             dt_used = without_windup(dt_used, jacobian, integrands[:, 0], torque, clipped)
         integrals += dt_used * integrands
-        share = governor_share(active.g[:c], self._zone) if self._governor is not None else 0.0
+        share = governor_share(active.g[:c], self._zone, active.kinds) if self._governor else 0.0
         if share > 0.0:  # after the law: its integrals do not see it
-            arrays = (self._governor_limits, self._mass_at(q), self._dt, self._governor_settings)
+            arrays = (self._governor_limits, mass, self._dt, self._governor_settings)
             torque = torque + share * governor_torque(q, v, *arrays)
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)

@@ -267,9 +267,10 @@ def adaptive_step(
     if settings[11] > 0.0:  # the speed governor, after the law (its integrals do not see it)
         share = 1.0
         if c and zone > 0.0:  # giving way deep in an SOI (``governor_share``)
-            deepest = act_g[0]
-            for j in range(1, c):
-                deepest = min(deepest, act_g[j])
+            deepest = np.inf
+            for j in range(c):
+                if act_kinds.shape[0] == 0 or act_kinds[j] == 0:
+                    deepest = min(deepest, act_g[j])
             s = min(max(-deepest / zone, 0.0), 1.0)
             share = 1.0 - s * s * (3.0 - 2.0 * s)
         if share > 0.0:

@@ -78,7 +78,7 @@ def zone_blend(
     left in ``shares`` for the posture follow. ``weight`` comes in as the rows
     in use (1/0) and ``steps`` as the same; the constraint rows integrate at
     their weight's step, the self-collision ones (``act_kinds``, empty: none)
-    at full step (``row_steps``).
+    at full step within ``zone`` and not beyond (``row_steps``).
     """
     c = g.shape[0]
     kinds = act_kinds.shape[0] > 0
@@ -105,5 +105,7 @@ def zone_blend(
     for i in range(weight.shape[0]):
         steps[i] = weight[i]
     for j in range(c):
-        self_row = kinds and act_kinds[j] == ROW_SELF
-        steps[slot_rows[j]] = 1.0 if self_row else weight[slot_rows[j]]
+        if kinds and act_kinds[j] == ROW_SELF:
+            steps[slot_rows[j]] = 1.0 if g[j] < zone else 0.0
+        else:
+            steps[slot_rows[j]] = weight[slot_rows[j]]
