@@ -168,3 +168,35 @@ def test_the_zones_lead_is_off_without_a_lead_or_a_zone_and_never_narrower_than_
     assert zone_lead(AdaptiveControllerConfig(zone_lead=0.0)) == (0.0, 0.0)
     assert zone_lead(AdaptiveControllerConfig(activation_zone=0.0)) == (0.0, 0.0)
     assert zone_lead(AdaptiveControllerConfig(activation_zone=0.12)) == (0.1, 0.12)
+
+
+def test_the_arms_own_rows_keep_the_zone_while_obstacle_pairs_widen():
+    """A joint-limit or self row beyond the 3 cm zone is no candidate.
+
+    The constraint system reports obstacle pairs out to the widest zone (9 cm).
+    """
+    from oac_drake.core.extra_rows import NearerThan
+
+    class Source:
+        def values(self, state):
+            return np.array([[0.01, 0.05], [np.inf, 0.029]])
+
+        def rows(self, links, columns, state):
+            return ("rows", links, columns)
+
+    near = NearerThan(Source(), 0.03)
+    np.testing.assert_array_equal(near.values(None), [[0.01, np.inf], [np.inf, 0.029]])
+    assert near.rows(np.array([0]), np.array([0]), None)[0] == "rows"
+
+
+def test_the_adaptive_wiring_gives_the_arms_own_rows_the_zone():
+    from oac_drake.core.extra_rows import NearerThan
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.scenarios.scenario import load_scenario
+
+    built = build_scenario_diagram(load_scenario("joint_limit"), "adaptive", monitors=False)
+    constraints = built.diagram.GetSubsystemByName("obstacle_constraints")
+    controller = built.diagram.GetSubsystemByName("controller")
+    assert controller.activation_zone == pytest.approx(0.09)
+    sources = constraints._extra_rows
+    assert sources and all(isinstance(s, NearerThan) and s.distance == 0.03 for s in sources)

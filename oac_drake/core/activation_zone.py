@@ -30,12 +30,13 @@ def lead_zones(
     An obstacle row's zone is min(zone + T max(0, dE/dt), widest), so a fast
     link is weighed in from farther out and its approach damper ramps in over
     a longer way; a slow one keeps ``zone``. The other rows (joint limits,
-    self-collision) keep ``zone``. T = 0 leaves every row at ``zone``.
+    self-collision) keep ``zone``. T = 0 leaves every row at ``zone``;
+    ``widest`` is at least ``zone`` (``adaptive_config.zone_lead``).
     """
     time, widest = lead
     zones = np.full(error_rate.shape[0], zone)
     if time > 0.0:
-        widened = np.minimum(zone + time * np.maximum(error_rate, 0.0), max(widest, zone))
+        widened = np.minimum(zone + time * np.maximum(error_rate, 0.0), widest)
         zones = widened if kinds is None else np.where(kinds == ROW_OBSTACLE, widened, zone)
     return zones
 
@@ -133,8 +134,8 @@ def row_steps(
     zone does not wind its gains up at a weight near 0 for a small change of
     weight to step the torque with later. Self-collision rows integrate at
     full step within ``zone`` of their margin (g < zone), whatever their
-    weight, and not at all beyond it (the constraint system reports them out
-    to the widest zone).
+    weight, and not at all beyond it (where a constraint system wired with
+    a wider influence distance than the zone reports them).
 
     Args:
         weights: (c,) the rows' weights.

@@ -82,6 +82,27 @@ class RowSource(Protocol):
         ...
 
 
+class NearerThan:
+    """A :class:`RowSource` whose candidates count only nearer than ``distance``.
+
+    Its values are the source's, +inf from ``distance`` on, and its rows the
+    source's. For rows whose influence is narrower than the constraint
+    system's: the adaptive controller's obstacle zones widen with a pair's
+    speed, its joint-limit and self-collision rows keep the zone, and must
+    not take a row at weight 0 from a pair that has weight.
+    """
+
+    def __init__(self, source: RowSource, distance: float):
+        self.source, self.distance = source, float(distance)
+
+    def values(self, state: ChainState) -> np.ndarray:
+        g = self.source.values(state)
+        return np.where(g < self.distance, g, np.inf)
+
+    def rows(self, links: np.ndarray, columns: np.ndarray, state: ChainState) -> RowBlock:
+        return self.source.rows(links, columns, state)
+
+
 def with_candidate_columns(
     g: np.ndarray, alpha: np.ndarray, blocks: Sequence[np.ndarray]
 ) -> tuple[np.ndarray, np.ndarray]:

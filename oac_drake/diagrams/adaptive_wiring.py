@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from oac_drake.core.extra_rows import NearerThan
 from oac_drake.diagrams.constraint_wiring import (
     add_constraint_system,
     connect_controller_inputs,
@@ -59,6 +60,7 @@ def add_adaptive_controller(
     ctrl = wiring.add("controller", AdaptiveController(wiring.arm, config, nominal))
     connect_controller_inputs(wiring, ctrl, full_pose=config.task_dimension == 6)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
+    widened = ctrl.activation_zone > config.activation_zone
     constraints = add_constraint_system(
         wiring,
         ctrl,
@@ -67,15 +69,16 @@ def add_adaptive_controller(
         task_dimension=config.task_dimension,
         influence_distance=ctrl.activation_zone,
         connect_rows=config.obstacle_constraints,
+        # The arm's own rows keep the zone: the constraint system's influence
+        # distance is the widest zone, which only obstacle pairs widen to.
         extra_rows=[
-            *(
-                rows
-                for rows in (joint_limit_rows(config, wiring.arm, nominal),)
-                if rows is not None
-            ),
-            *self_collision_sources(
-                wiring, config.self_collision, config.activation_zone, nominal or wiring.arm
-            ),
+            NearerThan(rows, config.activation_zone) if widened else rows
+            for rows in (
+                *(r for r in (joint_limit_rows(config, wiring.arm, nominal),) if r is not None),
+                *self_collision_sources(
+                    wiring, config.self_collision, config.activation_zone, nominal or wiring.arm
+                ),
+            )
         ],
     )
     return AddedController(

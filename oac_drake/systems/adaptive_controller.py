@@ -144,7 +144,7 @@ class AdaptiveController(ArmController):
         self._posture = np.array(posture)
         self._dt = DEFAULT_PERIOD if config.period is None else float(config.period)
         self._zone = float(config.activation_zone)
-        self._lead = zone_lead(config)
+        self._lead, self._ramp = zone_lead(config), float(config.start_ramp)
         self._governor = config.speed_governor
         self._governor_limits, self._governor_settings = governor_arrays(config, arm)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
@@ -316,7 +316,7 @@ class AdaptiveController(ArmController):
         c = min(len(active.error), r)  # constraints displace posture tasks from the end
         # A pair inside its SOI without a row (zone-only pairs break no promise).
         overloaded = (active.violated if self._zone > 0.0 else active.count) > c
-        ramp = zones.start_ramp(t, self._config.start_ramp)
+        ramp = zones.start_ramp(t, self._ramp) if t < self._ramp else 1.0
         if self._kernel is not None:  # the same step, compiled, the slots and checks included
             return self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded, ramp)
         if c or np.count_nonzero(x[self._slot_keys]):

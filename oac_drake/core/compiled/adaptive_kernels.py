@@ -27,7 +27,7 @@ from oac_drake.core.compiled.finite_kernels import (
     inputs_finite,
     spans_finite,
 )
-from oac_drake.core.compiled.governor_kernels import govern
+from oac_drake.core.compiled.governor_kernels import govern, governor_share
 from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
 from oac_drake.core.compiled.packed import view_1d, view_2d, view_3d
 from oac_drake.core.compiled.slot_kernels import assign_slot_rows
@@ -265,14 +265,7 @@ def adaptive_step(
         for t in range(6):
             integrals[i, t] += (dt * steps[i]) * integrands[i, t]
     if settings[11] > 0.0:  # the speed governor, after the law (its integrals do not see it)
-        share = 1.0
-        if c and zone > 0.0:  # giving way deep in an SOI (``governor_share``)
-            deepest = np.inf
-            for j in range(c):
-                if act_kinds.shape[0] == 0 or act_kinds[j] == 0:
-                    deepest = min(deepest, act_g[j])
-            s = min(max(-deepest / zone, 0.0), 1.0)
-            share = 1.0 - s * s * (3.0 - 2.0 * s)
+        share = governor_share(act_g, act_kinds, c, zone)  # it gives way deep in an SOI
         if share > 0.0:
             govern(q, v, governor_limits, mass, dt, governor_settings, governor_work, share, torque)
     for j in range(n):

@@ -50,6 +50,19 @@ def inverse_diagonal(mass, factor, column, out):
 
 
 @njit(cache=True)
+def governor_share(act_g, act_kinds, c, width):
+    """``core.speed_governor.governor_share`` of the first c rows (no ``act_kinds``: obstacles)."""
+    if c == 0 or width <= 0.0:
+        return 1.0
+    deepest = np.inf
+    for j in range(c):
+        if act_kinds.shape[0] == 0 or act_kinds[j] == 0:
+            deepest = min(deepest, act_g[j])
+    s = min(max(-deepest / width, 0.0), 1.0)
+    return 1.0 - s * s * (3.0 - 2.0 * s)
+
+
+@njit(cache=True)
 def govern(q, v, limits, mass, period, settings, work, share, torque):
     """Adds ``share`` of the governor's torque at (q, v) to ``torque`` (n) in place.
 

@@ -85,7 +85,7 @@ def zone_blend(
     for j in range(c):
         z = zone
         if lead > 0.0 and not (kinds and act_kinds[j] != ROW_OBSTACLE):
-            z = min(zone + lead * max(act_rate[j], 0.0), max(widest, zone))
+            z = min(zone + lead * max(act_rate[j], 0.0), widest)
         s = min(max(1.0 - g[j] / z, 0.0), 1.0)
         w = s * s * (3.0 - 2.0 * s) * fades[j]
         row = slot_rows[j]
