@@ -52,6 +52,70 @@ def test_an_unreachable_ray_address_fails_fast(tmp_path):
     assert "Traceback" not in done.stderr
 
 
+class _Listener:
+    """A local TCP server that answers each connection with ``greeting`` (None: says nothing)."""
+
+    def __init__(self, greeting: bytes | None):
+        import threading
+
+        self._server = socket.create_server(("127.0.0.1", 0))
+        self.address = f"127.0.0.1:{self._server.getsockname()[1]}"
+        self._greeting, self._open = greeting, []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        while True:
+            try:
+                link, _ = self._server.accept()
+            except OSError:
+                return
+            self._open.append(link)  # kept open: a silent server does not hang up
+            if self._greeting is not None:
+                link.sendall(self._greeting)
+
+    def close(self):
+        for link in self._open:
+            link.close()
+        self._server.close()
+
+
+@pytest.mark.parametrize(
+    "greeting", [b"SSH-2.0-OpenSSH_9.2\r\n", b"HTTP/1.1 400 Bad Request\r\n\r\n", None]
+)
+def test_an_address_whose_server_is_not_ray_is_refused_without_a_hang(
+    greeting, tmp_path, capsys, monkeypatch
+):
+    """A port that takes the connection but is not Ray's (ray.init would wait there forever)."""
+    pytest.importorskip("ray", reason="Ray is the optional extra oac-drake[ray]")
+    from oac_drake.analysis import run_checks
+
+    monkeypatch.setattr(run_checks, "RAY_CONNECT_TIMEOUT", 0.5)
+    server = _Listener(greeting)
+    try:
+        argv = ["compare", "--scenarios", "elbow_sphere", *RUN, "--backend", "ray"]
+        start = time.monotonic()
+        assert main([*argv, "--address", server.address, "--out", str(tmp_path)]) == 2
+        assert time.monotonic() - start < 10
+    finally:
+        server.close()
+    err = _error_line(capsys)
+    assert f"--address '{server.address}'" in err
+    expected = "no answer in 0.5 s" if greeting is None else "is not a Ray cluster"
+    assert expected in err
+
+
+def test_an_http2_server_passes_the_address_check():
+    """The check asks for gRPC's greeting: a SETTINGS frame back, as Ray's head node sends."""
+    pytest.importorskip("ray", reason="Ray is the optional extra oac-drake[ray]")
+    from oac_drake.analysis.run_checks import check_backend
+
+    server = _Listener(bytes([0, 0, 0, 4, 0, 0, 0, 0, 0]))  # an empty SETTINGS frame
+    try:
+        check_backend("ray", server.address)
+    finally:
+        server.close()
+
+
 @pytest.mark.parametrize("command", ["compare", "sweep"])
 def test_an_address_without_the_ray_backend_is_refused(command, tmp_path, capsys):
     argv = [command, *RUN, "--address", "127.0.0.1:6379", "--out", str(tmp_path)]

@@ -47,3 +47,14 @@ def test_ray_failure_becomes_an_error_row(tmp_path):
         ray.shutdown()
     assert result["metrics"]["status"] == "error"
     assert "missing.yaml" in result["metrics"]["error"]
+
+
+def test_a_running_clusters_address_passes_the_address_check():
+    """The gRPC check before ray.init accepts a real head node's GCS address."""
+    from oac_drake.analysis.run_checks import check_backend
+
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        check_backend("ray", ray.get_runtime_context().gcs_address)
+    finally:
+        ray.shutdown()

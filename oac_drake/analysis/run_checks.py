@@ -18,8 +18,13 @@ BACKENDS = ("local", "ray")
 #: The most worker processes per core: beyond it they only wait for one another.
 WORKERS_PER_CORE = 4
 
-#: How long a Ray address may take to accept a TCP connection [s].
+#: How long a Ray address may take to accept a TCP connection, and then to answer [s].
 RAY_CONNECT_TIMEOUT = 5.0
+
+#: What a gRPC client sends first: the HTTP/2 preface and an empty SETTINGS frame.
+_HTTP2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+#: The frame type of the SETTINGS frame an HTTP/2 server answers with.
+_HTTP2_SETTINGS = 4
 
 
 def check_output_folder(out: Path, flag: str = "--out") -> Path:
@@ -100,8 +105,10 @@ def check_backend(backend: str, address: str | None) -> None:
     """Refuses an unknown ``backend``, and an ``address`` that cannot be used with it.
 
     With the "ray" backend, Ray must be installed and ``address`` (if given)
-    must accept a TCP connection within :data:`RAY_CONNECT_TIMEOUT` seconds:
-    ``ray.init`` retries an unreachable address forever.
+    must accept a TCP connection and answer it as a gRPC server does, each
+    within :data:`RAY_CONNECT_TIMEOUT` seconds: ``ray.init`` retries an
+    unreachable address forever, and waits forever on a server that is not
+    Ray's.
 
     Raises:
         InvalidInputError: naming ``--backend`` or ``--address`` and why.
@@ -146,8 +153,11 @@ def _check_ray_address(address: str) -> None:
             "ray://HOST:PORT, 'auto' or 'local'"
         )
     try:
-        with socket.create_connection((host, int(port_text)), timeout=RAY_CONNECT_TIMEOUT):
-            pass
+        with socket.create_connection((host, int(port_text)), timeout=RAY_CONNECT_TIMEOUT) as link:
+            # A cluster with TLS on answers only a TLS handshake: not checked further.
+            grpc = os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true") or _speaks_http2(
+                link
+            )
     except OSError as error:
         timed_out = isinstance(error, TimeoutError)
         reason = f"no answer in {RAY_CONNECT_TIMEOUT:g} s" if timed_out else error.strerror or error
@@ -155,6 +165,29 @@ def _check_ray_address(address: str) -> None:
             f"--address {excerpt(address)}: no Ray cluster answers there ({reason}); "
             "start one with 'ray start --head' or fix the address"
         ) from None
+    if not grpc:
+        # ray.init would wait forever on a server that is not Ray's.
+        raise InvalidInputError(
+            f"--address {excerpt(address)}: the server there is not a Ray cluster (it does not "
+            "answer gRPC's HTTP/2 greeting); give the head node's GCS address (HOST:6379 by "
+            "default) or ray://HOST:10001"
+        )
+
+
+def _speaks_http2(link: socket.socket) -> bool:
+    """Whether the server on ``link`` answers an HTTP/2 greeting with SETTINGS, as gRPC does.
+
+    Ray's head node (its GCS, and its client server for ray://) is a gRPC
+    server. Raises TimeoutError when the server says nothing in time.
+    """
+    link.sendall(_HTTP2_HELLO)
+    header = b""
+    while len(header) < 9:  # a frame header: length (3), type, flags, stream id (4)
+        chunk = link.recv(9 - len(header))
+        if not chunk:  # closed without an answer
+            return False
+        header += chunk
+    return header[3] == _HTTP2_SETTINGS
 
 
 def check_run(scenario, duration: float | None) -> None:
