@@ -22,12 +22,12 @@ Q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
 class _Harness:
     """The controller alone in a Simulator, inputs fixed by hand, one update per step."""
 
-    def __init__(self, arm, **config):
+    def __init__(self, arm, start=0.0, **config):
         self.controller = AdaptiveController(arm, AdaptiveControllerConfig(**config))
         self.simulator = Simulator(self.controller)
         self.context = self.simulator.get_mutable_context()
-        self.initialized = False
-        self.steps = 0
+        self.context.SetTime(start)
+        self.start, self.initialized, self.steps = start, False, 0
 
     def step(self, state, reference, active=None):
         c, ctx = self.controller, self.context
@@ -40,7 +40,7 @@ class _Harness:
             self.initialized = True
         self.steps += 1
         # The periodic update at t = (steps - 1) dt runs inside this advance.
-        self.simulator.AdvanceTo((self.steps - 0.5) * 0.001)
+        self.simulator.AdvanceTo(self.start + (self.steps - 0.5) * 0.001)
         return (
             c.get_actuation_output_port().Eval(ctx).copy(),
             c.get_status_output_port().Eval(ctx).copy(),
@@ -482,6 +482,24 @@ def test_the_start_ramp_brings_a_moving_pairs_damper_in_over_its_time(arm):
             assert damper[0] < 0.1 * full  # not at switch-on
             assert np.abs(np.diff(damper)).max() < 0.1 * full  # brought in over the ramp
             assert damper[60] == pytest.approx(full, rel=0.2)  # all of it after 50 ms
+
+
+def test_the_start_ramp_counts_from_the_controllers_start_not_from_t_0(arm):
+    """A diagram whose simulation starts at t = 5 s gets the same ramp as one that starts at 0."""
+    state = np.concatenate([Q0, np.zeros(7)])
+    X, _ = _tip(arm, Q0)
+    reference = np.concatenate([X, np.zeros(6)])
+    pair = _approaching(7, 0.005, 0.2)
+
+    def torques(start):
+        harness = _Harness(arm, start=start, saturate=False, zone_lead=0.0)
+        return np.array([harness.step(state, reference, pair)[0] for _ in range(80)])
+
+    at_zero, later = torques(0.0), torques(5.0)
+    # The periodic updates fall on multiples of the period either way: the
+    # same steps, the same torques, to the rounding of t - t_start.
+    np.testing.assert_allclose(later, at_zero, rtol=1e-9, atol=1e-9)
+    assert np.abs(at_zero[1] - at_zero[0]).max() > 0.0  # the ramp moves the first steps
 
 
 def test_a_pair_leaving_its_soi_changes_the_torque_continuously(arm):

@@ -216,6 +216,7 @@ class AdaptiveController(ArmController):
             "hold_q": n,
             "hold_bias": n,
             "holding": 1,
+            "start_time": 1,  # the start ramp counts from it
         }
         self._declare_inputs(n, m)
         state_ticket = self._declare_packed_state(
@@ -299,11 +300,8 @@ class AdaptiveController(ArmController):
         ):
             return NONFINITE_INPUT  # a FAULT takes precedence over the abort, as on the numpy path
         if aborts:
-            _log.warning(
-                "%d constraints active with only r = %d rows: task aborted, holding the arm",
-                active.count,
-                r,
-            )
+            message = "%d constraints active with only r = %d rows: task aborted, holding the arm"
+            _log.warning(message, active.count, r)
             x[self._status_code] = _ABORTED
             self._capture_hold(x, q)
             latched = True
@@ -316,7 +314,8 @@ class AdaptiveController(ArmController):
         c = min(len(active.error), r)  # constraints displace posture tasks from the end
         # A pair inside its SOI without a row (zone-only pairs break no promise).
         overloaded = (active.violated if self._zone > 0.0 else active.count) > c
-        ramp = zones.start_ramp(t, self._ramp) if t < self._ramp else 1.0
+        t_on = t - x[self._start_time]
+        ramp = zones.start_ramp(t_on, self._ramp) if t_on < self._ramp else 1.0
         if self._kernel is not None:  # the same step, compiled, the slots and checks included
             return self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded, ramp)
         if c or np.count_nonzero(x[self._slot_keys]):

@@ -123,7 +123,9 @@ class ArmController(LeafSystem):
         """One discrete state vector of named slices; ``self._slices[name]`` locates each.
 
         A 2-vector ``"status"`` slice is appended when ``sizes`` has none.
-        Parts start at zero in a default context, or at ``defaults[name]``.
+        Parts start at zero in a default context, or at ``defaults[name]``;
+        a ``"start_time"`` slice (size 1) holds the context's time at
+        initialization, for a controller whose start is not at t = 0.
 
         Args:
             sizes: slice name -> size, in layout order.
@@ -144,6 +146,8 @@ class ArmController(LeafSystem):
         self._state_size = offset
         self._status_slice = self._slices["status"]
         self._status_code = self._status_slice.start  # [code, count] from here
+        start = self._slices.get("start_time")
+        self._start_time = None if start is None else start.start
         self._output_spans = np.array(
             [(part.start, part.stop) for part in _spans(self._slices[name] for name in outputs)],
             dtype=np.int64,
@@ -250,6 +254,8 @@ class ArmController(LeafSystem):
         step here (untimed), so that the plant's first step is actuated.
         """
         x = np.zeros(self._state_size)
+        if self._start_time is not None:
+            x[self._start_time] = context.get_time()
         self._start(x, cast(np.ndarray, self._state_port.Eval(context)), self._read_rows(context))
         if self.step_at_initialization:
             self._checked_step(context, x)
