@@ -255,3 +255,26 @@ def test_numpy_zero_d_gains_and_a_range_of_posture_joints_are_accepted(arm):
     QpController(arm, QpControllerConfig(task_kp=np.array(900.0)))
     config = AdaptiveControllerConfig(posture_joints=range(3, 7))
     assert AdaptiveController(arm, config) is not None
+
+
+@pytest.mark.parametrize("controller", ["adaptive", "qp"])
+def test_a_task_dimension_other_than_the_scenarios_is_refused_and_none_takes_the_scenarios(
+    controller,
+):
+    """The scenario's reference decides the task: a config that asks for another is an error."""
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.systems.qp_config import QpControllerConfig
+
+    config_class = AdaptiveControllerConfig if controller == "adaptive" else QpControllerConfig
+    for name, scenario_m, other in (("pose_elbow", 6, 3), ("elbow_sphere", 3, 6)):
+        scenario = load_scenario(name)
+        with pytest.raises(InvalidInputError, match=f"task_dimension = {other} differs"):
+            build_scenario_diagram(scenario, config_class(task_dimension=other), monitors=False)
+        for config in (config_class(), config_class(task_dimension=scenario_m)):
+            built = build_scenario_diagram(scenario, config, monitors=False)
+            assert built.diagram.GetSubsystemByName("controller")._m == scenario_m
+
+
+def test_a_controller_built_alone_takes_the_position_task_by_default(arm):
+    assert AdaptiveController(arm, AdaptiveControllerConfig())._m == 3

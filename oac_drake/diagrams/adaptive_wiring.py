@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from oac_drake.core.extra_rows import NearerThan
 from oac_drake.diagrams.constraint_wiring import (
     add_constraint_system,
@@ -16,6 +14,7 @@ from oac_drake.diagrams.controller_wiring import (
     AddedController,
     ControllerWiring,
     with_scenario_period,
+    with_scenario_task,
 )
 from oac_drake.systems.adaptive_config import joint_limit_rows
 from oac_drake.systems.adaptive_controller import (
@@ -50,10 +49,7 @@ def add_adaptive_controller(
             setting is invalid for the arm.
     """
     b = wiring.builder
-    config = with_scenario_period(config, wiring.scenario)
-    if config.task_dimension != wiring.scenario.task_dimension:
-        # The scenario's reference decides the task: its position, or its full pose.
-        config = replace(config, task_dimension=wiring.scenario.task_dimension)
+    config = with_scenario_task(with_scenario_period(config, wiring.scenario), wiring.scenario)
     # The default gains are derived from the arm alone: the payload is unknown.
     nominal = payload_free_arm(wiring)
     config = with_arm_limit_rows(config, wiring.scenario)
@@ -66,7 +62,7 @@ def add_adaptive_controller(
         ctrl,
         max_rows=ctrl.redundancy,
         overload_policy=wiring.scenario.overload_policy,
-        task_dimension=config.task_dimension,
+        task_dimension=wiring.scenario.task_dimension,
         influence_distance=ctrl.activation_zone,
         connect_rows=config.obstacle_constraints,
         # The arm's own rows keep the zone: the constraint system's influence

@@ -23,7 +23,13 @@ class _PeriodConfig(Protocol):
     def period(self) -> float | None: ...
 
 
+class _TaskConfig(Protocol):
+    @property
+    def task_dimension(self) -> int | None: ...
+
+
 Config = TypeVar("Config", bound=_PeriodConfig)
+TaskConfig = TypeVar("TaskConfig", bound=_TaskConfig)
 SystemT = TypeVar("SystemT", bound=System)
 
 
@@ -95,6 +101,26 @@ class AddedController:
     solve_times_us: Callable[[], np.ndarray] | None = None
     relaxed_steps: Callable[[], int] | None = None
     systems: Mapping[str, object] = field(default_factory=dict)
+
+
+def with_scenario_task(config: TaskConfig, scenario: Scenario) -> TaskConfig:
+    """``config`` with the scenario's ``task_dimension``: the scenario's reference decides the task.
+
+    Raises:
+        InvalidInputError: the config sets another task dimension than the
+            scenario's (a full pose for a position reference, or the reverse).
+    """
+    if config.task_dimension is None:
+        return dataclasses.replace(config, task_dimension=scenario.task_dimension)  # type: ignore[type-var]
+    if config.task_dimension != scenario.task_dimension:
+        task = {3: "the tip's position", 6: "the tip's full pose"}
+        raise InvalidInputError(
+            f"{type(config).__name__}.task_dimension = {config.task_dimension} differs from "
+            f"scenario {scenario.name!r}'s {scenario.task_dimension} (its reference is "
+            f"{task.get(scenario.task_dimension, 'another task')}); leave the config's "
+            "task_dimension None (the scenario's) or set it to the scenario's"
+        )
+    return config
 
 
 def with_scenario_period(config: Config, scenario: Scenario) -> Config:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from oac_drake.diagrams.constraint_wiring import (
     payload_free_arm,
     self_collision_sources,
@@ -14,6 +12,7 @@ from oac_drake.diagrams.controller_wiring import (
     AddedController,
     ControllerWiring,
     with_scenario_period,
+    with_scenario_task,
 )
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 
@@ -40,9 +39,7 @@ def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> A
             setting is invalid.
     """
     config = with_arm_limit_rows(with_scenario_period(config, wiring.scenario), wiring.scenario)
-    if config.task_dimension != wiring.scenario.task_dimension:
-        # The scenario's reference decides the task: its position, or its full pose.
-        config = replace(config, task_dimension=wiring.scenario.task_dimension)
+    config = with_scenario_task(config, wiring.scenario)
     ctrl = wiring.add("controller", QpController(payload_free_arm(wiring) or wiring.arm, config))
     return wire_model_based_controller(
         wiring,

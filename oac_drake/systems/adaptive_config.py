@@ -28,6 +28,9 @@ class AdaptiveControllerConfig:
 
     Attributes:
         task_dimension: m = 3 (end-effector position) or 6 (full pose).
+            None: the scenario's in a scenario diagram, 3 for a controller
+            built alone; a scenario diagram refuses another value than its
+            scenario's.
         task: gains of the end-effector rows (stiff). None: the arm's
             defaults (:func:`~oac_drake.systems.default_gains.task_gains`,
             and for the orientation rows of m = 6
@@ -134,7 +137,7 @@ class AdaptiveControllerConfig:
             that depend on the arm: when the controller is built).
     """
 
-    task_dimension: int = 3
+    task_dimension: int | None = None
     task: AdaptiveGains | None = None
     posture: AdaptiveGains | None = None
     constraint: AdaptiveGains | None = None
@@ -254,7 +257,7 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
             distinct joint indices, or a posture reference that is not r
             numbers.
     """
-    m = config.task_dimension
+    m = 3 if config.task_dimension is None else config.task_dimension
     if not isinstance(m, numbers.Integral) or isinstance(m, bool) or m not in (3, 6):
         raise InvalidInputError(f"task_dimension must be 3 or 6; got {excerpt(m)}")
     if n <= m:

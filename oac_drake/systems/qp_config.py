@@ -24,8 +24,9 @@ class QpControllerConfig:
         period: control period [s]; 1 ms by default. None: the scenario's in
             a scenario diagram, 1 ms for a controller built alone.
         task_dimension: m = 3 (the end-effector position) or 6 (its full
-            pose; orientation error as the adaptive controller's). A scenario
-            diagram sets it from the scenario.
+            pose; orientation error as the adaptive controller's). None: the
+            scenario's in a scenario diagram, 3 for a controller built alone;
+            a scenario diagram refuses another value than its scenario's.
         task_kp: stiffness of the end-effector task acceleration [1/s^2]
             (orientation rows: [rad/s^2 per rad]).
         task_kd: damping of the end-effector task acceleration [1/s].
@@ -96,7 +97,7 @@ class QpControllerConfig:
     """
 
     period: float | None = 0.001
-    task_dimension: int = 3
+    task_dimension: int | None = None
     task_kp: float | None = None
     task_kd: float | None = None
     posture_kp: float | tuple | None = None
@@ -157,7 +158,7 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
     Raises:
         InvalidInputError: naming the setting, what it must be and its value.
     """
-    m = c.task_dimension
+    m = 3 if c.task_dimension is None else c.task_dimension
     if not isinstance(m, numbers.Integral) or isinstance(m, bool) or m not in (3, 6):
         raise InvalidInputError(f"task_dimension must be 3 or 6; got {excerpt(c.task_dimension)}")
     if c.period is not None:  # None: the scenario's, filled in by the builder
