@@ -39,7 +39,7 @@ class _Harness:
             self.simulator.Initialize()
             self.initialized = True
         self.steps += 1
-        # The periodic update at t = (steps - 1) dt runs inside this advance.
+        # The periodic update at t = start + (steps - 1) dt runs inside this advance.
         self.simulator.AdvanceTo(self.start + (self.steps - 0.5) * 0.001)
         return (
             c.get_actuation_output_port().Eval(ctx).copy(),
@@ -491,15 +491,16 @@ def test_the_start_ramp_counts_from_the_controllers_start_not_from_t_0(arm):
     reference = np.concatenate([X, np.zeros(6)])
     pair = _approaching(7, 0.005, 0.2)
 
-    def torques(start):
-        harness = _Harness(arm, start=start, saturate=False, zone_lead=0.0)
+    def torques(start, ramp=0.05):
+        harness = _Harness(arm, start=start, saturate=False, zone_lead=0.0, start_ramp=ramp)
         return np.array([harness.step(state, reference, pair)[0] for _ in range(80)])
 
-    at_zero, later = torques(0.0), torques(5.0)
+    at_zero, later, unramped = torques(0.0), torques(5.0), torques(5.0, ramp=0.0)
     # The periodic updates fall on multiples of the period either way: the
     # same steps, the same torques, to the rounding of t - t_start.
     np.testing.assert_allclose(later, at_zero, rtol=1e-9, atol=1e-9)
-    assert np.abs(at_zero[1] - at_zero[0]).max() > 0.0  # the ramp moves the first steps
+    # And the ramp acts at 5 s: the first steps differ from a run without it.
+    assert np.abs(later[0] - unramped[0]).max() > 1.0
 
 
 def test_a_pair_leaving_its_soi_changes_the_torque_continuously(arm):

@@ -53,14 +53,17 @@ def test_an_unreachable_ray_address_fails_fast(tmp_path):
 
 
 class _Listener:
-    """A local TCP server that answers each connection with ``greeting`` (None: says nothing)."""
+    """A local TCP server that answers each connection with ``greeting`` (None: says nothing).
 
-    def __init__(self, greeting: bytes | None):
+    With ``drip`` seconds, the greeting goes out a byte at a time, that long apart.
+    """
+
+    def __init__(self, greeting: bytes | None, drip: float = 0.0):
         import threading
 
         self._server = socket.create_server(("127.0.0.1", 0))
         self.address = f"127.0.0.1:{self._server.getsockname()[1]}"
-        self._greeting, self._open = greeting, []
+        self._greeting, self._drip, self._open = greeting, drip, []
         threading.Thread(target=self._serve, daemon=True).start()
 
     def _serve(self):
@@ -70,8 +73,14 @@ class _Listener:
             except OSError:
                 return
             self._open.append(link)  # kept open: a silent server does not hang up
-            if self._greeting is not None:
-                link.sendall(self._greeting)
+            try:
+                for i in range(len(self._greeting or b"") if self._drip else 0):
+                    link.sendall(self._greeting[i : i + 1])
+                    time.sleep(self._drip)
+                if self._greeting is not None and not self._drip:
+                    link.sendall(self._greeting)
+            except OSError:  # the check hung up first
+                pass
 
     def close(self):
         for link in self._open:
@@ -79,41 +88,60 @@ class _Listener:
         self._server.close()
 
 
+SETTINGS_FRAME = bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])  # an empty HTTP/2 SETTINGS frame
+
+
 @pytest.mark.parametrize(
-    "greeting", [b"SSH-2.0-OpenSSH_9.2\r\n", b"HTTP/1.1 400 Bad Request\r\n\r\n", None]
+    "greeting, drip, expected",
+    [
+        (b"SSH-2.0-OpenSSH_9.2\r\n", 0.0, "does not answer gRPC's HTTP/2 greeting"),
+        (b"HTTP/1.1 400 Bad Request\r\n\r\n", 0.0, "does not answer gRPC's HTTP/2 greeting"),
+        (None, 0.0, "it said nothing in 0.5 s"),
+        (SETTINGS_FRAME, 0.2, "it said nothing in 0.5 s"),  # 1.8 s for 9 bytes: past the deadline
+    ],
 )
 def test_an_address_whose_server_is_not_ray_is_refused_without_a_hang(
-    greeting, tmp_path, capsys, monkeypatch
+    greeting, drip, expected, monkeypatch
 ):
     """A port that takes the connection but is not Ray's (ray.init would wait there forever)."""
-    pytest.importorskip("ray", reason="Ray is the optional extra oac-drake[ray]")
     from oac_drake.analysis import run_checks
 
     monkeypatch.setattr(run_checks, "RAY_CONNECT_TIMEOUT", 0.5)
-    server = _Listener(greeting)
+    server = _Listener(greeting, drip)
     try:
-        argv = ["compare", "--scenarios", "elbow_sphere", *RUN, "--backend", "ray"]
         start = time.monotonic()
-        assert main([*argv, "--address", server.address, "--out", str(tmp_path)]) == 2
-        assert time.monotonic() - start < 10
+        with pytest.raises(InvalidInputError, match="is not a Ray cluster") as refused:
+            run_checks._check_ray_address(server.address)
+        assert time.monotonic() - start < 1.5  # one deadline, not one per byte
     finally:
         server.close()
-    err = _error_line(capsys)
-    assert f"--address '{server.address}'" in err
-    expected = "no answer in 0.5 s" if greeting is None else "is not a Ray cluster"
-    assert expected in err
+    assert f"--address '{server.address}'" in str(refused.value)
+    assert expected in str(refused.value)
 
 
 def test_an_http2_server_passes_the_address_check():
     """The check asks for gRPC's greeting: a SETTINGS frame back, as Ray's head node sends."""
-    pytest.importorskip("ray", reason="Ray is the optional extra oac-drake[ray]")
-    from oac_drake.analysis.run_checks import check_backend
+    from oac_drake.analysis.run_checks import _check_ray_address
 
-    server = _Listener(bytes([0, 0, 0, 4, 0, 0, 0, 0, 0]))  # an empty SETTINGS frame
+    server = _Listener(SETTINGS_FRAME)
     try:
-        check_backend("ray", server.address)
+        _check_ray_address(server.address)
     finally:
         server.close()
+
+
+def test_compare_refuses_a_server_that_is_not_ray_in_one_line(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("ray", reason="Ray is the optional extra oac-drake[ray]")
+    from oac_drake.analysis import run_checks
+
+    monkeypatch.setattr(run_checks, "RAY_CONNECT_TIMEOUT", 0.5)
+    server = _Listener(b"SSH-2.0-OpenSSH_9.2\r\n")
+    try:
+        argv = ["compare", "--scenarios", "elbow_sphere", *RUN, "--backend", "ray"]
+        assert main([*argv, "--address", server.address, "--out", str(tmp_path)]) == 2
+    finally:
+        server.close()
+    assert "is not a Ray cluster" in _error_line(capsys)
 
 
 @pytest.mark.parametrize("command", ["compare", "sweep"])

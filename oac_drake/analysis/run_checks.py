@@ -1,14 +1,15 @@
 """The checks that compare and sweep run before any run: output folder, workers, backend, lengths.
 
 Each refuses what would otherwise fail inside a worker (an error row, a
-crash counted by a sweep) or hang (an unreachable Ray address), with an
-error naming the command-line flag.
+crash counted by a sweep) or hang (an unreachable Ray address, or a server
+there that is not Ray's), with an error naming the command-line flag.
 """
 
 from __future__ import annotations
 
 import os
 import socket
+import time
 from pathlib import Path
 
 from oac_drake.errors import InvalidInputError, excerpt
@@ -140,7 +141,12 @@ def import_ray():
 
 
 def _check_ray_address(address: str) -> None:
-    """Refuses a ``HOST:PORT`` (or ``ray://HOST:PORT``) that takes no TCP connection."""
+    """Refuses a ``HOST:PORT`` (or ``ray://HOST:PORT``) that is no gRPC server, as Ray's head is.
+
+    The address must take a TCP connection and answer gRPC's HTTP/2
+    greeting. The greeting proves an HTTP/2 server, not Ray: another gRPC
+    service passes.
+    """
     if not isinstance(address, str) or not address.strip():
         raise InvalidInputError(f"--address must be HOST:PORT; got {excerpt(address)}")
     if address in ("auto", "local"):
@@ -152,12 +158,10 @@ def _check_ray_address(address: str) -> None:
             f"--address {excerpt(address)} is not HOST:PORT (a port in 1-65535), "
             "ray://HOST:PORT, 'auto' or 'local'"
         )
+    # A cluster with TLS on answers only a TLS handshake: not greeted.
+    tls = os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true")
     try:
-        with socket.create_connection((host, int(port_text)), timeout=RAY_CONNECT_TIMEOUT) as link:
-            # A cluster with TLS on answers only a TLS handshake: not checked further.
-            grpc = os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true") or _speaks_http2(
-                link
-            )
+        link = socket.create_connection((host, int(port_text)), timeout=RAY_CONNECT_TIMEOUT)
     except OSError as error:
         timed_out = isinstance(error, TimeoutError)
         reason = f"no answer in {RAY_CONNECT_TIMEOUT:g} s" if timed_out else error.strerror or error
@@ -165,24 +169,37 @@ def _check_ray_address(address: str) -> None:
             f"--address {excerpt(address)}: no Ray cluster answers there ({reason}); "
             "start one with 'ray start --head' or fix the address"
         ) from None
-    if not grpc:
+    with link:
+        try:
+            answers_grpc = tls or _answers_http2(link, RAY_CONNECT_TIMEOUT)
+        except OSError as error:  # reset, or silent past the deadline
+            answers_grpc = False
+            silent = isinstance(error, TimeoutError)
+            reason = f"it said nothing in {RAY_CONNECT_TIMEOUT:g} s" if silent else str(error)
+        else:
+            reason = "it does not answer gRPC's HTTP/2 greeting"
+    if not answers_grpc:
         # ray.init would wait forever on a server that is not Ray's.
         raise InvalidInputError(
-            f"--address {excerpt(address)}: the server there is not a Ray cluster (it does not "
-            "answer gRPC's HTTP/2 greeting); give the head node's GCS address (HOST:6379 by "
-            "default) or ray://HOST:10001"
+            f"--address {excerpt(address)}: the server there is not a Ray cluster ({reason}); "
+            "give the head node's GCS address (HOST:6379 by default) or ray://HOST:10001"
         )
 
 
-def _speaks_http2(link: socket.socket) -> bool:
-    """Whether the server on ``link`` answers an HTTP/2 greeting with SETTINGS, as gRPC does.
+def _answers_http2(link: socket.socket, timeout: float) -> bool:
+    """Whether the server on ``link`` answers an HTTP/2 greeting with SETTINGS within ``timeout`` s.
 
-    Ray's head node (its GCS, and its client server for ray://) is a gRPC
-    server. Raises TimeoutError when the server says nothing in time.
+    Raises TimeoutError when the whole answer has not come by then.
     """
+    deadline = time.monotonic() + timeout
+    link.settimeout(timeout)
     link.sendall(_HTTP2_HELLO)
     header = b""
     while len(header) < 9:  # a frame header: length (3), type, flags, stream id (4)
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            raise TimeoutError
+        link.settimeout(left)
         chunk = link.recv(9 - len(header))
         if not chunk:  # closed without an answer
             return False

@@ -112,7 +112,8 @@ def with_scenario_task(config: TaskConfig, scenario: Scenario) -> TaskConfig:
     """
     if config.task_dimension is None:
         return dataclasses.replace(config, task_dimension=scenario.task_dimension)  # type: ignore[type-var]
-    if config.task_dimension != scenario.task_dimension:
+    # A value that is no task dimension at all gets the controller's own error.
+    if config.task_dimension in (3, 6) and config.task_dimension != scenario.task_dimension:
         task = {3: "the tip's position", 6: "the tip's full pose"}
         raise InvalidInputError(
             f"{type(config).__name__}.task_dimension = {config.task_dimension} differs from "

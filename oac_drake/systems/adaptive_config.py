@@ -84,8 +84,8 @@ class AdaptiveControllerConfig:
             influence distance: ``AdaptiveController.activation_zone``); a
             value below ``activation_zone`` counts as ``activation_zone``.
         start_ramp: [s] over which the constraint rows' rates come in from
-            t = 0 (the simulator's start: a context started later has no
-            ramp), so that a pair already moving in the zone does not meet
+            the controller's initialization (the time in its state's
+            ``start_time`` slot), so that a pair already moving in the zone does not meet
             the full approach damper in the first step. 0, or an activation
             zone of 0: no ramp.
         speed_governor: bounds each joint's speed below its velocity limit

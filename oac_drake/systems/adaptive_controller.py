@@ -135,7 +135,7 @@ class AdaptiveController(ArmController):
         """
         super().__init__()
         config = config or AdaptiveControllerConfig()
-        n, m = arm.num_joints, config.task_dimension or 3
+        n, m = arm.num_joints, 3 if config.task_dimension is None else config.task_dimension
         posture = checked_posture_joints(config, n)
         check_posture_reference(config, arm)
         r = n - m

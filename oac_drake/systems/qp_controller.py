@@ -90,7 +90,7 @@ class QpController(ArmController):
         """
         super().__init__()
         config = with_arm_gains(config or QpControllerConfig(), arm)
-        n, m = arm.num_joints, config.task_dimension or 3
+        n, m = arm.num_joints, 3 if config.task_dimension is None else config.task_dimension
         check_qp_config(config, n)
         assert config.task_kp is not None and config.task_kd is not None  # with_arm_gains
         self._task_kp, self._task_kd = config.task_kp, config.task_kd
