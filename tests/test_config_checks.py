@@ -271,6 +271,8 @@ def test_a_task_dimension_other_than_the_scenarios_is_refused_and_none_takes_the
         scenario = load_scenario(name)
         with pytest.raises(InvalidInputError, match=f"task_dimension = {other} differs"):
             build_scenario_diagram(scenario, config_class(task_dimension=other), monitors=False)
+        with pytest.raises(InvalidInputError, match="task_dimension must be 3 or 6"):
+            build_scenario_diagram(scenario, config_class(task_dimension=4), monitors=False)
         for config in (config_class(), config_class(task_dimension=scenario_m)):
             built = build_scenario_diagram(scenario, config, monitors=False)
             assert built.diagram.GetSubsystemByName("controller")._m == scenario_m
