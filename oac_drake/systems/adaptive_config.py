@@ -85,9 +85,9 @@ class AdaptiveControllerConfig:
             value below ``activation_zone`` counts as ``activation_zone``.
         start_ramp: [s] over which the constraint rows' rates come in from
             the controller's initialization (the time in its state's
-            ``start_time`` slot), so that a pair already moving in the zone does not meet
-            the full approach damper in the first step. 0, or an activation
-            zone of 0: no ramp.
+            ``start_time`` slot), so that a pair already moving in the zone
+            does not meet the full approach damper in the first step. 0, or
+            an activation zone of 0: no ramp.
         speed_governor: bounds each joint's speed below its velocity limit
             and brakes it before its position limits
             (:class:`~oac_drake.core.speed_governor.SpeedGovernor`, its
