@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from oac_drake.core.compiled.finite_kernels import inputs_finite, spans_finite
+from oac_drake.core.compiled.finite_kernels import inputs_finite, spans_finite, sum_finite
 from oac_drake.core.validation import all_finite
 
 _SPOILERS = (np.nan, np.inf, -np.inf)
@@ -71,3 +71,19 @@ def test_spans_finite_matches_all_finite_on_the_slices(seed, cuts, spoiled, spoi
     spans = np.array(list(zip(bounds[:-1], bounds[1:])), dtype=np.int64).reshape(-1, 2)
     expected = all_finite(*[x[start:stop] for start, stop in spans]) if len(spans) else True
     assert spans_finite(x, spans) == expected
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    size=st.integers(0, 30),
+    spoiled=st.integers(-1, 29),
+    spoiler=st.sampled_from(_SPOILERS),
+)
+def test_sum_finite_matches_all_finite(seed, size, spoiled, spoiler):
+    """The QP solution's check: a NaN or infinity anywhere, or a sum past 1e308, fails."""
+    values = np.random.default_rng(seed).normal(size=size)
+    if 0 <= spoiled < size:
+        values[spoiled] = spoiler
+    assert sum_finite(values) == all_finite(values)
+    assert not sum_finite(np.full(3, 1e308))

@@ -111,8 +111,13 @@ def test_barrier_drift_matches_finite_difference_drift(seed, k, dt):
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled blocks")
-def test_compiled_blocks_write_the_numpy_blocks(arm):
-    """Steps with barriers coming and going: the solver's data agree to 1e-12 every step."""
+@pytest.mark.parametrize("rows_carry_chain", [False, True])
+def test_compiled_blocks_write_the_numpy_blocks(arm, rows_carry_chain):
+    """Steps with barriers coming and going: the solver's data agree to 1e-12 every step.
+
+    Rows with the chain of their state take the one-call path (the model,
+    the tip's motion and the blocks); rows without it the plant's tip motion.
+    """
     rng = np.random.default_rng(5)
     harnesses = []
     for compiled in (True, False):
@@ -134,6 +139,9 @@ def test_compiled_blocks_write_the_numpy_blocks(arm):
             points, axes, v, obstacles, 16, "closest", influence_distance=influence
         ).active
         counts.append(active.count)
+        if rows_carry_chain:
+            key = np.concatenate([q, v]).tobytes()
+            active = active._replace(chain=(points, axes), chain_key=key)
         reference = np.concatenate([points[-1] + 0.02, rng.normal(size=6)])
         data = []
         for controller, context in harnesses:

@@ -54,3 +54,22 @@ def test_contradicting_bounds_are_reported_as_infeasible():
     status, _, x, _ = problem.solve()
     assert status == osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE
     assert x.shape == (3,)
+
+
+@pytest.mark.parametrize("direct", [True, False])
+def test_a_solution_is_the_callers_and_outlives_the_next_solve(direct):
+    """The solver keeps its warm start and a returned solution after the next solve."""
+    P, q, A, lower, upper, settings, rng = _problem()
+    problem = OsqpProblem(P, q, A, lower, upper, **settings)
+    if not direct:
+        problem.extension = None
+    _, _, x, y = problem.solve()
+    assert x.dtype == y.dtype == np.float64
+    kept_x, kept_y = x.copy(), y.copy()
+    x[:] = 1e3  # the caller's to write: the solver's iterate is not touched
+    problem.update(q=rng.normal(size=3))
+    _, _, x_next, y_next = problem.solve()
+    assert not np.shares_memory(x, x_next) and not np.shares_memory(y, y_next)
+    np.testing.assert_array_equal(y, kept_y)
+    again = OsqpProblem(P, q, A, lower, upper, **settings)
+    np.testing.assert_array_equal(again.solve()[2], kept_x)

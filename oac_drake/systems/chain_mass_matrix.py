@@ -77,6 +77,11 @@ class ChainDynamics(ChainMassMatrix):
         if self._kernel:
             self.mass_and_bias(np.zeros(n), np.zeros(n))  # loads the kernel now
 
+    @property
+    def gravity(self) -> np.ndarray:
+        """(3,) the world's gravity vector the bias torque uses [m/s²]."""
+        return self._gravity
+
     def mass_and_bias(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, C v - tau_g) at joint values ``q`` and rates ``v`` (n,), chain order."""
         if not self._kernel:

@@ -65,12 +65,12 @@ class OsqpProblem:
         solver = self.extension
         if solver is None:
             result = self._wrapper.solve(raise_error=False)
-            info, x, y = result.info, result.x, result.y
-        else:
-            solver.solve()
-            info, solution = solver.info, solver.solution
-            x, y = solution.x, solution.y
-        return int(info.status_val), int(info.iter), np.array(x, float), np.array(y, float)
+            info = result.info
+            return int(info.status_val), int(info.iter), np.array(result.x), np.array(result.y)
+        solver.solve()
+        info, solution = solver.info, solver.solution
+        # The extension hands out a new array at each read: copies already.
+        return int(info.status_val), int(info.iter), solution.x, solution.y
 
     def warm_start(self, x=None, y=None) -> None:
         self._wrapper.warm_start(x=x, y=y)

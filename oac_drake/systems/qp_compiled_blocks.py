@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from oac_drake.core.compiled import qp_kernels
+from oac_drake.core.compiled.packed import PackedArrays
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
 
@@ -14,6 +15,7 @@ if TYPE_CHECKING:
     from oac_drake.systems.qp_controller import QpController
 
 _qp_blocks = qp_kernels.qp_blocks
+_qp_step_blocks = qp_kernels.qp_step_blocks
 #: The packed state's slices that :func:`~oac_drake.core.compiled.qp_kernels.qp_blocks` reads
 #: and writes, in the order of its ``layout``.
 _LAYOUT = ("posture_ref", "memory_time", "memory_keys", "memory_jacobian", "memory_b")
@@ -52,8 +54,12 @@ class CompiledQpBlocks:
 
     @classmethod
     def of(cls, controller: QpController) -> CompiledQpBlocks | None:
-        """The compiled blocks of ``controller``, or None on the numpy path."""
-        return cls(controller) if use_numba() else None
+        """The compiled blocks of ``controller``, kernels loaded, or None on the numpy path."""
+        if not use_numba():
+            return None
+        blocks = cls(controller)
+        blocks.warm_up(controller._state_size)
+        return blocks
 
     def __init__(self, controller: QpController):
         """Takes the controller's settled limits, gains and the solver's data views.
@@ -91,11 +97,46 @@ class CompiledQpBlocks:
             [solver.barriers.start, solver.joints.start, solver.torques.start], dtype=np.int64
         )
         period_damping = np.ascontiguousarray(controller._dt_damping, dtype=float)
-        self._A_tau, self._h = np.empty((n, n)), np.empty(n)  # used within the step only
+        # The step's constant and scratch arrays in one float and one integer
+        # buffer (qp_step_blocks' packed arguments); both paths use the views.
+        dynamics = controller._dynamics
+        terms, inertias, reflected = dynamics.model_arrays()
+        arrays = {
+            "terms": terms,
+            "inertias": inertias,
+            "reflected": reflected,
+            "gravity": dynamics.gravity,
+            "poses": np.zeros((n + 1, 4, 4)),
+            "links": np.zeros((n, 13)),
+            "wrenches": np.zeros((n, 6)),
+            "mass": np.zeros((n, n)),
+            "bias": np.zeros(n),
+            "J_e": np.zeros((3, n)),
+            "Jdv_e": np.zeros(3),
+            "settings": self._settings,
+            "gains": gains,
+            "limits": limits,
+            "period_damping": period_damping,
+            "A_tau": np.zeros((n, n)),  # used within the step only
+            "h": np.zeros(n),
+            "layout": self._layout,
+            "sections": sections,
+            "pattern": pattern,
+        }
+        packed = PackedArrays(
+            [arrays[name] for name in qp_kernels.STEP_FLOATS],
+            [arrays[name] for name in qp_kernels.STEP_INTS],
+        )
+        views = dict(zip(qp_kernels.STEP_FLOATS + qp_kernels.STEP_INTS, packed.views))
+        self._A_tau, self._h = views["A_tau"], views["h"]
+        self._prismatic = np.array(controller._arm.prismatic, dtype=bool)
+        self._solver_data = (A, lower, upper, linear, values)
+        self._packed = (packed.floats, packed.ints, packed.layout)
         # The arguments that stay the same, for one attribute read per step.
         self._fixed = (
-            self._layout, self._settings, gains, limits, period_damping, A, lower, upper,
-            linear, sections, pattern, values, self._A_tau, self._h,
+            views["layout"], views["settings"], views["gains"], views["limits"],
+            views["period_damping"], A, lower, upper, linear, views["sections"],
+            views["pattern"], values, self._A_tau, self._h,
         )  # fmt: skip
 
     def write(self, x, t, q, v, reference, M, bias, J_e, Jdv_e, X, active: ActiveConstraints, k):
@@ -131,3 +172,55 @@ class CompiledQpBlocks:
         self._solver.set_barrier_weights(g)
         self._solver.data_written()
         return QpBlocks(A_tau, h, J_c, record[3], record[2], g, record[1])
+
+    def write_from_chain(self, x, t, q, v, reference, chain, active: ActiveConstraints, k):
+        """:meth:`write`, with M, C v - tau_g and the tip's motion computed in the same call.
+
+        What the step does when it has the chain kinematics of its state
+        (m = 3): ``ChainDynamics.mass_and_bias``, ``TipMotion.from_chain`` and
+        :meth:`write` as one kernel call.
+
+        Args:
+            x: the controller's packed state (posture reference, drift memory).
+            t: the step's time [s].
+            q: joint values, chain order.
+            v: joint rates, chain order.
+            reference: [X_d; dX_d; ddX_d].
+            chain: (chain points (n+1, 3), joint axes (n, 3)) at q.
+            active: the active constraints.
+            k: the barrier rows used, <= K.
+        """
+        A, lower, upper, linear, values = self._solver_data
+        floats, ints, places = self._packed
+        points, axes = chain
+        J_c, record = np.empty((k, self._n)), np.empty((4, k))  # the step's record keeps them
+        _qp_step_blocks(
+            t, q, v, reference, points, axes, self._prismatic, active.jacobian, active.g,
+            active.error_rate, active.links, active.obstacle_ids, x, A, lower, upper, linear,
+            values, floats, ints, places, J_c, record,
+        )  # fmt: skip
+        g = record[0]
+        self._solver.set_barrier_weights(g)
+        self._solver.data_written()
+        return QpBlocks(self._A_tau, self._h, J_c, record[3], record[2], g, record[1])
+
+    def warm_up(self, state_size: int) -> None:
+        """Runs the step's kernel once per argument type a step gives it, on scratch arrays.
+
+        So numba loads (or compiles) it at construction, not in a control
+        step. The chain comes contiguous from the chain port and as strided
+        views of the link poses from the rows; no active row comes as the
+        evaluators' fresh arrays or as the numpy evaluation's shared read-only
+        ones. The solver's data it writes are overwritten by the first step.
+        """
+        n = self._n
+        q, reference = np.zeros(n), np.zeros(9)
+        poses = np.zeros((n + 1, 4, 4))
+        chains = ((np.zeros((n + 1, 3)), np.zeros((n, 3))), (poses[:, :3, 3], poses[:-1, :3, 2]))
+        read_only = ActiveConstraints.none(n)
+        for array in read_only[:8]:
+            array.setflags(write=False)
+        for chain in chains:
+            for active in (ActiveConstraints.none(n), read_only):
+                x = np.zeros(state_size)
+                self.write_from_chain(x, 0.0, q, q, reference, chain, active, 0)

@@ -214,40 +214,12 @@ class QpController(ArmController):
         if q_ref[0] != q_ref[0]:  # NaN: no initialization event ran
             q_ref[:] = self._posture_start(q)
 
-        # The model's M and C v - tau_g from the chain (no context to set);
-        # the plant's context only where its frames are read.
-        M, bias = self._dynamics.mass_and_bias(q, v)
-        if chain is None or self._m == 6:
-            self._plant.SetPositionsAndVelocities(self._context, self._instance, state)
-        if chain is not None and self._m == 3:
-            J_e, Jdv_e, X = self._tip_motion.from_chain(chain, v)
-        else:
-            J_e, Jdv_e, X = self._tip_motion.from_plant(self._context)
-        if self._m == 6:
-            J_e, Jdv_e, X = self._with_orientation(J_e, Jdv_e, X, reference)
         k = min(active.g.shape[0], self._K)
-        if self._blocks is not None:  # the same blocks, compiled
-            blocks = self._blocks.write(x, t, q, v, reference, M, bias, J_e, Jdv_e, X, active, k)
-            A_tau, h, J_c, bound, drift, g, g_dot = blocks
+        if self._blocks is not None and chain is not None:  # m = 3: the model and blocks at once
+            blocks = self._blocks.write_from_chain(x, t, q, v, reference, chain, active, k)
         else:
-            A_tau, h = torque_model(M, bias, v, self._damping, self._dt_damping)
-            qp.set_posture_cost(
-                posture_cost(q, v, q_ref, self._post_kp, self._post_kd, c.posture_weight)
-            )
-            qp.set_task(*task_rows(J_e, Jdv_e, X, v, reference, self._task_kp, self._task_kd))
-            J_c = np.asarray(active.jacobian[:k], float)
-            g = np.asarray(active.g[:k], float)
-            g_dot = -np.asarray(active.error_rate[:k], float)
-            drift = self._barrier_drift(x, t, v, J_c, g_dot, active, k)
-            barriers = barrier_rows(J_c, g, g_dot, drift, c.barrier_k0, c.barrier_k1)
-            qp.set_barriers(barriers.rows, barriers.lower, g)
-            qp.set_joint_bounds(
-                *joint_limit_bounds(
-                    q, v, self._q_limits, self._v_limits, c.position_horizon, c.velocity_horizon
-                )
-            )
-            qp.set_torque_rows(*torque_limit_rows(A_tau, h, self._effort_limits))
-            bound = barriers.bound
+            blocks = self._blocks_of(x, t, state, reference, active, chain, k)
+        A_tau, h, J_c, bound, drift, g, g_dot = blocks
 
         status, osqp_status, iterations, qdd, slack = qp.solve(t)
         if status == ControllerStatus.SOLVER_FAILED:
@@ -279,6 +251,46 @@ class QpController(ArmController):
             self._relaxed = 0
 
     # Parts of a step ------------------------------------------------------
+    def _blocks_of(self, x, t, state, reference, active, chain, k):
+        """Writes the step's QP (numpy, or the compiled blocks from the plant's tip motion).
+
+        Returns (A_tau, h, J_c, bound, drift, g, g_dot) as :class:`QpBlocks`.
+        """
+        c, qp = self._config, self._qp
+        q, v = state[self._q_take], state[self._v_take]
+        # The model's M and C v - tau_g from the chain (no context to set);
+        # the plant's context only where its frames are read.
+        M, bias = self._dynamics.mass_and_bias(q, v)
+        if chain is None or self._m == 6:
+            self._plant.SetPositionsAndVelocities(self._context, self._instance, state)
+        if chain is not None and self._m == 3:
+            J_e, Jdv_e, X = self._tip_motion.from_chain(chain, v)
+        else:
+            J_e, Jdv_e, X = self._tip_motion.from_plant(self._context)
+        if self._m == 6:
+            J_e, Jdv_e, X = self._with_orientation(J_e, Jdv_e, X, reference)
+        if self._blocks is not None:  # the same blocks, compiled
+            return self._blocks.write(x, t, q, v, reference, M, bias, J_e, Jdv_e, X, active, k)
+        A_tau, h = torque_model(M, bias, v, self._damping, self._dt_damping)
+        qp.set_posture_cost(
+            posture_cost(q, v, x[self._slices["posture_ref"]], self._post_kp, self._post_kd,
+                         c.posture_weight)
+        )  # fmt: skip
+        qp.set_task(*task_rows(J_e, Jdv_e, X, v, reference, self._task_kp, self._task_kd))
+        J_c = np.asarray(active.jacobian[:k], float)
+        g = np.asarray(active.g[:k], float)
+        g_dot = -np.asarray(active.error_rate[:k], float)
+        drift = self._barrier_drift(x, t, v, J_c, g_dot, active, k)
+        barriers = barrier_rows(J_c, g, g_dot, drift, c.barrier_k0, c.barrier_k1)
+        qp.set_barriers(barriers.rows, barriers.lower, g)
+        qp.set_joint_bounds(
+            *joint_limit_bounds(
+                q, v, self._q_limits, self._v_limits, c.position_horizon, c.velocity_horizon
+            )
+        )
+        qp.set_torque_rows(*torque_limit_rows(A_tau, h, self._effort_limits))
+        return A_tau, h, J_c, barriers.bound, drift, g, g_dot
+
     def _with_orientation(self, J_p, Jdv_p, X, reference):
         """J_e, Jdot_e v and X of the full pose (m = 6): the orientation rows below the position's.
 

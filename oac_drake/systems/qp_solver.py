@@ -11,6 +11,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from oac_drake.core.compiled.finite_kernels import sum_finite
+from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.qp_rows import task_cost_hessian
 from oac_drake.core.throttled_log import ThrottledWarnings
 from oac_drake.systems.controller_status import ControllerStatus
@@ -101,6 +103,10 @@ class BarrierQpSolver:
 
         self._warnings = ThrottledWarnings(_log)
         self._solve_ns: list[int] = []
+        # The solution's finiteness in one compiled call (a numpy sum costs a
+        # microsecond or two), loaded here rather than in the first step.
+        self._finite = sum_finite if use_numba() else _sum_finite_numpy
+        self._finite(np.zeros(self._nx))
         self.reset()
 
     def reset(self) -> None:
@@ -233,7 +239,7 @@ class BarrierQpSolver:
             osqp_status, iterations, sol, dual = problem.solve()
             if report:  # the fallback's re-solves are not the step's solve time
                 self._solve_ns.append(time.perf_counter_ns() - start)
-            ok = osqp_status == _SOLVED and math.isfinite(sol.sum())
+            ok = osqp_status == _SOLVED and self._finite(sol)
         except Exception as error:  # a step must never raise
             _log.warning("OSQP raised %r", error)
             self._osqp = None
@@ -315,6 +321,11 @@ class BarrierQpSolver:
             )
             return ControllerStatus.BARRIERS_RELAXED, qdd, slack
         return ControllerStatus.OK, qdd, slack
+
+
+def _sum_finite_numpy(values: np.ndarray) -> bool:
+    """``finite_kernels.sum_finite``'s numpy reference."""
+    return math.isfinite(values.sum())
 
 
 def _osqp_status_name(value: int) -> str:

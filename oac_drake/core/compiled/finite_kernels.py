@@ -67,3 +67,9 @@ def spans_finite(x: np.ndarray, spans: np.ndarray) -> bool:
         for j in range(spans[i, 0], spans[i, 1]):
             total += x[j]
     return math.isfinite(total)
+
+
+@njit(cache=True)
+def sum_finite(values: np.ndarray) -> bool:
+    """Whether the entries of the 1-D ``values`` sum to a finite number (see the module)."""
+    return math.isfinite(_sum_into(0.0, values))

@@ -13,6 +13,10 @@ import math
 import numpy as np
 from numba import njit
 
+from oac_drake.core.compiled.chain_kernels import tip_motion
+from oac_drake.core.compiled.mass_kernels import chain_dynamics_into
+from oac_drake.core.compiled.packed import view_1d, view_2d, view_3d
+
 MIN_ROW_NORM = 1e-9  # core.qp_rows
 MAX_LINKS = 1024.0  # core.obstacles: pair keys
 
@@ -267,6 +271,56 @@ def qp_blocks(
             high = infinity
         values[nnz + i] = low
         values[nnz + rows + i] = high
+
+
+#: The float arrays of :func:`qp_step_blocks`' packed buffer, in its order.
+STEP_FLOATS = (
+    "terms", "inertias", "reflected", "gravity", "poses", "links", "wrenches", "mass", "bias",
+    "J_e", "Jdv_e", "settings", "gains", "limits", "period_damping", "A_tau", "h",
+)  # fmt: skip
+#: Its integer arrays, after the floats.
+STEP_INTS = ("layout", "sections", "pattern")
+
+
+@njit(cache=True)
+def qp_step_blocks(
+    t, q, v, reference, points, axes, prismatic, act_jacobian, act_g, act_rate, act_links,
+    act_ids, x, A, lower, upper, linear, values, floats, ints, places, J_c, record,
+):  # fmt: skip
+    """The chain's dynamics, the tip's motion and :func:`qp_blocks`, in one call.
+
+    What the step computes from the chain kinematics of its state before
+    the solve: M and C v - tau_g (``mass_kernels.chain_dynamics_into``), the
+    tip's Jacobian and bias acceleration (``chain_kernels.tip_motion``) at
+    ``points`` (n+1, 3) and ``axes`` (n, 3), then every block. The constant
+    and scratch arrays come packed (``floats``, ``ints`` and their
+    ``places``, in the order of :data:`STEP_FLOATS` and :data:`STEP_INTS`);
+    the other arguments are :func:`qp_blocks`' own. ``A_tau`` and ``h`` are
+    left in their packed views.
+    """
+    terms, inertias = view_3d(floats, places, 0), view_2d(floats, places, 1)
+    reflected, gravity = view_1d(floats, places, 2), view_1d(floats, places, 3)
+    poses, links, wrenches = (
+        view_3d(floats, places, 4),
+        view_2d(floats, places, 5),
+        view_2d(floats, places, 6),
+    )
+    mass, bias = view_2d(floats, places, 7), view_1d(floats, places, 8)
+    J_e, Jdv_e = view_2d(floats, places, 9), view_1d(floats, places, 10)
+    settings, gains = view_1d(floats, places, 11), view_2d(floats, places, 12)
+    limits, period_damping = view_2d(floats, places, 13), view_2d(floats, places, 14)
+    A_tau, h = view_2d(floats, places, 15), view_1d(floats, places, 16)
+    layout, sections = view_1d(ints, places, 17), view_1d(ints, places, 18)
+    pattern = view_2d(ints, places, 19)
+    chain_dynamics_into(
+        terms, q, v, prismatic, inertias, reflected, gravity, poses, links, wrenches, mass, bias
+    )
+    tip_motion(points, axes, prismatic, v, J_e, Jdv_e)
+    qp_blocks(
+        t, q, v, reference, mass, bias, J_e, Jdv_e, points[v.shape[0]], act_jacobian, act_g,
+        act_rate, act_links, act_ids, x, layout, settings, gains, limits, period_damping, A,
+        lower, upper, linear, sections, pattern, values, A_tau, h, J_c, record,
+    )  # fmt: skip
 
 
 @njit(cache=True)
