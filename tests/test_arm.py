@@ -441,3 +441,28 @@ def test_package_meshes_of_a_ros_style_model_resolve(tmp_path):
     plant, _ = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.001)
     _, arm = add_arm(plant, package / "urdf" / "arm.urdf")
     assert arm.num_joints == 7
+
+
+@pytest.mark.parametrize(
+    "limit, message",
+    [
+        ('lower="0.5" upper="0.5" effort="10" velocity="1"', "equal lower and upper"),
+        ('lower="-3" upper="3" effort="10" velocity="0"', "velocity limit of 0"),
+    ],
+)
+def test_a_joint_that_cannot_move_is_refused_by_name(tmp_path, limit, message):
+    """A weld written as a joint would give the controllers contradicting limit rows."""
+    path = _write(
+        tmp_path,
+        "locked.urdf",
+        _link("base"),
+        _link("l1"),
+        _link("l2"),
+        _link("ee"),
+        _revolute("j1", "base", "l1", "0 0 0.1", "0 0 1"),
+        '<joint name="jlocked" type="revolute"><parent link="l1"/><child link="l2"/>'
+        f'<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit {limit}/></joint>',
+        _fixed("tip", "l2", "ee", "0 0 0.1"),
+    )
+    with pytest.raises(InvalidModelError, match=f"'jlocked'.*{message}.*fixed joint"):
+        add_arm(MultibodyPlant(0.001), path)

@@ -84,6 +84,8 @@ def test_metrics_do_not_depend_on_the_control_period():
         ({"control_period": 0.05, "duration": 0.03}, "control_period"),
         ({"time_step": 1e300}, "time_step"),
         ({"control_period": 1e-9}, "steps"),
+        ({"control_period": 0.0005}, r"'control_period' \(0.0005 s\) is shorter than 'time_step'"),
+        ({"time_step": 0.002}, r"'control_period' \(0.001 s\) is shorter than 'time_step'"),
     ],
 )
 def test_periods_that_do_not_fit_the_run_are_refused(changes, field):

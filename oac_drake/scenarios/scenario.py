@@ -378,6 +378,14 @@ def _check(s: Scenario) -> None:
     positive("control_period", s.control_period, MAX_CONTROL_PERIOD)
     positive("time_step", s.time_step, MAX_TIME_STEP)
     check_run_length(s.duration, s.time_step, s.control_period)
+    if s.control_period < s.time_step:
+        # The plant's state changes once a time step: a faster controller
+        # steps again on a state it has seen, and what it differences over
+        # its period (the QP's barrier drift) is wrong.
+        raise ScenarioError(
+            f"field 'control_period' ({s.control_period:g} s) is shorter than 'time_step' "
+            f"({s.time_step:g} s); it must be >= time_step"
+        )
     in_range("payload_mass", s.payload_mass, 0.0, MAX_PAYLOAD)
     in_range("position_noise", s.position_noise, 0.0, math.pi)
     in_range("velocity_noise", s.velocity_noise, 0.0, 100.0)
