@@ -26,6 +26,7 @@ from oac_drake.core.forward_kinematics import SerialChainKinematics
 from oac_drake.core.link_segments import LinkSegments
 from oac_drake.errors import InvalidModelError
 from oac_drake.model.chain import (
+    check_chain_joint,
     find_frame,
     instance_indices,
     order_chain,
@@ -363,13 +364,7 @@ def arm_kinematics(
     if not joints:
         raise InvalidModelError(f"{source} has no moving joints")
     for joint in joints:
-        if not isinstance(joint, (RevoluteJoint, PrismaticJoint)):
-            raise InvalidModelError(
-                f"{source}: joint {joint.name()!r} is a {joint.type_name()} joint; "
-                "only revolute and prismatic joints are supported in a serial chain"
-            )
-    for joint in joints:
-        _check_joint_can_move(joint, source)
+        check_chain_joint(joint, source)
     ordered = order_chain(plant, joints, source)
     tip = find_frame(plant, model_instance, tip_frame, source)
     last_body = ordered[-1].child_body()
@@ -421,28 +416,6 @@ def arm_kinematics(
         model_source=model_file,
         home=home,
     )
-
-
-def _check_joint_can_move(joint, source: str) -> None:
-    """Refuses a chain joint whose limits leave it no motion (equal position limits, zero speed).
-
-    Such a joint is a weld written as a joint: the controllers would give it
-    a task row and limit rows that contradict each other (the QP's bounds
-    cross, the adaptive law's two limit rows push against each other).
-    """
-    lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
-    speed = min(-joint.velocity_lower_limits()[0], joint.velocity_upper_limits()[0])
-    fix = "make it a fixed joint in the model, or give it a range"
-    if lower == upper:
-        raise InvalidModelError(
-            f"{source}: joint {joint.name()!r} has equal lower and upper position limits "
-            f"({lower:g}) and cannot move; {fix}"
-        )
-    if speed <= 0.0:
-        raise InvalidModelError(
-            f"{source}: joint {joint.name()!r} has a velocity limit of {speed:g} and cannot "
-            f"move; {fix}"
-        )
 
 
 def _model_file_and_home(source: str) -> tuple[str, np.ndarray | None]:

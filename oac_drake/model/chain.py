@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.tree import Frame
+from pydrake.multibody.tree import Frame, PrismaticJoint, RevoluteJoint
 
 from oac_drake.errors import InvalidFrameError, InvalidModelError
 
@@ -34,6 +34,34 @@ def root_body(plant, instance, source: str):
 def welded_bodies(plant, body) -> set:
     """Indices of ``body`` and of every body welded to it."""
     return {b.index() for b in plant.GetBodiesWeldedTo(body)} | {body.index()}
+
+
+def check_chain_joint(joint, source: str) -> None:
+    """Refuses a joint the chain cannot hold: not revolute or prismatic, or unable to move.
+
+    A joint whose limits leave it no motion (equal position limits, a zero
+    velocity limit) is a weld written as a joint: the controllers would give
+    it a task row and limit rows that contradict each other (the QP's bounds
+    cross, the adaptive law's two limit rows push against each other).
+    """
+    if not isinstance(joint, (RevoluteJoint, PrismaticJoint)):
+        raise InvalidModelError(
+            f"{source}: joint {joint.name()!r} is a {joint.type_name()} joint; "
+            "only revolute and prismatic joints are supported in a serial chain"
+        )
+    lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
+    speed = min(-joint.velocity_lower_limits()[0], joint.velocity_upper_limits()[0])
+    fix = "make it a fixed joint in the model, or give it a range"
+    if lower == upper:
+        raise InvalidModelError(
+            f"{source}: joint {joint.name()!r} has equal lower and upper position limits "
+            f"({lower:g}) and cannot move; {fix}"
+        )
+    if speed <= 0.0:
+        raise InvalidModelError(
+            f"{source}: joint {joint.name()!r} has a velocity limit of {speed:g} and cannot "
+            f"move; {fix}"
+        )
 
 
 def order_chain(plant, joints, source: str) -> list:

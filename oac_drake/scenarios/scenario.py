@@ -15,22 +15,22 @@ import numpy as np
 from oac_drake.core.active_set import OVERLOAD_POLICIES
 from oac_drake.errors import ScenarioError, excerpt
 from oac_drake.scenarios.obstacle_config import OBSTACLE_SOURCES, CameraConfig, ObstacleConfig
+from oac_drake.scenarios.run_length import MAX_STEPS, check_run_length
 from oac_drake.scenarios.strict_yaml import MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, read_yaml
 
 __all__ = [
     "MAX_DEPTH",
     "MAX_FILE_BYTES",
     "MAX_NODES",
+    "MAX_STEPS",
     "CameraConfig",
     "ObstacleConfig",
     "Scenario",
     "load_scenario",
+    "check_run_length",
     "scenario_from_dict",
 ]
 
-#: The most simulation steps a run may take (duration over the finer of the
-#: plant's time step and the control period): about 10-30 minutes of compute.
-MAX_STEPS = 1_000_000
 #: The longest control period [s]: a controller slower than 10 Hz does not
 #: avoid anything moving, and the period must fit the run many times.
 MAX_CONTROL_PERIOD = 0.1
@@ -326,26 +326,6 @@ def _coerce(value, hint, where: str):
     return value
 
 
-def check_run_length(duration: float, time_step: float, control_period: float) -> None:
-    """Refuses a run of more than :data:`MAX_STEPS` steps, or too short for its control period.
-
-    Raises:
-        ScenarioError: naming the fields, the step count and the limit.
-    """
-    if control_period > duration:
-        raise ScenarioError(
-            f"field 'control_period' ({control_period:g} s) is longer than the run "
-            f"({duration:g} s); the controller would never step"
-        )
-    steps = duration / min(time_step, control_period)
-    if steps > MAX_STEPS:
-        raise ScenarioError(
-            f"fields 'duration' ({duration:g} s), 'time_step' ({time_step:g} s) and "
-            f"'control_period' ({control_period:g} s) make {steps:.3g} steps; "
-            f"at most {MAX_STEPS} are allowed"
-        )
-
-
 def _check(s: Scenario) -> None:
     def positive(name, value, limit=math.inf):
         if not (math.isfinite(value) and 0 < value <= limit):
@@ -378,14 +358,6 @@ def _check(s: Scenario) -> None:
     positive("control_period", s.control_period, MAX_CONTROL_PERIOD)
     positive("time_step", s.time_step, MAX_TIME_STEP)
     check_run_length(s.duration, s.time_step, s.control_period)
-    if s.control_period < s.time_step:
-        # The plant's state changes once a time step: a faster controller
-        # steps again on a state it has seen, and what it differences over
-        # its period (the QP's barrier drift) is wrong.
-        raise ScenarioError(
-            f"field 'control_period' ({s.control_period:g} s) is shorter than 'time_step' "
-            f"({s.time_step:g} s); it must be >= time_step"
-        )
     in_range("payload_mass", s.payload_mass, 0.0, MAX_PAYLOAD)
     in_range("position_noise", s.position_noise, 0.0, math.pi)
     in_range("velocity_noise", s.velocity_noise, 0.0, 100.0)
