@@ -168,10 +168,7 @@ class CompiledQpBlocks:
             limits, period_damping, A, lower, upper, linear, sections, pattern, values, A_tau,
             h, J_c, record,
         )  # fmt: skip
-        g = record[0]  # indexed, not unpacked: unpacking an array costs more
-        self._solver.set_barrier_weights(g)
-        self._solver.data_written()
-        return QpBlocks(A_tau, h, J_c, record[3], record[2], g, record[1])
+        return self._written(A_tau, h, J_c, record)
 
     def write_from_chain(self, x, t, q, v, reference, chain, active: ActiveConstraints, k):
         """:meth:`write`, with M, C v - tau_g and the tip's motion computed in the same call.
@@ -199,10 +196,14 @@ class CompiledQpBlocks:
             active.error_rate, active.links, active.obstacle_ids, x, A, lower, upper, linear,
             values, floats, ints, places, J_c, record,
         )  # fmt: skip
-        g = record[0]
+        return self._written(self._A_tau, self._h, J_c, record)
+
+    def _written(self, A_tau, h, J_c, record) -> QpBlocks:
+        """Tells the solver its data are written; the step's :class:`QpBlocks`."""
+        g = record[0]  # indexed, not unpacked: unpacking an array costs more
         self._solver.set_barrier_weights(g)
         self._solver.data_written()
-        return QpBlocks(self._A_tau, self._h, J_c, record[3], record[2], g, record[1])
+        return QpBlocks(A_tau, h, J_c, record[3], record[2], g, record[1])
 
     def warm_up(self, state_size: int) -> None:
         """Runs the step's kernel once per argument type a step gives it, on scratch arrays.
