@@ -17,7 +17,8 @@ from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_
 from oac_drake.errors import InvalidInputError, InvalidModelError, excerpt
 from oac_drake.measured_clearance import measure_run_clearance
 from oac_drake.metrics import TimeSeries, summarize, time_series
-from oac_drake.scenarios.scenario import MAX_CONTROL_PERIOD, Scenario, check_run_length
+from oac_drake.scenarios.run_length import check_run_length
+from oac_drake.scenarios.scenario import MAX_CONTROL_PERIOD, Scenario
 from oac_drake.systems.controller_status import ControllerStatus
 
 

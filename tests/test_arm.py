@@ -447,7 +447,7 @@ def test_package_meshes_of_a_ros_style_model_resolve(tmp_path):
     "limit, message",
     [
         ('lower="0.5" upper="0.5" effort="10" velocity="1"', "equal lower and upper"),
-        ('lower="-3" upper="3" effort="10" velocity="0"', "velocity limit of 0"),
+        ('lower="-3" upper="3" effort="10" velocity="0"', "velocity limit of 0.*limit > 0"),
     ],
 )
 def test_a_joint_that_cannot_move_is_refused_by_name(tmp_path, limit, message):
@@ -464,5 +464,28 @@ def test_a_joint_that_cannot_move_is_refused_by_name(tmp_path, limit, message):
         f'<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit {limit}/></joint>',
         _fixed("tip", "l2", "ee", "0 0 0.1"),
     )
-    with pytest.raises(InvalidModelError, match=f"'jlocked'.*{message}.*fixed joint"):
+    with pytest.raises(InvalidModelError, match="'jlocked'.*fixed joint"):
         add_arm(MultibodyPlant(0.001), path)
+    with pytest.raises(InvalidModelError, match=message):
+        add_arm(MultibodyPlant(0.001), path)
+
+
+def test_joints_without_position_or_velocity_limits_load(tmp_path):
+    """A continuous joint and a revolute joint with no velocity limit are not refused."""
+    path = _write(
+        tmp_path,
+        "open.urdf",
+        _link("base"),
+        _link("l1"),
+        _link("l2"),
+        _link("ee"),
+        '<joint name="jc" type="continuous"><parent link="base"/><child link="l1"/>'
+        '<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit effort="10" velocity="1"/></joint>',
+        '<joint name="jr" type="revolute"><parent link="l1"/><child link="l2"/>'
+        '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10"/>'
+        "</joint>",
+        _fixed("tip", "l2", "ee", "0 0 0.1"),
+    )
+    _, arm = add_arm(MultibodyPlant(0.001), path)
+    assert arm is not None and arm.num_joints == 2
+    assert np.isinf(arm.lower_position_limits()[0])

@@ -86,4 +86,8 @@ def test_sum_finite_matches_all_finite(seed, size, spoiled, spoiler):
     if 0 <= spoiled < size:
         values[spoiled] = spoiler
     assert sum_finite(values) == all_finite(values)
+
+
+def test_sum_finite_treats_an_overflowing_sum_as_non_finite():
     assert not sum_finite(np.full(3, 1e308))
+    assert sum_finite(np.zeros(0))

@@ -125,7 +125,17 @@ def test_compiled_blocks_write_the_numpy_blocks(arm, rows_carry_chain):
         if not compiled:
             controller._blocks = None
         harnesses.append((controller, controller.CreateDefaultContext()))
-    assert harnesses[0][0]._blocks is not None
+    blocks = harnesses[0][0]._blocks
+    assert blocks is not None
+    calls = {"write": 0, "write_from_chain": 0}
+    for name in calls:
+        method = getattr(blocks, name)
+
+        def counted(*args, _method=method, _name=name):
+            calls[_name] += 1
+            return _method(*args)
+
+        setattr(blocks, name, counted)
     q = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
     influence = QpControllerConfig().influence_distance
     counts = []
@@ -160,6 +170,9 @@ def test_compiled_blocks_write_the_numpy_blocks(arm, rows_carry_chain):
         for compiled, numpy in zip(*data):
             np.testing.assert_allclose(compiled, numpy, rtol=1e-12, atol=TOLERANCE)
     assert 0 in counts and max(counts) >= 2  # barriers came and went
+    # Every step, the initialization's included, took the path asked for.
+    taken = calls["write_from_chain" if rows_carry_chain else "write"]
+    assert taken == 60 and sum(calls.values()) == 60
 
 
 @settings(max_examples=60, deadline=None)

@@ -58,18 +58,24 @@ def test_contradicting_bounds_are_reported_as_infeasible():
 
 @pytest.mark.parametrize("direct", [True, False])
 def test_a_solution_is_the_callers_and_outlives_the_next_solve(direct):
-    """The solver keeps its warm start and a returned solution after the next solve."""
+    """Writing a returned solution changes neither the solver's warm start nor the next one."""
     P, q, A, lower, upper, settings, rng = _problem()
-    problem = OsqpProblem(P, q, A, lower, upper, **settings)
+    problems = [OsqpProblem(P, q, A, lower, upper, **settings) for _ in range(2)]
     if not direct:
-        problem.extension = None
-    _, _, x, y = problem.solve()
+        for problem in problems:
+            problem.extension = None
+    solutions = [problem.solve() for problem in problems]
+    x, y = solutions[0][2], solutions[0][3]
     assert x.dtype == y.dtype == np.float64
-    kept_x, kept_y = x.copy(), y.copy()
-    x[:] = 1e3  # the caller's to write: the solver's iterate is not touched
-    problem.update(q=rng.normal(size=3))
-    _, _, x_next, y_next = problem.solve()
-    assert not np.shares_memory(x, x_next) and not np.shares_memory(y, y_next)
+    kept_y = y.copy()
+    x[:] = 1e3  # the caller's to write
+    q_next = rng.normal(size=3)
+    following = []
+    for problem in problems:
+        problem.update(q=q_next)
+        following.append(problem.solve())
+    # The written one warm-starts as the untouched twin does.
+    np.testing.assert_array_equal(following[0][2], following[1][2])
+    assert following[0][1] == following[1][1]
+    assert not np.shares_memory(x, following[0][2]) and not np.shares_memory(y, following[0][3])
     np.testing.assert_array_equal(y, kept_y)
-    again = OsqpProblem(P, q, A, lower, upper, **settings)
-    np.testing.assert_array_equal(again.solve()[2], kept_x)

@@ -380,6 +380,18 @@ def test_bad_fallback_settings_are_refused(arm, field, value):
         QpController(arm, QpControllerConfig(**{field: value}))
 
 
+def test_a_margin_that_crosses_a_joints_bounds_is_refused(arm):
+    """Position bounds tightened past each other leave no feasible acceleration."""
+    from oac_drake.errors import InvalidInputError
+
+    ranges = arm.upper_position_limits() - arm.lower_position_limits()
+    narrowest = int(np.argmin(ranges))
+    margin = 0.5 * ranges[narrowest]
+    with pytest.raises(InvalidInputError, match=f"{arm.joints[narrowest].name()}.*position_margin"):
+        QpController(arm, QpControllerConfig(position_margin=margin))
+    QpController(arm, QpControllerConfig(position_margin=0.49 * ranges[narrowest]))
+
+
 def test_crowded_deepest_pairs_give_way_least():
     """Five spheres appear inside SOIs at once (built-in "crowded").
 

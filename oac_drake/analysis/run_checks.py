@@ -218,7 +218,7 @@ def check_run(scenario, duration: float | None) -> None:
             control period or takes too many steps; names the scenario.
     """
     from oac_drake.errors import ScenarioError
-    from oac_drake.scenarios.scenario import check_run_length
+    from oac_drake.scenarios.run_length import check_run_length
 
     end = scenario.duration if duration is None else duration
     try:

@@ -51,16 +51,16 @@ def check_chain_joint(joint, source: str) -> None:
         )
     lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
     speed = min(-joint.velocity_lower_limits()[0], joint.velocity_upper_limits()[0])
-    fix = "make it a fixed joint in the model, or give it a range"
     if lower == upper:
         raise InvalidModelError(
             f"{source}: joint {joint.name()!r} has equal lower and upper position limits "
-            f"({lower:g}) and cannot move; {fix}"
+            f"({lower:g}) and cannot move; make it a fixed joint in the model, or give it "
+            "a range"
         )
     if speed <= 0.0:
         raise InvalidModelError(
             f"{source}: joint {joint.name()!r} has a velocity limit of {speed:g} and cannot "
-            f"move; {fix}"
+            "move; make it a fixed joint in the model, or give it a velocity limit > 0"
         )
 
 

@@ -26,8 +26,8 @@ __all__ = [
     "CameraConfig",
     "ObstacleConfig",
     "Scenario",
-    "load_scenario",
     "check_run_length",
+    "load_scenario",
     "scenario_from_dict",
 ]
 

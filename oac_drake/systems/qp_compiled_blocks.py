@@ -58,7 +58,7 @@ class CompiledQpBlocks:
         if not use_numba():
             return None
         blocks = cls(controller)
-        blocks.warm_up(controller._state_size)
+        blocks.warm_up(controller)
         return blocks
 
     def __init__(self, controller: QpController):
@@ -205,14 +205,15 @@ class CompiledQpBlocks:
         self._solver.data_written()
         return QpBlocks(A_tau, h, J_c, record[3], record[2], g, record[1])
 
-    def warm_up(self, state_size: int) -> None:
-        """Runs the step's kernel once per argument type a step gives it, on scratch arrays.
+    def warm_up(self, controller: QpController) -> None:
+        """Runs the kernels once per argument type a step gives them, on scratch arrays.
 
-        So numba loads (or compiles) it at construction, not in a control
+        So numba loads (or compiles) them at construction, not in a control
         step. The chain comes contiguous from the chain port and as strided
-        views of the link poses from the rows; no active row comes as the
-        evaluators' fresh arrays or as the numpy evaluation's shared read-only
-        ones. The solver's data it writes are overwritten by the first step.
+        views of the link poses from the rows; the empty rows come both as
+        fresh arrays and as the shared read-only ones of the numpy
+        evaluation; without a chain the tip's motion comes from the plant.
+        The solver is reset afterwards: the first step writes its own data.
         """
         n = self._n
         q, reference = np.zeros(n), np.zeros(9)
@@ -221,7 +222,13 @@ class CompiledQpBlocks:
         read_only = ActiveConstraints.none(n)
         for array in read_only[:8]:
             array.setflags(write=False)
-        for chain in chains:
-            for active in (ActiveConstraints.none(n), read_only):
-                x = np.zeros(state_size)
+        x = np.zeros(controller._state_size)
+        M, bias = controller._dynamics.mass_and_bias(q, q)
+        plant_motion = controller._tip_motion.from_plant(controller._context)
+        for active in (ActiveConstraints.none(n), read_only):
+            for chain in chains:
                 self.write_from_chain(x, 0.0, q, q, reference, chain, active, 0)
+                motion = controller._tip_motion.from_chain(chain, q)
+                self.write(x, 0.0, q, q, reference, M, bias, *motion, active, 0)
+            self.write(x, 0.0, q, q, reference, M, bias, *plant_motion, active, 0)
+        self._solver.reset()

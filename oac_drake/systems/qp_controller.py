@@ -21,6 +21,7 @@ from oac_drake.core.qp_rows import (
     torque_model,
 )
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
+from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.chain_mass_matrix import ChainDynamics
 from oac_drake.systems.controller_base import ArmController
@@ -128,6 +129,14 @@ class QpController(ArmController):
         self._effort_limits = np.stack([-effort, effort])
         q_min = arm.lower_position_limits() + config.position_margin
         q_max = arm.upper_position_limits() - config.position_margin
+        crossed = np.flatnonzero(q_min >= q_max)
+        if crossed.size:  # the joint bounds would cross: no acceleration is feasible
+            j = int(crossed[0])
+            raise InvalidInputError(
+                f"joint {arm.joints[j].name()!r} has a range of "
+                f"{arm.upper_position_limits()[j] - arm.lower_position_limits()[j]:g}, not more "
+                f"than twice position_margin = {config.position_margin:g}; lower the margin"
+            )
         v_max = arm.velocity_limits() * config.velocity_scale
         self._q_limits = np.stack([q_min, q_max])
         self._v_limits = np.stack([-v_max, v_max])

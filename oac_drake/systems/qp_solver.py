@@ -117,6 +117,7 @@ class BarrierQpSolver:
         self._x_good: np.ndarray | None = None
         self._y_good: np.ndarray | None = None
         self._failing = 0
+        self._data_written = False
         self._warnings.reset()
 
     def solve_times_us(self) -> np.ndarray:
