@@ -121,3 +121,32 @@ def test_perception_stages_are_parts_of_a_frame():
     }
     # The thinning is one part of the frame: far from all of it, on any machine.
     assert 0 < stages["thinning_us"] < stages["frame_us"]
+
+
+def test_the_baselines_take_their_turns_with_the_loops(monkeypatch):
+    """Each repeat runs every baseline, then every controller: ratios of one spell's runs."""
+    from types import SimpleNamespace
+
+    import oac_drake.simulation
+    from oac_drake.bench import measure
+
+    order = []
+    metrics = {"controller_step_us_median": 1.0, "controller_step_us_p99": 2.0}
+
+    def run(scenario, name, duration):
+        if duration != 0.05:  # not the warm-up
+            order.append(name)
+        return SimpleNamespace(metrics=metrics)
+
+    monkeypatch.setattr(oac_drake.simulation, "run_scenario", run)
+    monkeypatch.setattr(measure, "lean_loop_rtf", lambda scenario, name, duration: 1.0)
+    factors = {"plant": iter([3.0, 5.0, 4.0]), "floor": iter([2.0, 1.0, 2.5])}
+
+    def turn(name):
+        order.append(name)
+        return next(factors[name])
+
+    others = {name: (lambda name=name: turn(name)) for name in factors}
+    _, best = measure.controller_runs(["adaptive", "qp"], 0.1, repeats=3, others=others)
+    assert order == ["plant", "floor", "adaptive", "qp"] * 3
+    assert best == {"plant": 5.0, "floor": 2.5}

@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 import time
 import tracemalloc
+from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -55,14 +57,21 @@ def _held_arm(torque_source):
     return simulator
 
 
-def plant_step(steps: int, repeats: int = 1) -> dict:
-    """One 1 ms step of the arm's discrete plant with constant actuation.
-
-    The real-time factor is the best of ``repeats`` runs of ``steps`` steps.
-    """
+def held_plant():
+    """A simulator of the arm's 1 ms plant alone, held at its start pose by a constant torque."""
     from pydrake.systems.primitives import ConstantVectorSource
 
-    simulator = _held_arm(ConstantVectorSource)
+    return _held_arm(ConstantVectorSource)
+
+
+def plant_step(steps: int) -> dict:
+    """One 1 ms step of the arm's discrete plant with constant actuation: median and p99 [µs].
+
+    Each step is its own ``AdvanceTo`` call here; the plant's real-time
+    factor, a single call over many steps as the loops are run, is taken in
+    :func:`controller_runs`' rotation.
+    """
+    simulator = held_plant()
     dt = 0.001
     samples = []
     for i in range(steps + 50):
@@ -71,14 +80,11 @@ def plant_step(steps: int, repeats: int = 1) -> dict:
         if i >= 50:
             samples.append(time.perf_counter_ns() - start)
     median, p99 = _stats(samples)
-    # The RTF from one AdvanceTo call, as the closed loops are run: the
-    # per-step calls above add their Python overhead to every step.
-    rtf = _best_rtf(simulator, steps * dt, repeats)
-    return {"median_us": median, "p99_us": p99, "real_time_factor": rtf}
+    return {"median_us": median, "p99_us": p99}
 
 
-def python_floor_rtf(steps: int, repeats: int = 1) -> float:
-    """RTF of the plant closed by a Python LeafSystem that does nothing.
+def idle_loop():
+    """A simulator of the plant closed by a Python LeafSystem that does nothing.
 
     The system reads the state and writes a constant torque every 1 ms, as a
     controller would, and computes nothing: the cost of a Python control loop
@@ -101,7 +107,7 @@ def python_floor_rtf(steps: int, repeats: int = 1) -> float:
 
     simulator = _held_arm(IdleController)
     simulator.AdvanceTo(0.05)  # warm-up
-    return _best_rtf(simulator, steps * 0.001, repeats)
+    return simulator
 
 
 def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
@@ -136,17 +142,23 @@ PATH_LOOPS: tuple[tuple[str, str, str, dict[str, float]], ...] = (
 )
 
 
-def path_loops(duration: float, repeats: int = 1) -> dict[str, float]:
-    """The `adaptive` loop alone's best real-time factor on each of :data:`PATH_LOOPS`."""
+def path_loop_turns(duration: float) -> dict[str, Callable[[], float]]:
+    """A turn for each of :data:`PATH_LOOPS`: the `adaptive` loop alone's real-time factor.
+
+    For :func:`controller_runs`' ``others``, keyed ``path:KEY``.
+    """
     from oac_drake.scenarios.scenario import load_scenario
 
-    best: dict[str, float] = {}
-    for _ in range(repeats):
-        for key, _what, name, changes in PATH_LOOPS:
-            scenario = load_scenario(name).replace(**changes)
-            rtf = lean_loop_rtf(scenario, "adaptive", duration)
-            best[key] = max(best.get(key, 0.0), rtf)
-    return best
+    turns: dict[str, Callable[[], float]] = {}
+    for key, _what, name, changes in PATH_LOOPS:
+        scenario = load_scenario(name).replace(**changes)
+        turns[f"path:{key}"] = partial(lean_loop_rtf, scenario, "adaptive", duration)
+    return turns
+
+
+def best_rtf_turn(simulator, span: float) -> Callable[[], float]:
+    """A turn that advances ``simulator`` by ``span`` [s] and gives the real-time factor."""
+    return partial(_best_rtf, simulator, span)
 
 
 def python_systems(controller: str) -> list[str]:
@@ -173,7 +185,12 @@ def _best_rtf(simulator, span: float, repeats: int = 1) -> float:
     return best
 
 
-def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -> dict:
+def controller_runs(
+    controllers: list[str],
+    duration: float,
+    repeats: int = 1,
+    others: dict[str, Callable[[], float]] | None = None,
+) -> tuple[dict, dict[str, float]]:
     """Closed loop on elbow_sphere: each controller's own step cost and the RTF.
 
     The RTF is given twice: for the loop alone (what a deployed diagram runs)
@@ -182,6 +199,12 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
     loggers, and the metrics, clearances included, measured after it). Each figure is the best of
     ``repeats`` runs (lowest median, highest RTF), the controllers taking turns:
     on a shared machine the other runs measure the neighbours' load as well.
+
+    ``others`` (name: a callable giving one real-time factor; the plant
+    alone, the idle loop, the other loops) take their turns in the same
+    rotation, once a repeat: a ratio of two figures is then of runs made
+    under the same spells of the machine, not minutes apart. Their best come
+    back as the second value.
     """
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import run_scenario
@@ -189,12 +212,16 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
     scenario = load_scenario("elbow_sphere")
     for name in controllers:
         run_scenario(scenario, name, duration=0.05)  # warm-up: imports, first solves
+    others = others or {}
     # Round-robin, so that a slow spell of the machine falls on every
     # controller's runs alike rather than on one controller's.
     runs: dict[str, list] = {name: [] for name in controllers}
     lean: dict[str, list] = {name: [] for name in controllers}
     measured: dict[str, list] = {name: [] for name in controllers}
+    best_others = {name: 0.0 for name in others}
     for _ in range(repeats):
+        for name, turn in others.items():
+            best_others[name] = max(best_others[name], turn())
         for name in controllers:
             wall = time.perf_counter()
             runs[name].append(run_scenario(scenario, name, duration=duration).metrics)
@@ -210,7 +237,7 @@ def controller_runs(controllers: list[str], duration: float, repeats: int = 1) -
             "lean_real_time_factor": max(lean[name]),
             "solver_us_median": best.get("solver_us_median"),
         }
-    return results
+    return results, best_others
 
 
 def scattered_obstacles(k: int, seed: int = 0, moving: bool = False) -> ObstacleSet:

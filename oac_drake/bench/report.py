@@ -185,8 +185,9 @@ def _markdown(data: dict[str, Any]) -> str:
         "Per-step costs in microseconds (median, p99). Ratios are medians divided by the "
         "plant's own 1 ms step and by the `diffik` controller's step, both measured in "
         f"this run. Loop figures are the best of {run['repeats']} run(s) each (lowest "
-        "median step, highest real-time factor), the controllers taking turns, so that a "
-        "neighbour's load on a shared machine is not charged to one row and not another. "
+        "median step, highest real-time factor), the controllers, the plant alone, the idle "
+        "loop and the other loops taking turns, so that a neighbour's load on a shared "
+        "machine is not charged to one row and not another. "
         "A controller's real-time factor is its loop alone on elbow_sphere (no monitors, "
         "no loggers); the measured run's follows it: the whole `run_scenario` call, "
         "build, loggers and metrics included (the clearances are measured after the loop).",
@@ -257,10 +258,19 @@ def run_bench(quick: bool = False) -> BenchReport:
     controllers = ["adaptive", "qp", "diffik", "potential", "khatib"]
     if quick:
         controllers = [c for c in controllers if c in ("adaptive", "qp")]
-    plant = measure.plant_step(steps, repeats)
-    floor = measure.python_floor_rtf(steps, repeats)
-    loops = measure.controller_runs(controllers, duration, repeats)
-    paths = measure.path_loops(duration, repeats)
+    plant = measure.plant_step(steps)
+    # The plant alone, the idle loop and the other loops take their turns
+    # with the controllers: every real-time factor of the run is then a best
+    # of the same spells of the machine, and their ratios compare like with like.
+    others = {
+        "plant": measure.best_rtf_turn(measure.held_plant(), duration),
+        "python_floor": measure.best_rtf_turn(measure.idle_loop(), duration),
+        **measure.path_loop_turns(duration),
+    }
+    loops, best = measure.controller_runs(controllers, duration, repeats, others)
+    plant["real_time_factor"] = best["plant"]
+    floor = best["python_floor"]
+    paths = {key: best[f"path:{key}"] for key, *_ in measure.PATH_LOOPS}
     static = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=False)
     moving = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=True)
     memory = measure.peak_memory_10k()
