@@ -45,6 +45,9 @@ def test_default_margins_follow_the_range_not_the_joint_count():
     np.testing.assert_allclose(longer, np.tile(margins, 2))
     bounded = default_joint_limit_margins(np.array([-0.1, -np.inf, -50.0]), [0.1, np.inf, 50.0])
     np.testing.assert_allclose(bounded, [0.01, 0.2, 0.2])
+    # A joint of 0.02 rad: a quarter of it each side, its middle half free.
+    short = default_joint_limit_margins(np.array([0.0]), np.array([0.02]))
+    np.testing.assert_allclose(short, [0.005])
 
 
 @pytest.mark.parametrize("scale", [None, np.linspace(0.02, 0.9, 7)])

@@ -34,12 +34,15 @@ MIN_DEFAULT_MARGIN, MAX_DEFAULT_MARGIN = 0.01, 0.2
 def default_joint_limit_margins(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The default influence margin of each joint: 3 % of its range, within [0.01, 0.2].
 
-    A joint without a finite range gets the largest margin (it never
-    activates anyway).
+    And at most a quarter of the range, so that the two margins of a short
+    joint leave its middle free: both rows of a joint always inside its
+    margins would push against each other. A joint without a finite range
+    gets the largest margin (it never activates anyway).
     """
     span = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
     span = np.where(np.isfinite(span), span, np.inf)
-    return np.clip(MARGIN_FRACTION * span, MIN_DEFAULT_MARGIN, MAX_DEFAULT_MARGIN)
+    margin = np.clip(MARGIN_FRACTION * span, MIN_DEFAULT_MARGIN, MAX_DEFAULT_MARGIN)
+    return np.minimum(margin, 0.25 * span)
 
 
 class JointLimitRows:

@@ -101,8 +101,8 @@ class AdaptiveControllerConfig:
             says what they cost.
         joint_limit_margin: the joint-limit rows' influence margin [rad, or m
             for a prismatic joint] (scalar or per joint, chain order); None:
-            3 % of each joint's range, within [0.01, 0.2]
-            (:func:`~oac_drake.core.joint_limit_rows.default_joint_limit_margins`).
+            3 % of each joint's range, within [0.01, 0.2] and at most a
+            quarter of it (:func:`~oac_drake.core.joint_limit_rows.default_joint_limit_margins`).
         joint_limit_braking: (start, full) [s]: a joint turning toward a
             limit has its row weighed in by its time to reach the limit as
             well as by its distance, from ``start`` seconds before it would
