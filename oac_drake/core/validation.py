@@ -100,6 +100,18 @@ def check_optional_period(period) -> None:
         )
 
 
+def task_dimension(value) -> int:
+    """A config's ``task_dimension``, checked: 3 or 6, and None (not set) as 3.
+
+    Raises:
+        InvalidInputError: naming the value and what is allowed.
+    """
+    m = 3 if value is None else value
+    if not isinstance(m, numbers.Integral) or isinstance(m, bool) or m not in (3, 6):
+        raise InvalidInputError(f"task_dimension must be 3 or 6; got {excerpt(value)}")
+    return int(m)
+
+
 def check_joint_settings(
     config, names: tuple[str, ...], n: int, *, positive: tuple[str, ...] = ()
 ) -> None:

@@ -13,7 +13,12 @@ from oac_drake.core.adaptive_law import AdaptiveGains
 from oac_drake.core.joint_limit_rows import JointLimitRows, check_braking
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.core.speed_governor import SpeedGovernor
-from oac_drake.core.validation import check_flag, check_number, check_optional_period
+from oac_drake.core.validation import (
+    check_flag,
+    check_number,
+    check_optional_period,
+    task_dimension,
+)
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.default_gains import joint_limit_row_scales, posture_gains
@@ -257,9 +262,7 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
             distinct joint indices, or a posture reference that is not r
             numbers.
     """
-    m = 3 if config.task_dimension is None else config.task_dimension
-    if not isinstance(m, numbers.Integral) or isinstance(m, bool) or m not in (3, 6):
-        raise InvalidInputError(f"task_dimension must be 3 or 6; got {excerpt(m)}")
+    m = task_dimension(config.task_dimension)
     if n <= m:
         raise InvalidInputError(
             f"the arm has {n} joints: no redundancy for a task of dimension {m}"

@@ -15,6 +15,7 @@ from oac_drake.core.discrete_damping import bound_damping
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.speed_governor import governor_share, governor_torque
+from oac_drake.core.validation import task_dimension
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
@@ -135,7 +136,7 @@ class AdaptiveController(ArmController):
         """
         super().__init__()
         config = config or AdaptiveControllerConfig()
-        n, m = arm.num_joints, 3 if config.task_dimension is None else config.task_dimension
+        n, m = arm.num_joints, task_dimension(config.task_dimension)
         posture = checked_posture_joints(config, n)
         check_posture_reference(config, arm)
         r = n - m

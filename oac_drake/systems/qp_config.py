@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numbers
 from dataclasses import dataclass
 
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
@@ -12,6 +11,7 @@ from oac_drake.core.validation import (
     check_number,
     check_numbers,
     per_joint,
+    task_dimension,
 )
 from oac_drake.errors import InvalidInputError, excerpt
 
@@ -158,9 +158,7 @@ def check_qp_config(c: QpControllerConfig, n: int) -> None:
     Raises:
         InvalidInputError: naming the setting, what it must be and its value.
     """
-    m = 3 if c.task_dimension is None else c.task_dimension
-    if not isinstance(m, numbers.Integral) or isinstance(m, bool) or m not in (3, 6):
-        raise InvalidInputError(f"task_dimension must be 3 or 6; got {excerpt(c.task_dimension)}")
+    task_dimension(c.task_dimension)
     if c.period is not None:  # None: the scenario's, filled in by the builder
         check_number(c.period, "period", low=0, low_open=True, unit="s")
     check_number(c.slack_weight, "slack_weight", low=0, low_open=True)

@@ -21,6 +21,7 @@ from oac_drake.core.qp_rows import (
     torque_model,
 )
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
+from oac_drake.core.validation import task_dimension
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.chain_mass_matrix import ChainDynamics
@@ -91,7 +92,7 @@ class QpController(ArmController):
         """
         super().__init__()
         config = with_arm_gains(config or QpControllerConfig(), arm)
-        n, m = arm.num_joints, 3 if config.task_dimension is None else config.task_dimension
+        n, m = arm.num_joints, task_dimension(config.task_dimension)
         check_qp_config(config, n)
         assert config.task_kp is not None and config.task_kd is not None  # with_arm_gains
         self._task_kp, self._task_kd = config.task_kp, config.task_kd
@@ -263,7 +264,7 @@ class QpController(ArmController):
     def _blocks_of(self, x, t, state, reference, active, chain, k):
         """Writes the step's QP (numpy, or the compiled blocks from the plant's tip motion).
 
-        Returns (A_tau, h, J_c, bound, drift, g, g_dot) as :class:`QpBlocks`.
+        Returns (A_tau, h, J_c, bound, drift, g, g_dot), the fields of :class:`QpBlocks`.
         """
         c, qp = self._config, self._qp
         q, v = state[self._q_take], state[self._v_take]
