@@ -216,6 +216,7 @@ def _controller_report(controller: AddedController, codes: np.ndarray) -> dict:
         "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
         "steps_solver_failed": int(np.count_nonzero(codes == ControllerStatus.SOLVER_FAILED)),
         "steps_barriers_relaxed": int(np.count_nonzero(codes == ControllerStatus.BARRIERS_RELAXED)),
+        "steps_overspeed": int(np.count_nonzero(codes == ControllerStatus.OVERSPEED)),
         "steps_held": int(
             np.count_nonzero(
                 (codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT)
@@ -248,4 +249,6 @@ def _status_word(codes: np.ndarray) -> str:
         return "overloaded"
     if np.any(codes == ControllerStatus.RELAXED):
         return "relaxed"
+    if np.any(codes == ControllerStatus.OVERSPEED):
+        return "overspeed"
     return "ok"

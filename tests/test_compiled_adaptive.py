@@ -178,7 +178,8 @@ def _controller_pair(arm, **config):
     """The compiled controller and the same one on the numpy path."""
     compiled = AdaptiveController(arm, AdaptiveControllerConfig(**config))
     reference = AdaptiveController(arm, AdaptiveControllerConfig(**config))
-    reference._kernel = None
+    reference._kernel = None  # and the base's checks with it, as the numpy path's constructor has
+    reference.checks_in_step = reference.checks_speed_in_step = False
     return compiled, reference
 
 

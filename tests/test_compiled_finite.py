@@ -1,4 +1,4 @@
-"""The compiled FAULT checks against the numpy reference, all_finite."""
+"""The compiled FAULT checks against all_finite, and the speed check against its numpy twin."""
 
 from __future__ import annotations
 
@@ -6,8 +6,14 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from oac_drake.core.compiled.finite_kernels import inputs_finite, spans_finite, sum_finite
+from oac_drake.core.compiled.finite_kernels import (
+    first_over_speed,
+    inputs_finite,
+    spans_finite,
+    sum_finite,
+)
 from oac_drake.core.validation import all_finite
+from oac_drake.systems.speed_report import numpy_first_over_speed
 
 _SPOILERS = (np.nan, np.inf, -np.inf)
 
@@ -91,3 +97,26 @@ def test_sum_finite_matches_all_finite(seed, size, spoiled, spoiler):
 def test_sum_finite_treats_an_overflowing_sum_as_non_finite():
     assert not sum_finite(np.full(3, 1e308))
     assert sum_finite(np.zeros(0))
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 9), unlimited=st.integers(-1, 8))
+def test_first_over_speed_matches_the_numpy_check(seed, n, unlimited):
+    """Rates about their limits, in a shuffled state order, one joint perhaps without a limit."""
+    rng = np.random.default_rng(seed)
+    limits = rng.uniform(0.5, 3.0, size=n)
+    if unlimited < n:
+        limits[unlimited] = np.inf
+    rates = (n + rng.permutation(n)).astype(np.int64)
+    state = rng.normal(size=2 * n)
+    state[rates] = rng.choice([-1.0, 1.0], size=n) * limits * rng.uniform(0.0, 1.3, size=n)
+    expected = numpy_first_over_speed(state, rates, limits)
+    assert first_over_speed(state, rates, limits) == expected
+    over = np.abs(state[rates]) > limits
+    assert expected == (int(np.argmax(over)) if over.any() else -1)
+
+
+def test_first_over_speed_is_strict_at_the_limit():
+    limits, rates = np.array([1.0, 2.0]), np.array([2, 3], dtype=np.int64)
+    assert first_over_speed(np.array([0.0, 0.0, -1.0, 2.0]), rates, limits) == -1
+    assert first_over_speed(np.array([0.0, 0.0, -1.0, np.nextafter(2.0, 3.0)]), rates, limits) == 1

@@ -166,8 +166,35 @@ def test_short_closed_loop_on_generated_arms(tmp_path, controller, num_joints):
     result = run_scenario(scenario, controller, duration=0.3)
     metrics = result.metrics
     assert metrics["controller"] == controller
-    assert metrics["status"] in ("ok", "overloaded", "relaxed"), metrics
+    assert metrics["status"] in ("ok", "overloaded", "relaxed", "overspeed"), metrics
+    if metrics["status"] in ("ok", "overspeed"):  # no other status stood in its place
+        speeding = metrics["max_joint_speed_ratio"] > 1.0
+        assert metrics["status"] == ("overspeed" if speeding else "ok"), metrics
     for key in ("ee_rms_error_m", "ee_max_error_m", "kinetic_energy_integral_J_s"):
         assert np.isfinite(metrics[key]), (key, metrics[key])
     assert np.isfinite(result.series.torques).all()
     assert metrics["ee_max_error_m"] < 0.2
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_a_joint_over_its_velocity_limit_reports_overspeed_and_logs_it(controller, caplog):
+    pipeline = Pipeline(controller)
+    harness = pipeline.harness()
+    n, joint = pipeline.n, 3
+    limit = pipeline.arm.velocity_limits()[joint]
+    state = np.concatenate([pipeline.q0, np.zeros(n)])
+    state[n + pipeline.arm.velocity_indices[joint]] = 0.5 * limit
+    harness.fix(state=state)
+    assert int(harness.step(2)["status"][0]) == ControllerStatus.OK
+    state[n + pipeline.arm.velocity_indices[joint]] = -1.5 * limit
+    harness.fix(state=state)
+    with caplog.at_level(logging.WARNING):
+        outputs = harness.step(3)
+    assert int(outputs["status"][0]) == ControllerStatus.OVERSPEED
+    assert np.isfinite(outputs["actuation"]).all()
+    warnings = [r.getMessage() for r in caplog.records if "velocity limit" in r.getMessage()]
+    name = pipeline.arm.joints[joint].name()
+    assert len(warnings) == 1 and f"joint {name} at 1.50 times" in warnings[0]  # once a second
+    state[n + pipeline.arm.velocity_indices[joint]] = 0.0
+    harness.fix(state=state)
+    assert int(harness.step(1)["status"][0]) == ControllerStatus.OK  # not latched

@@ -30,6 +30,7 @@ def test_fault_runs_finite(changes, controller):
         "barriers_relaxed",
         "solver_failed",
         "fault",
+        "overspeed",
     )
     assert result.metrics["ee_rms_error_m"] < 0.1
 

@@ -439,4 +439,6 @@ def test_closed_loop_keeps_out_of_the_soi_and_tracks(name):
     assert metrics["max_soi_penetration_m"] <= 0.001
     assert metrics["ee_rms_error_m"] <= 0.005
     assert metrics["ee_max_error_m"] <= 0.02
-    assert metrics["status"] == "ok"
+    # khatib knows no velocity limits: a joint past one is reported, not prevented.
+    speeding = metrics["max_joint_speed_ratio"] > 1.0
+    assert metrics["status"] == ("overspeed" if speeding else "ok")

@@ -70,7 +70,8 @@ def test_joint_limit_rows_brake_a_fast_joint_early_not_hard():
         settings = {} if braked else {"joint_limit_braking": None}
         config = AdaptiveControllerConfig(speed_governor=None, **settings)
         metrics = run_scenario(scenario, config).metrics
-        assert metrics["status"] == "ok"
+        # No governor: the joint passes its velocity limit, and the status says so.
+        assert metrics["max_joint_speed_ratio"] > 1.5 and metrics["status"] == "overspeed"
         assert metrics["collisions"] == 0
         assert metrics["min_joint_limit_margin_rad"] > 0.0
         rates[braked] = metrics["torque_rate_max_Nm_per_s"]

@@ -110,6 +110,7 @@ def _arm_controller(arm):
     # The base declares its ports when a subclass calls _declare_inputs and
     # _declare_status_output; a subclass's own outputs come between.
     system = ArmController()
+    system._arm = arm  # as a subclass sets it
     system._declare_inputs(arm.num_joints, 3)
     system._declare_packed_state({})
     system._declare_status_output()

@@ -212,3 +212,16 @@ def test_throttled_warnings_count_the_quiet_steps(caplog):
     with caplog.at_level("WARNING"):
         warnings.warn("kind", 2.5, "again")
     assert caplog.records[-1].getMessage() == "again"
+
+
+def test_throttled_warnings_start_over_when_time_goes_back(caplog):
+    """A second run of the same diagram (its time from 0 again) is not kept quiet by the first."""
+    warnings = ThrottledWarnings(logging.getLogger("test_throttle"), interval=1.0)
+    with caplog.at_level("WARNING"):
+        warnings.warn("kind", 0.6, "first run")
+        warnings.warn("kind", 0.8, "kept quiet")
+        warnings.warn("kind", 0.1, "second run")
+    assert [r.getMessage() for r in caplog.records] == [
+        "first run",
+        "second run",
+    ]

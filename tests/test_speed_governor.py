@@ -143,9 +143,11 @@ def test_the_governor_takes_a_fault_free_sweep_trial_within_the_smoothness_bound
     free = run_scenario(scenario, AdaptiveControllerConfig(speed_governor=None)).metrics
     assert governed["torque_rate_p99_Nm_per_s"] <= 550.0
     assert governed["torque_rate_max_Nm_per_s"] <= 5000.0
-    assert governed["collisions"] == 0 and governed["status"] == "ok"
+    # The governor is not a bound: a joint may still pass its limit, and says so.
+    assert governed["collisions"] == 0 and governed["status"] in ("ok", "overspeed")
     assert free["torque_rate_max_Nm_per_s"] > 2.0 * governed["torque_rate_max_Nm_per_s"]
     assert governed["max_joint_speed_ratio"] < free["max_joint_speed_ratio"]
+    assert free["max_joint_speed_ratio"] > 1.2 and free["status"] == "overspeed"
 
 
 def test_the_governor_gives_way_deep_inside_an_soi():

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-_COMPLETED = ("ok", "overloaded", "relaxed", "barriers_relaxed")
+_COMPLETED = ("ok", "overloaded", "relaxed", "barriers_relaxed", "overspeed")
 
 
 def is_crash(row: dict) -> bool:

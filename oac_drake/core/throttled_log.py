@@ -33,6 +33,8 @@ class ThrottledWarnings:
             *args: its arguments.
         """
         last, quiet = self._last.get(kind, (-np.inf, 0))
+        if t < last:  # time went back: a new run of the same system
+            last, quiet = -np.inf, 0
         if t - last >= self._interval:
             suffix = f" ({quiet} more such steps since the last message)" if quiet else ""
             self._logger.warning(message + suffix, *args)

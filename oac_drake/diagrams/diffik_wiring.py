@@ -13,6 +13,7 @@ is held where it is commanded and the step reports SOLVER_FAILED.
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 from pydrake.systems.primitives import ConstantVectorSource
 
@@ -24,6 +25,7 @@ from oac_drake.systems.default_gains import with_arm_gains
 from oac_drake.systems.diffik_config import DiffIkConfig
 from oac_drake.systems.diffik_inputs import DiffIkInputs
 from oac_drake.systems.diffik_sampler import DiffIkSampler
+from oac_drake.systems.speed_report import SpeedReport
 from oac_drake.systems.timed_pass_through import TimedPassThrough, combine_step_times_us
 
 
@@ -67,7 +69,8 @@ def add_diffik_controller(wiring: ControllerWiring, config: DiffIkConfig) -> Add
         ),
     )
     posture = wiring.add("diffik_nominal_posture", ConstantVectorSource(nominal))  # type: ignore[arg-type]  # pydrake stub
-    sampler = wiring.add("diffik_sampler", DiffIkSampler(n, period, model.command_order))
+    speed = SpeedReport(arm, logging.getLogger(DiffIkSampler.__module__))
+    sampler = wiring.add("diffik_sampler", DiffIkSampler(n, period, model.command_order, speed))
     timer = wiring.add("diffik_actuation_timer", TimedPassThrough(wiring.actuation.size()))
     kp, kd = config.tracking_gains(n)
     integrator, _ = add_joint_tracking(

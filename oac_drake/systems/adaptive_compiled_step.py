@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from oac_drake.systems.adaptive_controller import AdaptiveController
 
 _OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
+_OVERSPEED = float(ControllerStatus.OVERSPEED)
 _controller_step = adaptive_kernels.controller_step
 
 
@@ -66,6 +67,7 @@ class CompiledAdaptiveStep:
                 controller._lead[1],
                 1.0,  # the rate scale, set per step
                 float(controller._governor is not None),
+                _OVERSPEED,  # the speed check (the base logs it)
             ]
         )
         table = np.ascontiguousarray(controller._table, dtype=float)

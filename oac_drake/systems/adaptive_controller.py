@@ -242,7 +242,7 @@ class AdaptiveController(ArmController):
         # The compiled step (OAC_DRAKE_KERNELS, see core.compiled), or None;
         # it runs the base's FAULT checks itself.
         self._kernel = CompiledAdaptiveStep.of(self, self._jacobian_template)
-        self.checks_in_step = self._kernel is not None
+        self.checks_in_step = self.checks_speed_in_step = self._kernel is not None
 
     # Ports ---------------------------------------------------------------
     def get_actuation_output_port(self):

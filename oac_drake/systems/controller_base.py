@@ -22,6 +22,7 @@ from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.speed_report import SpeedReport
 from oac_drake.systems.tip_motion import check_same_tip
 
 _FAULT = int(ControllerStatus.FAULT)
@@ -58,7 +59,9 @@ class ArmController(LeafSystem):
     reads the inputs once; a non-finite state, reference or active row
     (``g``, ``error_rate``, ``jacobian``), or a non-finite output slice after
     the step, latches FAULT (logged once), after which every update calls
-    ``_hold`` instead of ``_step`` until the context is re-initialized.
+    ``_hold`` instead of ``_step`` until the context is re-initialized. A
+    step's OK becomes OVERSPEED while a joint is over its velocity limit
+    (:class:`~oac_drake.systems.speed_report.SpeedReport`).
 
     A subclass calls, in its constructor, :meth:`_declare_inputs`,
     :meth:`_declare_packed_state` (naming its output slices), its own output
@@ -87,6 +90,9 @@ class ArmController(LeafSystem):
     #: ``NONFINITE_OUTPUT``. Until a step has checked its chain, the checks
     #: run here all the same.
     checks_in_step: bool = False
+    #: Whether ``_step`` reports OVERSPEED itself (a compiled step, in its
+    #: kernel); the base logs it either way.
+    checks_speed_in_step: bool = False
 
     def __init__(self):
         super().__init__()
@@ -211,6 +217,7 @@ class ArmController(LeafSystem):
         group = self.DeclareDiscreteState(self._packed_model[self._status_slice])  # type: ignore[arg-type]  # pydrake stub
         self._status_group = int(group)
         self._status_port = self.DeclareStateOutputPort("status", group)
+        self._speed_report = SpeedReport(self._arm, self._log)
         return self._status_port
 
     def _packed_output(self, name: str, order: np.ndarray | None = None):
@@ -262,6 +269,7 @@ class ArmController(LeafSystem):
         discrete_state.set_value(self._state_index, x)
         self._write_actuation(discrete_state, x)
         self._step_times_ns.clear()
+        self._speed_report.reset()
 
     @final
     def _update(self, context, discrete_state) -> None:
@@ -321,6 +329,7 @@ class ArmController(LeafSystem):
         ):
             self._latch_fault(x, "non-finite output (a non-finite setting or state)")
         else:
+            self._speed_report.update(x, code, t, state, self.checks_speed_in_step)
             return
         x[code + 1] = active.count
         self._hold(x, t, state, active)

@@ -11,6 +11,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.solver_output import DRAKE_LOGGER, QpFailureCounter, silenced_c_stdout
+from oac_drake.systems.speed_report import SpeedReport
 
 
 class DiffIkSampler(LeafSystem):
@@ -34,20 +35,26 @@ class DiffIkSampler(LeafSystem):
     failed QP (Drake then outputs zero velocity and logs a warning, counted
     here, not printed) is SOLVER_FAILED. A non-finite state, reference or
     output, or an evaluation that raises, is FAULT with a zero command (the
-    joint-tracking integrator then holds its position). OSQP's stdout note is
-    silenced outside the timed span.
+    joint-tracking integrator then holds its position). With a ``speed``
+    report, a step otherwise OK while a joint of ``state`` is over its
+    velocity limit is OVERSPEED (DiffIK bounds its command, not the tracked
+    arm). OSQP's stdout note is silenced outside the timed span.
 
     Args:
         num_joints: n.
         period: the control period [s].
         order: (n,) the held command is ``diffik_velocity[order]`` (DiffIK's
             active-dof order to the state port's order); identity if None.
+        speed: the arm's speed report (``state`` is that arm's); none if None.
     """
 
-    def __init__(self, num_joints: int, period: float, order=None):
+    def __init__(
+        self, num_joints: int, period: float, order=None, speed: SpeedReport | None = None
+    ):
         super().__init__()
         n = num_joints
         self._n = n
+        self._speed = speed
         self._order = np.arange(n) if order is None else np.asarray(order, dtype=int)
         # An int: the stubs' Context.get_discrete_state takes an int, not the index type.
         self._index = int(self.DeclareDiscreteState(n + 2))
@@ -138,4 +145,6 @@ class DiffIkSampler(LeafSystem):
         x[:n] = v
         x[n] = float(code)
         x[n + 1] = failures
+        if self._speed is not None:
+            self._speed.update(x, n, context.get_time(), state, False)
         discrete_state.set_value(self._index, x)

@@ -160,7 +160,8 @@ def adaptive_step(
             whether the rows fade at their links' far ends, the posture
             dampers' bound, 0 for none, the zones' lead time, the widest
             zone, this step's rate scale (the start ramp), whether the
-            speed governor acts).
+            speed governor acts, the status code written in place of 0 (OK)
+            when a joint's rate is over its limit, 0 for no such check).
         table: (rows, 20) the gains (``AdaptiveGains.as_rows``): initial
             values, k, h, W_p and W_v.
         limits: (2, n) the effort limits the anti-windup watches, then the
@@ -273,6 +274,11 @@ def adaptive_step(
         x[o_hold_q + j] = q[j]
     x[o_status] = settings[4]
     x[o_status + 1] = settings[5]
+    if settings[4] == 0.0 and settings[12] > 0.0:  # OK, but is a joint too fast?
+        for j in range(n):
+            if abs(v[j]) > governor_limits[0, j]:
+                x[o_status] = settings[12]
+                break
     for y in range(m + r):  # report rows in Y order: the slots take the displaced rows' places
         row = y if y < m + r - c else slot_rows[y - (m + r - c)]
         x[o_error + y] = signals[row, 1]

@@ -1,4 +1,6 @@
-"""The FAULT checks of the controllers' update, compiled: one call per check.
+"""The checks of the controllers' update, compiled: one call per check.
+
+The FAULT checks first, then the speed check (:func:`first_over_speed`).
 
 :func:`~oac_drake.core.validation.all_finite` reduces each array with a
 numpy call (about 1 µs each on arrays of 7 to 21 numbers); these kernels
@@ -73,3 +75,18 @@ def spans_finite(x: np.ndarray, spans: np.ndarray) -> bool:
 def sum_finite(values: np.ndarray) -> bool:
     """Whether the entries of the 1-D ``values`` sum to a finite number (see the module)."""
     return math.isfinite(_sum_into(0.0, values))
+
+
+@njit(cache=True)
+def first_over_speed(state: np.ndarray, rates: np.ndarray, limits: np.ndarray) -> int:
+    """The first joint whose rate is over its velocity limit, or -1 when none is.
+
+    Args:
+        state: (2n,) the arm's [q; v].
+        rates: (n,) int64, where each joint's rate is in ``state``.
+        limits: (n,) the velocity limits, +inf for a joint without one.
+    """
+    for i in range(rates.shape[0]):
+        if abs(state[rates[i]]) > limits[i]:
+            return i
+    return -1
