@@ -136,7 +136,9 @@ def test_summary_counts_crashes_and_overloads():
     assert "| 6.5 | 40 |" in summary_markdown([none])
     # The fastest joint of any run that ran, against its limit.
     assert none["worst_joint_speed_ratio"] == 2.5
-    assert "| 2.50 |" in summary_markdown([none])
+    # and how many runs passed one (0.7 and 2.5: one), next to it.
+    assert none["runs_over_speed"] == 1
+    assert "| 2.50 | 1 |" in summary_markdown([none])
 
 
 def test_unknown_fault_is_refused(tmp_path):

@@ -64,6 +64,10 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                         ),
                         default=None,
                     ),
+                    # Measured, whatever status the steps reported.
+                    "runs_over_speed": sum(
+                        (r.get("max_joint_speed_ratio") or 0.0) > 1.0 for r in ran
+                    ),
                     "worst_self_clearance_m": _smallest(ran, "min_self_clearance_m"),
                     "ee_rms_p50_m": float(np.percentile(rms, 50)) if rms.size else None,
                     "ee_rms_p90_m": float(np.percentile(rms, 90)) if rms.size else None,
@@ -109,6 +113,7 @@ def summary_markdown(summary: list[dict]) -> str:
         "worst SOI pen [mm]",
         "worst joint margin [rad]",
         "worst speed / limit",
+        "runs > v_max",
         "worst self clear [mm]",
         "ee RMS p50 [mm]",
         "ee RMS p90 [mm]",
@@ -153,6 +158,7 @@ def summary_markdown(summary: list[dict]) -> str:
                     "-"
                     if s.get("worst_joint_speed_ratio") is None
                     else f"{s['worst_joint_speed_ratio']:.2f}",
+                    str(s.get("runs_over_speed", 0)),
                     mm(s.get("worst_self_clearance_m")),
                     mm(s["ee_rms_p50_m"]),
                     mm(s["ee_rms_p90_m"]),
