@@ -33,7 +33,8 @@ def test_quick_bench_rows(quick_bench):
     data, _ = quick_bench
     rows = {row["key"]: row for row in data["rows"]}
     assert len(rows) == len(data["rows"])  # keys are unique
-    expected = {"plant", "python_floor", "controller:adaptive", "controller:qp", "solver:qp"}
+    expected = {"plant", "python_floor", "structure_floor", "controller:adaptive"}
+    expected |= {"controller:qp", "solver:qp"}
     expected.add("perception:point_cloud")
     expected |= {f"path:adaptive:{key}" for key in ("noise", "scene", "pose")}
     expected |= {
@@ -57,6 +58,8 @@ def test_quick_bench_rows(quick_bench):
             )
     assert plant["to_plant_step"] == 1.0 and plant["to_plant_alone_rtf"] == 1.0
     assert rows["python_floor"]["median_us"] is None and rows["python_floor"]["real_time_factor"]
+    structure = rows["structure_floor"]
+    assert structure["median_us"] > 0 and structure["real_time_factor"] > 0
     for name in ("adaptive", "qp"):
         assert rows[f"controller:{name}"]["measured_run_real_time_factor"] > 0
     # The paths elbow_sphere's loop does not take: loops alone, no step of their own.
@@ -96,6 +99,19 @@ def test_quick_bench_budget_and_targets(quick_bench):
     for row in data["rows"]:
         assert f"| {row['what']} |" in markdown
     assert markdown.count("| met |") + markdown.count("| NOT met |") == len(targets)
+
+
+def test_the_structure_floor_steps_once_a_period_and_keeps_each_turns_median():
+    from oac_drake.bench.measure import StructureFloor
+
+    floor = StructureFloor(0.01)
+    counts = [len(floor._times)]  # the 50 ms of warm-up
+    for _ in range(2):
+        assert floor() > 0
+        counts.append(len(floor._times))
+    assert len(floor.step_medians_us) == 2 and min(floor.step_medians_us) > 0
+    # One update a period (a turn's first may fall at the end of the one before).
+    assert counts[0] == 50 and counts[1] + counts[2] == 20
 
 
 def test_python_systems_lists_ours_not_drakes():

@@ -110,6 +110,95 @@ def idle_loop():
     return simulator
 
 
+class StructureFloor:
+    """The plant closed by two idle Python LeafSystems wired as the `adaptive` loop is.
+
+    A rows system computes an abstract value from the state (nothing in it);
+    a controller with a 1 ms update reads the state, a constant reference
+    and those rows, and writes a packed state, the torque group (a state
+    output port, as the controllers' is) and a status group. Its update is
+    timed as the controllers' steps are. Together they are what the loop's
+    design costs before any arithmetic: the floor under the `adaptive`
+    targets. Calling it is one turn of :func:`controller_runs`' rotation
+    (a real-time factor); ``step_medians_us`` keeps each turn's median step.
+    """
+
+    def __init__(self, span: float):
+        self._span = span
+        self.step_medians_us: list[float] = []
+        self._simulator, self._times = _structure_floor_loop()
+
+    def __call__(self) -> float:
+        self._times.clear()
+        rtf = _best_rtf(self._simulator, self._span)
+        self.step_medians_us.append(float(np.median(self._times)) / 1e3)
+        return rtf
+
+
+def _structure_floor_loop():
+    from pydrake.common.value import Value
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    times: list[int] = []
+
+    class IdleRows(LeafSystem):
+        def __init__(self, n: int):
+            super().__init__()
+            self._state = self.DeclareVectorInputPort("state", 2 * n)
+            ticket = {self.input_port_ticket(self._state.get_index())}
+            self.DeclareAbstractOutputPort(
+                "rows", lambda: Value[object](None), self._calc, prerequisites_of_calc=ticket
+            )
+
+        def _calc(self, context, output):
+            output.set_value((self._state.Eval(context), 0))
+
+    class IdleController(LeafSystem):
+        def __init__(self, torque):
+            super().__init__()
+            n = torque.size
+            self._torque = torque
+            self._state = self.DeclareVectorInputPort("state", 2 * n)
+            self._reference = self.DeclareVectorInputPort("ee_reference", 9)
+            self._rows = self.DeclareAbstractInputPort("rows", Value[object](None))
+            self._packed = int(self.DeclareDiscreteState(6 * n))
+            actuation = self.DeclareDiscreteState(torque)
+            self._actuation = int(actuation)
+            self._status = int(self.DeclareDiscreteState(2))
+            self.DeclarePeriodicDiscreteUpdateEvent(0.001, 0.0, self._update)
+            self.DeclareStateOutputPort("actuation", actuation)
+
+        def _update(self, context, discrete_state):
+            start = time.perf_counter_ns()
+            x = discrete_state.get_mutable_value(self._packed)
+            self._state.Eval(context)
+            self._reference.Eval(context)
+            self._rows.Eval(context)
+            n = self._torque.size
+            x[:n] = self._torque
+            discrete_state.set_value(self._actuation, x[:n])
+            discrete_state.set_value(self._status, x[n : n + 2])
+            times.append(time.perf_counter_ns() - start)
+
+    def controller_with_rows(torque):
+        builder = DiagramBuilder()
+        n = torque.size
+        controller = builder.AddSystem(IdleController(torque))
+        rows = builder.AddSystem(IdleRows(n))
+        reference = builder.AddSystem(ConstantVectorSource(np.zeros(9)))  # type: ignore[arg-type]  # pydrake stub
+        state = builder.ExportInput(rows.get_input_port(0), "state")
+        builder.ConnectInput(state, controller.get_input_port(0))
+        builder.Connect(reference.get_output_port(0), controller.get_input_port(1))
+        builder.Connect(rows.get_output_port(0), controller.get_input_port(2))
+        builder.ExportOutput(controller.get_output_port(0), "actuation")
+        return builder.Build()
+
+    simulator = _held_arm(controller_with_rows)
+    simulator.AdvanceTo(0.05)  # warm-up
+    return simulator, times
+
+
 def lean_loop_rtf(scenario, controller: str, duration: float) -> float:
     """Real-time factor of the loop alone (no clearance monitor, no loggers)."""
     from pydrake.systems.analysis import Simulator

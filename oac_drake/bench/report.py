@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
@@ -74,7 +75,9 @@ class _Rows:
         )
 
 
-def _rows(plant, floor, loops, static, moving, perception, paths) -> list[dict[str, Any]]:
+def _rows(
+    plant, floor, structure, loops, static, moving, perception, paths
+) -> list[dict[str, Any]]:
     rows = _Rows(plant, loops.get("diffik", {}).get("median_us"))
     rows.add(
         "plant",
@@ -88,6 +91,14 @@ def _rows(plant, floor, loops, static, moving, perception, paths) -> list[dict[s
         "plant closed by an idle Python LeafSystem (reads the state, writes a constant "
         "torque, computes nothing)",
         rtf=floor,
+    )
+    rows.add(
+        "structure_floor",
+        "plant closed by two idle Python LeafSystems wired as the `adaptive` loop is (rows "
+        "from the state; a controller step reading the state, a reference and the rows, "
+        "writing its torque and status groups): the design's floor, before any arithmetic",
+        structure["median_us"],
+        rtf=structure["real_time_factor"],
     )
     for name, r in loops.items():
         rows.add(
@@ -224,6 +235,13 @@ def _markdown(data: dict[str, Any]) -> str:
             f"{len(budget['adaptive_python_systems'])} Python LeafSystems "
             f"({', '.join(budget['adaptive_python_systems'])})."
         )
+        floor_row = by_key["structure_floor"]
+        lines[-1] += (
+            " Two idle Python systems wired as that loop is already take "
+            f"{floor_row['median_us']:.1f} µs of a controller step and bring the loop to "
+            f"{floor_row['to_plant_alone_rtf']:.2f} × the plant-alone real-time factor: "
+            "the `adaptive` targets' room for the arithmetic is what is left of theirs."
+        )
     first = data["first_run_seconds"]
     if first:
         lines += [
@@ -262,21 +280,26 @@ def run_bench(quick: bool = False) -> BenchReport:
     # The plant alone, the idle loop and the other loops take their turns
     # with the controllers: every real-time factor of the run is then a best
     # of the same spells of the machine, and their ratios compare like with like.
-    others = {
+    others: dict[str, Callable[[], float]] = {
         "plant": measure.best_rtf_turn(measure.held_plant(), duration),
         "python_floor": measure.best_rtf_turn(measure.idle_loop(), duration),
+        "structure_floor": (structure_turn := measure.StructureFloor(duration)),
         **measure.path_loop_turns(duration),
     }
     loops, best = measure.controller_runs(controllers, duration, repeats, others)
     plant["real_time_factor"] = best["plant"]
     floor = best["python_floor"]
+    structure = {
+        "median_us": min(structure_turn.step_medians_us),
+        "real_time_factor": best["structure_floor"],
+    }
     paths = {key: best[f"path:{key}"] for key, *_ in measure.PATH_LOOPS}
     static = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=False)
     moving = measure.constraint_module(measure.OBSTACLE_COUNTS, samples, moving=True)
     memory = measure.peak_memory_10k()
     perception = perception_frame(3 if quick else 30)
     first_run = None if quick else measure.first_run_seconds()
-    rows = _rows(plant, floor, loops, static, moving, perception, paths)
+    rows = _rows(plant, floor, structure, loops, static, moving, perception, paths)
     by_key = {row["key"]: row for row in rows}
     growth = static[10_000]["median_us"] / static[1_000]["median_us"]
     plant_wall = 1e3 / plant["real_time_factor"]  # µs of wall time per 1 ms step
