@@ -280,3 +280,40 @@ def _compare_steps(arm, q, zone, resume, m=3, speed=0.3):
             states.append(context.get_discrete_state(controller._state_index).CopyToVector())
         np.testing.assert_allclose(states[0], states[1], rtol=1e-12, atol=TOLERANCE)
     assert 0 in counts and max(counts) >= 2  # pairs came and went
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+def test_every_kind_of_input_takes_the_one_compiled_signature(arm):
+    """A contiguous chain, read-only rows and rows with kinds: no signature beyond the warm-up's.
+
+    Each further argument type would be a compile of ten seconds or more
+    with an empty cache; the step copies such inputs into the one type.
+    """
+    from oac_drake.core.compiled import adaptive_kernels
+    from oac_drake.core.evaluation import ActiveConstraints, _no_active
+
+    controller = AdaptiveController(arm, AdaptiveControllerConfig())
+    step = controller._kernel
+    n = arm.num_joints
+    q0 = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+    points, axes = arm.chain_points_at(q0)
+    poses = np.zeros((n + 1, 4, 4))
+    poses[:, :3, 3], poses[:-1, :3, 2] = points, axes
+    strided = (poses[:, :3, 3], poses[:-1, :3, 2])
+    contiguous = (np.ascontiguousarray(points), np.ascontiguousarray(axes))
+    assert contiguous[0].flags.c_contiguous and not strided[0].flags.c_contiguous
+    kinds = ActiveConstraints.none(n)._replace(kinds=np.zeros(0, dtype=np.int64))
+    read_only_kinds = ActiveConstraints.none(n)._replace(kinds=np.zeros(0, dtype=np.int64))
+    read_only_kinds.kinds.setflags(write=False)
+    state = np.concatenate([q0, np.zeros(n)])
+    reference = np.concatenate([points[-1], np.zeros(6)])
+    before = set(adaptive_kernels.controller_step.signatures)
+    results = []
+    for chain in (strided, contiguous):
+        for active in (ActiveConstraints.none(n), _no_active(n), kinds, read_only_kinds):
+            x = np.zeros(controller._state_size)
+            step.step(x, state, q0, np.zeros(n), reference, active, chain, 0, False)
+            results.append(x)
+    assert set(adaptive_kernels.controller_step.signatures) == before
+    for x in results[1:]:  # and the same step from each
+        np.testing.assert_array_equal(x, results[0])

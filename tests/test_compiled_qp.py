@@ -186,3 +186,33 @@ def test_the_solved_torque_is_the_numpy_expression_to_the_bit(seed, n):
     residual = kernels.solved_torque(A_tau @ qdd, h, effort, slack, torque)
     np.testing.assert_array_equal(torque, np.minimum(np.maximum(A_tau @ qdd + h, -effort), effort))
     assert residual == pytest.approx(np.sqrt(slack @ slack), rel=1e-15)
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled blocks")
+def test_every_kind_of_input_takes_the_warm_ups_signatures(arm):
+    """A contiguous or strided chain, fresh or read-only rows: no kernel compiles in a step.
+
+    A step with the chain takes the one-call kernel; one without it, the
+    blocks with the plant's tip motion.
+    """
+    from oac_drake.core.evaluation import ActiveConstraints, _no_active
+
+    controller = QpController(arm, QpControllerConfig())
+    blocks = controller._blocks
+    n = arm.num_joints
+    q = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    points, axes = arm.chain_points_at(q)
+    poses = np.zeros((n + 1, 4, 4))
+    poses[:, :3, 3], poses[:-1, :3, 2] = points, axes
+    chains = ((poses[:, :3, 3], poses[:-1, :3, 2]), (points.copy(), axes.copy()))
+    reference = np.concatenate([points[-1], np.zeros(6)])
+    M, bias = controller._dynamics.mass_and_bias(q, q)
+    x = np.zeros(controller._state_size)
+    kernels_of_a_step = (kernels.qp_step_blocks, kernels.qp_blocks)
+    before = [set(kernel.signatures) for kernel in kernels_of_a_step]
+    motion = controller._tip_motion.from_plant(controller._context)
+    for active in (ActiveConstraints.none(n), _no_active(n)):
+        for chain in chains:
+            blocks.write_from_chain(x, 0.0, q, q, reference, chain, active, 0)
+        blocks.write(x, 0.0, q, q, reference, M, bias, *motion, active, 0)
+    assert [set(kernel.signatures) for kernel in kernels_of_a_step] == before

@@ -12,6 +12,7 @@ from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.systems.adaptive_orientation import tip_rotation
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.kernel_inputs import KernelInputs, rows_need_copy
 
 if TYPE_CHECKING:
     from oac_drake.systems.adaptive_controller import AdaptiveController
@@ -117,40 +118,28 @@ class CompiledAdaptiveStep:
         self._arm, self._context = controller._arm, controller._context
         self._no_rotation = np.eye(3)  # a position task reads none
         self._no_kinds = np.zeros(0, dtype=np.int64)  # every row an obstacle row
-        self._no_kinds.setflags(write=False)
+        self._inputs = KernelInputs(self._prismatic.size)
 
     def warm_up(self, state_size: int) -> None:
-        """Runs the kernel once per argument type a step gives it, on scratch arrays.
+        """Runs the kernel once, on scratch arrays: numba loads (or compiles) it here.
 
-        So numba loads (or compiles) it at construction, not in a control
-        step. The chain points come contiguous from the chain evaluator and
-        as strided views of the link poses from the link-volume one and the
-        numpy evaluation with extra rows; no active row comes as the
-        evaluators' fresh arrays or as the numpy evaluation's shared
-        read-only ones.
+        Not in a control step. A step hands the kernel one argument type
+        whatever it was given (:class:`~oac_drake.systems.kernel_inputs.KernelInputs`),
+        so one call covers them all.
         """
         n = self._prismatic.size
         q, reference = np.zeros(n), np.zeros(3 * self._m)
-        poses = np.zeros((n + 1, 4, 4))
-        chains = ((np.zeros((n + 1, 3)), np.zeros((n, 3))), (poses[:, :3, 3], poses[:-1, :3, 2]))
-        read_only = ActiveConstraints.none(n)
-        for array in read_only[:8]:
-            array.setflags(write=False)
-        # Rows merged with extra rows carry their kinds.
-        kinds = ActiveConstraints.none(n)._replace(kinds=np.zeros(0, dtype=np.int64))
-        for chain in chains:
-            for active in (ActiveConstraints.none(n), read_only, kinds):
-                self.step(
-                    np.zeros(state_size),
-                    np.zeros(2 * n),
-                    q,
-                    q,
-                    reference,
-                    active,
-                    chain,
-                    0,
-                    False,
-                )
+        self.step(
+            np.zeros(state_size),
+            np.zeros(2 * n),
+            q,
+            q,
+            reference,
+            ActiveConstraints.none(n),
+            (np.zeros((n + 1, 3)), np.zeros((n, 3))),
+            0,
+            False,
+        )
 
     def step(
         self,
@@ -189,8 +178,13 @@ class CompiledAdaptiveStep:
         settings[5] = active.count
         settings[6] = active.chain_ends
         settings[10] = rate_scale
+        # One argument type whatever the step is given (see warm_up).
+        if rows_need_copy(active):
+            active = KernelInputs.rows(active)
         kinds = self._no_kinds if active.kinds is None else active.kinds
         points, axes = chain
+        if points.flags.c_contiguous:
+            points, axes = self._inputs.chain(chain)
         return _controller_step(
             points,
             axes,

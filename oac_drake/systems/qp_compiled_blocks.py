@@ -10,6 +10,7 @@ from oac_drake.core.compiled import qp_kernels
 from oac_drake.core.compiled.packed import PackedArrays
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.systems.kernel_inputs import KernelInputs, rows_need_copy
 
 if TYPE_CHECKING:
     from oac_drake.systems.qp_controller import QpController
@@ -130,6 +131,7 @@ class CompiledQpBlocks:
         views = dict(zip(qp_kernels.STEP_FLOATS + qp_kernels.STEP_INTS, packed.views))
         self._A_tau, self._h = views["A_tau"], views["h"]
         self._prismatic = np.array(controller._arm.prismatic, dtype=bool)
+        self._inputs = KernelInputs(self._prismatic.size)
         self._solver_data = (A, lower, upper, linear, values)
         self._packed = (packed.floats, packed.ints, packed.layout)
         # The arguments that stay the same, for one attribute read per step.
@@ -160,6 +162,8 @@ class CompiledQpBlocks:
             layout, settings, gains, limits, period_damping, A, lower, upper, linear, sections,
             pattern, values, A_tau, h,
         ) = self._fixed  # fmt: skip
+        if rows_need_copy(active):  # one argument type (see warm_up)
+            active = KernelInputs.rows(active)
         # New each step: the step's record keeps them.
         J_c, record = np.empty((k, self._n)), np.empty((4, k))
         _qp_blocks(
@@ -189,7 +193,11 @@ class CompiledQpBlocks:
         """
         A, lower, upper, linear, values = self._solver_data
         floats, ints, places = self._packed
+        if rows_need_copy(active):  # one argument type (see warm_up)
+            active = KernelInputs.rows(active)
         points, axes = chain
+        if points.flags.c_contiguous:
+            points, axes = self._inputs.chain(chain)
         J_c, record = np.empty((k, self._n)), np.empty((4, k))  # the step's record keeps them
         _qp_step_blocks(
             t, q, v, reference, points, axes, self._prismatic, active.jacobian, active.g,
@@ -209,26 +217,19 @@ class CompiledQpBlocks:
         """Runs the kernels once per argument type a step gives them, on scratch arrays.
 
         So numba loads (or compiles) them at construction, not in a control
-        step. The chain comes contiguous from the chain port and as strided
-        views of the link poses from the rows; the empty rows come both as
-        fresh arrays and as the shared read-only ones of the numpy
-        evaluation; without a chain the tip's motion comes from the plant.
-        The solver is reset afterwards: the first step writes its own data.
+        step. The step hands them its chain and rows in one type whatever it
+        was given (:class:`~oac_drake.systems.kernel_inputs.KernelInputs`);
+        a step without the chain (:meth:`write`) takes the tip's motion from
+        the plant. The solver is reset afterwards: the first step writes its
+        own data.
         """
         n = self._n
         q, reference = np.zeros(n), np.zeros(9)
-        poses = np.zeros((n + 1, 4, 4))
-        chains = ((np.zeros((n + 1, 3)), np.zeros((n, 3))), (poses[:, :3, 3], poses[:-1, :3, 2]))
-        read_only = ActiveConstraints.none(n)
-        for array in read_only[:8]:
-            array.setflags(write=False)
+        chain = (np.zeros((n + 1, 3)), np.zeros((n, 3)))
+        active = ActiveConstraints.none(n)
         x = np.zeros(controller._state_size)
         M, bias = controller._dynamics.mass_and_bias(q, q)
-        plant_motion = controller._tip_motion.from_plant(controller._context)
-        for active in (ActiveConstraints.none(n), read_only):
-            for chain in chains:
-                self.write_from_chain(x, 0.0, q, q, reference, chain, active, 0)
-                motion = controller._tip_motion.from_chain(chain, q)
-                self.write(x, 0.0, q, q, reference, M, bias, *motion, active, 0)
-            self.write(x, 0.0, q, q, reference, M, bias, *plant_motion, active, 0)
+        self.write_from_chain(x, 0.0, q, q, reference, chain, active, 0)
+        motion = controller._tip_motion.from_plant(controller._context)
+        self.write(x, 0.0, q, q, reference, M, bias, *motion, active, 0)
         self._solver.reset()
