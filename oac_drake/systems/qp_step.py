@@ -17,7 +17,9 @@ class QpStep(NamedTuple):
 
     Attributes:
         time: context time of the step [s].
-        status: the ControllerStatus code reported.
+        status: the ControllerStatus code of the step's own outcome. The
+            status port may say OVERSPEED in place of its OK: the base's
+            speed report comes after the step.
         osqp_status: OSQP's status value (0 if OSQP did not run).
         iterations: OSQP iterations.
         qdd: (n,) joint accelerations of the solution (zeros on failure).
