@@ -309,7 +309,7 @@ def test_every_kind_of_input_takes_the_one_compiled_signature(arm):
     reference = np.concatenate([points[-1], np.zeros(6)])
     before = set(adaptive_kernels.controller_step.signatures)
     results = []
-    for chain in (strided, contiguous):
+    for chain in (strided, contiguous, (strided[0], contiguous[1])):
         for active in (ActiveConstraints.none(n), _no_active(n), kinds, read_only_kinds):
             x = np.zeros(controller._state_size)
             step.step(x, state, q0, np.zeros(n), reference, active, chain, 0, False)

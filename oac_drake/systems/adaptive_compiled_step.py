@@ -183,7 +183,7 @@ class CompiledAdaptiveStep:
             active = KernelInputs.rows(active)
         kinds = self._no_kinds if active.kinds is None else active.kinds
         points, axes = chain
-        if points.flags.c_contiguous:
+        if points.flags.c_contiguous or axes.flags.c_contiguous:
             points, axes = self._inputs.chain(chain)
         return _controller_step(
             points,

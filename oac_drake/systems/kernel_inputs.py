@@ -32,7 +32,7 @@ class KernelInputs:
         self._views = (poses[:, :3, 3], poses[:-1, :3, 2])
 
     def chain(self, chain: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """A contiguous (chain points, joint axes) copied into strided views of link poses.
+        """(chain points, joint axes), either contiguous, copied into strided views of link poses.
 
         The views are this object's: valid until its next call.
         """

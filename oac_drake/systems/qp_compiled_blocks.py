@@ -196,7 +196,7 @@ class CompiledQpBlocks:
         if rows_need_copy(active):  # one argument type (see warm_up)
             active = KernelInputs.rows(active)
         points, axes = chain
-        if points.flags.c_contiguous:
+        if points.flags.c_contiguous or axes.flags.c_contiguous:
             points, axes = self._inputs.chain(chain)
         J_c, record = np.empty((k, self._n)), np.empty((4, k))  # the step's record keeps them
         _qp_step_blocks(
