@@ -326,6 +326,9 @@ def replay_packed(
     """Runs a ``replay_kernels`` kernel on a run's samples and an evaluator's ``arrays``.
 
     Returns each sample's smallest g (+inf without obstacles) and active count.
+    The obstacles' arrays go in read-only, as an ObstacleSet's do in a step:
+    the kernels the replay shares with the step then have one type to
+    compile for, not two.
     """
     smallest = np.full(q_all.shape[0], np.inf)
     count = np.zeros(q_all.shape[0], dtype=np.int64)
@@ -335,16 +338,23 @@ def replay_packed(
         np.ascontiguousarray(v_all, dtype=float),
         sets.set_of_sample,
         sets.offsets,
-        sets.centers,
-        sets.velocities,
-        sets.soi_radii,
-        sets.shape_ids,
+        _read_only(sets.centers),
+        _read_only(sets.velocities),
+        _read_only(sets.soi_radii),
+        _read_only(sets.shape_ids),
         sets.grouped,
         *arrays,
         smallest,
         count,
     )
     return smallest, count
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only view of ``array``."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
 
 
 def kernel_active_constraints(
