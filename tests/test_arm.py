@@ -38,11 +38,14 @@ def _link(name):
     return f'<link name="{name}">{INERTIAL}</link>'
 
 
-def _revolute(name, parent, child, xyz, axis):
+def _revolute(
+    name, parent, child, xyz, axis,
+    limit='lower="-3" upper="3" effort="10" velocity="1"', kind="revolute",
+):  # fmt: skip
     return (
-        f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
         f'<child link="{child}"/><origin xyz="{xyz}"/><axis xyz="{axis}"/>'
-        '<limit lower="-3" upper="3" effort="10" velocity="1"/></joint>'
+        f"<limit {limit}/></joint>"
     )
 
 
@@ -460,8 +463,7 @@ def test_a_joint_that_cannot_move_is_refused_by_name(tmp_path, limit, message):
         _link("l2"),
         _link("ee"),
         _revolute("j1", "base", "l1", "0 0 0.1", "0 0 1"),
-        '<joint name="jlocked" type="revolute"><parent link="l1"/><child link="l2"/>'
-        f'<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit {limit}/></joint>',
+        _revolute("jlocked", "l1", "l2", "0 0 0.2", "0 1 0", limit),
         _fixed("tip", "l2", "ee", "0 0 0.1"),
     )
     with pytest.raises(InvalidModelError, match="'jlocked'.*fixed joint"):
@@ -479,11 +481,8 @@ def test_joints_without_position_or_velocity_limits_load(tmp_path):
         _link("l1"),
         _link("l2"),
         _link("ee"),
-        '<joint name="jc" type="continuous"><parent link="base"/><child link="l1"/>'
-        '<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit effort="10" velocity="1"/></joint>',
-        '<joint name="jr" type="revolute"><parent link="l1"/><child link="l2"/>'
-        '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10"/>'
-        "</joint>",
+        _revolute("jc", "base", "l1", "0 0 0.1", "0 0 1", 'effort="10" velocity="1"', "continuous"),
+        _revolute("jr", "l1", "l2", "0 0 0.2", "0 1 0", 'lower="-1" upper="1" effort="10"'),
         _fixed("tip", "l2", "ee", "0 0 0.1"),
     )
     _, arm = add_arm(MultibodyPlant(0.001), path)

@@ -67,7 +67,7 @@ class SpeedGovernor:
         A joint without a velocity limit (inf, or a model's 0 for none) is
         not governed; a joint without position limits has only the speed bound.
         """
-        v_max = np.where(np.asarray(v_max, dtype=float) > 0.0, v_max, np.inf)
+        v_max = velocity_bounds(v_max)
         span = np.where(np.isfinite(upper - lower), upper - lower, 0.0)
         return np.array([v_max, lower, upper, self.margin * span], dtype=float)
 
@@ -76,6 +76,12 @@ class SpeedGovernor:
         return np.array(
             [self.gain, self.onset, self.smoothing, self.braking_time, self.spring_time]
         )
+
+
+def velocity_bounds(v_max: np.ndarray) -> np.ndarray:
+    """Each joint's velocity limit, +inf for one without (a model's inf, or its 0 for none)."""
+    v_max = np.asarray(v_max, dtype=float)
+    return np.where(v_max > 0.0, v_max, np.inf)
 
 
 def speed_bound(

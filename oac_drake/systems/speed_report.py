@@ -8,6 +8,7 @@ import numpy as np
 
 from oac_drake.core.compiled.finite_kernels import first_over_speed
 from oac_drake.core.compiled.switch import use_numba
+from oac_drake.core.speed_governor import velocity_bounds
 from oac_drake.core.throttled_log import ThrottledWarnings
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_status import ControllerStatus
@@ -30,8 +31,8 @@ class SpeedReport:
 
     def __init__(self, arm: ArmKinematics, log: logging.Logger):
         self.rates = np.ascontiguousarray(arm.num_joints + arm.velocity_indices, dtype=np.int64)
-        v_max = arm.velocity_limits()
-        self.limits = np.where(v_max > 0.0, v_max, np.inf)
+        # The rule the speed governor's limits follow, which the adaptive kernel compares with.
+        self.limits = velocity_bounds(arm.velocity_limits())
         self._names = [joint.name() for joint in arm.joints]
         self._warnings = ThrottledWarnings(log)
         self._first_over = first_over_speed if use_numba() else numpy_first_over_speed
