@@ -44,9 +44,33 @@ def test_noise_reaches_the_controller():
     np.testing.assert_array_equal(noisy.series.torques, again.series.torques)
 
 
-def test_delay_shifts_the_actuation():
-    built = run_scenario(BASE.replace(actuation_delay_steps=1), "adaptive", duration=0.2).built
-    assert built.diagram.HasSubsystemNamed("actuation_delay")
+@pytest.mark.parametrize(("steps", "period"), [(1, 0.001), (2, 0.001), (3, 0.001), (1, 0.002)])
+def test_delay_is_the_periods_asked_for(steps, period):
+    """The plant gets, in each control period, the torque of ``steps`` periods before.
+
+    Sampled mid-period, where every discrete output holds: the delay's
+    output then equals its input (the controller's torque, which the plant
+    reads directly without the fault) of ``steps`` samples earlier.
+    """
+    from pydrake.systems.analysis import Simulator
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+
+    scenario = BASE.replace(actuation_delay_steps=steps, control_period=period)
+    built = build_scenario_diagram(scenario, "adaptive", monitors=False)
+    delay = built.diagram.GetSubsystemByName("actuation_delay")
+    simulator = Simulator(built.diagram)
+    built.set_initial_state(simulator.get_mutable_context())
+    simulator.Initialize()
+    context = delay.GetMyContextFromRoot(simulator.get_context())
+    sent, applied = [], []
+    for k in range(40):
+        simulator.AdvanceTo((k + 0.5) * period)
+        sent.append(delay.get_input_port().Eval(context).copy())
+        applied.append(delay.get_output_port().Eval(context).copy())
+    sent, applied = np.array(sent), np.array(applied)
+    assert np.abs(np.diff(sent, axis=0)).max() > 1e-6  # the torque changes every period
+    np.testing.assert_array_equal(applied[steps:], sent[:-steps])
 
 
 def test_saturation_clips_at_effort_limits():

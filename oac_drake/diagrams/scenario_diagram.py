@@ -434,9 +434,13 @@ def _add_faults(builder, scenario: Scenario, arm: ArmKinematics, state_port, act
         builder.Connect(saturation.get_output_port(), actuation_port)
         actuation_port = saturation.get_input_port()
     if scenario.actuation_delay_steps > 0:
+        # DiscreteTimeDelay(period, s) keeps s + 1 samples: it delays a
+        # continuous input by s periods, but the controllers' torque is a
+        # state output that changes at the sample instants, which costs the
+        # buffer one period more. s - 1 gives the s periods the field asks for.
         delay = builder.AddNamedSystem(
             "actuation_delay",
-            DiscreteTimeDelay(scenario.control_period, scenario.actuation_delay_steps, n),
+            DiscreteTimeDelay(scenario.control_period, scenario.actuation_delay_steps - 1, n),
         )
         builder.Connect(delay.get_output_port(), actuation_port)
         actuation_port = delay.get_input_port()
