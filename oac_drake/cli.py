@@ -226,7 +226,7 @@ def _sweep(args) -> int:
     print(summary_markdown(summary))
     print(
         f"\n{len(rows)} runs in {time.perf_counter() - start:.0f} s; "
-        f"trials.csv, trials.json, summary.md and the trial scenarios in {args.out}/"
+        f"trials.csv, trials.json, summary.md, log.txt and the trial scenarios in {args.out}/"
     )
     return 0
 

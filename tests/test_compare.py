@@ -120,3 +120,26 @@ def test_scenario_names_that_are_not_file_names_still_give_plots(tmp_path):
     )
     assert rows[0]["status"] != "error"
     assert (out / "my_elbow_sphere_clearance.png").is_file()
+
+
+def test_a_runs_warnings_reach_the_console_with_its_names(tmp_path, monkeypatch, caplog):
+    """Compare passes each run's warnings on, after the runs, named by scenario and controller."""
+    import logging
+
+    import oac_drake.simulation as simulation
+
+    real = simulation.run_scenario
+
+    def warning_run(scenario, controller, **kwargs):
+        logging.getLogger("oac_drake.systems.qp_controller").warning("joint %d too fast", 2)
+        return real(scenario, controller, **kwargs)
+
+    monkeypatch.setattr(simulation, "run_scenario", warning_run)
+    with caplog.at_level(logging.WARNING):
+        compare(["elbow_sphere"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)
+    assert [(r.name, r.getMessage()) for r in caplog.records] == [
+        (
+            "oac_drake.analysis.compare",
+            "elbow_sphere / none: WARNING oac_drake.systems.qp_controller: joint 2 too fast",
+        )
+    ]

@@ -184,3 +184,45 @@ def test_unknown_arm_limit_rows_are_refused(tmp_path):
     with pytest.raises(InvalidInputError, match=r"elbow_pads.*joint_limits.*self_collision"):
         sweep(1, 1, ["adaptive"], ["none"], tmp_path, progress=False, arm_limit_rows=["elbow_pads"])
     assert not (tmp_path / "trials").exists()
+
+
+def test_runs_warnings_go_to_the_log_file_and_one_line_to_the_console(
+    tmp_path, monkeypatch, caplog
+):
+    """A sweep's runs keep their warnings in log.txt; the console gets one line."""
+    import logging
+
+    import oac_drake.simulation as simulation
+
+    real = simulation.run_scenario
+
+    def warning_run(scenario, controller, **kwargs):
+        controller_log = logging.getLogger("oac_drake.systems.adaptive_controller")
+        controller_log.warning("joint %d too fast", 3)
+        controller_log.warning("joint %d too fast again", 3)
+        controller_log.info("not a warning")
+        return real(scenario, controller, **kwargs)
+
+    monkeypatch.setattr(simulation, "run_scenario", warning_run)
+    with caplog.at_level(logging.INFO):
+        sweep(2, 1, ["adaptive"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)
+    lines = (tmp_path / "log.txt").read_text().splitlines()
+    prefix = "adaptive: WARNING oac_drake.systems.adaptive_controller: joint 3 too fast"
+    assert lines == [
+        f"trial_0000 {prefix}",
+        f"trial_0000 {prefix} again",
+        f"trial_0001 {prefix}",
+        f"trial_0001 {prefix} again",
+    ]
+    console = [(r.name, r.levelno, r.getMessage()) for r in caplog.records]
+    assert ("oac_drake.systems.adaptive_controller", logging.INFO, "not a warning") in console
+    warnings = [c for c in console if c[1] >= logging.WARNING]
+    assert warnings == [
+        (
+            "oac_drake.analysis.sweep",
+            logging.WARNING,
+            f"2 of 2 runs logged warnings (4 lines), in {tmp_path / 'log.txt'}",
+        )
+    ]
+    # The loggers propagate again after the runs.
+    assert logging.getLogger("oac_drake").propagate and logging.getLogger("drake").propagate

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import multiprocessing
 import os
 import traceback
@@ -22,8 +23,11 @@ from oac_drake.analysis.run_checks import (
     import_ray,
     output_error,
 )
+from oac_drake.analysis.run_log import collected_warnings
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.metrics import METRIC_KEYS, torque_rates
+
+_log = logging.getLogger(__name__)
 
 #: Signals kept from each run for the plots, sampled every PLOT_PERIOD seconds.
 PLOT_PERIOD = 0.01
@@ -44,9 +48,18 @@ def run_one(spec: RunSpec) -> dict:
     """Runs one pair; never raises: a failure becomes a row with its error.
 
     Returns a dict with "metrics" (one row), "series" (arrays for plots,
-    or None after a failure) and, with ``spec.replay``, "replay": the run's
-    offline HTML replay as a string (the caller writes it; None after a failure).
+    or None after a failure), "log" (the run's warnings, held back from the
+    console: :func:`~oac_drake.analysis.run_log.collected_warnings`) and,
+    with ``spec.replay``, "replay": the run's offline HTML replay as a
+    string (the caller writes it; None after a failure).
     """
+    with collected_warnings() as log:
+        result = _run_one(spec)
+    result["log"] = log
+    return result
+
+
+def _run_one(spec: RunSpec) -> dict:
     # Imports here: each worker process builds its own Drake objects.
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import run_scenario
@@ -282,6 +295,9 @@ def compare(
     results = run_many(specs, workers, progress, "compare", backend, address)
     ordered = [results[spec] for spec in specs]
     rows = [r["metrics"] for r in ordered]
+    for spec, result in zip(specs, ordered):  # a few runs: their warnings, named, on the console
+        for message in result.get("log", ()):
+            _log.warning("%s / %s: %s", result["metrics"]["scenario"], spec.controller, message)
     try:
         _write_tables(rows, out)
         plots = {}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,8 @@ import yaml
 from oac_drake.analysis.sweep_summary import is_crash, summarize_sweep, summary_markdown
 from oac_drake.core.link_segments import world_segments
 from oac_drake.scenarios.scenario import ObstacleConfig, Scenario
+
+_log = logging.getLogger(__name__)
 
 #: The faults a trial can carry ("none" is the fault-free case).
 FAULTS = (
@@ -314,7 +317,8 @@ def sweep(
 
     Trial i carries fault ``faults[i % len(faults)]``. Writes the trial
     scenarios (trials/*.yaml, rerunnable with ``simulate``), trials.csv,
-    trials.json, summary.json and summary.md in ``out``. ``backend`` and
+    trials.json, summary.json, summary.md and log.txt (each run's warnings,
+    as "trial controller: message", held back from the console) in ``out``. ``backend`` and
     ``address`` choose where the runs execute (see
     :func:`oac_drake.analysis.compare.run_many`); the rows do not depend on it.
 
@@ -379,10 +383,12 @@ def sweep(
         for controller in controllers
     }
     results = run_many(list(specs.values()), workers, progress, "sweep", backend, address)
-    rows = []
-    for arm_model, trial, fault, _ in plan:
+    rows, log = [], []
+    for arm_model, trial, fault, path in plan:
         for controller in controllers:
-            row = dict(results[specs[arm_model, trial, controller]]["metrics"])
+            result = results[specs[arm_model, trial, controller]]
+            log += [f"{path.stem} {controller}: {line}" for line in result.get("log", ())]
+            row = dict(result["metrics"])
             row.update(trial=trial, fault=fault, seed=seed, crash=is_crash(row))
             row["arm_limit_rows"] = list(limit_rows)
             if arm_model is not None:
@@ -393,8 +399,18 @@ def sweep(
         entry["arm_limit_rows"] = list(limit_rows)
     try:
         _write_results(rows, summary, out)
+        (out / "log.txt").write_text("".join(line + "\n" for line in log))
     except OSError as error:  # a full disk, say: check_output_folder cannot foresee it
         raise output_error(out, error) from None
+    if log:  # a line, not hundreds: the runs' own warnings are in the file
+        warned = len({line.split(":", 1)[0] for line in log})
+        _log.warning(
+            "%d of %d runs logged warnings (%d lines), in %s",
+            warned,
+            len(rows),
+            len(log),
+            out / "log.txt",
+        )
     return rows, summary
 
 
