@@ -153,3 +153,40 @@ def test_the_bound_stops_a_stretched_elbow_from_chattering_in_closed_loop():
     bounded = AdaptiveControllerConfig(speed_governor=None)
     assert _torque_rate_p99(scenario, unbounded) > 100_000
     assert _torque_rate_p99(scenario, bounded) < 10_000
+
+
+def test_a_damper_a_period_late_settles_within_the_default_bound():
+    """v+ = v - dt M^-1 D v-: a damper whose torque acts a period late.
+
+    Its limit is 1, not 2: the damping that passes 2 grows, one scaled to
+    1.5 (within the limit of a loop without delay) grows too, and one scaled
+    to the default bound stays bounded (at the limit, its light mode neither
+    grows nor decays; the plant's own damping is left out here).
+    """
+    rng = np.random.default_rng(3)
+    mass = _random_mass(rng, 4)
+    joints, damping = np.arange(4), np.full(4, 30.0)
+    bound = AdaptiveControllerConfig().posture_damping_step
+    for step_bound, grows in ((None, True), (1.5, True), (bound, False)):
+        factor = (
+            1.0 if step_bound is None else damping_scale(mass, joints, damping, PERIOD, step_bound)
+        )
+        late = PERIOD * np.linalg.solve(mass, np.diag(factor * damping))
+        previous = v = rng.normal(size=4)
+        for _ in range(300):
+            previous, v = v, v - late @ previous
+        assert bool(np.linalg.norm(v) > 1e3) == grows
+
+
+def test_the_default_bound_keeps_the_loop_quiet_with_a_period_of_delay():
+    """elbow_sphere with the torque applied a period late: quiet at the default bound.
+
+    At the start pose the shipped arm's posture dampers take 1.0-1.1 of a
+    joint velocity a period, within the limit 2 of a loop without delay but
+    past the 1 of a delayed one: bounded at 1.5 the loop chatters.
+    """
+    from oac_drake.scenarios.scenario import load_scenario
+
+    scenario = load_scenario("elbow_sphere").replace(actuation_delay_steps=1, duration=2.0)
+    assert _torque_rate_p99(scenario, AdaptiveControllerConfig()) < 550
+    assert _torque_rate_p99(scenario, AdaptiveControllerConfig(posture_damping_step=1.5)) > 10_000

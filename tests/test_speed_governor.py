@@ -145,7 +145,8 @@ def test_the_governor_takes_a_fault_free_sweep_trial_within_the_smoothness_bound
     assert governed["torque_rate_max_Nm_per_s"] <= 5000.0
     # The governor is not a bound: a joint may still pass its limit, and says so.
     assert governed["collisions"] == 0 and governed["status"] in ("ok", "overspeed")
-    assert free["torque_rate_max_Nm_per_s"] > 2.0 * governed["torque_rate_max_Nm_per_s"]
+    # Without the governor the run breaks the bounds the governed one keeps.
+    assert free["torque_rate_max_Nm_per_s"] > 5000.0 or free["torque_rate_p99_Nm_per_s"] > 550.0
     assert governed["max_joint_speed_ratio"] < free["max_joint_speed_ratio"]
     assert free["max_joint_speed_ratio"] > 1.2 and free["status"] == "overspeed"
 

@@ -295,9 +295,9 @@ def compare(
     results = run_many(specs, workers, progress, "compare", backend, address)
     ordered = [results[spec] for spec in specs]
     rows = [r["metrics"] for r in ordered]
-    for spec, result in zip(specs, ordered):  # a few runs: their warnings, named, on the console
+    for run, result in zip(specs, ordered):  # a few runs: their warnings, named, on the console
         for message in result.get("log", ()):
-            _log.warning("%s / %s: %s", result["metrics"]["scenario"], spec.controller, message)
+            _log.warning("%s / %s: %s", result["metrics"]["scenario"], run.controller, message)
     try:
         _write_tables(rows, out)
         plots = {}

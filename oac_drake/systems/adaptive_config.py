@@ -131,10 +131,15 @@ class AdaptiveControllerConfig:
             lightest mode at the measured configuration: period *
             lambda_max(M(q)^-1 D) <= this, D the posture rows' damping, M the
             arm model's mass matrix (:mod:`~oac_drake.core.discrete_damping`).
-            A damper sampled once a period diverges past 2; where the arm
-            is light (an elbow stretched straight) the shipped arm's posture
-            damping would pass it. In [0, 2); 0 leaves the damping as
-            adapted, and the step reads no model.
+            A damper sampled once a period diverges past 2, and past 1 if
+            its torque acts a period late (a loop with a period of delay
+            between the state read and the torque applied, as on many real
+            arms' drives); where the arm is light (an elbow stretched
+            straight) the shipped arm's posture damping would pass either.
+            The default, 1, holds with up to a period of delay; with L
+            periods the limit is 2 sin(pi / (4 L + 2)) (0.618 for L = 2).
+            In [0, 2); 0 leaves the damping as adapted, and the step reads
+            no model.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0,
@@ -166,7 +171,7 @@ class AdaptiveControllerConfig:
     joint_limit_braking: tuple[float, float] | None = (0.2, 0.05)
     self_collision: SelfCollisionSettings | None = None
     start_torque: str | tuple = "gravity"
-    posture_damping_step: float = 1.5
+    posture_damping_step: float = 1.0
 
     def __post_init__(self):
         check_optional_period(self.period)
