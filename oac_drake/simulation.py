@@ -120,6 +120,7 @@ def run_scenario(
     wall = time.perf_counter()
     try:
         simulator.Initialize()
+        built.fill_actuation_delay(context)
         simulator.AdvanceTo(end)
     except RuntimeError as error:
         # Drake's own errors (ours keep their Python types): on a valid

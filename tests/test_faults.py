@@ -50,7 +50,8 @@ def test_delay_is_the_periods_asked_for(steps, period):
 
     Sampled mid-period, where every discrete output holds: the delay's
     output then equals its input (the controller's torque, which the plant
-    reads directly without the fault) of ``steps`` samples earlier.
+    reads directly without the fault) of ``steps`` samples earlier, and
+    before that the torque the controller started from.
     """
     from pydrake.systems.analysis import Simulator
 
@@ -62,13 +63,25 @@ def test_delay_is_the_periods_asked_for(steps, period):
     simulator = Simulator(built.diagram)
     built.set_initial_state(simulator.get_mutable_context())
     simulator.Initialize()
+    built.fill_actuation_delay(simulator.get_mutable_context())
     context = delay.GetMyContextFromRoot(simulator.get_context())
-    sent, applied = [], []
-    for k in range(40):
-        simulator.AdvanceTo((k + 0.5) * period)
-        sent.append(delay.get_input_port().Eval(context).copy())
-        applied.append(delay.get_output_port().Eval(context).copy())
-    sent, applied = np.array(sent), np.array(applied)
+    # What the plant's first step reads: the start torque, not Drake's zeros.
+    start = delay.get_input_port().Eval(context)
+    assert np.abs(start).max() > 1.0
+    np.testing.assert_array_equal(delay.get_output_port().Eval(context), start)
+
+    def samples(periods):
+        sent, applied = [], []
+        for k in periods:
+            simulator.AdvanceTo((k + 0.5) * period)
+            sent.append(delay.get_input_port().Eval(context).copy())
+            applied.append(delay.get_output_port().Eval(context).copy())
+        return np.array(sent), np.array(applied)
+
+    _, applied = samples(range(steps))
+    np.testing.assert_array_equal(applied, np.broadcast_to(start, applied.shape))
+    first = int(round(0.6 / period))  # mid-move (it starts at 0.5 s)
+    sent, applied = samples(range(first, first + 40))
     assert np.abs(np.diff(sent, axis=0)).max() > 1e-6  # the torque changes every period
     np.testing.assert_array_equal(applied[steps:], sent[:-steps])
 

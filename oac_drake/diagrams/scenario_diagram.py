@@ -84,6 +84,22 @@ class ScenarioDiagram:
         rest = np.zeros(self.arm.num_joints)
         self.plant.SetVelocities(plant_context, instance, rest)  # type: ignore[arg-type]  # pydrake stub
 
+    def fill_actuation_delay(self, root_context) -> None:
+        """Fills the scenario's actuation delay, if any, with the controller's first torque.
+
+        Call after ``Simulator.Initialize``, which gives the controller its
+        start torque. Drake's delay starts empty (zeros): without this the
+        plant would get no torque for the delay's first periods, where a
+        drive holds the command it has.
+        """
+        if not self.diagram.HasSubsystemNamed("actuation_delay"):
+            return
+        delay = self.diagram.GetSubsystemByName("actuation_delay")
+        context = delay.GetMyMutableContextFromRoot(root_context)
+        first = np.asarray(delay.get_input_port().Eval(context), dtype=float)
+        buffer = context.get_mutable_discrete_state(0)
+        buffer.SetFromVector(np.tile(first, buffer.size() // first.size))
+
 
 def _tip_rotation_vector(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
     """The world rotation vector of the tip frame at joint angles q (chain order)."""
