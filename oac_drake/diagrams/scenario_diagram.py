@@ -98,7 +98,7 @@ class ScenarioDiagram:
         context = delay.GetMyMutableContextFromRoot(root_context)
         first = np.asarray(delay.get_input_port().Eval(context), dtype=float)
         buffer = context.get_mutable_discrete_state(0)
-        buffer.SetFromVector(np.tile(first, buffer.size() // first.size))
+        buffer.SetFromVector(np.tile(first, buffer.size() // first.size))  # type: ignore[arg-type]  # pydrake stub
 
 
 def _tip_rotation_vector(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
