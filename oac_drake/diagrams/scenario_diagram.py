@@ -12,10 +12,8 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import (
-    DiscreteTimeDelay,
     LogVectorOutput,
     MatrixGain,
-    Saturation,
 )
 
 from oac_drake.core.rotations import rotation_vector
@@ -26,6 +24,7 @@ from oac_drake.diagrams.controller_configs import (
     resolve_controller,
 )
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
+from oac_drake.diagrams.fault_wiring import add_faults, fill_actuation_delay
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.model.link_volumes import attach_link_volumes
@@ -85,20 +84,12 @@ class ScenarioDiagram:
         self.plant.SetVelocities(plant_context, instance, rest)  # type: ignore[arg-type]  # pydrake stub
 
     def fill_actuation_delay(self, root_context) -> None:
-        """Fills the scenario's actuation delay, if any, with the controller's first torque.
+        """:func:`~oac_drake.diagrams.fault_wiring.fill_actuation_delay` of this diagram.
 
-        Call after ``Simulator.Initialize``, which gives the controller its
-        start torque. Drake's delay starts empty (zeros): without this the
-        plant would get no torque for the delay's first periods, where a
-        drive holds the command it has.
+        Call after ``Simulator.Initialize``: the delay, if the scenario has
+        one, then holds the controller's start torque instead of zeros.
         """
-        if not self.diagram.HasSubsystemNamed("actuation_delay"):
-            return
-        delay = self.diagram.GetSubsystemByName("actuation_delay")
-        context = delay.GetMyMutableContextFromRoot(root_context)
-        first = np.asarray(delay.get_input_port().Eval(context), dtype=float)
-        buffer = context.get_mutable_discrete_state(0)
-        buffer.SetFromVector(np.tile(first, buffer.size() // first.size))  # type: ignore[arg-type]  # pydrake stub
+        fill_actuation_delay(self.diagram, root_context)
 
 
 def _tip_rotation_vector(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
@@ -251,7 +242,7 @@ def build_scenario_diagram(
         builder.Connect(pose_reference, selector.get_input_port())
         position_reference = selector.get_output_port()
     true_state_port = plant.get_state_output_port(instance)
-    state_port, actuation_input = _add_faults(
+    state_port, actuation_input = add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
     )
     arm_geometry = [
@@ -421,43 +412,3 @@ def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm
     builder.AddNamedSystem("scene_graph_obstacles", scene)
     builder.Connect(scene_graph.get_query_output_port(), scene.get_query_object_input_port())
     return scene.get_obstacles_output_port()
-
-
-def _add_faults(builder, scenario: Scenario, arm: ArmKinematics, state_port, actuation_port):
-    """Inserts the scenario's injected faults; returns the ports controllers use.
-
-    Controllers read the (noisy) measured state and drive the (delayed,
-    saturated) actuation; metrics keep reading the plant's true state.
-    """
-    n = arm.num_joints
-    if scenario.position_noise > 0 or scenario.velocity_noise > 0:
-        noise = builder.AddNamedSystem(
-            "measurement_noise",
-            NoisyMeasurement(
-                n,
-                scenario.position_noise,
-                scenario.velocity_noise,
-                scenario.control_period,
-                scenario.noise_seed,
-            ),
-        )
-        builder.Connect(state_port, noise.get_state_input_port())
-        state_port = noise.get_output_port()
-    if scenario.torque_saturation:
-        effort = arm.effort_limits()[np.argsort(arm.actuation_indices())]
-        saturation = Saturation(-effort, effort)  # type: ignore[arg-type]  # pydrake stub
-        builder.AddNamedSystem("torque_saturation", saturation)
-        builder.Connect(saturation.get_output_port(), actuation_port)
-        actuation_port = saturation.get_input_port()
-    if scenario.actuation_delay_steps > 0:
-        # DiscreteTimeDelay(period, s) keeps s + 1 samples: it delays a
-        # continuous input by s periods, but the controllers' torque is a
-        # state output that changes at the sample instants, which costs the
-        # buffer one period more. s - 1 gives the s periods the field asks for.
-        delay = builder.AddNamedSystem(
-            "actuation_delay",
-            DiscreteTimeDelay(scenario.control_period, scenario.actuation_delay_steps - 1, n),
-        )
-        builder.Connect(delay.get_output_port(), actuation_port)
-        actuation_port = delay.get_input_port()
-    return state_port, actuation_port
