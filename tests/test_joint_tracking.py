@@ -25,13 +25,13 @@ SCRIPT = textwrap.dedent(
                 y[1] = np.nan
             output.SetFromVector(y)
 
-    original = sd._add_faults
+    original = sd.add_faults
     def with_dropout(builder, scenario, arm, state_port, actuation_port):
         state_port, actuation_port = original(builder, scenario, arm, state_port, actuation_port)
         drop = builder.AddNamedSystem("dropout", Dropout(arm.num_joints))
         builder.Connect(state_port, drop.get_input_port())
         return drop.get_output_port(), actuation_port
-    sd._add_faults = with_dropout
+    sd.add_faults = with_dropout
 
     built = sd.build_scenario_diagram(load_scenario("elbow_sphere"), "{controller}", monitors=False)
     simulator = Simulator(built.diagram)
