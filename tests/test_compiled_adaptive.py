@@ -216,6 +216,14 @@ def test_the_compiled_step_bounds_the_posture_dampers_as_the_numpy_step(arm):
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+@pytest.mark.parametrize("zone", [0.0, 0.05])
+def test_the_compiled_step_bounds_every_rows_dampers_as_the_numpy_step(arm, zone):
+    """``damping_step_rows="all"`` at a straight elbow, at 2 rad/s: the packed states agree."""
+    q = np.array([0.177, 1.145, 0.426, -0.105, 0.323, 2.09, 0.291])
+    _compare_steps(arm, q, zone, True, speed=2.0, damping_step_rows="all")
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
 @pytest.mark.parametrize("n", [6, 8])
 def test_a_users_arm_of_other_joint_counts_takes_the_compiled_step(tmp_path, n):
     from pydrake.multibody.plant import MultibodyPlant
@@ -235,12 +243,12 @@ def test_the_compiled_full_pose_step_matches_the_numpy_step(arm, zone):
     _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, True, m=6)
 
 
-def _compare_steps(arm, q, zone, resume, m=3, speed=0.3):
+def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, **config):
     n = q.shape[0]
     rng = np.random.default_rng(7)
     runs = []
     pair = _controller_pair(
-        arm, activation_zone=zone, resume_posture_in_place=resume, task_dimension=m
+        arm, activation_zone=zone, resume_posture_in_place=resume, task_dimension=m, **config
     )
     assert pair[0]._kernel is not None and pair[1]._kernel is None
     for controller in pair:

@@ -190,3 +190,63 @@ def test_the_default_bound_keeps_the_loop_quiet_with_a_period_of_delay():
     scenario = load_scenario("elbow_sphere").replace(actuation_delay_steps=1, duration=2.0)
     assert _torque_rate_p99(scenario, AdaptiveControllerConfig()) < 550
     assert _torque_rate_p99(scenario, AdaptiveControllerConfig(posture_damping_step=1.5)) > 10_000
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 8), bound=st.sampled_from([0.5, 1.0]))
+def test_every_rows_damping_meets_the_bound_and_the_kernel_agrees(seed, n, bound):
+    """D = J^T diag(s d) J against M: scaled to the bound, and the kernel's scale is numpy's."""
+    from oac_drake.core.discrete_damping import bound_row_damping, row_damping_scale
+
+    rng = np.random.default_rng(seed)
+    mass = _random_mass(rng, n)
+    rows = int(rng.integers(1, n + 1))
+    jacobian = rng.normal(size=(rows, n))
+    damping = rng.uniform(-1.0, 40.0, size=rows)
+    scale = row_damping_scale(mass, jacobian, damping, PERIOD, bound)
+    full = jacobian.T @ np.diag(scale * np.maximum(damping, 0.0)) @ jacobian
+    largest = PERIOD * np.max(np.linalg.eigvals(np.linalg.solve(mass, full)).real)
+    assert largest <= bound * (1 + 1e-9)
+    if scale < 1.0:
+        assert largest == pytest.approx(bound, rel=1e-9)
+    work = np.zeros((n + 3 * rows + 1, n))
+    assert kernels.row_damping_scale(mass, jacobian, damping, PERIOD, bound, work) == (
+        pytest.approx(scale, rel=1e-12, abs=1e-15)
+    )
+    forces, rate, weight = rng.normal(size=rows), rng.normal(size=rows), rng.uniform(size=rows)
+    expected = forces.copy()
+    bound_row_damping(expected, damping, rate, weight, mass, jacobian, PERIOD, bound)
+    kernels.bound_row_damping(
+        forces, damping, rate, weight, mass, jacobian, PERIOD, bound, np.zeros(rows), work
+    )
+    np.testing.assert_allclose(forces, expected, rtol=1e-12, atol=1e-12)
+
+
+def _have_robot_data() -> bool:
+    import importlib.metadata
+
+    try:
+        importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _have_robot_data(), reason="example-robot-data is not installed")
+def test_every_rows_dampers_keep_z1_quiet_with_a_period_of_delay():
+    """z1_elbow with a period of delay: its rows' dampers together pass the limit 1 from 1.8 s.
+
+    Bounding the posture rows' alone leaves the loop chattering; bounding
+    every row's keeps it quiet.
+    """
+    from oac_drake.scenarios.scenario import load_scenario
+
+    scenario = load_scenario("z1_elbow").replace(actuation_delay_steps=1)
+    posture = _torque_rate_p99(scenario, AdaptiveControllerConfig())
+    every = _torque_rate_p99(scenario, AdaptiveControllerConfig(damping_step_rows="all"))
+    assert posture > 5_000 and every < 550
+
+
+def test_unknown_damping_rows_are_refused():
+    with pytest.raises(InvalidInputError, match=r"damping_step_rows.*posture.*all"):
+        AdaptiveControllerConfig(damping_step_rows="task")

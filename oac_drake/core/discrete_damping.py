@@ -11,7 +11,11 @@ where the arm is heavy can pass 2 where it is light: two joint axes lined up
 a single link. docs/method.md ("The posture rows' damping bound") has the
 measurements that led here.
 
-:func:`damping_scale` is the factor on D that keeps dt lambda at a bound.
+:func:`damping_scale` is the factor on the posture rows' D (joint dampers)
+that keeps dt lambda at a bound, :func:`row_damping_scale` the factor on
+every row's (task, posture and constraint rows, D = J^T diag(d) J): a
+torque that acts a period late is stable only below dt lambda = 1, and then
+the rows' dampers add up (docs/method.md, "A period of delay").
 """
 
 from __future__ import annotations
@@ -74,3 +78,98 @@ def bound_damping(
     if scale < 1.0:
         forces -= (1.0 - scale) * damping * rate
     return scale
+
+
+def row_damping_scale(
+    mass: np.ndarray, jacobian: np.ndarray, damping: np.ndarray, period: float, bound: float
+) -> float:
+    """The factor s <= 1 for which period * lambda_max(M^-1 J^T diag(s d) J) is at most ``bound``.
+
+    The dampers of task-space rows: row i damps J_i v with gain d_i, so
+    together they are the joint damper J^T diag(d) J. Its nonzero
+    eigenvalues against M are those of diag(d)^1/2 J M^-1 J^T diag(d)^1/2.
+
+    Args:
+        mass: (n, n) the arm's mass matrix at the configuration.
+        jacobian: (rows, n) the rows' Jacobians.
+        damping: (rows,) their dampings d (a negative one counts as 0).
+        period: the control period [s].
+        bound: the largest period * lambda allowed, > 0.
+
+    Returns:
+        1 where the damping is within the bound, else bound / (period * lambda).
+    """
+    if len(damping) == 0:
+        return 1.0
+    mobility = jacobian @ np.linalg.solve(mass, jacobian.T)
+    root = np.sqrt(np.maximum(damping, 0.0))
+    largest = period * np.linalg.eigvalsh(root[:, None] * mobility * root[None, :])[-1]
+    return 1.0 if largest <= bound else bound / largest
+
+
+def bound_row_damping(
+    forces: np.ndarray,
+    damping: np.ndarray,
+    rate: np.ndarray,
+    weight: np.ndarray,
+    mass: np.ndarray,
+    jacobian: np.ndarray,
+    period: float,
+    bound: float,
+) -> float:
+    """Scales every row's damping part K_v dE in place, to :func:`row_damping_scale`'s bound.
+
+    Args:
+        forces: (rows,) the rows' forces, K_v dE among their terms; changed in place.
+        damping: (rows,) their K_v.
+        rate: (rows,) their dE.
+        weight: (rows,) their weights in the torque.
+        mass: (n, n) the arm's mass matrix at the configuration.
+        jacobian: (rows, n) the rows' Jacobians.
+        period: the control period [s].
+        bound: the largest period * lambda allowed, > 0.
+
+    Returns:
+        the scale applied (1: the forces are untouched).
+    """
+    scale = row_damping_scale(mass, jacobian, damping * weight, period, bound)
+    if scale < 1.0:
+        forces -= (1.0 - scale) * damping * rate
+    return scale
+
+
+def bound_dampers(
+    forces: np.ndarray,
+    damping: np.ndarray,
+    rate: np.ndarray,
+    weight: np.ndarray,
+    mass: np.ndarray,
+    jacobian: np.ndarray,
+    posture: np.ndarray,
+    posture_rows: slice,
+    all_rows: bool,
+    period: float,
+    bound: float,
+) -> float:
+    """Every row's dampers (``all_rows``) or the posture rows' within the bound, in place.
+
+    Args:
+        forces: (rows,) every row's force, changed in place.
+        damping: (rows,) their K_v.
+        rate: (rows,) their dE.
+        weight: (rows,) their weights in the torque.
+        mass: (n, n) the arm's mass matrix at the configuration.
+        jacobian: (rows, n) every row's Jacobian.
+        posture: the posture rows' joints.
+        posture_rows: where the posture rows are among the rows.
+        all_rows: bound every row's dampers together, not the posture rows'.
+        period: the control period [s].
+        bound: the largest period * lambda allowed, > 0.
+
+    Returns:
+        the scale applied (1: the forces are untouched).
+    """
+    if all_rows:
+        return bound_row_damping(forces, damping, rate, weight, mass, jacobian, period, bound)
+    p = posture_rows
+    return bound_damping(forces[p], damping[p], rate[p], weight[p], mass, posture, period, bound)

@@ -69,6 +69,7 @@ class CompiledAdaptiveStep:
                 1.0,  # the rate scale, set per step
                 float(controller._governor is not None),
                 _OVERSPEED,  # the speed check (the base logs it)
+                float(config.damping_step_rows == "all"),
             ]
         )
         table = np.ascontiguousarray(controller._table, dtype=float)
@@ -95,7 +96,7 @@ class CompiledAdaptiveStep:
             "poses": np.zeros((n + 1, 4, 4)),
             "links": np.zeros((n, 13)),
             "mass": np.zeros((n, n)),
-            "damping_work": np.zeros((n + 3 * r + 1, n)),
+            "damping_work": np.zeros((n + 3 * max(rows, r) + 1, max(n, rows))),
             "governor_limits": controller._governor_limits,
             "governor_settings": controller._governor_settings,
             "governor_work": np.zeros((n + 3, n)),

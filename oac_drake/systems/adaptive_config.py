@@ -27,6 +27,10 @@ from oac_drake.systems.default_gains import joint_limit_row_scales, posture_gain
 DEFAULT_PERIOD = 0.001
 
 
+#: The rows whose dampers ``posture_damping_step`` bounds (``damping_step_rows``).
+DAMPING_STEP_ROWS = ("posture", "all")
+
+
 @dataclass(frozen=True)
 class AdaptiveControllerConfig:
     """Settings of :class:`AdaptiveController`.
@@ -140,6 +144,13 @@ class AdaptiveControllerConfig:
             periods the limit is 2 sin(pi / (4 L + 2)) (0.618 for L = 2).
             In [0, 2); 0 leaves the damping as adapted, and the step reads
             no model.
+        damping_step_rows: which rows' dampers that bound holds:
+            "posture" (the posture rows', joint dampers) or "all" (every
+            row's together, task and constraint rows included: J_y^T
+            diag(w K_v) J_y against M). With a period of delay the rows'
+            dampers add up past the bound where the posture rows' alone do
+            not (docs/method.md, "A period of delay"); "all" keeps that
+            loop stable, at some smoothness where a row swaps in.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0,
@@ -172,6 +183,7 @@ class AdaptiveControllerConfig:
     self_collision: SelfCollisionSettings | None = None
     start_torque: str | tuple = "gravity"
     posture_damping_step: float = 1.0
+    damping_step_rows: str = "posture"
 
     def __post_init__(self):
         check_optional_period(self.period)
@@ -205,6 +217,11 @@ class AdaptiveControllerConfig:
         ):
             raise InvalidInputError(
                 f"posture_damping_step must be a number in [0, 2) (0: no bound); got {step!r}"
+            )
+        if self.damping_step_rows not in DAMPING_STEP_ROWS:
+            raise InvalidInputError(
+                f"damping_step_rows must be one of {list(DAMPING_STEP_ROWS)}; "
+                f"got {excerpt(self.damping_step_rows)}"
             )
         zone = self.activation_zone
         if not (isinstance(zone, (int, float)) and math.isfinite(zone) and zone >= 0.0):

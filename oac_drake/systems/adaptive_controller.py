@@ -11,7 +11,7 @@ from oac_drake.core import activation_zone as zones
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.compiled.finite_kernels import NONFINITE_INPUT
-from oac_drake.core.discrete_damping import bound_damping
+from oac_drake.core.discrete_damping import bound_dampers
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.speed_governor import governor_share, governor_torque
@@ -169,6 +169,7 @@ class AdaptiveController(ArmController):
         # The model's mass matrix: the posture dampers' bound and the hold's.
         self._mass_at = ChainMassMatrix(model)
         self._damping_bound = float(config.posture_damping_step)  # 0: no bound
+        self._bounds = (config.damping_step_rows == "all", self._dt, self._damping_bound)
         self._hold_law = HoldLaw(config, model, self._dt, self._effort, self._mass_at)
         self._context = arm.plant.CreateDefaultContext()
         self._q_index = arm.position_indices
@@ -202,7 +203,6 @@ class AdaptiveController(ArmController):
             self._y_rows_by_count.append(
                 np.concatenate([np.arange(m + r - c), np.zeros(c, dtype=int)])
             )
-
         # Discrete state layout (one vector; slices precomputed). The outputs
         # come first, side by side: one finiteness check per step covers them.
         sizes = {
@@ -379,9 +379,9 @@ class AdaptiveController(ArmController):
 
         forces, gains, integrands = adaptive_forces_of_signals(signals, integrals, self._gains)
         mass = self._mass_at(q) if self._damping_bound > 0.0 or self._governor else _NO_MASS
-        if self._damping_bound > 0.0:  # the posture dampers within the discrete bound
-            bound = (self._dt, self._damping_bound)
-            bound_damping(forces[p], gains[p, 2], rate[p], weight[p], mass, self._posture, *bound)
+        if self._damping_bound > 0.0:  # the dampers within the discrete bound
+            damped = (jacobian, self._posture, p)
+            bound_dampers(forces, gains[:, 2], rate, weight, mass, *damped, *self._bounds)
         forces *= weight
         # T = J_y^T F and the bias torque J_y^T d (the hold's, until it latches) in one product.
         both = (forces, gains[:, 0] * weight) @ jacobian

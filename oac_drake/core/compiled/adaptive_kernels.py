@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from oac_drake.core.compiled.damping_kernels import bound_damping
+from oac_drake.core.compiled.damping_kernels import bound_damping, bound_row_damping
 from oac_drake.core.compiled.finite_kernels import (
     NONFINITE_INPUT,
     NONFINITE_OUTPUT,
@@ -161,7 +161,9 @@ def adaptive_step(
             dampers' bound, 0 for none, the zones' lead time, the widest
             zone, this step's rate scale (the start ramp), whether the
             speed governor acts, the status code written in place of 0 (OK)
-            when a joint's rate is over its limit, 0 for no such check).
+            when a joint's rate is over its limit, 0 for no such check,
+            whether the dampers' bound holds every row's dampers together
+            rather than the posture rows').
         table: (rows, 20) the gains (``AdaptiveGains.as_rows``): initial
             values, k, h, W_p and W_v.
         limits: (2, n) the effort limits the anti-windup watches, then the
@@ -172,7 +174,7 @@ def adaptive_step(
         law_work: (2, rows, 6) scratch.
         mass: (n, n) the arm model's mass matrix at q (read when the
             dampers' bound is set).
-        damping_work: (n + 3r + 1, n) scratch.
+        damping_work: (n + 3 rows + 1, n) scratch.
         governor_limits: (4, n) ``SpeedGovernor.limits``.
         governor_settings: (5,) ``SpeedGovernor.as_array``.
         governor_work: (n + 3, n) scratch.
@@ -253,7 +255,12 @@ def adaptive_step(
     gains, integrands = law_work[0], law_work[1]
     initial, k, h, weights = table[:, 0:6], table[:, 6:12], table[:, 12:18], table[:, 18:20]
     law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains, integrands)
-    if settings[7] > 0.0:  # the posture dampers within the discrete bound
+    if settings[7] > 0.0 and settings[13] > 0.0:  # every row's dampers together
+        bound_row_damping(
+            forces, gains[:, 2], signals[:, 2], weight, mass, jacobian, dt, settings[7],
+            work[3], damping_work,
+        )  # fmt: skip
+    elif settings[7] > 0.0:  # the posture dampers within the discrete bound
         posture_rows = slice(m, m + r)
         bound_damping(
             forces[posture_rows], gains[posture_rows, 2], signals[posture_rows, 2],

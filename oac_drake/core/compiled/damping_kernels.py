@@ -145,3 +145,52 @@ def bound_damping(forces, damping, rate, weight, mass, joints, period, bound, da
         for i in range(joints.shape[0]):
             forces[i] -= (1.0 - scale) * damping[i] * rate[i]
     return scale
+
+
+@njit(cache=True)
+def row_damping_scale(mass, jacobian, damping, period, bound, work):
+    """:func:`~oac_drake.core.discrete_damping.row_damping_scale`, without allocating.
+
+    With M = L L^T, the block d^1/2 J M^-1 J^T d^1/2 is C^T C for
+    C = L^-1 J^T d^1/2, solved column by column. ``work`` (n + 3 rows + 1,
+    max(n, rows)) is scratch: L, the rows of C^T, the block, the dampings'
+    roots and the factor of :func:`below`.
+    """
+    n, rows = mass.shape[0], jacobian.shape[0]
+    if rows == 0:
+        return 1.0
+    lower = work[:n, :n]
+    cholesky_into(mass, lower)
+    roots = work[n + 2 * rows, :rows]
+    for a in range(rows):
+        roots[a] = math.sqrt(max(damping[a], 0.0))
+    columns = work[n : n + rows, :n]
+    for a in range(rows):  # L y = J_a^T d_a^1/2
+        for i in range(n):
+            total = jacobian[a, i] * roots[a]
+            for k in range(i):
+                total -= lower[i, k] * columns[a, k]
+            columns[a, i] = total / lower[i, i]
+    block = work[n + rows : n + 2 * rows, :rows]
+    for a in range(rows):
+        for b in range(rows):
+            dot = 0.0
+            for i in range(n):
+                dot += columns[a, i] * columns[b, i]
+            block[a, b] = dot
+    if below(block, bound / period, work[n + 2 * rows + 1 : n + 3 * rows + 1, :rows]):
+        return 1.0
+    largest = period * largest_eigenvalue(block)
+    return 1.0 if largest <= bound else bound / largest
+
+
+@njit(cache=True)
+def bound_row_damping(forces, damping, rate, weight, mass, jacobian, period, bound, damped, work):
+    """:func:`~oac_drake.core.discrete_damping.bound_row_damping`; ``damped`` (rows,) scratch."""
+    for i in range(jacobian.shape[0]):
+        damped[i] = damping[i] * weight[i]
+    scale = row_damping_scale(mass, jacobian, damped, period, bound, work)
+    if scale < 1.0:
+        for i in range(jacobian.shape[0]):
+            forces[i] -= (1.0 - scale) * damping[i] * rate[i]
+    return scale
