@@ -196,7 +196,7 @@ def test_the_default_bound_keeps_the_loop_quiet_with_a_period_of_delay():
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 8), bound=st.sampled_from([0.5, 1.0]))
 def test_every_rows_damping_meets_the_bound_and_the_kernel_agrees(seed, n, bound):
     """D = J^T diag(s d) J against M: scaled to the bound, and the kernel's scale is numpy's."""
-    from oac_drake.core.discrete_damping import bound_row_damping, row_damping_scale
+    from oac_drake.core.discrete_damping import bound_dampers, row_damping_scale
 
     rng = np.random.default_rng(seed)
     mass = _random_mass(rng, n)
@@ -215,32 +215,28 @@ def test_every_rows_damping_meets_the_bound_and_the_kernel_agrees(seed, n, bound
     )
     forces, rate, weight = rng.normal(size=rows), rng.normal(size=rows), rng.uniform(size=rows)
     expected = forces.copy()
-    bound_row_damping(expected, damping, rate, weight, mass, jacobian, PERIOD, bound)
+    no_posture = (np.zeros(0, dtype=int), slice(0, 0), True)
+    bound_dampers(expected, damping, rate, weight, mass, jacobian, *no_posture, PERIOD, bound)
     kernels.bound_row_damping(
         forces, damping, rate, weight, mass, jacobian, PERIOD, bound, np.zeros(rows), work
     )
     np.testing.assert_allclose(forces, expected, rtol=1e-12, atol=1e-12)
 
 
-def _have_robot_data() -> bool:
-    import importlib.metadata
-
-    try:
-        importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _have_robot_data(), reason="example-robot-data is not installed")
 def test_every_rows_dampers_keep_z1_quiet_with_a_period_of_delay():
     """z1_elbow with a period of delay: its rows' dampers together pass the limit 1 from 1.8 s.
 
     Bounding the posture rows' alone leaves the loop chattering; bounding
     every row's keeps it quiet.
     """
+    import importlib.metadata
+
     from oac_drake.scenarios.scenario import load_scenario
 
+    try:
+        importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        pytest.skip("example-robot-data is not installed")
     scenario = load_scenario("z1_elbow").replace(actuation_delay_steps=1)
     posture = _torque_rate_p99(scenario, AdaptiveControllerConfig())
     every = _torque_rate_p99(scenario, AdaptiveControllerConfig(damping_step_rows="all"))

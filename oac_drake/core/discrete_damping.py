@@ -41,12 +41,7 @@ def damping_scale(
     Returns:
         1 where the damping is within the bound, else bound / (period * lambda).
     """
-    if len(joints) == 0:
-        return 1.0
-    mobility = np.linalg.inv(mass)[np.ix_(joints, joints)]
-    root = np.sqrt(np.maximum(damping, 0.0))
-    largest = period * np.linalg.eigvalsh(root[:, None] * mobility * root[None, :])[-1]
-    return 1.0 if largest <= bound else bound / largest
+    return row_damping_scale(mass, np.eye(mass.shape[0])[joints], damping, period, bound)
 
 
 def bound_damping(
@@ -107,37 +102,6 @@ def row_damping_scale(
     return 1.0 if largest <= bound else bound / largest
 
 
-def bound_row_damping(
-    forces: np.ndarray,
-    damping: np.ndarray,
-    rate: np.ndarray,
-    weight: np.ndarray,
-    mass: np.ndarray,
-    jacobian: np.ndarray,
-    period: float,
-    bound: float,
-) -> float:
-    """Scales every row's damping part K_v dE in place, to :func:`row_damping_scale`'s bound.
-
-    Args:
-        forces: (rows,) the rows' forces, K_v dE among their terms; changed in place.
-        damping: (rows,) their K_v.
-        rate: (rows,) their dE.
-        weight: (rows,) their weights in the torque.
-        mass: (n, n) the arm's mass matrix at the configuration.
-        jacobian: (rows, n) the rows' Jacobians.
-        period: the control period [s].
-        bound: the largest period * lambda allowed, > 0.
-
-    Returns:
-        the scale applied (1: the forces are untouched).
-    """
-    scale = row_damping_scale(mass, jacobian, damping * weight, period, bound)
-    if scale < 1.0:
-        forces -= (1.0 - scale) * damping * rate
-    return scale
-
-
 def bound_dampers(
     forces: np.ndarray,
     damping: np.ndarray,
@@ -151,7 +115,10 @@ def bound_dampers(
     period: float,
     bound: float,
 ) -> float:
-    """Every row's dampers (``all_rows``) or the posture rows' within the bound, in place.
+    """Scales the damping part K_v dE of the rows' forces in place, to the bound.
+
+    Every row's dampers together (``all_rows``: :func:`row_damping_scale`)
+    or the posture rows' (:func:`bound_damping`).
 
     Args:
         forces: (rows,) every row's force, changed in place.
@@ -169,7 +136,12 @@ def bound_dampers(
     Returns:
         the scale applied (1: the forces are untouched).
     """
-    if all_rows:
-        return bound_row_damping(forces, damping, rate, weight, mass, jacobian, period, bound)
-    p = posture_rows
-    return bound_damping(forces[p], damping[p], rate[p], weight[p], mass, posture, period, bound)
+    if not all_rows:
+        p = posture_rows
+        return bound_damping(
+            forces[p], damping[p], rate[p], weight[p], mass, posture, period, bound
+        )
+    scale = row_damping_scale(mass, jacobian, damping * weight, period, bound)
+    if scale < 1.0:
+        forces -= (1.0 - scale) * damping * rate
+    return scale

@@ -138,11 +138,23 @@ def below(a, limit, work):
 @njit(cache=True)
 def bound_damping(forces, damping, rate, weight, mass, joints, period, bound, damped, work):
     """:func:`~oac_drake.core.discrete_damping.bound_damping`; ``damped`` (r,) scratch."""
-    for i in range(joints.shape[0]):
+    _weighted(damping, weight, damped)
+    return _take_damping(
+        forces, damping, rate, damping_scale(mass, joints, damped, period, bound, work)
+    )
+
+
+@njit(cache=True)
+def _weighted(damping, weight, damped):
+    for i in range(damped.shape[0]):
         damped[i] = damping[i] * weight[i]
-    scale = damping_scale(mass, joints, damped, period, bound, work)
+
+
+@njit(cache=True)
+def _take_damping(forces, damping, rate, scale):
+    """Takes (1 - scale) of each row's damping term K_v dE out of its force; returns ``scale``."""
     if scale < 1.0:
-        for i in range(joints.shape[0]):
+        for i in range(forces.shape[0]):
             forces[i] -= (1.0 - scale) * damping[i] * rate[i]
     return scale
 
@@ -186,11 +198,7 @@ def row_damping_scale(mass, jacobian, damping, period, bound, work):
 
 @njit(cache=True)
 def bound_row_damping(forces, damping, rate, weight, mass, jacobian, period, bound, damped, work):
-    """:func:`~oac_drake.core.discrete_damping.bound_row_damping`; ``damped`` (rows,) scratch."""
-    for i in range(jacobian.shape[0]):
-        damped[i] = damping[i] * weight[i]
+    """:func:`~oac_drake.core.discrete_damping.bound_dampers`, every row's; ``damped`` scratch."""
+    _weighted(damping, weight, damped)
     scale = row_damping_scale(mass, jacobian, damped, period, bound, work)
-    if scale < 1.0:
-        for i in range(jacobian.shape[0]):
-            forces[i] -= (1.0 - scale) * damping[i] * rate[i]
-    return scale
+    return _take_damping(forces, damping, rate, scale)
