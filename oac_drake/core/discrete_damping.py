@@ -69,10 +69,9 @@ def bound_damping(
     Returns:
         the scale applied (1: the forces are untouched).
     """
-    scale = damping_scale(mass, joints, damping * weight, period, bound)
-    if scale < 1.0:
-        forces -= (1.0 - scale) * damping * rate
-    return scale
+    return _take_damping(
+        forces, damping, rate, damping_scale(mass, joints, damping * weight, period, bound)
+    )
 
 
 def row_damping_scale(
@@ -141,7 +140,13 @@ def bound_dampers(
         return bound_damping(
             forces[p], damping[p], rate[p], weight[p], mass, posture, period, bound
         )
-    scale = row_damping_scale(mass, jacobian, damping * weight, period, bound)
+    return _take_damping(
+        forces, damping, rate, row_damping_scale(mass, jacobian, damping * weight, period, bound)
+    )
+
+
+def _take_damping(forces, damping, rate, scale: float) -> float:
+    """Takes (1 - scale) of each row's damping term K_v dE out of its force; returns ``scale``."""
     if scale < 1.0:
         forces -= (1.0 - scale) * damping * rate
     return scale

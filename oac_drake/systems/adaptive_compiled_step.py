@@ -77,7 +77,7 @@ class CompiledAdaptiveStep:
         layout = np.array(
             [controller._slices[name].start for name in adaptive_kernels.LAYOUT], dtype=np.int64
         )
-        n, r = self._prismatic.size, posture.size
+        n = self._prismatic.size
         # The model the kernel computes the mass matrix at q from, for the
         # dampers' bound (read only when the bound is set).
         terms, inertias, reflected = controller._mass_at.model_arrays()
@@ -96,7 +96,7 @@ class CompiledAdaptiveStep:
             "poses": np.zeros((n + 1, 4, 4)),
             "links": np.zeros((n, 13)),
             "mass": np.zeros((n, n)),
-            "damping_work": np.zeros((n + 3 * max(rows, r) + 1, max(n, rows))),
+            "damping_work": np.zeros((n + 3 * rows + 1, max(n, rows))),  # rows >= the posture rows
             "governor_limits": controller._governor_limits,
             "governor_settings": controller._governor_settings,
             "governor_work": np.zeros((n + 3, n)),
