@@ -26,6 +26,7 @@ SUMMARY_KEYS = (
     ("min_self_clearance_m", "self clear [mm]", "{:.1f}", 1e3),
     ("max_active_constraints", "max c", "{}"),
     ("torque_rate_p99_Nm_per_s", "τ rate p99 [N m/s]", "{:.0f}"),
+    ("torque_oscillation_s", "ringing [s]", "{:.3f}"),
     ("active_set_changes", "set changes", "{}"),
     ("controller_step_us_median", "step [us]", "{:.0f}"),
     ("steps_over_period", "late steps", "{}"),

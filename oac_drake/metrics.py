@@ -19,6 +19,7 @@ from oac_drake.core.rotations import rotation_matrix, rotation_vector
 from oac_drake.errors import InvalidInputError
 from oac_drake.measured_clearance import RunClearance
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.torque_oscillation import TorqueOscillation, oscillating_seconds, torque_oscillations
 
 #: Keys of the metrics dictionary, in report order.
 METRIC_KEYS = (
@@ -40,6 +41,7 @@ METRIC_KEYS = (
     "saturated_steps_fraction",
     "torque_rate_p99_Nm_per_s",
     "torque_rate_max_Nm_per_s",
+    "torque_oscillation_s",
     "active_set_changes",
     "ee_rms_jerk_m_per_s3",
     "controller_step_us_median",
@@ -85,6 +87,8 @@ class TimeSeries:
     physical_measured: np.ndarray | None = None
     self_measured: np.ndarray | None = None
     joint_speed_ratio: np.ndarray | None = None  # (T,) max over joints of |v_i| / v_max,i
+    # Episodes of a joint torque ringing fast (torque_oscillation; None: not looked for).
+    oscillations: list[TorqueOscillation] | None = None
 
 
 def time_series(
@@ -142,7 +146,8 @@ def time_series(
     else:
         raise InvalidInputError("time_series needs the clearance logs or the measured clearances")
     torques = logs["actuation"][1].T
-    saturated = saturated_samples(torques, arm.effort_limits()[np.argsort(arm.actuation_indices())])
+    limits = arm.effort_limits()[np.argsort(arm.actuation_indices())]  # actuation order
+    saturated = saturated_samples(torques, limits)
     return TimeSeries(
         times,
         soi,
@@ -159,6 +164,7 @@ def time_series(
         physical_measured,
         self_measured,
         joint_speed_ratios(arm, states),
+        torque_oscillations(times, torques, limits),
     )
 
 
@@ -392,6 +398,9 @@ def summarize(
         ),
         "torque_rate_p99_Nm_per_s": float(np.percentile(rates, 99)) if rates.size else None,
         "torque_rate_max_Nm_per_s": float(rates.max()) if rates.size else None,
+        "torque_oscillation_s": (
+            None if series.oscillations is None else oscillating_seconds(series.oscillations)
+        ),
         "active_set_changes": active_set_changes(series.active_count),
         "ee_rms_jerk_m_per_s3": rms_jerk(series.times, series.ee_position),
         "controller_step_us_median": float(np.median(step_us)) if step_us.size else None,

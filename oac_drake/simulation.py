@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,6 +21,9 @@ from oac_drake.metrics import TimeSeries, summarize, time_series
 from oac_drake.scenarios.run_length import check_run_length
 from oac_drake.scenarios.scenario import MAX_CONTROL_PERIOD, Scenario
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.torque_oscillation import oscillation_report
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -159,6 +163,10 @@ def run_scenario(
         scenario.control_period,
     )
     metrics.update(_controller_report(built.controller, codes))
+    if series.oscillations:
+        joints = built.arm.joints
+        names = [joints[i].name() for i in np.argsort(built.arm.actuation_indices())]
+        _log.warning("%s", oscillation_report(series.oscillations, names))
     metrics["scenario"] = scenario.name
     metrics["controller"] = built.controller_name
     counts = logs["status"][1][1].astype(int)

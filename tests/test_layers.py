@@ -25,6 +25,7 @@ LAYERS = {
     "simulation": 5,
     "metrics": 5,
     "measured_clearance": 5,
+    "torque_oscillation": 5,
     "analysis": 6,
     "replay": 6,
     "bench": 6,

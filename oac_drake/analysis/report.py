@@ -27,6 +27,7 @@ COLUMNS = (
     ("kinetic_energy_integral_J_s", "KE integral [J s]", None, "{:.3f}", "min"),
     ("torque_rate_p99_Nm_per_s", "torque rate p99 [N m/s]", None, "{:.0f}", "min"),
     ("torque_rate_max_Nm_per_s", "torque rate max [N m/s]", None, "{:.0f}", "min"),
+    ("torque_oscillation_s", "torque ringing [s]", None, "{:.3f}", "min"),
     ("active_set_changes", "active-set changes", None, "{}", "min"),
     ("ee_rms_jerk_m_per_s3", "ee RMS jerk [m/s³]", None, "{:.1f}", "min"),
     ("controller_step_us_median", "step median [µs]", None, "{:.0f}", "min"),

@@ -78,6 +78,8 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                         (r.get("torque_rate_max_Nm_per_s") or 0.0 for r in ran), default=None
                     ),
                     "active_set_changes_p99": _p99(ran, "active_set_changes"),
+                    # Runs with a joint torque ringing fast (torque_oscillation).
+                    "runs_ringing": sum((r.get("torque_oscillation_s") or 0.0) > 0.0 for r in ran),
                     "aborts": sum(r["status"] == "aborted" for r in ran),
                     "solver_failures": sum(r["status"] == "solver_failed" for r in ran),
                     "barriers_relaxed": sum(
@@ -119,6 +121,7 @@ def summary_markdown(summary: list[dict]) -> str:
         "ee RMS p90 [mm]",
         "τ rate p99 [N m/s]",
         "τ rate max [N m/s]",
+        "runs ringing",
         "set changes p99",
         "aborts",
         "solver fails",
@@ -164,6 +167,7 @@ def summary_markdown(summary: list[dict]) -> str:
                     mm(s["ee_rms_p90_m"]),
                     num(s.get("torque_rate_p99_Nm_per_s")),
                     num(s.get("torque_rate_max_Nm_per_s")),
+                    str(s.get("runs_ringing", 0)),
                     num(s.get("active_set_changes_p99")),
                     str(s["aborts"]),
                     str(s["solver_failures"]),
