@@ -90,7 +90,7 @@ def torque_oscillations(
     # Welch: each block the mean of AVERAGED windows in a row.
     cumulative = np.cumsum(power, axis=0)
     blocks = cumulative[AVERAGED - 1 :].copy()
-    blocks[1:] -= cumulative[: -AVERAGED]
+    blocks[1:] -= cumulative[:-AVERAGED]
     frequencies = np.fft.rfftfreq(WINDOW, period)
     high = frequencies >= LOWEST_FRACTION / period
     fast = np.where(high, blocks, 0.0)  # a slow torque's leak must not count in the band
