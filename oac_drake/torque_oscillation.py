@@ -136,7 +136,7 @@ def torque_oscillations(
         starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
         for first, stop in zip(starts, stops, strict=True):
             loudest = first + int(np.argmax(amplitude[first:stop, joint]))
-            end = int(min((stop - 1) * HOP + span, times.size - 1))
+            end = min(int(stop - 1) * HOP + span, times.size - 1)
             episodes.append(
                 TorqueOscillation(
                     joint,
