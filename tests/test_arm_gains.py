@@ -147,3 +147,55 @@ def test_an_arm_whose_home_is_stretched_straight_gets_sane_posture_gains(tmp_pat
     effort = arm.effort_limits()[[6, 4, 5, 2]]
     # within what the joint can push at the row's design error
     np.testing.assert_array_less(gains.kp0, effort / POSTURE_ERROR_AT_LIMIT)
+
+
+def test_an_arm_described_after_a_hand_finalize_keeps_what_it_was_loaded_from():
+    """The README's own-diagram recipe: add_arm(finalize=False), Finalize, arm_kinematics.
+
+    The shipped arm is recognised (its hand-tuned gains), a registry arm keeps
+    its home, and a model added some other way stays unrecognised.
+    """
+    from pydrake.multibody.parsing import Parser
+
+    from oac_drake.model.arm import arm_kinematics, default_arm_path
+    from oac_drake.systems.default_gains import posture_gains
+
+    plant = MultibodyPlant(0.001)
+    instance, _ = add_arm(plant, finalize=False)
+    plant.Finalize()
+    by_hand = arm_kinematics(plant, instance)
+    assert is_shipped_arm(by_hand)
+    shipped = _arm(None)
+    posture = (6, 4, 5, 2)
+    assert np.array_equal(
+        posture_gains(by_hand, posture).as_rows(4), posture_gains(shipped, posture).as_rows(4)
+    )
+    parsed = MultibodyPlant(0.001)
+    (other,) = Parser(parsed).AddModels(default_arm_path())
+    parsed.WeldFrames(parsed.world_frame(), parsed.GetFrameByName("base", other))
+    parsed.Finalize()
+    assert not is_shipped_arm(arm_kinematics(parsed, other))
+    assert is_shipped_arm(arm_kinematics(parsed, other, source="oac_arm7"))
+
+
+def test_the_shipped_arm_at_another_period_gets_gains_derived_for_it():
+    """The hand-tuned tables hold at the 1 ms they were tuned at; at 4 ms they rang.
+
+    Their dampers sampled every 4 ms passed the discrete bound (joints at 3.5
+    times their velocity limits on elbow_sphere); derived for the period,
+    the arm tracks.
+    """
+    import dataclasses
+
+    from oac_drake.scenarios import load_scenario
+    from oac_drake.simulation import run_scenario
+    from oac_drake.systems.default_gains import shipped_tables
+
+    arm = _arm(None)
+    assert shipped_tables(arm, 0.001) and not shipped_tables(arm, 0.004)
+    assert posture_gains(arm, (6, 4, 5, 2), period=0.004) != posture_gains(arm, (6, 4, 5, 2))
+    scenario = dataclasses.replace(load_scenario("elbow_sphere"), control_period=0.004)
+    metrics = run_scenario(scenario, "adaptive").metrics
+    assert metrics["status"] == "ok"
+    assert metrics["max_joint_speed_ratio"] < 1.0
+    assert metrics["ee_rms_error_m"] < 1e-3 and metrics["max_soi_penetration_m"] == 0.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -38,6 +39,9 @@ from oac_drake.model.urdf_copy import loadable_source
 from oac_drake.model.urdf_limits import check_urdf_limits
 
 DEFAULT_ARM_MODEL = "oac_arm7"
+#: What :func:`add_arm` loaded each instance from, per plant, for an
+#: :func:`arm_kinematics` after a finalize by hand (weak: it goes with the plant).
+_ADDED_FROM: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def default_arm_path() -> Path:
@@ -307,10 +311,12 @@ def add_arm(
         X_BT = RigidTransform(np.asarray(tip_in_body[1], float))  # type: ignore[arg-type]  # pydrake stub
         plant.AddFrame(FixedOffsetFrame(tip_frame, body.body_frame(), X_BT))
     find_frame(plant, instance, tip_frame, source)
+    loaded_from = robot.name if robot else source
     if not finalize:
+        _ADDED_FROM.setdefault(plant, {})[int(instance)] = loaded_from
         return instance, None
     plant.Finalize()
-    arm = arm_kinematics(plant, instance, tip_frame, robot.name if robot else source)
+    arm = arm_kinematics(plant, instance, tip_frame, loaded_from)
     # link_volumes fits its capsules with add_arm, in a plant of its own.
     from oac_drake.model.link_volumes import attach_link_volumes
 
@@ -349,6 +355,11 @@ def arm_kinematics(
 ) -> ArmKinematics:
     """Describes the serial chain of ``model_instance`` in a finalized plant.
 
+    ``source`` names the model: a registry name or a file ("oac_arm7": the
+    shipped arm) sets its ``model_source`` and ``home``. Left at its default,
+    an instance :func:`add_arm` added to this plant takes what it was loaded
+    from: the shipped arm keeps its hand-tuned gains, a registry arm its home.
+
     Raises:
         InvalidModelError: the moving joints do not form one serial chain of
             revolute or prismatic joints ending at ``tip_frame``.
@@ -356,6 +367,8 @@ def arm_kinematics(
     """
     if not plant.is_finalized():
         raise InvalidModelError("arm_kinematics needs a finalized plant")
+    if source == "the model":
+        source = _ADDED_FROM.get(plant, {}).get(int(model_instance), source)
     joints = [
         plant.get_joint(index)
         for index in plant.GetJointIndices(model_instance)

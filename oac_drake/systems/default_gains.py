@@ -1,7 +1,9 @@
 """Default gains of the controllers, for any arm.
 
 The shipped arm (recognised by its model file, :func:`is_shipped_arm`) keeps
-the tables it was tuned with. Any other arm gets gains derived from its own
+the tables it was tuned with, at the period they were tuned at
+(:data:`SHIPPED_TUNING_PERIOD`). Any other arm, or the shipped one at another
+period, gets gains derived from its own
 mass matrix, gravity and effort limits (:mod:`oac_drake.systems.arm_gains`,
 reasoning in docs/robots.md). A derived gain is a starting point that keeps
 the loop stable on that arm, not a tuning: a user's arm deserves its own.
@@ -83,6 +85,17 @@ def shipped_constraint_gains() -> AdaptiveGains:
     )
 
 
+#: The control period [s] the shipped arm's tables were tuned at. At another
+#: its rows' gains are derived as any arm's are: the tables' dampers, sampled
+#: every 4 ms, pass their discrete bound and the loop rings.
+SHIPPED_TUNING_PERIOD = 0.001
+
+
+def shipped_tables(arm: ArmKinematics, period: float) -> bool:
+    """Whether ``arm`` at control ``period`` [s] takes the shipped arm's hand-tuned tables."""
+    return is_shipped_arm(arm) and abs(period - SHIPPED_TUNING_PERIOD) <= 1e-12
+
+
 def gains_task_mass(arm: ArmKinematics, samples: list[ArmSample]) -> float:
     """The task mass m [kg] the task and constraint gains are a bandwidth on.
 
@@ -118,7 +131,7 @@ def task_gains(
     arm: ArmKinematics, period: float, samples: list[ArmSample] | None = None
 ) -> AdaptiveGains:
     """The adaptive task rows' gains: the shipped arm's, scaled to the arm's task mass."""
-    if is_shipped_arm(arm):
+    if shipped_tables(arm, period):
         return shipped_task_gains()
     return _scaled(shipped_task_gains(), arm, period, samples)
 
@@ -168,14 +181,14 @@ def constraint_gains(
     A constraint row pushes a point of the arm as a task row pushes the tip,
     through the same arm, so the same mass ratio and effort bound apply.
     """
-    if is_shipped_arm(arm):
+    if shipped_tables(arm, period):
         return shipped_constraint_gains()
     return _scaled(shipped_constraint_gains(), arm, period, samples)
 
 
 def hold_gains(arm: ArmKinematics, period: float = 0.001) -> tuple[np.ndarray, np.ndarray]:
     """(kp, kd) per joint (chain order) of a joint-space hold or stop."""
-    if is_shipped_arm(arm):
+    if shipped_tables(arm, period):
         return np.array(SHIPPED_HOLD_KP), np.array(SHIPPED_HOLD_KD)
     return derived_hold_gains(arm, period)
 
@@ -192,7 +205,7 @@ def posture_gains(
     Soft rows with a slowly adapting bias; on the shipped arm its table, on
     another arm :func:`~oac_drake.systems.arm_gains.derived_posture_gains`.
     """
-    if is_shipped_arm(arm) and all(j in SHIPPED_POSTURE for j in joints):
+    if shipped_tables(arm, period) and all(j in SHIPPED_POSTURE for j in joints):
         kp0 = tuple(SHIPPED_POSTURE[j][0] for j in joints)
         kv0 = tuple(SHIPPED_POSTURE[j][1] for j in joints)
         k_bias: float | tuple = POSTURE_K_BIAS
