@@ -77,6 +77,11 @@ def _simulate(args) -> int:
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import check_duration, run_scenario
 
+    if args.json and args.html and Path(args.json).resolve() == Path(args.html).resolve():
+        raise InvalidInputError(
+            f"--json and --html name the same file {excerpt(args.json)}: the replay would "
+            "overwrite the metrics; give two files"
+        )
     check_output_file(args.json, "--json")
     check_output_file(args.html, "--html")
     check_duration(args.duration)
@@ -174,18 +179,25 @@ def _arm_scenarios(names: list[str]) -> list[str]:
 
 def _compare(args) -> int:
     from oac_drake.analysis.compare import compare
+    from oac_drake.analysis.run_checks import check_output_folder
     from oac_drake.scenarios.scenario import builtin_scenarios
 
     controllers = _controllers(args.controllers, include_baseline=True)
+    if args.arms and args.scenarios is not None:
+        raise InvalidInputError(
+            "give --arms or --scenarios, not both: --arms runs each arm's own scenarios "
+            f"({', '.join(a + '_*' for a in _check_arms(args.arms))})"
+        )
     if args.arms:
         scenarios = _arm_scenarios(args.arms)
     else:
-        scenarios = _expand(args.scenarios, builtin_scenarios(), "--scenarios")
+        scenarios = _expand(args.scenarios or ["all"], builtin_scenarios(), "--scenarios")
+    out = check_output_folder(args.out)
     start = time.perf_counter()
     rows = compare(
         scenarios,
         controllers,
-        Path(args.out),
+        out,
         args.workers,
         args.duration,
         backend=args.backend,
@@ -205,18 +217,20 @@ def _compare(args) -> int:
 
 
 def _sweep(args) -> int:
+    from oac_drake.analysis.run_checks import check_output_folder
     from oac_drake.analysis.sweep import FAULTS, summary_markdown, sweep
 
     controllers = _controllers(args.controllers, include_baseline=False)
     faults = _expand(args.faults, list(FAULTS), "--faults")
     arms = _check_arms(args.arms) if args.arms else None
+    out = check_output_folder(args.out)
     start = time.perf_counter()
     rows, summary = sweep(
         args.trials,
         args.seed,
         controllers,
         faults,
-        Path(args.out),
+        out,
         args.workers,
         args.duration,
         backend=args.backend,
@@ -315,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(run=_simulate)
 
     comp = commands.add_parser("compare", help="run controllers side by side on scenarios")
-    comp.add_argument("--scenarios", nargs="+", default=["all"], help="all, or names/files")
+    comp.add_argument("--scenarios", nargs="+", help="all (the default), or names/files")
     comp.add_argument("--controllers", nargs="+", default=["all"], help="all, or names")
     comp.add_argument(
         "--arms",

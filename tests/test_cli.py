@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from oac_drake.cli import main
 from oac_drake.metrics import METRIC_KEYS
 
@@ -56,3 +58,26 @@ def test_sweep_refuses_unknown_arm_limit_rows(tmp_path, capsys):
     code = main([*argv, "--arm-limit-rows", "joint_limits", "wrist_pads", "--out", str(tmp_path)])
     assert code == 2
     assert "wrist_pads" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["compare", "sweep"])
+def test_an_empty_output_folder_is_refused(command, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = [command, "--controllers", "none", "--duration", "0.05", "--out", ""]
+    assert main(argv) == 2
+    assert "--out must be a folder name" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # nothing written where it was run
+
+
+def test_compare_refuses_arms_with_scenarios(capsys):
+    argv = ["compare", "--arms", "panda", "--scenarios", "elbow_sphere", "--duration", "0.05"]
+    assert main(argv) == 2
+    assert "--arms or --scenarios, not both" in capsys.readouterr().err
+
+
+def test_simulate_refuses_one_file_for_the_metrics_and_the_replay(tmp_path, capsys):
+    path = str(tmp_path / "run.out")
+    argv = ["simulate", "--scenario", "elbow_sphere", "--json", path, "--html", path]
+    assert main(argv) == 2
+    assert "same file" in capsys.readouterr().err
+    assert not (tmp_path / "run.out").exists()

@@ -226,3 +226,11 @@ def test_runs_warnings_go_to_the_log_file_and_one_line_to_the_console(
     ]
     # The loggers propagate again after the runs.
     assert logging.getLogger("oac_drake").propagate and logging.getLogger("drake").propagate
+
+
+def test_a_second_sweep_into_the_folder_leaves_only_its_own_trial_files(tmp_path):
+    sweep(3, 1, ["none"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)
+    (tmp_path / "trials" / "notes.yaml").write_text("kept: true\n")  # not a trial file
+    sweep(1, 2, ["none"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)
+    names = sorted(p.name for p in (tmp_path / "trials").glob("*.yaml"))
+    assert names == ["notes.yaml", "trial_0000.yaml"]

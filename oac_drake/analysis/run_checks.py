@@ -28,14 +28,18 @@ _HTTP2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0,
 _HTTP2_SETTINGS = 4
 
 
-def check_output_folder(out: Path, flag: str = "--out") -> Path:
+def check_output_folder(out: str | Path, flag: str = "--out") -> Path:
     """Makes the output folder ``out`` and checks it takes files, before any run.
+
+    An empty name is refused rather than read as the current folder.
 
     Raises:
         InvalidInputError: naming ``flag``, the path and why it cannot be used.
     """
     import tempfile
 
+    if not isinstance(out, Path) and not str(out).strip():
+        raise InvalidInputError(f"{flag} must be a folder name; got {excerpt(out)}")
     out = Path(out)
     try:
         if out.exists() and not out.is_dir():

@@ -377,6 +377,12 @@ def sweep(
             except OSError as error:  # a full disk, say: check_output_folder cannot foresee it
                 raise output_error(out, error) from None
             plan.append((arm_model, trial, fault, path))
+    # A trial file left by an earlier sweep into the same folder would read
+    # as one of this sweep's: only this sweep's trials stay.
+    written = {path for *_, path in plan}
+    for stale in folder.glob("trial_*.yaml"):
+        if stale not in written:
+            stale.unlink(missing_ok=True)
     specs = {
         (arm_model, trial, controller): RunSpec(str(path), controller, duration, keep_series=False)
         for arm_model, trial, _, path in plan
