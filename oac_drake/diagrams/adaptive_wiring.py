@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from oac_drake.core.extra_rows import NearerThan
 from oac_drake.diagrams.constraint_wiring import (
     add_constraint_system,
     connect_controller_inputs,
     payload_free_arm,
-    self_collision_sources,
     with_arm_limit_rows,
 )
 from oac_drake.diagrams.controller_wiring import (
@@ -16,11 +14,11 @@ from oac_drake.diagrams.controller_wiring import (
     with_scenario_period,
     with_scenario_task,
 )
-from oac_drake.systems.adaptive_config import joint_limit_rows
 from oac_drake.systems.adaptive_controller import (
     AdaptiveController,
     AdaptiveControllerConfig,
 )
+from oac_drake.systems.arm_limit_sources import adaptive_arm_limit_sources
 
 
 def add_adaptive_controller(
@@ -56,7 +54,6 @@ def add_adaptive_controller(
     ctrl = wiring.add("controller", AdaptiveController(wiring.arm, config, nominal))
     connect_controller_inputs(wiring, ctrl, full_pose=config.task_dimension == 6)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)
-    widened = ctrl.activation_zone > config.activation_zone
     constraints = add_constraint_system(
         wiring,
         ctrl,
@@ -65,17 +62,7 @@ def add_adaptive_controller(
         task_dimension=wiring.scenario.task_dimension,
         influence_distance=ctrl.activation_zone,
         connect_rows=config.obstacle_constraints,
-        # The arm's own rows keep the zone: the constraint system's influence
-        # distance is the widest zone, which only obstacle pairs widen to.
-        extra_rows=[
-            NearerThan(rows, config.activation_zone) if widened else rows
-            for rows in (
-                *(r for r in (joint_limit_rows(config, wiring.arm, nominal),) if r is not None),
-                *self_collision_sources(
-                    wiring, config.self_collision, config.activation_zone, nominal or wiring.arm
-                ),
-            )
-        ],
+        extra_rows=adaptive_arm_limit_sources(config, wiring.arm, wiring.scene_graph, nominal),
     )
     return AddedController(
         actuation=ctrl.get_actuation_output_port(),

@@ -10,17 +10,12 @@ from oac_drake.core.extra_rows import RowSource
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.model.arm import ArmKinematics, nominal_arm
-from oac_drake.model.self_pairs import self_collision_rows, self_pair_row_scales
 from oac_drake.scenarios.scenario import Scenario
-from oac_drake.systems.arm_gains import sample_arm
+from oac_drake.systems.arm_limit_sources import PRUNE_MARGIN
 from oac_drake.systems.controller_base import ArmController
-from oac_drake.systems.default_gains import gains_task_mass
 from oac_drake.systems.obstacle_constraint_system import ObstacleConstraintSystem
 
 ConfigT = TypeVar("ConfigT", bound=Any)
-
-#: Broadphase margin of the constraint systems the builder adds [m].
-PRUNE_MARGIN = 0.1
 
 
 def connect_controller_inputs(
@@ -83,49 +78,6 @@ def add_constraint_system(
             controller.get_active_constraints_input_port(),
         )
     return constraints
-
-
-def self_collision_sources(
-    wiring: ControllerWiring,
-    settings: SelfCollisionSettings | None,
-    influence_distance: float,
-    gains_arm: ArmKinematics | None = None,
-) -> list[RowSource]:
-    """The arm's self-collision rows for a constraint system, [] when off or without geometry.
-
-    The capsules are fitted to the collision geometry in ``wiring.scene_graph``;
-    a wiring without a SceneGraph, or an arm with no pair left to check, has
-    none. Pairs farther than the constraint system's ``influence_distance``
-    plus :data:`PRUNE_MARGIN` are pruned by their bounding spheres, as the
-    obstacles are.
-
-    ``gains_arm``: the rows are for the adaptive controller, whose
-    constraint gains are a bandwidth on that arm's task mass; each pair's rows
-    are scaled to it (:func:`~oac_drake.model.self_pairs.self_pair_row_scales`
-    over the arm's gain samples). None: unscaled rows (the QP's barriers do
-    not depend on a row's scale).
-    """
-    if settings is None or wiring.scene_graph is None:
-        return []
-    scale = None
-    if gains_arm is not None:
-        samples = sample_arm(gains_arm)
-        mass = gains_task_mass(gains_arm, samples)
-        configurations = [sample.q for sample in samples]
-        masses = [sample.mass for sample in samples]
-
-        def scale(rows):
-            return self_pair_row_scales(rows, gains_arm, configurations, masses, mass)
-
-    rows = self_collision_rows(
-        wiring.arm,
-        wiring.scene_graph.model_inspector(),
-        settings.margin,
-        settings.skip,
-        max(influence_distance, 0.0) + PRUNE_MARGIN,
-        scale,
-    )
-    return [rows] if rows.num_pairs else []
 
 
 def payload_free_arm(wiring: ControllerWiring) -> ArmKinematics | None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from oac_drake.diagrams.constraint_wiring import (
     payload_free_arm,
-    self_collision_sources,
     wire_model_based_controller,
     with_arm_limit_rows,
 )
@@ -14,6 +13,7 @@ from oac_drake.diagrams.controller_wiring import (
     with_scenario_period,
     with_scenario_task,
 )
+from oac_drake.systems.arm_limit_sources import qp_arm_limit_sources
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
 
 
@@ -47,7 +47,7 @@ def add_qp_controller(wiring: ControllerWiring, config: QpControllerConfig) -> A
         max_rows=config.max_obstacle_rows,
         influence_distance=config.influence_distance,
         full_pose=config.task_dimension == 6,
-        extra_rows=self_collision_sources(wiring, config.self_collision, config.influence_distance),
+        extra_rows=qp_arm_limit_sources(config, wiring.arm, wiring.scene_graph),
         solve_times_us=ctrl.solve_times_us,
         relaxed_steps=ctrl.relaxed_steps,
     )
