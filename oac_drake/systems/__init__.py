@@ -4,6 +4,7 @@ from oac_drake.systems.adaptive_controller import (
     AdaptiveController,
     AdaptiveControllerConfig,
 )
+from oac_drake.systems.arm_limit_sources import adaptive_arm_limit_sources, qp_arm_limit_sources
 from oac_drake.systems.clearance_monitor import ClearanceMonitor
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
@@ -42,4 +43,6 @@ __all__ = [
     "QpControllerConfig",
     "SceneGraphObstacles",
     "SelfClearanceMonitor",
+    "adaptive_arm_limit_sources",
+    "qp_arm_limit_sources",
 ]
