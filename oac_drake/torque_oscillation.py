@@ -15,9 +15,12 @@ the power spectra of :data:`AVERAGED` windows in a row are averaged (Welch's
 method). A block rings when, of its power at or above
 :data:`LOWEST_FRACTION` of the sample rate, :data:`NARROW_SHARE` lies in
 three neighbouring frequency bins (a broadband torque, as measurement noise
-makes, spreads over all of them), and the oscillation that stands for is
+makes, spreads over all of them), those bins stand :data:`PROMINENCE` times
+above the spectrum's median and not on a slope falling from its slow part
+(a drift, a decaying transient), and the oscillation they stand for is
 larger than :data:`FLOOR_SHARE` of the joint's effort limit. So nothing
-shorter than 128 ms at a 1 ms sample counts.
+shorter than 128 ms at a 1 ms sample counts (docs/method.md, "Telling a ring
+from a sharp event").
 """
 
 from __future__ import annotations
