@@ -92,3 +92,14 @@ def test_self_collision_rows_need_the_scene_graph():
     (rows,) = adaptive_arm_limit_sources(config, arm, scene_graph)
     assert rows.source.num_pairs > 0  # kept to the zone: the default zones widen by speed
     assert adaptive_arm_limit_sources(AdaptiveControllerConfig(), arm, scene_graph) == []
+
+
+def test_a_joint_limit_margin_the_arm_cannot_take_is_refused_when_the_controller_is_built():
+    from pydrake.multibody.plant import MultibodyPlant
+
+    _, arm = add_arm(MultibodyPlant(0.001))
+    for margin in (-1.0, 10.0):
+        config = AdaptiveControllerConfig(joint_limit_constraints=True, joint_limit_margin=margin)
+        with pytest.raises(InvalidInputError, match="margin"):
+            AdaptiveController(arm, config)
+    AdaptiveController(arm, AdaptiveControllerConfig(joint_limit_margin=-1.0))  # rows off: unread

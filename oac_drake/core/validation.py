@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import TypeVar
 
 import numpy as np
 
 from oac_drake.errors import InvalidInputError, excerpt
+
+_Config = TypeVar("_Config")
 
 
 def as_array(value, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -89,15 +92,34 @@ def per_joint(value, default, n: int, name: str) -> np.ndarray:
 def check_optional_period(period) -> None:
     """Refuses a control period that is neither None (the scenario's) nor finite and > 0.
 
+    A bool is refused: True would pass as a period of 1 s.
+
     Raises:
         InvalidInputError: naming the value and what is allowed.
     """
-    if period is not None and not (
-        isinstance(period, (int, float)) and math.isfinite(period) and period > 0
-    ):
+    if period is not None and not (_is_real(period) and _finite(period) and period > 0):
         raise InvalidInputError(
             f"period must be None (the scenario's) or a finite number > 0 [s]; got {period!r}"
         )
+
+
+def config_or_default(config: object, config_class: type[_Config]) -> _Config:
+    """A controller's ``config``: ``config_class()`` if None, else it, checked to be one.
+
+    A dict or another controller's config would otherwise fail later on a
+    missing attribute.
+
+    Raises:
+        InvalidInputError: naming the expected class and what was given.
+    """
+    if config is None:
+        return config_class()
+    if not isinstance(config, config_class):
+        raise InvalidInputError(
+            f"config must be None (the defaults) or an instance of {config_class.__name__}; "
+            f"got {type(config).__name__}: {excerpt(config)}"
+        )
+    return config
 
 
 def task_dimension(value) -> int:

@@ -16,6 +16,7 @@ from oac_drake.core.speed_governor import SpeedGovernor
 from oac_drake.core.validation import (
     check_flag,
     check_number,
+    check_numbers,
     check_optional_period,
     task_dimension,
 )
@@ -105,9 +106,11 @@ class AdaptiveControllerConfig:
             with constraint rows g = theta - theta_min - margin >= 0 and
             g = theta_max - theta - margin >= 0 in the same active set as the
             obstacle pairs (docs/limits.md). Like obstacle rows, they reach
-            the controller only with ``obstacle_constraints``. Off by default
-            (a scenario's ``arm_limit_rows`` turns them on): docs/limits.md
-            says what they cost.
+            the controller only with ``obstacle_constraints``, and through
+            its constraint system's ``extra_rows``
+            (:func:`~oac_drake.systems.arm_limit_sources.adaptive_arm_limit_sources`;
+            a scenario diagram wires them). Off by default (a scenario's
+            ``arm_limit_rows`` turns them on): docs/limits.md says what they cost.
         joint_limit_margin: the joint-limit rows' influence margin [rad, or m
             for a prismatic joint] (scalar or per joint, chain order); None:
             3 % of each joint's range, within [0.01, 0.2] and at most a
@@ -123,8 +126,9 @@ class AdaptiveControllerConfig:
             only.
         self_collision: keep non-adjacent link capsules apart with constraint
             rows g = d - r_a - r_b - margin >= 0 in the same active set
-            (docs/limits.md); None: no self-collision rows. A scenario
-            diagram fits the capsules to the arm's collision geometry.
+            (docs/limits.md); None: no self-collision rows. The capsules are
+            fitted to the arm's collision geometry, by a scenario diagram or
+            by ``adaptive_arm_limit_sources`` with the arm's SceneGraph.
         start_torque: the torque the controller takes over at its start, as
             the bias d(0) of its rows (:mod:`~oac_drake.systems.adaptive_start`):
             "gravity" (default) the torque that holds the arm model at rest
@@ -187,6 +191,11 @@ class AdaptiveControllerConfig:
 
     def __post_init__(self):
         check_optional_period(self.period)
+        for name in ("hold_kp", "hold_kd", "hold_ki"):
+            # Length and rate are checked against the arm (adaptive_hold); "1"
+            # or True would pass numpy's float conversion there.
+            if getattr(self, name) is not None:
+                check_numbers(getattr(self, name), name, low=0.0)
         for name in ("task", "posture", "constraint"):
             gains = getattr(self, name)
             if gains is not None and not isinstance(gains, AdaptiveGains):
@@ -322,17 +331,23 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
     return posture
 
 
-def check_posture_reference(config: AdaptiveControllerConfig, arm: ArmKinematics) -> None:
-    """Refuses a posture reference outside its posture joints' position limits.
+def check_arm_settings(config: AdaptiveControllerConfig, arm: ArmKinematics) -> None:
+    """Refuses the settings ``arm`` cannot take, when the controller is built.
 
-    A target the joint cannot reach is pulled at for the whole run, and drags
+    A posture reference outside its posture joints' position limits: a
+    target the joint cannot reach is pulled at for the whole run, and drags
     the task off with status OK (146 mm rms at 1e6 rad on the shipped arm).
+    With ``joint_limit_constraints``, a margin the arm's joints cannot take
+    (the rows themselves are the constraint system's: they are checked here
+    too, so that a bad margin is refused whoever wires them).
 
     Raises:
         InvalidInputError: naming the joint, the value and its limits; or what
-            :func:`checked_posture_joints` refuses.
+            :func:`checked_posture_joints` and :class:`JointLimitRows` refuse.
     """
     posture = checked_posture_joints(config, arm.num_joints)
+    if config.joint_limit_constraints:
+        joint_limit_rows(config, arm)
     if config.posture_reference is None:
         return
     lower, upper = arm.lower_position_limits(), arm.upper_position_limits()

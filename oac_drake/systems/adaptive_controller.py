@@ -15,13 +15,13 @@ from oac_drake.core.discrete_damping import bound_dampers
 from oac_drake.core.jacobians import cross
 from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.speed_governor import governor_share, governor_torque
-from oac_drake.core.validation import task_dimension
+from oac_drake.core.validation import config_or_default, task_dimension
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
 from oac_drake.systems.adaptive_config import (
     DEFAULT_PERIOD,
     AdaptiveControllerConfig,
-    check_posture_reference,
+    check_arm_settings,
     checked_posture_joints,
     default_posture_gains,
     default_posture_joints,
@@ -135,10 +135,10 @@ class AdaptiveController(ArmController):
                 payload, which the controller is not told about.
         """
         super().__init__()
-        config = config or AdaptiveControllerConfig()
+        config = config_or_default(config, AdaptiveControllerConfig)
         n, m = arm.num_joints, task_dimension(config.task_dimension)
         posture = checked_posture_joints(config, n)
-        check_posture_reference(config, arm)
+        check_arm_settings(config, arm)
         r = n - m
         self._arm, self._config = arm, config
         self._n, self._m, self._r = n, m, r

@@ -11,6 +11,7 @@ from pydrake.geometry import GeometryId, QueryObject
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.validation import check_number
 from oac_drake.errors import InvalidInputError
 from oac_drake.systems.self_clearance_monitor import SEARCH_MARGIN
 
@@ -57,13 +58,26 @@ class ClearanceMonitor(LeafSystem):
             max_distance: spheres farther than this from the arm read +inf.
             obstacle_geometry_ids: per obstacle j, its geometry, measured
                 pairwise; None (or an entry None) measures a sphere from its centre.
+
+        Raises:
+            InvalidInputError: ``num_obstacles`` is not an integer >= 0, or
+                ``obstacle_geometry_ids`` does not hold one entry per obstacle.
+                An obstacle whose shape id is not below ``num_obstacles`` is
+                refused when the clearance is evaluated.
         """
         super().__init__()
+        check_number(num_obstacles, "num_obstacles", low=0, integer=True)
+        num_obstacles = int(num_obstacles)
         self._arm_ids = list(arm_geometry_ids)
         self._ids = set(self._arm_ids)
         self._shape_geometry = (
             [None] * num_obstacles if obstacle_geometry_ids is None else list(obstacle_geometry_ids)
         )
+        if len(self._shape_geometry) != num_obstacles:
+            raise InvalidInputError(
+                f"obstacle_geometry_ids must hold one entry per obstacle ({num_obstacles}); "
+                f"got {len(self._shape_geometry)}"
+            )
         self._k = num_obstacles
         self._max_distance = max_distance
         # Search radii only (per obstacle, the last nearest distance plus
@@ -141,6 +155,13 @@ class ClearanceMonitor(LeafSystem):
         if self._laid_out is not None and self._laid_out[0] is obstacles:
             return self._laid_out[1]
         ids = obstacles.shape_ids.tolist()
+        # Shape ids are >= 0 (ObstacleSet checks); one past k has no output slot.
+        beyond = [j for j in ids if j >= self._k]
+        if beyond:
+            raise InvalidInputError(
+                f"the obstacles input has shape id {beyond[0]}; this monitor measures "
+                f"num_obstacles = {self._k}: shape ids in [0, {self._k})"
+            )
         pairwise_ids = {j for j in ids if self._shape_geometry[j] is not None}
         pairwise = [(j, self._shape_geometry[j]) for j in sorted(pairwise_ids)]
         spheres = [

@@ -17,6 +17,7 @@ from oac_drake.core.operational_space import (
     row_inertias,
     task_space_inertia,
 )
+from oac_drake.core.validation import config_or_default
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.chain_mass_matrix import ChainDynamics
 from oac_drake.systems.controller_base import ArmController
@@ -103,7 +104,7 @@ class KhatibController(ArmController):
             InvalidInputError: a setting out of its range (see KhatibControllerConfig).
         """
         super().__init__()
-        config = with_arm_gains(config or KhatibControllerConfig(), arm)
+        config = with_arm_gains(config_or_default(config, KhatibControllerConfig), arm)
         n, m = arm.num_joints, TASK_DIMENSION
         check_khatib_config(config, n)
         self._config = config

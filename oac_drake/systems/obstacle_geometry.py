@@ -32,6 +32,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.obstacles import ObstacleSet
+from oac_drake.core.validation import as_positive
+from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.scenarios.obstacle_config import ObstacleConfig
 
 #: Where an obstacle that is absent at the current time is drawn (out of sight).
@@ -80,27 +82,39 @@ class ObstacleGeometry(LeafSystem):
         *,
         obstacles: Sequence[ObstacleConfig] | None = None,
         sphere_offsets: np.ndarray | None = None,
+        source_name: str | None = None,
     ):
         """Registers one frame per obstacle and its geometry.
 
         Args:
             scene_graph: where to register.
             physical_radii: spheres only: the radii drawn (without ``obstacles``).
-            soi_radii: spheres only: the SOI radii drawn (without ``obstacles``).
+            soi_radii: spheres only: the SOI radii drawn (without ``obstacles``),
+                one per physical radius.
             obstacles: the scenario's obstacles, any kind; replaces the radii.
             sphere_offsets: (m, 3) the covering spheres' offsets from their
                 shape's centre (``ObstacleSource.sphere_offsets``); zeros if None.
+            source_name: the geometry source's name, unique in ``scene_graph``.
+                None: "obstacles", or "obstacles_2", "obstacles_3", ... when
+                taken, so that one SceneGraph can hold several groups.
+
+        Raises:
+            InvalidInputError: radii that are not two 1-D arrays of one length
+                of finite values > 0, or a ``source_name`` already registered.
         """
         super().__init__()
-        self._source_id = scene_graph.RegisterSource("obstacles")
+        # Checked before anything is registered: a refusal leaves the SceneGraph as it was.
+        name = _free_source_name(scene_graph, source_name)
         if obstacles is None:
+            physical, soi_radii = _sphere_radii(physical_radii, soi_radii)
             obstacles = [
-                ObstacleConfig(center=[0.0, 0.0, 0.0], radius=float(r), soi_radius=float(soi))
-                for r, soi in zip(physical_radii or [], soi_radii or [])
+                ObstacleConfig(center=[0.0, 0.0, 0.0], radius=r, soi_radius=soi)
+                for r, soi in zip(physical, soi_radii)
             ]
             proximity = False
         else:
             proximity = True
+        self._source_id = scene_graph.RegisterSource(name)
         self._frames = []
         self._rotations = []
         self._geometry_ids: list[GeometryId] = []
@@ -197,6 +211,38 @@ class ObstacleGeometry(LeafSystem):
             transform.set_translation(place)
             poses.set_value(frame, transform)
         self._drawn = (obstacles, poses)
+
+
+def _free_source_name(scene_graph: SceneGraph, name: str | None) -> str:
+    """``name``, refused if taken; for None the first free of "obstacles", "obstacles_2", ..."""
+    inspector = scene_graph.model_inspector()
+    taken = {inspector.GetName(source) for source in inspector.GetAllSourceIds()}
+    if name is not None:
+        if not isinstance(name, str) or name in taken:
+            raise InvalidInputError(
+                f"source_name must be a name not yet registered with the SceneGraph "
+                f"(taken: {sorted(taken)}), or None to pick one; got {excerpt(name)}"
+            )
+        return name
+    if "obstacles" not in taken:
+        return "obstacles"
+    return next(f"obstacles_{i}" for i in range(2, len(taken) + 3) if f"obstacles_{i}" not in taken)
+
+
+def _sphere_radii(physical_radii, soi_radii) -> tuple[list[float], list[float]]:
+    """The radii of spheres given without ``obstacles``, checked: one SOI per physical radius."""
+    # > 0 as in ObstacleSet; Drake's Sphere aborts the process on a negative radius.
+    physical = as_positive(
+        () if physical_radii is None else physical_radii, "physical_radii", (None,)
+    )
+    soi = as_positive(() if soi_radii is None else soi_radii, "soi_radii", (None,))
+    if len(physical) != len(soi):
+        # zip would drop the obstacles without a partner.
+        raise InvalidInputError(
+            f"physical_radii and soi_radii must have one entry per obstacle; got "
+            f"{len(physical)} physical and {len(soi)} SOI radii"
+        )
+    return [float(r) for r in physical], [float(r) for r in soi]
 
 
 def _first_rows(shape_ids: np.ndarray, frame_count: int) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
@@ -21,7 +22,8 @@ from oac_drake.core.compiled.cloud_kernels import (
 )
 from oac_drake.core.compiled.track_kernels import MAX_VELOCITY_MEMORY
 from oac_drake.core.obstacles import MAX_OBSTACLE_ID, ObstacleSet
-from oac_drake.errors import InvalidInputError
+from oac_drake.core.validation import as_array, check_flag, check_number
+from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.model.capsules import LinkCapsule
 from oac_drake.systems.voxel_thinning import VoxelThinning
@@ -146,7 +148,7 @@ class PointCloudObstacles(LeafSystem):
                 not move (the arm's base), removed the same way.
 
         Raises:
-            InvalidInputError: a setting out of its range.
+            InvalidInputError: a setting of the wrong type or out of its range.
         """
         super().__init__()
         self._settings = s = settings or PointCloudSettings()
@@ -334,7 +336,7 @@ class PointCloudObstacles(LeafSystem):
 
 
 def _check(s: PointCloudSettings) -> None:
-    """Raises InvalidInputError naming the first setting out of its range."""
+    """Raises InvalidInputError naming the first setting of the wrong type or out of its range."""
     for name, low, high in (
         ("rate", 0.1, 1000.0),
         ("voxel_size", 1e-3, 1.0),
@@ -344,16 +346,20 @@ def _check(s: PointCloudSettings) -> None:
         ("velocity_memory", 0.0, MAX_VELOCITY_MEMORY),
     ):
         value = getattr(s, name)
-        if not (np.isfinite(value) and low <= value <= high):
-            raise InvalidInputError(f"{name} must be in [{low:g}, {high:g}]; got {value!r}")
+        # A bool is no setting: True would pass as 1.
+        real = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+        if not (real and np.isfinite(value) and low <= value <= high):
+            raise InvalidInputError(f"{name} must be in [{low:g}, {high:g}]; got {excerpt(value)}")
+    check_flag(s.cluster_velocity, "cluster_velocity")
+    check_flag(s.predict, "predict")
     if s.predict and not s.cluster_velocity:
         raise InvalidInputError(
             "predict moves points with their cluster's velocity: it needs cluster_velocity"
         )
-    if not 1 <= s.max_points < POINTS_PER_CLUSTER_ID:
-        raise InvalidInputError(
-            f"max_points must be in [1, {POINTS_PER_CLUSTER_ID - 1}]; got {s.max_points}"
-        )
+    # An integer: it sizes the kept-point buffers and the cluster ids' stride.
+    check_number(s.max_points, "max_points", low=1, high=POINTS_PER_CLUSTER_ID - 1, integer=True)
+    for name in ("workspace_min", "workspace_max"):
+        as_array(getattr(s, name), name, (3,))  # an (x, y, z) corner, finite
     if not np.all(np.less(s.workspace_min, s.workspace_max)):
         raise InvalidInputError(
             f"workspace_min {list(s.workspace_min)} must be below workspace_max "

@@ -14,9 +14,7 @@ from oac_drake.core.potential import (
     joint_velocity_bounds,
     potential_velocity,
 )
-from oac_drake.core.validation import (
-    per_joint,
-)
+from oac_drake.core.validation import config_or_default, per_joint
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.controller_base import ArmController
@@ -95,7 +93,7 @@ class PotentialController(ArmController):
         a fault) holds what the step computed, for diagnostics and tests.
         """
         super().__init__()
-        config = with_arm_gains(config or PotentialControllerConfig(), arm)
+        config = with_arm_gains(config_or_default(config, PotentialControllerConfig), arm)
         assert config.task_gain is not None  # with_arm_gains filled it
         self._task_gain = config.task_gain
         n, m = arm.num_joints, TASK_DIMENSION

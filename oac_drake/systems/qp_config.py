@@ -10,6 +10,7 @@ from oac_drake.core.validation import (
     check_joint_settings,
     check_number,
     check_numbers,
+    check_optional_period,
     per_joint,
     task_dimension,
 )
@@ -94,6 +95,10 @@ class QpControllerConfig:
             non-adjacent link capsules apart, among the obstacle pairs
             (docs/limits.md); None: none. A scenario diagram fits the
             capsules to the arm's collision geometry.
+
+    Raises:
+        InvalidInputError: ``period`` is not None and not a finite number > 0
+            (the other settings: when the controller is built).
     """
 
     period: float | None = 0.001
@@ -129,6 +134,10 @@ class QpControllerConfig:
     rho: float = 1.0
     scaling: int = 0
     self_collision: SelfCollisionSettings | None = None
+
+    def __post_init__(self):
+        # As the other controllers' configs: a bad period fails where it is written.
+        check_optional_period(self.period)
 
 
 #: The most barrier rows a config may ask for: the QP's matrices and the

@@ -21,7 +21,7 @@ from oac_drake.core.qp_rows import (
     torque_model,
 )
 from oac_drake.core.rotations import rotation_matrix, rotation_vector
-from oac_drake.core.validation import task_dimension
+from oac_drake.core.validation import config_or_default, task_dimension
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.chain_mass_matrix import ChainDynamics
@@ -91,7 +91,7 @@ class QpController(ArmController):
         step computed, for diagnostics and tests.
         """
         super().__init__()
-        config = with_arm_gains(config or QpControllerConfig(), arm)
+        config = with_arm_gains(config_or_default(config, QpControllerConfig), arm)
         n, m = arm.num_joints, task_dimension(config.task_dimension)
         check_qp_config(config, n)
         assert config.task_kp is not None and config.task_kd is not None  # with_arm_gains

@@ -18,6 +18,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from oac_drake.core.min_jerk import MinimumJerkPath
 from oac_drake.core.rotations import RotationPath
+from oac_drake.core.validation import as_array
 from oac_drake.errors import InvalidInputError
 
 
@@ -50,17 +51,18 @@ class MinimumJerkTrajectorySource(LeafSystem):
             durations: (w-1,) segment durations [s].
             orientations: (w, 3) rotation vectors of orientation waypoints, for m = 6.
             start_time: when the first segment starts [s].
+
+        Raises:
+            InvalidInputError: positions or orientations that are not finite
+                (w, 3) arrays, durations that are not w - 1 finite values > 0,
+                or a start time that is not finite.
         """
         super().__init__()
-        self._position = MinimumJerkPath(positions, durations, start_time)
+        self._position = _position_path(positions, durations, start_time)
         self._orientations: np.ndarray | None = None
         if orientations is not None:
-            rotvecs = np.asarray(orientations, dtype=float)
-            if rotvecs.shape != self._position.waypoints.shape:
-                raise InvalidInputError(
-                    f"orientations must have the shape of the positions "
-                    f"{self._position.waypoints.shape}; got {rotvecs.shape}"
-                )
+            shape = self._position.waypoints.shape
+            rotvecs = as_array(orientations, "orientations (one per position waypoint)", shape)
             self._orientations = rotvecs
             self._rotation_path = RotationPath(rotvecs)
             # The scalar 0 -> 1 progress along each segment, shared by both.
@@ -95,6 +97,21 @@ class MinimumJerkTrajectorySource(LeafSystem):
 
     def _calc(self, context, output):
         output.SetFromVector(self.reference_at(context.get_time()))
+
+
+def _position_path(positions: ArrayLike, durations: ArrayLike, start_time) -> MinimumJerkPath:
+    """The minimum-jerk path through (w, 3) position waypoints, checked.
+
+    Raises:
+        InvalidInputError: what :class:`MinimumJerkPath` refuses, or waypoints
+            that are not 3-D (a 2-D reference would fail in the first step).
+    """
+    path = MinimumJerkPath(positions, durations, start_time)
+    if path.waypoints.shape[1] != 3:
+        raise InvalidInputError(
+            f"positions must be (w, 3) waypoints; got shape {path.waypoints.shape}"
+        )
+    return path
 
 
 def minimum_jerk_polynomial(path: MinimumJerkPath) -> PiecewisePolynomial:
@@ -139,11 +156,7 @@ class MinimumJerkReference:
             durations: (w-1,) segment durations [s].
             start_time: when the first segment starts [s].
         """
-        self._path = MinimumJerkPath(positions, durations, start_time)
-        if self._path.waypoints.shape[1] != 3:
-            raise InvalidInputError(
-                f"positions must be (w, 3) waypoints; got shape {self._path.waypoints.shape}"
-            )
+        self._path = _position_path(positions, durations, start_time)
         self.system = TrajectorySource(
             minimum_jerk_polynomial(self._path),
             output_derivative_order=2,
