@@ -383,15 +383,33 @@ def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, s
         for body in plant.GetBodiesWeldedTo(plant.world_body())
         for gid in plant.GetCollisionGeometriesForBody(body)
     }
+
+    def clearance(point: np.ndarray, radius: float) -> float:
+        found = query.ComputeSignedDistanceToPoint(point, np.inf)
+        return min((r.distance for r in found if r.id_G in fixed), default=np.inf) - radius
+
     for i, obstacle in enumerate(scenario.obstacles):
-        for result in query.ComputeSignedDistanceToPoint(np.asarray(obstacle.center), np.inf):
-            if result.id_G in fixed and result.distance < obstacle.radius:
-                raise ScenarioError(
-                    f"scenario {scenario.name!r}: field 'obstacles[{i}].center' = "
-                    f"{obstacle.center} with radius {obstacle.radius} overlaps the arm's "
-                    f"fixed base (clearance {result.distance - obstacle.radius:.3f} m); "
-                    "obstacles must not intersect the base"
-                )
+        # Over its whole path in the run, not only where it starts.
+        hit = obstacle.first_overlap(
+            lambda p, r=obstacle.physical_radius: clearance(p, r), scenario.duration
+        )
+        if hit is None:
+            continue
+        t, gap = hit
+        first, last = obstacle.lifetime(scenario.duration) or (t, t)
+        where, r = f"scenario {scenario.name!r}: field 'obstacles[{i}]", obstacle.physical_radius
+        if t == first:
+            raise ScenarioError(
+                f"{where}.center' = {obstacle.center} with radius {r} overlaps the arm's fixed "
+                f"base (clearance {gap:.3f} m); obstacles must not intersect the base"
+            )
+        raise ScenarioError(
+            f"{where}.velocity' = {obstacle.velocity} moves it (radius {r}, centre "
+            f"{obstacle.center} at t = {first:g} s) into the arm's fixed base: at t = {t:.3f} s "
+            f"its centre is at {np.round(obstacle.center_at(t), 3).tolist()} "
+            f"(clearance {gap:.3f} m); "
+            f"obstacles must not intersect the base while they exist ({first:g} to {last:g} s)"
+        )
 
 
 def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm_geometry):

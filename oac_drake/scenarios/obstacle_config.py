@@ -144,6 +144,12 @@ class ObstacleConfig:
             raise ScenarioError(
                 f"field 'size' of a {self.kind} must have {count} numbers; got {excerpt(self.size)}"
             )
+        if self.kind == "capsule" and math.isfinite(self.size[1]) and self.size[1] <= 0:
+            # Drake's Capsule (the scene's and the camera's view of it) needs a length.
+            raise ScenarioError(
+                f"a capsule's length (field 'size'[1]) must be > 0; got {excerpt(self.size[1])} "
+                "(for length 0 use a sphere of the capsule's radius)"
+            )
         if self.soi_radius is not None:
             raise ScenarioError(
                 f"a {self.kind} takes field 'soi_margin' (its covering spheres' SOI "
@@ -190,6 +196,51 @@ class ObstacleConfig:
         """R_WS, the shape's orientation in the world (3, 3)."""
         return rpy_matrix(self.rpy)
 
+    def lifetime(self, duration: float) -> tuple[float, float] | None:
+        """The first and last times [s] it exists in a run of ``duration``; None if never.
+
+        It exists from ``appear_time`` until ``vanish_time``, as
+        :class:`~oac_drake.systems.obstacle_source.ObstacleSource` shows it.
+        """
+        first = max(0.0, self.appear_time)
+        vanish = math.inf if self.vanish_time is None else self.vanish_time
+        if first > duration or vanish <= first:
+            return None
+        return first, min(duration, vanish)
+
+    def center_at(self, t: float) -> np.ndarray:
+        """Its centre at time ``t`` [s] of its lifetime: from ``center``, at ``velocity`` [m]."""
+        elapsed = t - max(0.0, self.appear_time)
+        return np.asarray(self.center, dtype=float) + elapsed * np.asarray(self.velocity, float)
+
+    def first_overlap(self, clearance, duration: float) -> tuple[float, float] | None:
+        """A time [s] of a run of ``duration`` its centre's clearance is < 0, and that clearance.
+
+        None if it stays >= 0 while the obstacle exists. ``clearance(point)``
+        [m] must change no faster than the point moves (a distance less a
+        radius): a stretch of the straight path whose ends are clear by c_a
+        and c_b is then clear throughout if c_a + c_b covers its length;
+        others are halved, down to 0.1 mm of travel.
+        """
+        lifetime = self.lifetime(duration)
+        if lifetime is None:
+            return None
+        speed = float(np.linalg.norm(self.velocity))
+        (first, c_first), end = [(t, float(clearance(self.center_at(t)))) for t in lifetime]
+        if c_first < 0:
+            return first, c_first
+        stack = [(first, c_first, *end)]
+        while stack:
+            a, ca, b, cb = stack.pop()
+            if ca + cb >= speed * (b - a) - 1e-4:
+                continue
+            mid = 0.5 * (a + b)
+            cm = float(clearance(self.center_at(mid)))
+            if cm < 0:
+                return mid, cm
+            stack += [(mid, cm, b, cb), (a, ca, mid, cm)]  # the earlier half first
+        return end if end[1] < 0 else None
+
     def cover(self) -> SphereCover:
         """The spheres covering the shape, in the shape's frame."""
         size = [self.radius] if self.kind == "sphere" else self.size
@@ -223,8 +274,8 @@ class CameraConfig:
     Attributes:
         position: the camera's position in the world [m].
         target: the point it looks at [m] (its image's up is the world's +z side).
-        width: image width [pixels].
-        height: image height [pixels].
+        width: image width [pixels], in [2, 4096].
+        height: image height [pixels], in [2, 4096].
         fov_y: vertical field of view [rad].
         rate: frames per second [Hz].
         depth_range: [nearest, farthest] measured depth [m].
@@ -273,9 +324,11 @@ class CameraConfig:
                 )
         if np.linalg.norm(np.subtract(self.target, self.position)) < 1e-6:
             raise ScenarioError("field 'camera.target' must differ from 'camera.position'")
-        if not (1 <= self.width <= 4096 and 1 <= self.height <= 4096):
+        # Drake wants the image centre strictly inside the image, (0, width):
+        # at 1 pixel it falls on the edge.
+        if not (2 <= self.width <= 4096 and 2 <= self.height <= 4096):
             raise ScenarioError(
-                f"fields 'camera.width' and 'camera.height' must be in [1, 4096]; "
+                f"fields 'camera.width' and 'camera.height' must be in [2, 4096] pixels; "
                 f"got {self.width} x {self.height}"
             )
         for name, low, high in (

@@ -303,7 +303,11 @@ def _coerce(value, hint, where: str):
     if dataclasses.is_dataclass(hint) and isinstance(hint, type):
         if isinstance(value, hint):
             return value
-        return hint(**_typed_fields(hint, value, where))
+        try:
+            return hint(**_typed_fields(hint, value, where))
+        except ScenarioError as error:  # its own checks name the field, not the file
+            text = str(error)
+            raise ScenarioError(text if text.startswith(where) else f"{where}: {text}") from None
     if hint is float:
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
             raise ScenarioError(f"{where} must be a number; got {excerpt(value)}")

@@ -64,14 +64,49 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
-# YAML 1.1, which PyYAML reads, wants a dot in a float: "1e-3" would be the
-# string '1e-3'. YAML 1.2 (and every other reader a user writes files for)
-# reads it as a number, so do the scenario files.
-_StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+.0123456789"),
+# PyYAML reads YAML 1.1, whose plain scalars surprise: ``1:30`` is 90
+# (sexagesimal), ``010`` is 8 (octal), ``on``/``yes`` are true and ``1e-3`` is
+# a string. Scenario files are read with YAML 1.2's core schema instead, as
+# every other reader a user writes them for does: only these forms are null,
+# booleans and numbers; everything else is a string, which the field types
+# then refuse. Digits may still be grouped with "_" (``1_000``).
+_CORE_SCHEMA = (
+    ("tag:yaml.org,2002:null", r"~|null|Null|NULL|", ["~", "n", "N", ""]),
+    ("tag:yaml.org,2002:bool", r"true|True|TRUE|false|False|FALSE", list("tTfF")),
+    (
+        "tag:yaml.org,2002:int",
+        r"[-+]?[0-9][0-9_]*|0o[0-7_]+|0x[0-9a-fA-F_]+",
+        list("-+0123456789"),
+    ),
+    (
+        "tag:yaml.org,2002:float",
+        r"[-+]?(?:\.[0-9][0-9_]*|[0-9][0-9_]*(?:\.[0-9_]*)?)(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)",
+        list("-+.0123456789"),
+    ),
 )
+# YAML 1.1's other implicit types (timestamps, "=" values, "<<" merge keys)
+# are not in the core schema either: they read as strings.
+_StrictLoader.yaml_implicit_resolvers = {}
+for _tag, _pattern, _first in _CORE_SCHEMA:
+    _StrictLoader.add_implicit_resolver(_tag, re.compile(f"^(?:{_pattern})$"), _first)
+
+
+def _construct_int(loader: _StrictLoader, node) -> int:
+    """A YAML 1.2 integer: decimal (leading zeros too), ``0o`` octal or ``0x`` hex."""
+    text = loader.construct_scalar(node).replace("_", "")
+    sign = -1 if text[:1] == "-" else 1
+    digits = text[1:] if text[:1] in ("-", "+") else text
+    base = {"0o": 8, "0x": 16}.get(digits[:2], 10)
+    try:
+        return sign * int(digits[2:] if base != 10 else digits, base)
+    except ValueError:  # only an explicit !!int tag gets here with other text
+        raise yaml.constructor.ConstructorError(
+            None, None, f"{excerpt(text)} is not an integer", node.start_mark
+        ) from None
+
+
+_StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 
 
 def read_yaml(path: Path):
