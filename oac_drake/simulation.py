@@ -114,6 +114,8 @@ def run_scenario(
             "run_scenario measures the run and needs its monitors: monitors=False is for "
             "build_scenario_diagram only"
         )
+    if end > scenario.duration:  # the builder checks the obstacles' paths over the duration
+        scenario = scenario.replace(duration=end)
     built = build_scenario_diagram(scenario, controller, meshcat=meshcat, **build_options)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()

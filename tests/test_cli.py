@@ -81,3 +81,10 @@ def test_simulate_refuses_one_file_for_the_metrics_and_the_replay(tmp_path, caps
     assert main(argv) == 2
     assert "same file" in capsys.readouterr().err
     assert not (tmp_path / "run.out").exists()
+
+
+def test_an_output_file_under_a_file_names_the_file_in_the_way(tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    path = str(tmp_path / "afile" / "x.json")
+    assert main(["simulate", "--scenario", "elbow_sphere", "--json", path]) == 2
+    assert "afile' is a file" in capsys.readouterr().err

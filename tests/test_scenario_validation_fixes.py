@@ -246,3 +246,15 @@ def test_a_path_that_only_grazes_is_found_between_far_apart_ends():
 @pytest.mark.parametrize("name", builtin_scenarios() + arm_scenarios())
 def test_every_shipped_scenario_builds(name):
     build_scenario_diagram(load_scenario(name), "none", monitors=False)
+
+
+def test_a_run_longer_than_its_scenario_checks_the_obstacles_paths_over_the_run():
+    from oac_drake.simulation import run_scenario
+
+    late = ObstacleConfig(
+        center=[0.5, 0.0, 0.1], velocity=[-0.5, 0, 0], radius=0.05, soi_radius=0.1
+    )
+    scenario = ELBOW.replace(obstacles=[late], duration=0.5)  # at the base only from 0.8 s
+    assert run_scenario(scenario, "none", duration=0.2).metrics["collisions"] == 0
+    with pytest.raises(ScenarioError, match="into the arm's fixed base"):
+        run_scenario(scenario, "none", duration=1.5)

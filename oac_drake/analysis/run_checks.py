@@ -78,9 +78,9 @@ def check_output_file(path: str | Path | None, flag: str) -> Path | None:
         if not existed:
             target.unlink()
     except OSError as error:
-        raise InvalidInputError(
-            f"{flag} {excerpt(str(path))} cannot be written: {error.strerror or error}"
-        ) from None
+        blocking = next((p for p in target.parents if p.exists() and not p.is_dir()), None)
+        why = f"{excerpt(str(blocking))} is a file" if blocking else error.strerror or error
+        raise InvalidInputError(f"{flag} {excerpt(str(path))} cannot be written: {why}") from None
     return target
 
 
