@@ -11,7 +11,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from oac_drake.core.obstacles import ObstacleSet
-from oac_drake.core.validation import check_number
+from oac_drake.core.validation import check_number, mass_matrix_problem
 from oac_drake.diagrams.controller_configs import ControllerConfig
 from oac_drake.diagrams.controller_wiring import AddedController
 from oac_drake.diagrams.scenario_diagram import ScenarioDiagram, build_scenario_diagram
@@ -207,17 +207,12 @@ def _check_mass_matrix(built: ScenarioDiagram, root_context) -> None:
     """
     plant = built.plant
     mass = plant.CalcMassMatrix(plant.GetMyContextFromRoot(root_context))
-    try:
-        np.linalg.cholesky(mass)
-        well_conditioned = np.linalg.cond(mass) < 1e12
-    except np.linalg.LinAlgError:
-        well_conditioned = False
-    if not well_conditioned:
+    problem = mass_matrix_problem(mass)
+    if problem is not None:
         raise InvalidModelError(
             f"scenario {built.scenario.name!r}: the mass matrix of "
             f"{excerpt(built.scenario.arm_model or 'the shipped arm')} at the initial pose "
-            "is not positive-definite (massless links?); every moving link needs a mass "
-            "and non-zero moments of inertia"
+            f"{problem}; every moving link needs a mass and moments of inertia"
         )
 
 

@@ -7,6 +7,7 @@ import numbers
 from typing import TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from oac_drake.errors import InvalidInputError, excerpt
 
@@ -246,3 +247,30 @@ def check_flag(value, name: str) -> None:
     """
     if not isinstance(value, (bool, np.bool_)):
         raise InvalidInputError(f"{name} must be True or False; got {excerpt(value)}")
+
+
+#: The largest condition number of a mass matrix gains and steps can be computed with.
+MAX_MASS_CONDITION = 1e12
+
+
+def mass_matrix_problem(mass: ArrayLike) -> str | None:
+    """What makes ``mass`` unusable as an arm's mass matrix, or None when it is usable.
+
+    Not positive-definite (a link with no mass or no moments of inertia), or
+    so ill-conditioned that its inverse is noise (a link orders of magnitude
+    lighter than the rest).
+    """
+    mass = np.asarray(mass, dtype=float)
+    try:
+        np.linalg.cholesky(mass)
+    except np.linalg.LinAlgError:
+        return "is not positive-definite (a link without mass or moments of inertia?)"
+    condition = float(np.linalg.cond(mass))
+    if not condition < MAX_MASS_CONDITION:
+        lightest = int(np.argmin(np.diag(mass)))
+        return (
+            f"is ill-conditioned (condition number {condition:.3g}, at most "
+            f"{MAX_MASS_CONDITION:.0e}): its lightest joint, velocity {lightest}, has "
+            f"{float(mass[lightest, lightest]):.3g} kg m^2 (a link far lighter than the rest?)"
+        )
+    return None

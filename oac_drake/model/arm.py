@@ -31,7 +31,7 @@ from oac_drake.model.chain import (
     find_frame,
     instance_indices,
     order_chain,
-    root_body,
+    weld_base,
     welded_bodies,
 )
 from oac_drake.model.robots import robot_names, robot_spec
@@ -162,7 +162,11 @@ class ArmKinematics:
         }
         missing = [j.name() for j in self.joints if j.index() not in joint_to_actuator]
         if missing:
-            raise InvalidModelError(f"joints without an actuator: {missing}")
+            raise InvalidModelError(
+                f"{self.model_source or 'the model'}: joints without an actuator: {missing} "
+                "(an actuator needs an effort limit > 0: Drake skips a joint's transmission "
+                "at effort 0)"
+            )
         return np.array([joint_to_actuator[j.index()] for j in self.joints])
 
     def joint_inertias(self, samples: int = 16, seed: int = 0) -> np.ndarray:
@@ -286,12 +290,13 @@ def add_arm(
     if "://" not in source and not Path(source).is_file():
         raise InvalidModelError(_not_found(source))
     check_urdf_limits(source, parser.package_map())
-    source = loadable_source(source, parser.package_map(), robot)
+    # Messages and model_source name the user's file, not a processed copy's.
+    loadable = loadable_source(source, parser.package_map(), robot)
     try:
-        if "://" in source:
-            instances = parser.AddModelsFromUrl(source)
+        if "://" in loadable:
+            instances = parser.AddModelsFromUrl(loadable)
         else:
-            instances = parser.AddModels(Path(source))
+            instances = parser.AddModels(Path(loadable))
     except RuntimeError as error:
         raise InvalidModelError(f"cannot load arm model {source}: {error}") from error
     if len(instances) != 1:
@@ -299,11 +304,7 @@ def add_arm(
             f"arm model {source} must hold exactly one model; it holds {len(instances)}"
         )
     (instance,) = instances
-    if base_frame is not None:
-        frame = find_frame(plant, instance, base_frame, source)
-    else:
-        frame = root_body(plant, instance, source).body_frame()
-    plant.WeldFrames(plant.world_frame(), frame, X_WBase or RigidTransform())
+    weld_base(plant, instance, base_frame, X_WBase, source)
     if robot and tip_in_body is None and not plant.HasFrameNamed(tip_frame, instance):
         tip_in_body = (robot.tip_body, robot.tip_offset)
     if tip_in_body is not None:

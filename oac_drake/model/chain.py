@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.multibody.tree import Frame, PrismaticJoint, RevoluteJoint
 
 from oac_drake.errors import InvalidFrameError, InvalidModelError
@@ -26,9 +27,31 @@ def root_body(plant, instance, source: str):
         names = [plant.get_body(b).name() for b in roots]
         raise InvalidModelError(
             f"{source} must have one root body to weld; found {names or 'none'} "
-            "(pass base_frame= to choose)"
+            "(add_arm's base_frame= chooses one)"
         )
     return plant.get_body(roots[0])
+
+
+def weld_base(plant, instance, base_frame, X_WBase, source: str) -> None:
+    """Welds the model's base to the world, unless the model does it itself (a "world" link)."""
+    world = plant.world_body().index()
+    anchors = [
+        plant.get_joint(j).name()
+        for j in plant.GetJointIndices(instance)
+        if plant.get_joint(j).parent_body().index() == world
+    ]
+    if anchors and (base_frame is not None or X_WBase is not None):
+        raise InvalidModelError(
+            f"{source} joins its base to the world itself (joint {anchors[0]!r} from its "
+            "'world' link): its base cannot be welded again or moved; place it in the model"
+        )
+    if anchors:
+        return
+    if base_frame is not None:
+        frame = find_frame(plant, instance, base_frame, source)
+    else:
+        frame = root_body(plant, instance, source).body_frame()
+    plant.WeldFrames(plant.world_frame(), frame, X_WBase or RigidTransform())
 
 
 def welded_bodies(plant, body) -> set:

@@ -11,7 +11,10 @@ named by a digest of its own text, and differs from the source only in:
   fixed, a ``world`` link and its joint removed (``add_arm`` welds the base),
   a SimpleTransmission (so an actuator) on every chain joint that lacks one,
   the arm's self-collisions filtered (obstacles are the method's concern),
-  and the tags Drake ignores with a warning removed.
+  and the tags Drake ignores with a warning removed;
+* for any other URDF: a SimpleTransmission on every moving joint that lacks
+  one (hand-written models often have none, and Drake gives such a joint no
+  actuator).
 """
 
 from __future__ import annotations
@@ -38,8 +41,9 @@ _MOVING_TYPES = ("revolute", "continuous", "prismatic")
 def loadable_source(source: str, package_map, robot: RobotSpec | None = None) -> str:
     """``source``, or the path of a processed copy when Drake needs one.
 
-    A URDF whose meshes Drake reads, and that is no registry arm, is returned
-    unchanged; so are SDF files and remote URLs.
+    A URDF whose meshes Drake reads and whose moving joints all have a
+    transmission, and that is no registry arm, is returned unchanged; so are
+    SDF files and remote URLs.
 
     Raises:
         InvalidModelError: a mesh file is missing or cannot be converted.
@@ -58,11 +62,16 @@ def loadable_source(source: str, package_map, robot: RobotSpec | None = None) ->
     needs_conversion = any(
         Path(m.get("filename", "")).suffix.lower() in CONVERTED_MESH_SUFFIXES for m in meshes
     )
-    if robot is None and not needs_conversion:
+    # Hand-written URDFs often leave out <transmission>: Drake then gives the
+    # joint no actuator, and a chain needs one on every joint.
+    unactuated = _unactuated_joints(root)
+    if robot is None and not needs_conversion and not unactuated:
         return source
-    if robot is not None and not package_map.Contains(ROBOT_DATA_DISTRIBUTION):
+    if (robot is not None or _in_robot_data(path)) and not package_map.Contains(
+        ROBOT_DATA_DISTRIBUTION
+    ):
         # Its meshes say package://example-robot-data; its package.xml names
-        # the package otherwise.
+        # the package otherwise. So does a registry arm's file given by path.
         package_map.Add(ROBOT_DATA_DISTRIBUTION, str(robot_data_root()))
     _rewrite_meshes(root, path, package_map)
     if robot is not None:
@@ -71,12 +80,22 @@ def loadable_source(source: str, package_map, robot: RobotSpec | None = None) ->
         _actuate_chain(root)
         _filter_self_collisions(root)
         _remove_ignored_tags(root)
+    elif unactuated:
+        _actuate_chain(root)
     text = ET.tostring(root, encoding="unicode")
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     target = cache_dir() / "urdf" / f"{path.stem}-{digest}.urdf"
     if not target.is_file():
         write_atomically(target, text.encode())
     return str(target)
+
+
+def _in_robot_data(path: Path) -> bool:
+    """Whether ``path`` lies in the installed example-robot-data (False if it is not installed)."""
+    try:
+        return path.resolve().is_relative_to(robot_data_root().resolve())
+    except InvalidModelError:
+        return False
 
 
 def local_path(source: str, package_map) -> Path | None:
@@ -155,12 +174,18 @@ def _remove_world_link(root) -> None:
             root.remove(joint)
 
 
-def _actuate_chain(root) -> None:
+def _unactuated_joints(root) -> list[str]:
+    """The moving joints no <transmission> names."""
     actuated = {j.get("name") for t in root.findall("transmission") for j in t.findall("joint")}
-    for joint in root.findall("joint"):
-        name = joint.get("name")
-        if joint.get("type") not in _MOVING_TYPES or name in actuated:
-            continue
+    return [
+        joint.get("name")
+        for joint in root.findall("joint")
+        if joint.get("type") in _MOVING_TYPES and joint.get("name") not in actuated
+    ]
+
+
+def _actuate_chain(root) -> None:
+    for name in _unactuated_joints(root):
         transmission = ET.SubElement(root, "transmission", name=f"{name}_transmission")
         ET.SubElement(transmission, "type").text = "transmission_interface/SimpleTransmission"
         ET.SubElement(transmission, "joint", name=name)

@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from oac_drake.core.validation import mass_matrix_problem
 from oac_drake.errors import InvalidModelError
 from oac_drake.model.arm import ArmKinematics
 
@@ -317,16 +318,11 @@ def derived_tracking_kp(arm: ArmKinematics, samples: list[ArmSample] | None = No
 
 def _check_positive_definite(arm: ArmKinematics, mass: np.ndarray) -> None:
     """Refuses a mass matrix no gain can be derived from (massless links)."""
-    try:
-        np.linalg.cholesky(mass)
-        well_conditioned = bool(np.linalg.cond(mass) < 1e12)
-    except np.linalg.LinAlgError:
-        well_conditioned = False
-    if not well_conditioned:
+    problem = mass_matrix_problem(mass)
+    if problem is not None:
         raise InvalidModelError(
-            f"the mass matrix of {arm.model_source or 'the arm'} is not positive-definite "
-            "(massless links?): no gains can be derived from it; every moving link needs "
-            "a mass and non-zero moments of inertia"
+            f"the mass matrix of {arm.model_source or 'the arm'} {problem}: no gains can be "
+            "derived from it; every moving link needs a mass and moments of inertia"
         )
 
 
