@@ -164,7 +164,13 @@ def run_scenario(
         end / wall,
         scenario.control_period,
     )
-    metrics.update(_controller_report(built.controller, codes))
+    status_times = logs["status"][0]
+    sample = float(np.median(np.diff(status_times))) if status_times.size > 1 else 0.0
+    # A status is logged every sample and holds for a control period: a count
+    # of samples is a count of steps times control_period / sample.
+    steps_per_sample = sample / scenario.control_period if sample > 0.0 else 1.0
+    metrics.update(_controller_report(built.controller, codes, steps_per_sample))
+    metrics["redundancy"] = built.controller.redundancy  # r, for the sweep's c > r
     if series.oscillations:
         joints = built.arm.joints
         names = [joints[i].name() for i in np.argsort(built.arm.actuation_indices())]
@@ -216,18 +222,26 @@ def _check_mass_matrix(built: ScenarioDiagram, root_context) -> None:
         )
 
 
-def _controller_report(controller: AddedController, codes: np.ndarray) -> dict:
-    """What a controller says about itself: step counts per status, solver times."""
+def _controller_report(
+    controller: AddedController, codes: np.ndarray, steps_per_sample: float = 1.0
+) -> dict:
+    """What a controller says about itself: step counts per status, solver times.
+
+    ``codes`` is its status per logged sample, ``steps_per_sample`` the
+    control steps a sample stands for (the sample period over the control
+    period; 1 when they are equal).
+    """
+
+    def steps(where: np.ndarray) -> int:
+        return int(round(np.count_nonzero(where) * steps_per_sample))
+
+    held = (codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT)
     report: dict[str, int | float | None] = {
-        "steps_relaxed": int(np.count_nonzero(codes == ControllerStatus.RELAXED)),
-        "steps_solver_failed": int(np.count_nonzero(codes == ControllerStatus.SOLVER_FAILED)),
-        "steps_barriers_relaxed": int(np.count_nonzero(codes == ControllerStatus.BARRIERS_RELAXED)),
-        "steps_overspeed": int(np.count_nonzero(codes == ControllerStatus.OVERSPEED)),
-        "steps_held": int(
-            np.count_nonzero(
-                (codes == ControllerStatus.ABORTED) | (codes == ControllerStatus.FAULT)
-            )
-        ),
+        "steps_relaxed": steps(codes == ControllerStatus.RELAXED),
+        "steps_solver_failed": steps(codes == ControllerStatus.SOLVER_FAILED),
+        "steps_barriers_relaxed": steps(codes == ControllerStatus.BARRIERS_RELAXED),
+        "steps_overspeed": steps(codes == ControllerStatus.OVERSPEED),
+        "steps_held": steps(held),
     }
     if controller.relaxed_steps is not None:
         report["steps_relaxed"] = int(controller.relaxed_steps())

@@ -124,3 +124,24 @@ def test_a_start_outside_the_joint_limits_is_refused():
     start[1] = 3.0
     with pytest.raises(ScenarioError, match=r"initial_positions\[1\] = 3.0 is outside"):
         run_scenario(scenario.replace(initial_positions=start), "none", duration=0.1)
+
+
+def test_status_counts_are_control_steps_whatever_the_sample_period():
+    """A status sample stands for time_step / control_period steps."""
+    from types import SimpleNamespace
+
+    from oac_drake.simulation import _controller_report
+    from oac_drake.systems.controller_status import ControllerStatus
+
+    codes = np.array([int(ControllerStatus.BARRIERS_RELAXED)] * 10 + [0] * 10)
+    controller = SimpleNamespace(relaxed_steps=None, solve_times_us=None)
+    assert _controller_report(controller, codes)["steps_barriers_relaxed"] == 10
+    assert _controller_report(controller, codes, 0.5)["steps_barriers_relaxed"] == 5
+    assert _controller_report(controller, codes, 2.0)["steps_barriers_relaxed"] == 20
+
+
+def test_a_run_reports_its_redundancy():
+    from oac_drake.scenarios.scenario import load_scenario
+
+    metrics = run_scenario(load_scenario("elbow_sphere"), "none", duration=0.05).metrics
+    assert metrics["redundancy"] == 4

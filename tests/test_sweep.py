@@ -234,3 +234,19 @@ def test_a_second_sweep_into_the_folder_leaves_only_its_own_trial_files(tmp_path
     sweep(1, 2, ["none"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)
     names = sorted(p.name for p in (tmp_path / "trials").glob("*.yaml"))
     assert names == ["notes.yaml", "trial_0000.yaml"]
+
+
+def test_the_summary_counts_c_above_each_runs_own_r():
+    """A 6-joint arm has r = 3: four active pairs are more than it has rows."""
+    from oac_drake.analysis.sweep_summary import summarize_sweep
+
+    def row(r, active, collisions):
+        return {
+            "controller": "none", "fault": "start_inside_soi", "status": "ok", "crash": False,
+            "redundancy": r, "max_active_constraints": active, "collisions": collisions,
+            "max_soi_penetration_m": 0.01, "ee_rms_error_m": 0.001, "active_set_changes": 1,
+        }  # fmt: skip
+
+    summary = summarize_sweep([row(3, 4, 1001), row(3, 3, 0), row(4, 4, 5)])
+    entry = summary[0]
+    assert entry["trials_c_gt_r"] == 1 and entry["collisions_when_c_le_r"] == 1

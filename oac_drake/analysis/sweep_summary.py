@@ -27,7 +27,11 @@ def _smallest(rows: list[dict], key: str) -> float | None:
 
 
 def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
-    """One summary row per (controller, fault), plus an "all" fault row."""
+    """One summary row per (controller, fault), plus an "all" fault row.
+
+    A row's "c > r" compares its ``max_active_constraints`` with its own
+    ``redundancy`` (what ``run_scenario`` reports), else with ``redundancy``.
+    """
     summary = []
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     faults = list(dict.fromkeys(r["fault"] for r in rows)) + ["all"]
@@ -42,7 +46,10 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                 continue
             ran = [r for r in group if not is_crash(r)]
             rms = np.array([r["ee_rms_error_m"] for r in ran]) if ran else np.zeros(0)
-            within_r = [r for r in ran if r["max_active_constraints"] <= redundancy]
+            # Each run's own r (a 6-joint arm's is 3), else the shipped arm's.
+            within_r = [
+                r for r in ran if r["max_active_constraints"] <= r.get("redundancy", redundancy)
+            ]
             summary.append(
                 {
                     "controller": controller,
