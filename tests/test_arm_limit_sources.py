@@ -46,24 +46,23 @@ def _closest_to_a_limit(with_sources: bool) -> float:
         )
     )
     none = builder.AddSystem(ConstantValueSource(Value[object](ObstacleSet.empty())))
-    state = plant.get_state_output_port(instance)
-    builder.Connect(none.get_output_port(), constraints.get_obstacles_input_port())
-    builder.Connect(state, constraints.get_state_input_port())
-    builder.Connect(state, controller.get_state_input_port())
-    builder.Connect(
-        constraints.get_active_constraints_output_port(),
-        controller.get_active_constraints_input_port(),
-    )
-    builder.Connect(
-        controller.get_actuation_output_port(), plant.get_actuation_input_port(instance)
-    )
     start = arm.chain_points_at(START)[0][-1]
     reference = builder.AddSystem(
         MinimumJerkTrajectorySource([start, *WAYPOINTS], [1.5, 1.5], start_time=0.5)
     )
-    builder.Connect(
-        reference.get_ee_reference_output_port(), controller.get_ee_reference_input_port()
-    )
+    state = plant.get_state_output_port(instance)
+    wires = {
+        constraints.get_obstacles_input_port(): none.get_output_port(),
+        constraints.get_state_input_port(): state,
+        controller.get_state_input_port(): state,
+        controller.get_active_constraints_input_port(): (
+            constraints.get_active_constraints_output_port()
+        ),
+        plant.get_actuation_input_port(instance): controller.get_actuation_output_port(),
+        controller.get_ee_reference_input_port(): reference.get_ee_reference_output_port(),
+    }
+    for into, out_of in wires.items():
+        builder.Connect(out_of, into)
     log = LogVectorOutput(state, builder, 0.001)
     simulator = Simulator(builder.Build())
     context = simulator.get_mutable_context()
