@@ -153,6 +153,16 @@ def _controllers(values: list[str], include_baseline: bool) -> list[str]:
     return controllers
 
 
+def _folder_name(value: str) -> Path:
+    """``--out`` as a Path; an empty name (which Path reads as the current folder) refused.
+
+    The folder itself is made by ``compare`` and ``sweep``, after their other checks.
+    """
+    if not value.strip():
+        raise InvalidInputError(f"--out must be a folder name; got {excerpt(value)}")
+    return Path(value)
+
+
 def _check_arms(values: list[str]) -> list[str]:
     """The registry arm names given to --arms ('all', comma- or space-separated).
 
@@ -179,7 +189,6 @@ def _arm_scenarios(names: list[str]) -> list[str]:
 
 def _compare(args) -> int:
     from oac_drake.analysis.compare import compare
-    from oac_drake.analysis.run_checks import check_output_folder
     from oac_drake.scenarios.scenario import builtin_scenarios
 
     controllers = _controllers(args.controllers, include_baseline=True)
@@ -192,7 +201,7 @@ def _compare(args) -> int:
         scenarios = _arm_scenarios(args.arms)
     else:
         scenarios = _expand(args.scenarios or ["all"], builtin_scenarios(), "--scenarios")
-    out = check_output_folder(args.out)
+    out = _folder_name(args.out)
     start = time.perf_counter()
     rows = compare(
         scenarios,
@@ -217,13 +226,12 @@ def _compare(args) -> int:
 
 
 def _sweep(args) -> int:
-    from oac_drake.analysis.run_checks import check_output_folder
     from oac_drake.analysis.sweep import FAULTS, summary_markdown, sweep
 
     controllers = _controllers(args.controllers, include_baseline=False)
     faults = _expand(args.faults, list(FAULTS), "--faults")
     arms = _check_arms(args.arms) if args.arms else None
-    out = check_output_folder(args.out)
+    out = _folder_name(args.out)
     start = time.perf_counter()
     rows, summary = sweep(
         args.trials,

@@ -88,3 +88,9 @@ def test_an_output_file_under_a_file_names_the_file_in_the_way(tmp_path, capsys)
     path = str(tmp_path / "afile" / "x.json")
     assert main(["simulate", "--scenario", "elbow_sphere", "--json", path]) == 2
     assert "afile' is a file" in capsys.readouterr().err
+
+
+def test_a_refused_sweep_leaves_no_output_folder(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert main(["sweep", "--trials", "1001", "--out", str(out)]) == 2
+    assert not out.exists()

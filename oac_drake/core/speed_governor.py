@@ -1,6 +1,6 @@
 """A joint-speed governor: each joint's speed bounded below its limit and braked before its stops.
 
-See docs/smooth_avoidance.md, "The speed governor". The adaptive law knows
+See docs/smooth_avoidance.md, "What meets the bounds". The adaptive law knows
 neither the joints' velocity limits nor their position limits. A constraint
 row that pushes a light self-motion can drive a joint well past its velocity
 limit and into its position stop in the plant, and both end in a torque step.
