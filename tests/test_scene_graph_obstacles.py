@@ -28,13 +28,13 @@ CAPSULE = ObstacleConfig(
 )
 
 
-def _diagram():
+def _diagram(obstacles=(BOX, CAPSULE)):
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    source = builder.AddSystem(ObstacleSource([BOX, CAPSULE]))
+    source = builder.AddSystem(ObstacleSource(list(obstacles)))
     geometry = builder.AddSystem(
         ObstacleGeometry(
-            scene_graph, obstacles=[BOX, CAPSULE], sphere_offsets=source.sphere_offsets
+            scene_graph, obstacles=list(obstacles), sphere_offsets=source.sphere_offsets
         )
     )
     builder.Connect(source.get_obstacles_output_port(), geometry.get_obstacles_input_port())
@@ -147,3 +147,19 @@ def test_a_box_that_stops_has_no_velocity_and_one_set_while_it_stands():
     again = port.Eval(scene.GetMyContextFromRoot(other.get_context()))
     np.testing.assert_array_equal(again.centers, moving.centers)
     np.testing.assert_array_equal(again.velocities, moving.velocities)
+
+
+def test_an_obstacle_that_appears_or_vanishes_does_not_read_as_moving():
+    """Absent, ObstacleGeometry parks it 100 m away: the jump back is no velocity."""
+    import dataclasses
+
+    still = dataclasses.replace(BOX, velocity=[0.0, 0.0, 0.0], appear_time=0.1, vanish_time=0.2)
+    diagram, _, scene = _diagram((still, CAPSULE))
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    fastest = 0.0
+    for k in range(1, 31):
+        simulator.AdvanceTo(k * PERIOD)
+        obstacles = scene.get_obstacles_output_port().Eval(scene.GetMyContextFromRoot(context))
+        fastest = max(fastest, float(np.abs(obstacles.velocities).max(initial=0.0)))
+    assert fastest == 0.0

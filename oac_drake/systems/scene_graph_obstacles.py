@@ -28,6 +28,11 @@ from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.sphere_cover import SphereCover, sphere_cover
 from oac_drake.errors import InvalidInputError
 
+#: The fastest a scene's obstacle is taken to move [m/s], the bound a scenario
+#: file's velocities have: a sphere whose centre jumps faster between two
+#: updates appeared, vanished or was placed, and its velocity reads 0.
+JUMP_SPEED = 100.0
+
 
 def shape_cover(inspector: SceneGraphInspector, geometry_id: GeometryId, margin: float):
     """(centres (m, 3) in the geometry's frame G, radii (m,)) covering its shape.
@@ -213,6 +218,9 @@ class SceneGraphObstacles(LeafSystem):
             velocities = np.zeros_like(centers)
         else:
             velocities = (centers - previous.centers) / self._period
+            # A jump no obstacle makes in one period is one appearing, vanishing
+            # (ObstacleGeometry parks an absent one 100 m away) or placed anew.
+            velocities[np.linalg.norm(velocities, axis=1) > JUMP_SPEED] = 0.0
         centers.flags.writeable = False
         velocities.flags.writeable = False
         obstacles = self._template._in_motion(centers, velocities)
