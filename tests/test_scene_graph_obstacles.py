@@ -163,3 +163,28 @@ def test_an_obstacle_that_appears_or_vanishes_does_not_read_as_moving():
         obstacles = scene.get_obstacles_output_port().Eval(scene.GetMyContextFromRoot(context))
         fastest = max(fastest, float(np.abs(obstacles.velocities).max(initial=0.0)))
     assert fastest == 0.0
+
+
+def test_every_obstacle_is_drawn_with_its_soi_and_only_drawn():
+    """A shape's SOI is drawn as the shape grown by its soi_margin, for illustration only."""
+    from pydrake.geometry import Role
+
+    scene_graph = SceneGraph()
+    sphere = ObstacleConfig(center=[0.0, 0.0, 1.0], radius=0.05, soi_radius=0.12)
+    geometry = ObstacleGeometry(scene_graph, obstacles=[BOX, CAPSULE, sphere])
+    inspector = scene_graph.model_inspector()
+    drawn = {
+        inspector.GetName(g): g
+        for g in inspector.GetAllGeometryIds()
+        if inspector.GetName(g).endswith("_soi")
+    }
+    assert sorted(drawn) == ["obstacle_0_soi", "obstacle_1_soi", "obstacle_2_soi"]
+    box = inspector.GetShape(drawn["obstacle_0_soi"])
+    np.testing.assert_allclose([box.width(), box.depth(), box.height()], [0.36, 0.26, 0.21])
+    capsule = inspector.GetShape(drawn["obstacle_1_soi"])
+    assert np.isclose(capsule.radius(), 0.14) and np.isclose(capsule.length(), 0.2)
+    assert np.isclose(inspector.GetShape(drawn["obstacle_2_soi"]).radius(), 0.12)
+    for g in drawn.values():
+        assert inspector.GetProximityProperties(g) is None
+        assert inspector.GetPerceptionProperties(g) is None
+    assert len(geometry.geometry_ids) == 3  # the bodies, not their SOIs

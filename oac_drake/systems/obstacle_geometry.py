@@ -53,6 +53,25 @@ def drake_shape(obstacle: ObstacleConfig) -> Shape:
     return Sphere(obstacle.physical_radius)
 
 
+def drake_soi_shape(obstacle: ObstacleConfig) -> Shape:
+    """The shape drawn for a scenario obstacle's SOI.
+
+    A sphere's SOI sphere; a shape's, the shape grown by its ``soi_margin``:
+    the union of its covering spheres' SOIs reaches that far everywhere (and
+    up to the cover's margin farther between the spheres). A grown box keeps
+    its corners square where the SOI's are rounded.
+    """
+    if obstacle.kind == "sphere":
+        return Sphere(obstacle.sphere_soi_radius)
+    margin = float(obstacle.soi_margin or 0.0)
+    size = np.asarray(obstacle.size, dtype=float)
+    if obstacle.kind == "box":
+        return Box(*(size + 2.0 * margin))
+    if obstacle.kind == "cylinder":
+        return Cylinder(size[0] + margin, size[1] + 2.0 * margin)
+    return Capsule(size[0] + margin, size[1])
+
+
 class ObstacleGeometry(LeafSystem):
     """A SceneGraph geometry source for the obstacles, as their real shapes.
 
@@ -129,12 +148,9 @@ class ObstacleGeometry(LeafSystem):
                 perception.AddProperty("label", "id", RenderLabel(j + 1))
                 body.set_perception_properties(perception)
             self._geometry_ids.append(scene_graph.RegisterGeometry(self._source_id, frame, body))
-            if obstacle.kind == "sphere":
-                soi = GeometryInstance(
-                    RigidTransform(), Sphere(obstacle.sphere_soi_radius), f"obstacle_{j}_soi"
-                )
-                soi.set_illustration_properties(_illustration(TRANSLUCENT))
-                scene_graph.RegisterGeometry(self._source_id, frame, soi)
+            soi = GeometryInstance(RigidTransform(), drake_soi_shape(obstacle), f"obstacle_{j}_soi")
+            soi.set_illustration_properties(_illustration(TRANSLUCENT))
+            scene_graph.RegisterGeometry(self._source_id, frame, soi)
             self._frames.append(frame)
             self._rotations.append(RotationMatrix(obstacle.rotation))
         if proximity and self._geometry_ids:
