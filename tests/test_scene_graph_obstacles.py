@@ -167,8 +167,6 @@ def test_an_obstacle_that_appears_or_vanishes_does_not_read_as_moving():
 
 def test_every_obstacle_is_drawn_with_its_soi_and_only_drawn():
     """A shape's SOI is drawn as the shape grown by its soi_margin, for illustration only."""
-    from pydrake.geometry import Role
-
     scene_graph = SceneGraph()
     sphere = ObstacleConfig(center=[0.0, 0.0, 1.0], radius=0.05, soi_radius=0.12)
     geometry = ObstacleGeometry(scene_graph, obstacles=[BOX, CAPSULE, sphere])
