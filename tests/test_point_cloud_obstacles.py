@@ -380,3 +380,15 @@ def test_a_cluster_that_vanishes_loses_its_id_and_its_track(arm_in_scene):
     # A frame without points ends every track.
     assert tracked[15][0].size == 0 and tracked[15][1].shape == (0, 6)
     assert track_of(tracked[16], b)[0] not in (a_id, b_id, new_id)
+
+
+def test_voxels_wider_than_the_arm_margin_are_warned_about(arm_in_scene, caplog):
+    """A voxel mixing the arm's points and an obstacle's can average to a phantom obstacle."""
+    import logging
+
+    with caplog.at_level(logging.WARNING, logger="oac_drake.systems.point_cloud_obstacles"):
+        _system(arm_in_scene, voxel_size=0.02)
+    assert not caplog.records
+    with caplog.at_level(logging.WARNING, logger="oac_drake.systems.point_cloud_obstacles"):
+        _system(arm_in_scene, voxel_size=0.05, point_soi=0.12)
+    assert len(caplog.records) == 1 and "phantom obstacle" in caplog.records[0].getMessage()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,6 +30,8 @@ from oac_drake.model.capsules import LinkCapsule
 from oac_drake.systems.voxel_thinning import VoxelThinning
 
 #: Ids of a cluster's points: cluster id * this + the point's index in the frame.
+_log = logging.getLogger(__name__)
+
 POINTS_PER_CLUSTER_ID = 1 << 13
 
 #: The tracks of a frame without clusters.
@@ -189,6 +192,18 @@ class PointCloudObstacles(LeafSystem):
             -1, 2, 3
         )
         self._physical_radius = 0.5 * np.sqrt(3.0) * s.voxel_size
+        if self._physical_radius > s.self_margin:
+            # The cloud is thinned before the arm's points are removed: a voxel
+            # holding the arm's points and an obstacle's averages to a point
+            # that can lie outside the arm's capsules plus the margin.
+            _log.warning(
+                "voxel_size %.4g m: half a voxel's diagonal (%.4g m) exceeds self_margin "
+                "%.4g m, so a voxel mixing the arm's points with an obstacle's can become a "
+                "phantom obstacle beside the arm",
+                s.voxel_size,
+                self._physical_radius,
+                s.self_margin,
+            )
         # Per-frame work space: the chain's poses, the capsules, the clearance.
         self._terms = arm.forward.terms
         self._poses = np.empty((arm.num_joints + 1, 4, 4))
