@@ -82,10 +82,11 @@ def _simulate(args) -> int:
             f"--json and --html name the same file {excerpt(args.json)}: the replay would "
             "overwrite the metrics; give two files"
         )
-    check_output_file(args.json, "--json")
-    check_output_file(args.html, "--html")
     check_duration(args.duration)
     scenario = load_scenario(args.scenario)
+    # After the scenario: the checks make the files' folders.
+    check_output_file(args.json, "--json")
+    check_output_file(args.html, "--html")
     if args.policy:
         scenario = scenario.replace(overload_policy=args.policy)
     if args.payload is not None:

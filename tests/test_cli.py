@@ -94,3 +94,9 @@ def test_a_refused_sweep_leaves_no_output_folder(tmp_path, capsys):
     out = tmp_path / "never"
     assert main(["sweep", "--trials", "1001", "--out", str(out)]) == 2
     assert not out.exists()
+
+
+def test_a_bad_scenario_makes_no_folder_for_the_metrics(tmp_path, capsys):
+    path = tmp_path / "new" / "dir" / "x.json"
+    assert main(["simulate", "--scenario", "nowhere", "--json", str(path)]) == 2
+    assert not (tmp_path / "new").exists()
