@@ -154,16 +154,6 @@ def _controllers(values: list[str], include_baseline: bool) -> list[str]:
     return controllers
 
 
-def _folder_name(value: str) -> Path:
-    """``--out`` as a Path; an empty name (which Path reads as the current folder) refused.
-
-    The folder itself is made by ``compare`` and ``sweep``, after their other checks.
-    """
-    if not value.strip():
-        raise InvalidInputError(f"--out must be a folder name; got {excerpt(value)}")
-    return Path(value)
-
-
 def _check_arms(values: list[str]) -> list[str]:
     """The registry arm names given to --arms ('all', comma- or space-separated).
 
@@ -202,12 +192,11 @@ def _compare(args) -> int:
         scenarios = _arm_scenarios(args.arms)
     else:
         scenarios = _expand(args.scenarios or ["all"], builtin_scenarios(), "--scenarios")
-    out = _folder_name(args.out)
     start = time.perf_counter()
     rows = compare(
         scenarios,
         controllers,
-        out,
+        args.out,  # as given: check_output_folder refuses an empty name, Path("") is "."
         args.workers,
         args.duration,
         backend=args.backend,
@@ -232,14 +221,13 @@ def _sweep(args) -> int:
     controllers = _controllers(args.controllers, include_baseline=False)
     faults = _expand(args.faults, list(FAULTS), "--faults")
     arms = _check_arms(args.arms) if args.arms else None
-    out = _folder_name(args.out)
     start = time.perf_counter()
     rows, summary = sweep(
         args.trials,
         args.seed,
         controllers,
         faults,
-        out,
+        args.out,  # as given, as for compare
         args.workers,
         args.duration,
         backend=args.backend,

@@ -231,7 +231,7 @@ def _run_ray(specs, workers, address, bar) -> dict:
 def compare(
     scenarios: list[str],
     controllers: list[str],
-    out: Path,
+    out: str | Path,
     workers: int | None = None,
     duration: float | None = None,
     progress: bool = True,

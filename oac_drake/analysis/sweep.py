@@ -297,7 +297,7 @@ def sweep(
     seed: int,
     controllers: list[str],
     faults: list[str],
-    out: Path,
+    out: str | Path,
     workers: int | None = None,
     duration: float | None = None,
     progress: bool = True,

@@ -39,8 +39,8 @@ from oac_drake.model.urdf_copy import loadable_source
 from oac_drake.model.urdf_limits import check_urdf_limits
 
 DEFAULT_ARM_MODEL = "oac_arm7"
-#: What :func:`add_arm` loaded each instance from, per plant, for an
-#: :func:`arm_kinematics` after a finalize by hand (weak: it goes with the plant).
+UNNAMED_MODEL = "the model"  # arm_kinematics' name for a model of no given source
+#: What :func:`add_arm` loaded each instance from, per plant (weak), for a later arm_kinematics.
 _ADDED_FROM: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -352,7 +352,7 @@ def arm_kinematics(
     plant: MultibodyPlant,
     model_instance: ModelInstanceIndex,
     tip_frame: str = "ee",
-    source: str = "the model",
+    source: str = UNNAMED_MODEL,
 ) -> ArmKinematics:
     """Describes the serial chain of ``model_instance`` in a finalized plant.
 
@@ -368,7 +368,7 @@ def arm_kinematics(
     """
     if not plant.is_finalized():
         raise InvalidModelError("arm_kinematics needs a finalized plant")
-    if source == "the model":
+    if source == UNNAMED_MODEL:
         source = _ADDED_FROM.get(plant, {}).get(int(model_instance), source)
     joints = [
         plant.get_joint(index)

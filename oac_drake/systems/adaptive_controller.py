@@ -153,7 +153,7 @@ class AdaptiveController(ArmController):
         # Defaults come from the nominal arm: the controller knows no payload.
         model = self._model = nominal or arm
         self._start_torque = check_start_torque(config.start_torque, n)
-        samples = arm_samples(model)
+        samples = arm_samples(model, self._dt)
         posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
         constraint = config.constraint or constraint_gains(model, self._dt, samples)
         task_table = task_gain_table(config.task, model, m, self._dt, samples)

@@ -232,9 +232,11 @@ def tracking_kp(arm: ArmKinematics) -> np.ndarray:
     return derived_tracking_kp(arm)
 
 
-def arm_samples(arm: ArmKinematics) -> list[ArmSample] | None:
-    """The samples the derivations share, or None for the shipped arm (it uses its tables)."""
-    return None if is_shipped_arm(arm) else sample_arm(arm)
+def arm_samples(
+    arm: ArmKinematics, period: float = SHIPPED_TUNING_PERIOD
+) -> list[ArmSample] | None:
+    """The samples the derivations share, or None where the shipped arm's tables are used."""
+    return None if shipped_tables(arm, period) else sample_arm(arm)
 
 
 def joint_limit_row_scales(

@@ -29,9 +29,9 @@ from oac_drake.model.arm import ArmKinematics
 from oac_drake.model.capsules import LinkCapsule
 from oac_drake.systems.voxel_thinning import VoxelThinning
 
-#: Ids of a cluster's points: cluster id * this + the point's index in the frame.
 _log = logging.getLogger(__name__)
 
+#: Ids of a cluster's points: cluster id * this + the point's index in the frame.
 POINTS_PER_CLUSTER_ID = 1 << 13
 
 #: The tracks of a frame without clusters.
