@@ -9,7 +9,8 @@ import numpy as np
 
 from oac_drake.core.active_set import select_active
 from oac_drake.core.compiled.chain_kernels import CompiledChain
-from oac_drake.core.compiled.evaluation import CompiledEvaluator, PackedObstacleSets
+from oac_drake.core.compiled.evaluation import CompiledEvaluator
+from oac_drake.core.compiled.replay_sets import PackedObstacleSets
 from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.critical_points import critical_points_unchecked, segment_critical_points

@@ -320,7 +320,7 @@ def test_every_kind_of_input_takes_the_one_compiled_signature(arm):
     for chain in (strided, contiguous, (strided[0], contiguous[1])):
         for active in (ActiveConstraints.none(n), _no_active(n), kinds, read_only_kinds):
             x = np.zeros(controller._state_size)
-            step.step(x, state, q0, np.zeros(n), reference, active, chain, 0, False)
+            step.step(x, 0.0, state, reference, active, chain)
             results.append(x)
     assert set(adaptive_kernels.controller_step.signatures) == before
     for x in results[1:]:  # and the same step from each

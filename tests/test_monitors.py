@@ -167,7 +167,8 @@ def test_the_replay_kernel_gives_each_sample_what_the_per_step_evaluator_gives(
 ):
     """One kernel call for all samples, against one evaluator call a sample, to the bit."""
     from oac_drake.core.compiled.chain_kernels import CompiledChain
-    from oac_drake.core.compiled.evaluation import CompiledEvaluator, PackedObstacleSets
+    from oac_drake.core.compiled.evaluation import CompiledEvaluator
+    from oac_drake.core.compiled.replay_sets import PackedObstacleSets
     from oac_drake.core.compiled.segment_evaluation import CompiledSegmentEvaluator
     from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE
 

@@ -17,8 +17,9 @@ from oac_drake.systems.kernel_inputs import KernelInputs, rows_need_copy
 if TYPE_CHECKING:
     from oac_drake.systems.adaptive_controller import AdaptiveController
 
-_OK, _OVERLOADED = int(ControllerStatus.OK), int(ControllerStatus.OVERLOADED)
 _OVERSPEED = float(ControllerStatus.OVERSPEED)
+#: ``settings[14]`` of the kernel: whose verdict aborts the task.
+_POLICY_CODES = {None: 0.0, "abort": 1.0, "closest": 2.0}
 _controller_step = adaptive_kernels.controller_step
 
 
@@ -70,6 +71,8 @@ class CompiledAdaptiveStep:
                 float(controller._governor is not None),
                 _OVERSPEED,  # the speed check (the base logs it)
                 float(config.damping_step_rows == "all"),
+                _POLICY_CODES[config.overload_policy],
+                controller._ramp,
             ]
         )
         table = np.ascontiguousarray(controller._table, dtype=float)
@@ -105,6 +108,8 @@ class CompiledAdaptiveStep:
             "layout": layout,
             "slot_rows": np.zeros(max(rows, 1), dtype=np.int64),
             "spans": controller._output_spans,
+            "selectors": np.array([controller._q_index, controller._v_index], dtype=np.int64),
+            "joints": np.zeros((2, n)),
         }
         # One buffer of each type for the constant and scratch arrays: two
         # arguments for the kernel to unbox, not twenty.
@@ -113,7 +118,6 @@ class CompiledAdaptiveStep:
             [arrays[name] for name in adaptive_kernels.PACKED_INTS],
         )
         self._packed = (packed.floats, packed.ints, packed.layout)
-        self._settings = packed.views[0]  # written per step: status, count, fade flag
         self._m = controller._m
         # The full pose reads the tip's rotation from the plant, as the numpy path does.
         self._arm, self._context = controller._arm, controller._context
@@ -129,56 +133,36 @@ class CompiledAdaptiveStep:
         so one call covers them all.
         """
         n = self._prismatic.size
-        q, reference = np.zeros(n), np.zeros(3 * self._m)
-        self.step(
-            np.zeros(state_size),
-            np.zeros(2 * n),
-            q,
-            q,
-            reference,
-            ActiveConstraints.none(n),
-            (np.zeros((n + 1, 3)), np.zeros((n, 3))),
-            0,
-            False,
-        )
+        chain = (np.zeros((n + 1, 3)), np.zeros((n, 3)))
+        rows = ActiveConstraints.none(n)
+        self.step(np.zeros(state_size), 0.0, np.zeros(2 * n), np.zeros(3 * self._m), rows, chain)
 
     def step(
         self,
         x: np.ndarray,
+        t: float,
         state: np.ndarray,
-        q: np.ndarray,
-        v: np.ndarray,
         reference: np.ndarray,
         active: ActiveConstraints,
         chain: tuple[np.ndarray, np.ndarray],
-        c: int,
-        overloaded: bool,
-        rate_scale: float = 1.0,
     ) -> int:
-        """One step into the packed state ``x``: slots, torque, reports, integrals, hold target.
+        """One step into the packed state ``x``: its decisions, slots, torque, reports, integrals.
 
-        Returns ``finite_kernels``' STEPPED, or NONFINITE_INPUT (the state,
-        the reference or a row is not finite: nothing is written) or
-        NONFINITE_OUTPUT (an output span of ``x`` is not), the base
-        controller's FAULT checks.
+        Returns ``finite_kernels``' STEPPED, NONFINITE_INPUT (the state, the
+        reference or a row is not finite) or NONFINITE_OUTPUT (an output span
+        of ``x`` is not), the base controller's FAULT checks; or
+        ``adaptive_kernels``' LATCHED (the task was aborted before) or ABORTS
+        (these rows abort it), for the controller's hold to take over.
+        Nothing is written for NONFINITE_INPUT, LATCHED and ABORTS.
 
         Args:
             x: the packed state, written in place.
+            t: the step's time [s].
             state: the arm's [q; v], plant order.
-            q: joint values, chain order.
-            v: joint rates, chain order.
             reference: [X_d; dX_d; ddX_d].
             active: the active constraints.
-            chain: (chain points, joint axes) at q.
-            c: the constraints kept (the first c of ``active``), <= r.
-            overloaded: whether more pairs are active than there are rows.
-            rate_scale: the constraint rows' rate factor (the start ramp).
+            chain: (chain points, joint axes) of the state.
         """
-        settings, (floats, ints, places) = self._settings, self._packed
-        settings[4] = _OVERLOADED if overloaded else _OK
-        settings[5] = active.count
-        settings[6] = active.chain_ends
-        settings[10] = rate_scale
         # One argument type whatever the step is given (see warm_up).
         if rows_need_copy(active):
             active = KernelInputs.rows(active)
@@ -186,24 +170,28 @@ class CompiledAdaptiveStep:
         points, axes = chain
         if points.flags.c_contiguous or axes.flags.c_contiguous:
             points, axes = self._inputs.chain(chain)
+        floats, ints, places = self._packed
         return _controller_step(
             points,
             axes,
             self._prismatic,
-            q,
-            v,
             reference,
             tip_rotation(self._arm, self._context, state) if self._m == 6 else self._no_rotation,
             state,
             active.links,
             active.obstacle_ids,
-            c,
             active.g,  # the kernels read the first c rows
             active.error,
             active.error_rate,
             active.jacobian,
             active.points,
             kinds,
+            active.count,
+            active.violated,
+            active.aborted,
+            active.overloaded,
+            active.chain_ends,
+            t,
             x,
             floats,
             ints,

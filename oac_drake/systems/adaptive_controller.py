@@ -10,10 +10,9 @@ from pydrake.systems.framework import BasicVector
 from oac_drake.core import activation_zone as zones
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
-from oac_drake.core.compiled.finite_kernels import NONFINITE_INPUT
+from oac_drake.core.compiled.adaptive_kernels import ABORTS, LATCHED
 from oac_drake.core.discrete_damping import bound_dampers
 from oac_drake.core.jacobians import cross
-from oac_drake.core.obstacles import pair_keys
 from oac_drake.core.speed_governor import governor_share, governor_torque
 from oac_drake.core.validation import config_or_default, task_dimension
 from oac_drake.model.arm import ArmKinematics
@@ -36,7 +35,7 @@ from oac_drake.systems.adaptive_start import (
     start_bias_integrals,
 )
 from oac_drake.systems.chain_mass_matrix import ChainMassMatrix
-from oac_drake.systems.constraint_slots import assign_slots
+from oac_drake.systems.constraint_slots import SlotAssignment
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import (
@@ -159,9 +158,7 @@ class AdaptiveController(ArmController):
         task_table = task_gain_table(config.task, model, m, self._dt, samples)
         self._table = np.vstack([task_table, posture_rows.as_rows(r), constraint.as_rows(r)])
         self._gains = GainTable.of(self._table)
-        # The last slot assignment (keys, slots after it, rows): a cache that is
-        # used only when both inputs match, so any context may call.
-        self._last_assignment: tuple = (None, None, None)
+        self._slot_assignment = SlotAssignment(m + r)
         # The plant clips at the effort limits whatever ``saturate`` says, so
         # the anti-windup watches them either way.
         self._limits = arm.effort_limits()
@@ -289,26 +286,21 @@ class AdaptiveController(ArmController):
         x[s["torque"]] = self._hold_torque(x, q, v)
 
     def _step(self, x, t, state, reference, active, chain):
+        if self._kernel is not None:  # the same step, compiled: decisions, slots and checks
+            if chain is None:  # shared from the constraint system when it is connected
+                chain = self._arm.forward.chain_points(state[self._q_take])
+            code = self._kernel.step(x, t, state, reference, active, chain)
+            if code == LATCHED or code == ABORTS:
+                self._hold_task(x, state, active, code == ABORTS)
+                return None
+            return code
         m, r, s = self._m, self._r, self._slices
         q, v = state[self._q_take], state[self._v_take]  # chain order
         # int(): numpy == IntEnum costs microseconds
         latched = int(x[self._status_code]) == _ABORTED
         aborts = not latched and self._aborts(active)
-        if (
-            (latched or aborts)
-            and self.checks_in_step
-            and not self._finite_inputs(state, reference, active)
-        ):
-            return NONFINITE_INPUT  # a FAULT takes precedence over the abort, as on the numpy path
-        if aborts:
-            message = "%d constraints active with only r = %d rows: task aborted, holding the arm"
-            _log.warning(message, active.count, r)
-            x[self._status_code] = _ABORTED
-            self._capture_hold(x, q)
-            latched = True
-        if latched:
-            x[self._status_code + 1] = active.count
-            x[s["torque"]] = self._hold_torque(x, q, v)
+        if latched or aborts:  # the base has checked the inputs (no compiled step)
+            self._hold_task(x, state, active, aborts)
             return None
         if chain is None:  # shared from the constraint system when it is connected
             chain = self._arm.forward.chain_points(q)
@@ -317,11 +309,9 @@ class AdaptiveController(ArmController):
         overloaded = (active.violated if self._zone > 0.0 else active.count) > c
         t_on = t - x[self._start_time]
         ramp = zones.start_ramp(t_on, self._ramp) if t_on < self._ramp else 1.0
-        if self._kernel is not None:  # the same step, compiled, the slots and checks included
-            return self._kernel.step(x, state, q, v, reference, active, chain, c, overloaded, ramp)
-        if c or np.count_nonzero(x[self._slot_keys]):
-            slot_rows = self._assign_slots(x, active, c)
         integrals = x[s["integrals"]].reshape(self._rows, 6)
+        if c or np.count_nonzero(x[self._slot_keys]):
+            slot_rows = self._slot_assignment.rows(x[self._slot_keys], integrals, active, c)
         points, axes = chain
         tip = points[-1]
         J_e = cross(axes, tip - points[:-1]).T
@@ -409,23 +399,16 @@ class AdaptiveController(ArmController):
             x[s["gains"]] = gains[: m + r, :3].ravel()
         return None
 
-    def _assign_slots(self, x, active, c) -> np.ndarray:
-        """Maps the c kept constraints to slots, keeping a pair's slot and integrals.
-
-        A slot whose pair is no longer active is cleared (its integrals in
-        ``x`` zeroed), so a newly active pair always starts from fresh integrals.
-        """
-        m, r = self._m, self._r
-        keys = pair_keys(active.links[:c], active.obstacle_ids[:c]).tolist()
-        slots = x[self._slot_keys].tolist()
-        # Most steps keep the pairs of the step before, in the same slots.
-        last_keys, last_slots, last_rows = self._last_assignment
-        if last_rows is not None and keys == last_keys and slots == last_slots:
-            return last_rows
-        rows = assign_slots(slots, keys, x[self._slices["integrals"]].reshape(-1, 6), m + r)
-        x[self._slot_keys] = slots
-        self._last_assignment = (keys, slots, rows)
-        return rows
+    def _hold_task(self, x, state, active, aborts: bool) -> None:
+        """The hold of an aborted task: latches ABORTED (logged) when ``aborts``, then holds."""
+        q, v = state[self._q_take], state[self._v_take]
+        if aborts:
+            message = "%d constraints active with only r = %d rows: task aborted, holding the arm"
+            _log.warning(message, active.count, self._r)
+            x[self._status_code] = _ABORTED
+            self._capture_hold(x, q)
+        x[self._status_code + 1] = active.count
+        x[self._slices["torque"]] = self._hold_torque(x, q, v)
 
     def _aborts(self, active) -> bool:
         """Whether these active constraints abort the task (see overload_policy).

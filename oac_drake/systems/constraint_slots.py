@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from oac_drake.core.evaluation import ActiveConstraints
+from oac_drake.core.obstacles import pair_keys
+
 
 def assign_slots(slots: list, keys: list, integrals: np.ndarray, first_row: int) -> np.ndarray:
     """Maps the kept pairs to slots, keeping a pair's slot and integrals.
@@ -37,3 +40,40 @@ def assign_slots(slots: list, keys: list, integrals: np.ndarray, first_row: int)
     result = first_row + np.array(rows, dtype=int)
     result.setflags(write=False)
     return result
+
+
+class SlotAssignment:
+    """:func:`assign_slots` for a controller's packed state, remembering its last answer.
+
+    Most steps keep the pairs of the step before, in the same slots: the
+    last assignment (keys, slots after it, rows) is given again when both
+    match, so any context may call.
+
+    Args:
+        first_row: the row of slot 0.
+    """
+
+    def __init__(self, first_row: int):
+        self._first_row = first_row
+        self._last: tuple = (None, None, None)
+
+    def rows(
+        self, slot_keys: np.ndarray, integrals: np.ndarray, active: ActiveConstraints, c: int
+    ) -> np.ndarray:
+        """The slot row of each of the c kept constraints of ``active``; updates ``slot_keys``.
+
+        Args:
+            slot_keys: (r,) the packed state's slot keys, written in place.
+            integrals: (rows, 6) the controller's integrals, a cleared slot's zeroed.
+            active: the active constraints.
+            c: how many of them are kept.
+        """
+        keys = pair_keys(active.links[:c], active.obstacle_ids[:c]).tolist()
+        slots = slot_keys.tolist()
+        last_keys, last_slots, last_rows = self._last
+        if last_rows is not None and keys == last_keys and slots == last_slots:
+            return last_rows
+        rows = assign_slots(slots, keys, integrals, self._first_row)
+        slot_keys[:] = slots
+        self._last = (keys, slots, rows)
+        return rows

@@ -47,7 +47,14 @@ LAYOUT = (
     "hold_q",
     "hold_bias",
     "slot_keys",
+    "start_time",
 )
+
+#: :func:`controller_step`'s codes beyond ``finite_kernels``' (nothing written for
+#: either): the task was aborted before (the hold goes on), or these rows abort it.
+LATCHED, ABORTS = 3, 4
+_ABORTED = 2.0  # ControllerStatus.ABORTED
+_OK, _OVERLOADED = 0.0, 1.0  # ControllerStatus.OK and OVERLOADED
 
 
 @njit(cache=True)
@@ -298,9 +305,23 @@ def adaptive_step(
 PACKED_FLOATS = (
     *("settings", "table", "limits", "jacobian", "signals", "work", "law_work"),
     *("rotation_work", "terms", "inertias", "reflected", "poses", "links", "mass"),
-    *("damping_work", "governor_limits", "governor_settings", "governor_work"),
+    *("damping_work", "governor_limits", "governor_settings", "governor_work", "joints"),
 )
-PACKED_INTS = ("posture", "posture_state", "layout", "slot_rows", "spans")
+PACKED_INTS = ("posture", "posture_state", "layout", "slot_rows", "spans", "selectors")
+# Each array's place in the packed table (numba reads module integers as constants).
+_PLACE = {name: i for i, name in enumerate(PACKED_FLOATS + PACKED_INTS)}
+_SETTINGS, _TABLE, _LIMITS, _JACOBIAN = (
+    _PLACE[k] for k in ("settings", "table", "limits", "jacobian")
+)
+_SIGNALS, _WORK, _LAW_WORK = (_PLACE[k] for k in ("signals", "work", "law_work"))
+_ROTATION_WORK, _TERMS, _INERTIAS = (_PLACE[k] for k in ("rotation_work", "terms", "inertias"))
+_REFLECTED, _POSES, _LINKS, _MASS = (_PLACE[k] for k in ("reflected", "poses", "links", "mass"))
+_DAMPING_WORK, _GOVERNOR_LIMITS = _PLACE["damping_work"], _PLACE["governor_limits"]
+_GOVERNOR_SETTINGS, _GOVERNOR_WORK = _PLACE["governor_settings"], _PLACE["governor_work"]
+_JOINTS, _POSTURE, _POSTURE_STATE = _PLACE["joints"], _PLACE["posture"], _PLACE["posture_state"]
+_LAYOUT, _SLOT_ROWS, _SPANS, _SELECTORS = (
+    _PLACE[k] for k in ("layout", "slot_rows", "spans", "selectors")
+)
 
 
 @njit(cache=True)
@@ -308,67 +329,104 @@ def controller_step(
     points,
     axes,
     prismatic,
-    q,
-    v,
     reference,
     rotation,
     state,
     act_links,
     act_obstacle_ids,
-    c,
     act_g,
     act_error,
     act_rate,
     act_jacobian,
     act_points,
     act_kinds,
+    count,
+    violated,
+    aborted,
+    overloaded,
+    chain_ends,
+    t,
     x,
     floats,
     ints,
     places,
 ):
-    """The slot assignment, the model's mass matrix and :func:`adaptive_step` in one call.
+    """The controller's decisions, the slot assignment, the mass matrix and :func:`adaptive_step`.
 
-    The per-step arguments are :func:`adaptive_step`'s, and ``state`` (2n),
-    the arm's [q; v] in plant order. The constant and scratch arrays come
-    packed (``floats``, ``ints``, their ``places``: ``packed.PackedArrays``)
-    in the order of :data:`PACKED_FLOATS` and :data:`PACKED_INTS`:
-    :func:`adaptive_step`'s, ``posture_state`` the posture joints' indices
-    in ``state``, ``slot_rows`` (>= r) scratch, ``work`` (6, rows) with its
-    last row for the gather. With the dampers' bound set, ``mass`` is
-    computed here at q from ``terms``, ``inertias`` and ``reflected``
-    (``ChainMassMatrix.model_arrays``), ``poses`` and ``links`` scratch.
-    The base controller's FAULT checks run here too, on the state, the
-    reference and the rows first, on the output ``spans`` (s, 2) of ``x``
-    last: the code returned says which failed (``finite_kernels.STEPPED``
-    if none).
+    One call per step. ``state`` (2n) is the arm's [q; v] in plant order; the
+    kernel gathers q and v from it. ``count``, ``violated``, ``aborted``,
+    ``overloaded`` and ``chain_ends`` are the rows' fields of those names;
+    ``t`` the step's time. The constant and scratch arrays come packed
+    (``floats``, ``ints``, their ``places``: ``packed.PackedArrays``) in the
+    order of :data:`PACKED_FLOATS` and :data:`PACKED_INTS`:
+    :func:`adaptive_step`'s, ``posture_state`` the posture joints' indices in
+    ``state``, ``slot_rows`` (>= r) scratch, ``work`` (6, rows) with its last
+    row for the gather, ``selectors`` (2, n) where the chain's q and v are in
+    ``state`` and ``joints`` (2, n) the gathered values. With the dampers'
+    bound set, ``mass`` is computed here at q from ``terms``, ``inertias``
+    and ``reflected`` (``ChainMassMatrix.model_arrays``), ``poses`` and
+    ``links`` scratch.
+
+    In the order ``AdaptiveController._step`` takes them, it returns:
+    ``NONFINITE_INPUT`` (the state, the reference or a row is not finite),
+    :data:`LATCHED` (the task was aborted at an earlier step), :data:`ABORTS`
+    (these rows abort it under the overload policy, ``settings[14]``: 0 the
+    rows' own verdict, 1 "abort", 2 "closest"), writing nothing for those;
+    else the step's ``STEPPED`` or ``NONFINITE_OUTPUT`` (an output ``spans``
+    (s, 2) of ``x`` is not finite). The start ramp (``settings[15]`` [s],
+    from the packed state's start time) scales the constraint rows' rates.
     """
     if not inputs_finite(state, reference, act_g, act_rate, act_jacobian):
         return NONFINITE_INPUT
-    settings = view_1d(floats, places, 0)
-    table = view_2d(floats, places, 1)
-    limits = view_2d(floats, places, 2)
-    jacobian = view_2d(floats, places, 3)
-    signals = view_2d(floats, places, 4)
-    work = view_2d(floats, places, 5)
-    law_work = view_3d(floats, places, 6)
-    rotation_work = view_3d(floats, places, 7)
-    mass = view_2d(floats, places, 13)
-    damping_work = view_2d(floats, places, 14)
-    governor_limits = view_2d(floats, places, 15)
-    governor_settings = view_1d(floats, places, 16)
-    governor_work = view_2d(floats, places, 17)
-    posture = view_1d(ints, places, 18)
-    posture_state = view_1d(ints, places, 19)
-    layout = view_1d(ints, places, 20)
-    slot_rows = view_1d(ints, places, 21)
+    settings = view_1d(floats, places, _SETTINGS)
+    layout = view_1d(ints, places, _LAYOUT)
+    posture = view_1d(ints, places, _POSTURE)
+    r = posture.shape[0]
+    if x[layout[6]] == _ABORTED:
+        return LATCHED
+    zone = settings[1]
+    inside = violated if zone > 0.0 else count  # zone-only pairs break no promise
+    policy = settings[14]
+    if (policy == 1.0 and inside > r) or (
+        policy == 0.0 and (aborted or (inside > r and not overloaded))
+    ):
+        return ABORTS
+    c = min(act_error.shape[0], r)  # constraints displace posture tasks from the end
+    settings[4] = _OVERLOADED if inside > c else _OK
+    settings[5] = count
+    settings[6] = 1.0 if chain_ends else 0.0
+    ramp, t_on = settings[15], t - x[layout[10]]
+    if ramp <= 0.0 or t_on >= ramp:
+        settings[10] = 1.0
+    else:  # zones.start_ramp
+        s = min(max(t_on / ramp, 0.0), 1.0)
+        settings[10] = s * s * (3.0 - 2.0 * s)
+    selectors = view_2d(ints, places, _SELECTORS)
+    joints = view_2d(floats, places, _JOINTS)
+    q, v = joints[0], joints[1]
+    for j in range(q.shape[0]):
+        q[j] = state[selectors[0, j]]
+        v[j] = state[selectors[1, j]]
+    table = view_2d(floats, places, _TABLE)
+    limits = view_2d(floats, places, _LIMITS)
+    jacobian = view_2d(floats, places, _JACOBIAN)
+    signals = view_2d(floats, places, _SIGNALS)
+    work = view_2d(floats, places, _WORK)
+    law_work = view_3d(floats, places, _LAW_WORK)
+    rotation_work = view_3d(floats, places, _ROTATION_WORK)
+    mass = view_2d(floats, places, _MASS)
+    damping_work = view_2d(floats, places, _DAMPING_WORK)
+    governor_limits = view_2d(floats, places, _GOVERNOR_LIMITS)
+    governor_settings = view_1d(floats, places, _GOVERNOR_SETTINGS)
+    governor_work = view_2d(floats, places, _GOVERNOR_WORK)
+    posture_state = view_1d(ints, places, _POSTURE_STATE)
+    slot_rows = view_1d(ints, places, _SLOT_ROWS)
     if settings[7] > 0.0 or settings[11] > 0.0:
-        terms, inertias = view_3d(floats, places, 8), view_2d(floats, places, 9)
-        reflected, poses = view_1d(floats, places, 10), view_3d(floats, places, 11)
-        links = view_2d(floats, places, 12)
+        terms, inertias = view_3d(floats, places, _TERMS), view_2d(floats, places, _INERTIAS)
+        reflected, poses = view_1d(floats, places, _REFLECTED), view_3d(floats, places, _POSES)
+        links = view_2d(floats, places, _LINKS)
         chain_mass_matrix_into(terms, q, prismatic, inertias, reflected, poses, links, mass)
     m = reference.shape[0] // 3
-    r = posture.shape[0]
     rows = jacobian.shape[0]
     o_integrals = layout[3]
     integrals = x[o_integrals : o_integrals + 6 * rows].reshape(rows, 6)
@@ -411,4 +469,4 @@ def controller_step(
         x,
         layout,
     )
-    return STEPPED if spans_finite(x, view_2d(ints, places, 22)) else NONFINITE_OUTPUT
+    return STEPPED if spans_finite(x, view_2d(ints, places, _SPANS)) else NONFINITE_OUTPUT

@@ -1,6 +1,7 @@
 """numba kernels of the serial chain's forward kinematics (core.forward_kinematics).
 
-:func:`evaluate_state` runs it and the constraint evaluation in one call.
+:func:`evaluate_state` runs it and the constraint evaluation in one call, and
+:func:`state_rows` copies the kept rows out as well.
 """
 
 from __future__ import annotations
@@ -8,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from oac_drake.core.compiled.constraint_kernels import evaluate_chain
+from oac_drake.core.compiled.constraint_kernels import active_arrays, evaluate_chain
+from oac_drake.core.compiled.packed import view_1d, view_2d, view_3d
 from oac_drake.core.forward_kinematics import SerialChainKinematics
 
 
@@ -197,3 +199,62 @@ def evaluate_state(
         indices,
         rows,
     )
+
+
+#: The evaluator's arrays :func:`state_rows` takes packed (``packed.PackedArrays``),
+#: floats then ints, in this order.
+STATE_ROWS_FLOATS = ("joints", "settings", "frames", "scratch", "rows")
+STATE_ROWS_INTS = ("segment_link", "indices")
+
+
+@njit(cache=True)
+def state_rows(
+    terms,
+    state,
+    selectors,
+    prismatic,
+    centers,
+    velocities,
+    soi_radii,
+    shape_ids,
+    grouped,
+    floats,
+    ints,
+    places,
+    out,
+    out_ids,
+):
+    """:func:`evaluate_state` and ``constraint_kernels.active_arrays``, in one call.
+
+    The evaluator's arrays come packed in the order of
+    :data:`STATE_ROWS_FLOATS` and :data:`STATE_ROWS_INTS`; ``selectors``
+    (2, n) locate the chain's q and v in ``state``. The link poses and the
+    kept rows go into ``out``, laid out for R = ``rows.shape[0]`` rows: the
+    poses (n+1, 4, 4), then E_c, dE_c/dt and g (R each), J_c (R, n), the
+    critical points and the normals (R, 3 each); the rows' links and
+    obstacle shapes into ``out_ids`` (2R). Returns :func:`evaluate_state`'s
+    kept, active, violated, smallest and pruned.
+    """
+    joints, settings = view_2d(floats, places, 0), view_1d(floats, places, 1)
+    frames, scratch = view_2d(floats, places, 2), view_3d(floats, places, 3)
+    rows = view_2d(floats, places, 4)
+    segment_link, indices = view_1d(ints, places, 5), view_2d(ints, places, 6)
+    n, size = selectors.shape[1], rows.shape[0]
+    poses = out[: 16 * (n + 1)].reshape((n + 1, 4, 4))
+    kept, active, violated, smallest, _, pruned = evaluate_state(
+        terms, state, selectors[0], selectors[1], poses, joints, prismatic, centers,
+        velocities, soi_radii, shape_ids, grouped, settings, frames, segment_link, scratch,
+        indices, rows,
+    )  # fmt: skip
+    start = 16 * (n + 1)
+    scalars = out[start : start + 3 * size].reshape((3, size))
+    start += 3 * size
+    jacobian = out[start : start + size * n].reshape((size, n))
+    start += size * n
+    vectors = out[start : start + 6 * size].reshape((2, size, 3))
+    ids = out_ids.reshape((2, size))
+    active_arrays(
+        rows, indices, segment_link, shape_ids, kept, int(settings[0]), pruned, scalars,
+        jacobian, ids, vectors,
+    )  # fmt: skip
+    return kept, active, violated, smallest, pruned

@@ -16,6 +16,8 @@ from oac_drake.core.active_set import OverloadPolicy
 from oac_drake.core.compiled import chain_kernels, replay_kernels
 from oac_drake.core.compiled import constraint_kernels as kernels
 from oac_drake.core.compiled.chain_kernels import CompiledChain
+from oac_drake.core.compiled.packed import PackedArrays
+from oac_drake.core.compiled.replay_sets import PackedObstacleSets, replay_packed
 from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
 from oac_drake.core.obstacles import ObstacleSet
 
@@ -55,63 +57,6 @@ class CompiledEvaluation(NamedTuple):
         scratch, and most steps never ask for all of them.
         """
         return self.evaluator.values(self.geometry, self.obstacles)
-
-
-class PackedObstacleSets(NamedTuple):
-    """The distinct obstacle sets of a run's samples, concatenated for one kernel call.
-
-    Attributes:
-        set_of_sample: (T,) int64, the set of each sample, -1 where it has no obstacle.
-        offsets: (S + 1,) int64, where set j's rows start; the last the total.
-        centers: (K, 3) the sets' centres, one after the other.
-        velocities: (K, 3) their velocities.
-        soi_radii: (K,) their SOI radii.
-        shape_ids: (K,) int64, their shapes.
-        grouped: (S,) each set's ``ObstacleSet.grouped``.
-        largest: the most obstacles in one set.
-    """
-
-    set_of_sample: np.ndarray
-    offsets: np.ndarray
-    centers: np.ndarray
-    velocities: np.ndarray
-    soi_radii: np.ndarray
-    shape_ids: np.ndarray
-    grouped: np.ndarray
-    largest: int
-
-    @classmethod
-    def of(cls, per_sample: list[ObstacleSet]) -> PackedObstacleSets:
-        """Packs the samples' sets; a set given for several samples (the same object) once."""
-        index: dict[int, int] = {}
-        distinct: list[ObstacleSet] = []
-        set_of_sample = np.full(len(per_sample), -1, dtype=np.int64)
-        for i, obstacles in enumerate(per_sample):
-            if not obstacles.count:
-                continue
-            j = index.get(id(obstacles))
-            if j is None:
-                j = index[id(obstacles)] = len(distinct)
-                distinct.append(obstacles)
-            set_of_sample[i] = j
-        counts = np.array([o.count for o in distinct], dtype=np.int64)
-        offsets = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
-
-        def stacked(name: str, shape: tuple[int, ...], dtype=float) -> np.ndarray:
-            if not distinct:
-                return np.zeros(shape, dtype)
-            return np.ascontiguousarray(np.concatenate([getattr(o, name) for o in distinct]), dtype)
-
-        return cls(
-            set_of_sample,
-            offsets,
-            stacked("centers", (0, 3)),
-            stacked("velocities", (0, 3)),
-            stacked("soi_radii", (0,)),
-            stacked("shape_ids", (0,), np.int64),
-            np.array([o.grouped for o in distinct], dtype=np.bool_),
-            int(counts.max()) if counts.size else 0,
-        )
 
 
 class CompiledEvaluator:
@@ -168,6 +113,7 @@ class CompiledEvaluator:
         self._grow(16)
 
     def _grow(self, k: int) -> None:
+        """Scratch for k obstacles, packed for :func:`~.chain_kernels.state_rows` with the rest."""
         if k <= self._capacity:
             return
         capacity = max(k, 2 * self._capacity)
@@ -175,6 +121,21 @@ class CompiledEvaluator:
         self._scratch = np.empty((3, self._n, capacity))
         self._indices = np.empty((3, max(capacity, 2 * self._max_rows)), np.int64)
         self._indices[0, :capacity] = np.arange(capacity)
+        # The packed copies become the arrays every method writes through.
+        names = chain_kernels.STATE_ROWS_FLOATS + chain_kernels.STATE_ROWS_INTS
+        count = len(chain_kernels.STATE_ROWS_FLOATS)
+        arrays = [getattr(self, "_" + name) for name in names]
+        packed = PackedArrays(arrays[:count], arrays[count:])
+        for name, view in zip(names, packed.views):
+            setattr(self, "_" + name, view)
+        self._packed = (packed.floats, packed.ints, packed.layout)
+        rows = self._rows.shape[0]
+        # Where state_rows puts each of the rows' fields in its output block.
+        start = 16 * (self._n + 1)
+        self._out_size = start + (9 + self._n) * rows
+        self._out_starts = tuple(start + rows * k for k in range(3)) + (start + 3 * rows,)
+        vectors = start + (3 + self._n) * rows
+        self._out_starts += (vectors, vectors + 3 * rows)
 
     def evaluate(
         self,
@@ -219,10 +180,11 @@ class CompiledEvaluator:
     ) -> ActiveConstraints:
         """:meth:`evaluate`'s rows at the arm state ``state``, the chain's kinematics included.
 
-        One kernel call from the state to the rows. The rows carry the chain
-        points and joint axes (``ActiveConstraints.chain``), the state's bytes
-        and, as ``evaluation``, the call's :class:`CompiledEvaluation` (whose
-        own ``active`` is the empty set).
+        One kernel call from the state to the rows (:func:`~.chain_kernels.state_rows`),
+        which writes them, and the link poses, into one new block. The rows
+        carry the chain points and joint axes (``ActiveConstraints.chain``),
+        the state's bytes and, as ``evaluation``, the call's
+        :class:`CompiledEvaluation` (whose own ``active`` is the empty set).
 
         Args:
             chain: the arm's chain.
@@ -231,42 +193,49 @@ class CompiledEvaluator:
                 rates, in ``state``.
             obstacles: the obstacles.
         """
-        self._grow(obstacles.count)
-        poses = np.empty((self._n + 1, 4, 4))
-        kept, active_count, violated, smallest, count, pruned = chain_kernels.evaluate_state(
-            chain.terms,
-            state,
-            selectors[0],
-            selectors[1],
-            poses,
-            self._joints,
-            self._prismatic,
-            obstacles.centers,
-            obstacles.velocities,
-            obstacles.soi_radii,
-            obstacles.shape_ids,
-            obstacles.grouped,
-            self._settings,
-            self._frames,
-            self._segment_link,
-            self._scratch,
-            self._indices,
-            self._rows,
-        )
+        if obstacles.centers.shape[0] > self._capacity:
+            self._grow(obstacles.centers.shape[0])
+        n, rows = self._n, self._rows.shape[0]
+        out, ids = np.empty(self._out_size), np.empty(2 * rows, np.int64)
+        kept, active_count, violated, smallest, pruned = chain_kernels.state_rows(
+            chain.terms, state, selectors, self._prismatic, obstacles.centers,
+            obstacles.velocities, obstacles.soi_radii, obstacles.shape_ids, obstacles.grouped,
+            *self._packed, out, ids,
+        )  # fmt: skip
+        poses = out[: 16 * (n + 1)].reshape(n + 1, 4, 4)
         points = poses[:, :3, 3]
         # The rows carry the evaluation, which does not carry them back
         # (its ``active`` is the empty set): no reference cycle per step.
         evaluation = CompiledEvaluation(self._none, smallest, pruned, points, obstacles, self)
-        return kernel_active_constraints(
-            self,
-            obstacles.shape_ids,
-            kept,
-            active_count,
-            violated,
-            pruned,
-            (points, poses[:-1, :3, 2]),
-            state.tobytes(),
-            evaluation,
+        chain_kinematics = (points, poses[:-1, :3, 2])
+        if kept == 0:
+            return kernel_active_constraints(
+                self, obstacles.shape_ids, 0, active_count, violated, pruned,
+                chain_kinematics, state.tobytes(), evaluation,
+            )  # fmt: skip
+        error, rate, g, jacobian, vectors, normals = self._out_starts
+        r = self._max_rows
+        return tuple.__new__(
+            ActiveConstraints,
+            (
+                out[error : error + kept],
+                out[rate : rate + kept],
+                out[jacobian : jacobian + kept * n].reshape(kept, n),
+                out[g : g + kept],
+                ids[:kept],
+                ids[rows : rows + kept],
+                out[vectors : vectors + 3 * kept].reshape(kept, 3),
+                out[normals : normals + 3 * kept].reshape(kept, 3),
+                active_count,
+                active_count > r,
+                self._abort and violated > r,
+                violated,
+                None,
+                self.chain_ends,
+                chain_kinematics,
+                state.tobytes(),
+                evaluation,
+            ),
         )
 
     def replay(
@@ -318,43 +287,6 @@ class CompiledEvaluator:
         full = np.full((self._n, k), np.inf)
         full[:, candidates[:count]] = g
         return full
-
-
-def replay_packed(
-    kernel, terms: np.ndarray, q_all: np.ndarray, v_all: np.ndarray, sets, arrays: tuple
-) -> tuple[np.ndarray, np.ndarray]:
-    """Runs a ``replay_kernels`` kernel on a run's samples and an evaluator's ``arrays``.
-
-    Returns each sample's smallest g (+inf without obstacles) and active count.
-    The obstacles' arrays go in read-only, as an ObstacleSet's do in a step:
-    the kernels the replay shares with the step then have one type to
-    compile for, not two.
-    """
-    smallest = np.full(q_all.shape[0], np.inf)
-    count = np.zeros(q_all.shape[0], dtype=np.int64)
-    kernel(
-        terms,
-        np.ascontiguousarray(q_all, dtype=float),
-        np.ascontiguousarray(v_all, dtype=float),
-        sets.set_of_sample,
-        sets.offsets,
-        _read_only(sets.centers),
-        _read_only(sets.velocities),
-        _read_only(sets.soi_radii),
-        _read_only(sets.shape_ids),
-        sets.grouped,
-        *arrays,
-        smallest,
-        count,
-    )
-    return smallest, count
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    """A read-only view of ``array``."""
-    view = array.view()
-    view.flags.writeable = False
-    return view
 
 
 def kernel_active_constraints(

@@ -13,13 +13,9 @@ import numpy as np
 
 from oac_drake.core.active_set import OverloadPolicy
 from oac_drake.core.compiled import constraint_kernels as kernels
-from oac_drake.core.compiled.evaluation import (
-    CompiledEvaluation,
-    PackedObstacleSets,
-    kernel_active_constraints,
-    replay_packed,
-)
+from oac_drake.core.compiled.evaluation import CompiledEvaluation, kernel_active_constraints
 from oac_drake.core.compiled.replay_kernels import replay_segments
+from oac_drake.core.compiled.replay_sets import PackedObstacleSets, replay_packed
 from oac_drake.core.compiled.segment_kernels import evaluate_segments, place_segments
 from oac_drake.core.evaluation import MIN_OBSTACLES_TO_PRUNE, ActiveConstraints
 from oac_drake.core.link_segments import LinkSegments
