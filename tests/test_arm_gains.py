@@ -178,6 +178,36 @@ def test_an_arm_described_after_a_hand_finalize_keeps_what_it_was_loaded_from():
     assert is_shipped_arm(arm_kinematics(parsed, other, source="oac_arm7"))
 
 
+@pytest.mark.parametrize("name", [None, "panda", "ur5"])
+@pytest.mark.parametrize("period", [0.001, 0.002, 0.01, 0.05])
+def test_task_gains_keep_a_held_pd_on_the_lightest_task_mass_stable(name, period):
+    """b = kv0 period / m <= 1 and a = kp0 period^2 / m <= b: inside a/2 < b < 2."""
+    arm = _arm(name)
+    samples = sample_arm(arm)
+    smallest = task_mass(samples)[1]
+    gains = task_gains(arm, period, samples)
+    b = gains.kv0 * period / smallest
+    a = gains.kp0 * period**2 / smallest
+    assert b <= 1.0 + 1e-12 and a <= b * (1.0 + 1e-12)
+    # At 1 ms the stiffness cap is far from binding: the arms keep their scaled gains.
+    if period == 0.001 and name is not None:
+        assert a < 0.5 * b
+
+
+def test_the_shipped_arm_tracks_at_a_10_ms_period():
+    """With the damping bound alone its stiffness stayed: 108 times the velocity limits."""
+    import dataclasses
+
+    from oac_drake.scenarios import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    scenario = dataclasses.replace(load_scenario("elbow_sphere"), control_period=0.01)
+    metrics = run_scenario(scenario, "adaptive").metrics
+    assert metrics["status"] == "ok"
+    assert metrics["max_joint_speed_ratio"] < 1.0
+    assert metrics["ee_rms_error_m"] < 2e-3 and metrics["max_soi_penetration_m"] == 0.0
+
+
 def test_the_shipped_arm_at_another_period_gets_gains_derived_for_it():
     """The hand-tuned tables hold at the 1 ms they were tuned at; at 4 ms they rang.
 

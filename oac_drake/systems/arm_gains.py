@@ -267,8 +267,9 @@ def task_row_scale(
     |J_e column j| of each joint, stays within joint j's effort limit (over
     the samples), which lowers s where the arm's actuators are weak for its
     size (``shipped_kp0`` is the stiffness that is scaled). The discrete
-    damping bound: kv0 at most the smallest task mass over the period (half
-    the bound 2 m / period of a one-step loop).
+    bounds of a PD whose torque is held over the period, on the smallest
+    task mass m: kv0 at most m / period (half the bound 2 m / period) and
+    kp0 at most kv0 / period (half the bound 2 kv0 / period; docs/robots.md).
     """
     samples = samples or sample_arm(arm)
     typical, smallest = task_mass(samples)
@@ -279,7 +280,8 @@ def task_row_scale(
         allowed = np.where(lever > 1e-9, effort / (lever * TASK_ERROR_AT_LIMIT), np.inf)
     scale = min(scale, float(allowed.min()) / shipped_kp0)
     damping = min(scale, smallest / period / shipped_kv0)
-    return RowScale(scale, damping)
+    stiffness = min(scale, damping * shipped_kv0 / (period * shipped_kp0))
+    return RowScale(stiffness, damping)
 
 
 def derived_hold_gains(

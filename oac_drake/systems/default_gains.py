@@ -144,8 +144,9 @@ def orientation_gains(
     The task rows' gains, scaled from the task mass they were set for to the
     tip's rotational inertia Lambda_w = (J_w M^-1 J_w^T)^-1 (the median of its
     eigenvalues' geometric mean over the samples): the same bandwidth for the
-    rotation as for the position. The damping also keeps kv0 at most half the
-    discrete bound 2 Lambda_w / period of the smallest eigenvalue seen.
+    rotation as for the position. On the smallest eigenvalue seen, kv0 is
+    kept at most half the discrete bound 2 Lambda_w / period, and kp0 at
+    most kv0 / period (see :func:`~oac_drake.systems.arm_gains.task_row_scale`).
     """
     samples = samples or sample_arm(arm)
     position = task_gains(arm, period, samples)
@@ -163,10 +164,11 @@ def orientation_gains(
     scale = float(np.median(typical)) / mass
     kp0, kv0 = _one_gain(position.kp0), _one_gain(position.kv0)
     damping = min(scale, smallest / period / kv0)
+    stiffness = min(scale, damping * kv0 / (period * kp0))  # as task_row_scale's
     return AdaptiveGains(
-        kp0=kp0 * scale,
+        kp0=kp0 * stiffness,
         kv0=kv0 * damping,
-        k=tuple(float(k) * scale for k in position.k),
+        k=tuple(float(k) * stiffness for k in position.k),
         h=position.h,
         wp=position.wp,
         wv=position.wv,
