@@ -181,7 +181,7 @@ def test_an_arm_described_after_a_hand_finalize_keeps_what_it_was_loaded_from():
 @pytest.mark.parametrize("name", [None, "panda", "ur5"])
 @pytest.mark.parametrize("period", [0.001, 0.002, 0.01, 0.05])
 def test_task_gains_keep_a_held_pd_on_the_lightest_task_mass_stable(name, period):
-    """b = kv0 period / m <= 1 and a = kp0 period^2 / m <= b: inside a/2 < b < 2."""
+    """With b = kv0 period / m and a = kp0 period^2 / m: b <= 1 and a <= b, inside a/2 < b < 2."""
     arm = _arm(name)
     samples = sample_arm(arm)
     smallest = task_mass(samples)[1]
