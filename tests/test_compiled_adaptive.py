@@ -20,7 +20,7 @@ from oac_drake.core.activation_zone import (
 from oac_drake.core.adaptive_law import GainTable, adaptive_forces_of_signals
 from oac_drake.core.anti_windup import without_windup
 from oac_drake.core.compiled import adaptive_kernels as kernels
-from oac_drake.core.compiled import slot_kernels
+from oac_drake.core.compiled import law_kernels, slot_kernels
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet, pair_keys
@@ -44,7 +44,7 @@ def test_law_update_matches_adaptive_forces_of_signals(seed, rows, with_h):
     forces, current, integrands = adaptive_forces_of_signals(signals, integrals, gains)
     got = np.empty(rows), np.empty((rows, 6)), np.empty((rows, 6))
     h = np.zeros((rows, 6)) if gains.h is None else gains.h
-    kernels.law_update(
+    law_kernels.law_update(
         signals, integrals, gains.initial, gains.k, h, gains.h is not None, gains.weights, *got
     )
     for expected, value in zip((forces, current, integrands), got):
@@ -138,7 +138,7 @@ def test_windup_steps_and_torque_match_numpy(seed, rows, n):
     forces, weight = rng.normal(size=rows), rng.uniform(0, 1, size=rows)
     gains = rng.normal(size=(rows, 6))
     torque, bias = np.empty(n), np.empty(n)
-    kernels.joint_torque(forces, gains, weight, jacobian, torque, bias)
+    law_kernels.joint_torque(forces, gains, weight, jacobian, torque, bias)
     both = (forces * weight, gains[:, 0] * weight) @ jacobian
     np.testing.assert_allclose(torque, both[0], atol=TOLERANCE)
     np.testing.assert_allclose(bias, both[1], atol=TOLERANCE)
@@ -149,7 +149,7 @@ def test_windup_steps_and_torque_match_numpy(seed, rows, n):
     expected = steps[:, None]
     if clipped.any():
         expected = without_windup(steps[:, None], jacobian, integrands[:, 0], torque, clipped)
-    kernels.windup_steps(steps, jacobian, integrands, torque, limits)
+    law_kernels.windup_steps(steps, jacobian, integrands, torque, limits)
     np.testing.assert_array_equal(steps, expected[:, 0])
 
 

@@ -1,10 +1,11 @@
 """numba kernels of the adaptive controller's step: the law, the zone blend, the torque.
 
 Each piece is its own small function, the loop form of its numpy reference
-(named in its docstring): :func:`law_update` (eqs. 9-10), ``zone_kernels``'
-``zone_blend`` and ``end_fades`` (the activation zone), :func:`joint_torque`
-(T = J_y^T F and the bias torque) and :func:`windup_steps` (conditional
-integration), with ``damping_kernels``' bound on the posture dampers.
+(named in its docstring): ``law_kernels``' ``law_update`` (eqs. 9-10),
+``joint_torque`` (T = J_y^T F and the bias torque) and ``windup_steps``
+(conditional integration), ``zone_kernels``' ``zone_blend`` and
+``end_fades`` (the activation zone), with ``damping_kernels``' bound on the
+posture dampers.
 :func:`adaptive_step` composes them with the row assembly of
 ``AdaptiveController._step`` (a position task, m = 3, or the full pose,
 m = 6: ``task_row_kernels``), writing into the
@@ -16,7 +17,6 @@ The property tests hold them to the numpy path.
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from oac_drake.core.compiled.damping_kernels import bound_damping, bound_row_damping
@@ -28,6 +28,7 @@ from oac_drake.core.compiled.finite_kernels import (
     spans_finite,
 )
 from oac_drake.core.compiled.governor_kernels import govern, governor_share
+from oac_drake.core.compiled.law_kernels import joint_torque, law_update, windup_steps
 from oac_drake.core.compiled.mass_kernels import chain_mass_matrix_into
 from oac_drake.core.compiled.packed import view_1d, view_2d, view_3d
 from oac_drake.core.compiled.slot_kernels import assign_slot_rows
@@ -55,54 +56,6 @@ LAYOUT = (
 LATCHED, ABORTS = 3, 4
 _ABORTED = 2.0  # ControllerStatus.ABORTED
 _OK, _OVERLOADED = 0.0, 1.0  # ControllerStatus.OK and OVERLOADED
-
-
-@njit(cache=True)
-def law_update(signals, integrals, initial, k, h, has_h, weights, forces, gains, integrands):
-    """:func:`~oac_drake.core.adaptive_law.adaptive_forces_of_signals`, into the buffers.
-
-    Row i: q = W_p E + W_v dE; integrands = q * signals; gains = initial +
-    k * integrals (+ h * integrands); F = sum(gains * signals).
-    """
-    for i in range(signals.shape[0]):
-        q = weights[i, 0] * signals[i, 1] + weights[i, 1] * signals[i, 2]
-        total = 0.0
-        for t in range(6):
-            integrand = q * signals[i, t]
-            integrands[i, t] = integrand
-            current = initial[i, t] + k[i, t] * integrals[i, t]
-            if has_h:
-                current += h[i, t] * integrand
-            gains[i, t] = current
-            total += current * signals[i, t]
-        forces[i] = total
-
-
-@njit(cache=True)
-def joint_torque(forces, gains, weight, jacobian, torque, bias):
-    """T = J_y^T (w F) and the bias torque J_y^T (w d), into ``torque`` and ``bias``."""
-    rows, n = jacobian.shape
-    for j in range(n):
-        torque[j] = 0.0
-        bias[j] = 0.0
-    for i in range(rows):
-        f = forces[i] * weight[i]
-        d = gains[i, 0] * weight[i]
-        for j in range(n):
-            torque[j] += f * jacobian[i, j]
-            bias[j] += d * jacobian[i, j]
-
-
-@njit(cache=True)
-def windup_steps(steps, jacobian, integrands, torque, limits):
-    """:func:`~oac_drake.core.anti_windup.without_windup`: steps zeroed on rows that wind up."""
-    rows, n = jacobian.shape
-    for i in range(rows):
-        q = integrands[i, 0]
-        for j in range(n):
-            if abs(torque[j]) >= limits[j] and jacobian[i, j] * (q * np.sign(torque[j])) > 0.0:
-                steps[i] = 0.0
-                break
 
 
 @njit(cache=True)
