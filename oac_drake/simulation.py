@@ -43,6 +43,11 @@ class RunResult:
     constraint_counts: np.ndarray
 
 
+#: The relative margin past a run's end within which a step due at the end is
+#: still taken: floating-point rounding of the step times, far below a step.
+END_TOLERANCE = 1e-12
+
+
 def check_duration(duration: float | None) -> float | None:
     """``duration`` if it is None or a finite number > 0 [s].
 
@@ -127,7 +132,9 @@ def run_scenario(
     try:
         simulator.Initialize()
         built.fill_actuation_delay(context)
-        simulator.AdvanceTo(end)
+        # A step due at ``end`` is taken even where k * time_step rounds above
+        # it (1001 * 0.001 > 1.001): without the margin that run ends a step short.
+        simulator.AdvanceTo(end + END_TOLERANCE * max(end, 1.0))
     except RuntimeError as error:
         # Drake's own errors (ours keep their Python types): on a valid
         # scenario they come from the model, e.g. a mass matrix that is not
