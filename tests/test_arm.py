@@ -211,8 +211,11 @@ def test_branching_model_is_not_a_serial_chain(tmp_path):
         _revolute("jb", "base", "b", "0 0 0.2", "0 1 0"),
         _fixed("tip", "a", "ee", "0 0 0.3"),
     )
-    with pytest.raises(InvalidModelError, match="serial chain"):
+    with pytest.raises(InvalidModelError, match="serial chain") as error:
         add_arm(MultibodyPlant(0.001), path)
+    # A user's own file: the way out, without a registry name to offer.
+    assert "make them fixed joints in the model" in str(error.value)
+    assert "registry" not in str(error.value)
 
 
 def test_tip_not_on_last_link_is_refused(tmp_path):
@@ -227,8 +230,9 @@ def test_tip_not_on_last_link_is_refused(tmp_path):
         _revolute("j2", "l1", "l2", "0 0 0.2", "0 1 0"),
         _fixed("tip", "l1", "ee", "0 0 0.1"),
     )
-    with pytest.raises(InvalidModelError, match="ee"):
+    with pytest.raises(InvalidModelError, match="ee") as error:
         add_arm(MultibodyPlant(0.001), path)
+    assert "joints ['j2'] move past the tip" in str(error.value)
 
 
 def test_unsupported_joint_type_is_refused(tmp_path):

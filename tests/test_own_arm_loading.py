@@ -89,6 +89,31 @@ def test_a_registry_arm_loads_by_its_file_too():
     assert arm is not None and arm.num_joints == 6
 
 
+@pytest.mark.parametrize(
+    ("name", "kwargs", "what"),
+    [
+        ("panda", {"tip_frame": "panda_hand_tcp"}, "share one parent"),
+        ("z1", {"tip_in_body": ("link06", (0.051, 0.0, 0.0))}, "['jointGripper'] move past"),
+    ],
+)
+def test_a_registry_arm_by_its_file_with_its_gripper_says_to_load_it_by_name(name, kwargs, what):
+    """Its gripper's joints branch the chain or move past the tip; the registry fixes them."""
+    import importlib.metadata
+
+    from oac_drake.model.robots import robot_spec
+
+    try:
+        importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        pytest.skip("example-robot-data is not installed")
+
+    with pytest.raises(InvalidModelError, match=re.escape(what)) as error:
+        add_arm(MultibodyPlant(0.001), robot_spec(name).urdf_path(), **kwargs)
+    assert f"add_arm(plant, {name!r})" in str(error.value)
+    _, arm = add_arm(MultibodyPlant(0.001), name)  # as the message says
+    assert arm is not None
+
+
 def test_a_link_far_lighter_than_the_rest_is_named_as_such(tmp_path):
     from oac_drake.systems.default_gains import arm_samples
 

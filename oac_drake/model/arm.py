@@ -31,6 +31,7 @@ from oac_drake.model.chain import (
     find_frame,
     instance_indices,
     order_chain,
+    tip_off_the_chain,
     weld_base,
     welded_bodies,
 )
@@ -383,10 +384,7 @@ def arm_kinematics(
     tip = find_frame(plant, model_instance, tip_frame, source)
     last_body = ordered[-1].child_body()
     if tip.body().index() not in welded_bodies(plant, last_body):
-        raise InvalidModelError(
-            f"{source}: tip frame {tip_frame!r} is on body {tip.body().name()!r}, "
-            f"which is not welded to the last link {last_body.name()!r}"
-        )
+        raise InvalidModelError(tip_off_the_chain(plant, ordered, tip, tip_frame, source))
     model_file, home = _model_file_and_home(source)
     context = plant.CreateDefaultContext()
     origins, axes, fixed, joint_axes = [], [], [], []

@@ -7,6 +7,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.tree import Frame, PrismaticJoint, RevoluteJoint
 
 from oac_drake.errors import InvalidFrameError, InvalidModelError
+from oac_drake.model.robots import fixed_joints_hint
 
 
 def find_frame(plant, instance, name: str, source: str) -> Frame:
@@ -99,7 +100,8 @@ def order_chain(plant, joints, source: str) -> list:
         if len(children) > 1:
             raise InvalidModelError(
                 f"{source} is not a serial chain: joints "
-                f"{[j.name() for j in children]} share one parent"
+                f"{[j.name() for j in children]} share one parent. A gripper's "
+                f"fingers branch the chain that way: {fixed_joints_hint(source)}"
             )
     ordered = []
     group = frozenset(welded_bodies(plant, world))
@@ -134,3 +136,21 @@ def instance_indices(plant, instance, ordered) -> tuple[np.ndarray, np.ndarray]:
     if len(local_q) != len(ordered) or len(local_v) != len(ordered):
         raise InvalidModelError("the arm's model instance has degrees of freedom outside its chain")
     return position_indices, velocity_indices
+
+
+def tip_off_the_chain(plant, ordered, tip: Frame, tip_frame: str, source: str) -> str:
+    """Why ``tip`` cannot end the chain ``ordered``: the joints that move past it, if any."""
+    last_body = ordered[-1].child_body()
+    message = (
+        f"{source}: tip frame {tip_frame!r} is on body {tip.body().name()!r}, "
+        f"which is not welded to the last link {last_body.name()!r}"
+    )
+    first = next(
+        (k for k, joint in enumerate(ordered)
+         if tip.body().index() in welded_bodies(plant, joint.parent_body())),
+        None,
+    )  # fmt: skip
+    if first is not None:
+        past = [joint.name() for joint in ordered[first:]]
+        message += f": joints {past} move past the tip; {fixed_joints_hint(source)}"
+    return message

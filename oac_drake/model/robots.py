@@ -138,3 +138,28 @@ def robot_data_root() -> Path:
         f"the installed {ROBOT_DATA_DISTRIBUTION} has no share/example-robot-data "
         f"folder; reinstall it ({ROBOTS_EXTRA_HINT})"
     )
+
+
+def registry_name_of(source: str) -> str | None:
+    """The registry arm whose installed model file ``source`` is, or None."""
+    try:
+        path = Path(source).resolve()
+        root = robot_data_root().resolve()
+    except (InvalidModelError, OSError, ValueError):
+        return None
+    for spec in ROBOTS.values():
+        if (root / spec.urdf).resolve() == path:
+            return spec.name
+    return None
+
+
+def fixed_joints_hint(source: str) -> str:
+    """What to do about joints that branch a chain or move past its tip (a gripper's)."""
+    hint = "make them fixed joints in the model"
+    name = registry_name_of(source)
+    if name is not None:
+        hint += (
+            f", or load the arm by its registry name ({name!r}: add_arm(plant, {name!r}), "
+            f"or arm_model: {name} in a scenario), which fixes its gripper's joints"
+        )
+    return hint
