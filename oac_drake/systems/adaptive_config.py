@@ -23,6 +23,7 @@ from oac_drake.core.validation import (
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.default_gains import joint_limit_row_scales, posture_gains
+from oac_drake.systems.posture_joints import arm_posture_joints, default_posture_joints
 
 #: Control period of a controller whose config leaves it to the builder [s].
 DEFAULT_PERIOD = 0.001
@@ -268,24 +269,13 @@ def default_posture_gains(
     return posture_gains(arm, joints, task_dimension, period)
 
 
-def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
-    """Redundant-row joints, highest priority first, for an n-joint arm.
-
-    For the 7-joint arm with m = 3: wrist roll, wrist yaw, wrist pitch, then
-    the upper-arm rotation (joint 3). The upper-arm rotation drives the
-    elbow's self-motion, the redundancy obstacles need most, so it is the
-    first to give its row to a constraint. With m = 6 only joint 3 remains.
-    """
-    r = n - m
-    if n == 7:
-        order = (6, 4, 5, 2) if m == 3 else (2,)
-        return order[-r:] if r <= len(order) else order
-    # Generic: distal joints first, proximal joints displaced first.
-    return tuple(range(n - 1, n - 1 - r, -1))
-
-
-def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[int, ...]:
+def checked_posture_joints(
+    config: AdaptiveControllerConfig, n: int, arm: ArmKinematics | None = None
+) -> tuple[int, ...]:
     """The posture joints ``config`` gives an arm of ``n`` joints, checked.
+
+    Where ``config`` names none: :func:`~oac_drake.systems.posture_joints.arm_posture_joints`
+    of ``arm``, or without an arm :func:`default_posture_joints`.
 
     Raises:
         InvalidInputError: a task dimension other than 3 or 6, no redundancy,
@@ -311,7 +301,8 @@ def checked_posture_joints(config: AdaptiveControllerConfig, n: int) -> tuple[in
             f"posture_joints must be None or a list of {r} joint indices; got {excerpt(joints)}"
         )
     posture = tuple(int(j) for j in joints) if joints is not None else ()
-    posture = posture or default_posture_joints(n, m)
+    if not posture:
+        posture = default_posture_joints(n, m) if arm is None else arm_posture_joints(arm, m)
     if len(posture) != r or len(set(posture)) != r or not all(0 <= j < n for j in posture):
         raise InvalidInputError(
             f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
@@ -345,7 +336,7 @@ def check_arm_settings(config: AdaptiveControllerConfig, arm: ArmKinematics) -> 
         InvalidInputError: naming the joint, the value and its limits; or what
             :func:`checked_posture_joints` and :class:`JointLimitRows` refuse.
     """
-    posture = checked_posture_joints(config, arm.num_joints)
+    posture = checked_posture_joints(config, arm.num_joints, arm)
     if config.joint_limit_constraints:
         joint_limit_rows(config, arm)
     if config.posture_reference is None:

@@ -136,7 +136,7 @@ class AdaptiveController(ArmController):
         super().__init__()
         config = config_or_default(config, AdaptiveControllerConfig)
         n, m = arm.num_joints, task_dimension(config.task_dimension)
-        posture = checked_posture_joints(config, n)
+        posture = checked_posture_joints(config, n, nominal or arm)
         check_arm_settings(config, arm)
         r = n - m
         self._arm, self._config = arm, config
