@@ -214,7 +214,7 @@ def test_branching_model_is_not_a_serial_chain(tmp_path):
     with pytest.raises(InvalidModelError, match="serial chain") as error:
         add_arm(MultibodyPlant(0.001), path)
     # A user's own file: the way out, without a registry name to offer.
-    assert "make them fixed joints in the model" in str(error.value)
+    assert "make those joints fixed in the model" in str(error.value)
     assert "registry" not in str(error.value)
 
 

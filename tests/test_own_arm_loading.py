@@ -92,7 +92,7 @@ def test_a_registry_arm_loads_by_its_file_too():
 @pytest.mark.parametrize(
     ("name", "kwargs", "what"),
     [
-        ("panda", {"tip_frame": "panda_hand_tcp"}, "share one parent"),
+        ("panda", {"tip_frame": "panda_hand_tcp"}, "mimics joint 'panda_finger_joint1'"),
         ("z1", {"tip_in_body": ("link06", (0.051, 0.0, 0.0))}, "['jointGripper'] move past"),
     ],
 )
@@ -112,6 +112,16 @@ def test_a_registry_arm_by_its_file_with_its_gripper_says_to_load_it_by_name(nam
     assert f"add_arm(plant, {name!r})" in str(error.value)
     _, arm = add_arm(MultibodyPlant(0.001), name)  # as the message says
     assert arm is not None
+
+
+def test_a_mimic_joint_in_the_chain_is_refused_naming_both_joints(tmp_path):
+    """Drake couples the two; the controllers would drive them as independent joints."""
+    text = serial_arm_urdf(7).replace(
+        '<joint name="joint4" type="revolute">',
+        '<joint name="joint4" type="revolute"><mimic joint="joint2" multiplier="-2"/>',
+    )
+    with pytest.raises(InvalidModelError, match="'joint4' mimics joint 'joint2'"):
+        add_arm(MultibodyPlant(0.001), _write(tmp_path, text))
 
 
 def test_a_link_far_lighter_than_the_rest_is_named_as_such(tmp_path):

@@ -290,7 +290,7 @@ def add_arm(
     _add_packages(parser.package_map(), source)
     if "://" not in source and not Path(source).is_file():
         raise InvalidModelError(_not_found(source))
-    check_urdf_limits(source, parser.package_map())
+    check_urdf_limits(source, parser.package_map(), robot.fixed_joints if robot else ())
     # Messages and model_source name the user's file, not a processed copy's.
     loadable = loadable_source(source, parser.package_map(), robot)
     try:

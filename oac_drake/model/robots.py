@@ -155,7 +155,7 @@ def registry_name_of(source: str) -> str | None:
 
 def fixed_joints_hint(source: str) -> str:
     """What to do about joints that branch a chain or move past its tip (a gripper's)."""
-    hint = "make them fixed joints in the model"
+    hint = "make those joints fixed in the model"
     name = registry_name_of(source)
     if name is not None:
         hint += (

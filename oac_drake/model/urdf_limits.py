@@ -12,18 +12,22 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from oac_drake.errors import InvalidModelError
+from oac_drake.model.robots import fixed_joints_hint
 from oac_drake.model.urdf_copy import local_path
 
 #: The URDF joint types whose <limit> Drake reads.
 _LIMITED_TYPES = ("revolute", "prismatic", "continuous")
 
 
-def check_urdf_limits(source: str, package_map=None) -> None:
-    """Refuses a URDF joint whose limits Drake would assert on while parsing.
+def check_urdf_limits(source: str, package_map=None, fixed_joints=()) -> None:
+    """Refuses a URDF joint whose limits Drake would assert on while parsing, or a mimic joint.
 
     Drake ends the process (SystemExit) on a joint with lower > upper, or a
     negative velocity limit, even on a continuous joint; SDF files and
     unreadable values get a parse error from Drake itself, so they pass here.
+    A moving joint with a ``<mimic>`` tag (but those in ``fixed_joints``, which
+    the loader makes fixed) is coupled to another by Drake, where the
+    controllers take every moving joint of the arm as independent.
 
     Raises:
         InvalidModelError: naming the file, the joint and its limits.
@@ -40,11 +44,18 @@ def check_urdf_limits(source: str, package_map=None) -> None:
             f"cannot read arm model {source}: {error.strerror or error}"
         ) from None
     for joint in root.iter("joint"):
+        mimic = joint.find("mimic")
+        name = joint.get("name")
+        if mimic is not None and joint.get("type") != "fixed" and name not in fixed_joints:
+            raise InvalidModelError(
+                f"{source}: joint {name!r} mimics joint {mimic.get('joint')!r} (a <mimic> "
+                "tag); the controllers take every moving joint of the arm as independent: "
+                f"{fixed_joints_hint(source)}"
+            )
         limit = joint.find("limit")
         # Drake reads the limits of the joints that move; a fixed joint's are ignored.
         if limit is None or joint.get("type") not in _LIMITED_TYPES:
             continue
-        name = joint.get("name")
         lower, upper, velocity = (_number(limit.get(key)) for key in ("lower", "upper", "velocity"))
         if lower is not None and upper is not None and lower > upper:
             raise InvalidModelError(
