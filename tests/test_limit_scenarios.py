@@ -34,6 +34,21 @@ def test_pose_scenario_is_a_full_pose_task():
     assert load_scenario("elbow_sphere").task_dimension == 3
 
 
+@pytest.mark.parametrize("controller", ["diffik", "potential", "khatib", "adaptive", "qp"])
+def test_a_full_pose_under_a_position_controller_is_said_to_leave_the_orientation_free(
+    controller, caplog
+):
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+
+    with caplog.at_level("WARNING", logger="oac_drake.diagrams.scenario_diagram"):
+        build_scenario_diagram(load_scenario("pose_elbow"), controller)
+    said = [r.getMessage() for r in caplog.records if "full pose" in r.getMessage()]
+    if controller in ("adaptive", "qp"):  # they track it
+        assert not said
+    else:
+        assert len(said) == 1 and controller in said[0] and "orientation free" in said[0]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["none", "adaptive"])
 def test_self_collision(controller):

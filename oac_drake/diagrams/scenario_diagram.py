@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import cast
 
@@ -45,6 +46,8 @@ from oac_drake.systems.trajectory_source import (
     MinimumJerkReference,
     MinimumJerkTrajectorySource,
 )
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -150,6 +153,13 @@ def build_scenario_diagram(
             than the scenario's, or a scenario that does not fit the arm.
     """
     controller_name, config = resolve_controller(controller)
+    if scenario.task_dimension == 6 and not hasattr(config, "task_dimension"):
+        _log.warning(
+            "scenario %r asks for the tip's full pose; %s tracks its position only and "
+            "leaves the orientation free (ee_rot_* metrics report it)",
+            scenario.name,
+            controller_name,
+        )
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.time_step)
     plant.set_name("plant")
