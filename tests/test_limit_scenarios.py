@@ -40,7 +40,7 @@ def test_a_full_pose_under_a_position_controller_is_said_to_leave_the_orientatio
 ):
     from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
 
-    with caplog.at_level("WARNING", logger="oac_drake.diagrams.scenario_diagram"):
+    with caplog.at_level("WARNING", logger="oac_drake.diagrams.scenario_warnings"):
         build_scenario_diagram(load_scenario("pose_elbow"), controller)
     said = [r.getMessage() for r in caplog.records if "full pose" in r.getMessage()]
     if controller in ("adaptive", "qp"):  # they track it

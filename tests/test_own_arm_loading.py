@@ -124,6 +124,29 @@ def test_a_mimic_joint_in_the_chain_is_refused_naming_both_joints(tmp_path):
         add_arm(MultibodyPlant(0.001), _write(tmp_path, text))
 
 
+@pytest.mark.parametrize(("effort", "warned"), [("5", True), ("150", False)])
+def test_an_arm_too_weak_to_hold_its_start_pose_is_said_to_be(tmp_path, caplog, effort, warned):
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.scenarios.scenario import Scenario
+
+    text = serial_arm_urdf(7).replace('effort="150"', f'effort="{effort}"')
+    scenario = Scenario(
+        name="weak",
+        arm_model=str(_write(tmp_path, text)),
+        tip_frame="ee",
+        initial_positions=[0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0],
+        waypoints=[],
+        durations=[],
+        duration=0.1,
+    )
+    with caplog.at_level("WARNING", logger="oac_drake.diagrams.scenario_warnings"):
+        build_scenario_diagram(scenario, "adaptive")
+    said = [r.getMessage() for r in caplog.records if "against gravity" in r.getMessage()]
+    assert bool(said) == warned
+    if warned:  # joint 2 carries the most of the arm's weight at that pose
+        assert "joint joint2 needs" in said[0] and "effort limit is 5 N m" in said[0]
+
+
 def test_a_link_far_lighter_than_the_rest_is_named_as_such(tmp_path):
     from oac_drake.systems.default_gains import arm_samples
 

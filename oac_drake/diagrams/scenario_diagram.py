@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from typing import cast
 
@@ -26,6 +25,10 @@ from oac_drake.diagrams.controller_configs import (
 )
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
 from oac_drake.diagrams.fault_wiring import add_faults, fill_actuation_delay
+from oac_drake.diagrams.scenario_warnings import (
+    warn_if_gravity_exceeds_effort,
+    warn_if_position_only,
+)
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.model.link_volumes import attach_link_volumes
@@ -46,8 +49,6 @@ from oac_drake.systems.trajectory_source import (
     MinimumJerkReference,
     MinimumJerkTrajectorySource,
 )
-
-_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -153,13 +154,7 @@ def build_scenario_diagram(
             than the scenario's, or a scenario that does not fit the arm.
     """
     controller_name, config = resolve_controller(controller)
-    if scenario.task_dimension == 6 and not hasattr(config, "task_dimension"):
-        _log.warning(
-            "scenario %r asks for the tip's full pose; %s tracks its position only and "
-            "leaves the orientation free (ee_rot_* metrics report it)",
-            scenario.name,
-            controller_name,
-        )
+    warn_if_position_only(scenario, controller_name, config)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.time_step)
     plant.set_name("plant")
@@ -191,6 +186,7 @@ def build_scenario_diagram(
             f"scenario {scenario.name!r}: initial_positions[{i}] = {q0[i]} is outside "
             f"joint {i}'s limits [{lower[i]:.4g}, {upper[i]:.4g}]"
         )
+    warn_if_gravity_exceeds_effort(scenario, arm, q0)
 
     specs = scenario.obstacles
     obstacles = ObstacleSource(specs)
