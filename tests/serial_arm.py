@@ -27,12 +27,13 @@ def _link(name: str, length: float, radius: float, mass: float) -> str:
     )
 
 
-def serial_arm_urdf(num_joints: int, reach: float = 1.1) -> str:
+def serial_arm_urdf(num_joints: int, reach: float = 1.1, axes: tuple[str, ...] = AXES) -> str:
     """The URDF text of a straight-up serial arm of ``num_joints`` revolute joints.
 
     Links share ``reach`` equally, get thinner and lighter towards the tip, and
     carry capsule collision geometry; the base is a short cylinder and the
-    end-effector frame is ``ee``, at the tip of the last link.
+    end-effector frame is ``ee``, at the tip of the last link. Joint i turns
+    about ``axes[i % len(axes)]``.
     """
     length = reach / num_joints
     parts = [
@@ -50,7 +51,7 @@ def serial_arm_urdf(num_joints: int, reach: float = 1.1) -> str:
         parts.append(
             f'<joint name="joint{i + 1}" type="revolute"><parent link="{parent}"/>'
             f'<child link="{child}"/><origin xyz="0 0 {offset}"/>'
-            f'<axis xyz="{AXES[i % len(AXES)]}"/>'
+            f'<axis xyz="{axes[i % len(axes)]}"/>'
             '<limit lower="-2.9" upper="2.9" effort="150" velocity="2"/>'
             '<dynamics damping="0.5"/></joint>'
             f'<transmission name="joint{i + 1}_trans">'

@@ -196,3 +196,26 @@ def test_table_and_bin_run_holds_the_shapes():
     assert m["max_soi_penetration_m"] < 0.002
     assert m["min_clearance_m"] > 0.02
     assert m["ee_rms_error_m"] < 0.002
+
+
+def test_an_arm_of_capsule_links_keeps_its_capsules_out_of_the_soi(tmp_path):
+    """The metric's g is taken on the fitted capsules; diffik held the centre lines: 48 mm in."""
+    from oac_drake.scenarios.scenario import Scenario
+    from tests.serial_arm import serial_arm_urdf
+
+    path = tmp_path / "ur_like6.urdf"
+    path.write_text(serial_arm_urdf(6, axes=("0 0 1", "0 1 0", "0 1 0", "0 1 0", "0 0 1", "0 1 0")))
+    scenario = Scenario(
+        name="ur_like6",
+        arm_model=str(path),
+        tip_frame="ee",
+        initial_positions=[0.0, -0.4, 1.0, 0.6, 0.3, 0.2],
+        waypoints=[[0.554, 0.211, 0.769]],
+        durations=[1.5],
+        start_delay=0.3,
+        duration=2.0,
+        obstacles=[ObstacleConfig(center=(0.14, 0.15, 0.7), radius=0.04, soi_radius=0.1)],
+    )
+    metrics = run_scenario(scenario, "diffik").metrics
+    assert metrics["status"] == "ok" and metrics["ee_rms_error_m"] < 1e-3
+    assert metrics["max_soi_penetration_m"] < 0.015  # the capsules' radii are 40-60 mm

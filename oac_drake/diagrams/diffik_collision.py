@@ -34,6 +34,7 @@ from pydrake.planning import DofMask, RobotDiagramBuilder, SceneGraphCollisionCh
 
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.model.link_volumes import attach_link_volumes
 from oac_drake.scenarios.obstacle_config import ObstacleConfig
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.diffik_config import DiffIkConfig
@@ -315,13 +316,27 @@ def _command_order(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.nd
 
 
 def _chain_capsule_radii(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    # Per chain link, its capsule radius and whether it has collision shapes.
+    """Per chain link, its capsule radius beyond the controllers' link volume; which have shapes.
+
+    The controllers' g is taken on the scenario builder's link volumes
+    (``attach_link_volumes(..., "auto")``): the shipped arm's centre lines,
+    another arm's capsules fitted to its collision shapes. The checker
+    measures the shapes themselves; padding each pair by the radius they add
+    beyond those volumes holds the same volumes outside the SOIs.
+    """
     builder = RobotDiagramBuilder(time_step=0.0)
     plant = builder.plant()
     instance, _ = add_arm(plant, scenario.arm_model, tip_frame=scenario.tip_frame, finalize=False)
     plant.Finalize()
     arm = arm_kinematics(plant, instance, scenario.tip_frame, scenario.arm_model or "oac_arm7")
     radii = capsule_radii(plant, builder.scene_graph().model_inspector(), arm)
+    segments = attach_link_volumes(
+        arm, "auto", scenario.arm_model, None, scenario.tip_frame, None
+    ).link_segments
+    if segments is not None and segments.count:
+        modelled = np.zeros(arm.num_joints)
+        np.maximum.at(modelled, segments.link, segments.radius)
+        radii = np.maximum(radii - modelled, 0.0)
     shaped = np.array([bool(plant.GetCollisionGeometriesForBody(b)) for b in arm.bodies])
     return radii, shaped
 
