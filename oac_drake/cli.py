@@ -6,6 +6,8 @@ import argparse
 import json
 import logging
 import math
+import os
+import signal
 import sys
 import time
 import traceback
@@ -247,6 +249,11 @@ def _bench(args) -> int:
     from oac_drake.analysis.run_checks import check_output_file
     from oac_drake.bench import run_bench
 
+    if args.json and args.out and Path(args.json).resolve() == Path(args.out).resolve():
+        raise InvalidInputError(
+            f"--json and --out name the same file {excerpt(args.json)}: the JSON would "
+            "overwrite the Markdown; name two files"
+        )
     check_output_file(args.out, "--out")
     check_output_file(args.json, "--json")
     report = run_bench(quick=args.quick)
@@ -336,7 +343,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     comp.add_argument("--out", default="results", help="output folder")
     _add_run_options(comp)
-    comp.add_argument("--duration", type=float, help="shorten every run to this [s]")
+    comp.add_argument(
+        "--duration", type=float, help="run every scenario this long instead of its own [s]"
+    )
     comp.add_argument(
         "--html",
         action="store_true",
@@ -363,7 +372,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_run_options(sw)
     sw.add_argument("--out", default="sweep", help="output folder")
-    sw.add_argument("--duration", type=float, help="shorten every run to this [s]")
+    sw.add_argument(
+        "--duration",
+        type=float,
+        help="run every trial this long instead of its own [s]; the trial files say so",
+    )
     sw.set_defaults(run=_sweep)
 
     bench = commands.add_parser("bench", help="measure the cost of a control step")
@@ -390,6 +403,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         return args.run(args)
+    except KeyboardInterrupt:
+        # Ctrl-C: what a run had not written is not written; no traceback,
+        # nor one from a second Ctrl-C while the worker pool winds down.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print("oac-drake: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # The reader went away (| head): Python's own recipe, no traceback.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except OacDrakeError as error:
         # The user's input: one line naming the field or flag, exit 2.
         print(f"oac-drake: error: {' '.join(str(error).split())}", file=sys.stderr)

@@ -69,6 +69,13 @@ def test_an_empty_output_folder_is_refused(command, capsys, tmp_path, monkeypatc
     assert not list(tmp_path.iterdir())  # nothing written where it was run
 
 
+def test_bench_refuses_one_file_for_the_markdown_and_the_json(tmp_path, capsys):
+    path = str(tmp_path / "bench.out")
+    assert main(["bench", "--quick", "--out", path, "--json", path]) == 2  # before measuring
+    assert "same file" in capsys.readouterr().err
+    assert not (tmp_path / "bench.out").exists()
+
+
 def test_compare_refuses_arms_with_scenarios(capsys):
     argv = ["compare", "--arms", "panda", "--scenarios", "elbow_sphere", "--duration", "0.05"]
     assert main(argv) == 2
@@ -100,3 +107,18 @@ def test_a_bad_scenario_makes_no_folder_for_the_metrics(tmp_path, capsys):
     path = tmp_path / "new" / "dir" / "x.json"
     assert main(["simulate", "--scenario", "nowhere", "--json", str(path)]) == 2
     assert not (tmp_path / "new").exists()
+
+
+def test_output_piped_into_a_reader_that_stops_ends_without_a_traceback():
+    """oac-drake scenarios | head -1."""
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "oac_drake.cli", "scenarios"]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as process:
+        assert process.stdout is not None and process.stderr is not None
+        process.stdout.readline()
+        process.stdout.close()  # the reader goes away after one line
+        errors = process.stderr.read().decode()
+        process.wait(timeout=120)
+    assert "Traceback" not in errors

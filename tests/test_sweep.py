@@ -250,3 +250,39 @@ def test_the_summary_counts_c_above_each_runs_own_r():
     summary = summarize_sweep([row(3, 4, 1001), row(3, 3, 0), row(4, 4, 5)])
     entry = summary[0]
     assert entry["trials_c_gt_r"] == 1 and entry["collisions_when_c_le_r"] == 1
+
+
+def test_a_shortened_sweep_writes_its_duration_into_the_trial_files(tmp_path):
+    """A trial file, given to simulate, reruns the run as it was made."""
+    rows, _ = sweep(1, 1, ["none"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)
+    trial = load_scenario(str(tmp_path / "trials" / "trial_0000.yaml"))
+    assert trial.duration == 0.05
+    from oac_drake.simulation import run_scenario
+
+    again = run_scenario(trial, "none").metrics
+    assert again["ee_rms_error_m"] == rows[0]["ee_rms_error_m"]
+
+
+def test_a_sweep_stopped_before_its_results_leaves_none_of_an_earlier_sweeps(
+    tmp_path, monkeypatch, capsys
+):
+    """Its trials replace the earlier ones first: the earlier results would misname them."""
+    import importlib
+
+    from oac_drake import cli
+    from oac_drake.analysis.sweep import RESULT_FILES
+
+    compare = importlib.import_module("oac_drake.analysis.compare")  # not the function
+
+    sweep(2, 1, ["none"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)
+    assert all((tmp_path / name).is_file() for name in RESULT_FILES)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(compare, "run_many", interrupted)
+    argv = ["sweep", "--trials", "1", "--seed", "7", "--controllers", "none", "--faults", "none"]
+    code = cli.main([*argv, "--out", str(tmp_path), "--duration", "0.05", "--workers", "1"])
+    assert code == 130 and "oac-drake: interrupted" in capsys.readouterr().err
+    assert not any((tmp_path / name).exists() for name in RESULT_FILES)
+    assert [p.name for p in (tmp_path / "trials").glob("*.yaml")] == ["trial_0000.yaml"]

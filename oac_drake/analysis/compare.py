@@ -7,6 +7,7 @@ import json
 import logging
 import multiprocessing
 import os
+import signal
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -181,7 +182,9 @@ def _run_local(specs, workers, bar) -> dict:
         return results
     # spawn: every worker is a fresh interpreter, no Drake state is shared.
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    # The workers leave Ctrl-C to this process, which stops them (below).
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_ignore_sigint)
+    try:
         futures = {pool.submit(run_one, spec): spec for spec in specs}
         for future in as_completed(futures):
             spec = futures[future]
@@ -190,7 +193,18 @@ def _run_local(specs, workers, bar) -> dict:
             except Exception as error:  # a worker that died
                 results[spec] = _error_row(spec, f"worker failed: {type(error).__name__}: {error}")
             bar.update()
+    except KeyboardInterrupt:
+        # The pool's own shutdown would wait for the runs under way.
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return results
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_ray(specs, workers, address, bar) -> dict:

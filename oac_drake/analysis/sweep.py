@@ -270,6 +270,10 @@ def _draw_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move):
 #: Run outcomes that count as completed: the arm tracked to the end (perhaps
 #: with relaxed tracking, an overload, or barriers relaxed within the limits),
 #: never held, stopped or faulted.
+#: The files a sweep writes into its folder besides the trials.
+RESULT_FILES = ("trials.json", "trials.csv", "summary.json", "summary.md", "log.txt")
+
+
 def check_arm_limit_rows(names: list[str] | None) -> tuple[str, ...]:
     """The arm-limit row kinds a sweep turns on, each once, in the order given.
 
@@ -369,6 +373,8 @@ def sweep(
             scenario = random_scenario(trial, seed, fault, arm_model)
             if limit_rows:
                 scenario = scenario.replace(arm_limit_rows=list(limit_rows))
+            if duration is not None:  # the trial file is the run: simulate reruns it as run
+                scenario = scenario.replace(duration=float(duration))
             # Refused here, as simulate does: in a worker it only counts as a crash.
             check_run(scenario, duration)
             path = folder / f"{scenario.name}.yaml"
@@ -383,6 +389,9 @@ def sweep(
     for stale in folder.glob("trial_*.yaml"):
         if stale not in written:
             stale.unlink(missing_ok=True)
+    # Nor may an earlier sweep's results sit beside these trials, should this one stop.
+    for name in RESULT_FILES:
+        (out / name).unlink(missing_ok=True)
     specs = {
         (arm_model, trial, controller): RunSpec(str(path), controller, duration, keep_series=False)
         for arm_model, trial, _, path in plan
