@@ -286,3 +286,23 @@ def test_a_sweep_stopped_before_its_results_leaves_none_of_an_earlier_sweeps(
     assert code == 130 and "oac-drake: interrupted" in capsys.readouterr().err
     assert not any((tmp_path / name).exists() for name in RESULT_FILES)
     assert [p.name for p in (tmp_path / "trials").glob("*.yaml")] == ["trial_0000.yaml"]
+
+
+def test_each_arm_of_a_sweep_over_arms_gets_summary_rows_of_its_own():
+    """With --arms z1 ur5 both arms' runs went into one row per controller and fault."""
+    from oac_drake.analysis.sweep_summary import summarize_sweep
+
+    def row(arm, penetration):
+        return {
+            "arm": arm, "controller": "qp", "fault": "none", "status": "ok", "crash": False,
+            "redundancy": 3, "max_active_constraints": 1, "collisions": 0,
+            "max_soi_penetration_m": penetration, "ee_rms_error_m": 0.001,
+            "active_set_changes": 1,
+        }  # fmt: skip
+
+    summary = summarize_sweep([row("z1", 0.004), row("ur5", 0.0), row("z1", 0.001)])
+    worst = {(s["arm"], s["fault"]): s["worst_soi_penetration_m"] for s in summary}
+    assert worst == {("z1", "none"): 0.004, ("z1", "all"): 0.004, ("ur5", "none"): 0.0,
+                     ("ur5", "all"): 0.0}  # fmt: skip
+    table = summary_markdown(summary).splitlines()
+    assert table[0].startswith("| arm | controller |") and table[2].startswith("| z1 | qp |")
