@@ -235,7 +235,7 @@ class AdaptiveController(ArmController):
             self._packed_output("gains"),
             prerequisites_of_calc=state_ticket,
         )
-        self._declare_status_output()
+        self._declare_status_output(governed=self._governor is not None)
         # The compiled step (OAC_DRAKE_KERNELS, see core.compiled), or None;
         # it runs the base's FAULT checks itself.
         self._kernel = CompiledAdaptiveStep.of(self, self._jacobian_template)

@@ -208,16 +208,18 @@ class ArmController(LeafSystem):
         self._actuation_port = self.DeclareStateOutputPort("actuation", group)
         return self._actuation_port
 
-    def _declare_status_output(self):
+    def _declare_status_output(self, governed: bool = False):
         """The ``status`` output port ([code, count]), a state output port as ``actuation`` is.
 
         A logger reads it every step without a call into Python: each update
         copies the packed state's status slice into a group of its own.
+        ``governed``: the controller bounds its joints' speeds (a speed
+        governor), which the OVERSPEED warning says it could not hold.
         """
         group = self.DeclareDiscreteState(self._packed_model[self._status_slice])  # type: ignore[arg-type]  # pydrake stub
         self._status_group = int(group)
         self._status_port = self.DeclareStateOutputPort("status", group)
-        self._speed_report = SpeedReport(self._arm, self._log)
+        self._speed_report = SpeedReport(self._arm, self._log, governed)
         return self._status_port
 
     def _packed_output(self, name: str, order: np.ndarray | None = None):

@@ -27,15 +27,22 @@ class SpeedReport:
     Args:
         arm: the controller's arm.
         log: where the warnings go.
+        governed: the controller bounds joint speeds (a speed governor) and
+            the warning says it did not hold the bound; else that it has none.
     """
 
-    def __init__(self, arm: ArmKinematics, log: logging.Logger):
+    def __init__(self, arm: ArmKinematics, log: logging.Logger, governed: bool = False):
         self.rates = np.ascontiguousarray(arm.num_joints + arm.velocity_indices, dtype=np.int64)
         # The rule the speed governor's limits follow, which the adaptive kernel compares with.
         self.limits = velocity_bounds(arm.velocity_limits())
         self._names = [joint.name() for joint in arm.joints]
         self._warnings = ThrottledWarnings(log)
         self._first_over = first_over_speed if use_numba() else numpy_first_over_speed
+        self._why = (
+            "the speed governor did not hold it below the limit"
+            if governed
+            else "the controller does not bound joint speeds"
+        )
         if use_numba():  # loads the kernel here, not in a step
             self._first_over(np.zeros(2 * arm.num_joints), self.rates, self.limits)
 
@@ -61,12 +68,12 @@ class SpeedReport:
         self._warnings.warn(
             "overspeed",
             t,
-            "joint %s at %.2f times its velocity limit (%.3g) at t = %.3f s; "
-            "the controller does not bound joint speeds (status OVERSPEED)",
+            "joint %s at %.2f times its velocity limit (%.3g) at t = %.3f s; %s (status OVERSPEED)",
             self._names[joint],
             ratios[joint],
             self.limits[joint],
             t,
+            self._why,
         )
 
     def reset(self) -> None:
