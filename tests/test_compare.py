@@ -143,3 +143,18 @@ def test_a_runs_warnings_reach_the_console_with_its_names(tmp_path, monkeypatch,
             "elbow_sphere / none: WARNING oac_drake.systems.qp_controller: joint 2 too fast",
         )
     ]
+
+
+def test_a_second_compare_into_the_folder_leaves_none_of_the_first_ones_plots(tmp_path):
+    from oac_drake.analysis.plots import plot_files
+
+    out = tmp_path / "out"
+    runs = {"duration": 0.05, "progress": False, "workers": 1}
+    compare(["elbow_sphere", "two_spheres"], ["none", "adaptive"], out, html=True, **runs)
+    first = {p.name for p in out.iterdir()}
+    assert set(plot_files("two_spheres")) <= first and "two_spheres_none.html" in first
+    (out / "notes.txt").write_text("mine")  # not the compare's
+    compare(["elbow_sphere"], ["none"], out, html=True, **runs)
+    second = {p.name for p in out.iterdir()}
+    expected = {"results.csv", "results.json", "report.md", "notes.txt", "elbow_sphere_none.html"}
+    assert second == expected | set(plot_files("elbow_sphere"))

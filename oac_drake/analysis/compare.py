@@ -242,6 +242,31 @@ def _run_ray(specs, workers, address, bar) -> dict:
             ray.shutdown()
 
 
+def _remove_earlier_outputs(out: Path) -> None:
+    """Removes the plots and replays of the runs an earlier compare into ``out`` listed.
+
+    A compare of fewer scenarios or controllers would otherwise leave the
+    earlier ones' files beside its own report. Called once the runs are
+    done, so that an interrupted compare leaves the earlier outputs whole.
+    """
+    from oac_drake.analysis.plots import plot_files
+
+    try:
+        earlier = json.loads((out / "results.json").read_text())
+    except (OSError, ValueError):
+        return  # no earlier compare here, or not one of ours
+    if not isinstance(earlier, list):
+        return
+    for row in earlier:
+        if not (isinstance(row, dict) and isinstance(row.get("scenario"), str)):
+            continue
+        names = plot_files(row["scenario"])
+        if isinstance(row.get("controller"), str):
+            names.append(file_name(f"{row['scenario']}_{row['controller']}.html"))
+        for name in names:
+            (out / name).unlink(missing_ok=True)
+
+
 def compare(
     scenarios: list[str],
     controllers: list[str],
@@ -260,7 +285,7 @@ def compare(
         controllers: controller names.
         out: output folder (created).
         workers: worker processes; the machine's cores if None.
-        duration: shorten every run to this many seconds (tests).
+        duration: run every scenario this many seconds instead of its own.
         progress: show a progress bar.
         backend: "local" (process pool) or "ray"; see :func:`run_many`.
         address: a Ray cluster address for the "ray" backend.
@@ -313,6 +338,7 @@ def compare(
         for message in result.get("log", ()):
             _log.warning("%s / %s: %s", result["metrics"]["scenario"], run.controller, message)
     try:
+        _remove_earlier_outputs(out)
         _write_tables(rows, out)
         plots = {}
         for scenario in dict.fromkeys(row["scenario"] for row in rows):

@@ -83,6 +83,15 @@ def _finite(values: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(values), values, np.nan)
 
 
+#: The plots :func:`plot_scenario` writes for a scenario, by kind.
+PLOT_KINDS = ("clearance", "ee_error", "torques", "torque_rate", "kinetic_energy")
+
+
+def plot_files(scenario: str) -> list[str]:
+    """The file names of a scenario's plots, as :func:`plot_scenario` writes them."""
+    return [file_name(f"{scenario}_{kind}.png") for kind in PLOT_KINDS]
+
+
 def _save(fig, out: Path, name: str) -> str:
     name = file_name(name)
     fig.tight_layout()
