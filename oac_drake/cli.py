@@ -85,6 +85,17 @@ def _simulate(args) -> int:
             "overwrite the metrics; give two files"
         )
     check_duration(args.duration)
+    if args.wait and not args.meshcat:
+        raise InvalidInputError("--wait keeps the Meshcat viewer open: give --meshcat too")
+    if args.policy:
+        from oac_drake.diagrams.controller_configs import resolve_controller
+        from oac_drake.systems.adaptive_config import AdaptiveControllerConfig
+
+        if not isinstance(resolve_controller(args.controller)[1], AdaptiveControllerConfig):
+            raise InvalidInputError(
+                f"--policy sets what adaptive and none do with more active pairs than rows; "
+                f"{args.controller} has no such cap"
+            )
     scenario = load_scenario(args.scenario)
     # After the scenario: the checks make the files' folders.
     check_output_file(args.json, "--json")

@@ -122,3 +122,16 @@ def test_output_piped_into_a_reader_that_stops_ends_without_a_traceback():
         errors = process.stderr.read().decode()
         process.wait(timeout=120)
     assert "Traceback" not in errors
+
+
+@pytest.mark.parametrize(
+    ("argv", "said"),
+    [
+        (["--controller", "qp", "--policy", "abort"], "qp has no such cap"),
+        (["--controller", "khatib", "--policy", "closest"], "khatib has no such cap"),
+        (["--wait"], "give --meshcat too"),
+    ],
+)
+def test_simulate_refuses_options_its_run_would_ignore(argv, said, capsys):
+    assert main(["simulate", "--scenario", "elbow_sphere", "--duration", "0.05", *argv]) == 2
+    assert said in capsys.readouterr().err
