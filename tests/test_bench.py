@@ -29,6 +29,12 @@ def quick_bench(tmp_path_factory):
     return json.loads((out / "b.json").read_text()), (out / "b.md").read_text()
 
 
+def test_the_quick_report_says_what_it_leaves_out(quick_bench):
+    data, markdown = quick_bench
+    assert not any(row["key"] == "controller:diffik" for row in data["rows"])
+    assert "`--quick` runs `adaptive` and `qp` only: no `diffik` step" in markdown
+
+
 def test_quick_bench_rows(quick_bench):
     data, _ = quick_bench
     rows = {row["key"]: row for row in data["rows"]}

@@ -195,7 +195,14 @@ def _markdown(data: dict[str, Any]) -> str:
         "",
         "Per-step costs in microseconds (median, p99). Ratios are medians divided by the "
         "plant's own 1 ms step and by the `diffik` controller's step, both measured in "
-        f"this run. Loop figures are the best of {run['repeats']} run(s) each (lowest "
+        "this run"
+        + (
+            " (`--quick` runs `adaptive` and `qp` only: no `diffik` step, no ratio to it, "
+            "no first-run cost)"
+            if run["quick"]
+            else ""
+        )
+        + f". Loop figures are the best of {run['repeats']} run(s) each (lowest "
         "median step, highest real-time factor), the controllers, the plant alone, the idle "
         "loop and the other loops taking turns, so that a neighbour's load on a shared "
         "machine is not charged to one row and not another. "
