@@ -373,10 +373,10 @@ def sweep(
             scenario = random_scenario(trial, seed, fault, arm_model)
             if limit_rows:
                 scenario = scenario.replace(arm_limit_rows=list(limit_rows))
-            if duration is not None:  # the trial file is the run: simulate reruns it as run
-                scenario = scenario.replace(duration=float(duration))
             # Refused here, as simulate does: in a worker it only counts as a crash.
             check_run(scenario, duration)
+            if duration is not None:  # the trial file is the run: simulate reruns it as run
+                scenario = scenario.replace(duration=float(duration))
             path = folder / f"{scenario.name}.yaml"
             try:
                 path.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
