@@ -43,9 +43,21 @@ class RunResult:
     constraint_counts: np.ndarray
 
 
-#: The relative margin past a run's end within which a step due at the end is
-#: still taken: floating-point rounding of the step times, far below a step.
+#: How close [relative] a run's end must be to a step time to be taken as it:
+#: floating-point rounding of the step times, far below a step.
 END_TOLERANCE = 1e-12
+
+
+def on_step_grid(end: float, time_step: float) -> float:
+    """``end``, or the step time k * time_step it is within rounding of, as Drake computes it.
+
+    Drake places the k-th step at k * time_step, which can round above the
+    end a user means (1001 * 0.001 = 1.0010000000000001 > 1.001): advancing
+    to ``end`` itself would then leave that last sample out.
+    """
+    steps = round(end / time_step)
+    grid = steps * time_step
+    return grid if abs(grid - end) <= END_TOLERANCE * max(end, 1.0) else end
 
 
 def check_duration(duration: float | None) -> float | None:
@@ -132,9 +144,7 @@ def run_scenario(
     try:
         simulator.Initialize()
         built.fill_actuation_delay(context)
-        # A step due at ``end`` is taken even where k * time_step rounds above
-        # it (1001 * 0.001 > 1.001): without the margin that run ends a step short.
-        simulator.AdvanceTo(end + END_TOLERANCE * max(end, 1.0))
+        simulator.AdvanceTo(on_step_grid(end, scenario.time_step))
     except RuntimeError as error:
         # Drake's own errors (ours keep their Python types): on a valid
         # scenario they come from the model, e.g. a mass matrix that is not

@@ -115,10 +115,12 @@ def test_a_numpy_duration_is_a_duration():
 @pytest.mark.parametrize("duration", [0.05, 0.051, 0.0515])
 def test_a_run_takes_the_step_due_at_its_end(duration):
     """51 steps of 1 ms end at 51 * 0.001 = 0.051000000000000004 > 0.051: still taken."""
-    series = run_scenario(load_scenario("elbow_sphere"), "none", duration=duration).series
+    result = run_scenario(load_scenario("elbow_sphere"), "none", duration=duration)
     steps = int(round(duration / 0.001, 6))  # the steps due by the end
-    assert series.times.size == steps + 1
-    assert series.times[-1] == pytest.approx(steps * 0.001, abs=1e-12)
+    assert result.series.times.size == steps + 1
+    assert result.series.times[-1] == pytest.approx(steps * 0.001, abs=1e-12)
+    if duration != 0.0515:  # an end on the grid: no step at it, whose output nobody logs
+        assert result.built.controller.step_times_us().size == steps
 
 
 def test_no_waypoints_holds_the_start():
