@@ -49,12 +49,14 @@ def _format(metrics: dict, key: str, fmt: str, scale: float = 1.0) -> str:
 
 def summary_table(rows: list[dict]) -> str:
     """A Markdown table of the main metrics, one row per run."""
+    from oac_drake.analysis.markdown import table_row
+
     header = ["scenario", "controller"] + [spec[1] for spec in SUMMARY_KEYS]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for m in rows:
         cells = [str(m.get("scenario")), str(m.get("controller"))]
         cells += [_format(m, *spec[:1], *spec[2:]) for spec in SUMMARY_KEYS]
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append(table_row(cells))
     return "\n".join(lines)
 
 
@@ -138,10 +140,17 @@ def _simulate(args) -> int:
 def _expand(values: list[str], everything: list[str], flag: str) -> list[str]:
     """'all' or names/files, comma- or space-separated, each at most once.
 
+    A value that is an existing file is one item, commas and all.
+
     Raises:
         InvalidInputError: ``flag`` names nothing, or a name twice.
     """
-    items = [v.strip() for value in values for v in value.split(",") if v.strip()]
+    items = [
+        v.strip()
+        for value in values
+        for v in ([value] if Path(value).is_file() else value.split(","))
+        if v.strip()
+    ]
     if not items:
         raise InvalidInputError(f"{flag} names nothing; give 'all' or one or more names")
     if items == ["all"]:

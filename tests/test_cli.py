@@ -135,3 +135,26 @@ def test_output_piped_into_a_reader_that_stops_ends_without_a_traceback():
 def test_simulate_refuses_options_its_run_would_ignore(argv, said, capsys):
     assert main(["simulate", "--scenario", "elbow_sphere", "--duration", "0.05", *argv]) == 2
     assert said in capsys.readouterr().err
+
+
+def test_a_scenario_file_with_a_comma_in_its_path_is_one_scenario(tmp_path, capsys):
+    import yaml
+
+    from oac_drake.scenarios.scenario import load_scenario
+
+    folder = tmp_path / "runs, old"
+    folder.mkdir()
+    path = folder / "mine.yaml"
+    path.write_text(yaml.safe_dump(load_scenario("elbow_sphere").replace(name="mine").to_dict()))
+    argv = ["compare", "--scenarios", str(path), "--controllers", "none", "--duration", "0.05"]
+    assert main([*argv, "--out", str(tmp_path / "out"), "--workers", "1"]) == 0
+    assert "| mine | none |" in capsys.readouterr().out
+
+
+def test_a_pipe_in_a_scenario_name_is_escaped_in_the_tables():
+    from oac_drake.analysis.markdown import table_row
+    from oac_drake.cli import summary_table
+
+    assert table_row(["a|b", "c"]) == "| a\\|b | c |"
+    line = summary_table([{"scenario": "left|right", "controller": "qp"}]).splitlines()[2]
+    assert line.startswith("| left\\|right | qp |")

@@ -8,6 +8,8 @@ from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 
+from oac_drake.analysis.markdown import table_row
+
 #: Columns of the report: key, header, scale, format, which end is best.
 COLUMNS = (
     ("status", "status", None, "{}", None),
@@ -62,7 +64,7 @@ def scenario_table(rows: list[dict]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         if row.get("status") == "error":
-            lines.append(f"| {row['controller']} | error: {row.get('error', '')} |")
+            lines.append(table_row([row["controller"], f"error: {row.get('error', '')}"]))
             continue
         cells = [row["controller"]]
         for key, _, scale, fmt, _ in COLUMNS:
@@ -70,7 +72,7 @@ def scenario_table(rows: list[dict]) -> str:
             if key in best and row.get(key) == best[key]:
                 text = f"**{text}**"
             cells.append(text)
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append(table_row(cells))
     return "\n".join(lines)
 
 
