@@ -148,7 +148,7 @@ def _expand(values: list[str], everything: list[str], flag: str) -> list[str]:
     items = [
         v.strip()
         for value in values
-        for v in ([value] if Path(value).is_file() else value.split(","))
+        for v in ([value] if _is_file(value) else value.split(","))
         if v.strip()
     ]
     if not items:
@@ -159,6 +159,14 @@ def _expand(values: list[str], everything: list[str], flag: str) -> list[str]:
     if repeated:
         raise InvalidInputError(f"{flag} names {excerpt(repeated)} more than once")
     return items
+
+
+def _is_file(value: str) -> bool:
+    """Whether ``value`` names an existing file; a name the system cannot take names none."""
+    try:
+        return Path(value).is_file()
+    except (OSError, ValueError):  # too long, or a NUL in it: left to the scenario's loader
+        return False
 
 
 def _controllers(values: list[str], include_baseline: bool) -> list[str]:
