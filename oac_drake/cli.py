@@ -13,6 +13,7 @@ import time
 import traceback
 from pathlib import Path
 
+from oac_drake.analysis.run_checks import expand_names
 from oac_drake.errors import InvalidInputError, OacDrakeError, excerpt
 
 SUMMARY_KEYS = (
@@ -137,45 +138,13 @@ def _simulate(args) -> int:
     return 0
 
 
-def _expand(values: list[str], everything: list[str], flag: str) -> list[str]:
-    """'all' or names/files, comma- or space-separated, each at most once.
-
-    A value that is an existing file is one item, commas and all.
-
-    Raises:
-        InvalidInputError: ``flag`` names nothing, or a name twice.
-    """
-    items = [
-        v.strip()
-        for value in values
-        for v in ([value] if _is_file(value) else value.split(","))
-        if v.strip()
-    ]
-    if not items:
-        raise InvalidInputError(f"{flag} names nothing; give 'all' or one or more names")
-    if items == ["all"]:
-        return list(everything)
-    repeated = sorted({item for item in items if items.count(item) > 1})
-    if repeated:
-        raise InvalidInputError(f"{flag} names {excerpt(repeated)} more than once")
-    return items
-
-
-def _is_file(value: str) -> bool:
-    """Whether ``value`` names an existing file; a name the system cannot take names none."""
-    try:
-        return Path(value).is_file()
-    except (OSError, ValueError):  # too long, or a NUL in it: left to the scenario's loader
-        return False
-
-
 def _controllers(values: list[str], include_baseline: bool) -> list[str]:
     """Controller names from the command line; "all" leaves out "none" if asked."""
     from oac_drake.diagrams.controller_configs import controller_names
 
     known = controller_names()
     everything = known if include_baseline else [c for c in known if c != "none"]
-    controllers = _expand(values, everything, "--controllers")
+    controllers = expand_names(values, everything, "--controllers")
     unknown = [c for c in controllers if c not in known]
     if unknown:
         raise InvalidInputError(
@@ -193,7 +162,7 @@ def _check_arms(values: list[str]) -> list[str]:
     from oac_drake.model.robots import robot_names
 
     known = robot_names()
-    names = _expand(values, known, "--arms")
+    names = expand_names(values, known, "--arms")
     unknown = [name for name in names if name not in known]
     if unknown:
         raise InvalidInputError(f"--arms: unknown arm(s) {excerpt(unknown)}; choose from {known}")
@@ -221,7 +190,7 @@ def _compare(args) -> int:
     if args.arms:
         scenarios = _arm_scenarios(args.arms)
     else:
-        scenarios = _expand(args.scenarios or ["all"], builtin_scenarios(), "--scenarios")
+        scenarios = expand_names(args.scenarios or ["all"], builtin_scenarios(), "--scenarios")
     start = time.perf_counter()
     rows = compare(
         scenarios,
@@ -249,7 +218,7 @@ def _sweep(args) -> int:
     from oac_drake.analysis.sweep import FAULTS, summary_markdown, sweep
 
     controllers = _controllers(args.controllers, include_baseline=False)
-    faults = _expand(args.faults, list(FAULTS), "--faults")
+    faults = expand_names(args.faults, list(FAULTS), "--faults")
     arms = _check_arms(args.arms) if args.arms else None
     start = time.perf_counter()
     rows, summary = sweep(

@@ -239,3 +239,35 @@ def output_error(out: Path, error: OSError, flag: str = "--out") -> InvalidInput
     return InvalidInputError(
         f"{flag} {excerpt(str(out))}{where} could not be written: {error.strerror or error}"
     )
+
+
+def expand_names(values: list[str], everything: list[str], flag: str) -> list[str]:
+    """'all' or names/files, comma- or space-separated, each at most once.
+
+    A value that is an existing file is one item, commas and all.
+
+    Raises:
+        InvalidInputError: ``flag`` names nothing, or a name twice.
+    """
+    items = [
+        v.strip()
+        for value in values
+        for v in ([value] if _is_file(value) else value.split(","))
+        if v.strip()
+    ]
+    if not items:
+        raise InvalidInputError(f"{flag} names nothing; give 'all' or one or more names")
+    if items == ["all"]:
+        return list(everything)
+    repeated = sorted({item for item in items if items.count(item) > 1})
+    if repeated:
+        raise InvalidInputError(f"{flag} names {excerpt(repeated)} more than once")
+    return items
+
+
+def _is_file(value: str) -> bool:
+    """Whether ``value`` names an existing file; a name the system cannot take names none."""
+    try:
+        return Path(value).is_file()
+    except (OSError, ValueError):  # too long, or a NUL in it: left to the scenario's loader
+        return False
