@@ -77,16 +77,22 @@ def _write_output(path: str, text: str, flag: str) -> None:
         raise output_error(Path(path), error, flag) from None
 
 
+def _refuse_one_file(first: tuple, second: tuple) -> None:
+    """Refuses two outputs, each (path, flag, what it holds), that name one file."""
+    (path, flag, what), (other, other_flag, other_what) = first, second
+    if path and other and Path(path).resolve() == Path(other).resolve():
+        raise InvalidInputError(
+            f"{flag} and {other_flag} name the same file {excerpt(path)}: {other_what} would "
+            f"overwrite {what}; give two files"
+        )
+
+
 def _simulate(args) -> int:
     from oac_drake.analysis.run_checks import check_output_file, output_error
     from oac_drake.scenarios.scenario import load_scenario
     from oac_drake.simulation import check_duration, run_scenario
 
-    if args.json and args.html and Path(args.json).resolve() == Path(args.html).resolve():
-        raise InvalidInputError(
-            f"--json and --html name the same file {excerpt(args.json)}: the replay would "
-            "overwrite the metrics; give two files"
-        )
+    _refuse_one_file((args.json, "--json", "the metrics"), (args.html, "--html", "the replay"))
     check_duration(args.duration)
     if args.wait and not args.meshcat:
         raise InvalidInputError("--wait keeps the Meshcat viewer open: give --meshcat too")
@@ -246,11 +252,7 @@ def _bench(args) -> int:
     from oac_drake.analysis.run_checks import check_output_file
     from oac_drake.bench import run_bench
 
-    if args.json and args.out and Path(args.json).resolve() == Path(args.out).resolve():
-        raise InvalidInputError(
-            f"--json and --out name the same file {excerpt(args.json)}: the JSON would "
-            "overwrite the Markdown; name two files"
-        )
+    _refuse_one_file((args.out, "--out", "the Markdown"), (args.json, "--json", "the JSON"))
     check_output_file(args.out, "--out")
     check_output_file(args.json, "--json")
     report = run_bench(quick=args.quick)

@@ -270,12 +270,13 @@ def default_posture_gains(
 
 
 def checked_posture_joints(
-    config: AdaptiveControllerConfig, n: int, arm: ArmKinematics | None = None
+    config: AdaptiveControllerConfig, n: int, arm: ArmKinematics | None = None, samples=None
 ) -> tuple[int, ...]:
     """The posture joints ``config`` gives an arm of ``n`` joints, checked.
 
     Where ``config`` names none: :func:`~oac_drake.systems.posture_joints.arm_posture_joints`
-    of ``arm``, or without an arm :func:`default_posture_joints`.
+    of ``arm`` (over its ``samples``, taken if None), or without an arm
+    :func:`default_posture_joints`.
 
     Raises:
         InvalidInputError: a task dimension other than 3 or 6, no redundancy,
@@ -302,7 +303,9 @@ def checked_posture_joints(
         )
     posture = tuple(int(j) for j in joints) if joints is not None else ()
     if not posture:
-        posture = default_posture_joints(n, m) if arm is None else arm_posture_joints(arm, m)
+        posture = (
+            default_posture_joints(n, m) if arm is None else arm_posture_joints(arm, m, samples)
+        )
     if len(posture) != r or len(set(posture)) != r or not all(0 <= j < n for j in posture):
         raise InvalidInputError(
             f"posture_joints must list {r} distinct joint indices in [0, {n}); got {posture}"
@@ -322,8 +325,12 @@ def checked_posture_joints(
     return posture
 
 
-def check_arm_settings(config: AdaptiveControllerConfig, arm: ArmKinematics) -> None:
+def check_arm_settings(
+    config: AdaptiveControllerConfig, arm: ArmKinematics, posture: tuple[int, ...]
+) -> None:
     """Refuses the settings ``arm`` cannot take, when the controller is built.
+
+    ``posture`` is the controller's posture joints (:func:`checked_posture_joints`).
 
     A posture reference outside its posture joints' position limits: a
     target the joint cannot reach is pulled at for the whole run, and drags
@@ -334,9 +341,8 @@ def check_arm_settings(config: AdaptiveControllerConfig, arm: ArmKinematics) -> 
 
     Raises:
         InvalidInputError: naming the joint, the value and its limits; or what
-            :func:`checked_posture_joints` and :class:`JointLimitRows` refuse.
+            :class:`JointLimitRows` refuses.
     """
-    posture = checked_posture_joints(config, arm.num_joints, arm)
     if config.joint_limit_constraints:
         joint_limit_rows(config, arm)
     if config.posture_reference is None:

@@ -136,23 +136,23 @@ class AdaptiveController(ArmController):
         super().__init__()
         config = config_or_default(config, AdaptiveControllerConfig)
         n, m = arm.num_joints, task_dimension(config.task_dimension)
-        posture = checked_posture_joints(config, n, nominal or arm)
-        check_arm_settings(config, arm)
+        self._dt = DEFAULT_PERIOD if config.period is None else float(config.period)
+        # Defaults come from the nominal arm: the controller knows no payload.
+        model = self._model = nominal or arm
+        samples = arm_samples(model, self._dt)
+        posture = checked_posture_joints(config, n, model, samples)
+        check_arm_settings(config, arm, posture)
         r = n - m
         self._arm, self._config = arm, config
         self._n, self._m, self._r = n, m, r
         self._posture = np.array(posture)
-        self._dt = DEFAULT_PERIOD if config.period is None else float(config.period)
         self._zone = float(config.activation_zone)
         self._lead, self._ramp = zone_lead(config), float(config.start_ramp)
         self._governor = config.speed_governor
         self._governor_limits, self._governor_settings = governor_arrays(config, arm)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
         self._rows = m + 2 * r
-        # Defaults come from the nominal arm: the controller knows no payload.
-        model = self._model = nominal or arm
         self._start_torque = check_start_torque(config.start_torque, n)
-        samples = arm_samples(model, self._dt)
         posture_rows = config.posture or posture_gains(model, posture, m, self._dt, samples)
         constraint = config.constraint or constraint_gains(model, self._dt, samples)
         task_table = task_gain_table(config.task, model, m, self._dt, samples)

@@ -37,7 +37,7 @@ def default_posture_joints(n: int, m: int) -> tuple[int, ...]:
     return tuple(range(n - 1, n - 1 - r, -1))
 
 
-def arm_posture_joints(arm: ArmKinematics, m: int) -> tuple[int, ...]:
+def arm_posture_joints(arm: ArmKinematics, m: int, samples=None) -> tuple[int, ...]:
     """:func:`default_posture_joints` for ``arm``, unless they leave the task a singular chain.
 
     The task rows move what the posture rows leave: J_y = [J_e; posture rows]
@@ -52,14 +52,14 @@ def arm_posture_joints(arm: ArmKinematics, m: int) -> tuple[int, ...]:
     singular for every choice left out); the default is kept while it
     scores at least :data:`KEEP_DEFAULT_SHARE` of the best, else the best
     set is taken, distal joints first. The shipped arm keeps its tuned
-    default.
+    default. ``samples`` are the arm's (``sample_arm``), taken if None.
     """
     n = arm.num_joints
     default = default_posture_joints(n, m)
     if is_shipped_arm(arm) or math.comb(n, m) > MAX_CANDIDATE_SETS:
         return default
     jacobians, full = [], []
-    for sample in sample_arm(arm):
+    for sample in samples or sample_arm(arm):
         J = _task_jacobian(arm, sample.q, sample.task_jacobian, m)
         values = np.linalg.svd(J, compute_uv=False)
         if values[-1] > SINGULAR * values[0]:  # a pose singular for every choice says nothing
@@ -77,9 +77,9 @@ def arm_posture_joints(arm: ArmKinematics, m: int) -> tuple[int, ...]:
         return float(np.median(shares))
 
     every = range(n)
-    default_score = score(j for j in every if j not in default)
-    best = max(itertools.combinations(every, m), key=score)
-    if default_score >= KEEP_DEFAULT_SHARE * score(best):
+    scores = {task: score(task) for task in itertools.combinations(every, m)}
+    best = max(scores, key=scores.__getitem__)  # the first of equals, as combinations order them
+    if score(j for j in every if j not in default) >= KEEP_DEFAULT_SHARE * scores[best]:
         return default
     return tuple(j for j in reversed(every) if j not in best)
 

@@ -208,6 +208,20 @@ STATE_ROWS_INTS = ("segment_link", "indices")
 
 
 @njit(cache=True)
+def state_rows_layout(n, rows):
+    """Where :func:`state_rows` writes into its ``out`` block, for n joints and ``rows`` rows.
+
+    Returns the block's size, then where E_c, dE_c/dt, g, J_c, the critical
+    points and the normals start; the link poses take its first 16 (n+1).
+    """
+    error = 16 * (n + 1)
+    jacobian = error + 3 * rows
+    points = jacobian + rows * n
+    size = points + 6 * rows
+    return size, error, error + rows, error + 2 * rows, jacobian, points, points + 3 * rows
+
+
+@njit(cache=True)
 def state_rows(
     terms,
     state,
@@ -229,11 +243,12 @@ def state_rows(
     The evaluator's arrays come packed in the order of
     :data:`STATE_ROWS_FLOATS` and :data:`STATE_ROWS_INTS`; ``selectors``
     (2, n) locate the chain's q and v in ``state``. The link poses and the
-    kept rows go into ``out``, laid out for R = ``rows.shape[0]`` rows: the
-    poses (n+1, 4, 4), then E_c, dE_c/dt and g (R each), J_c (R, n), the
-    critical points and the normals (R, 3 each); the rows' links and
-    obstacle shapes into ``out_ids`` (2R). Returns :func:`evaluate_state`'s
-    kept, active, violated, smallest and pruned.
+    kept rows go into ``out``, laid out for R = ``rows.shape[0]`` rows as
+    :func:`state_rows_layout` says: the poses (n+1, 4, 4), then E_c, dE_c/dt
+    and g (R each), J_c (R, n), the critical points and the normals (R, 3
+    each); the rows' links and obstacle shapes into ``out_ids`` (2R).
+    Returns :func:`evaluate_state`'s kept, active, violated, smallest and
+    pruned.
     """
     joints, settings = view_2d(floats, places, 0), view_1d(floats, places, 1)
     frames, scratch = view_2d(floats, places, 2), view_3d(floats, places, 3)
@@ -246,12 +261,10 @@ def state_rows(
         velocities, soi_radii, shape_ids, grouped, settings, frames, segment_link, scratch,
         indices, rows,
     )  # fmt: skip
-    start = 16 * (n + 1)
-    scalars = out[start : start + 3 * size].reshape((3, size))
-    start += 3 * size
-    jacobian = out[start : start + size * n].reshape((size, n))
-    start += size * n
-    vectors = out[start : start + 6 * size].reshape((2, size, 3))
+    _, error, _, _, at_jacobian, at_points, _ = state_rows_layout(n, size)
+    scalars = out[error : error + 3 * size].reshape((3, size))
+    jacobian = out[at_jacobian : at_jacobian + size * n].reshape((size, n))
+    vectors = out[at_points : at_points + 6 * size].reshape((2, size, 3))
     ids = out_ids.reshape((2, size))
     active_arrays(
         rows, indices, segment_link, shape_ids, kept, int(settings[0]), pruned, scalars,

@@ -129,13 +129,9 @@ class CompiledEvaluator:
         for name, view in zip(names, packed.views):
             setattr(self, "_" + name, view)
         self._packed = (packed.floats, packed.ints, packed.layout)
-        rows = self._rows.shape[0]
         # Where state_rows puts each of the rows' fields in its output block.
-        start = 16 * (self._n + 1)
-        self._out_size = start + (9 + self._n) * rows
-        self._out_starts = tuple(start + rows * k for k in range(3)) + (start + 3 * rows,)
-        vectors = start + (3 + self._n) * rows
-        self._out_starts += (vectors, vectors + 3 * rows)
+        self._out_size, *starts = chain_kernels.state_rows_layout(self._n, self._rows.shape[0])
+        self._out_starts = tuple(starts)
 
     def evaluate(
         self,
@@ -213,30 +209,19 @@ class CompiledEvaluator:
                 self, obstacles.shape_ids, 0, active_count, violated, pruned,
                 chain_kinematics, state.tobytes(), evaluation,
             )  # fmt: skip
-        error, rate, g, jacobian, vectors, normals = self._out_starts
-        r = self._max_rows
-        return tuple.__new__(
-            ActiveConstraints,
-            (
-                out[error : error + kept],
-                out[rate : rate + kept],
-                out[jacobian : jacobian + kept * n].reshape(kept, n),
-                out[g : g + kept],
-                ids[:kept],
-                ids[rows : rows + kept],
-                out[vectors : vectors + 3 * kept].reshape(kept, 3),
-                out[normals : normals + 3 * kept].reshape(kept, 3),
-                active_count,
-                active_count > r,
-                self._abort and violated > r,
-                violated,
-                None,
-                self.chain_ends,
-                chain_kinematics,
-                state.tobytes(),
-                evaluation,
-            ),
+        error, rate, g, jacobian, points, normals = self._out_starts
+        fields = (
+            out[error : error + kept],
+            out[rate : rate + kept],
+            out[jacobian : jacobian + kept * n].reshape(kept, n),
+            out[g : g + kept],
+            ids[:kept],
+            ids[rows : rows + kept],
+            out[points : points + 3 * kept].reshape(kept, 3),
+            out[normals : normals + 3 * kept].reshape(kept, 3),
         )
+        counts = (active_count, violated)
+        return _rows_of(self, fields, counts, chain_kinematics, state.tobytes(), evaluation)
 
     def replay(
         self, terms: np.ndarray, q_all: np.ndarray, v_all: np.ndarray, sets: PackedObstacleSets
@@ -347,20 +332,27 @@ def kernel_active_constraints(
         ids,
         vectors,
     )
+    fields = (  # indexed, not unpacked: unpacking an array costs more
+        scalars[0], scalars[1], jacobian, scalars[2], ids[0], ids[1], vectors[0], vectors[1],
+    )  # fmt: skip
+    return _rows_of(evaluator, fields, (active_count, violated), chain, chain_key, evaluation)
+
+
+def _rows_of(evaluator, fields: tuple, counts: tuple[int, int], chain, chain_key, evaluation):
+    """ActiveConstraints of kept rows: their eight arrays ``fields``, (active, violated) ``counts``.
+
+    Built as a tuple: the NamedTuple's own constructor is a Python call of
+    17 arguments, on the loop's path.
+    """
+    r = evaluator._max_rows
+    active_count, violated = counts
     return tuple.__new__(
         ActiveConstraints,
         (
-            scalars[0],  # indexed, not unpacked: unpacking an array costs more
-            scalars[1],
-            jacobian,
-            scalars[2],
-            ids[0],
-            ids[1],
-            vectors[0],
-            vectors[1],
+            *fields,
             active_count,
             active_count > r,
-            aborted,
+            evaluator._abort and violated > r,
             violated,
             None,
             evaluator.chain_ends,
