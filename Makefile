@@ -23,8 +23,12 @@ demo: $(STAMP)
 chromium:
 	bash scripts/ensure_chromium.sh
 
+# The suite's processes (pytest-xdist): one per core; TEST_WORKERS=0 runs it in one.
+# loadgroup keeps a module marked xdist_group (the local Ray clusters) on one worker.
+TEST_WORKERS ?= auto
+
 test: $(STAMP) chromium lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 # mypy reads its settings (packages, strictness) from pyproject.toml.
 lint: $(STAMP)

@@ -8,6 +8,9 @@ from oac_drake.metrics import TIMING_KEYS
 
 ray = pytest.importorskip("ray", reason="Ray is the optional extra oac-drake[ray]")
 
+# One worker of a parallel run (make test) starts these clusters, one at a time.
+pytestmark = pytest.mark.xdist_group("ray")
+
 # Timing figures differ from run to run; everything else must match exactly.
 TIMING = TIMING_KEYS
 
