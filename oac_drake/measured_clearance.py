@@ -41,6 +41,7 @@ from oac_drake.model.capsules import (
     fit_body_capsule,
 )
 from oac_drake.model.link_volumes import frames_from_bodies
+from oac_drake.systems.pair_distance import pair_signed_distance
 
 if TYPE_CHECKING:
     from oac_drake.diagrams.scenario_diagram import ScenarioDiagram
@@ -332,7 +333,7 @@ def measure_run_clearance(
         # A pair's own query gives what the monitor's pairwise one reports for it.
         at(i)
         query = cast(QueryObject, query_port.Eval(scene_context))
-        return query.ComputeSignedDistancePairClosestPoints(*pairs[j]).distance
+        return pair_signed_distance(query, *pairs[j])
 
     samples = len(times)
     inspector = built.scene_graph.model_inspector()

@@ -21,16 +21,6 @@ from oac_drake.model.arm import ArmKinematics
 SAMPLES = 6
 SAMPLE_SPREAD = 0.15
 SAMPLE_SEED = 0
-#: Samples where the configuration Jacobian J_y is this ill-conditioned are
-#: skipped: n = J_y^{-1} is meaningless near a singularity. An arm whose home
-#: (the middle of its limits) is stretched straight has samples at 1e3-1e4,
-#: where one row's self-motion inertia came out 1,000 kg m^2 and its
-#: stiffness 1e5 N m/rad; the registry arms' samples are below 11.
-MAX_CONDITION = 1e3
-#: Bandwidth every posture row gets on its self-motion [rad/s].
-POSTURE_BANDWIDTH = 10.0
-#: Floor of a posture row's stiffness [N m/rad], which light rows take.
-POSTURE_KP_FLOOR = 4.0
 #: Posture error [rad] at which a posture row alone may use the joint's effort
 #: left after gravity.
 POSTURE_ERROR_AT_LIMIT = 0.05
@@ -69,11 +59,18 @@ class ArmSample(NamedTuple):
     task_jacobian: np.ndarray
 
 
-def sample_arm(arm: ArmKinematics, samples: int = SAMPLES) -> list[ArmSample]:
+def sample_arm(
+    arm: ArmKinematics,
+    samples: int = SAMPLES,
+    spread: float = SAMPLE_SPREAD,
+    seed: int = SAMPLE_SEED,
+) -> list[ArmSample]:
     """The home pose and ``samples - 1`` perturbations of it within the limits.
 
-    G is a central difference of the gravity forces (step 1e-6), exact to
-    about 1e-9 relative for these smooth functions.
+    The perturbations are uniform within +-``spread`` [rad or m] of the home
+    pose (``seed`` draws them), clipped to the limits. G is a central
+    difference of the gravity forces (step 1e-6), exact to about 1e-9
+    relative for these smooth functions.
 
     Raises:
         InvalidModelError: the mass matrix is not positive-definite.
@@ -81,9 +78,7 @@ def sample_arm(arm: ArmKinematics, samples: int = SAMPLES) -> list[ArmSample]:
     plant, n = arm.plant, arm.num_joints
     lower, upper = arm.lower_position_limits(), arm.upper_position_limits()
     home = np.clip(arm.home_positions(), lower, upper)
-    offsets = np.random.default_rng(SAMPLE_SEED).uniform(
-        -SAMPLE_SPREAD, SAMPLE_SPREAD, (samples - 1, n)
-    )
+    offsets = np.random.default_rng(seed).uniform(-spread, spread, (samples - 1, n))
     configurations = np.clip(np.vstack([home, home + offsets]), lower, upper)
     columns = _velocity_columns(arm)
     context = plant.CreateDefaultContext()
@@ -124,96 +119,6 @@ def chain_gravity(arm: ArmKinematics, context, q: np.ndarray) -> np.ndarray:
 def _velocity_columns(arm: ArmKinematics) -> np.ndarray:
     """The arm's joints' columns in the plant's velocity vector, chain order."""
     return np.array([joint.velocity_start() for joint in arm.joints])
-
-
-class PostureGains(NamedTuple):
-    """Initial gains of the adaptive controller's posture rows, one per row.
-
-    Attributes:
-        kp0, kv0: initial stiffness and damping.
-        k_bias: adaptation rate of the row's bias d.
-    """
-
-    kp0: tuple[float, ...]
-    kv0: tuple[float, ...]
-    k_bias: tuple[float, ...]
-
-
-def derived_posture_gains(
-    arm: ArmKinematics,
-    joints,
-    task_dimension: int,
-    period: float,
-    k_bias: float,
-    wv: float,
-    samples: list[ArmSample] | None = None,
-) -> PostureGains:
-    """Posture-row gains that keep every row's self-motion stable (docs/robots.md).
-
-    With the task rows holding the tip, posture row i drives the self-motion
-    n_i, the row's column of J_y^{-1}, whose inertia is I = n^T M n (not the
-    joint's own M_jj) and on which gravity acts as the stiffness
-    G = max(0, n^T G n). Linearized, the row is a PID on that motion with
-    P = kp0 + k wv, I = k, D = kv0, stable (Routh-Hurwitz) when
-    kv0 (P - G) > k I. Over the samples (the worst of each), the row gets
-
-    - kp0 = max(floor, 2 G + w^2 I), w = :data:`POSTURE_BANDWIDTH`: gravity
-      beaten twice over, and a bandwidth of its own; capped where
-      kp0 * :data:`POSTURE_ERROR_AT_LIMIT` would exceed the effort the joint
-      has left after gravity (never below 1.5 G + floor);
-    - kv0 = 2 sqrt((kp0 + k wv - G) I): critical damping on the self-motion,
-      at most M_jj / period, half the discrete bound 2 M_jj / period of the
-      joint's own inertia (the fastest mode a 1-step loop sees);
-    - the bias rate k, lowered to half the Routh bound
-      kv0 (kp0 - G) / (I - kv0 wv) where that bound is below it.
-
-    Args:
-        arm: the arm.
-        joints: chain indices of the posture joints, row order.
-        task_dimension: m, 3 or 6.
-        period: the control period [s].
-        k_bias: the bias adaptation rate of the posture rows.
-        wv: their rate weight W_v.
-        samples: :func:`sample_arm` of the arm, computed if None.
-    """
-    joints = np.asarray(joints, dtype=int)
-    samples = samples or sample_arm(arm)
-    n, m, r = arm.num_joints, task_dimension, joints.size
-    inertia, stiffness = np.zeros(r), np.zeros(r)
-    own = np.full(r, np.inf)
-    gravity = np.zeros(r)
-    for sample in samples:
-        jacobian = np.zeros((n, n))
-        jacobian[:3] = sample.task_jacobian
-        if m == 6:
-            jacobian[3:6] = _rotation_jacobian(arm, sample.q)
-        jacobian[m + np.arange(r), joints] = 1.0
-        if np.linalg.cond(jacobian) > MAX_CONDITION:
-            continue
-        motions = np.linalg.inv(jacobian)[:, m:]
-        inertia = np.maximum(inertia, np.einsum("ir,ij,jr->r", motions, sample.mass, motions))
-        stiffness = np.maximum(
-            stiffness, np.einsum("ir,ij,jr->r", motions, sample.gravity_stiffness, motions)
-        )
-        own = np.minimum(own, np.diag(sample.mass)[joints])
-        gravity = np.maximum(gravity, np.abs(sample.gravity[joints]))
-    if not np.isfinite(own).all():  # every sample singular: the joints' own inertia
-        own = np.min([np.diag(s.mass)[joints] for s in samples], axis=0)
-        inertia = own
-    kp0 = np.maximum(POSTURE_KP_FLOOR, 2.0 * stiffness + POSTURE_BANDWIDTH**2 * inertia)
-    effort = arm.effort_limits()[joints]
-    effort_cap = np.maximum(
-        (effort - gravity) / POSTURE_ERROR_AT_LIMIT, 1.5 * stiffness + POSTURE_KP_FLOOR
-    )
-    kp0 = np.minimum(kp0, effort_cap)
-    kv0 = 2.0 * np.sqrt(np.maximum(kp0 + k_bias * wv - stiffness, 0.0) * inertia)
-    kv0 = np.minimum(kv0, own / period)
-    excess = inertia - kv0 * wv
-    routh = np.where(excess > 0.0, kv0 * (kp0 - stiffness) / np.maximum(excess, 1e-12), np.inf)
-    k = np.minimum(k_bias, 0.5 * routh)
-    return PostureGains(
-        tuple(float(v) for v in kp0), tuple(float(v) for v in kv0), tuple(float(v) for v in k)
-    )
 
 
 def task_mass(samples: list[ArmSample]) -> tuple[float, float]:
@@ -328,7 +233,7 @@ def _check_positive_definite(arm: ArmKinematics, mass: np.ndarray) -> None:
         )
 
 
-def _rotation_jacobian(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
+def rotation_jacobian(arm: ArmKinematics, q: np.ndarray) -> np.ndarray:
     """J_w (3, n): the world joint axes, zero for prismatic joints."""
     _, axes = arm.forward.chain_points(np.asarray(q, float))
     jacobian = axes.T.copy()

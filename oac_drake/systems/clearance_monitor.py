@@ -13,6 +13,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.validation import check_number
 from oac_drake.errors import InvalidInputError
+from oac_drake.systems.pair_distance import pair_signed_distance
 from oac_drake.systems.self_clearance_monitor import SEARCH_MARGIN
 
 
@@ -120,10 +121,7 @@ class ClearanceMonitor(LeafSystem):
         pairwise, spheres = self._layout(obstacles)
         clearance = np.full(self._k, np.inf)
         for j, shape in pairwise:
-            clearance[j] = min(
-                query.ComputeSignedDistancePairClosestPoints(arm, shape).distance
-                for arm in self._arm_ids
-            )
+            clearance[j] = min(pair_signed_distance(query, arm, shape) for arm in self._arm_ids)
         reach = self._reach
         for center, radius, j in spheres:
             nearest = self._nearest_to(query, center, min(reach[j], self._max_distance))

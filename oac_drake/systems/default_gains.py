@@ -22,13 +22,13 @@ from oac_drake.systems.arm_gains import (
     ArmSample,
     TrackerGains,
     derived_hold_gains,
-    derived_posture_gains,
     derived_tracker_gains,
     derived_tracking_kp,
     sample_arm,
     task_mass,
     task_row_scale,
 )
+from oac_drake.systems.posture_derivation import derived_posture_gains
 
 #: Hold after an abort (adaptive) and damped stop (QP), shipped 7-joint arm.
 SHIPPED_HOLD_KP = (200.0, 200.0, 100.0, 100.0, 20.0, 20.0, 5.0)
@@ -205,7 +205,7 @@ def posture_gains(
     """Gains of the adaptive controller's posture rows of ``joints``, in that order.
 
     Soft rows with a slowly adapting bias; on the shipped arm its table, on
-    another arm :func:`~oac_drake.systems.arm_gains.derived_posture_gains`.
+    another arm :func:`~oac_drake.systems.posture_derivation.derived_posture_gains`.
     """
     if shipped_tables(arm, period) and all(j in SHIPPED_POSTURE for j in joints):
         kp0 = tuple(SHIPPED_POSTURE[j][0] for j in joints)

@@ -10,6 +10,8 @@ from pydrake.common.value import Value
 from pydrake.geometry import GeometryId, QueryObject
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
+from oac_drake.systems.pair_distance import pair_signed_distance
+
 #: How far past the last evaluation's nearest pair the next one searches [m].
 SEARCH_MARGIN = 0.02
 
@@ -92,7 +94,7 @@ class SelfClearanceMonitor(LeafSystem):
         query = cast(QueryObject, self._query_port.Eval(context))
         return np.array(
             [
-                query.ComputeSignedDistancePairClosestPoints(a, b).distance
+                pair_signed_distance(query, a, b)
                 for (a, b), flag in zip(self._pairs, measured)
                 if flag
             ]
@@ -117,11 +119,7 @@ class SelfClearanceMonitor(LeafSystem):
             self._sort_pairs(query)
         reported = cast(dict, self._reported)
         nearest = min(
-            (
-                query.ComputeSignedDistancePairClosestPoints(*self._pairs[i]).distance
-                for i in self._filtered
-                if measured[i]
-            ),
+            (pair_signed_distance(query, *self._pairs[i]) for i in self._filtered if measured[i]),
             default=np.inf,
         )
         if not reported:
