@@ -75,3 +75,33 @@ def write_serial_arm(folder: Path, num_joints: int) -> Path:
     path = Path(folder) / f"serial_arm{num_joints}.urdf"
     path.write_text(serial_arm_urdf(num_joints))
     return path
+
+
+#: A bent start pose (the first n values for an n-joint arm).
+BENT_START = (0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0, 0.3, 0.0, -0.3)
+
+
+def side_move_scenario(folder: Path, num_joints: int, duration: float):
+    """A scenario of the serial arm written to ``folder``: from a bent start, 0.2 m sideways.
+
+    The move takes 1.5 s after 0.3 s at rest; the run lasts ``duration`` [s].
+    """
+    import numpy as np
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from oac_drake.model import add_arm
+    from oac_drake.scenarios.scenario import Scenario
+
+    path = write_serial_arm(folder, num_joints)
+    q0 = list(BENT_START[:num_joints])
+    start = add_arm(MultibodyPlant(0.001), path)[1].chain_points_at(np.array(q0))[0][-1]
+    return Scenario(
+        name=f"serial{num_joints}",
+        arm_model=str(path),
+        tip_frame="ee",
+        initial_positions=q0,
+        waypoints=[list(start + [0.0, 0.2, 0.0])],
+        durations=[1.5],
+        start_delay=0.3,
+        duration=duration,
+    )

@@ -7,7 +7,6 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
 from oac_drake.model import add_arm
-from oac_drake.scenarios.scenario import Scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.arm_gains import sample_arm
 from oac_drake.systems.default_gains import POSTURE_K_BIAS, POSTURE_WV, posture_gains
@@ -17,9 +16,7 @@ from oac_drake.systems.posture_derivation import (
     working_samples,
 )
 from oac_drake.systems.posture_joints import arm_posture_joints
-from tests.serial_arm import write_serial_arm
-
-START = [0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0]
+from tests.serial_arm import side_move_scenario, write_serial_arm
 
 
 def _serial(tmp_path, n):
@@ -83,19 +80,7 @@ def test_a_serial_arm_stays_still_after_its_move(tmp_path, n):
     Their posture rows were derived about home only, straight up, where the
     rows' self-motion inertia is a fifth of what it is at the end of the move.
     """
-    path, arm = _serial(tmp_path, n)
-    q0 = START[:n]
-    start = arm.chain_points_at(np.array(q0))[0][-1]
-    scenario = Scenario(
-        name=f"serial{n}",
-        arm_model=str(path),
-        tip_frame="ee",
-        initial_positions=q0,
-        waypoints=[list(start + [0.0, 0.2, 0.0])],
-        durations=[1.5],
-        start_delay=0.3,
-        duration=6.0,
-    )
+    scenario = side_move_scenario(tmp_path, n, 6.0)
     metrics = run_scenario(scenario, "adaptive").metrics
     assert metrics["status"] == "ok", metrics["status"]
     assert metrics["max_joint_speed_ratio"] < 0.5

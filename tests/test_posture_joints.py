@@ -10,7 +10,6 @@ import pytest
 from pydrake.multibody.plant import MultibodyPlant
 
 from oac_drake.model import add_arm
-from oac_drake.scenarios.scenario import Scenario
 from oac_drake.simulation import run_scenario
 from oac_drake.systems.adaptive_config import AdaptiveControllerConfig
 from oac_drake.systems.arm_gains import sample_arm
@@ -19,7 +18,7 @@ from oac_drake.systems.posture_joints import (
     arm_posture_joints,
     default_posture_joints,
 )
-from tests.serial_arm import write_serial_arm
+from tests.serial_arm import side_move_scenario, write_serial_arm
 
 
 def _serial(tmp_path, n):
@@ -65,19 +64,7 @@ def test_arms_whose_default_serves_keep_it(name):
 
 def test_a_six_joint_serial_arm_tracks_a_free_move_within_its_limits(tmp_path):
     """With the distal default its joints reached 1.5 times their velocity limits."""
-    path = write_serial_arm(tmp_path, 6)
-    q0 = [0.0, 0.6, 0.0, -1.2, 0.0, 0.8]
-    start = add_arm(MultibodyPlant(0.001), path)[1].chain_points_at(np.array(q0))[0][-1]
-    scenario = Scenario(
-        name="serial6",
-        arm_model=str(path),
-        tip_frame="ee",
-        initial_positions=q0,
-        waypoints=[list(start + [0.0, 0.2, 0.0])],
-        durations=[1.5],
-        start_delay=0.3,
-        duration=2.0,
-    )
+    scenario = side_move_scenario(tmp_path, 6, 2.0)
     metrics = run_scenario(scenario, "adaptive").metrics
     assert metrics["status"] == "ok" and metrics["max_joint_speed_ratio"] < 1.0
     assert metrics["ee_rms_error_m"] < 1e-3

@@ -168,6 +168,10 @@ class QpController(ArmController):
             sizes, defaults={"posture_ref": np.nan}, period=self._dt, outputs=("torque",)
         )
         self._declare_actuation_output(arm.actuation_indices())
+        # The slices a step writes, looked up once (no dict look-up per step).
+        self._torque_slice = self._slices["torque"]
+        self._hold_q_slice = self._slices["hold_q"]
+        self._posture_ref_slice = self._slices["posture_ref"]
         self._declare_status_output()
         # The compiled blocks (OAC_DRAKE_KERNELS, see core.compiled), or None.
         # The kernels write a position task (m = 3); the full pose takes the numpy path.
@@ -217,10 +221,10 @@ class QpController(ArmController):
         self.last_step = QpStep.held(t, torque, self._no_rows)
 
     def _step(self, x, t, state, reference, active, chain):
-        s, c, qp = self._slices, self._config, self._qp
+        c, qp = self._config, self._qp
         q, v = state[self._q_take], state[self._v_take]
-        x[s["hold_q"]] = q
-        q_ref = x[s["posture_ref"]]
+        x[self._hold_q_slice] = q
+        q_ref = x[self._posture_ref_slice]
         if q_ref[0] != q_ref[0]:  # NaN: no initialization event ran
             q_ref[:] = self._posture_start(q)
 
@@ -248,7 +252,7 @@ class QpController(ArmController):
                 if active.overloaded or active.count > self._K:
                     status = ControllerStatus.OVERLOADED
         self._note_overload(active)
-        x[s["torque"]] = torque
+        x[self._torque_slice] = torque
         x[self._status_code] = status
         x[self._status_code + 1] = active.count
         self.last_step = QpStep(
