@@ -85,3 +85,20 @@ def test_a_serial_arm_stays_still_after_its_move(tmp_path, n):
     assert metrics["status"] == "ok", metrics["status"]
     assert metrics["max_joint_speed_ratio"] < 0.5
     assert metrics["ee_rms_error_m"] < 5e-4 and metrics["ee_final_error_m"] < 5e-4
+
+
+def test_at_a_long_period_the_rows_stay_within_what_their_damping_reaches():
+    """The shipped arm takes derived gains at 5 ms, and two_spheres stays quiet.
+
+    Designed on the heaviest self-motion instead, its torque rang for 0.48 s
+    at 2.95 times the velocity limits.
+    """
+    import dataclasses
+
+    from oac_drake.scenarios.scenario import load_scenario
+
+    scenario = dataclasses.replace(load_scenario("two_spheres"), control_period=0.005)
+    metrics = run_scenario(scenario, "adaptive").metrics
+    assert metrics["torque_oscillation_s"] == 0.0
+    assert metrics["max_joint_speed_ratio"] < 2.0
+    assert metrics["max_soi_penetration_m"] < 0.002

@@ -78,12 +78,14 @@ def derived_posture_gains(
     kv0 (P - G) > k I. Over the samples and the working samples (the worst
     of each; M_jj the least), the row gets
 
-    - kp0 = max(floor, 2 G + w^2 I), w = :data:`POSTURE_BANDWIDTH`: gravity
-      beaten twice over, and a bandwidth of its own; capped where
+    - kp0 = max(floor, 2 G + w^2 I_d), w = :data:`POSTURE_BANDWIDTH`: gravity
+      beaten twice over, and a bandwidth of its own on I_d = min(I, M_jj /
+      (2 w period)), the heaviest self-motion that critical damping can
+      reach within the discrete bound on kv0 below; capped where
       kp0 * :data:`~oac_drake.systems.arm_gains.POSTURE_ERROR_AT_LIMIT` would
       exceed the effort the joint has left after gravity (never below
       1.5 G + floor);
-    - kv0 = 2 sqrt((kp0 + k wv - G) I): critical damping on the self-motion,
+    - kv0 = 2 sqrt((kp0 + k wv - G) I_d): critical damping on the self-motion,
       at most M_jj / period, half the discrete bound 2 M_jj / period of the
       joint's own inertia (the fastest mode a 1-step loop sees); then kp0 at
       most kv0 / period, which keeps the held PD on M_jj stable as the task
@@ -126,13 +128,16 @@ def derived_posture_gains(
         )
     if not regular:  # every sample singular: the joints' own inertia
         inertia = own
-    kp0 = np.maximum(POSTURE_KP_FLOOR, 2.0 * stiffness + POSTURE_BANDWIDTH**2 * inertia)
+    # The heaviest self-motion that w and critical damping, kv0 = 2 w I, leave
+    # within kv0 <= M_jj / period; the Routh bound below still sees the heaviest.
+    design = np.minimum(inertia, own / (2.0 * POSTURE_BANDWIDTH * period))
+    kp0 = np.maximum(POSTURE_KP_FLOOR, 2.0 * stiffness + POSTURE_BANDWIDTH**2 * design)
     effort = arm.effort_limits()[joints]
     effort_cap = np.maximum(
         (effort - gravity) / POSTURE_ERROR_AT_LIMIT, 1.5 * stiffness + POSTURE_KP_FLOOR
     )
     kp0 = np.minimum(kp0, effort_cap)
-    kv0 = 2.0 * np.sqrt(np.maximum(kp0 + k_bias * wv - stiffness, 0.0) * inertia)
+    kv0 = 2.0 * np.sqrt(np.maximum(kp0 + k_bias * wv - stiffness, 0.0) * design)
     kv0 = np.minimum(kv0, own / period)
     kp0 = np.minimum(kp0, kv0 / period)
     excess = inertia - kv0 * wv
