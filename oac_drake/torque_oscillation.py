@@ -18,9 +18,9 @@ three neighbouring frequency bins (a broadband torque, as measurement noise
 makes, spreads over all of them), those bins stand :data:`PROMINENCE` times
 above the spectrum's median and not on a slope falling from its slow part
 (a drift, a decaying transient), and the oscillation they stand for is
-larger than :data:`FLOOR_SHARE` of the joint's effort limit. So nothing
-shorter than 128 ms at a 1 ms sample counts (docs/method.md, "Telling a ring
-from a sharp event").
+larger than :data:`FLOOR_SHARE` of the joint's effort limit. An episode is
+reported to the block, 128 samples (docs/method.md, "Telling a ring from a
+sharp event").
 """
 
 from __future__ import annotations
@@ -109,10 +109,21 @@ def torque_oscillations(
     floor = 3.0 * np.median(blocks[..., high], axis=-1)
     prominence = peak_power / np.where(floor > 0.0, floor, np.inf)
     # A spectrum falling from the slow part of the torque (a drift, a decaying
-    # transient) peaks at the band's first bins, or above a band of more power.
-    lowest = int(np.argmax(high))
-    below = np.take_along_axis(band, np.maximum(peak - 3, lowest)[..., None], axis=-1)[..., 0]
-    frequency = frequencies[peak]
+    # transient) has more power four bins below its peak than at it (beyond
+    # the taper's main lobe): those bins are read from the whole spectrum,
+    # below the band's edge too, so that a ring in the band's first bins counts.
+    whole = blocks.copy()
+    whole[..., 1:] += blocks[..., :-1]
+    whole[..., :-1] += blocks[..., 1:]
+    below = np.take_along_axis(whole, np.maximum(peak - 4, 1)[..., None], axis=-1)[..., 0]
+    # The line's frequency and power from the whole spectrum about the peak: a
+    # ring at the band's edge has part of its power just below it.
+    near = np.clip(peak[..., None] + np.arange(-2, 3), 0, frequencies.size - 1)
+    weights = np.take_along_axis(blocks, near, axis=-1)
+    frequency = (frequencies[near] * weights).sum(axis=-1) / np.maximum(
+        weights.sum(axis=-1), 1e-300
+    )
+    line_power = np.take_along_axis(whole, near[..., 1:4], axis=-1).max(axis=-1)
     # The ring's part of the windows' mean square, and its amplitude: a sine
     # of amplitude a has a mean square of a^2 / 2, the alternation at the
     # Nyquist frequency one of a^2. The taper keeps the ratios between bins,
@@ -121,14 +132,13 @@ def torque_oscillations(
     mean_square = np.lib.stride_tricks.sliding_window_view(
         np.mean(windows**2, axis=-1), AVERAGED, axis=0
     ).mean(axis=-1)  # (blocks, n)
-    ring_square = mean_square * peak_power / np.where(total > 0.0, total, np.inf)
+    ring_square = mean_square * line_power / np.where(total > 0.0, total, np.inf)
     # A line at the Nyquist frequency peaks in its last bin, the band just below.
     nyquist = (peak >= frequencies.size - 2) & (blocks[..., -1] >= blocks[..., -2])
     amplitude = np.sqrt(np.where(nyquist, 1.0, 2.0) * ring_square)
     ringing = (
         (share >= NARROW_SHARE)
         & (prominence >= PROMINENCE)
-        & (peak > lowest + 1)
         & (peak_power > below)
         & (amplitude > amplitude_floors(torques, limits))
     )  # (blocks, n)

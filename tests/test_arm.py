@@ -199,6 +199,33 @@ def test_arm_kinematics_needs_a_finalized_plant():
         arm_kinematics(plant, instance)
 
 
+@pytest.mark.parametrize("volumes", ["auto", "chain"])
+def test_an_arm_described_after_finalize_gets_the_link_volumes_add_arm_was_asked_for(
+    tmp_path, volumes
+):
+    """The README's own-diagram recipe gave a capsule arm radius-0 segments, silently.
+
+    Obstacles inside its links then made no rows, with the controller's status OK.
+    """
+    from tests.serial_arm import write_serial_arm
+
+    path = write_serial_arm(tmp_path, 6)
+    _, whole = add_arm(MultibodyPlant(0.001), path, link_volumes=volumes)
+    plant = MultibodyPlant(0.001)
+    instance, _ = add_arm(plant, path, finalize=False, link_volumes=volumes)
+    plant.Finalize()
+    later = arm_kinematics(plant, instance)
+    assert (later.link_segments is None) == (volumes == "chain")
+    if volumes == "auto":
+        np.testing.assert_array_equal(later.link_segments.radius, whole.link_segments.radius)
+        np.testing.assert_array_equal(
+            later.link_segments.start_in_body, whole.link_segments.start_in_body
+        )
+        assert later.link_segments.radius.min() > 0.03
+    # Given a source of its own, the chain is described as it is, without volumes.
+    assert arm_kinematics(plant, instance, source=str(path)).link_segments is None
+
+
 def test_branching_model_is_not_a_serial_chain(tmp_path):
     path = _write(
         tmp_path,

@@ -70,6 +70,19 @@ def test_table_marks_the_best_of_each_column():
     assert "**" not in line_a
 
 
+@pytest.mark.parametrize("order", [(0, 1, 2), (1, 0, 2), (2, 1, 0)])
+def test_a_nan_cell_neither_wins_nor_hides_the_best(order):
+    """With a NaN first in the column no cell was bold; with it second, 1.00 was."""
+    values = [float("nan"), 0.001, 0.002]
+    rows = [
+        {"scenario": "s", "controller": f"c{i}", "status": "ok", "ee_rms_error_m": values[i]}
+        for i in order
+    ]
+    lines = {line.split(" | ")[0]: line for line in scenario_table(rows).splitlines()[2:]}
+    assert "**1.00**" in lines["| c1"]
+    assert "**" not in lines["| c0"] and "**" not in lines["| c2"]
+
+
 def test_scenarios_are_checked_before_any_run(tmp_path):
     with pytest.raises(ScenarioError, match="nope"):
         compare(["elbow_sphere", "nope"], ["none"], tmp_path, workers=1, progress=False)

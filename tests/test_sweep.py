@@ -252,6 +252,24 @@ def test_the_summary_counts_c_above_each_runs_own_r():
     assert entry["trials_c_gt_r"] == 1 and entry["collisions_when_c_le_r"] == 1
 
 
+def test_a_run_with_a_nan_figure_keeps_its_collisions_and_a_crashed_group_no_clean_soi():
+    """A NaN elsewhere dropped a run's collisions, and a group of errors read 0.00 mm."""
+    from oac_drake.analysis.sweep_summary import summarize_sweep, summary_markdown
+
+    diverged = {
+        "controller": "k", "fault": "none", "status": "ok", "max_active_constraints": 1,
+        "collisions": 3, "max_soi_penetration_m": 0.05, "ee_rms_error_m": float("nan"),
+    }  # fmt: skip
+    errored = {"controller": "q", "fault": "none", "status": "error", "error": "boom"}
+    by_controller = {s["controller"]: s for s in summarize_sweep([diverged, errored])}
+    k, q = by_controller["k"], by_controller["q"]
+    assert k["crashes"] == 1 and k["runs_with_collision"] == 1
+    assert k["worst_soi_penetration_m"] == 0.05
+    assert q["crashes"] == 1 and q["worst_soi_penetration_m"] is None
+    q_line = next(line for line in summary_markdown([q]).splitlines() if line.startswith("| q "))
+    assert "0.00" not in q_line
+
+
 def test_a_shortened_sweep_writes_its_duration_into_the_trial_files(tmp_path):
     """A trial file, given to simulate, reruns the run as it was made."""
     rows, _ = sweep(1, 1, ["none"], ["none"], tmp_path, workers=1, duration=0.05, progress=False)

@@ -28,7 +28,8 @@ def _slow(times):
     return 30.0 * np.sin(2.0 * np.pi * 0.8 * times) + 5.0 * times
 
 
-@pytest.mark.parametrize("frequency", [172.0, 310.0, 500.0])
+# 100-130 Hz: the band's first bins at 1 kHz, where no ring was found.
+@pytest.mark.parametrize("frequency", [100.0, 110.0, 125.0, 172.0, 310.0, 500.0])
 def test_a_ring_on_a_slow_torque_is_found_with_its_joint_frequency_and_amplitude(frequency):
     def ringing(times):
         inside = (times >= 0.6) & (times < 1.4)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 from datetime import datetime, timezone
@@ -57,7 +58,10 @@ def scenario_table(rows: list[dict]) -> str:
     ok = [r for r in rows if r.get("status") != "error"]
     best = {}
     for key, _, _, _, direction in COLUMNS:
-        values = [r[key] for r in ok if isinstance(r.get(key), (int, float))]
+        # NaN left out: min and max with a NaN depend on where it stands.
+        values = [
+            r[key] for r in ok if isinstance(r.get(key), (int, float)) and not math.isnan(r[key])
+        ]
         if direction and values:
             best[key] = min(values) if direction == "min" else max(values)
     header = ["controller"] + [c[1] for c in COLUMNS]

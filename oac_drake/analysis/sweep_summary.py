@@ -51,10 +51,12 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
         if not group:
             continue
         ran = [r for r in group if not is_crash(r)]
+        # A run with a NaN figure elsewhere still measured its collisions.
+        measured = [r for r in group if r.get("status") != "error"]
         rms = np.array([r["ee_rms_error_m"] for r in ran]) if ran else np.zeros(0)
         # Each run's own r (a 6-joint arm's is 3), else the shipped arm's.
         within_r = [
-            r for r in ran if r["max_active_constraints"] <= r.get("redundancy", redundancy)
+            r for r in measured if r["max_active_constraints"] <= r.get("redundancy", redundancy)
         ]
         summary.append(
             {
@@ -63,11 +65,13 @@ def summarize_sweep(rows: list[dict], redundancy: int = 4) -> list[dict]:
                 "fault": fault,
                 "trials": len(group),
                 "completed": sum(r["status"] in _COMPLETED for r in ran),
-                "runs_with_collision": sum(r["collisions"] > 0 for r in ran),
+                "runs_with_collision": sum(r["collisions"] > 0 for r in measured),
                 "collisions_when_c_le_r": sum(r["collisions"] > 0 for r in within_r),
-                "trials_c_gt_r": len(ran) - len(within_r),
+                "trials_c_gt_r": len(measured) - len(within_r),
+                # None (no run measured it) rather than a clean 0.
                 "worst_soi_penetration_m": max(
-                    (r["max_soi_penetration_m"] for r in ran), default=0.0
+                    (v for r in measured if not math.isnan(v := r["max_soi_penetration_m"])),
+                    default=None,
                 ),
                 "worst_joint_limit_margin_rad": _smallest(ran, "min_joint_limit_margin_rad"),
                 "worst_joint_speed_ratio": max(

@@ -35,13 +35,14 @@ from oac_drake.model.chain import (
     weld_base,
     welded_bodies,
 )
-from oac_drake.model.robots import robot_names, robot_spec
+from oac_drake.model.robots import model_not_found, robot_spec
 from oac_drake.model.urdf_copy import loadable_source
 from oac_drake.model.urdf_limits import check_urdf_limits
 
 DEFAULT_ARM_MODEL = "oac_arm7"
 UNNAMED_MODEL = "the model"  # arm_kinematics' name for a model of no given source
-#: What :func:`add_arm` loaded each instance from, per plant (weak), for a later arm_kinematics.
+#: What :func:`add_arm` loaded each instance from and its link volumes' settings, per plant
+#: (weak), for a later arm_kinematics.
 _ADDED_FROM: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -272,10 +273,9 @@ def add_arm(
         link_volumes: what the critical points are taken on (see
             :func:`~oac_drake.model.link_volumes.attach_link_volumes`):
             "auto" (capsules fitted to the collision geometry, except for the
-            shipped arm, whose chain is exact), "capsules" or "chain". With
-            ``finalize=False`` the arm described later by
-            :func:`arm_kinematics` has its chain; attach capsules with
-            ``attach_link_volumes``.
+            shipped arm, whose chain is exact), "capsules" or "chain"; with
+            ``finalize=False``, for the arm :func:`arm_kinematics` describes
+            later.
 
     Raises:
         InvalidModelError: the file is missing, cannot be parsed, or is not a
@@ -289,7 +289,7 @@ def add_arm(
     source = str(robot.urdf_path() if robot else default_arm_path() if model is None else model)
     _add_packages(parser.package_map(), source)
     if "://" not in source and not Path(source).is_file():
-        raise InvalidModelError(_not_found(source))
+        raise InvalidModelError(model_not_found(source))
     check_urdf_limits(source, parser.package_map(), robot.fixed_joints if robot else ())
     # Messages and model_source name the user's file, not a processed copy's.
     loadable = loadable_source(source, parser.package_map(), robot)
@@ -314,27 +314,19 @@ def add_arm(
         plant.AddFrame(FixedOffsetFrame(tip_frame, body.body_frame(), X_BT))
     find_frame(plant, instance, tip_frame, source)
     loaded_from = robot.name if robot else source
+    volumes = (link_volumes, model, base_frame, tip_frame, tip_in_body)
     if not finalize:
-        _ADDED_FROM.setdefault(plant, {})[int(instance)] = loaded_from
+        _ADDED_FROM.setdefault(plant, {})[int(instance)] = (loaded_from, volumes)
         return instance, None
     plant.Finalize()
-    arm = arm_kinematics(plant, instance, tip_frame, loaded_from)
+    return instance, _with_volumes(arm_kinematics(plant, instance, tip_frame, loaded_from), volumes)
+
+
+def _with_volumes(arm: ArmKinematics, volumes: tuple) -> ArmKinematics:
     # link_volumes fits its capsules with add_arm, in a plant of its own.
-    from oac_drake.model.link_volumes import attach_link_volumes
+    from oac_drake.model.link_volumes import requested_volumes
 
-    return instance, attach_link_volumes(
-        arm, link_volumes, model, base_frame, tip_frame, tip_in_body
-    )
-
-
-def _not_found(source: str) -> str:
-    """Why ``source`` loads nothing; a bare name is taken for a mistyped registry arm."""
-    if robot_spec(source) is None and not any(c in source for c in "/\\."):
-        return (
-            f"arm model {source!r} is neither a registry arm ({', '.join(robot_names())}) "
-            "nor a model file; give one of those names or a URDF/SDF path"
-        )
-    return f"arm model file not found: {source}"
+    return requested_volumes(arm, *volumes)
 
 
 def nominal_arm(model: str | Path | None, tip_frame: str, time_step: float) -> ArmKinematics:
@@ -360,7 +352,9 @@ def arm_kinematics(
     ``source`` names the model: a registry name or a file ("oac_arm7": the
     shipped arm) sets its ``model_source`` and ``home``. Left at its default,
     an instance :func:`add_arm` added to this plant takes what it was loaded
-    from: the shipped arm keeps its hand-tuned gains, a registry arm its home.
+    from (the shipped arm keeps its hand-tuned gains, a registry arm its
+    home) and the link volumes its ``link_volumes`` asked for, as with
+    ``finalize=True``.
 
     Raises:
         InvalidModelError: the moving joints do not form one serial chain of
@@ -369,8 +363,15 @@ def arm_kinematics(
     """
     if not plant.is_finalized():
         raise InvalidModelError("arm_kinematics needs a finalized plant")
-    if source == UNNAMED_MODEL:
-        source = _ADDED_FROM.get(plant, {}).get(int(model_instance), source)
+    added = _ADDED_FROM.get(plant, {}).get(int(model_instance)) if source == UNNAMED_MODEL else None
+    arm = _chain_of(plant, model_instance, tip_frame, added[0] if added else source)
+    return arm if added is None else _with_volumes(arm, added[1])
+
+
+def _chain_of(
+    plant: MultibodyPlant, model_instance: ModelInstanceIndex, tip_frame: str, source: str
+) -> ArmKinematics:
+    """:func:`arm_kinematics`' chain, without link volumes."""
     joints = [
         plant.get_joint(index)
         for index in plant.GetJointIndices(model_instance)

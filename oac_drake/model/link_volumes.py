@@ -60,6 +60,25 @@ def attach_link_volumes(
     return dataclasses.replace(arm, link_segments=capsule_segments(arm, capsules))
 
 
+def requested_volumes(
+    arm: ArmKinematics,
+    mode: str,
+    model: str | Path | None,
+    base_frame: str | None,
+    tip_frame: str,
+    tip_in_body: tuple[str, Sequence[float]] | None,
+) -> ArmKinematics:
+    """:func:`attach_link_volumes` as :func:`~oac_drake.model.add_arm` was asked, at ``arm``'s tip.
+
+    ``tip_in_body`` placed the frame ``tip_frame``; it applies where ``arm``
+    ends at that frame, and is left out where it ends at another.
+    """
+    tip = arm.tip_frame.name()
+    return attach_link_volumes(
+        arm, mode, model, base_frame, tip, tip_in_body if tip == tip_frame else None
+    )
+
+
 def capsule_segments(arm: ArmKinematics, capsules: Sequence[LinkCapsule]) -> LinkSegments:
     """The capsules as the flat per-segment arrays of the per-step path."""
     return make_link_segments(

@@ -163,3 +163,13 @@ def fixed_joints_hint(source: str) -> str:
             f"or arm_model: {name} in a scenario), which fixes its gripper's joints"
         )
     return hint
+
+
+def model_not_found(source: str) -> str:
+    """Why ``source`` loads nothing; a bare name is taken for a mistyped registry arm."""
+    if robot_spec(source) is None and not any(c in source for c in "/\\."):
+        return (
+            f"arm model {source!r} is neither a registry arm ({', '.join(robot_names())}) "
+            "nor a model file; give one of those names or a URDF/SDF path"
+        )
+    return f"arm model file not found: {source}"

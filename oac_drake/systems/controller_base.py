@@ -172,14 +172,20 @@ class ArmController(LeafSystem):
     def _declare_events(self, period: float) -> set:
         """Declares the periodic ``_update`` and the ``_initialize`` events.
 
-        The update runs at ``period`` from t = 0. Returns the state ticket,
-        for the outputs' prerequisites.
+        The update runs at ``period`` from t = 0. Returns the state ticket.
 
         Raises:
-            InvalidInputError: ``period`` is not a finite number > 0.
+            InvalidInputError: ``period`` is not a number > 0 >= the plant's time step.
         """
         if not (np.isfinite(period) and period > 0):
             raise InvalidInputError(f"period must be a finite number > 0 [s]; got {period}")
+        # A faster controller steps again on a plant state it has seen: its integrals wind up.
+        step = self._arm.plant.time_step()
+        if step > 0.0 and period < step * (1.0 - 1e-9):
+            raise InvalidInputError(
+                f"the control period {period:g} s is under the plant's time step {step:g} s; "
+                "it must be >= the time step"
+            )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         return {self.discrete_state_ticket(self._state_index)}
