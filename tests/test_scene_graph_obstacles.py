@@ -186,3 +186,53 @@ def test_every_obstacle_is_drawn_with_its_soi_and_only_drawn():
         assert inspector.GetProximityProperties(g) is None
         assert inspector.GetPerceptionProperties(g) is None
     assert len(geometry.geometry_ids) == 3  # the bodies, not their SOIs
+
+
+@pytest.mark.parametrize("arm_first", [True, False])
+def test_geometry_registered_after_the_obstacles_is_refused_at_their_first_pose(arm_first):
+    """Obstacles built before the arm are refused at their first pose, not at a contact.
+
+    Filtered only against the geometry there was, the ball would push on the
+    arm's links: the plant stopped mid-run, naming a GeometryId it did not know.
+    """
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+
+    from oac_drake.model import add_arm
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
+    if arm_first:
+        add_arm(plant, finalize=False)
+        plant.Finalize()
+    ball = ObstacleConfig(center=[0.3, 0.0, 0.6], radius=0.05, soi_radius=0.12)
+    source = builder.AddSystem(ObstacleSource([ball]))
+    geometry = builder.AddSystem(
+        ObstacleGeometry(scene_graph, obstacles=[ball], sphere_offsets=source.sphere_offsets)
+    )
+    if not arm_first:
+        add_arm(plant, finalize=False)
+        plant.Finalize()
+    builder.Connect(source.get_obstacles_output_port(), geometry.get_obstacles_input_port())
+    diagram = builder.Build()
+    context = geometry.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    port = geometry.get_geometry_pose_output_port()
+    if arm_first:
+        port.Eval(context)
+    else:
+        with pytest.raises(InvalidInputError, match=r"after plant.Finalize\(\) and every other"):
+            port.Eval(context)
+
+
+def test_a_margin_per_geometry_of_the_wrong_length_or_an_unknown_id_is_a_clear_error():
+    scene_graph = SceneGraph()
+    geometry = ObstacleGeometry(scene_graph, obstacles=[BOX, CAPSULE])
+    ids = geometry.geometry_ids
+    with pytest.raises(
+        InvalidInputError, match=r"soi_margin takes one value, or one per geometry \(2\)"
+    ):
+        SceneGraphObstacles(scene_graph, ids, PERIOD, [0.1, 0.2, 0.3])
+    other = ObstacleGeometry(SceneGraph(), obstacles=[BOX]).geometry_ids[0]
+    with pytest.raises(InvalidInputError, match="not a geometry of this SceneGraph"):
+        SceneGraphObstacles(scene_graph, [*ids, other], PERIOD)
+    with pytest.raises(InvalidInputError, match="not a geometry of this SceneGraph"):
+        SceneGraphObstacles(scene_graph, [7], PERIOD)

@@ -153,6 +153,9 @@ class ObstacleGeometry(LeafSystem):
             scene_graph.RegisterGeometry(self._source_id, frame, soi)
             self._frames.append(frame)
             self._rotations.append(RotationMatrix(obstacle.rotation))
+        # The filter holds for the geometry registered by now; the first calc
+        # checks that nothing registered later can touch the obstacles.
+        self._scene_graph = scene_graph if proximity and self._geometry_ids else None
         if proximity and self._geometry_ids:
             everything = GeometrySet(scene_graph.model_inspector().GetAllGeometryIds())
             scene_graph.collision_filter_manager().Apply(
@@ -211,7 +214,30 @@ class ObstacleGeometry(LeafSystem):
         """The frames' poses, for SceneGraph's source pose port."""
         return self._pose_port
 
+    def _check_later_geometry(self) -> None:
+        """Refuses proximity geometry registered after this system and not filtered against it.
+
+        SceneGraph's filters hold for the geometry there is when they are
+        declared; a link added later would touch an obstacle, and the plant
+        stop at the first contact with geometry it does not know.
+        """
+        inspector = cast(SceneGraph, self._scene_graph).model_inspector()
+        self._scene_graph = None
+        ours = set(self._geometry_ids)
+        for other in inspector.GetAllGeometryIds():
+            if other in ours or inspector.GetProximityProperties(other) is None:
+                continue
+            if not all(inspector.CollisionFiltered(mine, other) for mine in ours):
+                raise InvalidInputError(
+                    f"geometry {inspector.GetName(other)!r} was registered after the "
+                    "ObstacleGeometry, so its obstacles are not filtered against it and "
+                    "would push on it: build the ObstacleGeometry after plant.Finalize() "
+                    "and every other geometry"
+                )
+
     def _calc(self, context, output) -> None:
+        if self._scene_graph is not None:
+            self._check_later_geometry()
         obstacles = cast(ObstacleSet, self._obstacles_port.Eval(context))
         poses = cast(FramePoseVector, output.get_mutable_value())
         # Static obstacles arrive as the same set every step: if this output

@@ -26,7 +26,7 @@ from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.sphere_cover import SphereCover, sphere_cover
-from oac_drake.errors import InvalidInputError
+from oac_drake.errors import InvalidInputError, excerpt
 
 #: The fastest a scene's obstacle is taken to move [m/s], the bound a scenario
 #: file's velocities have: a sphere whose centre jumps faster between two
@@ -130,10 +130,28 @@ class SceneGraphObstacles(LeafSystem):
         super().__init__()
         if not (np.isfinite(period) and period > 0):
             raise InvalidInputError(f"period must be a finite number > 0; got {period!r}")
-        margins = np.broadcast_to(np.asarray(soi_margin, dtype=float), (len(geometry_ids),))
+        geometry_ids = list(geometry_ids)
+        try:
+            given = np.asarray(soi_margin, dtype=float)
+        except (TypeError, ValueError):
+            given = np.full(0, np.nan)  # refused below
+        if given.ndim > 1 or given.size not in (1, len(geometry_ids)):
+            raise InvalidInputError(
+                f"soi_margin takes one value, or one per geometry ({len(geometry_ids)}); "
+                f"got {excerpt(soi_margin)}"
+            )
+        margins = np.broadcast_to(given.reshape(-1), (len(geometry_ids),))
         if not (np.isfinite(margins).all() and (margins > 0).all()):
             raise InvalidInputError(f"soi_margin must be > 0; got {soi_margin!r}")
         inspector = scene_graph.model_inspector()
+        known = set(inspector.GetAllGeometryIds())
+        for gid in geometry_ids:
+            if gid not in known:
+                raise InvalidInputError(
+                    f"geometry_ids holds {excerpt(gid)}, which is not a geometry of this "
+                    "SceneGraph: give the ids of its registered geometry (e.g. "
+                    "proximity_geometry_except(scene_graph, arm_geometry))"
+                )
         frames: list = []
         frame_of_sphere, centers, radii, soi, shape_ids = [], [], [], [], []
         for i, gid in enumerate(geometry_ids):
