@@ -18,9 +18,10 @@ three neighbouring frequency bins (a broadband torque, as measurement noise
 makes, spreads over all of them), those bins stand :data:`PROMINENCE` times
 above the spectrum's median and not on a slope falling from its slow part
 (a drift, a decaying transient), and the oscillation they stand for is
-larger than :data:`FLOOR_SHARE` of the joint's effort limit. An episode is
-reported to the block, 128 samples (docs/method.md, "Telling a ring from a
-sharp event").
+larger than :data:`FLOOR_SHARE` of the joint's effort limit. An episode
+lasts while the envelope of the torque about the ring's frequency stays
+above that floor, at least :data:`WINDOW` samples (docs/method.md, "Telling
+a ring from a sharp event").
 """
 
 from __future__ import annotations
@@ -144,22 +145,61 @@ def torque_oscillations(
     )  # (blocks, n)
     episodes = []
     span = (AVERAGED - 1) * HOP + WINDOW - 1  # the samples a block covers, less one
+    floors = amplitude_floors(torques, limits)
     for joint in range(torques.shape[1]):
         edges = np.diff(np.concatenate([[0], ringing[:, joint].astype(np.int8), [0]]))
         starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
         for first, stop in zip(starts, stops, strict=True):
             loudest = first + int(np.argmax(amplitude[first:stop, joint]))
             end = min(int(stop - 1) * HOP + span, times.size - 1)
-            episodes.append(
-                TorqueOscillation(
-                    joint,
-                    float(times[first * HOP]),
-                    float(times[end]),
-                    float(frequency[loudest, joint]),
-                    float(amplitude[loudest, joint]),
+            line = float(frequency[loudest, joint])
+            for begin, finish in _ringing_spans(
+                torques[:, joint], int(first) * HOP, end, line, period, floors[joint]
+            ):
+                episodes.append(
+                    TorqueOscillation(
+                        joint,
+                        float(times[begin]),
+                        float(times[finish]),
+                        line,
+                        float(amplitude[loudest, joint]),
+                    )
                 )
-            )
     return episodes
+
+
+def _ringing_spans(
+    torque: np.ndarray, begin: int, end: int, frequency: float, period: float, floor: float
+) -> list[tuple[int, int]]:
+    """The sample spans in [begin, end] where the ring's envelope is above ``floor``.
+
+    The blocks say that a ring is there and at what frequency, but not for how
+    long within their 128 samples: a short burst that dominates a block makes
+    the whole block ring. The envelope of the torque band-passed about the
+    line (one bin either side, forwards and backwards, so in phase) does
+    say; spans shorter than :data:`WINDOW` samples are left out.
+    """
+    from scipy.signal import butter, hilbert, sosfiltfilt
+
+    rate = 1.0 / period
+    width = 2.0 * rate / WINDOW  # two bins
+    low, high = max(frequency - width, 0.5 * width), frequency + width
+    pad = WINDOW
+    start, stop = max(begin - pad, 0), min(end + pad + 1, torque.size)
+    piece = torque[start:stop] - np.mean(torque[start:stop])
+    if high >= 0.49 * rate:
+        sos = butter(2, low, btype="highpass", fs=rate, output="sos")
+    else:
+        sos = butter(2, (low, high), btype="bandpass", fs=rate, output="sos")
+    envelope = np.abs(hilbert(sosfiltfilt(sos, piece)))[begin - start : end - start + 1]
+    above = np.concatenate([[0], (envelope > floor).astype(np.int8), [0]])
+    edges = np.diff(above)
+    rises, falls = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return [
+        (begin + int(rise), begin + int(fall) - 1)
+        for rise, fall in zip(rises, falls, strict=True)
+        if fall - rise >= WINDOW
+    ]
 
 
 def oscillating_seconds(episodes: list[TorqueOscillation]) -> float:

@@ -45,6 +45,20 @@ def test_a_ring_on_a_slow_torque_is_found_with_its_joint_frequency_and_amplitude
     assert oscillating_seconds(episodes) == pytest.approx(0.8, abs=0.25)
 
 
+@pytest.mark.parametrize(("burst", "measured"), [(0.02, 0.0), (0.03, 0.0), (0.1, 0.1), (0.4, 0.4)])
+def test_a_burst_is_measured_as_long_as_it_lasts(burst, measured):
+    """A block's 128 samples counted a 20 ms burst as 0.16 s and padded every episode."""
+
+    def ringing(times):
+        inside = (times >= 1.0) & (times < 1.0 + burst)
+        return _slow(times) + 1.4 * np.sin(2.0 * np.pi * 172.0 * times) * inside
+
+    times, torques = _run([_slow, ringing])
+    seconds = oscillating_seconds(torque_oscillations(times, torques, LIMITS))
+    # The envelope's filter adds up to 20 ms with the ring 28 times over its floor.
+    assert measured - 0.005 <= seconds <= measured + 0.025
+
+
 def test_a_ring_below_the_floor_is_not_counted():
     small = 0.5 * FLOOR_SHARE * LIMITS[1]
 
