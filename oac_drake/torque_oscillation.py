@@ -141,6 +141,7 @@ def torque_oscillations(
         (share >= NARROW_SHARE)
         & (prominence >= PROMINENCE)
         & (peak_power > below)
+        & (frequency >= LOWEST_FRACTION / period)  # a slower line leaks into the band's edge
         & (amplitude > amplitude_floors(torques, limits))
     )  # (blocks, n)
     episodes = []

@@ -226,6 +226,26 @@ def test_an_arm_described_after_finalize_gets_the_link_volumes_add_arm_was_asked
     assert arm_kinematics(plant, instance, source=str(path)).link_segments is None
 
 
+def test_an_arm_described_later_at_a_tip_of_its_own_from_a_file_since_removed(tmp_path):
+    """A tip frame the user adds, and a model file deleted before Finalize, are fine.
+
+    The capsules are fitted when the arm is added, with add_arm's own tip.
+    """
+    from pydrake.multibody.tree import FixedOffsetFrame
+
+    from tests.serial_arm import write_serial_arm
+
+    path = write_serial_arm(tmp_path, 6)
+    plant = MultibodyPlant(0.001)
+    instance, _ = add_arm(plant, path, finalize=False)
+    last = plant.GetBodyByName("link6", instance)
+    plant.AddFrame(FixedOffsetFrame("tool", last.body_frame(), RigidTransform([0, 0, 0.3])))
+    path.unlink()
+    plant.Finalize()
+    arm = arm_kinematics(plant, instance, "tool")
+    assert arm.tip_frame.name() == "tool" and arm.link_segments.radius.min() > 0.03
+
+
 def test_branching_model_is_not_a_serial_chain(tmp_path):
     path = _write(
         tmp_path,

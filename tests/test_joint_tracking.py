@@ -70,7 +70,7 @@ def test_the_tracker_is_the_inverse_dynamics_controller_without_continuous_state
     from pydrake.systems.controllers import InverseDynamicsController
 
     from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
-    from oac_drake.model.arm import nominal_arm
+    from oac_drake.model.nominal import nominal_arm
     from oac_drake.scenarios.scenario import load_scenario
 
     scenario = load_scenario("elbow_sphere")

@@ -219,8 +219,12 @@ def test_geometry_registered_after_the_obstacles_is_refused_at_their_first_pose(
     if arm_first:
         port.Eval(context)
     else:
-        with pytest.raises(InvalidInputError, match=r"after plant.Finalize\(\) and every other"):
-            port.Eval(context)
+        # Refused again at a retry, and on a context of its own.
+        for where in (context, context, geometry.CreateDefaultContext()):
+            with pytest.raises(
+                InvalidInputError, match=r"after plant.Finalize\(\) and every other"
+            ):
+                port.Eval(where)
 
 
 def test_a_margin_per_geometry_of_the_wrong_length_or_an_unknown_id_is_a_clear_error():

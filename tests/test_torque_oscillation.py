@@ -59,6 +59,22 @@ def test_a_burst_is_measured_as_long_as_it_lasts(burst, measured):
     assert measured - 0.005 <= seconds <= measured + 0.025
 
 
+@pytest.mark.parametrize("frequency", [85.0, 90.0])
+def test_a_ring_below_a_tenth_of_the_sample_rate_is_not_counted(frequency):
+    """Its leak into the band's first bins, from the whole spectrum, read as a ring at 97-110 Hz.
+
+    The edge is soft by about a third of a bin: a 95 Hz ring's abrupt onset
+    still counts, for 65 ms at 102 Hz.
+    """
+
+    def ringing(times):
+        inside = (times >= 0.6) & (times < 1.4)
+        return _slow(times) + 3.0 * np.cos(2.0 * np.pi * frequency * times) * inside
+
+    times, torques = _run([_slow, ringing])
+    assert torque_oscillations(times, torques, LIMITS) == []
+
+
 def test_a_ring_below_the_floor_is_not_counted():
     small = 0.5 * FLOOR_SHARE * LIMITS[1]
 

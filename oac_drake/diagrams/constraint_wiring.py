@@ -9,7 +9,8 @@ from typing import Any, TypeVar
 from oac_drake.core.extra_rows import RowSource
 from oac_drake.core.self_collision_rows import SelfCollisionSettings
 from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiring
-from oac_drake.model.arm import ArmKinematics, nominal_arm
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.nominal import nominal_arm
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.arm_limit_sources import PRUNE_MARGIN
 from oac_drake.systems.controller_base import ArmController

@@ -22,7 +22,7 @@ from pydrake.systems.framework import OutputPort
 from pydrake.systems.primitives import Adder, MatrixGain, Saturation
 
 from oac_drake.diagrams.controller_wiring import ControllerWiring
-from oac_drake.model.arm import nominal_arm
+from oac_drake.model.nominal import nominal_arm
 from oac_drake.systems.joint_command import FiniteStateFilter, VelocityCommandIntegrator
 
 

@@ -5,11 +5,11 @@ from oac_drake.model.arm import (
     add_arm,
     arm_kinematics,
     default_arm_path,
-    nominal_arm,
 )
 from oac_drake.model.capsules import LinkCapsule, fit_link_capsules
 from oac_drake.model.link_inertias import chain_link_inertias
 from oac_drake.model.link_volumes import LINK_VOLUME_MODES, attach_link_volumes
+from oac_drake.model.nominal import nominal_arm
 from oac_drake.model.robots import ROBOTS, RobotSpec, robot_names
 
 __all__ = [

@@ -316,6 +316,9 @@ def add_arm(
     loaded_from = robot.name if robot else source
     volumes = (link_volumes, model, base_frame, tip_frame, tip_in_body)
     if not finalize:
+        from oac_drake.model.link_volumes import prefit_link_volumes
+
+        prefit_link_volumes(*volumes)
         _ADDED_FROM.setdefault(plant, {})[int(instance)] = (loaded_from, volumes)
         return instance, None
     plant.Finalize()
@@ -327,18 +330,6 @@ def _with_volumes(arm: ArmKinematics, volumes: tuple) -> ArmKinematics:
     from oac_drake.model.link_volumes import requested_volumes
 
     return requested_volumes(arm, *volumes)
-
-
-def nominal_arm(model: str | Path | None, tip_frame: str, time_step: float) -> ArmKinematics:
-    """The arm alone, in a plant of its own: a controller's nominal model.
-
-    A scenario's payload, or anything else added to the simulated plant, is
-    unknown to it.
-    """
-    plant = MultibodyPlant(time_step)
-    _, arm = add_arm(plant, model, tip_frame=tip_frame)
-    assert arm is not None
-    return arm
 
 
 def arm_kinematics(

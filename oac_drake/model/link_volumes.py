@@ -68,15 +68,31 @@ def requested_volumes(
     tip_frame: str,
     tip_in_body: tuple[str, Sequence[float]] | None,
 ) -> ArmKinematics:
-    """:func:`attach_link_volumes` as :func:`~oac_drake.model.add_arm` was asked, at ``arm``'s tip.
+    """:func:`attach_link_volumes` as :func:`~oac_drake.model.add_arm` was asked.
 
-    ``tip_in_body`` placed the frame ``tip_frame``; it applies where ``arm``
-    ends at that frame, and is left out where it ends at another.
+    The capsules are fitted with ``add_arm``'s own tip (they are per body, so
+    ``arm`` may end at another frame of the same chain), from the cache that
+    :func:`prefit_link_volumes` filled when the model was added.
     """
-    tip = arm.tip_frame.name()
-    return attach_link_volumes(
-        arm, mode, model, base_frame, tip, tip_in_body if tip == tip_frame else None
-    )
+    return attach_link_volumes(arm, mode, model, base_frame, tip_frame, tip_in_body)
+
+
+def prefit_link_volumes(
+    mode: str,
+    model: str | Path | None,
+    base_frame: str | None,
+    tip_frame: str,
+    tip_in_body: tuple[str, Sequence[float]] | None,
+) -> None:
+    """Fits the capsules :func:`requested_volumes` will attach, while the model's file is there.
+
+    For ``add_arm(finalize=False)``: the arm is described later, perhaps
+    after a temporary model file is gone.
+    """
+    if mode == "chain" or model is None:  # the shipped arm's "auto" is its chain
+        return
+    tip = None if tip_in_body is None else (tip_in_body[0], tuple(map(float, tip_in_body[1])))
+    _model_capsules(str(model), base_frame, tip_frame, tip)
 
 
 def capsule_segments(arm: ArmKinematics, capsules: Sequence[LinkCapsule]) -> LinkSegments:

@@ -222,7 +222,6 @@ class ObstacleGeometry(LeafSystem):
         stop at the first contact with geometry it does not know.
         """
         inspector = cast(SceneGraph, self._scene_graph).model_inspector()
-        self._scene_graph = None
         ours = set(self._geometry_ids)
         for other in inspector.GetAllGeometryIds():
             if other in ours or inspector.GetProximityProperties(other) is None:
@@ -234,6 +233,7 @@ class ObstacleGeometry(LeafSystem):
                     "would push on it: build the ObstacleGeometry after plant.Finalize() "
                     "and every other geometry"
                 )
+        self._scene_graph = None  # checked: every later calc skips it
 
     def _calc(self, context, output) -> None:
         if self._scene_graph is not None:

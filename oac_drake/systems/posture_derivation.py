@@ -23,17 +23,17 @@ from oac_drake.systems.arm_gains import (
 )
 
 #: The working samples: how many, their spread about home [rad or m] and
-#: the seed that draws them. 24 or 48 samples give the same stability on
-#: the test arms (docs/robots.md); 12 leave an arm's heaviest poses out.
+#: the seed that draws them (docs/robots.md).
 WORKING_SAMPLES = 24
 WORKING_SPREAD = 1.0
 WORKING_SEED = 1
 #: Samples where the configuration Jacobian J_y is this ill-conditioned are
 #: skipped: near a singularity n = J_y^{-1} e_i, and the self-motion inertia
 #: and gravity stiffness it gives, grow as the condition number squared,
-#: and a row designed for them is too stiff everywhere else. The registry
-#: arms' home samples are below 11.
-MAX_CONDITION = 100.0
+#: and a row designed for them is too stiff everywhere else (at 100 the
+#: Panda's rows asked 17 times their effort at the design error). The
+#: registry arms' home samples are below 11.
+MAX_CONDITION = 30.0
 #: Bandwidth every posture row gets on its self-motion [rad/s].
 POSTURE_BANDWIDTH = 10.0
 #: Floor of a posture row's stiffness [N m/rad], which light rows take.

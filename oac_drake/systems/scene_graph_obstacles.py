@@ -125,7 +125,9 @@ class SceneGraphObstacles(LeafSystem):
             cover_margin: how far a cover may reach beyond its shape [m].
 
         Raises:
-            InvalidInputError: a period or margin not > 0, or an unsupported shape.
+            InvalidInputError: a period or margin not > 0, a ``soi_margin`` list
+                not one value per geometry, an id that is not the SceneGraph's
+                geometry, or an unsupported shape.
         """
         super().__init__()
         if not (np.isfinite(period) and period > 0):
