@@ -327,9 +327,9 @@ def add_arm(
 
 def _with_volumes(arm: ArmKinematics, volumes: tuple) -> ArmKinematics:
     # link_volumes fits its capsules with add_arm, in a plant of its own.
-    from oac_drake.model.link_volumes import requested_volumes
+    from oac_drake.model.link_volumes import attach_link_volumes
 
-    return requested_volumes(arm, *volumes)
+    return attach_link_volumes(arm, *volumes)
 
 
 def arm_kinematics(

@@ -60,23 +60,6 @@ def attach_link_volumes(
     return dataclasses.replace(arm, link_segments=capsule_segments(arm, capsules))
 
 
-def requested_volumes(
-    arm: ArmKinematics,
-    mode: str,
-    model: str | Path | None,
-    base_frame: str | None,
-    tip_frame: str,
-    tip_in_body: tuple[str, Sequence[float]] | None,
-) -> ArmKinematics:
-    """:func:`attach_link_volumes` as :func:`~oac_drake.model.add_arm` was asked.
-
-    The capsules are fitted with ``add_arm``'s own tip (they are per body, so
-    ``arm`` may end at another frame of the same chain), from the cache that
-    :func:`prefit_link_volumes` filled when the model was added.
-    """
-    return attach_link_volumes(arm, mode, model, base_frame, tip_frame, tip_in_body)
-
-
 def prefit_link_volumes(
     mode: str,
     model: str | Path | None,
@@ -84,10 +67,11 @@ def prefit_link_volumes(
     tip_frame: str,
     tip_in_body: tuple[str, Sequence[float]] | None,
 ) -> None:
-    """Fits the capsules :func:`requested_volumes` will attach, while the model's file is there.
+    """Fits the capsules :func:`attach_link_volumes` will attach, while the model's file is there.
 
     For ``add_arm(finalize=False)``: the arm is described later, perhaps
-    after a temporary model file is gone.
+    after a temporary model file is gone, and perhaps at a tip of its own;
+    the capsules (per body) are fitted with ``add_arm``'s tip.
     """
     if mode == "chain" or model is None:  # the shipped arm's "auto" is its chain
         return
