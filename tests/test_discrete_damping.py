@@ -175,6 +175,8 @@ def test_a_damper_a_period_late_settles_within_the_default_bound():
         previous = v = rng.normal(size=4)
         for _ in range(300):
             previous, v = v, v - late @ previous
+            if np.linalg.norm(v) > 1e6:  # grown: stop before it overflows
+                break
         assert bool(np.linalg.norm(v) > 1e3) == grows
 
 

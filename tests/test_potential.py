@@ -348,6 +348,27 @@ def test_elbow_sphere_closed_loop_has_no_collision():
     assert result.built.diagram.GetSubsystemByName("obstacle_constraints") is not None
 
 
+def test_step_times_count_the_tracking_as_diffik_does():
+    """A run's step time is the controller's update plus the tracking in its period."""
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    # A 2 ms period on the 1 ms plant: two tracking evaluations per step.
+    scenario = load_scenario("elbow_sphere").replace(control_period=0.002)
+    result = run_scenario(scenario, "potential", duration=0.2)
+    added = result.built.controller
+    ctrl, timer = added.systems["controller"], added.systems["timer"]
+    own, total = ctrl.step_times_us(), added.step_times_us()
+    assert own.size == total.size == 100
+    np.testing.assert_allclose(ctrl.step_sample_times(), 0.002 * np.arange(100), atol=1e-12)
+    tracking = total - own
+    slots = np.floor(timer.sample_times() / 0.002 + 1e-9).astype(int)
+    per_step = np.bincount(slots, weights=timer.step_ns() / 1e3, minlength=100)[:100]
+    np.testing.assert_allclose(tracking, per_step, rtol=1e-12, atol=1e-9)
+    assert np.all(tracking > 0.0)
+    assert result.metrics["controller_step_us_median"] == pytest.approx(float(np.median(total)))
+
+
 def test_velocity_bounds_stay_within_the_velocity_limits_far_past_a_margin():
     """A joint far past its upper margin is sent back, at most at its velocity limit."""
     lo, hi = joint_velocity_bounds(

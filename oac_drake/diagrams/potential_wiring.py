@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from oac_drake.core.joint_limit_rows import JointLimitRows
@@ -18,6 +20,7 @@ from oac_drake.systems.potential_controller import (
     PotentialController,
     PotentialControllerConfig,
 )
+from oac_drake.systems.timed_pass_through import TimedPassThrough, combine_step_times_us
 
 #: Rows of the constraint system: every pair within the influence distance.
 MAX_ROWS = 16
@@ -42,9 +45,15 @@ def add_potential_controller(
         wiring: where the controller plugs in.
         config: its settings; a period of None is the scenario's.
 
+    The tracking's torques reach the plant through
+    ``potential_actuation_timer`` (a :class:`TimedPassThrough`): the
+    returned ``step_times_us()`` gives, per control period, the
+    controller's update plus the tracking computation [us], as diffik's does.
+
     Returns:
         The pipeline's ports and handles; ``systems["controller"]`` is the
-        PotentialController, ``systems["integrator"]`` its command integrator.
+        PotentialController, ``systems["integrator"]`` its command integrator,
+        ``systems["timer"]`` the timer.
 
     Raises:
         InvalidInputError: the config's period is not the scenario's, or a
@@ -72,20 +81,38 @@ def add_potential_controller(
         influence_distance=config.influence_distance,
         extra_rows=() if joint_limits is None else (joint_limits,),
     )
-    integrator, actuation_port = add_joint_tracking(wiring, "potential", kp, kd)
+    # The tracking's torques pass through a timer on their way to the plant,
+    # so that a step's time is the command's and its tracking's, as diffik's.
+    timer = wiring.add("potential_actuation_timer", TimedPassThrough(wiring.actuation.size()))
+    integrator, _ = add_joint_tracking(
+        dataclasses.replace(wiring, actuation=timer.get_input_port()), "potential", kp, kd
+    )
+    b.Connect(timer.get_output_port(), wiring.actuation)
     b.Connect(
         ctrl.get_commanded_velocity_output_port(),
         integrator.get_commanded_velocity_input_port(),
     )
+    period = wiring.scenario.control_period
+
+    def step_times():
+        return combine_step_times_us(
+            period,
+            ctrl.step_sample_times(),
+            ctrl.step_times_us() * 1e3,
+            timer.sample_times(),
+            timer.step_ns(),
+        )
+
     return AddedController(
-        actuation=actuation_port,
+        actuation=timer.get_output_port(),
         status=ctrl.get_status_output_port(),
         redundancy=ctrl.redundancy,
-        step_times_us=ctrl.step_times_us,
+        step_times_us=step_times,
         constraints=constraints,
         systems={
             "controller": ctrl,
             "obstacle_constraints": constraints,
             "integrator": integrator,
+            "timer": timer,
         },
     )

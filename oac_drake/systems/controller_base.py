@@ -97,6 +97,7 @@ class ArmController(LeafSystem):
     def __init__(self):
         super().__init__()
         self._step_times_ns: list[int] = []
+        self._step_sample_times: list[float] = []
         self._actuation_group: int | None = None  # see _declare_actuation_output
         self._status_group: int | None = None  # see _declare_status_output
         self._rows_seen = False  # whether the last step's active_constraints had a value
@@ -277,6 +278,7 @@ class ArmController(LeafSystem):
         discrete_state.set_value(self._state_index, x)
         self._write_actuation(discrete_state, x)
         self._step_times_ns.clear()
+        self._step_sample_times.clear()
         self._speed_report.reset()
 
     @final
@@ -287,6 +289,7 @@ class ArmController(LeafSystem):
         self._checked_step(context, x)
         self._write_actuation(discrete_state, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)
+        self._step_sample_times.append(context.get_time())
 
     def _write_actuation(self, discrete_state, x: np.ndarray) -> None:
         """Copies the torque slice of ``x`` (in actuator order) and its status into their groups.
@@ -419,6 +422,10 @@ class ArmController(LeafSystem):
     def step_times_us(self) -> np.ndarray:
         """Wall-clock duration of every discrete update so far [us]."""
         return np.asarray(self._step_times_ns, dtype=float) / 1e3
+
+    def step_sample_times(self) -> np.ndarray:
+        """Context time of every discrete update so far [s], as :meth:`step_times_us`."""
+        return np.asarray(self._step_sample_times, dtype=float)
 
 
 def _numpy_inputs_finite(state, reference, g, error_rate, jacobian) -> bool:
