@@ -102,3 +102,109 @@ def test_a_joint_limit_margin_the_arm_cannot_take_is_refused_when_the_controller
         with pytest.raises(InvalidInputError, match="margin"):
             AdaptiveController(arm, config)
     AdaptiveController(arm, AdaptiveControllerConfig(joint_limit_margin=-1.0))  # rows off: unread
+
+
+def _arm_in_a_diagram(name: str | None = None):
+    """An arm added to a plant and SceneGraph of a diagram of its own: (arm, scene_graph)."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
+    instance, _ = add_arm(plant, name, finalize=False) if name else add_arm(plant, finalize=False)
+    plant.Finalize()
+    return arm_kinematics(plant, instance), scene_graph
+
+
+def test_rows_of_an_arm_with_other_joints_are_refused_wrapped_or_not():
+    # The UR5's six joints against the shipped arm's seven: the compiled limit
+    # kernel would read and write past the rows' arrays.
+    arm, _ = _arm_in_a_diagram()
+    ur5, _ = _arm_in_a_diagram("ur5")
+    config = AdaptiveControllerConfig(joint_limit_constraints=True)
+    for zone_lead in (0.0, None):  # plain rows, and rows kept to the zone (the default)
+        settings = (
+            config
+            if zone_lead is None
+            else AdaptiveControllerConfig(joint_limit_constraints=True, zone_lead=zone_lead)
+        )
+        rows = adaptive_arm_limit_sources(settings, ur5)
+        with pytest.raises(InvalidInputError, match="JointLimitRows for 6 joints; the arm has 7"):
+            ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.09, extra_rows=rows)
+
+
+def test_joint_limit_rows_refuse_a_state_of_another_size():
+    from oac_drake.core.extra_rows import ChainState
+
+    arm, _ = _arm_in_a_diagram()
+    config = AdaptiveControllerConfig(joint_limit_constraints=True)
+    (rows,) = adaptive_arm_limit_sources(config, arm)
+    six = np.zeros(6)
+    state = ChainState(six, six, np.tile(np.eye(4), (7, 1, 1)), np.zeros((7, 3)), np.zeros((6, 3)))
+    with pytest.raises(InvalidInputError, match="for 7 joints given a state of 6"):
+        rows.values(state)
+
+
+def test_rows_built_for_another_arm_of_as_many_joints_are_refused():
+    """The Panda's limits on the shipped arm would report a violated row that is not there."""
+    arm, scene_graph = _arm_in_a_diagram()
+    panda, panda_scene = _arm_in_a_diagram("panda")
+    both = AdaptiveControllerConfig(
+        joint_limit_constraints=True, self_collision=SelfCollisionSettings()
+    )
+    for source in adaptive_arm_limit_sources(both, panda, panda_scene):
+        with pytest.raises(InvalidInputError, match="built for another arm .*panda_joint1"):
+            ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.09, extra_rows=[source])
+    # Its own arm's rows, and rows built by hand (which say no arm), are taken.
+    own = adaptive_arm_limit_sources(both, arm, scene_graph)
+    assert len(own) == 2
+    ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.09, extra_rows=own)
+    from oac_drake.core.joint_limit_rows import JointLimitRows
+
+    by_hand = JointLimitRows(arm.lower_position_limits() + 0.1, arm.upper_position_limits() - 0.1)
+    ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.09, extra_rows=[by_hand])
+
+
+def test_self_collision_rows_refuse_a_scene_graph_that_is_not_the_arms():
+    from pydrake.geometry import SceneGraph
+
+    arm, _ = _arm_in_a_diagram()
+    _, other_scene = _arm_in_a_diagram()
+    config = AdaptiveControllerConfig(self_collision=SelfCollisionSettings())
+    for wrong in (SceneGraph(), other_scene):
+        with pytest.raises(InvalidInputError, match="this SceneGraph does not hold it"):
+            adaptive_arm_limit_sources(config, arm, wrong)
+    with pytest.raises(InvalidInputError, match="got a MultibodyPlant"):
+        adaptive_arm_limit_sources(config, arm, arm.plant)
+
+
+def test_an_abort_by_the_constraint_systems_cap_says_so(caplog):
+    """Rows capped below r abort on the constraint system's verdict, and the log names the cap."""
+    import logging
+
+    from oac_drake.core.evaluation import ActiveConstraints
+    from oac_drake.systems.controller_status import ControllerStatus
+
+    arm, _ = _arm_in_a_diagram()
+    controller = AdaptiveController(arm)
+    assert controller.redundancy == 4 and controller.activation_zone > 0.0
+    kept = 2  # a constraint system of max_rows 2, with 3 pairs inside their SOIs, 5 in the zone
+    rows = ActiveConstraints(
+        error=np.full(kept, 0.01), error_rate=np.zeros(kept), jacobian=np.ones((kept, 7)) * 0.1,
+        g=np.full(kept, -0.01), links=np.array([3, 4]), obstacle_ids=np.array([0, 1]),
+        points=np.zeros((kept, 3)), normals=np.tile([1.0, 0.0, 0.0], (kept, 1)),
+        count=5, overloaded=True, aborted=True, violated=3,
+    )  # fmt: skip
+    context = controller.CreateDefaultContext()
+    q = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    controller.get_state_input_port().FixValue(context, np.concatenate([q, np.zeros(7)]))
+    tip = arm.chain_points_at(q)[0][-1]
+    controller.get_ee_reference_input_port().FixValue(context, np.concatenate([tip, np.zeros(6)]))
+    controller.get_active_constraints_input_port().FixValue(context, Value[object](rows))
+    simulator = Simulator(controller, context)
+    with caplog.at_level(logging.WARNING):
+        simulator.AdvanceTo(0.002)
+    status = controller.get_status_output_port().Eval(simulator.get_context())
+    assert int(status[0]) == ControllerStatus.ABORTED
+    (message,) = [r.getMessage() for r in caplog.records if "aborted" in r.getMessage()]
+    assert message.startswith("3 constraints inside their SOI or margin (5 within the activation")
+    assert (
+        "the constraint system's cap of 2 rows (its max_rows; the controller has r = 4)" in message
+    )

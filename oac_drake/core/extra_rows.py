@@ -95,6 +95,16 @@ class NearerThan:
     def __init__(self, source: RowSource, distance: float):
         self.source, self.distance = source, float(distance)
 
+    @property
+    def num_joints(self) -> int:
+        """The source's n (AttributeError if it does not say)."""
+        return self.source.num_joints  # type: ignore[attr-defined]
+
+    @property
+    def built_for(self) -> tuple | None:
+        """The arm the source was built for, as its ``built_for`` says, or None."""
+        return getattr(self.source, "built_for", None)
+
     def values(self, state: ChainState) -> np.ndarray:
         g = self.source.values(state)
         return np.where(g < self.distance, g, np.inf)

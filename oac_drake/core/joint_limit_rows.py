@@ -104,6 +104,9 @@ class JointLimitRows:
         if not (np.isfinite(scale).all() and (scale > 0.0).all()):
             raise InvalidInputError(f"joint-limit row scales must be finite and > 0; got {scale}")
         self.lower, self.upper, self.margin, self.scale = lower, upper, margin, scale
+        #: The signature of the arm these rows were built for (set by who built
+        #: them for one, e.g. ``ArmKinematics.signature()``), or None.
+        self.built_for: tuple | None = None
         self.braking = None if braking is None else check_braking(braking)
         # The distance value plus this is the distance left to the limit itself.
         self._to_limit = margin * scale
@@ -130,6 +133,14 @@ class JointLimitRows:
     def values(self, state: ChainState) -> np.ndarray:
         """(n, 2) g of every joint: column 0 the lower limit, column 1 the upper (inf: none)."""
         if self._kernel_braking is not None:
+            n = self._offset.shape[0]
+            # The kernel reads every joint of the state unchecked: a state of
+            # another arm would be read (and written) past its end.
+            if state.theta.shape != (n,) or state.theta_dot.shape != (n,):
+                raise InvalidInputError(
+                    f"joint-limit rows for {n} joints given a state of "
+                    f"{state.theta.shape[0]} joint values and {state.theta_dot.shape[0]} rates"
+                )
             out = np.empty(self._offset.shape)
             limit_kernels.limit_values(
                 np.ascontiguousarray(state.theta, dtype=float),

@@ -130,6 +130,9 @@ class SelfCollisionRows:
         swap = links[pairs[:, 0]] > links[pairs[:, 1]]
         pairs[swap] = pairs[swap][:, ::-1]
         self.num_joints = int(num_joints)
+        #: The signature of the arm these rows were built for, or None (see
+        #: ``JointLimitRows.built_for``).
+        self.built_for: tuple | None = None
         self.pairs = pairs
         self.margin = float(margin)
         self.radii = radii

@@ -139,6 +139,18 @@ class ArmKinematics:
             return slice(0, n), slice(n, 2 * n)
         return self.position_indices, n + self.velocity_indices
 
+    def signature(self) -> tuple:
+        """What tells this arm's chain from another's: its joints' names and position limits.
+
+        Row sources built for an arm record it (``built_for``), so that a
+        constraint system on another arm refuses them.
+        """
+        lower, upper = self.lower_position_limits(), self.upper_position_limits()
+        return tuple(
+            (joint.name(), float(lo), float(hi))
+            for joint, lo, hi in zip(self.joints, lower, upper, strict=True)
+        )
+
     def lower_position_limits(self) -> np.ndarray:
         """Joint position lower limits in chain order."""
         return np.array([j.position_lower_limits()[0] for j in self.joints])

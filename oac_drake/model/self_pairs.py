@@ -141,11 +141,12 @@ def self_collision_rows(
     rows = SelfCollisionRows(arm.num_joints, links, ends, radii, pairs, margin, prune_distance)
     if callable(scale):
         scale = scale(rows)
-    if scale is None:
-        return rows
-    return SelfCollisionRows(
-        arm.num_joints, links, ends, radii, pairs, margin, prune_distance, scale
-    )
+    if scale is not None:
+        rows = SelfCollisionRows(
+            arm.num_joints, links, ends, radii, pairs, margin, prune_distance, scale
+        )
+    rows.built_for = arm.signature()
+    return rows
 
 
 def self_pair_row_scales(

@@ -375,13 +375,15 @@ def joint_limit_rows(
     braking = None
     if config.joint_limit_braking is not None and config.activation_zone > 0.0:
         braking = (config.activation_zone, *config.joint_limit_braking)
-    return JointLimitRows(
+    rows = JointLimitRows(
         arm.lower_position_limits(),
         arm.upper_position_limits(),
         config.joint_limit_margin,
         joint_limit_row_scales(nominal or arm),
         braking,
     )
+    rows.built_for = arm.signature()
+    return rows
 
 
 def zone_lead(config: AdaptiveControllerConfig) -> tuple[float, float]:

@@ -403,8 +403,7 @@ class AdaptiveController(ArmController):
         """The hold of an aborted task: latches ABORTED (logged) when ``aborts``, then holds."""
         q, v = state[self._q_take], state[self._v_take]
         if aborts:
-            message = "%d constraints active with only r = %d rows: task aborted, holding the arm"
-            _log.warning(message, active.count, self._r)
+            _log.warning("%s: task aborted, holding the arm", self._abort_reason(active))
             x[self._status_code] = _ABORTED
             self._capture_hold(x, q)
         x[self._status_code + 1] = active.count
@@ -421,6 +420,20 @@ class AdaptiveController(ArmController):
         if policy is None:
             return active.aborted or (over and not active.overloaded)
         return over and policy == "abort"
+
+    def _abort_reason(self, active) -> str:
+        """Why ``active`` aborts the task, in the terms :meth:`_aborts` decides by."""
+        if self._zone > 0.0:
+            inside = f"{active.violated} constraints inside their SOI or margin"
+            zone = f" ({active.count} within the activation zone)"
+        else:
+            inside, zone = f"{active.count} constraints active", ""
+        if (active.violated if self._zone > 0.0 else active.count) > self._r:
+            return f"{inside}{zone} with only r = {self._r} rows"
+        return (
+            f"{inside}{zone}: more than the constraint system's cap of "
+            f"{active.g.shape[0]} rows (its max_rows; the controller has r = {self._r})"
+        )
 
     def _capture_hold(self, x, q):
         """The hold's target: q where measured (else the last one) and the model's gravity."""

@@ -48,7 +48,8 @@ def self_collision_sources(
     not depend on a row's scale).
 
     Raises:
-        InvalidInputError: ``settings`` without a ``scene_graph``.
+        InvalidInputError: ``settings`` without a ``scene_graph``, or a
+            ``scene_graph`` that is not the arm's plant's.
     """
     if settings is None:
         return []
@@ -56,6 +57,18 @@ def self_collision_sources(
         raise InvalidInputError(
             "self-collision rows are fitted to the arm's collision geometry: pass the "
             "SceneGraph the arm's plant is registered with"
+        )
+    if not callable(getattr(scene_graph, "model_inspector", None)):
+        raise InvalidInputError(
+            "self-collision rows take the SceneGraph the arm's plant is registered with; "
+            f"got a {type(scene_graph).__name__}"
+        )
+    source = arm.plant.get_source_id() if arm.plant.geometry_source_is_registered() else None
+    if source is None or not scene_graph.model_inspector().SourceIsRegistered(source):
+        raise InvalidInputError(
+            "self-collision rows are fitted to the arm's collision geometry, and this "
+            "SceneGraph does not hold it: pass the SceneGraph the arm's plant is registered "
+            "with (AddMultibodyPlantSceneGraph's second value)"
         )
     scale = None
     if gains_arm is not None:

@@ -142,10 +142,17 @@ class ObstacleConstraintSystem(LeafSystem):
                     "extra_rows takes row sources (with values() and rows(), e.g. "
                     f"JointLimitRows, SelfCollisionRows); got {excerpt(source)}"
                 )
+            # A wrapper (NearerThan) is named by what it wraps.
+            kind = type(getattr(source, "source", source)).__name__
             joints = getattr(source, "num_joints", n)
             if joints != n:
+                raise InvalidInputError(f"a {kind} for {joints} joints; the arm has {n}")
+            built_for = getattr(source, "built_for", None)
+            if built_for is not None and built_for != arm.signature():
                 raise InvalidInputError(
-                    f"a {type(source).__name__} for {joints} joints; the arm has {n}"
+                    f"a {kind} built for another arm ({_describe_arm(built_for)}); this "
+                    f"constraint system's arm is {_describe_arm(arm.signature())}: build "
+                    "the rows on the arm of the constraint system"
                 )
         self._extra_rows = extra_rows
         self._q_index, self._v_index = arm.state_selectors()
@@ -361,3 +368,8 @@ class ObstacleConstraintSystem(LeafSystem):
         else:
             # Nothing within the pruning margin (or no obstacle at all).
             output.SetAtIndex(0, np.inf if evaluation.g.size == 0 else self._prune)
+
+
+def _describe_arm(signature: tuple) -> str:
+    """An arm's signature (``ArmKinematics.signature``) as its joints' names and limits."""
+    return ", ".join(f"{name} [{lower:.4g}, {upper:.4g}]" for name, lower, upper in signature)
