@@ -90,6 +90,10 @@ class TimeSeries:
     joint_speed_ratio: np.ndarray | None = None  # (T,) max over joints of |v_i| / v_max,i
     # Episodes of a joint torque ringing fast (torque_oscillation; None: not looked for).
     oscillations: list[TorqueOscillation] | None = None
+    # (T, 2n) the arm's logged state [q; v], in the plant's order for its model
+    # instance (ArmKinematics.position_indices and velocity_indices map it to
+    # chain order); None: not kept.
+    states: np.ndarray | None = None
 
 
 def time_series(
@@ -166,6 +170,7 @@ def time_series(
         self_measured,
         joint_speed_ratios(arm, states),
         torque_oscillations(times, torques, limits),
+        states,
     )
 
 

@@ -34,6 +34,20 @@ def test_a_run_reports_its_fastest_joint_against_its_limit():
     assert 0.05 < ratio < 1.0
 
 
+def test_a_run_keeps_the_arms_state_it_measured():
+    """The series' states are the logged [q; v]: the tip they put the arm at is ee_position's."""
+    result = run("elbow_sphere", "adaptive")
+    series, arm = result.series, result.built.arm
+    n = arm.num_joints
+    assert series.states.shape == (series.times.size, 2 * n)
+    for i in (0, series.times.size // 2, series.times.size - 1):
+        q = series.states[i, arm.position_indices]
+        tip = arm.chain_points_at(q)[0][-1]
+        np.testing.assert_allclose(tip, series.ee_position[i], atol=1e-9)
+    speeds = np.abs(series.states[:, n + arm.velocity_indices]) / arm.velocity_limits()
+    assert speeds.max(axis=1).max() == pytest.approx(result.metrics["max_joint_speed_ratio"])
+
+
 def test_elbow_sphere_is_a_real_test_without_avoidance():
     assert run("elbow_sphere", "none").metrics["max_soi_penetration_m"] >= 0.020
 
