@@ -73,10 +73,24 @@ def _closest_to_a_limit(with_sources: bool) -> float:
     return float(np.min(np.minimum(q - lower, upper - q)))
 
 
-def test_joint_limit_rows_wired_by_hand_keep_the_joint_off_its_limit():
-    """The setting acts through the constraint system's rows: without them the stop is hit."""
-    assert _closest_to_a_limit(with_sources=False) <= 1e-6
-    assert _closest_to_a_limit(with_sources=True) > 0.1
+def test_joint_limit_rows_wired_by_hand_keep_the_joint_off_its_limit(caplog):
+    """The setting acts through the constraint system's rows: without them the stop is hit.
+
+    A controller whose settings ask for rows its input does not offer says so, once.
+    """
+    import logging
+
+    def asked_for(records) -> list[str]:
+        return [r.getMessage() for r in records if "offers none" in r.getMessage()]
+
+    with caplog.at_level(logging.WARNING):
+        assert _closest_to_a_limit(with_sources=False) <= 1e-6
+    (message,) = asked_for(caplog.records)
+    assert "ask for joint-limit rows" in message and "adaptive_arm_limit_sources" in message
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert _closest_to_a_limit(with_sources=True) > 0.1
+    assert asked_for(caplog.records) == []
 
 
 def test_self_collision_rows_need_the_scene_graph():

@@ -27,9 +27,9 @@ def add_adaptive_controller(
     """Adds "obstacle_constraints" and the adaptive "controller" and connects them.
 
     The constraint system has r = n - m rows and the scenario's overload
-    policy, and the arm's joint-limit and self-collision rows unless the
-    config turns them off;
-    it shares its chain kinematics with the controller. With
+    policy, and the arm's joint-limit and self-collision rows that the config
+    and the scenario ask for (none for the "none" baseline, blind to every
+    row); it shares its chain kinematics with the controller. With
     ``config.obstacle_constraints`` False its rows are left unconnected: the
     controller is blind to the obstacles (the "none" baseline), and the
     constraint system only measures.
@@ -50,7 +50,8 @@ def add_adaptive_controller(
     config = with_scenario_task(with_scenario_period(config, wiring.scenario), wiring.scenario)
     # The default gains are derived from the arm alone: the payload is unknown.
     nominal = payload_free_arm(wiring)
-    config = with_arm_limit_rows(config, wiring.scenario)
+    if config.obstacle_constraints:  # the "none" baseline is blind to every row
+        config = with_arm_limit_rows(config, wiring.scenario)
     ctrl = wiring.add("controller", AdaptiveController(wiring.arm, config, nominal))
     connect_controller_inputs(wiring, ctrl, full_pose=config.task_dimension == 6)
     b.Connect(ctrl.get_actuation_output_port(), wiring.actuation)

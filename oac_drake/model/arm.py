@@ -140,11 +140,7 @@ class ArmKinematics:
         return self.position_indices, n + self.velocity_indices
 
     def signature(self) -> tuple:
-        """What tells this arm's chain from another's: its joints' names and position limits.
-
-        Row sources built for an arm record it (``built_for``), so that a
-        constraint system on another arm refuses them.
-        """
+        """Its joints' names and position limits: what row sources record of their arm."""
         lower, upper = self.lower_position_limits(), self.upper_position_limits()
         return tuple(
             (joint.name(), float(lo), float(hi))

@@ -144,6 +144,9 @@ class AdaptiveController(ArmController):
         check_arm_settings(config, arm, posture)
         r = n - m
         self._arm, self._config = arm, config
+        asked = ["joint-limit rows"] if config.joint_limit_constraints else []
+        asked += ["self-collision rows"] if config.self_collision is not None else []
+        self.arm_rows_asked = " and ".join(asked)
         self._n, self._m, self._r = n, m, r
         self._posture = np.array(posture)
         self._zone = float(config.activation_zone)

@@ -18,10 +18,16 @@ from oac_drake.core.compiled.finite_kernels import (
 )
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import ActiveConstraints
-from oac_drake.core.validation import all_finite
 from oac_drake.errors import InvalidInputError
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.systems.asked_rows import warn_if_rows_missing
 from oac_drake.systems.controller_status import ControllerStatus
+from oac_drake.systems.fault_checks import (
+    merged_spans,
+    numpy_inputs_finite,
+    numpy_spans_finite,
+    read_only_none,
+)
 from oac_drake.systems.speed_report import SpeedReport
 from oac_drake.systems.tip_motion import check_same_tip
 
@@ -93,6 +99,9 @@ class ArmController(LeafSystem):
     #: Whether ``_step`` reports OVERSPEED itself (a compiled step, in its
     #: kernel); the base logs it either way.
     checks_speed_in_step: bool = False
+    #: The rows of the arm's own that the settings ask the constraint system
+    #: for (e.g. "joint-limit and self-collision rows"); "" for none.
+    arm_rows_asked: str = ""
 
     def __init__(self):
         super().__init__()
@@ -102,10 +111,11 @@ class ArmController(LeafSystem):
         self._status_group: int | None = None  # see _declare_status_output
         self._rows_seen = False  # whether the last step's active_constraints had a value
         self._chain_checked = False  # whether a step took a chain, checked against _arm
+        self._arm_rows_checked = False  # whether an initialization looked for arm_rows_asked
         self._log = logging.getLogger(type(self).__module__)
         # The FAULT checks: one compiled call each, or the numpy reference.
-        self._inputs_finite = inputs_finite if use_numba() else _numpy_inputs_finite
-        self._spans_finite = spans_finite if use_numba() else _numpy_spans_finite
+        self._inputs_finite = inputs_finite if use_numba() else numpy_inputs_finite
+        self._spans_finite = spans_finite if use_numba() else numpy_spans_finite
 
     # Declarations ----------------------------------------------------------
     def _declare_inputs(self, n: int, m: int) -> None:
@@ -156,7 +166,10 @@ class ArmController(LeafSystem):
         start = self._slices.get("start_time")
         self._start_time = None if start is None else start.start
         self._output_spans = np.array(
-            [(part.start, part.stop) for part in _spans(self._slices[name] for name in outputs)],
+            [
+                (part.start, part.stop)
+                for part in merged_spans(self._slices[name] for name in outputs)
+            ],
             dtype=np.int64,
         ).reshape(-1, 2)
         self._warm_up_checks()
@@ -257,7 +270,7 @@ class ArmController(LeafSystem):
             return
         n, m = self._n, self._m
         state, reference = np.zeros(2 * n), np.zeros(3 * m)
-        for active in (ActiveConstraints.none(n), _read_only_none(n)):
+        for active in (ActiveConstraints.none(n), read_only_none(n)):
             self._inputs_finite(state, reference, active.g, active.error_rate, active.jacobian)
         self._spans_finite(np.zeros(self._state_size), self._output_spans)
 
@@ -272,7 +285,11 @@ class ArmController(LeafSystem):
         x = np.zeros(self._state_size)
         if self._start_time is not None:
             x[self._start_time] = context.get_time()
-        self._start(x, cast(np.ndarray, self._state_port.Eval(context)), self._read_rows(context))
+        active = self._read_rows(context)
+        if self.arm_rows_asked and not self._arm_rows_checked:
+            self._arm_rows_checked = True
+            warn_if_rows_missing(self._log, self.get_name(), self.arm_rows_asked, active)
+        self._start(x, cast(np.ndarray, self._state_port.Eval(context)), active)
         if self.step_at_initialization:
             self._checked_step(context, x)
         discrete_state.set_value(self._state_index, x)
@@ -426,32 +443,3 @@ class ArmController(LeafSystem):
     def step_sample_times(self) -> np.ndarray:
         """Context time of every discrete update so far [s], as :meth:`step_times_us`."""
         return np.asarray(self._step_sample_times, dtype=float)
-
-
-def _numpy_inputs_finite(state, reference, g, error_rate, jacobian) -> bool:
-    """:func:`~oac_drake.core.compiled.finite_kernels.inputs_finite` on the numpy path."""
-    return all_finite(state, reference, g, error_rate, jacobian)
-
-
-def _numpy_spans_finite(x: np.ndarray, spans: np.ndarray) -> bool:
-    """:func:`~oac_drake.core.compiled.finite_kernels.spans_finite` on the numpy path."""
-    return all_finite(*[x[start:stop] for start, stop in spans])
-
-
-def _spans(parts) -> tuple[slice, ...]:
-    """The slices ``parts`` with adjacent ones merged: fewer reductions per step."""
-    merged: list[slice] = []
-    for part in sorted(parts, key=lambda p: p.start):
-        if merged and merged[-1].stop == part.start:
-            merged[-1] = slice(merged[-1].start, part.stop)
-        else:
-            merged.append(part)
-    return tuple(merged)
-
-
-def _read_only_none(n: int) -> ActiveConstraints:
-    """An empty ActiveConstraints with write-protected arrays, as the numpy path shares."""
-    none = ActiveConstraints.none(n)
-    for array in none[:8]:
-        array.setflags(write=False)
-    return none

@@ -25,14 +25,19 @@ from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
 
 
-def _with_chain(chain, evaluation, state: np.ndarray) -> ActiveConstraints:
+def _with_chain(chain, evaluation, state: np.ndarray, kinds: bool = False) -> ActiveConstraints:
     """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself.
 
     Built as a tuple (the last three fields replaced), not by ``_replace``.
+    ``kinds``: the rows' kinds are given even when every row is an obstacle's
+    (a system with rows of the arm's own: a controller that asks for them
+    tells a system without them by kinds None).
     """
-    return tuple.__new__(
-        ActiveConstraints, (*evaluation.active[:-3], chain, state.tobytes(), evaluation)
-    )
+    fields = evaluation.active[:-3]
+    if kinds and evaluation.active.kinds is None:  # fields end with kinds, chain_ends
+        obstacle_rows = np.zeros(evaluation.active.g.shape[0], dtype=np.int64)
+        fields = (*fields[:-2], obstacle_rows, fields[-1])
+    return tuple.__new__(ActiveConstraints, (*fields, chain, state.tobytes(), evaluation))
 
 
 class ObstacleConstraintSystem(LeafSystem):
@@ -313,7 +318,7 @@ class ObstacleConstraintSystem(LeafSystem):
             chain_state=chain_state,
             segments=segments,
         )
-        return _with_chain((points, axes), evaluated, state)
+        return _with_chain((points, axes), evaluated, state, kinds=bool(self._extra_rows))
 
     def _compiled_with_extra(self, q, v, obstacles: ObstacleSet, state) -> ActiveConstraints:
         """The compiled evaluation of the obstacle pairs, the extra rows merged in."""
@@ -338,7 +343,7 @@ class ObstacleConstraintSystem(LeafSystem):
         )
         if active is not evaluation.active:  # extra rows merged in
             evaluation = evaluation._replace(active=active)
-        return _with_chain((points, axes), evaluation, state)
+        return _with_chain((points, axes), evaluation, state, kinds=True)
 
     def _evaluation_of(self, context) -> ConstraintEvaluation | CompiledEvaluation:
         rows = cast(ActiveConstraints, self._active_port.Eval(context))

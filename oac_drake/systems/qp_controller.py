@@ -97,6 +97,7 @@ class QpController(ArmController):
         assert config.task_kp is not None and config.task_kd is not None  # with_arm_gains
         self._task_kp, self._task_kd = config.task_kp, config.task_kd
         self._config = config
+        self.arm_rows_asked = "self-collision rows" if config.self_collision is not None else ""
         self._K = K = int(config.max_obstacle_rows)
         self._dt = 0.001 if config.period is None else float(config.period)
         self._max_gap = 2.0 * self._dt  # a longer gap: the drift is not differenced
