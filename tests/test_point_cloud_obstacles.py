@@ -392,3 +392,22 @@ def test_voxels_wider_than_the_arm_margin_are_warned_about(arm_in_scene, caplog)
     with caplog.at_level(logging.WARNING, logger="oac_drake.systems.point_cloud_obstacles"):
         _system(arm_in_scene, voxel_size=0.05, point_soi=0.12)
     assert len(caplog.records) == 1 and "phantom obstacle" in caplog.records[0].getMessage()
+
+
+def test_a_camera_that_sees_nothing_is_said_once(arm_in_scene, caplog):
+    """No point in the crop: no obstacle, and one warning however many frames."""
+    import logging
+
+    system = _system(arm_in_scene)
+    blind = _context(system, np.full((4, 3), np.inf))  # a depth image of the sky
+    with caplog.at_level(logging.WARNING, logger="oac_drake.systems.point_cloud_obstacles"):
+        for _ in range(3):
+            assert _frame(system, blind).count == 0
+    assert [r.getMessage() for r in caplog.records if "no point within the crop" in r.getMessage()]
+    assert len(caplog.records) == 1
+    seeing = _system(arm_in_scene)
+    with caplog.at_level(logging.WARNING, logger="oac_drake.systems.point_cloud_obstacles"):
+        caplog.clear()
+        assert _frame(seeing, _context(seeing, [[0.7, -0.4, 0.7]])).count == 1
+        _frame(seeing, _context(seeing, np.full((4, 3), np.inf)))  # seen before: not blind
+    assert not caplog.records

@@ -240,3 +240,65 @@ def test_a_margin_per_geometry_of_the_wrong_length_or_an_unknown_id_is_a_clear_e
         SceneGraphObstacles(scene_graph, [*ids, other], PERIOD)
     with pytest.raises(InvalidInputError, match="not a geometry of this SceneGraph"):
         SceneGraphObstacles(scene_graph, [7], PERIOD)
+
+
+def test_one_id_or_an_id_twice_is_a_clear_error():
+    scene_graph = SceneGraph()
+    ids = ObstacleGeometry(scene_graph, obstacles=[BOX, CAPSULE]).geometry_ids
+    with pytest.raises(InvalidInputError, match="takes a sequence of GeometryId"):
+        SceneGraphObstacles(scene_graph, ids[0], PERIOD)
+    with pytest.raises(InvalidInputError, match="more than once"):
+        SceneGraphObstacles(scene_graph, [ids[0], ids[1], ids[0]], PERIOD)
+
+
+def test_no_geometry_is_said(caplog):
+    import logging
+
+    with caplog.at_level(logging.WARNING):
+        scene = SceneGraphObstacles(SceneGraph(), [], PERIOD)
+    assert scene.num_spheres == 0
+    assert any("over no geometry" in r.getMessage() for r in caplog.records)
+
+
+def _arm_with_a_gripper_and_a_table():
+    """The shipped arm with a gripper of its own model instance welded to its tip, and a table."""
+    from pydrake.geometry import Box
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
+    from pydrake.multibody.tree import SpatialInertia
+
+    from oac_drake.model import add_arm, arm_kinematics
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
+    instance, _ = add_arm(plant, finalize=False)
+    gripper = plant.AddRigidBody(
+        "gripper",
+        plant.AddModelInstance("gripper"),
+        SpatialInertia.SolidBoxWithMass(0.3, 0.08, 0.08, 0.06),
+    )
+    plant.WeldFrames(plant.GetFrameByName("ee", instance), gripper.body_frame())
+    plant.RegisterCollisionGeometry(
+        gripper, RigidTransform(), Box(0.08, 0.08, 0.06), "gripper_box", CoulombFriction()
+    )
+    table = plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform([0.6, 0.0, 0.2]), Box(0.4, 0.6, 0.05), "table",
+        CoulombFriction(),
+    )  # fmt: skip
+    plant.Finalize()
+    return arm_kinematics(plant, instance), scene_graph, table
+
+
+def test_a_gripper_welded_to_the_arm_is_the_arms_and_never_an_obstacle():
+    from oac_drake.model import arm_geometry_ids
+    from oac_drake.systems.scene_graph_obstacles import proximity_geometry_except
+
+    arm, scene_graph, table = _arm_with_a_gripper_and_a_table()
+    inspector = scene_graph.model_inspector()
+    own = arm_geometry_ids(arm)
+    assert "gripper::gripper_box" in {inspector.GetName(g) for g in own}
+    assert proximity_geometry_except(scene_graph, own) == [table]
+    every = proximity_geometry_except(scene_graph, [])
+    with pytest.raises(InvalidInputError, match=r"the arm's own geometry .*gripper_box"):
+        SceneGraphObstacles(scene_graph, every, PERIOD, arm=arm)
+    assert SceneGraphObstacles(scene_graph, [table], PERIOD, arm=arm).num_spheres > 0

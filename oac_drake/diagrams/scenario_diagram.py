@@ -31,6 +31,7 @@ from oac_drake.diagrams.scenario_warnings import (
 )
 from oac_drake.errors import InvalidInputError, ScenarioError
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
+from oac_drake.model.arm_geometry import arm_geometry_ids
 from oac_drake.model.link_volumes import attach_link_volumes
 from oac_drake.model.self_pairs import self_collision_geometry_pairs
 from oac_drake.scenarios.obstacle_config import CameraConfig
@@ -251,11 +252,7 @@ def build_scenario_diagram(
     state_port, actuation_input = add_faults(
         builder, scenario, arm, true_state_port, plant.get_actuation_input_port(instance)
     )
-    arm_geometry = [
-        gid
-        for body_index in plant.GetBodyIndices(instance)
-        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
-    ]
+    arm_geometry = arm_geometry_ids(arm)
     controller_obstacles = obstacles_port
     if scenario.obstacle_source == "camera" and not isinstance(config, DiffIkConfig):
         # Only the camera's view reaches the controller; DiffIK keeps its
@@ -265,9 +262,7 @@ def build_scenario_diagram(
             builder, scene_graph, arm, camera, state_port
         ).get_obstacles_output_port()
     if scenario.obstacle_source == "scene":
-        controller_obstacles = _add_scene_obstacles(
-            builder, scene_graph, scenario, geometry, arm_geometry
-        )
+        controller_obstacles = _add_scene_obstacles(builder, scene_graph, scenario, geometry, arm)
     wiring = ControllerWiring(
         builder=builder,
         plant=plant,
@@ -418,13 +413,13 @@ def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, s
         )
 
 
-def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm_geometry):
+def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm: ArmKinematics):
     """SceneGraphObstacles over every proximity geometry but the arm's; returns its output.
 
     A scenario shape keeps its SOI margin (a sphere's ``soi_radius - radius``);
     other geometry gets 0.1 m.
     """
-    named = proximity_geometry_except(scene_graph, arm_geometry)
+    named = proximity_geometry_except(scene_graph, arm_geometry_ids(arm))
     margins_of = {
         gid: (o.shape_soi_margin if o.kind != "sphere" else o.sphere_soi_radius - o.physical_radius)
         for gid, o in zip(geometry.geometry_ids, scenario.obstacles)
@@ -432,7 +427,9 @@ def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm
     margins = [margins_of.get(gid, 0.1) for gid in named]
     cover_of = {gid: o.cover_margin for gid, o in zip(geometry.geometry_ids, scenario.obstacles)}
     cover_margin = min(cover_of.values(), default=0.01)
-    scene = SceneGraphObstacles(scene_graph, named, scenario.control_period, margins, cover_margin)
+    scene = SceneGraphObstacles(
+        scene_graph, named, scenario.control_period, margins, cover_margin, arm=arm
+    )
     builder.AddNamedSystem("scene_graph_obstacles", scene)
     builder.Connect(scene_graph.get_query_output_port(), scene.get_query_object_input_port())
     return scene.get_obstacles_output_port()

@@ -6,6 +6,7 @@ from oac_drake.model.arm import (
     arm_kinematics,
     default_arm_path,
 )
+from oac_drake.model.arm_geometry import arm_bodies, arm_geometry_ids
 from oac_drake.model.capsules import LinkCapsule, fit_link_capsules
 from oac_drake.model.link_inertias import chain_link_inertias
 from oac_drake.model.link_volumes import LINK_VOLUME_MODES, attach_link_volumes
@@ -19,6 +20,8 @@ __all__ = [
     "LinkCapsule",
     "RobotSpec",
     "add_arm",
+    "arm_bodies",
+    "arm_geometry_ids",
     "arm_kinematics",
     "attach_link_volumes",
     "chain_link_inertias",

@@ -18,7 +18,10 @@ from oac_drake.systems.point_cloud_obstacles import PointCloudObstacles, PointCl
 from oac_drake.systems.potential_config import PotentialControllerConfig
 from oac_drake.systems.potential_controller import PotentialController
 from oac_drake.systems.qp_controller import QpController, QpControllerConfig
-from oac_drake.systems.scene_graph_obstacles import SceneGraphObstacles
+from oac_drake.systems.scene_graph_obstacles import (
+    SceneGraphObstacles,
+    proximity_geometry_except,
+)
 from oac_drake.systems.self_clearance_monitor import SelfClearanceMonitor
 from oac_drake.systems.trajectory_source import MinimumJerkTrajectorySource
 
@@ -44,5 +47,6 @@ __all__ = [
     "SceneGraphObstacles",
     "SelfClearanceMonitor",
     "adaptive_arm_limit_sources",
+    "proximity_geometry_except",
     "qp_arm_limit_sources",
 ]

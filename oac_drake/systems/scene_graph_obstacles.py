@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterable, Sequence
 from typing import cast
 
@@ -27,6 +28,10 @@ from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.sphere_cover import SphereCover, sphere_cover
 from oac_drake.errors import InvalidInputError, excerpt
+from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.arm_geometry import arm_geometry_ids
+
+_log = logging.getLogger(__name__)
 
 #: The fastest a scene's obstacle is taken to move [m/s], the bound a scenario
 #: file's velocities have: a sphere whose centre jumps faster between two
@@ -67,7 +72,8 @@ def shape_cover(inspector: SceneGraphInspector, geometry_id: GeometryId, margin:
         raise InvalidInputError(
             f"geometry {inspector.GetName(geometry_id)!r} is a {type(shape).__name__}; "
             "SceneGraphObstacles covers spheres, boxes, cylinders, capsules, ellipsoids, "
-            "meshes and convex shapes"
+            "meshes and convex shapes: leave it out of geometry_ids (a ground half space: "
+            "proximity_geometry_except(scene_graph, [*arm_geometry_ids(arm), ground_id]))"
         )
     return SphereCover(cover.centers + offset, cover.radii, cover.excess)
 
@@ -75,7 +81,13 @@ def shape_cover(inspector: SceneGraphInspector, geometry_id: GeometryId, margin:
 def proximity_geometry_except(
     scene_graph: SceneGraph, excluded: Iterable[GeometryId]
 ) -> list[GeometryId]:
-    """Every geometry with the proximity role but the ``excluded`` (e.g. the arm's)."""
+    """Every geometry with the proximity role but the ``excluded``.
+
+    E.g. ``excluded=arm_geometry_ids(arm)`` (``oac_drake.model``): the arm's
+    own links, and a tool or gripper welded to them, are not obstacles to it.
+    Geometry registered for illustration alone has no proximity role and is
+    not an obstacle.
+    """
     inspector = scene_graph.model_inspector()
     every = inspector.GetGeometryIds(
         GeometrySet(inspector.GetAllGeometryIds()),
@@ -111,6 +123,7 @@ class SceneGraphObstacles(LeafSystem):
         period: float,
         soi_margin: float | Sequence[float] = 0.1,
         cover_margin: float = 0.01,
+        arm: ArmKinematics | None = None,
     ):
         """Covers the geometry and declares the update.
 
@@ -123,15 +136,23 @@ class SceneGraphObstacles(LeafSystem):
             soi_margin: how far each sphere's SOI reaches beyond it [m]; one
                 value, or one per geometry.
             cover_margin: how far a cover may reach beyond its shape [m].
+            arm: the arm the obstacles are for: geometry of its own
+                (:func:`~oac_drake.model.arm_geometry.arm_geometry_ids`) is
+                refused. None: not checked.
 
         Raises:
             InvalidInputError: a period or margin not > 0, a ``soi_margin`` list
                 not one value per geometry, an id that is not the SceneGraph's
-                geometry, or an unsupported shape.
+                geometry, an id given twice, the arm's own geometry, or an
+                unsupported shape.
         """
         super().__init__()
         if not (np.isfinite(period) and period > 0):
             raise InvalidInputError(f"period must be a finite number > 0; got {period!r}")
+        if isinstance(geometry_ids, GeometryId) or not isinstance(geometry_ids, Iterable):
+            raise InvalidInputError(
+                f"geometry_ids takes a sequence of GeometryId; got {excerpt(geometry_ids)}"
+            )
         geometry_ids = list(geometry_ids)
         try:
             given = np.asarray(soi_margin, dtype=float)
@@ -152,8 +173,28 @@ class SceneGraphObstacles(LeafSystem):
                 raise InvalidInputError(
                     f"geometry_ids holds {excerpt(gid)}, which is not a geometry of this "
                     "SceneGraph: give the ids of its registered geometry (e.g. "
-                    "proximity_geometry_except(scene_graph, arm_geometry))"
+                    "proximity_geometry_except(scene_graph, arm_geometry_ids(arm)))"
                 )
+        twice = sorted({inspector.GetName(g) for g in geometry_ids if geometry_ids.count(g) > 1})
+        if twice:
+            raise InvalidInputError(
+                f"geometry_ids names {twice} more than once: each would take rows of its own"
+            )
+        own = set(arm_geometry_ids(arm)) if arm is not None else set()
+        if own.intersection(geometry_ids):
+            names = sorted(inspector.GetName(g) for g in own.intersection(geometry_ids))
+            raise InvalidInputError(
+                f"geometry_ids holds the arm's own geometry {names}: its links, and a tool "
+                "welded to them, are not obstacles to it; leave them out "
+                "(proximity_geometry_except(scene_graph, arm_geometry_ids(arm)))"
+            )
+        if not geometry_ids:
+            _log.warning(
+                "SceneGraphObstacles over no geometry: the controllers see no obstacle "
+                "(geometry with the illustration role alone is none: give obstacles "
+                "proximity properties)"
+            )
+        self._names = [inspector.GetName(g) for g in geometry_ids]
         frames: list = []
         frame_of_sphere, centers, radii, soi, shape_ids = [], [], [], [], []
         for i, gid in enumerate(geometry_ids):
@@ -230,8 +271,10 @@ class SceneGraphObstacles(LeafSystem):
             return
         centers = self._posed(rotations, translations)
         if not np.isfinite(centers).all():
+            sphere = int(np.flatnonzero(~np.isfinite(centers).all(axis=1))[0])
+            name = self._names[int(self._template.shape_ids[sphere])]
             raise InvalidInputError(
-                "SceneGraphObstacles: the query object poses the named geometry at a "
+                f"SceneGraphObstacles: the query object poses geometry {name!r} at a "
                 "non-finite position"
             )
         if initial:
