@@ -302,3 +302,17 @@ def test_a_gripper_welded_to_the_arm_is_the_arms_and_never_an_obstacle():
     with pytest.raises(InvalidInputError, match=r"the arm's own geometry .*gripper_box"):
         SceneGraphObstacles(scene_graph, every, PERIOD, arm=arm)
     assert SceneGraphObstacles(scene_graph, [table], PERIOD, arm=arm).num_spheres > 0
+
+
+def test_geometry_posed_at_nan_is_named():
+    from pydrake.geometry import Box, GeometryInstance, ProximityProperties
+    from pydrake.math import RigidTransform
+
+    scene_graph = SceneGraph()
+    source = scene_graph.RegisterSource("user_world")
+    gid = scene_graph.RegisterAnchoredGeometry(
+        source, GeometryInstance(RigidTransform([np.nan, 0.3, 0.5]), Box(0.1, 0.1, 0.1), "nanbox")
+    )
+    scene_graph.AssignRole(source, gid, ProximityProperties())
+    with pytest.raises(InvalidInputError, match="geometry 'nanbox' is posed .* non-finite"):
+        SceneGraphObstacles(scene_graph, [gid], PERIOD)

@@ -200,6 +200,11 @@ class SceneGraphObstacles(LeafSystem):
         for i, gid in enumerate(geometry_ids):
             cover = shape_cover(inspector, gid, cover_margin)
             X_FG = inspector.GetPoseInFrame(gid)
+            if not np.isfinite(X_FG.GetAsMatrix34()).all():
+                raise InvalidInputError(
+                    f"geometry {inspector.GetName(gid)!r} is posed in its frame at a "
+                    "non-finite pose"
+                )
             frame = inspector.GetFrameId(gid)
             if frame not in frames:
                 frames.append(frame)
