@@ -335,3 +335,45 @@ def test_jacobian_columns_are_in_chain_order_whatever_the_state_order(arm):
     expected = evaluate_constraints(X, axes, V, obstacles, MAX_ROWS, "closest").active
     assert active.count > 0
     _assert_same_active(active, expected)
+
+
+def _centre_line_distance(points: np.ndarray, p: np.ndarray) -> float:
+    """Distance from ``p`` to the chain's segments (the shipped arm's link volumes)."""
+    a, b = points[:-1], points[1:]
+    t = np.clip(np.einsum("ij,ij->i", p - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0, 1)
+    return float(np.linalg.norm(a + t[:, None] * (b - a) - p, axis=1).min())
+
+
+@pytest.mark.parametrize("kernels", ["numba", "numpy"])
+def test_a_link_that_starts_inside_an_obstacle_is_said_once(kernels, monkeypatch, caplog):
+    """Inside an obstacle itself (not only its SOI) at the first rows: one warning, its depth."""
+    import logging
+
+    from pydrake.common.value import Value
+    from pydrake.multibody.plant import MultibodyPlant
+
+    monkeypatch.setenv("OAC_DRAKE_KERNELS", kernels)
+    _, arm = add_arm(MultibodyPlant(0.001))
+    q = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
+    points = arm.chain_points_at(q)[0]
+
+    def first_rows(center, radius):
+        system = ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.03)
+        context = system.CreateDefaultContext()
+        system.get_state_input_port().FixValue(context, np.concatenate([q, np.zeros(7)]))
+        obstacles = ObstacleSet(center[None], soi_radii=[0.15], physical_radii=[radius])
+        for shift in (0.0, 1e-4):  # a second evaluation says nothing again
+            moved = obstacles.moved(obstacles.centers + shift)
+            system.get_obstacles_input_port().FixValue(context, Value[object](moved))
+            system.get_active_constraints_output_port().Eval(context)
+
+    center = points[3] + [0.0, 0.1, 0.0]
+    with caplog.at_level(logging.WARNING):
+        first_rows(center, 0.5 * _centre_line_distance(points, center))  # inside the SOI only
+    assert not caplog.records
+    depth = 0.05 - _centre_line_distance(points, points[3] + [0.0, 0.03, 0.0])
+    assert depth > 0.0
+    with caplog.at_level(logging.WARNING):
+        first_rows(points[3] + [0.0, 0.03, 0.0], 0.05)
+    (message,) = [r.getMessage() for r in caplog.records]
+    assert f"starts {1e3 * depth:.1f} mm inside obstacle 0" in message

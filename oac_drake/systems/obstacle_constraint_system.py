@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from typing import cast
 
@@ -23,6 +24,8 @@ from oac_drake.core.obstacles import ObstacleSet
 from oac_drake.core.validation import check_number
 from oac_drake.errors import InvalidInputError, excerpt
 from oac_drake.model.arm import ArmKinematics
+
+_log = logging.getLogger(__name__)
 
 
 def _with_chain(chain, evaluation, state: np.ndarray, kinds: bool = False) -> ActiveConstraints:
@@ -160,6 +163,7 @@ class ObstacleConstraintSystem(LeafSystem):
                     "the rows on the arm of the constraint system"
                 )
         self._extra_rows = extra_rows
+        self._start_checked = False  # whether the first rows were checked for overlap
         self._q_index, self._v_index = arm.state_selectors()
         self._selectors = np.array([arm.position_indices, n + arm.velocity_indices], np.int64)
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
@@ -272,7 +276,13 @@ class ObstacleConstraintSystem(LeafSystem):
                 self._compiled_segments.evaluate(poses, v, obstacles)
 
     def _calc_active(self, context, output):
-        output.set_value(self._evaluate(context))
+        rows = self._evaluate(context)
+        if not self._start_checked:  # the first rows, at the run's initialization
+            self._start_checked = True
+            _warn_if_overlapping(
+                rows.evaluation, cast(ObstacleSet, self._obstacles_port.Eval(context))
+            )
+        output.set_value(rows)
 
     def _evaluate(self, context) -> ActiveConstraints:
         """The rows at the context's state and obstacles, carrying their evaluation."""
@@ -378,3 +388,29 @@ class ObstacleConstraintSystem(LeafSystem):
 def _describe_arm(signature: tuple) -> str:
     """An arm's signature (``ArmKinematics.signature``) as its joints' names and limits."""
     return ", ".join(f"{name} [{lower:.4g}, {upper:.4g}]" for name, lower, upper in signature)
+
+
+def _warn_if_overlapping(evaluation, obstacles: ObstacleSet) -> None:
+    """Warns when a link starts inside an obstacle itself, not only inside its SOI.
+
+    The obstacles exert no force in these simulations, and a real arm that
+    starts so has collided already: avoidance can only push the link out.
+    """
+    k = obstacles.count
+    if k == 0:
+        return
+    g = evaluation.full_g() if isinstance(evaluation, CompiledEvaluation) else evaluation.g
+    # g = d - r_link - r_soi, so the gap to the obstacle itself is g + r_soi - r.
+    gap = g[:, :k] + (obstacles.soi_radii - obstacles.physical_radii)[None, :]
+    if not gap.size or gap.min() >= 0.0:
+        return
+    link, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+    _log.warning(
+        "link %d starts %.1f mm inside obstacle %d (its radius %.3f m; a cover sphere's, for "
+        "a shape): the arm and the obstacle overlap from the start, and avoidance can only "
+        "push the link out",
+        link,
+        -1e3 * gap[link, j],
+        int(obstacles.ids[j]),
+        float(obstacles.physical_radii[j]),
+    )
