@@ -63,11 +63,11 @@ def amplitude_floors(torques: np.ndarray, limits: np.ndarray) -> np.ndarray:
 
 def torque_oscillations(
     times: np.ndarray, torques: np.ndarray, limits: np.ndarray
-) -> list[TorqueOscillation]:
+) -> list[TorqueOscillation] | None:
     """The episodes of sustained fast torque oscillation in a run, by joint then time.
 
-    None (an empty list) when the samples are too few or not evenly spaced:
-    a frequency needs a sample rate.
+    None (not looked for) when the samples are too few for one block or not
+    evenly spaced: a frequency needs a sample rate. An empty list: no ring.
 
     Args:
         times: (T,) sample times [s].
@@ -76,14 +76,14 @@ def torque_oscillations(
     """
     times, torques = np.asarray(times, dtype=float), np.asarray(torques, dtype=float)
     if times.size < WINDOW + 2 or torques.ndim != 2:
-        return []
+        return None
     dt = np.diff(times)
     if not (dt[0] > 0.0 and np.allclose(dt, dt[0], rtol=1e-6, atol=0.0)):
-        return []
+        return None
     period = float(dt[0])
     windows = np.lib.stride_tricks.sliding_window_view(torques, WINDOW, axis=0)[::HOP]
     if windows.shape[0] < AVERAGED:
-        return []
+        return None
     # Each window less its straight line: the slow part of the torque, whose
     # leak through the taper into the fast bins is then far below any floor.
     ramp = np.arange(WINDOW) - 0.5 * (WINDOW - 1)

@@ -83,6 +83,17 @@ def test_a_nan_cell_neither_wins_nor_hides_the_best(order):
     assert "**" not in lines["| c0"] and "**" not in lines["| c2"]
 
 
+def test_cells_that_read_the_same_are_bold_together():
+    """6e-7 m of SOI penetration reads 0.00 mm, as 0 does: both are the best."""
+    rows = [
+        {"scenario": "s", "controller": c, "status": "ok", "max_soi_penetration_m": v}
+        for c, v in (("a", 0.0), ("b", 6.0e-7), ("c", 0.002))
+    ]
+    lines = {line.split(" | ")[0]: line for line in scenario_table(rows).splitlines()[2:]}
+    assert "**0.00**" in lines["| a"] and "**0.00**" in lines["| b"]
+    assert "**" not in lines["| c"]
+
+
 def test_scenarios_are_checked_before_any_run(tmp_path):
     with pytest.raises(ScenarioError, match="nope"):
         compare(["elbow_sphere", "nope"], ["none"], tmp_path, workers=1, progress=False)

@@ -107,13 +107,25 @@ def test_sharp_steps_and_decaying_transients_are_not_rings():
     assert torque_oscillations(times, torques, LIMITS) == []
 
 
-def test_uneven_or_too_few_samples_give_no_episode():
+def test_uneven_or_too_few_samples_are_not_looked_at():
+    """None, not "no ring": a run too short for one block has no figure (shown "-")."""
     times, torques = _run([_slow, _slow])
     uneven = times.copy()
     uneven[10:] += 0.0003
     ring = torques + 3.0 * np.cos(2.0 * np.pi * 172.0 * times)[:, None]
-    assert torque_oscillations(uneven, ring, LIMITS) == []
-    assert torque_oscillations(times[:40], ring[:40], LIMITS) == []
+    assert torque_oscillations(uneven, ring, LIMITS) is None
+    assert torque_oscillations(times[:40], ring[:40], LIMITS) is None
+    assert torque_oscillations(times, ring, LIMITS)  # the same ring, evenly sampled
+
+
+def test_a_run_too_short_for_the_ring_test_reports_no_figure():
+    from oac_drake.scenarios.scenario import load_scenario
+    from oac_drake.simulation import run_scenario
+
+    scenario = load_scenario("elbow_sphere")
+    short = run_scenario(scenario, "adaptive", duration=0.005).metrics
+    assert short["torque_oscillation_s"] is None
+    assert run_scenario(scenario, "adaptive", duration=0.3).metrics["torque_oscillation_s"] == 0.0
 
 
 def test_a_joint_without_an_effort_limit_is_measured_against_its_own_torque():

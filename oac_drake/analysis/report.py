@@ -54,16 +54,21 @@ def _cell(row: dict, key, scale, fmt) -> str:
 
 
 def scenario_table(rows: list[dict]) -> str:
-    """A Markdown table, controllers as rows; the best value of a column in bold."""
+    """A Markdown table, controllers as rows; the best value of a column in bold.
+
+    A cell is bold when it reads as the best one does: values that differ
+    below the column's precision are shown, and ranked, as equal.
+    """
     ok = [r for r in rows if r.get("status") != "error"]
     best = {}
-    for key, _, _, _, direction in COLUMNS:
+    for key, _, scale, fmt, direction in COLUMNS:
         # NaN left out: min and max with a NaN depend on where it stands.
         values = [
             r[key] for r in ok if isinstance(r.get(key), (int, float)) and not math.isnan(r[key])
         ]
         if direction and values:
-            best[key] = min(values) if direction == "min" else max(values)
+            value = min(values) if direction == "min" else max(values)
+            best[key] = _cell({key: value}, key, scale, fmt)
     header = ["controller"] + [c[1] for c in COLUMNS]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
@@ -73,7 +78,9 @@ def scenario_table(rows: list[dict]) -> str:
         cells = [row["controller"]]
         for key, _, scale, fmt, _ in COLUMNS:
             text = _cell(row, key, scale, fmt)
-            if key in best and row.get(key) == best[key]:
+            value = row.get(key)
+            numeric = isinstance(value, (int, float)) and not math.isnan(value)
+            if key in best and numeric and text == best[key]:
                 text = f"**{text}**"
             cells.append(text)
         lines.append(table_row(cells))
