@@ -144,9 +144,11 @@ def test_rows_of_an_arm_with_other_joints_are_refused_wrapped_or_not():
             ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.09, extra_rows=rows)
 
 
-def test_joint_limit_rows_refuse_a_state_of_another_size():
+@pytest.mark.parametrize("kernels", ["numba", "numpy"])
+def test_joint_limit_rows_refuse_a_state_of_another_size(kernels, monkeypatch):
     from oac_drake.core.extra_rows import ChainState
 
+    monkeypatch.setenv("OAC_DRAKE_KERNELS", kernels)
     arm, _ = _arm_in_a_diagram()
     config = AdaptiveControllerConfig(joint_limit_constraints=True)
     (rows,) = adaptive_arm_limit_sources(config, arm)
@@ -222,3 +224,44 @@ def test_an_abort_by_the_constraint_systems_cap_says_so(caplog):
     assert (
         "the constraint system's cap of 2 rows (its max_rows; the controller has r = 4)" in message
     )
+
+
+@pytest.mark.parametrize("kernels", ["numba", "numpy"])
+def test_a_constraint_system_with_rows_of_the_arms_own_always_gives_kinds(kernels, monkeypatch):
+    """Obstacle rows only (no extra one near): kinds zeros, not None; without extras: None."""
+    monkeypatch.setenv("OAC_DRAKE_KERNELS", kernels)
+    arm, _ = _arm_in_a_diagram()
+    config = AdaptiveControllerConfig(joint_limit_constraints=True)
+    q = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])  # every joint far from its limits
+    elbow = arm.chain_points_at(q)[0][3]
+    near = ObstacleSet(elbow[None] + [[0.0, 0.12, 0.0]], soi_radii=[0.1])
+    for extra, given in ((adaptive_arm_limit_sources(config, arm), True), ((), False)):
+        system = ObstacleConstraintSystem(
+            arm, max_rows=4, influence_distance=0.03, extra_rows=extra
+        )
+        context = system.CreateDefaultContext()
+        system.get_state_input_port().FixValue(context, np.concatenate([q, np.zeros(7)]))
+        system.get_obstacles_input_port().FixValue(context, Value[object](near))
+        rows = system.get_active_constraints_output_port().Eval(context)
+        assert rows.g.shape[0] >= 1  # the obstacle's rows, on the links about the elbow
+        if given:
+            assert rows.kinds.tolist() == [0] * rows.g.shape[0]
+        else:
+            assert rows.kinds is None
+
+
+def test_the_none_baseline_takes_no_rows_of_the_arms_own(caplog):
+    """It is blind to every row: a scenario's arm_limit_rows leave it as it is, and unwarned."""
+    import logging
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.scenarios.scenario import load_scenario
+
+    with caplog.at_level(logging.WARNING):
+        built = build_scenario_diagram(load_scenario("joint_limit"), "none", monitors=False)
+        simulator = Simulator(built.diagram)
+        built.set_initial_state(simulator.get_mutable_context())
+        simulator.Initialize()
+    controller = built.controller.systems["controller"]
+    assert controller.arm_rows_asked == ""
+    assert not [r for r in caplog.records if "offers none" in r.getMessage()]

@@ -345,27 +345,28 @@ def _centre_line_distance(points: np.ndarray, p: np.ndarray) -> float:
 
 
 @pytest.mark.parametrize("kernels", ["numba", "numpy"])
-def test_a_link_that_starts_inside_an_obstacle_is_said_once(kernels, monkeypatch, caplog):
-    """Inside an obstacle itself (not only its SOI) at the first rows: one warning, its depth."""
+def test_a_link_that_starts_inside_an_obstacle_is_said_once_a_run(kernels, monkeypatch, caplog):
+    """Inside an obstacle itself (not only its SOI) at a run's start: one warning, its depth."""
     import logging
 
     from pydrake.common.value import Value
     from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.analysis import Simulator
 
     monkeypatch.setenv("OAC_DRAKE_KERNELS", kernels)
     _, arm = add_arm(MultibodyPlant(0.001))
     q = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])
     points = arm.chain_points_at(q)[0]
+    system = ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.03)
 
     def first_rows(center, radius):
-        system = ObstacleConstraintSystem(arm, max_rows=4, influence_distance=0.03)
         context = system.CreateDefaultContext()
         system.get_state_input_port().FixValue(context, np.concatenate([q, np.zeros(7)]))
         obstacles = ObstacleSet(center[None], soi_radii=[0.15], physical_radii=[radius])
-        for shift in (0.0, 1e-4):  # a second evaluation says nothing again
-            moved = obstacles.moved(obstacles.centers + shift)
-            system.get_obstacles_input_port().FixValue(context, Value[object](moved))
-            system.get_active_constraints_output_port().Eval(context)
+        system.get_obstacles_input_port().FixValue(context, Value[object](obstacles))
+        simulator = Simulator(system, context)
+        simulator.Initialize()
+        simulator.AdvanceTo(0.005)  # the steps after the start say nothing again
 
     center = points[3] + [0.0, 0.1, 0.0]
     with caplog.at_level(logging.WARNING):
@@ -377,3 +378,7 @@ def test_a_link_that_starts_inside_an_obstacle_is_said_once(kernels, monkeypatch
         first_rows(points[3] + [0.0, 0.03, 0.0], 0.05)
     (message,) = [r.getMessage() for r in caplog.records]
     assert f"starts {1e3 * depth:.1f} mm inside obstacle 0" in message
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):  # the same system's next run says it too
+        first_rows(points[3] + [0.0, 0.03, 0.0], 0.05)
+    assert len(caplog.records) == 1

@@ -382,3 +382,23 @@ def test_velocity_bounds_stay_within_the_velocity_limits_far_past_a_margin():
 def test_velocity_bounds_refuse_a_gain_that_is_not_positive():
     with pytest.raises(InvalidInputError, match="limit_gain"):
         joint_velocity_bounds(np.zeros(1), np.full(1, -np.inf), np.full(1, np.inf), np.ones(1), 0.0)
+
+
+def test_a_second_run_of_the_diagram_times_only_its_own_steps():
+    """The timer's record starts again with each run, as the controller's does."""
+    from pydrake.systems.analysis import Simulator
+
+    from oac_drake.diagrams.scenario_diagram import build_scenario_diagram
+    from oac_drake.scenarios.scenario import load_scenario
+
+    built = build_scenario_diagram(load_scenario("elbow_sphere"), "potential", monitors=False)
+    added = built.controller
+    ctrl, timer = added.systems["controller"], added.systems["timer"]
+    for _ in range(2):
+        simulator = Simulator(built.diagram)
+        built.set_initial_state(simulator.get_mutable_context())
+        simulator.Initialize()
+        simulator.AdvanceTo(0.05)
+        assert timer.sample_times().size <= ctrl.step_sample_times().size + 1
+        assert timer.sample_times().min() >= 0.0 and timer.sample_times().max() <= 0.05 + 1e-12
+        assert added.step_times_us().size == ctrl.step_times_us().size

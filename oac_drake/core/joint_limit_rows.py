@@ -132,15 +132,15 @@ class JointLimitRows:
 
     def values(self, state: ChainState) -> np.ndarray:
         """(n, 2) g of every joint: column 0 the lower limit, column 1 the upper (inf: none)."""
+        n = self._offset.shape[0]
+        # The kernel reads every joint of the state unchecked (a state of
+        # another arm would be read past its end), and numpy would broadcast.
+        if state.theta.shape != (n,) or state.theta_dot.shape != (n,):
+            raise InvalidInputError(
+                f"joint-limit rows for {n} joints given a state of "
+                f"{state.theta.shape[0]} joint values and {state.theta_dot.shape[0]} rates"
+            )
         if self._kernel_braking is not None:
-            n = self._offset.shape[0]
-            # The kernel reads every joint of the state unchecked: a state of
-            # another arm would be read (and written) past its end.
-            if state.theta.shape != (n,) or state.theta_dot.shape != (n,):
-                raise InvalidInputError(
-                    f"joint-limit rows for {n} joints given a state of "
-                    f"{state.theta.shape[0]} joint values and {state.theta_dot.shape[0]} rates"
-                )
             out = np.empty(self._offset.shape)
             limit_kernels.limit_values(
                 np.ascontiguousarray(state.theta, dtype=float),

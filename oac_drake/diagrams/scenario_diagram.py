@@ -262,7 +262,9 @@ def build_scenario_diagram(
             builder, scene_graph, arm, camera, state_port
         ).get_obstacles_output_port()
     if scenario.obstacle_source == "scene":
-        controller_obstacles = _add_scene_obstacles(builder, scene_graph, scenario, geometry, arm)
+        controller_obstacles = _add_scene_obstacles(
+            builder, scene_graph, scenario, geometry, arm, controller_obstacles
+        )
     wiring = ControllerWiring(
         builder=builder,
         plant=plant,
@@ -413,13 +415,18 @@ def _check_against_arm(scenario: Scenario, arm: ArmKinematics, diagram, plant, s
         )
 
 
-def _add_scene_obstacles(builder, scene_graph, scenario: Scenario, geometry, arm: ArmKinematics):
+def _add_scene_obstacles(
+    builder, scene_graph, scenario: Scenario, geometry, arm: ArmKinematics, listed
+):
     """SceneGraphObstacles over every proximity geometry but the arm's; returns its output.
 
     A scenario shape keeps its SOI margin (a sphere's ``soi_radius - radius``);
-    other geometry gets 0.1 m.
+    other geometry gets 0.1 m. A scene with no such geometry (free space)
+    keeps the scenario's own obstacle port ``listed``, whose set is empty.
     """
     named = proximity_geometry_except(scene_graph, arm_geometry_ids(arm))
+    if not named:
+        return listed
     margins_of = {
         gid: (o.shape_soi_margin if o.kind != "sphere" else o.sphere_soi_radius - o.physical_radius)
         for gid, o in zip(geometry.geometry_ids, scenario.obstacles)

@@ -76,6 +76,7 @@ class DiffIkSampler(LeafSystem):
         )
         self._times: list[float] = []
         self._step_ns: list[int] = []
+        self.DeclareInitializationPublishEvent(self._clear_record)  # a new run, a new record
         self._logger = logging.getLogger(DRAKE_LOGGER)
         self._qp_failures = QpFailureCounter()
 
@@ -93,6 +94,10 @@ class DiffIkSampler(LeafSystem):
 
     def get_status_output_port(self) -> OutputPort:
         return self._status_port
+
+    def _clear_record(self, context) -> None:
+        self._times.clear()
+        self._step_ns.clear()
 
     def sample_times(self) -> np.ndarray:
         """Times [s] of the updates recorded so far."""

@@ -28,18 +28,20 @@ from oac_drake.model.arm import ArmKinematics
 _log = logging.getLogger(__name__)
 
 
-def _with_chain(chain, evaluation, state: np.ndarray, kinds: bool = False) -> ActiveConstraints:
+def _with_chain(chain, evaluation, state: np.ndarray, zeros=None) -> ActiveConstraints:
     """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself.
 
     Built as a tuple (the last three fields replaced), not by ``_replace``.
-    ``kinds``: the rows' kinds are given even when every row is an obstacle's
-    (a system with rows of the arm's own: a controller that asks for them
-    tells a system without them by kinds None).
+    ``zeros``: an int64 array of zeros, at least one per row, given by a
+    system with rows of the arm's own: its rows' kinds are given even when
+    every row is an obstacle's (a controller that asks for such rows tells a
+    system without them by kinds None).
     """
     fields = evaluation.active[:-3]
-    if kinds and evaluation.active.kinds is None:  # fields end with kinds, chain_ends
-        obstacle_rows = np.zeros(evaluation.active.g.shape[0], dtype=np.int64)
-        fields = (*fields[:-2], obstacle_rows, fields[-1])
+    if zeros is not None and evaluation.active.kinds is None:  # fields end with kinds, chain_ends
+        k = evaluation.active.g.shape[0]
+        kinds = zeros[:k] if k <= zeros.shape[0] else np.zeros(k, dtype=np.int64)
+        fields = (*fields[:-2], kinds, fields[-1])
     return tuple.__new__(ActiveConstraints, (*fields, chain, state.tobytes(), evaluation))
 
 
@@ -163,7 +165,8 @@ class ObstacleConstraintSystem(LeafSystem):
                     "the rows on the arm of the constraint system"
                 )
         self._extra_rows = extra_rows
-        self._start_checked = False  # whether the first rows were checked for overlap
+        # The rows' kinds when every row is an obstacle's (read-only by use).
+        self._obstacle_kinds = np.zeros(r + 1, dtype=np.int64)
         self._q_index, self._v_index = arm.state_selectors()
         self._selectors = np.array([arm.position_indices, n + arm.velocity_indices], np.int64)
         self._prismatic = arm.prismatic if arm.prismatic.any() else None
@@ -219,6 +222,7 @@ class ObstacleConstraintSystem(LeafSystem):
             self._calc_clearance,
             prerequisites_of_calc=evaluation_ticket,
         )
+        self.DeclareInitializationPublishEvent(self._check_start)
         if self._compiled is not None or self._compiled_segments is not None:
             self._warm_up()
 
@@ -276,13 +280,14 @@ class ObstacleConstraintSystem(LeafSystem):
                 self._compiled_segments.evaluate(poses, v, obstacles)
 
     def _calc_active(self, context, output):
-        rows = self._evaluate(context)
-        if not self._start_checked:  # the first rows, at the run's initialization
-            self._start_checked = True
-            _warn_if_overlapping(
-                rows.evaluation, cast(ObstacleSet, self._obstacles_port.Eval(context))
-            )
-        output.set_value(rows)
+        output.set_value(self._evaluate(context))
+
+    def _check_start(self, context) -> None:
+        """At each run's initialization: warns if a link starts inside an obstacle itself."""
+        if not (self._state_port.HasValue(context) and self._obstacles_port.HasValue(context)):
+            return
+        rows = cast(ActiveConstraints, self._active_port.Eval(context))
+        _warn_if_overlapping(rows.evaluation, cast(ObstacleSet, self._obstacles_port.Eval(context)))
 
     def _evaluate(self, context) -> ActiveConstraints:
         """The rows at the context's state and obstacles, carrying their evaluation."""
@@ -328,7 +333,8 @@ class ObstacleConstraintSystem(LeafSystem):
             chain_state=chain_state,
             segments=segments,
         )
-        return _with_chain((points, axes), evaluated, state, kinds=bool(self._extra_rows))
+        zeros = self._obstacle_kinds if self._extra_rows else None
+        return _with_chain((points, axes), evaluated, state, zeros)
 
     def _compiled_with_extra(self, q, v, obstacles: ObstacleSet, state) -> ActiveConstraints:
         """The compiled evaluation of the obstacle pairs, the extra rows merged in."""
@@ -353,7 +359,7 @@ class ObstacleConstraintSystem(LeafSystem):
         )
         if active is not evaluation.active:  # extra rows merged in
             evaluation = evaluation._replace(active=active)
-        return _with_chain((points, axes), evaluation, state, kinds=True)
+        return _with_chain((points, axes), evaluation, state, self._obstacle_kinds)
 
     def _evaluation_of(self, context) -> ConstraintEvaluation | CompiledEvaluation:
         rows = cast(ActiveConstraints, self._active_port.Eval(context))

@@ -220,7 +220,7 @@ class PointCloudObstacles(LeafSystem):
         self._frame_index = self.DeclareAbstractState(Value[object](empty))
         self._obstacles_index = self.DeclareAbstractState(Value[object](empty.obstacles))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         if s.predict:
             self._obstacles_port = self.DeclareAbstractOutputPort(
                 "obstacles",
@@ -299,6 +299,11 @@ class PointCloudObstacles(LeafSystem):
         chosen = self._chosen[:m]
         return np.ascontiguousarray(xyz[:, chosen].T), clearance[chosen]
 
+    def _initialize(self, context, state) -> None:
+        """A run's first frame; the blind-camera warning is a run's own."""
+        self._saw_points = self._warned_blind = False
+        self._update(context, state)
+
     def _update(self, context, state) -> None:
         s = self._settings
         cloud = cast(PointCloud, self._cloud_port.Eval(context))
@@ -312,7 +317,7 @@ class PointCloudObstacles(LeafSystem):
         state.get_mutable_abstract_state(self._obstacles_index).set_value(frame.obstacles)
 
     def _warn_if_blind(self, t: float) -> bool:
-        """Whether the last frame had a point in the crop; if not, warns (once).
+        """Whether the last frame had a point in the crop; if not, warns (once a run).
 
         A camera that sees nothing (pointed away, a sensor pose or a crop
         that misses the workspace) gives no obstacle, and the status stays
@@ -325,7 +330,7 @@ class PointCloudObstacles(LeafSystem):
             _log.warning(
                 "PointCloudObstacles: the frame at t = %.3f s has no point within the crop "
                 "box: the controllers see no obstacle (a camera that sees nothing, or a "
-                "crop that misses the workspace, looks the same; logged once)",
+                "crop that misses the workspace, looks the same; logged once a run)",
                 t,
             )
         return False

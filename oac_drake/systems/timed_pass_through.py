@@ -38,6 +38,12 @@ class TimedPassThrough(LeafSystem):
         )
         self._times: list[float] = []
         self._step_ns: list[int] = []
+        # A new run starts a new record (the controller's own step times do).
+        self.DeclareInitializationPublishEvent(self._clear)
+
+    def _clear(self, context) -> None:
+        self._times.clear()
+        self._step_ns.clear()
 
     def _calc(self, context, output):
         start = time.perf_counter_ns()
