@@ -7,7 +7,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from oac_drake.core.active_set import OVERLOAD_POLICIES, check_policy, select_active
+from oac_drake.core.active_set import (
+    FAR_END_TOLERANCE,
+    OVERLOAD_POLICIES,
+    check_policy,
+    select_active,
+)
 from oac_drake.errors import InvalidInputError
 
 SETTINGS = settings(
@@ -47,7 +52,7 @@ def reference(g, alpha, lengths, max_rows, influence):
         (g[i, j], i, j)
         for i in range(n)
         for j in range(k)
-        if g[i, j] < influence and (i == n - 1 or alpha[i, j] < lengths[i])
+        if g[i, j] < influence and (i == n - 1 or alpha[i, j] < lengths[i] - FAR_END_TOLERANCE)
     ]
     eligible.sort()
     return eligible, eligible[:max_rows]

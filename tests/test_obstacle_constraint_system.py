@@ -382,3 +382,39 @@ def test_a_link_that_starts_inside_an_obstacle_is_said_once_a_run(kernels, monke
     with caplog.at_level(logging.WARNING):  # the same system's next run says it too
         first_rows(points[3] + [0.0, 0.03, 0.0], 0.05)
     assert len(caplog.records) == 1
+
+
+def test_a_point_on_a_joint_by_projection_is_one_pair_on_both_paths(monkeypatch):
+    """Obstacles square to both links at a joint (a planar pose): one pair each, not two.
+
+    The projection puts the critical point within rounding of the first link's far end
+    without clipping it there; the far-end rule then decided by the last bit, and the
+    compiled and numpy paths counted 6 and 7 pairs where there are 4.
+    """
+    from pydrake.common.value import Value
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from oac_drake.core.active_set import FAR_END_TOLERANCE
+    from oac_drake.core.compiled import constraint_kernels
+
+    assert constraint_kernels.FAR_END_TOLERANCE == FAR_END_TOLERANCE
+    _, arm = add_arm(MultibodyPlant(0.001))
+    q = np.array([0.0, 0.6, 0.0, -1.4, 0.0, 0.9, 0.0])  # in the x-z plane
+    points = arm.chain_points_at(q)[0]
+
+    def counts(kernels, offset):
+        monkeypatch.setenv("OAC_DRAKE_KERNELS", kernels)
+        system = ObstacleConstraintSystem(arm, max_rows=2, influence_distance=0.09)
+        context = system.CreateDefaultContext()
+        system.get_state_input_port().FixValue(context, np.concatenate([q, np.zeros(7)]))
+        centers = points[2:5] + offset
+        obstacles = ObstacleSet(
+            centers, soi_radii=np.full(3, 0.15), physical_radii=np.full(3, 0.01)
+        )
+        system.get_obstacles_input_port().FixValue(context, Value[object](obstacles))
+        rows = system.get_active_constraints_output_port().Eval(context)
+        return rows.count, rows.violated
+
+    square = [0.0, 0.12, 0.0]
+    nudged = counts("numpy", [1e-7, 0.12, 1e-7])
+    assert counts("numba", square) == counts("numpy", square) == nudged

@@ -37,6 +37,13 @@ class ActiveSet(NamedTuple):
 
 
 _NO_INDEX = np.zeros(0, dtype=np.intp)
+
+#: How near its link's far end [m] a critical point is taken as at it. A point
+#: the projection puts on the joint (an obstacle square to both links, as in
+#: a planar pose) comes out within rounding of the end but not clipped to it:
+#: without the margin the two links' pairs at that one point both counted, or
+#: not, by the last bit.
+FAR_END_TOLERANCE = 1e-12
 _NO_INDEX.setflags(write=False)
 
 
@@ -77,9 +84,10 @@ def select_active(
     A NaN in ``g`` (an unknown distance) counts as active, never as clear.
 
     A pair whose critical point is clipped to the far end of its link (alpha =
-    l_i) sits on the joint it shares with link i+1, whose own critical point is
-    at least as close: the two would give the same row twice, so only the next
-    link's pair counts. The last link has no successor and always counts.
+    l_i, to within :data:`FAR_END_TOLERANCE`) sits on the joint it shares with
+    link i+1, whose own critical point is at least as close: the two would
+    give the same row twice, so only the next link's pair counts. The last
+    link has no successor and always counts.
 
     Under "abort" (the patent's rule) an overload is flagged as aborted and the
     caller must stop the task; under "closest" the ``max_rows`` most violated
@@ -107,7 +115,7 @@ def select_active(
     # Not "g < influence_distance": a NaN distance is unknown, so it counts as active.
     inside = ~(g >= influence_distance)
     if g.shape[0] > 1:
-        inside[:-1] &= alpha[:-1] < lengths[:-1, None]
+        inside[:-1] &= alpha[:-1] < lengths[:-1, None] - FAR_END_TOLERANCE
     flat = inside.ravel().nonzero()[0]
     count = int(flat.size)
     if count == 0:  # the common case: nothing to sort or split

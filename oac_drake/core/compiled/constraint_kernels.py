@@ -20,6 +20,7 @@ from numba import njit
 # Python module's globals after the module changes (numba freezes them).
 MIN_SEGMENT_LENGTH = 1e-12  # core.critical_points
 MIN_DIRECTION_NORM = 1e-9  # core.constraint_rows
+FAR_END_TOLERANCE = 1e-12  # core.active_set
 
 
 @njit(cache=True)
@@ -154,7 +155,7 @@ def select_pairs(g, alpha, lengths, count, max_rows, influence, links, columns):
             value = g[i, jj]
             if value >= influence:
                 continue
-            if i < n - 1 and not alpha[i, jj] < lengths[i]:
+            if i < n - 1 and not alpha[i, jj] < lengths[i] - FAR_END_TOLERANCE:
                 continue  # on the joint it shares with the next link
             active += 1
             if not value >= 0.0:
