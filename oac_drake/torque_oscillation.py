@@ -137,16 +137,16 @@ def torque_oscillations(
     # A line at the Nyquist frequency peaks in its last bin, the band just below.
     nyquist = (peak >= frequencies.size - 2) & (blocks[..., -1] >= blocks[..., -2])
     amplitude = np.sqrt(np.where(nyquist, 1.0, 2.0) * ring_square)
+    floors = amplitude_floors(torques, limits)
     ringing = (
         (share >= NARROW_SHARE)
         & (prominence >= PROMINENCE)
         & (peak_power > below)
         & (frequency >= LOWEST_FRACTION / period)  # a slower line leaks into the band's edge
-        & (amplitude > amplitude_floors(torques, limits))
+        & (amplitude > floors)
     )  # (blocks, n)
     episodes = []
     span = (AVERAGED - 1) * HOP + WINDOW - 1  # the samples a block covers, less one
-    floors = amplitude_floors(torques, limits)
     for joint in range(torques.shape[1]):
         edges = np.diff(np.concatenate([[0], ringing[:, joint].astype(np.int8), [0]]))
         starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
@@ -177,7 +177,7 @@ def _ringing_spans(
     The blocks say that a ring is there and at what frequency, but not for how
     long within their 128 samples: a short burst that dominates a block makes
     the whole block ring. The envelope of the torque band-passed about the
-    line (one bin either side, forwards and backwards, so in phase) does
+    line (two bins either side, forwards and backwards, so in phase) does
     say; spans shorter than :data:`WINDOW` samples are left out.
     """
     from scipy.signal import butter, hilbert, sosfiltfilt

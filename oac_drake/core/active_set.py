@@ -37,6 +37,7 @@ class ActiveSet(NamedTuple):
 
 
 _NO_INDEX = np.zeros(0, dtype=np.intp)
+_NO_INDEX.setflags(write=False)
 
 #: How near its link's far end [m] a critical point is taken as at it. A point
 #: the projection puts on the joint (an obstacle square to both links, as in
@@ -44,7 +45,6 @@ _NO_INDEX = np.zeros(0, dtype=np.intp)
 #: without the margin the two links' pairs at that one point both counted, or
 #: not, by the last bit.
 FAR_END_TOLERANCE = 1e-12
-_NO_INDEX.setflags(write=False)
 
 
 def check_policy(policy: str) -> OverloadPolicy:

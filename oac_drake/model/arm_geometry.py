@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.chain import welded_bodies
 
 
 def arm_bodies(arm: ArmKinematics) -> list:
@@ -16,7 +17,7 @@ def arm_bodies(arm: ArmKinematics) -> list:
     plant = arm.plant
     indices = set(plant.GetBodyIndices(arm.model_instance))
     for body in arm.bodies:
-        indices |= {welded.index() for welded in plant.GetBodiesWeldedTo(body)}
+        indices |= welded_bodies(plant, body)
     indices.discard(plant.world_body().index())
     return [plant.get_body(index) for index in sorted(indices)]
 

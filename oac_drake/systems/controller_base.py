@@ -291,7 +291,7 @@ class ArmController(LeafSystem):
             warn_if_rows_missing(self._log, self.get_name(), self.arm_rows_asked, active)
         self._start(x, cast(np.ndarray, self._state_port.Eval(context)), active)
         if self.step_at_initialization:
-            self._checked_step(context, x)
+            self._checked_step(context, x, context.get_time())
         discrete_state.set_value(self._state_index, x)
         self._write_actuation(discrete_state, x)
         self._step_times_ns.clear()
@@ -303,10 +303,11 @@ class ArmController(LeafSystem):
         """One control period: the FAULT checks around ``_step``, or ``_hold``."""
         start = time.perf_counter_ns()
         x = discrete_state.get_mutable_value(self._state_index)
-        self._checked_step(context, x)
+        t = context.get_time()
+        self._checked_step(context, x, t)
         self._write_actuation(discrete_state, x)
         self._step_times_ns.append(time.perf_counter_ns() - start)
-        self._step_sample_times.append(context.get_time())
+        self._step_sample_times.append(t)
 
     def _write_actuation(self, discrete_state, x: np.ndarray) -> None:
         """Copies the torque slice of ``x`` (in actuator order) and its status into their groups.
@@ -319,7 +320,7 @@ class ArmController(LeafSystem):
         if self._status_group is not None:
             discrete_state.set_value(self._status_group, x[self._status_slice])
 
-    def _checked_step(self, context, x: np.ndarray) -> None:
+    def _checked_step(self, context, x: np.ndarray, t: float) -> None:
         """``_step``, or ``_hold`` once FAULT is latched, on the inputs of ``context``.
 
         Each input is read once; the optional ones are looked at only when
@@ -328,7 +329,6 @@ class ArmController(LeafSystem):
         state = cast(np.ndarray, self._state_port.Eval(context))
         reference = cast(np.ndarray, self._reference_port.Eval(context))
         active = self._read_rows(context)
-        t = context.get_time()
         code = self._status_code
         checked_here = not (self.checks_in_step and self._chain_checked)
         if (

@@ -32,16 +32,14 @@ def _with_chain(chain, evaluation, state: np.ndarray, zeros=None) -> ActiveConst
     """``evaluation``'s rows, carrying ``chain``, the state's bytes and the evaluation itself.
 
     Built as a tuple (the last three fields replaced), not by ``_replace``.
-    ``zeros``: an int64 array of zeros, at least one per row, given by a
-    system with rows of the arm's own: its rows' kinds are given even when
-    every row is an obstacle's (a controller that asks for such rows tells a
-    system without them by kinds None).
+    ``zeros``: an int64 array of zeros, one per row a system keeps at most,
+    given by a system with rows of the arm's own: its rows' kinds are given
+    even when every row is an obstacle's (a controller that asks for such
+    rows tells a system without them by kinds None).
     """
     fields = evaluation.active[:-3]
     if zeros is not None and evaluation.active.kinds is None:  # fields end with kinds, chain_ends
-        k = evaluation.active.g.shape[0]
-        kinds = zeros[:k] if k <= zeros.shape[0] else np.zeros(k, dtype=np.int64)
-        fields = (*fields[:-2], kinds, fields[-1])
+        fields = (*fields[:-2], zeros[: evaluation.active.g.shape[0]], fields[-1])
     return tuple.__new__(ActiveConstraints, (*fields, chain, state.tobytes(), evaluation))
 
 
@@ -165,8 +163,9 @@ class ObstacleConstraintSystem(LeafSystem):
                     "the rows on the arm of the constraint system"
                 )
         self._extra_rows = extra_rows
-        # The rows' kinds when every row is an obstacle's (read-only by use).
-        self._obstacle_kinds = np.zeros(r + 1, dtype=np.int64)
+        # The rows' kinds when every row is an obstacle's (read-only by use);
+        # a selection keeps max(r, 1) rows at most.
+        self._obstacle_kinds = np.zeros(max(r, 1), dtype=np.int64)
         self._q_index, self._v_index = arm.state_selectors()
         self._selectors = np.array([arm.position_indices, n + arm.velocity_indices], np.int64)
         self._prismatic = arm.prismatic if arm.prismatic.any() else None

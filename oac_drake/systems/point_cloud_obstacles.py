@@ -192,8 +192,8 @@ class PointCloudObstacles(LeafSystem):
             -1, 2, 3
         )
         self._physical_radius = 0.5 * np.sqrt(3.0) * s.voxel_size
-        self._saw_points = False  # whether a frame had a point in the crop (see _update)
-        self._warned_blind = False
+        # Whether this run's first frame was looked at for a point in the crop.
+        self._blind_checked = False
         self._thinned = 0  # the last frame's points in the crop, thinned
         if self._physical_radius > s.self_margin:
             # The cloud is thinned before the arm's points are removed: a voxel
@@ -301,7 +301,7 @@ class PointCloudObstacles(LeafSystem):
 
     def _initialize(self, context, state) -> None:
         """A run's first frame; the blind-camera warning is a run's own."""
-        self._saw_points = self._warned_blind = False
+        self._blind_checked = False
         self._update(context, state)
 
     def _update(self, context, state) -> None:
@@ -309,31 +309,28 @@ class PointCloudObstacles(LeafSystem):
         cloud = cast(PointCloud, self._cloud_port.Eval(context))
         q = cast(np.ndarray, self._state_port.Eval(context))[self._q_index]
         xyz, _ = self.points(cloud, q)
-        if not self._saw_points:
-            self._saw_points = self._warn_if_blind(context.get_time())
+        if not self._blind_checked:
+            self._blind_checked = True
+            self._warn_if_blind(context.get_time())
         previous = cast(_Frame, context.get_abstract_state(self._frame_index).get_value())
         frame = dataclasses.replace(self._clustered(xyz, previous, s), time=context.get_time())
         state.get_mutable_abstract_state(self._frame_index).set_value(frame)
         state.get_mutable_abstract_state(self._obstacles_index).set_value(frame.obstacles)
 
-    def _warn_if_blind(self, t: float) -> bool:
-        """Whether the last frame had a point in the crop; if not, warns (once a run).
+    def _warn_if_blind(self, t: float) -> None:
+        """Warns when the frame had no point in the crop (a run's first frame).
 
         A camera that sees nothing (pointed away, a sensor pose or a crop
         that misses the workspace) gives no obstacle, and the status stays
-        OK: said in the log, once per system.
+        OK: said in the log.
         """
-        if self._thinned:
-            return True
-        if not self._warned_blind:
-            self._warned_blind = True
+        if not self._thinned:
             _log.warning(
                 "PointCloudObstacles: the frame at t = %.3f s has no point within the crop "
                 "box: the controllers see no obstacle (a camera that sees nothing, or a "
                 "crop that misses the workspace, looks the same; logged once a run)",
                 t,
             )
-        return False
 
     def _calc_predicted(self, context, output) -> None:
         frame = cast(_Frame, context.get_abstract_state(self._frame_index).get_value())

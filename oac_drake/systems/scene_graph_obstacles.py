@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from typing import cast
 
@@ -175,7 +176,7 @@ class SceneGraphObstacles(LeafSystem):
                     "SceneGraph: give the ids of its registered geometry (e.g. "
                     "proximity_geometry_except(scene_graph, arm_geometry_ids(arm)))"
                 )
-        twice = sorted({inspector.GetName(g) for g in geometry_ids if geometry_ids.count(g) > 1})
+        twice = sorted(inspector.GetName(g) for g, k in Counter(geometry_ids).items() if k > 1)
         if twice:
             raise InvalidInputError(
                 f"geometry_ids names {twice} more than once: each would take rows of its own"
@@ -194,7 +195,6 @@ class SceneGraphObstacles(LeafSystem):
                 "(geometry with the illustration role alone is none: give obstacles "
                 "proximity properties)"
             )
-        self._names = [inspector.GetName(g) for g in geometry_ids]
         frames: list = []
         frame_of_sphere, centers, radii, soi, shape_ids = [], [], [], [], []
         for i, gid in enumerate(geometry_ids):
@@ -276,10 +276,8 @@ class SceneGraphObstacles(LeafSystem):
             return
         centers = self._posed(rotations, translations)
         if not np.isfinite(centers).all():
-            sphere = int(np.flatnonzero(~np.isfinite(centers).all(axis=1))[0])
-            name = self._names[int(self._template.shape_ids[sphere])]
             raise InvalidInputError(
-                f"SceneGraphObstacles: the query object poses geometry {name!r} at a "
+                "SceneGraphObstacles: the query object poses the named geometry at a "
                 "non-finite position"
             )
         if initial:
