@@ -24,6 +24,7 @@ from oac_drake.core.compiled import law_kernels, slot_kernels
 from oac_drake.core.compiled.switch import use_numba
 from oac_drake.core.evaluation import evaluate_constraints
 from oac_drake.core.obstacles import ObstacleSet, pair_keys
+from oac_drake.core.swap_transfer import swapped
 from oac_drake.systems.adaptive_controller import AdaptiveController, AdaptiveControllerConfig
 from oac_drake.systems.constraint_slots import assign_slots
 
@@ -167,8 +168,10 @@ def test_assign_slot_rows_matches_assign_slots(seed, r):
         c = int(rng.integers(0, r + 1))
         pairs = rng.choice(3 * 8, size=c, replace=False)  # (link, obstacle) pairs, distinct
         links, ids = pairs % 3, pairs // 3 + 100
+        before = list(slots)
         expected = assign_slots(slots, pair_keys(links, ids).tolist(), reference, first)
-        slot_kernels.assign_slot_rows(links, ids, c, x, 0, r, integrals, first, rows_out)
+        swap = slot_kernels.assign_slot_rows(links, ids, c, x, 0, r, integrals, first, rows_out)
+        assert swap is swapped(before, slots)
         np.testing.assert_array_equal(x, slots)
         np.testing.assert_array_equal(rows_out[:c], expected)
         np.testing.assert_array_equal(integrals, reference)
@@ -189,6 +192,14 @@ def _controller_pair(arm, **config):
 def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
     """Many steps with constraints coming and going: the packed states agree to 1e-12."""
     _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, resume)
+
+
+@pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
+@pytest.mark.parametrize("zone", [0.0, 0.05])
+def test_the_compiled_step_transfers_at_row_swaps_as_the_numpy_step(arm, zone):
+    """One row for two obstacles: the closest pair changes, and each swap starts a transfer."""
+    q = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
+    assert _compare_steps(arm, q, zone, True, cap=1) >= 2
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
@@ -243,7 +254,11 @@ def test_the_compiled_full_pose_step_matches_the_numpy_step(arm, zone):
     _compare_steps(arm, np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2]), zone, True, m=6)
 
 
-def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, **config):
+def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, cap=None, **config):
+    """Steps both controllers on the same inputs; the numpy one's swap count.
+
+    ``cap``: the rows the constraints keep (the redundancy r if None).
+    """
     n = q.shape[0]
     rng = np.random.default_rng(7)
     runs = []
@@ -255,7 +270,7 @@ def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, **config):
         simulator = Simulator(controller)
         context = simulator.get_mutable_context()
         runs.append((controller, simulator, context))
-    counts = []
+    counts, swaps = [], 0
     for step in range(120):
         q = q + 0.01 * rng.normal(size=n)
         v = rng.normal(scale=speed, size=n)
@@ -267,7 +282,7 @@ def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, **config):
         # Out to the widest zone, as the wiring asks: weights from the widening too.
         influence = pair[0].activation_zone
         active = evaluate_constraints(
-            points, axes, v, obstacles, r, "closest", None, influence
+            points, axes, v, obstacles, r if cap is None else cap, "closest", None, influence
         ).active
         counts.append(active.count)
         if m == 3:
@@ -287,7 +302,9 @@ def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, **config):
             simulator.AdvanceTo((step + 0.5) * 0.001)
             states.append(context.get_discrete_state(controller._state_index).CopyToVector())
         np.testing.assert_allclose(states[0], states[1], rtol=1e-12, atol=TOLERANCE)
+        swaps += pair[1]._slot_assignment.swapped
     assert 0 in counts and max(counts) >= 2  # pairs came and went
+    return swaps
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")

@@ -73,6 +73,9 @@ class CompiledAdaptiveStep:
                 float(config.damping_step_rows == "all"),
                 _POLICY_CODES[config.overload_policy],
                 controller._ramp,
+                controller._transfer_time,
+                0.0,  # whether a transfer starts, set per step
+                0.0,  # what is left of it, set per step
             ]
         )
         table = np.ascontiguousarray(controller._table, dtype=float)

@@ -156,6 +156,15 @@ class AdaptiveControllerConfig:
             dampers add up past the bound where the posture rows' alone do
             not (docs/method.md, "A period of delay"); "all" keeps that
             loop stable, at some smoothness where a row swaps in.
+        swap_transfer_time: [s] over which a torque step is faded out
+            where the kept rows change pairs in one step (one pair's row
+            gives way to another's: a candidate passing the r-th closest
+            under the cap, or a pair moving to the next link at a joint).
+            The new rows start from fresh integrals and other Jacobians, so
+            the law's torque jumps; the step keeps the previous torque, and
+            the difference fades linearly to zero over this time, after the
+            law (its integrals do not see it): a bumpless transfer. 0
+            passes the jump on.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0,
@@ -189,6 +198,7 @@ class AdaptiveControllerConfig:
     start_torque: str | tuple = "gravity"
     posture_damping_step: float = 1.0
     damping_step_rows: str = "posture"
+    swap_transfer_time: float = 0.02
 
     def __post_init__(self):
         check_optional_period(self.period)
@@ -241,6 +251,7 @@ class AdaptiveControllerConfig:
         check_number(self.zone_lead, "zone_lead", low=0.0, unit="s")
         check_number(self.widest_zone, "widest_zone", low=0.0, unit="m")
         check_number(self.start_ramp, "start_ramp", low=0.0, unit="s")
+        check_number(self.swap_transfer_time, "swap_transfer_time", low=0.0, unit="s")
         governor = self.speed_governor
         if governor is not None and not isinstance(governor, SpeedGovernor):
             raise InvalidInputError(
@@ -316,10 +327,10 @@ def checked_posture_joints(
         or (isinstance(reference, np.ndarray) and reference.ndim != 1)
         or len(reference) != r
         or not all(isinstance(q, numbers.Real) and not isinstance(q, bool) for q in reference)
+        or not np.isfinite(np.asarray(reference, dtype=float)).all()
     ):
-        # NaN passes: the first step latches FAULT on it, as on a NaN state.
         raise InvalidInputError(
-            f"posture_reference must be None or {r} angles, one per posture joint "
+            f"posture_reference must be None or {r} finite angles, one per posture joint "
             f"{posture}; got {excerpt(reference)}"
         )
     return posture

@@ -14,6 +14,7 @@ from oac_drake.core.compiled.adaptive_kernels import ABORTS, LATCHED
 from oac_drake.core.discrete_damping import bound_dampers
 from oac_drake.core.jacobians import cross
 from oac_drake.core.speed_governor import governor_share, governor_torque
+from oac_drake.core.swap_transfer import transferred_torque
 from oac_drake.core.validation import config_or_default, task_dimension
 from oac_drake.model.arm import ArmKinematics
 from oac_drake.systems.adaptive_compiled_step import CompiledAdaptiveStep
@@ -35,7 +36,7 @@ from oac_drake.systems.adaptive_start import (
     start_bias_integrals,
 )
 from oac_drake.systems.chain_mass_matrix import ChainMassMatrix
-from oac_drake.systems.constraint_slots import SlotAssignment
+from oac_drake.systems.constraint_slots import SlotAssignment, rows_by_count
 from oac_drake.systems.controller_base import ArmController
 from oac_drake.systems.controller_status import ControllerStatus
 from oac_drake.systems.default_gains import (
@@ -151,6 +152,7 @@ class AdaptiveController(ArmController):
         self._posture = np.array(posture)
         self._zone = float(config.activation_zone)
         self._lead, self._ramp = zone_lead(config), float(config.start_ramp)
+        self._transfer_time = float(config.swap_transfer_time)
         self._governor = config.speed_governor
         self._governor_limits, self._governor_settings = governor_arrays(config, arm)
         # Virtual rows: m task rows, r posture rows, r constraint slots.
@@ -187,22 +189,10 @@ class AdaptiveController(ArmController):
         self._signals_template = np.zeros((self._rows, 6))
         self._signals_template[:, 0] = 1.0
         # Rows in use, and the Y-order report rows, for each constraint count c.
-        self._used_by_count = []
-        self._dt_used_by_count = []
-        self._y_rows_by_count = []
-        self._posture_kept_by_count = [np.arange(r) < r - c for c in range(r + 1)]
-        self._posture_displaced_by_count = [
-            (~kept).astype(float) for kept in self._posture_kept_by_count
-        ]
-        for c in range(r + 1):
-            used = np.zeros(self._rows, dtype=bool)
-            used[:m] = True
-            used[m : m + r - c] = True
-            self._used_by_count.append(used)
-            self._dt_used_by_count.append((self._dt * used)[:, None])
-            self._y_rows_by_count.append(
-                np.concatenate([np.arange(m + r - c), np.zeros(c, dtype=int)])
-            )
+        (
+            self._used_by_count, self._dt_used_by_count, self._y_rows_by_count,
+            self._posture_kept_by_count, self._posture_displaced_by_count,
+        ) = rows_by_count(m, r, self._dt)  # fmt: skip
         # Discrete state layout (one vector; slices precomputed). The outputs
         # come first, side by side: one finiteness check per step covers them.
         sizes = {
@@ -218,6 +208,8 @@ class AdaptiveController(ArmController):
             "hold_bias": n,
             "holding": 1,
             "start_time": 1,  # the start ramp counts from it
+            "transfer": n,  # the swap's torque offset (core.swap_transfer)
+            "transfer_end": 1,
         }
         self._declare_inputs(n, m)
         state_ticket = self._declare_packed_state(
@@ -238,7 +230,7 @@ class AdaptiveController(ArmController):
             self._packed_output("gains"),
             prerequisites_of_calc=state_ticket,
         )
-        self._declare_status_output(governed=self._governor is not None)
+        self._declare_status_output("the speed governor" if self._governor else None)
         # The compiled step (OAC_DRAKE_KERNELS, see core.compiled), or None;
         # it runs the base's FAULT checks itself.
         self._kernel = CompiledAdaptiveStep.of(self, self._jacobian_template)
@@ -313,8 +305,10 @@ class AdaptiveController(ArmController):
         t_on = t - x[self._start_time]
         ramp = zones.start_ramp(t_on, self._ramp) if t_on < self._ramp else 1.0
         integrals = x[s["integrals"]].reshape(self._rows, 6)
+        swap = False
         if c or np.count_nonzero(x[self._slot_keys]):
             slot_rows = self._slot_assignment.rows(x[self._slot_keys], integrals, active, c)
+            swap = self._slot_assignment.swapped and not active.violated  # none inside an SOI
         points, axes = chain
         tip = points[-1]
         J_e = cross(axes, tip - points[:-1]).T
@@ -387,6 +381,8 @@ class AdaptiveController(ArmController):
         if share > 0.0:  # after the law: its integrals do not see it
             arrays = (self._governor_limits, mass, self._dt, self._governor_settings)
             torque = torque + share * governor_torque(q, v, *arrays)
+        transfer = (x[s["transfer"]], x[s["transfer_end"]], t, swap, self._transfer_time)
+        torque = transferred_torque(torque, x[s["torque"]], *transfer)
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]

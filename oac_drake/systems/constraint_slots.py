@@ -6,6 +6,7 @@ import numpy as np
 
 from oac_drake.core.evaluation import ActiveConstraints
 from oac_drake.core.obstacles import pair_keys
+from oac_drake.core.swap_transfer import swapped
 
 
 def assign_slots(slots: list, keys: list, integrals: np.ndarray, first_row: int) -> np.ndarray:
@@ -42,6 +43,27 @@ def assign_slots(slots: list, keys: list, integrals: np.ndarray, first_row: int)
     return result
 
 
+def rows_by_count(m: int, r: int, dt: float) -> tuple[list, list, list, list, list]:
+    """The adaptive step's row tables for each constraint count c in 0..r.
+
+    For m task rows, r posture rows and r slots: the rows in use (bool),
+    their integration steps (``dt`` where used, a column), the rows reported
+    in Y order (the slots' places left 0), the posture rows kept and those
+    displaced (as 1.0).
+    """
+    rows = m + 2 * r
+    used_by_count, dt_used, y_rows, kept, displaced = [], [], [], [], []
+    for c in range(r + 1):
+        used = np.zeros(rows, dtype=bool)
+        used[: m + r - c] = True
+        used_by_count.append(used)
+        dt_used.append((dt * used)[:, None])
+        y_rows.append(np.concatenate([np.arange(m + r - c), np.zeros(c, dtype=int)]))
+        kept.append(np.arange(r) < r - c)
+        displaced.append((~kept[-1]).astype(float))
+    return used_by_count, dt_used, y_rows, kept, displaced
+
+
 class SlotAssignment:
     """:func:`assign_slots` for a controller's packed state, remembering its last answer.
 
@@ -56,6 +78,9 @@ class SlotAssignment:
     def __init__(self, first_row: int):
         self._first_row = first_row
         self._last: tuple = (None, None, None)
+        #: Whether the last call's assignment lost a pair and gained another
+        #: (``core.swap_transfer.swapped``).
+        self.swapped = False
 
     def rows(
         self, slot_keys: np.ndarray, integrals: np.ndarray, active: ActiveConstraints, c: int
@@ -72,8 +97,11 @@ class SlotAssignment:
         slots = slot_keys.tolist()
         last_keys, last_slots, last_rows = self._last
         if last_rows is not None and keys == last_keys and slots == last_slots:
+            self.swapped = False
             return last_rows
+        before = list(slots)
         rows = assign_slots(slots, keys, integrals, self._first_row)
+        self.swapped = swapped(before, slots)
         slot_keys[:] = slots
         self._last = (keys, slots, rows)
         return rows

@@ -49,6 +49,8 @@ LAYOUT = (
     "hold_bias",
     "slot_keys",
     "start_time",
+    "transfer",
+    "transfer_end",
 )
 
 #: :func:`controller_step`'s codes beyond ``finite_kernels``' (nothing written for
@@ -123,7 +125,10 @@ def adaptive_step(
             speed governor acts, the status code written in place of 0 (OK)
             when a joint's rate is over its limit, 0 for no such check,
             whether the dampers' bound holds every row's dampers together
-            rather than the posture rows').
+            rather than the posture rows', the overload policy's code, the
+            start ramp [s], the swap transfer time [s], whether a transfer
+            starts at this step, what is left of the transfer (0 to 1):
+            ``core.swap_transfer``).
         table: (rows, 20) the gains (``AdaptiveGains.as_rows``): initial
             values, k, h, W_p and W_v.
         limits: (2, n) the effort limits the anti-windup watches, then the
@@ -226,7 +231,9 @@ def adaptive_step(
             forces[posture_rows], gains[posture_rows, 2], signals[posture_rows, 2],
             weight[posture_rows], mass, posture, dt, settings[7], work[3, :r], damping_work,
         )  # fmt: skip
-    torque = x[o_torque : o_torque + n]
+    torque, transfer = x[o_torque : o_torque + n], x[layout[11] : layout[11] + n]
+    if settings[17] > 0.0:  # a swap: the transfer starts from the torque put out last
+        transfer[:] = torque
     joint_torque(forces, gains, weight, jacobian, torque, x[o_bias : o_bias + n])
     windup_steps(steps, jacobian, integrands, torque, limits[0])
     for i in range(rows):
@@ -236,6 +243,11 @@ def adaptive_step(
         share = governor_share(act_g, act_kinds, c, zone)  # it gives way deep in an SOI
         if share > 0.0:
             govern(q, v, governor_limits, mass, dt, governor_settings, governor_work, share, torque)
+    if settings[17] > 0.0:
+        transfer -= torque
+    if settings[18] > 0.0:  # after the law, as the governor: its integrals do not see it
+        for j in range(n):
+            torque[j] = torque[j] + settings[18] * transfer[j]
     for j in range(n):
         torque[j] = min(max(torque[j], -limits[1, j]), limits[1, j])
         x[o_hold_q + j] = q[j]
@@ -328,6 +340,8 @@ def controller_step(
     else the step's ``STEPPED`` or ``NONFINITE_OUTPUT`` (an output ``spans``
     (s, 2) of ``x`` is not finite). The start ramp (``settings[15]`` [s],
     from the packed state's start time) scales the constraint rows' rates.
+    Where the slot assignment swaps pairs, a transfer of ``settings[16]``
+    [s] starts, its end kept in the packed state.
     """
     if not inputs_finite(state, reference, act_g, act_rate, act_jacobian):
         return NONFINITE_INPUT
@@ -383,7 +397,16 @@ def controller_step(
     rows = jacobian.shape[0]
     o_integrals = layout[3]
     integrals = x[o_integrals : o_integrals + 6 * rows].reshape(rows, 6)
-    assign_slot_rows(act_links, act_obstacle_ids, c, x, layout[9], r, integrals, m + r, slot_rows)
+    swap = assign_slot_rows(
+        act_links, act_obstacle_ids, c, x, layout[9], r, integrals, m + r, slot_rows
+    )
+    duration, settings[17], settings[18], end = settings[16], 0.0, 0.0, layout[12]
+    if duration > 0.0:  # the swap transfer: core.swap_transfer.transferred_torque
+        if swap and violated == 0:  # none inside an SOI: no row's answer is held back
+            settings[17], x[end] = 1.0, t + duration
+        left = x[end] - t
+        if left > 0.0:
+            settings[18] = left / duration
     gathered = work[5, : posture_state.shape[0]]
     for i in range(posture_state.shape[0]):
         gathered[i] = state[posture_state[i]]

@@ -21,11 +21,13 @@ def assign_slot_rows(links, obstacle_ids, c, x, o_slots, r, integrals, first_row
     The pair keys are ``core.obstacles.pair_keys``. A slot whose pair is not
     among the first c pairs is cleared (its integrals zeroed); a pair keeps
     its slot, and a new one takes the first free slot. Writes the row of
-    each kept pair into ``rows_out[:c]``.
+    each kept pair into ``rows_out[:c]``. Returns whether a slot was cleared
+    and another pair placed (``core.swap_transfer.swapped``).
     """
     keys = np.empty(c)
     for j in range(c):
         keys[j] = obstacle_ids[j] * MAX_LINKS_FLOAT + (links[j] + 1.0)
+    cleared = placed = False
     for i in range(r):
         key = x[o_slots + i]
         if key != 0.0:
@@ -35,6 +37,7 @@ def assign_slot_rows(links, obstacle_ids, c, x, o_slots, r, integrals, first_row
                     kept = True
                     break
             if not kept:
+                cleared = True
                 x[o_slots + i] = 0.0
                 for t in range(6):
                     integrals[first_row + i, t] = 0.0
@@ -52,4 +55,6 @@ def assign_slot_rows(links, obstacle_ids, c, x, o_slots, r, integrals, first_row
             if slot < 0:
                 raise ValueError("no free constraint slot")
             x[o_slots + slot] = keys[j]
+            placed = True
         rows_out[j] = first_row + slot
+    return cleared and placed
