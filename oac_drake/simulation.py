@@ -116,6 +116,7 @@ def run_scenario(
     duration = check_duration(duration)
     if not isinstance(scenario, Scenario):
         raise InvalidInputError(f"scenario must be a Scenario; got {excerpt(scenario)}")
+    scenario = scenario.checked()
     end = scenario.duration if duration is None else duration
     check_run_length(end, scenario.time_step, scenario.control_period)
     _check_log_period(build_options.get("log_period"))

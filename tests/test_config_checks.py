@@ -280,3 +280,14 @@ def test_a_task_dimension_other_than_the_scenarios_is_refused_and_none_takes_the
 
 def test_a_controller_built_alone_takes_the_position_task_by_default(arm):
     assert AdaptiveController(arm, AdaptiveControllerConfig())._m == 3
+
+
+@pytest.mark.parametrize(
+    "gains",
+    [{"kp0": -5000.0}, {"kv0": (10.0, -1.0)}, {"wp": -1.0}, {"wv": -0.5}],
+)
+def test_adaptive_gains_that_push_the_error_away_are_refused(gains):
+    """A negative stiffness, damping or error weight diverges (23.8x the speed limit)."""
+    (name,) = gains
+    with pytest.raises(InvalidInputError, match=f"gain {name} must be >= 0"):
+        AdaptiveGains(**gains)

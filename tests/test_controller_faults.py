@@ -69,14 +69,11 @@ def test_a_non_finite_constraint_row_latches_fault(arm, caplog, row, which):
 
 
 @pytest.mark.parametrize("which", [0, 1], ids=["adaptive", "potential"])
-def test_a_nan_posture_reference_latches_fault_at_the_first_step(arm, caplog, which):
+def test_a_nan_posture_reference_is_refused_when_the_controller_is_made(arm, which):
+    """It used to pass, and latch FAULT at the first step: a setting, not a fault of the run."""
     n = 7 if which else 4
-    controller = _controller(arm, which, posture_reference=(np.nan,) * n)
-    with caplog.at_level(logging.ERROR):
-        outputs = SystemHarness(controller, 0.001, **_inputs(arm)).step()
-    assert int(outputs["status"][0]) == FAULT
-    assert "non-finite output" in caplog.text
-    assert all(np.isfinite(value).all() for value in outputs.values())
+    with pytest.raises(InvalidInputError, match="posture_reference.*finite"):
+        _controller(arm, which, posture_reference=(np.nan,) * n)
 
 
 def test_an_soi_radius_of_1e300_gives_a_fault_and_a_finite_torque(arm, caplog):

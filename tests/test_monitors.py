@@ -212,3 +212,43 @@ def test_the_replay_kernel_gives_each_sample_what_the_per_step_evaluator_gives(
     assert expected_count.max() >= 2 and np.isfinite(expected_smallest).sum() >= 250
     np.testing.assert_array_equal(smallest, expected_smallest)
     np.testing.assert_array_equal(count, expected_count)
+
+
+def _scene_with_a_grown_shoulder(filter_all: bool):
+    """The shipped arm with a 0.6 m collision sphere on its shoulder, over the links beyond."""
+    from pydrake.geometry import Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import CoulombFriction
+    from pydrake.systems.analysis import Simulator
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
+    instance, _ = add_arm(plant, finalize=False)
+    shoulder = plant.GetBodyByName("link1", instance)
+    plant.RegisterCollisionGeometry(
+        shoulder, RigidTransform(), Sphere(0.6), "grown", CoulombFriction(0.5, 0.5)
+    )
+    plant.Finalize()
+    arm = arm_kinematics(plant, instance)
+    pairs = self_collision_geometry_pairs(arm)
+    if filter_all:
+        ids = GeometrySet([gid for pair in pairs for gid in pair])
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeWithin(ids)
+        )
+    monitor = builder.AddSystem(SelfClearanceMonitor(pairs))
+    builder.Connect(scene_graph.get_query_output_port(), monitor.get_query_object_input_port())
+    return Simulator(builder.Build())
+
+
+@pytest.mark.parametrize("filter_all", [False, True])
+def test_links_that_overlap_at_the_start_unfiltered_are_warned_of(caplog, filter_all):
+    """The plant's contact would push them apart from the first step: the user must know."""
+    simulator = _scene_with_a_grown_shoulder(filter_all)
+    with caplog.at_level("WARNING", logger="oac_drake.systems.self_clearance_monitor"):
+        simulator.Initialize()
+    said = [r.getMessage() for r in caplog.records if "overlap" in r.getMessage()]
+    if filter_all:  # no contact between them: a structural overlap, harmless
+        assert not said
+    else:
+        assert len(said) == 1 and "link1" in said[0] and "not filtered" in said[0]

@@ -113,6 +113,13 @@ def test_a_sphere_refuses_fields_it_would_ignore():
         ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.1, soi_radius=0.25, soi_margin=0.1)
 
 
+@pytest.mark.parametrize("margin", [-0.01, float("nan")])
+def test_a_sphere_margin_under_zero_is_named_as_the_margin(margin):
+    """It was refused as radius > soi_radius, a field the user had not written."""
+    with pytest.raises(ScenarioError, match="field 'soi_margin' of a sphere must be a distance"):
+        ObstacleConfig(center=[0.5, 0.0, 0.5], radius=0.05, soi_margin=margin)
+
+
 def test_a_sphere_given_by_its_margin_survives_a_copy_and_a_file():
     import dataclasses
 

@@ -172,7 +172,8 @@ def random_scenario(trial: int, seed: int, fault: str, arm_model: str | None = N
     elif fault == "delay":
         changes["actuation_delay_steps"] = 1
     elif fault in ("appearing_obstacle", "fast_obstacle", "start_inside_soi"):
-        obstacles.append(_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move))
+        start = (start_chain, start_volumes)
+        obstacles.append(_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move, start))
     return Scenario(
         name=f"trial_{trial:04d}" if arm_model is None else f"trial_{arm_model}_{trial:04d}",
         description=f"sweep seed {seed}, trial {trial}, fault {fault}",
@@ -227,12 +228,25 @@ def _avoidable(center, velocity, soi, times, ee_path, others) -> bool:
     return True
 
 
-def _fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move) -> ObstacleConfig:
-    """The obstacle a fault adds, drawn again until it is clear of the fixed base."""
+def _fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move, start) -> ObstacleConfig:
+    """The obstacle a fault adds, drawn again until it is clear of the fixed base.
+
+    ``start``: the start pose's chain points and link volumes (None: the
+    chain, as thick as the shipped arm's thickest capsule). The obstacle
+    inside an SOI at the start is drawn 2 cm clear of one link, and again
+    until it is 1 cm clear of every link: across a bent joint it overlapped
+    the next one, and the trial began in collision.
+    """
+    chain, volumes = start
     for _ in range(100):
         obstacle = _draw_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move)
-        center = np.asarray(obstacle.center)
-        if center[2] - obstacle.radius > 0.2 or np.linalg.norm(center[:2]) > 0.1 + obstacle.radius:
+        center, r = np.asarray(obstacle.center), obstacle.physical_radius
+        thickness = _LINK_RADIUS if volumes is None else 0.0  # volumes carry their radii
+        if fault == "start_inside_soi" and not _clear_of(
+            chain, center, r, r + thickness, 0.01, volumes
+        ):
+            continue
+        if center[2] - r > 0.2 or np.linalg.norm(center[:2]) > 0.1 + r:
             return obstacle
     return obstacle
 
@@ -258,18 +272,10 @@ def _draw_fault_obstacle(rng, fault, arm, q_start, q_goal, delay, move):
     speed = 0.5
     velocity = -direction * speed
     center = point - velocity * appear
-    return ObstacleConfig(
-        center=center.tolist(),
-        radius=radius,
-        soi_radius=soi,
-        velocity=velocity.tolist(),
-        vanish_time=appear + 0.6,
-    )
+    passing = dict(velocity=velocity.tolist(), vanish_time=appear + 0.6)
+    return ObstacleConfig(center=center.tolist(), radius=radius, soi_radius=soi, **passing)
 
 
-#: Run outcomes that count as completed: the arm tracked to the end (perhaps
-#: with relaxed tracking, an overload, or barriers relaxed within the limits),
-#: never held, stopped or faulted.
 #: The files a sweep writes into its folder besides the trials.
 RESULT_FILES = ("trials.json", "trials.csv", "summary.json", "summary.md", "log.txt")
 

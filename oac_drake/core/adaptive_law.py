@@ -33,11 +33,12 @@ class AdaptiveGains:
     """Gains of one group of rows (scalars, or one value per row of the group).
 
     Attributes:
-        d0, kp0, kv0, c0, b0, a0: initial values d(0), K_p(0), ..., A(0).
+        d0, kp0, kv0, c0, b0, a0: initial values d(0), K_p(0), ..., A(0);
+            K_p(0) and K_v(0) >= 0.
         k: (k1..k6) integral adaptation rates, > 0 for an adaptive term
             (0 freezes that term at its initial value).
         h: (h1..h6) proportional adaptation gains, >= 0.
-        wp, wv: weights W_p, W_v of the error in q = W_p E + W_v dE.
+        wp, wv: weights W_p, W_v of the error in q = W_p E + W_v dE, >= 0.
     """
 
     d0: float | tuple = 0.0
@@ -71,6 +72,14 @@ class AdaptiveGains:
                 )
             if np.any(value < 0):
                 raise InvalidInputError(f"gain {name} must be >= 0; got {value}")
+        # A negative stiffness or damping pushes the error away, and a negative
+        # weight turns the adaptation against it: either diverges.
+        for name in ("kp0", "kv0", "wp", "wv"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if np.any(value < 0):
+                raise InvalidInputError(
+                    f"gain {name} must be >= 0 (every entry); got {getattr(self, name)!r}"
+                )
 
     def as_rows(self, rows: int) -> np.ndarray:
         """(rows, 20) table: 6 initial values, 6 k, 6 h, W_p, W_v."""

@@ -27,9 +27,10 @@ from oac_drake.diagrams.controller_wiring import AddedController, ControllerWiri
 from oac_drake.diagrams.fault_wiring import add_faults, fill_actuation_delay
 from oac_drake.diagrams.scenario_warnings import (
     warn_if_gravity_exceeds_effort,
+    warn_if_obstacle_overlaps_arm,
     warn_if_position_only,
 )
-from oac_drake.errors import InvalidInputError, ScenarioError
+from oac_drake.errors import InvalidInputError, ScenarioError, excerpt
 from oac_drake.model.arm import ArmKinematics, add_arm, arm_kinematics
 from oac_drake.model.arm_geometry import arm_geometry_ids
 from oac_drake.model.link_volumes import attach_link_volumes
@@ -155,6 +156,9 @@ def build_scenario_diagram(
             than the scenario's, or a scenario that does not fit the arm.
     """
     controller_name, config = resolve_controller(controller)
+    if not isinstance(scenario, Scenario):
+        raise InvalidInputError(f"scenario must be a Scenario; got {excerpt(scenario)}")
+    scenario = scenario.checked()
     warn_if_position_only(scenario, controller_name, config)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.time_step)
@@ -341,6 +345,7 @@ def build_scenario_diagram(
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name}_{controller_name}")
     _check_against_arm(scenario, arm, diagram, plant, scene_graph)
+    warn_if_obstacle_overlaps_arm(scenario, arm, diagram, scene_graph)
     return ScenarioDiagram(
         diagram,
         plant,

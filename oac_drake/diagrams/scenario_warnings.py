@@ -41,3 +41,44 @@ def warn_if_gravity_exceeds_effort(scenario: Scenario, arm: ArmKinematics, q0: n
             "effort limit is %.3g %s: no controller can hold the arm there",
             scenario.name, arm.joints[i].name(), holding[i], unit, effort[i], unit,
         )  # fmt: skip
+
+
+def warn_if_obstacle_overlaps_arm(scenario: Scenario, arm: ArmKinematics, diagram, scene_graph):
+    """Logs an obstacle present at the start that overlaps one of the arm's links.
+
+    Measured against the links' collision geometry in SceneGraph at the
+    scenario's initial joint angles, the obstacle as the spheres covering it.
+    The constraint system's own warning measures to the links' constraint
+    volumes, which on the shipped arm are its centre lines: a link 40 mm
+    into an obstacle passed it.
+    """
+    from oac_drake.model.arm_geometry import arm_geometry_ids
+
+    present = [(j, o) for j, o in enumerate(scenario.obstacles) if o.appear_time <= 0.0]
+    if not present:
+        return
+    root = diagram.CreateDefaultContext()
+    plant = arm.plant
+    q = np.zeros(arm.num_joints)
+    q[arm.position_indices] = scenario.initial_positions
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), arm.model_instance, q)  # type: ignore[arg-type]  # pydrake stub
+    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(root))
+    links = set(arm_geometry_ids(arm))
+    inspector = query.inspector()
+    for j, obstacle in present:
+        cover = obstacle.cover()
+        centers = np.asarray(obstacle.center) + cover.centers @ obstacle.rotation.T
+        for center, radius in zip(centers, cover.radii):
+            found = query.ComputeSignedDistanceToPoint(center, np.inf)
+            hits = [(r.distance - radius, r.id_G) for r in found if r.id_G in links]
+            gap, geometry = min(hits, default=(np.inf, None))
+            if gap < 0.0:
+                _log.warning(
+                    "scenario %r: obstacles[%d] overlaps the arm's %s by %.1f mm at the start: "
+                    "the run starts in collision, and avoidance can only push the link out",
+                    scenario.name,
+                    j,
+                    inspector.GetName(inspector.GetFrameId(geometry)),
+                    -1e3 * gap,
+                )
+                break

@@ -135,6 +135,11 @@ class ObstacleConfig:
                     f"and {excerpt(self.soi_margin)}"
                 )
             if self.soi_radius is None and self.soi_margin is not None:
+                if not (isinstance(margin, (int, float)) and margin >= 0.0):  # NaN is not >= 0
+                    raise ScenarioError(
+                        "field 'soi_margin' of a sphere must be a distance >= 0 [m] (its SOI "
+                        f"reaches that far beyond its radius); got {excerpt(margin)}"
+                    )
                 self.soi_radius = self.radius + self.soi_margin
             if self.soi_radius is None:
                 raise ScenarioError("a sphere obstacle needs field 'soi_radius' or 'soi_margin'")

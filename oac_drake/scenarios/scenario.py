@@ -129,6 +129,15 @@ class Scenario:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def checked(self) -> Scenario:
+        """A copy validated again, for a scenario whose fields may have been set since it was made.
+
+        Fields are plain attributes: ``scenario.duration = nan`` goes past the
+        checks of construction, and would reach the simulator (a NaN duration
+        never ends, a NaN joint value stops Drake's process).
+        """
+        return dataclasses.replace(self)
+
     @property
     def task_dimension(self) -> int:
         """m: 6 with orientations (the full pose), 3 without (the position)."""

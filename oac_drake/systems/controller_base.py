@@ -228,18 +228,19 @@ class ArmController(LeafSystem):
         self._actuation_port = self.DeclareStateOutputPort("actuation", group)
         return self._actuation_port
 
-    def _declare_status_output(self, governed: bool = False):
+    def _declare_status_output(self, speed_bound: str | None = None):
         """The ``status`` output port ([code, count]), a state output port as ``actuation`` is.
 
         A logger reads it every step without a call into Python: each update
         copies the packed state's status slice into a group of its own.
-        ``governed``: the controller bounds its joints' speeds (a speed
-        governor), which the OVERSPEED warning says it could not hold.
+        ``speed_bound``: what bounds the controller's joint speeds (its speed
+        governor, its velocity rows), which the OVERSPEED warning says did
+        not hold; None for a controller without one.
         """
         group = self.DeclareDiscreteState(self._packed_model[self._status_slice])  # type: ignore[arg-type]  # pydrake stub
         self._status_group = int(group)
         self._status_port = self.DeclareStateOutputPort("status", group)
-        self._speed_report = SpeedReport(self._arm, self._log, governed)
+        self._speed_report = SpeedReport(self._arm, self._log, speed_bound)
         return self._status_port
 
     def _packed_output(self, name: str, order: np.ndarray | None = None):

@@ -24,8 +24,10 @@ class ControllerStatus(IntEnum):
     #: obstacle barrier: the barriers were relaxed by the least amount the
     #: limits allow, and tracking is kept as far as that permits.
     BARRIERS_RELAXED = 6
-    #: A joint moves faster than its velocity limit. Tracking goes on: the
-    #: controller does not bound joint speeds (``adaptive``'s speed governor
-    #: slows them, but is not a bound). A worse status of the same step is
-    #: reported in its place.
+    #: A joint moves faster than its velocity limit. Tracking goes on. What
+    #: slows joints (``adaptive``'s speed governor, the velocity bounds of
+    #: ``qp`` and ``potential``) acts on the commanded motion, and a
+    #: disturbance (a contact, a payload, a lag) can still carry a joint
+    #: past its limit; the log names what did not hold it. A worse status of
+    #: the same step is reported in its place.
     OVERSPEED = 7

@@ -136,17 +136,13 @@ class PotentialControllerConfig:
 
 
 def _check_reference(value) -> None:
-    """Numbers, one per joint (the arm checks how many), none infinite.
-
-    NaN is left to the first step, which latches FAULT on it as on any
-    non-finite state.
-    """
+    """Finite numbers, one per joint (the arm checks how many)."""
     entries = value if isinstance(value, (list, tuple, np.ndarray)) else None
     if (
         entries is None
         or (isinstance(entries, np.ndarray) and entries.ndim != 1)
         or not all(isinstance(q, numbers.Real) and not isinstance(q, bool) for q in entries)
-        or np.isinf(np.asarray(entries, float)).any()
+        or not np.isfinite(np.asarray(entries, float)).all()
     ):
         raise InvalidInputError(
             "posture_reference must be None or a list of finite joint angles [rad]; "

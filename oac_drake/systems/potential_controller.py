@@ -135,7 +135,7 @@ class PotentialController(ArmController):
             self._packed_output("command", arm.velocity_indices),
             prerequisites_of_calc=ticket,
         )
-        self._declare_status_output()
+        self._declare_status_output("its joint velocity bounds (velocity_scale)")
         self._compiled = _CompiledPotentialStep(self) if use_numba() else None
 
     # Ports ---------------------------------------------------------------

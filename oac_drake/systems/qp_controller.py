@@ -173,7 +173,7 @@ class QpController(ArmController):
         self._torque_slice = self._slices["torque"]
         self._hold_q_slice = self._slices["hold_q"]
         self._posture_ref_slice = self._slices["posture_ref"]
-        self._declare_status_output()
+        self._declare_status_output("its joint velocity bounds (velocity_scale)")
         # The compiled blocks (OAC_DRAKE_KERNELS, see core.compiled), or None.
         # The kernels write a position task (m = 3); the full pose takes the numpy path.
         self._blocks = CompiledQpBlocks.of(self) if m == 3 else None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterable
 from typing import cast
 
@@ -11,6 +12,8 @@ from pydrake.geometry import GeometryId, QueryObject
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
 from oac_drake.systems.pair_distance import pair_signed_distance
+
+_log = logging.getLogger(__name__)
 
 #: How far past the last evaluation's nearest pair the next one searches [m].
 SEARCH_MARGIN = 0.02
@@ -143,12 +146,22 @@ class SelfClearanceMonitor(LeafSystem):
         return nearest
 
     def _initialize(self, context, discrete_state) -> None:
-        """Flags the pairs that do not overlap at the initial configuration."""
+        """Flags the pairs that do not overlap at the initial configuration.
+
+        Warns when such an overlap is between shapes SceneGraph does not
+        filter: the plant's contact then pushes the two links apart from
+        the first step, whatever the controller does.
+        """
         if self._pairs:
-            self._sort_pairs(cast(QueryObject, self._query_port.Eval(context)))
+            query = cast(QueryObject, self._query_port.Eval(context))
+            self._sort_pairs(query)
             every = np.ones(len(self._pairs), dtype=bool)
-            flags = (self._distances(context, every) >= 0.0).astype(float)
-            discrete_state.set_value(self._measured, flags)
+            distances = self._distances(context, every)
+            discrete_state.set_value(self._measured, (distances >= 0.0).astype(float))
+            filtered = set(self._filtered)
+            touching = [i for i in np.flatnonzero(distances < 0.0) if i not in filtered]
+            if touching:
+                _warn_of_contact(query.inspector(), self._pairs, distances, touching)
 
     def _calc(self, context, output) -> None:
         measured = context.get_discrete_state(self._measured).value() > 0.0
@@ -156,3 +169,20 @@ class SelfClearanceMonitor(LeafSystem):
         if measured.any():
             nearest = self._nearest(cast(QueryObject, self._query_port.Eval(context)), measured)
         output.SetAtIndex(0, nearest)
+
+
+def _warn_of_contact(inspector, pairs, distances: np.ndarray, touching: list) -> None:
+    """Warns of the arm's own shapes that overlap at the start with their contact not filtered."""
+    deepest = min(touching, key=lambda i: distances[i])
+    a, b = (inspector.GetName(inspector.GetFrameId(g)) for g in pairs[deepest])
+    _log.warning(
+        "the arm's links %s and %s overlap by %.1f mm at the start (%d such pair(s) in all), "
+        "and their contact is not filtered: the plant pushes them apart from the first step, "
+        "whatever the controller does. Filter the pair in the model (a "
+        "drake:collision_filter_group, or CollisionFilterDeclaration in your diagram) or "
+        "fix its collision geometry",
+        a,
+        b,
+        -1e3 * distances[deepest],
+        len(touching),
+    )

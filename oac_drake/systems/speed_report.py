@@ -27,11 +27,12 @@ class SpeedReport:
     Args:
         arm: the controller's arm.
         log: where the warnings go.
-        governed: the controller bounds joint speeds (a speed governor) and
-            the warning says it did not hold the bound; else that it has none.
+        speed_bound: what bounds the controller's joint speeds (e.g. "the
+            speed governor"), which the warning says did not hold; None: the
+            warning says the controller has no such bound.
     """
 
-    def __init__(self, arm: ArmKinematics, log: logging.Logger, governed: bool = False):
+    def __init__(self, arm: ArmKinematics, log: logging.Logger, speed_bound: str | None = None):
         self.rates = np.ascontiguousarray(arm.num_joints + arm.velocity_indices, dtype=np.int64)
         # The rule the speed governor's limits follow, which the adaptive kernel compares with.
         self.limits = velocity_bounds(arm.velocity_limits())
@@ -39,9 +40,9 @@ class SpeedReport:
         self._warnings = ThrottledWarnings(log)
         self._first_over = first_over_speed if use_numba() else numpy_first_over_speed
         self._why = (
-            "the speed governor did not hold it below the limit"
-            if governed
-            else "the controller does not bound joint speeds"
+            "the controller does not bound joint speeds"
+            if speed_bound is None
+            else f"{speed_bound} did not hold it below the limit"
         )
         if use_numba():  # loads the kernel here, not in a step
             self._first_over(np.zeros(2 * arm.num_joints), self.rates, self.limits)
