@@ -197,9 +197,14 @@ def test_compiled_step_matches_the_numpy_step(arm, zone, resume):
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
 @pytest.mark.parametrize("zone", [0.0, 0.05])
 def test_the_compiled_step_transfers_at_row_swaps_as_the_numpy_step(arm, zone):
-    """One row for two obstacles: the closest pair changes, and each swap starts a transfer."""
+    """One row for two obstacles: the closest pair changes; a swap outside the SOIs transfers.
+
+    Without a zone every active pair is inside its SOI, and no transfer starts.
+    """
     q = np.array([0.1, 0.6, -0.2, -1.4, 0.3, 0.9, 0.2])
-    assert _compare_steps(arm, q, zone, True, cap=1) >= 2
+    swaps, transfers = _compare_steps(arm, q, zone, True, cap=1)
+    assert swaps >= 2
+    assert (transfers >= 1) if zone > 0.0 else (transfers == 0)
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")
@@ -255,7 +260,7 @@ def test_the_compiled_full_pose_step_matches_the_numpy_step(arm, zone):
 
 
 def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, cap=None, **config):
-    """Steps both controllers on the same inputs; the numpy one's swap count.
+    """Steps both controllers on the same inputs; the numpy one's swaps and transfers.
 
     ``cap``: the rows the constraints keep (the redundancy r if None).
     """
@@ -270,7 +275,8 @@ def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, cap=None, **config):
         simulator = Simulator(controller)
         context = simulator.get_mutable_context()
         runs.append((controller, simulator, context))
-    counts, swaps = [], 0
+    counts, swaps, transfers, previous_end = [], 0, 0, 0.0
+    end = pair[1]._slices["transfer_end"].start
     for step in range(120):
         q = q + 0.01 * rng.normal(size=n)
         v = rng.normal(scale=speed, size=n)
@@ -303,8 +309,10 @@ def _compare_steps(arm, q, zone, resume, m=3, speed=0.3, cap=None, **config):
             states.append(context.get_discrete_state(controller._state_index).CopyToVector())
         np.testing.assert_allclose(states[0], states[1], rtol=1e-12, atol=TOLERANCE)
         swaps += pair[1]._slot_assignment.swapped
+        transfers += states[1][end] != previous_end
+        previous_end = states[1][end]
     assert 0 in counts and max(counts) >= 2  # pairs came and went
-    return swaps
+    return swaps, transfers
 
 
 @pytest.mark.skipif(not use_numba(), reason="OAC_DRAKE_KERNELS=numpy: no compiled step")

@@ -54,3 +54,36 @@ def test_a_start_inside_soi_trial_starts_clear_of_every_link(caplog, trial):
     with caplog.at_level("WARNING", logger="oac_drake.diagrams.scenario_warnings"):
         build_scenario_diagram(random_scenario(trial, 1, "start_inside_soi"), "none")
     assert not [r for r in caplog.records if "at the start" in r.getMessage()]
+
+
+@pytest.mark.parametrize(("offset", "depth"), [(0.04, "20.8 mm"), (0.08, None)])
+def test_a_box_on_a_link_at_the_start_is_measured_as_the_box(caplog, offset, depth):
+    """Its own geometry, not its covering spheres (which stand out by the cover margin)."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from oac_drake.model.arm import add_arm
+    from oac_drake.scenarios.scenario import ObstacleConfig
+
+    scenario = load_scenario("elbow_sphere")
+    _, arm = add_arm(MultibodyPlant(0.001))
+    wrist = arm.chain_points_at(scenario.initial_positions)[0][6]
+    box = ObstacleConfig(
+        center=(wrist + [offset + 0.02, 0.0, 0.0]).tolist(),
+        kind="box",
+        size=[0.04, 0.3, 0.3],
+        soi_margin=0.05,
+    )
+    with caplog.at_level("WARNING", logger="oac_drake.diagrams.scenario_warnings"):
+        build_scenario_diagram(scenario.replace(obstacles=[box]), "none")
+    said = [r.getMessage() for r in caplog.records if "at the start" in r.getMessage()]
+    if depth is None:
+        assert not said
+    else:
+        assert len(said) == 1 and "link7" in said[0] and depth in said[0]
+
+
+def test_a_mutated_obstacle_is_checked_again():
+    scenario = load_scenario("elbow_sphere")
+    scenario.obstacles[0].kind = "pyramid"
+    with pytest.raises(ScenarioError, match="pyramid"):
+        run_scenario(scenario, "adaptive", duration=0.01)

@@ -26,6 +26,7 @@ def swapped(before: list[float], after: list[float]) -> bool:
 def transferred_torque(
     torque: np.ndarray,
     previous: np.ndarray,
+    effort: np.ndarray,
     offset: np.ndarray,
     end: np.ndarray,
     t: float,
@@ -34,21 +35,27 @@ def transferred_torque(
 ) -> np.ndarray:
     """The law's ``torque`` with what is left of the transfer added, before the effort clip.
 
+    The offset is taken against the law's torque as clipped, so that a law
+    past the effort limit at the swap does not leave an offset larger than
+    the limits allow. A transfer under way fades out whatever comes after.
+
     Args:
         torque: (n,) the step's torque from the law (and the governor).
         previous: (n,) the torque the controller put out at the step before.
+        effort: (n,) the output's effort clip.
         offset: (n,) the transfer's offset, in the packed state: set at a swap.
         end: (1,) when the transfer ends [s], in the packed state: set at a swap.
         t: the step's time [s].
-        swap: the kept rows changed pairs at this step (:func:`swapped`).
+        swap: a transfer starts at this step (the kept rows changed pairs,
+            :func:`swapped`, and no pair is inside its SOI).
         duration: the transfer time [s]; 0 is no transfer.
     """
     if duration <= 0.0:
         return torque
     if swap:
-        offset[:] = previous - torque
+        offset[:] = previous - np.minimum(np.maximum(torque, -effort), effort)
         end[0] = t + duration
     left = end[0] - t
-    if left > 0.0:
-        return torque + (left / duration) * offset
+    if left > 0.0:  # at most 1: a context whose time went back keeps no larger share
+        return torque + min(left / duration, 1.0) * offset
     return torque

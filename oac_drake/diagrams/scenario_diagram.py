@@ -345,7 +345,7 @@ def build_scenario_diagram(
     diagram = builder.Build()
     diagram.set_name(f"{scenario.name}_{controller_name}")
     _check_against_arm(scenario, arm, diagram, plant, scene_graph)
-    warn_if_obstacle_overlaps_arm(scenario, arm, diagram, scene_graph)
+    warn_if_obstacle_overlaps_arm(scenario, arm, diagram, scene_graph, geometry)
     return ScenarioDiagram(
         diagram,
         plant,

@@ -43,16 +43,20 @@ def warn_if_gravity_exceeds_effort(scenario: Scenario, arm: ArmKinematics, q0: n
         )  # fmt: skip
 
 
-def warn_if_obstacle_overlaps_arm(scenario: Scenario, arm: ArmKinematics, diagram, scene_graph):
-    """Logs an obstacle present at the start that overlaps one of the arm's links.
+def warn_if_obstacle_overlaps_arm(
+    scenario: Scenario, arm: ArmKinematics, diagram, scene_graph, shapes=None
+) -> None:
+    """Logs each obstacle present at the start that overlaps one of the arm's links.
 
     Measured against the links' collision geometry in SceneGraph at the
-    scenario's initial joint angles, the obstacle as the spheres covering it.
-    The constraint system's own warning measures to the links' constraint
-    volumes, which on the shipped arm are its centre lines: a link 40 mm
-    into an obstacle passed it.
+    scenario's initial joint angles: a sphere exactly, another shape as the
+    geometry ``shapes`` (the scenario's ObstacleGeometry, which registers
+    every shape but a sphere) registered for it. The constraint system's own
+    warning measures to the links' constraint volumes, which on the shipped
+    arm are its centre lines: a link 41 mm into an obstacle passed it.
     """
     from oac_drake.model.arm_geometry import arm_geometry_ids
+    from oac_drake.systems.pair_distance import pair_signed_distance
 
     present = [(j, o) for j, o in enumerate(scenario.obstacles) if o.appear_time <= 0.0]
     if not present:
@@ -63,22 +67,35 @@ def warn_if_obstacle_overlaps_arm(scenario: Scenario, arm: ArmKinematics, diagra
     q[arm.position_indices] = scenario.initial_positions
     plant.SetPositions(plant.GetMyMutableContextFromRoot(root), arm.model_instance, q)  # type: ignore[arg-type]  # pydrake stub
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(root))
-    links = set(arm_geometry_ids(arm))
-    inspector = query.inspector()
+    links = list(arm_geometry_ids(arm))
     for j, obstacle in present:
-        cover = obstacle.cover()
-        centers = np.asarray(obstacle.center) + cover.centers @ obstacle.rotation.T
-        for center, radius in zip(centers, cover.radii):
-            found = query.ComputeSignedDistanceToPoint(center, np.inf)
-            hits = [(r.distance - radius, r.id_G) for r in found if r.id_G in links]
-            gap, geometry = min(hits, default=(np.inf, None))
-            if gap < 0.0:
-                _log.warning(
-                    "scenario %r: obstacles[%d] overlaps the arm's %s by %.1f mm at the start: "
-                    "the run starts in collision, and avoidance can only push the link out",
-                    scenario.name,
-                    j,
-                    inspector.GetName(inspector.GetFrameId(geometry)),
-                    -1e3 * gap,
-                )
-                break
+        if obstacle.kind == "sphere":
+            found = query.ComputeSignedDistanceToPoint(np.asarray(obstacle.center), np.inf)
+            r = obstacle.physical_radius
+            gaps = [(d.distance - r, d.id_G) for d in found if d.id_G in set(links)]
+        elif shapes is not None:
+            gaps = _shape_gaps(query, shapes.geometry_ids[j], links, pair_signed_distance)
+        else:
+            continue
+        gap, link = min(gaps, default=(np.inf, None), key=lambda pair: pair[0])
+        if gap < 0.0:
+            inspector = query.inspector()
+            _log.warning(
+                "scenario %r: obstacles[%d] overlaps the arm's %s by %.1f mm at the start: the "
+                "run starts in collision, and avoidance can only push the link out",
+                scenario.name,
+                j,
+                inspector.GetName(inspector.GetFrameId(link)),
+                -1e3 * gap,
+            )
+
+
+def _shape_gaps(query, shape, links, distance) -> list:
+    """(signed distance, link geometry) of ``shape`` to each link SceneGraph can measure it to."""
+    gaps = []
+    for link in links:
+        try:
+            gaps.append((distance(query, shape, link), link))
+        except RuntimeError:  # a pair of shapes SceneGraph has no distance for: no warning
+            continue
+    return gaps

@@ -136,7 +136,9 @@ class Scenario:
         checks of construction, and would reach the simulator (a NaN duration
         never ends, a NaN joint value stops Drake's process).
         """
-        return dataclasses.replace(self)
+        obstacles = [dataclasses.replace(obstacle) for obstacle in self.obstacles]
+        camera = None if self.camera is None else dataclasses.replace(self.camera)
+        return dataclasses.replace(self, obstacles=obstacles, camera=camera)
 
     @property
     def task_dimension(self) -> int:

@@ -163,8 +163,11 @@ class AdaptiveControllerConfig:
             The new rows start from fresh integrals and other Jacobians, so
             the law's torque jumps; the step keeps the previous torque, and
             the difference fades linearly to zero over this time, after the
-            law (its integrals do not see it): a bumpless transfer. 0
-            passes the jump on.
+            law (its integrals do not see it): a bumpless transfer. One
+            starts only while no pair is inside its SOI (then the rows'
+            answer is not held back; one under way fades out), so never
+            without an activation zone, where every active pair is inside.
+            0 passes the jump on.
 
     Raises:
         InvalidInputError: ``period`` is not None and not a finite number > 0,

@@ -382,7 +382,7 @@ class AdaptiveController(ArmController):
             arrays = (self._governor_limits, mass, self._dt, self._governor_settings)
             torque = torque + share * governor_torque(q, v, *arrays)
         transfer = (x[s["transfer"]], x[s["transfer_end"]], t, swap, self._transfer_time)
-        torque = transferred_torque(torque, x[s["torque"]], *transfer)
+        torque = transferred_torque(torque, x[s["torque"]], self._effort, *transfer)
         x[s["torque"]] = np.minimum(np.maximum(torque, -self._effort), self._effort)
         x[s["status"]] = (_OVERLOADED if overloaded else _OK, active.count)
         x[s["hold_bias"]] = both[1]

@@ -243,8 +243,9 @@ def adaptive_step(
         share = governor_share(act_g, act_kinds, c, zone)  # it gives way deep in an SOI
         if share > 0.0:
             govern(q, v, governor_limits, mass, dt, governor_settings, governor_work, share, torque)
-    if settings[17] > 0.0:
-        transfer -= torque
+    if settings[17] > 0.0:  # against the law's torque as clipped (swap_transfer)
+        for j in range(n):
+            transfer[j] -= min(max(torque[j], -limits[1, j]), limits[1, j])
     if settings[18] > 0.0:  # after the law, as the governor: its integrals do not see it
         for j in range(n):
             torque[j] = torque[j] + settings[18] * transfer[j]
@@ -406,7 +407,7 @@ def controller_step(
             settings[17], x[end] = 1.0, t + duration
         left = x[end] - t
         if left > 0.0:
-            settings[18] = left / duration
+            settings[18] = min(left / duration, 1.0)
     gathered = work[5, : posture_state.shape[0]]
     for i in range(posture_state.shape[0]):
         gathered[i] = state[posture_state[i]]
