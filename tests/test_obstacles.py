@@ -96,6 +96,12 @@ def test_defaults_and_broadcast():
     assert obstacles.ids.dtype == np.int64
 
 
+def test_one_physical_radius_for_all_as_for_the_soi():
+    obstacles = ObstacleSet(CENTERS, soi_radii=0.25, physical_radii=0.05)
+    np.testing.assert_array_equal(obstacles.physical_radii, [0.05, 0.05])
+    _raises("physical_radii", physical_radii=-0.05)
+
+
 def test_physical_equal_to_soi_and_custom_ids_accepted():
     obstacles = _make(
         physical_radii=np.array([0.2, 0.1]),

@@ -95,7 +95,7 @@ class ObstacleSet:
             centers: see the class's attributes.
             velocities: zeros if None.
             soi_radii: an array, or one radius for all.
-            physical_radii: the SOI radii if None.
+            physical_radii: an array, or one radius for all; the SOI radii if None.
             ids: 0..k-1 if None.
             shape_ids: ``ids`` if None.
         """
@@ -111,11 +111,12 @@ class ObstacleSet:
             soi = np.full(k, float(one))
         else:
             soi = as_positive(soi_radii, "obstacle soi_radii", (k,))
-        physical = (
-            soi.copy()
-            if physical_radii is None
-            else as_positive(physical_radii, "obstacle physical_radii", (k,))
-        )
+        if physical_radii is None:
+            physical = soi.copy()
+        elif _is_scalar(physical_radii):  # one radius for all, as soi_radii takes
+            physical = np.full(k, float(as_positive(physical_radii, "obstacle physical_radii", ())))
+        else:
+            physical = as_positive(physical_radii, "obstacle physical_radii", (k,))
         if np.any(physical > soi):
             j = int(np.argmax(physical > soi))
             raise InvalidInputError(
