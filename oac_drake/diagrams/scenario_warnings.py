@@ -7,8 +7,10 @@ import logging
 import numpy as np
 
 from oac_drake.model.arm import ArmKinematics
+from oac_drake.model.arm_geometry import arm_geometry_ids
 from oac_drake.scenarios.scenario import Scenario
 from oac_drake.systems.adaptive_start import gravity_holding_torque
+from oac_drake.systems.pair_distance import pair_signed_distance
 
 _log = logging.getLogger(__name__)
 
@@ -55,9 +57,6 @@ def warn_if_obstacle_overlaps_arm(
     warning measures to the links' constraint volumes, which on the shipped
     arm are its centre lines: a link 41 mm into an obstacle passed it.
     """
-    from oac_drake.model.arm_geometry import arm_geometry_ids
-    from oac_drake.systems.pair_distance import pair_signed_distance
-
     present = [(j, o) for j, o in enumerate(scenario.obstacles) if o.appear_time <= 0.0]
     if not present:
         return
@@ -67,14 +66,15 @@ def warn_if_obstacle_overlaps_arm(
     q[arm.position_indices] = scenario.initial_positions
     plant.SetPositions(plant.GetMyMutableContextFromRoot(root), arm.model_instance, q)  # type: ignore[arg-type]  # pydrake stub
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(root))
-    links = list(arm_geometry_ids(arm))
+    links = arm_geometry_ids(arm)
+    link_set = set(links)
     for j, obstacle in present:
         if obstacle.kind == "sphere":
             found = query.ComputeSignedDistanceToPoint(np.asarray(obstacle.center), np.inf)
             r = obstacle.physical_radius
-            gaps = [(d.distance - r, d.id_G) for d in found if d.id_G in set(links)]
+            gaps = [(d.distance - r, d.id_G) for d in found if d.id_G in link_set]
         elif shapes is not None:
-            gaps = _shape_gaps(query, shapes.geometry_ids[j], links, pair_signed_distance)
+            gaps = _shape_gaps(query, shapes.geometry_ids[j], links)
         else:
             continue
         gap, link = min(gaps, default=(np.inf, None), key=lambda pair: pair[0])
@@ -90,12 +90,12 @@ def warn_if_obstacle_overlaps_arm(
             )
 
 
-def _shape_gaps(query, shape, links, distance) -> list:
+def _shape_gaps(query, shape, links) -> list:
     """(signed distance, link geometry) of ``shape`` to each link SceneGraph can measure it to."""
     gaps = []
     for link in links:
         try:
-            gaps.append((distance(query, shape, link), link))
+            gaps.append((pair_signed_distance(query, shape, link), link))
         except RuntimeError:  # a pair of shapes SceneGraph has no distance for: no warning
             continue
     return gaps
